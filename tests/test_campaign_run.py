@@ -1,14 +1,10 @@
 """Running campaigns: identical tables whatever the executor (inline, process pool, Dask
-LocalCluster) and the number of workers; Ctrl-C keeps finished trials; result files."""
+LocalCluster) and the number of workers; Ctrl-C keeps finished trials; result files.
+Signals and kills of the command are in test_campaign_kill.py."""
 
 from __future__ import annotations
 
 import json
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -110,39 +106,6 @@ def test_save_writes_table_summary_figures_and_page(paper_220, nominal_plan,
     assert s["nominal"]["success"] is True
     page = (out / "campaign.html").read_text(encoding="utf-8")
     assert page.count("data:image/png;base64,") == 3 and "http" not in page
-
-
-SCRIPT = """
-import sys, typer
-from microdex.campaign.command import campaign
-app = typer.Typer(); app.command()(campaign)
-if __name__ == "__main__":
-    app(sys.argv[1:])
-"""
-
-
-def test_sigint_stops_the_cli_and_keeps_finished_trials(tmp_path: Path, examples_dir) -> None:
-    script = tmp_path / "cli.py"
-    script.write_text(SCRIPT, encoding="utf-8")
-    out = tmp_path / "out"
-    args = [sys.executable, str(script), str(examples_dir / "paper_220um.toml"),
-            "--trials", "400", "--seed", "5", "--workers", "2", "-o", str(out),
-            "--vary", "friction=uniform:0.25:0.4", "--vary", "stage_noise=0.05um"]
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "COLUMNS": "120"})
-    assert proc.stderr is not None
-    line = proc.stderr.readline()  # printed just before the trials start
-    assert line.startswith("campaign: 400 trials"), line
-    time.sleep(4.0)
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr
-    assert "interrupted" in stdout and "Traceback" not in stderr
-    table = pq.read_table(out / "results.parquet")
-    s = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    assert s["interrupted"] is True and s["completed"] == table.num_rows
-    assert 0 < table.num_rows < 400
-    assert sorted(table.column("trial").to_pylist()) == table.column("trial").to_pylist()
 
 
 @pytest.mark.parametrize(("args", "needle"), [

@@ -10,6 +10,7 @@ from typing import Any
 
 from microdex.campaign.design import Trial, perturbation, trial
 from microdex.campaign.dists import Choice, Distribution, Fixed, LogNormal, Normal, Uniform
+from microdex.campaign.folder import CampaignFolder
 from microdex.campaign.params import PARAMETERS, Parameter
 from microdex.campaign.results import CampaignResult, rows_to_table, tables_equal
 from microdex.campaign.run import run_campaign
@@ -25,6 +26,7 @@ from microdex.campaign.stats import ranked_causes, wilson
 
 __all__ = [
     "PARAMETERS",
+    "CampaignFolder",
     "CampaignResult",
     "CampaignSource",
     "CampaignSpec",

@@ -4,8 +4,9 @@ Trials go out in chunks (runs of consecutive indices) to amortise shipping; the 
 and spec) is shipped once per worker (pool initializer, Dask scatter). Results do not
 depend on the executor, the number of workers or the chunk size (see `design.py`).
 Ctrl-C (KeyboardInterrupt, also raised by a progress callback) stops cleanly: pending
-chunks are cancelled, running ones are given `GRACE_S` to finish, the pool is shut down,
-and every finished trial is kept.
+chunks are cancelled, running ones are given `GRACE_S` to finish, the workers still busy are
+killed, and every finished trial is kept. `on_rows` receives the rows of each finished chunk
+as it arrives (before the progress callback), e.g. to write them to disk.
 """
 
 from __future__ import annotations
@@ -15,20 +16,29 @@ import multiprocessing as mp
 import os
 import pickle
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
 from microdex.campaign.progress import ProgressCallback, Reporter
+from microdex.campaign.signals import held, spawning
 from microdex.campaign.worker import Payload, Row, init_pool_worker, run_pool_chunk, run_trial
-from microdex.errors import InputError
+from microdex.errors import InputError, MicrodexError
 
-__all__ = ["GRACE_S", "Execution", "chunk_ranges", "default_chunk_size", "execute"]
+__all__ = ["GRACE_S", "Execution", "RowSink", "WorkerDied", "chunk_ranges",
+           "default_chunk_size", "execute"]
+
+RowSink = Callable[[list[Row]], None]  # receives the rows of finished trials as they arrive
 
 GRACE_S = 10.0  # s: after Ctrl-C, how long running chunks may take to finish
 POLL_S = 0.25  # s: how often the parent wakes up while waiting (keeps Ctrl-C responsive)
+
+
+class WorkerDied(MicrodexError):
+    """A pool worker ended abruptly (killed, out of memory): the campaign cannot go on."""
 
 
 @dataclass(frozen=True)
@@ -58,6 +68,7 @@ def execute(
     payload: Payload, *, workers: int | None = None, scheduler: str | None = None,
     chunk_size: int | None = None, progress: bool = True,
     on_progress: ProgressCallback | None = None, indices: Sequence[int] | None = None,
+    on_rows: RowSink | None = None,
 ) -> Execution:
     """Run the trials `indices` (default: all) of `payload.spec`: on the Dask cluster at
     `scheduler` when given, else on `workers` local processes (default: all cores; 1 runs
@@ -75,48 +86,66 @@ def execute(
                            client.scheduler_info()["workers"].values()))
             size = chunk_size or default_chunk_size(total, n)
             with Reporter(total, f"campaign on {scheduler}", progress, on_progress) as rep:
-                rows, stopped = _run_dask(client, payload, chunk_ranges(todo, size), rep)
+                rows, stopped = _run_dask(client, payload, chunk_ranges(todo, size),
+                                          _Collector(rep, on_rows))
         return Execution(rows, stopped, time.perf_counter() - start, "dask", n, size)
     n = workers or os.cpu_count() or 1
     size = chunk_size or default_chunk_size(total, n)
     label = f"campaign, {n} worker{'s' if n > 1 else ''}"
     with Reporter(total, label, progress, on_progress) as rep:
+        out = _Collector(rep, on_rows)
         if n == 1:
-            rows, stopped = _run_inline(payload, todo, rep)
+            rows, stopped = _run_inline(payload, todo, out)
         else:
-            rows, stopped = _run_pool(payload, chunk_ranges(todo, size), n, rep)
+            rows, stopped = _run_pool(payload, chunk_ranges(todo, size), n, out)
     return Execution(rows, stopped, time.perf_counter() - start,
                      "inline" if n == 1 else "processes", n, 1 if n == 1 else size)
 
 
-def _run_inline(payload: Payload, todo: list[int], rep: Reporter) -> tuple[list[Row], bool]:
-    rows: list[Row] = []
+class _Collector:
+    """Gathers finished rows: hands each batch to the sink first, then counts it."""
+
+    def __init__(self, rep: Reporter, sink: RowSink | None) -> None:
+        self.rows: list[Row] = []
+        self._rep, self._sink = rep, sink
+
+    def add(self, rows: list[Row], count: bool = True) -> None:
+        """Keep `rows` (and pass them on); `count`: advance the progress (may raise
+        KeyboardInterrupt from the callback)."""
+        if not rows:
+            return
+        if self._sink is not None:
+            self._sink(rows)
+        self.rows.extend(rows)
+        if count:
+            self._rep.advance(len(rows))
+
+
+def _run_inline(payload: Payload, todo: list[int], out: _Collector) -> tuple[list[Row], bool]:
     try:
         for k in todo:
-            rows.append(run_trial(payload, k))
-            rep.advance(1)
+            out.add([run_trial(payload, k)])
     except KeyboardInterrupt:
-        return rows, True
-    return rows, False
+        return out.rows, True
+    return out.rows, False
 
 
 def _run_pool(payload: Payload, ranges: list[list[int]], n: int,
-              rep: Reporter) -> tuple[list[Row], bool]:
-    rows: list[Row] = []
+              out: _Collector) -> tuple[list[Row], bool]:
     blob = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
     # spawn: the parent has threads (progress bar, Dask), which fork does not survive well
     pool = ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
-                               initializer=init_pool_worker, initargs=(blob,))
+                               initializer=init_pool_worker, initargs=(blob, os.getpid()))
     pending: set[Future[list[Row]]] = set()
     stopped = False
     try:
-        pending = {pool.submit(run_pool_chunk, ks) for ks in ranges}
-        while pending:
-            done, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
+        with spawning():  # submit starts the workers: a Ctrl-C waits until they are up
+            pending = {pool.submit(run_pool_chunk, ks) for ks in ranges}
+        while pending:  # `pending`: the futures not collected yet
+            done, _ = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
             for f in done:
-                got = f.result()
-                rows.extend(got)
-                rep.advance(len(got))
+                pending.discard(f)
+                out.add(f.result())
     except KeyboardInterrupt:
         stopped = True
         for f in pending:
@@ -125,11 +154,27 @@ def _run_pool(payload: Payload, ranges: list[list[int]], n: int,
             done, _ = wait(pending, timeout=GRACE_S)
         except KeyboardInterrupt:  # a second Ctrl-C: do not wait for running chunks
             done = set()
-        rows.extend(r for f in done if not f.cancelled() and f.exception() is None
-                    for r in f.result())
+        for f in done:
+            if not f.cancelled() and f.exception() is None:
+                out.add(f.result(), count=False)
+    except BrokenProcessPool as e:
+        stopped = True
+        raise WorkerDied(f"campaign: a worker process ended abruptly ({e}); the finished "
+                         "trials are kept") from None
     finally:
-        pool.shutdown(wait=not stopped, cancel_futures=True)
-    return rows, stopped
+        with held():  # the shutdown is not cut short by another signal
+            _shut_down(pool, stopped)
+    return out.rows, stopped
+
+
+def _shut_down(pool: ProcessPoolExecutor, stopped: bool) -> None:
+    """Shut the pool down; after a stop, kill the workers still busy and reap them."""
+    procs = list((getattr(pool, "_processes", None) or {}).values()) if stopped else []
+    pool.shutdown(wait=not stopped, cancel_futures=True)
+    for p in procs:
+        p.kill()
+    for p in procs:
+        p.join(timeout=GRACE_S)
 
 
 @contextmanager
@@ -149,12 +194,11 @@ def _dask_client(address: str) -> Iterator[Any]:
 
 
 def _run_dask(client: Any, payload: Payload, ranges: list[list[int]],
-              rep: Reporter) -> tuple[list[Row], bool]:
+              out: _Collector) -> tuple[list[Row], bool]:
     from distributed import as_completed
 
     from microdex.campaign.worker import run_chunk
 
-    rows: list[Row] = []
     shared = client.scatter(payload, broadcast=True, hash=False)
     futures = [client.submit(run_chunk, shared, ks, pure=False) for ks in ranges]
     collected: set[str] = set()
@@ -162,13 +206,12 @@ def _run_dask(client: Any, payload: Payload, ranges: list[list[int]],
         for f in as_completed(futures, loop=client.loop):
             got = f.result()
             collected.add(f.key)
-            rows.extend(got)
-            rep.advance(len(got))
+            out.add(got)
     except KeyboardInterrupt:
         left = [f for f in futures if f.key not in collected]
         client.cancel([f for f in left if f.status == "pending"])
         for f in left:
             if f.status == "finished":
-                rows.extend(f.result())
-        return rows, True
-    return rows, False
+                out.add(f.result(), count=False)
+        return out.rows, True
+    return out.rows, False

@@ -82,10 +82,15 @@ def _bytes_writer(data: bytes) -> Callable[[Path], object]:
 
 
 def write_report(result: CampaignResult, directory: Path) -> Path:
-    """Write the PNG figures and `campaign.html` into `directory` (atomically)."""
+    """Write the PNG figures and `campaign.html` into `directory` (atomically); remove the
+    campaign figures there that this result does not have (an earlier campaign's)."""
     images = figures(result)
     for name, data in images.items():
         write_atomic(directory / name, _bytes_writer(data))
+    for pattern in ("success_vs_*.png", "success_map.png"):
+        for stale in directory.glob(pattern):
+            if stale.name not in images:
+                stale.unlink()
     page = ("<!doctype html><html><head><meta charset='utf-8'><title>microdex campaign"
             "</title><style>body{font-family:sans-serif;margin:2em;max-width:70em}"
             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px;"

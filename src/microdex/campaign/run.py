@@ -10,7 +10,7 @@ from typing import Any
 
 import pyarrow as pa
 
-from microdex.campaign.execute import execute
+from microdex.campaign.execute import RowSink, execute
 from microdex.campaign.progress import ProgressCallback
 from microdex.campaign.results import CampaignResult, rows_to_table, schema
 from microdex.campaign.source import load_campaign
@@ -33,6 +33,7 @@ def run_campaign(
     chunk_size: int | None = None,
     on_progress: ProgressCallback | None = None,
     resume: pa.Table | None = None,
+    on_rows: RowSink | None = None,
 ) -> CampaignResult:
     """Run a robustness campaign (Monte Carlo over `spec.vary`, grid over `spec.sweep`).
 
@@ -44,6 +45,8 @@ def run_campaign(
     finish; KeyboardInterrupt (Ctrl-C, or raised by it) stops the campaign and keeps the
     finished trials (`interrupted=True`). `resume`, the table of an earlier run of the same
     spec, keeps its rows and runs only the missing trials (trials are deterministic).
+    `on_rows(rows)` receives the rows of finished trials as they arrive (with their wall
+    time under `WALL`), e.g. `CampaignFolder.append`, which writes them to disk.
     """
     name = ""
     if isinstance(scene, str | Path):
@@ -72,7 +75,7 @@ def run_campaign(
     todo = [k for k in range(spec.total_trials) if k not in done]
     ex = execute(Payload(plan, spec), workers=workers, scheduler=scheduler,
                  chunk_size=chunk_size, progress=progress, on_progress=on_progress,
-                 indices=todo)
+                 indices=todo, on_rows=on_rows)
     walls = {int(r["trial"]): float(r.pop(WALL, math.nan)) for r in ex.rows}
     info = {"resumed_trials": len(kept), "samples": len(plan.samples.t),
             "execution_time_s": float(getattr(plan, "execution_time_s", float("nan")))}

@@ -7,13 +7,13 @@ perturbs the physics it simulates the plan on (the plan never sees the perturbat
 from __future__ import annotations
 
 import pickle
-import signal
 import time
 from dataclasses import dataclass
 from typing import Any
 
 from microdex.campaign.design import perturbation, trial
 from microdex.campaign.metrics import trace_metrics
+from microdex.campaign.signals import become_worker
 from microdex.campaign.spec import CampaignSpec
 from microdex.errors import MicrodexError
 from microdex.sim import simulate
@@ -60,9 +60,10 @@ def run_chunk(payload: Payload, indices: list[int]) -> list[Row]:
 _WORKER_PAYLOAD: list[Payload] = []
 
 
-def init_pool_worker(blob: bytes) -> None:
-    """Process-pool initializer: keep the payload, leave Ctrl-C to the parent."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def init_pool_worker(blob: bytes, parent: int) -> None:
+    """Process-pool initializer: leave the stop signals to the parent process `parent`, die
+    with it, keep the payload."""
+    become_worker(parent)
     _WORKER_PAYLOAD[:] = [pickle.loads(blob)]
 
 

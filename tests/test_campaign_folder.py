@@ -1,0 +1,105 @@
+"""The campaign's output folder: parts written as trials finish, resume from them, the lock,
+the refusals (a folder in use, an earlier campaign, another spec), stale files."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+import typer
+from typer.testing import CliRunner
+
+from microdex.campaign import CampaignFolder, run_campaign, spec_from_table, tables_equal
+from microdex.campaign.command import campaign
+from microdex.campaign.folder import PARTS
+from microdex.errors import InputError
+
+SPEC = {"trials": 6, "seed": 3, "vary": {
+    "friction": {"dist": "uniform", "low": 0.25, "high": 0.4}, "stage_noise": "0.05 um"}}
+
+
+def _cli(args: list[str]) -> tuple[int, list[str]]:
+    app = typer.Typer()
+    app.command()(campaign)
+    res = CliRunner().invoke(app, args)
+    return res.exit_code, [ln for ln in res.output.splitlines() if ln.strip()]
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return spec_from_table(SPEC)
+
+
+@pytest.fixture(scope="module")
+def reference(paper_220, paper_220_plan):
+    return run_campaign(paper_220, SPEC, workers=1, plan=paper_220_plan, progress=False)
+
+
+def test_parts_are_written_as_trials_finish_and_resume_reads_them(
+        paper_220, paper_220_plan, spec, reference, tmp_path: Path) -> None:
+    d = tmp_path / "c"
+    seen: list[int] = []
+
+    def stop(done: int, total: int) -> None:
+        # the part of each finished trial is on disk before the progress callback
+        seen.append(len(list((d / PARTS).glob("part-*.parquet"))))
+        if done == 4:
+            raise KeyboardInterrupt
+
+    with CampaignFolder.open(d, spec) as f:  # closed without `finish`: as if killed
+        part = run_campaign(paper_220, SPEC, workers=1, plan=paper_220_plan, progress=False,
+                            on_rows=f.append, on_progress=stop)
+    assert part.interrupted and seen == [1, 2, 3, 4]
+    assert not (d / "results.parquet").exists()
+    (d / PARTS / ".part-000005.x1y2.parquet").write_bytes(b"PAR1 cut short by a kill")
+    with CampaignFolder.open(d, spec, resume=True) as f:
+        assert f.previous is not None and f.previous.column("trial").to_pylist() == [0, 1, 2, 3]
+        assert not list((d / PARTS).glob(".part-*"))  # the dead writer's temporary is gone
+        rest = run_campaign(paper_220, SPEC, workers=1, plan=paper_220_plan, progress=False,
+                            resume=f.previous, on_rows=f.append)
+        assert rest.plan_info["resumed_trials"] == 4 and rest.ran == 2
+        f.finish(rest, figures=False)
+    assert tables_equal(pq.read_table(d / "results.parquet"), reference.table)
+    assert not (d / PARTS).exists()  # the parts are in the final table now
+    with CampaignFolder.open(d, spec, resume=True) as f:  # resuming a finished campaign
+        assert f.previous is not None and tables_equal(f.previous, reference.table)
+
+
+def test_a_folder_in_use_is_refused_with_one_line(spec, tmp_path: Path, examples_dir) -> None:
+    d = tmp_path / "c"
+    with CampaignFolder.open(d, spec):
+        with pytest.raises(InputError, match=f"in use by another campaign \\(pid {os.getpid()}"):
+            CampaignFolder.open(d, spec, resume=True)
+        code, lines = _cli([str(examples_dir / "paper_220um.toml"), "--trials", "2",
+                            "-o", str(d)])
+        assert code == 2 and len(lines) == 2, lines  # the "campaign: ..." line, the error
+        assert lines[1].startswith("error: -o") and "in use by another campaign" in lines[1]
+    CampaignFolder.open(d, spec).close()  # free again once the holder is gone
+
+
+def test_an_earlier_campaign_is_kept_unless_resumed(paper_220, paper_220_plan, spec,
+                                                    reference, tmp_path: Path) -> None:
+    d = tmp_path / "c"
+    with CampaignFolder.open(d, spec) as f:
+        f.finish(reference, figures=False)
+    with pytest.raises(InputError, match="already holds a campaign"):
+        CampaignFolder.open(d, spec)
+    other = spec_from_table({**SPEC, "seed": 4})
+    with pytest.raises(InputError, match="another spec"):
+        CampaignFolder.open(d, other, resume=True)
+    with pytest.raises(InputError, match="holds no campaign to resume"):
+        CampaignFolder.open(tmp_path / "none", spec, resume=True)
+    assert not (tmp_path / "none").exists()
+
+
+def test_an_earlier_campaigns_figures_are_removed(
+        paper_220, paper_220_plan, spec, reference, tmp_path: Path) -> None:
+    d = tmp_path / "c"
+    d.mkdir()
+    (d / "success_vs_radius.png").write_bytes(b"an earlier campaign's figure")
+    with CampaignFolder.open(d, spec) as f:
+        f.finish(reference)
+    assert (d / "success_vs_friction.png").exists()
+    assert not (d / "success_vs_radius.png").exists()
