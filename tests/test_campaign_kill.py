@@ -173,6 +173,20 @@ def test_workers_ignore_ctrl_c_from_their_start(tmp_path: Path, examples_dir) ->
     assert "20/20" in stdout or "/20 trials succeeded" in stdout
 
 
+def test_a_killed_worker_ends_the_campaign_with_one_line_and_keeps_the_parts(
+        tmp_path: Path, examples_dir) -> None:
+    out = tmp_path / "c"
+    proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2")
+    _wait_for(lambda: len(_parts(out)) >= 1, proc, "a part on disk")
+    os.kill(next(filter(_is_worker, _children(proc.pid))), signal.SIGKILL)
+    _, stderr = proc.communicate(timeout=DEADLINE_S)
+    assert proc.returncode == 2, stderr
+    assert "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1].startswith(
+        "error: campaign: a worker process ended abruptly")
+    assert _parts(out) and not (out / "results.parquet").exists()  # kept for --resume
+
+
 def _without_dac_override() -> None:
     """In the child, before exec: as root, give up the capabilities that bypass file
     permissions (from the bounding set, so that exec does not restore them)."""
