@@ -13,7 +13,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -33,11 +33,27 @@ OPTIONS = ["--trials", "20", "--seed", "5", "--vary", "friction=uniform:0.25:0.4
 DEADLINE_S = 240.0  # for events on a busy machine; the tests normally take seconds
 
 
-def _start(scene: Path, out: Path, *extra: str, **popen: object) -> subprocess.Popen[str]:
-    return subprocess.Popen(  # type: ignore[call-overload, no-any-return]
+_STARTED: list[subprocess.Popen[str]] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_campaign_left() -> Iterator[None]:
+    """A failed test does not leave its campaign (its own process group) running."""
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+
+
+def _start(scene: Path, out: Path, *extra: str) -> subprocess.Popen[str]:
+    proc = subprocess.Popen(
         [sys.executable, "-c", CLI, str(scene), *OPTIONS, "-o", str(out), *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-        env={**os.environ, "COLUMNS": "120"}, **popen)
+        env={**os.environ, "COLUMNS": "120"})
+    _STARTED.append(proc)
+    return proc
 
 
 def _wait_for(event: Callable[[], bool], proc: subprocess.Popen[str], what: str) -> None:
