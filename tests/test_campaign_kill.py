@@ -18,6 +18,8 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
+import typer
+from typer.testing import CliRunner
 
 from microdex.campaign import run_campaign, tables_equal
 
@@ -54,6 +56,14 @@ def _start(scene: Path, out: Path, *extra: str) -> subprocess.Popen[str]:
         env={**os.environ, "COLUMNS": "120"})
     _STARTED.append(proc)
     return proc
+
+
+def _app() -> typer.Typer:
+    from microdex.campaign.command import campaign
+
+    app = typer.Typer()
+    app.command()(campaign)
+    return app
 
 
 def _wait_for(event: Callable[[], bool], proc: subprocess.Popen[str], what: str) -> None:
@@ -168,7 +178,8 @@ def test_a_stop_signal_keeps_the_finished_trials(to_group: bool, sig: int, code:
 
 def test_workers_ignore_ctrl_c_from_their_start(tmp_path: Path, examples_dir) -> None:
     """SIGINT to the workers, again and again from their spawn until they run trials: they
-    neither die nor print a traceback; the parent alone decides (here: to go on)."""
+    neither die nor print a traceback; the parent alone decides (here: to go on). Meanwhile
+    a second campaign on the folder (this process) is refused: the folder is locked."""
     out = tmp_path / "c"
     proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2")
     _wait_for(lambda: any(_is_worker(p) for p in _children(proc.pid)), proc,
@@ -182,6 +193,10 @@ def test_workers_ignore_ctrl_c_from_their_start(tmp_path: Path, examples_dir) ->
         return len(_parts(out)) >= 1 and len(hit) == 2
 
     _wait_for(signal_workers, proc, "a part on disk while signalling the workers")
+    second = CliRunner().invoke(_app(), [str(examples_dir / "paper_220um.toml"), *OPTIONS,
+                                         "-o", str(out), "--resume"])  # another process
+    assert second.exit_code == 2 and second.output.strip().splitlines()[-1] == (
+        f"error: -o: {str(out)!r} is in use by another campaign (pid {proc.pid})")
     stdout, stderr = proc.communicate(timeout=DEADLINE_S)
     assert proc.returncode == 0, stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
