@@ -3,30 +3,69 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from functools import wraps
+from pathlib import Path
 from typing import Any, TypeVar
 
 import typer
 
-from microdex.errors import MicrodexError
+from microdex.errors import InputError, MicrodexError
 
 app = typer.Typer(no_args_is_help=True, add_completion=False,
                   help="Dexterous in-hand micro-manipulation with compliant fingers.")
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+_BUDGET = typer.Option([], "--budget", metavar="NAME=VALUE",
+                       help="Raise (or lower) a work budget for this command: samples, "
+                            "regrasps, vertices, duration (s) or depth; see docs/limits.md.")
+
+
+@app.callback()
+def main(ctx: typer.Context, budget: list[str] = _BUDGET) -> None:
+    """Dexterous in-hand micro-manipulation with compliant fingers."""
+    from microdex.io.budgets import parse_budgets, using
+
+    with one_line_errors():
+        budgets = parse_budgets(budget)
+    ctx.with_resource(using(budgets))
+
 
 @contextmanager
 def one_line_errors() -> Iterator[None]:
-    """Turn a MicrodexError into one line on stderr and exit code 2."""
-    try:
-        yield
-    except MicrodexError as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from None
+    """Turn a MicrodexError, or a file that cannot be written, into one line on stderr and
+    exit code 2. Warnings raised meanwhile are held back: dropped before an error (the error
+    line is the only line), printed after success."""
+    with warnings.catch_warnings(record=True) as caught:
+        try:
+            yield
+        except MicrodexError as e:
+            typer.echo(f"error: {e}", err=True)
+            raise typer.Exit(2) from None
+        except OSError as e:
+            if e.filename is None:  # not a file: a socket, a device; not bad input
+                raise
+            typer.echo(f"error: {e.filename} cannot be written or read "
+                       f"({e.strerror or type(e).__name__})", err=True)
+            raise typer.Exit(2) from None
+    for w in caught:
+        typer.echo(f"warning: {w.message}", err=True)
+
+
+def check_writable(option: str, path: str) -> None:
+    """Refuse, before any work, an output path whose folder cannot be made or written."""
+    for parent in Path(path).absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(option, path, f"cannot be written: {parent} is not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise InputError(option, path, f"cannot be written: {parent} is read-only")
+            return
 
 
 def guarded(fn: F) -> F:
@@ -83,6 +122,8 @@ def plan_command(
     from microdex.planning import plan
     from microdex.viz.tables import plan_tables
 
+    if output:
+        check_writable("--output", output)
     s = load_scene(scene)
     task = task_with_overrides(s.task, rotate, translate)
     p = plan(s, replace(task, release=False) if no_release else task)
@@ -96,7 +137,6 @@ def task_with_overrides(task: Any, rotate: str, translate: str) -> Any:
     """The scene's task with --rotate / --translate applied (units as in scene files)."""
     from dataclasses import replace
 
-    from microdex.errors import InputError
     from microdex.io import parse_quantity
 
     if rotate:
@@ -122,6 +162,8 @@ def simulate_command(
     """
     from microdex.sim import simulate
 
+    if output:
+        check_writable("--output", str(Path(output) / "summary.json"))
     trace = simulate(load_plan_or_scene(source))
     typer.echo(trace.describe())
     if output:
@@ -148,7 +190,6 @@ def demo(
 ) -> None:
     """The main job: design, plan and simulate the paper's reference case; write a report."""
     import time
-    from pathlib import Path
 
     from microdex.design import design
     from microdex.io import load_scene
@@ -157,6 +198,7 @@ def demo(
     from microdex.viz.report import run_summary, write_report
     from microdex.viz.tables import design_table, plan_tables
 
+    check_writable("--runs", str(Path(runs) / "run"))
     s = load_scene(scene)
     report = design(s)
     design_table(report).print()
@@ -181,7 +223,7 @@ def _register_subsystem_commands() -> None:
 
     app.command("campaign")(campaign)
     app.command("calibrate")(calibrate)
-    app.command("run")(run)
+    app.command("run")(guarded(run))
     app.command("emulate")(guarded(emulate))
     app.command("serve")(serve)
 

@@ -9,6 +9,8 @@ from pathlib import Path
 from typing import Any
 
 from microdex.errors import InputError
+from microdex.io.budgets import active
+from microdex.io.text_input import check_nesting, read_text
 from microdex.io.units import format_si, parse_number, parse_quantity
 from microdex.model import (
     Body,
@@ -107,6 +109,8 @@ def _parse_value(field: str, value: object, dimension: str) -> Any:
     if dimension == "points":
         if not isinstance(value, list):
             raise InputError(field, value, "must be a list of [x, y] lengths")
+        if len(value) > active().vertices:
+            raise active().refuse("vertices", len(value), f"{field} ({len(value)} vertices)")
         pts = []
         for i, p in enumerate(value):
             if not isinstance(p, list) or len(p) != 2:
@@ -159,8 +163,6 @@ def _body(o: dict[str, Any]) -> Body:
     return Body.polygon(o["vertices"], h, material)
 
 
-
-
 def scene_from_dict(data: Mapping[str, Any], extra_sections: tuple[str, ...] = ()) -> Scene:
     """Build a Scene from a parsed TOML/JSON mapping; raises InputError naming the field."""
     for name in data:
@@ -189,18 +191,17 @@ def scene_from_dict(data: Mapping[str, Any], extra_sections: tuple[str, ...] = (
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; a missing or malformed file is an InputError naming the file."""
+    """Read a TOML file; a missing, undecodable, too deeply nested or malformed file is an
+    InputError naming the file."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputError(str(p), None, f"cannot be read ({e.strerror})") from None
-    except UnicodeDecodeError:
-        raise InputError(str(p), None, "is not UTF-8 text") from None
+    text = read_text(p)
+    check_nesting(text, str(p), "toml")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(str(p), None, f"is not valid TOML ({e})") from None
+    except RecursionError:  # nesting the bracket count missed (e.g. dotted keys)
+        raise InputError(str(p), None, "is nested too deeply to be a scene file") from None
 
 
 def load_scene(path: str | Path) -> Scene:

@@ -1,8 +1,15 @@
-"""Quantities with units at the edges: strings such as "220 um" parsed into SI floats (pint)."""
+"""Quantities with units at the edges: strings such as "220 um" parsed into SI floats.
+
+The string is parsed by our own grammar (a number, an optional exponent, then unit names
+joined by `*`, `/` or spaces, each with an optional small integer power `**2` or `^2`);
+pint is only asked to look up single unit names and to multiply them, so no input can make
+it evaluate an expression such as `9**9**9`.
+"""
 
 from __future__ import annotations
 
 import math
+import re
 from functools import lru_cache
 
 import pint
@@ -20,6 +27,30 @@ DIMENSIONS: dict[str, tuple[str, str]] = {
     "time": ("[time]", "1 s"),
 }
 
+# dimension -> (least, greatest) magnitude in SI of a non-zero value: beyond these a value is
+# a typo or an attack, and the arithmetic downstream would under- or overflow
+PLAUSIBLE: dict[str, tuple[float, float]] = {
+    "length": (1e-12, 10.0),
+    "force": (1e-15, 1e6),
+    "pressure": (1e-6, 1e15),
+    "angle": (1e-12, 1e4),
+    "velocity": (1e-12, 10.0),
+    "acceleration": (1e-12, 1e4),
+    "time": (1e-9, 1e7),
+}
+
+MAX_TEXT = 100
+"""Longest quantity string accepted (characters)."""
+MAX_POWER = 4
+"""Largest |power| of one unit name (`s**2`, `m^-1`)."""
+MAX_FACTORS = 4
+"""Most unit names in one unit (`kg*m/s**2` has three)."""
+
+_NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d{1,4})?"
+_QUANTITY = re.compile(rf"\s*(?P<number>{_NUMBER})\s*(?P<unit>.*?)\s*")
+_FACTOR = re.compile(r"(?P<op>\s*[*/]\s*|\s+|)(?P<name>[A-Za-z_]+)"
+                     r"(?:\s*(?:\*\*|\^)\s*(?P<power>[+-]?\d))?")
+
 
 @lru_cache(maxsize=1)
 def registry() -> pint.UnitRegistry:
@@ -27,21 +58,50 @@ def registry() -> pint.UnitRegistry:
     return pint.UnitRegistry()
 
 
-def parse_quantity(field: str, value: object, dimension: str) -> float:
-    """Parse `value` ("3.5 um", "90 deg") into an SI float, checking its dimension.
+@lru_cache(maxsize=256)
+def _unit(text: str) -> pint.Unit | None:
+    """The pint unit of a unit text of our grammar, or None if it is not one."""
+    reg = registry()
+    unit = reg.dimensionless
+    pos, count = 0, 0
+    while pos < len(text):
+        m = _FACTOR.match(text, pos)
+        if m is None or m.end() == pos or (pos == 0 and m["op"]) or (pos > 0 and not m["op"]):
+            return None
+        count += 1
+        power = int(m["power"] or 1)
+        if count > MAX_FACTORS or not 0 < abs(power) <= MAX_POWER:
+            return None
+        try:
+            named = reg.Unit(m["name"])  # one name: a registry look-up, nothing evaluated
+        except (pint.errors.PintError, AttributeError, ValueError, TypeError):
+            return None
+        unit = unit / named**power if m["op"].strip() == "/" else unit * named**power
+        pos = m.end()
+    return unit if count else None
 
-    Angles come out in radians; a bare number is accepted only for angles in radians
-    when written with a unit, so every dimensioned value must carry its unit.
+
+def parse_quantity(field: str, value: object, dimension: str) -> float:
+    """Parse `value` ("3.5 um", "90 deg", "10 mm/s^2") into an SI float, checking its
+    dimension and its plausible magnitude (angles come out in radians).
+
+    Every value must carry its unit; the error names the field, the value and the rule.
     """
     dim, example = DIMENSIONS[dimension]
     if isinstance(value, bool) or not isinstance(value, str):
         raise InputError(field, value, f"must be a {dimension} with its unit, e.g. '{example}'")
-    try:
-        q: pint.Quantity = registry().Quantity(value.replace("µ", "u").replace("μ", "u"))
-    except Exception:
-        raise InputError(field, value, f"is not a {dimension}, e.g. '{example}'") from None
+    if len(value) > MAX_TEXT:
+        raise InputError(field, value[:20] + "...",
+                         f"is longer than {MAX_TEXT} characters: not a {dimension}")
+    m = _QUANTITY.fullmatch(value.replace("µ", "u").replace("μ", "u"))
+    unit = _unit(m["unit"]) if m else None
+    if m is None or unit is None:
+        raise InputError(field, value, f"is not {_a(dimension)}: write a number and a "
+                                       f"unit, e.g. '{example}'")
+    magnitude = float(m["number"])
+    q = registry().Quantity(magnitude, unit)
     if dimension == "angle":
-        if not (q.dimensionless and q.units != registry().dimensionless):
+        if not (q.dimensionless and unit != registry().dimensionless):
             raise InputError(field, value, f"is not an angle, e.g. '{example}'")
         si = float(q.to("radian").magnitude)
     else:
@@ -50,16 +110,29 @@ def parse_quantity(field: str, value: object, dimension: str) -> float:
         si = float(q.to_base_units().magnitude)
     if not math.isfinite(si):
         raise InputError(field, value, "must be finite")
+    lo, hi = PLAUSIBLE[dimension]
+    if si != 0 and not lo <= abs(si) <= hi:
+        unit_si = SI_UNIT[dimension]
+        raise InputError(field, value, f"must be 0 or of magnitude between {lo:g} {unit_si} "
+                                       f"and {hi:g} {unit_si}")
     return si
+
+
+def _a(dimension: str) -> str:
+    return f"{'an' if dimension[0] in 'aeiou' else 'a'} {dimension}"
 
 
 def parse_number(field: str, value: object) -> float:
     """A dimensionless number such as a friction coefficient."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise InputError(field, value, "must be a number")
-    if not math.isfinite(value):
+    try:
+        number = float(value)
+    except OverflowError:  # an integer beyond the floats (too long even to print)
+        raise InputError(field, None, "must be finite: an integer beyond the floats") from None
+    if not math.isfinite(number):
         raise InputError(field, value, "must be finite")
-    return float(value)
+    return number
 
 
 SI_UNIT = {

@@ -12,6 +12,7 @@ from microdex.design import rules
 from microdex.errors import PlanningError
 from microdex.mechanics import root_stress, stiffness
 from microdex.model import Scene, Task
+from microdex.planning.budgets import check_plan_size, check_task
 from microdex.planning.checks import Check
 from microdex.planning.plan import Phase, Plan, Samples
 from microdex.planning.planner import Sequence, build_sequence, grasp_force
@@ -30,8 +31,10 @@ def plan(scene: Scene, task: Task | None = None) -> Plan:
     task = task or scene.task
     scene = replace(scene, task=task)
     _refuse_impossible(scene, task)
+    check_task(scene, task)
     seq = build_sequence(scene, task)
     t, base, pose, contact, force, phases, lower = _timed(seq.segments, scene)
+    check_plan_size(len(t), float(t[-1]))
     samples = Samples(t, base, pose, contact, force)
     detaching = np.concatenate([_detaching_mask(seg)[1 if i else 0:]
                                 for i, seg in enumerate(seq.segments)])
@@ -170,10 +173,11 @@ def _checks(scene: Scene, task: Task, seq: Sequence, s: Samples, phases: list[Ph
         Check("fibre stress", "(13a)", root_stress(float(fmag.max()), f), f.yield_strength, "Pa"),
         Check("bending", "(13b)", float(fmag.max()) / stiffness(f), width / 2, "m"),
         Check("support clearance", "", seq.support_gap, 0.0, "m", False),
-        Check("substrate clearance", "", float(corners[held_mask].min(initial=np.inf))
-              - scene.substrate.level, 0.0, "m", False),
         Check("stage travel", "", float(excursion), scene.stages.travel / 2, "m"),
     ]
+    if held_mask.any():  # the object is lifted and held (turned or carried)
+        checks.append(Check("substrate clearance", "", float(corners[held_mask].min())
+                            - scene.substrate.level, 0.0, "m", False))
     if seq.regrasps:
         r_worst = float(cone[rot].max(initial=0.0))
         checks.append(Check("regrasp pull-off disturbance", "(5)", scene.contact.finger_pull_off,

@@ -11,9 +11,10 @@ from numpy.typing import NDArray
 
 from microdex.design import rules
 from microdex.errors import PlanningError
+from microdex.io.budgets import active
 from microdex.mechanics import stiffness
 from microdex.model import Scene, Task
-from microdex.planning import gait
+from microdex.planning import budgets, gait
 from microdex.planning.grasp import grasp_direction, landing_contact
 from microdex.planning.moves import (
     ANGLE_STEP,
@@ -87,6 +88,8 @@ class _Planner:
         self._cleared: dict[int, bool] = {}
         self._gaps: dict[int, float] = {}
         self._kept: list[Segment] = []  # keeps checked segments alive, so ids stay unique
+        self._attempts = 0
+        self._search_limit = budgets.search_limit()
 
     # -- geometry helpers ------------------------------------------------------------------
     def park(self, finger: int, centre: Array) -> Array:
@@ -249,6 +252,11 @@ class _Planner:
 
     def regrasp(self, state: State, choice: gait.RegraspChoice, dtheta_next: float
                 ) -> tuple[list[Segment], State, Regrasp] | None:
+        self._attempts += 1
+        if self._attempts > self._search_limit:
+            raise active().refuse("regrasps", self._attempts,
+                                  "the gait search (regrasp candidates tried, "
+                                  f"{budgets.SEARCH_PER_REGRASP} per budgeted regrasp)")
         grip = state.grip
         assert grip is not None
         free = 3 - grip.left - grip.right

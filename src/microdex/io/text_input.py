@@ -1,0 +1,57 @@
+"""Reading scene and plan files as text: decode errors and nesting named in one line."""
+
+from __future__ import annotations
+
+import codecs
+import re
+from pathlib import Path
+
+import numpy as np
+
+from microdex.errors import InputError
+from microdex.io.budgets import active
+
+_STRINGS = {
+    # strings and comments, whose brackets do not nest
+    "json": re.compile(r'"(?:[^"\\]|\\.)*"?'),
+    "toml": re.compile(r'"""[\s\S]*?(?:"""|$)|\'\'\'[\s\S]*?(?:\'\'\'|$)'
+                       r'|"(?:[^"\\\n]|\\.)*"?|\'[^\'\n]*\'?|#[^\n]*'),
+}
+
+
+def read_text(path: str | Path) -> str:
+    """The UTF-8 text of a file; unreadable, compressed, binary or other encodings are an
+    InputError naming the file."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as e:
+        raise InputError(str(p), None, f"cannot be read ({e.strerror or e})") from None
+    if data.startswith(b"\x1f\x8b"):
+        raise InputError(str(p), None, "is gzip-compressed: decompress it first")
+    if data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
+        raise InputError(str(p), None, "is UTF-16 text: save it as UTF-8")
+    if b"\x00" in data:
+        raise InputError(str(p), None, "is binary, not UTF-8 text")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise InputError(str(p), None, f"is not UTF-8 text (byte 0x{data[e.start]:02x} at "
+                                       f"offset {e.start})") from None
+    return text.removeprefix("\ufeff")
+
+
+def nesting_depth(text: str, syntax: str) -> int:
+    """The deepest nesting of [] and {} in JSON or TOML text, outside strings and comments."""
+    bare = _STRINGS[syntax].sub("", text).encode("utf-8", "replace")
+    b = np.frombuffer(bare, dtype=np.uint8)
+    step = (np.isin(b, (ord("["), ord("{"))).astype(np.int64)
+            - np.isin(b, (ord("]"), ord("}"))))
+    return int(np.cumsum(step).max(initial=0))
+
+
+def check_nesting(text: str, where: str, syntax: str) -> None:
+    """Refuse text nested deeper than the `depth` budget, before a parser recurses into it."""
+    depth = nesting_depth(text, syntax)
+    if depth > active().depth:
+        raise active().refuse("depth", depth, f"{where} (brackets nested {depth} deep)")
