@@ -26,7 +26,8 @@ def read_text(path: str | Path) -> str:
     try:
         data = p.read_bytes()
     except OSError as e:
-        raise InputError(str(p), None, f"cannot be read ({e.strerror or e})") from None
+        raise InputError(str(p), None, f"cannot be read (cannot read the file: "
+                                       f"{e.strerror or e})") from None
     if data.startswith(b"\x1f\x8b"):
         raise InputError(str(p), None, "is gzip-compressed: decompress it first")
     if data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,13 +12,18 @@ from numpy.typing import NDArray
 
 from microdex.atomic import write_json_atomic
 from microdex.errors import InputError
-from microdex.io.scene_file import scene_from_dict, scene_to_dict
+from microdex.io.plan_file import (
+    PLAN_FORMAT,
+    PLAN_VERSION,
+    PlanFile,
+    check_plan_document,
+    load_plan_file,
+)
+from microdex.io.scene_file import scene_to_dict
 from microdex.model import Scene, Task
 from microdex.planning.checks import Check
 
 Array = NDArray[np.float64]
-PLAN_FORMAT = "microdex.plan"
-PLAN_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -119,48 +123,22 @@ def _with_task(scene: Scene, task: Task) -> Scene:
 
 
 def load_plan(path: str | Path) -> Plan:
-    """Read a plan file written by `Plan.save`; a malformed file is an InputError."""
-    p = Path(path)
-    try:
-        d = json.loads(p.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise InputError(str(p), None, f"cannot be read ({e.strerror})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise InputError(str(p), None, "is not a JSON plan file") from None
-    return plan_from_json(d)
+    """Read a plan file written by `Plan.save`, checked completely (io.plan_file); a
+    malformed file is an InputError naming the field, the value and the rule."""
+    return _from_file(load_plan_file(path))
 
 
 def plan_from_json(d: Any) -> Plan:
-    """Rebuild a Plan from its JSON mapping, checking format, version and shapes."""
+    """Rebuild a Plan from its JSON mapping, checking every field as `load_plan` does."""
     if not isinstance(d, dict) or d.get("format") != PLAN_FORMAT:
-        raise InputError("format", d.get("format") if isinstance(d, dict) else d,
-                         f"must be '{PLAN_FORMAT}'")
-    if d.get("version") != PLAN_VERSION:
-        raise InputError("version", d.get("version"), f"must be {PLAN_VERSION}")
-    try:
-        scene = scene_from_dict({**d["scene"], "task": d["task"]})
-        s = d["samples"]
-        t = np.asarray(s["t"], dtype=float)
-        base = np.asarray(s["base"], dtype=float)
-        pose = np.asarray(s["object_pose"], dtype=float)
-        force = np.asarray(s["force"], dtype=float)
-        contact = np.array([[[np.nan, np.nan] if c is None else c for c in row]
-                            for row in s["contact_point"]], dtype=float)
-        phases = tuple(Phase(str(p["name"]), float(p["t_start"]), float(p["t_end"]),
-                             tuple(int(f) for f in p["fingers"])) for p in d["phases"])
-        checks = tuple(Check(str(c["rule"]), str(c["equation"]), float(c["value"]),
-                             float(c["limit"]), str(c.get("unit", "")), bool(c.get("upper", True)))
-                       for c in d["checks"])
-        exec_t = float(d["execution_time_s"])
-        lower = float(d["execution_time_lower_bound_s"])
-    except (KeyError, TypeError, ValueError) as e:
-        raise InputError("plan", None, f"is malformed ({type(e).__name__}: {e})") from None
-    n = len(t)
-    for name, arr, shape in (("samples.base", base, (n, 3, 2)),
-                             ("samples.object_pose", pose, (n, 3)),
-                             ("samples.force", force, (n, 3, 2)),
-                             ("samples.contact_point", contact, (n, 3, 2))):
-        if arr.shape != shape:
-            raise InputError(name, list(arr.shape), f"must have shape {list(shape)}")
-    return Plan(scene, scene.task, phases, Samples(t, base, pose, contact, force), checks,
-                exec_t, lower, dict(d.get("gait", {})))
+        got = d.get("format") if isinstance(d, dict) else type(d).__name__
+        raise InputError("plan.format", got, f"must be '{PLAN_FORMAT}'")
+    return _from_file(check_plan_document(d))
+
+
+def _from_file(f: PlanFile) -> Plan:
+    phases = tuple(Phase(*p) for p in f.phases)
+    checks = tuple(Check(*c) for c in f.checks)
+    samples = Samples(f.t, f.base, f.object_pose, f.contact_point, f.force)
+    return Plan(f.scene, f.scene.task, phases, samples, checks, f.execution_time_s,
+                f.execution_time_lower_bound_s, f.gait)

@@ -10,6 +10,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from microdex.errors import InputError
+from microdex.io.budgets import active
+from microdex.io.units import PLAUSIBLE
 from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.sim.checks import (
     check_supports,
@@ -44,6 +46,13 @@ def _check_inputs(t: ArrayLike, base: ArrayLike) -> tuple[np.ndarray, np.ndarray
         raise InputError(f"base[{bad[0]}, {bad[1]}]", ba[tuple(bad)], "must be finite metres")
     if len(ta) > 1 and not np.all(np.diff(ta) > 0):
         raise InputError("t", "non-increasing", "must be strictly increasing")
+    far = PLAUSIBLE["length"][1]
+    if (np.abs(ba) > far).any():
+        bad = np.argwhere(np.abs(ba) > far)[0]
+        raise InputError(f"base[{bad[0]}, {bad[1]}]", float(ba[tuple(bad)]),
+                         f"must be within {far:g} m of the work frame's origin")
+    if ta[-1] - ta[0] > active().duration:
+        raise active().refuse("duration", float(ta[-1] - ta[0]), "the simulated bases (s)")
     return ta, ba
 
 

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -12,28 +11,24 @@ import numpy as np
 import typer
 
 from microdex.errors import MicrodexError
-from microdex.station.errors import StationError, TrajectoryError
-
-PLAN_FORMAT = "microdex.plan"
+from microdex.station.errors import StationError
 
 
 def load_plan(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Read a plan JSON file → (t, base); TrajectoryError on bad content."""
-    try:
-        doc: Any = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as e:
-        raise TrajectoryError(f"plan: cannot read {path}: {e.strerror or e}") from None
-    except json.JSONDecodeError as e:
-        raise TrajectoryError(f"plan: {path} is not JSON ({e.msg}, line {e.lineno})") from None
-    if not isinstance(doc, dict) or doc.get("format") != PLAN_FORMAT:
-        got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-        raise TrajectoryError(f"plan.format: {got!r} is not {PLAN_FORMAT!r}")
-    samples = doc.get("samples")
-    if not isinstance(samples, dict) or "t" not in samples or "base" not in samples:
-        raise TrajectoryError("plan.samples: needs 't' and 'base'")
-    from microdex.station.trajectory import plan_arrays
+    """Read a plan JSON file → (t, base), checked completely (io.plan_file: a full plan
+    also against its scene's stage limits); InputError on bad content."""
+    from microdex.io.plan_file import (
+        check_plan_document,
+        is_full_plan,
+        read_plan_document,
+        trajectory,
+    )
 
-    return plan_arrays(samples["t"], samples["base"])
+    doc = read_plan_document(path)
+    if is_full_plan(doc):
+        checked = check_plan_document(doc)
+        return checked.t, checked.base
+    return trajectory(doc)
 
 
 PlanArg = Annotated[Path, typer.Argument(help="Plan JSON file (format microdex.plan).")]
@@ -113,8 +108,9 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
 
 def _has_scene(plan_path: Path) -> bool:
     """A full plan file (with its scene) can drive the digital twin; bare bases cannot."""
-    doc = json.loads(Path(plan_path).read_text(encoding="utf-8"))
-    return isinstance(doc, dict) and "scene" in doc and "version" in doc
+    from microdex.io.plan_file import is_full_plan, read_plan_document
+
+    return is_full_plan(read_plan_document(plan_path))
 
 
 def _run_twin(plan_path: Path, st: Any, period: float, log: Path | None) -> None:

@@ -9,6 +9,7 @@ from urllib.parse import SplitResult, parse_qs, urlsplit
 
 import numpy as np
 
+from microdex.errors import InputError
 from microdex.model.parts import StageLimits
 from microdex.station.clock import Clock
 from microdex.station.errors import ConnectionLost, StationError
@@ -175,7 +176,7 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
     chans = list(channels)
     if len(chans) != 6:
         raise StationError(f"channels must list 6 channel numbers, got {chans}")
-    parts = urlsplit(url)
+    parts = _split(url)
     scheme = parts.scheme or url
     options = {k: v[-1] for k, v in parse_qs(parts.query).items()}
     stage: Stage
@@ -200,6 +201,24 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
                            f"mcs+serial://DEVICE, mcs2://HOST:PORT or smaract-ctl://LOCATOR")
     return Station([(stage, c) for c in chans], cameras=cameras, calibration=calibration,
                    name=url)
+
+
+def _split(url: str) -> SplitResult:
+    """The parts of a station URL; a malformed one (bad port, unclosed IPv6 bracket) is an
+    InputError: bad input, not a station fault."""
+    if not isinstance(url, str) or len(url) > 2000:
+        raise InputError("station URL", str(url)[:40], "must be a URL string of at most 2000 "
+                                                       "characters")
+    try:
+        parts = urlsplit(url)
+        port = parts.port
+    except ValueError as e:
+        raise InputError("station URL", url, f"is malformed ({e}): use sim, mcs://HOST:PORT, "
+                         "mcs+serial://DEVICE or mcs2://HOST:PORT") from None
+    if port == 0:
+        raise InputError("station URL", url, "has port 0: give the controller's port "
+                                             "(1-65535)")
+    return parts
 
 
 def _link(url: str, parts: SplitResult, options: dict[str, str], timeout: float) -> Transport:
