@@ -19,21 +19,32 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
     """Call `write(tmp)` on a temporary file beside `path`, then move it into place.
 
     The folder is created if needed; the file gets mode 0644; on any error the temporary
-    file is removed and the target is left as it was.
+    file is removed and the target is left as it was. An OSError names the target (not the
+    temporary file), so that the user is told which output could not be written.
     """
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    # same suffix as the target: writers that infer the format from it keep working
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix, dir=p.parent)
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        # same suffix as the target: writers that infer the format from it keep working
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix, dir=p.parent)
+    except OSError as e:
+        raise _naming(e, p) from e
     os.close(fd)
     try:
         write(Path(tmp))
         os.chmod(tmp, 0o644)
         os.replace(tmp, p)
-    except BaseException:
+    except BaseException as e:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(e, OSError):
+            raise _naming(e, p) from e
         raise
     return p
+
+
+def _naming(error: OSError, target: Path) -> OSError:
+    """The same kind of OSError, naming the target file."""
+    return type(error)(error.errno, error.strerror, str(target))
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:

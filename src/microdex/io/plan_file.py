@@ -171,10 +171,12 @@ def trajectory(doc: dict[str, Any]) -> tuple[Array, Array]:
 
 
 def check_stage_limits(scene: Scene, t: Array, base: Array) -> None:
-    """Bases within the stages' travel, velocity and acceleration of the plan's scene."""
+    """Bases within the stages' travel (±travel/2 about the work frame's origin, and from
+    the first sample), velocity and acceleration of the plan's scene."""
     st = scene.stages
     excursion = np.abs(base - base[0][None])
-    for name, values, limit in (("position", np.abs(base), st.travel),
+    # the work frame's origin is the stages' mid-travel (as on the station, uncalibrated)
+    for name, values, limit in (("position", np.abs(base), st.travel / 2),
                                 ("excursion from the first sample", excursion, st.travel / 2)):
         if (values > limit).any():
             i, f, d = (int(x) for x in np.unravel_index(int(np.argmax(values > limit)),
