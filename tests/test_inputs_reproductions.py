@@ -34,7 +34,7 @@ from microdex.station.station import station_from_url
                                   "1 __import__", "0x10 um", "1 um um um um um"])
 def test_unit_expressions_are_refused_at_once(text: str) -> None:
     start = time.perf_counter()
-    with pytest.raises(InputError, match="object.side"):
+    with pytest.raises(InputError, match=r"object\.side"):
         parse_quantity("object.side", text, "length")
     assert time.perf_counter() - start < 0.5
 

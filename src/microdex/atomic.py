@@ -23,8 +23,8 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
     temporary file), so that the user is told which output could not be written.
     """
     p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)  # its error names the folder
     try:
-        p.parent.mkdir(parents=True, exist_ok=True)
         # same suffix as the target: writers that infer the format from it keep working
         fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix, dir=p.parent)
     except OSError as e:
