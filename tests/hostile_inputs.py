@@ -48,13 +48,27 @@ def scene_file(path: Path, **changes: Any) -> Path:
 
 
 @cache
-def _plan_json() -> str:
+def plan_text() -> str:
+    """The reference plan's file text."""
     return json.dumps(plan(load_scene(EXAMPLE)).to_json())
 
 
+@cache
+def _plan_doc() -> dict[str, Any]:
+    return json.loads(plan_text())
+
+
 def plan_doc() -> dict[str, Any]:
-    """A fresh copy of the reference plan's JSON document."""
-    return copy.deepcopy(json.loads(_plan_json()))
+    """A fresh deep copy of the reference plan's JSON document."""
+    return copy.deepcopy(_plan_doc())
+
+
+def plan_doc_sharing() -> dict[str, Any]:
+    """The reference plan's document, copied only at its top and its samples: replace
+    fields and lists, never change the shared lists in place."""
+    d = dict(_plan_doc())
+    d["samples"] = dict(d["samples"])
+    return d
 
 
 def invoke(*args: str) -> tuple[Result, float]:

@@ -107,9 +107,8 @@ def _array(field: str, raw: Any, shape: tuple[int, ...]) -> Array:
         got = list(arr.shape) if arr.ndim else _short(raw)
         raise InputError(field, got, f"must be an array of shape {want}")
     flat = arr.reshape(-1)
-    kinds = np.fromiter((type(v) in (int, float) for v in flat), dtype=bool, count=flat.size)
-    if not kinds.all():
-        k = int(np.argmin(kinds))
+    if not set(map(type, flat)) <= {int, float}:
+        k = next(i for i, v in enumerate(flat) if type(v) not in (int, float))
         raise InputError(f"{field}[{k}]" if arr.ndim == 1 else field, _short(flat[k]),
                          "must be a number")
     out = arr.astype(float)

@@ -41,7 +41,8 @@ def check_task(scene: Scene, task: Task) -> None:
     bending = force / stiffness(scene.finger)
     reach = 2 * (scene.body.circumradius + scene.station.park_distance
                  + scene.station.clearance)
-    move = max(bending, reach)
+    slide = scene.contact.friction * bending  # the release slides the fibres until |T| = mu N
+    move = max(bending, reach, slide)
     turn = task.rotation / steps if steps else 0.0
     moves = SEGMENTS_FIXED + SEGMENTS_PER_STEP * steps
     total = (sample_count(move, turn, STEP, ANGLE_STEP) * moves
@@ -49,8 +50,9 @@ def check_task(scene: Scene, task: Task) -> None:
     if total > b.samples:
         raise b.refuse("samples", total,
                        f"a plan of {moves} moves of up to {move * 1e6:.6g} µm (the bending "
-                       f"under {force * 1e6:.6g} µN, or the reach around the object) and the "
-                       f"translation, sampled every {STEP * 1e6:g} µm")
+                       f"under {force * 1e6:.6g} µN, its slide at friction "
+                       f"{scene.contact.friction:.6g}, or the reach around the object) and "
+                       f"the translation, sampled every {STEP * 1e6:g} µm")
 
 
 def search_limit() -> int:

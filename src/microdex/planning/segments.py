@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
+
+from microdex.io.budgets import active
 
 Array = NDArray[np.float64]
 
@@ -53,8 +56,13 @@ def path_samples(n: int) -> Array:
 
 def sample_count(max_move: float, max_turn: float, step: float, angle_step: float) -> int:
     """Enough samples that no base moves more than `step` and the object turns less than
-    `angle_step` between two samples (the minimum-jerk peak speed is 15/8 of the mean)."""
+    `angle_step` between two samples (the minimum-jerk peak speed is 15/8 of the mean).
+    A move needing more samples than the whole plan's budget is refused."""
     n = 1.875 * max(max_move / step, abs(max_turn) / angle_step)
+    budget = active()
+    if not n <= budget.samples:  # one move beyond the whole plan's budget (or NaN)
+        raise budget.refuse("samples", n, f"one move of {max_move * 1e6:.6g} µm and "
+                                          f"{math.degrees(max_turn):.6g}°")
     return int(np.ceil(n)) + 2
 
 

@@ -10,6 +10,8 @@ from numpy.typing import NDArray
 from microdex.model import StageLimits
 
 Array = NDArray[np.float64]
+MIN_STEP_S = 1e-4
+"""Least time between two samples of a segment (s)."""
 
 
 def segment_timings(bases: Sequence[Array], limits: StageLimits) -> tuple[Array, Array]:
@@ -34,9 +36,18 @@ def segment_timings(bases: Sequence[Array], limits: StageLimits) -> tuple[Array,
     total = np.add.reduceat(step, start, axis=0)  # each axis's total variation
     peak_step = np.maximum.reduceat(step, start, axis=0).max(axis=1)
     peak_bend = np.maximum.reduceat(bend, start, axis=0).max(axis=1)
+    # from rest and to rest: the first and last steps are velocity changes too, doubled
+    # because the neighbouring segment's first (last) step may be far shorter in time
+    last = np.concatenate([joins - 1, [len(q) - 1]])
+    second = np.minimum(start + 1, len(q) - 1)
+    ends = 2 * np.maximum(np.abs(q[second] - q[start]),
+                          np.abs(q[last] - q[np.maximum(last - 1, 0)])).max(axis=1)
+    peak_bend = np.maximum(peak_bend, np.where(n > 1, ends, 0.0))
     dtau = 1.0 / np.maximum(n - 1, 1)
     duration = np.maximum(peak_step / dtau / limits.velocity,
                           np.sqrt(peak_bend / dtau**2 / limits.acceleration))
+    # a segment that does not move still takes time: its samples must not share times
+    duration = np.maximum(duration, (n - 1) * MIN_STEP_S)
     return duration, rest_to_rest_time(total, limits).max(axis=1)
 
 
