@@ -7,7 +7,7 @@ import pytest
 
 from microdex.model import StageLimits
 from microdex.planning.segments import path_samples
-from microdex.planning.timing import rest_to_rest_time, segment_timings
+from microdex.planning.timing import MIN_SEGMENT_S, rest_to_rest_time, segment_timings
 
 LIMITS = StageLimits(velocity=1e-3, acceleration=10e-3)
 
@@ -38,6 +38,20 @@ def test_rest_to_rest_closed_form() -> None:
     assert rest_to_rest_time(np.array(long_), LIMITS) == pytest.approx(long_ / v + v / a)
 
 
-def test_two_samples_move_at_the_speed_limit_and_standing_still_takes_no_time() -> None:
-    durations, _ = segment_timings([_move(4e-6, 2, 0, 0.0), _move(0.0, 2, 0, 0.0)], LIMITS)
-    assert durations[0] == pytest.approx(4e-6 / LIMITS.velocity) and durations[1] == 0.0
+def test_short_segments_start_and_stop_within_the_limits() -> None:
+    """A move of a few samples is timed from rest to rest: its one step is a velocity change
+    at both ends (twice over, for a neighbour of much shorter steps); standing still takes
+    MIN_SEGMENT_S, so that no two samples share a time."""
+    d = 4e-6
+    durations, _ = segment_timings([_move(d, 2, 0, 0.0), _move(0.0, 2, 0, 0.0),
+                                    _move(d, 3, 0, 0.0)], LIMITS)
+    assert durations[0] == pytest.approx(math.sqrt(2 * d / LIMITS.acceleration))
+    assert durations[1] == MIN_SEGMENT_S
+    # rest, the 3-sample move, rest again, with neighbours whose steps are 1 us long; the
+    # accelerations as the station computes them (trajectory.validate)
+    t = np.array([-1e-6, 0.0, durations[2] / 2, durations[2], durations[2] + 1e-6])
+    q = np.array([0.0, 0.0, d / 2, d, d])
+    dt = np.diff(t)
+    v = np.diff(q) / dt
+    a = np.diff(v) / (0.5 * (dt[1:] + dt[:-1]))
+    assert np.abs(a).max() <= LIMITS.acceleration * (1 + 1e-9)

@@ -10,8 +10,8 @@ from numpy.typing import NDArray
 from microdex.model import StageLimits
 
 Array = NDArray[np.float64]
-MIN_STEP_S = 1e-4
-"""Least time between two samples of a segment (s)."""
+MIN_SEGMENT_S = 1e-3
+"""Least duration of a segment (s): one that does not move still needs distinct times."""
 
 
 def segment_timings(bases: Sequence[Array], limits: StageLimits) -> tuple[Array, Array]:
@@ -19,6 +19,9 @@ def segment_timings(bases: Sequence[Array], limits: StageLimits) -> tuple[Array,
 
     Duration: with samples uniform in normalised time tau, axis velocity is (dq/dtau)/T
     and acceleration (d2q/dtau2)/T^2, so T = max(max|dq/dtau|/v, sqrt(max|d2q/dtau2|/a)).
+    The segment starts and ends at rest, so its first and last steps count as second
+    differences too (twice over: a neighbour's step may be much shorter in time); this
+    matters only for segments of a few samples. A segment lasts at least MIN_SEGMENT_S.
     Lower bound on any rest-to-rest traversal of the same path within the limits: each
     axis must cover its total variation at speed <= v, starting and ending at rest;
     stopping at reversals only adds time, so one bang-coast-bang move over the total
@@ -47,7 +50,7 @@ def segment_timings(bases: Sequence[Array], limits: StageLimits) -> tuple[Array,
     duration = np.maximum(peak_step / dtau / limits.velocity,
                           np.sqrt(peak_bend / dtau**2 / limits.acceleration))
     # a segment that does not move still takes time: its samples must not share times
-    duration = np.maximum(duration, (n - 1) * MIN_STEP_S)
+    duration = np.maximum(duration, np.where(n > 1, MIN_SEGMENT_S, 0.0))
     return duration, rest_to_rest_time(total, limits).max(axis=1)
 
 
