@@ -1,6 +1,8 @@
 """The command line: simulate's exit codes and the demo's run folder."""
 
 import json
+import sys
+import warnings
 from pathlib import Path
 
 from typer.testing import CliRunner
@@ -45,3 +47,38 @@ def test_demo_writes_a_complete_run_folder(tmp_path: Path) -> None:
                  "forces.png", "trajectories.png", "animation.gif"):
         assert (run / name).stat().st_size > 0, name
     assert f"report: {run / 'report.html'}" in res.stdout
+
+
+def _print_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                   file: object = None, line: str | None = None) -> None:
+    sys.stderr.write(warnings.formatwarning(message, category, filename, lineno, line))
+
+
+def test_warnings_never_precede_the_error_line() -> None:
+    """A numpy RuntimeWarning raised on the way to a bad-input error is dropped (the error
+    is the only line); after a success it is printed, after the output."""
+    import numpy as np
+    import typer
+
+    from microdex.cli import guarded
+    from microdex.errors import InputError
+
+    demo_app = typer.Typer()
+
+    @demo_app.command()
+    @guarded
+    def divide(fail: bool = False) -> None:
+        with np.errstate(divide="warn"):
+            value = np.float64(1.0) / np.float64(0.0)
+        if fail:
+            raise InputError("x", float(value), "must be finite")
+        typer.echo(f"value {value}")
+
+    with warnings.catch_warnings():  # warnings printed to stderr, as outside pytest
+        warnings.simplefilter("always")
+        warnings.showwarning = _print_warning
+        res = CliRunner().invoke(demo_app, ["--fail"])
+        assert res.exit_code == 2 and res.stderr == "error: x: inf must be finite\n"
+        res = CliRunner().invoke(demo_app, [])
+    assert res.exit_code == 0 and res.stdout == "value inf\n"
+    assert res.stderr.startswith("warning: divide by zero")
