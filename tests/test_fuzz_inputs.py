@@ -2,8 +2,8 @@
 
 Every generated input either works or is refused with one line naming the field or the
 budget (InputError / PlanningError in-process; exit code 2 on the CLI), never a traceback,
-never slower than SLOW_S. Accepted scenes are planned, and every plan the planner makes
-must be written and read back. ~2,000 cases per run.
+never slower than SLOW_S. Accepted scenes are designed and planned; every design report
+and plan must be writable as JSON, and every plan read back. ~2,000 cases per run.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from hostile_inputs import (
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from microdex.design import design
 from microdex.errors import InputError, MicrodexError
 from microdex.io import load_scene, scene_from_dict, scene_to_dict
 from microdex.io.plan_file import check_plan_document, parse_plan_text, trajectory
@@ -89,7 +90,8 @@ def hostile_scene(draw: st.DrawFn) -> dict[str, Any]:
         elif action == "delete":
             d.get(section, {}).pop(key, None)
         elif action == "unknown":
-            d.setdefault(draw(st.sampled_from([section, "extra"])), {})[f"{key}_x"] = 1
+            name = draw(st.one_of(st.just(f"{key}_x"), st.text(max_size=8)))
+            d.setdefault(draw(st.sampled_from([section, "extra"])), {})[name] = draw(LEAF)
         else:
             d.setdefault(section, {})[key] = draw(VALUE)
     return d
@@ -115,6 +117,8 @@ def test_scene_schema_fuzz(scene: dict[str, Any]) -> None:
     start = time.perf_counter()
     try:
         s = scene_from_dict(scene)
+        report = design(s)
+        json.dumps(report.to_json(), allow_nan=False)  # `design --json` can print it
         p = plan(s)
     except MicrodexError as e:
         _one_line(e)

@@ -122,6 +122,24 @@ def test_nesting_depth(tmp_path: Path) -> None:
         assert_bad_input(res, s, "budget depth", "1000 deep")
 
 
+@pytest.mark.parametrize(("case", "word"), [("dotted", "fingers.a"), ("newline", "'a\\nb'"),
+                                            ("long value", "object.shape"),
+                                            ("long section", "is not a known section")])
+def test_errors_stay_one_short_line(tmp_path: Path, case: str, word: str) -> None:
+    path = tmp_path / "s.toml"
+    example = EXAMPLE.read_text()
+    if case == "long value":
+        scene_file(path, object__shape="x" * 1_000_000)
+    else:
+        path.write_text(example + {
+            "dotted": "[fingers." + ".".join(["a"] * 3000) + "]\nx = 1\n",  # no brackets
+            "newline": '[object.dummy]\n"a\\nb" = 1\n',
+            "long section": "[" + "x" * 100_000 + "]\n"}[case])
+    res, s = invoke("plan", str(path))
+    line = assert_bad_input(res, s, word)
+    assert len(line) < 400
+
+
 def test_zero_rotation_plan_is_written_and_loads(tmp_path: Path) -> None:
     out = tmp_path / "p.json"
     res, _ = invoke("plan", str(scene_file(tmp_path / "s.toml", task__rotation="0 deg")),

@@ -45,7 +45,7 @@ def one_line_errors() -> Iterator[None]:
         try:
             yield
         except MicrodexError as e:
-            typer.echo(f"error: {e}", err=True)
+            typer.echo("error: " + str(e).replace("\n", "\\n"), err=True)  # one line
             raise typer.Exit(2) from None
         except OSError as e:
             if e.filename is None:  # not a file: a socket, a device; not bad input

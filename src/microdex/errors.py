@@ -1,18 +1,35 @@
 """Errors that reach the user as one line (CLI exit code 2, HTTP 4xx)."""
 
+import reprlib
+
 
 class MicrodexError(Exception):
     """Base of every error microdex reports to a user as a single line."""
 
 
+def shown(value: object) -> str:
+    """A value's repr short enough for a one-line error: long strings, deep or long
+    containers and huge integers are abbreviated, never expanded in full."""
+    try:
+        return _SHORT.repr(value)
+    except (ValueError, RecursionError):  # an integer too long to print, say
+        return f"<{type(value).__name__}>"
+
+
+_SHORT = reprlib.Repr()
+_SHORT.maxstring = _SHORT.maxother = 80
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxdict, _SHORT.maxlong = 3, 8, 4, 40
+
+
 class InputError(MicrodexError, ValueError):
-    """Bad input: names the field, the value and the rule it breaks."""
+    """Bad input: names the field, the value (abbreviated) and the rule it breaks."""
 
     def __init__(self, field: str, value: object, rule: str) -> None:
         self.field = field
         self.value = value
         self.rule = rule
-        super().__init__(f"{field} {rule}" if value is None else f"{field}: {value!r} {rule}")
+        super().__init__(f"{field} {rule}" if value is None
+                         else f"{field}: {shown(value)} {rule}")
 
 
 class PlanningError(MicrodexError):

@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from microdex.design import rules
+from microdex.errors import InputError
 from microdex.mechanics import pull_off, root_stress, stiffness
 from microdex.model import Scene
 
@@ -130,6 +131,10 @@ def design(scene: Scene) -> DesignReport:
     area = side_max * scene.body.thickness
     f_ad = pull_off(scene.substrate.adhesion, area)
     f_grasp = rules.grasp_force_min(f_ad, mu)
+    if not f_grasp > 0:
+        raise InputError("contact.substrate_adhesion", scene.substrate.adhesion,
+                         "must be positive to design: rules (13)-(16) size the fingers for "
+                         "the grasp force its pull-off needs")
     k = stiffness(f)
     r_max = rules.finger_radius_max(mu, side_min)
     h_defl = rules.finger_length_max_deflection(f.young_modulus, f.radius, side_max, f_grasp)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from microdex.errors import InputError
+from microdex.errors import InputError, shown
 from microdex.io.budgets import active
 from microdex.io.text_input import check_nesting, read_text
 from microdex.io.units import format_si, parse_number, parse_quantity
@@ -82,12 +82,19 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
 }
 REQUIRED_SECTIONS = ("object", "fingers", "contact")
+PLAUSIBLE_NUMBER = (1e-6, 1e6)
+"""Least and greatest magnitude of a non-zero dimensionless value (friction, margin)."""
 SHAPES = ("square", "rectangle", "polygon")
 
 
 def _parse_value(field: str, value: object, dimension: str) -> Any:
     if dimension == "number":
-        return parse_number(field, value)
+        number = parse_number(field, value)
+        lo, hi = PLAUSIBLE_NUMBER
+        if number != 0 and not lo <= abs(number) <= hi:
+            raise InputError(field, value, f"must be 0 or of magnitude between {lo:g} and "
+                                           f"{hi:g}")
+        return number
     if dimension == "text":
         if not isinstance(value, str):
             raise InputError(field, value, "must be a string")
@@ -120,6 +127,11 @@ def _parse_value(field: str, value: object, dimension: str) -> Any:
     return parse_quantity(field, value, dimension)
 
 
+def _name(key: str) -> str:
+    """An unknown key or section as it can be shown in a one-line error."""
+    return key if key.isidentifier() and len(key) <= 40 else shown(key)
+
+
 def _section(data: Mapping[str, Any], name: str) -> dict[str, Any]:
     """Parse one section against SCHEMA into a dict of SI values (absent keys left out)."""
     raw = data.get(name)
@@ -132,7 +144,7 @@ def _section(data: Mapping[str, Any], name: str) -> dict[str, Any]:
     keys = SCHEMA[name]
     for k in raw:
         if k not in keys:
-            raise InputError(f"{name}.{k}", raw[k], f"is not a known key of [{name}] "
+            raise InputError(f"{name}.{_name(k)}", raw[k], f"is not a known key of [{name}] "
                              f"(known: {', '.join(keys)})")
     out: dict[str, Any] = {}
     for k, spec in keys.items():
@@ -167,7 +179,7 @@ def scene_from_dict(data: Mapping[str, Any], extra_sections: tuple[str, ...] = (
     """Build a Scene from a parsed TOML/JSON mapping; raises InputError naming the field."""
     for name in data:
         if name not in SCHEMA and name not in extra_sections:
-            raise InputError(f"[{name}]", "section", f"is not a known section "
+            raise InputError(f"[{_name(name)}]", "section", f"is not a known section "
                              f"(known: {', '.join(SCHEMA)})")
     o, f, c = _section(data, "object"), _section(data, "fingers"), _section(data, "contact")
     d, t, s = _section(data, "design"), _section(data, "task"), _section(data, "stages")
