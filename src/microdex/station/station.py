@@ -204,14 +204,14 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
 
 
 def _split(url: str) -> SplitResult:
-    """The parts of a station URL; a malformed one (bad port, unclosed IPv6 bracket) is an
-    InputError: bad input, not a station fault."""
+    """The parts of a station URL; a malformed one (an unclosed IPv6 bracket; for mcs:// and
+    mcs2://, a port that is not 1-65535) is an InputError: bad input, not a station fault."""
     if not isinstance(url, str) or len(url) > 2000:
         raise InputError("station URL", str(url)[:40], "must be a URL string of at most 2000 "
                                                        "characters")
     try:
         parts = urlsplit(url)
-        port = parts.port
+        port = parts.port if parts.scheme in ("mcs", "mcs2") else None  # others: locators
     except ValueError as e:
         raise InputError("station URL", url, f"is malformed ({e}): use sim, mcs://HOST:PORT, "
                          "mcs+serial://DEVICE or mcs2://HOST:PORT") from None
