@@ -8,7 +8,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from microdex.errors import InputError
+from microdex.errors import InputError, shown
+from microdex.io.budgets import active
+from microdex.io.text_input import check_nesting, read_text
 from microdex.io.units import format_si, parse_number, parse_quantity
 from microdex.model import (
     Body,
@@ -80,12 +82,19 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
 }
 REQUIRED_SECTIONS = ("object", "fingers", "contact")
+PLAUSIBLE_NUMBER = (1e-6, 1e6)
+"""Least and greatest magnitude of a non-zero dimensionless value (friction, margin)."""
 SHAPES = ("square", "rectangle", "polygon")
 
 
 def _parse_value(field: str, value: object, dimension: str) -> Any:
     if dimension == "number":
-        return parse_number(field, value)
+        number = parse_number(field, value)
+        lo, hi = PLAUSIBLE_NUMBER
+        if number != 0 and not lo <= abs(number) <= hi:
+            raise InputError(field, value, f"must be 0 or of magnitude between {lo:g} and "
+                                           f"{hi:g}")
+        return number
     if dimension == "text":
         if not isinstance(value, str):
             raise InputError(field, value, "must be a string")
@@ -107,6 +116,8 @@ def _parse_value(field: str, value: object, dimension: str) -> Any:
     if dimension == "points":
         if not isinstance(value, list):
             raise InputError(field, value, "must be a list of [x, y] lengths")
+        if len(value) > active().vertices:
+            raise active().refuse("vertices", len(value), f"{field} ({len(value)} vertices)")
         pts = []
         for i, p in enumerate(value):
             if not isinstance(p, list) or len(p) != 2:
@@ -114,6 +125,11 @@ def _parse_value(field: str, value: object, dimension: str) -> Any:
             pts.append(tuple(parse_quantity(f"{field}[{i}]", c, "length") for c in p))
         return pts
     return parse_quantity(field, value, dimension)
+
+
+def _name(key: str) -> str:
+    """An unknown key or section as it can be shown in a one-line error."""
+    return key if key.isidentifier() and len(key) <= 40 else shown(key)
 
 
 def _section(data: Mapping[str, Any], name: str) -> dict[str, Any]:
@@ -128,7 +144,7 @@ def _section(data: Mapping[str, Any], name: str) -> dict[str, Any]:
     keys = SCHEMA[name]
     for k in raw:
         if k not in keys:
-            raise InputError(f"{name}.{k}", raw[k], f"is not a known key of [{name}] "
+            raise InputError(f"{name}.{_name(k)}", raw[k], f"is not a known key of [{name}] "
                              f"(known: {', '.join(keys)})")
     out: dict[str, Any] = {}
     for k, spec in keys.items():
@@ -159,13 +175,11 @@ def _body(o: dict[str, Any]) -> Body:
     return Body.polygon(o["vertices"], h, material)
 
 
-
-
 def scene_from_dict(data: Mapping[str, Any], extra_sections: tuple[str, ...] = ()) -> Scene:
     """Build a Scene from a parsed TOML/JSON mapping; raises InputError naming the field."""
     for name in data:
         if name not in SCHEMA and name not in extra_sections:
-            raise InputError(f"[{name}]", "section", f"is not a known section "
+            raise InputError(f"[{_name(name)}]", "section", f"is not a known section "
                              f"(known: {', '.join(SCHEMA)})")
     o, f, c = _section(data, "object"), _section(data, "fingers"), _section(data, "contact")
     d, t, s = _section(data, "design"), _section(data, "task"), _section(data, "stages")
@@ -189,18 +203,17 @@ def scene_from_dict(data: Mapping[str, Any], extra_sections: tuple[str, ...] = (
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; a missing or malformed file is an InputError naming the file."""
+    """Read a TOML file; a missing, undecodable, too deeply nested or malformed file is an
+    InputError naming the file."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise InputError(str(p), None, f"cannot be read ({e.strerror})") from None
-    except UnicodeDecodeError:
-        raise InputError(str(p), None, "is not UTF-8 text") from None
+    text = read_text(p)
+    check_nesting(text, str(p), "toml")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(str(p), None, f"is not valid TOML ({e})") from None
+    except RecursionError:  # nesting the bracket count missed (e.g. dotted keys)
+        raise InputError(str(p), None, "is nested too deeply to be a scene file") from None
 
 
 def load_scene(path: str | Path) -> Scene:
