@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -13,6 +14,7 @@ import typer
 
 from microdex.errors import MicrodexError
 from microdex.station.errors import StationError, TrajectoryError
+from microdex.station.signals import StopSignals, describe_interrupt, exit_code, shielded
 
 PLAN_FORMAT = "microdex.plan"
 
@@ -59,11 +61,25 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
         log: LogOpt = None, period: PeriodOpt = 0.01,
         calibration: CalibrationOpt = None, realtime: RealtimeOpt = False,
         seed: SeedOpt = 0) -> None:
-    """Execute a plan on a station; exit 1 on a run fault, 2 on bad input."""
+    """Execute a plan on a station; exit 1 on a run fault, 2 on bad input.
+
+    SIGINT (Ctrl-C), SIGTERM or SIGHUP stops every axis and completes the run log, then
+    exits 128 + the signal number: 130, 143, 129. Signals after the first are ignored until
+    then.
+    """
+    with StopSignals(until_exit=True) as signals:
+        _execute(plan_path, station, dry_run, log, period, calibration, realtime, seed,
+                 signals)
+
+
+def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, period: float,
+             calibration: Path | None, realtime: bool, seed: int, signals: StopSignals) -> None:
+    """The work of `run`, under its signal handling."""
     from microdex.station.clock import ManualClock
     from microdex.station.executor import ExecutionFault, Executor
     from microdex.station.station import station_from_url
 
+    st = None
     try:
         t, base = load_plan(plan_path)
         cal = None
@@ -75,12 +91,12 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
         typer.echo(f"error: {e}", err=True)
         raise typer.Exit(2) from None
     try:
-        clock = ManualClock() if station == "sim" and not realtime else None
-        st = station_from_url(station, calibration=cal, clock=clock, seed=seed)
-    except StationError as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(1) from None
-    try:
+        try:
+            clock = ManualClock() if station == "sim" and not realtime else None
+            st = station_from_url(station, calibration=cal, clock=clock, seed=seed)
+        except StationError as e:
+            typer.echo(f"error: {e}", err=True)
+            raise typer.Exit(1) from None
         ex = Executor(st, period=period, log_path=log)
         try:
             traj = ex.prepare(t, base)
@@ -99,16 +115,30 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
         except ExecutionFault as e:
             typer.echo(e.result.summary(), err=False)
             typer.echo(f"error: {e}", err=True)
-            raise typer.Exit(1) from None
+            raise typer.Exit(signals.exit_code or 1) from None
         except MicrodexError as e:
             typer.echo(f"error: {e}", err=True)
-            raise typer.Exit(1) from None
+            raise typer.Exit(signals.exit_code or 1) from None
         typer.echo(result.summary())
+    except KeyboardInterrupt as e:  # a signal outside the executor's own stop path
+        with shielded():
+            if st is not None:
+                st.stop_all()
+        typer.echo(f"error: {describe_interrupt(e)}", err=True)
+        raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
     finally:
-        try:
-            st.close()
-        except Exception as e:  # closing must not hide the run's outcome
-            print(f"warning: closing the station failed: {e}", file=sys.stderr)
+        with shielded():
+            _close(st)
+
+
+def _close(st: Any) -> None:
+    """Close the station; a failure is a warning, never hiding the run's outcome."""
+    if st is None:
+        return
+    try:
+        st.close()
+    except Exception as e:
+        print(f"warning: closing the station failed: {e}", file=sys.stderr)
 
 
 def _has_scene(plan_path: Path) -> bool:

@@ -26,6 +26,7 @@ from microdex.station.errors import ConnectionLost, MotionFault, StationError
 from microdex.station.interfaces import Reading, Stage
 from microdex.station.results import AxisTracking, ExecutionFault, ExecutionResult, StopRecord
 from microdex.station.runlog import RunLog, describe_calibration, versions
+from microdex.station.signals import describe_interrupt, shielded, signal_name
 from microdex.station.station import Station
 from microdex.station.streaming import feedforward, turning_points
 from microdex.station.trajectory import ActuatorTrajectory, plan_arrays, to_actuator, validate
@@ -366,8 +367,8 @@ class Executor:
             log.write("measured", t=clock.now(), k=k, final=True, q=final)
         except _Halt as e:
             fault = str(e)
-        except KeyboardInterrupt:
-            fault = "interrupted (Ctrl-C)"
+        except KeyboardInterrupt as e:  # Ctrl-C, or a stop signal (microdex.station.signals)
+            fault = describe_interrupt(e)
         except ConnectionLost as e:
             fault = f"lost connection: {e}"
         except StationError as e:
@@ -375,37 +376,44 @@ class Executor:
         except Exception as e:  # any other failure must still stop the axes
             fault = f"unexpected {type(e).__name__}: {e}"
         finally:
-            done.set()
-            stop = None
-            if fault is not None:
-                log.write("event", sync=True, t=clock.now(), kind="fault", message=fault)
-                stop = self._halt(fault)
-                if self._halt_reason and self._halt_reason != fault:
-                    fault = f"{self._halt_reason} ({fault})"
-            for stage in keepalive_on:
-                with contextlib.suppress(StationError):
-                    stage.set_keepalive(None)
-            if speeds0:
-                with contextlib.suppress(StationError):
-                    for a, v in zip(self.station.axes, speeds0, strict=True):
-                        a.stage.set_velocity(a.channel, v)
-            if watchdog.is_alive():
-                watchdog.join(timeout=1.0)
-        result = self._result(traj, errors, intervals, k, clock.now() - c_start, fault, stop)
-        result.extras["late_ticks"] = late_ticks
-        result.extras["held_s"] = held
-        result.extras["p99_period"] = float(np.percentile(intervals, 99)) if intervals else 0.0
-        log.write("final", sync=True, t=clock.now(), status=result.status, error=fault,
-                  ticks=result.ticks,
-                  tracking={a.axis: {"rms_m": a.rms, "max_m": a.max} for a in result.tracking},
-                  achieved_period_s=result.achieved_period, max_period_s=result.max_period,
-                  late_ticks=late_ticks, held_s=held,
-                  stop=None if stop is None else {"reason": stop.reason,
-                                                  "fault_time": stop.fault_time,
-                                                  "latency_s": stop.latency,
-                                                  "real_latency_s": stop.real_latency})
-        if fault is not None:
-            raise ExecutionFault(fault, result)
+            with shielded() as signals:  # later signals wait for the stop and the log
+                if fault is None and signals is not None and signals.first is not None:
+                    fault = f"interrupted by {signal_name(signals.first)}"
+                done.set()
+                stop = None
+                if fault is not None:
+                    log.write("event", sync=True, t=clock.now(), kind="fault", message=fault)
+                    stop = self._halt(fault)
+                    if self._halt_reason and self._halt_reason != fault:
+                        fault = f"{self._halt_reason} ({fault})"
+                for stage in keepalive_on:
+                    with contextlib.suppress(StationError):
+                        stage.set_keepalive(None)
+                if speeds0:
+                    with contextlib.suppress(StationError):
+                        for a, v in zip(self.station.axes, speeds0, strict=True):
+                            a.stage.set_velocity(a.channel, v)
+                if watchdog.is_alive():
+                    watchdog.join(timeout=1.0)
+                result = self._result(traj, errors, intervals, k, clock.now() - c_start, fault,
+                                      stop)
+                result.extras["late_ticks"] = late_ticks
+                result.extras["held_s"] = held
+                result.extras["p99_period"] = (float(np.percentile(intervals, 99)) if intervals
+                                               else 0.0)
+                log.write("final", sync=True, t=clock.now(), status=result.status, error=fault,
+                          ticks=result.ticks,
+                          tracking={a.axis: {"rms_m": a.rms, "max_m": a.max}
+                                    for a in result.tracking},
+                          achieved_period_s=result.achieved_period,
+                          max_period_s=result.max_period, late_ticks=late_ticks, held_s=held,
+                          stop=None if stop is None else {"reason": stop.reason,
+                                                          "fault_time": stop.fault_time,
+                                                          "latency_s": stop.latency,
+                                                          "real_latency_s": stop.real_latency},
+                          signals=[] if signals is None else signals.names())
+                if fault is not None:  # inside the shield: a held signal is this fault's
+                    raise ExecutionFault(fault, result)
         return result
 
     def _settle(self, groups: list[tuple[Stage, list[int], list[int]]]) -> np.ndarray:

@@ -1,0 +1,170 @@
+"""Stop signals for the commands that move stages: the first one stops, later ones wait.
+
+Inside `StopSignals()` the first SIGINT, SIGTERM or SIGHUP raises `StopSignal` (a
+KeyboardInterrupt, so every Ctrl-C clean-up path runs) in the main thread; every later one
+is recorded and ignored, so nothing cuts short the stop of the axes or the writing of the
+log. Code that must finish once started (a stop path) runs under `shielded()`: a first
+signal arriving there is held and raised when the shield ends, unless an exception is
+already on its way. The commands exit with `exit_code(signum)`, 128 + the signal number,
+as a shell reports a process ended by that signal: 130 SIGINT, 143 SIGTERM, 129 SIGHUP.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import FrameType, TracebackType
+from typing import Any
+
+HANDLED = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
+                if hasattr(signal, name))
+"""The signals that stop a run (SIGHUP only where the platform has it)."""
+
+
+def exit_code(signum: int) -> int:
+    """The exit status of a command stopped by signal `signum`: 128 + signum."""
+    return 128 + int(signum)
+
+
+def signal_name(signum: int) -> str:
+    """SIGTERM, SIGINT, ... (or "signal N")."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
+class StopSignal(KeyboardInterrupt):
+    """Raised in the main thread by the first stop signal inside `StopSignals`."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = int(signum)
+        how = " (Ctrl-C)" if self.signum == signal.SIGINT else ""
+        super().__init__(f"interrupted by {signal_name(self.signum)}{how}")
+
+    @property
+    def exit_code(self) -> int:
+        """128 + the signal number."""
+        return exit_code(self.signum)
+
+
+def describe_interrupt(exc: BaseException) -> str:
+    """The fault message of an interruption: the signal's, or Ctrl-C's for a plain one."""
+    return str(exc) if isinstance(exc, StopSignal) else "interrupted (Ctrl-C)"
+
+
+class StopSignals:
+    """Context manager: handle `HANDLED` as described in the module docstring.
+
+    `received` lists every signal caught, as (signum, time.perf_counter()); `first` is
+    the signal number that stopped the command (None if none came; of signals pending
+    together, Python handles the lowest number first). On leaving, the previous handlers
+    come back, unless `until_exit` and a signal came: a command that is ending because of
+    it then keeps ignoring signals until the process has exited, so that one sent late does
+    not end it with another status. Outside the main thread (where Python cannot set
+    handlers) it does nothing.
+    """
+
+    def __init__(self, signums: tuple[int, ...] = HANDLED, *, until_exit: bool = False) -> None:
+        self.signums = signums
+        self.until_exit = until_exit
+        self.received: list[tuple[int, float]] = []
+        self._previous: dict[int, Any] = {}
+        self._shield_depth = 0
+        self._held: int | None = None
+        self._raised = False
+        self._outer: StopSignals | None = None
+
+    @property
+    def first(self) -> int | None:
+        """The first signal received, if any."""
+        return self.received[0][0] if self.received else None
+
+    @property
+    def exit_code(self) -> int | None:
+        """128 + the first signal, or None when no signal came."""
+        return None if self.first is None else exit_code(self.first)
+
+    def names(self) -> list[str]:
+        """The names of the signals received, in order."""
+        return [signal_name(s) for s, _ in self.received]
+
+    def _on_signal(self, signum: int, frame: FrameType | None) -> None:
+        self.received.append((signum, time.perf_counter()))
+        if self._raised or self._held is not None:
+            return  # a stop is under way: recorded, ignored
+        if self._shield_depth:
+            self._held = signum
+            return
+        self._raised = True
+        raise StopSignal(signum)
+
+    def __enter__(self) -> StopSignals:
+        global _active
+        if threading.current_thread() is threading.main_thread():
+            for s in self.signums:
+                self._previous[s] = signal.signal(s, self._on_signal)
+            self._outer, _active = _active, self
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        global _active
+        if not self._previous:
+            return
+        for s, handler in self._previous.items():
+            signal.signal(s, signal.SIG_IGN if self.until_exit and self.received else handler)
+        self._previous.clear()
+        _active = self._outer
+
+    # -- shield --------------------------------------------------------------------------
+    def _enter_shield(self) -> None:
+        self._shield_depth += 1
+
+    def _leave_shield(self, propagating: bool) -> None:
+        self._shield_depth -= 1
+        if self._shield_depth or self._held is None or self._raised:
+            return
+        self._raised = True
+        if not propagating:
+            raise StopSignal(self._held)
+
+
+_active: StopSignals | None = None
+
+
+def active() -> StopSignals | None:
+    """The innermost `StopSignals` in force, if any."""
+    return _active
+
+
+@contextmanager
+def shielded() -> Iterator[StopSignals | None]:
+    """Run the block to its end whatever stop signals arrive (see the module docstring).
+
+    Without a `StopSignals` in force it installs one for the block (main thread only) and,
+    after restoring the previous handlers, delivers a signal that came meanwhile to them.
+    """
+    guard = _active
+    own = guard is None and threading.current_thread() is threading.main_thread()
+    if own:
+        guard = StopSignals().__enter__()
+    if guard is None:
+        yield None
+        return
+    guard._enter_shield()
+    propagating = True
+    try:
+        yield guard
+        propagating = False
+    finally:
+        if not own:
+            guard._leave_shield(propagating)
+        else:
+            guard._shield_depth -= 1
+            guard.__exit__(None, None, None)
+            if guard.first is not None:
+                signal.raise_signal(guard.first)

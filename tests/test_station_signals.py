@@ -1,0 +1,222 @@
+"""SIGTERM, SIGHUP and repeated SIGINT during `microdex run` on the MCS and MCS2 emulators:
+every axis stopped, the run log complete, exit 128 + the signal, overrun below one period.
+
+`microdex run` runs in its own process, as in the lab; the emulator runs here, so its
+controller tells what the axes did. Each signal is sent once the run log shows streaming
+under way (an event, not a guess of how long start-up takes on a busy machine).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+from station_contract import smooth_plan
+
+from microdex.station import ExecutionFault, Executor, SimController, Station, read_log
+from microdex.station.emulators import LineServer, Mcs2Emulator, McsEmulator
+from microdex.station.signals import StopSignal, StopSignals, exit_code, shielded
+from microdex.station.sim import SimStage
+
+CLI = [sys.executable, "-c", "from microdex.cli import app; app()"]
+PERIOD = 0.03  # s; a period the link carries with margin on a loaded 2-core host
+STREAMING = 45  # commands in the log before the signal: mid-stream, at full speed
+EMULATORS = {"mcs": McsEmulator, "mcs2": Mcs2Emulator}
+INT, TERM, HUP = signal.SIGINT, signal.SIGTERM, signal.SIGHUP
+
+
+@pytest.fixture(scope="module")
+def plan_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    t, base = smooth_plan(3.0, 301, amplitude=300e-6)  # peak 160 um/s: 4.7 um a period
+    path = tmp_path_factory.mktemp("plan") / "plan.json"
+    path.write_text(json.dumps({"format": "microdex.plan",
+                                "samples": {"t": t.tolist(), "base": base.tolist()}}))
+    return path
+
+
+@contextmanager
+def emulated(kind: str) -> Iterator[tuple[SimController, LineServer]]:
+    ctrl = SimController(6, referenced=True, seed=7)  # real clock: time.perf_counter
+    with EMULATORS[kind](ctrl) as emu:
+        yield ctrl, emu
+
+
+def wait_for_commands(log: Path, proc: subprocess.Popen[str], n: int) -> None:
+    """Return once the run log holds `n` command records (streaming under way)."""
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline:
+        if log.exists() and log.read_text(encoding="utf-8").count('"type": "command"') >= n:
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"the run ended before streaming: {proc.communicate()}")
+        time.sleep(0.002)
+    raise AssertionError("the run never started streaming")
+
+
+def run_and_signal(plan: Path, url: str, log: Path, signals: list[tuple[int, float]]
+                   ) -> tuple[int, str, float]:
+    """Run the plan, send `signals` ((signum, gap before it in s), ...) once streaming is
+    under way; (exit code, stderr, perf_counter time of the first signal)."""
+    proc = subprocess.Popen([*CLI, "run", str(plan), "--station", url, "--log", str(log),
+                             "--period", str(PERIOD)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_commands(log, proc, STREAMING)
+        t_first = time.perf_counter()
+        for signum, gap in signals:
+            t_next = time.perf_counter() + gap
+            while time.perf_counter() < t_next:
+                pass  # spin: sleep() could not place a 1 ms gap
+            os.kill(proc.pid, signum)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return proc.returncode, err, t_first
+
+
+def check_stopped(ctrl: SimController, records: list[dict], t_signal: float) -> None:
+    """Every axis stopped by a stop command after the signal; no overrun past the last
+    commanded plan position above one period of the plan's motion."""
+    assert not any(ctrl.state(ch).moving for ch in range(6))
+    stops = [min((t for t, why in ctrl.history(ch) if why == "stop" and t >= t_signal),
+                 default=None) for ch in range(6)]
+    assert all(t is not None for t in stops), [ctrl.history(ch) for ch in range(6)]
+    commands = np.array([r["plan"] for r in records if r["type"] == "command"])
+    step = np.abs(np.diff(commands, axis=0)).max(axis=0)  # one period of motion, per axis
+    direction = np.sign(commands[-1] - commands[-2])
+    stopped = np.array([ctrl.position(ch) for ch in range(6)])
+    overrun = direction * (stopped - commands[-1])
+    latency = max(stops) - t_signal  # type: ignore[type-var, operator]
+    print(f"signal to last axis stopped {latency * 1e3:.2f} ms; overrun past the last "
+          f"command {overrun.max() * 1e6:+.2f} um (one period of motion "
+          f"{step.max() * 1e6:.2f} um)")
+    assert np.all(overrun < step), (overrun, step)
+
+
+def check_log(records: list[dict], signame: str) -> None:
+    """Fault event, stop_all, then the final record naming the signal; nothing after."""
+    kinds = [r.get("kind") for r in records if r["type"] == "event"]
+    assert "fault" in kinds and "stop_all" in kinds, kinds
+    assert records[-1]["type"] == "final" and records[-1]["status"] == "fault"
+    assert signame in records[-1]["error"] and records[-1]["stop"] is not None
+    stop = next(r for r in records if r.get("kind") == "stop_all")
+    assert all(r["t"] <= stop["t"] for r in records if r["type"] == "command")
+    assert records[-1]["signals"][0] == signame
+
+
+CASES = {
+    "SIGTERM": [(TERM, 0.0)],
+    "SIGHUP": [(HUP, 0.0)],
+    "two SIGINT 0 ms apart": [(INT, 0.0), (INT, 0.0)],
+    "two SIGINT 1 ms apart": [(INT, 0.0), (INT, 0.001)],
+    "two SIGINT 4 ms apart": [(INT, 0.0), (INT, 0.004)],
+    "two SIGINT 10 ms apart": [(INT, 0.0), (INT, 0.010)],
+    # a signal every ms for 60 ms: one lands in every part of the stop path and the log
+    "SIGINT then a burst": [(INT, 0.0)] + [((INT, TERM, HUP)[i % 3], 0.001) for i in range(60)],
+}
+
+
+RUNS = [(case, kind) for case in CASES for kind in EMULATORS
+        # the 1 ms and 10 ms gaps on the MCS only: time on a shared host
+        if kind == "mcs" or case not in ("two SIGINT 1 ms apart", "two SIGINT 10 ms apart")]
+
+
+@pytest.mark.parametrize(("case", "kind"), RUNS)
+def test_a_signal_mid_run_stops_every_axis_and_completes_the_log(
+        case: str, kind: str, plan_file: Path, tmp_path: Path) -> None:
+    sent = CASES[case]
+    first = sent[0][0]
+    log = tmp_path / "run.jsonl"
+    with emulated(kind) as (ctrl, emu):
+        code, err, t_signal = run_and_signal(plan_file, f"{kind}://127.0.0.1:{emu.port}", log,
+                                             sent)
+        records = read_log(log)
+        check_stopped(ctrl, records, t_signal)
+    if len({s for s, _ in sent}) > 1:  # of signals pending together, the lowest goes first
+        first = signal.Signals[records[-1]["signals"][0]]
+    signame = signal.Signals(first).name
+    assert code == exit_code(first) == 128 + first, err
+    assert err.count("\n") == 1 and err.startswith("error: ") and signame in err, err
+    assert "Traceback" not in err
+    check_log(records, signame)
+    assert sum(r["type"] == "command" for r in records) < 95  # stopped mid-run
+
+
+def test_sigterm_with_the_keepalive_armed_is_stopped_by_the_host(plan_file: Path,
+                                                                  tmp_path: Path) -> None:
+    # the keep-alive would stop the axes of a killed host too: the stop must be the host's
+    log = tmp_path / "run.jsonl"
+    with emulated("mcs") as (ctrl, emu):
+        code, err, t_signal = run_and_signal(
+            plan_file, f"mcs://127.0.0.1:{emu.port}?keepalive=1", log, [(TERM, 0.0)])
+        records = read_log(log)
+        check_stopped(ctrl, records, t_signal)
+    assert code == 143, err
+    check_log(records, "SIGTERM")
+
+
+# -- the machinery in-process ---------------------------------------------------------------
+def test_the_first_signal_raises_later_ones_are_recorded() -> None:
+    with StopSignals() as guard:
+        with pytest.raises(StopSignal, match="SIGTERM") as info:
+            signal.raise_signal(TERM)
+        signal.raise_signal(INT)  # ignored: a stop is under way
+        signal.raise_signal(HUP)
+    assert info.value.exit_code == 143
+    assert guard.names() == ["SIGTERM", "SIGINT", "SIGHUP"] and guard.exit_code == 143
+    assert signal.getsignal(TERM) == signal.SIG_DFL  # handlers restored
+
+
+def test_a_shield_holds_a_first_signal_until_it_ends() -> None:
+    done = []
+    with StopSignals() as guard, pytest.raises(StopSignal, match="SIGHUP"), shielded():
+        signal.raise_signal(HUP)
+        signal.raise_signal(INT)
+        done.append("finished")
+    assert done == ["finished"] and guard.first == HUP
+
+
+def test_a_shield_without_a_guard_delivers_the_signal_after_it() -> None:
+    done = []
+    with pytest.raises(KeyboardInterrupt) as info, shielded():
+        signal.raise_signal(INT)
+        done.append("finished")
+    assert done == ["finished"] and type(info.value) is KeyboardInterrupt
+    assert signal.getsignal(INT) is signal.default_int_handler
+
+
+def test_a_signal_during_another_faults_stop_path_waits_for_it(tmp_path: Path) -> None:
+    # a Ctrl-C pressed while a fault's stop is under way does not cut the stop short
+    ctrl = SimController(6, referenced=True, seed=1)
+    station = Station([(SimStage(ctrl), c) for c in range(6)])
+    stop_all = station.stop_all
+
+    def interrupted_stop_all() -> list[str]:
+        signal.raise_signal(INT)  # arrives between the fault and the stop commands
+        return stop_all()
+
+    station.stop_all = interrupted_stop_all  # type: ignore[method-assign]
+
+    def on_tick(k: int, now: float) -> None:
+        if k == 10:
+            raise RuntimeError("camera unplugged")
+
+    ex = Executor(station, period=PERIOD, log_path=tmp_path / "r.jsonl", on_tick=on_tick)
+    with StopSignals() as guard, pytest.raises(ExecutionFault, match="camera unplugged"):
+        ex.run(*smooth_plan(1.0, 101, amplitude=50e-6))
+    assert guard.names() == ["SIGINT"]
+    assert not any(ctrl.state(ch).moving for ch in range(6))
+    assert all(any(why == "stop" for _, why in ctrl.history(ch)) for ch in range(6))
+    records = read_log(tmp_path / "r.jsonl")
+    assert records[-1]["type"] == "final" and records[-1]["signals"] == ["SIGINT"]
