@@ -196,6 +196,41 @@ def test_a_shield_without_a_guard_delivers_the_signal_after_it() -> None:
     assert signal.getsignal(INT) is signal.default_int_handler
 
 
+def test_a_signal_during_a_controller_exchange_is_raised_after_it() -> None:
+    # raised inside, it would drop a reply the link counts on: the stop would then time out
+    from microdex.station.transport import LineLink, TcpTransport
+
+    class SignalledMidReply:
+        """A real TCP link to the emulator, with SIGTERM arriving at the second reply."""
+
+        name = "signalled"
+
+        def __init__(self, tcp: TcpTransport) -> None:
+            self.tcp, self.reads = tcp, 0
+
+        def write(self, data: bytes) -> None:
+            self.tcp.write(data)
+
+        def readline(self) -> bytes:
+            self.reads += 1
+            if self.reads == 2:
+                signal.raise_signal(TERM)
+            return self.tcp.readline()
+
+        def close(self) -> None:
+            self.tcp.close()
+
+    got: list[list[str]] = []
+    with emulated("mcs") as (_, emu):
+        link = LineLink(SignalledMidReply(TcpTransport("127.0.0.1", emu.port)))
+        with StopSignals(), pytest.raises(StopSignal, match="SIGTERM"):
+            got.append(link.exchange([":GP0", ":GP1", ":GP2"], 3))
+            time.sleep(5.0)  # the held signal ends this as soon as the exchange is over
+        assert [len(r) for r in got] == [3] and link.owed == 0
+        assert link.exchange([":S0"], 1) == [":E0,0"]
+        link.close()
+
+
 def test_a_signal_during_another_faults_stop_path_waits_for_it(tmp_path: Path) -> None:
     # a Ctrl-C pressed while a fault's stop is under way does not cut the stop short
     ctrl = SimController(6, referenced=True, seed=1)
@@ -220,3 +255,62 @@ def test_a_signal_during_another_faults_stop_path_waits_for_it(tmp_path: Path) -
     assert all(any(why == "stop" for _, why in ctrl.history(ch)) for ch in range(6))
     records = read_log(tmp_path / "r.jsonl")
     assert records[-1]["type"] == "final" and records[-1]["signals"] == ["SIGINT"]
+
+
+# -- microdex calibrate --station: the other command that moves stages ----------------------
+@pytest.fixture(scope="module")
+def fibres_video(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A video of three fibre tips in view, read through the command's OpenCV camera."""
+    cv2 = pytest.importorskip("cv2")
+    from microdex.vision import CameraModel, Optics, StationView, render
+
+    cam = CameraModel(magnification=5.0)
+    tips = np.array([[-250e-6, 150e-6], [0.0, 250e-6], [250e-6, 150e-6]])
+    image = render(StationView.of(tips), cam, Optics(noise_sigma=2.0), np.random.default_rng(1))
+    path = tmp_path_factory.mktemp("video") / "fibres.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), 10,
+                             (cam.width, cam.height), isColor=False)
+    for _ in range(400):  # more frames than the grids snap before the signal
+        writer.write(image)
+    writer.release()
+    return path
+
+
+def wait_for_motion(ctrl: SimController, proc: subprocess.Popen[str]) -> None:
+    """Return once an axis of the emulated controller moves (the grid has begun)."""
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline:
+        if any(ctrl.state(ch).moving for ch in range(6)):
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"calibrate ended before moving: {proc.communicate()}")
+        time.sleep(0.001)
+    raise AssertionError("calibrate never moved an axis")
+
+
+@pytest.mark.parametrize(("kind", "sent"), [("mcs", [(TERM, 0.0)]),
+                                            ("mcs2", [(INT, 0.0), (INT, 0.0)])])
+def test_a_signal_mid_calibration_stops_every_axis_and_writes_no_file(
+        kind: str, sent: list[tuple[int, float]], fibres_video: Path, tmp_path: Path) -> None:
+    output = tmp_path / "calib.json"
+    with emulated(kind) as (ctrl, emu):
+        proc = subprocess.Popen(
+            [*CLI, "calibrate", "--camera", f"opencv:{fibres_video}", "--station",
+             f"{kind}://127.0.0.1:{emu.port}", "--grid", "7x7", "-o", str(output)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            wait_for_motion(ctrl, proc)
+            t_signal = time.perf_counter()
+            for signum, _ in sent:
+                os.kill(proc.pid, signum)
+            _, err = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+        assert not any(ctrl.state(ch).moving for ch in range(6))
+        assert all(any(why == "stop" and t >= t_signal for t, why in ctrl.history(ch))
+                   for ch in range(6)), (err, t_signal, [ctrl.history(ch) for ch in range(6)])
+    assert proc.returncode == exit_code(sent[0][0]), err
+    assert err.count("\n") == 1 and signal.Signals(sent[0][0]).name in err, err
+    assert not output.exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from contextlib import nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -92,6 +93,7 @@ def _calibrate_with_opencv(source: int | str, url: str, shape: tuple[int, int], 
     """A real camera and a real station: grids centred where the operator put the fingers."""
     from microdex.calibration.on_station import calibrate_on_station
     from microdex.station import station_from_url
+    from microdex.station.signals import active, shielded
     from microdex.vision.camera_model import CameraModel
     from microdex.vision.opencv_camera import OpenCVCamera
 
@@ -99,9 +101,14 @@ def _calibrate_with_opencv(source: int | str, url: str, shape: tuple[int, int], 
     with OpenCVCamera(source) as cam:
         st = station_from_url(url)
         try:
-            return calibrate_on_station(st, cam, model, shape, span)
+            cal = calibrate_on_station(st, cam, model, shape, span)
+            signals = active()
+            if signals is not None:
+                signals.check()  # a signal held through the last exchange: no file
+            return cal
         finally:
-            st.close()
+            with shielded():
+                st.close()
 
 
 DEFAULT_OUTPUT = Path("calib.json")
@@ -124,9 +131,19 @@ def calibrate(
     magnification: Annotated[float, typer.Option(
         "--magnification", help="optical magnification of the camera (4.65 um pixels)")] = 5.0,
 ) -> None:
-    """Calibrate each finger against the front camera by a grid of moves, eq. (18)."""
+    """Calibrate each finger against the front camera by a grid of moves, eq. (18).
+
+    With --station, SIGINT, SIGTERM, SIGHUP: every axis stopped, no file, exit 130, 143, 129.
+    """
+    from microdex.station.signals import StopSignal, StopSignals
+
+    signals = StopSignals(until_exit=True) if station is not None else nullcontext()
     try:
-        run_calibrate(camera, output, grid, seed, check, station, span, magnification)
+        with signals:
+            run_calibrate(camera, output, grid, seed, check, station, span, magnification)
     except MicrodexError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
+    except StopSignal as sig:
+        typer.echo(f"error: {sig}: every axis stopped, no calibration written", err=True)
+        raise typer.Exit(sig.exit_code) from None

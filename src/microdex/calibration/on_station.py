@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from microdex.calibration.frames import Calibration
 from microdex.calibration.procedure import Grid, calibrate_station
+from microdex.station.signals import shielded
 from microdex.vision.camera_model import CameraModel
 from microdex.vision.frame import Camera
 
@@ -34,6 +35,7 @@ def calibrate_on_station(station: Any, camera: Camera, camera_model: CameraModel
         for f, p in enumerate(start):
             station.move_finger_to(f, p)
     except BaseException:
-        station.stop_all()
+        with shielded():  # a signal now must not cut the stop short
+            station.stop_all()
         raise
     return cal

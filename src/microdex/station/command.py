@@ -63,9 +63,7 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
         seed: SeedOpt = 0) -> None:
     """Execute a plan on a station; exit 1 on a run fault, 2 on bad input.
 
-    SIGINT (Ctrl-C), SIGTERM or SIGHUP stops every axis and completes the run log, then
-    exits 128 + the signal number: 130, 143, 129. Signals after the first are ignored until
-    then.
+    SIGINT, SIGTERM, SIGHUP: every axis stopped, log completed, exit 130, 143, 129.
     """
     with StopSignals(until_exit=True) as signals:
         _execute(plan_path, station, dry_run, log, period, calibration, realtime, seed,
@@ -104,12 +102,14 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             typer.echo(f"error: {e}", err=True)
             raise typer.Exit(2) from None
         if dry_run:
+            signals.check()
             typer.echo(f"plan valid for {station}: {traj.t.size} samples over "
                        f"{traj.duration:.3f} s")
             return
         try:
             if station == "sim" and _has_scene(plan_path):
                 _run_twin(plan_path, st, period, log)
+                signals.check()
                 return
             result = ex.run(traj)
         except ExecutionFault as e:
@@ -119,6 +119,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         except MicrodexError as e:
             typer.echo(f"error: {e}", err=True)
             raise typer.Exit(signals.exit_code or 1) from None
+        signals.check()
         typer.echo(result.summary())
     except KeyboardInterrupt as e:  # a signal outside the executor's own stop path
         with shielded():

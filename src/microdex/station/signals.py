@@ -5,8 +5,12 @@ KeyboardInterrupt, so every Ctrl-C clean-up path runs) in the main thread; every
 is recorded and ignored, so nothing cuts short the stop of the axes or the writing of the
 log. Code that must finish once started (a stop path) runs under `shielded()`: a first
 signal arriving there is held and raised when the shield ends, unless an exception is
-already on its way. The commands exit with `exit_code(signum)`, 128 + the signal number,
-as a shell reports a process ended by that signal: 130 SIGINT, 143 SIGTERM, 129 SIGHUP.
+already on its way. A first signal that arrives during an exchange with a controller
+(`LineLink.exchange`) is raised as soon as the exchange is over (looked at again every
+`LINK_RETRY` s, by SIGALRM where the platform has it): raised inside, it could drop a
+reply that the link still counts on, and the stop would then wait for it in vain.
+The commands exit with `exit_code(signum)`, 128 + the signal number, as a shell reports
+a process ended by that signal: 130 SIGINT, 143 SIGTERM, 129 SIGHUP.
 """
 
 from __future__ import annotations
@@ -19,9 +23,29 @@ from contextlib import contextmanager
 from types import FrameType, TracebackType
 from typing import Any
 
+from microdex.station.transport import LineLink
+
 HANDLED = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
                 if hasattr(signal, name))
 """The signals that stop a run (SIGHUP only where the platform has it)."""
+
+
+LINK_RETRY = 0.5e-3
+"""How often (s) a stop signal held during a controller exchange looks again."""
+
+_LINK_CODE = frozenset({LineLink.exchange.__code__})
+_ALARM = hasattr(signal, "setitimer") and hasattr(signal, "SIGALRM")
+
+
+def in_link_exchange(frame: FrameType | None) -> bool:
+    """Whether `frame` or a caller of it is a `LineLink.exchange`."""
+    for _ in range(1000):
+        if frame is None:
+            return False
+        if frame.f_code in _LINK_CODE:
+            return True
+        frame = frame.f_back
+    return False
 
 
 def exit_code(signum: int) -> int:
@@ -75,6 +99,7 @@ class StopSignals:
         self._previous: dict[int, Any] = {}
         self._shield_depth = 0
         self._held: int | None = None
+        self._link_held: int | None = None
         self._raised = False
         self._outer: StopSignals | None = None
 
@@ -92,21 +117,48 @@ class StopSignals:
         """The names of the signals received, in order."""
         return [signal_name(s) for s, _ in self.received]
 
+    def check(self) -> None:
+        """Raise StopSignal now for a signal that came but was not raised (held through
+        the end of an exchange or a shield); the commands call it when their work is done."""
+        if self.first is not None and not self._raised:
+            self._raised, self._link_held, self._held = True, None, None
+            raise StopSignal(self.first)
+
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
         self.received.append((signum, time.perf_counter()))
-        if self._raised or self._held is not None:
+        if self._raised or self._held is not None or self._link_held is not None:
             return  # a stop is under way: recorded, ignored
         if self._shield_depth:
             self._held = signum
             return
+        if _ALARM and in_link_exchange(frame):
+            self._link_held = signum
+            signal.setitimer(signal.ITIMER_REAL, LINK_RETRY)
+            return
         self._raised = True
         raise StopSignal(signum)
+
+    def _on_alarm(self, signum: int, frame: FrameType | None) -> None:
+        held = self._link_held
+        if held is None or self._raised:
+            return
+        if self._shield_depth:  # the shield will raise it
+            self._link_held, self._held = None, held
+            return
+        if in_link_exchange(frame):
+            signal.setitimer(signal.ITIMER_REAL, LINK_RETRY)
+            return
+        self._link_held = None
+        self._raised = True
+        raise StopSignal(held)
 
     def __enter__(self) -> StopSignals:
         global _active
         if threading.current_thread() is threading.main_thread():
             for s in self.signums:
                 self._previous[s] = signal.signal(s, self._on_signal)
+            if _ALARM:
+                self._previous[signal.SIGALRM] = signal.signal(signal.SIGALRM, self._on_alarm)
             self._outer, _active = _active, self
         return self
 
@@ -115,6 +167,9 @@ class StopSignals:
         global _active
         if not self._previous:
             return
+        if _ALARM:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, self._previous.pop(signal.SIGALRM))
         for s, handler in self._previous.items():
             signal.signal(s, signal.SIG_IGN if self.until_exit and self.received else handler)
         self._previous.clear()
