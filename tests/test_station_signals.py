@@ -28,15 +28,15 @@ from microdex.station.signals import StopSignal, StopSignals, exit_code, shielde
 from microdex.station.sim import SimStage
 
 CLI = [sys.executable, "-c", "from microdex.cli import app; app()"]
-PERIOD = 0.03  # s; a period the link carries with margin on a loaded 2-core host
-STREAMING = 45  # commands in the log before the signal: mid-stream, at full speed
+PERIOD = 0.1  # s; with two busy processes beside it, a stop can take 90 ms to arrive
+STREAMING = 15  # commands in the log before the signal: mid-stream, at full speed
 EMULATORS = {"mcs": McsEmulator, "mcs2": Mcs2Emulator}
 INT, TERM, HUP = signal.SIGINT, signal.SIGTERM, signal.SIGHUP
 
 
 @pytest.fixture(scope="module")
 def plan_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    t, base = smooth_plan(3.0, 301, amplitude=300e-6)  # peak 160 um/s: 4.7 um a period
+    t, base = smooth_plan(3.0, 301, amplitude=300e-6)  # peak 160 um/s: 16 um a period
     path = tmp_path_factory.mktemp("plan") / "plan.json"
     path.write_text(json.dumps({"format": "microdex.plan",
                                 "samples": {"t": t.tolist(), "base": base.tolist()}}))
@@ -150,7 +150,7 @@ def test_a_signal_mid_run_stops_every_axis_and_completes_the_log(
     assert err.count("\n") == 1 and err.startswith("error: ") and signame in err, err
     assert "Traceback" not in err
     check_log(records, signame)
-    assert sum(r["type"] == "command" for r in records) < 95  # stopped mid-run
+    assert sum(r["type"] == "command" for r in records) < 28  # of 31: stopped mid-run
 
 
 def test_sigterm_with_the_keepalive_armed_is_stopped_by_the_host(plan_file: Path,

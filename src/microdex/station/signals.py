@@ -6,7 +6,7 @@ is recorded and ignored, so nothing cuts short the stop of the axes or the writi
 log. Code that must finish once started (a stop path) runs under `shielded()`: a first
 signal arriving there is held and raised when the shield ends, unless an exception is
 already on its way. A first signal that arrives during an exchange with a controller
-(`LineLink.exchange`) is raised as soon as the exchange is over (looked at again every
+(in module `transport`) is raised as soon as the exchange is over (looked at again every
 `LINK_RETRY` s, by SIGALRM where the platform has it): raised inside, it could drop a
 reply that the link still counts on, and the stop would then wait for it in vain.
 The commands exit with `exit_code(signum)`, 128 + the signal number, as a shell reports
@@ -23,7 +23,7 @@ from contextlib import contextmanager
 from types import FrameType, TracebackType
 from typing import Any
 
-from microdex.station.transport import LineLink
+from microdex.station import transport
 
 HANDLED = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
                 if hasattr(signal, name))
@@ -33,16 +33,17 @@ HANDLED = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP"
 LINK_RETRY = 0.5e-3
 """How often (s) a stop signal held during a controller exchange looks again."""
 
-_LINK_CODE = frozenset({LineLink.exchange.__code__})
+_LINK_FILES = frozenset({transport.__file__})
 _ALARM = hasattr(signal, "setitimer") and hasattr(signal, "SIGALRM")
 
 
 def in_link_exchange(frame: FrameType | None) -> bool:
-    """Whether `frame` or a caller of it is a `LineLink.exchange`."""
+    """Whether `frame` or a caller of it runs the link code (`microdex.station.transport`:
+    `LineLink.exchange` and the transports' reads and writes)."""
     for _ in range(1000):
         if frame is None:
             return False
-        if frame.f_code in _LINK_CODE:
+        if frame.f_code.co_filename in _LINK_FILES:
             return True
         frame = frame.f_back
     return False
