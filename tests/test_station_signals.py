@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -164,6 +165,30 @@ def test_sigterm_with_the_keepalive_armed_is_stopped_by_the_host(plan_file: Path
         check_stopped(ctrl, records, t_signal)
     assert code == 143, err
     check_log(records, "SIGTERM")
+
+
+def test_sigterm_while_connecting_to_a_silent_controller(plan_file: Path) -> None:
+    # the signal lands in the handshake's exchange, outside any run: still one line, 143
+    with socket.create_server(("127.0.0.1", 0)) as server:
+        proc = subprocess.Popen([*CLI, "run", str(plan_file), "--station",
+                                 f"mcs://127.0.0.1:{server.getsockname()[1]}"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            server.settimeout(120.0)
+            conn, _ = server.accept()
+            with conn:
+                conn.settimeout(120.0)
+                assert conn.recv(100)  # the first command: the CLI now waits for its reply
+                t_signal = time.monotonic()
+                os.kill(proc.pid, TERM)
+                _, err = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    assert proc.returncode == 143, err
+    assert err.count("\n") == 1 and "SIGTERM" in err, err
+    assert time.monotonic() - t_signal < 30.0  # the 1 s reply timeout, then out
 
 
 # -- the machinery in-process ---------------------------------------------------------------

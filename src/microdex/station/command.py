@@ -7,7 +7,7 @@ import json
 import signal
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, NoReturn
 
 import numpy as np
 import typer
@@ -66,8 +66,14 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
     SIGINT, SIGTERM, SIGHUP: every axis stopped, log completed, exit 130, 143, 129.
     """
     with StopSignals(until_exit=True) as signals:
-        _execute(plan_path, station, dry_run, log, period, calibration, realtime, seed,
-                 signals)
+        try:
+            _execute(plan_path, station, dry_run, log, period, calibration, realtime, seed,
+                     signals)
+        except KeyboardInterrupt as e:  # one that came after the station was closed
+            typer.echo(f"error: {describe_interrupt(e)}", err=True)
+            raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
+        except typer.Exit as e:  # a signal sets the status, whatever else went wrong
+            raise typer.Exit(signals.exit_code or e.exit_code) from None
 
 
 def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, period: float,
@@ -86,21 +92,18 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
 
             cal = load_calibration(calibration)
     except (MicrodexError, OSError) as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from None
+        _fail(signals, e, 2)
     try:
         try:
             clock = ManualClock() if station == "sim" and not realtime else None
             st = station_from_url(station, calibration=cal, clock=clock, seed=seed)
         except StationError as e:
-            typer.echo(f"error: {e}", err=True)
-            raise typer.Exit(1) from None
+            _fail(signals, e, 1)
         ex = Executor(st, period=period, log_path=log)
         try:
             traj = ex.prepare(t, base)
         except MicrodexError as e:
-            typer.echo(f"error: {e}", err=True)
-            raise typer.Exit(2) from None
+            _fail(signals, e, 2)
         if dry_run:
             signals.check()
             typer.echo(f"plan valid for {station}: {traj.t.size} samples over "
@@ -113,23 +116,31 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
                 return
             result = ex.run(traj)
         except ExecutionFault as e:
+            signals.acknowledge()  # the axes are stopped and the log complete: report
             typer.echo(e.result.summary(), err=False)
             typer.echo(f"error: {e}", err=True)
-            raise typer.Exit(signals.exit_code or 1) from None
+            raise typer.Exit(1) from None
         except MicrodexError as e:
-            typer.echo(f"error: {e}", err=True)
-            raise typer.Exit(signals.exit_code or 1) from None
+            _fail(signals, e, 1)
         signals.check()
         typer.echo(result.summary())
     except KeyboardInterrupt as e:  # a signal outside the executor's own stop path
         with shielded():
-            if st is not None:
-                st.stop_all()
-        typer.echo(f"error: {describe_interrupt(e)}", err=True)
-        raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
+            failures = [] if st is None else st.stop_all()
+        failed = f"; stop failed: {', '.join(failures)}" if failures else ""
+        typer.echo(f"error: {describe_interrupt(e)}{failed}", err=True)
+        raise typer.Exit(exit_code(signal.SIGINT)) from None
     finally:
         with shielded():
             _close(st)
+
+
+def _fail(signals: StopSignals, error: Exception, code: int) -> NoReturn:
+    """One line on stderr and exit `code` — or, if a signal came meanwhile (held through a
+    controller exchange), raise it first: the interruption is what to report."""
+    signals.check()
+    typer.echo(f"error: {error}", err=True)
+    raise typer.Exit(code) from None
 
 
 def _close(st: Any) -> None:

@@ -125,6 +125,12 @@ class StopSignals:
             self._raised, self._link_held, self._held = True, None, None
             raise StopSignal(self.first)
 
+    def acknowledge(self) -> None:
+        """Count a signal that came but was not raised as dealt with: it will not be raised
+        (the caller reports its own outcome, and the command exits with `exit_code`)."""
+        if self.first is not None:
+            self._raised, self._link_held, self._held = True, None, None
+
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
         self.received.append((signum, time.perf_counter()))
         if self._raised or self._held is not None or self._link_held is not None:
