@@ -27,17 +27,22 @@ from microdex.station import ExecutionFault, Executor, SimController, Station, r
 from microdex.station.emulators import LineServer, Mcs2Emulator, McsEmulator
 from microdex.station.signals import StopSignal, StopSignals, exit_code, shielded
 from microdex.station.sim import SimStage
+from microdex.station.transport import LineLink, TcpTransport
 
 CLI = [sys.executable, "-c", "from microdex.cli import app; app()"]
-PERIOD = 0.1  # s; with two busy processes beside it, a stop can take 90 ms to arrive
-STREAMING = 15  # commands in the log before the signal: mid-stream, at full speed
+# s; at load 13 (two CPU-bound processes beside the suite on 2 cores) a stop took up to
+# 124 ms to arrive and the link check measured 106 ms for a control tick
+PERIOD = 0.2
+STREAMING = 8  # commands in the log before the signal: mid-stream, near full speed
 EMULATORS = {"mcs": McsEmulator, "mcs2": Mcs2Emulator}
 INT, TERM, HUP = signal.SIGINT, signal.SIGTERM, signal.SIGHUP
 
 
 @pytest.fixture(scope="module")
 def plan_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    t, base = smooth_plan(3.0, 301, amplitude=300e-6)  # peak 160 um/s: 16 um a period
+    # peak 118 um/s (24 um a period); at 1.6 s, 95 % of it, and 2.4 s of slack for a
+    # test process that a loaded host keeps waiting before it sends the signal
+    t, base = smooth_plan(4.0, 401, amplitude=300e-6)
     path = tmp_path_factory.mktemp("plan") / "plan.json"
     path.write_text(json.dumps({"format": "microdex.plan",
                                 "samples": {"t": t.tolist(), "base": base.tolist()}}))
@@ -151,7 +156,7 @@ def test_a_signal_mid_run_stops_every_axis_and_completes_the_log(
     assert err.count("\n") == 1 and err.startswith("error: ") and signame in err, err
     assert "Traceback" not in err
     check_log(records, signame)
-    assert sum(r["type"] == "command" for r in records) < 28  # of 31: stopped mid-run
+    assert sum(r["type"] == "command" for r in records) < 19  # of 21: stopped mid-run
 
 
 def test_sigterm_with_the_keepalive_armed_is_stopped_by_the_host(plan_file: Path,
@@ -221,30 +226,29 @@ def test_a_shield_without_a_guard_delivers_the_signal_after_it() -> None:
     assert signal.getsignal(INT) is signal.default_int_handler
 
 
+class SignalledMidReply:
+    """A real TCP link to the emulator, with SIGTERM arriving at the second reply."""
+
+    name = "signalled"
+
+    def __init__(self, tcp: TcpTransport) -> None:
+        self.tcp, self.reads = tcp, 0
+
+    def write(self, data: bytes) -> None:
+        self.tcp.write(data)
+
+    def readline(self) -> bytes:
+        self.reads += 1
+        if self.reads == 2:
+            signal.raise_signal(TERM)
+        return self.tcp.readline()
+
+    def close(self) -> None:
+        self.tcp.close()
+
+
 def test_a_signal_during_a_controller_exchange_is_raised_after_it() -> None:
     # raised inside, it would drop a reply the link counts on: the stop would then time out
-    from microdex.station.transport import LineLink, TcpTransport
-
-    class SignalledMidReply:
-        """A real TCP link to the emulator, with SIGTERM arriving at the second reply."""
-
-        name = "signalled"
-
-        def __init__(self, tcp: TcpTransport) -> None:
-            self.tcp, self.reads = tcp, 0
-
-        def write(self, data: bytes) -> None:
-            self.tcp.write(data)
-
-        def readline(self) -> bytes:
-            self.reads += 1
-            if self.reads == 2:
-                signal.raise_signal(TERM)
-            return self.tcp.readline()
-
-        def close(self) -> None:
-            self.tcp.close()
-
     got: list[list[str]] = []
     with emulated("mcs") as (_, emu):
         link = LineLink(SignalledMidReply(TcpTransport("127.0.0.1", emu.port)))
@@ -254,6 +258,25 @@ def test_a_signal_during_a_controller_exchange_is_raised_after_it() -> None:
         assert [len(r) for r in got] == [3] and link.owed == 0
         assert link.exchange([":S0"], 1) == [":E0,0"]
         link.close()
+
+
+def test_sigalrm_in_use_elsewhere_is_left_alone() -> None:
+    # a test timeout (pytest-timeout) or a lab script may time itself with SIGALRM: then
+    # the signal is raised at once, and their timer and handler stay as they were
+    fired: list[int] = []
+    previous = signal.signal(signal.SIGALRM, lambda *_: fired.append(1))
+    signal.setitimer(signal.ITIMER_REAL, 60.0)
+    try:
+        with emulated("mcs") as (_, emu):
+            link = LineLink(SignalledMidReply(TcpTransport("127.0.0.1", emu.port)))
+            with StopSignals(), pytest.raises(StopSignal, match="SIGTERM"):
+                link.exchange([":GP0", ":GP1", ":GP2"], 3)
+            link.close()
+        assert 0 < signal.getitimer(signal.ITIMER_REAL)[0] <= 60.0 and not fired
+        assert signal.getsignal(signal.SIGALRM) is not signal.SIG_DFL
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def test_a_signal_during_another_faults_stop_path_waits_for_it(tmp_path: Path) -> None:

@@ -7,8 +7,9 @@ log. Code that must finish once started (a stop path) runs under `shielded()`: a
 signal arriving there is held and raised when the shield ends, unless an exception is
 already on its way. A first signal that arrives during an exchange with a controller
 (in module `transport`) is raised as soon as the exchange is over (looked at again every
-`LINK_RETRY` s, by SIGALRM where the platform has it): raised inside, it could drop a
-reply that the link still counts on, and the stop would then wait for it in vain.
+`LINK_RETRY` s by SIGALRM, where the platform has it and nothing else uses it): raised
+inside, it could drop a reply that the link still counts on, and the stop would then
+wait for it in vain.
 The commands exit with `exit_code(signum)`, 128 + the signal number, as a shell reports
 a process ended by that signal: 130 SIGINT, 143 SIGTERM, 129 SIGHUP.
 """
@@ -35,6 +36,7 @@ LINK_RETRY = 0.5e-3
 
 _LINK_FILES = frozenset({transport.__file__})
 _ALARM = hasattr(signal, "setitimer") and hasattr(signal, "SIGALRM")
+_FREE = object()  # SIGALRM not taken by a StopSignals
 
 
 def in_link_exchange(frame: FrameType | None) -> bool:
@@ -101,6 +103,7 @@ class StopSignals:
         self._shield_depth = 0
         self._held: int | None = None
         self._link_held: int | None = None
+        self._alarm_previous: Any = _FREE
         self._raised = False
         self._outer: StopSignals | None = None
 
@@ -123,6 +126,7 @@ class StopSignals:
         the end of an exchange or a shield); the commands call it when their work is done."""
         if self.first is not None and not self._raised:
             self._raised, self._link_held, self._held = True, None, None
+            self._release_alarm()
             raise StopSignal(self.first)
 
     def acknowledge(self) -> None:
@@ -130,6 +134,7 @@ class StopSignals:
         (the caller reports its own outcome, and the command exits with `exit_code`)."""
         if self.first is not None:
             self._raised, self._link_held, self._held = True, None, None
+            self._release_alarm()
 
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
         self.received.append((signum, time.perf_counter()))
@@ -138,25 +143,43 @@ class StopSignals:
         if self._shield_depth:
             self._held = signum
             return
-        if _ALARM and in_link_exchange(frame):
-            self._link_held = signum
-            signal.setitimer(signal.ITIMER_REAL, LINK_RETRY)
+        if in_link_exchange(frame) and self._hold_for_link(signum):
             return
         self._raised = True
         raise StopSignal(signum)
 
+    def _hold_for_link(self, signum: int) -> bool:
+        """Hold `signum` until the exchange is over, if SIGALRM is free to time the look."""
+        if not _ALARM or signal.getitimer(signal.ITIMER_REAL)[0] > 0 or \
+                signal.getsignal(signal.SIGALRM) not in (signal.SIG_DFL, signal.SIG_IGN, None):
+            return False
+        self._alarm_previous = signal.signal(signal.SIGALRM, self._on_alarm)
+        self._link_held = signum
+        signal.setitimer(signal.ITIMER_REAL, LINK_RETRY)
+        return True
+
+    def _release_alarm(self) -> None:
+        """Give SIGALRM back as it was before `_hold_for_link`."""
+        if self._alarm_previous is not _FREE:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, self._alarm_previous)
+            self._alarm_previous = _FREE
+
     def _on_alarm(self, signum: int, frame: FrameType | None) -> None:
         held = self._link_held
         if held is None or self._raised:
+            self._release_alarm()
             return
         if self._shield_depth:  # the shield will raise it
             self._link_held, self._held = None, held
+            self._release_alarm()
             return
         if in_link_exchange(frame):
             signal.setitimer(signal.ITIMER_REAL, LINK_RETRY)
             return
         self._link_held = None
         self._raised = True
+        self._release_alarm()
         raise StopSignal(held)
 
     def __enter__(self) -> StopSignals:
@@ -164,8 +187,6 @@ class StopSignals:
         if threading.current_thread() is threading.main_thread():
             for s in self.signums:
                 self._previous[s] = signal.signal(s, self._on_signal)
-            if _ALARM:
-                self._previous[signal.SIGALRM] = signal.signal(signal.SIGALRM, self._on_alarm)
             self._outer, _active = _active, self
         return self
 
@@ -174,9 +195,7 @@ class StopSignals:
         global _active
         if not self._previous:
             return
-        if _ALARM:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, self._previous.pop(signal.SIGALRM))
+        self._release_alarm()
         for s, handler in self._previous.items():
             signal.signal(s, signal.SIG_IGN if self.until_exit and self.received else handler)
         self._previous.clear()
