@@ -30,8 +30,8 @@ from microdex.station.sim import SimStage
 from microdex.station.transport import LineLink, TcpTransport
 
 CLI = [sys.executable, "-c", "from microdex.cli import app; app()"]
-# control period (s): at load 13 (two CPU-bound processes beside the suite on 2 cores) a
-# stop took up to 124 ms to arrive, and the link check measured 106 ms for a control tick
+# control period (s): at load 13 on 2 cores (CPU-bound processes beside the tests) a stop
+# took up to 124 ms to arrive, and the link check measured 106 ms for a control tick
 PERIOD = 0.2
 STREAMING = 8  # commands in the log before the signal: mid-stream, near full speed
 EMULATORS = {"mcs": McsEmulator, "mcs2": Mcs2Emulator}
