@@ -23,7 +23,14 @@ import numpy as np
 import pytest
 from station_contract import smooth_plan
 
-from microdex.station import ExecutionFault, Executor, SimController, Station, read_log
+from microdex.station import (
+    ExecutionFault,
+    Executor,
+    ManualClock,
+    SimController,
+    Station,
+    read_log,
+)
 from microdex.station.emulators import LineServer, Mcs2Emulator, McsEmulator
 from microdex.station.signals import StopSignal, StopSignals, exit_code, shielded
 from microdex.station.sim import SimStage
@@ -281,7 +288,7 @@ def test_sigalrm_in_use_elsewhere_is_left_alone() -> None:
 
 def test_a_signal_during_another_faults_stop_path_waits_for_it(tmp_path: Path) -> None:
     # a Ctrl-C pressed while a fault's stop is under way does not cut the stop short
-    ctrl = SimController(6, referenced=True, seed=1)
+    ctrl = SimController(6, referenced=True, seed=1, clock=ManualClock())  # exact, fast
     station = Station([(SimStage(ctrl), c) for c in range(6)])
     stop_all = station.stop_all
 
@@ -295,7 +302,7 @@ def test_a_signal_during_another_faults_stop_path_waits_for_it(tmp_path: Path) -
         if k == 10:
             raise RuntimeError("camera unplugged")
 
-    ex = Executor(station, period=PERIOD, log_path=tmp_path / "r.jsonl", on_tick=on_tick)
+    ex = Executor(station, period=0.01, log_path=tmp_path / "r.jsonl", on_tick=on_tick)
     with StopSignals() as guard, pytest.raises(ExecutionFault, match="camera unplugged"):
         ex.run(*smooth_plan(1.0, 101, amplitude=50e-6))
     assert guard.names() == ["SIGINT"]
