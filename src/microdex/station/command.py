@@ -3,15 +3,17 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, NoReturn
 
 import numpy as np
 import typer
 
 from microdex.errors import MicrodexError
 from microdex.station.errors import StationError
+from microdex.station.signals import StopSignals, describe_interrupt, exit_code, shielded
 
 
 def load_plan(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -54,11 +56,29 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
         log: LogOpt = None, period: PeriodOpt = 0.01,
         calibration: CalibrationOpt = None, realtime: RealtimeOpt = False,
         seed: SeedOpt = 0) -> None:
-    """Execute a plan on a station; exit 1 on a run fault, 2 on bad input."""
+    """Execute a plan on a station; exit 1 on a run fault, 2 on bad input.
+
+    SIGINT, SIGTERM, SIGHUP: every axis stopped, log completed, exit 130, 143, 129.
+    """
+    with StopSignals(until_exit=True) as signals:
+        try:
+            _execute(plan_path, station, dry_run, log, period, calibration, realtime, seed,
+                     signals)
+        except KeyboardInterrupt as e:  # one that came after the station was closed
+            typer.echo(f"error: {describe_interrupt(e)}", err=True)
+            raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
+        except typer.Exit as e:  # a signal sets the status, whatever else went wrong
+            raise typer.Exit(signals.exit_code or e.exit_code) from None
+
+
+def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, period: float,
+             calibration: Path | None, realtime: bool, seed: int, signals: StopSignals) -> None:
+    """The work of `run`, under its signal handling."""
     from microdex.station.clock import ManualClock
     from microdex.station.executor import ExecutionFault, Executor
     from microdex.station.station import station_from_url
 
+    st = None
     try:
         t, base = load_plan(plan_path)
         cal = None
@@ -67,43 +87,65 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
 
             cal = load_calibration(calibration)
     except (MicrodexError, OSError) as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(2) from None
+        _fail(signals, e, 2)
     try:
-        clock = ManualClock() if station == "sim" and not realtime else None
-        st = station_from_url(station, calibration=cal, clock=clock, seed=seed)
-    except StationError as e:
-        typer.echo(f"error: {e}", err=True)
-        raise typer.Exit(1) from None
-    try:
+        try:
+            clock = ManualClock() if station == "sim" and not realtime else None
+            st = station_from_url(station, calibration=cal, clock=clock, seed=seed)
+        except StationError as e:
+            _fail(signals, e, 1)
         ex = Executor(st, period=period, log_path=log)
         try:
             traj = ex.prepare(t, base)
         except MicrodexError as e:
-            typer.echo(f"error: {e}", err=True)
-            raise typer.Exit(2) from None
+            _fail(signals, e, 2)
         if dry_run:
+            signals.check()
             typer.echo(f"plan valid for {station}: {traj.t.size} samples over "
                        f"{traj.duration:.3f} s")
             return
         try:
             if station == "sim" and _has_scene(plan_path):
                 _run_twin(plan_path, st, period, log)
+                signals.check()
                 return
             result = ex.run(traj)
         except ExecutionFault as e:
+            signals.acknowledge()  # the axes are stopped and the log complete: report
             typer.echo(e.result.summary(), err=False)
             typer.echo(f"error: {e}", err=True)
             raise typer.Exit(1) from None
         except MicrodexError as e:
-            typer.echo(f"error: {e}", err=True)
-            raise typer.Exit(1) from None
+            _fail(signals, e, 1)
+        signals.check()
         typer.echo(result.summary())
+    except KeyboardInterrupt as e:  # a signal outside the executor's own stop path
+        with shielded():
+            failures = [] if st is None else st.stop_all()
+        failed = f"; stop failed: {', '.join(failures)}" if failures else ""
+        typer.echo(f"error: {describe_interrupt(e)}{failed}", err=True)
+        raise typer.Exit(exit_code(signal.SIGINT)) from None
     finally:
-        try:
-            st.close()
-        except Exception as e:  # closing must not hide the run's outcome
-            print(f"warning: closing the station failed: {e}", file=sys.stderr)
+        with shielded():
+            _close(st)
+
+
+def _fail(signals: StopSignals, error: Exception, code: int) -> NoReturn:
+    """One line on stderr and exit `code` — or, if a signal came meanwhile (held through a
+    controller exchange), raise it first: the interruption is what to report."""
+    signals.check()
+    typer.echo(f"error: {error}", err=True)
+    raise typer.Exit(code) from None
+
+
+def _close(st: Any) -> None:
+    """Close the station; a failure is a warning, never hiding the run's outcome."""
+    if st is None:
+        return
+    try:
+        st.close()
+    except Exception as e:
+        print(f"warning: closing the station failed: {e}", file=sys.stderr)
 
 
 def _has_scene(plan_path: Path) -> bool:
