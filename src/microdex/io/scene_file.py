@@ -15,6 +15,7 @@ from microdex.model import (
     ContactParams,
     DesignRange,
     Finger,
+    ModelOptions,
     Scene,
     StageLimits,
     StationLayout,
@@ -78,6 +79,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "park_distance": Key("length"),
         "clearance": Key("length"),
     },
+    "model": {"fibre": Key("text")},
 }
 REQUIRED_SECTIONS = ("object", "fingers", "contact")
 SHAPES = ("square", "rectangle", "polygon")
@@ -185,6 +187,7 @@ def scene_from_dict(data: Mapping[str, Any], extra_sections: tuple[str, ...] = (
         station=StationLayout(**layout),
         design_range=DesignRange(**d) if d else None,
         object_x=o.get("x", 0.0),
+        model=ModelOptions(**_section(data, "model")),
     )
 
 
@@ -263,6 +266,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
             "clearance": format_si(scene.station.clearance, "length"),
         },
     }
+    out["model"] = {"fibre": scene.model.fibre}
     if scene.design_range is not None:
         out["design"] = {
             "side_min": format_si(scene.design_range.side_min, "length"),

@@ -2,9 +2,11 @@
 
 from microdex.model.body import Body
 from microdex.model.parts import (
+    FIBRE_LAWS,
     ContactParams,
     DesignRange,
     Finger,
+    ModelOptions,
     StageLimits,
     StationLayout,
     Substrate,
@@ -14,11 +16,13 @@ from microdex.model.pose import Pose
 from microdex.model.scene import FINGER_COUNT, Scene
 
 __all__ = [
+    "FIBRE_LAWS",
     "FINGER_COUNT",
     "Body",
     "ContactParams",
     "DesignRange",
     "Finger",
+    "ModelOptions",
     "Pose",
     "Scene",
     "StageLimits",

@@ -106,6 +106,21 @@ class Task:
                              "must be in (0, 90 deg]: supports limit a grasp to about pi/2")
 
 
+FIBRE_LAWS = ("linear", "elastica")
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """Choices of the physical model: the fibre's force law, "linear" (Euler-Bernoulli,
+    eq. (1)) or "elastica" (large deflection, `microdex.mechanics.elastica`)."""
+
+    fibre: str = "linear"
+
+    def __post_init__(self) -> None:
+        if self.fibre not in FIBRE_LAWS:
+            raise InputError("model.fibre", self.fibre, f"must be one of {', '.join(FIBRE_LAWS)}")
+
+
 REPEATABILITY_SIGMAS = 4.0
 """A datasheet repeatability spans this many standard deviations of the positioning error
 (ISO 230-2: unidirectional repeatability R = 4 s; VDI/DGQ 3441 uses 6 s)."""

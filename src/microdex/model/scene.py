@@ -9,6 +9,7 @@ from microdex.model.parts import (
     ContactParams,
     DesignRange,
     Finger,
+    ModelOptions,
     StageLimits,
     StationLayout,
     Substrate,
@@ -21,7 +22,8 @@ FINGER_COUNT = 3
 
 @dataclass(frozen=True)
 class Scene:
-    """The object, the three identical fingers, contacts, substrate, stages and the task."""
+    """The object, the three identical fingers, contacts, substrate, stages, the task and the
+    choices of the physical model."""
 
     body: Body
     finger: Finger = field(default_factory=Finger)
@@ -32,6 +34,7 @@ class Scene:
     station: StationLayout = field(default_factory=StationLayout)
     design_range: DesignRange | None = None
     object_x: float = 0.0
+    model: ModelOptions = field(default_factory=ModelOptions)
 
     @property
     def initial_pose(self) -> Pose:

@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from microdex.design import rules
 from microdex.errors import PlanningError
-from microdex.mechanics import root_stress, stiffness
+from microdex.mechanics.fibre import scene_fibre_law
 from microdex.model import Scene, Task
 from microdex.planning.checks import Check
 from microdex.planning.plan import Phase, Plan, Samples
@@ -77,7 +77,8 @@ def _refuse_impossible(scene: Scene, task: Task) -> None:
                                 "friction cone (6)-(7)")
     n_grasp = grasp_force(scene, task)
     peak = math.hypot(n_grasp, scene.substrate_pull_off() / 2)
-    sigma = root_stress(peak, f)
+    law = scene_fibre_law(scene)
+    sigma = float(law.root_stress(law.bending(peak)))
     if sigma > f.yield_strength:
         raise PlanningError("grasp force", "(13a)", f"grasp force {peak * 1e6:.4g} µN stresses "
                             f"the fibre to {sigma / 1e9:.3g} GPa, above R_e = "
@@ -142,6 +143,7 @@ def _checks(scene: Scene, task: Task, seq: Sequence, s: Samples, phases: list[Ph
     width = float(scene.body.edge_lengths[0])
     pull_off = scene.substrate_pull_off()
     fmag = np.hypot(s.force[..., 0], s.force[..., 1])
+    law = scene_fibre_law(scene)
     held_mask = _in(phases, s.t, ("rotate", "regrasp", "translate"))
     normal, tangential = _split(s)
     touching = np.isfinite(s.contact_point[..., 0])
@@ -167,8 +169,9 @@ def _checks(scene: Scene, task: Task, seq: Sequence, s: Samples, phases: list[Ph
         Check("regrasp friction cone", "(5)", float(cone[reg].max(initial=0.0)), mu),
         Check("regrasp force peak below F_grasping", "IV.D",
               float(fmag[reg].max(initial=0.0)), seq.grasp_force, "N"),
-        Check("fibre stress", "(13a)", root_stress(float(fmag.max()), f), f.yield_strength, "Pa"),
-        Check("bending", "(13b)", float(fmag.max()) / stiffness(f), width / 2, "m"),
+        Check("fibre stress", "(13a)", float(law.root_stress(law.bending(float(fmag.max())))),
+              f.yield_strength, "Pa"),
+        Check("bending", "(13b)", float(law.bending(float(fmag.max()))), width / 2, "m"),
         Check("support clearance", "", seq.support_gap, 0.0, "m", False),
         Check("substrate clearance", "", float(corners[held_mask].min(initial=np.inf))
               - scene.substrate.level, 0.0, "m", False),

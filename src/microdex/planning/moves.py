@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 
 from microdex.errors import PlanningError
 from microdex.mechanics import outward_normals, stiffness
+from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
 from microdex.model import Scene
 from microdex.planning.grasp import (
     grasp_direction,
@@ -68,6 +69,7 @@ class Geometry:
     vertices: Array
     normals: Array  # (k, 2) outward edge normals, object frame
     offsets: Array  # (k,) each edge's distance from the centre along its normal
+    law: FibreLaw  # the fibre's force law: bending <-> force (k is its small-load stiffness)
 
     @classmethod
     def of(cls, scene: Scene) -> Geometry:
@@ -79,7 +81,15 @@ class Geometry:
         return cls(width=float(b.edge_lengths[0]), half_height=float(b.edge_lengths[1]) / 2,
                    radius=scene.finger.radius, k=stiffness(scene.finger),
                    gap=scene.station.clearance, level=scene.substrate.level, vertices=b.points,
-                   normals=normals, offsets=np.einsum("kj,kj->k", b.points, normals))
+                   normals=normals, offsets=np.einsum("kj,kj->k", b.points, normals),
+                   law=scene_fibre_law(scene))
+
+    def spring_force(self, bending: Array) -> Array:
+        """Force vectors (..., 2) of bending vectors (..., 2) under the fibre law."""
+        mag = np.hypot(bending[..., 0], bending[..., 1])
+        ratio = np.divide(self.law.force(mag), mag, out=np.full_like(mag, self.k),
+                          where=mag > 0)
+        return np.asarray(ratio[..., None] * bending)
 
 
 def _fill(n: int, state: State) -> tuple[Array, Array, Array]:
@@ -103,7 +113,7 @@ def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: 
     off = (bending < 0)[:, None]
     contact[:, grip.left] = np.where(off, np.nan, world[:, 2])
     contact[:, grip.right] = np.where(off, np.nan, world[:, 3])
-    f = rotate(pose, (g.k * np.maximum(bending, 0.0))[:, None]
+    f = rotate(pose, g.law.force(np.maximum(bending, 0.0))[:, None]
                * grasp_direction(g.width, y_left, y_right))
     force[:, grip.left] = f
     force[:, grip.right] = -f
@@ -215,6 +225,9 @@ def lift(g: Geometry, state: State, height: float, pull_off: float
     grip = state.grip
     assert grip is not None
     detach = pull_off / (2 * g.k)
+    for _ in range(8):  # the y bending whose force (on the squeezed fibre) is half the pull-off
+        total = math.hypot(grip.bending, detach)
+        detach = pull_off / 2 * total / float(g.law.force(total))
     if detach >= height:
         raise PlanningError("lift", "(2)", f"lift height {height * 1e6:.4g} µm is below the "
                             f"{detach * 1e6:.4g} µm of bending that detaches the object")
@@ -223,8 +236,11 @@ def lift(g: Geometry, state: State, height: float, pull_off: float
     base, contact, force = _fill(len(s), state)
     yl, yr = np.full_like(s, grip.y_left), np.full_like(s, grip.y_right)
     grasp_samples(g, pose, grip, yl, yr, np.full_like(s, grip.bending), base, contact, force)
-    base[:, [grip.left, grip.right], 1] += (s * detach)[:, None]
-    force[:, [grip.left, grip.right], 1] += (g.k * s * detach)[:, None]
+    for i in (grip.left, grip.right):  # each fibre's bending: its squeeze plus the lift's
+        bend = force[:, i] / max(float(g.law.force(grip.bending)), 1e-30) * grip.bending
+        bend[:, 1] += s * detach
+        force[:, i] = g.spring_force(bend)
+        base[:, i, 1] += s * detach
     pull = Segment("lift", s, pose, base, contact, force, _touching(contact))
     # detached: the springs relax, the object sits at the bases' height and follows them
     up = state.pose.copy()
@@ -279,7 +295,7 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     for j, i in enumerate(fingers):
         on = touching[:, j]
         contact[:, i] = np.where(on[:, None], cw[:, j], np.nan)
-        force[:, i] = np.where(on[:, None], g.k * (base[:, i] - tips[:, j]), 0.0)
+        force[:, i] = np.where(on[:, None], g.spring_force(base[:, i] - tips[:, j]), 0.0)
     seg = Segment(phase, s, pose, base, contact, force, _touching(contact),
                   (lead + 1,) if detaching else ())
     return seg, base[-1].copy()

@@ -74,9 +74,9 @@ class _Planner:
         self.layout = scene.station
         self.pull_off = scene.substrate_pull_off()
         self.grasp_force = grasp_force(scene, task)
-        self.eps_grasp = self.grasp_force / self.g.k
-        self.eps_rot = task.rotation_force / self.g.k
-        self.eps_release = min(task.release_force, task.rotation_force) / self.g.k
+        self.eps_grasp = float(self.g.law.bending(self.grasp_force))  # fibre law, (1)
+        self.eps_rot = float(self.g.law.bending(task.rotation_force))
+        self.eps_release = float(self.g.law.bending(min(task.release_force, task.rotation_force)))
         self.steps = rotation_steps(task.rotation, task.max_rotation_step)
         circum = scene.body.circumradius
         self.lift_height = (self.g.level + circum + self.layout.clearance) - \
@@ -379,7 +379,7 @@ class _Planner:
         grip = state.grip
         assert grip is not None
         g, mu = self.g, self.scene.contact.friction
-        n_force = g.k * grip.bending
+        n_force = float(g.law.force(grip.bending))
         t_slip = mu * n_force
         # each fibre slides from its own contact (rolling has moved the contacts along
         # the edges) to just above the substrate
@@ -406,15 +406,15 @@ class _Planner:
         out = grip.bending + g.gap
         s = path_samples(sample_count(out, 0.0, STEP, ANGLE_STEP))
         pose, base, contact, force = _at_rest(state, len(s))
-        normal = g.k * np.maximum(grip.bending - s * out, 0.0)
+        normal = g.law.force(np.maximum(grip.bending - s * out, 0.0))
         on = normal > 0
         for i, on_left in ((grip.left, True), (grip.right, False)):
             nx = self.outward(state.pose, on_left)[0]
             base[:, i, 0] += nx * s * out
             contact[:, i, 0] = np.where(on, state.pose[0] + nx * g.width / 2, np.nan)
             # friction stays at its slip limit while the fibre relaxes down the edge
-            contact[:, i, 1] = np.where(on, self.slide_end - mu * (grip.bending - normal / g.k),
-                                        np.nan)
+            contact[:, i, 1] = np.where(
+                on, self.slide_end - mu * (grip.bending - g.law.bending(normal)), np.nan)
             force[:, i, 0] = -nx * normal
             force[:, i, 1] = -mu * normal
         return Segment("release", s, pose, base, contact, force, (grip.left + 1, grip.right + 1))

@@ -14,7 +14,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from microdex.errors import InputError
-from microdex.mechanics import outward_normals, root_stress, stiffness
+from microdex.mechanics import outward_normals
+from microdex.mechanics.fibre import FibreLaw, fibre_law
 from microdex.model import FINGER_COUNT, Finger, StationLayout
 
 EventDict = dict[str, Any]
@@ -27,19 +28,21 @@ def _rising(flag: NDArray[np.bool_]) -> NDArray[np.intp]:
 
 def load_events(
     t: NDArray[np.float64], base: NDArray[np.float64], tip: NDArray[np.float64],
-    finger: Finger, edge: float,
+    finger: Finger, edge: float, law: FibreLaw | None = None,
 ) -> list[EventDict]:
     """`overload` when the root stress reaches R_e (eq. (13a)) and `over_bending` when the
-    bending |B - F| exceeds L/2 (eq. (13b)), per finger."""
+    bending |B - F| exceeds L/2 (eq. (13b)), per finger. The stress is the fibre law's
+    (`law`, linear by default): with the elastica the lever arm is H less the tip's rise."""
     out: list[EventDict] = []
     bend = np.hypot(*(base - tip).transpose(2, 0, 1))  # (N, 3)
-    k = stiffness(finger)
-    sigma: NDArray[np.float64] = np.asarray(root_stress(k * bend, finger))  # linear in F
+    law = law or fibre_law(finger)
+    force = law.force(bend)
+    sigma = law.root_stress(bend)
     for i in range(bend.shape[1]):
         for j in _rising(sigma[:, i] >= finger.yield_strength):
             out.append({"t": float(t[j]), "kind": "overload", "finger": i + 1,
                         "stress": float(sigma[j, i]), "yield": finger.yield_strength,
-                        "force": float(k * bend[j, i])})
+                        "force": float(force[j, i])})
         for j in _rising(bend[:, i] > edge / 2):
             out.append({"t": float(t[j]), "kind": "over_bending", "finger": i + 1,
                         "bending": float(bend[j, i]), "limit": edge / 2})

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 from microdex.mechanics import stiffness
+from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
 from microdex.model import FINGER_COUNT, Scene
 
 
@@ -33,6 +34,12 @@ class Geometry:
     length: tuple[float, ...]  # edge lengths
     lref: float  # reference length (circumradius) for scaling torques and angles
     edge_min: float  # shortest edge, the L of eq. (13b)
+    law: FibreLaw  # the fibre's force law (linear eq. (1) or the elastica)
+
+    @property
+    def linear(self) -> bool:
+        """Is the fibre a linear spring (f = k d)?"""
+        return self.law.table is None
 
     @property
     def n_edges(self) -> int:
@@ -75,6 +82,7 @@ def geometry_of(scene: Scene, pull_off: tuple[float, ...] | None = None) -> Geom
         length=tuple(ln),
         lref=scene.body.circumradius,
         edge_min=min(ln),
+        law=scene_fibre_law(scene),
     )
 
 

@@ -150,7 +150,7 @@ def simulate_bases(
     bb = np.asarray(rec.base).reshape(n, FINGER_COUNT, 2)
     tip = np.asarray(rec.tip).reshape(n, FINGER_COUNT, 2)
     raw = list(rec.events)
-    raw += load_events(tt, bb, tip, sc.finger, g.edge_min)
+    raw += load_events(tt, bb, tip, sc.finger, g.edge_min, g.law)
     raw += travel_events(tt, bb, sc.stages.travel)
     raw += substrate_events(tt, bb, tip, sc.finger.radius, g.level)
     if sups is not None:

@@ -5,6 +5,9 @@ Generalises the paper's P = -K^-1 F_ext, eq. (20): the finger springs f_i = k (B
 abscissa follows s = s0 - R_d (theta - theta0) (the drift of eq. (6)); sliding tips add
 their abscissa as an unknown and the equation T = sigma mu (N + A_fo).
 
+With the elastica (`Geometry.law`) the springs are f_i = F(|d_i|) d_i / |d_i| with the
+tangent stiffness of the tabulated law in the Jacobian; the linear law keeps f = k d.
+
 Unknowns (at most 3 + 3): the pose (x, y, theta) when lifted, x alone when sliding on the
 substrate, nothing when stuck to it, plus s_i per sliding finger. The Jacobian is analytic.
 Pure-Python floats: at this size NumPy's call overhead costs more than the arithmetic.
@@ -59,6 +62,7 @@ def evaluate(
     friction limit when sliding; T - sigma mu (N + A_fo) per sliding finger.
     """
     k, rd, lref = g.k, g.radius, g.lref
+    linear, spring = g.linear, g.law.spring
     nf = len(modes.fingers)
     sol = Sol(x, y, th, nf)
     c, s_ = math.cos(th), math.sin(th)
@@ -96,7 +100,11 @@ def evaluate(
             ux, uy = g.vx[e] + si * ox, g.vy[e] + si * oy
         rx, ry = c * ux - s_ * uy, s_ * ux + c * uy  # contact point relative to the centre
         tipx, tipy = x + rx + rd * nwx, y + ry + rd * nwy
-        fx, fy = k * (base[2 * i] - tipx), k * (base[2 * i + 1] - tipy)  # eq. (1)
+        bx, by = base[2 * i] - tipx, base[2 * i + 1] - tipy  # the bending
+        if linear:
+            fx, fy, ka, kc = k * bx, k * by, k, 0.0  # eq. (1)
+        else:
+            fx, fy, ka, kc = spring(bx, by)  # tangent stiffness ka I + kc b b^T
         sol.s[i] = si
         sol.fx[i], sol.fy[i] = fx, fy
         sol.cx[i], sol.cy[i] = x + rx, y + ry
@@ -112,29 +120,32 @@ def evaluate(
                 sg = fm.sigma
                 slip_rows.append(sol.T[i] - sg * mu * (sol.N[i] + g.pull_off[i]))
             continue
-        # derivatives (df_x, df_y, dr_x, dr_y) by each variable
+        # derivatives (df_x, df_y, dr_x, dr_y) by each variable; df = -K dtip
+        kxx, kxy, kyy = ka + kc * bx * bx, kc * bx * by, ka + kc * by * by
         derivs: list[tuple[int, float, float, float, float]] = []
         if lifted:
-            derivs.append((0, -k, 0.0, 0.0, 0.0))
-            derivs.append((1, 0.0, -k, 0.0, 0.0))
+            derivs.append((0, -kxx, -kxy, 0.0, 0.0))
+            derivs.append((1, -kxy, -kyy, 0.0, 0.0))
             # theta, scaled: d/d(theta*lref)
             if on_vertex:  # the vertex turns with the object, phi does not
-                dfx, dfy = -k * (-ry), -k * rx
+                dtx, dty = -ry, rx
                 drx, dry = -ry, rx
             elif fm.mode == STICK:
-                dfx, dfy = -k * (-ry), -k * rx
+                dtx, dty = -ry, rx
                 drx, dry = -ry - rd * twx, rx - rd * twy
             else:
-                dfx, dfy = -k * (-ry + rd * twx), -k * (rx + rd * twy)
+                dtx, dty = -ry + rd * twx, rx + rd * twy
                 drx, dry = -ry, rx
+            dfx, dfy = -(kxx * dtx + kxy * dty), -(kxy * dtx + kyy * dty)
             derivs.append((2, dfx / lref, dfy / lref, drx / lref, dry / lref))
         elif sliding:
-            derivs.append((0, -k, 0.0, 0.0, 0.0))
+            derivs.append((0, -kxx, -kxy, 0.0, 0.0))
         if fm.mode == SLIP:
+            dfx, dfy = -(kxx * twx + kxy * twy), -(kxy * twx + kyy * twy)
             if on_vertex:  # d/d(R_d phi): the tip turns about the vertex
-                derivs.append((col_s[i], -k * twx, -k * twy, 0.0, 0.0))
+                derivs.append((col_s[i], dfx, dfy, 0.0, 0.0))
             else:
-                derivs.append((col_s[i], -k * twx, -k * twy, twx, twy))
+                derivs.append((col_s[i], dfx, dfy, twx, twy))
         for col, dfx, dfy, drx, dry in derivs:
             dw[0][col] += dfx
             dw[1][col] += dfy
@@ -177,16 +188,15 @@ def _eval_stick3(
     Same equations and Jacobian as the general path, written out for speed.
     """
     k, rd, lref = g.k, g.radius, g.lref
+    linear, spring = g.linear, g.law.spring
     nf = len(modes.fingers)
     sol = Sol(x, y, th, nf)
     c, s_ = math.cos(th), math.sin(th)
     sfx = sfy = stau = 0.0
-    j02 = j12 = j22 = 0.0
-    ncon = 0
+    j00 = j01 = j11 = j02 = j12 = j22 = 0.0
     for i, fm in enumerate(modes.fingers):
         if fm.mode != STICK:
             continue
-        ncon += 1
         e = fm.edge
         ox, oy = g.tx[e], g.ty[e]
         twx, twy = c * ox - s_ * oy, s_ * ox + c * oy
@@ -194,7 +204,11 @@ def _eval_stick3(
         ux, uy = g.vx[e] + si * ox, g.vy[e] + si * oy
         rx, ry = c * ux - s_ * uy, s_ * ux + c * uy
         tipx, tipy = x + rx + rd * twy, y + ry - rd * twx
-        fx, fy = k * (base[2 * i] - tipx), k * (base[2 * i + 1] - tipy)  # eq. (1)
+        bx, by = base[2 * i] - tipx, base[2 * i + 1] - tipy  # the bending
+        if linear:
+            fx, fy, ka, kc = k * bx, k * by, k, 0.0  # eq. (1)
+        else:
+            fx, fy, ka, kc = spring(bx, by)  # tangent stiffness ka I + kc b b^T
         sol.s[i] = si
         sol.fx[i], sol.fy[i] = fx, fy
         sol.cx[i], sol.cy[i] = x + rx, y + ry
@@ -205,16 +219,21 @@ def _eval_stick3(
         sfy += fy
         stau += rx * fy - ry * fx
         if jac:
-            j02 += k * ry
-            j12 -= k * rx
+            # df = -K dtip; a sticking tip moves as the material point: dtip/dth = (-ry, rx)
+            kxx, kxy, kyy = ka + kc * bx * bx, kc * bx * by, ka + kc * by * by
+            ktx, kty = kxy * rx - kxx * ry, kyy * rx - kxy * ry
+            j00 -= kxx
+            j01 -= kxy
+            j11 -= kyy
+            j02 -= ktx
+            j12 -= kty
             drx, dry = -ry - rd * twx, rx - rd * twy
-            j22 += drx * fy - dry * fx - k * (rx * rx + ry * ry)
+            j22 += drx * fy - dry * fx - rx * kty + ry * ktx
     res = [sfx, sfy, stau / lref]
     if not jac:
         return sol, res, []
-    kk = -k * ncon
     a, b = j02 / lref, j12 / lref
-    return sol, res, [[kk, 0.0, a], [0.0, kk, b], [a, b, j22 / (lref * lref)]]
+    return sol, res, [[j00, j01, a], [j01, j11, b], [a, b, j22 / (lref * lref)]]
 
 
 def _solve3(m: list[list[float]], r: list[float], scale: float) -> list[float] | None:
