@@ -1,7 +1,9 @@
-"""The solver's analytic Jacobian against finite differences, for every kind of unknown."""
+"""The solver's analytic Jacobian against finite differences, for every kind of unknown and
+both fibre laws (the elastica's tangent stiffness included)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,11 +12,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_sim_sequences import paper220
 
-from microdex.sim.geometry import geometry_of
+from microdex.model import ModelOptions
+from microdex.sim.geometry import Geometry, geometry_of
 from microdex.sim.solver import _eval_stick3, evaluate
 from microdex.sim.state import LIFTED, SLIDING, SLIP, STICK, STUCK, FingerMode, Modes
 
 G = geometry_of(paper220())
+G_ELASTICA = geometry_of(dataclasses.replace(paper220(), model=ModelOptions("elastica")))
 L = 220e-6
 
 
@@ -31,9 +35,10 @@ def modes_for(sub: int, kinds: tuple[int, int, int]) -> Modes:
 @given(sub=st.sampled_from([LIFTED, SLIDING, STUCK]),
        kinds=st.tuples(*[st.sampled_from([0, STICK, SLIP])] * 3),
        th=st.floats(-0.5, 0.5), jitter=st.lists(st.floats(-20e-6, 20e-6), min_size=6,
-                                                max_size=6))
+                                                max_size=6),
+       g=st.sampled_from([G, G_ELASTICA]))
 def test_jacobian_matches_finite_differences(sub: int, kinds: tuple[int, int, int], th: float,
-                                             jitter: list[float]) -> None:
+                                             jitter: list[float], g: Geometry) -> None:
     modes = modes_for(sub, kinds)
     base = [0.0, 250e-6, -120e-6, 120e-6, 120e-6, 110e-6]
     base = [b + j for b, j in zip(base, jitter, strict=True)]
@@ -49,7 +54,7 @@ def test_jacobian_matches_finite_differences(sub: int, kinds: tuple[int, int, in
             x, y, t = z[0], z[1], z[2]
         elif npose == 1:
             x = z[0]
-        _, r, _ = evaluate(G, modes, base, x, y, t, list(z[npose:]), False)
+        _, r, _ = evaluate(g, modes, base, x, y, t, list(z[npose:]), False)
         return np.asarray(r)
 
     x, y, t = modes.ax, modes.ay, modes.ath
@@ -57,7 +62,7 @@ def test_jacobian_matches_finite_differences(sub: int, kinds: tuple[int, int, in
         x, y, t = z0[0], z0[1], z0[2]
     elif npose == 1:
         x = z0[0]
-    _, r0, jm = evaluate(G, modes, base, x, y, t, list(z0[npose:]), True)
+    _, r0, jm = evaluate(g, modes, base, x, y, t, list(z0[npose:]), True)
     if not r0:
         return
     jac = np.asarray(jm)
@@ -73,12 +78,13 @@ def test_jacobian_matches_finite_differences(sub: int, kinds: tuple[int, int, in
 
 
 @settings(max_examples=20, deadline=None)
-@given(th=st.floats(-1.0, 1.0), x=st.floats(-10e-6, 10e-6), y=st.floats(100e-6, 140e-6))
-def test_fast_path_equals_general_path(th: float, x: float, y: float) -> None:
+@given(th=st.floats(-1.0, 1.0), x=st.floats(-10e-6, 10e-6), y=st.floats(100e-6, 140e-6),
+       g=st.sampled_from([G, G_ELASTICA]))
+def test_fast_path_equals_general_path(th: float, x: float, y: float, g: Geometry) -> None:
     modes = modes_for(LIFTED, (STICK, STICK, STICK))
     base = [0.0, 250e-6, -120e-6, 120e-6, 120e-6, 110e-6]
-    s1, r1, j1 = evaluate(G, modes, base, x, y, th, [], True)
-    s2, r2, j2 = _eval_stick3(G, modes, base, x, y, th, True)
+    s1, r1, j1 = evaluate(g, modes, base, x, y, th, [], True)
+    s2, r2, j2 = _eval_stick3(g, modes, base, x, y, th, True)
     assert r2 == pytest.approx(r1, rel=1e-12, abs=1e-20)
     assert np.asarray(j2) == pytest.approx(np.asarray(j1), rel=1e-12, abs=1e-12)
     assert s2.fx == pytest.approx(s1.fx)

@@ -1,0 +1,150 @@
+"""The large-deflection fibre law against an independent shooting solution, and its use by the
+simulator and the planner (issue 11, finding 1)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+from test_sim_sequences import paper220
+
+from microdex.errors import InputError
+from microdex.io import scene_from_dict, scene_to_dict
+from microdex.mechanics.beam import second_moment
+from microdex.mechanics.elastica import elastica
+from microdex.mechanics.fibre import elastica_state, fibre_law
+from microdex.model import Finger, ModelOptions, Scene
+from microdex.planning import plan
+from microdex.sim import simulate_plan
+
+FINGER = Finger()  # the paper's fibre: R_d 3.5 um, H_d 250 um, E 400 GPa
+EI = FINGER.young_modulus * second_moment(FINGER.radius)
+H = FINGER.length
+
+
+def shooting(alpha: float) -> tuple[float, float, float]:
+    """Reference elastica by shooting: theta'' = -alpha cos(theta) on s in [0, 1] (s = arc / H),
+    theta(0) = 0 and theta'(1) = 0 found by root finding on theta'(0). Returns the tip's
+    deflection / H, rise / H and slope (rad)."""
+
+    def rhs(_s: float, y: list[float]) -> list[float]:
+        th, dth, _w, _u = y
+        return [dth, -alpha * math.cos(th), math.sin(th), math.cos(th)]
+
+    def end(kappa0: float) -> tuple[float, float, float, float]:
+        sol = solve_ivp(rhs, (0.0, 1.0), [0.0, kappa0, 0.0, 0.0], rtol=1e-12, atol=1e-14,
+                        method="DOP853")
+        th, dth, w, u = sol.y[:, -1]
+        return th, dth, w, u
+
+    kappa0 = brentq(lambda k: end(k)[1], 0.0, alpha * 1.01, xtol=1e-15)  # theta'(0) <= alpha
+    th, _, w, u = end(kappa0)
+    return w, 1.0 - u, th
+
+
+def alpha_of(force: float) -> float:
+    return force * H * H / EI
+
+
+ALPHAS = np.linspace(0.1, 1.5, 15)
+
+
+@pytest.mark.parametrize("alpha", ALPHAS)
+def test_tabulated_law_matches_the_shooting_reference(alpha: float) -> None:
+    w, rise, _ = shooting(alpha)
+    law = fibre_law(FINGER, "elastica")
+    force = alpha * EI / (H * H)
+    bend = float(law.bending(force))
+    assert bend == pytest.approx(w * H, rel=1e-3)  # tip deflection within 0.1 %
+    assert abs(float(law.rise(bend)) - rise * H) < 0.05e-6  # tip rise within 0.05 um
+    assert float(law.force(w * H)) == pytest.approx(force, rel=1e-3)
+
+
+@pytest.mark.parametrize("alpha", [0.1, 0.6, 1.5, 4.0])
+def test_exact_elastica_matches_the_shooting_reference(alpha: float) -> None:
+    w, rise, slope = shooting(alpha)
+    e = elastica(alpha)
+    assert e.deflection == pytest.approx(w, rel=1e-8)
+    assert e.rise == pytest.approx(rise, rel=1e-6)
+    assert e.slope == pytest.approx(slope, rel=1e-8)
+
+
+def test_finding_1_numbers_of_the_paper_fibre() -> None:
+    lin, el = fibre_law(FINGER, "linear"), fibre_law(FINGER, "elastica")
+    assert alpha_of(450e-6) == pytest.approx(0.597, abs=1e-3)
+    assert float(lin.bending(450e-6)) == pytest.approx(49.72e-6, abs=0.01e-6)
+    assert float(el.bending(450e-6)) == pytest.approx(47.83e-6, abs=0.01e-6)  # +3.9 % linear
+    s = elastica_state(450e-6, FINGER)
+    assert s.rise * H == pytest.approx(5.56e-6, abs=0.01e-6)
+    assert math.degrees(s.slope) == pytest.approx(16.6, abs=0.05)
+    # holding the linear law's bending for 450 uN takes 469 uN
+    assert float(el.force(lin.bending(450e-6))) == pytest.approx(469.2e-6, abs=0.1e-6)
+    # DESIGN.md 5: +1.0 % at 225 uN, +17 % at 1 mN
+    err = [float(lin.bending(f) / el.bending(f)) - 1 for f in (225e-6, 1e-3)]
+    assert err[0] == pytest.approx(0.010, abs=0.001)
+    assert err[1] == pytest.approx(0.17, abs=0.01)
+
+
+def test_spring_tangent_stiffness_matches_finite_differences() -> None:
+    law = fibre_law(FINGER, "elastica")
+    d = np.array([41e-6, -17e-6])
+    _, _, a, c = law.spring(*d)
+    k_t = a * np.eye(2) + c * np.outer(d, d)
+    h = 1e-10
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = h
+        fd = (np.array(law.spring(*(d + e))[:2]) - np.array(law.spring(*(d - e))[:2])) / (2 * h)
+        assert fd == pytest.approx(k_t[:, j], rel=1e-6)
+
+
+def test_elastica_root_stress_uses_the_shortened_lever() -> None:
+    el = fibre_law(FINGER, "elastica")
+    bend = float(el.bending(450e-6))
+    lever = H - float(el.rise(bend))
+    expected = 450e-6 * lever * FINGER.radius / second_moment(FINGER.radius)
+    assert float(el.root_stress(bend)) == pytest.approx(expected, rel=1e-6)
+    assert lever == pytest.approx(H - 5.56e-6, abs=0.01e-6)
+
+
+def test_model_option_in_scene_files() -> None:
+    assert Scene(paper220().body).model.fibre == "linear"  # the default stays linear
+    d = scene_to_dict(paper220())
+    d["model"] = {"fibre": "elastica"}
+    assert scene_from_dict(d).model.fibre == "elastica"
+    assert scene_from_dict(scene_to_dict(scene_from_dict(d))).model.fibre == "elastica"
+    d["model"] = {"fibre": "spring"}
+    with pytest.raises(InputError, match=r"model\.fibre.*spring.*linear, elastica"):
+        scene_from_dict(d)
+
+
+def _squeeze_force(trace: object, phase: str) -> float:
+    """Largest finger force magnitude during the plan's phase `phase`."""
+    t, force = trace.t, trace.force  # type: ignore[attr-defined]
+    ph = next(p for p in trace.phases if p["name"] == phase)  # type: ignore[attr-defined]
+    m = (t >= ph["t_start"]) & (t <= ph["t_end"])
+    return float(np.hypot(force[m, :, 0], force[m, :, 1]).max())
+
+
+@pytest.fixture(scope="module")
+def scenes() -> dict[str, Scene]:
+    sc = paper220()
+    return {k: dataclasses.replace(sc, model=ModelOptions(k)) for k in ("linear", "elastica")}
+
+
+def test_simulated_grasp_follows_the_selected_law(scenes: dict[str, Scene]) -> None:
+    """The linear plan's squeeze (49.72 um of bending) takes 469 uN on elastica fibres; the
+    elastica planner bends them 47.83 um and the elastica simulation gives the 450 uN."""
+    linear_plan = plan(scenes["linear"])
+    lin = simulate_plan(linear_plan)
+    on_elastica = simulate_plan(linear_plan, scenes["elastica"])
+    assert _squeeze_force(lin, "grasp") == pytest.approx(450e-6, rel=1e-4)
+    assert _squeeze_force(on_elastica, "grasp") == pytest.approx(469.2e-6, rel=1e-3)
+    elastica_plan = plan(scenes["elastica"])
+    el = simulate_plan(elastica_plan)
+    assert _squeeze_force(el, "grasp") == pytest.approx(450e-6, rel=1e-4)
+    assert el.outcome.success and lin.outcome.success
