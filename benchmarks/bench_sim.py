@@ -3,6 +3,8 @@
 The sequence is the hand-written one of tests/test_sim_sequences.py (approach, pick-up,
 90 deg rotation, regrasp, 90 deg rotation, lowering, release, retract; 5 ms samples),
 so the benchmark does not depend on the planner. Target: under 100 ms per sequence.
+The planner's plan is also simulated with each fibre law ([model] fibre): the elastica's
+target is within 1.5x of the linear law's time.
 
     .venv/bin/python benchmarks/bench_sim.py [--repeat 15]
 """
@@ -10,6 +12,7 @@ so the benchmark does not depend on the planner. Target: under 100 ms per sequen
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import sys
 import time
@@ -21,6 +24,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from test_sim_sequences import paper220, paper_sequence  # noqa: E402
 
+from microdex.model import ModelOptions  # noqa: E402
 from microdex.sim import Perturbation, Trace, simulate_bases, simulate_plan  # noqa: E402
 
 
@@ -45,13 +49,17 @@ def main() -> None:
         return
     p = plan(scene)
     print(f"planner's paper_220 plan: {len(p.samples.t)} samples")
-    report("planned", args.repeat, lambda k: simulate_plan(p, seed=k))
+    lin = report("planned", args.repeat, lambda k: simulate_plan(p, seed=k))
     slip = Perturbation(friction=0.22)  # slips at the lift and runs on to the end
     report("planned, mu 0.22", args.repeat, lambda k: simulate_plan(p, perturb=slip, seed=k))
+    elastic = dataclasses.replace(scene, model=ModelOptions("elastica"))
+    pe = plan(elastic)
+    el = report("planned, elastica", args.repeat, lambda k: simulate_plan(pe, seed=k))
+    print(f"  elastica / linear time: {el / lin:.2f} (target <= 1.5)")
 
 
-def report(name: str, repeat: int, sim: Callable[[int], Trace]) -> None:
-    """Time `repeat` runs and print the median, the rate and the outcome."""
+def report(name: str, repeat: int, sim: Callable[[int], Trace]) -> float:
+    """Time `repeat` runs, print the median, the rate and the outcome; return the median."""
     times = []
     tr = None
     for k in range(repeat):
@@ -63,6 +71,7 @@ def report(name: str, repeat: int, sim: Callable[[int], Trace]) -> None:
     print(f"  {name:20s} median {med * 1e3:7.1f} ms  min {min(times) * 1e3:7.1f} ms  "
           f"{len(tr.t) / med:9.0f} samples/s  events {len(tr.events):3d}  "
           f"outcome {'success' if tr.outcome.success else tr.outcome.cause}")
+    return med
 
 
 if __name__ == "__main__":

@@ -94,10 +94,11 @@ def elastica(alpha: float) -> ElasticaState:
 
 @dataclass(frozen=True)
 class ElasticaTable:
-    """The elastica on a uniform grid of the deflection ratio rho = deflection / H.
+    """The elastica on a uniform grid of z = rho^2, rho = deflection / H (q and the rise are
+    even in rho, smooth in z, and z needs no square root in the solver's loop).
 
     At each node: q = alpha / (3 rho) (the stiffening over the linear law, 1 at rest), the
-    tip rise / H, and their derivatives by rho, for cubic Hermite interpolation.
+    tip rise / H, and their derivatives by z, for cubic Hermite interpolation.
     """
 
     step: float
@@ -107,29 +108,30 @@ class ElasticaTable:
     drise: tuple[float, ...]
 
     @property
-    def rho_max(self) -> float:
-        """Largest tabulated deflection ratio."""
+    def z_max(self) -> float:
+        """Largest tabulated z = (deflection / H)^2."""
         return self.step * (len(self.q) - 1)
 
 
 @lru_cache(maxsize=1)
-def elastica_table(step: float = 0.0025) -> ElasticaTable:
+def elastica_table(step: float = 0.002) -> ElasticaTable:
     """Tabulate the exact elastica from rest to tip slope asin(P_MAX) (Newton per node)."""
     i0m, i1m, _, _ = _integrals(np.array([P_MAX]))
-    rho = np.arange(0.0, float(i1m[0] / i0m[0]), step)
+    z = np.arange(0.0, float(i1m[0] / i0m[0]) ** 2, step)
+    rho = np.sqrt(z)
     p = np.clip(1.5 * rho, 0.0, P_MAX)
     for _ in range(50):  # Newton on rho(p) = I1 / I0 at every node at once
         i0, i1, di0, di1 = _integrals(p)
         dr = (di1 * i0 - i1 * di0) / (i0 * i0)
         p = np.clip(p - (i1 / i0 - rho) / dr, 0.0, P_MAX)
     i0, i1, di0, di1 = _integrals(p)
-    dr = (di1 * i0 - i1 * di0) / (i0 * i0)  # d rho / d p
-    # q = 2 p I0^3 / (3 I1); at rest q = 1, dq/drho = 0 (q is even in rho)
+    dz = 2 * rho * (di1 * i0 - i1 * di0) / (i0 * i0)  # d z / d p
+    # q = 2 p I0^3 / (3 I1); at rest q = 1 + 36/35 z + ... and the rise 3/5 z + ...
     with np.errstate(invalid="ignore", divide="ignore"):
         q = np.where(p > 0, 2 * p * i0**3 / (3 * i1), 1.0)
         dqdp = (2 * i0**3 + 6 * p * i0 * i0 * di0) / (3 * i1) - q * di1 / i1
-        dq = np.where(p > 0, dqdp / dr, 0.0)
+        dq = np.where(p > 0, dqdp / dz, 36 / 35)
+        drise = np.where(p > 0, di0 / (i0 * i0) / dz, 3 / 5)
     rise = 1 - 1 / i0
-    drise = di0 / (i0 * i0) / dr
     return ElasticaTable(step, tuple(q.tolist()), tuple(dq.tolist()), tuple(rise.tolist()),
                          tuple(drise.tolist()))

@@ -4,14 +4,14 @@ A fibre bent in the plane by the vector d = B - F (base minus tip centre) pushes
 f = F(|d|) d / |d|: the load and the deflection of an isotropic fibre lie in one plane through
 its axis. The linear law is F = k |d|, k = 3 EI / H^3 (eq. (1)); the elastica
 (`microdex.mechanics.elastica`, load at the fibre's end, perpendicular to its axis) is
-F = k q(rho) |d| with rho = |d| / H, q >= 1 interpolated (cubic Hermite) in a table of exact
+F = k q |d| with q >= 1 interpolated (cubic Hermite in z = (|d| / H)^2) in a table of exact
 solutions. The tip then rises by the table's rise: the root's lever arm is H minus it.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,30 +21,24 @@ from microdex.mechanics.beam import second_moment, stiffness
 from microdex.mechanics.elastica import ElasticaState, ElasticaTable, elastica, elastica_table
 from microdex.model import FIBRE_LAWS, Finger, Scene
 
+Cubic = tuple[float, float, float, float]
 
-def _hermite(values: tuple[float, ...], slopes: tuple[float, ...], step: float,
-             x: float) -> tuple[float, float]:
-    """Cubic Hermite interpolation of tabulated values and slopes at x >= 0 (value, slope);
-    beyond the table, the last node's tangent line."""
-    n = len(values) - 1
-    j = int(x / step)
-    if j >= n:
-        return values[n] + slopes[n] * (x - n * step), slopes[n]
-    u = x / step - j
-    y0, y1 = values[j], values[j + 1]
-    m0, m1 = slopes[j] * step, slopes[j + 1] * step
-    u2 = u * u
-    u3 = u2 * u
-    y = (2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * m0 + (-2 * u3 + 3 * u2) * y1 \
-        + (u3 - u2) * m1
-    dy = ((6 * u2 - 6 * u) * y0 + (3 * u2 - 4 * u + 1) * m0 + (-6 * u2 + 6 * u) * y1
-          + (3 * u2 - 2 * u) * m1) / step
-    return y, dy
+
+def cubic_pieces(values: tuple[float, ...], slopes: tuple[float, ...],
+                 step: float) -> tuple[Cubic, ...]:
+    """Per-interval coefficients (c0..c3, in u = (x - x_j) / step) of the cubic Hermite
+    interpolant of tabulated values and slopes."""
+    out = []
+    for j in range(len(values) - 1):
+        y0, y1, m0, m1 = values[j], values[j + 1], slopes[j] * step, slopes[j + 1] * step
+        out.append((y0, m0, 3 * (y1 - y0) - 2 * m0 - m1, 2 * (y0 - y1) + m0 + m1))
+    return tuple(out)
 
 
 def _hermite_np(values: tuple[float, ...], slopes: tuple[float, ...], step: float,
                 x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """`_hermite` for an array of x >= 0: (values, slopes)."""
+    """Cubic Hermite interpolation at an array of x >= 0: (values, slopes); beyond the
+    table, the last node's tangent line."""
     v, m = np.asarray(values), np.asarray(slopes) * step
     n = len(v) - 1
     j = np.minimum((x / step).astype(int), n - 1)
@@ -68,20 +62,30 @@ class FibreLaw:
     length: float
     radius: float
     table: ElasticaTable | None
+    pieces: tuple[Cubic, ...] = ()  # the table's q as cubic pieces, for `spring`
 
     def spring(self, dx: float, dy: float) -> tuple[float, float, float, float]:
         """Force (fx, fy) of the bending d = (dx, dy) and its tangent stiffness
-        df/dd = a I + c d d^T, returned as (fx, fy, a, c). Pure floats: the solver's hot path."""
+        df/dd = a I + c d d^T, returned as (fx, fy, a, c). Pure floats: the solver's hot path
+        (f = k q(z) d with z = |d|^2 / H^2, so c = 2 k q'(z) / H^2)."""
+        k = self.k
         t = self.table
         if t is None:
-            k = self.k
             return k * dx, k * dy, k, 0.0
-        h = self.length
-        r = math.sqrt(dx * dx + dy * dy) / h
-        q, dq = _hermite(t.q, t.dq, t.step, r)
-        a = self.k * q
-        c = self.k * dq / (r * h * h) if r > 0 else 0.0
-        return a * dx, a * dy, a, c
+        inv_h2 = 1.0 / (self.length * self.length)
+        x = (dx * dx + dy * dy) * inv_h2 / t.step
+        j = int(x)
+        pieces = self.pieces
+        if j < len(pieces):
+            c0, c1, c2, c3 = pieces[j]
+            u = x - j
+            q = c0 + u * (c1 + u * (c2 + u * c3))
+            dq = (c1 + u * (2 * c2 + 3 * u * c3)) / t.step
+        else:  # beyond the table (tip slope over 82 deg): its last tangent
+            dq = t.dq[-1]
+            q = t.q[-1] + dq * (x - len(pieces)) * t.step
+        a = k * q
+        return a * dx, a * dy, a, 2 * k * dq * inv_h2
 
     def force(self, bending: ArrayLike) -> NDArray[np.float64]:
         """Force magnitude F of a bending |d| (m), elementwise."""
@@ -89,7 +93,7 @@ class FibreLaw:
         if self.table is None:
             return self.k * d
         t = self.table
-        return self.k * d * _hermite_np(t.q, t.dq, t.step, d / self.length)[0]
+        return self.k * d * _hermite_np(t.q, t.dq, t.step, (d / self.length) ** 2)[0]
 
     def bending(self, force: ArrayLike) -> NDArray[np.float64]:
         """Bending |d| (m) that a force magnitude F needs, elementwise (Newton on `force`)."""
@@ -99,9 +103,9 @@ class FibreLaw:
             return d
         t = self.table
         for _ in range(30):
-            r = d / self.length
-            q, dq = _hermite_np(t.q, t.dq, t.step, r)
-            step = (self.k * d * q - f) / (self.k * (q + r * dq))
+            z = (d / self.length) ** 2
+            q, dq = _hermite_np(t.q, t.dq, t.step, z)
+            step = (self.k * d * q - f) / (self.k * (q + 2 * z * dq))
             d = np.maximum(d - step, 0.5 * d)
             if np.all(np.abs(step) <= 1e-13 * np.maximum(d, 1e-12)):
                 break
@@ -113,7 +117,7 @@ class FibreLaw:
         if self.table is None:
             return np.zeros_like(d)
         t = self.table
-        return self.length * _hermite_np(t.rise, t.drise, t.step, d / self.length)[0]
+        return self.length * _hermite_np(t.rise, t.drise, t.step, (d / self.length) ** 2)[0]
 
     def lever(self, bending: ArrayLike) -> NDArray[np.float64]:
         """Lever arm of the tip force about the root: H less the tip rise (m)."""
@@ -130,8 +134,16 @@ def fibre_law(finger: Finger, kind: str = "linear") -> FibreLaw:
     """The force law `kind` ("linear" or "elastica") of `finger`."""
     if kind not in FIBRE_LAWS:
         raise InputError("model.fibre", kind, f"must be one of {', '.join(FIBRE_LAWS)}")
-    table = elastica_table() if kind == "elastica" else None
-    return FibreLaw(kind, stiffness(finger), finger.length, finger.radius, table)
+    if kind == "linear":
+        return FibreLaw(kind, stiffness(finger), finger.length, finger.radius, None)
+    t = elastica_table()
+    return FibreLaw(kind, stiffness(finger), finger.length, finger.radius, t,
+                    _pieces(t))
+
+
+@lru_cache(maxsize=2)
+def _pieces(t: ElasticaTable) -> tuple[Cubic, ...]:
+    return cubic_pieces(t.q, t.dq, t.step)
 
 
 def elastica_state(force: float, finger: Finger) -> ElasticaState:
