@@ -49,13 +49,21 @@ def main() -> None:
         return
     p = plan(scene)
     print(f"planner's paper_220 plan: {len(p.samples.t)} samples")
-    lin = report("planned", args.repeat, lambda k: simulate_plan(p, seed=k))
+    report("planned", args.repeat, lambda k: simulate_plan(p, seed=k))
     slip = Perturbation(friction=0.22)  # slips at the lift and runs on to the end
     report("planned, mu 0.22", args.repeat, lambda k: simulate_plan(p, perturb=slip, seed=k))
     elastic = dataclasses.replace(scene, model=ModelOptions("elastica"))
     pe = plan(elastic)
-    el = report("planned, elastica", args.repeat, lambda k: simulate_plan(pe, seed=k))
-    print(f"  elastica / linear time: {el / lin:.2f} (target <= 1.5)")
+    report("planned, elastica", args.repeat, lambda k: simulate_plan(pe, seed=k))
+    # the ratio from alternated runs, so that the shared machine's load hits both alike
+    times: dict[str, list[float]] = {"linear": [], "elastica": []}
+    for k in range(args.repeat):
+        for name, pl in (("linear", p), ("elastica", pe)):
+            t0 = time.perf_counter()
+            simulate_plan(pl, seed=k)
+            times[name].append(time.perf_counter() - t0)
+    ratio = statistics.median(times["elastica"]) / statistics.median(times["linear"])
+    print(f"  elastica / linear time (alternated runs, medians): {ratio:.2f} (target <= 1.5)")
 
 
 def report(name: str, repeat: int, sim: Callable[[int], Trace]) -> float:
