@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from microdex.cli import app
 from microdex.design import design
-from microdex.model import DesignRange, Finger, Scene
+from microdex.model import DesignRange, Finger, ModelOptions, Scene
 
 UM, UN = 1e-6, 1e-6
 
@@ -136,3 +136,21 @@ def test_offset_ratios_eq_5_and_6() -> None:
         2 * R * math.pi / 2 / L)
     # rolling back by the offset's own drift restores facing contacts
     assert rules.rolling_offset_ratio(-R, R, R, 1.0, L) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_report_states_the_linear_law_error_at_the_design_load(
+        paper_220: Scene, paper_design: Scene) -> None:
+    r = design(paper_220)  # 453.5 uN on the 250 um fibre: alpha = 0.60
+    assert r.fibre_law == "linear"
+    assert r.bending_at_grasp == pytest.approx(r.grasp_force_min / r.stiffness, rel=1e-12)
+    assert r.bending_at_grasp_elastica == pytest.approx(48.18 * UM, abs=0.01 * UM)
+    assert r.linear_law_error == pytest.approx(0.0399, abs=5e-4)
+    assert r.to_json()["linear_law_error_percent"] == pytest.approx(3.99, abs=0.05)
+    caution = next(c for c in r.cautions if c.rule == "linear fibre law at F_grasping")
+    assert not caution.ok and "+3.99 %" in caution.message
+    table_ii = design(paper_design)  # 1031 uN: the linear law is 18 % off
+    assert table_ii.linear_law_error == pytest.approx(0.184, abs=0.002)
+    el = design(dataclasses.replace(paper_220, model=ModelOptions("elastica")))
+    assert el.fibre_law == "elastica"
+    assert el.bending_at_grasp == pytest.approx(el.bending_at_grasp_elastica, rel=1e-12)
+    assert el.root_stress_at_grasp < r.root_stress_at_grasp  # the lever is H less the rise

@@ -7,7 +7,8 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from microdex.design import rules
-from microdex.mechanics import pull_off, root_stress, stiffness
+from microdex.mechanics import pull_off, stiffness
+from microdex.mechanics.fibre import fibre_law
 from microdex.model import Scene
 
 
@@ -40,6 +41,10 @@ class DesignReport:
     stiffness: float
     bending_at_grasp: float
     root_stress_at_grasp: float
+    fibre_law: str  # the scene's [model] fibre, which gives the two values above
+    bending_at_grasp_linear: float
+    bending_at_grasp_elastica: float
+    tip_rise_at_grasp: float  # the elastica's
     finger_radius: float
     finger_length: float
     finger_radius_max: float
@@ -63,6 +68,12 @@ class DesignReport:
         if self.finger_length_max_yield <= self.finger_length_max_deflection:
             return "yield"
         return "deflection"
+
+    @property
+    def linear_law_error(self) -> float:
+        """How much the linear law overstates the bending at F_grasping against the elastica
+        (a fraction: +0.039 for the paper's 450 µN on its 250 µm fibre)."""
+        return self.bending_at_grasp_linear / self.bending_at_grasp_elastica - 1
 
     @property
     def violations(self) -> tuple[Limit, ...]:
@@ -91,6 +102,11 @@ class DesignReport:
             "stiffness_N_per_m": self.stiffness,
             "bending_at_grasp_um": self.bending_at_grasp * um,
             "root_stress_at_grasp_GPa": self.root_stress_at_grasp / 1e9,
+            "fibre_law": self.fibre_law,
+            "bending_at_grasp_linear_um": self.bending_at_grasp_linear * um,
+            "bending_at_grasp_elastica_um": self.bending_at_grasp_elastica * um,
+            "linear_law_error_percent": self.linear_law_error * 100,
+            "tip_rise_at_grasp_um": self.tip_rise_at_grasp * um,
             "finger_radius_um": self.finger_radius * um,
             "finger_length_um": self.finger_length * um,
             "finger_radius_max_um": self.finger_radius_max * um,
@@ -109,6 +125,9 @@ class DesignReport:
             "violations": [limit_json(lim) for lim in self.violations],
             "cautions": [limit_json(lim) for lim in self.cautions if not lim.ok],
         }
+
+
+LINEAR_LAW_TOLERANCE = 0.01  # the linear law's bending error above which a caution is shown
 
 
 def _um(x: float) -> str:
@@ -131,6 +150,10 @@ def design(scene: Scene) -> DesignReport:
     f_ad = pull_off(scene.substrate.adhesion, area)
     f_grasp = rules.grasp_force_min(f_ad, mu)
     k = stiffness(f)
+    linear, elastic = fibre_law(f, "linear"), fibre_law(f, "elastica")
+    law = elastic if scene.model.fibre == "elastica" else linear
+    bend_lin, bend_el = float(linear.bending(f_grasp)), float(elastic.bending(f_grasp))
+    law_error = bend_lin / bend_el - 1
     r_max = rules.finger_radius_max(mu, side_min)
     h_defl = rules.finger_length_max_deflection(f.young_modulus, f.radius, side_max, f_grasp)
     h_yield = rules.finger_length_max_yield(f.yield_strength, f.radius, f_grasp)
@@ -157,12 +180,18 @@ def design(scene: Scene) -> DesignReport:
         Limit("root stress at F_grasping (beam theory)", "(13a)", f.length, h_yield13, "m",
               f"with σ = 4FH/(πR³) the root stress at {f_grasp * 1e6:.4g} µN reaches R_e at "
               f"H_d = {_um(h_yield13)} (eq. (16b) as printed allows {_um(h_yield)})"),
+        Limit("linear fibre law at F_grasping", "(1)", law_error, LINEAR_LAW_TOLERANCE, "",
+              f"at {f_grasp * 1e6:.4g} µN the linear law bends the fibre {_um(bend_lin)}, "
+              f"the elastica {_um(bend_el)} ({law_error * 100:+.3g} %): choose the elastica "
+              "(model.fibre = \"elastica\")"),
     )
     return DesignReport(
         side_min=side_min, side_max=side_max, contact_area=area, pull_off=f_ad,
         grasp_normal_force_min=rules.grasp_normal_force_min(f_ad, mu),
-        grasp_force_min=f_grasp, stiffness=k, bending_at_grasp=f_grasp / k,
-        root_stress_at_grasp=root_stress(f_grasp, f),
+        grasp_force_min=f_grasp, stiffness=k, bending_at_grasp=float(law.bending(f_grasp)),
+        root_stress_at_grasp=float(law.root_stress(law.bending(f_grasp))),
+        fibre_law=law.kind, bending_at_grasp_linear=bend_lin, bending_at_grasp_elastica=bend_el,
+        tip_rise_at_grasp=float(elastic.rise(bend_el)),
         finger_radius=f.radius, finger_length=f.length,
         finger_radius_max=r_max, finger_length_max_deflection=h_defl,
         finger_length_max_yield=h_yield, bending_limit_length=h_bend13,

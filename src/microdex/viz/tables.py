@@ -36,7 +36,10 @@ def design_table(r: DesignReport) -> Printable:
         ("normal force per finger", "(2)", f"≥ {r.grasp_normal_force_min * 1e6:.4g} µN"),
         ("grasping force per finger", "(3)", f"≥ {r.grasp_force_min * 1e6:.4g} µN"),
         ("finger stiffness k", "(1)", f"{r.stiffness:.4g} N/m"),
-        ("bending at F_grasping", "(13b)", f"{r.bending_at_grasp * 1e6:.4g} µm"),
+        ("bending at F_grasping", "(13b)", f"{r.bending_at_grasp * 1e6:.4g} µm ({r.fibre_law})"),
+        ("linear law's bending error at F_grasping", "(1)",
+         f"{r.linear_law_error * 100:+.3g} % (elastica "
+         f"{r.bending_at_grasp_elastica * 1e6:.4g} µm)"),
         ("finger radius max", "(17)", f"{r.finger_radius_max * 1e6:.4g} µm"),
         ("finger length max (deflection)", "(16a)",
          f"{r.finger_length_max_deflection * 1e6:.4g} µm"),
