@@ -190,7 +190,7 @@ def _probe_events(g: Geometry, old: Modes, new: Modes, cur: Sol, t: float, rec: 
         if b.mode == SLIP and (a.mode != SLIP or b.sigma != a.sigma):
             n = cur.N[i]
             rec.events.append({"t": t, "kind": "slip_start", "finger": i + 1, "normal": n,
-                               "tangential": cur.T[i], "limit": g.mu * (n + g.pull_off[i]),
+                               "tangential": cur.T[i], "limit": g.friction_limit(i, n),
                                "held": held})
     if old.sub == new.sub and old.sigma_s == new.sigma_s:
         return

@@ -35,6 +35,15 @@ class Geometry:
     lref: float  # reference length (circumradius) for scaling torques and angles
     edge_min: float  # shortest edge, the L of eq. (13b)
     law: FibreLaw  # the fibre's force law (linear eq. (1) or the elastica)
+    worst_case: bool = False  # the paper's worst-case pull-off: no friction from adhesion
+
+    def friction_limit(self, finger: int, normal: float) -> float:
+        """Largest |T| of a sticking contact: mu (N + A_fo), or in the paper's worst case
+        mu max(N, 0) (the pull-off holds a fibre on but widens no cone: a holding finger
+        counts no pull-off, the finger that leaves its full pull-off)."""
+        if self.worst_case:
+            return self.mu * normal if normal > 0 else 0.0
+        return self.mu * (normal + self.pull_off[finger])
 
     @property
     def linear(self) -> bool:
@@ -51,8 +60,10 @@ class Geometry:
         return self.adhesion * self.length[edge] * self.thickness
 
 
-def geometry_of(scene: Scene, pull_off: tuple[float, ...] | None = None) -> Geometry:
-    """Precompute the floats the solver needs from a scene (`pull_off` per finger overrides)."""
+def geometry_of(scene: Scene, pull_off: tuple[float, ...] | None = None,
+                worst_case: bool = False) -> Geometry:
+    """Precompute the floats the solver needs from a scene (`pull_off` per finger overrides;
+    `worst_case`: adhesion holds the fibres on but adds no friction)."""
     pts = scene.body.points
     n = len(pts)
     vx = tuple(float(p[0]) for p in pts)
@@ -83,6 +94,7 @@ def geometry_of(scene: Scene, pull_off: tuple[float, ...] | None = None) -> Geom
         lref=scene.body.circumradius,
         edge_min=min(ln),
         law=scene_fibre_law(scene),
+        worst_case=worst_case,
     )
 
 

@@ -1,7 +1,8 @@
 """Mode checks and mode changes: the active set of the contacts (stick, slip, free; substrate).
 
 A solution found with given modes is *consistent* when every sticking contact lies in its
-friction cone with adhesion, |T| <= mu (N + A_fo), every contact holds, N >= -A_fo, every
+friction cone with adhesion, |T| <= mu (N + A_fo) (mu max(N, 0) in the paper's worst case,
+`Geometry.friction_limit`), every contact holds, N >= -A_fo, every
 sliding contact keeps sliding forward, no free tip overlaps the object, the substrate holds
 the object while the pull away is below the pull-off A_so (eq. (14)) and the friction limit,
 and a lifted object stays above the substrate. `violations` lists what breaks; `transition`
@@ -123,9 +124,10 @@ def violations(
             out.append((i, "off_edge"))
             continue
         if fm.mode == STICK:
-            if abs(t) > g.mu * (n + a) + ftol:  # Coulomb cone with adhesion
+            if abs(t) > g.friction_limit(i, n) + ftol:  # Coulomb cone with adhesion
                 out.append((i, "slip"))
-        elif not fm.fresh and prev.s[i] == prev.s[i]:
+        elif not fm.fresh and prev.s[i] == prev.s[i] and (not g.worst_case or n > 0):
+            # (in the worst case a fibre pulled off, N <= 0, slides without friction)
             # the slip part of the motion (on an edge, rolling moves the contact by -R_d dth)
             ds = s - prev.s[i]
             if fm.vertex < 0:
@@ -221,7 +223,7 @@ def transition(
                                            th0=at.th)
                 n, tt = at.N[who], at.T[who]
                 events.append(_event(t, "slip_start", who, normal=n, tangential=tt,
-                                     limit=g.mu * (n + g.pull_off[who]), held=held))
+                                     limit=g.friction_limit(who, n), held=held))
             elif kind == "stick":
                 fingers[who] = FingerMode(STICK, fm.edge, ref.s[who], ref.th, 0.0, True,
                                           fm.vertex)

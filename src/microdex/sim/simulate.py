@@ -28,6 +28,7 @@ from microdex.sim.trace import Event, Trace
 
 TIME_TOL = 1e-6  # s: mode changes are located to this precision (bisection of the step)
 SEAT_TOL = math.radians(1.0)  # rad: largest tilt at which a landing object seats on a face
+PULL_OFF_MODELS = ("cone", "worst_case")  # how the finger pull-off enters the contacts
 
 
 def _check_inputs(t: ArrayLike, base: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -105,6 +106,7 @@ def simulate_bases(
     seat_tol: float = SEAT_TOL,
     require_resting: bool = True,
     stop_at_failure: bool = False,
+    pull_off: str = "cone",
 ) -> Trace:
     """Simulate commanded finger bases `base` (N, 3, 2) at times `t` (N,) on `scene`.
 
@@ -119,13 +121,18 @@ def simulate_bases(
     `phases` (dicts or objects with name, t_start, t_end, fingers) are passed through to
     the trace. `require_resting=False` judges a run that ends with the object held.
     `stop_at_failure` ends the run soon after its first failure (campaigns only need the
-    verdict): the trace is then cut there.
+    verdict): the trace is then cut there. `pull_off` "cone" lets every finger's pull-off
+    widen its friction cone, |T| <= mu (N + A_fo); "worst_case" is the paper's: the pull-off
+    holds a fibre on down to N = -A_fo but adds no friction, so holding fingers count no
+    pull-off and the finger that leaves pulls with its full pull-off.
     """
     ta, ba = _check_inputs(t, base)
     for name, v in (("position_tol", position_tol), ("angle_tol", angle_tol),
                     ("time_tol", time_tol), ("seat_tol", seat_tol)):
         if not (v > 0 and math.isfinite(v)):
             raise InputError(name, v, "must be a positive number")
+    if pull_off not in PULL_OFF_MODELS:
+        raise InputError("pull_off", pull_off, f"must be one of {', '.join(PULL_OFF_MODELS)}")
     if allowed_slip is not None:
         allowed_slip = [(float(a), float(b)) for a, b in allowed_slip]
     pert = perturb or Perturbation()
@@ -139,7 +146,7 @@ def simulate_bases(
         sups = check_supports(supports)
     rng = np.random.default_rng(0 if seed is None else seed)
     eff = pert.apply_bases(ba, rng)
-    g = geometry_of(sc, pert.pull_offs(sc))
+    g = geometry_of(sc, pert.pull_offs(sc), worst_case=pull_off == "worst_case")
     p0 = sc.initial_pose
     watch = FailureWatch(allowed_slip) if stop_at_failure else None
     rec = run(g, ta.tolist(), eff.reshape(len(ta), -1).tolist(), (p0.x, p0.y, p0.theta),

@@ -77,7 +77,7 @@ def evaluate(
     dw = [[0.0] * nvar for _ in range(3)]
     slip_rows: list[float] = []
     slip_jac: list[list[float]] = []
-    mu = g.mu
+    mu, worst = g.mu, g.worst_case
     for i, fm in enumerate(modes.fingers):
         if fm.mode != STICK and fm.mode != SLIP:
             continue
@@ -117,8 +117,7 @@ def evaluate(
         wf[2] += tau / lref
         if not jac:
             if fm.mode == SLIP:
-                sg = fm.sigma
-                slip_rows.append(sol.T[i] - sg * mu * (sol.N[i] + g.pull_off[i]))
+                slip_rows.append(sol.T[i] - fm.sigma * g.friction_limit(i, sol.N[i]))
             continue
         # derivatives (df_x, df_y, dr_x, dr_y) by each variable; df = -K dtip
         kxx, kxy, kyy = ka + kc * bx * bx, kc * bx * by, ka + kc * by * by
@@ -152,12 +151,15 @@ def evaluate(
             dw[2][col] += (drx * fy - dry * fx + rx * dfy - ry * dfx) / lref
         if fm.mode == SLIP:
             sg = fm.sigma
-            wx, wy = twx + sg * mu * nwx, twy + sg * mu * nwy
-            slip_rows.append(fx * wx + fy * wy - sg * mu * g.pull_off[i])
+            # T - sigma mu (N + A): in the worst case A = 0 and no friction while N <= 0
+            mu_i = 0.0 if worst and sol.N[i] <= 0 else mu
+            a_i = 0.0 if worst else g.pull_off[i]
+            wx, wy = twx + sg * mu_i * nwx, twy + sg * mu_i * nwy
+            slip_rows.append(fx * wx + fy * wy - sg * mu_i * a_i)
             row = [0.0] * nvar
             for col, dfx, dfy, _drx, _dry in derivs:
                 row[col] += dfx * wx + dfy * wy
-            dwx, dwy = -nwx + sg * mu * twx, -nwy + sg * mu * twy  # d w / d angle
+            dwx, dwy = -nwx + sg * mu_i * twx, -nwy + sg * mu_i * twy  # d w / d angle
             if on_vertex:  # w turns with phi
                 row[col_s[i]] += (fx * dwx + fy * dwy) / rd
             elif lifted:  # w turns with theta
