@@ -39,7 +39,7 @@ def test_free_fingers_leave_the_object_alone() -> None:
 
 def test_travel_exceeded_at_the_first_sample_beyond_half_the_travel() -> None:
     travel = SCENE.stages.travel
-    t = np.linspace(0, 1, 101)
+    t = np.linspace(0, 20, 101)  # 0.54 mm/s: within the stages' speed
     base = np.repeat(far()[None], len(t), axis=0)
     base[:, 0, 0] += np.linspace(0, 0.6 * travel, len(t))
     tr = simulate_bases(t, base, SCENE)
@@ -125,12 +125,38 @@ def test_corner_on_substrate_when_a_low_held_object_turns() -> None:
     assert tr.outcome.cause == "corner_on_substrate"
 
 
+def test_stage_limit_when_a_plan_is_faster_than_the_stages() -> None:
+    """Issue 11, finding 6: the planner's plan is timed at the limits and trips nothing; the
+    same bases 100x faster fail with `stage_limit`, speed first (the acceleration follows)."""
+    from microdex.planning import plan
+
+    p = plan(SCENE)
+    ok = simulate_bases(p.samples.t, p.samples.base, SCENE)
+    assert not ok.events_of("stage_limit")
+    fast = simulate_bases(p.samples.t / 100, p.samples.base, SCENE)
+    ev = fast.events_of("stage_limit")
+    assert fast.outcome.cause == "stage_limit"
+    assert {e.values["quantity"] for e in ev} == {"velocity", "acceleration"}
+    first = fast.outcome.failure
+    assert first is not None and first.values["value"] > first.values["limit"]
+    v = np.abs(np.diff(p.samples.base, axis=0)).max() / np.diff(p.samples.t / 100).min()
+    assert v > 50 * SCENE.stages.velocity
+    # one axis just over the speed limit: the event names it, at the step's start
+    t = np.linspace(0, 1, 11)
+    base = np.repeat(far()[None], len(t), axis=0)
+    base[5:, 2, 1] += 1.02e-3 * 0.1 * np.arange(6)  # 1.02 mm/s from t = 0.5 s
+    slow = simulate_bases(t, base, SCENE)
+    (e,) = [x for x in slow.events_of("stage_limit") if x.values["quantity"] == "velocity"]
+    assert (e.t, e.finger, e.values["axis"]) == (pytest.approx(0.5), 3, "y")
+    assert e.values["value"] == pytest.approx(1.02e-3)
+
+
 def test_event_kinds_are_the_documented_vocabulary() -> None:
     assert set(EVENT_KINDS) == {
         "slip_start", "slip_end", "contact_made", "contact_lost", "substrate_detach",
         "substrate_attach", "dropped", "overload", "over_bending", "support_collision",
         "corner_on_substrate", "travel_exceeded",  # the issue's vocabulary, and ours:
-        "finger_on_substrate"}
+        "finger_on_substrate", "stage_limit"}
 
 
 @pytest.mark.parametrize("t, base, field", [

@@ -1,5 +1,5 @@
-"""Checks on whole sampled trajectories: fibre overload, over-bending, travel, supports,
-fibres on the substrate.
+"""Checks on whole sampled trajectories: fibre overload, over-bending, travel, stage speed
+and acceleration, supports, fibres on the substrate.
 
 Vectorised over samples with NumPy (these run once per trace, not in the solver loop).
 Each check reports an event at the first sample of every episode (rising edge).
@@ -60,6 +60,32 @@ def travel_events(t: NDArray[np.float64], base: NDArray[np.float64],
                 out.append({"t": float(t[j]), "kind": "travel_exceeded", "finger": i + 1,
                             "axis": axis, "excursion": float(exc[j, i, a]),
                             "limit": travel / 2})
+    return out
+
+
+STAGE_TOL = 1e-6  # relative: a plan timed exactly at the limits does not trip them
+
+
+def stage_limit_events(t: NDArray[np.float64], base: NDArray[np.float64], velocity: float,
+                       acceleration: float) -> list[EventDict]:
+    """`stage_limit` when a commanded base moves faster than the stages' `velocity` or
+    accelerates beyond their `acceleration` ([stages]), per finger and axis: the speed of
+    each step between samples and the change of speed between consecutive steps."""
+    out: list[EventDict] = []
+    if len(t) < 2:
+        return out
+    dt = np.diff(t)
+    v = np.diff(base, axis=0) / dt[:, None, None]  # (N-1, 3, 2), over [t_j, t_j+1]
+    a = np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None, None]  # at t_1..t_N-2
+    for i in range(base.shape[1]):
+        for ax, axis in enumerate("xy"):
+            for quantity, values, limit, at in (("velocity", v, velocity, t[:-1]),
+                                                ("acceleration", a, acceleration, t[1:-1])):
+                over = np.abs(values[:, i, ax]) > limit * (1 + STAGE_TOL)
+                for j in _rising(over):
+                    out.append({"t": float(at[j]), "kind": "stage_limit", "finger": i + 1,
+                                "axis": axis, "quantity": quantity,
+                                "value": float(abs(values[j, i, ax])), "limit": limit})
     return out
 
 

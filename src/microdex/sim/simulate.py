@@ -14,6 +14,7 @@ from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.sim.checks import (
     check_supports,
     load_events,
+    stage_limit_events,
     station_supports,
     substrate_events,
     support_events,
@@ -159,6 +160,8 @@ def simulate_bases(
     raw = list(rec.events)
     raw += load_events(tt, bb, tip, sc.finger, g.edge_min, g.law)
     raw += travel_events(tt, bb, sc.stages.travel)
+    cut = len(ta) if len(tt) == 0 else int(np.searchsorted(ta, tt[-1], side="right"))
+    raw += stage_limit_events(ta[:cut], ba[:cut], sc.stages.velocity, sc.stages.acceleration)
     raw += substrate_events(tt, bb, tip, sc.finger.radius, g.level)
     if sups is not None:
         raw += support_events(tt, bb, sups)
