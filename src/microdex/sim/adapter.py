@@ -1,7 +1,9 @@
-"""Simulate a plan: read only its commanded bases, phase names and scene (duck-typed).
+"""Simulate a plan: read only its commanded bases and scene (duck-typed); its phases are
+passed through to the trace for display, never judged.
 
 The planner's intended object pose, contacts and forces are never read: the target is the
-scene's task (initial pose moved by `task.translation`, turned by `task.rotation`).
+scene's task (initial pose moved by `task.translation`, turned by `task.rotation`). No slip
+is allowed by name: a fibre may slide only on its way off the object (`outcome.letting_go`).
 """
 
 from __future__ import annotations
@@ -14,8 +16,6 @@ from microdex.model import Pose, Scene
 from microdex.sim.perturb import Perturbation
 from microdex.sim.simulate import _phase_dict, simulate_bases
 from microdex.sim.trace import Trace
-
-SLIP_PHASES = ("release",)  # phases in which the fingers are meant to slide on the edges
 
 
 class _Samples(Protocol):
@@ -46,23 +46,23 @@ def simulate_plan(
     perturb: Perturbation | None = None,
     seed: int | None = None,
     supports: Any = "station",
-    slip_phases: Sequence[str] = SLIP_PHASES,
     **options: Any,
 ) -> Trace:
     """Simulate a plan's commanded bases on `scene` (default: the plan's own scene).
 
-    Slip is allowed in the phases named in `slip_phases`; the target is `task_target`;
-    supports default to the station's triangles. Other options go to `simulate_bases`.
+    Every slip of a fibre pushing on the object is a failure unless the fibre is let go
+    (`allowed_slip=[]`: the verdict follows from the physics, not from the phases' names);
+    the target is `task_target`; supports default to the station's triangles. Other options
+    go to `simulate_bases`.
     """
     sc = scene if scene is not None else plan.scene
     phases = [_phase_dict(p) for p in plan.phases]
-    allowed = [(p["t_start"], p["t_end"]) for p in phases if p["name"] in slip_phases]
     release = bool(getattr(sc.task, "release", True))
     options.setdefault("target_pose", task_target(sc) if release else None)
     options.setdefault("require_resting", release)
+    options.setdefault("allowed_slip", [])
     return simulate_bases(plan.samples.t, plan.samples.base, sc, phases=phases,
-                          perturb=perturb, seed=seed, allowed_slip=allowed, supports=supports,
-                          **options)
+                          perturb=perturb, seed=seed, supports=supports, **options)
 
 
 

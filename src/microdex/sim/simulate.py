@@ -65,8 +65,9 @@ LET_GO_GRACE = 0.25  # s a slipping fibre is given to be let go before its slip 
 
 class FailureWatch:
     """Says when a run has certainly failed: a failure event, or an unplanned slip that
-    ended with the fibre still on, or whose fibre was not let go within LET_GO_GRACE
-    (the rule of `outcome.letting_go`)."""
+    ended with the fibre still on, or, while the object is held, whose fibre was not let go
+    within LET_GO_GRACE (the rule of `outcome.letting_go`; on the substrate a fibre may
+    take its time to slide off)."""
 
     def __init__(self, allowed_slip: Sequence[tuple[float, float]] | None) -> None:
         self.allowed_slip = allowed_slip
@@ -85,7 +86,7 @@ class FailureWatch:
             if is_failure(e, self.allowed_slip):
                 if e.kind != "slip_start" or e.finger is None:
                     return True
-                self.slipping[e.finger] = e.t
+                self.slipping[e.finger] = e.t if e.values.get("held", False) else math.inf
         self.seen = len(events)
         return any(t - t0 > LET_GO_GRACE for t0 in self.slipping.values())
 
