@@ -1,11 +1,14 @@
 """Segment timing against the closed forms of a minimum-jerk move and bang-coast-bang."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
+from test_sim_sequences import paper220
 
 from microdex.model import StageLimits
+from microdex.planning import plan
 from microdex.planning.segments import path_samples
 from microdex.planning.timing import rest_to_rest_time, segment_timings
 
@@ -38,6 +41,29 @@ def test_rest_to_rest_closed_form() -> None:
     assert rest_to_rest_time(np.array(long_), LIMITS) == pytest.approx(long_ / v + v / a)
 
 
-def test_two_samples_move_at_the_speed_limit_and_standing_still_takes_no_time() -> None:
-    durations, _ = segment_timings([_move(4e-6, 2, 0, 0.0), _move(0.0, 2, 0, 0.0)], LIMITS)
-    assert durations[0] == pytest.approx(4e-6 / LIMITS.velocity) and durations[1] == 0.0
+def test_two_samples_start_and_stop_within_the_acceleration_and_standing_still_takes_no_time(
+) -> None:
+    # one step d from rest to rest: its speed d/T reached over T takes half the acceleration
+    # at each end, d / T^2 <= a / 2 (issue 11, finding 3: a jump to full speed was allowed)
+    durations, _ = segment_timings([_move(4e-6, 2, 0, 0.0), _move(0.0, 2, 0, 0.0),
+                                    _move(4e-3, 2, 0, 0.0)], LIMITS)
+    assert durations[0] == pytest.approx(math.sqrt(2 * 4e-6 / LIMITS.acceleration))
+    assert durations[1] == 0.0
+    assert durations[2] == pytest.approx(4e-3 / LIMITS.velocity)  # long: the speed binds
+
+
+def test_planned_samples_respect_the_stage_limits_at_every_join() -> None:
+    """The discrete speed and acceleration (change of speed over the mean step) of the
+    planner's samples stay within [stages], also without substrate adhesion, where the pull
+    before the lift is a step of nanometres or nothing (it left a duplicate sample time)."""
+    sc = paper220()
+    for adhesion in (10e3, 1.0, 1e-3, 0.0):
+        p = plan(dataclasses.replace(sc, substrate=dataclasses.replace(sc.substrate,
+                                                                       adhesion=adhesion)))
+        t, q = p.samples.t, p.samples.base.reshape(len(p.samples.t), -1)
+        dt = np.diff(t)
+        assert np.all(dt > 0)
+        v = np.diff(q, axis=0) / dt[:, None]
+        a = np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+        assert np.abs(v).max() <= sc.stages.velocity * (1 + 1e-6)
+        assert np.abs(a).max() <= sc.stages.acceleration * (1 + 1e-6)

@@ -27,4 +27,7 @@ def test_same_verdict_as_the_full_run(paper_220_plan: Plan, perturb: Perturbatio
 def test_a_slip_stops_the_run_early(paper_220_plan: Plan) -> None:
     cut = simulate(paper_220_plan, perturb=Perturbation(friction=0.15), stop_at_failure=True)
     assert cut.outcome.cause == "slip_start"
-    assert cut.t[-1] < cut.outcome.failure.t + 0.3  # cut soon after the slip
+    # cut soon after the slip: on the resting object the watch waits for the slide to end
+    # (here as the fibres round the top corners, 0.32 s later) or for the contact to go, since
+    # a fibre may slide off a resting object (the release); a held object's slip gets 0.25 s
+    assert cut.t[-1] < cut.outcome.failure.t + 0.5

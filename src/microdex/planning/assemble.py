@@ -31,10 +31,14 @@ def plan(scene: Scene, task: Task | None = None) -> Plan:
     scene = replace(scene, task=task)
     _refuse_impossible(scene, task)
     seq = build_sequence(scene, task)
-    t, base, pose, contact, force, phases, lower = _timed(seq.segments, scene)
+    # a segment that moves no base takes no time and adds no sample (e.g. the pull before
+    # the lift without substrate adhesion)
+    segments = [seg for i, seg in enumerate(seq.segments)
+                if i == 0 or np.ptp(seg.base, axis=0).max() > 0]
+    t, base, pose, contact, force, phases, lower = _timed(segments, scene)
     samples = Samples(t, base, pose, contact, force)
     detaching = np.concatenate([_detaching_mask(seg)[1 if i else 0:]
-                                for i, seg in enumerate(seq.segments)])
+                                for i, seg in enumerate(segments)])
     checks = _checks(scene, task, seq, samples, phases, detaching)
     for c in checks:
         if not c.ok:

@@ -16,7 +16,9 @@ def segment_timings(bases: Sequence[Array], limits: StageLimits) -> tuple[Array,
     """Duration and lower bound of each minimum-jerk segment (samples uniform in time).
 
     Duration: with samples uniform in normalised time tau, axis velocity is (dq/dtau)/T
-    and acceleration (d2q/dtau2)/T^2, so T = max(max|dq/dtau|/v, sqrt(max|d2q/dtau2|/a)).
+    and acceleration (d2q/dtau2)/T^2, so T = max(max|dq/dtau|/v, sqrt(max|d2q/dtau2|/a)),
+    and the speed of the first and last steps, from and to rest, is at most a dt / 2.
+    A segment that moves no axis takes no time.
     Lower bound on any rest-to-rest traversal of the same path within the limits: each
     axis must cover its total variation at speed <= v, starting and ending at rest;
     stopping at reversals only adds time, so one bang-coast-bang move over the total
@@ -34,9 +36,14 @@ def segment_timings(bases: Sequence[Array], limits: StageLimits) -> tuple[Array,
     total = np.add.reduceat(step, start, axis=0)  # each axis's total variation
     peak_step = np.maximum.reduceat(step, start, axis=0).max(axis=1)
     peak_bend = np.maximum.reduceat(bend, start, axis=0).max(axis=1)
+    # each segment starts and ends at rest: its first and last steps may take at most half
+    # the acceleration (the other half is the neighbour's), so that the discrete
+    # acceleration across a join, the change of speed over the mean step, stays within it
+    ends = np.maximum(step[start], step[start + n - 2]).max(axis=1) * (n > 1)
     dtau = 1.0 / np.maximum(n - 1, 1)
-    duration = np.maximum(peak_step / dtau / limits.velocity,
-                          np.sqrt(peak_bend / dtau**2 / limits.acceleration))
+    duration = np.maximum.reduce([peak_step / dtau / limits.velocity,
+                                  np.sqrt(peak_bend / dtau**2 / limits.acceleration),
+                                  np.sqrt(2 * ends / dtau**2 / limits.acceleration)])
     return duration, rest_to_rest_time(total, limits).max(axis=1)
 
 

@@ -38,6 +38,14 @@ def force_tol(g: Geometry) -> float:
     return 1e-9 * g.k * g.lref
 
 
+def sum_tol(g: Geometry, sol: Sol) -> float:
+    """Tolerance of a test on the sum of the finger forces: `force_tol` plus 1e-6 of the
+    forces summed (their sum is known no better: a squeeze of 2 x 450 uN seated on the
+    substrate leaves ~1e-10 N, which must not lift an object without adhesion)."""
+    return force_tol(g) + 1e-6 * sum(abs(fx) + abs(fy) for fx, fy in zip(sol.fx, sol.fy,
+                                                                         strict=True))
+
+
 def dist_tol(g: Geometry) -> float:
     """Distance tolerance of the geometric tests: 1e-9 of the object size."""
     return 1e-9 * g.lref
@@ -137,9 +145,10 @@ def violations(
     fx, fy = sol.force_sum()
     if modes.sub in (STUCK, SLIDING):
         a_so = g.sub_pull_off(modes.sub_edge)
-        if fy > a_so + ftol:
+        stol = sum_tol(g, sol)
+        if fy > a_so + stol:
             out.append((SUB, "detach"))
-        elif modes.sub == STUCK and abs(fx) > g.mu_s * (a_so - fy) + ftol:
+        elif modes.sub == STUCK and abs(fx) > g.mu_s * (a_so - fy) + stol:
             out.append((SUB, "slide"))
         elif modes.sub == SLIDING and modes.sigma_s * (sol.x - prev.x) < -rtol:
             out.append((SUB, "stop"))
@@ -188,7 +197,12 @@ def transition(
     sub = modes
     events: list[EventDict] = []
     held = modes.sub == LIFTED
+    # the substrate's detach and slide tests read the finger forces: decide them again once
+    # the fingers' own changes are made (a fibre let go at the same instant pulls no more)
+    fingers_change = any(who != SUB for who, _ in viol)
     for who, kind in viol:
+        if who == SUB and fingers_change and kind in ("detach", "slide"):
+            continue
         if who != SUB:
             fm = fingers[who]
             if kind == "touch":
