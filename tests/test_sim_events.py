@@ -11,6 +11,7 @@ from test_sim_sequences import Sequence, paper220, smooth, to_world, two_finger_
 from microdex.errors import InputError
 from microdex.model import Pose
 from microdex.sim import EVENT_KINDS, Perturbation, simulate_bases, station_supports
+from microdex.sim.checks import segment_distance
 
 SCENE = paper220()
 L = 220e-6
@@ -151,12 +152,36 @@ def test_stage_limit_when_a_plan_is_faster_than_the_stages() -> None:
     assert e.values["value"] == pytest.approx(1.02e-3)
 
 
+def test_fibre_collision_when_a_fibre_is_driven_onto_another() -> None:
+    """Issue 11, finding 4: finger 2's base driven through finger 1's. Their supports touch
+    only at their apexes (no support_collision), but the fibres pass through each other."""
+    t = np.linspace(0.0, 2.0, 401)
+    p0 = SCENE.initial_pose
+    start = np.array([[p0.x + 400e-6, p0.y], [p0.x, p0.y], [p0.x - 600e-6, p0.y]])
+    base = np.repeat(start[None], len(t), axis=0)
+    b1 = base[0, 0].copy()
+    base[:, 1, 0] = b1[0] - 100e-6 + 200e-6 * t / 2.0
+    base[:, 1, 1] = b1[1]
+    tr = simulate_bases(t, base, SCENE, target_pose=SCENE.initial_pose, supports="station")
+    assert not tr.events_of("support_collision")
+    (ev,) = tr.events_of("fibre_collision")
+    assert (ev.finger, ev.values["other"]) == (1, 2)
+    assert ev.t == pytest.approx((100e-6 - 2 * RD) / 200e-6 * 2.0, abs=0.006)  # 5 ms samples
+    assert tr.outcome.cause == "fibre_collision"
+    # the projected fibres are segments: apart, and crossing
+    a0, a1 = np.array([[0.0, 0.0]]), np.array([[50e-6, 0.0]])
+    assert segment_distance(a0, a1, np.array([[25e-6, 5e-6]]), np.array([[25e-6, 40e-6]]))[0] \
+        == pytest.approx(5e-6)
+    assert segment_distance(a0, a1, np.array([[25e-6, -5e-6]]), np.array([[25e-6, 40e-6]]))[0] \
+        == 0.0
+
+
 def test_event_kinds_are_the_documented_vocabulary() -> None:
     assert set(EVENT_KINDS) == {
         "slip_start", "slip_end", "contact_made", "contact_lost", "substrate_detach",
         "substrate_attach", "dropped", "overload", "over_bending", "support_collision",
         "corner_on_substrate", "travel_exceeded",  # the issue's vocabulary, and ours:
-        "finger_on_substrate", "stage_limit"}
+        "finger_on_substrate", "stage_limit", "fibre_collision"}
 
 
 @pytest.mark.parametrize("t, base, field", [

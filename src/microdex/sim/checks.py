@@ -1,5 +1,5 @@
 """Checks on whole sampled trajectories: fibre overload, over-bending, travel, stage speed
-and acceleration, supports, fibres on the substrate.
+and acceleration, supports, fibres touching each other or the substrate.
 
 Vectorised over samples with NumPy (these run once per trace, not in the solver loop).
 Each check reports an event at the first sample of every episode (rising edge).
@@ -101,6 +101,50 @@ def substrate_events(t: NDArray[np.float64], base: NDArray[np.float64],
         for j in _rising(low[:, i] < level - tol):
             out.append({"t": float(t[j]), "kind": "finger_on_substrate", "finger": i + 1,
                         "depth": float(level - low[j, i])})
+    return out
+
+
+def _point_segment(p: NDArray[np.float64], a: NDArray[np.float64],
+                   b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance from points p to segments [a, b], all (N, 2)."""
+    d = b - a
+    dd = np.einsum("ij,ij->i", d, d)
+    u = np.clip(np.einsum("ij,ij->i", p - a, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    q = a + u[:, None] * d
+    return np.asarray(np.hypot(p[:, 0] - q[:, 0], p[:, 1] - q[:, 1]))
+
+
+def _cross(o: NDArray[np.float64], a: NDArray[np.float64],
+           b: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.asarray((a[:, 0] - o[:, 0]) * (b[:, 1] - o[:, 1])
+                      - (a[:, 1] - o[:, 1]) * (b[:, 0] - o[:, 0]))
+
+
+def segment_distance(a0: NDArray[np.float64], a1: NDArray[np.float64], b0: NDArray[np.float64],
+                     b1: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance between segments [a0, a1] and [b0, b1], all (N, 2): 0 where they cross."""
+    d = np.minimum.reduce([_point_segment(a0, b0, b1), _point_segment(a1, b0, b1),
+                           _point_segment(b0, a0, a1), _point_segment(b1, a0, a1)])
+    crossing = ((_cross(a0, a1, b0) * _cross(a0, a1, b1) < 0)
+                & (_cross(b0, b1, a0) * _cross(b0, b1, a1) < 0))
+    return np.asarray(np.where(crossing, 0.0, d))
+
+
+def fibre_events(t: NDArray[np.float64], base: NDArray[np.float64], tip: NDArray[np.float64],
+                 radius: float, tol: float = 1e-9) -> list[EventDict]:
+    """`fibre_collision` when two fibres come closer than 2 R_d: the fibres, base to tip,
+    projected on the plane (each bends in the vertical plane of its bending, so its
+    projection is the segment from its base to its tip), less than twice their radius apart
+    (by more than `tol`). A conservative test: it ignores that the fibres may pass at
+    different heights. The contact itself is not modelled."""
+    out: list[EventDict] = []
+    n = base.shape[1]
+    for i in range(n):
+        for j in range(i + 1, n):
+            gap = segment_distance(base[:, i], tip[:, i], base[:, j], tip[:, j]) - 2 * radius
+            for k in _rising(gap < -tol):
+                out.append({"t": float(t[k]), "kind": "fibre_collision", "finger": i + 1,
+                            "other": j + 1, "gap": float(gap[k])})
     return out
 
 

@@ -14,7 +14,7 @@ ANGLE_TOL = math.radians(0.5)  # rad, default tolerance on the final angle
 # always failures
 FAILURE_KINDS = frozenset({
     "dropped", "overload", "over_bending", "support_collision", "corner_on_substrate",
-    "travel_exceeded", "finger_on_substrate", "stage_limit",
+    "travel_exceeded", "finger_on_substrate", "stage_limit", "fibre_collision",
 })
 
 
@@ -26,13 +26,13 @@ def is_failure(e: Event, allowed_slip: Sequence[tuple[float, float]] | None) -> 
     """Is this event a failure?
 
     Always: dropped, overload, over_bending, support_collision, corner_on_substrate,
-    travel_exceeded, finger_on_substrate, stage_limit. A `slip_start` of a finger pushing on the
-    object (N >= 0; a finger pulled beyond zero normal force is letting go, its cone
-    shrinks to nothing at the pull-off; the object sliding on the substrate is judged by
-    the final pose): when `allowed_slip` intervals are given, any such slip outside them;
-    otherwise such a slip while the object is held off the substrate. A `contact_lost`:
-    while the object is held off the substrate and fewer than two contacts remain (the
-    grasp is gone).
+    travel_exceeded, finger_on_substrate, stage_limit, fibre_collision. A `slip_start` of
+    a finger pushing on the object (N >= 0; a finger pulled beyond zero normal force is
+    letting go, its cone shrinks to nothing at the pull-off; the object sliding on the
+    substrate is judged by the final pose): when `allowed_slip` intervals are given, any
+    such slip outside them; otherwise such a slip while the object is held off the
+    substrate. A `contact_lost`: while the object is held off the substrate and fewer than
+    two contacts remain (the grasp is gone).
     """
     if e.kind in FAILURE_KINDS:
         return True

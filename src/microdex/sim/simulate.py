@@ -13,6 +13,7 @@ from microdex.errors import InputError
 from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.sim.checks import (
     check_supports,
+    fibre_events,
     load_events,
     stage_limit_events,
     station_supports,
@@ -164,6 +165,7 @@ def simulate_bases(
     cut = len(ta) if len(tt) == 0 else int(np.searchsorted(ta, tt[-1], side="right"))
     raw += stage_limit_events(ta[:cut], ba[:cut], sc.stages.velocity, sc.stages.acceleration)
     raw += substrate_events(tt, bb, tip, sc.finger.radius, g.level)
+    raw += fibre_events(tt, bb, tip, sc.finger.radius)
     if sups is not None:
         raw += support_events(tt, bb, sups)
     events = tuple(sorted((Event.from_dict(e) for e in raw), key=lambda e: e.t))
