@@ -219,3 +219,24 @@ def test_bad_options_are_input_errors() -> None:
         Perturbation(stage_noise=-1e-6)
     with pytest.raises(InputError):
         Perturbation(finger_pull_off=(1e-6, 2e-6))  # type: ignore[arg-type]
+
+
+def test_one_support_triangle_for_planner_simulator_and_renderer() -> None:
+    """Issue 11, finding 7: the planner put the far corners at L (1.956 mm high), the
+    simulator and the renderer at L / cos(half-angle) (2.000 mm high)."""
+    from microdex.planning.supports import support_template
+    from microdex.vision.render import support_triangles
+
+    layout = SCENE.station
+    sim = station_supports(layout)
+    rendered = support_triangles(layout, np.zeros((3, 2)))
+    for i, phi in enumerate(layout.support_directions):
+        planned = support_template(layout, i)
+        assert planned == pytest.approx(sim[i], abs=1e-15)
+        assert rendered[i] == pytest.approx(sim[i], abs=1e-15)
+        axis = np.array([math.cos(phi), math.sin(phi)])
+        height = planned[1:] @ axis
+        assert height == pytest.approx([layout.support_length] * 2, rel=1e-12)  # 2.000 mm
+        width = np.hypot(*(planned[2] - planned[1]))
+        assert width == pytest.approx(2 * layout.support_length
+                                      * math.tan(layout.support_half_angle), rel=1e-12)

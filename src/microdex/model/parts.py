@@ -170,6 +170,16 @@ class StationLayout:
     park_distance: float = 80e-6
     clearance: float = 15e-6
 
+    def support_triangle(self, finger: int) -> tuple[tuple[float, float], ...]:
+        """The support of finger index `finger` (0-2) relative to its base (m, CCW): the
+        apex at the base, the far edge `support_length` away along the support direction
+        and 2 L tan(half-angle) wide, so the far corners are L / cos(half-angle) from the
+        apex. The one definition used by planner, simulator, renderer, animation and twin."""
+        phi, h = self.support_directions[finger], self.support_half_angle
+        r = self.support_length / math.cos(h)
+        return ((0.0, 0.0), (r * math.cos(phi - h), r * math.sin(phi - h)),
+                (r * math.cos(phi + h), r * math.sin(phi + h)))
+
     def __post_init__(self) -> None:
         if len(self.support_directions) != 3:
             raise InputError("station.support_directions", self.support_directions,

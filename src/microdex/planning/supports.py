@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from functools import lru_cache
 
 import numpy as np
@@ -15,12 +14,9 @@ Array = NDArray[np.float64]
 
 
 def support_template(layout: StationLayout, finger: int) -> Array:
-    """Support triangle of finger index `finger` (0-2) relative to its base, (3, 2), CCW."""
-    phi, ha, length = layout.support_directions[finger], layout.support_half_angle, \
-        layout.support_length
-    a = (math.cos(phi - ha) * length, math.sin(phi - ha) * length)
-    b = (math.cos(phi + ha) * length, math.sin(phi + ha) * length)
-    return np.array([(0.0, 0.0), a, b])
+    """Support triangle of finger index `finger` (0-2) relative to its base, (3, 2), CCW
+    (`StationLayout.support_triangle`)."""
+    return np.array(layout.support_triangle(finger))
 
 
 PAIRS = ((0, 1), (0, 2), (1, 2))

@@ -150,14 +150,8 @@ def fibre_events(t: NDArray[np.float64], base: NDArray[np.float64], tip: NDArray
 
 def station_supports(layout: StationLayout) -> list[NDArray[np.float64]]:
     """The support triangles of a `StationLayout`, each in its base's frame (metres, CCW):
-    apex at the base, pointing along the support direction, `support_length` high."""
-    out = []
-    h = layout.support_half_angle
-    r = layout.support_length / np.cos(h)
-    for d in layout.support_directions:
-        out.append(np.array([[0.0, 0.0], [r * np.cos(d - h), r * np.sin(d - h)],
-                             [r * np.cos(d + h), r * np.sin(d + h)]]))
-    return out
+    `StationLayout.support_triangle`."""
+    return [np.array(layout.support_triangle(i)) for i in range(FINGER_COUNT)]
 
 
 def check_supports(supports: Sequence[ArrayLike] | None) -> list[NDArray[np.float64]] | None:

@@ -97,16 +97,11 @@ class StationView:
 def support_triangles(
     layout: StationLayout, bases: ArrayLike
 ) -> tuple[NDArray[np.float64], ...]:
-    """The tip-holder triangles (3, 2) of each finger in W: apex at its base B_i."""
+    """The tip-holder triangles (3, 2) of each finger in W: apex at its base B_i
+    (`StationLayout.support_triangle`)."""
     b = np.asarray(bases, dtype=float).reshape(-1, 2)
-    out = []
-    for base, a in zip(b, layout.support_directions, strict=False):
-        d = np.array([math.cos(a), math.sin(a)])
-        n = np.array([-d[1], d[0]])
-        far = base + layout.support_length * d
-        half = layout.support_length * math.tan(layout.support_half_angle)
-        out.append(np.array([base, far - half * n, far + half * n]))
-    return tuple(out)
+    return tuple(np.array(layout.support_triangle(i)) + base
+                 for i, base in zip(range(len(layout.support_directions)), b, strict=False))
 
 
 def _defocused_cover(shape: tuple[int, int], polys: Sequence[NDArray[np.float64]],
