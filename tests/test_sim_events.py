@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,7 +11,14 @@ from test_sim_sequences import Sequence, paper220, smooth, to_world, two_finger_
 
 from microdex.errors import InputError
 from microdex.model import Pose
-from microdex.sim import EVENT_KINDS, Perturbation, simulate_bases, station_supports
+from microdex.planning import plan
+from microdex.sim import (
+    EVENT_KINDS,
+    Perturbation,
+    simulate_bases,
+    simulate_plan,
+    station_supports,
+)
 from microdex.sim.checks import segment_distance
 
 SCENE = paper220()
@@ -129,12 +137,11 @@ def test_corner_on_substrate_when_a_low_held_object_turns() -> None:
 def test_stage_limit_when_a_plan_is_faster_than_the_stages() -> None:
     """Issue 11, finding 6: the planner's plan is timed at the limits and trips nothing; the
     same bases 100x faster fail with `stage_limit`, speed first (the acceleration follows)."""
-    from microdex.planning import plan
-
     p = plan(SCENE)
-    ok = simulate_bases(p.samples.t, p.samples.base, SCENE)
-    assert not ok.events_of("stage_limit")
-    fast = simulate_bases(p.samples.t / 100, p.samples.base, SCENE)
+    ok = simulate_plan(p)
+    assert not ok.events_of("stage_limit") and ok.outcome.success
+    fast = simulate_plan(dataclasses.replace(
+        p, samples=dataclasses.replace(p.samples, t=p.samples.t / 100)))
     ev = fast.events_of("stage_limit")
     assert fast.outcome.cause == "stage_limit"
     assert {e.values["quantity"] for e in ev} == {"velocity", "acceleration"}
@@ -146,7 +153,8 @@ def test_stage_limit_when_a_plan_is_faster_than_the_stages() -> None:
     t = np.linspace(0, 1, 11)
     base = np.repeat(far()[None], len(t), axis=0)
     base[5:, 2, 1] += 1.02e-3 * 0.1 * np.arange(6)  # 1.02 mm/s from t = 0.5 s
-    slow = simulate_bases(t, base, SCENE)
+    slow = simulate_bases(t, base, SCENE, check_stage_limits=True)
+    assert not simulate_bases(t, base, SCENE).events_of("stage_limit")  # measured: unchecked
     (e,) = [x for x in slow.events_of("stage_limit") if x.values["quantity"] == "velocity"]
     assert (e.t, e.finger, e.values["axis"]) == (pytest.approx(0.5), 3, "y")
     assert e.values["value"] == pytest.approx(1.02e-3)

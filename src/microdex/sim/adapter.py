@@ -3,7 +3,7 @@ passed through to the trace for display, never judged.
 
 The planner's intended object pose, contacts and forces are never read: the target is the
 scene's task (initial pose moved by `task.translation`, turned by `task.rotation`). No slip
-is allowed by name: a fibre may slide only on its way off the object (`outcome.letting_go`).
+is allowed by name: slips are judged by the physics (`outcome.is_failure`).
 """
 
 from __future__ import annotations
@@ -50,9 +50,10 @@ def simulate_plan(
 ) -> Trace:
     """Simulate a plan's commanded bases on `scene` (default: the plan's own scene).
 
-    Every slip of a fibre pushing on the object is a failure unless the fibre is let go
-    (`allowed_slip=[]`: the verdict follows from the physics, not from the phases' names);
-    the target is `task_target`; supports default to the station's triangles. Other options
+    Slips are judged by the physical rule of `outcome.is_failure` (the verdict follows from
+    the physics, not from the phases' names);
+    the target is `task_target`; supports default to the station's triangles; a Plan's
+    bases (commands) are checked against the stages' speed and acceleration. Other options
     go to `simulate_bases`.
     """
     sc = scene if scene is not None else plan.scene
@@ -60,7 +61,9 @@ def simulate_plan(
     release = bool(getattr(sc.task, "release", True))
     options.setdefault("target_pose", task_target(sc) if release else None)
     options.setdefault("require_resting", release)
-    options.setdefault("allowed_slip", [])
+    # a planner's Plan (it carries its checks) commands its bases: check them against the
+    # stages; bare samples (a twin's measured bases, with the stages' noise) are not checked
+    options.setdefault("check_stage_limits", hasattr(plan, "checks"))
     return simulate_bases(plan.samples.t, plan.samples.base, sc, phases=phases,
                           perturb=perturb, seed=seed, supports=supports, **options)
 

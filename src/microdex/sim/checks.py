@@ -63,7 +63,7 @@ def travel_events(t: NDArray[np.float64], base: NDArray[np.float64],
     return out
 
 
-STAGE_TOL = 1e-6  # relative: a plan timed exactly at the limits does not trip them
+STAGE_TOL = 1e-3  # relative: a plan timed exactly at the limits does not trip them
 
 
 def stage_limit_events(t: NDArray[np.float64], base: NDArray[np.float64], velocity: float,

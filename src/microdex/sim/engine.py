@@ -19,6 +19,7 @@ from typing import Any
 from microdex.sim.geometry import Geometry
 from microdex.sim.modes import (
     EventDict,
+    friction_lift,
     settled,
     touch_mode,
     transition,
@@ -191,7 +192,7 @@ def _probe_events(g: Geometry, old: Modes, new: Modes, cur: Sol, t: float, rec: 
             n = cur.N[i]
             rec.events.append({"t": t, "kind": "slip_start", "finger": i + 1, "normal": n,
                                "tangential": cur.T[i], "limit": g.friction_limit(i, n),
-                               "held": held})
+                               "held": held, "lift": friction_lift(g, cur, i)})
     if old.sub == new.sub and old.sigma_s == new.sigma_s:
         return
     if old.sub == SLIDING:

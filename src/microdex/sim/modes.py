@@ -51,6 +51,13 @@ def dist_tol(g: Geometry) -> float:
     return 1e-9 * g.lref
 
 
+def friction_lift(g: Geometry, sol: Sol, i: int) -> float:
+    """The component away from the substrate (+y) of finger i's friction on the object, T t:
+    the force minus its normal part, f + N n, with n = (tip - contact) / R_d."""
+    ny = (sol.tipy[i] - sol.cy[i]) / g.radius
+    return sol.fy[i] + sol.N[i] * ny
+
+
 def world_vertices_y(g: Geometry, x: float, y: float, th: float) -> list[float]:
     """Heights of the polygon vertices in the work frame."""
     c, s = math.cos(th), math.sin(th)
@@ -237,7 +244,8 @@ def transition(
                                            th0=at.th)
                 n, tt = at.N[who], at.T[who]
                 events.append(_event(t, "slip_start", who, normal=n, tangential=tt,
-                                     limit=g.friction_limit(who, n), held=held))
+                                     limit=g.friction_limit(who, n), held=held,
+                                     lift=friction_lift(g, at, who)))
             elif kind == "stick":
                 fingers[who] = FingerMode(STICK, fm.edge, ref.s[who], ref.th, 0.0, True,
                                           fm.vertex)

@@ -30,9 +30,11 @@ def is_failure(e: Event, allowed_slip: Sequence[tuple[float, float]] | None) -> 
     a finger pushing on the object (N >= 0; a finger pulled beyond zero normal force is
     letting go, its cone shrinks to nothing at the pull-off; the object sliding on the
     substrate is judged by the final pose): when `allowed_slip` intervals are given, any
-    such slip outside them; otherwise such a slip while the object is held off the
-    substrate. A `contact_lost`: while the object is held off the substrate and fewer than
-    two contacts remain (the grasp is gone).
+    such slip outside them; otherwise (the physical rule) such a slip while the object is
+    held off the substrate, or while it rests there if the slipping friction pulls it away
+    from the substrate (`lift` > 0: the fibre fails to take it off; a fibre whose friction
+    presses the object onto the substrate slides off it). A `contact_lost`: while the
+    object is held off the substrate and fewer than two contacts remain (the grasp is gone).
     """
     if e.kind in FAILURE_KINDS:
         return True
@@ -41,7 +43,9 @@ def is_failure(e: Event, allowed_slip: Sequence[tuple[float, float]] | None) -> 
             return False
         if allowed_slip is not None:
             return not _within(e.t, allowed_slip)
-        return bool(e.values.get("held", False))
+        if e.values.get("held", False):
+            return True
+        return float(e.values.get("lift", 0.0)) > 0.0  # failing to take it off the substrate
     if e.kind == "contact_lost":
         return bool(e.values.get("held", False)) and int(e.values.get("contacts_left", 2)) < 2
     return False

@@ -110,6 +110,7 @@ def simulate_bases(
     require_resting: bool = True,
     stop_at_failure: bool = False,
     pull_off: str = "cone",
+    check_stage_limits: bool = False,
 ) -> Trace:
     """Simulate commanded finger bases `base` (N, 3, 2) at times `t` (N,) on `scene`.
 
@@ -128,6 +129,9 @@ def simulate_bases(
     widen its friction cone, |T| <= mu (N + A_fo); "worst_case" is the paper's: the pull-off
     holds a fibre on down to N = -A_fo but adds no friction, so holding fingers count no
     pull-off and the finger that leaves pulls with its full pull-off.
+    `check_stage_limits` reports `stage_limit` when the bases, taken as commanded, move
+    faster or accelerate more than `scene.stages` allow (`simulate_plan` sets it; measured
+    bases, such as a twin's encoder readings, carry their noise and are not checked).
     """
     ta, ba = _check_inputs(t, base)
     for name, v in (("position_tol", position_tol), ("angle_tol", angle_tol),
@@ -162,8 +166,10 @@ def simulate_bases(
     raw = list(rec.events)
     raw += load_events(tt, bb, tip, sc.finger, g.edge_min, g.law)
     raw += travel_events(tt, bb, sc.stages.travel)
-    cut = len(ta) if len(tt) == 0 else int(np.searchsorted(ta, tt[-1], side="right"))
-    raw += stage_limit_events(ta[:cut], ba[:cut], sc.stages.velocity, sc.stages.acceleration)
+    if check_stage_limits:
+        cut = int(np.searchsorted(ta, tt[-1], side="right"))
+        raw += stage_limit_events(ta[:cut], ba[:cut], sc.stages.velocity,
+                                  sc.stages.acceleration)
     raw += substrate_events(tt, bb, tip, sc.finger.radius, g.level)
     raw += fibre_events(tt, bb, tip, sc.finger.radius)
     if sups is not None:
