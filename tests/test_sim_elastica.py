@@ -19,7 +19,7 @@ from microdex.mechanics.elastica import elastica
 from microdex.mechanics.fibre import elastica_state, fibre_law
 from microdex.model import Finger, ModelOptions, Scene
 from microdex.planning import plan
-from microdex.sim import simulate_plan
+from microdex.sim import Trace, simulate_plan
 
 FINGER = Finger()  # the paper's fibre: R_d 3.5 um, H_d 250 um, E 400 GPa
 EI = FINGER.young_modulus * second_moment(FINGER.radius)
@@ -122,10 +122,10 @@ def test_model_option_in_scene_files() -> None:
         scene_from_dict(d)
 
 
-def _squeeze_force(trace: object, phase: str) -> float:
+def _squeeze_force(trace: Trace, phase: str) -> float:
     """Largest finger force magnitude during the plan's phase `phase`."""
-    t, force = trace.t, trace.force  # type: ignore[attr-defined]
-    ph = next(p for p in trace.phases if p["name"] == phase)  # type: ignore[attr-defined]
+    t, force = trace.t, trace.force
+    ph = next(p for p in trace.phases if p["name"] == phase)
     m = (t >= ph["t_start"]) & (t <= ph["t_end"])
     return float(np.hypot(force[m, :, 0], force[m, :, 1]).max())
 
@@ -148,3 +148,41 @@ def test_simulated_grasp_follows_the_selected_law(scenes: dict[str, Scene]) -> N
     el = simulate_plan(elastica_plan)
     assert _squeeze_force(el, "grasp") == pytest.approx(450e-6, rel=1e-4)
     assert el.outcome.success and lin.outcome.success
+
+
+def _phase_mask(trace: Trace, name: str) -> np.ndarray:
+    m = np.zeros(len(trace.t), dtype=bool)
+    for p in trace.phases:
+        if p["name"] == name:
+            m |= (trace.t >= p["t_start"]) & (trace.t <= p["t_end"])
+    return m
+
+
+def _fig11(trace: Trace) -> tuple[float, np.ndarray, np.ndarray, float]:
+    """Grip at pick-up, y-force peaks before detachment, rotation forces, regrasp peak."""
+    f = np.linalg.norm(trace.force, axis=2)
+    detach = trace.events_of("substrate_detach")[0].t
+    rot = _phase_mask(trace, "rotate")
+    return (float(f[_phase_mask(trace, "grasp")].max()),
+            trace.force[trace.t <= detach, 1:, 1].max(axis=0),
+            f[rot][trace.mode[rot] != "free"], float(f[_phase_mask(trace, "regrasp")].max()))
+
+
+def test_fig_11_with_the_elastica(scenes: dict[str, Scene]) -> None:
+    """Planned and simulated with the elastica, the Fig. 11 figures are the linear law's:
+    450 uN grip, 110 uN y-force per finger at detachment, 225 uN in rotation, about
+    4/3 F_r = 300 uN on the staying finger at the regrasp (300.8 against 299.8 uN). The
+    linear plan on elastica fibres squeezes harder: 469 uN, and 227 uN in rotation."""
+    el = simulate_plan(plan(scenes["elastica"]))
+    assert el.outcome.success
+    assert math.degrees(el.outcome.final_pose.theta) == pytest.approx(180.0, abs=1e-6)
+    grip, peak_y, rotation, regrasp = _fig11(el)
+    assert grip == pytest.approx(450e-6, rel=1e-4)
+    assert peak_y == pytest.approx([110e-6, 110e-6], rel=1e-3)
+    assert rotation == pytest.approx(225e-6, rel=1e-3)
+    assert regrasp == pytest.approx(4 * 225e-6 / 3, rel=0.01)
+    mixed = simulate_plan(plan(scenes["linear"]), scenes["elastica"])
+    assert mixed.outcome.success
+    grip, _, rotation, _ = _fig11(mixed)
+    assert grip == pytest.approx(469.2e-6, rel=1e-3)
+    assert rotation == pytest.approx(227.3e-6, rel=1e-3)
