@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,7 +11,15 @@ from test_sim_sequences import Sequence, paper220, smooth, to_world, two_finger_
 
 from microdex.errors import InputError
 from microdex.model import Pose
-from microdex.sim import EVENT_KINDS, Perturbation, simulate_bases, station_supports
+from microdex.planning import plan
+from microdex.sim import (
+    EVENT_KINDS,
+    Perturbation,
+    simulate_bases,
+    simulate_plan,
+    station_supports,
+)
+from microdex.sim.checks import segment_distance
 
 SCENE = paper220()
 L = 220e-6
@@ -39,7 +48,7 @@ def test_free_fingers_leave_the_object_alone() -> None:
 
 def test_travel_exceeded_at_the_first_sample_beyond_half_the_travel() -> None:
     travel = SCENE.stages.travel
-    t = np.linspace(0, 1, 101)
+    t = np.linspace(0, 20, 101)  # 0.54 mm/s: within the stages' speed
     base = np.repeat(far()[None], len(t), axis=0)
     base[:, 0, 0] += np.linspace(0, 0.6 * travel, len(t))
     tr = simulate_bases(t, base, SCENE)
@@ -125,12 +134,62 @@ def test_corner_on_substrate_when_a_low_held_object_turns() -> None:
     assert tr.outcome.cause == "corner_on_substrate"
 
 
+def test_stage_limit_when_a_plan_is_faster_than_the_stages() -> None:
+    """Issue 11, finding 6: the planner's plan is timed at the limits and trips nothing; the
+    same bases 100x faster fail with `stage_limit`, speed first (the acceleration follows)."""
+    p = plan(SCENE)
+    ok = simulate_plan(p)
+    assert not ok.events_of("stage_limit") and ok.outcome.success
+    fast = simulate_plan(dataclasses.replace(
+        p, samples=dataclasses.replace(p.samples, t=p.samples.t / 100)))
+    ev = fast.events_of("stage_limit")
+    assert fast.outcome.cause == "stage_limit"
+    assert {e.values["quantity"] for e in ev} == {"velocity", "acceleration"}
+    first = fast.outcome.failure
+    assert first is not None and first.values["value"] > first.values["limit"]
+    v = np.abs(np.diff(p.samples.base, axis=0)).max() / np.diff(p.samples.t / 100).min()
+    assert v > 50 * SCENE.stages.velocity
+    # one axis just over the speed limit: the event names it, at the step's start
+    t = np.linspace(0, 1, 11)
+    base = np.repeat(far()[None], len(t), axis=0)
+    base[5:, 2, 1] += 1.02e-3 * 0.1 * np.arange(6)  # 1.02 mm/s from t = 0.5 s
+    slow = simulate_bases(t, base, SCENE, check_stage_limits=True)
+    assert not simulate_bases(t, base, SCENE).events_of("stage_limit")  # measured: unchecked
+    (e,) = [x for x in slow.events_of("stage_limit") if x.values["quantity"] == "velocity"]
+    assert (e.t, e.finger, e.values["axis"]) == (pytest.approx(0.5), 3, "y")
+    assert e.values["value"] == pytest.approx(1.02e-3)
+
+
+def test_fibre_collision_when_a_fibre_is_driven_onto_another() -> None:
+    """Issue 11, finding 4: finger 2's base driven through finger 1's. Their supports touch
+    only at their apexes (no support_collision), but the fibres pass through each other."""
+    t = np.linspace(0.0, 2.0, 401)
+    p0 = SCENE.initial_pose
+    start = np.array([[p0.x + 400e-6, p0.y], [p0.x, p0.y], [p0.x - 600e-6, p0.y]])
+    base = np.repeat(start[None], len(t), axis=0)
+    b1 = base[0, 0].copy()
+    base[:, 1, 0] = b1[0] - 100e-6 + 200e-6 * t / 2.0
+    base[:, 1, 1] = b1[1]
+    tr = simulate_bases(t, base, SCENE, target_pose=SCENE.initial_pose, supports="station")
+    assert not tr.events_of("support_collision")
+    (ev,) = tr.events_of("fibre_collision")
+    assert (ev.finger, ev.values["other"]) == (1, 2)
+    assert ev.t == pytest.approx((100e-6 - 2 * RD) / 200e-6 * 2.0, abs=0.006)  # 5 ms samples
+    assert tr.outcome.cause == "fibre_collision"
+    # the projected fibres are segments: apart, and crossing
+    a0, a1 = np.array([[0.0, 0.0]]), np.array([[50e-6, 0.0]])
+    assert segment_distance(a0, a1, np.array([[25e-6, 5e-6]]), np.array([[25e-6, 40e-6]]))[0] \
+        == pytest.approx(5e-6)
+    assert segment_distance(a0, a1, np.array([[25e-6, -5e-6]]), np.array([[25e-6, 40e-6]]))[0] \
+        == 0.0
+
+
 def test_event_kinds_are_the_documented_vocabulary() -> None:
     assert set(EVENT_KINDS) == {
         "slip_start", "slip_end", "contact_made", "contact_lost", "substrate_detach",
         "substrate_attach", "dropped", "overload", "over_bending", "support_collision",
         "corner_on_substrate", "travel_exceeded",  # the issue's vocabulary, and ours:
-        "finger_on_substrate"}
+        "finger_on_substrate", "stage_limit", "fibre_collision"}
 
 
 @pytest.mark.parametrize("t, base, field", [
@@ -168,3 +227,24 @@ def test_bad_options_are_input_errors() -> None:
         Perturbation(stage_noise=-1e-6)
     with pytest.raises(InputError):
         Perturbation(finger_pull_off=(1e-6, 2e-6))  # type: ignore[arg-type]
+
+
+def test_one_support_triangle_for_planner_simulator_and_renderer() -> None:
+    """Issue 11, finding 7: the planner put the far corners at L (1.956 mm high), the
+    simulator and the renderer at L / cos(half-angle) (2.000 mm high)."""
+    from microdex.planning.supports import support_template
+    from microdex.vision.render import support_triangles
+
+    layout = SCENE.station
+    sim = station_supports(layout)
+    rendered = support_triangles(layout, np.zeros((3, 2)))
+    for i, phi in enumerate(layout.support_directions):
+        planned = support_template(layout, i)
+        assert planned == pytest.approx(sim[i], abs=1e-15)
+        assert rendered[i] == pytest.approx(sim[i], abs=1e-15)
+        axis = np.array([math.cos(phi), math.sin(phi)])
+        height = planned[1:] @ axis
+        assert height == pytest.approx([layout.support_length] * 2, rel=1e-12)  # 2.000 mm
+        width = np.hypot(*(planned[2] - planned[1]))
+        assert width == pytest.approx(2 * layout.support_length
+                                      * math.tan(layout.support_half_angle), rel=1e-12)

@@ -17,6 +17,7 @@ from microdex.model import (
     ContactParams,
     DesignRange,
     Finger,
+    ModelOptions,
     Scene,
     StageLimits,
     StationLayout,
@@ -80,6 +81,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "park_distance": Key("length"),
         "clearance": Key("length"),
     },
+    "model": {"fibre": Key("text")},
 }
 REQUIRED_SECTIONS = ("object", "fingers", "contact")
 PLAUSIBLE_NUMBER = (1e-6, 1e6)
@@ -199,6 +201,7 @@ def scene_from_dict(data: Mapping[str, Any], extra_sections: tuple[str, ...] = (
         station=StationLayout(**layout),
         design_range=DesignRange(**d) if d else None,
         object_x=o.get("x", 0.0),
+        model=ModelOptions(**_section(data, "model")),
     )
 
 
@@ -276,6 +279,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
             "clearance": format_si(scene.station.clearance, "length"),
         },
     }
+    out["model"] = {"fibre": scene.model.fibre}
     if scene.design_range is not None:
         out["design"] = {
             "side_min": format_si(scene.design_range.side_min, "length"),

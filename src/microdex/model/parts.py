@@ -106,6 +106,21 @@ class Task:
                              "must be in (0, 90 deg]: supports limit a grasp to about pi/2")
 
 
+FIBRE_LAWS = ("linear", "elastica")
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """Choices of the physical model: the fibre's force law, "linear" (Euler-Bernoulli,
+    eq. (1)) or "elastica" (large deflection, `microdex.mechanics.elastica`)."""
+
+    fibre: str = "linear"
+
+    def __post_init__(self) -> None:
+        if self.fibre not in FIBRE_LAWS:
+            raise InputError("model.fibre", self.fibre, f"must be one of {', '.join(FIBRE_LAWS)}")
+
+
 REPEATABILITY_SIGMAS = 4.0
 """A datasheet repeatability spans this many standard deviations of the positioning error
 (ISO 230-2: unidirectional repeatability R = 4 s; VDI/DGQ 3441 uses 6 s)."""
@@ -154,6 +169,16 @@ class StationLayout:
     support_half_angle: float = math.radians(12.0)
     park_distance: float = 80e-6
     clearance: float = 15e-6
+
+    def support_triangle(self, finger: int) -> tuple[tuple[float, float], ...]:
+        """The support of finger index `finger` (0-2) relative to its base (m, CCW): the
+        apex at the base, the far edge `support_length` away along the support direction
+        and 2 L tan(half-angle) wide, so the far corners are L / cos(half-angle) from the
+        apex. The one definition used by planner, simulator, renderer, animation and twin."""
+        phi, h = self.support_directions[finger], self.support_half_angle
+        r = self.support_length / math.cos(h)
+        return ((0.0, 0.0), (r * math.cos(phi - h), r * math.sin(phi - h)),
+                (r * math.cos(phi + h), r * math.sin(phi + h)))
 
     def __post_init__(self) -> None:
         if len(self.support_directions) != 3:

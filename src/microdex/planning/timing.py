@@ -10,18 +10,15 @@ from numpy.typing import NDArray
 from microdex.model import StageLimits
 
 Array = NDArray[np.float64]
-MIN_SEGMENT_S = 1e-3
-"""Least duration of a segment (s): one that does not move still needs distinct times."""
 
 
 def segment_timings(bases: Sequence[Array], limits: StageLimits) -> tuple[Array, Array]:
     """Duration and lower bound of each minimum-jerk segment (samples uniform in time).
 
     Duration: with samples uniform in normalised time tau, axis velocity is (dq/dtau)/T
-    and acceleration (d2q/dtau2)/T^2, so T = max(max|dq/dtau|/v, sqrt(max|d2q/dtau2|/a)).
-    The segment starts and ends at rest, so its first and last steps count as second
-    differences too (twice over: a neighbour's step may be much shorter in time); this
-    matters only for segments of a few samples. A segment lasts at least MIN_SEGMENT_S.
+    and acceleration (d2q/dtau2)/T^2, so T = max(max|dq/dtau|/v, sqrt(max|d2q/dtau2|/a)),
+    and the speed of the first and last steps, from and to rest, is at most a dt / 2.
+    A segment that moves no axis takes no time.
     Lower bound on any rest-to-rest traversal of the same path within the limits: each
     axis must cover its total variation at speed <= v, starting and ending at rest;
     stopping at reversals only adds time, so one bang-coast-bang move over the total
@@ -39,18 +36,14 @@ def segment_timings(bases: Sequence[Array], limits: StageLimits) -> tuple[Array,
     total = np.add.reduceat(step, start, axis=0)  # each axis's total variation
     peak_step = np.maximum.reduceat(step, start, axis=0).max(axis=1)
     peak_bend = np.maximum.reduceat(bend, start, axis=0).max(axis=1)
-    # from rest and to rest: the first and last steps are velocity changes too, doubled
-    # because the neighbouring segment's first (last) step may be far shorter in time
-    last = np.concatenate([joins - 1, [len(q) - 1]])
-    second = np.minimum(start + 1, len(q) - 1)
-    ends = 2 * np.maximum(np.abs(q[second] - q[start]),
-                          np.abs(q[last] - q[np.maximum(last - 1, 0)])).max(axis=1)
-    peak_bend = np.maximum(peak_bend, np.where(n > 1, ends, 0.0))
+    # each segment starts and ends at rest: its first and last steps may take at most half
+    # the acceleration (the other half is the neighbour's), so that the discrete
+    # acceleration across a join, the change of speed over the mean step, stays within it
+    ends = np.maximum(step[start], step[start + n - 2]).max(axis=1) * (n > 1)
     dtau = 1.0 / np.maximum(n - 1, 1)
-    duration = np.maximum(peak_step / dtau / limits.velocity,
-                          np.sqrt(peak_bend / dtau**2 / limits.acceleration))
-    # a segment that does not move still takes time: its samples must not share times
-    duration = np.maximum(duration, np.where(n > 1, MIN_SEGMENT_S, 0.0))
+    duration = np.maximum.reduce([peak_step / dtau / limits.velocity,
+                                  np.sqrt(peak_bend / dtau**2 / limits.acceleration),
+                                  np.sqrt(2 * ends / dtau**2 / limits.acceleration)])
     return duration, rest_to_rest_time(total, limits).max(axis=1)
 
 

@@ -1,5 +1,5 @@
-"""Checks on whole sampled trajectories: fibre overload, over-bending, travel, supports,
-fibres on the substrate.
+"""Checks on whole sampled trajectories: fibre overload, over-bending, travel, stage speed
+and acceleration, supports, fibres touching each other or the substrate.
 
 Vectorised over samples with NumPy (these run once per trace, not in the solver loop).
 Each check reports an event at the first sample of every episode (rising edge).
@@ -14,7 +14,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from microdex.errors import InputError
-from microdex.mechanics import outward_normals, root_stress, stiffness
+from microdex.mechanics import outward_normals
+from microdex.mechanics.fibre import FibreLaw, fibre_law
 from microdex.model import FINGER_COUNT, Finger, StationLayout
 
 EventDict = dict[str, Any]
@@ -27,19 +28,21 @@ def _rising(flag: NDArray[np.bool_]) -> NDArray[np.intp]:
 
 def load_events(
     t: NDArray[np.float64], base: NDArray[np.float64], tip: NDArray[np.float64],
-    finger: Finger, edge: float,
+    finger: Finger, edge: float, law: FibreLaw | None = None,
 ) -> list[EventDict]:
     """`overload` when the root stress reaches R_e (eq. (13a)) and `over_bending` when the
-    bending |B - F| exceeds L/2 (eq. (13b)), per finger."""
+    bending |B - F| exceeds L/2 (eq. (13b)), per finger. The stress is the fibre law's
+    (`law`, linear by default): with the elastica the lever arm is H less the tip's rise."""
     out: list[EventDict] = []
     bend = np.hypot(*(base - tip).transpose(2, 0, 1))  # (N, 3)
-    k = stiffness(finger)
-    sigma: NDArray[np.float64] = np.asarray(root_stress(k * bend, finger))  # linear in F
+    law = law or fibre_law(finger)
+    force = law.force(bend)
+    sigma = law.root_stress(bend)
     for i in range(bend.shape[1]):
         for j in _rising(sigma[:, i] >= finger.yield_strength):
             out.append({"t": float(t[j]), "kind": "overload", "finger": i + 1,
                         "stress": float(sigma[j, i]), "yield": finger.yield_strength,
-                        "force": float(k * bend[j, i])})
+                        "force": float(force[j, i])})
         for j in _rising(bend[:, i] > edge / 2):
             out.append({"t": float(t[j]), "kind": "over_bending", "finger": i + 1,
                         "bending": float(bend[j, i]), "limit": edge / 2})
@@ -60,6 +63,32 @@ def travel_events(t: NDArray[np.float64], base: NDArray[np.float64],
     return out
 
 
+STAGE_TOL = 1e-3  # relative: a plan timed exactly at the limits does not trip them
+
+
+def stage_limit_events(t: NDArray[np.float64], base: NDArray[np.float64], velocity: float,
+                       acceleration: float) -> list[EventDict]:
+    """`stage_limit` when a commanded base moves faster than the stages' `velocity` or
+    accelerates beyond their `acceleration` ([stages]), per finger and axis: the speed of
+    each step between samples and the change of speed between consecutive steps."""
+    out: list[EventDict] = []
+    if len(t) < 2:
+        return out
+    dt = np.diff(t)
+    v = np.diff(base, axis=0) / dt[:, None, None]  # (N-1, 3, 2), over [t_j, t_j+1]
+    a = np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None, None]  # at t_1..t_N-2
+    for i in range(base.shape[1]):
+        for ax, axis in enumerate("xy"):
+            for quantity, values, limit, at in (("velocity", v, velocity, t[:-1]),
+                                                ("acceleration", a, acceleration, t[1:-1])):
+                over = np.abs(values[:, i, ax]) > limit * (1 + STAGE_TOL)
+                for j in _rising(over):
+                    out.append({"t": float(at[j]), "kind": "stage_limit", "finger": i + 1,
+                                "axis": axis, "quantity": quantity,
+                                "value": float(abs(values[j, i, ax])), "limit": limit})
+    return out
+
+
 def substrate_events(t: NDArray[np.float64], base: NDArray[np.float64],
                      tip: NDArray[np.float64], radius: float, level: float,
                      tol: float = 1e-9) -> list[EventDict]:
@@ -75,16 +104,54 @@ def substrate_events(t: NDArray[np.float64], base: NDArray[np.float64],
     return out
 
 
+def _point_segment(p: NDArray[np.float64], a: NDArray[np.float64],
+                   b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance from points p to segments [a, b], all (N, 2)."""
+    d = b - a
+    dd = np.einsum("ij,ij->i", d, d)
+    u = np.clip(np.einsum("ij,ij->i", p - a, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    q = a + u[:, None] * d
+    return np.asarray(np.hypot(p[:, 0] - q[:, 0], p[:, 1] - q[:, 1]))
+
+
+def _cross(o: NDArray[np.float64], a: NDArray[np.float64],
+           b: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.asarray((a[:, 0] - o[:, 0]) * (b[:, 1] - o[:, 1])
+                      - (a[:, 1] - o[:, 1]) * (b[:, 0] - o[:, 0]))
+
+
+def segment_distance(a0: NDArray[np.float64], a1: NDArray[np.float64], b0: NDArray[np.float64],
+                     b1: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance between segments [a0, a1] and [b0, b1], all (N, 2): 0 where they cross."""
+    d = np.minimum.reduce([_point_segment(a0, b0, b1), _point_segment(a1, b0, b1),
+                           _point_segment(b0, a0, a1), _point_segment(b1, a0, a1)])
+    crossing = ((_cross(a0, a1, b0) * _cross(a0, a1, b1) < 0)
+                & (_cross(b0, b1, a0) * _cross(b0, b1, a1) < 0))
+    return np.asarray(np.where(crossing, 0.0, d))
+
+
+def fibre_events(t: NDArray[np.float64], base: NDArray[np.float64], tip: NDArray[np.float64],
+                 radius: float, tol: float = 1e-9) -> list[EventDict]:
+    """`fibre_collision` when two fibres come closer than 2 R_d: the fibres, base to tip,
+    projected on the plane (each bends in the vertical plane of its bending, so its
+    projection is the segment from its base to its tip), less than twice their radius apart
+    (by more than `tol`). A conservative test: it ignores that the fibres may pass at
+    different heights. The contact itself is not modelled."""
+    out: list[EventDict] = []
+    n = base.shape[1]
+    for i in range(n):
+        for j in range(i + 1, n):
+            gap = segment_distance(base[:, i], tip[:, i], base[:, j], tip[:, j]) - 2 * radius
+            for k in _rising(gap < -tol):
+                out.append({"t": float(t[k]), "kind": "fibre_collision", "finger": i + 1,
+                            "other": j + 1, "gap": float(gap[k])})
+    return out
+
+
 def station_supports(layout: StationLayout) -> list[NDArray[np.float64]]:
     """The support triangles of a `StationLayout`, each in its base's frame (metres, CCW):
-    apex at the base, pointing along the support direction, `support_length` high."""
-    out = []
-    h = layout.support_half_angle
-    r = layout.support_length / np.cos(h)
-    for d in layout.support_directions:
-        out.append(np.array([[0.0, 0.0], [r * np.cos(d - h), r * np.sin(d - h)],
-                             [r * np.cos(d + h), r * np.sin(d + h)]]))
-    return out
+    `StationLayout.support_triangle`."""
+    return [np.array(layout.support_triangle(i)) for i in range(FINGER_COUNT)]
 
 
 def check_supports(supports: Sequence[ArrayLike] | None) -> list[NDArray[np.float64]] | None:

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 from microdex.mechanics import stiffness
+from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
 from microdex.model import FINGER_COUNT, Scene
 
 
@@ -33,6 +34,21 @@ class Geometry:
     length: tuple[float, ...]  # edge lengths
     lref: float  # reference length (circumradius) for scaling torques and angles
     edge_min: float  # shortest edge, the L of eq. (13b)
+    law: FibreLaw  # the fibre's force law (linear eq. (1) or the elastica)
+    worst_case: bool = False  # the paper's worst-case pull-off: no friction from adhesion
+
+    def friction_limit(self, finger: int, normal: float) -> float:
+        """Largest |T| of a sticking contact: mu (N + A_fo), or in the paper's worst case
+        mu max(N, 0) (the pull-off holds a fibre on but widens no cone: a holding finger
+        counts no pull-off, the finger that leaves its full pull-off)."""
+        if self.worst_case:
+            return self.mu * normal if normal > 0 else 0.0
+        return self.mu * (normal + self.pull_off[finger])
+
+    @property
+    def linear(self) -> bool:
+        """Is the fibre a linear spring (f = k d)?"""
+        return self.law.table is None
 
     @property
     def n_edges(self) -> int:
@@ -44,8 +60,10 @@ class Geometry:
         return self.adhesion * self.length[edge] * self.thickness
 
 
-def geometry_of(scene: Scene, pull_off: tuple[float, ...] | None = None) -> Geometry:
-    """Precompute the floats the solver needs from a scene (`pull_off` per finger overrides)."""
+def geometry_of(scene: Scene, pull_off: tuple[float, ...] | None = None,
+                worst_case: bool = False) -> Geometry:
+    """Precompute the floats the solver needs from a scene (`pull_off` per finger overrides;
+    `worst_case`: adhesion holds the fibres on but adds no friction)."""
     pts = scene.body.points
     n = len(pts)
     vx = tuple(float(p[0]) for p in pts)
@@ -75,6 +93,8 @@ def geometry_of(scene: Scene, pull_off: tuple[float, ...] | None = None) -> Geom
         length=tuple(ln),
         lref=scene.body.circumradius,
         edge_min=min(ln),
+        law=scene_fibre_law(scene),
+        worst_case=worst_case,
     )
 
 

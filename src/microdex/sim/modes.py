@@ -1,7 +1,8 @@
 """Mode checks and mode changes: the active set of the contacts (stick, slip, free; substrate).
 
 A solution found with given modes is *consistent* when every sticking contact lies in its
-friction cone with adhesion, |T| <= mu (N + A_fo), every contact holds, N >= -A_fo, every
+friction cone with adhesion, |T| <= mu (N + A_fo) (mu max(N, 0) in the paper's worst case,
+`Geometry.friction_limit`), every contact holds, N >= -A_fo, every
 sliding contact keeps sliding forward, no free tip overlaps the object, the substrate holds
 the object while the pull away is below the pull-off A_so (eq. (14)) and the friction limit,
 and a lifted object stays above the substrate. `violations` lists what breaks; `transition`
@@ -37,9 +38,24 @@ def force_tol(g: Geometry) -> float:
     return 1e-9 * g.k * g.lref
 
 
+def sum_tol(g: Geometry, sol: Sol) -> float:
+    """Tolerance of a test on the sum of the finger forces: `force_tol` plus 1e-6 of the
+    forces summed (their sum is known no better: a squeeze of 2 x 450 uN seated on the
+    substrate leaves ~1e-10 N, which must not lift an object without adhesion)."""
+    return force_tol(g) + 1e-6 * sum(abs(fx) + abs(fy) for fx, fy in zip(sol.fx, sol.fy,
+                                                                         strict=True))
+
+
 def dist_tol(g: Geometry) -> float:
     """Distance tolerance of the geometric tests: 1e-9 of the object size."""
     return 1e-9 * g.lref
+
+
+def friction_lift(g: Geometry, sol: Sol, i: int) -> float:
+    """The component away from the substrate (+y) of finger i's friction on the object, T t:
+    the force minus its normal part, f + N n, with n = (tip - contact) / R_d."""
+    ny = (sol.tipy[i] - sol.cy[i]) / g.radius
+    return sol.fy[i] + sol.N[i] * ny
 
 
 def world_vertices_y(g: Geometry, x: float, y: float, th: float) -> list[float]:
@@ -123,9 +139,10 @@ def violations(
             out.append((i, "off_edge"))
             continue
         if fm.mode == STICK:
-            if abs(t) > g.mu * (n + a) + ftol:  # Coulomb cone with adhesion
+            if abs(t) > g.friction_limit(i, n) + ftol:  # Coulomb cone with adhesion
                 out.append((i, "slip"))
-        elif not fm.fresh and prev.s[i] == prev.s[i]:
+        elif not fm.fresh and prev.s[i] == prev.s[i] and (not g.worst_case or n > 0):
+            # (in the worst case a fibre pulled off, N <= 0, slides without friction)
             # the slip part of the motion (on an edge, rolling moves the contact by -R_d dth)
             ds = s - prev.s[i]
             if fm.vertex < 0:
@@ -135,9 +152,10 @@ def violations(
     fx, fy = sol.force_sum()
     if modes.sub in (STUCK, SLIDING):
         a_so = g.sub_pull_off(modes.sub_edge)
-        if fy > a_so + ftol:
+        stol = sum_tol(g, sol)
+        if fy > a_so + stol:
             out.append((SUB, "detach"))
-        elif modes.sub == STUCK and abs(fx) > g.mu_s * (a_so - fy) + ftol:
+        elif modes.sub == STUCK and abs(fx) > g.mu_s * (a_so - fy) + stol:
             out.append((SUB, "slide"))
         elif modes.sub == SLIDING and modes.sigma_s * (sol.x - prev.x) < -rtol:
             out.append((SUB, "stop"))
@@ -186,7 +204,12 @@ def transition(
     sub = modes
     events: list[EventDict] = []
     held = modes.sub == LIFTED
+    # the substrate's detach and slide tests read the finger forces: decide them again once
+    # the fingers' own changes are made (a fibre let go at the same instant pulls no more)
+    fingers_change = any(who != SUB for who, _ in viol)
     for who, kind in viol:
+        if who == SUB and fingers_change and kind in ("detach", "slide"):
+            continue
         if who != SUB:
             fm = fingers[who]
             if kind == "touch":
@@ -221,7 +244,8 @@ def transition(
                                            th0=at.th)
                 n, tt = at.N[who], at.T[who]
                 events.append(_event(t, "slip_start", who, normal=n, tangential=tt,
-                                     limit=g.mu * (n + g.pull_off[who]), held=held))
+                                     limit=g.friction_limit(who, n), held=held,
+                                     lift=friction_lift(g, at, who)))
             elif kind == "stick":
                 fingers[who] = FingerMode(STICK, fm.edge, ref.s[who], ref.th, 0.0, True,
                                           fm.vertex)

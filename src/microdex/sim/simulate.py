@@ -15,7 +15,9 @@ from microdex.io.units import PLAUSIBLE
 from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.sim.checks import (
     check_supports,
+    fibre_events,
     load_events,
+    stage_limit_events,
     station_supports,
     substrate_events,
     support_events,
@@ -30,6 +32,7 @@ from microdex.sim.trace import Event, Trace
 
 TIME_TOL = 1e-6  # s: mode changes are located to this precision (bisection of the step)
 SEAT_TOL = math.radians(1.0)  # rad: largest tilt at which a landing object seats on a face
+PULL_OFF_MODELS = ("cone", "worst_case")  # how the finger pull-off enters the contacts
 
 
 def _check_inputs(t: ArrayLike, base: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -72,8 +75,9 @@ LET_GO_GRACE = 0.25  # s a slipping fibre is given to be let go before its slip 
 
 class FailureWatch:
     """Says when a run has certainly failed: a failure event, or an unplanned slip that
-    ended with the fibre still on, or whose fibre was not let go within LET_GO_GRACE
-    (the rule of `outcome.letting_go`)."""
+    ended with the fibre still on, or, while the object is held, whose fibre was not let go
+    within LET_GO_GRACE (the rule of `outcome.letting_go`; on the substrate a fibre may
+    take its time to slide off)."""
 
     def __init__(self, allowed_slip: Sequence[tuple[float, float]] | None) -> None:
         self.allowed_slip = allowed_slip
@@ -92,7 +96,7 @@ class FailureWatch:
             if is_failure(e, self.allowed_slip):
                 if e.kind != "slip_start" or e.finger is None:
                     return True
-                self.slipping[e.finger] = e.t
+                self.slipping[e.finger] = e.t if e.values.get("held", False) else math.inf
         self.seen = len(events)
         return any(t - t0 > LET_GO_GRACE for t0 in self.slipping.values())
 
@@ -114,6 +118,8 @@ def simulate_bases(
     seat_tol: float = SEAT_TOL,
     require_resting: bool = True,
     stop_at_failure: bool = False,
+    pull_off: str = "cone",
+    check_stage_limits: bool = False,
 ) -> Trace:
     """Simulate commanded finger bases `base` (N, 3, 2) at times `t` (N,) on `scene`.
 
@@ -128,13 +134,21 @@ def simulate_bases(
     `phases` (dicts or objects with name, t_start, t_end, fingers) are passed through to
     the trace. `require_resting=False` judges a run that ends with the object held.
     `stop_at_failure` ends the run soon after its first failure (campaigns only need the
-    verdict): the trace is then cut there.
+    verdict): the trace is then cut there. `pull_off` "cone" lets every finger's pull-off
+    widen its friction cone, |T| <= mu (N + A_fo); "worst_case" is the paper's: the pull-off
+    holds a fibre on down to N = -A_fo but adds no friction, so holding fingers count no
+    pull-off and the finger that leaves pulls with its full pull-off.
+    `check_stage_limits` reports `stage_limit` when the bases, taken as commanded, move
+    faster or accelerate more than `scene.stages` allow (`simulate_plan` sets it; measured
+    bases, such as a twin's encoder readings, carry their noise and are not checked).
     """
     ta, ba = _check_inputs(t, base)
     for name, v in (("position_tol", position_tol), ("angle_tol", angle_tol),
                     ("time_tol", time_tol), ("seat_tol", seat_tol)):
         if not (v > 0 and math.isfinite(v)):
             raise InputError(name, v, "must be a positive number")
+    if pull_off not in PULL_OFF_MODELS:
+        raise InputError("pull_off", pull_off, f"must be one of {', '.join(PULL_OFF_MODELS)}")
     if allowed_slip is not None:
         allowed_slip = [(float(a), float(b)) for a, b in allowed_slip]
     pert = perturb or Perturbation()
@@ -148,7 +162,7 @@ def simulate_bases(
         sups = check_supports(supports)
     rng = np.random.default_rng(0 if seed is None else seed)
     eff = pert.apply_bases(ba, rng)
-    g = geometry_of(sc, pert.pull_offs(sc))
+    g = geometry_of(sc, pert.pull_offs(sc), worst_case=pull_off == "worst_case")
     p0 = sc.initial_pose
     watch = FailureWatch(allowed_slip) if stop_at_failure else None
     rec = run(g, ta.tolist(), eff.reshape(len(ta), -1).tolist(), (p0.x, p0.y, p0.theta),
@@ -159,9 +173,14 @@ def simulate_bases(
     bb = np.asarray(rec.base).reshape(n, FINGER_COUNT, 2)
     tip = np.asarray(rec.tip).reshape(n, FINGER_COUNT, 2)
     raw = list(rec.events)
-    raw += load_events(tt, bb, tip, sc.finger, g.edge_min)
+    raw += load_events(tt, bb, tip, sc.finger, g.edge_min, g.law)
     raw += travel_events(tt, bb, sc.stages.travel)
+    if check_stage_limits:
+        cut = int(np.searchsorted(ta, tt[-1], side="right"))
+        raw += stage_limit_events(ta[:cut], ba[:cut], sc.stages.velocity,
+                                  sc.stages.acceleration)
     raw += substrate_events(tt, bb, tip, sc.finger.radius, g.level)
+    raw += fibre_events(tt, bb, tip, sc.finger.radius)
     if sups is not None:
         raw += support_events(tt, bb, sups)
     events = tuple(sorted((Event.from_dict(e) for e in raw), key=lambda e: e.t))
