@@ -41,7 +41,7 @@ def _hermite_np(values: tuple[float, ...], slopes: tuple[float, ...], step: floa
     table, the last node's tangent line."""
     v, m = np.asarray(values), np.asarray(slopes) * step
     n = len(v) - 1
-    j = np.minimum((x / step).astype(int), n - 1)
+    j = np.clip(x / step, 0, n - 1).astype(int)  # clipped before the cast: x may be huge
     u = x / step - j
     u2, u3 = u * u, u * u * u
     y = (2 * u3 - 3 * u2 + 1) * v[j] + (u3 - 2 * u2 + u) * m[j] \

@@ -163,7 +163,9 @@ def _checks(scene: Scene, task: Task, seq: Sequence, s: Samples, phases: list[Ph
     drift = [rules.rolling_offset_ratio(yl, yr, f.radius, step, width)
              for (yl, yr), step in zip(seq.first_contacts, seq.steps, strict=True)]
     corners = _lowest_corner(scene, s)
-    excursion = np.abs(s.base - s.base[0][None]).max()
+    # as the plan file is checked on load: within the travel about mid-travel (the work
+    # frame's origin) and from the first sample
+    excursion = max(np.abs(s.base).max(), np.abs(s.base - s.base[0][None]).max())
     checks = [
         Check("grasp normal force", "(2)", seq.grasp_force, pull_off / (2 * mu), "N", False),
         Check("grasping force", "(3)", math.hypot(seq.grasp_force, pull_off / 2),
