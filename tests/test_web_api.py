@@ -20,6 +20,7 @@ from microdex.planning import plan_from_json
 from microdex.web import create_app
 
 LOCAL = "http://127.0.0.1"
+PAGE = {"X-Microdex": "1"}  # what the page sends with every request
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +30,7 @@ def app(tmp_path_factory: pytest.TempPathFactory) -> FastAPI:
 
 @pytest.fixture(scope="module")
 def client(app: FastAPI) -> TestClient:
-    return TestClient(app, base_url=LOCAL)
+    return TestClient(app, base_url=LOCAL, headers=PAGE)
 
 
 @pytest.fixture(scope="module")
@@ -281,7 +282,7 @@ def test_microdex_errors_become_4xx_with_their_line() -> None:
             raise PlanningError("finger radius", "(17)", "too thick\nreally")
         raise MicrodexError("station: link lost")
 
-    c = TestClient(app, base_url=LOCAL)
+    c = TestClient(app, base_url=LOCAL, headers=PAGE)
     assert one_line_error(c.get("/boom/input"), 422) == "object.side: '3 kg' must be a length"
     assert one_line_error(c.get("/boom/planning"), 422) == \
         "finger radius (17): too thick really"

@@ -136,7 +136,8 @@ def test_fuzzed_requests_never_get_a_5xx() -> None:
     with tempfile.TemporaryDirectory() as runs:
         raise_ = bool(os.environ.get("MICRODEX_FUZZ_RAISE"))  # tracebacks when debugging
         client = TestClient(create_app(run_dir=Path(runs), station_factory=sim_only),
-                            base_url="http://127.0.0.1", raise_server_exceptions=raise_)
+                            base_url="http://127.0.0.1", raise_server_exceptions=raise_,
+                            headers={"X-Microdex": "1"})
         scene = client.get("/api/examples/paper_220um").json()["scene"]
         seen: list[tuple[str, str, int]] = []
 

@@ -19,6 +19,7 @@ with warnings.catch_warnings():  # starlette's TestClient prefers httpx2; httpx 
     from fastapi.testclient import TestClient
 
 LOCAL = "http://127.0.0.1"
+PAGE = {"X-Microdex": "1"}  # what the page sends with every request
 
 
 def make_client(tmp_path: Path, manual_clock: bool = False) -> TestClient:
@@ -27,7 +28,8 @@ def make_client(tmp_path: Path, manual_clock: bool = False) -> TestClient:
         def factory(url: str) -> Any:  # precise stages: the twin's grasp holds
             return station_from_url(url, clock=ManualClock(),
                                     limits=StageLimits(repeatability=0.1e-6))
-    return TestClient(create_app(run_dir=tmp_path, station_factory=factory), base_url=LOCAL)
+    return TestClient(create_app(run_dir=tmp_path, station_factory=factory), base_url=LOCAL,
+                      headers=PAGE)
 
 
 def planned(c: TestClient, velocity: str | None = None) -> str:
@@ -224,7 +226,7 @@ def test_unknown_campaign_is_404(tmp_path: Path) -> None:
 
 def test_shutdown_stops_a_running_plan(tmp_path: Path) -> None:
     app = create_app(run_dir=tmp_path)
-    with TestClient(app, base_url=LOCAL) as c:  # runs the app's lifespan
+    with TestClient(app, base_url=LOCAL, headers=PAGE) as c:  # runs the app's lifespan
         pid = planned(c, velocity="0.2 mm/s")
         c.post("/api/station/connect", json={"url": "sim"})
         rid = c.post("/api/station/runs", json={"plan_id": pid}).json()["id"]

@@ -16,6 +16,7 @@ with warnings.catch_warnings():  # starlette's TestClient prefers httpx2; httpx 
     from fastapi.testclient import TestClient
 
 TOKEN = "s3cret-token"
+PAGE = {"X-Microdex": "1"}  # what the page sends with every request
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +74,7 @@ def test_without_token_only_loopback_hosts_are_answered(host: str, ok: bool) -> 
 
 
 def test_bodies_are_size_limited() -> None:
-    c = TestClient(create_app(max_body=1000), base_url="http://127.0.0.1")
+    c = TestClient(create_app(max_body=1000), base_url="http://127.0.0.1", headers=PAGE)
     r = c.post("/api/design", content=b"{" + b" " * 2000 + b"}",
                headers={"content-type": "application/json"})
     assert r.status_code == 413 and "exceeds 1000 bytes" in r.json()["error"]

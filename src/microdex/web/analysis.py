@@ -22,6 +22,7 @@ from microdex.web.models import (
     PlanIn,
     PlanOut,
     PlanView,
+    SceneDict,
     SceneIn,
     SimulateIn,
     SimulateOut,
@@ -64,15 +65,22 @@ def jsonable(v: Any) -> Any:
     return str(v)
 
 
-@router.post("/design", response_model=DesignOut)
-def design_route(body: SceneIn) -> DesignOut:
-    """The finger design report (2)-(8), (13)-(17); violations carry their equation."""
-    report = design(parse_scene(body.scene))
+def design_job(scene: dict[str, Any]) -> dict[str, Any]:
+    """Worker job: the design report of a scene mapping, as JSON."""
+    report = design(parse_scene(scene))
     d = jsonable(report.to_json())
     return DesignOut(feasible=report.feasible,
                      limits=[LimitOut(**x) for x in d["limits"]],
                      violations=[LimitOut(**x) for x in d["violations"]],
-                     cautions=[LimitOut(**x) for x in d["cautions"]], report=d)
+                     cautions=[LimitOut(**x) for x in d["cautions"]], report=d).model_dump()
+
+
+@router.post("/design", response_model=DesignOut)
+def design_route(body: SceneIn, state: StateDep) -> dict[str, Any]:
+    """The finger design report (2)-(8), (13)-(17); violations carry their equation."""
+    out: dict[str, Any] = state.work.call("design", state.budgets.scene, design_job,
+                                          body.scene)
+    return out
 
 
 def phases_out(phases: Any) -> list[PhaseOut]:
@@ -109,18 +117,28 @@ def check_out(c: Any) -> CheckOut:
                     display_limit=f"{c.limit * scale:.4g}{unit}")
 
 
-@router.post("/plan", response_model=PlanOut)
-def plan_route(body: PlanIn, state: StateDep) -> PlanOut:
-    """Plan the scene's task (rotation / translation overridden when given)."""
-    p = plan(scene_with_task(body.scene, body.rotation, body.translation))
+def plan_job(scene: SceneDict, rotation: str | None,
+             translation: list[str] | None) -> tuple[Plan, dict[str, Any]]:
+    """Worker job: the plan and its answer as JSON (without the id, given by the server)."""
+    p = plan(scene_with_task(scene, rotation, translation))
     t0, t1 = p.manipulation_span()
-    return PlanOut(id=state.plans.add(p), phases=phases_out(p.phases),
-                   checks=[check_out(c) for c in p.checks],
-                   execution_time_s=p.execution_time_s,
-                   execution_time_lower_bound_s=p.execution_time_lower_bound_s,
-                   manipulation_time_s=t1 - t0,
-                   manipulation_range=p.ranges(), gait=jsonable(p.gait),
-                   samples=len(p.samples.t), view=plan_view(p))
+    out = PlanOut(id="", phases=phases_out(p.phases),
+                  checks=[check_out(c) for c in p.checks],
+                  execution_time_s=p.execution_time_s,
+                  execution_time_lower_bound_s=p.execution_time_lower_bound_s,
+                  manipulation_time_s=t1 - t0,
+                  manipulation_range=p.ranges(), gait=jsonable(p.gait),
+                  samples=len(p.samples.t), view=plan_view(p))
+    return p, out.model_dump()
+
+
+@router.post("/plan", response_model=PlanOut)
+def plan_route(body: PlanIn, state: StateDep) -> dict[str, Any]:
+    """Plan the scene's task (rotation / translation overridden when given)."""
+    p, out = state.work.call("plan", state.budgets.plan, plan_job, body.scene,
+                             body.rotation, body.translation)
+    out["id"] = state.plans.add(p)
+    return dict(out)
 
 
 @router.get("/plans/{plan_id}", response_class=JSONResponse,
@@ -146,7 +164,15 @@ def simulate_out(plan_id: str, trace: Trace) -> SimulateOut:
         force_uN=finite(trace.force[i] * UM, 3), samples=len(trace.t))
 
 
+def simulate_job(plan_id: str, p: Plan) -> dict[str, Any]:
+    """Worker job: simulate a plan; the answer as JSON."""
+    return simulate_out(plan_id, simulate(p)).model_dump()
+
+
 @router.post("/simulate", response_model=SimulateOut)
-def simulate_route(body: SimulateIn, state: StateDep) -> SimulateOut:
+def simulate_route(body: SimulateIn, state: StateDep) -> dict[str, Any]:
     """Simulate a plan made by this server (by id) in the quasi-static simulator."""
-    return simulate_out(body.plan_id, simulate(state.plans.get(body.plan_id)))
+    p = state.plans.get(body.plan_id)
+    out: dict[str, Any] = state.work.call("simulate", state.budgets.simulate, simulate_job,
+                                          body.plan_id, p)
+    return out

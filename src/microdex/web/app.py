@@ -16,7 +16,8 @@ from microdex.web import analysis, campaigns, scenes, station
 from microdex.web.handlers import install
 from microdex.web.models import ErrorOut, Health
 from microdex.web.security import LOOPBACK_HOSTS, TOKEN_COOKIE, Guard, request_token
-from microdex.web.state import StateDep, WebState
+from microdex.web.state import Budgets, StateDep, WebState
+from microdex.web.workers import WorkerPool
 
 STATIC = Path(__file__).resolve().parent / "static"
 MAX_BODY = 128 * 1024
@@ -40,12 +41,16 @@ def create_app(token: str | None = None, *, examples_dir: Path | None = None,
                run_dir: Path | None = None,
                station_factory: Callable[[str], Any] | None = None,
                allowed_hosts: tuple[str, ...] = LOOPBACK_HOSTS,
-               max_body: int = MAX_BODY) -> FastAPI:
-    """The web app: JSON API, page and static files behind the token / Host / size guard.
+               max_body: int = MAX_BODY, budgets: Budgets | None = None,
+               workers: int | None = None) -> FastAPI:
+    """The web app: JSON API, page and static files behind the guard (`security`).
 
-    `token` None serves loopback clients only (Host header checked); a token is then
-    required on every request. `run_dir` holds the station run logs (a temporary folder by
-    default); `station_factory(url)` builds a station (default `station_from_url`).
+    `token` None answers only connections to 127.0.0.1 / ::1 with a loopback Host header;
+    otherwise the token is required on every request. State-changing requests need the
+    header `X-Microdex` (the page sends it) or the token, and no foreign Origin. `run_dir`
+    holds the station run logs (a temporary folder by default); `station_factory(url)`
+    builds a station (default `station_from_url`); `budgets` bounds the heavy work, done in
+    a pool of `workers` processes (default: the process's shared pool of two).
     """
     api = FastAPI(title="microdex", version=__version__, responses=ERRORS, lifespan=_lifespan,
                   docs_url=None, redoc_url=None,  # their pages load scripts from a CDN
@@ -53,7 +58,9 @@ def create_app(token: str | None = None, *, examples_dir: Path | None = None,
     api.state.web = WebState(
         examples_dir=examples_dir or scenes.default_examples_dir(),
         run_dir=run_dir or Path(tempfile.mkdtemp(prefix="microdex-web-")),
-        station_factory=station_factory or station.default_factory)
+        station_factory=station_factory or station.default_factory,
+        budgets=budgets or Budgets(),
+        work=WorkerPool.shared() if workers is None else WorkerPool(workers))
     api.state.token = token
     install(api)
     for r in (scenes.router, analysis.router, campaigns.router, station.router):
@@ -65,11 +72,14 @@ def create_app(token: str | None = None, *, examples_dir: Path | None = None,
 
 @contextlib.asynccontextmanager
 async def _lifespan(api: FastAPI) -> AsyncIterator[None]:
-    """On shutdown, stop any run (every axis) and close the station."""
+    """On shutdown, stop any run (every axis), close the station, end the workers."""
     yield
-    session = api.state.web.station
-    if session is not None:
-        session.close()
+    web: WebState = api.state.web
+    if web.station is not None:
+        web.station.close()
+    campaigns.stop_all(web)
+    if web.work is not WorkerPool.shared():
+        web.work.close()
 
 
 def _pages(api: FastAPI) -> None:

@@ -1,19 +1,24 @@
-"""Campaign routes: start a robustness campaign in a thread, stream its progress, cancel it.
+"""Campaign routes: start a robustness campaign in a process, stream its progress, cancel it.
 
-Thin over `microdex.campaign.run_campaign`: its `on_progress(done, total)` callback feeds
-the job's progress (trials/s, ETA) and raises KeyboardInterrupt once cancel is asked,
-which the campaign turns into a clean stop keeping the finished trials.
+Each campaign runs in a process of its own (from the fork server of `workers`, at a lower
+CPU priority), so that its trials never hold the interpreter lock of the server's process.
+The process reads the scene and the table, plans, then runs
+`microdex.campaign.run_campaign`; its `on_progress(done, total)` callback sends the progress
+over a pipe and raises KeyboardInterrupt once cancel arrives on it, which the campaign turns
+into a clean stop keeping the finished trials. A campaign over its time budget is killed.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import os
 import threading
 import time
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request
@@ -25,7 +30,8 @@ from microdex.web.analysis import jsonable
 from microdex.web.models import JobOut, SceneDict
 from microdex.web.models import Request as Body
 from microdex.web.scenes import parse_scene
-from microdex.web.state import StateDep
+from microdex.web.state import StateDep, WebState
+from microdex.web.workers import answer, context, lower_priority, outcome
 
 router = APIRouter(prefix="/api/campaigns", tags=["campaign"])
 MAX_TRIALS = 5000
@@ -63,14 +69,24 @@ class CampaignJob:
     done: int = 0
     started: float = field(default_factory=time.perf_counter)
     finished: float | None = None
-    cancel: threading.Event = field(default_factory=threading.Event)
     result: dict[str, Any] | None = None
+    process: Any = None
+    conn: Connection | None = None
 
-    def on_progress(self, done: int, total: int) -> None:
-        """The campaign's progress callback; raises KeyboardInterrupt to cancel."""
-        self.done, self.total = done, total
-        if self.cancel.is_set():
-            raise KeyboardInterrupt
+    def cancel(self) -> None:
+        """Ask the campaign's process to stop after the current trial."""
+        if self.conn is not None and self.status == "running":
+            with contextlib.suppress(OSError):
+                self.conn.send("cancel")
+
+    def kill(self, message: str) -> None:
+        """End the campaign's process now."""
+        if self.process is not None and self.process.is_alive():
+            self.process.kill()
+            self.process.join(timeout=5.0)
+        if self.status == "running":
+            self.status, self.message = "error", message
+            self.finished = time.perf_counter()
 
     def progress(self) -> dict[str, Any]:
         """Trials done of total, trials/s and the ETA (s)."""
@@ -118,21 +134,89 @@ def charts(result: Any) -> dict[str, Any]:
     return {"rates": out, "summary": result.summary(), "text": result.describe()}
 
 
-def _work(job: CampaignJob, scene: Any, spec: Any, plan: Any, workers: int) -> None:
+def _prepare(scene_data: Any, table: dict[str, Any], plan: Any, workers: int) -> Any:
+    """The scene, spec and plan of a campaign, or the refusal (InputError, ...)."""
+    from microdex.campaign import spec_from_table
+
+    scene = parse_scene(scene_data)
+    _check_size(table)
+    spec = spec_from_table(table)
+    if spec.total_trials > MAX_TRIALS:
+        raise InputError("campaign", spec.total_trials,
+                         f"trials in all must be at most {MAX_TRIALS} here")
+    if workers > (os.cpu_count() or 1):
+        raise InputError("workers", workers, f"must be at most {os.cpu_count()} here")
+    if plan is None:
+        from microdex.planning import plan as make_plan
+
+        plan = make_plan(scene)
+    return plan.scene, spec, plan
+
+
+def _campaign_process(conn: Connection, scene_data: Any, table: dict[str, Any], plan: Any,
+                      workers: int) -> None:
+    """The campaign's process: ("refused", outcome) or ("started", total), then
+    ("progress", done, total)..., then ("done", status, result, done) or ("error", line)."""
     from microdex.campaign import run_campaign
+    from microdex.web.handlers import one_line
+
+    lower_priority()
+    kind, value = outcome(_prepare, (scene_data, table, plan, workers))
+    if kind != "ok":
+        conn.send(("refused", (kind, value)))
+        return
+    scene, spec, plan = value
+    conn.send(("started", spec.total_trials))
+
+    def on_progress(done: int, total: int) -> None:
+        conn.send(("progress", done, total))
+        while conn.poll():
+            if conn.recv() == "cancel":
+                raise KeyboardInterrupt
 
     try:
         res = run_campaign(scene, spec, workers=workers, progress=False, plan=plan,
-                           on_progress=job.on_progress)
-        job.result = jsonable(charts(res))
-        job.done = res.completed
-        job.status = "cancelled" if res.interrupted else "completed"
+                           on_progress=on_progress)
+        conn.send(("done", "cancelled" if res.interrupted else "completed",
+                   jsonable(charts(res)), res.completed))
     except MicrodexError as e:
-        job.status, job.message = "error", str(e)
+        conn.send(("error", one_line(e)))
     except Exception as e:  # reported to the page, never raised into the server
-        job.status, job.message = "error", f"unexpected {type(e).__name__}: {e}"
+        conn.send(("error", one_line(f"unexpected {type(e).__name__}: {e}")))
+
+
+def _follow(job: CampaignJob, budget: float) -> None:
+    """Feed the job from its process's messages until it ends or exceeds `budget` s."""
+    assert job.conn is not None
+    deadline = time.monotonic() + budget
+    try:
+        while job.status == "running":
+            if not job.conn.poll(max(0.0, deadline - time.monotonic())):
+                job.kill(f"the campaign exceeded the server's time budget of {budget:g} s "
+                         "and was stopped")
+                break
+            msg = job.conn.recv()
+            if msg[0] == "progress":
+                job.done, job.total = msg[1], msg[2]
+            elif msg[0] == "done":
+                job.result, job.done = msg[2], msg[3]
+                job.finished = time.perf_counter()
+                job.status = msg[1]
+            else:
+                job.status, job.message = "error", msg[1]
+                job.finished = time.perf_counter()
+    except (EOFError, OSError):
+        job.kill("the campaign's process ended unexpectedly (out of memory?)")
     finally:
-        job.finished = time.perf_counter()
+        if job.process is not None:
+            job.process.join(timeout=10.0)
+        job.conn.close()
+
+
+def stop_all(state: WebState) -> None:
+    """End every campaign's process (server shutdown)."""
+    for job in state.campaigns.values():
+        job.kill("the server shut down")
 
 
 @router.post("", response_model=JobOut)
@@ -140,25 +224,30 @@ def start(body: CampaignIn, state: StateDep) -> JobOut:
     """Start a campaign on the scene (its plan made here, or `plan_id`); returns its job."""
     if not available():
         raise HTTPException(409, "microdex.campaign is not available in this build")
-    from microdex.campaign import spec_from_table
-
-    scene = parse_scene(body.scene)
-    _check_size(body.campaign)
-    spec = spec_from_table(body.campaign)
-    if spec.total_trials > MAX_TRIALS:
-        raise InputError("campaign", spec.total_trials,
-                         f"trials in all must be at most {MAX_TRIALS} here")
-    if body.workers > (os.cpu_count() or 1):
-        raise InputError("workers", body.workers, f"must be at most {os.cpu_count()} here")
     plan = state.plans.get(body.plan_id) if body.plan_id else None
-    if plan is None:
-        from microdex.planning import plan as make_plan
-
-        plan = make_plan(scene)
-    job = CampaignJob(id="", total=spec.total_trials)
+    ctx = context()
+    conn, child = ctx.Pipe()
+    job = CampaignJob(id="", total=0, conn=conn)
+    job.process = ctx.Process(target=_campaign_process, name="microdex-campaign",
+                              args=(child, body.scene, body.campaign, plan, body.workers))
+    job.process.start()
+    child.close()
+    budget = state.budgets.scene + state.budgets.plan
+    try:
+        first = conn.recv() if conn.poll(budget) else None
+    except (EOFError, OSError):
+        first = ("refused", ("http", (503, "campaign: its process ended unexpectedly")))
+    if first is None or first[0] != "started":
+        job.kill("refused")
+        conn.close()
+        if first is None:
+            raise HTTPException(503, f"campaign: reading the scene and planning exceeded the "
+                                f"server's time budget of {budget:g} s and was stopped")
+        answer(first[1])
+    job.total = first[1]
     job.id = state.campaigns.add(job)
-    threading.Thread(target=_work, args=(job, plan.scene, spec, plan, body.workers),
-                     daemon=True, name=f"microdex-campaign-{job.id}").start()
+    threading.Thread(target=_follow, args=(job, state.budgets.campaign), daemon=True,
+                     name=f"microdex-campaign-{job.id}").start()
     return job.out()
 
 
@@ -183,7 +272,7 @@ def get(job_id: str, state: StateDep) -> JobOut:
 def cancel(job_id: str, state: StateDep) -> JobOut:
     """Ask a running campaign to stop; finished trials are kept."""
     job: CampaignJob = state.campaigns.get(job_id)
-    job.cancel.set()
+    job.cancel()
     return job.out()
 
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, File, HTTPException, UploadFile
+from starlette.concurrency import run_in_threadpool
 
 from microdex.errors import InputError
 from microdex.io import read_toml, scene_from_dict, scene_to_dict
@@ -120,13 +121,38 @@ def get_example(name: str, state: StateDep) -> SceneOut:
     files = example_files(state.examples_dir)
     if name not in files:
         raise HTTPException(404, f"example {name[:64]!r} is not one of: {', '.join(files)}")
-    return scene_out(name, read_toml(files[name]))
+    return scene_out(name, example_mapping(files[name], files))
+
+
+def example_mapping(path: Path, files: dict[str, Path]) -> dict[str, Any]:
+    """A shipped scene file, or a campaign file's scene (another shipped example, by file
+    name) with the campaign file's `[campaign]` table."""
+    data = read_toml(path)
+    ref = data.get("scene")
+    if "object" in data or not isinstance(ref, str):
+        return data
+    stem = Path(ref).stem
+    if Path(ref).name != ref or stem not in files:
+        raise InputError(f"{path.name}: scene", ref, "must name another shipped example")
+    return {**read_toml(files[stem]), "campaign": data.get("campaign", {})}
+
+
+def validate_job(name: str, data: dict[str, Any]) -> dict[str, Any]:
+    """Worker job: `scene_out` as JSON."""
+    return scene_out(name, data).model_dump()
+
+
+def upload_job(raw: bytes, name: str) -> dict[str, Any]:
+    """Worker job: decode, parse and validate an uploaded scene file, as JSON."""
+    return scene_out(name, parse_upload(raw, name)).model_dump()
 
 
 @router.post("/scenes/validate", response_model=SceneOut)
-def validate_scene(body: SceneIn) -> SceneOut:
+def validate_scene(body: SceneIn, state: StateDep) -> dict[str, Any]:
     """Check an edited scene mapping; the answer is its normalised form."""
-    return scene_out("edited", body.scene)
+    out: dict[str, Any] = state.work.call("scene", state.budgets.scene, validate_job,
+                                          "edited", body.scene)
+    return out
 
 
 def parse_upload(raw: bytes, name: str) -> dict[str, Any]:
@@ -144,11 +170,15 @@ def parse_upload(raw: bytes, name: str) -> dict[str, Any]:
 
 
 @router.post("/scenes/upload", response_model=SceneOut)
-async def upload_scene(file: Annotated[UploadFile, File()]) -> SceneOut:
+async def upload_scene(file: Annotated[UploadFile, File()], state: StateDep) -> dict[str, Any]:
     """Upload a TOML scene file (at most 64 KiB); its name is only displayed."""
     name = Path(file.filename or "scene.toml").name[:64] or "scene.toml"
     raw = await file.read(MAX_UPLOAD + 1)
-    return scene_out(name, parse_upload(raw, name))
+    if len(raw) > MAX_UPLOAD:
+        raise HTTPException(413, f"scene file {name} exceeds {MAX_UPLOAD // 1024} KiB")
+    out: dict[str, Any] = await run_in_threadpool(
+        state.work.call, "scene file", state.budgets.scene, upload_job, raw, name)
+    return out
 
 
 def scene_with_task(scene: SceneDict, rotation: str | None,

@@ -1,10 +1,16 @@
-"""The request guard: token, Host header and body size, as a pure ASGI middleware.
+"""The request guard: token, connection address, Host, origin and body size (pure ASGI).
 
 * With a token, every HTTP request must carry it: header `X-Microdex-Token`,
   `Authorization: Bearer ...`, query `?token=` or the `microdex_token` cookie that the
   page sets when it is opened with `?token=`.
-* Without a token (loopback only), the Host header must name the loopback interface,
-  which defeats DNS rebinding from a web page the operator happens to visit.
+* Without a token, a request is answered only when its connection arrived on 127.0.0.1 or
+  ::1 (the socket's own address, never the Host header), and its Host header must name the
+  loopback interface, which defeats DNS rebinding from a web page the operator visits.
+* A state-changing request (any method but GET, HEAD, OPTIONS) must come from this
+  server's own page or a program: an `Origin` other than the server's own is refused, and it
+  must carry the header `X-Microdex` (which no cross-site page can send without a CORS
+  preflight, never granted here) or the token in a header or the query — a cookie alone,
+  which a browser adds by itself, is not enough.
 * Bodies larger than `max_body` bytes are refused with 413 before any route runs.
 """
 
@@ -25,12 +31,17 @@ ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 TOKEN_HEADER = "x-microdex-token"
 TOKEN_COOKIE = "microdex_token"
+PAGE_HEADER = "x-microdex"
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+LOOPBACK_ADDRESSES = ("127.0.0.1", "::1")
+SAFE_METHODS = ("GET", "HEAD", "OPTIONS")
 
 
 def is_loopback(host: str) -> bool:
-    """True for an address that only this machine can reach."""
-    return host in LOOPBACK_HOSTS or host.startswith("127.")
+    """True for the addresses served without a token: 127.0.0.1, ::1 and localhost.
+
+    Other 127.x addresses are loopback too, but a token protects them like any other."""
+    return host in LOOPBACK_HOSTS
 
 
 def new_token() -> str:
@@ -45,10 +56,15 @@ def _host_name(host_header: str) -> str:
     return h.rsplit(":", 1)[0] if h.count(":") == 1 else h
 
 
-def request_token(scope: Scope) -> str | None:
-    """The token a request carries, from header, bearer, query or cookie (None if none)."""
-    headers = {k.decode("latin-1").lower(): v.decode("latin-1")
-               for k, v in scope.get("headers", [])}
+def _headers(scope: Scope) -> dict[str, str]:
+    return {k.decode("latin-1").lower(): v.decode("latin-1")
+            for k, v in scope.get("headers", [])}
+
+
+def request_token(scope: Scope, cookie: bool = True) -> str | None:
+    """The token a request carries, from header, bearer, query or (when `cookie`) the
+    cookie; None if none."""
+    headers = _headers(scope)
     if TOKEN_HEADER in headers:
         return headers[TOKEN_HEADER]
     auth = headers.get("authorization", "")
@@ -57,14 +73,14 @@ def request_token(scope: Scope) -> str | None:
     query = parse_qs(scope.get("query_string", b"").decode("latin-1"))
     if "token" in query:
         return query["token"][-1]
-    if "cookie" in headers:
-        cookie: SimpleCookie = SimpleCookie()
+    if cookie and "cookie" in headers:
+        jar: SimpleCookie = SimpleCookie()
         try:
-            cookie.load(headers["cookie"])
+            jar.load(headers["cookie"])
         except Exception:  # a malformed cookie header carries no token
             return None
-        if TOKEN_COOKIE in cookie:
-            return cookie[TOKEN_COOKIE].value
+        if TOKEN_COOKIE in jar:
+            return jar[TOKEN_COOKIE].value
     return None
 
 
@@ -76,8 +92,13 @@ async def _refuse(send: Send, status: int, message: str) -> None:
     await send({"type": "http.response.body", "body": body})
 
 
+def own_origin(scope: Scope, host_header: str) -> str:
+    """The origin of this server as the page sees it: scheme and Host header."""
+    return f"{scope.get('scheme', 'http')}://{host_header.strip().lower()}"
+
+
 class Guard:
-    """Check token, Host and body size before the app sees a request."""
+    """Check address, token, Host, origin and body size before the app sees a request."""
 
     def __init__(self, app: ASGIApp, *, token: str | None, max_body: int,
                  allowed_hosts: tuple[str, ...] = LOOPBACK_HOSTS) -> None:
@@ -86,21 +107,53 @@ class Guard:
         self.max_body = max_body
         self.allowed_hosts = allowed_hosts
 
-    def _deny(self, scope: Scope) -> tuple[int, str] | None:
-        headers = {k.decode("latin-1").lower(): v.decode("latin-1")
-                   for k, v in scope.get("headers", [])}
+    def _access(self, scope: Scope, headers: dict[str, str]) -> tuple[int, str] | None:
+        """The token, or (without one) the loopback connection and Host."""
         if self.token is None:
+            server = scope.get("server")
+            address = str(server[0]) if server else "?"
+            if address not in LOOPBACK_ADDRESSES:
+                return 403, (f"address {address!r} is not served without a token: start the "
+                             "server with a token to serve anything but 127.0.0.1 / ::1")
             host = _host_name(headers.get("host", ""))
             if host not in self.allowed_hosts:
                 return 403, (f"host {host!r} is not allowed: without a token the server "
                              "answers only on the loopback interface")
-        else:
-            got = request_token(scope)
-            if got is None:
-                return 401, "a token is required (header X-Microdex-Token or ?token=)"
-            if not secrets.compare_digest(got.encode("utf-8", "replace"),
-                                          self.token.encode()):
-                return 401, "wrong token"
+            return None
+        got = request_token(scope)
+        if got is None:
+            return 401, "a token is required (header X-Microdex-Token or ?token=)"
+        if not self._is_token(got):
+            return 401, "wrong token"
+        return None
+
+    def _is_token(self, got: str) -> bool:
+        assert self.token is not None
+        return secrets.compare_digest(got.encode("utf-8", "replace"), self.token.encode())
+
+    def _same_origin(self, scope: Scope, headers: dict[str, str]) -> tuple[int, str] | None:
+        """A state-changing request: not from another origin, and sent by our page or a
+        program (header X-Microdex, or the token anywhere but in the cookie)."""
+        if scope.get("method", "GET") in SAFE_METHODS:
+            return None
+        origin = headers.get("origin")
+        if origin is not None and origin.strip().lower() != own_origin(
+                scope, headers.get("host", "")):
+            return 403, (f"cross-site request refused: origin {origin[:80]!r} is not this "
+                         "server's")
+        if PAGE_HEADER in headers:
+            return None
+        got = request_token(scope, cookie=False)
+        if self.token is not None and got is not None and self._is_token(got):
+            return None
+        return 403, ("state-changing request refused: send the header X-Microdex: 1 (the "
+                     "page does) or the token in X-Microdex-Token")
+
+    def _deny(self, scope: Scope) -> tuple[int, str] | None:
+        headers = _headers(scope)
+        denied = self._access(scope, headers) or self._same_origin(scope, headers)
+        if denied is not None:
+            return denied
         length = headers.get("content-length")
         if length is not None:
             if not length.isdigit():

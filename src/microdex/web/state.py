@@ -12,6 +12,8 @@ from typing import Annotated, Any, Generic, TypeVar
 
 from fastapi import Depends, HTTPException, Request
 
+from microdex.web.workers import WorkerPool
+
 V = TypeVar("V")
 
 
@@ -50,15 +52,29 @@ class Store(Generic[V]):
             return list(self._items.values())
 
 
+@dataclass(frozen=True)
+class Budgets:
+    """Time budgets (s) of the server's heavy work, each run in a worker process."""
+
+    scene: float = 10.0
+    """reading an uploaded or edited scene, the design report"""
+    plan: float = 60.0
+    simulate: float = 60.0
+    campaign: float = 3600.0
+
+
 @dataclass
 class WebState:
-    """Per-app state: shipped examples, plans, campaigns, the station session."""
+    """Per-app state: shipped examples, plans, campaigns, the worker pool and its budgets,
+    the station session."""
 
     examples_dir: Path
     run_dir: Path
     station_factory: Callable[[str], Any]
     plans: Store[Any] = field(default_factory=lambda: Store("plan", 32))
     campaigns: Store[Any] = field(default_factory=lambda: Store("campaign", 16))
+    budgets: Budgets = field(default_factory=Budgets)
+    work: WorkerPool = field(default_factory=WorkerPool.shared)
     station: Any = None
     lock: threading.Lock = field(default_factory=threading.Lock)
 

@@ -35,7 +35,9 @@ function withToken(url) {
 }
 
 async function api(method, path, body) {
-  const opts = { method, headers: {} };
+  // X-Microdex marks the page's own requests: a cross-site page cannot send it (the server
+  // grants no CORS preflight), so state-changing requests without it are refused.
+  const opts = { method, headers: { "X-Microdex": "1" } };
   if (TOKEN) opts.headers["X-Microdex-Token"] = TOKEN;
   if (body instanceof FormData) opts.body = body;
   else if (body !== undefined) {
