@@ -1,15 +1,25 @@
-"""Security of the web app: token on every request, loopback Host, body size, serve()."""
+"""Security of the web app: token on every request, the connection's address, loopback Host,
+cross-site requests, body size, serve()."""
 
 from __future__ import annotations
 
+import contextlib
+import os
+import subprocess
+import sys
+import time
 import warnings
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 
 from microdex.web import command as web_command
 from microdex.web import create_app
 from microdex.web.security import is_loopback
+from microdex.web.server import background, free_port
 
 with warnings.catch_warnings():  # starlette's TestClient prefers httpx2; httpx works
     warnings.filterwarnings("ignore", "Using `httpx` with `starlette.testclient`")
@@ -92,6 +102,129 @@ def test_bodies_are_size_limited() -> None:
 def test_loopback_detection() -> None:
     assert is_loopback("127.0.0.1") and is_loopback("localhost") and is_loopback("::1")
     assert not is_loopback("0.0.0.0") and not is_loopback("192.168.0.2")
+    assert not is_loopback("127.0.0.2")  # loopback, but served with a token like any other
+
+
+# ---------------------------------------------------------------- real servers, real sockets
+
+@contextlib.contextmanager
+def serving(*args: str) -> Iterator[list[str]]:
+    """`microdex serve ARGS` in its own process; yields the lines it printed first."""
+    proc = subprocess.Popen([sys.executable, "-c", "from microdex.cli import app; app()",
+                             "serve", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        assert proc.stdout is not None
+        lines = [proc.stdout.readline()]
+        if lines[0].startswith("access token"):
+            lines.append(proc.stdout.readline())
+        yield lines
+    finally:
+        proc.terminate()
+        proc.communicate(timeout=30)
+
+
+def wait_up(url: str, **kw: Any) -> httpx.Response:
+    """The first answer of a server that is still starting (event: it accepts)."""
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            return httpx.get(url, timeout=10, **kw)
+        except httpx.TransportError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+
+
+def test_serve_on_127_0_0_2_prints_and_demands_a_token_whatever_the_host_header() -> None:
+    port = free_port("127.0.0.2")
+    with serving("--host", "127.0.0.2", "--port", str(port)) as lines:
+        token = lines[0].removeprefix("access token:").strip()
+        assert len(token) >= 24, lines
+        base = f"http://127.0.0.2:{port}"
+        assert lines[1].strip() == f"microdex serving on {base}/?token={token}"
+        r = wait_up(f"{base}/api/health")
+        assert r.status_code == 401 and "token" in r.json()["error"]
+        forged = httpx.get(f"{base}/api/health", headers={"host": "127.0.0.1"})
+        assert forged.status_code == 401  # the Host header decides nothing
+        ok = httpx.get(f"{base}/api/health", headers={"X-Microdex-Token": token})
+        assert ok.status_code == 200 and ok.json()["token_required"] is True
+        page = httpx.get(f"{base}/", params={"token": token})
+        assert page.status_code == 200 and "microdex_token=" in page.headers["set-cookie"]
+
+
+def test_an_app_without_token_refuses_connections_to_any_other_address() -> None:
+    with background(create_app(), host="127.0.0.2") as url:
+        for host in ("127.0.0.1", "localhost", url.removeprefix("http://")):
+            r = httpx.get(f"{url}/api/health", headers={"host": host})
+            assert r.status_code == 403 and "127.0.0.2" in r.json()["error"], host
+    with background(create_app()) as url:  # 127.0.0.1: served
+        assert httpx.get(f"{url}/api/health").status_code == 200
+        r = httpx.get(f"{url}/api/health", headers={"host": "evil.example"})
+        assert r.status_code == 403  # DNS rebinding: a foreign name on our socket
+
+
+# ---------------------------------------------------------------- cross-site requests
+
+TOML = (Path(__file__).resolve().parent.parent / "examples" / "paper_220um.toml").read_bytes()
+
+
+@pytest.fixture(scope="module")
+def site() -> Iterator[str]:
+    """A real loopback server connected to the simulated station."""
+    with background(create_app()) as url:
+        r = httpx.post(f"{url}/api/station/connect", json={"url": "sim"}, headers=PAGE)
+        assert r.status_code == 200, r.text
+        yield url
+
+
+@pytest.mark.parametrize("headers", [
+    {"origin": "http://evil.example"},  # what a cross-site fetch or form sends
+    {"origin": "http://evil.example", "x-microdex": "1"},  # (a preflight would stop it)
+    {"origin": "null"},  # sandboxed frames, file:// pages
+    {},  # no Origin at all (old browsers, plain HTML forms): no page header either
+    {"cookie": "microdex_token=anything"},
+])
+def test_cross_site_estop_and_upload_are_refused(site: str, headers: dict[str, str]) -> None:
+    r = httpx.post(f"{site}/api/station/estop", headers=headers)
+    assert r.status_code == 403 and "refused" in r.json()["error"]
+    r = httpx.post(f"{site}/api/scenes/upload", headers=headers,
+                   files={"file": ("s.toml", TOML, "text/plain")})
+    assert r.status_code == 403
+    r = httpx.post(f"{site}/api/station/connect", content=b'{"url": "sim"}',
+                   headers={**headers, "content-type": "text/plain"})
+    assert r.status_code == 403
+
+
+def test_no_cors_preflight_is_granted(site: str) -> None:
+    r = httpx.options(f"{site}/api/station/estop", headers={
+        "origin": "http://evil.example", "access-control-request-method": "POST",
+        "access-control-request-headers": "x-microdex"})
+    assert "access-control-allow-origin" not in r.headers
+    assert "access-control-allow-headers" not in r.headers
+
+
+def test_same_origin_page_requests_still_work(site: str) -> None:
+    own = {"origin": site, **PAGE}
+    r = httpx.post(f"{site}/api/scenes/upload", headers=own,
+                   files={"file": ("s.toml", TOML, "text/plain")})
+    assert r.status_code == 200 and r.json()["name"] == "s.toml"
+    r = httpx.post(f"{site}/api/station/estop", headers=own)
+    assert r.status_code == 200 and r.json()["stopped"] is True
+    assert httpx.post(f"{site}/api/station/estop", headers=PAGE).status_code == 200
+    assert httpx.get(f"{site}/api/station", headers={"origin": "http://evil.example"}
+                     ).status_code == 200  # reading is not changing (and CORS hides it)
+
+
+def test_with_a_token_state_changes_need_it_in_a_header_or_the_query() -> None:
+    c = TestClient(create_app(token=TOKEN), base_url="http://192.0.2.10:8000")
+    c.get("/", params={"token": TOKEN})  # the cookie alone, as a browser would add it
+    assert c.get("/api/health").status_code == 200
+    r = c.post("/api/station/estop")
+    assert r.status_code == 403 and "X-Microdex" in r.json()["error"]
+    assert c.post("/api/station/estop", headers={"X-Microdex-Token": TOKEN}).status_code == 409
+    assert c.post("/api/station/estop", params={"token": TOKEN}).status_code == 409
+    assert c.post("/api/station/estop", headers=PAGE).status_code == 409  # no station yet
 
 
 def test_serve_demands_a_token_off_loopback(monkeypatch: pytest.MonkeyPatch,

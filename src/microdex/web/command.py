@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from typing import Annotated
 
 import typer
@@ -10,7 +11,8 @@ from microdex.web.security import is_loopback, new_token
 
 
 def access(host: str, token: str) -> str | None:
-    """The token the server will demand: the given one, a new one off loopback, else None."""
+    """The token the server will demand: the given one, a new one on any address but
+    127.0.0.1 / ::1 / localhost (127.0.0.2 too), else None."""
     if token:
         return token
     return None if is_loopback(host) else new_token()
@@ -18,7 +20,7 @@ def access(host: str, token: str) -> str | None:
 
 def serve(
     host: Annotated[str, typer.Option(
-        help="Address to bind; anything but loopback requires a token.")] = "127.0.0.1",
+        help="Address to bind; anything but 127.0.0.1 / ::1 requires a token.")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="TCP port.")] = 8000,
     token: Annotated[str, typer.Option(
         help="Access token every request must carry (generated off loopback).")] = "",
@@ -33,4 +35,5 @@ def serve(
     if tok and not token:
         typer.echo(f"access token: {tok}")
     typer.echo(f"microdex serving on http://{shown}:{port}/" + (f"?token={tok}" if tok else ""))
+    sys.stdout.flush()  # the operator (or a script reading the pipe) needs the URL now
     uvicorn.run(create_app(token=tok), host=host, port=port, log_level="warning")
