@@ -135,8 +135,12 @@ def test_emergency_stop_halts_every_axis_and_is_logged(tmp_path: Path) -> None:
     assert c.post("/api/station/connect", json={"url": "sim"}).status_code == 409
     stop = c.post("/api/station/estop").json()
     assert stop["stopped"] and stop["run_id"] == rid and not stop["failures"]
-    assert all(not a["moving"] for a in stop["axes"])
-    before = [a["position_um"] for a in stop["axes"]]
+    if stop["ending"]:  # answered before the run's thread ended: no axes read yet
+        assert stop["axes"] == []
+        wait_for(lambda: c.get(f"/api/station/runs/{rid}").json()["status"] != "running")
+    ended = c.get("/api/station").json()
+    assert all(not a["moving"] for a in ended["axes"])
+    before = [a["position_um"] for a in ended["axes"]]
     time.sleep(0.3)
     after = c.get("/api/station").json()
     assert after["all_stopped"]

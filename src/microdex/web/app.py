@@ -114,4 +114,4 @@ def _pages(api: FastAPI) -> None:
         """Version and what this server offers."""
         return Health(version=__version__, token_required=request.app.state.token is not None,
                       campaign_available=campaigns.available(),
-                      station_available=True)
+                      station_available=True, jobs_running=state.work.running)

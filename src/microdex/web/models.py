@@ -27,6 +27,7 @@ class Health(BaseModel):
     token_required: bool
     campaign_available: bool
     station_available: bool
+    jobs_running: int = Field(description="heavy jobs now running in the worker processes")
 
 
 class ExampleInfo(BaseModel):

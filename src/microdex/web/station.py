@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import gc
 import json
 from collections.abc import AsyncIterator
 from typing import Annotated, Any
@@ -10,11 +11,12 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response, StreamingResponse
 from pydantic import BaseModel, Field
+from starlette.concurrency import run_in_threadpool
 
 from microdex.station import Executor
 from microdex.web.analysis import jsonable
 from microdex.web.models import Request as Body
-from microdex.web.state import StateDep, WebState, new_id
+from microdex.web.state import StateDep, WebState, new_id, state_of
 from microdex.web.station_session import (
     RunJob,
     Session,
@@ -52,7 +54,10 @@ class StopOut(BaseModel):
     failures: list[str]
     latency_s: float
     run_id: str | None
-    axes: list[dict[str, Any]]
+    ending: bool = Field(description="a run is still ending (it owns the controller link): "
+                         "the axes are read once it has ended (GET /api/station)")
+    axes: list[dict[str, Any]] = Field(description="every axis read after the stop "
+                                       "(empty while a run is ending)")
 
 
 def session_of(state: StateDep) -> Session:
@@ -121,6 +126,7 @@ def start_run(body: RunIn, state: StateDep,
         run = RunJob(run_id, body.plan_id, plan, ex, log, twin=twin)
         session.run = run
         session.runs[run_id] = run
+        gc.freeze()  # what exists now is never scanned again: no long collection mid-run
         run.start()
     return run_json(run) or {}
 
@@ -169,10 +175,15 @@ async def stream(run_id: str, request: Request,
 
 
 @router.post("/estop", response_model=StopOut)
-def estop(session: SessionDep) -> StopOut:
-    """Emergency stop: every axis stopped at once; the run log records it."""
-    r = session.stop_all()
-    return StopOut(**r, axes=jsonable(session.axes()))
+async def estop(request: Request) -> StopOut:
+    """Emergency stop: every axis told to stop at once; the run log records it."""
+    session = session_of(state_of(request))
+    if session.busy:  # the executor's stop takes milliseconds: no hand-off to a thread
+        r = session.stop_all()
+    else:
+        r = await run_in_threadpool(session.stop_all)
+    axes = [] if r["ending"] else jsonable(await run_in_threadpool(session.axes))
+    return StopOut(**r, axes=axes)
 
 
 @router.get("/camera.png", response_class=Response,

@@ -74,9 +74,14 @@ class LogTail:
         self.q: list[float] | None = None
         self.tau: float | None = None
         self.events: list[dict[str, Any]] = []
+        self._lock = threading.Lock()
 
     def poll(self) -> None:
-        """Read what was appended since the last poll."""
+        """Read what was appended since the last poll (from any thread)."""
+        with self._lock:
+            self._poll()
+
+    def _poll(self) -> None:
         if not self.path.exists():
             return
         with self.path.open("r", encoding="utf-8") as f:
@@ -168,6 +173,14 @@ class RunJob:
         return {"fraction": frac, "elapsed_s": time.time() - self.started,
                 "positions_um": None if tl.q is None else [q * UM for q in tl.q]}
 
+    def stop_failures(self) -> list[str]:
+        """The failures of the run's `stop_all`, as its run log recorded them."""
+        self.tail.poll()
+        for rec in reversed(self.tail.events):
+            if rec.get("kind") == "stop_all":
+                return [str(f) for f in rec.get("failures") or []]
+        return ["the stop is not in the run log"]
+
     def plan_time(self) -> float:
         """The plan time the run has reached (s)."""
         p = self.progress()
@@ -221,24 +234,30 @@ class Session:
                          for i in range(3)]) / UM
 
     def stop_all(self) -> dict[str, Any]:
-        """Emergency stop: through the executor when a run streams, else every stage now."""
+        """Emergency stop: through the executor when a run streams, else every stage now.
+
+        It answers once every axis has been told to stop: a run then still ends (its log,
+        the stages' speeds) in its thread, and `ending` says so."""
         t0 = time.perf_counter()
         run = self.run
+        ending = False
         if run is not None and run.running:
             run.executor.emergency_stop("emergency stop (operator)")
-            failures: list[str] = []
-            if run.thread is not None:
-                run.thread.join(timeout=3.0)
+            failures = run.stop_failures()
+            ending = run.running
         else:
             with self.lock:
                 failures = self.station.stop_all()
         return {"stopped": not failures, "failures": failures,
-                "latency_s": time.perf_counter() - t0,
+                "latency_s": time.perf_counter() - t0, "ending": ending,
                 "run_id": None if run is None else run.id}
 
     def close(self) -> None:
-        if self.busy:
+        run = self.run
+        if run is not None and run.running:
             self.stop_all()
+            if run.thread is not None:
+                run.thread.join(timeout=10.0)
         self.station.close()
 
     def snap_png(self) -> bytes:

@@ -120,6 +120,8 @@ class WorkerPool:
         self._started = 0
         self._lock = threading.Lock()
         self._closed = False
+        self.running = 0
+        """jobs sent to a worker and not yet answered"""
 
     def _take(self, wait: float, what: str) -> Worker:
         with self._lock:
@@ -152,8 +154,12 @@ class WorkerPool:
         worker = self._take(budget, what)
         try:
             worker.conn.send((fn, args))
-            done = worker.conn.poll(max(0.0, budget - (time.monotonic() - t0)))
-            result: Outcome | None = worker.conn.recv() if done else None
+            self._count(1)
+            try:
+                done = worker.conn.poll(max(0.0, budget - (time.monotonic() - t0)))
+                result: Outcome | None = worker.conn.recv() if done else None
+            finally:
+                self._count(-1)
         except (EOFError, OSError):
             result = ("http", (503, f"{what}: the worker process ended unexpectedly "
                                "(out of memory?)"))
@@ -169,6 +175,10 @@ class WorkerPool:
         self._give_back(worker)
         assert result is not None
         return answer(result)
+
+    def _count(self, n: int) -> None:
+        with self._lock:
+            self.running += n
 
     def close(self) -> None:
         """Stop every worker (running jobs are killed)."""

@@ -543,8 +543,11 @@ async function showLog(id) {
 
 async function emergencyStop() {
   const r = await api("POST", "/api/station/estop");
-  showAxes(r.axes);
-  const all = r.axes.every((a) => !a.moving);
+  // during a run the stop answers once every axis is told to stop; the axes are read once
+  // the run has ended (it owns the controller link until then)
+  const axes = r.ending ? await axesAfterRun(r.run_id) : r.axes;
+  showAxes(axes);
+  const all = axes.every((a) => !a.moving);
   state.stopNote = (r.stopped ? "EMERGENCY STOP: " : "STOP FAILED: ") +
     (all ? "all axes stopped" : "axes still moving") + ` (${(1000 * r.latency_s).toFixed(1)} ms)` +
     (r.failures.length ? " · " + r.failures.join("; ") : "");
@@ -555,6 +558,15 @@ async function emergencyStop() {
     showObject(await api("GET", `/api/station/runs/${r.run_id}`));
   }
   $("st-run").disabled = !state.plan;
+}
+
+async function axesAfterRun(id) {
+  for (let i = 0; i < 200; i++) {
+    const run = await api("GET", `/api/station/runs/${id}`);
+    if (run.status !== "running") break;
+    await new Promise((resolve) => { setTimeout(resolve, 50); });
+  }
+  return (await api("GET", "/api/station")).axes;
 }
 
 function refreshCamera() {

@@ -1,0 +1,149 @@
+"""No request can delay the station's control loop or the emergency stop: heavy work runs in
+worker processes with time budgets (`microdex.web.workers`)."""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from microdex.station.runlog import read_log
+from microdex.web.server import free_port
+
+PAGE = {"X-Microdex": "1"}
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "paper_220um.toml"
+# 2 periods = 160 ms: room for a busy, shared 2-core machine (whose memory the hostile work
+# also loads: up to 0.14 s seen at 50 ms with other engineers' jobs), not for a 6.9 s freeze
+PERIOD = 0.08
+HOSTILE = EXAMPLE.read_text(encoding="utf-8").replace('"220 um"', '"10**10**7 um"')
+FOREVER = EXAMPLE.read_text(encoding="utf-8").replace('"220 um"', '"9**9**9 um"')
+
+
+@pytest.fixture(scope="module")
+def emulated() -> Iterator[str]:
+    """`microdex emulate mcs2 --referenced` in its own process; yields its station URL."""
+    proc = subprocess.Popen([sys.executable, "-c", "from microdex.cli import app; app()",
+                             "emulate", "mcs2", "--referenced"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        yield proc.stdout.readline().strip()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+
+
+def wait_for(fn: Any, timeout: float = 60.0, poll: float = 0.2) -> Any:
+    """Poll `fn` until true (gently: the machine is shared with the loop under test)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        got = fn()
+        if got:
+            return got
+        time.sleep(poll)
+    raise AssertionError("timed out")
+
+
+def tick_records(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The control ticks of a run log (not the half-period reads, not the final read)."""
+    return [x for x in records
+            if x["type"] == "measured" and not x.get("half") and not x.get("final")]
+
+
+def upload(url: str, text: str, out: dict[str, Any]) -> None:
+    t0 = time.perf_counter()
+    r = httpx.post(f"{url}/api/scenes/upload", headers=PAGE, timeout=120,
+                   files={"file": ("hostile.toml", text.encode(), "text/plain")})
+    out.update(status=r.status_code, error=r.json().get("error"),
+               seconds=time.perf_counter() - t0)
+
+
+@contextlib.contextmanager
+def server(run_dir: Path) -> Iterator[str]:
+    """The web app in a process of its own, as `microdex serve` runs it (the test's own
+    polling must not share the control loop's interpreter); yields its URL."""
+    port = free_port()
+    code = ("import sys, uvicorn; from pathlib import Path; from microdex.web import create_app;"
+            " from microdex.web.state import Budgets; uvicorn.run(create_app(run_dir="
+            "Path(sys.argv[1]), budgets=Budgets(scene=4.0)), host='127.0.0.1', "
+            "port=int(sys.argv[2]), log_level='warning')")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(run_dir), str(port)])
+    url = f"http://127.0.0.1:{port}"
+    try:
+        wait_for(lambda: up(url))
+        yield url
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+
+
+def up(url: str) -> bool:
+    try:
+        return httpx.get(f"{url}/api/health").status_code == 200
+    except httpx.TransportError:
+        return False
+
+
+def test_a_hostile_upload_during_a_run_delays_neither_the_loop_nor_the_estop(
+        emulated: str, tmp_path: Path) -> None:
+    with server(tmp_path) as url:
+        c = httpx.Client(base_url=url, headers=PAGE, timeout=60)
+        scene = c.get("/api/examples/paper_220um").json()["scene"]
+        scene["stages"]["velocity"] = "0.1 mm/s"  # 8 um a period; a run of 45 s, stopped
+        # long before
+        plan_id = c.post("/api/plan", json={"scene": scene}).json()["id"]
+        assert c.post("/api/station/connect", json={"url": emulated}).status_code == 200
+        r = c.post("/api/station/runs", json={"plan_id": plan_id, "period_s": PERIOD})
+        assert r.status_code == 200, r.text
+        log = tmp_path / f"run-{r.json()['id']}.jsonl"
+
+        def ticks() -> list[dict[str, Any]]:
+            return tick_records(read_log(log)) if log.exists() else []
+
+        wait_for(lambda: len(ticks()) >= 10)  # the loop runs
+        answers: list[dict[str, Any]] = [{}, {}]
+        hostile = [threading.Thread(target=upload, args=(url, text, out))
+                   for text, out in zip((HOSTILE, FOREVER), answers, strict=True)]
+        for t in hostile:
+            t.start()
+        wait_for(lambda: c.get("/api/health").json()["jobs_running"] == 2)  # both on it
+        before = len(ticks())
+        attacked = time.time()
+        wait_for(lambda: len(ticks()) >= before + 25)  # 2 s of control under attack
+        assert all(t.is_alive() for t in hostile)  # ... the hostile work still going on
+        t0, stopped_at = time.perf_counter(), time.time()
+        stop = c.post("/api/station/estop")
+        estop_s = time.perf_counter() - t0
+        assert stop.status_code == 200 and stop.json()["stopped"] is True
+        for t in hostile:
+            t.join(timeout=120)
+        run = wait_for(lambda: (x := c.get(f"/api/station/runs/{r.json()['id']}").json())
+                       ["status"] != "running" and x)
+    records = read_log(log)
+    tick_t = [x["t"] for x in tick_records(records)]
+    gaps = [b - a for a, b in itertools.pairwise(tick_t)]
+    print(f"ticks {len(tick_t)}, largest gap {max(gaps) * 1e3:.1f} ms (period "
+          f"{PERIOD * 1e3:.0f} ms), e-stop answered in {estop_s * 1e3:.1f} ms, uploads "
+          f"{[(a['status'], round(a['seconds'], 2)) for a in answers]}")
+    assert len(tick_t) >= 35
+    worst = max(itertools.pairwise(tick_records(records)), key=lambda p: p[1]["t"] - p[0]["t"])
+    print(f"worst gap ends {worst[1]['wall'] - attacked:.2f} s after the attack began, "
+          f"{worst[1]['wall'] - stopped_at:.2f} s after the stop was sent")
+    assert max(gaps) < 2 * PERIOD, (max(gaps), sorted(gaps)[-5:])
+    assert estop_s < 0.05, estop_s
+    assert any(x["type"] == "event" and x.get("kind") == "stop_all" for x in records)
+    assert run["status"] in ("fault", "error") and "emergency stop" in str(run["message"])
+    for a in answers:  # a clear one-line refusal: bad input, or the budget's 503
+        assert a["status"] in (422, 503), a
+        assert "\n" not in a["error"]
+    assert answers[1]["status"] == 503 and "time budget of 4 s" in answers[1]["error"]
