@@ -76,10 +76,11 @@ def test_station_needs_a_connection(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("url", ["ftp://host", "sim://x", "smaract-ctl:///dev/ttyUSB0",
                                  "mcs+serial:///dev/ttyS0",
-                                 "/etc/passwd", ""])
+                                 "/etc/passwd", "", "mcs://127.0.0.1:99999",
+                                 "mcs://127.0.0.1:abc", "mcs2://[::1", "mcs://h:0"])
 def test_station_urls_refused(tmp_path: Path, url: str) -> None:
     r = make_client(tmp_path).post("/api/station/connect", json={"url": url})
-    assert r.status_code == 422 and r.json()["error"].startswith("station url")
+    assert r.status_code == 422 and "url" in r.json()["error"].split(":")[0]
 
 
 def test_unreachable_controller_is_one_line_400(tmp_path: Path) -> None:
@@ -235,7 +236,8 @@ def test_shutdown_stops_a_running_plan(tmp_path: Path) -> None:
         c.post("/api/station/connect", json={"url": "sim"})
         rid = c.post("/api/station/runs", json={"plan_id": pid}).json()["id"]
         wait_for(lambda: c.get(f"/api/station/runs/{rid}").json()["progress"]["positions_um"])
-    session = app.state.web.station
+        session = app.state.web.station
+    assert app.state.web.station is None  # closed and forgotten: a restart connects anew
     run = session.runs[rid]
     assert not run.running and run.status == "fault" and "emergency stop" in run.message
     records = [json.loads(line) for line in run.log_path.read_text().splitlines()]

@@ -77,6 +77,7 @@ async def _lifespan(api: FastAPI) -> AsyncIterator[None]:
     web: WebState = api.state.web
     if web.station is not None:
         web.station.close()
+        web.station = None
     campaigns.stop_all(web)
     if web.work is not WorkerPool.shared():
         web.work.close()

@@ -32,8 +32,13 @@ router = APIRouter(prefix="/api/station", tags=["station"])
 STREAM_PERIOD = 0.1
 
 
+PORT = r"(6553[0-5]|655[0-2][0-9]|65[0-4][0-9]{2}|6[0-4][0-9]{3}|[1-5][0-9]{4}|[1-9][0-9]{0,3})"
+STATION_URL = rf"^(sim|mcs2?://([A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-Fa-f:.]+\]):{PORT})$"
+
+
 class ConnectIn(Body):
-    url: str = Field("sim", max_length=200, description="sim, mcs://HOST:PORT, mcs2://HOST:PORT")
+    url: str = Field("sim", max_length=200, pattern=STATION_URL,
+                     description="sim, mcs://HOST:PORT, mcs2://HOST:PORT")
 
 
 class RunIn(Body):

@@ -55,9 +55,19 @@ def make_twin(plan: Plan, station: Station) -> Any:
 
 def default_factory(url: str) -> Station:
     """A station from "sim", "mcs://HOST:PORT" or "mcs2://HOST:PORT" (nothing else)."""
-    scheme = urlsplit(url).scheme or url
+    rule = "must be sim, mcs://HOST:PORT or mcs2://HOST:PORT (PORT 1..65535)"
+    parts = urlsplit(url)
+    scheme = parts.scheme or url
     if scheme not in SCHEMES or (scheme == "sim" and url != "sim"):
-        raise InputError("station url", url, "must be sim, mcs://HOST:PORT or mcs2://HOST:PORT")
+        raise InputError("station url", url, rule)
+    if scheme != "sim":
+        try:
+            port = parts.port
+        except ValueError:
+            port = None
+        if not parts.hostname or port is None or not 1 <= port <= 65535 or parts.path \
+                or parts.query or parts.fragment or parts.username or parts.password:
+            raise InputError("station url", url, rule)
     return station_from_url(url)
 
 

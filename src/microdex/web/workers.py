@@ -58,6 +58,9 @@ def outcome(fn: Callable[..., Any], args: tuple[Any, ...]) -> Outcome:
         return "http", (status_of(e), one_line(e))
     except RecursionError:
         return "http", (422, "the input is nested too deeply")
+    except ArithmeticError as e:  # overflow, division by zero: from the input's numbers
+        return "http", (422, one_line(f"a number of the input is out of range "
+                                      f"({type(e).__name__}: {e})"))
     except MemoryError:
         return "http", (422, "the input asks for more memory than this server has")
     except Exception as e:  # a bug: answered as a 500 with its line, logged by the worker
