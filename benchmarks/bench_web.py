@@ -6,6 +6,8 @@
   also when plotly.js is ready (it is loaded after the page is usable).
 * plan + simulate round trip from the page for paper_220: click "Plan", wait for the phase
   table, click "Simulate", wait for "success" with the three force traces drawn.
+* emergency stop during a run on the simulated station (50 ms period): the answer's round
+  trip, with idle workers and with both workers busy on hostile uploads (`9**9**9 um`).
 
 Target: under 1 s each. Needs Debian's Chromium at /usr/bin/chromium.
 
@@ -22,6 +24,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import httpx
 from playwright.sync_api import sync_playwright
 
 from microdex.web import create_app
@@ -31,6 +34,9 @@ CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
 READY = "body[data-ready='1']"
+PAGE = {"X-Microdex": "1"}
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "paper_220um.toml"
+HOSTILE = EXAMPLE.read_text(encoding="utf-8").replace('"220 um"', '"9**9**9 um"')
 
 
 def timed(fn: Callable[[], None]) -> float:
@@ -72,6 +78,35 @@ def round_trip(page: Any) -> None:
         "document.querySelectorAll('#force-plot .scatterlayer .trace').length === 3")
 
 
+def estop_latency(url: str, hostile: bool, repeat: int) -> list[float]:
+    """Round trips of POST /api/station/estop, each during a fresh run (simulated station)."""
+    import threading
+
+    c = httpx.Client(base_url=url, headers=PAGE, timeout=120)
+    scene = c.get("/api/examples/paper_220um").json()["scene"]
+    scene["stages"]["velocity"] = "0.2 mm/s"
+    plan_id = c.post("/api/plan", json={"scene": scene}).json()["id"]
+    c.post("/api/station/connect", json={"url": "sim"})
+    out = []
+    for _ in range(repeat):
+        rid = c.post("/api/station/runs", json={"plan_id": plan_id, "period_s": 0.05}
+                     ).json()["id"]
+        uploads = [threading.Thread(target=lambda: httpx.post(
+            f"{url}/api/scenes/upload", headers=PAGE, timeout=120,
+            files={"file": ("h.toml", HOSTILE.encode())})) for _ in range(2 if hostile else 0)]
+        for t in uploads:
+            t.start()
+        while c.get("/api/health").json()["jobs_running"] < len(uploads):
+            time.sleep(0.05)
+        time.sleep(1.0)  # the run goes on under load
+        out.append(timed(lambda: c.post("/api/station/estop").raise_for_status() and None))
+        while c.get(f"/api/station/runs/{rid}").json()["status"] == "running":
+            time.sleep(0.05)
+        for t in uploads:
+            t.join()
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
@@ -108,6 +143,9 @@ def main() -> None:
                 trips.append(timed(lambda: round_trip(page)))
             report("plan + simulate paper_220 from the page", trips)
             ctx.close()
+            report("e-stop during a run, workers idle", estop_latency(url, False, args.repeat))
+            report("e-stop during a run, both workers on hostile uploads",
+                   estop_latency(url, True, 3))
         finally:
             browser.close()
 

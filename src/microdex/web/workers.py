@@ -147,9 +147,13 @@ class WorkerPool:
         self._idle.put(worker)
 
     def _replace(self, worker: Worker) -> None:
+        """Kill a worker and put a fresh one in its place (a job waiting gets it)."""
         worker.kill()
         with self._lock:
-            self._started -= 1
+            if self._closed:
+                self._started -= 1
+                return
+        self._idle.put(Worker(context()))
 
     def call(self, what: str, budget: float, fn: Callable[..., Any], *args: Any) -> Any:
         """`fn(*args)` in a worker within `budget` s (waiting for a free one counts too)."""
