@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import tempfile
+import threading
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
@@ -72,7 +73,10 @@ def create_app(token: str | None = None, *, examples_dir: Path | None = None,
 
 @contextlib.asynccontextmanager
 async def _lifespan(api: FastAPI) -> AsyncIterator[None]:
-    """On shutdown, stop any run (every axis), close the station, end the workers."""
+    """Start the workers (in the background); on shutdown, stop any run (every axis), close
+    the station, end the workers."""
+    threading.Thread(target=api.state.web.work.start, daemon=True,
+                     name="microdex-web-workers").start()
     yield
     web: WebState = api.state.web
     if web.station is not None:

@@ -29,7 +29,8 @@ from fastapi import HTTPException
 from microdex.errors import MicrodexError
 
 NICE = 10
-PRELOAD = ["microdex.web.analysis", "microdex.web.scenes", "microdex.web.campaigns"]
+PRELOAD = ["__main__", "microdex.web.preload"]
+"""imported once by the fork server (the main module too: its workers need not import it)"""
 Outcome = tuple[str, Any]
 
 
@@ -138,6 +139,15 @@ class WorkerPool:
         except queue.Empty:
             raise HTTPException(503, f"{what}: the server is busy ({self.size} jobs running); "
                                 "try again") from None
+
+    def start(self) -> None:
+        """Start every worker now (the first requests need not wait for them)."""
+        while True:
+            with self._lock:
+                if self._closed or self._started >= self.size:
+                    return
+                self._started += 1
+            self._idle.put(Worker(context()))
 
     def _give_back(self, worker: Worker) -> None:
         with self._lock:
