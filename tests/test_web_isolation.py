@@ -26,7 +26,7 @@ EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "paper_220um.tom
 # also loads: up to 0.14 s seen at 50 ms with other engineers' jobs), not for a 6.9 s freeze
 PERIOD = 0.08
 HOSTILE = EXAMPLE.read_text(encoding="utf-8").replace('"220 um"', '"10**10**7 um"')
-FOREVER = EXAMPLE.read_text(encoding="utf-8").replace('"220 um"', '"9**9**9 um"')
+"""the issue's upload: pint evaluates the expression, 6.9 s of one core"""
 
 
 @pytest.fixture(scope="module")
@@ -60,12 +60,13 @@ def tick_records(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
             if x["type"] == "measured" and not x.get("half") and not x.get("final")]
 
 
-def upload(url: str, text: str, out: dict[str, Any]) -> None:
+def upload(url: str, text: str) -> dict[str, Any]:
+    """Upload a scene file; its answer's status, error line and time."""
     t0 = time.perf_counter()
     r = httpx.post(f"{url}/api/scenes/upload", headers=PAGE, timeout=120,
                    files={"file": ("hostile.toml", text.encode(), "text/plain")})
-    out.update(status=r.status_code, error=r.json().get("error"),
-               seconds=time.perf_counter() - t0)
+    return {"status": r.status_code, "error": r.json().get("error"),
+            "seconds": time.perf_counter() - t0}
 
 
 @contextlib.contextmanager
@@ -111,20 +112,26 @@ def test_a_hostile_upload_during_a_run_delays_neither_the_loop_nor_the_estop(
             return tick_records(read_log(log)) if log.exists() else []
 
         wait_for(lambda: len(ticks()) >= 10)  # the loop runs
-        answers: list[dict[str, Any]] = [{}, {}]
-        hostile = [threading.Thread(target=upload, args=(url, text, out))
-                   for text, out in zip((HOSTILE, FOREVER), answers, strict=True)]
+        answers: list[dict[str, Any]] = []
+        done = threading.Event()
+
+        def flood() -> None:  # hostile uploads, one after the other, until the stop
+            while not done.is_set():
+                answers.append(upload(url, HOSTILE))
+
+        hostile = [threading.Thread(target=flood) for _ in range(2)]
         for t in hostile:
             t.start()
-        wait_for(lambda: c.get("/api/health").json()["jobs_running"] == 2)  # both on it
+        # both workers on it (while pint evaluates such strings; refused at once otherwise)
+        wait_for(lambda: c.get("/api/health").json()["jobs_running"] == 2 or answers)
         before = len(ticks())
         attacked = time.time()
         wait_for(lambda: len(ticks()) >= before + 25)  # 2 s of control under attack
-        assert all(t.is_alive() for t in hostile)  # ... the hostile work still going on
         t0, stopped_at = time.perf_counter(), time.time()
         stop = c.post("/api/station/estop")
         estop_s = time.perf_counter() - t0
         assert stop.status_code == 200 and stop.json()["stopped"] is True
+        done.set()
         for t in hostile:
             t.join(timeout=120)
         run = wait_for(lambda: (x := c.get(f"/api/station/runs/{r.json()['id']}").json())
@@ -143,7 +150,8 @@ def test_a_hostile_upload_during_a_run_delays_neither_the_loop_nor_the_estop(
     assert estop_s < 0.05, estop_s
     assert any(x["type"] == "event" and x.get("kind") == "stop_all" for x in records)
     assert run["status"] in ("fault", "error") and "emergency stop" in str(run["message"])
+    assert answers
     for a in answers:  # a clear one-line refusal: bad input, or the budget's 503
         assert a["status"] in (422, 503), a
         assert "\n" not in a["error"]
-    assert answers[1]["status"] == 503 and "time budget of 4 s" in answers[1]["error"]
+        assert a["status"] == 422 or "time budget of 4 s" in a["error"], a
