@@ -7,7 +7,7 @@
 * plan + simulate round trip from the page for paper_220: click "Plan", wait for the phase
   table, click "Simulate", wait for "success" with the three force traces drawn.
 * emergency stop during a run on the simulated station (50 ms period): the answer's round
-  trip, with idle workers and with both workers busy on hostile uploads (`9**9**9 um`).
+  trip, with idle workers and with both workers busy on hostile uploads (`10**10**7 um`).
 
 Target: under 1 s each. Needs Debian's Chromium at /usr/bin/chromium.
 
@@ -36,7 +36,7 @@ ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
 READY = "body[data-ready='1']"
 PAGE = {"X-Microdex": "1"}
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "paper_220um.toml"
-HOSTILE = EXAMPLE.read_text(encoding="utf-8").replace('"220 um"', '"9**9**9 um"')
+HOSTILE = EXAMPLE.read_text(encoding="utf-8").replace('"220 um"', '"10**10**7 um"')
 
 
 def timed(fn: Callable[[], None]) -> float:
