@@ -121,7 +121,11 @@ def serving(*args: str) -> Iterator[list[str]]:
         yield lines
     finally:
         proc.terminate()
-        proc.communicate(timeout=30)
+        try:
+            proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
 
 
 def wait_up(url: str, **kw: Any) -> httpx.Response:
