@@ -144,7 +144,7 @@ def main() -> None:
             report("plan + simulate paper_220 from the page", trips)
             ctx.close()
             report("e-stop during a run, workers idle", estop_latency(url, False, args.repeat))
-            report("e-stop during a run, both workers on hostile uploads",
+            report("e-stop during a run, workers on hostile input",
                    estop_latency(url, True, 3))
         finally:
             browser.close()
