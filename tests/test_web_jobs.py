@@ -19,6 +19,7 @@ with warnings.catch_warnings():  # starlette's TestClient prefers httpx2; httpx 
     from fastapi.testclient import TestClient
 
 LOCAL = "http://127.0.0.1"
+PAGE = {"X-Microdex": "1"}  # what the page sends with every request
 
 
 def make_client(tmp_path: Path, manual_clock: bool = False) -> TestClient:
@@ -27,7 +28,8 @@ def make_client(tmp_path: Path, manual_clock: bool = False) -> TestClient:
         def factory(url: str) -> Any:  # precise stages: the twin's grasp holds
             return station_from_url(url, clock=ManualClock(),
                                     limits=StageLimits(repeatability=0.1e-6))
-    return TestClient(create_app(run_dir=tmp_path, station_factory=factory), base_url=LOCAL)
+    return TestClient(create_app(run_dir=tmp_path, station_factory=factory), base_url=LOCAL,
+                      headers=PAGE)
 
 
 def planned(c: TestClient, velocity: str | None = None) -> str:
@@ -74,10 +76,11 @@ def test_station_needs_a_connection(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("url", ["ftp://host", "sim://x", "smaract-ctl:///dev/ttyUSB0",
                                  "mcs+serial:///dev/ttyS0",
-                                 "/etc/passwd", ""])
+                                 "/etc/passwd", "", "mcs://127.0.0.1:99999",
+                                 "mcs://127.0.0.1:abc", "mcs2://[::1", "mcs://h:0"])
 def test_station_urls_refused(tmp_path: Path, url: str) -> None:
     r = make_client(tmp_path).post("/api/station/connect", json={"url": url})
-    assert r.status_code == 422 and r.json()["error"].startswith("station url")
+    assert r.status_code == 422 and "url" in r.json()["error"].split(":")[0]
 
 
 def test_unreachable_controller_is_one_line_400(tmp_path: Path) -> None:
@@ -133,8 +136,12 @@ def test_emergency_stop_halts_every_axis_and_is_logged(tmp_path: Path) -> None:
     assert c.post("/api/station/connect", json={"url": "sim"}).status_code == 409
     stop = c.post("/api/station/estop").json()
     assert stop["stopped"] and stop["run_id"] == rid and not stop["failures"]
-    assert all(not a["moving"] for a in stop["axes"])
-    before = [a["position_um"] for a in stop["axes"]]
+    if stop["ending"]:  # answered before the run's thread ended: no axes read yet
+        assert stop["axes"] == []
+        wait_for(lambda: c.get(f"/api/station/runs/{rid}").json()["status"] != "running")
+    ended = c.get("/api/station").json()
+    assert all(not a["moving"] for a in ended["axes"])
+    before = [a["position_um"] for a in ended["axes"]]
     time.sleep(0.3)
     after = c.get("/api/station").json()
     assert after["all_stopped"]
@@ -224,12 +231,13 @@ def test_unknown_campaign_is_404(tmp_path: Path) -> None:
 
 def test_shutdown_stops_a_running_plan(tmp_path: Path) -> None:
     app = create_app(run_dir=tmp_path)
-    with TestClient(app, base_url=LOCAL) as c:  # runs the app's lifespan
+    with TestClient(app, base_url=LOCAL, headers=PAGE) as c:  # runs the app's lifespan
         pid = planned(c, velocity="0.2 mm/s")
         c.post("/api/station/connect", json={"url": "sim"})
         rid = c.post("/api/station/runs", json={"plan_id": pid}).json()["id"]
         wait_for(lambda: c.get(f"/api/station/runs/{rid}").json()["progress"]["positions_um"])
-    session = app.state.web.station
+        session = app.state.web.station
+    assert app.state.web.station is None  # closed and forgotten: a restart connects anew
     run = session.runs[rid]
     assert not run.running and run.status == "fault" and "emergency stop" in run.message
     records = [json.loads(line) for line in run.log_path.read_text().splitlines()]
