@@ -159,7 +159,7 @@ def test_silent_controller_times_out_as_lost_connection() -> None:
     srv.bind(("127.0.0.1", 0))
     srv.listen(1)
     try:
-        with pytest.raises(ConnectionLost, match="no reply within"):
+        with pytest.raises(ConnectionLost, match="no complete reply line within"):
             McsStage(TcpTransport("127.0.0.1", srv.getsockname()[1], timeout=0.2))
     finally:
         srv.close()

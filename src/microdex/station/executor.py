@@ -10,6 +10,7 @@ run log is completed, and `ExecutionFault` (a StationError) is raised.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import math
 import statistics
@@ -29,8 +30,18 @@ from microdex.station.runlog import RunLog, describe_calibration, versions
 from microdex.station.station import Station
 from microdex.station.streaming import feedforward, turning_points
 from microdex.station.trajectory import ActuatorTrajectory, plan_arrays, to_actuator, validate
+from microdex.station.transport import STOP_GRACE
 
-LINK_PROBES = 5
+LINK_PROBES = 7
+"""Probes of the link check before a run; the best one is the link's own speed (a busy
+host only ever adds to it)."""
+LINK_MARGIN = 1.25
+"""A control tick (three reads of every axis) times this must fit in the period."""
+LINK_WINDOW = 75
+"""Link exchanges (three a tick) over which the run watches the link's speed."""
+LINK_OVERRUN = 4.0
+"""The run is stopped when a tick's exchanges take, in median over `LINK_WINDOW`, more
+than this many periods (or half the keep-alive, if longer): control is then lost."""
 
 
 class _Halt(Exception):
@@ -82,6 +93,7 @@ class Executor:
         self._fault_time: float | None = None
         self._stop: StopRecord | None = None
         self._heartbeat = time.perf_counter()
+        self._link_times: collections.deque[float] = collections.deque(maxlen=LINK_WINDOW)
         self._log = RunLog(None)
 
     # -- public -----------------------------------------------------------------------
@@ -98,7 +110,9 @@ class Executor:
         """Stop every axis now and end the run with an error; callable from any thread."""
         clock = self.station.clock
         self._request_halt(reason, clock.now())
-        got = self._cmd_lock.acquire(timeout=2.0)
+        # the loop may be stuck in an exchange holding the lock: then the stop preempts
+        # the link (see LineLink.urgent) instead of waiting on it
+        got = self._cmd_lock.acquire(timeout=STOP_GRACE)
         try:
             self._halt(reason)
         finally:
@@ -111,6 +125,7 @@ class Executor:
         traj = plan if isinstance(plan, ActuatorTrajectory) else self.prepare(plan, base)
         self._log = RunLog(self.log_path)
         self._halt_reason, self._fault_time, self._stop = None, None, None
+        self._link_times.clear()
         try:
             return self._run(traj)
         finally:
@@ -159,11 +174,15 @@ class Executor:
             if self._halt_reason is not None:
                 raise _Halt(self._halt_reason)
             readings: list[tuple[int, Reading]] = []
+            r0 = time.perf_counter()
             for stage, chans, idx in groups:
+                if self._halt_reason is not None:
+                    raise _Halt(self._halt_reason)
                 targets = ({ch: float(setpoint[j]) for ch, j in zip(chans, idx, strict=True)}
                            if setpoint is not None else {})
                 got = stage.read_and_move(targets, chans) if targets else stage.read(chans)
                 readings += [(j, got[ch]) for ch, j in zip(chans, idx, strict=True)]
+            self._link_times.append(time.perf_counter() - r0)
         for j, r in readings:
             measured[j] = r.position
             if r.status.fault:
@@ -178,14 +197,26 @@ class Executor:
         with self._cmd_lock:
             if self._halt_reason is not None:
                 raise _Halt(self._halt_reason)
+            r0 = time.perf_counter()
             for stage, chans, idx in groups:
+                if self._halt_reason is not None:
+                    raise _Halt(self._halt_reason)
                 targets = {ch: float(target[j]) for ch, j in zip(chans, idx, strict=True)}
                 speeds = (None if speed is None else
                           {ch: float(speed[j]) for ch, j in zip(chans, idx, strict=True)})
                 stage.read_and_move(targets, [], speeds)
+            self._link_times.append(time.perf_counter() - r0)
 
     def _watchdog(self, done: threading.Event) -> None:
+        """Stop everything when the loop falls silent or the link cannot carry the period.
+
+        A loop stuck in an exchange with a silent or babbling controller is silent too:
+        the stop then preempts the link (LineLink.urgent) rather than waiting on it. The
+        link's speed is judged in real time only (a manual clock waits for the link).
+        """
         interval = min(self.watchdog_timeout / 4, 0.05)
+        limit = max(LINK_OVERRUN * self.period, self.keepalive / 2)
+        timed = not isinstance(self.station.clock, ManualClock)  # simulated time waits
         for _ in range(10_000_000):
             if done.wait(interval):
                 return
@@ -193,12 +224,23 @@ class Executor:
             if silent > self.watchdog_timeout:
                 self.emergency_stop(f"watchdog: control loop silent for {silent:.3f} s")
                 return
+            times = list(self._link_times)
+            tick = 3 * statistics.median(times) if len(times) == LINK_WINDOW else 0.0
+            if timed and tick > limit:
+                self.emergency_stop(
+                    f"link too slow: a control tick on {self.station.name} took "
+                    f"{tick * 1e3:.1f} ms (median of the last {LINK_WINDOW // 3} ticks), "
+                    f"more than {limit * 1e3:.1f} ms; use a period of "
+                    f"{math.ceil(tick * LINK_MARGIN * 100) / 100:.2f} s or more")
+                return
 
     def _check_link(self) -> None:
         """Refuse a period shorter than a control tick, which reads every axis twice and
-        sends each a setpoint: about three reads of every axis, timed here (median of
-        LINK_PROBES, in real time) before anything moves. A serial line at 115200 baud
-        needs about 35 ms."""
+        sends each a setpoint: about three reads of every axis. The best of LINK_PROBES
+        probes (in real time, before anything moves) is the link's own speed, since a
+        busy host only adds to it; the tick with a margin (LINK_MARGIN) must fit in the
+        period. During the run the watchdog keeps measuring. A serial line at 115200
+        baud needs about 35 ms."""
         groups = self._groups()
         samples = []
         for _ in range(LINK_PROBES):
@@ -206,12 +248,13 @@ class Executor:
             for stage, chans, _ in groups:
                 stage.read(chans)
             samples.append(time.perf_counter() - r0)
-        tick = 3 * statistics.median(samples)
-        if tick > self.period:
-            suggested = math.ceil(tick * 1.5 * 100) / 100
+        tick = 3 * min(samples)
+        if tick * LINK_MARGIN > self.period:
+            suggested = math.ceil(tick * LINK_MARGIN * 1.2 * 100) / 100
             raise StationError(
                 f"period {self.period * 1e3:.1f} ms is shorter than a control tick on "
-                f"{self.station.name} ({tick * 1e3:.1f} ms: three reads of every axis); "
+                f"{self.station.name} ({tick * 1e3:.1f} ms: three reads of every axis, "
+                f"best of {LINK_PROBES} probes, with a margin of {LINK_MARGIN}); "
                 f"use a period of {suggested:.2f} s or more")
 
     def _check_ready(self) -> None:

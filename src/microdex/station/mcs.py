@@ -7,6 +7,7 @@ code 0 is an acknowledge. Positions are in nm, speed in nm/s, acceleration in µ
 
 from __future__ import annotations
 
+import contextlib
 import re
 from collections.abc import Sequence
 
@@ -54,10 +55,17 @@ class McsStage(BaseStage):
         super().__init__(list(channels), limits=limits, clock=clock, name=name)
         self.link = LineLink(transport)
         self.keepalive_command = keepalive_command
+        try:
+            self._handshake()
+        except StationError:
+            self._stop_quietly()
+            raise
+
+    def _handshake(self) -> None:
         self._ack(self.link.exchange([":SCM0"], 1)[0], -1, "set synchronous mode")
-        name_, n, _ = parse_reply(self.link.exchange([":GNC"], 1)[0])
+        name_, n, _ = self._parse(self.link.exchange([":GNC"], 1)[0])
         if name_ != "N":
-            raise StationError(f"{self.name}: unexpected reply to :GNC: {name_}")
+            raise self._desync(f"unexpected reply to :GNC: {name_}")
         if max(self._axes) >= n:
             raise StationError(f"{self.name}: controller has {n} channels, "
                                f"channel {max(self._axes)} requested")
@@ -65,10 +73,29 @@ class McsStage(BaseStage):
             self._raw_set_velocity(ch, self._vel[ch])
             self._raw_set_acceleration(ch, self._acc[ch])
 
+    def _stop_quietly(self) -> None:
+        """After a failed handshake: stop the requested channels if the controller hears
+        us (it may be moving from an earlier session), then close the link."""
+        with contextlib.suppress(StationError):
+            self.link.urgent([f":S{ch}" for ch in self._axes], len(self._axes))
+        self.link.close()
+
+    def _desync(self, what: str) -> StationError:
+        """An unexpected reply: the replies are out of step, the link is unusable."""
+        message = f"{self.name}: {what}"
+        self.link.fail(message)
+        return StationError(message)
+
+    def _parse(self, reply: str) -> tuple[str, int, list[int]]:
+        try:
+            return parse_reply(reply)
+        except StationError as e:
+            raise self._desync(str(e).removeprefix("MCS: ")) from None
+
     def _ack(self, reply: str, ch: int, what: str) -> None:
-        name, src, vals = parse_reply(reply)
+        name, src, vals = self._parse(reply)
         if name != "E" or not vals:
-            raise StationError(f"{self.name}: unexpected reply {reply!r} to {what}")
+            raise self._desync(f"unexpected reply {reply!r} to {what}")
         if vals[0] != 0:
             kind = MotionFault if vals[0] in (142, 146, 147, 150) else StationError
             raise kind(f"{self.name} channel {src}: {what} refused: {error_text(vals[0])} "
@@ -80,12 +107,12 @@ class McsStage(BaseStage):
             self._ack(reply, -1, f"{what} {line}")
 
     def _value(self, reply: str, expect: str) -> int:
-        name, src, vals = parse_reply(reply)
+        name, src, vals = self._parse(reply)
         if name == "E" and vals:
             raise StationError(f"{self.name} channel {src}: {error_text(vals[0])} "
                                f"(code {vals[0]})")
         if name != expect or not vals:
-            raise StationError(f"{self.name}: expected :{expect}, got {reply!r}")
+            raise self._desync(f"expected :{expect}, got {reply!r}")
         return vals[0]
 
     # -- backend hooks ------------------------------------------------------------
@@ -133,7 +160,9 @@ class McsStage(BaseStage):
         return readings
 
     def _raw_stop(self, axes: list[int]) -> None:
-        self._acks([f":S{ch}" for ch in axes], "stop")
+        lines = [f":S{ch}" for ch in axes]
+        for line, reply in zip(lines, self.link.urgent(lines, len(lines)), strict=True):
+            self._ack(reply, -1, f"stop {line}")
 
     def _raw_set_velocity(self, axis: int, velocity: float) -> None:
         self._acks([f":SCLS{axis},{round(velocity * 1e9)}"], "set speed")

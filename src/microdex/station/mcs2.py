@@ -7,6 +7,7 @@ in pm/s². The channel state (``:CHAN<ch>:STAT?``) is a bit field.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 
 from microdex.model.parts import StageLimits
@@ -56,8 +57,15 @@ class Mcs2Stage(BaseStage):
                  name: str = "mcs2") -> None:
         super().__init__(list(channels), limits=limits, clock=clock, name=name)
         self.link = LineLink(transport, eol=b"\r\n")
+        try:
+            self._handshake()
+        except StationError:
+            self._stop_quietly()
+            raise
+
+    def _handshake(self) -> None:
         self._drain_errors()  # errors left from an earlier session are not ours
-        n = int(self._send([], [":DEV:NOCH?"])[0])
+        n = self._int(self._send([], [":DEV:NOCH?"])[0], "the channel count (:DEV:NOCH?)")
         if max(self._axes) >= n:
             raise StationError(f"{self.name}: controller has {n} channels, "
                                f"channel {max(self._axes)} requested")
@@ -66,15 +74,30 @@ class Mcs2Stage(BaseStage):
         sets += [f":CHAN{ch}:ACC {round(self._acc[ch] * 1e12)}" for ch in self._axes]
         self._send(sets, [])
 
+    def _stop_quietly(self) -> None:
+        """After a failed handshake: stop the requested channels if the controller hears
+        us (it may be moving from an earlier session), then close the link."""
+        with contextlib.suppress(StationError):
+            self.link.urgent([*(f":STOP{ch}" for ch in self._axes), ":SYST:ERR:COUN?"], 1)
+        self.link.close()
+
+    def _int(self, reply: str, what: str) -> int:
+        """An integer reply; anything else means the replies are out of step (the link is
+        then unusable)."""
+        text = reply.strip()
+        digits = text[1:] if text[:1] in ("+", "-") else text
+        if not (digits.isascii() and digits.isdigit() and len(digits) <= 24):
+            message = f"{self.name}: malformed reply {reply[:80]!r} for {what}, not an integer"
+            self.link.fail(message)
+            raise StationError(message)
+        return int(text)
+
     def _drain_errors(self) -> list[tuple[int, str]]:
         errors = []
         for _ in range(64):
             reply = self.link.exchange([":SYST:ERR?"], 1)[0]
             code_s, _, msg = reply.partition(",")
-            try:
-                code = int(code_s)
-            except ValueError:
-                raise StationError(f"{self.name}: malformed error reply {reply!r}") from None
+            code = self._int(code_s, "an error (:SYST:ERR?)")
             if code == 0:
                 break
             errors.append((code, msg.strip().strip('"')))
@@ -85,11 +108,11 @@ class Mcs2Stage(BaseStage):
         """Send set commands and queries in one write; raise on any queued error."""
         lines = queries + sets if queries_first else sets + queries
         replies = self.link.exchange([*lines, ":SYST:ERR:COUN?"], len(queries) + 1)
-        try:
-            count = int(replies[-1])
-        except ValueError:
-            raise StationError(f"{self.name}: malformed reply {replies[-1]!r}") from None
-        if count:
+        return self._check_errors(lines, replies)
+
+    def _check_errors(self, lines: list[str], replies: list[str]) -> list[str]:
+        """Raise on the queued errors counted by the last reply; the other replies."""
+        if self._int(replies[-1], "the error count (:SYST:ERR:COUN?)"):
             errors = self._drain_errors()
             code, msg = errors[0] if errors else (0, "unknown error")
             kind = MotionFault if code == -200 else StationError
@@ -100,12 +123,8 @@ class Mcs2Stage(BaseStage):
     def _parse(self, axes: list[int], replies: list[str]) -> dict[int, Reading]:
         out = {}
         for i, ch in enumerate(axes):
-            try:
-                pos = int(replies[2 * i]) * 1e-12
-                state = int(replies[2 * i + 1])
-            except ValueError:
-                raise StationError(f"{self.name} channel {ch}: malformed reply "
-                                   f"{replies[2 * i: 2 * i + 2]!r}") from None
+            pos = self._int(replies[2 * i], f"the position of channel {ch}") * 1e-12
+            state = self._int(replies[2 * i + 1], f"the state of channel {ch}")
             out[ch] = Reading(pos, decode_state(state))
         return out
 
@@ -127,7 +146,8 @@ class Mcs2Stage(BaseStage):
         return self._parse(axes, self._send(moves, self._queries(axes), queries_first=True))
 
     def _raw_stop(self, axes: list[int]) -> None:
-        self._send([f":STOP{ch}" for ch in axes], [])
+        lines = [f":STOP{ch}" for ch in axes]
+        self._check_errors(lines, self.link.urgent([*lines, ":SYST:ERR:COUN?"], 1))
 
     def _raw_set_velocity(self, axis: int, velocity: float) -> None:
         self._send([f":CHAN{axis}:VEL {round(velocity * 1e12)}"], [])

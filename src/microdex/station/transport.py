@@ -1,26 +1,50 @@
-"""Byte-stream links to controllers: TCP (stdlib) and serial (pyserial, optional)."""
+"""Byte-stream links to controllers: TCP (stdlib) and serial (pyserial, optional).
+
+Every reply line has its own deadline (`timeout` from the start of its read, however the
+bytes trickle in) and a bounded length, so a silent, dripping or flooding peer ends in
+`ConnectionLost` within about `timeout`. `LineLink.urgent` sends stop commands even while
+another thread is stuck in an exchange: it writes them on the stuck link, aborts it, and
+confirms them on a second connection.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import socket
 import threading
+import time
 from typing import Any, Protocol
 
 from microdex.station.errors import BackendUnavailable, ConnectionLost
+
+MAX_LINE = 4096
+"""Longest reply line (bytes) accepted; a longer one means a babbling or wrong peer."""
+STOP_GRACE = 0.2
+"""How long (s) an urgent stop waits for an exchange in another thread before preempting."""
+_QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux
 
 
 class Transport(Protocol):
     """A line-oriented byte stream."""
 
     name: str
+    timeout: float
 
     def write(self, data: bytes) -> None:
         """Send bytes."""
         ...
 
     def readline(self) -> bytes:
-        """One line without its terminator; ConnectionLost on timeout or EOF."""
+        """One line without its terminator; ConnectionLost when it is not complete within
+        `timeout`, too long, or the link ends."""
+        ...
+
+    def abort(self) -> None:
+        """Make a `readline` blocked in another thread raise ConnectionLost now."""
+        ...
+
+    def reopen(self, timeout: float) -> Transport:
+        """A second, independent link to the same peer."""
         ...
 
     def close(self) -> None:
@@ -28,49 +52,114 @@ class Transport(Protocol):
         ...
 
 
+class LineBuffer:
+    """Received bytes split into lines in linear time, each at most `limit` bytes."""
+
+    def __init__(self, name: str, limit: int = MAX_LINE) -> None:
+        self.name = name
+        self.limit = limit
+        self._buf = bytearray()
+        self._scanned = 0  # bytes known to hold no LF
+
+    def feed(self, data: bytes) -> None:
+        """Append received bytes."""
+        self._buf += data
+
+    def pop(self) -> bytes | None:
+        """The next complete line without CR/LF, or None; ConnectionLost when too long."""
+        i = self._buf.find(b"\n", self._scanned)
+        if i < 0:
+            self._scanned = len(self._buf)
+            if self._scanned > self.limit:
+                raise ConnectionLost(f"{self.name}: reply line longer than {self.limit} bytes "
+                                     f"(a babbling or wrong peer)")
+            return None
+        if i > self.limit:
+            raise ConnectionLost(f"{self.name}: reply line longer than {self.limit} bytes "
+                                 f"(a babbling or wrong peer)")
+        line = bytes(self._buf[:i])
+        del self._buf[:i + 1]
+        self._scanned = 0
+        return line.rstrip(b"\r")
+
+
 class TcpTransport:
-    """TCP client with a read timeout; replies end with LF (a CR before it is dropped)."""
+    """TCP client; replies end with LF (a CR before it is dropped).
+
+    Nagle is off for our commands, and on Linux TCP_QUICKACK is re-armed around every
+    receive, so a controller that sends each reply in its own segment with Nagle on is
+    not held back by our delayed ACKs.
+    """
 
     def __init__(self, host: str, port: int, *, timeout: float = 1.0) -> None:
         self.name = f"tcp://{host}:{port}"
+        self.host, self.port, self.timeout = host, port, timeout
         try:
             self._sock = socket.create_connection((host, port), timeout=timeout)
         except OSError as e:
             raise ConnectionLost(f"cannot connect to {self.name}: {e}") from None
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self._sock.settimeout(timeout)
-        self._buf = b""
-        self._timeout = timeout
+        self._quickack()
+        self._lines = LineBuffer(self.name)
+        self._aborted = False
+
+    def _quickack(self) -> None:
+        if _QUICKACK is not None:
+            with contextlib.suppress(OSError):
+                self._sock.setsockopt(socket.IPPROTO_TCP, _QUICKACK, 1)
 
     def write(self, data: bytes) -> None:
-        """Send bytes."""
+        """Send bytes (within `timeout`)."""
         try:
+            self._sock.settimeout(self.timeout)
             self._sock.sendall(data)
         except OSError as e:
             raise ConnectionLost(f"{self.name}: send failed: {e}") from None
+        self._quickack()  # sending re-enters delayed-ACK mode: leave it before the replies
 
     def readline(self) -> bytes:
-        """One line without CR/LF."""
-        for _ in range(100_000):
-            i = self._buf.find(b"\n")
-            if i >= 0:
-                line, self._buf = self._buf[:i], self._buf[i + 1:]
-                return line.rstrip(b"\r")
+        """One line without CR/LF, complete within `timeout` of this call."""
+        deadline = time.monotonic() + self.timeout
+        for _ in range(1 + 16 * MAX_LINE):  # each pass receives >= 1 byte or raises
+            line = self._lines.pop()
+            if line is not None:
+                return line
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
             try:
+                self._sock.settimeout(left)
                 chunk = self._sock.recv(65536)
             except TimeoutError:
-                raise ConnectionLost(f"{self.name}: no reply within {self._timeout} s") from None
+                break
             except OSError as e:
                 raise ConnectionLost(f"{self.name}: receive failed: {e}") from None
+            if self._aborted:
+                raise ConnectionLost(f"{self.name}: link aborted for an emergency stop")
             if not chunk:
                 raise ConnectionLost(f"{self.name}: connection closed by the controller")
-            self._buf += chunk
-        raise ConnectionLost(f"{self.name}: reply line too long")
+            self._quickack()
+            self._lines.feed(chunk)
+        raise ConnectionLost(f"{self.name}: no complete reply line within {self.timeout} s")
+
+    def abort(self) -> None:
+        """Shut the socket down: a blocked receive returns at once."""
+        self._aborted = True
+        with contextlib.suppress(OSError):
+            self._sock.shutdown(socket.SHUT_RDWR)
+
+    def reopen(self, timeout: float) -> TcpTransport:
+        """A second TCP connection to the same controller."""
+        return TcpTransport(self.host, self.port, timeout=timeout)
 
     def close(self) -> None:
         """Close the socket."""
         with contextlib.suppress(OSError):
             self._sock.close()
+
+
+SERIAL_POLL = 0.02
+"""Longest single wait (s) of a serial read, so a line's deadline is kept to that."""
 
 
 class SerialTransport:
@@ -82,10 +171,14 @@ class SerialTransport:
         except ImportError:
             raise BackendUnavailable("serial links need pyserial: pip install pyserial") from None
         self.name = f"serial://{port}"
+        self.device, self.baudrate, self.timeout = port, baudrate, timeout
         try:
-            self._port: Any = serial.Serial(port, baudrate=baudrate, timeout=timeout)
+            self._port: Any = serial.Serial(port, baudrate=baudrate, timeout=SERIAL_POLL,
+                                            write_timeout=timeout)
         except (serial.SerialException, ValueError, OSError) as e:
             raise ConnectionLost(f"cannot open {self.name}: {e}") from None
+        self._lines = LineBuffer(self.name)
+        self._aborted = False
 
     def write(self, data: bytes) -> None:
         """Send bytes."""
@@ -95,16 +188,38 @@ class SerialTransport:
             raise ConnectionLost(f"{self.name}: write failed: {e}") from None
 
     def readline(self) -> bytes:
-        """One line without CR/LF."""
-        line = self._port.readline()
-        if not line.endswith(b"\n"):
-            raise ConnectionLost(f"{self.name}: no reply within {self._port.timeout} s "
-                                 f"(lost connection, or another baud rate)")
-        return bytes(line).rstrip(b"\r\n")
+        """One line without CR/LF, complete within `timeout` of this call."""
+        deadline = time.monotonic() + self.timeout
+        for _ in range(1 + int(self.timeout / SERIAL_POLL * 4) + 16 * MAX_LINE):
+            line = self._lines.pop()
+            if line is not None:
+                return line
+            if self._aborted:
+                raise ConnectionLost(f"{self.name}: link aborted for an emergency stop")
+            if time.monotonic() >= deadline:
+                break
+            try:
+                chunk = self._port.read(max(1, self._port.in_waiting))
+            except Exception as e:
+                raise ConnectionLost(f"{self.name}: receive failed: {e}") from None
+            self._lines.feed(chunk)
+        raise ConnectionLost(f"{self.name}: no complete reply line within {self.timeout} s "
+                             f"(lost connection, or another baud rate)")
+
+    def abort(self) -> None:
+        """A blocked read returns within `SERIAL_POLL` and raises."""
+        self._aborted = True
+        with contextlib.suppress(Exception):
+            self._port.cancel_read()
+
+    def reopen(self, timeout: float) -> SerialTransport:
+        """The same port opened a second time."""
+        return SerialTransport(self.device, baudrate=self.baudrate, timeout=timeout)
 
     def close(self) -> None:
         """Close the port."""
-        self._port.close()
+        with contextlib.suppress(Exception):
+            self._port.close()
 
 
 class LineLink:
@@ -134,17 +249,61 @@ class LineLink:
                     self.transport.readline()
                     self.owed -= 1
                 if lines:
-                    self.transport.write(b"".join(s.encode("ascii") + self.eol for s in lines))
+                    self.transport.write(self._encode(lines))
                 expected = n_replies
                 for _ in range(n_replies):
                     replies.append(self.transport.readline().decode("ascii", "replace"))
                 return replies
             except ConnectionLost as e:
-                self.broken = str(e)
-                raise
+                self.fail(str(e))
+                raise ConnectionLost(self.broken or str(e)) from None
             except BaseException:
                 self.owed += expected - len(replies)
                 raise
+
+    def _encode(self, lines: list[str]) -> bytes:
+        return b"".join(s.encode("ascii") + self.eol for s in lines)
+
+    def fail(self, reason: str) -> None:
+        """Mark the link unusable (lost, or out of step with the controller's replies)."""
+        self.broken = self.broken or reason
+
+    def urgent(self, lines: list[str], n_replies: int, *, grace: float = STOP_GRACE
+               ) -> list[str]:
+        """Send stop `lines` now and return their replies, whatever the link's state.
+
+        On a healthy link this is an `exchange` (waiting at most `grace` s for one running
+        in another thread). On a broken link, or one stuck in another thread, the lines
+        are written anyway (after an end of line that terminates any partial command),
+        the link is aborted so the stuck reader fails at once, and the lines are sent
+        again on a second connection, whose replies are returned. ConnectionLost says
+        whether the stop was at least written when no connection could confirm it.
+        """
+        if self.lock.acquire(timeout=grace):
+            try:
+                if not self.broken:
+                    with contextlib.suppress(ConnectionLost):
+                        return self.exchange(lines, n_replies)
+            finally:
+                self.lock.release()
+        else:
+            self.fail(f"{self.transport.name}: link stuck, preempted by an emergency stop")
+        written = "not sent"
+        with contextlib.suppress(ConnectionLost):
+            self.transport.write(self.eol + self._encode(lines))
+            written = "written on the failed link"
+        self.transport.abort()
+        try:
+            second = LineLink(self.transport.reopen(self.transport.timeout), eol=self.eol)
+        except ConnectionLost as e:
+            raise ConnectionLost(f"stop {written}; no second connection: {e}") from None
+        try:
+            return second.exchange(lines, n_replies)
+        except ConnectionLost as e:
+            raise ConnectionLost(f"stop {written}; not confirmed on a second connection: "
+                                 f"{e}") from None
+        finally:
+            second.close()
 
     def close(self) -> None:
         """Close the transport."""
