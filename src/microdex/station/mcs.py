@@ -36,7 +36,7 @@ def parse_reply(reply: str) -> tuple[str, int, list[int]]:
     """Split ``:NAME<ch>,<v>...`` into (NAME, ch, [v...]); StationError when malformed."""
     m = _REPLY.match(reply.strip())
     if not m:
-        raise StationError(f"MCS: malformed reply {reply!r}")
+        raise StationError(f"MCS: malformed reply {reply[:80]!r}")
     values = [int(v) for v in m.group(3).split(",")[1:]] if m.group(3) else []
     return m.group(1), int(m.group(2)), values
 
@@ -95,7 +95,7 @@ class McsStage(BaseStage):
     def _ack(self, reply: str, ch: int, what: str) -> None:
         name, src, vals = self._parse(reply)
         if name != "E" or not vals:
-            raise self._desync(f"unexpected reply {reply!r} to {what}")
+            raise self._desync(f"unexpected reply {reply[:80]!r} to {what}")
         if vals[0] != 0:
             kind = MotionFault if vals[0] in (142, 146, 147, 150) else StationError
             raise kind(f"{self.name} channel {src}: {what} refused: {error_text(vals[0])} "
@@ -112,7 +112,7 @@ class McsStage(BaseStage):
             raise StationError(f"{self.name} channel {src}: {error_text(vals[0])} "
                                f"(code {vals[0]})")
         if name != expect or not vals:
-            raise self._desync(f"expected :{expect}, got {reply!r}")
+            raise self._desync(f"expected :{expect}, got {reply[:80]!r}")
         return vals[0]
 
     # -- backend hooks ------------------------------------------------------------

@@ -26,8 +26,10 @@ class McsEmulator(LineServer):
     As on the controller, characters between a line feed and a colon are ignored.
     """
 
-    def __init__(self, controller: SimController | None = None, *, port: int = 0) -> None:
-        super().__init__(controller or SimController(), port=port, eol=b"\n")
+    def __init__(self, controller: SimController | None = None, *, port: int = 0,
+                 per_segment: bool = False) -> None:
+        super().__init__(controller or SimController(), port=port, eol=b"\n",
+                         per_segment=per_segment)
         self._targets: dict[int, int] = {}
 
     def handle(self, line: str) -> list[str]:

@@ -36,8 +36,10 @@ class Mcs2Emulator(LineServer):
     When its host connection drops, the emulated controller stops every channel.
     """
 
-    def __init__(self, controller: SimController | None = None, *, port: int = 0) -> None:
-        super().__init__(controller or SimController(), port=port, eol=b"\r\n")
+    def __init__(self, controller: SimController | None = None, *, port: int = 0,
+                 per_segment: bool = False) -> None:
+        super().__init__(controller or SimController(), port=port, eol=b"\r\n",
+                         per_segment=per_segment)
         self.errors: list[int] = []
         self._mmod = [0] * self.controller.n_channels
         self._ref_opt = [0] * self.controller.n_channels

@@ -18,11 +18,15 @@ class LineServer:
     Each received line goes to `handle`, whose reply lines are sent back with `eol`.
     An injected disconnect (see `SimController.inject`) closes the client sockets at
     the first command due after it, as a pulled cable would look from the host.
+    With `per_segment`, each reply is sent on its own with Nagle's algorithm on, as many
+    embedded TCP stacks do (by default all replies to one read go out in one write).
     """
 
-    def __init__(self, controller: SimController, *, port: int = 0, eol: bytes = b"\n") -> None:
+    def __init__(self, controller: SimController, *, port: int = 0, eol: bytes = b"\n",
+                 per_segment: bool = False) -> None:
         self.controller = controller
         self.eol = eol
+        self.per_segment = per_segment
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self._sock.bind(("127.0.0.1", port))
@@ -79,6 +83,11 @@ class LineServer:
     def answer(self, buf: bytes) -> tuple[bytes, bytes] | None:
         """The replies to the complete lines of `buf`, and the incomplete rest; None once
         an injected disconnect has cut the link."""
+        answered = self.answer_lines(buf)
+        return None if answered is None else (b"".join(answered[0]), answered[1])
+
+    def answer_lines(self, buf: bytes) -> tuple[list[bytes], bytes] | None:
+        """`answer`, one reply (with its end of line) per item."""
         out: list[bytes] = []
         while b"\n" in buf:
             raw, buf = buf.split(b"\n", 1)
@@ -89,7 +98,7 @@ class LineServer:
                 continue
             self.commands_served += 1
             out.extend(r.encode("ascii") + self.eol for r in self.handle(line))
-        return b"".join(out), buf
+        return out, buf
 
     # -- threads --------------------------------------------------------------------
     def _accept_loop(self) -> None:
@@ -103,7 +112,7 @@ class LineServer:
             if not self.controller.link_ok():
                 conn.close()
                 continue
-            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 0 if self.per_segment else 1)
             conn.settimeout(0.05)
             with self._lock:
                 self._clients.append(conn)
@@ -123,16 +132,16 @@ class LineServer:
                 break
             if not chunk:
                 break
-            answered = self.answer(buf + chunk)
+            answered = self.answer_lines(buf + chunk)
             if answered is None:
                 self.drop_clients()
                 return
             out, buf = answered
-            if out:
-                try:
-                    conn.sendall(out)
-                except OSError:
-                    break
+            try:
+                for segment in out if self.per_segment else [b"".join(out)] if out else []:
+                    conn.sendall(segment)
+            except OSError:
+                break
         with self._lock:
             if conn in self._clients:
                 self._clients.remove(conn)

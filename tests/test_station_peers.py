@@ -1,0 +1,279 @@
+"""Misbehaving controllers: a proxy in front of an emulator turns its replies into a drip,
+a flood, silence, garbage, a closed link or a reply cut mid-line, at connect or mid-run.
+
+Every case must end within 5 s of the fault with one line, stop every axis (the stop is
+checked on the emulator behind the proxy, which keeps forwarding the host's commands),
+and, mid-run, complete the log with the fault and final records.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+from station_contract import smooth_plan
+
+from microdex.station import (
+    ExecutionFault,
+    Executor,
+    RealClock,
+    SimController,
+    StationError,
+    read_log,
+    station_from_url,
+)
+from microdex.station.emulators import LineServer, Mcs2Emulator, McsEmulator
+
+MODES = ["drip", "flood", "silence", "garbage", "close", "partial"]
+KINDS = ["mcs", "mcs2"]
+BUDGET = 5.0  # s from the fault to the end of the run
+PERIOD = 0.02  # the proxy's extra hops must not make the link check refuse the period
+
+
+@dataclass
+class Proxy:
+    """A TCP proxy to `upstream` whose replies misbehave after `misbehave` is called.
+
+    The host's commands are always forwarded (so a stop sent on a misbehaving link still
+    reaches the controller), except on a link the proxy closed. In "close" mode only the
+    links open at the fault are closed (a controller that reset); every other mode also
+    applies to later connections. `fault_time` (monotonic) is when the replies went bad.
+    """
+
+    upstream: int
+    mode: str = "pass"
+    fault_time: float | None = None
+    substitutions: dict[bytes, bytes] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self._sock = socket.socket()
+        self._sock.bind(("127.0.0.1", 0))
+        self._sock.listen(8)
+        self._sock.settimeout(0.05)
+        self.port = self._sock.getsockname()[1]
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._allowance: int | None = None  # reply lines still forwarded before the fault
+        self._close_next = False
+        self._links: list[tuple[socket.socket, socket.socket]] = []
+        self._threads = [threading.Thread(target=self._accept, daemon=True)]
+        self._threads[0].start()
+
+    def misbehave(self, mode: str, after_lines: int = 0) -> None:
+        """Turn the replies to `mode` now, or after `after_lines` more reply lines."""
+        with self._lock:
+            self.mode = mode
+            self._allowance = after_lines
+            if after_lines == 0:
+                self._fault_now()
+
+    def _fault_now(self) -> None:
+        self.fault_time = time.monotonic()
+        if self.mode == "close":
+            self._close_next = not self._links  # at connect: the first link is cut
+            for link in self._links:
+                for s in link:
+                    with contextlib.suppress(OSError):
+                        s.shutdown(socket.SHUT_RDWR)
+            self._links.clear()
+
+    def _forward(self) -> bool:
+        """True if one more reply line may pass (counting it)."""
+        with self._lock:
+            if self._allowance is None:
+                return True
+            if self._allowance > 0:
+                self._allowance -= 1
+                if self._allowance == 0:
+                    self._fault_now()
+                return True
+            return False
+
+    def close(self) -> None:
+        self._stop.set()
+        with self._lock:
+            links = list(self._links)
+        for link in links:
+            for s in link:
+                with contextlib.suppress(OSError):
+                    s.close()
+        self._sock.close()
+        for t in self._threads:
+            t.join(timeout=5.0)
+
+    def _accept(self) -> None:
+        while not self._stop.is_set():
+            try:
+                client, _ = self._sock.accept()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            if self._close_next:
+                self._close_next = False
+                client.close()
+                continue
+            server = socket.create_connection(("127.0.0.1", self.upstream))
+            for s in (client, server):
+                s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            with self._lock:
+                healthy = self.mode == "close" and self._allowance == 0  # after the reset
+                self._links.append((client, server))
+            for target in (self._up, self._down):
+                t = threading.Thread(target=target, args=(client, server, healthy),
+                                     daemon=True)
+                t.start()
+                self._threads.append(t)
+
+    def _up(self, client: socket.socket, server: socket.socket, _: bool) -> None:
+        with contextlib.suppress(OSError):
+            while data := client.recv(65536):
+                server.sendall(data)
+
+    def _recv(self, server: socket.socket) -> bytes | None:
+        """Bytes from the controller; b"" when there are none yet, None at its end."""
+        try:
+            return server.recv(65536) or None
+        except TimeoutError:
+            return b""
+
+    def _down(self, client: socket.socket, server: socket.socket, healthy: bool) -> None:
+        """Forward reply lines while allowed, then misbehave."""
+        buf = b""
+        with contextlib.suppress(OSError):
+            server.settimeout(0.02)
+            while not self._stop.is_set():
+                if b"\n" in buf:
+                    line, rest = buf.split(b"\n", 1)
+                    if not (healthy or self._forward()):
+                        break
+                    line = line.rstrip(b"\r")
+                    client.sendall(self.substitutions.get(line, line) + b"\r\n")
+                    buf = rest
+                    continue
+                data = self._recv(server)
+                if data is None:
+                    return
+                buf += data
+            if not self._stop.is_set():
+                self._misbehave(client, server, buf)
+
+    def _misbehave(self, client: socket.socket, server: socket.socket, buf: bytes) -> None:
+        mode = self.mode
+        if mode == "drip":
+            while not self._stop.wait(0.5):
+                client.sendall(b"7")
+        elif mode == "flood":
+            chunk = b"#" * 65536
+            while not self._stop.is_set():
+                client.sendall(chunk)
+        elif mode == "garbage":
+            while not self._stop.is_set():
+                lines = buf.count(b"\n")
+                buf = buf.rsplit(b"\n", 1)[-1]
+                client.sendall(b"?!garbage\xff\r\n" * lines)
+                data = self._recv(server)
+                if data is None:
+                    return
+                buf += data
+        elif mode == "partial":  # half of the next reply line, then silence
+            while b"\n" not in buf and not self._stop.is_set():
+                data = self._recv(server)
+                if data is None:
+                    return
+                buf += data
+            line = buf.split(b"\n", 1)[0]
+            client.sendall(line[:max(1, len(line) // 2)])
+        self._stop.wait()  # silence, and the end of every mode
+
+
+@dataclass
+class Peer:
+    """An emulator on real-clock physics behind a proxy."""
+
+    kind: str
+    controller: SimController
+    server: LineServer
+    proxy: Proxy
+
+    @property
+    def url(self) -> str:
+        return f"{self.kind}://127.0.0.1:{self.proxy.port}"
+
+    def stops_after(self, t: float) -> list[int]:
+        """Channels the controller was told to stop at or after controller time `t`."""
+        return [ch for ch in range(6)
+                if any(why == "stop" and when >= t for when, why in
+                       self.controller.history(ch))]
+
+
+@contextlib.contextmanager
+def peer(kind: str) -> Iterator[Peer]:
+    ctrl = SimController(6, clock=RealClock(), referenced=True, seed=4)
+    server: LineServer = (McsEmulator if kind == "mcs" else Mcs2Emulator)(ctrl).start()
+    proxy = Proxy(server.port)
+    try:
+        yield Peer(kind, ctrl, server, proxy)
+    finally:
+        proxy.close()
+        server.stop()
+
+
+def check_complete_log(path: Path) -> list[dict]:
+    records = read_log(path)
+    assert records[-1]["type"] == "final" and records[-1]["status"] == "fault"
+    kinds = [r.get("kind") for r in records if r["type"] == "event"]
+    assert "fault" in kinds and "stop_all" in kinds
+    return records
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("kind", KINDS)
+def test_misbehaving_controller_at_connect(kind: str, mode: str) -> None:
+    with peer(kind) as p:
+        # "partial": the first reply of the handshake passes, the next is cut mid-line
+        p.proxy.misbehave(mode, after_lines=1 if mode == "partial" else 0)
+        c0 = p.controller.clock.now()
+        t0 = time.monotonic()
+        with pytest.raises(StationError) as info:
+            station_from_url(p.url).close()
+        assert p.proxy.fault_time is not None
+        elapsed = time.monotonic() - max(t0, p.proxy.fault_time)
+        assert "\n" not in str(info.value)
+        assert elapsed < BUDGET, f"{elapsed:.2f} s"
+        assert p.stops_after(c0) == list(range(6)), "the handshake failure sent no stop"
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("kind", KINDS)
+def test_misbehaving_controller_mid_run(kind: str, mode: str, tmp_path: Path) -> None:
+    with peer(kind) as p:
+        st = station_from_url(p.url)
+        fault: list[float] = []
+
+        def on_tick(k: int, now: float) -> None:
+            if k == 15:
+                fault.append(p.controller.clock.now())
+                p.proxy.misbehave(mode)
+
+        log = tmp_path / "run.jsonl"
+        ex = Executor(st, period=PERIOD, log_path=log, on_tick=on_tick)
+        try:
+            with pytest.raises(ExecutionFault) as info:
+                ex.run(*smooth_plan(2.0, 201, amplitude=200e-6))
+            assert p.proxy.fault_time is not None
+            elapsed = time.monotonic() - p.proxy.fault_time
+        finally:
+            st.close()
+        assert elapsed < BUDGET, f"{elapsed:.2f} s"
+        assert "\n" not in str(info.value)
+        assert p.stops_after(fault[0]) == list(range(6))
+        assert all(p.controller.physical_velocity(ch) == 0.0 for ch in range(6))
+        records = check_complete_log(log)
+        assert records[-1]["ticks"] >= 15
