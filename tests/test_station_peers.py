@@ -9,7 +9,10 @@ and, mid-run, complete the log with the fault and final records.
 from __future__ import annotations
 
 import contextlib
+import json
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -43,13 +46,15 @@ class Proxy:
     The host's commands are always forwarded (so a stop sent on a misbehaving link still
     reaches the controller), except on a link the proxy closed. In "close" mode only the
     links open at the fault are closed (a controller that reset); every other mode also
-    applies to later connections. `fault_time` (monotonic) is when the replies went bad.
+    applies to later connections. `fault_time` (monotonic) is when the replies went bad,
+    `connected_at` when each host connection arrived.
     """
 
     upstream: int
     mode: str = "pass"
     fault_time: float | None = None
     substitutions: dict[bytes, bytes] = field(default_factory=dict)
+    connected_at: list[float] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self._sock = socket.socket()
@@ -115,6 +120,7 @@ class Proxy:
                 continue
             except OSError:
                 return
+            self.connected_at.append(time.monotonic())
             if self._close_next:
                 self._close_next = False
                 client.close()
@@ -277,3 +283,72 @@ def test_misbehaving_controller_mid_run(kind: str, mode: str, tmp_path: Path) ->
         assert all(p.controller.physical_velocity(ch) == 0.0 for ch in range(6))
         records = check_complete_log(log)
         assert records[-1]["ticks"] >= 15
+
+
+@pytest.mark.parametrize(("kind", "reply", "words"), [
+    ("mcs", b":N6", r"malformed reply ':Nsix'"),
+    ("mcs2", b"6", r"malformed reply 'six' for the channel count \(:DEV:NOCH\?\), not an integer"),
+])
+def test_a_channel_count_in_words_is_one_line(kind: str, reply: bytes, words: str) -> None:
+    with peer(kind) as p:
+        p.proxy.substitutions = {reply: reply[:-1] + b"six"}
+        c0 = p.controller.clock.now()
+        with pytest.raises(StationError, match=words) as info:
+            station_from_url(p.url)
+        assert "\n" not in str(info.value)
+        assert p.stops_after(c0) == list(range(6))
+
+
+RUN = [sys.executable, "-c", "from microdex.cli import app; app()", "run"]
+
+
+def wait_for_event(log: Path, kind: str, proc: subprocess.Popen[str], limit: float = 60.0
+                   ) -> None:
+    """Until the run log of `proc` holds an event of `kind` (the log is flushed per
+    record); fails if the process ends first."""
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline and proc.poll() is None:
+        if log.exists() and f'"kind": "{kind}"' in log.read_text(encoding="utf-8"):
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"no {kind} event in {log} (exit {proc.poll()})")
+
+
+@pytest.mark.parametrize(("kind", "mode", "phase"), [
+    ("mcs", "drip", "mid-run"), ("mcs2", "drip", "mid-run"), ("mcs", "flood", "mid-run"),
+    ("mcs2", "garbage", "mid-run"), ("mcs", "silence", "connect"),
+    ("mcs2", "partial", "connect")])
+def test_microdex_run_against_a_misbehaving_controller(kind: str, mode: str, phase: str,
+                                                       tmp_path: Path) -> None:
+    t, base = smooth_plan(3.0, 301, amplitude=200e-6)
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps({"format": "microdex.plan",
+                                "samples": {"t": t.tolist(), "base": base.tolist()}}))
+    log = tmp_path / "run.jsonl"
+    with peer(kind) as p:
+        c0 = p.controller.clock.now()
+        if phase == "connect":
+            p.proxy.misbehave(mode, after_lines=1 if mode == "partial" else 0)
+        proc = subprocess.Popen([*RUN, str(plan), "--station", p.url, "--log", str(log),
+                                 "--period", str(PERIOD)], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            if phase == "mid-run":
+                wait_for_event(log, "start", proc)
+                c0 = p.controller.clock.now()
+                p.proxy.misbehave(mode)
+            _, err = proc.communicate(timeout=60)
+            ended = time.monotonic()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        assert p.proxy.fault_time is not None and p.proxy.connected_at
+        fault = max(p.proxy.fault_time, p.proxy.connected_at[0])  # at connect: the connect
+        assert ended - fault < BUDGET, f"{ended - fault:.2f} s"
+        assert proc.returncode == 1, err
+        assert err.count("\n") == 1 and err.startswith("error: "), err
+        assert p.stops_after(c0) == list(range(6))
+    if phase == "mid-run":
+        check_complete_log(log)
+    else:
+        assert not log.exists()  # nothing ran: the connection failed first
