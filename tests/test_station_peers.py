@@ -46,8 +46,9 @@ class Proxy:
     The host's commands are always forwarded (so a stop sent on a misbehaving link still
     reaches the controller), except on a link the proxy closed. In "close" mode only the
     links open at the fault are closed (a controller that reset); every other mode also
-    applies to later connections. `fault_time` (monotonic) is when the replies went bad,
-    `connected_at` when each host connection arrived.
+    applies to later connections; "lag" forwards every batch of replies `lag` s late.
+    `fault_time` (monotonic) is when the replies went bad, `connected_at` when each host
+    connection arrived.
     """
 
     upstream: int
@@ -55,6 +56,7 @@ class Proxy:
     fault_time: float | None = None
     substitutions: dict[bytes, bytes] = field(default_factory=dict)
     connected_at: list[float] = field(default_factory=list)
+    lag: float = 0.05
 
     def __post_init__(self) -> None:
         self._sock = socket.socket()
@@ -74,7 +76,7 @@ class Proxy:
         """Turn the replies to `mode` now, or after `after_lines` more reply lines."""
         with self._lock:
             self.mode = mode
-            self._allowance = after_lines
+            self._allowance = None if mode == "lag" else after_lines  # lag: still forwards
             if after_lines == 0:
                 self._fault_now()
 
@@ -166,6 +168,8 @@ class Proxy:
                 data = self._recv(server)
                 if data is None:
                     return
+                if data and self.mode == "lag":
+                    self._stop.wait(self.lag)
                 buf += data
             if not self._stop.is_set():
                 self._misbehave(client, server, buf)
@@ -352,3 +356,40 @@ def test_microdex_run_against_a_misbehaving_controller(kind: str, mode: str, pha
         check_complete_log(log)
     else:
         assert not log.exists()  # nothing ran: the connection failed first
+
+
+def test_a_link_that_turns_slow_mid_run_is_stopped(tmp_path: Path) -> None:
+    """Replies 50 ms late: each tick takes ~150 ms, over the 80 ms the run allows."""
+    with peer("mcs2") as p:
+        st = station_from_url(p.url)
+        fault: list[float] = []
+
+        def on_tick(k: int, now: float) -> None:
+            if k == 5:
+                fault.append(p.controller.clock.now())
+                p.proxy.misbehave("lag")
+
+        ex = Executor(st, period=PERIOD, following_error=1e-3, log_path=tmp_path / "r.jsonl",
+                      on_tick=on_tick)
+        try:
+            with pytest.raises(ExecutionFault, match=r"link too slow: a control tick on "
+                                                     r"mcs2://.* took \d+\.\d ms") as info:
+                ex.run(*smooth_plan(6.0, 601, amplitude=200e-6))
+        finally:
+            st.close()
+        assert "\n" not in str(info.value)
+        assert p.stops_after(fault[0]) == list(range(6))
+        check_complete_log(tmp_path / "r.jsonl")
+
+
+def test_a_slow_link_is_refused_before_motion() -> None:
+    with peer("mcs") as p:
+        p.proxy.misbehave("lag")
+        st = station_from_url(p.url)
+        try:
+            with pytest.raises(StationError, match=r"period 20\.0 ms is shorter than a control "
+                                                   r"tick .*best of 7 probes"):
+                Executor(st, period=PERIOD).prepare(*smooth_plan(0.5, 51))
+            assert Executor(st, period=0.5).prepare(*smooth_plan(0.5, 51)).t.size == 51
+        finally:
+            st.close()
