@@ -388,7 +388,7 @@ def test_a_slow_link_is_refused_before_motion() -> None:
         st = station_from_url(p.url)
         try:
             with pytest.raises(StationError, match=r"period 20\.0 ms is shorter than a control "
-                                                   r"tick .*best of 7 probes"):
+                                                   r"tick .*best of 30 probes"):
                 Executor(st, period=PERIOD).prepare(*smooth_plan(0.5, 51))
             assert Executor(st, period=0.5).prepare(*smooth_plan(0.5, 51)).t.size == 51
         finally:

@@ -55,6 +55,10 @@ def read_time(stage: BaseStage) -> float:
     return time.perf_counter() - t0
 
 
+def decile(samples: list[float]) -> float:
+    return statistics.quantiles(samples, n=10)[0]
+
+
 @pytest.mark.parametrize("kind", ["mcs", "mcs2"])
 def test_per_segment_peer_is_slow_for_a_client_with_delayed_acks(
         kind: str, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -72,7 +76,9 @@ def test_per_segment_peer_at_full_speed(kind: str) -> None:
         for _ in range(300):  # interleaved, so a busy host slows both alike
             coalesced.append(read_time(fast))
             segmented.append(read_time(seg))
-        ratio = statistics.median(segmented) / statistics.median(coalesced)
+        # the 10th percentile: the link's round trip, without most of a busy host's
+        # scheduling delays (a delayed ACK would be 40 ms in every sample)
+        ratio = decile(segmented) / decile(coalesced)
         assert ratio < 2.0, f"per-segment reads {ratio:.2f}x slower"
         station = Station([(seg, c) for c in AXES])
         assert Executor(station, period=0.01).prepare(*smooth_plan(0.3, 31)).t.size == 31

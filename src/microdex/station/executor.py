@@ -32,9 +32,12 @@ from microdex.station.streaming import feedforward, turning_points
 from microdex.station.trajectory import ActuatorTrajectory, plan_arrays, to_actuator, validate
 from microdex.station.transport import STOP_GRACE
 
-LINK_PROBES = 7
-"""Probes of the link check before a run; the best one is the link's own speed (a busy
-host only ever adds to it)."""
+WATCHDOG_MANUAL = 10.0
+"""Default watchdog timeout (real s) on a manual clock: a busy host may pause a simulated
+run for a second or more, which endangers nothing there."""
+LINK_PROBES = 30
+"""Most probes of the link check before a run; the best one is the link's own speed (a
+busy host only ever adds to it), so the check ends at the first probe that fits."""
 LINK_MARGIN = 1.25
 """A control tick (three reads of every axis) times this must fit in the period."""
 LINK_WINDOW = 75
@@ -56,7 +59,9 @@ class Executor:
     within it. Its default is 0.75 period on a simulated (manual) clock, where ticks are
     exact, and max(0.75 period, 0.1 s) on a real clock, because a general-purpose OS can
     stall the loop for tens of ms; on a real-time host pass 0.75 period explicitly.
-    `watchdog_timeout` is how long (real s) the loop may stay silent; `on_tick(k, t)` is
+    `watchdog_timeout` is how long (real s) the loop may stay silent: max(0.25, 25 period)
+    by default, and WATCHDOG_MANUAL on a manual clock, where simulated time waits for a
+    stalled loop and only a hung one matters; `on_tick(k, t)` is
     called at each tick (tests use it to inject faults); `on_measured(t, q)` receives the
     six measured actuator positions (m, station axis order) of each tick — the hook for a
     digital twin (convert with the calibration's `actuator_to_work`).
@@ -78,7 +83,8 @@ class Executor:
             manual = isinstance(station.clock, ManualClock)
             keepalive = 0.75 * period if manual else max(0.75 * period, 0.1)
         self.keepalive = keepalive
-        self.watchdog_timeout = watchdog_timeout or max(0.25, 25 * period)
+        self.watchdog_timeout = watchdog_timeout or (
+            WATCHDOG_MANUAL if isinstance(station.clock, ManualClock) else max(0.25, 25 * period))
         self.log_path = Path(log_path) if log_path is not None else None
         if mode not in ("feedforward", "position"):
             raise StationError(f"streaming mode {mode!r} is not feedforward or position")
@@ -236,26 +242,29 @@ class Executor:
 
     def _check_link(self) -> None:
         """Refuse a period shorter than a control tick, which reads every axis twice and
-        sends each a setpoint: about three reads of every axis. The best of LINK_PROBES
-        probes (in real time, before anything moves) is the link's own speed, since a
-        busy host only adds to it; the tick with a margin (LINK_MARGIN) must fit in the
+        sends each a setpoint: about three reads of every axis, timed in real time before
+        anything moves. The best of up to LINK_PROBES probes is the link's own speed,
+        since a busy host only adds to it; with a margin (LINK_MARGIN) it must fit in the
         period. During the run the watchdog keeps measuring. A serial line at 115200
-        baud needs about 35 ms."""
+        baud needs about 35 ms. On a manual clock, simulated time waits for the link, so
+        there is nothing to check."""
+        if isinstance(self.station.clock, ManualClock):
+            return
         groups = self._groups()
-        samples = []
+        best = math.inf
         for _ in range(LINK_PROBES):
             r0 = time.perf_counter()
             for stage, chans, _ in groups:
                 stage.read(chans)
-            samples.append(time.perf_counter() - r0)
-        tick = 3 * min(samples)
-        if tick * LINK_MARGIN > self.period:
-            suggested = math.ceil(tick * LINK_MARGIN * 1.2 * 100) / 100
-            raise StationError(
-                f"period {self.period * 1e3:.1f} ms is shorter than a control tick on "
-                f"{self.station.name} ({tick * 1e3:.1f} ms: three reads of every axis, "
-                f"best of {LINK_PROBES} probes, with a margin of {LINK_MARGIN}); "
-                f"use a period of {suggested:.2f} s or more")
+            best = min(best, 3 * (time.perf_counter() - r0))
+            if best * LINK_MARGIN <= self.period:
+                return
+        suggested = math.ceil(best * LINK_MARGIN * 1.2 * 100) / 100
+        raise StationError(
+            f"period {self.period * 1e3:.1f} ms is shorter than a control tick on "
+            f"{self.station.name} ({best * 1e3:.1f} ms: three reads of every axis, best of "
+            f"{LINK_PROBES} probes, with a margin of {LINK_MARGIN}); use a period of "
+            f"{suggested:.2f} s or more")
 
     def _check_ready(self) -> None:
         for a in self.station.axes:
