@@ -23,6 +23,7 @@ import pytest
 from station_contract import smooth_plan
 
 from microdex.station import (
+    ConnectionLost,
     ExecutionFault,
     Executor,
     RealClock,
@@ -393,3 +394,102 @@ def test_a_slow_link_is_refused_before_motion() -> None:
             assert Executor(st, period=0.5).prepare(*smooth_plan(0.5, 51)).t.size == 51
         finally:
             st.close()
+
+
+# -- the transports alone -------------------------------------------------------------
+
+def test_line_buffer_splits_lines_across_chunks() -> None:
+    from microdex.station.transport import LineBuffer
+
+    buf = LineBuffer("t", limit=16)
+    buf.feed(b":P0,1")
+    assert buf.pop() is None
+    buf.feed(b"2\r\n:S0,3\n:E")
+    assert (buf.pop(), buf.pop(), buf.pop()) == (b":P0,12", b":S0,3", None)
+    buf.feed(b"-1,0\n")
+    assert buf.pop() == b":E-1,0"
+    buf.feed(b"x" * 17)
+    with pytest.raises(ConnectionLost, match="longer than 16 bytes"):
+        buf.pop()
+
+
+@contextlib.contextmanager
+def raw_peer(behaviour: str) -> Iterator[int]:
+    """A TCP server that drips one byte every 0.3 s or floods, without a line end."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    done = threading.Event()
+
+    def serve() -> None:
+        conn, _ = srv.accept()
+        with contextlib.suppress(OSError), conn:
+            while not done.is_set():
+                if behaviour == "drip":
+                    conn.sendall(b"7")
+                    done.wait(0.3)
+                else:
+                    conn.sendall(b"#" * 65536)
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    try:
+        yield srv.getsockname()[1]
+    finally:
+        done.set()
+        srv.close()
+        th.join(timeout=5.0)
+
+
+@pytest.mark.parametrize(("behaviour", "words"), [
+    ("drip", "no complete reply line within 1.0 s"), ("flood", "longer than 4096 bytes")])
+def test_tcp_line_deadline_and_length(behaviour: str, words: str) -> None:
+    from microdex.station.transport import TcpTransport
+
+    with raw_peer(behaviour) as port:
+        tr = TcpTransport("127.0.0.1", port, timeout=1.0)
+        t0 = time.monotonic()
+        with pytest.raises(ConnectionLost, match=words):
+            tr.readline()
+        elapsed = time.monotonic() - t0
+        tr.close()
+    assert elapsed < 2.5  # one deadline, not one per received byte
+
+
+@pytest.mark.parametrize(("behaviour", "words"), [
+    ("drip", "no complete reply line within 1.0 s"), ("flood", "longer than 4096 bytes")])
+def test_serial_line_deadline_and_length(behaviour: str, words: str) -> None:
+    pytest.importorskip("serial")
+    import os
+    import tty
+
+    from microdex.station.transport import SerialTransport
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    os.set_blocking(master, False)  # a full terminal buffer must not block the flood
+    done = threading.Event()
+
+    def babble() -> None:
+        with contextlib.suppress(OSError):
+            while not done.is_set():
+                with contextlib.suppress(BlockingIOError):
+                    os.write(master, b"7" if behaviour == "drip" else b"#" * 1024)
+                done.wait(0.3 if behaviour == "drip" else 0.001)
+
+    th = threading.Thread(target=babble, daemon=True)
+    th.start()
+    try:
+        tr = SerialTransport(os.ttyname(slave), timeout=1.0)
+        t0 = time.monotonic()
+        with pytest.raises(ConnectionLost, match=words):
+            tr.readline()
+        elapsed = time.monotonic() - t0
+        tr.close()
+    finally:
+        done.set()
+        th.join(timeout=5.0)
+        for fd in (master, slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+    assert elapsed < 2.5
