@@ -1,5 +1,7 @@
 """Station figures: command round trip on each emulator, achieved control period,
-stop latency and tracking error, in real time on loopback.
+stop latency and tracking error, in real time on loopback; "-seg" rows are the emulators'
+per-segment mode (each reply its own TCP segment, Nagle on), and the last table what that
+peer costs a client without TCP_QUICKACK (delayed ACKs).
 
 Run: .venv/bin/python benchmarks/bench_station.py
 """
@@ -51,7 +53,8 @@ def make(kind: str) -> tuple[BaseStage, list[Callable[[], None]]]:
     ctrl = SimController(6, clock=RealClock(), referenced=True, seed=1)
     if kind == "sim":
         return SimStage(ctrl), []
-    server: LineServer = McsEmulator(ctrl) if kind.startswith("mcs-") else Mcs2Emulator(ctrl)
+    emulator = McsEmulator if kind.startswith("mcs-") else Mcs2Emulator
+    server: LineServer = emulator(ctrl, per_segment=kind.endswith("-seg"))
     if kind == "mcs-pty":  # the serial link, through a pseudo-terminal and pyserial
         port = PtyPort(server).start()
         tr: Transport = SerialTransport(port.path)
@@ -77,7 +80,7 @@ def median_us(fn: object, n: int = 2000) -> float:
 def main() -> None:
     print(f"{'backend':8} {'1 query':>10} {'tick (6 rd+6 mv)':>17} {'period mean/p99/max':>22} "
           f"{'stop_all':>9} {'e-stop':>8} {'track RMS/max':>15}")
-    kinds = ["sim", "mcs-tcp", "mcs2"]
+    kinds = ["sim", "mcs-tcp", "mcs-seg", "mcs2", "mcs2-seg"]
     if importlib.util.find_spec("serial") is not None:
         kinds.insert(2, "mcs-pty")
     for kind in kinds:
@@ -122,6 +125,33 @@ def main() -> None:
     print("tick = one control-period exchange (read 6 axes + send 6 setpoints); "
           "e-stop = real time from emergency_stop() to every stop command acknowledged")
     print(f"host load average: {os.getloadavg()[0]:.2f} (period outliers are OS scheduling)")
+
+
+def delayed_acks() -> None:
+    """Six-axis reads of a per-segment peer with and without TCP_QUICKACK."""
+    from microdex.station import transport
+
+    if transport._QUICKACK is None:
+        print("per-segment peers: this platform has no TCP_QUICKACK")
+        return
+    print(f"{'read of 6 axes':16} {'coalesced':>10} {'per-segment':>12} {'no quick ACK':>13}")
+    for kind in ("mcs-tcp", "mcs2"):
+        row = []
+        for variant in ("", "-seg", "-seg-noack"):
+            saved = transport._QUICKACK
+            if variant.endswith("noack"):
+                transport._QUICKACK = None
+            stage, stops = make(kind + ("-seg" if variant else ""))
+            try:
+                row.append(median_us(lambda: stage.read(list(range(6))),  # noqa: B023
+                                     50 if variant.endswith("noack") else 2000))
+            finally:
+                transport._QUICKACK = saved
+                stage.close()
+                for stop_emulator in stops:
+                    stop_emulator()
+        print(f"{kind:16} {row[0]:8.0f}us {row[1]:10.0f}us {row[2]:11.0f}us  "
+              f"(per-segment / coalesced: {row[1] / row[0]:.2f})")
 
 
 def paper_tracking() -> None:
@@ -177,5 +207,6 @@ def serial_traffic() -> None:
 
 if __name__ == "__main__":
     main()
+    delayed_acks()
     serial_traffic()
     paper_tracking()
