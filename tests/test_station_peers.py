@@ -286,6 +286,13 @@ def test_misbehaving_controller_mid_run(kind: str, mode: str, tmp_path: Path) ->
         assert "\n" not in str(info.value)
         assert p.stops_after(fault[0]) == list(range(6))
         assert all(p.controller.physical_velocity(ch) == 0.0 for ch in range(6))
+        stop = info.value.result.stop
+        assert stop is not None
+        if mode == "close":  # the controller came back: the stop was acknowledged
+            assert stop.failures == ()
+        else:  # the stop was written, but no connection could confirm it
+            words = "malformed reply" if mode == "garbage" else "stop written on the failed link"
+            assert len(stop.failures) == 1 and words in stop.failures[0], stop.failures
         records = check_complete_log(log)
         assert records[-1]["ticks"] >= 15
 
