@@ -269,7 +269,7 @@ def test_misbehaving_controller_mid_run(kind: str, mode: str, tmp_path: Path) ->
         fault: list[float] = []
 
         def on_tick(k: int, now: float) -> None:
-            if k == 15:
+            if k >= 15 and not fault:  # a busy host can make the schedule skip ticks
                 fault.append(p.controller.clock.now())
                 p.proxy.misbehave(mode)
 
@@ -373,7 +373,7 @@ def test_a_link_that_turns_slow_mid_run_is_stopped(tmp_path: Path) -> None:
         fault: list[float] = []
 
         def on_tick(k: int, now: float) -> None:
-            if k == 5:
+            if k >= 5 and not fault:
                 fault.append(p.controller.clock.now())
                 p.proxy.misbehave("lag")
 
