@@ -21,6 +21,9 @@ MAX_LINE = 4096
 """Longest reply line (bytes) accepted; a longer one means a babbling or wrong peer."""
 STOP_GRACE = 0.2
 """How long (s) an urgent stop waits for an exchange in another thread before preempting."""
+CONFIRM_TIMEOUT = 0.5
+"""Per-line deadline (s, at most the link's own) of a stop's second connection: a
+controller acknowledges a stop in milliseconds, and the stop was already written."""
 _QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux
 
 
@@ -276,7 +279,8 @@ class LineLink:
         in another thread). On a broken link, or one stuck in another thread, the lines
         are written anyway (after an end of line that terminates any partial command),
         the link is aborted so the stuck reader fails at once, and the lines are sent
-        again on a second connection, whose replies are returned. ConnectionLost says
+        again on a second connection (line deadline `CONFIRM_TIMEOUT`), whose replies are
+        returned. ConnectionLost says
         whether the stop was at least written when no connection could confirm it.
         """
         if self.lock.acquire(timeout=grace):
@@ -294,7 +298,8 @@ class LineLink:
             written = "written on the failed link"
         self.transport.abort()
         try:
-            second = LineLink(self.transport.reopen(self.transport.timeout), eol=self.eol)
+            confirm = min(self.transport.timeout, CONFIRM_TIMEOUT)
+            second = LineLink(self.transport.reopen(confirm), eol=self.eol)
         except ConnectionLost as e:
             raise ConnectionLost(f"stop {written}; no second connection: {e}") from None
         try:
