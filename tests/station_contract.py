@@ -89,7 +89,7 @@ def make_backend(kind: str, *, seed: int = 0, referenced: bool = False,
     elif kind == "mcs-serial-emulator":
         server = McsEmulator(ctrl)
         pty = PtyPort(server).start()
-        stage = McsStage(SerialTransport(pty.path, timeout=0.5), clock=clock,
+        stage = McsStage(SerialTransport(pty.path, timeout=2.0), clock=clock,
                          channels=range(n_channels), keepalive_command=True)
         return Backend(kind, stage, clock, ctrl, server, pty)
     elif kind == "mcs2-emulator":
