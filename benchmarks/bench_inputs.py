@@ -3,12 +3,11 @@ excluded), and the cost of checking a plan file completely on load."""
 
 import json
 import math
-import statistics
 import tempfile
-import time
 import tomllib
 from pathlib import Path
 
+from bench_plan import median_ms
 from typer.testing import CliRunner
 
 from microdex.cli import app
@@ -25,15 +24,6 @@ SCENE_CHANGES = {
     "friction = 250000": ("contact", "friction", 250000.0),
     "radius = 1e-300 um": ("fingers", "radius", "1e-300 um"),
 }
-
-
-def median_ms(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3
 
 
 def write_scene(path: Path, section: str, key: str, value: object) -> Path:
