@@ -120,11 +120,11 @@ class Station:
                     s.stop_all()
                     break
                 except ConnectionLost as e:
-                    failures.append(f"{s.name}: {e}")
+                    failures.append(_named(s.name, e))
                     break
                 except Exception as e:
                     if attempt == 2:
-                        failures.append(f"{s.name}: {e}")
+                        failures.append(_named(s.name, e))
         return failures
 
     def snap_all(self) -> dict[str, Any]:
@@ -241,3 +241,9 @@ def _link(url: str, parts: SplitResult, options: dict[str, str], timeout: float)
     if port is None:
         raise StationError(f"station URL {url!r} needs a port: mcs://HOST:PORT")
     return TcpTransport(parts.hostname, port, timeout=timeout)
+
+
+def _named(name: str, error: Exception) -> str:
+    """A stage's failure, prefixed with its name unless its message already starts with it."""
+    text = str(error)
+    return text if text.startswith(f"{name}:") else f"{name}: {text}"
