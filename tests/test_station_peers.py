@@ -362,8 +362,12 @@ def test_microdex_run_against_a_misbehaving_controller(kind: str, mode: str, pha
         assert p.stops_after(c0) == list(range(6))
     if phase == "mid-run":
         check_complete_log(log)
-    else:
-        assert not log.exists()  # nothing ran: the connection failed first
+    else:  # nothing ran: the log says why
+        records = read_log(log)
+        assert [r["type"] for r in records] == ["header", "config", "versions", "event", "final"]
+        assert records[3]["kind"] == "fault" and records[3]["phase"] == "connect"
+        assert records[-1]["status"] == "fault"
+        assert f"error: {records[-1]['error']}\n" == err
 
 
 def test_a_link_that_turns_slow_mid_run_is_stopped(tmp_path: Path) -> None:

@@ -13,6 +13,7 @@ import typer
 
 from microdex.errors import MicrodexError
 from microdex.station.errors import StationError
+from microdex.station.runlog import write_connect_fault
 from microdex.station.signals import StopSignals, describe_interrupt, exit_code, shielded
 
 
@@ -93,6 +94,8 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             clock = ManualClock() if station == "sim" and not realtime else None
             st = station_from_url(station, calibration=cal, clock=clock, seed=seed)
         except StationError as e:
+            with shielded():
+                write_connect_fault(log, station, str(e))
             _fail(signals, e, 1)
         ex = Executor(st, period=period, log_path=log)
         try:

@@ -94,6 +94,20 @@ class RunLog:
                 self._file.close()
 
 
+def write_connect_fault(path: Path | str | None, station: str, message: str) -> None:
+    """The log of a run that never started because connecting to `station` failed: header,
+    the fault and a final record (the drivers stop what they reached before raising)."""
+    log = RunLog(path)
+    try:
+        log.write("header", format=FORMAT, version=VERSION)
+        log.write("config", station=station)
+        log.write("versions", versions=versions())
+        log.write("event", sync=True, t=0.0, kind="fault", phase="connect", message=message)
+        log.write("final", sync=True, t=0.0, status="fault", error=message, ticks=0)
+    finally:
+        log.close()
+
+
 def read_log(path: Path | str) -> list[dict[str, Any]]:
     """Parse a run log; a truncated last line (a crash mid-write) is skipped."""
     records = []
