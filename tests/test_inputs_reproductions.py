@@ -33,6 +33,7 @@ from microdex.station.station import station_from_url
                                   "(1+2) um", "1 um**99", "1e999999 um", "nan um", "inf um",
                                   "1 __import__", "0x10 um", "1 um um um um um"])
 def test_unit_expressions_are_refused_at_once(text: str) -> None:
+    parse_quantity("object.side", "1 um", "length")  # the unit registry is built once, first
     start = time.perf_counter()
     with pytest.raises(InputError, match=r"object\.side"):
         parse_quantity("object.side", text, "length")
@@ -293,3 +294,10 @@ def test_as_subprocess(tmp_path: Path, case: str) -> None:
     assert time.perf_counter() - start < 60
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("error: "), proc.stderr
+
+
+def test_an_endless_input_file_is_refused_after_a_bounded_read() -> None:
+    from microdex.io.text_input import MAX_INPUT_BYTES, read_text
+
+    with pytest.raises(InputError, match=rf"/dev/zero is larger than {MAX_INPUT_BYTES >> 20} MiB"):
+        read_text("/dev/zero")

@@ -179,10 +179,13 @@ def test_sigterm_with_the_keepalive_armed_is_stopped_by_the_host(plan_file: Path
     check_log(records, "SIGTERM")
 
 
-def test_sigterm_while_connecting_to_a_silent_controller(plan_file: Path) -> None:
-    # the signal lands in the handshake's exchange, outside any run: still one line, 143
+def test_sigterm_while_connecting_to_a_silent_controller(plan_file: Path,
+                                                        tmp_path: Path) -> None:
+    # the signal lands in the handshake's exchange, outside any run: still one line, 143,
+    # and a run log that says the run never started
+    log = tmp_path / "run.jsonl"
     with socket.create_server(("127.0.0.1", 0)) as server:
-        proc = subprocess.Popen([*CLI, "run", str(plan_file), "--station",
+        proc = subprocess.Popen([*CLI, "run", str(plan_file), "--log", str(log), "--station",
                                  f"mcs://127.0.0.1:{server.getsockname()[1]}"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
@@ -201,6 +204,10 @@ def test_sigterm_while_connecting_to_a_silent_controller(plan_file: Path) -> Non
     assert proc.returncode == 143, err
     assert err.count("\n") == 1 and "SIGTERM" in err, err
     assert time.monotonic() - t_signal < 30.0  # the 1 s reply timeout, then out
+    records = read_log(log)
+    assert [r["type"] for r in records] == ["header", "config", "versions", "event", "final"]
+    assert records[3]["kind"] == "fault" and records[3]["phase"] == "connect"
+    assert "SIGTERM" in records[-1]["error"] and records[-1]["status"] == "fault"
 
 
 # -- the machinery in-process ---------------------------------------------------------------

@@ -61,13 +61,15 @@ def campaign(
                                       scheduler=scheduler or None, progress=True,
                                       resume=folder.previous, on_rows=folder.append)
                 result = replace(result, scene_name=str(src.scene_path))
-                with held():  # the final files are written whatever signal comes now
+                with held() as late:  # the final files are written whatever signal comes now
                     folder.finish(result)
+                if late and stop.signum is None:  # the files are complete; the signal still counts
+                    stop.signum = late[0]
         except KeyboardInterrupt:  # before the trials ran (or after: their parts are kept)
             typer.echo("interrupted: nothing more written (the finished trials, if any, "
                        "are kept for --resume)", err=True)
             raise typer.Exit(stop.exit_code) from None
         typer.echo(result.describe())
         typer.echo(f"written to {out}/ (results.parquet, summary.json, campaign.html)")
-    if result.interrupted:
+    if result.interrupted or stop.signum is not None:
         raise typer.Exit(stop.exit_code)

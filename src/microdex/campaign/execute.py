@@ -103,7 +103,8 @@ def execute(
 
 
 class _Collector:
-    """Gathers finished rows: hands each batch to the sink first, then counts it."""
+    """Gathers finished rows: keeps each batch first (an interruption after that cannot lose
+    it from the result), then hands it to the sink and counts it."""
 
     def __init__(self, rep: Reporter, sink: RowSink | None) -> None:
         self.rows: list[Row] = []
@@ -114,9 +115,9 @@ class _Collector:
         KeyboardInterrupt from the callback)."""
         if not rows:
             return
+        self.rows.extend(rows)
         if self._sink is not None:
             self._sink(rows)
-        self.rows.extend(rows)
         if count:
             self._rep.advance(len(rows))
 

@@ -19,15 +19,22 @@ _STRINGS = {
 }
 
 
+MAX_INPUT_BYTES = 256 << 20  # a plan at the samples budget is ~100 MB of JSON
+
+
 def read_text(path: str | Path) -> str:
     """The UTF-8 text of a file; unreadable, compressed, binary or other encodings are an
     InputError naming the file."""
     p = Path(path)
     try:
-        data = p.read_bytes()
+        with p.open("rb") as f:  # bounded: /dev/zero or a FIFO must not fill the memory
+            data = f.read(MAX_INPUT_BYTES + 1)
     except OSError as e:
         raise InputError(str(p), None, f"cannot be read (cannot read the file: "
                                        f"{e.strerror or e})") from None
+    if len(data) > MAX_INPUT_BYTES:
+        raise InputError(str(p), None, f"is larger than {MAX_INPUT_BYTES >> 20} MiB, the "
+                                       f"most an input file may hold")
     if data.startswith(b"\x1f\x8b"):
         raise InputError(str(p), None, "is gzip-compressed: decompress it first")
     if data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import sys
 from pathlib import Path
@@ -13,7 +14,7 @@ import typer
 
 from microdex.errors import MicrodexError
 from microdex.station.errors import StationError
-from microdex.station.runlog import write_connect_fault
+from microdex.station.runlog import write_unstarted_fault
 from microdex.station.signals import StopSignals, describe_interrupt, exit_code, shielded
 
 
@@ -80,6 +81,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
     from microdex.station.station import station_from_url
 
     st = None
+    started = False
     try:
         t, base = load_plan(plan_path)
         cal = None
@@ -94,8 +96,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             clock = ManualClock() if station == "sim" and not realtime else None
             st = station_from_url(station, calibration=cal, clock=clock, seed=seed)
         except StationError as e:
-            with shielded():
-                write_connect_fault(log, station, str(e))
+            _log_unstarted(log, station, "connect", str(e))
             _fail(signals, e, 1)
         ex = Executor(st, period=period, log_path=log)
         try:
@@ -107,6 +108,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             typer.echo(f"plan valid for {station}: {traj.t.size} samples over "
                        f"{traj.duration:.3f} s")
             return
+        started = True  # from here on the executor writes the run log, whatever happens
         try:
             if station == "sim" and _has_scene(plan_path):
                 _run_twin(plan_path, st, period, log)
@@ -126,11 +128,21 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         with shielded():
             failures = [] if st is None else st.stop_all()
         failed = f"; stop failed: {', '.join(failures)}" if failures else ""
+        if not started:
+            _log_unstarted(log, station, "connect" if st is None else "before the run",
+                           describe_interrupt(e) + failed)
         typer.echo(f"error: {describe_interrupt(e)}{failed}", err=True)
         raise typer.Exit(exit_code(signal.SIGINT)) from None
     finally:
         with shielded():
             _close(st)
+
+
+def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> None:
+    """The run log of a run that never started (a log that cannot be written is not
+    what to report: the fault is)."""
+    with shielded(), contextlib.suppress(OSError):
+        write_unstarted_fault(log, station, phase, message)
 
 
 def _fail(signals: StopSignals, error: Exception, code: int) -> NoReturn:

@@ -57,7 +57,7 @@ class McsStage(BaseStage):
         self.keepalive_command = keepalive_command
         try:
             self._handshake()
-        except StationError:
+        except BaseException:  # a failed handshake, or a signal held through it
             self._stop_quietly()
             raise
 

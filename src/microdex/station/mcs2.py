@@ -59,7 +59,7 @@ class Mcs2Stage(BaseStage):
         self.link = LineLink(transport, eol=b"\r\n")
         try:
             self._handshake()
-        except StationError:
+        except BaseException:  # a failed handshake, or a signal held through it
             self._stop_quietly()
             raise
 

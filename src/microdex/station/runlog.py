@@ -94,15 +94,17 @@ class RunLog:
                 self._file.close()
 
 
-def write_connect_fault(path: Path | str | None, station: str, message: str) -> None:
-    """The log of a run that never started because connecting to `station` failed: header,
-    the fault and a final record (the drivers stop what they reached before raising)."""
+def write_unstarted_fault(path: Path | str | None, station: str, phase: str,
+                          message: str) -> None:
+    """The log of a run that never started (`phase`: "connect", the connection to
+    `station` failed; or "before the run", a signal came first): header, the fault and a
+    final record (the drivers stop what they reached before raising)."""
     log = RunLog(path)
     try:
         log.write("header", format=FORMAT, version=VERSION)
         log.write("config", station=station)
         log.write("versions", versions=versions())
-        log.write("event", sync=True, t=0.0, kind="fault", phase="connect", message=message)
+        log.write("event", sync=True, t=0.0, kind="fault", phase=phase, message=message)
         log.write("final", sync=True, t=0.0, status="fault", error=message, ticks=0)
     finally:
         log.close()

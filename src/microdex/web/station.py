@@ -6,6 +6,7 @@ import asyncio
 import gc
 import json
 from collections.abc import AsyncIterator
+from concurrent.futures import ThreadPoolExecutor
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, HTTPException, Request
@@ -30,6 +31,8 @@ __all__ = ["default_factory", "router"]
 
 router = APIRouter(prefix="/api/station", tags=["station"])
 STREAM_PERIOD = 0.1
+
+_ESTOP_THREADS = ThreadPoolExecutor(max_workers=2, thread_name_prefix="microdex-estop")
 
 
 PORT = r"(6553[0-5]|655[0-2][0-9]|65[0-4][0-9]{2}|6[0-4][0-9]{3}|[1-5][0-9]{4}|[1-9][0-9]{0,3})"
@@ -183,10 +186,9 @@ async def stream(run_id: str, request: Request,
 async def estop(request: Request) -> StopOut:
     """Emergency stop: every axis told to stop at once; the run log records it."""
     session = session_of(state_of(request))
-    if session.busy:  # the executor's stop takes milliseconds: no hand-off to a thread
-        r = session.stop_all()
-    else:
-        r = await run_in_threadpool(session.stop_all)
+    # on threads of its own: a stop on a stuck link takes up to seconds (urgent write, a
+    # second connection) and must hold neither the event loop nor the request threads
+    r = await asyncio.get_running_loop().run_in_executor(_ESTOP_THREADS, session.stop_all)
     axes = [] if r["ending"] else jsonable(await run_in_threadpool(session.axes))
     return StopOut(**r, axes=axes)
 
