@@ -21,14 +21,15 @@ from microdex.station.signals import StopSignals, describe_interrupt, exit_code,
 def load_plan(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Read a plan JSON file → (t, base), checked completely (io.plan_file: a full plan
     also against its scene's stage limits); InputError on bad content."""
-    from microdex.io.plan_file import (
-        check_plan_document,
-        is_full_plan,
-        read_plan_document,
-        trajectory,
-    )
+    from microdex.io.plan_file import read_plan_document
 
-    doc = read_plan_document(path)
+    return _plan_arrays(read_plan_document(path))
+
+
+def _plan_arrays(doc: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(t, base) of a plan document, checked completely."""
+    from microdex.io.plan_file import check_plan_document, is_full_plan, trajectory
+
     if is_full_plan(doc):
         checked = check_plan_document(doc)
         return checked.t, checked.base
@@ -76,6 +77,7 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
 def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, period: float,
              calibration: Path | None, realtime: bool, seed: int, signals: StopSignals) -> None:
     """The work of `run`, under its signal handling."""
+    from microdex.io.plan_file import is_full_plan, read_plan_document
     from microdex.station.clock import ManualClock
     from microdex.station.executor import ExecutionFault, Executor
     from microdex.station.station import station_from_url
@@ -83,7 +85,8 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
     st = None
     started = False
     try:
-        t, base = load_plan(plan_path)
+        doc = read_plan_document(plan_path)  # read once: checked here, replayed by the twin
+        t, base = _plan_arrays(doc)
         cal = None
         if calibration is not None:
             from microdex.calibration import load_calibration
@@ -110,8 +113,8 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             return
         started = True  # from here on the executor writes the run log, whatever happens
         try:
-            if station == "sim" and _has_scene(plan_path):
-                _run_twin(plan_path, st, period, log)
+            if station == "sim" and is_full_plan(doc):  # with its scene: drive the twin
+                _run_twin(doc, st, period, log)
                 signals.check()
                 return
             result = ex.run(traj)
@@ -163,19 +166,12 @@ def _close(st: Any) -> None:
         print(f"warning: closing the station failed: {e}", file=sys.stderr)
 
 
-def _has_scene(plan_path: Path) -> bool:
-    """A full plan file (with its scene) can drive the digital twin; bare bases cannot."""
-    from microdex.io.plan_file import is_full_plan, read_plan_document
-
-    return is_full_plan(read_plan_document(plan_path))
-
-
-def _run_twin(plan_path: Path, st: Any, period: float, log: Path | None) -> None:
+def _run_twin(doc: Any, st: Any, period: float, log: Path | None) -> None:
     """On the simulated station, also simulate the object under the measured bases."""
-    from microdex.planning import load_plan as load_full_plan
+    from microdex.planning import plan_from_json
     from microdex.station.twin import DigitalTwin
 
-    plan = load_full_plan(plan_path)
+    plan = plan_from_json(doc)
     run = DigitalTwin(plan.scene, st, refresh=0).run(plan, period=period, log_path=log)
     typer.echo(run.execution.summary())
     typer.echo("simulated object: " + run.trace.describe())
