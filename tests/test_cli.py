@@ -82,3 +82,23 @@ def test_warnings_never_precede_the_error_line() -> None:
         res = CliRunner().invoke(demo_app, [])
     assert res.exit_code == 0 and res.stdout == "value inf\n"
     assert res.stderr.startswith("warning: divide by zero")
+
+
+def test_version_flag() -> None:
+    from microdex import __version__
+
+    res = CliRunner().invoke(app, ["--version"])
+    assert res.exit_code == 0 and res.stdout == f"microdex {__version__}\n"
+
+
+def test_help_shows_no_bool_type_and_capital_argument_names() -> None:
+    top = CliRunner().invoke(app, ["--help"], terminal_width=120)
+    assert top.exit_code == 0 and "--version" in top.stdout and "<bool>" not in top.stdout
+    for command, usage in [("plan", "plan [OPTIONS] SCENE"),
+                           ("emulate", "emulate [OPTIONS] KIND"),
+                           ("run", "run [OPTIONS] PLAN_PATH"),
+                           ("examples", "examples [OPTIONS] DIR")]:
+        res = CliRunner().invoke(app, [command, "--help"], terminal_width=120)
+        assert res.exit_code == 0, res.output
+        assert usage in res.stdout, res.stdout
+        assert "<bool>" not in res.stdout and "{" not in res.stdout

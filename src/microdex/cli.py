@@ -14,9 +14,10 @@ from typing import Any, TypeVar
 
 import typer
 
+from microdex.cli_help import PlainHelpGroup
 from microdex.errors import InputError, MicrodexError
 
-app = typer.Typer(no_args_is_help=True, add_completion=False,
+app = typer.Typer(no_args_is_help=True, add_completion=False, cls=PlainHelpGroup,
                   help="Dexterous in-hand micro-manipulation with compliant fingers.")
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -26,8 +27,20 @@ _BUDGET = typer.Option([], "--budget", metavar="NAME=VALUE",
                             "regrasps, vertices, duration (s) or depth; see docs/limits.md.")
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from microdex import __version__
+
+        typer.echo(f"microdex {__version__}")
+        raise typer.Exit()
+
+
+_VERSION = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+                        help="Print the version and exit.")
+
+
 @app.callback()
-def main(ctx: typer.Context, budget: list[str] = _BUDGET) -> None:
+def main(ctx: typer.Context, budget: list[str] = _BUDGET, version: bool = _VERSION) -> None:
     """Dexterous in-hand micro-manipulation with compliant fingers."""
     from microdex.io.budgets import parse_budgets, using
 
@@ -185,13 +198,15 @@ def load_plan_or_scene(source: str) -> Any:
 @app.command()
 @guarded
 def demo(
-    scene: str = typer.Option("examples/paper_220um.toml", help="Scene file of the demo."),
+    scene: str = typer.Option("", help="Scene file of the demo (default: the shipped "
+                                        "examples/paper_220um.toml)."),
     runs: str = typer.Option("runs", help="Folder in which the run folder is made."),
 ) -> None:
     """The main job: design, plan and simulate the paper's reference case; write a report."""
     import time
 
     from microdex.design import design
+    from microdex.examples_data import DEMO_SCENE, shipped_path
     from microdex.io import load_scene
     from microdex.planning import plan
     from microdex.sim import simulate
@@ -199,6 +214,7 @@ def demo(
     from microdex.viz.tables import design_table, plan_tables
 
     check_writable("--runs", str(Path(runs) / "run"))
+    scene = scene or str(shipped_path(DEMO_SCENE))
     s = load_scene(scene)
     report = design(s)
     design_table(report).print()
@@ -211,6 +227,18 @@ def demo(
     typer.echo(run_summary(path, plan=p, trace=trace))
     if not trace.outcome.success:
         raise typer.Exit(1)
+
+
+@app.command("examples")
+@guarded
+def examples_command(
+    directory: str = typer.Argument(..., metavar="DIR", help="Folder to copy them into."),
+) -> None:
+    """Copy the shipped example scenes and campaigns into DIR (never overwrites a file)."""
+    from microdex.examples_data import copy_examples
+
+    for path in copy_examples(directory):
+        typer.echo(str(path))
 
 
 def _register_subsystem_commands() -> None:

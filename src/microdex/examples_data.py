@@ -1,0 +1,51 @@
+"""The shipped example files (package data `microdex/examples`) and `microdex examples DIR`.
+
+In the repository `src/microdex/examples` is a link to the top-level `examples/` folder, so
+that there is one copy of each file; in a wheel the files are copied into the package.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from importlib.resources import as_file, files
+from importlib.resources.abc import Traversable
+from pathlib import Path
+
+from microdex.atomic import write_atomic
+from microdex.errors import InputError
+
+DEMO_SCENE = "paper_220um.toml"
+
+
+def shipped() -> dict[str, Traversable]:
+    """File name → shipped example file (TOML scenes and campaigns), sorted by name."""
+    folder = files("microdex") / "examples"
+    return {f.name: f for f in sorted(folder.iterdir(), key=lambda f: f.name)
+            if f.is_file() and not f.name.startswith((".", "_"))}
+
+
+def shipped_path(name: str) -> Path:
+    """The path of the shipped example `name` (a real file: the package is not zipped)."""
+    found = shipped().get(name)
+    if found is None:
+        raise InputError("example", name, f"is not a shipped example ({', '.join(shipped())})")
+    with as_file(found) as path:
+        return Path(path)
+
+
+def copy_examples(directory: str | Path) -> list[Path]:
+    """Copy every shipped example into `directory` (made if needed); refuse, before writing
+    anything, a file that is already there. Each file is written completely or not at all."""
+    d = Path(directory)
+    if d.exists() and not d.is_dir():
+        raise InputError("DIR", str(d), "is not a folder")
+    examples = shipped()
+    taken = [n for n in examples if (d / n).exists() or (d / n).is_symlink()]
+    if taken:
+        raise InputError("DIR", str(d), f"already holds {taken[0]}: not overwritten "
+                         "(choose an empty folder)")
+    return [write_atomic(d / name, _writer(src.read_bytes())) for name, src in examples.items()]
+
+
+def _writer(data: bytes) -> Callable[[Path], object]:
+    return lambda path: path.write_bytes(data)

@@ -1,0 +1,75 @@
+"""Examples as package data: one copy, shipped in the package, usable from any folder."""
+
+import filecmp
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from microdex.cli import app
+from microdex.examples_data import shipped
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
+
+
+def test_one_copy_the_package_folder_is_the_repository_folder() -> None:
+    assert (ROOT / "src" / "microdex" / "examples").resolve() == EXAMPLES.resolve()
+    assert sorted(shipped()) == sorted(p.name for p in EXAMPLES.glob("*.toml"))
+
+
+def test_examples_copies_every_file_and_refuses_to_overwrite(tmp_path: Path) -> None:
+    out = tmp_path / "mine"
+    res = CliRunner().invoke(app, ["examples", str(out)])
+    assert res.exit_code == 0, res.output
+    names = sorted(p.name for p in EXAMPLES.glob("*.toml"))
+    assert sorted(p.name for p in out.iterdir()) == names
+    assert all(filecmp.cmp(out / n, EXAMPLES / n, shallow=False) for n in names)
+    (out / "paper_220um.toml").write_text("# my edits\n")
+    (out / "su8_400um.toml").unlink()
+    again = CliRunner().invoke(app, ["examples", str(out)])
+    assert again.exit_code == 2
+    assert again.stderr.strip().splitlines() == [
+        f"error: DIR: {str(out)!r} already holds campaign_paper_220.toml: not overwritten "
+        "(choose an empty folder)"]
+    assert (out / "paper_220um.toml").read_text() == "# my edits\n"  # kept
+    assert not (out / "su8_400um.toml").exists()  # nothing written after a refusal
+
+
+def test_examples_into_a_file_is_refused(tmp_path: Path) -> None:
+    f = tmp_path / "f"
+    f.write_text("x")
+    res = CliRunner().invoke(app, ["examples", str(f)])
+    assert res.exit_code == 2
+    assert res.stderr.strip() == f"error: DIR: {str(f)!r} is not a folder"
+
+
+def test_demo_from_an_empty_folder_of_a_built_package(tmp_path: Path) -> None:
+    """Build the package as a wheel would hold it (setuptools build_py, from a copy of the
+    sources), then run `microdex demo` from an empty folder with only that build on the path."""
+    src = tmp_path / "src-copy"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, src / name)
+    shutil.copytree(ROOT / "src", src / "src", symlinks=True,
+                    ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    shutil.copytree(EXAMPLES, src / "examples")
+    build = tmp_path / "build"
+    subprocess.run([sys.executable, "-c", "from setuptools import setup; setup()", "-q",
+                    "build_py", "--build-lib", str(build)], cwd=src, check=True,
+                   capture_output=True, timeout=300)
+    packaged = build / "microdex" / "examples"
+    assert not packaged.is_symlink() and (packaged / "paper_220um.toml").is_file()
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(build)}
+    res = subprocess.run([sys.executable, "-c", "from microdex.cli import app; app()", "demo"],
+                         cwd=empty, env=env, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    reports = list((empty / "runs").glob("paper_220um-*/report.html"))
+    assert len(reports) == 1 and reports[0].stat().st_size > 0
+    assert res.stdout.rstrip().endswith(f"report: {Path('runs') / reports[0].parent.name}"
+                                        "/report.html")
