@@ -33,7 +33,59 @@ def test_table_ii_case(paper_design: Scene) -> None:
     assert r.finger_length_max_deflection == pytest.approx(h_defl, rel=1e-12)
     assert r.finger_length_max == pytest.approx(h_yield, rel=1e-12)
     assert r.binding_length_constraint == "yield"
-    assert r.feasible and r.regrasp_feasible
+    assert r.regrasp_feasible
+
+
+def test_table_ii_verdict_follows_the_beam_theory_stress(paper_design: Scene) -> None:
+    """Closed form σ = 4FH/(πR³) at F_grasping decides; (16b) as printed is shown beside."""
+    from microdex.errors import PlanningError
+    from microdex.planning import plan
+
+    r = design(paper_design)
+    mu, f_ad, rd, h, r_e = 0.25, 10e3 * 500 * UM * 100 * UM, 3.5 * UM, 250 * UM, 4.5e9
+    f_grasp = 0.5 * math.sqrt(1 + 1 / mu**2) * f_ad
+    sigma = 4 * f_grasp * h / (math.pi * rd**3)
+    assert sigma == pytest.approx(7.65e9, rel=1e-3)
+    assert r.root_stress_at_grasp == pytest.approx(sigma, rel=1e-9)
+    assert not r.feasible
+    assert [v.equation for v in r.violations] == ["(13a)"]
+    v = r.violations[0]
+    assert v.value == pytest.approx(sigma, rel=1e-9) and v.limit == r_e and v.unit == "Pa"
+    h_beam = math.pi * r_e * rd**3 / (4 * f_grasp)
+    assert h_beam == pytest.approx(147 * UM, rel=2e-3)
+    assert v.message == (f"root stress {sigma / 1e9:.4g} GPa at F_grasping = "
+                         f"{f_grasp * 1e6:.4g} µN (linear law) exceeds R_e = 4.5 GPa, eq. (13a): "
+                         "σ = 4FH/(πR³) allows H_d ≤ 147 µm (the paper's (16b) as printed: "
+                         "294 µm)")
+    printed = {lim.equation: lim for lim in r.limits if not lim.binding}
+    assert set(printed) == {"(16a)", "(16b)"} and all(lim.ok for lim in printed.values())
+    with pytest.raises(PlanningError, match=r"\(13a\)"):  # the planner refuses it too
+        plan(paper_design)
+
+
+def test_limit_messages_say_exceeds_only_when_broken(paper_design: Scene,
+                                                      paper_220: Scene) -> None:
+    fat = dataclasses.replace(paper_220, finger=Finger(radius=30 * UM),
+                              design_range=DesignRange(100 * UM, 500 * UM))
+    seen = set()
+    for scene in (paper_design, paper_220, fat):
+        for lim in design(scene).limits:
+            assert ("exceeds" in lim.message) == (not lim.ok), lim.message
+            assert ("is within" in lim.message) == lim.ok, lim.message
+            seen.add(lim.ok)
+    assert seen == {True, False}
+
+
+def test_elastica_verdict_follows_the_elastica_stress(paper_220: Scene) -> None:
+    from microdex.mechanics.fibre import fibre_law
+
+    el = dataclasses.replace(paper_220, model=ModelOptions("elastica"))
+    r = design(el)
+    law = fibre_law(el.finger, "elastica")
+    stress = next(lim for lim in r.limits if lim.equation == "(13a)")
+    assert stress.value == pytest.approx(float(law.root_stress(law.bending(r.grasp_force_min))))
+    assert stress.value < 4 * r.grasp_force_min * 250 * UM / (math.pi * (3.5 * UM) ** 3)
+    assert r.feasible
 
 
 def test_paper_220_case(paper_220: Scene) -> None:

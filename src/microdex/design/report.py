@@ -15,7 +15,11 @@ from microdex.model import Scene
 
 @dataclass(frozen=True)
 class Limit:
-    """One rule checked against the chosen fingers: value <= limit is satisfied."""
+    """One rule checked against the chosen fingers: value <= limit is satisfied.
+
+    `binding` limits make the verdict; the others (the paper's (16a), (16b) as printed) are
+    shown beside it. `message` says what holds: "exceeds" only when the limit is broken.
+    """
 
     rule: str
     equation: str
@@ -23,6 +27,7 @@ class Limit:
     limit: float
     unit: str
     message: str
+    binding: bool = True
 
     @property
     def ok(self) -> bool:
@@ -60,7 +65,7 @@ class DesignReport:
 
     @property
     def finger_length_max(self) -> float:
-        """The admissible fibre length: the smaller of (16a) and (16b)."""
+        """The paper's admissible fibre length: the smaller of (16a) and (16b) as printed."""
         return min(self.finger_length_max_deflection, self.finger_length_max_yield)
 
     @property
@@ -78,7 +83,8 @@ class DesignReport:
 
     @property
     def violations(self) -> tuple[Limit, ...]:
-        return tuple(lim for lim in self.limits if not lim.ok)
+        """The binding limits that are broken: what makes the design infeasible."""
+        return tuple(lim for lim in self.limits if lim.binding and not lim.ok)
 
     @property
     def feasible(self) -> bool:
@@ -135,11 +141,21 @@ def _um(x: float) -> str:
     return f"{x * 1e6:.4g} µm"
 
 
+def _limit(rule: str, equation: str, value: float, limit: float, unit: str, what: str,
+           bound: str, binding: bool = True) -> Limit:
+    """A limit whose message says "`what` exceeds `bound`" or "`what` is within `bound`"."""
+    verb = "is within" if value <= limit else "exceeds"
+    return Limit(rule, equation, value, limit, unit, f"{what} {verb} {bound}", binding)
+
+
 def design(scene: Scene) -> DesignReport:
     """Check the scene's fingers against (2), (3), (5)-(8), (13)-(17) over its object range.
 
-    The range is `[design]` when given, else the scene's own object (its shortest and
-    longest edges). The pull-off is that of the widest face, eq. (14): side_max x thickness.
+    The verdict follows the root stress (13a) and bending (13b) of the scene's fibre law at
+    F_grasping, as the planner and the simulator compute them; the paper's (16a), (16b) as
+    printed are reported beside it. The range is `[design]` when given, else the scene's own
+    object (its shortest and longest edges). The pull-off is that of the widest face,
+    eq. (14): side_max x thickness.
     """
     f, mu = scene.finger, scene.contact.friction
     if scene.design_range is not None:
@@ -166,25 +182,34 @@ def design(scene: Scene) -> DesignReport:
     h_yield13 = rules.yield_limit_length(f.yield_strength, f.radius, f_grasp)
     rot_max = rules.rotation_max_without_regrasp(mu, side_min, f.radius)
     regrasp_radius_max = side_min * mu
+    sigma = float(law.root_stress(law.bending(f_grasp)))
+    bend, bend_max = float(law.bending(f_grasp)), side_max / 2
+    at = f"at F_grasping = {f_grasp * 1e6:.4g} µN ({law.kind} law)"
     limits = (
-        Limit("finger radius", "(17)", f.radius, r_max, "m",
-              f"finger radius {_um(f.radius)} exceeds μ·L_min/π = {_um(r_max)}, eq. (17)"),
-        Limit("regrasp", "(8)", f.radius, regrasp_radius_max, "m",
-              f"finger radius {_um(f.radius)} exceeds L_min·μ = {_um(regrasp_radius_max)}: "
-              "finger gaiting impossible, eq. (8)"),
-        Limit("finger length (deflection)", "(16a)", f.length, h_defl, "m",
-              f"finger length {_um(f.length)} exceeds the deflection limit {_um(h_defl)}, "
-              "eq. (16a)"),
-        Limit("finger length (yield)", "(16b)", f.length, h_yield, "m",
-              f"finger length {_um(f.length)} exceeds the yield limit {_um(h_yield)}, eq. (16b)"),
+        _limit("finger radius", "(17)", f.radius, r_max, "m",
+               f"finger radius {_um(f.radius)}", f"μ·L_min/π = {_um(r_max)}, eq. (17)"),
+        _limit("regrasp", "(8)", f.radius, regrasp_radius_max, "m",
+               f"finger radius {_um(f.radius)}", f"L_min·μ = {_um(regrasp_radius_max)}: "
+               "finger gaiting " + ("possible" if f.radius <= regrasp_radius_max
+                                    else "impossible") + ", eq. (8)"),
+        _limit("root stress at F_grasping", "(13a)", sigma, f.yield_strength, "Pa",
+               f"root stress {sigma / 1e9:.4g} GPa {at}",
+               f"R_e = {f.yield_strength / 1e9:.4g} GPa, eq. (13a): σ = 4FH/(πR³) allows "
+               f"H_d ≤ {_um(h_yield13)} (the paper's (16b) as printed: {_um(h_yield)})"),
+        _limit("bending at F_grasping", "(13b)", bend, bend_max, "m",
+               f"bending {_um(bend)} {at}",
+               f"L_max/2 = {_um(bend_max)}, eq. (13b): k = 3EI/H³ allows H_d ≤ "
+               f"{_um(h_bend13)} (the paper's (16a) as printed: {_um(h_defl)})"),
+        _limit("finger length (deflection), as printed", "(16a)", f.length, h_defl, "m",
+               f"finger length {_um(f.length)}",
+               f"the paper's deflection limit {_um(h_defl)}, eq. (16a) as printed "
+               "(shown beside the verdict, which follows (13b))", binding=False),
+        _limit("finger length (yield), as printed", "(16b)", f.length, h_yield, "m",
+               f"finger length {_um(f.length)}",
+               f"the paper's yield limit {_um(h_yield)}, eq. (16b) as printed "
+               "(shown beside the verdict, which follows (13a))", binding=False),
     )
     cautions = (
-        Limit("bending at F_grasping (beam theory)", "(13b)", f.length, h_bend13, "m",
-              f"with k = 3EI/H³ the bending at {f_grasp * 1e6:.4g} µN exceeds L/2 beyond "
-              f"H_d = {_um(h_bend13)} (eq. (16a) as printed allows {_um(h_defl)})"),
-        Limit("root stress at F_grasping (beam theory)", "(13a)", f.length, h_yield13, "m",
-              f"with σ = 4FH/(πR³) the root stress at {f_grasp * 1e6:.4g} µN reaches R_e at "
-              f"H_d = {_um(h_yield13)} (eq. (16b) as printed allows {_um(h_yield)})"),
         Limit("linear fibre law at F_grasping", "(1)", law_error, LINEAR_LAW_TOLERANCE, "",
               f"at {f_grasp * 1e6:.4g} µN the linear law bends the fibre {_um(bend_lin)}, "
               f"the elastica {_um(bend_el)} ({law_error * 100:+.3g} %): choose the elastica "
@@ -193,8 +218,7 @@ def design(scene: Scene) -> DesignReport:
     return DesignReport(
         side_min=side_min, side_max=side_max, contact_area=area, pull_off=f_ad,
         grasp_normal_force_min=rules.grasp_normal_force_min(f_ad, mu),
-        grasp_force_min=f_grasp, stiffness=k, bending_at_grasp=float(law.bending(f_grasp)),
-        root_stress_at_grasp=float(law.root_stress(law.bending(f_grasp))),
+        grasp_force_min=f_grasp, stiffness=k, bending_at_grasp=bend, root_stress_at_grasp=sigma,
         fibre_law=law.kind, bending_at_grasp_linear=bend_lin, bending_at_grasp_elastica=bend_el,
         tip_rise_at_grasp=float(elastic.rise(bend_el)),
         finger_radius=f.radius, finger_length=f.length,

@@ -268,7 +268,7 @@ def _design(r: DesignReport) -> str:
         ("linear law's bending error at F_grasping", "(1)",
          f"{r.linear_law_error * 100:+.3g} % (elastica {_um(r.bending_at_grasp_elastica)})"),
         ("root stress at F_grasping", "(13a)", f"{r.root_stress_at_grasp / 1e9:.4g} GPa"),
-        ("binding length constraint", "(16)", r.binding_length_constraint),
+        ("binding length constraint, as printed", "(16)", r.binding_length_constraint),
         ("rotation without regrasp (smallest)", "(7)",
          f"{math.degrees(r.rotation_max_without_regrasp):.4g}°"),
         ("regrasp feasible", "(8)", "yes" if r.regrasp_feasible else "no"),
@@ -277,7 +277,8 @@ def _design(r: DesignReport) -> str:
     rows = []
     for kind, limits in (("limit", r.limits), ("caution", r.cautions)):
         for lim in limits:
-            scale, unit = (1e6, " µm") if lim.unit == "m" else (1.0, f" {lim.unit}")
+            scale, unit = {"m": (1e6, " µm"), "Pa": (1e-9, " GPa")}.get(
+                lim.unit, (1.0, f" {lim.unit}"))
             rows.append((_e(kind), _e(lim.rule), _e(lim.equation),
                          _e(f"{lim.value * scale:.4g}{unit}"),
                          _e(f"≤ {lim.limit * scale:.4g}{unit}"),

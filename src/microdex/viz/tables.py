@@ -41,10 +41,17 @@ def design_table(r: DesignReport) -> Printable:
          f"{r.linear_law_error * 100:+.3g} % (elastica "
          f"{r.bending_at_grasp_elastica * 1e6:.4g} µm)"),
         ("finger radius max", "(17)", f"{r.finger_radius_max * 1e6:.4g} µm"),
-        ("finger length max (deflection)", "(16a)",
+        ("root stress at F_grasping", "(13a)",
+         f"{r.root_stress_at_grasp / 1e9:.4g} GPa ({r.fibre_law})"),
+        ("finger length max, beam theory (bending)", "(13b)",
+         f"{r.bending_limit_length * 1e6:.4g} µm"),
+        ("finger length max, beam theory (stress)", "(13a)",
+         f"{r.yield_limit_length * 1e6:.4g} µm"),
+        ("finger length max (deflection), as printed", "(16a)",
          f"{r.finger_length_max_deflection * 1e6:.4g} µm"),
-        ("finger length max (yield)", "(16b)", f"{r.finger_length_max_yield * 1e6:.4g} µm"),
-        ("binding length constraint", "", r.binding_length_constraint),
+        ("finger length max (yield), as printed", "(16b)",
+         f"{r.finger_length_max_yield * 1e6:.4g} µm"),
+        ("binding length constraint, as printed", "(16)", r.binding_length_constraint),
         ("rotation without regrasp (smallest)", "(7)",
          f"{r.rotation_max_without_regrasp * 180 / 3.141592653589793:.4g}°"),
         ("regrasp feasible", "(8)", "yes" if r.regrasp_feasible else "no"),
@@ -52,12 +59,16 @@ def design_table(r: DesignReport) -> Printable:
     for row in rows:
         t.add_row(*row)
     for lim in r.limits:
-        mark = "[green]ok[/]" if lim.ok else "[red]VIOLATED[/]"
+        mark = ("[green]ok[/]" if lim.ok else "[red]VIOLATED[/]" if lim.binding
+                else "[yellow]exceeded[/]")
+        scale, unit = {"m": (1e6, " µm"), "Pa": (1e-9, " GPa")}.get(lim.unit, (1.0, ""))
         t.add_row(f"chosen {lim.rule}", lim.equation,
-                  f"{lim.value * 1e6:.4g} ≤ {lim.limit * 1e6:.4g} µm {mark}")
+                  f"{lim.value * scale:.4g} ≤ {lim.limit * scale:.4g}{unit} {mark}")
     verdict = "[green]feasible[/]" if r.feasible else "[red]infeasible[/]"
     notes = [f"Design: {verdict}"]
     notes += [f"[red]violation[/] {v.message}" for v in r.violations]
+    notes += [f"[yellow]as printed[/] {lim.message}" for lim in r.limits
+              if not lim.binding and not lim.ok]
     notes += [f"[yellow]caution[/] {c.message}" for c in r.cautions if not c.ok]
     return Printable(t, tuple(notes))
 
