@@ -16,6 +16,7 @@ from microdex.atomic import write_atomic, write_text_atomic
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.stats import ranked_causes, wilson
 from microdex.model import FINGER_COUNT
+from microdex.reprs import html_block, html_table
 
 __all__ = ["FORMAT", "RESULTS", "SUMMARY", "VERSION", "CampaignResult", "rows_to_table",
            "tables_equal"]
@@ -183,6 +184,37 @@ class CampaignResult:
                      f"({self.trials_per_s:.1f} trials/s, {self.executor}, "
                      f"{self.workers} workers)")
         return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        lo, hi = self.interval
+        rate = (f"{self.successes}/{self.completed} succeeded ({100 * self.success_rate:.1f} %, "
+                f"95 % CI {100 * lo:.1f}–{100 * hi:.1f} %)" if self.completed
+                else "no trial finished")
+        causes = ", ".join(f"{c} {k}" for c, k in self.causes[:3])
+        return (f"CampaignResult({self.scene_name or 'scene'}: {rate}"
+                + (f"; failures: {causes}" if causes else "")
+                + ("; interrupted" if self.interrupted else "")
+                + f"; {self.ran} run in {self.elapsed_s:.3g} s, {self.executor}, "
+                  f"{self.workers} workers)")
+
+    def _repr_html_(self) -> str:
+        """The success rate, its interval, the failure causes and the sweep cells."""
+        lo, hi = self.interval
+        rows = [("scene", self.scene_name), ("trials", f"{self.completed} of {self.requested}"),
+                ("successes", f"{self.successes}"),
+                ("success rate", f"{100 * self.success_rate:.1f} %" if self.completed else "-"),
+                ("95 % Wilson interval", f"{100 * lo:.1f}–{100 * hi:.1f} %"),
+                ("run", f"{self.ran} in {self.elapsed_s:.3g} s ({self.executor}, "
+                        f"{self.workers} workers)")]
+        parts = [html_table(rows, caption="Campaign"),
+                 html_table(self.causes, ("cause", "count"), caption="Failure causes")]
+        if self.spec.sweep:
+            parts.append(html_table(
+                [(", ".join(f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}"
+                            for k, v in c["values"].items()), c["trials"],
+                  "-" if c["rate"] is None else f"{100 * c['rate']:.1f} %")
+                 for c in self.cell_rates()], ("cell", "trials", "success"), caption="Sweep"))
+        return html_block(*parts)
 
     def save(self, directory: str | Path, figures: bool = True) -> Path:
         """Write results.parquet, summary.json and (with `figures`) the figures and

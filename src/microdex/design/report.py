@@ -11,6 +11,7 @@ from microdex.errors import InputError
 from microdex.mechanics import pull_off, stiffness
 from microdex.mechanics.fibre import fibre_law
 from microdex.model import Scene
+from microdex.reprs import html_block, html_table, uN
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,28 @@ class DesignReport:
     def feasible(self) -> bool:
         return not self.violations
 
+    def __repr__(self) -> str:
+        verdict = "feasible" if self.feasible else "infeasible: " + ", ".join(
+            f"{v.rule} {v.equation}" for v in self.violations)
+        return (f"DesignReport({verdict}; objects {_um(self.side_min)}–{_um(self.side_max)}, "
+                f"F_grasping ≥ {uN(self.grasp_force_min)}, R_d ≤ {_um(self.finger_radius_max)}"
+                f", H_d ≤ {_um(min(self.yield_limit_length, self.bending_limit_length))} "
+                f"(beam theory; (16) as printed: {_um(self.finger_length_max)}), "
+                f"root stress {self.root_stress_at_grasp / 1e9:.4g} GPa ({self.fibre_law}))")
+
+    def _repr_html_(self) -> str:
+        """The verdict and every limit as a table (notebooks)."""
+        rows = [(lim.rule, lim.equation, _shown(lim.value, lim.unit),
+                 "≤ " + _shown(lim.limit, lim.unit),
+                 ("ok" if lim.ok else "VIOLATED") if lim.binding
+                 else ("ok" if lim.ok else "exceeded") + " (as printed, not the verdict)")
+                for lim in self.limits]
+        rows += [(c.rule, c.equation, _shown(c.value, c.unit), "≤ " + _shown(c.limit, c.unit),
+                  "caution") for c in self.cautions if not c.ok]
+        verdict = "feasible" if self.feasible else "infeasible"
+        return html_block(html_table(rows, ("rule", "eq.", "value", "limit", ""),
+                                     caption=f"Design: {verdict}"))
+
     def to_json(self) -> dict[str, Any]:
         """The report with the public JSON keys (micrometres, micronewtons, degrees)."""
         um, uN = 1e6, 1e6
@@ -139,6 +162,12 @@ LINEAR_LAW_TOLERANCE = 0.01  # the linear law's bending error above which a caut
 
 def _um(x: float) -> str:
     return f"{x * 1e6:.4g} µm"
+
+
+def _shown(value: float, unit: str) -> str:
+    scale, shown = {"m": (1e6, " µm"), "Pa": (1e-9, " GPa"), "N": (1e6, " µN")}.get(
+        unit, (1.0, f" {unit}" if unit else ""))
+    return f"{value * scale:.4g}{shown}"
 
 
 def _limit(rule: str, equation: str, value: float, limit: float, unit: str, what: str,

@@ -16,6 +16,7 @@ from microdex.model.parts import (
     Task,
 )
 from microdex.model.pose import Pose
+from microdex.reprs import deg, html_block, html_table, svg_figure, um
 
 FINGER_COUNT = 3
 
@@ -45,3 +46,39 @@ class Scene:
     def substrate_pull_off(self) -> float:
         """Pull-off of the object's resting face from the substrate, eq. (14): f_ad * S."""
         return self.substrate.adhesion * self.body.face_area(self.body.resting_edge())
+
+    def _rows(self) -> list[tuple[str, str]]:
+        f, c, t = self.finger, self.contact, self.task
+        dx, dy = t.translation
+        grasp = "auto, eq. (2)" if t.grasp_force is None else f"{t.grasp_force * 1e6:.4g} µN"
+        return [
+            ("object", _body_text(self.body)),
+            ("fingers", f"R_d {um(f.radius)}, H_d {um(f.length)}, "
+                        f"E {f.young_modulus / 1e9:.4g} GPa, R_e {f.yield_strength / 1e9:.4g} GPa"),
+            ("contact", f"μ {c.friction:.3g}, finger pull-off {c.finger_pull_off * 1e6:.4g} µN"),
+            ("substrate", f"μ {self.substrate.friction:.3g}, "
+                          f"f_ad {self.substrate.adhesion / 1e3:.4g} kPa"),
+            ("task", f"rotate {deg(t.rotation)}, translate ({dx * 1e6:.4g}, {dy * 1e6:.4g}) µm, "
+                     + ("release" if t.release else "hold") + f", grasp force {grasp}"),
+            ("fibre law", self.model.fibre),
+        ]
+
+    def __repr__(self) -> str:
+        return "Scene(" + "; ".join(f"{k} {v}" for k, v in self._rows()) + ")"
+
+    def _repr_html_(self) -> str:
+        """A table of the scene and its object at rest on the substrate (notebooks)."""
+        outline = self.initial_pose.to_world(self.body.points)
+        x0, x1 = float(outline[:, 0].min()), float(outline[:, 0].max())
+        w = x1 - x0
+        floor = [(x0 - w / 2, self.substrate.level), (x1 + w / 2, self.substrate.level)]
+        figure = svg_figure(polygons=[(outline, "#555555")], paths=[(floor, "#999999")])
+        return html_block(html_table(self._rows(), caption="Scene"), figure)
+
+
+def _body_text(body: Body) -> str:
+    edges = body.edge_lengths
+    size = (um(float(edges[0])) if body.shape == "square" else
+            f"{len(edges)} edges {um(float(edges.min()))}–{um(float(edges.max()))}")
+    material = f" {body.material}" if body.material else ""
+    return f"{body.shape} {size} × {um(body.thickness)} thick{material}"

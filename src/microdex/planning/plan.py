@@ -20,8 +20,9 @@ from microdex.io.plan_file import (
     load_plan_file,
 )
 from microdex.io.scene_file import scene_to_dict
-from microdex.model import Scene, Task
+from microdex.model import Pose, Scene, Task
 from microdex.planning.checks import Check
+from microdex.reprs import FINGER_COLOURS, OBJECT_COLOUR, deg, html_block, html_table, svg_figure
 
 Array = NDArray[np.float64]
 
@@ -83,6 +84,35 @@ class Plan:
         b = self.samples.base[sel]
         return {f"finger{i + 1}": {"x_um": float(np.ptp(b[:, i, 0]) * 1e6),
                                    "y_um": float(np.ptp(b[:, i, 1]) * 1e6)} for i in range(3)}
+
+    def __repr__(self) -> str:
+        dx, dy = self.task.translation
+        failed = [c.rule for c in self.checks if not c.ok]
+        checks = "all checks ok" if not failed else "failed: " + ", ".join(failed)
+        return (f"Plan(rotate {deg(self.task.rotation)}, translate ({dx * 1e6:.4g}, "
+                f"{dy * 1e6:.4g}) µm; {len(self.phases)} phases, "
+                f"{len(self.gait.get('regrasps', []))} regrasps; {self.execution_time_s:.3g} s "
+                f"(≥ {self.execution_time_lower_bound_s:.3g} s); {len(self.checks)} checks, "
+                f"{checks}; {len(self.samples.t)} samples)")
+
+    def _repr_html_(self) -> str:
+        """Phases, checks and the finger base paths with the object at start and end."""
+        phases = html_table([(p.name, f"{p.t_start:.3f}", f"{p.t_end:.3f}",
+                              ", ".join(map(str, p.fingers)) or "-") for p in self.phases],
+                            ("phase", "t start (s)", "t end (s)", "fingers"),
+                            caption=f"Plan: {self.execution_time_s:.3g} s")
+        rows = []
+        for c in self.checks:
+            scale, unit = c.display()
+            rows.append((c.rule, c.equation, f"{c.value * scale:.4g}{unit}",
+                         f"{'≤' if c.upper else '≥'} {c.limit * scale:.4g}{unit}",
+                         "ok" if c.ok else "NO"))
+        checks = html_table(rows, ("rule", "eq.", "value", "limit", ""), caption="Checks")
+        pts = self.scene.body.points
+        outlines = [(Pose(*map(float, pose)).to_world(pts), OBJECT_COLOUR)
+                    for pose in (self.samples.object_pose[0], self.samples.object_pose[-1])]
+        bases = [(self.samples.base[:, i], FINGER_COLOURS[i]) for i in range(3)]
+        return html_block(phases, checks, svg_figure(outlines, bases))
 
     def to_json(self) -> dict[str, Any]:
         """The versioned plan file as a JSON-ready mapping."""

@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 from microdex.atomic import write_atomic
 from microdex.errors import InputError
 from microdex.model import FINGER_COUNT, Pose
+from microdex.reprs import FINGER_COLOURS, OBJECT_COLOUR, html_block, html_table, svg_figure
 
 FORMAT = "microdex.trace"
 VERSION = 1
@@ -150,6 +151,54 @@ class Trace:
             lines.append(f"  {e.t:9.4f} s  {e.kind:20s} {who:9s} {vals}")
         return "\n".join(lines)
 
+    def _outcome_text(self) -> str:
+        o = self.outcome
+        text = "success" if o.success else f"failure: {o.cause}"
+        if o.failure is not None:
+            text += f" at {o.failure.t:.4g} s"
+        return text
+
+    def _event_counts(self) -> list[tuple[str, int]]:
+        counts: dict[str, int] = {}
+        for e in self.events:
+            counts[e.kind] = counts.get(e.kind, 0) + 1
+        return sorted(counts.items(), key=lambda kv: -kv[1])
+
+    def __repr__(self) -> str:
+        p = self.outcome.final_pose
+        kinds = ", ".join(f"{k} {n}" for k, n in self._event_counts()[:4])
+        more = ", ..." if len(self._event_counts()) > 4 else ""
+        span = f"{self.t[0]:.3g}–{self.t[-1]:.3g} s" if len(self.t) else "no time"
+        return (f"Trace({self._outcome_text()}; final pose {_pose_text(p)}; "
+                f"{len(self.t)} samples over {span}; "
+                f"{len(self.events)} events ({kinds}{more}))")
+
+    def _repr_html_(self) -> str:
+        """The outcome, the events by kind and the tip and object paths (notebooks)."""
+        p = self.outcome.final_pose
+        rows = [("outcome", self._outcome_text()),
+                ("final pose", _pose_text(p)),
+                ("samples", f"{len(self.t)}"), ("events", f"{len(self.events)}")]
+        if self.outcome.pose_error is not None:
+            dx, dy, dth = self.outcome.pose_error
+            rows.append(("pose error", f"{math.hypot(dx, dy) * 1e6:.3f} µm, "
+                                       f"{math.degrees(dth):.3f}°"))
+        paths = [(self.obj_pose[:, :2], OBJECT_COLOUR)]
+        paths += [(self.tip[:, i], FINGER_COLOURS[i]) for i in range(FINGER_COUNT)]
+        return html_block(html_table(rows, caption="Trace"),
+                          html_table(self._event_counts(), ("event", "count"),
+                                     caption="Events"),
+                          svg_figure(paths=paths))
+
+    def to_pandas(self) -> Any:
+        """The samples as a pandas DataFrame, one row per sample, with the columns of
+        `samples.parquet` (SI units: s, m, rad, N). Needs pandas."""
+        try:
+            import pandas as pd
+        except ImportError as e:
+            raise ImportError("Trace.to_pandas needs pandas: pip install pandas") from e
+        return pd.DataFrame(self.columns())
+
     def columns(self) -> dict[str, NDArray[Any]]:
         """The samples as the named columns of `samples.parquet`."""
         cols: dict[str, NDArray[Any]] = {
@@ -194,6 +243,10 @@ class Trace:
         text = json.dumps(self.summary(), indent=2, allow_nan=False)
         write_atomic(d / SUMMARY, lambda p: Path(p).write_text(text, encoding="utf-8"))
         return d
+
+
+def _pose_text(p: Pose) -> str:
+    return f"x {p.x * 1e6:.3f} µm, y {p.y * 1e6:.3f} µm, θ {math.degrees(p.theta):.3f}°"
 
 
 _N = (1e6, " µN")
