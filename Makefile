@@ -3,21 +3,26 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-busy bench clean
+.PHONY: demo test test-busy bench docs clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev,dask,web,serial]'
+	$(BIN)/python -m pip install -q -e '.[dev,dask,web,serial,docs]'
 	touch $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/microdex demo
 
+# The suite includes tests/test_docs.py, which builds the documentation site with --strict.
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy src
 	$(BIN)/pytest
+
+# The documentation site (MkDocs, Material, mkdocstrings) into site/, warnings as errors.
+docs: $(STAMP)
+	$(BIN)/mkdocs build --strict
 
 # The test suite with both cores kept busy by two CPU-bound processes, as on a shared CI machine.
 test-busy: $(STAMP)
@@ -28,4 +33,4 @@ bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 clean:
-	rm -rf $(VENV) build src/*.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) build site src/*.egg-info .pytest_cache .mypy_cache .ruff_cache
