@@ -89,9 +89,10 @@ class Plan:
         dx, dy = self.task.translation
         failed = [c.rule for c in self.checks if not c.ok]
         checks = "all checks ok" if not failed else "failed: " + ", ".join(failed)
+        regrasps = len(self.gait.get("regrasps", []))
         return (f"Plan(rotate {deg(self.task.rotation)}, translate ({dx * 1e6:.4g}, "
                 f"{dy * 1e6:.4g}) µm; {len(self.phases)} phases, "
-                f"{len(self.gait.get('regrasps', []))} regrasps; {self.execution_time_s:.3g} s "
+                f"{regrasps} regrasp{'' if regrasps == 1 else 's'}; {self.execution_time_s:.3g} s "
                 f"(≥ {self.execution_time_lower_bound_s:.3g} s); {len(self.checks)} checks, "
                 f"{checks}; {len(self.samples.t)} samples)")
 

@@ -171,7 +171,8 @@ async function runDesign() {
   const st = $("design-status");
   st.textContent = d.feasible ? "all limits satisfied" : `${d.violations.length} violation(s)`;
   st.className = "outcome " + (d.feasible ? "success" : "failure");
-  const scale = (u) => (u === "m" ? [1e6, " µm"] : u === "N" ? [1e6, " µN"] : [1, u ? " " + u : ""]);
+  const scale = (u) => (u === "m" ? [1e6, " µm"] : u === "N" ? [1e6, " µN"] : u === "Pa" ? [1e-9, " GPa"]
+    : [1, u ? " " + u : ""]);
   fillTable($("design-limits"), ["rule", "eq.", "value", "limit", ""],
     d.limits.map((l) => { const [k, u] = scale(l.unit);
       return [l.rule, l.equation, fmt(l.value * k) + u, fmt(l.limit * k) + u, l.ok ? "ok" : "VIOLATED"]; }),
