@@ -33,6 +33,7 @@ plugins:
             separate_signature: true
             heading_level: 2
             filters: ["!^_"]
+            show_submodules: true  # a new module is in the reference by itself
 nav:
   - Home: index.md
   - Tutorial: tutorial.md

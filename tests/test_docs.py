@@ -77,5 +77,5 @@ def test_site_builds_strict_and_its_reference_covers_every_public_name(tmp_path:
             if (isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef)
                     and not node.name.startswith("_") and f"{name}.{node.name}" not in ids):
                 missing.append(f"{name}.{node.name}")
-    assert not missing, (f"not in the API reference: {missing[:20]} ({len(missing)}); add "
-                         "`::: MODULE` for a new module to its package's page in docs/api/")
+    assert not missing, (f"not in the API reference: {missing[:20]} ({len(missing)}); a new "
+                         "top-level package or module needs a page in docs/api/ and mkdocs.yml")
