@@ -16,7 +16,7 @@ import typer
 
 from microdex.errors import InputError, MicrodexError
 
-app = typer.Typer(no_args_is_help=True, add_completion=False,
+app = typer.Typer(no_args_is_help=True, add_completion=False, rich_markup_mode=None,
                   help="Dexterous in-hand micro-manipulation with compliant fingers.")
 
 F = TypeVar("F", bound=Callable[..., Any])

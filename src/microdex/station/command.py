@@ -7,15 +7,16 @@ import contextlib
 import signal
 import sys
 from pathlib import Path
-from typing import Annotated, Any, NoReturn
+from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
-import numpy as np
 import typer
 
 from microdex.errors import MicrodexError
 from microdex.station.errors import StationError
-from microdex.station.runlog import write_unstarted_fault
 from microdex.station.signals import StopSignals, describe_interrupt, exit_code, shielded
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def load_plan(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -144,6 +145,8 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
 def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> None:
     """The run log of a run that never started (a log that cannot be written is not
     what to report: the fault is)."""
+    from microdex.station.runlog import write_unstarted_fault
+
     with shielded(), contextlib.suppress(OSError):
         write_unstarted_fault(log, station, phase, message)
 

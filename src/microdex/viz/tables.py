@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 from rich.table import Table
 
-from microdex.design import DesignReport
-from microdex.planning import Plan
+if TYPE_CHECKING:
+    from microdex.design import DesignReport
+    from microdex.planning import Plan
 
 
 @dataclass(frozen=True)

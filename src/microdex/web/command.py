@@ -7,12 +7,12 @@ from typing import Annotated
 
 import typer
 
-from microdex.web.security import is_loopback, new_token
-
 
 def access(host: str, token: str) -> str | None:
     """The token the server will demand: the given one, a new one on any address but
     127.0.0.1 / ::1 / localhost (127.0.0.2 too), else None."""
+    from microdex.web.security import is_loopback, new_token
+
     if token:
         return token
     return None if is_loopback(host) else new_token()

@@ -1,0 +1,91 @@
+"""What `import microdex`, `microdex --help` and `microdex design` load (issue 15): asserted
+on the modules imported in a fresh process, never on wall-clock time."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+HEAVY = ("numpy", "scipy", "pint", "pyarrow", "pandas", "dask", "matplotlib", "fastapi",
+         "cv2", "numba", "rich", "typer")
+
+
+def loaded_after(code: str) -> set[str]:
+    """The modules in sys.modules after running `code` in a fresh interpreter."""
+    probe = code + "\nimport json, sys\nprint(json.dumps(sorted(sys.modules)))"
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         cwd=ROOT, env=env, timeout=120, check=True).stdout
+    return set(json.loads(out.splitlines()[-1]))
+
+
+def cli(*args: str) -> str:
+    """Run the command line in-process of a fresh interpreter: code that calls its app."""
+    return ("import sys\nfrom microdex.cli import app\nsys.argv = ['microdex', "
+            + ", ".join(repr(a) for a in args) + "]\ntry:\n    app()\nexcept SystemExit:\n"
+            "    pass")
+
+
+def tops(modules: set[str]) -> set[str]:
+    return {m.split(".")[0] for m in modules}
+
+
+def test_import_microdex_loads_no_heavy_package() -> None:
+    mods = loaded_after("import microdex")
+    assert tops(mods) & set(HEAVY) == set()
+    assert {m for m in mods if m.startswith("microdex")} == {"microdex", "microdex._lazy"}
+
+
+def test_names_still_resolve_on_first_use() -> None:
+    import microdex
+    from microdex import plan
+    from microdex.planning.assemble import plan as planner
+
+    assert plan is planner
+    assert set(microdex.__all__) <= set(dir(microdex))
+    for name in microdex.__all__:
+        assert getattr(microdex, name) is not None
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        microdex.nope  # noqa: B018
+
+
+def test_design_stays_the_function_after_its_submodule_is_imported() -> None:
+    mods = loaded_after("import microdex, microdex.design.rules\n"
+                        "from microdex.design.report import design\n"
+                        "assert microdex.design is design\n"
+                        "from microdex import design as d\nassert d is design")
+    assert "microdex.design.rules" in mods
+
+
+def test_campaign_is_the_callable_submodule() -> None:
+    mods = loaded_after("import microdex\nassert callable(microdex.campaign)\n"
+                        "assert microdex.campaign.__name__ == 'microdex.campaign'")
+    assert "microdex.campaign.run" not in mods  # loaded on the first call only
+
+
+def test_help_loads_no_command_implementation() -> None:
+    mods = loaded_after(cli("--help"))
+    assert tops(mods) & {"numpy", "scipy", "pint", "pyarrow", "dask", "matplotlib",
+                         "fastapi", "uvicorn", "cv2"} == set()
+    assert "rich.markdown" not in mods
+    assert {"microdex.planning", "microdex.sim", "microdex.campaign.run",
+            "microdex.station.executor", "microdex.web.app"} & mods == set()
+
+
+def test_design_loads_only_what_it_uses() -> None:
+    mods = loaded_after(cli("design", "examples/paper_design.toml"))
+    assert {"microdex.design.report", "microdex.io.scene_file", "microdex.viz.tables"} <= mods
+    unused = {m for m in mods if m.split(".")[:2] in (["microdex", "planning"],
+                                                      ["microdex", "sim"],
+                                                      ["microdex", "vision"],
+                                                      ["microdex", "calibration"])}
+    assert unused - {"microdex.calibration", "microdex.calibration.command"} == set()
+    assert {"microdex.campaign.run", "microdex.station.executor", "microdex.web.app"} \
+        & mods == set()
+    assert tops(mods) & {"pyarrow", "matplotlib", "fastapi", "uvicorn", "cv2"} == set()
