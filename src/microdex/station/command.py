@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
 import typer
 
-from microdex.errors import MicrodexError
+from microdex.errors import InputError, MicrodexError
 from microdex.station.errors import StationError
 from microdex.station.signals import StopSignals, describe_interrupt, exit_code, shielded
 
@@ -54,12 +54,17 @@ RealtimeOpt = Annotated[bool, typer.Option(
 
 SeedOpt = Annotated[int, typer.Option(
     "--seed", help="Seed of the simulated station's positioning errors.")]
+StreamOpt = Annotated[bool, typer.Option(
+    "--stream", help="On mcs2://: play the plan by the controller's trajectory stream "
+                     "(no host control loop; see docs/station.md).")]
+StreamRateOpt = Annotated[int, typer.Option(
+    "--stream-rate", help="Frames per second of --stream (1 to 560).")]
 
 
 def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = False,
         log: LogOpt = None, period: PeriodOpt = 0.01,
         calibration: CalibrationOpt = None, realtime: RealtimeOpt = False,
-        seed: SeedOpt = 0) -> None:
+        seed: SeedOpt = 0, stream: StreamOpt = False, stream_rate: StreamRateOpt = 500) -> None:
     """Execute a plan on a station; exit 1 on a run fault, 2 on bad input.
 
     SIGINT, SIGTERM, SIGHUP: every axis stopped, log completed, exit 130, 143, 129.
@@ -67,7 +72,7 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
     with StopSignals(until_exit=True) as signals:
         try:
             _execute(plan_path, station, dry_run, log, period, calibration, realtime, seed,
-                     signals)
+                     signals, stream_rate if stream else None)
         except KeyboardInterrupt as e:  # one that came after the station was closed
             typer.echo(f"error: {describe_interrupt(e)}", err=True)
             raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
@@ -76,7 +81,8 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
 
 
 def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, period: float,
-             calibration: Path | None, realtime: bool, seed: int, signals: StopSignals) -> None:
+             calibration: Path | None, realtime: bool, seed: int, signals: StopSignals,
+             stream_rate: int | None = None) -> None:
     """The work of `run`, under its signal handling."""
     from microdex.io.plan_file import is_full_plan, read_plan_document
     from microdex.station.clock import ManualClock
@@ -102,7 +108,11 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         except StationError as e:
             _log_unstarted(log, station, "connect", str(e))
             _fail(signals, e, 1)
-        ex = Executor(st, period=period, log_path=log)
+        if stream_rate is not None and not 1 <= stream_rate <= 560:
+            _fail(signals, InputError("--stream-rate", stream_rate, "must be 1 to 560 Hz"), 2)
+        ex = Executor(st, period=period, log_path=log,
+                      mode="feedforward" if stream_rate is None else "stream",
+                      stream_rate=stream_rate or 500)
         try:
             traj = ex.prepare(t, base)
         except MicrodexError as e:

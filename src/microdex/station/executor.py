@@ -66,13 +66,15 @@ class Executor:
     called at each tick (tests use it to inject faults); `on_measured(t, q)` receives the
     six measured actuator positions (m, station axis order) of each tick — the hook for a
     digital twin (convert with the calibration's `actuator_to_work`).
+    `mode` is the setpoint law of the host loop ("feedforward" or "position"), or "stream":
+    the MCS2 trajectory stream at `stream_rate` Hz, no host loop (see station.stream).
     """
 
     def __init__(self, station: Station, *, period: float = 0.01,
                  following_error: float = 20e-6, keepalive: float | None = None,
                  watchdog_timeout: float | None = None, log_path: Path | str | None = None,
                  preposition: bool = True, settle_timeout: float = 1.0,
-                 mode: str = "feedforward",
+                 mode: str = "feedforward", stream_rate: int = 500,
                  on_tick: Callable[[int, float], None] | None = None,
                  on_measured: Callable[[float, np.ndarray], None] | None = None) -> None:
         if not period > 0:
@@ -87,9 +89,10 @@ class Executor:
         self.watchdog_timeout = watchdog_timeout or (
             WATCHDOG_MANUAL if isinstance(station.clock, ManualClock) else max(0.25, 25 * period))
         self.log_path = Path(log_path) if log_path is not None else None
-        if mode not in ("feedforward", "position"):
-            raise StationError(f"streaming mode {mode!r} is not feedforward or position")
+        if mode not in ("feedforward", "position", "stream"):
+            raise StationError(f"streaming mode {mode!r} is not feedforward, position or stream")
         self.mode = mode
+        self.stream_rate = stream_rate
         self.preposition = preposition
         self.settle_timeout = settle_timeout
         self.on_tick = on_tick
@@ -110,7 +113,12 @@ class Executor:
         t, b = plan_arrays(plan, base)
         traj = to_actuator(self.station, t, b)
         validate(self.station, traj)
-        self._check_link()
+        if self.mode == "stream":  # the controller times the motion (station.stream)
+            from microdex.station.stream import stream_stage
+
+            stream_stage(self)
+        else:
+            self._check_link()
         return traj
 
     def emergency_stop(self, reason: str = "emergency stop") -> None:
@@ -134,6 +142,10 @@ class Executor:
         self._halt_reason, self._fault_time, self._stop = None, None, None
         self._link_times.clear()
         try:
+            if self.mode == "stream":
+                from microdex.station.stream import run_streamed
+
+                return run_streamed(self, traj, self.stream_rate)
             return self._run(traj)
         finally:
             self._log.close()

@@ -3,12 +3,18 @@
 Set commands (``:MOVE0 1000000``) have no reply; errors go to a queue read with
 ``:SYST:ERR:COUN?`` / ``:SYST:ERR?``. Positions are in pm, speed in pm/s, acceleration
 in pm/s². The channel state (``:CHAN<ch>:STAT?``) is a bit field.
+
+The trajectory stream (`stream_open` … `stream_close`, `stream_abort`) follows the guide's
+streaming functions (open with a trigger mode, frames of (channel, position) pairs at the
+STREAM_BASE_RATE, close, abort); its ASCII spelling ``:STR:RATE``, ``:STR:OPEN``,
+``:STR:FRAM``, ``:STR:CLOS``, ``:STR:ABOR``, ``:STR:STAT?`` and ``:STR:FREE?`` is assumed
+(docs/station.md), as the stored references give only the C library's form.
 """
 
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from microdex.model.parts import StageLimits
 from microdex.station.base import BaseStage
@@ -157,6 +163,40 @@ class Mcs2Stage(BaseStage):
 
     def _raw_reference(self, axis: int) -> None:
         self._send([f":CHAN{axis}:REF:OPT {REF_AUTO_ZERO}", f":REF{axis}"], [])
+
+    # -- trajectory stream ----------------------------------------------------------
+    def stream_open(self, rate: int) -> None:
+        """Set the stream rate (Hz) and open a directly triggered stream (mode 0)."""
+        self._send([f":STR:RATE {int(rate)}", ":STR:OPEN 0"], [])
+
+    def stream_frames(self, frames: Sequence[Mapping[int, float]]) -> None:
+        """Send frames (channel → position, m) in one write; each position is checked
+        against the soft limits before any is sent."""
+        lines = [":STR:FRAM " + ",".join(f"{ch},{round(self._check_target(ch, p) * 1e12)}"
+                                         for ch, p in sorted(f.items())) for f in frames]
+        if lines:
+            self._send(lines, [])
+
+    def stream_status(self, axes: Sequence[int]) -> tuple[int, int, dict[int, Reading]]:
+        """(stream state: 0 idle, 1 armed, 2 running; free buffer frames; readings of
+        `axes`) in one round trip."""
+        chans = [self._check_axis(a) for a in axes]
+        replies = self._send([], [":STR:STAT?", ":STR:FREE?", *self._queries(chans)])
+        state = self._int(replies[0], "the stream state (:STR:STAT?)")
+        free = self._int(replies[1], "the free stream buffer (:STR:FREE?)")
+        return state, free, self._parse(chans, replies[2:])
+
+    def stream_close(self) -> None:
+        """No more frames: the stream ends after the last one."""
+        self._send([":STR:CLOS"], [])
+
+    def stream_abort(self) -> None:
+        """Abort the stream (every channel stops at once); preempts a stuck exchange. An
+        error it queues (no stream left to abort) is drained: the stop that follows must
+        not report it."""
+        count = self.link.urgent([":STR:ABOR", ":SYST:ERR:COUN?"], 1)[0]
+        if self._int(count, "the error count (:SYST:ERR:COUN?)"):
+            self._drain_errors()
 
     def close(self) -> None:
         """Close the link."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -263,6 +264,41 @@ class SimController:
             c.t_settled = c.t_end + self.settle_time
             c.motion_end = c.t_end
             c.ref_pending = False
+
+    def follow(self, ch: int, times: Sequence[float], targets: Sequence[float]) -> None:
+        """Streamed motion: reach each of `targets` (sensor frame, m) at `times` (s,
+        ascending), at constant speed in between (a trajectory stream's linear
+        interpolation), and rest at the last one. Appends to the points still to play; a
+        point already due is reached 1 µs after the one before."""
+        with self._lock:
+            now = self._command()
+            c = self._ch(ch)
+            lo, hi = self.physical_range
+            phys = [x - c.sensor_offset for x in targets]
+            if not all(math.isfinite(p) and lo <= p <= hi for p in phys):
+                raise ControllerRefused("range", f"streamed target outside channel {ch}'s travel")
+            c.target = float(targets[-1])
+            c.holding = True
+            if c.stalled:
+                return
+            kept = tuple(s for s in c.segments if s.t1 > now)
+            if kept and c.t_end < times[0]:  # streamed points still to play: append
+                t_prev, p_prev = c.t_end, c.rest
+            else:  # from where the channel is now (ending any move under way)
+                kept, t_prev, p_prev = (), now, evaluate(c.segments, c.rest, now)[0]
+            pieces = []
+            for t_given, p in zip(times, phys, strict=True):
+                t = max(t_given, t_prev + 1e-6)  # a point already due: as soon as possible
+                pieces.append(Segment(t_prev, p_prev, (p - p_prev) / (t - t_prev), 0.0, t - t_prev))
+                t_prev, p_prev = t, p
+            c.segments = kept + tuple(pieces)
+            c.rest = p_prev
+            c.failed = c.ref_pending = c.end_pending = False
+            c.t_end = c.motion_end = t_prev
+            c.t_settled = t_prev + self.settle_time
+            c.e0 = self._offset(c, now)
+            c.e_target = self._repeatability_error(c, c.target)
+            c.t_cmd = now
 
     def reference(self, ch: int) -> None:
         """Drive to the reference mark; there the position becomes 0 (auto-zero)."""

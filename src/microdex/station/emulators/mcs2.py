@@ -1,21 +1,24 @@
-"""Emulator of a SmarAct MCS2 SCPI-like ASCII interface over loopback TCP."""
+"""Emulator of a SmarAct MCS2 SCPI-like ASCII interface over loopback TCP, with the
+trajectory stream of `mcs2_stream`."""
 
 from __future__ import annotations
 
 import re
 
 from microdex.station import mcs2 as bits
+from microdex.station.emulators import mcs2_stream as stream
 from microdex.station.emulators.server import LineServer
 from microdex.station.physics import ControllerRefused, SimController
 
 LONG_FORMS = {"CHANNEL": "CHAN", "POSITION": "POS", "STATE": "STAT", "VELOCITY": "VEL",
               "ACCELERATION": "ACC", "REFERENCE": "REF", "SYSTEM": "SYST", "ERROR": "ERR",
               "COUNT": "COUN", "TARGET": "TARG", "DEVICE": "DEV", "OPTIONS": "OPT",
-              "MMODE": "MMOD"}
+              "MMODE": "MMOD", "STREAM": "STR", "FRAME": "FRAM", "CLOSE": "CLOS",
+              "ABORT": "ABOR"}
 ERRORS = {-100: "Command error", -102: "Syntax error", -104: "Data type error",
           -108: "Parameter not allowed", -109: "Missing parameter", -113: "Undefined header",
           -200: "Execution error", -222: "Data out of range", -350: "Queue overflow",
-          34: "Invalid channel index"}
+          34: "Invalid channel index", **stream.STREAM_ERRORS}
 _CHAN = re.compile(r"^:?CHAN(\d+):(.+)$")
 _NUM = re.compile(r"^(MOVE|STOP|REF)(\d+)$")
 _INT = re.compile(r"^[+-]?\d+$")
@@ -44,10 +47,12 @@ class Mcs2Emulator(LineServer):
         self._mmod = [0] * self.controller.n_channels
         self._ref_opt = [0] * self.controller.n_channels
         self._hold = [60000] * self.controller.n_channels
+        self.stream = stream.StreamPlayer(self.controller, self._error)
 
     def on_disconnect(self) -> None:
-        """Host link lost: stop all channels."""
+        """Host link lost: stop all channels (and discard a stream)."""
         self.controller.stop_all()
+        self.stream.link_lost(self.controller.clock.now())
 
     def _error(self, code: int) -> list[str]:
         if len(self.errors) >= 32:
@@ -67,6 +72,8 @@ class Mcs2Emulator(LineServer):
     def _one(self, cmd: str) -> list[str]:
         self.controller.touch()
         head, _, arg = cmd.partition(" ")
+        self.stream.poll(self.controller.clock.now(), flush=not head.upper().endswith("FRAM")
+                         and not head.upper().endswith("FRAME"))
         head = ":".join(_short(p) for p in head.upper().lstrip(":").split(":"))
         arg = arg.strip()
         if head in ("*IDN?",):
@@ -81,6 +88,8 @@ class Mcs2Emulator(LineServer):
                 return ['0,"No error"']
             code = self.errors.pop(0)
             return [f'{code},"{ERRORS.get(code, "Error")}"']
+        if head.startswith("STR:"):
+            return self._stream(head[4:], arg)
         if head == "DEV:NOCH?":
             return [str(self.controller.n_channels)]
         if head == "DEV:SNUM?":
@@ -93,6 +102,29 @@ class Mcs2Emulator(LineServer):
             return self._channel(int(m.group(1)), m.group(2), arg)
         return self._error(-113)
 
+    def _stream(self, prop: str, arg: str) -> list[str]:
+        """The `:STR:` commands (see `mcs2_stream`)."""
+        player, now = self.stream, self.controller.clock.now()
+        queries = {"STAT?": lambda: player.state, "FREE?": lambda: player.free(now),
+                   "RATE?": lambda: player.rate}
+        if prop in queries:
+            return self._error(-108) if arg else [str(queries[prop]())]
+        if prop == "FRAM":
+            player.frame(now, arg)
+        elif prop in ("RATE", "OPEN"):
+            if prop == "RATE" and not arg:
+                return self._error(-109)
+            if arg and not _INT.match(arg):
+                return self._error(-104)
+            (player.set_rate if prop == "RATE" else player.open)(int(arg or 0))
+        elif prop in ("CLOS", "ABOR"):
+            if arg:
+                return self._error(-108)
+            (player.close if prop == "CLOS" else player.abort)(now)
+        else:
+            return self._error(-113)
+        return []
+
     def _check_channel(self, ch: int) -> bool:
         return 0 <= ch < self.controller.n_channels
 
@@ -100,6 +132,11 @@ class Mcs2Emulator(LineServer):
         ctrl = self.controller
         if not self._check_channel(ch):
             return self._error(34)
+        if self.stream.state != stream.IDLE:
+            if verb != "STOP":
+                return self._error(stream.BUSY_STREAMING)
+            self.stream.abort(ctrl.clock.now())  # assumed: a stop ends the stream
+
         try:
             if verb == "MOVE":
                 if not arg:

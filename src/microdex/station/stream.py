@@ -1,0 +1,179 @@
+"""Execution by the MCS2 trajectory stream: the controller plays the plan's positions from
+its own buffer at a fixed rate, so no host-side control loop times the motion.
+
+The plan is sampled at the stream rate (default 500 Hz; at most 560 Hz for six channels)
+into frames, the buffer (1024 frames, 2 s at 500 Hz) is filled, and the host then only
+polls every `POLL` s: it tops the buffer up, reads every axis and checks statuses and the
+following error against the frame being played (known from the buffer's fill level, not
+from a host clock). Safety does not depend on the host: a buffer underflow (the host fell
+silent) or a dropped link stops every channel in the controller. On any fault, signal or
+exception the host aborts the stream and stops every axis, completes the run log and
+raises `ExecutionFault`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+
+from microdex.station.errors import ConnectionLost, MotionFault, StationError
+from microdex.station.interfaces import Reading
+from microdex.station.results import ExecutionFault, ExecutionResult
+from microdex.station.signals import describe_interrupt, shielded, signal_name
+from microdex.station.trajectory import ActuatorTrajectory
+
+if TYPE_CHECKING:
+    from microdex.station.executor import Executor
+
+DEFAULT_RATE = 500
+"""Stream rate (Hz) of `microdex run --stream`."""
+MAX_RATE = 560
+"""Highest stream rate (Hz) of the MCS2 for six channels."""
+BUFFER_FRAMES = 1024
+"""Frames the MCS2 buffers."""
+POLL = 0.05
+"""Host poll interval (s): buffer top-up and fault checks, 25 frames at 500 Hz."""
+END_MARGIN = 5.0
+"""Seconds beyond the plan's duration after which a stream that has not ended is a fault."""
+
+
+class StreamStage(Protocol):
+    """A stage that plays trajectory streams (Mcs2Stage)."""
+
+    name: str
+
+    def stream_open(self, rate: int) -> None: ...
+    def stream_frames(self, frames: list[dict[int, float]]) -> None: ...
+    def stream_status(self, axes: list[int]) -> tuple[int, int, dict[int, Reading]]: ...
+    def stream_close(self) -> None: ...
+    def stream_abort(self) -> None: ...
+
+
+def stream_stage(ex: Executor) -> StreamStage:
+    """The one stage of the station, if it streams; StationError otherwise."""
+    stages = ex.station.stages
+    if len(stages) != 1 or not hasattr(stages[0], "stream_open"):
+        raise StationError(f"{ex.station.name}: the trajectory stream needs every axis on "
+                           "one MCS2 controller (mcs2://HOST:PORT)")
+    return stages[0]  # type: ignore[return-value]
+
+
+def frames_of(traj: ActuatorTrajectory, rate: int) -> np.ndarray:
+    """The plan sampled at `rate`: (n, 6), the last sample on the plan's end."""
+    n = math.ceil(traj.duration * rate - 1e-9) + 1
+    return traj.at(np.minimum(traj.t[0] + np.arange(n) / rate, traj.t[-1]))
+
+
+def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> ExecutionResult:
+    """Execute `traj` by the trajectory stream at `rate` Hz (see module docstring)."""
+    if not 1 <= rate <= MAX_RATE:
+        raise StationError(f"stream rate {rate!r} Hz must be between 1 and {MAX_RATE}")
+    stage = stream_stage(ex)
+    clock, log = ex.station.clock, ex._log
+    chans = [a.channel for a in ex.station.axes]
+    frames = frames_of(traj, rate)
+    n = len(frames)
+    steps = np.vstack([np.zeros((1, 6)), np.abs(np.diff(frames, axis=0))])
+    errors: list[np.ndarray] = []
+    intervals: list[float] = []
+    fault: str | None = None
+    opened, sent, polls = False, 0, 0
+    c_start = clock.now()
+    ex._log_header(traj)
+    log.write("event", t=c_start, kind="stream", rate_hz=rate, frames=n)
+
+    def send(count: int) -> None:
+        nonlocal sent
+        chunk = frames[sent:sent + count]
+        stage.stream_frames([dict(zip(chans, map(float, f), strict=True)) for f in chunk])
+        sent += len(chunk)
+        if sent == n:
+            stage.stream_close()
+
+    try:
+        ex._check_ready()
+        if ex.preposition:
+            log.write("event", t=clock.now(), kind="preposition", target=traj.q[0])
+            ex._preposition(traj)
+        stage.stream_open(rate)
+        opened = True
+        send(min(n, BUFFER_FRAMES))
+        deadline = clock.now() + traj.duration + END_MARGIN
+        last = clock.now()
+        for polls in range(1, 10_000_000):
+            clock.sleep(POLL)
+            now = clock.now()
+            intervals.append(now - last)
+            last = now
+            if ex.on_tick is not None:
+                ex.on_tick(polls, now)
+            if ex._halt_reason is not None:  # an emergency stop from another thread
+                raise StationError(ex._halt_reason)
+            state, free, readings = stage.stream_status(chans)
+            measured = check_readings(ex, readings, chans)
+            playing = min(max(sent - (BUFFER_FRAMES - free), 0), n - 1)
+            err = measured - frames[playing]
+            errors.append(err)
+            log.write("measured", t=now, k=playing, q=measured, state=state, free=free)
+            if ex.on_measured is not None:
+                ex.on_measured(now, measured.copy())
+            worst = int(np.argmax(np.abs(err) - steps[playing]))
+            if abs(err[worst]) > ex.following_error + steps[playing][worst]:
+                raise MotionFault(f"{ex.station.axes[worst].label}: following error "
+                                  f"{abs(err[worst]) * 1e6:.2f} um exceeds "
+                                  f"{ex.following_error * 1e6:.2f} um at frame {playing}")
+            if sent < n and free > 0:
+                send(min(free, n - sent))
+            elif sent == n and state == 0:
+                break
+            if state == 0 and sent < n:
+                raise StationError(f"{stage.name}: the stream ended before its last frame")
+            if now > deadline:
+                raise StationError(f"{stage.name}: stream still playing {END_MARGIN} s after "
+                                   "the plan's end")
+        opened = False
+        final = ex._settle(ex._groups())
+        log.write("measured", t=clock.now(), k=n, final=True, q=final)
+    except KeyboardInterrupt as e:  # Ctrl-C, or a stop signal (microdex.station.signals)
+        fault = describe_interrupt(e)
+    except ConnectionLost as e:
+        fault = f"lost connection: {e}"
+    except StationError as e:
+        fault = str(e)
+    except Exception as e:  # any other failure must still stop the axes
+        fault = f"unexpected {type(e).__name__}: {e}"
+    with shielded() as signals:  # later signals wait for the stop and the log
+        if fault is None and signals is not None and signals.first is not None:
+            fault = f"interrupted by {signal_name(signals.first)}"
+        stop = None
+        if fault is not None:
+            log.write("event", sync=True, t=clock.now(), kind="fault", message=fault)
+            if opened:
+                with contextlib.suppress(StationError):
+                    stage.stream_abort()
+            stop = ex._halt(fault)
+        result = ex._result(traj, errors, intervals, polls, clock.now() - c_start, fault, stop)
+        result.extras.update(stream_rate_hz=rate, frames=n, frames_sent=sent)
+        log.write("final", sync=True, t=clock.now(), status=result.status, error=fault,
+                  ticks=polls, frames_sent=sent,
+                  tracking={a.axis: {"rms_m": a.rms, "max_m": a.max} for a in result.tracking},
+                  stop=None if stop is None else {"reason": stop.reason,
+                                                  "fault_time": stop.fault_time,
+                                                  "latency_s": stop.latency,
+                                                  "real_latency_s": stop.real_latency},
+                  signals=[] if signals is None else signals.names())
+        if fault is not None:
+            raise ExecutionFault(fault, result)
+    return result
+
+
+def check_readings(ex: Executor, readings: dict[int, Reading], chans: list[int]) -> np.ndarray:
+    """Positions (6,) in station axis order; MotionFault on a faulted axis."""
+    for ax, ch in zip(ex.station.axes, chans, strict=True):
+        if readings[ch].status.fault:
+            raise MotionFault(f"{ax.label} ({ax.stage.name} channel {ch}): "
+                              f"{readings[ch].status.fault}")
+    return np.array([readings[ch].position for ch in chans])

@@ -1,0 +1,198 @@
+"""The MCS2 trajectory stream (issue 15): a plan streamed to the emulator at 500 Hz tracks
+the plan; a buffer underflow, a dropped link and a signal stop every axis."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from station_contract import smooth_plan
+from test_station_command import invoke, write_plan
+
+from microdex.station import (
+    ExecutionFault,
+    Executor,
+    Fault,
+    ManualClock,
+    Mcs2Stage,
+    SimController,
+    Station,
+    StationError,
+    TcpTransport,
+    read_log,
+)
+from microdex.station.emulators import Mcs2Emulator
+from microdex.station.emulators import mcs2_stream as ms
+from microdex.station.stream import POLL
+
+RATE = 500
+
+
+class Rig:
+    """A referenced six-channel MCS2 emulator on a manual clock, and a station on it."""
+
+    def __init__(self, seed: int = 3) -> None:
+        self.clock = ManualClock()
+        self.ctrl = SimController(6, clock=self.clock, seed=seed, referenced=True)
+        self.emu = Mcs2Emulator(self.ctrl).start()
+        self.stage = Mcs2Stage(TcpTransport(self.emu.host, self.emu.port), clock=self.clock)
+        self.station = Station([(self.stage, c) for c in range(6)], name="mcs2-emulator")
+
+    def executor(self, on_tick: Callable[[int, float], None] | None = None,
+                 log: Path | None = None) -> Executor:
+        return Executor(self.station, mode="stream", stream_rate=RATE, on_tick=on_tick,
+                        log_path=log)
+
+    def stopped(self) -> bool:
+        return all(not self.ctrl.state(c).moving and self.ctrl.physical_velocity(c) == 0.0
+                   for c in range(6))
+
+    def close(self) -> None:
+        self.stage.close()
+        self.emu.stop()
+
+
+@pytest.fixture
+def rig() -> Rig:
+    r = Rig()
+    yield r
+    r.close()
+
+
+def test_plan_streamed_at_500_hz_tracks_the_plan(rig: Rig, tmp_path: Path) -> None:
+    t, base = smooth_plan(3.0, 301, amplitude=150e-6)  # 1501 frames: more than the buffer
+    samples: list[tuple[float, np.ndarray]] = []
+
+    def sample(_k: int, now: float) -> None:
+        if rig.emu.stream.started_at is not None and rig.emu.stream.state == ms.RUNNING:
+            samples.append((now - rig.emu.stream.started_at,
+                            np.array([rig.ctrl.position(c) for c in range(6)])))
+
+    ex = rig.executor(sample, tmp_path / "run.jsonl")
+    traj = ex.prepare(t, base)
+    result = ex.run(traj)
+    assert result.status == "completed"
+    assert result.extras["frames"] == result.extras["frames_sent"] == 1501
+    assert len(samples) > 40
+    tol = ms.tracking_tolerance(rig.stage.limits, RATE)
+    worst = 0.0
+    for since_start, pos in samples:  # frame i is reached (i + 1) / rate after the start
+        expected = traj.at(t[0] + since_start - 1 / RATE)[0]
+        worst = max(worst, float(np.abs(pos - expected).max()))
+    assert worst <= tol, (worst, tol)
+    assert np.ptp(traj.q, axis=0).max() > 30 * tol  # the axes really travelled
+    end = np.array([rig.ctrl.position(c) for c in range(6)])
+    assert np.abs(end - traj.q[-1]).max() <= 5 * rig.stage.limits.sigma + 1e-9
+    assert rig.emu.stream.events[-1][1] == "stream finished"
+    assert read_log(tmp_path / "run.jsonl")[-1]["status"] == "completed"
+
+
+def test_buffer_underflow_stops_every_axis(rig: Rig) -> None:
+    t, base = smooth_plan(4.0, 401, amplitude=150e-6)  # 2001 frames; the buffer holds 1024
+
+    def stall(k: int, _now: float) -> None:
+        if k == 3:
+            rig.clock.advance(3.0)  # the host falls silent for 3 s: the buffer runs dry
+
+    ex = rig.executor(stall)
+    traj = ex.prepare(t, base)
+    with pytest.raises(ExecutionFault, match="Buffer underflow") as fault:
+        ex.run(traj)
+    sent = fault.value.result.extras["frames_sent"]
+    assert ms.BUFFER_FRAMES <= sent < 2001
+    started = rig.emu.stream.started_at
+    assert started is not None
+    dry = started + sent / RATE  # when the last frame sent was reached
+    assert rig.stopped()
+    when, _ = next(e for e in rig.emu.stream.events if "underflow" in e[1])
+    assert dry < when <= dry + 3.0 + POLL
+    # every axis rests where the last buffered frame put it, short of the plan's end
+    last = traj.at(t[0] + (sent - 1) / RATE)[0]
+    pos = np.array([rig.ctrl.position(c) for c in range(6)])
+    assert np.abs(pos - last).max() <= ms.tracking_tolerance(rig.stage.limits, RATE)
+    assert np.abs(pos - traj.q[-1]).max() > 50e-6
+    rig.clock.advance(1.0)
+    assert np.array_equal(pos, [rig.ctrl.position(c) for c in range(6)])
+
+
+def test_dropped_link_stops_every_axis(rig: Rig) -> None:
+    t, base = smooth_plan(3.0, 301, amplitude=150e-6)
+    ex = rig.executor()
+    traj = ex.prepare(t, base)
+    cut: list[float] = []
+
+    def drop(k: int, now: float) -> None:
+        if k == 10:
+            cut.append(now)
+            rig.ctrl.inject(Fault("disconnect", at=now))
+
+    ex.on_tick = drop
+    with pytest.raises(ExecutionFault, match="lost connection"):
+        ex.run(traj)
+    assert rig.stopped()
+    stops = [t for c in range(6) for t, why in rig.ctrl.history(c) if why == "stop"]
+    assert len(stops) >= 6 and min(stops) - cut[0] <= POLL
+    assert np.abs(np.array([rig.ctrl.position(c) for c in range(6)]) - traj.q[-1]).max() > 50e-6
+
+
+def test_signal_aborts_the_stream_and_stops_every_axis(rig: Rig) -> None:
+    t, base = smooth_plan(3.0, 301, amplitude=150e-6)
+
+    def interrupt(k: int, _now: float) -> None:
+        if k == 8:
+            raise KeyboardInterrupt
+
+    ex = rig.executor(interrupt)
+    with pytest.raises(ExecutionFault):
+        ex.run(ex.prepare(t, base))
+    assert rig.stopped()
+    assert any("aborted" in why for _, why in rig.emu.stream.events)
+    assert rig.emu.stream.state == ms.IDLE
+
+
+def test_stream_needs_an_mcs2_station() -> None:
+    from microdex.station import station_from_url
+
+    st = station_from_url("sim", clock=ManualClock())
+    with pytest.raises(StationError, match="one MCS2 controller"):
+        Executor(st, mode="stream").prepare(*smooth_plan(0.2, 21))
+
+
+def test_emulator_refuses_bad_stream_commands() -> None:
+    ctrl = SimController(6, clock=ManualClock(), referenced=True)
+    emu = Mcs2Emulator(ctrl)
+    emu.handle(":STR:RATE 561")
+    assert emu.errors == [ms.INVALID_STREAM_CONFIGURATION]
+    emu.handle(":STR:FRAM 0,0")
+    assert emu.errors[-1] == ms.INVALID_STREAM_HANDLE
+    emu.handle(":STR:OPEN 0")
+    emu.handle(":STR:FRAM 0,1000,1,2000")
+    assert emu.handle(":STR:FREE?") == [str(ms.BUFFER_FRAMES - 1)]
+    emu.handle(":MOVE0 5")
+    assert emu.errors[-1] == ms.BUSY_STREAMING
+    emu.handle(":STR:FRAM 1,0,0,0")  # channels out of order: the stream stops
+    assert emu.errors[-1] == ms.INVALID_FRAME_SIZE
+    assert emu.handle(":STR:STAT?") == [str(ms.IDLE)]
+    emu.handle(":STR:OPEN 0")
+    for i in range(ms.BUFFER_FRAMES + 1):  # never started (no close): the buffer fills
+        emu.handle(f":STREAM:FRAME 0,{i}")
+        if i < ms.PREFILL - 1:
+            assert emu.handle(":STR:STAT?") == [str(ms.ARMED)]
+    assert emu.errors[-1] == ms.BUFFER_OVERFLOW
+    assert not any(ctrl.state(c).moving for c in range(6))
+
+
+def test_cli_streams_a_plan_to_the_emulator(tmp_path: Path) -> None:
+    plan = write_plan(tmp_path / "plan.json", *smooth_plan(0.5, 51, amplitude=20e-6))
+    ctrl = SimController(6, referenced=True, seed=5)  # real clock, like the CLI
+    with Mcs2Emulator(ctrl) as emu:
+        code, out, err = invoke(str(plan), "--station", f"mcs2://127.0.0.1:{emu.port}",
+                                "--stream", "--log", str(tmp_path / "run.jsonl"))
+    assert code == 0, (out, err)
+    assert out.count("tracking RMS") == 6
+    records = read_log(tmp_path / "run.jsonl")
+    assert records[-1]["status"] == "completed" and records[-1]["frames_sent"] == 251
+    code, _, err = invoke(str(plan), "--stream", "--stream-rate", "900")
+    assert code == 2 and "--stream-rate" in err
