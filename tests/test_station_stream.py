@@ -3,7 +3,12 @@ the plan; a buffer underflow, a dropped link and a signal stop every axis."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +60,7 @@ class Rig:
 
 
 @pytest.fixture
-def rig() -> Rig:
+def rig() -> Iterator[Rig]:
     r = Rig()
     yield r
     r.close()
@@ -196,3 +201,36 @@ def test_cli_streams_a_plan_to_the_emulator(tmp_path: Path) -> None:
     assert records[-1]["status"] == "completed" and records[-1]["frames_sent"] == 251
     code, _, err = invoke(str(plan), "--stream", "--stream-rate", "900")
     assert code == 2 and "--stream-rate" in err
+    code, _, err = invoke(str(plan), "--stream")  # on the simulated station
+    assert code == 2 and "one MCS2 controller" in err
+
+
+def test_sigterm_mid_stream_stops_every_axis(tmp_path: Path) -> None:
+    plan = write_plan(tmp_path / "plan.json", *smooth_plan(4.0, 401, amplitude=300e-6))
+    log = tmp_path / "run.jsonl"
+    ctrl = SimController(6, referenced=True, seed=7)  # real clock: the CLI's process
+    with Mcs2Emulator(ctrl) as emu:
+        proc = subprocess.Popen([sys.executable, "-c", "from microdex.cli import app; app()",
+                                 "run", str(plan), "--station", f"mcs2://127.0.0.1:{emu.port}",
+                                 "--stream", "--log", str(log)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            deadline = time.monotonic() + 120.0
+            while emu.stream.state != ms.RUNNING or emu.stream.played(ctrl.clock.now()) < 100:
+                assert proc.poll() is None, proc.communicate()
+                assert time.monotonic() < deadline, "the stream never started"
+                time.sleep(0.005)
+            t_signal = ctrl.clock.now()
+            os.kill(proc.pid, signal.SIGTERM)
+            _, err = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    assert proc.returncode == 143, err
+    assert not any(ctrl.state(c).moving for c in range(6))
+    assert all(any(why == "stop" and t >= t_signal for t, why in ctrl.history(c))
+               for c in range(6))
+    assert any("aborted" in why for _, why in emu.stream.events)
+    records = read_log(log)
+    assert records[-1]["status"] == "fault" and "SIGTERM" in records[-1]["error"]
