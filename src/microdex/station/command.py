@@ -88,10 +88,13 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
     from microdex.station.clock import ManualClock
     from microdex.station.executor import ExecutionFault, Executor
     from microdex.station.station import station_from_url
+    from microdex.station.stream import MAX_RATE
 
     st = None
     started = False
     try:
+        if stream_rate is not None and not 1 <= stream_rate <= MAX_RATE:
+            raise InputError("--stream-rate", stream_rate, f"must be 1 to {MAX_RATE} Hz")
         doc = read_plan_document(plan_path)  # read once: checked here, replayed by the twin
         t, base = _plan_arrays(doc)
         cal = None
@@ -108,8 +111,6 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         except StationError as e:
             _log_unstarted(log, station, "connect", str(e))
             _fail(signals, e, 1)
-        if stream_rate is not None and not 1 <= stream_rate <= 560:
-            _fail(signals, InputError("--stream-rate", stream_rate, "must be 1 to 560 Hz"), 2)
         ex = Executor(st, period=period, log_path=log,
                       mode="feedforward" if stream_rate is None else "stream",
                       stream_rate=stream_rate or 500)

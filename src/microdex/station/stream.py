@@ -28,8 +28,6 @@ from microdex.station.trajectory import ActuatorTrajectory
 if TYPE_CHECKING:
     from microdex.station.executor import Executor
 
-DEFAULT_RATE = 500
-"""Stream rate (Hz) of `microdex run --stream`."""
 MAX_RATE = 560
 """Highest stream rate (Hz) of the MCS2 for six channels."""
 BUFFER_FRAMES = 1024
