@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -35,12 +36,19 @@ def env_for(src: Path) -> dict[str, str]:
     return {**env, "PYTHONPATH": str(src)}
 
 
-def once(src: Path, args: list[str]) -> float:
-    """Wall time (s) of one whole process."""
-    t0 = time.perf_counter()
+def cpu() -> float:
+    """CPU time (user + system, s) of the finished child processes so far."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def once(src: Path, args: list[str]) -> tuple[float, float]:
+    """Wall and CPU time (s) of one whole process: the CPU time is what a busy host
+    does not inflate (it waits for a core without counting)."""
+    t0, c0 = time.perf_counter(), cpu()
     subprocess.run([sys.executable, *args], cwd=ROOT, env=env_for(src), check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, cpu() - c0
 
 
 def offenders(src: Path, args: list[str], top: int) -> list[tuple[float, str]]:
@@ -71,12 +79,13 @@ def main() -> None:
     for case, args in CASES.items():
         for src in srcs.values():
             once(src, args)  # writes and warms the bytecode caches
-        times: dict[str, list[float]] = {k: [] for k in srcs}
+        times: dict[str, list[tuple[float, float]]] = {k: [] for k in srcs}
         for _ in range(a.runs):
             for k, src in srcs.items():
                 times[k].append(once(src, args))
-        med = {k: statistics.median(v) for k, v in times.items()}
-        line = f"{case:44s} {med['this'] * 1e3:7.0f} ms"
+        med = {k: statistics.median(w for w, _ in v) for k, v in times.items()}
+        line = (f"{case:44s} {med['this'] * 1e3:7.0f} ms "
+                f"(CPU {statistics.median(c for _, c in times['this']) * 1e3:.0f} ms)")
         if case in TARGETS:
             line += f" (target {TARGETS[case] * 1e3:.0f} ms)"
         if "baseline" in med:
