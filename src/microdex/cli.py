@@ -18,6 +18,7 @@ from microdex.cli_help import PlainHelpGroup
 from microdex.errors import InputError, MicrodexError
 
 app = typer.Typer(no_args_is_help=True, add_completion=False, cls=PlainHelpGroup,
+                  rich_markup_mode=None,
                   help="Dexterous in-hand micro-manipulation with compliant fingers.")
 
 F = TypeVar("F", bound=Callable[..., Any])

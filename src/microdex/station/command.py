@@ -7,15 +7,16 @@ import contextlib
 import signal
 import sys
 from pathlib import Path
-from typing import Annotated, Any, NoReturn
+from typing import TYPE_CHECKING, Annotated, Any, NoReturn
 
-import numpy as np
 import typer
 
-from microdex.errors import MicrodexError
+from microdex.errors import InputError, MicrodexError
 from microdex.station.errors import StationError
-from microdex.station.runlog import write_unstarted_fault
 from microdex.station.signals import StopSignals, describe_interrupt, exit_code, shielded
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 def load_plan(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -53,12 +54,17 @@ RealtimeOpt = Annotated[bool, typer.Option(
 
 SeedOpt = Annotated[int, typer.Option(
     "--seed", help="Seed of the simulated station's positioning errors.")]
+StreamOpt = Annotated[bool, typer.Option(
+    "--stream", help="On mcs2://: play the plan by the controller's trajectory stream "
+                     "(no host control loop; see docs/station.md).")]
+StreamRateOpt = Annotated[int, typer.Option(
+    "--stream-rate", help="Frames per second of --stream (1 to 560).")]
 
 
 def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = False,
         log: LogOpt = None, period: PeriodOpt = 0.01,
         calibration: CalibrationOpt = None, realtime: RealtimeOpt = False,
-        seed: SeedOpt = 0) -> None:
+        seed: SeedOpt = 0, stream: StreamOpt = False, stream_rate: StreamRateOpt = 500) -> None:
     """Execute a plan on a station; exit 1 on a run fault, 2 on bad input.
 
     SIGINT, SIGTERM, SIGHUP: every axis stopped, log completed, exit 130, 143, 129.
@@ -66,7 +72,7 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
     with StopSignals(until_exit=True) as signals:
         try:
             _execute(plan_path, station, dry_run, log, period, calibration, realtime, seed,
-                     signals)
+                     signals, stream_rate if stream else None)
         except KeyboardInterrupt as e:  # one that came after the station was closed
             typer.echo(f"error: {describe_interrupt(e)}", err=True)
             raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
@@ -75,16 +81,20 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
 
 
 def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, period: float,
-             calibration: Path | None, realtime: bool, seed: int, signals: StopSignals) -> None:
+             calibration: Path | None, realtime: bool, seed: int, signals: StopSignals,
+             stream_rate: int | None = None) -> None:
     """The work of `run`, under its signal handling."""
     from microdex.io.plan_file import is_full_plan, read_plan_document
     from microdex.station.clock import ManualClock
     from microdex.station.executor import ExecutionFault, Executor
     from microdex.station.station import station_from_url
+    from microdex.station.stream import MAX_RATE
 
     st = None
     started = False
     try:
+        if stream_rate is not None and not 1 <= stream_rate <= MAX_RATE:
+            raise InputError("--stream-rate", stream_rate, f"must be 1 to {MAX_RATE} Hz")
         doc = read_plan_document(plan_path)  # read once: checked here, replayed by the twin
         t, base = _plan_arrays(doc)
         cal = None
@@ -101,7 +111,9 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         except StationError as e:
             _log_unstarted(log, station, "connect", str(e))
             _fail(signals, e, 1)
-        ex = Executor(st, period=period, log_path=log)
+        ex = Executor(st, period=period, log_path=log,
+                      mode="feedforward" if stream_rate is None else "stream",
+                      stream_rate=stream_rate or 500)
         try:
             traj = ex.prepare(t, base)
         except MicrodexError as e:
@@ -144,6 +156,8 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
 def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> None:
     """The run log of a run that never started (a log that cannot be written is not
     what to report: the fault is)."""
+    from microdex.station.runlog import write_unstarted_fault
+
     with shielded(), contextlib.suppress(OSError):
         write_unstarted_fault(log, station, phase, message)
 
