@@ -45,3 +45,21 @@ def test_a_fibre_sliding_off_a_resting_object_is_no_failure(plan_220: Plan) -> N
     on_rest = [e for e in slips if release["t_start"] <= e.t <= release["t_end"]]
     assert len(on_rest) == 2 and not any(e.values["held"] for e in on_rest)
     assert simulate_plan(plan_220, stop_at_failure=True).outcome.success
+
+
+def test_a_holder_lost_as_the_object_drops_is_not_let_go() -> None:
+    """A holding fibre that slips and then snaps off a corner at the instant the object is
+    dropped did not let go of anything: its slip is the failure (the regrasp of
+    test_sim_paper220's weak rotation force)."""
+    from microdex.model import Pose
+    from microdex.sim.outcome import judge
+    from microdex.sim.trace import Event
+
+    slip = Event(8.2, "slip_start", 2, {"normal": 12e-6, "held": True, "lift": 0.0})
+    lost = Event(8.8, "contact_lost", 2, {"held": True, "contacts_left": 2})
+    drop = Event(8.8, "dropped", None, {})
+    out = judge([slip, lost, drop], Pose(0, 0, 0), True, None, None)
+    assert out.failure == slip
+    # the same loss with the grasp kept is a fibre let go: the drop later is the failure
+    later = Event(9.5, "dropped", None, {})
+    assert judge([slip, lost, later], Pose(0, 0, 0), True, None, None).failure == later

@@ -57,15 +57,16 @@ def letting_go(events: Sequence[Event]) -> list[Event]:
 
     The paper assumes the finger to detach is the one whose adhesion is largest (§II.C):
     how it slides on its way off does not disturb the grasp, which is judged by the events
-    of the fingers that stay.
+    of the fingers that stay. A loss at the instant the object is dropped lets go of nothing.
     """
+    drops = {e.t for e in events if e.kind == "dropped"}
     out = []
     for i, e in enumerate(events):
         if e.kind != "slip_start" or e.finger is None:
             continue
         nxt = next((n for n in events[i + 1:] if n.finger == e.finger
                     and n.kind in ("slip_end", "contact_lost")), None)
-        if nxt is not None and nxt.kind == "contact_lost" and (
+        if nxt is not None and nxt.kind == "contact_lost" and nxt.t not in drops and (
                 not nxt.values.get("held", False) or int(nxt.values.get("contacts_left", 0)) >= 2):
             out.append(e)
     return out

@@ -1,0 +1,81 @@
+"""Issue 11, finding 8: random 20 um base walks on paper_220 used to end `unresolved` (38 of
+200): a tip slipping onto a corner found its slip equilibrium on the vertex behind it (the
+unstable branch once N > k R_d - mu T) and the modes cycled edge -> vertex -> edge at one
+instant. The tip now snaps round the corner (`modes.corner_snap`). Checked here: no walk is
+left unresolved, and every recorded state keeps f = k (B - F), the cones with adhesion and
+equilibrium (`check_invariants`, written independently of the simulator)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import test_sim_paper220 as ref
+from numpy.typing import NDArray
+from test_sim_sequences import paper220
+
+from microdex.sim import Perturbation, simulate_bases
+
+SCENE = paper220()
+WALKS = 100  # seeds 0..99: 19 of them ended unresolved before the fix
+
+
+def walk(seed: int) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """Times, bases (n, 3, 2) and finger pull-off of one random 20 um walk around the object
+    resting on the substrate (the distribution of test_sim_fuzz at scale 20 um)."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 81))
+    squeeze, pull = rng.uniform(0, 3), rng.uniform(0, 50e-6)
+    start = np.array([[0, 400e-6], [-150e-6, 110e-6], [150e-6, 110e-6]])
+    start = start + rng.normal(0, 20e-6, (3, 2))
+    drift = squeeze * np.array([[0, -3e-6], [4e-6, 1e-6], [-4e-6, 1e-6]])
+    base = start + np.cumsum(rng.normal(0, 20e-6, (n, 3, 2)) + drift, axis=0)
+    return np.arange(n) * 0.01, base, pull
+
+
+@pytest.fixture(scope="module")
+def traces() -> list[tuple[float, object]]:
+    out = []
+    for seed in range(WALKS):
+        t, base, pull = walk(seed)
+        out.append((pull, simulate_bases(t, base, SCENE,
+                                         perturb=Perturbation(finger_pull_off=pull))))
+    return out
+
+
+def test_random_walks_end_resolved(traces: list) -> None:
+    unresolved = [seed for seed, (_, tr) in enumerate(traces) if tr.unresolved]
+    assert unresolved == []
+
+
+def test_resolved_states_keep_the_invariants(traces: list) -> None:
+    saved = ref.A_FO
+    try:
+        for pull, tr in traces:
+            ref.A_FO = pull
+            ref.check_invariants(tr)
+    finally:
+        ref.A_FO = saved
+
+
+def test_walks_reach_corners(traces: list) -> None:
+    """The walks exercise what was broken: tips resting on a vertex with a normal force
+    above k R_d - mu T, where slipping round the vertex is unstable (computed here from the
+    recorded forces and tips)."""
+    k, rd, mu, half = ref.K, SCENE.finger.radius, ref.MU, ref.L / 2
+    hits = 0
+    for _, tr in traces:
+        for j in range(len(tr.t)):
+            x, y, th = tr.obj_pose[j]
+            c, s = math.cos(th), math.sin(th)
+            for i in np.flatnonzero(tr.mode[j] != "free"):
+                p = tr.contact[j, i] - (x, y)
+                q = (c * p[0] + s * p[1], -s * p[0] + c * p[1])
+                if abs(abs(q[0]) - half) > 1e-12 or abs(abs(q[1]) - half) > 1e-12:
+                    continue  # not on a corner
+                nw = (tr.tip[j, i] - tr.contact[j, i]) / rd
+                f = tr.force[j, i]
+                n_, t_ = -f @ nw, f @ np.array([-nw[1], nw[0]])
+                hits += n_ > k * rd - mu * abs(t_)
+    assert hits > 0
