@@ -186,3 +186,22 @@ def test_fig_11_with_the_elastica(scenes: dict[str, Scene]) -> None:
     grip, _, rotation, _ = _fig11(mixed)
     assert grip == pytest.approx(469.2e-6, rel=1e-3)
     assert rotation == pytest.approx(227.3e-6, rel=1e-3)
+
+
+@pytest.mark.parametrize("fibre", ["linear", "elastica"])
+def test_auto_grasp_force_uses_the_secant_stiffness_of_the_law(fibre: str) -> None:
+    """grasp_force = "auto": N = margin A_so / (2 mu) + k_s e (1 / (2 mu) + 1 / 2), with
+    k_s = N / |d(N)| the secant stiffness at N (the shooting reference's deflection for the
+    elastica, k = 3 EI / H^3 for the linear law): a fixed point, checked here."""
+    from microdex.planning.planner import grasp_force
+
+    sc = paper220()
+    sc = dataclasses.replace(sc, model=ModelOptions(fibre=fibre),
+                             task=dataclasses.replace(sc.task, grasp_force=None))
+    n = grasp_force(sc, sc.task)
+    mu, e = sc.contact.friction, 2 * math.sqrt(2) * sc.stages.sigma
+    base = sc.task.grasp_margin * sc.substrate_pull_off() / (2 * mu)
+    k_s = 3 * EI / H**3 if fibre == "linear" else n / (shooting(alpha_of(n))[0] * H)
+    assert n == pytest.approx(base + k_s * e * (1 / (2 * mu) + 0.5), rel=2e-6)
+    if fibre == "elastica":  # stiffer than k at ~500 uN: a larger term than the linear law's
+        assert k_s > 1.03 * 3 * EI / H**3

@@ -13,6 +13,7 @@ from microdex.design import rules
 from microdex.errors import PlanningError
 from microdex.io.budgets import active
 from microdex.mechanics import stiffness
+from microdex.mechanics.fibre import scene_fibre_law
 from microdex.model import Scene, Task
 from microdex.planning import budgets, gait
 from microdex.planning.grasp import grasp_direction, landing_contact
@@ -437,13 +438,21 @@ def _at_rest(state: State, n: int) -> tuple[Array, Array, Array, Array]:
 def grasp_force(scene: Scene, task: Task) -> float:
     """The task's normal grasp force, or "auto": (2) with `grasp_margin`, plus what two
     standard deviations of the two stages' relative positioning error (sqrt(2) sigma)
-    demand."""
+    demand, with the selected fibre law's secant stiffness F / |d| at that force (k for the
+    linear law; the force is then a fixed point, found by iteration)."""
     if task.grasp_force is not None:
         return task.grasp_force
     error = 2 * math.sqrt(2) * scene.stages.sigma
-    return rules.grasp_normal_force_with_errors(
-        scene.substrate_pull_off(), scene.contact.friction, stiffness(scene.finger), error,
-        task.grasp_margin)
+    law = scene_fibre_law(scene)
+    k = stiffness(scene.finger)
+    n = 0.0
+    for _ in range(50):  # the secant stiffness varies slowly with the force: converges fast
+        prev, n = n, rules.grasp_normal_force_with_errors(
+            scene.substrate_pull_off(), scene.contact.friction, k, error, task.grasp_margin)
+        if law.kind == "linear" or abs(n - prev) <= 1e-12 * n:
+            break
+        k = n / float(law.bending(n))
+    return n
 
 
 def build_sequence(scene: Scene, task: Task) -> Sequence:
