@@ -52,18 +52,17 @@ def simulate_plan(
 
     Slips are judged by the physical rule of `outcome.is_failure` (the verdict follows from
     the physics, not from the phases' names);
-    the target is `task_target`; supports default to the station's triangles; a Plan's
-    bases (commands) are checked against the stages' speed and acceleration. Other options
-    go to `simulate_bases`.
+    the target is `task_target`; supports default to the station's triangles; the bases
+    of any plan are taken as commands and checked against the stages' speed and
+    acceleration (`check_stage_limits="measured"` for measured bases, such as a twin's).
+    Other options go to `simulate_bases`.
     """
     sc = scene if scene is not None else plan.scene
     phases = [_phase_dict(p) for p in plan.phases]
     release = bool(getattr(sc.task, "release", True))
     options.setdefault("target_pose", task_target(sc) if release else None)
     options.setdefault("require_resting", release)
-    # a planner's Plan (it carries its checks) commands its bases: check them against the
-    # stages; bare samples (a twin's measured bases, with the stages' noise) are not checked
-    options.setdefault("check_stage_limits", hasattr(plan, "checks"))
+    options.setdefault("check_stage_limits", "commanded")
     return simulate_bases(plan.samples.t, plan.samples.base, sc, phases=phases,
                           perturb=perturb, seed=seed, supports=supports, **options)
 

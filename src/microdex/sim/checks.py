@@ -89,6 +89,49 @@ def stage_limit_events(t: NDArray[np.float64], base: NDArray[np.float64], veloci
     return out
 
 
+READING_SIGMAS = 5.0  # a measured base is within this many sigma of the true position
+
+
+def measured_stage_limit_events(t: NDArray[np.float64], base: NDArray[np.float64],
+                                velocity: float, acceleration: float,
+                                sigma: float) -> list[EventDict]:
+    """`stage_limit` from *measured* bases (a twin's encoder readings), honest about their
+    positioning error: with every reading within z sigma (z = `READING_SIGMAS`) of the true
+    position, a first difference over a span h is off by at most 2 z sigma / h and a second
+    divided difference over spans h1, h2 by 2 z sigma (1/h1 + 1/h2) / ((h1 + h2) / 2). Spans
+    of 1, 2, 4, ... samples are tried; a limit is reported only when a rate less its
+    allowance exceeds it (`value` is that lower bound: a rate the stages certainly
+    reached), so noise alone never trips it and a path too fast still does."""
+    out: list[EventDict] = []
+    n = len(t)
+    zs = READING_SIGMAS * sigma
+    first: dict[tuple[int, int, str], tuple[float, float]] = {}
+    w = 1
+    while w < n:
+        h = t[w:] - t[:-w]
+        v = (base[w:] - base[:-w]) / h[:, None, None]
+        lv = np.abs(v) - (2 * zs / h)[:, None, None]
+        found = [("velocity", lv, velocity, t[:-w])]
+        if 2 * w < n:
+            h1, h2 = h[:-w], h[w:]
+            a = (v[w:] - v[:-w]) / (0.5 * (h1 + h2))[:, None, None]
+            la = np.abs(a) - (2 * zs * (1 / h1 + 1 / h2) / (0.5 * (h1 + h2)))[:, None, None]
+            found.append(("acceleration", la, acceleration, t[w:-w]))
+        for quantity, low, limit, at in found:
+            over = low > limit * (1 + STAGE_TOL)
+            for j, i, ax in zip(*np.nonzero(over), strict=True):
+                key = (int(i), int(ax), quantity)
+                if key not in first or at[j] < first[key][0]:
+                    first[key] = (float(at[j]), float(low[j, i, ax]))
+        w *= 2
+    for (i, ax, quantity), (when, value) in sorted(first.items()):
+        out.append({"t": when, "kind": "stage_limit", "finger": i + 1, "axis": "xy"[ax],
+                    "quantity": quantity, "value": value,
+                    "limit": velocity if quantity == "velocity" else acceleration,
+                    "measured": True})
+    return out
+
+
 def substrate_events(t: NDArray[np.float64], base: NDArray[np.float64],
                      tip: NDArray[np.float64], radius: float, level: float,
                      tol: float = 1e-9) -> list[EventDict]:

@@ -17,6 +17,7 @@ from microdex.sim.checks import (
     check_supports,
     fibre_events,
     load_events,
+    measured_stage_limit_events,
     stage_limit_events,
     station_supports,
     substrate_events,
@@ -33,6 +34,7 @@ from microdex.sim.trace import Event, Trace
 TIME_TOL = 1e-6  # s: mode changes are located to this precision (bisection of the step)
 SEAT_TOL = math.radians(1.0)  # rad: largest tilt at which a landing object seats on a face
 PULL_OFF_MODELS = ("cone", "worst_case")  # how the finger pull-off enters the contacts
+STAGE_CHECKS = (True, False, "commanded", "measured")  # values of check_stage_limits
 
 
 def _check_inputs(t: ArrayLike, base: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -119,7 +121,7 @@ def simulate_bases(
     require_resting: bool = True,
     stop_at_failure: bool = False,
     pull_off: str = "cone",
-    check_stage_limits: bool = False,
+    check_stage_limits: bool | str = False,
 ) -> Trace:
     """Simulate commanded finger bases `base` (N, 3, 2) at times `t` (N,) on `scene`.
 
@@ -138,15 +140,20 @@ def simulate_bases(
     widen its friction cone, |T| <= mu (N + A_fo); "worst_case" is the paper's: the pull-off
     holds a fibre on down to N = -A_fo but adds no friction, so holding fingers count no
     pull-off and the finger that leaves pulls with its full pull-off.
-    `check_stage_limits` reports `stage_limit` when the bases, taken as commanded, move
-    faster or accelerate more than `scene.stages` allow (`simulate_plan` sets it; measured
-    bases, such as a twin's encoder readings, carry their noise and are not checked).
+    `check_stage_limits` reports `stage_limit` when the bases move faster or accelerate
+    more than `scene.stages` allow: True or "commanded" takes them as commanded (every
+    sample; `simulate_plan`'s default); "measured" as readings that carry the stages'
+    positioning error (a twin's encoders): only rates beyond the limit by more than that
+    error explains (`checks.measured_stage_limit_events`); False checks nothing.
     """
     ta, ba = _check_inputs(t, base)
     for name, v in (("position_tol", position_tol), ("angle_tol", angle_tol),
                     ("time_tol", time_tol), ("seat_tol", seat_tol)):
         if not (v > 0 and math.isfinite(v)):
             raise InputError(name, v, "must be a positive number")
+    if check_stage_limits not in STAGE_CHECKS:
+        raise InputError("check_stage_limits", check_stage_limits,
+                         'must be True, False, "commanded" or "measured"')
     if pull_off not in PULL_OFF_MODELS:
         raise InputError("pull_off", pull_off, f"must be one of {', '.join(PULL_OFF_MODELS)}")
     if allowed_slip is not None:
@@ -177,8 +184,12 @@ def simulate_bases(
     raw += travel_events(tt, bb, sc.stages.travel)
     if check_stage_limits:
         cut = int(np.searchsorted(ta, tt[-1], side="right"))
-        raw += stage_limit_events(ta[:cut], ba[:cut], sc.stages.velocity,
-                                  sc.stages.acceleration)
+        if check_stage_limits == "measured":
+            raw += measured_stage_limit_events(ta[:cut], ba[:cut], sc.stages.velocity,
+                                               sc.stages.acceleration, sc.stages.sigma)
+        else:
+            raw += stage_limit_events(ta[:cut], ba[:cut], sc.stages.velocity,
+                                      sc.stages.acceleration)
     raw += substrate_events(tt, bb, tip, sc.finger.radius, g.level)
     raw += fibre_events(tt, bb, tip, sc.finger.radius)
     if sups is not None:

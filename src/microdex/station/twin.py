@@ -95,7 +95,7 @@ class DigitalTwin:
             return None
         plan_like = SimpleNamespace(scene=self.scene, samples=SimpleNamespace(t=t, base=base),
                                     phases=self._phases)
-        return simulate_plan(plan_like)
+        return simulate_plan(plan_like, check_stage_limits="measured")
 
     def view(self) -> Any:
         """What the synthetic camera sees now: simulated tips, object pose, supports."""
