@@ -79,3 +79,42 @@ def test_walks_reach_corners(traces: list) -> None:
                 n_, t_ = -f @ nw, f @ np.array([-nw[1], nw[0]])
                 hits += n_ > k * rd - mu * abs(t_)
     assert hits > 0
+
+
+def test_a_fibre_dragged_over_a_corner_goes_round_it() -> None:
+    """A fibre pressing 100 uN (> k R_d = 31.7 uN) on the top face of the resting square,
+    its base dragged in +x over the top-right corner. Closed form at the corner (base B
+    fixed, tip at V + R_d n(phi), f = k (B - tip)): |T| > mu (N + A_fo) for every phi of the
+    vertex's cone, so the tip cannot stop on the corner: it goes round onto the right face
+    and slides down it at the friction limit until the pull-off lets go (N = -A_fo). Before
+    the corner snap the modes cycled at the corner and the mode search dropped the contact
+    while it still pressed 100 uN."""
+    k, mu, a, rd = ref.K, ref.MU, ref.A_FO, SCENE.finger.radius
+    top, n0 = 220e-6, 100e-6
+    xs = np.concatenate([np.linspace(-60e-6, 60e-6, 50), np.arange(60e-6, 160e-6, 0.02e-6)])
+    base = np.zeros((20 + len(xs), 3, 2))
+    base[:, 1], base[:, 2] = (-1.2e-3, 0.6e-3), (1.2e-3, 0.6e-3)  # far from the object
+    base[:20, 0, 1] = np.linspace(top + 30e-6, top + rd - n0 / k, 20)  # press down
+    base[20:, 0] = np.stack([xs, np.full_like(xs, top + rd - n0 / k)], axis=1)
+    tr = simulate_bases(np.arange(len(base)) * 0.01, base, SCENE, supports=None)
+    assert tr.unresolved == ()
+    lost = tr.events_of("contact_lost")
+    assert lost and all(e.values["normal"] <= -a + 1e-9 for e in lost)
+    corner = np.array([110e-6, 220e-6])
+    (j,) = [j for j in range(len(tr.t)) if tr.mode[j][0] != "free"
+            and np.allclose(tr.contact[j, 0], corner, atol=1e-12)]
+    b = tr.base[j, 0]
+    for phi in np.linspace(0, math.pi / 2, 901):  # from the right face's normal to the top's
+        n = np.array([math.cos(phi), math.sin(phi)])
+        f = k * (b - corner - rd * n)
+        normal, tang = -f @ n, f @ np.array([-n[1], n[0]])
+        if phi < math.pi / 2:
+            assert abs(tang) > mu * (normal + a)
+        else:  # where it arrived: at the limit, still sliding along the top face
+            assert abs(tang) == pytest.approx(mu * (normal + a), rel=1e-6)
+    nxt = tr.contact[j + 1, 0]
+    assert nxt[0] == pytest.approx(110e-6, abs=1e-12) and nxt[1] < 220e-6  # the right face
+    assert tr.mode[j + 1][0] == "slip"
+    f = tr.force[j + 1, 0]
+    assert abs(f[1]) == pytest.approx(mu * (-f[0] + a), rel=1e-9)  # n = +x, t = +y
+    ref.check_invariants(tr)
