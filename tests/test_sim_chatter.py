@@ -55,6 +55,9 @@ def test_resolved_states_keep_the_invariants(traces: list) -> None:
         for pull, tr in traces:
             ref.A_FO = pull
             ref.check_invariants(tr)
+            for e in tr.events_of("contact_lost"):  # let go by the pull-off, not pressing
+                if e.values["reason"] != "snap":  # (the mode search's last resort)
+                    assert e.values["normal"] <= -pull + 1e-12
     finally:
         ref.A_FO = saved
 

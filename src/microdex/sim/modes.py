@@ -234,8 +234,8 @@ def transition(
                                            fm.s0 / g.radius - fm.th0, ref, base)
                 if fingers[who].mode == FREE:
                     left = sum(1 for f in fingers if f.mode != FREE)
-                    events.append(_event(t, "contact_lost", who, normal=at.N[who],
-                                         pull_off=g.pull_off[who], reason="snap",
+                    events.append(_event(t, "contact_lost", who, normal=-g.pull_off[who],
+                                         pull_off=g.pull_off[who], reason="corner",
                                          held=held, contacts_left=left))
             elif kind in ("to_in", "to_out"):  # off the vertex onto an edge
                 v = fm.vertex
@@ -261,8 +261,8 @@ def transition(
                                            ref.s[who] / g.radius - ref.th, ref, base)
                 if fingers[who].mode == FREE:
                     left = sum(1 for f in fingers if f.mode != FREE)
-                    events.append(_event(t, "contact_lost", who, normal=at.N[who],
-                                         pull_off=g.pull_off[who], reason="snap",
+                    events.append(_event(t, "contact_lost", who, normal=-g.pull_off[who],
+                                         pull_off=g.pull_off[who], reason="corner",
                                          held=held, contacts_left=left))
                 else:
                     events.append(_event(t, "slip_end", who, held=held))
