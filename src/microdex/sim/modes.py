@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from microdex.sim.corner import corner_snap
 from microdex.sim.geometry import Geometry, nearest_edge, plane_distance
 from microdex.sim.state import (
     DROPPED,
@@ -227,6 +228,15 @@ def transition(
                 ang = math.atan2(-g.tx[fm.edge], g.ty[fm.edge]) + at.th
                 # arriving on a corner the tip is caught (sticks); the cone test decides after
                 fingers[who] = FingerMode(STICK, -1, g.radius * ang, at.th, 0.0, True, v)
+            elif kind in ("to_in", "to_out") and fm.mode == SLIP and fm.sigma * (
+                    1.0 if kind == "to_out" else -1.0) < 0:  # slip equilibrium behind
+                fingers[who] = corner_snap(g, sub._replace(fingers=tuple(fingers)), who,
+                                           fm.s0 / g.radius - fm.th0, ref, base, force_tol(g))
+                if fingers[who].mode == FREE:
+                    left = sum(1 for f in fingers if f.mode != FREE)
+                    events.append(_event(t, "contact_lost", who, normal=-g.pull_off[who],
+                                         pull_off=g.pull_off[who], reason="corner",
+                                         held=held, contacts_left=left))
             elif kind in ("to_in", "to_out"):  # off the vertex onto an edge
                 v = fm.vertex
                 e = (v - 1) % g.n_edges if kind == "to_in" else v
@@ -246,6 +256,17 @@ def transition(
                 events.append(_event(t, "slip_start", who, normal=n, tangential=tt,
                                      limit=g.friction_limit(who, n), held=held,
                                      lift=friction_lift(g, at, who)))
+            elif kind == "stick" and fm.vertex >= 0:  # sticks at the first direction it can
+                fingers[who] = corner_snap(g, sub._replace(fingers=tuple(fingers)), who,
+                                           ref.s[who] / g.radius - ref.th, ref, base,
+                                           force_tol(g))
+                if fingers[who].mode == FREE:
+                    left = sum(1 for f in fingers if f.mode != FREE)
+                    events.append(_event(t, "contact_lost", who, normal=-g.pull_off[who],
+                                         pull_off=g.pull_off[who], reason="corner",
+                                         held=held, contacts_left=left))
+                else:
+                    events.append(_event(t, "slip_end", who, held=held))
             elif kind == "stick":
                 fingers[who] = FingerMode(STICK, fm.edge, ref.s[who], ref.th, 0.0, True,
                                           fm.vertex)
@@ -290,3 +311,4 @@ def settled(modes: Modes) -> Modes:
     if not any(fm.fresh for fm in modes.fingers):
         return modes
     return modes._replace(fingers=tuple(fm._replace(fresh=False) for fm in modes.fingers))
+
