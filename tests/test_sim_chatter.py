@@ -1,7 +1,7 @@
 """Issue 11, finding 8: random 20 um base walks on paper_220 used to end `unresolved` (38 of
 200): a tip slipping onto a corner found its slip equilibrium on the vertex behind it (the
 unstable branch once N > k R_d - mu T) and the modes cycled edge -> vertex -> edge at one
-instant. The tip now snaps round the corner (`sim/corner.py`). Checked here: no walk is
+instant. The tip now snaps round the corner (`sim/corner_snap.py`). Checked here: no walk is
 left unresolved, and every recorded state keeps f = k (B - F), the cones with adhesion and
 equilibrium (`check_invariants`, written independently of the simulator)."""
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from microdex.sim.corner import corner_snap
+from microdex.sim.corner_snap import corner_snap
 from microdex.sim.geometry import Geometry, nearest_edge, plane_distance
 from microdex.sim.state import (
     DROPPED,
