@@ -124,13 +124,18 @@ def test_corner_on_substrate_when_a_low_held_object_turns() -> None:
     seq.path("rotate", 1.0, rot)
     t, base = seq.arrays()
     tr = simulate_bases(t, base, SCENE)
-    ev = tr.events_of("corner_on_substrate")
-    assert len(ev) == 1
+    touch = tr.events_of("corner_contact")
+    assert len(touch) == 1
     # the lowest corner, at L/sqrt(2) from the centre, reaches y = 0 when
     # centre_y - (L/sqrt(2)) cos(45 deg - theta) = 0
     th_hit = math.radians(45) - math.acos(centre.y / (L / math.sqrt(2)))
-    j = np.argmin(np.abs(tr.t - ev[0].t))
+    j = np.argmin(np.abs(tr.t - touch[0].t))
     assert tr.obj_pose[j, 2] == pytest.approx(th_hit, abs=1e-4)
+    # the fingers keep turning the object about its centre: the corner, stuck on the
+    # substrate, cannot follow; the physics (cone or turn on the corner) fails the touch
+    ev = tr.events_of("corner_on_substrate")
+    assert len(ev) == 1 and ev[0].t >= touch[0].t
+    assert ev[0].values["reason"] in ("slip", "turn")
     assert tr.outcome.cause == "corner_on_substrate"
 
 
@@ -189,7 +194,8 @@ def test_event_kinds_are_the_documented_vocabulary() -> None:
         "slip_start", "slip_end", "contact_made", "contact_lost", "substrate_detach",
         "substrate_attach", "dropped", "overload", "over_bending", "support_collision",
         "corner_on_substrate", "travel_exceeded",  # the vocabulary, and ours:
-        "finger_on_substrate", "stage_limit", "fibre_collision"}
+        "finger_on_substrate", "stage_limit", "fibre_collision",
+        "corner_contact", "corner_lift"}
 
 
 @pytest.mark.parametrize("t, base, field", [

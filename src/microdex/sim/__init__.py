@@ -15,7 +15,7 @@ EVENT_KINDS = (
     "slip_start", "slip_end", "contact_made", "contact_lost", "substrate_detach",
     "substrate_attach", "dropped", "overload", "over_bending", "support_collision",
     "corner_on_substrate", "travel_exceeded", "finger_on_substrate", "stage_limit",
-    "fibre_collision",
+    "fibre_collision", "corner_contact", "corner_lift",
 )
 
 __all__ = [

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from itertools import product
 from typing import Any
 
+from microdex.sim import corner
 from microdex.sim.geometry import Geometry
 from microdex.sim.modes import (
     EventDict,
@@ -24,13 +25,13 @@ from microdex.sim.modes import (
     touch_mode,
     transition,
     violations,
-    world_vertices_y,
 )
 from microdex.sim.solver import solve
 from microdex.sim.state import (
     DROPPED,
     FREE,
     LIFTED,
+    PIVOT,
     SLIDING,
     SLIP,
     STICK,
@@ -135,7 +136,9 @@ def _probe(
         if (snap.edge, snap.vertex) != (e, v):  # the tip snaps onto the nearest other side
             options[-1].append(snap)
     held = modes._replace(ax=cur.x, ay=cur.y, ath=cur.th)
-    if modes.sub in (STUCK, SLIDING):
+    if modes.sub >= PIVOT:
+        subs = corner.probe_options(g, modes, cur)
+    elif modes.sub in (STUCK, SLIDING):
         subs = [held._replace(sub=STUCK), held._replace(sub=SLIDING, sigma_s=1.0),
                 held._replace(sub=SLIDING, sigma_s=-1.0), held._replace(sub=LIFTED)]
     else:
@@ -314,9 +317,6 @@ def run(
                 rec.unresolved.append(t[j])
         sol = cur
         modes = settled(modes)
-        if (modes.corner and modes.sub == LIFTED
-                and min(world_vertices_y(g, sol.x, sol.y, sol.th)) >= g.level):
-            modes = modes._replace(corner=False)
         rec.add(t[j], sol, modes, b1)
         if stop is not None and stop(rec.events, t[j]):
             break

@@ -14,11 +14,13 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from microdex.sim import corner
 from microdex.sim.geometry import Geometry, nearest_edge, plane_distance
 from microdex.sim.state import (
     DROPPED,
     FREE,
     LIFTED,
+    PIVOT,
     SLIDING,
     SLIP,
     STICK,
@@ -149,6 +151,8 @@ def violations(
                 ds += g.radius * (sol.th - prev.th)
             if fm.sigma * ds < -rtol:
                 out.append((i, "stick"))
+    if modes.sub >= PIVOT:
+        return out + corner.pivot_violations(g, modes, sol, prev, sum_tol(g, sol), dtol)
     fx, fy = sol.force_sum()
     if modes.sub in (STUCK, SLIDING):
         a_so = g.sub_pull_off(modes.sub_edge)
@@ -159,7 +163,7 @@ def violations(
             out.append((SUB, "slide"))
         elif modes.sub == SLIDING and modes.sigma_s * (sol.x - prev.x) < -rtol:
             out.append((SUB, "stop"))
-    elif (modes.sub == LIFTED and not modes.corner
+    elif (modes.sub == LIFTED
           and sol.y - g.lref < g.level - dtol  # cheap test first: centre high enough?
           and min(world_vertices_y(g, sol.x, sol.y, sol.th)) < g.level - dtol):
         out.append((SUB, "land"))
@@ -208,7 +212,12 @@ def transition(
     # the fingers' own changes are made (a fibre let go at the same instant pulls no more)
     fingers_change = any(who != SUB for who, _ in viol)
     for who, kind in viol:
-        if who == SUB and fingers_change and kind in ("detach", "slide"):
+        if who == SUB and fingers_change and kind in ("detach", "slide", "corner_lift",
+                                                      "corner_slide"):
+            continue
+        if who == SUB and kind.startswith("corner_"):
+            sub, evs = corner.pivot_transition(g, sub, kind, at, ref, t)
+            events.extend(evs)
             continue
         if who != SUB:
             fm = fingers[who]
@@ -277,11 +286,9 @@ def transition(
             if abs(tilt) <= seat_tol:
                 sub = sub._replace(sub=STUCK, ax=x2, ay=y2, ath=th2, sub_edge=edge)
                 events.append(_event(t, "substrate_attach", None, tilt=tilt, edge=edge))
-            else:
-                ys = world_vertices_y(g, at.x, at.y, at.th)
-                sub = sub._replace(corner=True)
-                events.append(_event(t, "corner_on_substrate", None, tilt=tilt,
-                                     depth=g.level - min(ys), held=held))
+            else:  # it rests on its corner now: corner.py judges the touch
+                sub, ev = corner.touch(g, sub, at, t, tilt)
+                events.append(ev)
     return sub._replace(fingers=tuple(fingers)), events
 
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 from microdex.sim.geometry import Geometry
-from microdex.sim.state import LIFTED, SLIDING, SLIP, STICK, Modes, Sol
+from microdex.sim.state import LIFTED, PIVOT, SLIDING, SLIP, STICK, Modes, Sol
 
 MAX_ITER = 30
 RES_TOL = 1e-11  # residual tolerance, relative to k * lref (about 1e-14 N for paper_220)
@@ -267,8 +267,13 @@ def _stable(jm: list[list[float]], scale: float) -> bool:
 def solve(g: Geometry, modes: Modes, base: list[float], warm: Sol | None) -> Sol | None:
     """Equilibrium for the given modes, by Newton from `warm`; None if none is found or stable.
 
-    Stuck on the substrate the pose is the held one (`modes.ax, ay, ath`); sliding frees x.
+    Stuck on the substrate the pose is the held one (`modes.ax, ay, ath`); sliding frees x;
+    on a corner the object turns about it (`corner.solve_pivot`).
     """
+    if modes.sub >= PIVOT:
+        from microdex.sim.corner import solve_pivot  # it builds on `evaluate`
+
+        return solve_pivot(g, modes, base, warm)
     if modes.sub == LIFTED:
         if warm is None:
             x, y, th = modes.ax, modes.ay, modes.ath

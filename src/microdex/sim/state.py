@@ -9,7 +9,8 @@ FREE, STICK, SLIP = 0, 1, 2
 MODE_NAMES = ("free", "stick", "slip")
 # object/substrate modes
 STUCK, SLIDING, LIFTED, DROPPED = 0, 1, 2, 3
-SUBSTRATE_NAMES = ("stuck", "sliding", "lifted", "dropped")
+PIVOT, PIVOT_SLIDING = 4, 5  # on a corner: stuck, or sliding along the substrate (corner.py)
+SUBSTRATE_NAMES = ("stuck", "sliding", "lifted", "dropped", "corner", "corner_sliding")
 
 
 class FingerMode(NamedTuple):
@@ -30,7 +31,8 @@ class FingerMode(NamedTuple):
 
 
 class Modes(NamedTuple):
-    """Modes of all contacts; `ax, ay, ath` is the pose held while on the substrate."""
+    """Modes of all contacts; `ax, ay, ath` is the pose held while on the substrate (on a
+    corner: the corner's abscissa, the substrate level and the angle)."""
 
     fingers: tuple[FingerMode, ...]
     sub: int
@@ -39,7 +41,9 @@ class Modes(NamedTuple):
     ay: float
     ath: float
     sub_edge: int  # the edge lying on the substrate
-    corner: bool = False  # a vertex is below the substrate (reported, not resolved)
+    corner: bool = False  # the corner contact has been reported as a failure
+    pivot: int = -1  # the vertex resting on the substrate (PIVOT, PIVOT_SLIDING)
+    turn0: float = 0.0  # the object's angle when that corner touched
 
 
 class Sol:

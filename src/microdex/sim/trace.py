@@ -250,7 +250,7 @@ def load_trace(directory: str | Path) -> Trace:
 
     mode = np.stack([np.asarray(cols[f"mode{i}"]).astype(str)
                      for i in range(1, FINGER_COUNT + 1)], axis=1)
-    sub = np.empty(len(t), dtype="<U7")
+    sub = np.empty(len(t), dtype="<U14")
     changes: Sequence[Sequence[Any]] = summary.get("substrate", [])
     for k, (ts, state) in enumerate(changes):
         end = changes[k + 1][0] if k + 1 < len(changes) else math.inf
