@@ -14,6 +14,7 @@ from microdex.mechanics.fibre import scene_fibre_law
 from microdex.model import Scene, Task
 from microdex.planning.budgets import check_plan_size, check_task
 from microdex.planning.checks import Check
+from microdex.planning.pair_switch import refuse_switch
 from microdex.planning.plan import Phase, Plan, Samples
 from microdex.planning.planner import Sequence, build_sequence, grasp_force
 from microdex.planning.segments import Segment, unit_steps
@@ -62,10 +63,9 @@ def _refuse_impossible(scene: Scene, task: Task) -> None:
         turns = task.rotation / math.pi
         if abs(turns - round(turns)) > 1e-6:
             quarter = task.rotation / (math.pi / 2)
-            why = ("no edge of the object rests on the substrate"
-                   if abs(quarter - round(quarter)) > 1e-6 else
-                   "the grasped edges, which turn with the object, would face the substrate "
-                   "(rolling and same-edge regrasps keep the grip on one pair of edges)")
+            if abs(quarter - round(quarter)) <= 1e-6:
+                refuse_switch(scene, task)  # the pair switch against the substrate
+            why = "no edge of the object rests on the substrate"
             raise PlanningError("release", "", f"release asked at "
                                 f"{math.degrees(task.rotation):.6g}°: {why}; release is "
                                 "possible at multiples of 180°, or set task.release = false")
