@@ -86,7 +86,7 @@ def test_the_planned_three_contact_state_is_the_simulators_equilibrium() -> None
     # edge 2 (+y) its top; abscissae at mid-edge
     fingers = (FingerMode(STICK, 1, A, math.pi / 4), FingerMode(STICK, 2, A, math.pi / 4),
                FingerMode())
-    modes = Modes(fingers, PIVOT, 0.0, 300e-6, 0.0, math.pi / 4, 0, pivot=0, turn0=math.pi / 4)
+    modes = Modes(fingers, PIVOT, 0.0, 300e-6, 0.0, math.pi / 4, 0, pivot=0)
     sol = solve_pivot(g, modes, base, None)
     assert sol is not None
     assert sol.th == pytest.approx(math.pi / 4, abs=1e-12)

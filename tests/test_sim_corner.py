@@ -40,7 +40,7 @@ def corner_down(u: float, n1: float, n2: float) -> tuple[list[float], Modes]:
         base += [tip[0] - force / K * n[0], tip[1] - force / K * n[1]]
     base += [PX + 600e-6, 0.0]
     fingers = (FingerMode(STICK, 1, A + u, TH), FingerMode(STICK, 2, A + u, TH), FingerMode())
-    modes = Modes(fingers, PIVOT, 0.0, PX, 0.0, TH, 0, pivot=0, turn0=TH)
+    modes = Modes(fingers, PIVOT, 0.0, PX, 0.0, TH, 0, pivot=0)
     return base, modes
 
 

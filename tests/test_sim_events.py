@@ -132,10 +132,10 @@ def test_corner_on_substrate_when_a_low_held_object_turns() -> None:
     j = np.argmin(np.abs(tr.t - touch[0].t))
     assert tr.obj_pose[j, 2] == pytest.approx(th_hit, abs=1e-4)
     # the fingers keep turning the object about its centre: the corner, stuck on the
-    # substrate, cannot follow; the physics (cone or turn on the corner) fails the touch
+    # substrate, cannot follow; pushed out of its cone it slides, which fails the touch
     ev = tr.events_of("corner_on_substrate")
     assert len(ev) == 1 and ev[0].t >= touch[0].t
-    assert ev[0].values["reason"] in ("slip", "turn")
+    assert ev[0].values["reason"] == "slip"
     assert tr.outcome.cause == "corner_on_substrate"
 
 

@@ -9,9 +9,10 @@ minus the corner's pull-off A_c = f_ad h w_c (eq. (14) for the thin strip of wid
 cone with adhesion |sum f_x| <= mu_s (N_c + A_c) while the corner sticks; sliding, it sits on
 that limit opposing the motion. Past the pull-off the corner lifts off.
 
-A corner touch is a failure (`corner_on_substrate`) when the physics says it disturbs the
-object, not by the plan's phase names: when the corner slides (the cone is left) or when the
-object turns on the corner by more than `CORNER_TURN_TOL` from its angle at the touch.
+A corner touch is a failure (`corner_on_substrate`) when the physics says it upsets the
+object, not by the plan's phase names: when the corner slides (the fingers push it out of
+its cone). A corner that sticks is a support: the object may turn on it (a tumble) and
+seats when a face comes down flat (within `seat_tol`, as a landing does).
 """
 
 from __future__ import annotations
@@ -23,7 +24,6 @@ from microdex.sim.geometry import Geometry
 from microdex.sim.state import LIFTED, PIVOT, PIVOT_SLIDING, SLIP, STICK, Modes, Sol
 
 CORNER_WIDTH = 1e-6  # m: adhesive width of a diced corner (its edge radius, about a micron)
-CORNER_TURN_TOL = math.radians(1.0)  # rad: a corner that turns the object more has upset it
 MAX_ITER = 30
 RES_TOL = 1e-11  # residual tolerance relative to k * lref, as in the solver
 MAX_DTH = 0.2  # rad: largest Newton step in angle
@@ -123,7 +123,7 @@ def pivot_violations(
 ) -> list[tuple[int, str]]:
     """What breaks the corner contact in `sol`: the corner lifts off (N_c < -A_c), a stuck
     corner leaves its cone, a sliding one reverses, another vertex reaches the substrate
-    ("land"), or the object has turned on its corner beyond `CORNER_TURN_TOL`."""
+    ("land")."""
     fx, fy = sol.force_sum()
     a_c = corner_pull_off(g)
     normal = -fy
@@ -142,8 +142,6 @@ def pivot_violations(
         if w != modes.pivot and sol.y + s * g.vx[w] + c * g.vy[w] < g.level - dtol:
             out.append((sub, "land"))
             break
-    if not modes.corner and abs(sol.th - modes.turn0) > CORNER_TURN_TOL:
-        out.append((sub, "corner_turn"))
     return out
 
 
@@ -155,8 +153,7 @@ def touch(
     ys = [at.y + vertex_offset(g, w, at.th)[1] for w in range(g.n_edges)]
     v = min(range(len(ys)), key=ys.__getitem__)
     px = at.x + vertex_offset(g, v, at.th)[0]
-    new = modes._replace(sub=PIVOT, ax=px, ay=g.level, ath=at.th, pivot=v, turn0=at.th,
-                         corner=False)
+    new = modes._replace(sub=PIVOT, ax=px, ay=g.level, ath=at.th, pivot=v, corner=False)
     return new, {"t": t, "kind": "corner_contact", "finger": None, "vertex": v, "tilt": tilt,
                  "x": px}
 
@@ -183,10 +180,7 @@ def pivot_transition(
         px = pivot_x(g, modes, ref)
         return (modes._replace(sub=PIVOT, ax=px, ath=ref.th),
                 [{**ev, "kind": "slip_end", "contact": "corner", "held": False}])
-    assert kind == "corner_turn", kind
-    return (modes._replace(corner=True),
-            [{**ev, "kind": "corner_on_substrate", "reason": "turn",
-              "turn": at.th - modes.turn0, "limit": CORNER_TURN_TOL, "normal": -fy}])
+    raise AssertionError(kind)
 
 
 def probe_options(g: Geometry, modes: Modes, cur: Sol) -> list[Modes]:

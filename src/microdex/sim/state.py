@@ -43,7 +43,6 @@ class Modes(NamedTuple):
     sub_edge: int  # the edge lying on the substrate
     corner: bool = False  # the corner contact has been reported as a failure
     pivot: int = -1  # the vertex resting on the substrate (PIVOT, PIVOT_SLIDING)
-    turn0: float = 0.0  # the object's angle when that corner touched
 
 
 class Sol:
