@@ -247,8 +247,13 @@ def test_cli_plan(examples_dir, tmp_path) -> None:
 def test_cli_odd_quarter_turn_ends_held(examples_dir, tmp_path) -> None:
     args = ["plan", str(examples_dir / "paper_220um.toml"), "--rotate", "-270deg",
             "--translate", "100um,0um"]
-    res = CliRunner().invoke(app, args)
-    assert res.exit_code == 2 and "release" in res.stderr and "-270°" in res.stderr
+    res = CliRunner().invoke(app, [*args, "-o", str(tmp_path / "tumbled.json")])
+    assert res.exit_code == 0, res.output  # placed by a tumble over a corner (tumble.py)
+    assert "tumble" in [ph.name for ph in load_plan(tmp_path / "tumbled.json").phases]
+    refused = ["plan", str(examples_dir / "paper_220um.toml"), "--rotate", "450deg"]
+    res = CliRunner().invoke(app, refused)
+    assert res.exit_code == 2 and "release" in res.stderr and "450°" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
     out = tmp_path / "held.json"
     res = CliRunner().invoke(app, [*args, "--no-release", "-o", str(out)])
     assert res.exit_code == 0, res.output

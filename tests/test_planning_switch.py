@@ -126,20 +126,30 @@ def test_switch_refused_when_the_substrate_friction_is_too_small() -> None:
     assert e.value.rule == "support clearance"
 
 
-@pytest.mark.parametrize("degrees", [90, -90, 270, -270, 450])
+@pytest.mark.parametrize("degrees", [90, -90])
 def test_switch_refused_when_the_supports_block_the_only_route(degrees: int) -> None:
     """With the default supports (2 mm triangles) the finger that must go from one lower
     edge to the other over the top overlaps the supports of the two fingers pressing the
-    corner on every route tried: the release is refused with the fingers and the numbers;
-    held (release = false) the same rotation is planned."""
+    corner on every route tried: the switch is refused with the fingers and the numbers
+    (the planner tumbles the square instead, tumble.py)."""
     task = dataclasses.replace(SCENE.task, rotation=math.radians(degrees),
                                translation=(100e-6, 0.0))
     with pytest.raises(PlanningError) as e:
-        plan(SCENE, task)
+        refuse_switch(SCENE, task)
     msg = str(e.value)
     assert e.value.rule == "support clearance"
     assert f"release asked at {degrees}°" in msg and "µm" in msg and "finger" in msg
     overlap = float(msg.split("overlap by at least ")[1].split(" µm")[0])
     assert overlap > 10.0
+
+
+def test_release_at_450_degrees_is_refused_with_reasons_and_planned_held() -> None:
+    """After 360° of rolling and three regrasps no tumble is clear of the supports; the
+    refusal gives the pair switch's reason and numbers; held, the turn is planned."""
+    task = dataclasses.replace(SCENE.task, rotation=math.radians(450),
+                               translation=(100e-6, 0.0))
+    with pytest.raises(PlanningError) as e:
+        plan(SCENE, task)
+    assert e.value.rule == "support clearance" and "no tumble" in str(e.value)
     held = plan(SCENE, dataclasses.replace(task, release=False))
-    assert held.target_pose[2] == pytest.approx(math.radians(degrees))
+    assert held.target_pose[2] == pytest.approx(math.radians(450))

@@ -14,7 +14,6 @@ from microdex.mechanics.fibre import scene_fibre_law
 from microdex.model import Scene, Task
 from microdex.planning.budgets import check_plan_size, check_task
 from microdex.planning.checks import Check
-from microdex.planning.pair_switch import refuse_switch
 from microdex.planning.plan import Phase, Plan, Samples
 from microdex.planning.planner import Sequence, build_sequence, grasp_force
 from microdex.planning.segments import Segment, unit_steps
@@ -63,12 +62,11 @@ def _refuse_impossible(scene: Scene, task: Task) -> None:
         turns = task.rotation / math.pi
         if abs(turns - round(turns)) > 1e-6:
             quarter = task.rotation / (math.pi / 2)
-            if abs(quarter - round(quarter)) <= 1e-6:
-                refuse_switch(scene, task)  # the pair switch against the substrate
-            why = "no edge of the object rests on the substrate"
-            raise PlanningError("release", "", f"release asked at "
-                                f"{math.degrees(task.rotation):.6g}°: {why}; release is "
-                                "possible at multiples of 180°, or set task.release = false")
+            if abs(quarter - round(quarter)) > 1e-6:  # odd quarters: tumble or pair switch
+                raise PlanningError("release", "", f"release asked at "
+                                    f"{math.degrees(task.rotation):.6g}°: no edge of the "
+                                    "object rests on the substrate; release is possible at "
+                                    "multiples of 90°, or set task.release = false")
         if abs(task.translation[1]) > 1e-12:
             raise PlanningError("release", "", f"translation y = {task.translation[1] * 1e6:.4g}"
                                 " µm: a released object rests on the substrate (y = 0 µm)")
@@ -187,6 +185,7 @@ def _checks(scene: Scene, task: Task, seq: Sequence, s: Samples, phases: list[Ph
     if held_mask.any():  # the object is lifted and held (turned or carried)
         checks.append(Check("substrate clearance", "", float(corners[held_mask].min())
                             - scene.substrate.level, 0.0, "m", False))
+    checks += seq.extra_checks
     if seq.regrasps:
         r_worst = float(cone[rot].max(initial=0.0))
         checks.append(Check("regrasp pull-off disturbance", "(5)", scene.contact.finger_pull_off,

@@ -163,11 +163,13 @@ def _edge_names(sign: int) -> tuple[str, str]:
 
 
 def refuse_switch(scene: Scene, task: Task) -> None:
-    """Refuse a release at an odd multiple of 90°: the first rule that fails for every
-    pick-up pair and corner-down turn, with its numbers; or, when statics and supports
-    allow a switch, that its trajectories are not planned yet."""
+    """Refuse a release at an odd multiple of 90° when no tumble (tumble.py) is clear: the
+    first rule that fails the pair switch for every pick-up pair and corner-down turn, with
+    its numbers; or, when statics and supports allow a switch, that its trajectories are
+    not planned yet."""
     deg = f"{math.degrees(task.rotation):.6g}°"
-    head = f"release asked at {deg} needs the gripped pair switched against the substrate"
+    head = (f"release asked at {deg}: no tumble over a corner is clear for any pick-up pair, "
+            "and the gripped pair cannot be switched against the substrate")
     if scene.body.shape != "square":
         raise PlanningError("release", "", f"{head}: the switch is planned for squares only;"
                             " set task.release = false")

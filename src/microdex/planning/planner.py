@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +15,7 @@ from microdex.io.budgets import active
 from microdex.mechanics import stiffness
 from microdex.model import Scene, Task
 from microdex.planning import budgets, gait
+from microdex.planning.checks import Check
 from microdex.planning.grasp import grasp_direction, landing_contact
 from microdex.planning.moves import (
     ANGLE_STEP,
@@ -58,6 +59,7 @@ class Sequence:
     grasp_force: float
     first_contacts: list[tuple[float, float]]  # (y_left, y_right) at the start of each turn
     support_gap: float  # least separation of two supports over the whole sequence (m)
+    extra_checks: tuple[Check, ...] = ()  # checks of the states on a corner (tumble.py)
 
 
 def rotation_steps(total: float, max_step: float) -> list[float]:
@@ -90,6 +92,8 @@ class _Planner:
         self._kept: list[Segment] = []  # keeps checked segments alive, so ids stay unique
         self._attempts = 0
         self._search_limit = budgets.search_limit()
+        # what follows the last turn: translate, place and release (`finish`), or a tumble
+        self.tail: Callable[[State], list[Segment] | None] = self.finish
 
     # -- geometry helpers ------------------------------------------------------------------
     def park(self, finger: int, centre: Array) -> Array:
@@ -229,14 +233,16 @@ class _Planner:
         return gap
 
     # -- phases ----------------------------------------------------------------------------
-    def pick_up(self, left: int, right: int) -> tuple[list[Segment], State] | None:
+    def pick_up(self, left: int, right: int, y: float = 0.0
+                ) -> tuple[list[Segment], State] | None:
+        """Approach, grasp at height y on both side edges, lift."""
         pose0 = self.scene.initial_pose.as_array()
         base = np.array([self.park(i, pose0) for i in range(3)])
         state = State(pose0, base, None)
         gap = self.g.gap
-        grip = Grip(left, right, 0.0, 0.0, -gap)
-        pre = {left: (self.edge_base(pose0, True, 0.0, 0.0, -gap), self.outward(pose0, True)),
-               right: (self.edge_base(pose0, False, 0.0, 0.0, -gap),
+        grip = Grip(left, right, y, y, -gap)
+        pre = {left: (self.edge_base(pose0, True, y, y, -gap), self.outward(pose0, True)),
+               right: (self.edge_base(pose0, False, y, y, -gap),
                        self.outward(pose0, False))}
         r = self.approach("approach", state, pre)
         if r is None:
@@ -314,7 +320,7 @@ class _Planner:
         if not self.clear([seg]):
             return None
         if k == len(self.steps) - 1:
-            tail = self.finish(st)
+            tail = self.tail(st)
             if tail is None or not self.clear(tail):
                 return None
             return [seg, *tail], st, [], [first]
@@ -449,6 +455,9 @@ def grasp_force(scene: Scene, task: Task) -> float:
 def build_sequence(scene: Scene, task: Task) -> Sequence:
     """Search the gait and build every segment of the plan (not yet timed)."""
     p = _Planner(scene, task)
+    quarter = task.rotation / (math.pi / 2)
+    if task.release and abs(quarter - round(quarter)) <= 1e-6 and round(quarter) % 2:
+        return _tumbled(p)
     first_turn = p.steps[0] if p.steps else 0.0
     for left, right in gait.pickup_orders(p.layout, first_turn):
         picked = p.pick_up(left, right)
@@ -472,3 +481,57 @@ def build_sequence(scene: Scene, task: Task) -> Sequence:
                         firsts, min(p.support_gap(sg) for sg in segs))
     raise PlanningError("support clearance", "", "no finger gait keeps the three supports "
                         "apart and the object off the substrate for this task")
+
+
+def _tumbled(p: _Planner) -> Sequence:
+    """An odd quarter turn placed by tumbling over a corner (tumble.py) after the turns by a
+    multiple of 180° (rolling, regrasps), over the pick-up pairs; refused with the pair
+    switch's reasons (pair_switch.py) when no tumble is clear."""
+    from microdex.planning import tumble
+    from microdex.planning.pair_switch import refuse_switch
+
+    sign = 1 if p.task.rotation > 0 else -1
+    held_turn = p.task.rotation - sign * math.pi / 2
+    half_turns = round(held_turn / math.pi)
+    p.steps = rotation_steps(held_turn, p.task.max_rotation_step)
+    # the grip picks up near the corners that will be the lower ones after the held turns
+    y = tumble.grip_height(p) * (1 if half_turns % 2 == 0 else -1)
+    checks: list[Check] = []
+    tilt_first: list[tuple[float, float]] = []
+
+    def tail(state: State) -> list[Segment] | None:
+        framed = tumble.reframed(state, half_turns)
+        built = tumble.build(p, framed, sign)
+        if built is None:
+            return None
+        checks[:] = built[1]
+        assert framed.grip is not None
+        tilt_first[:] = [(framed.grip.y_left, framed.grip.y_right)]
+        return tumble.unframed(built[0], half_turns)
+
+    p.tail = tail
+    if p.scene.body.shape == "square":
+        for left, right in gait.pickup_orders(p.layout, p.steps[0] if p.steps else
+                                              sign * tumble.TILT):
+            picked = p.pick_up(left, right, y)
+            if picked is None or not p.clear(picked[0]):
+                continue
+            segs, state = picked
+            regrasps: list[Regrasp] = []
+            firsts: list[tuple[float, float]] = []
+            if p.steps:
+                r = p.rotations(state, 0)
+                if r is None:
+                    continue
+                more, state, regrasps, firsts = r
+            else:
+                more = tail(state) or []
+                if not more:
+                    continue
+            segs += more
+            return Sequence(segs, (left + 1, right + 1), regrasps,
+                            [*p.steps, sign * tumble.TILT], p.grasp_force,
+                            [*firsts, *tilt_first],
+                            min(p.support_gap(sg) for sg in segs), tuple(checks))
+    refuse_switch(p.scene, p.task)
+    raise AssertionError("refuse_switch returns only by raising")

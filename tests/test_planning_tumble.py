@@ -1,0 +1,118 @@
+"""A quarter turn placed by tumbling the square over a corner (planning/tumble.py): planned,
+checked against closed forms, and simulated with the corner contact (sim/corner.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from test_sim_sequences import paper220
+
+from microdex.errors import PlanningError
+from microdex.planning import Plan, plan
+from microdex.sim import simulate_plan
+
+SCENE = paper220()
+A = 110e-6
+TUMBLE_PHASES = ("corner_down", "corner_land", "corner_leave", "tumble")
+
+
+def planned(degrees: float, scene=SCENE) -> Plan:
+    task = dataclasses.replace(scene.task, rotation=math.radians(degrees),
+                               translation=(100e-6, 0.0))
+    return plan(scene, task)
+
+
+@pytest.fixture(scope="module", params=[90, -90, 270, -270])
+def tumbled(request: pytest.FixtureRequest) -> tuple[int, Plan]:
+    return request.param, planned(request.param)
+
+
+def test_quarter_turns_are_planned_by_a_tumble(tumbled: tuple[int, Plan]) -> None:
+    degrees, p = tumbled
+    names = [ph.name for ph in p.phases]
+    for name in TUMBLE_PHASES:
+        assert name in names
+    assert names.index("corner_down") < names.index("tumble") < names.index("retract")
+    assert all(c.ok for c in p.checks)
+    assert {c.rule for c in p.checks} >= {"corner friction cone", "corner normal force",
+                                          "tumble friction cone"}
+    x0 = SCENE.initial_pose.x
+    assert p.target_pose == pytest.approx([x0 + 100e-6, A, math.radians(degrees)], abs=1e-12)
+
+
+def _phase(p: Plan, name: str) -> np.ndarray:
+    ph = next(ph for ph in p.phases if ph.name == name)
+    return (p.samples.t >= ph.t_start) & (p.samples.t <= ph.t_end)
+
+
+def test_the_tumble_turns_on_the_corner_with_no_torque_and_a_nearly_vertical_reaction(
+        tumbled: tuple[int, Plan]) -> None:
+    """On the corner, the intended finger forces have no torque about the pivot (both push
+    along the lines from their contacts to it) and the corner's reaction -sum f leans by
+    at most s / L from the vertical, s = 20 um the contacts' inset from the corners."""
+    _, p = tumbled
+    m = _phase(p, "tumble")
+    pose, contact, force = (p.samples.object_pose[m], p.samples.contact_point[m],
+                            p.samples.force[m])
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    corners = np.array([[-A, -A], [A, -A], [A, A], [-A, A]])
+    wy = pose[:, 1, None] + s[:, None] * corners[None, :, 0] + c[:, None] * corners[None, :, 1]
+    low = np.argmin(wy, axis=1)
+    px = pose[:, 0] + c * corners[low, 0] - s * corners[low, 1]
+    assert np.abs(wy.min(axis=1)).max() < 1e-12  # the pivot stays on the substrate
+    on = np.isfinite(contact[..., 0])
+    f = np.where(on[..., None], force, 0.0)
+    rx = contact[..., 0] - px[:, None]
+    ry = contact[..., 1]
+    torque = np.nansum(np.where(on, rx * f[..., 1] - ry * f[..., 0], 0.0), axis=1)
+    assert np.abs(torque).max() < 1e-15  # N m, against ~5e-8 for 225 uN at 220 um
+    reaction = -f.sum(axis=1)
+    assert (reaction[:, 1] > 100e-6).all()
+    lean = np.abs(reaction[:, 0]) / reaction[:, 1]
+    assert lean.max() <= (20e-6 + 3.5e-6 * math.pi / 2) / 220e-6
+
+
+def test_tumbles_are_placed_and_simulated_to_success(tumbled: tuple[int, Plan]) -> None:
+    """The simulator (corner contact with friction and adhesion) takes the corner, turns
+    the square on it and seats it: final pose within 1 um and 0.1 deg of the target."""
+    _, p = tumbled
+    tr = simulate_plan(p, position_tol=1e-6, angle_tol=math.radians(0.1))
+    assert tr.outcome.success, tr.outcome
+    assert not tr.events_of("corner_on_substrate")
+    assert len(tr.events_of("corner_contact")) == 1
+    seat = tr.events_of("substrate_attach")
+    assert seat and abs(seat[-1].values["tilt"]) < math.radians(1.0)
+    err = tr.outcome.pose_error
+    assert err is not None
+    assert math.hypot(err[0], err[1]) < 1e-6 and abs(err[2]) < math.radians(0.1)
+
+
+def test_tumble_refused_when_the_substrate_friction_is_too_small() -> None:
+    """The corner's friction need is largest the instant the gripping finger beside the
+    pivot lets go and pulls with its pull-off A_fo: just below it the plan is refused
+    naming the corner's cone and the numbers, just above it the plan is made."""
+    need = next(c.value for c in planned(90).checks if c.rule == "corner friction cone")
+    # that instant in closed form: tilt 20 deg, forces F sin 20 and F cos 20 along the lines
+    # from the contacts to the pivot, A_fo outward on the left edge, contacts rolled by
+    # R_d * 20 deg during the tilt (the stay one) and inset by s = 20 um
+    th, f, a_fo, rd, s, L = math.radians(20), 225e-6, 20e-6, 3.5e-6, 20e-6, 220e-6
+    rot = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    s_stay = s - rd * th
+    u_stay = rot @ np.array([-L, -s_stay]) / math.hypot(L, s_stay)
+    u_top = rot @ np.array([-s, -L]) / math.hypot(L, s)
+    total = f * math.sin(th) * u_stay + f * math.cos(th) * u_top + a_fo * (rot @ [-1.0, 0.0])
+    closed = abs(total[0]) / (-total[1] + 10e3 * 100e-6 * 1e-6)
+    assert need == pytest.approx(closed, rel=1e-6)
+    for mu_s, ok in ((0.99 * need, False), (1.01 * need, True)):
+        scene = dataclasses.replace(SCENE, substrate=dataclasses.replace(SCENE.substrate,
+                                                                         friction=mu_s))
+        if ok:
+            assert all(c.ok for c in planned(90, scene).checks)
+        else:
+            with pytest.raises(PlanningError) as e:
+                planned(90, scene)
+            assert e.value.rule == "corner friction cone"
+            assert f"{need:.4g}" in str(e.value)
