@@ -1,5 +1,6 @@
-"""Median planning time of the paper's reference case at 180 and 720 degrees, then the
-range: every multiple of 90 degrees up to three turns, on both example squares."""
+"""Median planning time of the paper's reference case at 180 and 720 degrees and of a
+quarter turn placed by a tumble over a corner (90 degrees, 100 um), then the range: every
+multiple of 90 degrees up to three turns, on both example squares."""
 
 import dataclasses
 import math
@@ -34,6 +35,11 @@ def reference_case() -> None:
         print(f"plan paper_220 {degrees:4d} deg: median {ms:7.2f} ms over {repeat} runs, "
               f"{len(p.samples.t)} samples, execution {p.execution_time_s:.2f} s "
               f"(lower bound {p.execution_time_lower_bound_s:.2f} s)")
+    task = dataclasses.replace(scene.task, rotation=math.radians(90), translation=(100e-6, 0.0))
+    p = plan(scene, task)
+    ms = median_ms(lambda: plan(scene, task), 30)
+    print(f"plan paper_220   90 deg placed (tumble), 100 um: median {ms:7.2f} ms over 30 runs, "
+          f"{len(p.samples.t)} samples, execution {p.execution_time_s:.2f} s")
 
 
 def angle_range(name: str, turns: int = 3) -> None:
