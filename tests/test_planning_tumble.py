@@ -116,3 +116,18 @@ def test_tumble_refused_when_the_substrate_friction_is_too_small() -> None:
                 planned(90, scene)
             assert e.value.rule == "corner friction cone"
             assert f"{need:.4g}" in str(e.value)
+
+
+@pytest.mark.parametrize("degrees", [90, -90])
+def test_su8_400um_quarter_turns_are_placed(degrees: int) -> None:
+    """The 400 um SU-8 square tumbles the same way (contacts 20 um from its corners)."""
+    from pathlib import Path
+
+    from microdex.io import load_scene
+
+    scene = load_scene(Path(__file__).resolve().parents[1] / "examples" / "su8_400um.toml")
+    p = planned(degrees, scene)
+    tr = simulate_plan(p, position_tol=1e-6, angle_tol=math.radians(0.1))
+    assert tr.outcome.success, tr.outcome
+    assert tr.outcome.pose_error is not None
+    assert abs(tr.outcome.pose_error[2]) < math.radians(0.1)

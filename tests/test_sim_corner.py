@@ -11,8 +11,9 @@ import pytest
 from test_sim_contacts import SCENE, lifted_then
 
 from microdex.mechanics import stiffness
+from microdex.mechanics.contact import CORNER_WIDTH
 from microdex.sim import simulate_bases
-from microdex.sim.corner import CORNER_WIDTH, corner_pull_off, solve_pivot
+from microdex.sim.corner import corner_pull_off, solve_pivot
 from microdex.sim.geometry import Geometry, geometry_of
 from microdex.sim.modes import violations
 from microdex.sim.state import PIVOT, STICK, FingerMode, Modes, Sol

@@ -7,7 +7,9 @@ from microdex.mechanics.beam import (
     stiffness,
 )
 from microdex.mechanics.contact import (
+    CORNER_WIDTH,
     ContactForce,
+    corner_pull_off,
     friction_margin,
     holds,
     pull_off,
@@ -25,11 +27,13 @@ from microdex.mechanics.geometry import (
 )
 
 __all__ = [
+    "CORNER_WIDTH",
     "Closest",
     "ContactForce",
     "bending",
     "circle_distance",
     "closest_point",
+    "corner_pull_off",
     "edges",
     "friction_margin",
     "holds",

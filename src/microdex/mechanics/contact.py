@@ -45,3 +45,12 @@ def holds(c: ContactForce, adhesion: float = 0.0) -> bool:
 def pull_off(surface_force: float, contact_area: float) -> float:
     """Pull-off force F_ad = f_ad * S_contact, eq. (14)."""
     return surface_force * contact_area
+
+
+CORNER_WIDTH = 1e-6  # m: adhesive width of a diced corner on the substrate (its edge radius)
+
+
+def corner_pull_off(surface_force: float, thickness: float) -> float:
+    """Pull-off of an object's corner on the substrate, eq. (14) on the strip of the
+    thickness h by `CORNER_WIDTH`: f_ad h w_c (1 uN for 10 kPa and 100 um)."""
+    return pull_off(surface_force, thickness * CORNER_WIDTH)

@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microdex.errors import PlanningError
+from microdex.mechanics.contact import corner_pull_off as mech_corner_pull_off
 from microdex.mechanics.fibre import scene_fibre_law
 from microdex.model import Scene, Task
 from microdex.planning import gait
@@ -35,7 +36,6 @@ from microdex.planning.switch_statics import (
 
 Array = NDArray[np.float64]
 
-CORNER_WIDTH = 1e-6  # m: adhesive width of a corner, as the simulator's (sim/corner.py)
 ROUTE_STEP = 10e-6  # m between the points of a route tested for support clearance
 DETOUR_STEP = 0.5e-3  # m between the radii of the detours tried over the top
 CORNER_NEEDED = slice(1, 5)  # states in which the corner is one of the three supports
@@ -43,7 +43,7 @@ CORNER_NEEDED = slice(1, 5)  # states in which the corner is one of the three su
 
 def corner_pull_off(scene: Scene) -> float:
     """Pull-off of a corner on the substrate, eq. (14) on the strip h x w_c."""
-    return scene.substrate.adhesion * scene.body.thickness * CORNER_WIDTH
+    return mech_corner_pull_off(scene.substrate.adhesion, scene.body.thickness)
 
 
 def statics_checks(scene: Scene, task: Task, states: list[CornerState]) -> list[Check]:

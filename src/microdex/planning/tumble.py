@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from microdex.mechanics.contact import corner_pull_off
 from microdex.planning.checks import Check
 from microdex.planning.moves import ANGLE_STEP, STEP, Grip, State, held, turn
 from microdex.planning.segments import Segment, path_samples, sample_count, to_world
@@ -35,7 +36,6 @@ Array = NDArray[np.float64]
 CORNER_INSET = 20e-6  # m: contacts this far from the corners next to the pivot's lines
 TILT = math.radians(20.0)  # the tilt at which the corner comes down
 SEAT_TURN = math.radians(0.5)  # the bases turn this far past flat, so that the face seats
-CORNER_WIDTH = 1e-6  # m: adhesive width of a corner, as the simulator's (sim/corner.py)
 
 
 def _world(pose: Array, pts: Array) -> Array:
@@ -91,7 +91,7 @@ class Tumble:
     def record(self, pose: Array, contact: Array, force: Array, roles: dict[int, str]
                ) -> None:
         """The intended corner reaction and the cones of the samples on the corner."""
-        a_c = self.p.scene.substrate.adhesion * self.p.scene.body.thickness * CORNER_WIDTH
+        a_c = corner_pull_off(self.p.scene.substrate.adhesion, self.p.scene.body.thickness)
         touching = np.isfinite(contact[..., 0])
         f = np.where(touching[..., None], force, 0.0)
         r = -f.sum(axis=1)
@@ -108,7 +108,7 @@ class Tumble:
 
     def checks(self) -> list[Check]:
         mu, mu_s = self.p.scene.contact.friction, self.p.scene.substrate.friction
-        a_c = self.p.scene.substrate.adhesion * self.p.scene.body.thickness * CORNER_WIDTH
+        a_c = corner_pull_off(self.p.scene.substrate.adhesion, self.p.scene.body.thickness)
         return [Check("corner friction cone", "(5)", float(max(self.cone, default=0.0)), mu_s),
                 Check("corner normal force", "(14)", float(min(self.normal, default=0.0)),
                       -a_c, "N", False),

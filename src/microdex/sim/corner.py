@@ -20,18 +20,18 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from microdex.mechanics.contact import corner_pull_off as mech_corner_pull_off
 from microdex.sim.geometry import Geometry
 from microdex.sim.state import LIFTED, PIVOT, PIVOT_SLIDING, SLIP, STICK, Modes, Sol
 
-CORNER_WIDTH = 1e-6  # m: adhesive width of a diced corner (its edge radius, about a micron)
 MAX_ITER = 30
 RES_TOL = 1e-11  # residual tolerance relative to k * lref, as in the solver
 MAX_DTH = 0.2  # rad: largest Newton step in angle
 
 
 def corner_pull_off(g: Geometry) -> float:
-    """Pull-off of a corner contact, eq. (14) on the strip h x `CORNER_WIDTH`: f_ad h w_c."""
-    return g.adhesion * g.thickness * CORNER_WIDTH
+    """Pull-off of a corner contact, eq. (14) on the strip h x w_c (mechanics.contact)."""
+    return mech_corner_pull_off(g.adhesion, g.thickness)
 
 
 def vertex_offset(g: Geometry, v: int, th: float) -> tuple[float, float]:
