@@ -250,9 +250,9 @@ def test_cli_odd_quarter_turn_ends_held(examples_dir, tmp_path) -> None:
     res = CliRunner().invoke(app, [*args, "-o", str(tmp_path / "tumbled.json")])
     assert res.exit_code == 0, res.output  # placed by a tumble over a corner (tumble.py)
     assert "tumble" in [ph.name for ph in load_plan(tmp_path / "tumbled.json").phases]
-    refused = ["plan", str(examples_dir / "paper_220um.toml"), "--rotate", "450deg"]
+    refused = ["plan", str(examples_dir / "paper_220um.toml"), "--rotate", "-30deg"]
     res = CliRunner().invoke(app, refused)
-    assert res.exit_code == 2 and "release" in res.stderr and "450°" in res.stderr
+    assert res.exit_code == 2 and "release" in res.stderr and "-30°" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
     out = tmp_path / "held.json"
     res = CliRunner().invoke(app, [*args, "--no-release", "-o", str(out)])

@@ -13,7 +13,6 @@ from test_sim_sequences import paper220
 from microdex.errors import PlanningError
 from microdex.mechanics import stiffness
 from microdex.model import Scene
-from microdex.planning import plan
 from microdex.planning.pair_switch import corner_pull_off, refuse_switch
 from microdex.planning.switch_statics import corner_state, switch_frame, switch_states
 from microdex.sim.corner import solve_pivot
@@ -141,15 +140,3 @@ def test_switch_refused_when_the_supports_block_the_only_route(degrees: int) -> 
     assert f"release asked at {degrees}°" in msg and "µm" in msg and "finger" in msg
     overlap = float(msg.split("overlap by at least ")[1].split(" µm")[0])
     assert overlap > 10.0
-
-
-def test_release_at_450_degrees_is_refused_with_reasons_and_planned_held() -> None:
-    """After 360° of rolling and three regrasps no tumble is clear of the supports; the
-    refusal gives the pair switch's reason and numbers; held, the turn is planned."""
-    task = dataclasses.replace(SCENE.task, rotation=math.radians(450),
-                               translation=(100e-6, 0.0))
-    with pytest.raises(PlanningError) as e:
-        plan(SCENE, task)
-    assert e.value.rule == "support clearance" and "no tumble" in str(e.value)
-    held = plan(SCENE, dataclasses.replace(task, release=False))
-    assert held.target_pose[2] == pytest.approx(math.radians(450))

@@ -118,7 +118,21 @@ def test_tumble_refused_when_the_substrate_friction_is_too_small() -> None:
             assert f"{need:.4g}" in str(e.value)
 
 
-@pytest.mark.parametrize("degrees", [90, -90])
+@pytest.mark.parametrize("degrees", [450, -450])
+def test_long_odd_quarter_turns_are_placed_then_tumbled(degrees: int) -> None:
+    """Beyond 270° the held turns (rolling, three regrasps) are placed and released in
+    place as usual, then the square is picked up low again and tumbled to the target."""
+    p = planned(degrees)
+    names = [ph.name for ph in p.phases]
+    assert names.count("grasp") == 2 and names.index("release") < names.index("tumble")
+    assert all(c.ok for c in p.checks)
+    tr = simulate_plan(p, position_tol=1e-6, angle_tol=math.radians(0.1))
+    assert tr.outcome.success, tr.outcome
+    assert tr.outcome.pose_error is not None
+    assert abs(tr.outcome.pose_error[2]) < math.radians(0.1)
+
+
+@pytest.mark.parametrize("degrees", [90, -90, 630])
 def test_su8_400um_quarter_turns_are_placed(degrees: int) -> None:
     """The 400 um SU-8 square tumbles the same way (contacts 20 um from its corners)."""
     from pathlib import Path

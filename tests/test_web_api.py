@@ -207,9 +207,9 @@ def test_plan(client: TestClient, scene: dict[str, Any]) -> None:
 
 
 def test_plan_target_override(client: TestClient, scene: dict[str, Any]) -> None:
-    p = client.post("/api/plan", json={"scene": scene, "rotation": "450 deg",
+    p = client.post("/api/plan", json={"scene": scene, "rotation": "30 deg",
                                        "translation": ["0 um", "0 um"]})
-    assert p.status_code == 422  # no tumble is clear of the supports after 360° (tumble.py)
+    assert p.status_code == 422  # no edge rests on the substrate: it cannot be released
     s = copy.deepcopy(scene)
     s["task"]["release"] = False
     p = client.post("/api/plan", json={"scene": s, "rotation": "90 deg",

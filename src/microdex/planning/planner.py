@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -233,11 +233,13 @@ class _Planner:
         return gap
 
     # -- phases ----------------------------------------------------------------------------
-    def pick_up(self, left: int, right: int, y: float = 0.0
+    def pick_up(self, left: int, right: int, y: float = 0.0, start: Array | None = None
                 ) -> tuple[list[Segment], State] | None:
-        """Approach, grasp at height y on both side edges, lift."""
+        """Approach (from the parks, or from the bases `start`), grasp at height y on both
+        side edges, lift."""
         pose0 = self.scene.initial_pose.as_array()
-        base = np.array([self.park(i, pose0) for i in range(3)])
+        base = (np.array([self.park(i, pose0) for i in range(3)]) if start is None
+                else start.copy())
         state = State(pose0, base, None)
         gap = self.g.gap
         grip = Grip(left, right, y, y, -gap)
@@ -533,5 +535,38 @@ def _tumbled(p: _Planner) -> Sequence:
                             [*p.steps, sign * tumble.TILT], p.grasp_force,
                             [*firsts, *tilt_first],
                             min(p.support_gap(sg) for sg in segs), tuple(checks))
+    if half_turns and p.scene.body.shape == "square":
+        two = _placed_then_tumbled(p.scene, p.task, held_turn, sign)
+        if two is not None:
+            return two
     refuse_switch(p.scene, p.task)
     raise AssertionError("refuse_switch returns only by raising")
+
+
+def _placed_then_tumbled(scene: Scene, task: Task, held_turn: float, sign: int
+                         ) -> Sequence | None:
+    """The turns by a multiple of 180° placed and released in place as usual, then the
+    square picked up again, low, and tumbled by the odd quarter turn to the target."""
+    from microdex.planning import tumble
+
+    first = replace(task, rotation=held_turn, translation=(0.0, 0.0))
+    try:
+        a = build_sequence(replace(scene, task=first), first)
+    except PlanningError:
+        return None
+    quarter = replace(task, rotation=sign * math.pi / 2)
+    q = _Planner(replace(scene, task=quarter), quarter)
+    y = tumble.grip_height(q)
+    for left, right in gait.pickup_orders(q.layout, sign * tumble.TILT):
+        picked = q.pick_up(left, right, y, start=a.segments[-1].base[-1])
+        if picked is None or not q.clear(picked[0]):
+            continue
+        built = tumble.build(q, picked[1], sign)
+        if built is None:
+            continue
+        more = tumble.unframed(picked[0] + built[0], round(held_turn / math.pi))
+        return Sequence(a.segments + more, a.pickup, a.regrasps, [*a.steps, sign * tumble.TILT],
+                        a.grasp_force, [*a.first_contacts, (y, y)],
+                        min(a.support_gap, *(q.support_gap(sg) for sg in more)),
+                        tuple(built[1]))
+    return None
