@@ -59,14 +59,12 @@ def _refuse_impossible(scene: Scene, task: Task) -> None:
     mu, f = scene.contact.friction, scene.finger
     width = float(scene.body.edge_lengths[0])
     if task.release:
-        turns = task.rotation / math.pi
-        if abs(turns - round(turns)) > 1e-6:
-            quarter = task.rotation / (math.pi / 2)
-            if abs(quarter - round(quarter)) > 1e-6:  # odd quarters: tumble or pair switch
-                raise PlanningError("release", "", f"release asked at "
-                                    f"{math.degrees(task.rotation):.6g}°: no edge of the "
-                                    "object rests on the substrate; release is possible at "
-                                    "multiples of 90°, or set task.release = false")
+        quarter = task.rotation / (math.pi / 2)  # odd quarter turns tumble (planner.py)
+        if abs(quarter - round(quarter)) > 1e-6:
+            raise PlanningError("release", "", f"release asked at "
+                                f"{math.degrees(task.rotation):.6g}°: no edge of the object "
+                                "rests on the substrate; release is possible at multiples of "
+                                "90°, or set task.release = false")
         if abs(task.translation[1]) > 1e-12:
             raise PlanningError("release", "", f"translation y = {task.translation[1] * 1e6:.4g}"
                                 " µm: a released object rests on the substrate (y = 0 µm)")
