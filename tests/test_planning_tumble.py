@@ -51,8 +51,9 @@ def _phase(p: Plan, name: str) -> np.ndarray:
 def test_the_tumble_turns_on_the_corner_with_no_torque_and_a_nearly_vertical_reaction(
         tumbled: tuple[int, Plan]) -> None:
     """On the corner, the intended finger forces have no torque about the pivot (both push
-    along the lines from their contacts to it) and the corner's reaction -sum f leans by
-    at most s / L from the vertical, s = 20 um the contacts' inset from the corners."""
+    along the lines from their contacts to it) and the corner's reaction -sum f leans by at
+    most s / L plus the top finger's floor (0.1 F, pushing sideways at the end) from the
+    vertical, s = 20 um the contacts' inset from the corners (plus their rolling)."""
     _, p = tumbled
     m = _phase(p, "tumble")
     pose, contact, force = (p.samples.object_pose[m], p.samples.contact_point[m],
@@ -72,7 +73,8 @@ def test_the_tumble_turns_on_the_corner_with_no_torque_and_a_nearly_vertical_rea
     reaction = -f.sum(axis=1)
     assert (reaction[:, 1] > 100e-6).all()
     lean = np.abs(reaction[:, 0]) / reaction[:, 1]
-    assert lean.max() <= (20e-6 + 3.5e-6 * math.pi / 2) / 220e-6
+    assert lean.max() <= 0.1 + (20e-6 + 3.5e-6 * math.pi / 2) / 220e-6
+    assert lean[: len(lean) // 2].max() <= (20e-6 + 3.5e-6 * math.pi / 2) / 220e-6
 
 
 def test_tumbles_are_placed_and_simulated_to_success(tumbled: tuple[int, Plan]) -> None:
@@ -91,21 +93,32 @@ def test_tumbles_are_placed_and_simulated_to_success(tumbled: tuple[int, Plan]) 
 
 
 def test_tumble_refused_when_the_substrate_friction_is_too_small() -> None:
-    """The corner's friction need is largest the instant the gripping finger beside the
-    pivot lets go and pulls with its pull-off A_fo: just below it the plan is refused
-    naming the corner's cone and the numbers, just above it the plan is made."""
+    """The corner's friction need, in closed form, is largest either the instant the
+    gripping finger beside the pivot lets go and pulls with its pull-off A_fo, or at the end
+    of the tumble where the top finger keeps its floor of 0.1 F: just below the need the
+    plan is refused naming the corner's cone and the numbers, just above it it is made."""
     need = next(c.value for c in planned(90).checks if c.rule == "corner friction cone")
-    # that instant in closed form: tilt 20 deg, forces F sin 20 and F cos 20 along the lines
-    # from the contacts to the pivot, A_fo outward on the left edge, contacts rolled by
-    # R_d * 20 deg during the tilt (the stay one) and inset by s = 20 um
-    th, f, a_fo, rd, s, L = math.radians(20), 225e-6, 20e-6, 3.5e-6, 20e-6, 220e-6
-    rot = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
-    s_stay = s - rd * th
-    u_stay = rot @ np.array([-L, -s_stay]) / math.hypot(L, s_stay)
-    u_top = rot @ np.array([-s, -L]) / math.hypot(L, s)
-    total = f * math.sin(th) * u_stay + f * math.cos(th) * u_top + a_fo * (rot @ [-1.0, 0.0])
-    closed = abs(total[0]) / (-total[1] + 10e3 * 100e-6 * 1e-6)
-    assert need == pytest.approx(closed, rel=1e-6)
+    th0, f, a_fo, rd, s, L = math.radians(20), 225e-6, 20e-6, 3.5e-6, 20e-6, 220e-6
+    a_c = 10e3 * 100e-6 * 1e-6
+
+    def rot(th: float) -> np.ndarray:
+        return np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+
+    def lean(th: float, f_stay: float, f_top: float, s_stay: float, s_top: float,
+             extra: np.ndarray) -> float:
+        u_stay = rot(th) @ np.array([-L, -s_stay]) / math.hypot(L, s_stay)
+        u_top = rot(th) @ np.array([-s_top, -L]) / math.hypot(L, s_top)
+        total = f_stay * u_stay + f_top * u_top + extra
+        return abs(total[0]) / (-total[1] + a_c)
+
+    # let go: at the tilt, forces F sin 20, F cos 20 along the lines to the pivot, A_fo
+    # outward on the left edge; the stay contact rolled by R_d * 20 deg during the tilt
+    let_go = lean(th0, f * math.sin(th0), f * math.cos(th0), s - rd * th0, s,
+                  a_fo * (rot(th0) @ [-1.0, 0.0]))
+    # the end: F on the stay finger, the floor 0.1 F on the top one, contacts rolled on
+    end = lean(math.pi / 2, f, 0.1 * f, s - rd * math.pi / 2, s + rd * (math.pi / 2 - th0),
+               np.zeros(2))
+    assert need == pytest.approx(max(let_go, end), rel=1e-6)
     for mu_s, ok in ((0.99 * need, False), (1.01 * need, True)):
         scene = dataclasses.replace(SCENE, substrate=dataclasses.replace(SCENE.substrate,
                                                                          friction=mu_s))

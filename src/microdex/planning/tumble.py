@@ -9,9 +9,10 @@ two fingers left push along the lines from their contacts to the pivot, so the c
 reaction passes through it and no torque is left. Then the square turns on the pivot to
 its new face (`tumble`) with the forces F sin psi and F cos psi (psi the tilt of the old
 bottom face), whose sum is vertical up to the insets: s |cos 2 psi| / (L + s sin 2 psi) of
-friction at the corner, s / L at the fingers (eq. (5)), whatever psi. It seats flat and the
-fingers retract. The gripped pair never has to change, so no finger crosses another's
-support.
+friction at the corner, s / L at the fingers (eq. (5)), whatever psi; near the end the top
+finger keeps `TOP_FLOOR` F (against stage noise), which the corner's friction takes. It
+seats flat and the fingers retract. The gripped pair never has to change, so no finger
+crosses another's support.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ Array = NDArray[np.float64]
 
 CORNER_INSET = 20e-6  # m: contacts this far from the corners next to the pivot's lines
 TILT = math.radians(20.0)  # the tilt at which the corner comes down
+TOP_FLOOR = 0.1  # of F: the top finger keeps this much near the end, against stage noise
 SEAT_TURN = math.radians(0.5)  # the bases turn this far past flat, so that the face seats
 
 
@@ -238,7 +240,8 @@ def _open(p: _Planner, st: State, normals: dict[int, Array]) -> tuple[Segment, S
 def _tumble_forces(p: _Planner, tb: Tumble, pivot_w: Array, c_obj: dict[int, Array],
                    roles: dict[int, str], th: Array, th0: float) -> dict[int, Array]:
     """Forces of the two fingers on the corner at angles th: along the lines from their
-    (rolled) contacts to the pivot, F sin psi (stay) and F cos psi (top), psi = |theta|."""
+    (rolled) contacts to the pivot, F sin psi (stay) and F max(cos psi, `TOP_FLOOR`) (top),
+    psi = |theta|: near the end the corner's friction takes the floor's push."""
     pose = tb.pose_on_pivot(pivot_w, th)
     psi = np.abs(th)
     out = {}
@@ -246,7 +249,8 @@ def _tumble_forces(p: _Planner, tb: Tumble, pivot_w: Array, c_obj: dict[int, Arr
         cw = _world(pose, tb.rolled(role, c_obj[i], th - th0)[:, None])[:, 0]
         u = pivot_w[None] - cw
         u /= np.hypot(u[:, 0], u[:, 1])[:, None]
-        mag = tb.force_scale * (np.sin(psi) if role == "stay" else np.cos(psi))
+        mag = tb.force_scale * (np.sin(psi) if role == "stay" else
+                                np.maximum(np.cos(psi), TOP_FLOOR))
         out[i] = mag[:, None] * u
     return out
 

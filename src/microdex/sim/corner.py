@@ -10,9 +10,11 @@ cone with adhesion |sum f_x| <= mu_s (N_c + A_c) while the corner sticks; slidin
 that limit opposing the motion. Past the pull-off the corner lifts off.
 
 A corner touch is a failure (`corner_on_substrate`) when the physics says it upsets the
-object, not by the plan's phase names: when the corner slides (the fingers push it out of
-its cone). A corner that sticks is a support: the object may turn on it (a tumble) and
-seats when a face comes down flat (within `seat_tol`, as a landing does).
+object, not by the plan's phase names: when the fingers push the corner out of its cone and
+it slides farther than `CORNER_SLIDE_TOL` (a corner meeting the substrate under stage noise
+slides by some 0.06 um at a fraction of a uN before it is loaded: judged, like the face's
+sliding, by the final pose). A corner that sticks is a support: the object may turn on it
+(a tumble) and seats when a face comes down flat (within `seat_tol`, as a landing does).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from microdex.mechanics.contact import corner_pull_off as mech_corner_pull_off
 from microdex.sim.geometry import Geometry
 from microdex.sim.state import LIFTED, PIVOT, PIVOT_SLIDING, SLIP, STICK, Modes, Sol
 
+CORNER_SLIDE_TOL = 1e-6  # m: a corner sliding farther has upset the object
 MAX_ITER = 30
 RES_TOL = 1e-11  # residual tolerance relative to k * lref, as in the solver
 MAX_DTH = 0.2  # rad: largest Newton step in angle
@@ -137,6 +140,8 @@ def pivot_violations(
         moved = pivot_x(g, modes, sol) - pivot_x(g, modes, prev)
         if modes.sigma_s * moved < -1e-5 * dtol:
             out.append((sub, "corner_stop"))
+        elif not modes.corner and abs(pivot_x(g, modes, sol) - modes.ax) > CORNER_SLIDE_TOL:
+            out.append((sub, "corner_slid"))  # from where this slide began
     c, s = math.cos(sol.th), math.sin(sol.th)
     for w in range(g.n_edges):
         if w != modes.pivot and sol.y + s * g.vx[w] + c * g.vy[w] < g.level - dtol:
@@ -169,13 +174,14 @@ def pivot_transition(
         return (modes._replace(sub=LIFTED, pivot=-1, corner=False),
                 [{**ev, "kind": "corner_lift", "normal": -fy, "pull_off": a_c}])
     if kind == "corner_slide":
-        new = modes._replace(sub=PIVOT_SLIDING, sigma_s=1.0 if fx > 0 else -1.0, corner=True)
-        out = [{**ev, "kind": "slip_start", "contact": "corner", "tangential": fx,
-                "limit": g.mu_s * (-fy + a_c), "held": False}]
-        if not modes.corner:
-            out.append({**ev, "kind": "corner_on_substrate", "reason": "slip", "tangential": fx,
-                        "normal": -fy, "limit": g.mu_s * (-fy + a_c)})
-        return new, out
+        new = modes._replace(sub=PIVOT_SLIDING, sigma_s=1.0 if fx > 0 else -1.0)
+        return new, [{**ev, "kind": "slip_start", "contact": "corner", "tangential": fx,
+                      "limit": g.mu_s * (-fy + a_c), "held": False}]
+    if kind == "corner_slid":
+        return (modes._replace(corner=True),
+                [{**ev, "kind": "corner_on_substrate", "reason": "slip", "tangential": fx,
+                  "normal": -fy, "limit": g.mu_s * (-fy + a_c),
+                  "slide": pivot_x(g, modes, at) - modes.ax}])
     if kind == "corner_stop":  # a sliding corner stops where it is
         px = pivot_x(g, modes, ref)
         return (modes._replace(sub=PIVOT, ax=px, ath=ref.th),
