@@ -178,7 +178,7 @@ def _probe(
 
 def _probe_events(g: Geometry, old: Modes, new: Modes, cur: Sol, t: float, rec: Record) -> None:
     """Events for the mode changes chosen by `_probe`."""
-    held = old.sub == LIFTED or old.sub >= PIVOT  # off a face: the fingers hold it
+    held = old.sub == LIFTED
     for i, (a, b) in enumerate(zip(old.fingers, new.fingers, strict=True)):
         if (a.edge, a.vertex) != (b.edge, b.vertex):  # snapped past a corner
             left = sum(1 for f in new.fingers if f.mode != FREE) - 1

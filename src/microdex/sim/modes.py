@@ -207,7 +207,7 @@ def transition(
     fingers = list(modes.fingers)
     sub = modes
     events: list[EventDict] = []
-    held = modes.sub == LIFTED or modes.sub >= PIVOT  # off a face: the fingers hold it
+    held = modes.sub == LIFTED
     # the substrate's detach and slide tests read the finger forces: decide them again once
     # the fingers' own changes are made (a fibre let go at the same instant pulls no more)
     fingers_change = any(who != SUB for who, _ in viol)
