@@ -59,16 +59,12 @@ def _refuse_impossible(scene: Scene, task: Task) -> None:
     mu, f = scene.contact.friction, scene.finger
     width = float(scene.body.edge_lengths[0])
     if task.release:
-        turns = task.rotation / math.pi
-        if abs(turns - round(turns)) > 1e-6:
-            quarter = task.rotation / (math.pi / 2)
-            why = ("no edge of the object rests on the substrate"
-                   if abs(quarter - round(quarter)) > 1e-6 else
-                   "the grasped edges, which turn with the object, would face the substrate "
-                   "(rolling and same-edge regrasps keep the grip on one pair of edges)")
+        quarter = task.rotation / (math.pi / 2)  # odd quarter turns tumble (planner.py)
+        if abs(quarter - round(quarter)) > 1e-6:
             raise PlanningError("release", "", f"release asked at "
-                                f"{math.degrees(task.rotation):.6g}°: {why}; release is "
-                                "possible at multiples of 180°, or set task.release = false")
+                                f"{math.degrees(task.rotation):.6g}°: no edge of the object "
+                                "rests on the substrate; release is possible at multiples of "
+                                "90°, or set task.release = false")
         if abs(task.translation[1]) > 1e-12:
             raise PlanningError("release", "", f"translation y = {task.translation[1] * 1e6:.4g}"
                                 " µm: a released object rests on the substrate (y = 0 µm)")
@@ -187,6 +183,7 @@ def _checks(scene: Scene, task: Task, seq: Sequence, s: Samples, phases: list[Ph
     if held_mask.any():  # the object is lifted and held (turned or carried)
         checks.append(Check("substrate clearance", "", float(corners[held_mask].min())
                             - scene.substrate.level, 0.0, "m", False))
+    checks += seq.extra_checks
     if seq.regrasps:
         r_worst = float(cone[rot].max(initial=0.0))
         checks.append(Check("regrasp pull-off disturbance", "(5)", scene.contact.finger_pull_off,
