@@ -56,7 +56,7 @@ def test_plan_to_actuator_shapes_and_inverse() -> None:
     base = np.random.default_rng(1).uniform(0, 4e-4, (10, 3, 2))
     act = true.plan_to_actuator(base)
     assert act.shape == base.shape
-    assert np.all(np.abs(act - 9e-3) < 1e-3)  # near the middle of the 18 mm travel
+    assert np.all(np.abs(act) < 1e-3)  # near the reference mark, mid-travel of +-9 mm
     assert np.allclose(true.actuator_to_plan(act), base, atol=1e-15)
     with pytest.raises(InputError, match="base"):
         true.plan_to_actuator(np.zeros((10, 2, 2)))

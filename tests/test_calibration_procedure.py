@@ -123,7 +123,7 @@ def test_tip_holders_in_view() -> None:
 
 def test_degenerate_grids() -> None:
     rig = SyntheticRig()
-    line = np.column_stack([np.linspace(8.8e-3, 9.2e-3, 7), np.full(7, 9e-3)])
+    line = np.column_stack([np.linspace(-0.2e-3, 0.2e-3, 7), np.zeros(7)])  # in view
     with pytest.raises(InputError) as err:
         calibrate_station(rig, rig.camera, [line] + rig.grids((3, 3))[1:], rig.camera_model)
     assert "finger 1" in str(err.value) and "collinear" in str(err.value)

@@ -67,8 +67,13 @@ def stage_mapping(
 
 
 def default_mappings() -> tuple[NDArray[np.float64], ...]:
-    """Three plausible stage mappings: a few degrees, a few 0.1 % of scale, one mirrored."""
-    mid = (9e-3, 9e-3)  # the middle of an 18 mm travel
+    """Three plausible stage mappings: a few degrees, a few 0.1 % of scale, one mirrored.
+
+    The work origin's neighbourhood is reached with the stages near their reference mark:
+    the station's actuator frame counts positions from the mark, in the middle of the
+    ±travel/2 range (docs/station.md), so a calibration of this rig drives `--station sim`.
+    """
+    mid = (0.0, 0.0)  # the reference mark, the middle of the ±9 mm travel
     return (
         stage_mapping(mid, (-15e-6, 260e-6), math.radians(2.0), (1.004, 0.997),
                       math.radians(0.3), False, (25.0, -15.0)),
