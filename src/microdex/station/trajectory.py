@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -80,10 +81,16 @@ def validate(station: Station, traj: ActuatorTrajectory, *,
              acceleration_tolerance: float = ACCELERATION_TOLERANCE) -> None:
     """Refuse, before any motion, a trajectory beyond soft limits, travel, speed or acceleration.
 
-    The error is one line naming finger, axis, sample time and value.
+    The error is one line naming finger, axis, sample time and value; with a calibration,
+    also the work-frame point (travel) or the plan's stage limit that would fit (speed,
+    acceleration): the calibration turns and scales each finger's axes against the work
+    frame the plan was timed in, so a plan at the limits can be too fast on some axis.
     """
     t, q = traj.t, traj.q
     dt = np.diff(t)
+    v_all = np.diff(q, axis=0) / dt[:, None]
+    a_all = np.diff(v_all, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+    calibrated = station.calibration is not None
     for j, ax in enumerate(station.axes):
         stage, ch = ax.stage, ax.channel
         where = ax.label
@@ -93,22 +100,46 @@ def validate(station: Station, traj: ActuatorTrajectory, *,
             if out.any():
                 k = int(np.argmax(out))
                 bound = lo if q[k, j] < lo else hi
+                hint = _travel_hint(traj, j, k, bound) if calibrated else ""
                 raise TrajectoryError(f"{where} at t = {t[k]:.4f} s: position "
                                       f"{q[k, j] * 1e3:.6f} mm beyond {rule} "
-                                      f"{bound * 1e3:.6f} mm")
-        v = np.diff(q[:, j]) / dt
+                                      f"{bound * 1e3:.6f} mm{hint}")
+        v = v_all[:, j]
         vmax = stage.velocity(ch)
         over = np.abs(v) > vmax * (1 + 1e-9)
         if over.any():
             k = int(np.argmax(over))
+            hint = _limit_hint(station, v_all, "velocity", 1.0, 1e3, "mm/s") if calibrated else ""
             raise TrajectoryError(f"{where} at t = {t[k]:.4f} s: velocity "
-                                  f"{abs(v[k]) * 1e3:.6g} mm/s exceeds {vmax * 1e3:.6g} mm/s")
+                                  f"{abs(v[k]) * 1e3:.6g} mm/s exceeds {vmax * 1e3:.6g} mm/s"
+                                  f"{hint}")
         if v.size >= 2:
-            a = np.diff(v) / (0.5 * (dt[1:] + dt[:-1]))
+            a = a_all[:, j]
             amax = stage.acceleration(ch)
             over = np.abs(a) > amax * (1 + acceleration_tolerance)
             if over.any():
                 k = int(np.argmax(over))
+                hint = (_limit_hint(station, a_all, "acceleration", 1 + acceleration_tolerance,
+                                    1e3, "mm/s^2") if calibrated else "")
                 raise TrajectoryError(f"{where} at t = {t[k + 1]:.4f} s: acceleration "
                                       f"{abs(a[k]) * 1e3:.6g} mm/s² exceeds "
-                                      f"{amax * 1e3:.6g} mm/s²")
+                                      f"{amax * 1e3:.6g} mm/s²{hint}")
+
+
+def _travel_hint(traj: ActuatorTrajectory, j: int, k: int, bound: float) -> str:
+    """Where the calibration put an axis past its travel, and what to check."""
+    return (f" (by {abs(traj.q[k, j] - bound) * 1e3:.6f} mm; the calibration maps the plan "
+            f"there: it must be of this station's actuator frame, positions from the "
+            f"reference mark)")
+
+
+def _limit_hint(station: Station, rates: np.ndarray, limit: str, slack: float,
+                scale: float, unit: str) -> str:
+    """The worst axis against its limit, and the plan's stage limit that would fit it."""
+    caps = np.array([getattr(ax.stage, limit)(ax.channel) * slack for ax in station.axes])
+    ratio = np.abs(rates).max(axis=0) / caps
+    w = int(np.argmax(ratio))
+    fit = math.floor(min(caps / slack) / ratio[w] * scale * 1e3) / 1e3
+    return (f" (worst {station.axes[w].label}, {(ratio[w] - 1) * 100:.2g} % over: the "
+            f"calibration turns and scales the axes the plan was timed in; plan with "
+            f"stages.{limit} = \"{fit:g} {unit}\")")

@@ -1,0 +1,85 @@
+"""calibrate → plan → run --calibration on the simulated station, end to end (the tutorial's
+commands): the file's actuator frame is the station's, a plan too fast for the calibrated
+axes is refused with advice that works, and then the object ends at the target."""
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from microdex.calibration import SyntheticRig, stage_mapping
+from microdex.cli import app
+from microdex.station import ManualClock, TrajectoryError, station_from_url
+from microdex.station.executor import Executor
+from microdex.station.runlog import read_log
+from microdex.vision.camera_model import homogeneous_apply
+
+runner = CliRunner()
+
+
+def _cli(*args: str, code: int = 0) -> tuple[str, str]:
+    r = runner.invoke(app, list(args))
+    assert r.exit_code == code, (args, r.stdout, r.stderr)
+    return r.stdout, r.stderr
+
+
+def test_calibrated_run_ends_at_the_target(tmp_path: Path, examples_dir: Path) -> None:
+    cal, plan, log = tmp_path / "calib.json", tmp_path / "plan.json", tmp_path / "run.jsonl"
+    _cli("calibrate", "--camera", "synthetic", "--grid", "5x5", "-o", str(cal))
+    example = examples_dir / "paper_220um.toml"
+    _cli("plan", str(example), "-o", str(plan))
+    run = ("run", str(plan), "--station", "sim", "--calibration", str(cal))
+    # timed at 1 mm/s per work-frame axis, the plan needs more on a turned and scaled stage
+    # axis: refused before any motion, one line saying which axis, how much, what to change
+    _, err = _cli(*run, code=2)
+    assert len(err.strip().splitlines()) == 1, err
+    m = re.search(r"velocity [\d.]+ mm/s exceeds 1 mm/s \(worst finger (\d) ([xy]), "
+                  r"([\d.]+) % over: .* plan with stages\.velocity = \"([\d.]+) mm/s\"\)$",
+                  err.strip())
+    assert m is not None, err
+    assert 0.1 < float(m[3]) < 5  # rotations of a few degrees, scale errors < 1 %
+    # the advice works: planned for that speed, the same calibration runs
+    scene = tmp_path / "scene.toml"
+    scene.write_text(example.read_text() + f'\n[stages]\nvelocity = "{m[4]} mm/s"\n')
+    _cli("plan", str(scene), "-o", str(plan))
+    out, _ = _cli(*run, "--seed", "1", "--log", str(log))
+    # the tolerance of docs/simulator.md: centre within 5 um, angle within 0.5 degrees
+    assert "simulated object: success" in out, out
+    e = re.search(r"pose error ([-\d.]+) µm, ([-\d.]+)°", out)
+    assert e is not None, out
+    assert float(e[1]) < 5.0 and abs(float(e[2])) < 0.5, out
+
+    # independently of the file: the rig's true stage maps M_i take the stages' final
+    # measured positions to the plan's final bases (its stages are the station's, their
+    # positions counted from the reference mark in the middle of the +-9 mm travel)
+    final = next(r for r in read_log(log) if r["type"] == "measured" and r.get("final"))
+    q = np.asarray(final["q"]).reshape(3, 2)
+    assert np.all(np.abs(q) < 1e-3), q  # a few hundred um from the reference mark
+    base = np.asarray(json.loads(plan.read_text())["samples"]["base"][-1])
+    rig = SyntheticRig()
+    reached = np.array([homogeneous_apply(h, q[f]) for f, h in enumerate(rig.mappings)])
+    # stage repeatability sigma 0.375 um, tracking at the end < 3 um; calibration < 0.1 um
+    assert np.all(np.linalg.norm(reached - base, axis=1) < 3e-6), (reached - base) * 1e6
+
+
+def test_a_calibration_of_another_actuator_frame_is_named() -> None:
+    # stages counted from one end of the 18 mm travel (the rig before the fix): the plan's
+    # work origin lands 9 mm away, past the station's +-9 mm about the reference mark
+    mappings = [stage_mapping((9e-3, 9e-3), (0.0, 250e-6)) for _ in range(3)]
+    cal = SyntheticRig(mappings=mappings).true_calibration()
+    station = station_from_url("sim", calibration=cal, clock=ManualClock())
+    t = np.linspace(0.0, 1.0, 11)
+    base = np.zeros((11, 3, 2))
+    base[:, :, 0] = 100e-6  # work x = 100 um, y = 0: actuator x = 9.1 mm, y = 8.75 mm
+    try:
+        with pytest.raises(TrajectoryError) as info:
+            Executor(station).prepare(t, base)
+    finally:
+        station.close()
+    msg = str(info.value)
+    assert msg.startswith("finger 1 x at t = 0.0000 s: position 9.100000 mm beyond travel "
+                          "9.000000 mm (by 0.100000 mm; "), msg
+    assert "reference mark" in msg and "\n" not in msg
