@@ -3,6 +3,7 @@ commands): the file's actuator frame is the station's, a plan too fast for the c
 axes is refused with advice that works, and then the object ends at the target."""
 
 import json
+import math
 import re
 from pathlib import Path
 
@@ -10,7 +11,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from microdex.calibration import SyntheticRig, stage_mapping
+from microdex.calibration import SyntheticRig, Workspace, stage_mapping
+from microdex.calibration.axis_gain import axis_speed_gain
 from microdex.cli import app
 from microdex.station import ManualClock, TrajectoryError, station_from_url
 from microdex.station.executor import Executor
@@ -28,7 +30,10 @@ def _cli(*args: str, code: int = 0) -> tuple[str, str]:
 
 def test_calibrated_run_ends_at_the_target(tmp_path: Path, examples_dir: Path) -> None:
     cal, plan, log = tmp_path / "calib.json", tmp_path / "plan.json", tmp_path / "run.jsonl"
-    _cli("calibrate", "--camera", "synthetic", "--grid", "5x5", "-o", str(cal))
+    out, _ = _cli("calibrate", "--camera", "synthetic", "--grid", "5x5", "-o", str(cal))
+    g = re.search(r"stage axes move up to ([\d.]+) x .* plan with stages\.velocity = "
+                  r"\"([\d.]+) mm/s\" or less", out)
+    assert g is not None, out
     example = examples_dir / "paper_220um.toml"
     _cli("plan", str(example), "-o", str(plan))
     run = ("run", str(plan), "--station", "sim", "--calibration", str(cal))
@@ -40,11 +45,14 @@ def test_calibrated_run_ends_at_the_target(tmp_path: Path, examples_dir: Path) -
                   r"([\d.]+) % over: .* plan with stages\.velocity = \"([\d.]+) mm/s\"\)$",
                   err.strip())
     assert m is not None, err
-    assert 0.1 < float(m[3]) < 5  # rotations of a few degrees, scale errors < 1 %
-    # the advice works: planned for that speed, the same calibration runs
+    assert 0.1 < float(m[3]) <= (float(g[1]) - 1) * 100  # within calibrate's bound
+    # both pieces of advice work: planned for calibrate's speed (any plan), the run is
+    # accepted; planned for the refusal's (this plan), it runs
     scene = tmp_path / "scene.toml"
-    scene.write_text(example.read_text() + f'\n[stages]\nvelocity = "{m[4]} mm/s"\n')
-    _cli("plan", str(scene), "-o", str(plan))
+    for velocity in (g[2], m[4]):
+        scene.write_text(example.read_text() + f'\n[stages]\nvelocity = "{velocity} mm/s"\n')
+        _cli("plan", str(scene), "-o", str(plan))
+        _cli(*run, "--dry-run")
     out, _ = _cli(*run, "--seed", "1", "--log", str(log))
     # the tolerance of docs/simulator.md: centre within 5 um, angle within 0.5 degrees
     assert "simulated object: success" in out, out
@@ -83,3 +91,26 @@ def test_a_calibration_of_another_actuator_frame_is_named() -> None:
     assert msg.startswith("finger 1 x at t = 0.0000 s: position 9.100000 mm beyond travel "
                           "9.000000 mm (by 0.100000 mm; "), msg
     assert "reference mark" in msg and "\n" not in msg
+
+
+@pytest.mark.parametrize("rotation, scale, mirror", [(2.0, 1.004, False), (181.0, 0.996, True),
+                                                     (45.0, 1.0, False)])
+def test_axis_speed_gain_of_a_turned_scaled_stage(rotation: float, scale: float,
+                                                  mirror: bool) -> None:
+    # work = s R (X - X0) + p0: X = R^T (work - p0) / s, each stage axis a row of R^T / s
+    th = math.radians(rotation)
+    m = stage_mapping((0.0, 0.0), (0.0, 250e-6), th, (scale, scale), mirror_x=mirror)
+    cal = SyntheticRig(mappings=[m] * 3).true_calibration()
+    gain = axis_speed_gain(cal, 1, Workspace().sample(5))
+    assert gain == pytest.approx((abs(math.cos(th)) + abs(math.sin(th))) / scale, rel=1e-9)
+
+
+def test_axis_speed_gain_with_perspective_matches_finite_differences() -> None:
+    cal = SyntheticRig().true_calibration()  # perspective terms of 15-25 /m
+    pts = Workspace().sample(9)
+    h = 1e-9
+    for f in range(3):
+        jac = np.stack([(cal.work_to_actuator(f, pts + d) - cal.work_to_actuator(f, pts - d))
+                        / (2 * h) for d in (np.array([h, 0.0]), np.array([0.0, h]))], axis=2)
+        expected = float(np.abs(jac).sum(axis=2).max())
+        assert axis_speed_gain(cal, f, pts) == pytest.approx(expected, rel=1e-6)

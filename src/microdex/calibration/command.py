@@ -23,10 +23,24 @@ def _grid_shape(text: str) -> tuple[int, int]:
 
 
 def _summary(cal: Calibration) -> None:
-    """Print one line per finger: reprojection RMS and points used."""
+    """Print one line per finger: reprojection RMS and points used; then the stage speed
+    a plan may use under this calibration."""
+    import math
+
+    from microdex.calibration.axis_gain import axis_speed_gain
+    from microdex.calibration.synthetic_rig import Workspace
+    from microdex.model import StageLimits
+
     for i, f in enumerate(cal.fingers):
         used = int(f.inliers.sum()) if len(f.inliers) else 0
         typer.echo(f"finger {i + 1}: rms {f.rms_px:.3f} px, {used}/{len(f.inliers)} points")
+    ws = Workspace().sample(21)
+    gains = [axis_speed_gain(cal, i, ws) for i in range(len(cal.fingers))]
+    k = max(range(len(gains)), key=gains.__getitem__)
+    v = StageLimits().velocity * 1e3
+    typer.echo(f"stage axes move up to {gains[k]:.4f} x the work frame's speed (finger "
+               f"{k + 1}, over the workspace): for {v:g} mm/s stages plan with "
+               f'stages.velocity = "{math.floor(v / gains[k] * 1e3) / 1e3:g} mm/s" or less')
 
 
 def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path | None,
