@@ -11,7 +11,13 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from microdex.calibration import SyntheticRig, Workspace, stage_mapping
+from microdex.calibration import (
+    Calibration,
+    FingerCalibration,
+    SyntheticRig,
+    Workspace,
+    stage_mapping,
+)
 from microdex.calibration.axis_gain import axis_speed_gain
 from microdex.cli import app
 from microdex.station import ManualClock, TrajectoryError, station_from_url
@@ -114,3 +120,15 @@ def test_axis_speed_gain_with_perspective_matches_finite_differences() -> None:
                         / (2 * h) for d in (np.array([h, 0.0]), np.array([0.0, h]))], axis=2)
         expected = float(np.abs(jac).sum(axis=2).max())
         assert axis_speed_gain(cal, f, pts) == pytest.approx(expected, rel=1e-6)
+
+
+
+def test_axis_speed_gain_is_unbounded_on_the_line_at_infinity() -> None:
+    # G = H^-1 C sends (x, y) to (y/x, 1/x): its line at infinity is x = 0
+    rig_cal = SyntheticRig().true_calibration()
+    g = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    h = rig_cal.camera.work_to_image_matrix @ np.linalg.inv(g)
+    cal = Calibration(rig_cal.camera, (FingerCalibration(h),) + rig_cal.fingers[1:])
+    assert math.isinf(axis_speed_gain(cal, 0, [[0.0, 100e-6], [1e-4, 1e-4]]))
+    # elsewhere, J = [[-y/x^2, 1/x], [-1/x^2, 0]]: at (1e-4, 1e-4) m, rows 2e4 and 1e8
+    assert axis_speed_gain(cal, 0, [[1e-4, 1e-4]]) == pytest.approx(1e8, rel=1e-9)

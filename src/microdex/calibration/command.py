@@ -36,8 +36,6 @@ def _summary(cal: Calibration) -> None:
         typer.echo(f"finger {i + 1}: rms {f.rms_px:.3f} px, {used}/{len(f.inliers)} points")
     ws = Workspace().sample(21)
     gains = [axis_speed_gain(cal, i, ws) for i in range(len(cal.fingers))]
-    if not all(math.isfinite(g) for g in gains):  # a degenerate fit, refused next
-        return
     k = max(range(len(gains)), key=gains.__getitem__)
     v = StageLimits().velocity * 1e3
     typer.echo(f"stage axes move up to {gains[k]:.4f} x the work frame's speed (finger "
