@@ -132,3 +132,28 @@ def test_axis_speed_gain_is_unbounded_on_the_line_at_infinity() -> None:
     assert math.isinf(axis_speed_gain(cal, 0, [[0.0, 100e-6], [1e-4, 1e-4]]))
     # elsewhere, J = [[-y/x^2, 1/x], [-1/x^2, 0]]: at (1e-4, 1e-4) m, rows 2e4 and 1e8
     assert axis_speed_gain(cal, 0, [[1e-4, 1e-4]]) == pytest.approx(1e8, rel=1e-9)
+
+
+def test_an_acceleration_refusal_names_the_acceleration_that_fits() -> None:
+    # stages at half scale: each stage axis moves twice the work frame's; x = A sin(w t)
+    m = stage_mapping((0.0, 0.0), (0.0, 250e-6), 0.0, (0.5, 0.5))
+    cal = SyntheticRig(mappings=[m] * 3).true_calibration()
+    station = station_from_url("sim", calibration=cal, clock=ManualClock())
+    amp, w = 10e-6, 40.0  # work frame: 0.4 mm/s, 16 mm/s^2; stages: 0.8 mm/s, 32 mm/s^2
+    t = np.arange(0.0, 0.5, math.pi / 20 / w)  # samples on every peak
+    base = np.zeros((t.size, 3, 2))
+    base[:, :, 0] = amp * np.sin(w * t)[:, None]
+    base[:, :, 1] = 250e-6
+    try:
+        with pytest.raises(TrajectoryError) as info:
+            Executor(station).prepare(t, base)
+    finally:
+        station.close()
+    msg = str(info.value)
+    m_fit = re.search(r"acceleration .* \(worst finger 1 x, ([\d.]+) % over: .* plan with "
+                      r"stages\.acceleration = \"([\d.]+) mm/s\^2\"\)$", msg)
+    assert m_fit is not None, msg
+    dt = t[1] - t[0]
+    peak = 2 * amp * (2 - 2 * math.cos(w * dt)) / dt**2  # the stages' sampled peak
+    assert float(m_fit[1]) == pytest.approx((peak / 11e-3 - 1) * 100, rel=0.01)
+    assert float(m_fit[2]) == pytest.approx(10.0 * 11e-3 / peak, abs=1e-3)

@@ -82,9 +82,10 @@ def validate(station: Station, traj: ActuatorTrajectory, *,
     """Refuse, before any motion, a trajectory beyond soft limits, travel, speed or acceleration.
 
     The error is one line naming finger, axis, sample time and value; with a calibration,
-    also the work-frame point (travel) or the plan's stage limit that would fit (speed,
-    acceleration): the calibration turns and scales each finger's axes against the work
-    frame the plan was timed in, so a plan at the limits can be too fast on some axis.
+    also by how much and which frame to check (positions), or the worst axis and the plan's
+    stage limit that would fit (speed, acceleration): the calibration turns and scales each
+    finger's axes against the work frame the plan was timed in, so a plan at the limits can
+    be too fast on some axis.
     """
     t, q = traj.t, traj.q
     dt = np.diff(t)
@@ -140,6 +141,6 @@ def _limit_hint(station: Station, rates: np.ndarray, limit: str, slack: float,
     ratio = np.abs(rates).max(axis=0) / caps
     w = int(np.argmax(ratio))
     fit = math.floor(min(caps / slack) / ratio[w] * scale * 1e3) / 1e3
-    return (f" (worst {station.axes[w].label}, {(ratio[w] - 1) * 100:.2g} % over: the "
+    return (f" (worst {station.axes[w].label}, {(ratio[w] - 1) * 100:.3g} % over: the "
             f"calibration turns and scales the axes the plan was timed in; plan with "
             f"stages.{limit} = \"{fit:g} {unit}\")")
