@@ -469,9 +469,23 @@ def build_sequence(scene: Scene, task: Task) -> Sequence:
     quarter = task.rotation / (math.pi / 2)
     if task.release and abs(quarter - round(quarter)) <= 1e-6 and round(quarter) % 2:
         return _tumbled(p)
-    first_turn = p.steps[0] if p.steps else 0.0
+    found = _gait_search(p, p.steps[0] if p.steps else 0.0)
+    if found is not None:
+        pair, segs, regrasps, firsts = found
+        return Sequence(segs, pair, regrasps, p.steps, p.grasp_force,
+                        firsts, min(p.support_gap(sg) for sg in segs))
+    raise PlanningError("support clearance", "", "no finger gait keeps the three supports "
+                        "apart and the object off the substrate for this task")
+
+
+def _gait_search(p: _Planner, first_turn: float, y: float = 0.0
+                 ) -> tuple[tuple[int, int], list[Segment], list[Regrasp],
+                            list[tuple[float, float]]] | None:
+    """The first clear gait over the pick-up pairs: pick up at height y, the turns with their
+    regrasps, then `p.tail`; the pair (numbered from 1), segments, regrasps and each turn's
+    first grip, or None."""
     for left, right in gait.pickup_orders(p.layout, first_turn):
-        picked = p.pick_up(left, right)
+        picked = p.pick_up(left, right, y)
         if picked is None or not p.clear(picked[0]):
             continue
         segs, state = picked
@@ -483,15 +497,12 @@ def build_sequence(scene: Scene, task: Task) -> Sequence:
                 continue
             more, state, regrasps, firsts = r
         else:
-            tail = p.finish(state)
+            tail = p.tail(state)
             if tail is None or not p.clear(tail):
                 continue
             more = tail
-        segs += more
-        return Sequence(segs, (left + 1, right + 1), regrasps, p.steps, p.grasp_force,
-                        firsts, min(p.support_gap(sg) for sg in segs))
-    raise PlanningError("support clearance", "", "no finger gait keeps the three supports "
-                        "apart and the object off the substrate for this task")
+        return (left + 1, right + 1), segs + more, regrasps, firsts
+    return None
 
 
 def _tumbled(p: _Planner) -> Sequence:
@@ -521,29 +532,13 @@ def _tumbled(p: _Planner) -> Sequence:
         return tumble.unframed(built[0], half_turns)
 
     p.tail = tail
-    if p.scene.body.shape == "square":
-        for left, right in gait.pickup_orders(p.layout, p.steps[0] if p.steps else
-                                              sign * tumble.TILT):
-            picked = p.pick_up(left, right, y)
-            if picked is None or not p.clear(picked[0]):
-                continue
-            segs, state = picked
-            regrasps: list[Regrasp] = []
-            firsts: list[tuple[float, float]] = []
-            if p.steps:
-                r = p.rotations(state, 0)
-                if r is None:
-                    continue
-                more, state, regrasps, firsts = r
-            else:
-                more = tail(state) or []
-                if not more:
-                    continue
-            segs += more
-            return Sequence(segs, (left + 1, right + 1), regrasps,
-                            [*p.steps, sign * tumble.TILT], p.grasp_force,
-                            [*firsts, *tilt_first],
-                            min(p.support_gap(sg) for sg in segs), tuple(checks))
+    found = (_gait_search(p, p.steps[0] if p.steps else sign * tumble.TILT, y)
+             if p.scene.body.shape == "square" else None)
+    if found is not None:
+        pair, segs, regrasps, firsts = found
+        return Sequence(segs, pair, regrasps, [*p.steps, sign * tumble.TILT], p.grasp_force,
+                        [*firsts, *tilt_first], min(p.support_gap(sg) for sg in segs),
+                        tuple(checks))
     if half_turns and p.scene.body.shape == "square":
         two = _placed_then_tumbled(p.scene, p.task, held_turn, sign)
         if two is not None:
