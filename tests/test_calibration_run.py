@@ -84,16 +84,10 @@ def test_a_calibration_of_another_actuator_frame_is_named() -> None:
     # work origin lands 9 mm away, past the station's +-9 mm about the reference mark
     mappings = [stage_mapping((9e-3, 9e-3), (0.0, 250e-6)) for _ in range(3)]
     cal = SyntheticRig(mappings=mappings).true_calibration()
-    station = station_from_url("sim", calibration=cal, clock=ManualClock())
     t = np.linspace(0.0, 1.0, 11)
     base = np.zeros((11, 3, 2))
     base[:, :, 0] = 100e-6  # work x = 100 um, y = 0: actuator x = 9.1 mm, y = 8.75 mm
-    try:
-        with pytest.raises(TrajectoryError) as info:
-            Executor(station).prepare(t, base)
-    finally:
-        station.close()
-    msg = str(info.value)
+    msg = _refusal(cal, t, base)
     assert msg.startswith("finger 1 x at t = 0.0000 s: position 9.100000 mm beyond travel "
                           "9.000000 mm (by 0.100000 mm; "), msg
     assert "reference mark" in msg and "\n" not in msg
@@ -138,18 +132,12 @@ def test_an_acceleration_refusal_names_the_acceleration_that_fits() -> None:
     # stages at half scale: each stage axis moves twice the work frame's; x = A sin(w t)
     m = stage_mapping((0.0, 0.0), (0.0, 250e-6), 0.0, (0.5, 0.5))
     cal = SyntheticRig(mappings=[m] * 3).true_calibration()
-    station = station_from_url("sim", calibration=cal, clock=ManualClock())
     amp, w = 10e-6, 40.0  # work frame: 0.4 mm/s, 16 mm/s^2; stages: 0.8 mm/s, 32 mm/s^2
     t = np.arange(0.0, 0.5, math.pi / 20 / w)  # samples on every peak
     base = np.zeros((t.size, 3, 2))
     base[:, :, 0] = amp * np.sin(w * t)[:, None]
     base[:, :, 1] = 250e-6
-    try:
-        with pytest.raises(TrajectoryError) as info:
-            Executor(station).prepare(t, base)
-    finally:
-        station.close()
-    msg = str(info.value)
+    msg = _refusal(cal, t, base)
     m_fit = re.search(r"acceleration .* \(worst finger 1 x, ([\d.]+) % over: .* plan with "
                       r"stages\.acceleration = \"([\d.]+) mm/s\^2\"\)$", msg)
     assert m_fit is not None, msg
@@ -157,3 +145,14 @@ def test_an_acceleration_refusal_names_the_acceleration_that_fits() -> None:
     peak = 2 * amp * (2 - 2 * math.cos(w * dt)) / dt**2  # the stages' sampled peak
     assert float(m_fit[1]) == pytest.approx((peak / 11e-3 - 1) * 100, rel=0.01)
     assert float(m_fit[2]) == pytest.approx(10.0 * 11e-3 / peak, abs=1e-3)
+
+
+def _refusal(cal: Calibration, t: np.ndarray, base: np.ndarray) -> str:
+    """The one-line refusal of the simulated station calibrated by `cal` for these bases."""
+    station = station_from_url("sim", calibration=cal, clock=ManualClock())
+    try:
+        with pytest.raises(TrajectoryError) as info:
+            Executor(station).prepare(t, base)
+    finally:
+        station.close()
+    return str(info.value)
