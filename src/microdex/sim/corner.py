@@ -9,6 +9,11 @@ minus the corner's pull-off A_c = f_ad h w_c (eq. (14) for the thin strip of wid
 cone with adhesion |sum f_x| <= mu_s (N_c + A_c) while the corner sticks; sliding, it sits on
 that limit opposing the motion. Past the pull-off the corner lifts off.
 
+A corner pushed out of its cone whose sliding equilibrium lies behind it (moving the corner
+forward raises the friction excess: a stiff grip turns the object as the corner goes) has no
+quasi-static slide: it slides on at once, as the tip's corner snap does, to the first
+abscissa where it sticks again, lifts off or another vertex comes down (`slide_snap`).
+
 A corner touch is a failure (`corner_on_substrate`) when the physics says it upsets the
 object, not by the plan's phase names: when the fingers push the corner out of its cone and
 it slides farther than `CORNER_SLIDE_TOL` (a corner meeting the substrate under stage noise
@@ -30,6 +35,10 @@ CORNER_SLIDE_TOL = 1e-6  # m: a corner sliding farther has upset the object
 MAX_ITER = 30
 RES_TOL = 1e-11  # residual tolerance relative to k * lref, as in the solver
 MAX_DTH = 0.2  # rad: largest Newton step in angle
+SNAP_FIRST = 1e-9  # m: first step of the slide snap's scan, doubled up to ...
+SNAP_STEP = 2e-6  # m: ... this step, kept up to ...
+SNAP_SPAN = 2.0  # ... this many circumradii
+SNAP_BISECT = 40
 
 
 def corner_pull_off(g: Geometry) -> float:
@@ -163,10 +172,64 @@ def touch(
                  "x": px}
 
 
+def slide_snap(
+    g: Geometry, modes: Modes, ref: Sol, base: list[float], sigma: float, dtol: float,
+) -> tuple[Modes, Sol] | None:
+    """Where a stuck corner pushed out of its cone in direction `sigma` goes when its
+    sliding equilibrium lies behind it; None when the slide has a quasi-static equilibrium
+    ahead (or nothing ends it within `SNAP_SPAN` circumradii).
+
+    The stuck corner is moved forward from `ref` (scan, then bisection) to the first
+    abscissa where it holds, lifts off (N_c < -A_c, eq. (14)) or another vertex reaches the
+    substrate: returns the stuck corner there (or the lifted object) and its equilibrium.
+    The cone is tested without force tolerance (`pivot_violations` with stol = 0), so the
+    state returned holds within the mode tests' tolerance; `dtol` is their distance one.
+    """
+    from microdex.sim.solver import solve
+
+    x0 = pivot_x(g, modes, ref)
+    slide = modes._replace(sub=PIVOT_SLIDING, sigma_s=sigma, ax=x0, ath=ref.th)
+    ahead = solve(g, slide, base, ref)
+    if ahead is not None and sigma * (pivot_x(g, slide, ahead) - x0) >= -1e-5 * dtol:
+        return None  # a quasi-static slide
+
+    def at(d: float, warm: Sol) -> tuple[Modes, Sol | None, list[tuple[int, str]]]:
+        m = modes._replace(sub=PIVOT, ax=x0 + sigma * d, ath=warm.th)
+        s = solve(g, m, base, warm)
+        if s is None:
+            return m, None, []
+        return m, s, pivot_violations(g, m, s, ref, 0.0, dtol)
+
+    lo, warm, d = 0.0, ref, SNAP_FIRST
+    while d <= SNAP_SPAN * g.lref:
+        m, s, v = at(d, warm)
+        if s is None:
+            return None
+        if v != [(-1, "corner_slide")]:  # it holds, lifts or lands: the first such abscissa
+            hi = d
+            for _ in range(SNAP_BISECT):
+                mid = 0.5 * (lo + hi)
+                mm, sm, vm = at(mid, warm)
+                if sm is None:
+                    break
+                if vm == [(-1, "corner_slide")]:
+                    lo, warm = mid, sm
+                else:
+                    hi, m, s, v = mid, mm, sm, vm
+            if v and v[0][1] == "corner_lift":
+                return modes._replace(sub=LIFTED, pivot=-1, corner=False), s
+            return m, s
+        lo, warm = d, s
+        d = d + SNAP_STEP if d >= SNAP_STEP else 2 * d
+    return None
+
+
 def pivot_transition(
     g: Geometry, modes: Modes, kind: str, at: Sol, ref: Sol, t: float,
+    snapped: tuple[Modes, Sol] | None = None,
 ) -> tuple[Modes, list[dict[str, Any]]]:
-    """Apply one corner mode change `kind` found in `at` (`ref`: last consistent state)."""
+    """Apply one corner mode change `kind` found in `at` (`ref`: last consistent state);
+    `snapped`: where `slide_snap` put a corner that slides on at once."""
     fx, fy = at.force_sum()
     a_c = corner_pull_off(g)
     ev: dict[str, Any] = {"t": t, "finger": None, "vertex": modes.pivot}
@@ -174,9 +237,25 @@ def pivot_transition(
         return (modes._replace(sub=LIFTED, pivot=-1, corner=False),
                 [{**ev, "kind": "corner_lift", "normal": -fy, "pull_off": a_c}])
     if kind == "corner_slide":
-        new = modes._replace(sub=PIVOT_SLIDING, sigma_s=1.0 if fx > 0 else -1.0)
-        return new, [{**ev, "kind": "slip_start", "contact": "corner", "tangential": fx,
-                      "limit": g.mu_s * (-fy + a_c), "held": False}]
+        start = {**ev, "kind": "slip_start", "contact": "corner", "tangential": fx,
+                 "limit": g.mu_s * (-fy + a_c), "held": False}
+        if snapped is None:
+            return modes._replace(sub=PIVOT_SLIDING, sigma_s=1.0 if fx > 0 else -1.0), [start]
+        new, s = snapped
+        sy = s.force_sum()[1]
+        slid = (s.x + vertex_offset(g, modes.pivot, s.th)[0]) - pivot_x(g, modes, ref)
+        evs = [start]
+        if not modes.corner and abs(slid) > CORNER_SLIDE_TOL:
+            if new.sub != LIFTED:
+                new = new._replace(corner=True)  # reported once on this corner
+            evs.append({**ev, "kind": "corner_on_substrate", "reason": "slip",
+                        "tangential": fx, "normal": -fy, "limit": g.mu_s * (-fy + a_c),
+                        "slide": slid})
+        if new.sub == LIFTED:
+            evs.append({**ev, "kind": "corner_lift", "normal": -sy, "pull_off": a_c})
+        else:
+            evs.append({**ev, "kind": "slip_end", "contact": "corner", "held": False})
+        return new, evs
     if kind == "corner_slid":
         return (modes._replace(corner=True),
                 [{**ev, "kind": "corner_on_substrate", "reason": "slip", "tangential": fx,

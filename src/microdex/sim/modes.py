@@ -217,7 +217,11 @@ def transition(
                                                       "corner_slide"):
             continue
         if who == SUB and kind.startswith("corner_"):
-            sub, evs = corner.pivot_transition(g, sub, kind, at, ref, t)
+            snapped = None
+            if kind == "corner_slide":  # does it slide on at once? (corner.slide_snap)
+                sg = 1.0 if at.force_sum()[0] > 0 else -1.0
+                snapped = corner.slide_snap(g, sub, ref, base, sg, dist_tol(g))
+            sub, evs = corner.pivot_transition(g, sub, kind, at, ref, t, snapped)
             events.extend(evs)
             continue
         if who != SUB:
