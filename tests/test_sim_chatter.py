@@ -7,6 +7,7 @@ equilibrium (`check_invariants`, written independently of the simulator)."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -15,6 +16,7 @@ import test_sim_paper220 as ref
 from numpy.typing import NDArray
 from test_sim_sequences import paper220
 
+from microdex.mechanics.contact import CORNER_WIDTH
 from microdex.sim import Perturbation, simulate_bases
 
 SCENE = paper220()
@@ -60,6 +62,47 @@ def test_resolved_states_keep_the_invariants(traces: list) -> None:
                     assert e.values["normal"] <= -pull + 1e-12
     finally:
         ref.A_FO = saved
+
+
+def test_states_on_a_corner_balance_on_it(traces: list) -> None:
+    """Since the merge of issue 12 a walk may tip the square onto a corner, a support with
+    friction mu_s and pull-off A_c = f_ad h w_c. Checked from the recorded forces, contacts
+    and pose alone: the lowest vertex lies on the substrate, the fingers' moment about it
+    vanishes (the massless square turns on it), and its reaction R = -sum f lies in the cone
+    R_y >= -A_c, |R_x| <= mu_s (R_y + A_c), on its boundary while the corner slides. The
+    force tolerance is the simulator's on a sum of forces, 1e-9 k r_circ + 1e-6 sum |f|.
+    Failed after the merge: a corner pushed out of its cone whose slide is unstable cycled
+    stuck -> sliding at one instant and was left out of its cone; it now slides on at once
+    (`corner.slide_snap`: slip_start and its end at the same instant, exercised here)."""
+    mu_s, level = SCENE.substrate.friction, SCENE.substrate.level
+    a_c = SCENE.substrate.adhesion * SCENE.body.thickness * CORNER_WIDTH
+    half = ref.L / 2
+    square = half * np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]])
+    seen = snaps = 0
+    for _, tr in traces:
+        ev = tr.events
+        snaps += sum(1 for e, nxt in itertools.pairwise(ev)
+                     if e.kind == "slip_start" and e.values.get("contact") == "corner"
+                     and nxt.t == e.t and nxt.kind in ("corner_on_substrate", "slip_end",
+                                                       "corner_lift"))
+        for j in np.flatnonzero(np.isin(tr.substrate, ("corner", "corner_sliding"))):
+            x, y, th = tr.obj_pose[j]
+            c, s = math.cos(th), math.sin(th)
+            world = square @ np.array([[c, s], [-s, c]]) + (x, y)
+            v = world[np.argmin(world[:, 1])]
+            assert v[1] == pytest.approx(level, abs=1e-12)
+            on = tr.mode[j] != "free"
+            f, r = tr.force[j][on], tr.contact[j][on] - v
+            scale = 1e-9 * ref.K * math.sqrt(2) * half + 1e-6 * np.abs(f).sum()
+            assert abs((r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]).sum()) <= scale * half
+            rx, ry = -f.sum(axis=0)
+            assert ry >= -a_c - scale
+            if tr.substrate[j] == "corner":
+                assert abs(rx) <= mu_s * (ry + a_c) + scale
+            else:
+                assert abs(rx) == pytest.approx(mu_s * (ry + a_c), abs=scale)
+            seen += 1
+    assert seen > 100 and snaps > 0
 
 
 def test_walks_reach_corners(traces: list) -> None:

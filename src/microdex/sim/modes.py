@@ -239,8 +239,13 @@ def transition(
                 v = fm.edge if s < 0 else (fm.edge + 1) % g.n_edges
                 # the tip's direction is the edge normal (t_y, -t_x) turned by theta
                 ang = math.atan2(-g.tx[fm.edge], g.ty[fm.edge]) + at.th
-                # arriving on a corner the tip is caught (sticks); the cone test decides after
-                fingers[who] = FingerMode(STICK, -1, g.radius * ang, at.th, 0.0, True, v)
+                # a slipping tip slips on round the corner (sigma keeps its sense: from the
+                # edge in to the edge out is +1 on both); the stick test decides after. (A
+                # tip caught at the edge's normal could be turned back onto the edge by the
+                # object's turn on a corner of its own and cycle edge -> vertex -> edge.)
+                # A sticking tip is caught there; the cone test decides after.
+                mode, sg = (SLIP, fm.sigma) if fm.mode == SLIP else (STICK, 0.0)
+                fingers[who] = FingerMode(mode, -1, g.radius * ang, at.th, sg, True, v)
             elif kind in ("to_in", "to_out") and fm.mode == SLIP and fm.sigma * (
                     1.0 if kind == "to_out" else -1.0) < 0:  # slip equilibrium behind
                 fingers[who] = corner_snap(g, sub._replace(fingers=tuple(fingers)), who,
