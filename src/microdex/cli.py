@@ -246,7 +246,7 @@ def _register_subsystem_commands() -> None:
     """Commands whose implementation lives with their subsystem."""
     from microdex.calibration.command import calibrate
     from microdex.campaign.command import campaign
-    from microdex.station.command import run
+    from microdex.station.command import run, station_app
     from microdex.station.emulate_command import emulate
     from microdex.web.command import serve
 
@@ -255,6 +255,7 @@ def _register_subsystem_commands() -> None:
     app.command("run")(guarded(run))
     app.command("emulate")(guarded(emulate))
     app.command("serve")(serve)
+    app.add_typer(station_app, name="station", cls=PlainHelpGroup)
 
 
 _register_subsystem_commands()

@@ -234,10 +234,11 @@ class BaseStage:
         """Host-side position window (m)."""
         return self._soft[self._check_axis(axis)]
 
-    def reference(self, axis: int) -> StageMove:
-        """Start the reference-mark search; the position becomes 0 at the mark."""
+    def reference(self, axis: int, backward: bool = False) -> StageMove:
+        """Start the reference-mark search, first towards negative positions when
+        `backward`; the position becomes 0 at the mark."""
         self._check_axis(axis)
-        self._raw_reference(axis)
+        self._raw_reference(axis, backward)
         self._targets.pop(axis, None)
         return StageMove(self, axis, 0.0, kind="reference",
                          expected=self._expected_time(axis, self.limits.travel))
@@ -275,7 +276,7 @@ class BaseStage:
     def _raw_set_acceleration(self, axis: int, acceleration: float) -> None:
         raise NotImplementedError
 
-    def _raw_reference(self, axis: int) -> None:
+    def _raw_reference(self, axis: int, backward: bool) -> None:
         raise NotImplementedError
 
     def _raw_keepalive(self, timeout: float | None) -> bool:

@@ -122,8 +122,9 @@ class Stage(Protocol):
         """Positions (m) the stage can reach once referenced."""
         ...
 
-    def reference(self, axis: int) -> MoveHandle:
-        """Start the search of the reference mark; the position becomes 0 there."""
+    def reference(self, axis: int, backward: bool = False) -> MoveHandle:
+        """Start the search of the reference mark (first towards negative positions when
+        `backward`); the position becomes 0 there."""
         ...
 
     def is_referenced(self, axis: int) -> bool:

@@ -170,8 +170,10 @@ class McsStage(BaseStage):
     def _raw_set_acceleration(self, axis: int, acceleration: float) -> None:
         self._acks([f":SCLA{axis},{round(acceleration * 1e6)}"], "set acceleration")
 
-    def _raw_reference(self, axis: int) -> None:
-        self._acks([f":FRM{axis},0,{HOLD_FOREVER_MS},1"], "find reference mark")
+    def _raw_reference(self, axis: int, backward: bool) -> None:
+        """``:FRM<ch>,<direction>,<hold ms>,<auto zero>``, direction 0 forward, 1 backward
+        (the guide's order; the values are assumed, docs/station.md)."""
+        self._acks([f":FRM{axis},{int(backward)},{HOLD_FOREVER_MS},1"], "find reference mark")
 
     def _raw_keepalive(self, timeout: float | None) -> bool:
         if not self.keepalive_command:

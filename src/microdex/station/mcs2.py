@@ -45,6 +45,8 @@ FAULT_BITS = ((MOVEMENT_FAILED, "movement failed"), (END_STOP_REACHED, "end stop
               (RANGE_LIMIT_REACHED, "range limit reached"),
               (POSITIONER_OVERLOAD, "positioner overload"),
               (OVER_TEMPERATURE, "over temperature"))
+REF_START_DIR = 0x0001
+"""Referencing option bit 0: start the search backwards (stored reference, docs/station.md)."""
 REF_AUTO_ZERO = 0x0004
 
 
@@ -161,8 +163,9 @@ class Mcs2Stage(BaseStage):
     def _raw_set_acceleration(self, axis: int, acceleration: float) -> None:
         self._send([f":CHAN{axis}:ACC {round(acceleration * 1e12)}"], [])
 
-    def _raw_reference(self, axis: int) -> None:
-        self._send([f":CHAN{axis}:REF:OPT {REF_AUTO_ZERO}", f":REF{axis}"], [])
+    def _raw_reference(self, axis: int, backward: bool) -> None:
+        options = REF_AUTO_ZERO | (REF_START_DIR if backward else 0)
+        self._send([f":CHAN{axis}:REF:OPT {options}", f":REF{axis}"], [])
 
     # -- trajectory stream ----------------------------------------------------------
     def stream_open(self, rate: int) -> None:

@@ -300,11 +300,16 @@ class SimController:
             c.e_target = self._repeatability_error(c, c.target)
             c.t_cmd = now
 
-    def reference(self, ch: int) -> None:
-        """Drive to the reference mark; there the position becomes 0 (auto-zero)."""
+    def reference(self, ch: int, backward: bool = False) -> None:
+        """Drive to the reference mark; there the position becomes 0 (auto-zero).
+
+        The mark is found from either side; the search's start direction is recorded in
+        `events` ("channel 2: reference search backward")."""
         with self._lock:
             now = self._command()
             c = self._ch(ch)
+            self.events.append(
+                (now, f"channel {ch}: reference search {'backward' if backward else 'forward'}"))
             if c.stalled:
                 c.ref_pending = True
                 return

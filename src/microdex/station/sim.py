@@ -81,8 +81,8 @@ class SimStage(BaseStage):
     def _raw_set_acceleration(self, axis: int, acceleration: float) -> None:
         self._call(self._link().set_acceleration, axis, acceleration)
 
-    def _raw_reference(self, axis: int) -> None:
-        self._call(self._link().reference, axis)
+    def _raw_reference(self, axis: int, backward: bool) -> None:
+        self._call(self._link().reference, axis, backward)
 
     def _raw_keepalive(self, timeout: float | None) -> bool:
         self._link().set_keepalive(timeout)

@@ -20,7 +20,7 @@ from microdex.station.base import BaseStage
 from microdex.station.clock import Clock
 from microdex.station.errors import BackendUnavailable, StationError
 from microdex.station.interfaces import Reading
-from microdex.station.mcs2 import decode_state
+from microdex.station.mcs2 import REF_START_DIR, decode_state
 
 MISSING = ("the SmarAct vendor backend needs SmarAct's Python package 'smaract.ctl' "
            "(from the MCS2 SDK), which is not installed; use mcs2://HOST:PORT instead")
@@ -92,8 +92,9 @@ class SmarActCtlStage(BaseStage):
     def _raw_set_acceleration(self, axis: int, acceleration: float) -> None:
         self._set_i64(axis, "MOVE_ACCELERATION", round(acceleration * 1e12))
 
-    def _raw_reference(self, axis: int) -> None:
-        self._set_i32(axis, "REFERENCING_OPTIONS", self.ctl.ReferencingOption.AUTO_ZERO)
+    def _raw_reference(self, axis: int, backward: bool) -> None:
+        options = self.ctl.ReferencingOption.AUTO_ZERO | (REF_START_DIR if backward else 0)
+        self._set_i32(axis, "REFERENCING_OPTIONS", options)
         self._call("Reference", axis, 0)
 
     def stream(self, period: float, positions: dict[int, np.ndarray]) -> None:

@@ -101,7 +101,7 @@ class McsEmulator(LineServer):
         elif name == "FRM":
             if args[0] not in (0, 1, 2) or args[2] not in (0, 1):
                 return f":E{ch},{INVALID_PARAMETER}"
-            ctrl.reference(ch)
+            ctrl.reference(ch, backward=args[0] == 1)
         return f":E{ch},0"
 
     def _status_code(self, ch: int) -> int:

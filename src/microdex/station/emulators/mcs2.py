@@ -152,7 +152,7 @@ class Mcs2Emulator(LineServer):
             elif verb == "STOP":
                 ctrl.stop(ch)
             else:
-                ctrl.reference(ch)
+                ctrl.reference(ch, backward=bool(self._ref_opt[ch] & bits.REF_START_DIR))
         except ControllerRefused as e:
             return self._error(-200 if e.kind == "failed" else -222)
         return []
