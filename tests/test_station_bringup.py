@@ -1,0 +1,153 @@
+"""`microdex station status|reference|jog|home URL`: bring a station up after power-up."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+from station_contract import smooth_plan
+from test_station_command import write_plan
+from typer.testing import CliRunner
+
+from microdex.cli import app
+from microdex.model.parts import StageLimits
+from microdex.station import SimController
+from microdex.station.emulators import LineServer, Mcs2Emulator, McsEmulator
+
+SIGMA = StageLimits().sigma
+"""Standard deviation of a settled position (m): a quarter of the 1.5 µm repeatability."""
+
+
+def invoke(*args: str) -> tuple[int, str, str]:
+    res = CliRunner().invoke(app, list(args))
+    return res.exit_code, res.stdout, res.stderr
+
+
+@contextmanager
+def emulated(kind: str, referenced: bool = False) -> Iterator[tuple[SimController, str]]:
+    """An emulated controller (six channels, real time) and its station URL."""
+    ctrl = SimController(6, seed=3, referenced=referenced)
+    server: LineServer = (McsEmulator if kind == "mcs" else Mcs2Emulator)(ctrl)
+    server.start()
+    try:
+        yield ctrl, f"{kind}://{server.host}:{server.port}"
+    finally:
+        server.stop()
+
+
+@pytest.mark.parametrize("kind", ["mcs", "mcs2"])
+def test_reference_then_run_on_an_unreferenced_emulator(kind: str, tmp_path: Path) -> None:
+    plan = write_plan(tmp_path / "plan.json", *smooth_plan(0.3, 31, amplitude=20e-6))
+    with emulated(kind) as (ctrl, url):
+        code, _, err = invoke("run", str(plan), "--station", url)
+        assert code == 1 and "find the reference marks first" in err, err
+        assert err.count("\n") == 1, err  # its one line
+        code, out, err = invoke("station", "reference", url, "--direction", "backward")
+        assert code == 0, err
+        for ch in range(6):
+            st = ctrl.state(ch)
+            assert st.referenced and not st.moving
+            # the mark is the physical 0: the axis settled there, within 5 sigma
+            assert abs(ctrl.physical_position(ch)) < 5 * SIGMA
+            assert any(f"channel {ch}: reference search backward" in e for _, e in ctrl.events)
+        assert out.count(" yes ") == 6, out
+        code, out, err = invoke("run", str(plan), "--station", url)
+        assert code == 0, err
+        assert out.count("tracking RMS") == 6
+
+
+def test_status_reports_each_channel_as_json() -> None:
+    with emulated("mcs2") as (ctrl, url):
+        code, out, err = invoke("station", "status", url, "--json")
+    assert code == 0, err
+    rows = json.loads(out)
+    assert [r["channel"] for r in rows] == list(range(6))
+    assert [r["axis"] for r in rows[:2]] == ["finger 1 x", "finger 1 y"]
+    for r in rows:
+        assert r["referenced"] is False and r["moving"] is False and r["fault"] is None
+        # read through the protocol in pm, printed in m: the controller's own reading
+        assert r["position_m"] == pytest.approx(ctrl.position(r["channel"]), abs=1e-12)
+
+
+def test_jog_moves_one_channel_by_the_distance() -> None:
+    with emulated("mcs", referenced=True) as (ctrl, url):
+        code, out, err = invoke("station", "jog", url, "2", "-150")
+        assert code == 0, err
+        assert abs(ctrl.physical_position(2) + 150e-6) < 5 * SIGMA
+        assert out.strip() == f"channel 2 at {ctrl.position(2) * 1e6:.3f} µm"
+        for ch in (0, 1, 3, 4, 5):  # no other channel moved
+            assert abs(ctrl.physical_position(ch)) < 1e-12
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["2", "9500"], "distance 9500 µm takes channel 2 from"),
+    (["2", "-20000"], "outside its travel [-9.000000, 9.000000] mm"),
+    (["2", "100", "--speed", "1500"], "--speed 1500 µm/s must be above 0 and at most"),
+    (["7", "100"], "--channel: 7 is not a channel of this station"),
+])
+def test_jog_beyond_travel_or_speed_is_refused_before_motion(args: list[str],
+                                                             words: str) -> None:
+    with emulated("mcs", referenced=True) as (ctrl, url):
+        code, _, err = invoke("station", "jog", url, *args)
+        assert code == 2 and err.count("\n") == 1 and words in err, err
+        assert all(abs(ctrl.physical_position(ch)) < 1e-12 for ch in range(6))
+        assert all(not ctrl.state(ch).moving for ch in range(6))
+
+
+@pytest.mark.parametrize("command", [["jog", "0", "10"], ["home"]])
+def test_motion_on_an_unreferenced_station_is_refused(command: list[str]) -> None:
+    with emulated("mcs2") as (ctrl, url):
+        before = [ctrl.physical_position(ch) for ch in range(6)]
+        code, _, err = invoke("station", command[0], url, *command[1:])
+        assert code == 1 and "not referenced" in err and err.count("\n") == 1, err
+        assert [ctrl.physical_position(ch) for ch in range(6)] == before
+
+
+def test_home_brings_every_channel_to_its_mark() -> None:
+    with emulated("mcs2", referenced=True) as (ctrl, url):
+        for ch, um in ((0, "120"), (3, "-80"), (5, "40")):
+            assert invoke("station", "jog", url, str(ch), um)[0] == 0
+        code, _, err = invoke("station", "home", url)
+        assert code == 0, err
+        for ch in range(6):
+            assert abs(ctrl.physical_position(ch)) < 5 * SIGMA
+
+
+def test_bad_direction_is_one_line_and_exit_2() -> None:
+    code, _, err = invoke("station", "reference", "sim", "--direction", "up")
+    assert code == 2 and err.count("\n") == 1
+    assert "--direction: 'up' must be forward or backward" in err, err
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_during_referencing_stops_every_axis(signum: int) -> None:
+    with emulated("mcs") as (ctrl, url):  # the MCS does not stop on a dropped link
+        proc = subprocess.Popen(
+            [sys.executable, "-c", "from microdex.cli import app; app()", "station",
+             "reference", url, "--speed", "20"], stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True)
+        try:
+            for _ in range(6000):  # until channel 0's search is under way (≤ 60 s)
+                if ctrl.state(0).referencing or proc.poll() is not None:
+                    break
+                time.sleep(0.01)
+            assert ctrl.state(0).referencing, "the search never started"
+            proc.send_signal(signum)
+            _, err = proc.communicate(timeout=60)
+        finally:
+            proc.kill()
+        assert proc.returncode == 128 + signum, err
+        assert f"interrupted by {signal.Signals(signum).name}" in err
+        assert "Traceback" not in err and err.count("\n") == 1, err
+        st = ctrl.state(0)
+        assert not st.moving and not st.referenced  # stopped short of the mark
+        for ch in range(6):  # every axis got its stop, not only the moving one
+            assert not ctrl.state(ch).moving
+            assert any(why == "stop" for _, why in ctrl.history(ch)), ch
