@@ -131,12 +131,6 @@ class Station:
         """One frame from every camera, by name."""
         return {name: cam.snap() for name, cam in self.cameras.items()}
 
-    def reference_all(self, timeout: float | None = None) -> None:
-        """Find the reference mark of every axis (moves them!)."""
-        handles = [a.stage.reference(a.channel) for a in self.axes]
-        for h in handles:
-            h.wait(timeout)
-
     def close(self) -> None:
         """Close every stage."""
         for s in self.stages:
