@@ -18,7 +18,7 @@ from typer.testing import CliRunner
 
 from microdex.cli import app
 from microdex.model.parts import StageLimits
-from microdex.station import SimController
+from microdex.station import Fault, SimController
 from microdex.station.emulators import LineServer, Mcs2Emulator, McsEmulator
 
 SIGMA = StageLimits().sigma
@@ -151,3 +151,32 @@ def test_a_signal_during_referencing_stops_every_axis(signum: int) -> None:
         for ch in range(6):  # every axis got its stop, not only the moving one
             assert not ctrl.state(ch).moving
             assert any(why == "stop" for _, why in ctrl.history(ch)), ch
+
+
+def _assert_all_stopped(ctrl: SimController) -> None:
+    """No channel moves and every one got a stop (the MCS emulator keeps moving when the
+    link drops: the stops are the command's)."""
+    for ch in range(6):
+        assert not ctrl.state(ch).moving
+        assert any(why == "stop" for _, why in ctrl.history(ch)), ch
+
+
+def test_a_search_past_its_deadline_stops_every_axis() -> None:
+    with emulated("mcs") as (ctrl, url):
+        far = abs(ctrl.physical_position(0))
+        assert far > 100e-6  # at 20 µm/s the search needs > 5 s, against a 0.3 s deadline
+        code, _, err = invoke("station", "reference", url, "--speed", "20", "--timeout", "0.3")
+        assert code == 1 and err.count("\n") == 1, err
+        assert "mcs channel 0: reference not finished after 0.3 s" in err, err
+        assert not ctrl.state(0).referenced
+        _assert_all_stopped(ctrl)
+
+
+def test_a_stall_during_referencing_stops_every_axis() -> None:
+    with emulated("mcs") as (ctrl, url):
+        ctrl.inject(Fault("stall", at=ctrl.clock.now() + 0.3, channel=0))
+        code, _, err = invoke("station", "reference", url, "--speed", "20")
+        assert code == 1 and err.count("\n") == 1, err
+        assert "mcs channel 0: reference mark not found" in err, err
+        assert not any(ctrl.state(ch).referenced for ch in range(6))  # none went on
+        _assert_all_stopped(ctrl)
