@@ -180,3 +180,12 @@ def test_a_stall_during_referencing_stops_every_axis() -> None:
         assert "mcs channel 0: reference mark not found" in err, err
         assert not any(ctrl.state(ch).referenced for ch in range(6))  # none went on
         _assert_all_stopped(ctrl)
+
+
+@pytest.mark.parametrize(("command", "usage"), [
+    ("status", "station status [OPTIONS] URL"), ("reference", "station reference [OPTIONS] URL"),
+    ("jog", "station jog [OPTIONS] URL CHANNEL DISTANCE"), ("home", "station home [OPTIONS] URL")])
+def test_help_of_each_bringup_command(command: str, usage: str) -> None:
+    res = CliRunner().invoke(app, ["station", command, "--help"], terminal_width=120)
+    assert res.exit_code == 0 and usage in res.stdout, res.output
+    assert "<bool>" not in res.stdout and "{" not in res.stdout
