@@ -169,6 +169,7 @@ def test_a_search_past_its_deadline_stops_every_axis() -> None:
         assert code == 1 and err.count("\n") == 1, err
         assert "mcs channel 0: reference not finished after 0.3 s" in err, err
         assert not ctrl.state(0).referenced
+        assert [e for _, e in ctrl.events] == ["channel 0: reference search forward"]  # default
         _assert_all_stopped(ctrl)
 
 

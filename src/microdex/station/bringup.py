@@ -99,10 +99,15 @@ def _check_speed(axes: list[AxisRef], speed: float | None) -> None:
                              f"must be above 0 and at most the stage's {top * 1e6:g} µm/s")
 
 
-def _set_speed(a: AxisRef, speed: float | None) -> None:
-    """Set the closed-loop speed (m/s) of `a` for the coming motion."""
+@contextmanager
+def _at_speed(a: AxisRef, speed: float | None) -> Iterator[None]:
+    """Run a motion of `a` at `speed` (m/s; as set if None) and set the speed it had back
+    after a motion that ended well (a new connection's handshake sets it anyway)."""
+    previous = a.stage.velocity(a.channel)
     if speed is not None:
         a.stage.set_velocity(a.channel, speed)
+    yield
+    a.stage.set_velocity(a.channel, previous)
 
 
 def _check_timeout(timeout: float | None) -> None:
@@ -130,10 +135,9 @@ def reference(st: Station, channel: int | None = None, *, direction: str = "forw
     found = []
     with stopping_all(st):
         for a in axes:
-            previous = a.stage.velocity(a.channel)
-            _set_speed(a, speed)
-            found.append(a.stage.reference(a.channel, direction == "backward").wait(timeout))
-            a.stage.set_velocity(a.channel, previous)
+            with _at_speed(a, speed):
+                found.append(a.stage.reference(a.channel, direction == "backward")
+                             .wait(timeout))
     return found
 
 
@@ -146,7 +150,10 @@ def jog(st: Station, channel: int, distance: float, *, speed: float | None = Non
     _check_timeout(timeout)
     if not math.isfinite(distance):
         raise InputError("distance", distance, "must be a finite number of µm")
-    (a,) = select_axes(st, channel)
+    axes = select_axes(st, channel)
+    if len(axes) != 1:
+        raise InputError("channel", channel, f"is wired to {len(axes)} axes: jog one at a time")
+    a = axes[0]
     _check_speed([a], speed)
     reading = a.stage.read([a.channel])[a.channel]
     if not reading.status.referenced:
@@ -159,12 +166,8 @@ def jog(st: Station, channel: int, distance: float, *, speed: float | None = Non
                          f"takes channel {channel} from {reading.position * 1e3:.6f} mm to "
                          f"{target * 1e3:.6f} mm, outside its travel [{lo * 1e3:.6f}, "
                          f"{hi * 1e3:.6f}] mm")
-    with stopping_all(st):
-        previous = a.stage.velocity(a.channel)
-        _set_speed(a, speed)
-        where = a.stage.move_to(a.channel, target).wait(timeout)
-        a.stage.set_velocity(a.channel, previous)
-    return where
+    with stopping_all(st), _at_speed(a, speed):
+        return a.stage.move_to(a.channel, target).wait(timeout)
 
 
 def home(st: Station, *, speed: float | None = None,
@@ -182,8 +185,6 @@ def home(st: Station, *, speed: float | None = None,
     ends = []
     with stopping_all(st):
         for a in st.axes:
-            previous = a.stage.velocity(a.channel)
-            _set_speed(a, speed)
-            ends.append(a.stage.move_to(a.channel, 0.0).wait(timeout))
-            a.stage.set_velocity(a.channel, previous)
+            with _at_speed(a, speed):
+                ends.append(a.stage.move_to(a.channel, 0.0).wait(timeout))
     return ends
