@@ -533,7 +533,7 @@ def _tumbled(p: _Planner) -> Sequence:
 
     p.tail = tail
     found = (_gait_search(p, p.steps[0] if p.steps else sign * tumble.TILT, y)
-             if p.scene.body.shape == "square" else None)
+             if p.scene.body.shape in ("square", "rectangle") else None)
     if found is not None:
         pair, segs, regrasps, firsts = found
         return Sequence(segs, pair, regrasps, [*p.steps, sign * tumble.TILT], p.grasp_force,

@@ -1,7 +1,7 @@
-"""Placing after an odd quarter turn by tumbling the square over a corner (DESIGN.md §5,
-the substrate as a third support).
+"""Placing after an odd quarter turn by tumbling a square or rectangle over a corner
+(DESIGN.md §5, the substrate as a third support).
 
-The grip picks the square up low on its side edges, `CORNER_INSET` from the lower corners,
+The grip picks the object up low on its side edges, `CORNER_INSET` from the lower corners,
 tilts it by `TILT` towards the corner it will tumble over and lowers it onto that corner
 (`corner_down`). The free finger lands on the top edge `CORNER_INSET` from the far upper
 corner (`corner_land`) and the gripping finger beside the pivot leaves (`corner_leave`): the
@@ -9,7 +9,9 @@ two fingers left push along the lines from their contacts to the pivot, so the c
 reaction passes through it and no torque is left. Then the square turns on the pivot to
 its new face (`tumble`) with the forces F sin psi and F cos psi (psi the tilt of the old
 bottom face), whose sum is vertical up to the insets: s |cos 2 psi| / (L + s sin 2 psi) of
-friction at the corner, s / L at the fingers (eq. (5)), whatever psi; near the end the top
+friction at the corner for a square of side L, s / L at each finger (eq. (5)), L the length
+of its line to the pivot (the gripped width W for the side finger, the height H for the
+top one on a W x H rectangle), whatever psi; near the end the top
 finger keeps `TOP_FLOOR` F (against stage noise), which the corner's friction takes. It
 seats flat and the fingers retract. The gripped pair never has to change, so no finger
 crosses another's support.
@@ -57,10 +59,10 @@ class Tumble:
     def __init__(self, p: _Planner, sign: int) -> None:
         self.p, self.sign = p, sign
         g = p.g
-        self.a = g.width / 2
+        self.a, self.b = g.width / 2, g.half_height  # half width (x), half height (y)
         self.inset = CORNER_INSET
-        a, sg = self.a, float(sign)
-        self.pivot = np.array([-sg * a, -a])  # object frame
+        sg = float(sign)
+        self.pivot = np.array([-sg * self.a, -self.b])  # object frame
         self.n = {"stay": np.array([sg, 0.0]), "leave": np.array([-sg, 0.0]),
                   "top": np.array([0.0, 1.0])}
         self.force_scale = p.task.rotation_force
@@ -72,7 +74,7 @@ class Tumble:
         """Object-frame contact of a role at the start (the side contacts at height y0)."""
         a, sg = self.a, float(self.sign)
         if role == "top":
-            return np.array([-sg * (a - self.inset), a])
+            return np.array([-sg * (a - self.inset), self.b])
         return np.array([self.n[role][0] * a, y0])
 
     def rolled(self, role: str, c0: Array, dth: Array) -> Array:
@@ -137,10 +139,10 @@ def build(p: _Planner, state: State, sign: int) -> tuple[list[Segment], list[Che
     segs: list[Segment] = []
     seg, st = turn(g, state, sign * TILT)
     segs.append(seg)
-    # the pivot's place: the square ends on its face at the task's target
-    a = tb.a
+    # the pivot's place: the object ends on its face at the task's target, its centre a
+    # half height b beside the pivot
     x_end = p.scene.initial_pose.x + p.task.translation[0]
-    pivot_w = np.array([x_end + sign * a, g.level])
+    pivot_w = np.array([x_end + sign * tb.b, g.level])
     th0 = float(st.pose[2])
     touch = tb.pose_on_pivot(pivot_w, np.array([th0]))[0]
     above = touch.copy()
@@ -322,8 +324,7 @@ def _away(p: _Planner, tb: Tumble, finger: int, pivot_w: Array) -> Array:
     """Where the finger that left waits: along its support direction from the square's
     final place, beyond where the others go straight out from it on their way to their
     parks (`_Planner.straight_out`), above the substrate."""
-    a = tb.a
-    centre = pivot_w + np.array([-tb.sign * a, a])
+    centre = pivot_w + np.array([-tb.sign * tb.b, tb.a])
     phi = p.layout.support_directions[finger]
     far = p.park_radius + p.g.width + p.layout.park_distance
     q = centre + far * np.array([math.cos(phi), math.sin(phi)])
@@ -336,7 +337,7 @@ def _tumble(p: _Planner, tb: Tumble, st: State, pivot_w: Array, c_obj: dict[int,
     """Turn on the pivot from th0 to the face (+-90°), then press `PRESS` past flat."""
     g, rd = p.g, p.g.radius
     th1 = tb.sign * math.pi / 2
-    arc = math.sqrt(2) * g.width * abs(th1 - th0)
+    arc = 2 * math.hypot(tb.a, tb.b) * abs(th1 - th0)  # the far corner's path
     s = path_samples(sample_count(arc, th1 - th0, STEP, ANGLE_STEP))
     th = th0 + s * (th1 - th0)
     pose = tb.pose_on_pivot(pivot_w, th)
@@ -363,7 +364,7 @@ def _seat(p: _Planner, tb: Tumble, st: State, pivot_w: Array, c_obj: dict[int, A
     values: the square, flat on its new face, stays (the simulator seats it)."""
     g, rd = p.g, p.g.radius
     th1 = tb.sign * math.pi / 2
-    s = path_samples(sample_count(math.sqrt(2) * g.width * SEAT_TURN, SEAT_TURN, STEP,
+    s = path_samples(sample_count(2 * math.hypot(tb.a, tb.b) * SEAT_TURN, SEAT_TURN, STEP,
                                   ANGLE_STEP))
     n = len(s)
     th = th1 + tb.sign * SEAT_TURN * s
@@ -390,8 +391,8 @@ def grip_height(p: _Planner) -> float:
 
 
 def reframed(state: State, half_turns: int) -> State:
-    """The same state in the grip's frame turned back by `half_turns` * 180° (a square is
-    the same after a half turn): the edge that is on the left in the work frame becomes the
+    """The same state in the grip's frame turned back by `half_turns` * 180° (a square or
+    rectangle is the same after a half turn): the edge that is on the left in the work frame becomes the
     grip's left edge, so the tumble's geometry reads its pivot at the lower corner."""
     grip = state.grip
     assert grip is not None

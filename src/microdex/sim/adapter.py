@@ -8,6 +8,8 @@ is allowed by name: slips are judged by the physics (`outcome.is_failure`).
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -33,10 +35,15 @@ class PlanLike(Protocol):
 
 def task_target(scene: Scene) -> Pose:
     """Where the task wants the object: the initial pose moved by `task.translation` and
-    turned by `task.rotation` (resting on the substrate)."""
+    turned by `task.rotation`, resting on the substrate on its lowest edge at that angle (a
+    rectangle turned by 90° stands higher)."""
     p0 = scene.initial_pose
     dx, dy = scene.task.translation
-    return Pose(p0.x + dx, p0.y + dy, p0.theta + scene.task.rotation)
+    theta = p0.theta + scene.task.rotation
+    v = scene.body.points
+    lowest = float((math.sin(theta) * v[:, 0] + math.cos(theta) * v[:, 1]).min())
+    rise = scene.substrate.level - lowest - p0.y
+    return Pose(p0.x + dx, p0.y + dy + rise, theta)
 
 
 def simulate_plan(
