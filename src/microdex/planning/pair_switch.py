@@ -171,8 +171,14 @@ def refuse_switch(scene: Scene, task: Task) -> None:
     head = (f"release asked at {deg}: no tumble over a corner is clear for any pick-up pair, "
             "and the gripped pair cannot be switched against the substrate")
     if scene.body.shape != "square":
-        raise PlanningError("release", "", f"{head}: the switch is planned for squares only;"
-                            " set task.release = false")
+        w, h = (float(x) * 1e6 for x in scene.body.edge_lengths[:2])
+        held = math.degrees(task.rotation) - math.copysign(90.0, task.rotation)
+        raise PlanningError("support clearance", "", f"{head}: no finger gait keeps the three "
+                            f"supports apart for the held turns by {held:.6g}° and the tumble "
+                            f"by {math.copysign(90.0, task.rotation):+.0f}° after them, in one "
+                            f"grasp or placed in between ({scene.body.shape} {w:.4g} µm × "
+                            f"{h:.4g} µm, gripped on its {h:.4g} µm edges {w:.4g} µm apart); "
+                            "the switch is planned for squares only; set task.release = false")
     half = float(scene.body.edge_lengths[0]) / 2
     first = 1 if task.rotation > 0 else -1
     failed: list[tuple[str, Check]] = []

@@ -539,7 +539,7 @@ def _tumbled(p: _Planner) -> Sequence:
         return Sequence(segs, pair, regrasps, [*p.steps, sign * tumble.TILT], p.grasp_force,
                         [*firsts, *tilt_first], min(p.support_gap(sg) for sg in segs),
                         tuple(checks))
-    if half_turns and p.scene.body.shape == "square":
+    if half_turns and p.scene.body.shape in ("square", "rectangle"):
         two = _placed_then_tumbled(p.scene, p.task, held_turn, sign)
         if two is not None:
             return two

@@ -6,15 +6,14 @@ tilts it by `TILT` towards the corner it will tumble over and lowers it onto tha
 (`corner_down`). The free finger lands on the top edge `CORNER_INSET` from the far upper
 corner (`corner_land`) and the gripping finger beside the pivot leaves (`corner_leave`): the
 two fingers left push along the lines from their contacts to the pivot, so the corner's
-reaction passes through it and no torque is left. Then the square turns on the pivot to
+reaction passes through it and no torque is left. Then the object turns on the pivot to
 its new face (`tumble`) with the forces F sin psi and F cos psi (psi the tilt of the old
 bottom face), whose sum is vertical up to the insets: s |cos 2 psi| / (L + s sin 2 psi) of
-friction at the corner for a square of side L, s / L at each finger (eq. (5)), L the length
-of its line to the pivot (the gripped width W for the side finger, the height H for the
-top one on a W x H rectangle), whatever psi; near the end the top
-finger keeps `TOP_FLOOR` F (against stage noise), which the corner's friction takes. It
-seats flat and the fingers retract. The gripped pair never has to change, so no finger
-crosses another's support.
+friction at the corner for a square of side L; each finger needs s / L, eq. (5), L the
+length of its line to the pivot (on a W x H rectangle W for the side finger, H for the top
+one), whatever psi. Near the end the top finger keeps `TOP_FLOOR` F (against stage noise),
+which the corner's friction takes. It seats flat and the fingers retract. The gripped pair
+never has to change, so no finger crosses another's support.
 """
 
 from __future__ import annotations
@@ -335,7 +334,7 @@ def _away(p: _Planner, tb: Tumble, finger: int, pivot_w: Array) -> Array:
 def _tumble(p: _Planner, tb: Tumble, st: State, pivot_w: Array, c_obj: dict[int, Array],
             roles: dict[int, str], th0: float) -> tuple[Segment, State]:
     """Turn on the pivot from th0 to the face (+-90°), then press `PRESS` past flat."""
-    g, rd = p.g, p.g.radius
+    rd = p.g.radius
     th1 = tb.sign * math.pi / 2
     arc = 2 * math.hypot(tb.a, tb.b) * abs(th1 - th0)  # the far corner's path
     s = path_samples(sample_count(arc, th1 - th0, STEP, ANGLE_STEP))
@@ -361,8 +360,8 @@ def _tumble(p: _Planner, tb: Tumble, st: State, pivot_w: Array, c_obj: dict[int,
 def _seat(p: _Planner, tb: Tumble, st: State, pivot_w: Array, c_obj: dict[int, Array],
           roles: dict[int, str], th0: float) -> tuple[Segment, State]:
     """The bases go on turning by `SEAT_TURN` past flat, the forces kept at their final
-    values: the square, flat on its new face, stays (the simulator seats it)."""
-    g, rd = p.g, p.g.radius
+    values: the object, flat on its new face, stays (the simulator seats it)."""
+    rd = p.g.radius
     th1 = tb.sign * math.pi / 2
     s = path_samples(sample_count(2 * math.hypot(tb.a, tb.b) * SEAT_TURN, SEAT_TURN, STEP,
                                   ANGLE_STEP))
@@ -392,8 +391,9 @@ def grip_height(p: _Planner) -> float:
 
 def reframed(state: State, half_turns: int) -> State:
     """The same state in the grip's frame turned back by `half_turns` * 180° (a square or
-    rectangle is the same after a half turn): the edge that is on the left in the work frame becomes the
-    grip's left edge, so the tumble's geometry reads its pivot at the lower corner."""
+    rectangle is the same after a half turn): the edge that is on the left in the work
+    frame becomes the grip's left edge, so the tumble's geometry reads its pivot at the lower
+    corner."""
     grip = state.grip
     assert grip is not None
     pose = state.pose - np.array([0.0, 0.0, half_turns * math.pi])

@@ -9,7 +9,6 @@ is allowed by name: slips are judged by the physics (`outcome.is_failure`).
 from __future__ import annotations
 
 import math
-
 from collections.abc import Sequence
 from typing import Any, Protocol
 
