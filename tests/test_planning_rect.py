@@ -48,7 +48,7 @@ def test_the_example_meets_the_design_rules_on_its_wide_face() -> None:
     assert sigma == pytest.approx(3.682e9, rel=1e-3) and sigma < 4.5e9
 
 
-@pytest.fixture(scope="module", params=[0, 180, 90, 270, -90, -270, 450])
+@pytest.fixture(scope="module", params=[0, 180, -180, 360, 90, 270, -90, -270, 450])
 def placed(request: pytest.FixtureRequest) -> tuple[int, Plan]:
     return request.param, planned(request.param)
 
