@@ -138,3 +138,28 @@ def test_an_orientation_with_no_clear_gait_is_refused_with_its_numbers(
     msg = str(e.value)
     assert f"release asked at {degrees}°" in msg and f"held turns by {held}" in msg
     assert "300 µm × 150 µm" in msg and "gripped on its 150 µm edges 300 µm apart" in msg
+
+
+@pytest.mark.parametrize("degrees", [90, -90])
+def test_the_rectangle_turns_on_its_corner_with_no_torque(degrees: int) -> None:
+    """Through the tumble the lowest corner of the W x H outline stays on the substrate
+    (the pivot), the two fingers' forces have no torque about it, and the corner pushes up."""
+    p = planned(degrees)
+    ph = next(ph for ph in p.phases if ph.name == "tumble")
+    m = (p.samples.t >= ph.t_start) & (p.samples.t <= ph.t_end)
+    pose, contact, force = (p.samples.object_pose[m], p.samples.contact_point[m],
+                            p.samples.force[m])
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    a, b = W / 2, H / 2
+    corners = np.array([[-a, -b], [a, -b], [a, b], [-a, b]])
+    wy = pose[:, 1, None] + s[:, None] * corners[None, :, 0] + c[:, None] * corners[None, :, 1]
+    low = np.argmin(wy, axis=1)
+    assert np.abs(wy.min(axis=1)).max() < 1e-12
+    assert len(set(low.tolist())) == 1  # one corner all the way
+    px = pose[:, 0] + c * corners[low, 0] - s * corners[low, 1]
+    on = np.isfinite(contact[..., 0])
+    f = np.where(on[..., None], force, 0.0)
+    rx, ry = contact[..., 0] - px[:, None], contact[..., 1]
+    torque = np.where(on, rx * f[..., 1] - ry * f[..., 0], 0.0).sum(axis=1)
+    assert np.abs(torque).max() < 1e-15  # N m, against ~7e-8 for 225 uN at 300 um
+    assert (-f.sum(axis=1)[:, 1] > 100e-6).all()
