@@ -533,13 +533,13 @@ def _tumbled(p: _Planner) -> Sequence:
 
     p.tail = tail
     found = (_gait_search(p, p.steps[0] if p.steps else sign * tumble.TILT, y)
-             if p.scene.body.shape == "square" else None)
+             if p.scene.body.shape in ("square", "rectangle") else None)
     if found is not None:
         pair, segs, regrasps, firsts = found
         return Sequence(segs, pair, regrasps, [*p.steps, sign * tumble.TILT], p.grasp_force,
                         [*firsts, *tilt_first], min(p.support_gap(sg) for sg in segs),
                         tuple(checks))
-    if half_turns and p.scene.body.shape == "square":
+    if half_turns and p.scene.body.shape in ("square", "rectangle"):
         two = _placed_then_tumbled(p.scene, p.task, held_turn, sign)
         if two is not None:
             return two
