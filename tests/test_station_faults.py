@@ -241,3 +241,34 @@ def test_faults_at_full_speed_on_the_paper_plan(backend: Backend, tmp_path: Path
     assert err.result.status == "fault"
     assert_all_stopped_within(ctrl, t_f, PERIOD)
     check_log(tmp_path / "run.jsonl", "fault")
+
+
+def test_an_emergency_stop_is_told_before_its_log_record_and_the_record_follows(
+        tmp_path: Path) -> None:
+    station, ctrl = _sim_station(RealClock())
+    streaming = threading.Event()
+    log = tmp_path / "r.jsonl"
+    ex = Executor(station, period=PERIOD, log_path=log,
+                  on_tick=lambda k, now: streaming.set() if k == 5 else None)
+    told: list[tuple[object, bool, bool]] = []
+
+    def on_stopped(record: object) -> None:  # the axes are stopped; the disk may wait
+        kinds = [r.get("kind") for r in read_log(log)]
+        told.append((record, all(not ctrl.state(ch).moving for ch in range(6)),
+                     "stop_all" in kinds))
+
+    def press() -> None:
+        streaming.wait(5.0)
+        told.append((ex.emergency_stop("e-stop button", on_stopped), True, True))
+
+    th = threading.Thread(target=press)
+    th.start()
+    with pytest.raises(ExecutionFault, match="e-stop button"):
+        ex.run(*smooth_plan(0.6, 61, amplitude=30e-6))
+    th.join()
+    (record, stopped, logged), (returned, _, _) = told
+    assert stopped and not logged and record is returned
+    records = read_log(log)
+    stops = [i for i, r in enumerate(records) if r.get("kind") == "stop_all"]
+    assert [records[i]["reason"] for i in stops] == ["e-stop button"]
+    assert records[-1]["type"] == "final" and stops[0] < len(records) - 1

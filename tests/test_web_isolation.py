@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import json
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -60,13 +60,36 @@ def tick_records(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
             if x["type"] == "measured" and not x.get("half") and not x.get("final")]
 
 
-def upload(url: str, text: str) -> dict[str, Any]:
-    """Upload a scene file; its answer's status, error line and time."""
-    t0 = time.perf_counter()
-    r = httpx.post(f"{url}/api/scenes/upload", headers=PAGE, timeout=120,
-                   files={"file": ("hostile.toml", text.encode(), "text/plain")})
-    return {"status": r.status_code, "error": r.json().get("error"),
-            "seconds": time.perf_counter() - t0}
+FLOOD = """
+import json, sys, time, httpx
+url, text = sys.argv[1], sys.stdin.read()
+with httpx.Client(base_url=url, headers={"X-Microdex": "1"}, timeout=120) as c:
+    for _ in range(100_000):
+        t0 = time.perf_counter()
+        r = c.post("/api/scenes/upload", files={"file": ("hostile.toml", text.encode(),
+                                                          "text/plain")})
+        print(json.dumps({"status": r.status_code, "error": r.json().get("error"),
+                          "seconds": time.perf_counter() - t0}), flush=True)
+"""
+"""hostile uploads one after the other until killed, each answer a JSON line"""
+
+
+def attacker(url: str, out: Path) -> subprocess.Popen[str]:
+    """A flood of hostile uploads from a process of its own, its answers into `out`: an
+    attacker (a browser page) does not share the measuring client's interpreter lock."""
+    with out.open("w") as f:
+        proc = subprocess.Popen([sys.executable, "-c", FLOOD, url], stdin=subprocess.PIPE,
+                                stdout=f, text=True)
+    assert proc.stdin is not None
+    proc.stdin.write(HOSTILE)
+    proc.stdin.close()
+    return proc
+
+
+def answers_in(out: Path) -> list[dict[str, Any]]:
+    """The answers a flood received (a line cut by its end is skipped)."""
+    lines = out.read_text().splitlines() if out.exists() else []
+    return [json.loads(x) for x in lines if x.endswith("}")]
 
 
 @contextlib.contextmanager
@@ -116,28 +139,25 @@ def test_a_hostile_upload_during_a_run_delays_neither_the_loop_nor_the_estop(
             return tick_records(read_log(log)) if log.exists() else []
 
         wait_for(lambda: len(ticks()) >= 10)  # the loop runs
-        answers: list[dict[str, Any]] = []
-        done = threading.Event()
-
-        def flood() -> None:  # hostile uploads, one after the other, until the stop
-            while not done.is_set():
-                answers.append(upload(url, HOSTILE))
-
-        hostile = [threading.Thread(target=flood) for _ in range(2)]
-        for t in hostile:
-            t.start()
-        # both workers on it (while pint evaluates such strings; refused at once otherwise)
-        wait_for(lambda: c.get("/api/health").json()["jobs_running"] == 2 or answers)
-        before = len(ticks())
-        attacked = time.time()
-        wait_for(lambda: len(ticks()) >= before + 25)  # 2 s of control under attack
-        t0, stopped_at = time.perf_counter(), time.time()
-        stop = c.post("/api/station/estop")
-        estop_s = time.perf_counter() - t0
+        outs = [tmp_path / f"flood-{i}.jsonl" for i in range(2)]
+        hostile = [attacker(url, out) for out in outs]
+        try:
+            # both workers on it (while pint evaluates such strings; refused at once
+            # otherwise)
+            wait_for(lambda: c.get("/api/health").json()["jobs_running"] == 2
+                     or any(answers_in(out) for out in outs))
+            before = len(ticks())
+            attacked = time.time()
+            wait_for(lambda: len(ticks()) >= before + 25)  # 2 s of control under attack
+            t0, stopped_at = time.perf_counter(), time.time()
+            stop = c.post("/api/station/estop")
+            estop_s = time.perf_counter() - t0
+        finally:
+            for p in hostile:
+                p.kill()
+                p.wait(timeout=30)
+        answers = [a for out in outs for a in answers_in(out)]
         assert stop.status_code == 200 and stop.json()["stopped"] is True
-        done.set()
-        for t in hostile:
-            t.join(timeout=120)
         run = wait_for(lambda: (x := c.get(f"/api/station/runs/{r.json()['id']}").json())
                        ["status"] != "running" and x)
     records = read_log(log)

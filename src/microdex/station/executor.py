@@ -113,15 +113,19 @@ class Executor:
         self._check_link()
         return traj
 
-    def emergency_stop(self, reason: str = "emergency stop") -> None:
-        """Stop every axis now and end the run with an error; callable from any thread."""
+    def emergency_stop(self, reason: str = "emergency stop",
+                       on_stopped: Callable[[StopRecord], None] | None = None) -> StopRecord:
+        """Stop every axis now and end the run with an error; callable from any thread.
+
+        `on_stopped(record)` is called as soon as every axis was told to stop, before the
+        run log records it (an operator's answer need not wait for the disk)."""
         clock = self.station.clock
         self._request_halt(reason, clock.now())
         # the loop may be stuck in an exchange holding the lock: then the stop preempts
         # the link (see LineLink.urgent) instead of waiting on it
         got = self._cmd_lock.acquire(timeout=STOP_GRACE)
         try:
-            self._halt(reason)
+            return self._halt(reason, on_stopped)
         finally:
             if got:
                 self._cmd_lock.release()
@@ -145,12 +149,16 @@ class Executor:
                 self._halt_reason = reason
                 self._fault_time = t
 
-    def _halt(self, reason: str) -> StopRecord:
-        """Stop every stage (once); record the latency."""
+    def _halt(self, reason: str,
+              on_stopped: Callable[[StopRecord], None] | None = None) -> StopRecord:
+        """Stop every stage (once); record the latency, tell `on_stopped`, then log it
+        (under the lock: a run that ends meanwhile logs its final record after this)."""
         clock = self.station.clock
         self._request_halt(reason, clock.now())
         with self._halt_lock:
             if self._stop is not None:
+                if on_stopped is not None:
+                    on_stopped(self._stop)
                 return self._stop
             r0 = time.perf_counter()
             failures = tuple(self.station.stop_all())
@@ -159,10 +167,12 @@ class Executor:
                                 stopped_time=clock.now(), real_latency=time.perf_counter() - r0,
                                 failures=failures)
             self._stop = record
-        self._log.write("event", sync=True, t=record.stopped_time, kind="stop_all",
-                        reason=record.reason, fault_time=record.fault_time,
-                        latency_s=record.latency, real_latency_s=record.real_latency,
-                        failures=list(failures))
+            if on_stopped is not None:
+                on_stopped(record)
+            self._log.write("event", sync=True, t=record.stopped_time, kind="stop_all",
+                            reason=record.reason, fault_time=record.fault_time,
+                            latency_s=record.latency, real_latency_s=record.real_latency,
+                            failures=list(failures))
         return record
 
     def _groups(self) -> list[tuple[Stage, list[int], list[int]]]:

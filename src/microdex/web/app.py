@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import sys
 import tempfile
 import threading
 from collections.abc import AsyncIterator, Callable
@@ -22,6 +23,9 @@ from microdex.web.workers import WorkerPool
 
 STATIC = Path(__file__).resolve().parent / "static"
 MAX_BODY = 128 * 1024
+SWITCH = 0.001
+"""interpreter lock switch interval (s; Python's default 5 ms): a waking e-stop thread or
+control loop waits at most this long for a thread that computes"""
 STATIC_FILES = {"app.js": "text/javascript", "style.css": "text/css"}
 FAVICON = ('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 16 16">'
            '<rect x="4" y="5" width="8" height="8" fill="#5b6270"/>'
@@ -74,7 +78,8 @@ def create_app(token: str | None = None, *, examples_dir: Path | None = None,
 @contextlib.asynccontextmanager
 async def _lifespan(api: FastAPI) -> AsyncIterator[None]:
     """Start the workers (in the background); on shutdown, stop any run (every axis), close
-    the station, end the workers."""
+    the station, end the workers. The interpreter lock changes hands every `SWITCH` s."""
+    sys.setswitchinterval(SWITCH)
     threading.Thread(target=api.state.web.work.start, daemon=True,
                      name="microdex-web-workers").start()
     yield

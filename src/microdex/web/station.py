@@ -6,7 +6,6 @@ import asyncio
 import gc
 import json
 from collections.abc import AsyncIterator
-from concurrent.futures import ThreadPoolExecutor
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, HTTPException, Request
@@ -16,6 +15,7 @@ from starlette.concurrency import run_in_threadpool
 
 from microdex.station import Executor
 from microdex.web.analysis import jsonable
+from microdex.web.estop import StopThread
 from microdex.web.models import Request as Body
 from microdex.web.state import StateDep, WebState, new_id, state_of
 from microdex.web.station_session import (
@@ -32,7 +32,8 @@ __all__ = ["default_factory", "router"]
 router = APIRouter(prefix="/api/station", tags=["station"])
 STREAM_PERIOD = 0.1
 
-_ESTOP_THREADS = ThreadPoolExecutor(max_workers=2, thread_name_prefix="microdex-estop")
+STOPPER = StopThread()
+"""started on import, before the first request: an e-stop never waits for a thread start"""
 
 
 PORT = r"(6553[0-5]|655[0-2][0-9]|65[0-4][0-9]{2}|6[0-4][0-9]{3}|[1-5][0-9]{4}|[1-9][0-9]{0,3})"
@@ -186,9 +187,7 @@ async def stream(run_id: str, request: Request,
 async def estop(request: Request) -> StopOut:
     """Emergency stop: every axis told to stop at once; the run log records it."""
     session = session_of(state_of(request))
-    # on threads of its own: a stop on a stuck link takes up to seconds (urgent write, a
-    # second connection) and must hold neither the event loop nor the request threads
-    r = await asyncio.get_running_loop().run_in_executor(_ESTOP_THREADS, session.stop_all)
+    r = await STOPPER.stop(session.stop_all)  # answered once every axis was told to stop
     axes = [] if r["ending"] else jsonable(await run_in_threadpool(session.axes))
     return StopOut(**r, axes=axes)
 

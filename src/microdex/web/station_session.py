@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -183,14 +184,6 @@ class RunJob:
         return {"fraction": frac, "elapsed_s": time.time() - self.started,
                 "positions_um": None if tl.q is None else [q * UM for q in tl.q]}
 
-    def stop_failures(self) -> list[str]:
-        """The failures of the run's `stop_all`, as its run log recorded them."""
-        self.tail.poll()
-        for rec in reversed(self.tail.events):
-            if rec.get("kind") == "stop_all":
-                return [str(f) for f in rec.get("failures") or []]
-        return ["the stop is not in the run log"]
-
     def plan_time(self) -> float:
         """The plan time the run has reached (s)."""
         p = self.progress()
@@ -243,24 +236,30 @@ class Session:
         return np.array([[a["position_um"] or 0.0 for a in self.axes()[2 * i:2 * i + 2]]
                          for i in range(3)]) / UM
 
-    def stop_all(self) -> dict[str, Any]:
+    def stop_all(self, answer: Callable[[dict[str, Any]], None] | None = None
+                 ) -> dict[str, Any]:
         """Emergency stop: through the executor when a run streams, else every stage now.
 
-        It answers once every axis has been told to stop: a run then still ends (its log,
-        the stages' speeds) in its thread, and `ending` says so."""
+        `answer` gets the outcome once every axis has been told to stop: a run then still
+        ends (its log, the stages' speeds) in its thread, and `ending` says so."""
         t0 = time.perf_counter()
         run = self.run
-        ending = False
+        out: dict[str, Any] = {}
+
+        def told(failures: list[str], ending: bool) -> None:
+            out.update(stopped=not failures, failures=failures,
+                       latency_s=time.perf_counter() - t0, ending=ending,
+                       run_id=None if run is None else run.id)
+            if answer is not None:
+                answer(dict(out))
+
         if run is not None and run.running:
-            run.executor.emergency_stop("emergency stop (operator)")
-            failures = run.stop_failures()
-            ending = run.running
+            run.executor.emergency_stop("emergency stop (operator)",
+                                        lambda r: told(list(r.failures), run.running))
         else:
             with self.lock:
-                failures = self.station.stop_all()
-        return {"stopped": not failures, "failures": failures,
-                "latency_s": time.perf_counter() - t0, "ending": ending,
-                "run_id": None if run is None else run.id}
+                told(self.station.stop_all(), False)
+        return out
 
     def close(self) -> None:
         run = self.run
