@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import socket
 import sys
+import threading
+import time
 from collections.abc import Iterator
 
 import pytest
@@ -25,6 +27,7 @@ from microdex.station import (
 from microdex.station.emulators import Mcs2Emulator, McsEmulator
 from microdex.station.mcs import parse_reply
 from microdex.station.mcs2 import IS_REFERENCED, decode_state
+from microdex.station.transport import LineLink
 
 
 class Raw:
@@ -197,6 +200,7 @@ class FlakyTransport:
     """Replies 'ok<n>' per line written; readline can be told to raise once."""
 
     name = "fake"
+    timeout = 1.0
 
     def __init__(self) -> None:
         self.queue: list[bytes] = []
@@ -206,7 +210,7 @@ class FlakyTransport:
     def write(self, data: bytes) -> None:
         self.queue += [b"ok" + line for line in data.split(b"\n") if line]
 
-    def readline(self) -> bytes:
+    def readline(self, deadline: float | None = None) -> bytes:
         self.reads += 1
         if self.fail_at == self.reads:
             raise KeyboardInterrupt
@@ -227,3 +231,49 @@ def test_interrupted_exchange_does_not_confuse_the_next() -> None:
     assert link.owed == 2
     assert link.exchange(["stop"], 1) == ["okstop"]
     assert link.owed == 0
+
+
+def test_an_exchange_has_one_deadline_however_many_lines_it_reads() -> None:
+    """Each reply line 0.3 s after the last, the link's timeout 0.5 s: three lines take
+    0.6 s, so the exchange fails (a per-line deadline would wait n_replies × timeout)."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+
+    def peer() -> None:
+        conn, _ = srv.accept()
+        with conn:
+            conn.recv(100)
+            for reply in (b"a\n", b"b\n", b"c\n"):
+                conn.sendall(reply)
+                time.sleep(0.3)
+
+    th = threading.Thread(target=peer, daemon=True)
+    th.start()
+    link = LineLink(TcpTransport("127.0.0.1", srv.getsockname()[1], timeout=0.5))
+    try:
+        with pytest.raises(ConnectionLost, match=r"no complete reply line within 0\.5 s"):
+            link.exchange(["Q"], 3)
+    finally:
+        link.close()
+        th.join(timeout=5)
+        srv.close()
+
+
+@pytest.mark.parametrize("kind", ["mcs", "mcs2"])
+def test_no_setpoint_goes_out_after_a_stop_until_an_explicit_move(kind: str) -> None:
+    ctrl = SimController(6, clock=ManualClock(), referenced=True)
+    emulator, driver = (McsEmulator, McsStage) if kind == "mcs" else (Mcs2Emulator, Mcs2Stage)
+    with emulator(ctrl) as emu:
+        stage = driver(TcpTransport(emu.host, emu.port), clock=ctrl.clock)
+        stage.stop_all()  # e.g. an emergency stop while the loop was stalled mid-tick
+        with pytest.raises(StationError, match="setpoint refused: the axes were stopped"):
+            stage.read_and_move({0: 1e-3}, [0])  # the stalled loop's setpoint
+        assert not ctrl.state(0).moving and ctrl.state(0).position == 0.0
+        assert stage.read([0])[0].position == 0.0  # reads and settings still pass
+        stage.set_velocity(0, stage.limits.velocity / 2)
+        stage.move_to(0, 0.5e-3)  # an explicit new move ends the stop
+        ctrl.clock.advance(0.1)
+        stage.read_and_move({0: 0.6e-3}, [0])
+        assert ctrl.state(0).moving
+        stage.close()

@@ -244,6 +244,7 @@ class SignalledMidReply:
     """A real TCP link to the emulator, with SIGTERM arriving at the second reply."""
 
     name = "signalled"
+    timeout = 1.0
 
     def __init__(self, tcp: TcpTransport) -> None:
         self.tcp, self.reads = tcp, 0
@@ -251,11 +252,11 @@ class SignalledMidReply:
     def write(self, data: bytes) -> None:
         self.tcp.write(data)
 
-    def readline(self) -> bytes:
+    def readline(self, deadline: float | None = None) -> bytes:
         self.reads += 1
         if self.reads == 2:
             signal.raise_signal(TERM)
-        return self.tcp.readline()
+        return self.tcp.readline(deadline)
 
     def close(self) -> None:
         self.tcp.close()

@@ -16,7 +16,7 @@ from microdex.station.base import BaseStage
 from microdex.station.clock import Clock
 from microdex.station.errors import MotionFault, StationError
 from microdex.station.interfaces import AxisStatus, Reading
-from microdex.station.transport import LineLink, Transport
+from microdex.station.transport import LineLink, Motion, Transport
 
 STATUS_NAMES = {0: "stopped", 1: "stepping", 2: "scanning", 3: "holding", 4: "targeting",
                 5: "move delay", 6: "calibrating", 7: "finding reference mark", 9: "locked"}
@@ -101,8 +101,8 @@ class McsStage(BaseStage):
             raise kind(f"{self.name} channel {src}: {what} refused: {error_text(vals[0])} "
                        f"(code {vals[0]})")
 
-    def _acks(self, lines: list[str], what: str) -> None:
-        replies = self.link.exchange(lines, len(lines))
+    def _acks(self, lines: list[str], what: str, motion: Motion = None) -> None:
+        replies = self.link.exchange(lines, len(lines), motion=motion)
         for line, reply in zip(lines, replies, strict=True):
             self._ack(reply, -1, f"{what} {line}")
 
@@ -142,7 +142,7 @@ class McsStage(BaseStage):
         return out
 
     def _raw_move(self, targets: dict[int, float]) -> None:
-        self._acks(self._move_lines(targets), "move")
+        self._acks(self._move_lines(targets), "move", "new")
 
     def _raw_read(self, axes: list[int]) -> dict[int, Reading]:
         lines = self._read_lines(axes)
@@ -153,7 +153,8 @@ class McsStage(BaseStage):
         reads = self._read_lines(axes)
         moves = [f":SCLS{ch},{max(1, round(v * 1e9))}" for ch, v in velocities.items()]
         moves += self._move_lines(targets)
-        replies = self.link.exchange(reads + moves, len(reads) + len(moves))
+        replies = self.link.exchange(reads + moves, len(reads) + len(moves),
+                                     motion="streamed" if moves else None)
         readings = self._parse_read(axes, replies[:len(reads)])
         for line, reply in zip(moves, replies[len(reads):], strict=True):
             self._ack(reply, -1, f"move {line}")
@@ -171,7 +172,7 @@ class McsStage(BaseStage):
         self._acks([f":SCLA{axis},{round(acceleration * 1e6)}"], "set acceleration")
 
     def _raw_reference(self, axis: int) -> None:
-        self._acks([f":FRM{axis},0,{HOLD_FOREVER_MS},1"], "find reference mark")
+        self._acks([f":FRM{axis},0,{HOLD_FOREVER_MS},1"], "find reference mark", "new")
 
     def _raw_keepalive(self, timeout: float | None) -> bool:
         if not self.keepalive_command:

@@ -15,7 +15,7 @@ from microdex.station.base import BaseStage
 from microdex.station.clock import Clock
 from microdex.station.errors import MotionFault, StationError
 from microdex.station.interfaces import AxisStatus, Reading
-from microdex.station.transport import LineLink, Transport
+from microdex.station.transport import LineLink, Motion, Transport
 
 DEFAULT_PORT = 55551
 
@@ -103,11 +103,12 @@ class Mcs2Stage(BaseStage):
             errors.append((code, msg.strip().strip('"')))
         return errors
 
-    def _send(self, sets: list[str], queries: list[str], *,
-              queries_first: bool = False) -> list[str]:
+    def _send(self, sets: list[str], queries: list[str], *, queries_first: bool = False,
+              motion: Motion = None) -> list[str]:
         """Send set commands and queries in one write; raise on any queued error."""
         lines = queries + sets if queries_first else sets + queries
-        replies = self.link.exchange([*lines, ":SYST:ERR:COUN?"], len(queries) + 1)
+        replies = self.link.exchange([*lines, ":SYST:ERR:COUN?"], len(queries) + 1,
+                                     motion=motion)
         return self._check_errors(lines, replies)
 
     def _check_errors(self, lines: list[str], replies: list[str]) -> list[str]:
@@ -134,7 +135,8 @@ class Mcs2Stage(BaseStage):
 
     # -- backend hooks ------------------------------------------------------------
     def _raw_move(self, targets: dict[int, float]) -> None:
-        self._send([f":MOVE{ch} {round(p * 1e12)}" for ch, p in targets.items()], [])
+        self._send([f":MOVE{ch} {round(p * 1e12)}" for ch, p in targets.items()], [],
+                   motion="new")
 
     def _raw_read(self, axes: list[int]) -> dict[int, Reading]:
         return self._parse(axes, self._send([], self._queries(axes)))
@@ -143,7 +145,8 @@ class Mcs2Stage(BaseStage):
                            velocities: dict[int, float]) -> dict[int, Reading]:
         moves = [f":CHAN{ch}:VEL {max(1, round(v * 1e12))}" for ch, v in velocities.items()]
         moves += [f":MOVE{ch} {round(p * 1e12)}" for ch, p in targets.items()]
-        return self._parse(axes, self._send(moves, self._queries(axes), queries_first=True))
+        return self._parse(axes, self._send(moves, self._queries(axes), queries_first=True,
+                                            motion="streamed" if moves else None))
 
     def _raw_stop(self, axes: list[int]) -> None:
         lines = [f":STOP{ch}" for ch in axes]
@@ -156,7 +159,7 @@ class Mcs2Stage(BaseStage):
         self._send([f":CHAN{axis}:ACC {round(acceleration * 1e12)}"], [])
 
     def _raw_reference(self, axis: int) -> None:
-        self._send([f":CHAN{axis}:REF:OPT {REF_AUTO_ZERO}", f":REF{axis}"], [])
+        self._send([f":CHAN{axis}:REF:OPT {REF_AUTO_ZERO}", f":REF{axis}"], [], motion="new")
 
     def close(self) -> None:
         """Close the link."""

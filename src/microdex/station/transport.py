@@ -1,10 +1,11 @@
 """Byte-stream links to controllers: TCP (stdlib) and serial (pyserial, optional).
 
-Every reply line has its own deadline (`timeout` from the start of its read, however the
-bytes trickle in) and a bounded length, so a silent, dripping or flooding peer ends in
-`ConnectionLost` within about `timeout`. `LineLink.urgent` sends stop commands even while
-another thread is stuck in an exchange: it writes them on the stuck link, aborts it, and
-confirms them on a second connection.
+Every exchange has one deadline (`timeout` from its start, however many reply lines it
+reads and however the bytes trickle in) and every line a bounded length, so a silent,
+dripping or flooding peer ends in `ConnectionLost` within about `timeout`.
+`LineLink.urgent` sends stop commands even while another thread is stuck in an exchange:
+it writes them on the stuck link, aborts it, and confirms them on a second connection;
+after it the link refuses streamed setpoints until an explicit move.
 """
 
 from __future__ import annotations
@@ -13,9 +14,9 @@ import contextlib
 import socket
 import threading
 import time
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
-from microdex.station.errors import BackendUnavailable, ConnectionLost
+from microdex.station.errors import BackendUnavailable, ConnectionLost, StationError
 
 MAX_LINE = 4096
 """Longest reply line (bytes) accepted; a longer one means a babbling or wrong peer."""
@@ -25,6 +26,8 @@ CONFIRM_TIMEOUT = 0.5
 """Per-line deadline (s, at most the link's own) of a stop's second connection: a
 controller acknowledges a stop in milliseconds, and the stop was already written."""
 _QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux
+Motion = Literal["streamed", "new"] | None
+"""what an exchange's lines do: stream a setpoint, start an explicit move, or neither"""
 
 
 class Transport(Protocol):
@@ -37,9 +40,10 @@ class Transport(Protocol):
         """Send bytes."""
         ...
 
-    def readline(self) -> bytes:
-        """One line without its terminator; ConnectionLost when it is not complete within
-        `timeout`, too long, or the link ends."""
+    def readline(self, deadline: float | None = None) -> bytes:
+        """One line without its terminator; ConnectionLost when it is not complete by
+        `deadline` (time.monotonic(); default `timeout` from now), too long, or the link
+        ends."""
         ...
 
     def abort(self) -> None:
@@ -120,9 +124,9 @@ class TcpTransport:
             raise ConnectionLost(f"{self.name}: send failed: {e}") from None
         self._quickack()  # sending re-enters delayed-ACK mode: leave it before the replies
 
-    def readline(self) -> bytes:
-        """One line without CR/LF, complete within `timeout` of this call."""
-        deadline = time.monotonic() + self.timeout
+    def readline(self, deadline: float | None = None) -> bytes:
+        """One line without CR/LF, complete by `deadline` (default: `timeout` from now)."""
+        deadline = time.monotonic() + self.timeout if deadline is None else deadline
         for _ in range(1 + 16 * MAX_LINE):  # each pass receives >= 1 byte or raises
             line = self._lines.pop()
             if line is not None:
@@ -190,9 +194,9 @@ class SerialTransport:
         except Exception as e:
             raise ConnectionLost(f"{self.name}: write failed: {e}") from None
 
-    def readline(self) -> bytes:
-        """One line without CR/LF, complete within `timeout` of this call."""
-        deadline = time.monotonic() + self.timeout
+    def readline(self, deadline: float | None = None) -> bytes:
+        """One line without CR/LF, complete by `deadline` (default: `timeout` from now)."""
+        deadline = time.monotonic() + self.timeout if deadline is None else deadline
         for _ in range(1 + int(self.timeout / SERIAL_POLL * 4) + 16 * MAX_LINE):
             line = self._lines.pop()
             if line is not None:
@@ -234,28 +238,41 @@ class LineLink:
         self.lock = threading.RLock()
         self.broken: str | None = None
         self.owed = 0  # replies of an interrupted exchange still to be read
+        self.stopped = False
+        """set by `urgent` (under the lock): streamed setpoints are refused until a new
+        explicit move, so none racing a stop goes out after it"""
 
-    def exchange(self, lines: list[str], n_replies: int) -> list[str]:
-        """Send `lines` in one write and read `n_replies` lines back.
+    def exchange(self, lines: list[str], n_replies: int, *,
+                 motion: Motion = None) -> list[str]:
+        """Send `lines` in one write and read `n_replies` lines back, all within one
+        `timeout` of the transport.
 
-        If an exchange is interrupted (Ctrl-C, another exception) after its write, the
-        replies it still owes are read and dropped before the next one, so a stop sent
-        right after an interruption is not confused by stale replies.
+        `motion` says whether the lines start motion: "streamed" (a control loop's
+        setpoint, refused with StationError after a stop) or "new" (an explicit move,
+        which ends the stop). If an exchange is interrupted (Ctrl-C, another exception)
+        after its write, the replies it still owes are read and dropped before the next
+        one, so a stop sent right after an interruption is not confused by stale replies.
         """
         with self.lock:
             if self.broken:
                 raise ConnectionLost(self.broken)
+            if motion == "streamed" and self.stopped:
+                raise StationError(f"{self.transport.name}: setpoint refused: the axes were "
+                                   f"stopped")
+            self.stopped = self.stopped and motion != "new"
             replies: list[str] = []
             expected = 0
+            deadline = time.monotonic() + self.transport.timeout
             try:
                 for _ in range(self.owed):
-                    self.transport.readline()
+                    self.transport.readline(deadline)
                     self.owed -= 1
                 if lines:
                     self.transport.write(self._encode(lines))
                 expected = n_replies
                 for _ in range(n_replies):
-                    replies.append(self.transport.readline().decode("ascii", "replace"))
+                    replies.append(self.transport.readline(deadline).decode("ascii",
+                                                                            "replace"))
                 return replies
             except ConnectionLost as e:
                 self.fail(str(e))
@@ -285,12 +302,14 @@ class LineLink:
         """
         if self.lock.acquire(timeout=grace):
             try:
+                self.stopped = True
                 if not self.broken:
                     with contextlib.suppress(ConnectionLost):
                         return self.exchange(lines, n_replies)
             finally:
                 self.lock.release()
         else:
+            self.stopped = True  # the link is failed too: nothing more goes out on it
             self.fail(f"{self.transport.name}: link stuck, preempted by an emergency stop")
         written = "not sent"
         with contextlib.suppress(ConnectionLost):
