@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import socket
 import sys
 import threading
@@ -277,3 +278,37 @@ def test_no_setpoint_goes_out_after_a_stop_until_an_explicit_move(kind: str) -> 
         stage.read_and_move({0: 0.6e-3}, [0])
         assert ctrl.state(0).moving
         stage.close()
+
+
+def test_a_reopened_serial_port_drops_what_the_stuck_link_still_had_to_read() -> None:
+    """The urgent stop's second connection on a serial line is the same byte stream: the
+    replies still owed to the stuck exchange must not be taken for the stop's."""
+    pytest.importorskip("serial")
+    import tty
+
+    from microdex.station.transport import SerialTransport
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    first = SerialTransport(os.ttyname(slave), timeout=0.5)
+
+    def owed() -> None:  # the stuck exchange's replies, still crossing the line
+        for i in range(5):
+            os.write(master, f":P{i},1234\n".encode())
+            time.sleep(0.01)
+
+    writer = threading.Thread(target=owed)
+    try:
+        writer.start()
+        second = first.reopen(0.5)
+        writer.join()
+        try:
+            os.write(master, b":E0,0\n")  # the stop's acknowledgement
+            assert second.readline() == b":E0,0"
+        finally:
+            second.close()
+    finally:
+        writer.join()
+        first.close()
+        os.close(master)
+        os.close(slave)

@@ -167,6 +167,9 @@ class TcpTransport:
 
 SERIAL_POLL = 0.02
 """Longest single wait (s) of a serial read, so a line's deadline is kept to that."""
+SERIAL_QUIET = 0.05
+"""Silence (s) that ends the draining of a reopened serial port (several replies long at
+9600 baud, whose bytes are 1 ms apart)."""
 
 
 class SerialTransport:
@@ -220,8 +223,29 @@ class SerialTransport:
             self._port.cancel_read()
 
     def reopen(self, timeout: float) -> SerialTransport:
-        """The same port opened a second time."""
-        return SerialTransport(self.device, baudrate=self.baudrate, timeout=timeout)
+        """The same port opened a second time. A serial line is one byte stream, so what
+        the controller still sends (the stuck exchange's replies, those of the stop
+        written on it) is read and dropped first, until the line is quiet for
+        `SERIAL_QUIET` s (at most `timeout`): the stop's replies are then its own."""
+        second = SerialTransport(self.device, baudrate=self.baudrate, timeout=timeout)
+        second.drain(min(timeout, SERIAL_QUIET), timeout)
+        return second
+
+    def drain(self, quiet: float, limit: float) -> None:
+        """Drop input until none came for `quiet` s, or for at most `limit` s."""
+        end = time.monotonic() + limit
+        calm = time.monotonic() + quiet
+        for _ in range(1 + int(limit / SERIAL_POLL * 4)):
+            now = time.monotonic()
+            if now >= calm or now >= end:
+                break
+            try:
+                chunk = self._port.read(max(1, self._port.in_waiting))
+            except Exception as e:
+                raise ConnectionLost(f"{self.name}: receive failed: {e}") from None
+            if chunk:
+                calm = time.monotonic() + quiet
+        self._lines = LineBuffer(self.name)
 
     def close(self) -> None:
         """Close the port."""
