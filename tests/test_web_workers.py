@@ -59,3 +59,36 @@ def test_work_over_budget_is_killed_and_the_waiting_job_gets_a_fresh_worker(
     t.join()
     assert seen["hog"].status_code == 503 and "time budget of 1 s" in seen["hog"].detail
     assert second != first and time.monotonic() - t0 < 25
+
+
+def test_a_worker_that_cannot_start_gives_its_slot_back(monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    """The OS refuses one process start (as under a process limit): that request gets a
+    one-line 503, and the pool's only slot serves the next one."""
+    import microdex.web.workers as workers
+
+    real = workers.context
+    refusals = [OSError(11, "Resource temporarily unavailable")]
+
+    class Refusing:
+        def __init__(self) -> None:
+            self.ctx = real()
+
+        def Pipe(self) -> Any:
+            return self.ctx.Pipe()
+
+        def Process(self, **kw: Any) -> Any:
+            if refusals:
+                raise refusals.pop()
+            return self.ctx.Process(**kw)
+
+    monkeypatch.setattr(workers, "context", Refusing)
+    p = WorkerPool(1)
+    try:
+        with pytest.raises(HTTPException) as info:
+            p.call("pid", 5, os.getpid)
+        assert info.value.status_code == 503 and "could not start" in info.value.detail
+        assert "\n" not in info.value.detail
+        assert p.call("pid", 30, os.getpid) != os.getpid()
+    finally:
+        p.close()

@@ -95,10 +95,15 @@ class Worker:
 
     def __init__(self, ctx: Any) -> None:
         self.conn, child = ctx.Pipe()
-        self.process = ctx.Process(target=_serve, args=(child,), daemon=True,
-                                   name="microdex-web-worker")
-        self.process.start()
-        child.close()
+        try:
+            self.process = ctx.Process(target=_serve, args=(child,), daemon=True,
+                                       name="microdex-web-worker")
+            self.process.start()
+        except BaseException:
+            self.conn.close()
+            raise
+        finally:
+            child.close()
 
     def kill(self) -> None:
         self.process.kill()
@@ -127,13 +132,26 @@ class WorkerPool:
         self.running = 0
         """jobs sent to a worker and not yet answered"""
 
+    def _spawn(self, what: str) -> Worker:
+        """A new worker in a slot already counted in `_started`; the slot is given back
+        when the process cannot start (503)."""
+        try:
+            return Worker(context())
+        except Exception as e:
+            with self._lock:
+                self._started -= 1
+            raise HTTPException(503, f"{what}: a worker process could not start "
+                                f"({type(e).__name__}: {e}); try again") from None
+
     def _take(self, wait: float, what: str) -> Worker:
         with self._lock:
             if self._closed:
                 raise HTTPException(503, "the server is shutting down")
-            if self._idle.empty() and self._started < self.size:
+            spawn = self._idle.empty() and self._started < self.size
+            if spawn:
                 self._started += 1
-                return Worker(context())
+        if spawn:
+            return self._spawn(what)
         try:
             return self._idle.get(timeout=wait)
         except queue.Empty:
@@ -147,7 +165,10 @@ class WorkerPool:
                 if self._closed or self._started >= self.size:
                     return
                 self._started += 1
-            self._idle.put(Worker(context()))
+            try:
+                self._idle.put(self._spawn("start"))
+            except HTTPException:  # the slot is free again: the first request retries
+                return
 
     def _give_back(self, worker: Worker) -> None:
         with self._lock:
@@ -163,7 +184,8 @@ class WorkerPool:
             if self._closed:
                 self._started -= 1
                 return
-        self._idle.put(Worker(context()))
+        with contextlib.suppress(HTTPException):  # else its slot is free for a retry
+            self._idle.put(self._spawn("replace"))
 
     def call(self, what: str, budget: float, fn: Callable[..., Any], *args: Any) -> Any:
         """`fn(*args)` in a worker within `budget` s (waiting for a free one counts too)."""
