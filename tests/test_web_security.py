@@ -97,6 +97,11 @@ def test_bodies_are_size_limited() -> None:
     assert r.status_code == 413
     r = c.post("/api/design", content=b"x", headers={"content-length": "abc"})
     assert 400 <= r.status_code < 500
+    for digits in (b"\xb2", "\u0661".encode()):  # '²', Arabic-Indic one: isdigit(), not ASCII
+        r = c.post("/api/design", content=b"x", headers={"content-length": digits})
+        assert r.status_code == 400 and "is not a number" in r.json()["error"], r.text
+    r = c.post("/api/design", content=b"x", headers={"content-length": "9" * 5000})
+    assert r.status_code == 413 and "exceeds 1000 bytes" in r.json()["error"]
 
 
 def test_loopback_detection() -> None:

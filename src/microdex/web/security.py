@@ -156,10 +156,11 @@ class Guard:
             return denied
         length = headers.get("content-length")
         if length is not None:
-            if not length.isdigit():
-                return 400, f"content-length {length!r} is not a number"
-            if int(length) > self.max_body:
-                return 413, f"request body of {int(length)} bytes exceeds {self.max_body} bytes"
+            if not (length.isascii() and length.isdigit()):  # '²'.isdigit() is True
+                return 400, f"content-length {length[:40]!r} is not a number"
+            if len(length) > 18 or int(length) > self.max_body:  # no 5,000-digit int()
+                return 413, (f"request body of {length[:40]} bytes exceeds {self.max_body} "
+                             f"bytes")
         return None
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
