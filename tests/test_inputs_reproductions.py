@@ -51,6 +51,18 @@ def test_unit_grammar_accepts_the_scene_units(text: str, dimension: str, si: flo
     assert parse_quantity("f", text, dimension) == pytest.approx(si, rel=1e-12)
 
 
+@pytest.mark.parametrize("text", ["90 percent", "5 ppm", "1 sr", "3 count", "2 deg**2"])
+def test_a_dimensionless_unit_is_no_angle(text: str) -> None:
+    with pytest.raises(InputError, match=r"task\.rotation.*is not an angle"):
+        parse_quantity("task.rotation", text, "angle")
+
+
+@pytest.mark.parametrize(("text", "si"), [("1.5 rad", 1.5), ("100 mrad", 0.1),
+                                          ("0.25 turn", math.pi / 2), ("60 arcmin", math.pi / 180)])
+def test_every_angle_unit_is_an_angle(text: str, si: float) -> None:
+    assert parse_quantity("task.rotation", text, "angle") == pytest.approx(si, rel=1e-12)
+
+
 def test_cli_unit_expression(tmp_path: Path) -> None:
     res, s = invoke("plan", str(scene_file(tmp_path / "s.toml", object__side="9**9**9 um")))
     assert_bad_input(res, s, "object.side", "9**9**9 um")

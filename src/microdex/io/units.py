@@ -101,7 +101,9 @@ def parse_quantity(field: str, value: object, dimension: str) -> float:
     magnitude = float(m["number"])
     q = registry().Quantity(magnitude, unit)
     if dimension == "angle":
-        if not (q.dimensionless and unit != registry().dimensionless):
+        # radian is pint's only angle base unit: "90 percent", "5 ppm" or "1 sr" root to
+        # another (dimensionless ones too) and are no angle
+        if registry().get_root_units(unit)[1] != registry().radian:
             raise InputError(field, value, f"is not an angle, e.g. '{example}'")
         si = float(q.to("radian").magnitude)
     else:
