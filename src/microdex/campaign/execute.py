@@ -139,6 +139,7 @@ def _run_pool(payload: Payload, ranges: list[list[int]], n: int,
                                initializer=init_pool_worker, initargs=(blob, os.getpid()))
     pending: set[Future[list[Row]]] = set()
     stopped = False
+    finished = False  # every chunk collected; any other end kills the busy workers
     try:
         with spawning():  # submit starts the workers: a Ctrl-C waits until they are up
             pending = {pool.submit(run_pool_chunk, ks) for ks in ranges}
@@ -147,6 +148,7 @@ def _run_pool(payload: Payload, ranges: list[list[int]], n: int,
             for f in done:
                 pending.discard(f)
                 out.add(f.result())
+        finished = True
     except KeyboardInterrupt:
         stopped = True
         for f in pending:
@@ -164,12 +166,14 @@ def _run_pool(payload: Payload, ranges: list[list[int]], n: int,
                          "trials are kept") from None
     finally:
         with held():  # the shutdown is not cut short by another signal
-            _shut_down(pool, stopped)
+            _shut_down(pool, not finished)
     return out.rows, stopped
 
 
 def _shut_down(pool: ProcessPoolExecutor, stopped: bool) -> None:
-    """Shut the pool down; after a stop, kill the workers still busy and reap them."""
+    """Shut the pool down; after a stop or a failure (a sink's disk full, a chunk's error),
+    cancel what is pending, kill the workers still busy and reap them: nothing waits
+    for chunks whose rows would be dropped."""
     procs = list((getattr(pool, "_processes", None) or {}).values()) if stopped else []
     pool.shutdown(wait=not stopped, cancel_futures=True)
     for p in procs:
