@@ -159,7 +159,10 @@ def test_sigkill_loses_only_trials_in_flight_and_resume_gives_the_same_table(
 def test_a_stop_signal_keeps_the_finished_trials(to_group: bool, sig: int, code: int,
                                                  tmp_path: Path, examples_dir) -> None:
     out = tmp_path / "c"
-    proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2")
+    # 400 trials (tens of seconds): the signal, sent once a part is on disk, comes before
+    # the last trial however slowly this process is scheduled (20 trials could all finish
+    # while it waited for the CPU)
+    proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2", "--trials", "400")
     _wait_for(lambda: len(_parts(out)) >= 1, proc, "a part on disk")
     if to_group:
         os.killpg(proc.pid, sig)
@@ -171,7 +174,7 @@ def test_a_stop_signal_keeps_the_finished_trials(to_group: bool, sig: int, code:
     table = pq.read_table(out / "results.parquet")
     s = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     assert s["interrupted"] is True and s["completed"] == table.num_rows
-    assert 0 < table.num_rows < 20
+    assert 0 < table.num_rows < 400
     assert table.column("trial").to_pylist() == sorted(table.column("trial").to_pylist())
     assert _none_left(lambda: _group(proc.pid)) == []
 

@@ -18,14 +18,20 @@ from microdex.errors import InputError, MicrodexError, PlanningError
 from microdex.io import load_scene, scene_from_dict
 from microdex.planning import plan_from_json
 from microdex.web import create_app
+from microdex.web.state import Budgets
 
 LOCAL = "http://127.0.0.1"
 PAGE = {"X-Microdex": "1"}  # what the page sends with every request
+BUSY = Budgets(scene=300.0, plan=600.0, simulate=600.0)
+"""budgets for work that must finish on a busy machine: beside two CPU-bound processes the
+nice-10 workers get about a tenth of a core (a 0.5 s design report took over 10 s, the
+default scene budget); the budgets themselves are tested in test_web_workers and
+test_web_isolation"""
 
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory) -> FastAPI:
-    return create_app(run_dir=tmp_path_factory.mktemp("runs"))
+    return create_app(run_dir=tmp_path_factory.mktemp("runs"), budgets=BUSY)
 
 
 @pytest.fixture(scope="module")

@@ -13,6 +13,7 @@ import pytest
 from microdex.model import StageLimits
 from microdex.station import ManualClock, station_from_url
 from microdex.web import create_app
+from microdex.web.state import Budgets
 
 with warnings.catch_warnings():  # starlette's TestClient prefers httpx2; httpx works
     warnings.filterwarnings("ignore", "Using `httpx` with `starlette.testclient`")
@@ -20,6 +21,9 @@ with warnings.catch_warnings():  # starlette's TestClient prefers httpx2; httpx 
 
 LOCAL = "http://127.0.0.1"
 PAGE = {"X-Microdex": "1"}  # what the page sends with every request
+BUSY = Budgets(scene=300.0, plan=600.0, simulate=600.0)
+"""budgets for work that must finish on a busy machine (nice-10 workers beside CPU-bound
+processes); the budgets themselves are tested in test_web_workers and test_web_isolation"""
 
 
 def make_client(tmp_path: Path, manual_clock: bool = False) -> TestClient:
@@ -28,7 +32,8 @@ def make_client(tmp_path: Path, manual_clock: bool = False) -> TestClient:
         def factory(url: str) -> Any:  # precise stages: the twin's grasp holds
             return station_from_url(url, clock=ManualClock(),
                                     limits=StageLimits(repeatability=0.1e-6))
-    return TestClient(create_app(run_dir=tmp_path, station_factory=factory), base_url=LOCAL,
+    return TestClient(create_app(run_dir=tmp_path, station_factory=factory, budgets=BUSY),
+                      base_url=LOCAL,
                       headers=PAGE)
 
 
@@ -42,7 +47,9 @@ def planned(c: TestClient, velocity: str | None = None) -> str:
     return out
 
 
-def wait_for(fn: Any, timeout: float = 20.0) -> Any:
+def wait_for(fn: Any, timeout: float = 120.0) -> Any:
+    """Poll for an event; the deadline is generous (a campaign process starts, a cancel
+    lets its running chunks finish): the machine may be busy. A hang still fails."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         got = fn()
@@ -230,7 +237,7 @@ def test_unknown_campaign_is_404(tmp_path: Path) -> None:
 
 
 def test_shutdown_stops_a_running_plan(tmp_path: Path) -> None:
-    app = create_app(run_dir=tmp_path)
+    app = create_app(run_dir=tmp_path, budgets=BUSY)
     with TestClient(app, base_url=LOCAL, headers=PAGE) as c:  # runs the app's lifespan
         pid = planned(c, velocity="0.2 mm/s")
         c.post("/api/station/connect", json={"url": "sim"})

@@ -143,7 +143,8 @@ class WorkerPool:
             raise HTTPException(503, f"{what}: a worker process could not start "
                                 f"({type(e).__name__}: {e}); try again") from None
 
-    def _take(self, wait: float, what: str) -> Worker:
+    def _take(self, wait: float, what: str) -> tuple[Worker, bool]:
+        """An idle worker (waiting at most `wait` s), or a new one; whether it is new."""
         with self._lock:
             if self._closed:
                 raise HTTPException(503, "the server is shutting down")
@@ -151,9 +152,9 @@ class WorkerPool:
             if spawn:
                 self._started += 1
         if spawn:
-            return self._spawn(what)
+            return self._spawn(what), True
         try:
-            return self._idle.get(timeout=wait)
+            return self._idle.get(timeout=wait), False
         except queue.Empty:
             raise HTTPException(503, f"{what}: the server is busy ({self.size} jobs running); "
                                 "try again") from None
@@ -188,9 +189,12 @@ class WorkerPool:
             self._idle.put(self._spawn("replace"))
 
     def call(self, what: str, budget: float, fn: Callable[..., Any], *args: Any) -> Any:
-        """`fn(*args)` in a worker within `budget` s (waiting for a free one counts too)."""
+        """`fn(*args)` in a worker within `budget` s (waiting for a free one counts too;
+        starting one, the fork server's imports the first time, does not: that is the
+        server's cost, tens of seconds on a busy machine)."""
         t0 = time.monotonic()
-        worker = self._take(budget, what)
+        worker, new = self._take(budget, what)
+        t0 = time.monotonic() if new else t0
         try:
             worker.conn.send((fn, args))
             self._count(1)
