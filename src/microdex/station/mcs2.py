@@ -21,7 +21,7 @@ from microdex.station.base import BaseStage
 from microdex.station.clock import Clock
 from microdex.station.errors import MotionFault, StationError
 from microdex.station.interfaces import AxisStatus, Reading
-from microdex.station.transport import LineLink, Transport
+from microdex.station.transport import LineLink, Motion, Transport
 
 DEFAULT_PORT = 55551
 
@@ -111,11 +111,12 @@ class Mcs2Stage(BaseStage):
             errors.append((code, msg.strip().strip('"')))
         return errors
 
-    def _send(self, sets: list[str], queries: list[str], *,
-              queries_first: bool = False) -> list[str]:
+    def _send(self, sets: list[str], queries: list[str], *, queries_first: bool = False,
+              motion: Motion = None) -> list[str]:
         """Send set commands and queries in one write; raise on any queued error."""
         lines = queries + sets if queries_first else sets + queries
-        replies = self.link.exchange([*lines, ":SYST:ERR:COUN?"], len(queries) + 1)
+        replies = self.link.exchange([*lines, ":SYST:ERR:COUN?"], len(queries) + 1,
+                                     motion=motion)
         return self._check_errors(lines, replies)
 
     def _check_errors(self, lines: list[str], replies: list[str]) -> list[str]:
@@ -142,7 +143,8 @@ class Mcs2Stage(BaseStage):
 
     # -- backend hooks ------------------------------------------------------------
     def _raw_move(self, targets: dict[int, float]) -> None:
-        self._send([f":MOVE{ch} {round(p * 1e12)}" for ch, p in targets.items()], [])
+        self._send([f":MOVE{ch} {round(p * 1e12)}" for ch, p in targets.items()], [],
+                   motion="new")
 
     def _raw_read(self, axes: list[int]) -> dict[int, Reading]:
         return self._parse(axes, self._send([], self._queries(axes)))
@@ -151,7 +153,8 @@ class Mcs2Stage(BaseStage):
                            velocities: dict[int, float]) -> dict[int, Reading]:
         moves = [f":CHAN{ch}:VEL {max(1, round(v * 1e12))}" for ch, v in velocities.items()]
         moves += [f":MOVE{ch} {round(p * 1e12)}" for ch, p in targets.items()]
-        return self._parse(axes, self._send(moves, self._queries(axes), queries_first=True))
+        return self._parse(axes, self._send(moves, self._queries(axes), queries_first=True,
+                                            motion="streamed" if moves else None))
 
     def _raw_stop(self, axes: list[int]) -> None:
         lines = [f":STOP{ch}" for ch in axes]
@@ -165,12 +168,12 @@ class Mcs2Stage(BaseStage):
 
     def _raw_reference(self, axis: int, backward: bool) -> None:
         options = REF_AUTO_ZERO | (REF_START_DIR if backward else 0)
-        self._send([f":CHAN{axis}:REF:OPT {options}", f":REF{axis}"], [])
+        self._send([f":CHAN{axis}:REF:OPT {options}", f":REF{axis}"], [], motion="new")
 
     # -- trajectory stream ----------------------------------------------------------
     def stream_open(self, rate: int) -> None:
         """Set the stream rate (Hz) and open a directly triggered stream (mode 0)."""
-        self._send([f":STR:RATE {int(rate)}", ":STR:OPEN 0"], [])
+        self._send([f":STR:RATE {int(rate)}", ":STR:OPEN 0"], [], motion="streamed")
 
     def stream_frames(self, frames: Sequence[Mapping[int, float]]) -> None:
         """Send frames (channel → position, m) in one write; each position is checked
@@ -178,7 +181,7 @@ class Mcs2Stage(BaseStage):
         lines = [":STR:FRAM " + ",".join(f"{ch},{round(self._check_target(ch, p) * 1e12)}"
                                          for ch, p in sorted(f.items())) for f in frames]
         if lines:
-            self._send(lines, [])
+            self._send(lines, [], motion="streamed")
 
     def stream_status(self, axes: Sequence[int]) -> tuple[int, int, dict[int, Reading]]:
         """(stream state: 0 idle, 1 armed, 2 running; free buffer frames; readings of
