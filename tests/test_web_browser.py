@@ -7,6 +7,7 @@ also copied there (docs/screenshots/ for the README).
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import time
@@ -221,3 +222,220 @@ def test_campaign_live_progress_and_charts(page: Any, shots: Path) -> None:
     assert "completed: 6/6 trials" in page.inner_text("#camp-progress")
     assert "trials succeeded" in page.inner_text("#camp-summary")
     page.screenshot(path=shots / "campaign.png", full_page=True)
+
+
+# ---------------------------------------------------------------- issue 16: the web page
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def no_error(page: Any) -> None:
+    assert page.is_hidden("#error"), page.text_content("#error")
+
+
+def test_campaign_example_loads_and_toml_campaigns_run(page: Any, tmp_path: Path) -> None:
+    page.select_option("#example", "campaign_paper_220")
+    page.click("#load-example")
+    page.wait_for_function(
+        "document.getElementById('scene-badge').textContent === 'scene: campaign_paper_220'")
+    no_error(page)
+    spec = page.input_value("#camp-spec")
+    assert "[campaign.vary]" in spec and "trials = 1000" in spec  # the file's table, as TOML
+    # the campaign file uploaded: its scene is the shipped example it names
+    page.set_input_files("#upload-file", str(EXAMPLES / "campaign_paper_220.toml"))
+    page.wait_for_function("document.getElementById('scene-badge').textContent === "
+                           "'scene: campaign_paper_220.toml'")
+    no_error(page)
+    assert page.input_value("#f-object-side") == "220 um"
+    tab(page, "campaign")
+    page.fill("#camp-spec", "[campaign]\ntrials = 3  # TOML, as in campaign files\nseed = 1\n\n"
+                            "[campaign.vary]\nfriction = { dist = \"uniform\", low = 0.26, "
+                            "high = 0.34 }\n")
+    page.click("#camp-start")
+    page.wait_for_function(
+        "document.getElementById('camp-progress').textContent.includes('completed: 3/3')",
+        timeout=90_000)
+    no_error(page)
+    page.wait_for_selector("#camp-start:not([disabled])")
+    page.fill("#camp-spec", "[campaign]\ntrials = = 3\n")
+    page.click("#camp-start")
+    page.wait_for_selector("#error:not([hidden])")
+    assert "campaign" in page.inner_text("#error") and "TOML" in page.inner_text("#error")
+
+
+def test_refused_plan_clears_the_last_one_and_release_toggles(page: Any) -> None:
+    plan_paper_220(page)
+    tab(page, "simulate")
+    page.click("#sim-btn")
+    page.wait_for_selector("#sim-outcome.success", timeout=20_000)
+    tab(page, "plan")
+    assert page.is_checked("#plan-release")  # the example asks for release
+    page.fill("#plan-rotation", "45 deg")
+    page.click("#plan-btn")
+    page.wait_for_selector("#plan-status.failure")
+    status = page.inner_text("#plan-status")
+    assert status.startswith("refused: ") and "task.release = false" in status
+    assert page.locator("#plan-phases tr").count() == 0
+    assert page.locator("#plan-checks tr").count() == 0
+    assert page.locator("#anim > *").count() == 0
+    assert page.is_disabled("#plan-slider") and page.is_hidden("#plan-download")
+    assert page.evaluate("window.microdex.plan") is None
+    assert page.evaluate("document.querySelectorAll('#base-plot .trace').length") == 0
+    assert page.inner_text("#sim-outcome") == ""
+    assert page.locator("#sim-events tr").count() == 0
+    page.uncheck("#plan-release")  # what the refusal suggests: task.release = false
+    page.click("#plan-btn")
+    page.wait_for_selector("#plan-phases tr >> nth=3", timeout=15_000)
+    assert page.evaluate("window.microdex.plan.view.pose.at(-1)[2]") == pytest.approx(45.0)
+    assert "release" not in [r.split("\t")[0] for r in
+                             page.inner_text("#plan-phases").splitlines()]
+
+
+def test_design_values_have_labels_and_units(page: Any) -> None:
+    tab(page, "design")
+    page.click("#design-btn")
+    page.wait_for_selector("#design-values tr >> nth=5")
+    text = page.inner_text("#design-values")
+    for raw in ("contact_area_um2", "pull_off_uN", "_um", "_GPa", "N_per_m"):
+        assert raw not in text
+    rows = {r.split("\t")[0]: r.split("\t")[-1] for r in text.splitlines()[1:]}
+    # paper_220: S = L h = 220 µm x 100 µm; F_ad = f_ad S = 10 kPa x 22000 µm² = 220 µN (14)
+    assert rows["contact area S_contact"] == "22000 µm²"
+    assert rows["substrate pull-off F_ad"] == "220 µN"
+    assert rows["regrasp feasible (R_d ≤ μL)"] == "yes"
+    assert rows["fibre stiffness k = 3EI/H_d³"].endswith(" N/m")
+
+
+def test_animation_scale_bar_labels_orientation_and_report_colours(page: Any) -> None:
+    from microdex.viz.series import FINGER_COLOURS
+
+    plan_paper_220(page)
+    bar = page.locator("#anim .scale-bar")
+    length = abs(float(bar.get_attribute("x2")) - float(bar.get_attribute("x1")))
+    label = page.text_content("#anim .scale-label") or ""
+    assert label.endswith(" µm") and float(label.split()[0]) == pytest.approx(length)
+    assert float(label.split()[0]) in (1, 2, 5, 10, 20, 50, 100, 200, 500, 1000, 2000)
+    labels = page.locator("#anim .finger-label")
+    assert labels.all_text_contents() == ["1", "2", "3"]
+    fills = [labels.nth(f).get_attribute("fill") for f in range(3)]
+    assert fills == list(FINGER_COLOURS)
+    assert [page.locator("#anim .tip").nth(f).get_attribute("fill") for f in range(3)] == \
+        list(FINGER_COLOURS)
+    base = page.evaluate("document.getElementById('base-plot').data.map(d => d.line.color)")
+    assert base == [c for c in FINGER_COLOURS for _ in range(2)]
+    for f in range(3):  # each label follows its finger's tip
+        assert labels.nth(f).get_attribute("x") == page.locator("#anim .tip").nth(f) \
+            .get_attribute("cx")
+
+    def offset() -> tuple[float, float]:
+        """Screen offset of the orientation mark from the object's centre."""
+        out: list[float] = page.evaluate("""() => {
+            const c = (e) => { const b = e.getBoundingClientRect();
+                               return [b.x + b.width / 2, b.y + b.height / 2]; };
+            const m = c(document.querySelector('#anim-body .orient'));
+            const o = c(document.querySelector('#anim-body polygon'));
+            return [m[0] - o[0], m[1] - o[1]]; }""")
+        return out[0], out[1]
+
+    dx0, dy0 = offset()
+    assert math.hypot(dx0, dy0) > 3
+    n = int(page.get_attribute("#plan-slider", "max"))
+    page.fill("#plan-slider", str(n))
+    page.dispatch_event("#plan-slider", "input")
+    assert "180.0°" in page.inner_text("#plan-time")
+    dx1, dy1 = offset()  # turned by 180°: the mark is on the other side of the centre
+    assert (dx1, dy1) == (pytest.approx(-dx0, abs=1.0), pytest.approx(-dy0, abs=1.0))
+
+
+def test_station_run_in_simulated_time(page: Any, server: str) -> None:
+    plan_paper_220(page)
+    tab(page, "station")
+    page.check("#st-simtime")
+    page.click("#st-connect")
+    wait_status(page, "sim (simulated time): idle")
+    page.click("#st-run")
+    wait_status(page, "run completed")
+    page.wait_for_selector("#st-log tr >> nth=3")
+    with httpx.Client(base_url=server) as api:
+        st = api.get("/api/station").json()
+        assert st["simulated_time"] and st["run"]["status"] == "completed"
+        log = api.get(f"/api/station/runs/{st['run']['id']}/log").json()
+    events = [r for r in log if r.get("type") == "event"]
+    # a ManualClock starts at 0 s; the wall clock (perf_counter) would not
+    assert events[0]["kind"] == "validated" and events[0]["t"] == 0.0
+    page.uncheck("#st-simtime")
+    page.click("#st-connect")
+    wait_status(page, "sim: idle")
+
+
+class StallingClock:
+    """Simulated time whose every `every`-th wait overruns by `stall` s: a host loop that
+    stalls now and then, in a repeatable way."""
+
+    def __init__(self, every: int = 40, stall: float = 0.025) -> None:
+        from microdex.station import ManualClock
+
+        self._clock = ManualClock()
+        self.every, self.stall, self.calls, self.stalls = every, stall, 0, 0
+
+    def now(self) -> float:
+        return self._clock.now()
+
+    def sleep(self, dt: float) -> None:
+        self._clock.sleep(dt)
+
+    def sleep_until(self, t: float) -> None:
+        self.calls += 1
+        self._clock.sleep_until(t)
+        if self.calls % self.every == 0:
+            self.stalls += 1
+            self._clock.sleep(self.stall)
+
+
+@pytest.fixture(scope="module")
+def stalling(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, list[Any]]]:
+    from microdex.station import station_from_url
+
+    clocks: list[Any] = []
+
+    def factory(url: str, clock: Any = None) -> Any:
+        clocks.append(StallingClock())
+        return station_from_url(url, clock=clocks[-1])
+
+    app = create_app(run_dir=tmp_path_factory.mktemp("stalling"), station_factory=factory)
+    with background(app) as url:
+        yield url, clocks
+
+
+def test_station_log_shows_schedule_holds_in_words(browser: Any,
+                                                   stalling: tuple[str, list[Any]]) -> None:
+    url, clocks = stalling
+    ctx = browser.new_context(viewport={"width": 1280, "height": 900})
+    page = ctx.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(url)
+    page.wait_for_selector("body[data-ready='1']", timeout=15_000)
+    plan_paper_220(page)
+    tab(page, "station")
+    page.click("#st-connect")
+    page.wait_for_selector("#st-axes tr >> nth=6")
+    page.click("#st-run")
+    wait_status(page, "run ")
+    page.wait_for_function("/run (completed|fault)/.test("
+                           "document.querySelector('#st-status').textContent)", timeout=60_000)
+    page.wait_for_selector("#st-log tr >> nth=3")
+    with httpx.Client(base_url=url) as api:
+        run_id = api.get("/api/station").json()["run"]["id"]
+        log = api.get(f"/api/station/runs/{run_id}/log").json()
+    holds = [r for r in log if r.get("kind") == "schedule_held"]
+    assert len(holds) >= 5 and clocks[-1].stalls >= len(holds)
+    cells = [r.split("\t") for r in page.inner_text("#st-log").splitlines()[1:]]
+    assert all(len(c) == 3 and c[2].strip() for c in cells), cells  # no blank row
+    held_rows = [c for c in cells if c[1] == "schedule_held"]
+    assert 1 <= len(held_rows) < len(holds)  # consecutive holds fold into one row
+    assert sum(int(c[2].split(" holds")[0]) if " holds" in c[2] else 1
+               for c in held_rows) == len(holds)
+    assert all("schedule held" in c[2] and "control loop stalled" in c[2] for c in held_rows)
+    ctx.close()
+    assert not errors, errors

@@ -27,11 +27,11 @@ EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "paper_220um.tom
 MIN_REQUESTS = 500
 
 
-def sim_only(url: str) -> Any:
+def sim_only(url: str, clock: Any = None) -> Any:
     """The fuzzed server never dials out: only the simulated station."""
     if url != "sim":
         raise InputError("station url", url, "must be sim in this test")
-    return station_from_url("sim")
+    return station_from_url("sim", clock=clock)
 
 
 json_leaf = (st.none() | st.booleans() | st.integers(-10**12, 10**12)

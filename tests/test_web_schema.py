@@ -28,11 +28,11 @@ SEMANTIC = {"/api/scenes/validate", "/api/scenes/upload", "/api/design", "/api/p
 """operations whose body carries a scene, a campaign table or a station to reach"""
 
 
-def sim_only(url: str) -> Any:
+def sim_only(url: str, clock: Any = None) -> Any:
     """The fuzzed server never dials out: only the simulated station."""
     if url != "sim":
         raise InputError("station url", url, "must be sim in this test")
-    return station_from_url("sim")
+    return station_from_url("sim", clock=clock)
 
 
 app = create_app(run_dir=Path(tempfile.mkdtemp(prefix="microdex-schema-")),

@@ -12,6 +12,7 @@ from fastapi.responses import JSONResponse
 from microdex.design import design
 from microdex.mechanics import stiffness
 from microdex.planning import Plan, plan
+from microdex.reprs import FINGER_COLOURS
 from microdex.sim import Trace, simulate, station_supports
 from microdex.web.models import (
     CheckOut,
@@ -106,7 +107,8 @@ def plan_view(p: Plan) -> PlanView:
                     body_um=finite(np.asarray(sc.body.vertices) * UM, 4),
                     finger_radius_um=sc.finger.radius * UM,
                     supports_um=[finite(tri * UM, 2) for tri in station_supports(sc.station)],
-                    substrate_level_um=sc.substrate.level * UM)
+                    substrate_level_um=sc.substrate.level * UM,
+                    finger_colours=list(FINGER_COLOURS))
 
 
 def check_out(c: Any) -> CheckOut:

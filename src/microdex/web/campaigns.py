@@ -31,6 +31,7 @@ from microdex.web.models import JobOut, SceneDict
 from microdex.web.models import Request as Body
 from microdex.web.scenes import parse_scene
 from microdex.web.state import StateDep, WebState
+from microdex.web.toml_text import campaign_from_toml
 from microdex.web.workers import answer, context, lower_priority, outcome
 
 router = APIRouter(prefix="/api/campaigns", tags=["campaign"])
@@ -50,9 +51,11 @@ def available() -> bool:
 
 class CampaignIn(Body):
     scene: SceneDict
-    campaign: dict[str, Any] = Field(
+    campaign: dict[str, Any] | str = Field(
         default_factory=dict,
-        description="A [campaign] table: trials, seed, vary, sweep (as in scene files)")
+        description="A [campaign] table: trials, seed, vary, sweep (as in scene files), "
+                    "as JSON or as TOML text (a campaign file, its [campaign] table or its "
+                    "keys)")
     plan_id: str | None = Field(None, max_length=64,
                                 description="a plan made by this server (default: plan the scene)")
     workers: int = Field(1, ge=1, le=64, description="local processes (1 runs in a thread)")
@@ -134,11 +137,13 @@ def charts(result: Any) -> dict[str, Any]:
     return {"rates": out, "summary": result.summary(), "text": result.describe()}
 
 
-def _prepare(scene_data: Any, table: dict[str, Any], plan: Any, workers: int) -> Any:
-    """The scene, spec and plan of a campaign, or the refusal (InputError, ...)."""
+def _prepare(scene_data: Any, raw: dict[str, Any] | str, plan: Any, workers: int) -> Any:
+    """The scene, spec and plan of a campaign (its table as a mapping or TOML text), or
+    the refusal (InputError, ...)."""
     from microdex.campaign import spec_from_table
 
     scene = parse_scene(scene_data)
+    table = campaign_from_toml(raw) if isinstance(raw, str) else raw
     _check_size(table)
     spec = spec_from_table(table)
     if spec.total_trials > MAX_TRIALS:
@@ -153,7 +158,7 @@ def _prepare(scene_data: Any, table: dict[str, Any], plan: Any, workers: int) ->
     return plan.scene, spec, plan
 
 
-def _campaign_process(conn: Connection, scene_data: Any, table: dict[str, Any], plan: Any,
+def _campaign_process(conn: Connection, scene_data: Any, table: dict[str, Any] | str, plan: Any,
                       workers: int) -> None:
     """The campaign's process: ("refused", outcome) or ("started", total), then
     ("progress", done, total)..., then ("done", status, result, done) or ("error", line)."""

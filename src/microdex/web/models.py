@@ -44,6 +44,7 @@ class SceneOut(BaseModel):
     scene: SceneDict
     summary: dict[str, Any]
     campaign: dict[str, Any] | None = None
+    campaign_toml: str | None = Field(None, description="the same [campaign] table as TOML")
 
 
 class LimitOut(BaseModel):
@@ -101,6 +102,7 @@ class PlanView(BaseModel):
     finger_radius_um: float
     supports_um: list[list[list[float]]]
     substrate_level_um: float
+    finger_colours: list[str] = Field(description="fingers 1, 2, 3 as in the report's figures")
 
 
 class PlanOut(BaseModel):

@@ -16,6 +16,7 @@ from microdex.mechanics import stiffness
 from microdex.model import Scene
 from microdex.web.models import ExampleInfo, SceneDict, SceneIn, SceneOut
 from microdex.web.state import StateDep
+from microdex.web.toml_text import table_toml
 
 router = APIRouter(prefix="/api", tags=["scene"])
 MAX_UPLOAD = 64 * 1024
@@ -104,8 +105,10 @@ def scene_out(name: str, data: dict[str, Any]) -> SceneOut:
     """Validate a mapping and answer with its normalised form (units as people write)."""
     scene = parse_scene(data)
     campaign = data.get("campaign")
+    table = campaign if isinstance(campaign, dict) else None
     return SceneOut(name=name, scene=friendly(scene_to_dict(scene)), summary=summary(scene),
-                    campaign=campaign if isinstance(campaign, dict) else None)
+                    campaign=table,
+                    campaign_toml=None if table is None else table_toml("campaign", table))
 
 
 @router.get("/examples", response_model=list[ExampleInfo])
@@ -127,13 +130,21 @@ def get_example(name: str, state: StateDep) -> SceneOut:
 def example_mapping(path: Path, files: dict[str, Path]) -> dict[str, Any]:
     """A shipped scene file, or a campaign file's scene (another shipped example, by file
     name) with the campaign file's `[campaign]` table."""
-    data = read_toml(path)
+    return with_referenced_scene(read_toml(path), path.name, files)
+
+
+def with_referenced_scene(data: dict[str, Any], name: str,
+                          files: dict[str, Path]) -> dict[str, Any]:
+    """A scene mapping as is; a campaign file's (`scene = "FILE"`, no `[object]`) as the
+    shipped example it names, with the campaign file's `[campaign]` table."""
     ref = data.get("scene")
     if "object" in data or not isinstance(ref, str):
         return data
     stem = Path(ref).stem
     if Path(ref).name != ref or stem not in files:
-        raise InputError(f"{path.name}: scene", ref, "must name another shipped example")
+        raise InputError(f"{name}: scene", ref,
+                         f"must name a shipped example ({', '.join(files)}); "
+                         "otherwise upload the scene file itself")
     return {**read_toml(files[stem]), "campaign": data.get("campaign", {})}
 
 
@@ -142,9 +153,11 @@ def validate_job(name: str, data: dict[str, Any]) -> dict[str, Any]:
     return scene_out(name, data).model_dump()
 
 
-def upload_job(raw: bytes, name: str) -> dict[str, Any]:
-    """Worker job: decode, parse and validate an uploaded scene file, as JSON."""
-    return scene_out(name, parse_upload(raw, name)).model_dump()
+def upload_job(raw: bytes, name: str, examples_dir: Path) -> dict[str, Any]:
+    """Worker job: decode, parse and validate an uploaded scene file (or a campaign file
+    naming a shipped example), as JSON."""
+    data = with_referenced_scene(parse_upload(raw, name), name, example_files(examples_dir))
+    return scene_out(name, data).model_dump()
 
 
 @router.post("/scenes/validate", response_model=SceneOut)
@@ -171,13 +184,15 @@ def parse_upload(raw: bytes, name: str) -> dict[str, Any]:
 
 @router.post("/scenes/upload", response_model=SceneOut)
 async def upload_scene(file: Annotated[UploadFile, File()], state: StateDep) -> dict[str, Any]:
-    """Upload a TOML scene file (at most 64 KiB); its name is only displayed."""
+    """Upload a TOML scene file (at most 64 KiB), or a campaign file whose `scene` names a
+    shipped example; its name is only displayed."""
     name = Path(file.filename or "scene.toml").name[:64] or "scene.toml"
     raw = await file.read(MAX_UPLOAD + 1)
     if len(raw) > MAX_UPLOAD:
         raise HTTPException(413, f"scene file {name} exceeds {MAX_UPLOAD // 1024} KiB")
     out: dict[str, Any] = await run_in_threadpool(
-        state.work.call, "scene file", state.budgets.scene, upload_job, raw, name)
+        state.work.call, "scene file", state.budgets.scene, upload_job, raw, name,
+        state.examples_dir)
     return out
 
 

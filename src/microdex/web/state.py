@@ -70,7 +70,7 @@ class WebState:
 
     examples_dir: Path
     run_dir: Path
-    station_factory: Callable[[str], Any]
+    station_factory: Callable[..., Any]  # (url) or (url, clock=...) for simulated time
     plans: Store[Any] = field(default_factory=lambda: Store("plan", 32))
     campaigns: Store[Any] = field(default_factory=lambda: Store("campaign", 16))
     budgets: Budgets = field(default_factory=Budgets)

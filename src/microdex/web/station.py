@@ -14,7 +14,8 @@ from fastapi.responses import Response, StreamingResponse
 from pydantic import BaseModel, Field
 from starlette.concurrency import run_in_threadpool
 
-from microdex.station import Executor
+from microdex.errors import InputError
+from microdex.station import Executor, ManualClock
 from microdex.web.analysis import jsonable
 from microdex.web.models import Request as Body
 from microdex.web.state import StateDep, WebState, new_id, state_of
@@ -42,6 +43,9 @@ STATION_URL = rf"^(sim|mcs2?://([A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-
 class ConnectIn(Body):
     url: str = Field("sim", max_length=200, pattern=STATION_URL,
                      description="sim, mcs://HOST:PORT, mcs2://HOST:PORT")
+    simulated_time: bool = Field(False, description="sim only: run in simulated time (exact "
+                                 "and repeatable, the CLI's default) rather than on the "
+                                 "wall clock")
 
 
 class RunIn(Body):
@@ -55,6 +59,7 @@ class StationOut(BaseModel):
     axes: list[dict[str, Any]]
     all_stopped: bool
     run: dict[str, Any] | None
+    simulated_time: bool = False
 
 
 class StopOut(BaseModel):
@@ -94,17 +99,22 @@ def status_out(state: WebState) -> StationOut:
         return StationOut(connected=False, url=None, axes=[], all_stopped=True, run=None)
     axes = jsonable(s.axes())
     return StationOut(connected=True, url=s.url, axes=axes,
-                      all_stopped=not any(a["moving"] for a in axes), run=run_json(s.run))
+                      all_stopped=not any(a["moving"] for a in axes), run=run_json(s.run),
+                      simulated_time=isinstance(s.station.clock, ManualClock))
 
 
 @router.post("/connect", response_model=StationOut)
 def connect(body: ConnectIn, state: StateDep) -> StationOut:
     """Connect to the simulated station (default) or a controller; replaces the last one."""
+    if body.simulated_time and body.url != "sim":
+        raise InputError("simulated_time", True,
+                         f"is for the simulated station 'sim' only, not {body.url}")
     with state.lock:
         old: Session | None = state.station
         if old is not None and old.busy:
             raise HTTPException(409, "a run is in progress: stop it before reconnecting")
-        station = state.station_factory(body.url)
+        station = state.station_factory(body.url, clock=ManualClock()) \
+            if body.simulated_time else state.station_factory(body.url)
         if old is not None:
             old.close()
         state.station = Session(body.url, station)

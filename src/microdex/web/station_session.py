@@ -30,7 +30,14 @@ from microdex.mechanics import stiffness
 from microdex.model import Pose, StationLayout
 from microdex.planning import Plan
 from microdex.sim import station_supports
-from microdex.station import ExecutionFault, Executor, SimStage, Station, station_from_url
+from microdex.station import (
+    Clock,
+    ExecutionFault,
+    Executor,
+    SimStage,
+    Station,
+    station_from_url,
+)
 
 SCHEMES = ("sim", "mcs", "mcs2")
 UM = 1e6
@@ -53,8 +60,9 @@ def make_twin(plan: Plan, station: Station) -> Any:
     return twin
 
 
-def default_factory(url: str) -> Station:
-    """A station from "sim", "mcs://HOST:PORT" or "mcs2://HOST:PORT" (nothing else)."""
+def default_factory(url: str, clock: Clock | None = None) -> Station:
+    """A station from "sim", "mcs://HOST:PORT" or "mcs2://HOST:PORT" (nothing else), on
+    `clock` (default: the wall clock)."""
     rule = "must be sim, mcs://HOST:PORT or mcs2://HOST:PORT (PORT 1..65535)"
     parts = urlsplit(url)
     scheme = parts.scheme or url
@@ -68,7 +76,7 @@ def default_factory(url: str) -> Station:
         if not parts.hostname or port is None or not 1 <= port <= 65535 or parts.path \
                 or parts.query or parts.fragment or parts.username or parts.password:
             raise InputError("station url", url, rule)
-    return station_from_url(url)
+    return station_from_url(url, clock=clock)
 
 
 class LogTail:

@@ -1,7 +1,7 @@
 // microdex operator interface: one page over the JSON API (see /openapi.json). No build step.
 "use strict";
 
-const COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c"];
+let COLORS = []; // fingers 1, 2, 3: the report's colours, sent with every plan (view.finger_colours)
 const PHASE_FILL = ["rgba(31,95,168,0.07)", "rgba(31,95,168,0.16)"];
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);
@@ -115,7 +115,7 @@ const FIELDS = [
 function setScene(out) {
   state.scene = out.scene;
   state.sceneName = out.name;
-  if (out.campaign) state.campaign = out.campaign;
+  state.campaign = out.campaign_toml || null;
   state.plan = null; state.sim = null;
   $("scene-badge").textContent = "scene: " + out.name;
   $("scene-name").textContent = "(" + out.name + ")";
@@ -140,7 +140,8 @@ function setScene(out) {
   const t = out.scene.task || {};
   if (t.rotation) $("plan-rotation").value = t.rotation;
   if (t.translation) { $("plan-dx").value = t.translation[0]; $("plan-dy").value = t.translation[1]; }
-  $("camp-spec").value = JSON.stringify(state.campaign || DEFAULT_CAMPAIGN, null, 1);
+  $("plan-release").checked = t.release !== false;
+  $("camp-spec").value = state.campaign || DEFAULT_CAMPAIGN;
   $("scene-status").textContent = "valid";
   $("st-run").disabled = true;
   clearResults();
@@ -153,6 +154,7 @@ function editedScene() {
     scene[i.dataset.sec][i.dataset.key] =
       i.dataset.num && v !== "" && !isNaN(Number(v)) ? Number(v) : v;
   });
+  scene.task = { ...(scene.task || {}), release: $("plan-release").checked };
   return scene;
 }
 
@@ -181,11 +183,27 @@ async function runDesign() {
     el("div", { class: "violation" }, el("span", { class: "eq" }, v.equation + " "), v.message)));
   $("design-cautions").replaceChildren(...(d.cautions.length ? d.cautions.map((c) =>
     el("li", {}, `${c.equation} ${c.message}`)) : [el("li", { class: "muted" }, "none")]));
-  const keys = ["contact_area_um2", "pull_off_uN", "grasp_force_min_uN", "stiffness_N_per_m",
-    "bending_at_grasp_um", "root_stress_at_grasp_GPa", "finger_radius_max_um",
-    "finger_length_max_um", "binding_length_constraint", "rotation_max_without_regrasp_deg",
-    "regrasp_feasible"];
-  fillTable($("design-values"), ["key", "value"], keys.map((k) => [k, fmt(d.report[k])]));
+  fillTable($("design-values"), ["quantity", "eq.", "value"], DESIGN_VALUES.map(([k, label, eq, unit]) =>
+    [label, eq, designValue(d.report[k], unit)]));
+}
+
+// report key, label, equation, unit (the key's own: _um is µm, _uN µN, ...)
+const DESIGN_VALUES = [
+  ["contact_area_um2", "contact area S_contact", "(14)", "µm²"],
+  ["pull_off_uN", "substrate pull-off F_ad", "(14)", "µN"],
+  ["grasp_force_min_uN", "least grasping force F_grasping", "(3), (15)", "µN"],
+  ["stiffness_N_per_m", "fibre stiffness k = 3EI/H_d³", "(1)", "N/m"],
+  ["bending_at_grasp_um", "bending at F_grasping", "(1)", "µm"],
+  ["root_stress_at_grasp_GPa", "root stress at F_grasping", "(13a)", "GPa"],
+  ["finger_radius_max_um", "largest fibre radius R_d", "(17)", "µm"],
+  ["finger_length_max_um", "largest fibre length H_d (as printed)", "(16)", "µm"],
+  ["binding_length_constraint", "length bound by", "(16a) / (16b)", ""],
+  ["rotation_max_without_regrasp_deg", "largest rotation without regrasp", "(7)", "°"],
+  ["regrasp_feasible", "regrasp feasible (R_d ≤ μL)", "(8)", ""],
+];
+function designValue(v, unit) {
+  if (typeof v === "boolean") return v ? "yes" : "no";
+  return fmt(v) + (unit && typeof v === "number" ? (unit === "°" ? unit : " " + unit) : "");
 }
 
 // ---------------------------------------------------------------- plan
@@ -196,9 +214,14 @@ async function runPlan() {
     translation: [$("plan-dx").value.trim(), $("plan-dy").value.trim()] };
   let p;
   try { p = await api("POST", "/api/plan", body); } catch (e) {
-    $("plan-status").textContent = "no plan"; throw e;
+    clearPlan();  // nothing of the previous plan may stay on screen
+    $("plan-status").textContent = "refused: " + e.message;
+    $("plan-status").className = "outcome failure";
+    throw e;
   }
   state.plan = p; state.sim = null; state.frame = 0;
+  COLORS = p.view.finger_colours;
+  $("plan-status").className = "";
   $("plan-status").textContent = `plan ${p.id}: ${fmt(p.execution_time_s)} s, ${p.samples} samples`;
   fillTable($("plan-phases"), ["phase", "from (s)", "to (s)", "fingers"],
     p.phases.map((ph) => [ph.name, fmt(ph.t_start), fmt(ph.t_end), ph.fingers.join(", ") || "–"]));
@@ -273,8 +296,13 @@ function setupAnimation(v) {
       class: "support" });
     parts.supports.push(sup); g.append(sup);
   }
-  const body = svg("polygon", { points: v.body_um.map((p) => p.join(",")).join(" "),
-    fill: "#5b6270", "fill-opacity": 0.85, stroke: "#2b2f36", "stroke-width": px, id: "anim-body" });
+  // the object with a mark fixed to it near its first vertex: the orientation is visible
+  const body = svg("g", { id: "anim-body" });
+  body.append(svg("polygon", { points: v.body_um.map((p) => p.join(",")).join(" "),
+    fill: "#5b6270", "fill-opacity": 0.85, stroke: "#2b2f36", "stroke-width": px }));
+  const [vx, vy] = v.body_um[0];
+  body.append(svg("circle", { cx: 0.7 * vx, cy: 0.7 * vy, r: 0.08 * r, fill: "#ffffff",
+    stroke: "#2b2f36", "stroke-width": px, class: "orient" }));
   g.append(body);
   for (let f = 0; f < 3; f++) {
     const fib = svg("line", { stroke: COLORS[f], "stroke-width": 2 * px, class: "fibre" });
@@ -285,12 +313,35 @@ function setupAnimation(v) {
     parts.fibres.push(fib); parts.bases.push(base); parts.tips.push(tip);
     g.append(fib, base, tip);
   }
-  root.append(g);
-  state.anim = { v, body, ...parts };
-  const sl = $("plan-slider");
-  sl.max = String(v.t.length - 1); sl.value = "0"; sl.disabled = false;
+  // text and the scale bar in unflipped coordinates (y down: -y of the work frame)
+  const top = svg("g", { class: "overlay" });
+  const font = 13 * px;
+  const labels = [0, 1, 2].map((f) => {
+    const t = svg("text", { class: "finger-label", fill: COLORS[f], "font-size": font,
+      "font-weight": "bold", "text-anchor": "middle" });
+    t.textContent = String(f + 1);
+    top.append(t);
+    return t;
+  });
+  const bar = niceLength((x1 - x0) / 5), bx = x0 + pad / 2, by = -(y0 + 0.35 * (v.substrate_level_um - y0));
+  top.append(svg("line", { x1: bx, x2: bx + bar, y1: by, y2: by, stroke: "#1b1e23",
+    "stroke-width": 3 * px, class: "scale-bar" }));
+  const sl = svg("text", { x: bx + bar / 2, y: by - 4 * px, "font-size": font, "text-anchor": "middle",
+    fill: "#1b1e23", class: "scale-label" });
+  sl.textContent = `${bar} µm`;
+  top.append(sl);
+  root.append(g, top);
+  state.anim = { v, body, labels, label_offset: Math.max(v.finger_radius_um, 3 * px) + font, ...parts };
+  const slider = $("plan-slider");
+  slider.max = String(v.t.length - 1); slider.value = "0"; slider.disabled = false;
   $("play-btn").disabled = false;
   drawFrame(0);
+}
+
+// a round length near `x`: 1, 2 or 5 times a power of ten
+function niceLength(x) {
+  const e = 10 ** Math.floor(Math.log10(x)), m = x / e;
+  return (m >= 5 ? 5 : m >= 2 ? 2 : 1) * e;
 }
 
 function drawFrame(i) {
@@ -305,6 +356,7 @@ function drawFrame(i) {
     a.tips[f].setAttribute("cx", tx); a.tips[f].setAttribute("cy", ty);
     a.fibres[f].setAttribute("x1", bx); a.fibres[f].setAttribute("y1", by);
     a.fibres[f].setAttribute("x2", tx); a.fibres[f].setAttribute("y2", ty);
+    a.labels[f].setAttribute("x", tx); a.labels[f].setAttribute("y", -ty - a.label_offset);
   }
   const t = v.t[i];
   const ph = state.plan.phases.find((p) => t >= p.t_start && t <= p.t_end);
@@ -379,26 +431,43 @@ function clearSim() {
   if (window.Plotly) Plotly.purge("force-plot");
 }
 
-function clearResults() {
+function clearPlan() {
   clearSim();
-  ["plan-phases", "plan-checks", "design-limits", "design-values"].forEach((i) => $(i).replaceChildren());
-  $("design-violations").replaceChildren(); $("design-cautions").replaceChildren();
-  $("plan-status").textContent = ""; $("design-status").textContent = "";
+  state.plan = null; state.playing = false;
+  ["plan-phases", "plan-checks"].forEach((i) => $(i).replaceChildren());
+  $("plan-status").textContent = ""; $("plan-status").className = "";
   $("anim").replaceChildren(); state.anim = null;
   $("plan-slider").disabled = true; $("play-btn").disabled = true; $("plan-time").textContent = "";
   $("plan-download").hidden = true;
+  $("st-run").disabled = true;
   if (window.Plotly) Plotly.purge("base-plot");
+}
+
+function clearResults() {
+  clearPlan();
+  ["design-limits", "design-values"].forEach((i) => $(i).replaceChildren());
+  $("design-violations").replaceChildren(); $("design-cautions").replaceChildren();
+  $("design-status").textContent = "";
 }
 
 // ---------------------------------------------------------------- campaign
 
-const DEFAULT_CAMPAIGN = { trials: 20, seed: 0,
-  vary: { friction: { dist: "uniform", low: 0.24, high: 0.34 } } };
+const DEFAULT_CAMPAIGN = `[campaign]
+trials = 20
+seed = 0
+
+[campaign.vary]
+friction = { dist = "uniform", low = 0.24, high = 0.34 }
+`;
 
 async function startCampaign() {
-  let table;
-  try { table = JSON.parse($("camp-spec").value || "{}"); } catch (e) {
-    throw new Error("[campaign] table is not valid JSON (" + e.message + ")");
+  // TOML (as in campaign files) goes to the server as text; a JSON object as a mapping
+  const text = $("camp-spec").value;
+  let table = text;
+  if (text.trim().startsWith("{")) {
+    try { table = JSON.parse(text); } catch (e) {
+      throw new Error("[campaign] table is not valid JSON (" + e.message + ")");
+    }
   }
   const body = { scene: editedScene(), campaign: table,
     workers: Number($("camp-workers").value) || 1 };
@@ -476,12 +545,14 @@ function showStation(st) {
   if (!st.connected) { $("st-status").textContent = "not connected"; return; }
   showAxes(st.axes);
   const run = st.run;
-  $("st-status").textContent = `${st.url}: ` + (run ? `run ${run.id} ${run.status}` : "idle") +
+  $("st-status").textContent = `${st.url}` + (st.simulated_time ? " (simulated time)" : "") + ": " +
+    (run ? `run ${run.id} ${run.status}` : "idle") +
     (st.all_stopped ? " · all axes stopped" : "");
 }
 
 async function connectStation() {
-  const st = await api("POST", "/api/station/connect", { url: $("st-url").value.trim() || "sim" });
+  const st = await api("POST", "/api/station/connect", { url: $("st-url").value.trim() || "sim",
+    simulated_time: $("st-simtime").checked });
   showStation(st);
   refreshCamera();
 }
@@ -528,17 +599,44 @@ function showObject(r) {
   box.className = "outcome " + (o ? (o.success ? "success" : "failure") : "");
 }
 
+// consecutive schedule holds (a stalled host loop, see Executor._resume) make one row
+function logRows(log) {
+  const rows = [];
+  for (const x of log) {
+    if (!((x.type === "event" && x.kind !== "late_tick") || x.type === "final")) continue;
+    const last = rows[rows.length - 1];
+    if (x.kind === "schedule_held" && last && last.kind === "schedule_held") {
+      last.holds.push(x);
+    } else rows.push(x.kind === "schedule_held" ? { ...x, holds: [x] } : x);
+  }
+  return rows;
+}
+
+function logWhat(x) {
+  if (x.type === "final") return `${x.status}${x.error ? ": " + x.error : ""}`;
+  if (x.kind === "schedule_held") {
+    const h = x.holds, held = h.reduce((a, r) => a + (r.held_s || 0), 0);
+    const expired = h.filter((r) => r.keepalive_expired).length;
+    return (h.length > 1 ? `${h.length} holds, ` : "") + `schedule held ${fmt(held, 3)} s in all ` +
+      `(control loop stalled; ticks ${h[0].k}–${h[h.length - 1].resume_k})` +
+      (expired ? ` · keep-alive expired ${expired}×, re-armed` : "");
+  }
+  if (x.reason || x.message) return x.reason || x.message;
+  if (x.latency_s !== undefined) return `latency ${fmt(x.latency_s)} s`;
+  const skip = new Set(["type", "t", "kind", "sync"]);  // anything else: its fields
+  return Object.entries(x).filter(([k]) => !skip.has(k))
+    .map(([k, v]) => `${k}=${Array.isArray(v) ? v.map((y) => fmt(y)).join("/") : fmt(v)}`).join(", ");
+}
+
 async function showLog(id) {
   const log = await api("GET", `/api/station/runs/${id}/log`);
   const late = log.filter((x) => x.kind === "late_tick").length;
-  const rows = log.filter((x) => (x.type === "event" && x.kind !== "late_tick") || x.type === "final");
+  const rows = logRows(log);
   const t0 = rows.length && typeof rows[0].t === "number" ? rows[0].t : 0;
   $("st-late").textContent = late ? `${late} late control ticks (not shown)` : "";
   fillTable($("st-log"), ["t (s)", "record", "what"], rows.map((x) => [
     typeof x.t === "number" ? (x.t - t0).toFixed(3) : "–",
-    x.type === "final" ? "final" : x.kind,
-    x.type === "final" ? `${x.status}${x.error ? ": " + x.error : ""}` :
-      x.reason || x.message || (x.latency_s !== undefined ? `latency ${fmt(x.latency_s)} s` : ""),
+    x.type === "final" ? "final" : x.kind, logWhat(x),
   ]), (i) => (rows[i].kind === "stop_all" || rows[i].kind === "fault" ? "bad" : ""));
 }
 
