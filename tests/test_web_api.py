@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import tomllib
 import warnings
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,7 @@ from microdex.errors import InputError, MicrodexError, PlanningError
 from microdex.io import load_scene, scene_from_dict
 from microdex.planning import plan_from_json
 from microdex.web import create_app
+from microdex.web.toml_text import campaign_from_toml, table_toml
 
 LOCAL = "http://127.0.0.1"
 PAGE = {"X-Microdex": "1"}  # what the page sends with every request
@@ -169,6 +171,49 @@ def test_upload_refusals(client: TestClient, examples_dir: Path) -> None:
     assert one_line_error(client.post("/api/scenes/upload", files={"file": ("x.toml", bad)}),
                           422).startswith("object.side")
     assert "file" in one_line_error(client.post("/api/scenes/upload"), 422)
+
+
+def test_campaign_files_give_their_scene_and_table(client: TestClient,
+                                                  examples_dir: Path) -> None:
+    raw = (examples_dir / "campaign_paper_220.toml").read_bytes()
+    table = tomllib.loads(raw.decode())["campaign"]
+    for r in (client.get("/api/examples/campaign_paper_220"),
+              client.post("/api/scenes/upload", files={"file": ("c.toml", raw)})):
+        assert r.status_code == 200, r.text
+        out = r.json()
+        assert out["scene"]["object"]["side"] == "220 um" and out["campaign"] == table
+        assert tomllib.loads(out["campaign_toml"])["campaign"] == table  # the same, as TOML
+    other = raw.replace(b'scene = "paper_220um.toml"', b'scene = "mine.toml"')
+    msg = one_line_error(client.post("/api/scenes/upload", files={"file": ("c.toml", other)}),
+                         422)
+    assert msg.startswith("c.toml: scene") and "'mine.toml'" in msg and "shipped" in msg
+
+
+@pytest.mark.parametrize("table", [
+    {"trials": 1, "seed": 0, "vary": {"friction": {"dist": "uniform", "low": 0.2,
+                                                   "high": 0.3}}, "name": "x y", "on": True},
+    {"trials": 2, "sweep": {"friction": [0.2, 0.25, 1e-06]}, "weird key": {"a.b": "ü\"q"}},
+])
+def test_campaign_table_toml_round_trip(table: dict[str, Any]) -> None:
+    text = table_toml("campaign", table)
+    assert tomllib.loads(text) == {"campaign": table}
+    assert campaign_from_toml(text) == table
+    assert campaign_from_toml(text.split("\n", 1)[1]) == table  # the keys without [campaign]
+
+
+def test_campaign_toml_refusals() -> None:
+    with pytest.raises(InputError, match=r"^campaign is not valid TOML \("):
+        campaign_from_toml("trials = = 3")
+    with pytest.raises(InputError, match=r"^campaign: 'int' must be a table"):
+        campaign_from_toml("campaign = 3")
+    with pytest.raises(InputError, match=r"^campaign\.seed is given twice"):
+        campaign_from_toml("seed = 1\n[campaign]\nseed = 2\n")
+
+
+def test_simulated_time_is_for_sim_only(client: TestClient) -> None:
+    r = client.post("/api/station/connect",
+                    json={"url": "mcs://127.0.0.1:9", "simulated_time": True})
+    assert one_line_error(r, 422).startswith("simulated_time: True is for the simulated station")
 
 
 # ---------------------------------------------------------------- design

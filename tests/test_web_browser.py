@@ -321,6 +321,7 @@ def test_animation_scale_bar_labels_orientation_and_report_colours(page: Any) ->
     assert fills == list(FINGER_COLOURS)
     assert [page.locator("#anim .tip").nth(f).get_attribute("fill") for f in range(3)] == \
         list(FINGER_COLOURS)
+    page.wait_for_selector("#base-plot .scatterlayer .trace >> nth=5", timeout=20_000)
     base = page.evaluate("document.getElementById('base-plot').data.map(d => d.line.color)")
     assert base == [c for c in FINGER_COLOURS for _ in range(2)]
     for f in range(3):  # each label follows its finger's tip

@@ -48,8 +48,8 @@ def table_toml(name: str, table: dict[str, Any]) -> str:
 
 
 def campaign_from_toml(text: str) -> dict[str, Any]:
-    """The `[campaign]` table of a TOML text: a campaign file, a `[campaign]` table, or its
-    bare keys; InputError naming `campaign` when it is not valid TOML."""
+    """The `[campaign]` table of a TOML text: a campaign file (its `scene` left out), a
+    `[campaign]` table, or its keys without the header; InputError naming the field."""
     check_nesting(text, "campaign", "toml")
     try:
         data = tomllib.loads(text)
@@ -57,7 +57,10 @@ def campaign_from_toml(text: str) -> dict[str, Any]:
         raise InputError("campaign", None, f"is not valid TOML ({e})") from None
     except RecursionError:
         raise InputError("campaign", None, "is nested too deeply") from None
-    table = data.get("campaign", data)
+    table = data.pop("campaign", {})
     if not isinstance(table, dict):
         raise InputError("campaign", type(table).__name__, "must be a table")
-    return table
+    data.pop("scene", None)  # a campaign file's scene: the page's own scene is used
+    for key in data.keys() & table.keys():
+        raise InputError(f"campaign.{key}", None, "is given twice")
+    return {**data, **table}
