@@ -324,9 +324,14 @@ def test_animation_scale_bar_labels_orientation_and_report_colours(page: Any) ->
     page.wait_for_selector("#base-plot .scatterlayer .trace >> nth=5", timeout=20_000)
     base = page.evaluate("document.getElementById('base-plot').data.map(d => d.line.color)")
     assert base == [c for c in FINGER_COLOURS for _ in range(2)]
-    for f in range(3):  # each label follows its finger's tip
-        assert labels.nth(f).get_attribute("x") == page.locator("#anim .tip").nth(f) \
-            .get_attribute("cx")
+    offset = page.evaluate("window.microdex.anim.label_offset")
+    x, y = page.evaluate("window.microdex.anim.v.pose[0]")[:2]
+    for f in range(3):  # each label beside its finger's tip (y down in the overlay), outwards
+        tip = page.locator("#anim .tip").nth(f)
+        tx, ty = float(tip.get_attribute("cx")), float(tip.get_attribute("cy"))
+        lx, ly = float(labels.nth(f).get_attribute("x")), -float(labels.nth(f).get_attribute("y"))
+        assert math.hypot(lx - tx, ly - ty) == pytest.approx(offset)
+        assert math.hypot(lx - x, ly - y) == pytest.approx(math.hypot(tx - x, ty - y) + offset)
 
     def offset() -> tuple[float, float]:
         """Screen offset of the orientation mark from the object's centre."""

@@ -318,7 +318,7 @@ function setupAnimation(v) {
   const font = 13 * px;
   const labels = [0, 1, 2].map((f) => {
     const t = svg("text", { class: "finger-label", fill: COLORS[f], "font-size": font,
-      "font-weight": "bold", "text-anchor": "middle" });
+      "font-weight": "bold", "text-anchor": "middle", "dominant-baseline": "central" });
     t.textContent = String(f + 1);
     top.append(t);
     return t;
@@ -356,7 +356,10 @@ function drawFrame(i) {
     a.tips[f].setAttribute("cx", tx); a.tips[f].setAttribute("cy", ty);
     a.fibres[f].setAttribute("x1", bx); a.fibres[f].setAttribute("y1", by);
     a.fibres[f].setAttribute("x2", tx); a.fibres[f].setAttribute("y2", ty);
-    a.labels[f].setAttribute("x", tx); a.labels[f].setAttribute("y", -ty - a.label_offset);
+    // each label beside its tip, away from the object's centre (y down in the overlay)
+    const ux = tx - x, uy = ty - y, n = Math.hypot(ux, uy) || 1;
+    a.labels[f].setAttribute("x", tx + (a.label_offset * ux) / n);
+    a.labels[f].setAttribute("y", -(ty + (a.label_offset * uy) / n));
   }
   const t = v.t[i];
   const ph = state.plan.phases.find((p) => t >= p.t_start && t <= p.t_end);
