@@ -11,7 +11,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, HTTPException, Request
 from fastapi.responses import Response, StreamingResponse
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, StrictBool
 from starlette.concurrency import run_in_threadpool
 
 from microdex.errors import InputError
@@ -43,7 +43,7 @@ STATION_URL = rf"^(sim|mcs2?://([A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?|\[[0-9A-
 class ConnectIn(Body):
     url: str = Field("sim", max_length=200, pattern=STATION_URL,
                      description="sim, mcs://HOST:PORT, mcs2://HOST:PORT")
-    simulated_time: bool = Field(False, description="sim only: run in simulated time (exact "
+    simulated_time: StrictBool = Field(False, description="sim only: run in simulated time (exact "
                                  "and repeatable, the CLI's default) rather than on the "
                                  "wall clock")
 
