@@ -16,16 +16,21 @@ ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 
 
+def _names() -> list[str]:
+    """The example files: scenes and campaigns (TOML) and notebooks."""
+    return sorted(p.name for pattern in ("*.toml", "*.ipynb") for p in EXAMPLES.glob(pattern))
+
+
 def test_one_copy_the_package_folder_is_the_repository_folder() -> None:
     assert (ROOT / "src" / "microdex" / "examples").resolve() == EXAMPLES.resolve()
-    assert sorted(shipped()) == sorted(p.name for p in EXAMPLES.glob("*.toml"))
+    assert sorted(shipped()) == _names()
 
 
 def test_examples_copies_every_file_and_refuses_to_overwrite(tmp_path: Path) -> None:
     out = tmp_path / "mine"
     res = CliRunner().invoke(app, ["examples", str(out)])
     assert res.exit_code == 0, res.output
-    names = sorted(p.name for p in EXAMPLES.glob("*.toml"))
+    names = _names()
     assert sorted(p.name for p in out.iterdir()) == names
     assert all(filecmp.cmp(out / n, EXAMPLES / n, shallow=False) for n in names)
     (out / "paper_220um.toml").write_text("# my edits\n")
@@ -33,7 +38,7 @@ def test_examples_copies_every_file_and_refuses_to_overwrite(tmp_path: Path) -> 
     again = CliRunner().invoke(app, ["examples", str(out)])
     assert again.exit_code == 2
     assert again.stderr.strip().splitlines() == [
-        f"error: DIR: {str(out)!r} already holds campaign_paper_220.toml: not overwritten "
+        f"error: DIR: {str(out)!r} already holds 01_design_plan_simulate.ipynb: not overwritten "
         "(choose an empty folder)"]
     assert (out / "paper_220um.toml").read_text() == "# my edits\n"  # kept
     assert not (out / "su8_400um.toml").exists()  # nothing written after a refusal
@@ -63,6 +68,7 @@ def test_demo_from_an_empty_folder_of_a_built_package(tmp_path: Path) -> None:
                    capture_output=True, timeout=300)
     packaged = build / "microdex" / "examples"
     assert not packaged.is_symlink() and (packaged / "paper_220um.toml").is_file()
+    assert sorted(p.name for p in packaged.iterdir()) == _names()  # notebooks too
     empty = tmp_path / "empty"
     empty.mkdir()
     env = {**os.environ, "PYTHONPATH": str(build)}

@@ -18,7 +18,8 @@ DEMO_SCENE = "paper_220um.toml"
 
 
 def shipped() -> dict[str, Traversable]:
-    """File name → shipped example file (TOML scenes and campaigns), sorted by name."""
+    """File name → shipped example file (TOML scenes and campaigns, notebooks), sorted
+    by name."""
     folder = files("microdex") / "examples"
     return {f.name: f for f in sorted(folder.iterdir(), key=lambda f: f.name)
             if f.is_file() and not f.name.startswith((".", "_"))}
