@@ -89,7 +89,9 @@ def test_jog_moves_one_channel_by_the_distance() -> None:
 @pytest.mark.parametrize(("args", "words"), [
     (["2", "9500"], "distance 9500 µm takes channel 2 from"),
     (["2", "-20000"], "outside its travel [-9.000000, 9.000000] mm"),
-    (["2", "100", "--speed", "1500"], "--speed 1500 µm/s must be above 0 and at most"),
+    (["2", "100", "--speed", "1500"], "--speed 1500 µm/s must be at least 0.1 µm/s and at"),
+    (["2", "100", "--speed", "0.0004"], "--speed 0.0004 µm/s must be at least 0.1 µm/s"),
+    (["2", "100", "--speed", "1e-300"], "--speed 1e-300 µm/s must be at least 0.1 µm/s"),
     (["7", "100"], "--channel: 7 is not a channel of this station"),
 ])
 def test_jog_beyond_travel_or_speed_is_refused_before_motion(args: list[str],
@@ -118,6 +120,11 @@ def test_home_brings_every_channel_to_its_mark() -> None:
         assert code == 0, err
         for ch in range(6):
             assert abs(ctrl.physical_position(ch)) < 5 * SIGMA
+
+
+def test_a_vanishing_speed_on_the_simulator_is_refused_not_waited_for() -> None:
+    code, _, err = invoke("station", "jog", "sim", "0", "10", "--speed", "1e-300")
+    assert code == 2 and err.count("\n") == 1 and "at least 0.1 µm/s" in err, err
 
 
 def test_bad_direction_is_one_line_and_exit_2() -> None:

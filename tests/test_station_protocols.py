@@ -312,3 +312,36 @@ def test_a_reopened_serial_port_drops_what_the_stuck_link_still_had_to_read() ->
         first.close()
         os.close(master)
         os.close(slave)
+
+
+@pytest.mark.parametrize(("kind", "unit"), [("mcs", 1e-9), ("mcs2", 1e-12)])
+def test_a_speed_that_rounds_to_no_limit_is_refused(kind: str, unit: float) -> None:
+    """A speed below half the controller's unit (nm/s, pm/s) would be sent as 0, which
+    SmarAct reads as "no limit"; below 0.1 µm/s a move outlasts any deadline."""
+    ctrl = SimController(6, clock=ManualClock(), referenced=True)
+    emulator, driver = (McsEmulator, McsStage) if kind == "mcs" else (Mcs2Emulator, Mcs2Stage)
+    with emulator(ctrl) as emu:
+        stage = driver(TcpTransport(emu.host, emu.port), clock=ctrl.clock)
+        before = ctrl.velocity(0)
+        for v in (0.4 * unit, 1e-300, 0.99e-7, float("nan")):
+            with pytest.raises(StationError, match=r"velocity .* m/s not in \[1e-07, "):
+                stage.set_velocity(0, v)
+            with pytest.raises(StationError, match="velocity"):
+                stage.read_and_move({}, [0], {0: v})
+            assert ctrl.velocity(0) == before  # nothing reached the controller
+        stage.set_velocity(0, 1e-7)  # the floor itself is a real, non-zero limit
+        assert ctrl.velocity(0) == pytest.approx(1e-7, rel=1e-9)
+        stage.close()
+
+
+def test_a_slow_move_waits_at_most_the_capped_default_deadline() -> None:
+    from microdex.station.base import WAIT_MAX
+    from microdex.station.sim import SimStage
+
+    clock = ManualClock()
+    stage = SimStage(clock=clock, referenced=True)
+    stage.set_velocity(0, stage.min_velocity)  # 18 mm at 0.1 µm/s: 50 h uncapped
+    t0 = clock.now()
+    with pytest.raises(StationError, match="move not finished after 600 s"):
+        stage.move_to(0, 8e-3).wait()
+    assert WAIT_MAX <= clock.now() - t0 <= WAIT_MAX + 0.1

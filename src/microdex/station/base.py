@@ -14,6 +14,11 @@ POLL_INTERVAL = 2e-3
 """First status polling period of `MoveHandle.wait` (s); it grows 1.25× per poll."""
 POLL_INTERVAL_MAX = 20e-3
 """Longest status polling period of `MoveHandle.wait` (s)."""
+MIN_VELOCITY = 1e-7
+"""Slowest speed limit (m/s, 0.1 µm/s) a stage accepts: SmarAct controllers read a speed
+that rounds to 0 of their unit as "no limit", and slower moves would outlast any deadline."""
+WAIT_MAX = 600.0
+"""Longest default deadline (s) of `StageMove.wait`; pass a timeout to wait longer."""
 
 
 class StageMove:
@@ -34,7 +39,7 @@ class StageMove:
     def wait(self, timeout: float | None = None) -> float:
         """Wait until the axis is still; return its position (m) or raise StationError."""
         clock = self.stage.clock
-        limit = timeout if timeout is not None else 2.0 * self._expected + 1.0
+        limit = timeout if timeout is not None else min(2.0 * self._expected + 1.0, WAIT_MAX)
         deadline = clock.now() + limit
         max_polls = int(limit / POLL_INTERVAL) + 10
         interval = POLL_INTERVAL
@@ -68,8 +73,11 @@ class BaseStage:
     """Soft limits, argument checks and batching shared by the simulated stage and drivers.
 
     Subclasses implement the `_raw_*` methods in SI units; every public entry point
-    validates first, so a refused move never starts any motion.
+    validates first, so a refused move never starts any motion. `VELOCITY_UNIT` is the
+    controller's speed unit (m/s); a speed that rounds to 0 of it is refused.
     """
+
+    VELOCITY_UNIT = 0.0
 
     def __init__(self, channels: Sequence[int], *, limits: StageLimits | None = None,
                  clock: Clock | None = None, name: str = "stage") -> None:
@@ -186,11 +194,19 @@ class BaseStage:
         self._targets.clear()
 
     # -- settings -------------------------------------------------------------------
+    @property
+    def min_velocity(self) -> float:
+        """Slowest speed limit (m/s) accepted: `MIN_VELOCITY`, or half the controller's
+        speed unit if coarser (a smaller speed would round to 0, "no limit")."""
+        return max(MIN_VELOCITY, self.VELOCITY_UNIT / 2)
+
     def _check_velocity(self, axis: int, velocity: float) -> float:
         self._check_axis(axis)
-        if not 0 < velocity <= self.limits.velocity * (1 + 1e-12):
+        low, top = self.min_velocity, self.limits.velocity
+        if not (math.isfinite(velocity) and low <= velocity <= top * (1 + 1e-12)
+                and (not self.VELOCITY_UNIT or round(velocity / self.VELOCITY_UNIT) >= 1)):
             raise LimitViolation(f"{self.name} channel {axis}: velocity {velocity!r} m/s not in "
-                                 f"(0, {self.limits.velocity}] m/s")
+                                 f"[{low:g}, {top:g}] m/s")
         return float(velocity)
 
     def set_velocity(self, axis: int, velocity: float) -> None:

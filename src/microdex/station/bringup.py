@@ -89,14 +89,16 @@ def select_axes(st: Station, channel: int | None) -> list[AxisRef]:
 
 
 def _check_speed(axes: list[AxisRef], speed: float | None) -> None:
-    """Refuse, before any motion, a speed (m/s) beyond a stage's limit."""
+    """Refuse, before any motion, a speed (m/s) below the stage's floor (`min_velocity`:
+    slower rounds to the controller's "no limit") or beyond its limit."""
     if speed is None:
         return
     for a in axes:
-        top = a.stage.limits.velocity
-        if not (math.isfinite(speed) and 0 < speed <= top):
+        low, top = a.stage.min_velocity, a.stage.limits.velocity
+        if not (math.isfinite(speed) and low <= speed <= top):
             raise InputError(f"--speed {speed * 1e6:g} µm/s", None,
-                             f"must be above 0 and at most the stage's {top * 1e6:g} µm/s")
+                             f"must be at least {low * 1e6:g} µm/s and at most the stage's "
+                             f"{top * 1e6:g} µm/s")
 
 
 @contextmanager

@@ -57,6 +57,11 @@ class Stage(Protocol):
         """Channel numbers this stage drives."""
         ...
 
+    @property
+    def min_velocity(self) -> float:
+        """Slowest speed limit (m/s) `set_velocity` accepts."""
+        ...
+
     def move_to(self, axis: int, position: float) -> MoveHandle:
         """Start an absolute move (m); refused before motion beyond the soft limits."""
         ...

@@ -49,6 +49,8 @@ def error_text(code: int) -> str:
 class McsStage(BaseStage):
     """SmarAct MCS controller; `keepalive_command` enables the ``:K<ms>`` keep-alive."""
 
+    VELOCITY_UNIT = 1e-9  # :SCLS takes nm/s
+
     def __init__(self, transport: Transport, *, channels: Sequence[int] = range(6),
                  limits: StageLimits | None = None, clock: Clock | None = None,
                  name: str = "mcs", keepalive_command: bool = False) -> None:

@@ -60,6 +60,8 @@ def decode_state(state: int) -> AxisStatus:
 class Mcs2Stage(BaseStage):
     """SmarAct MCS2 controller driven by host-timed absolute closed-loop moves."""
 
+    VELOCITY_UNIT = 1e-12  # :CHAN<ch>:VEL takes pm/s
+
     def __init__(self, transport: Transport, *, channels: Sequence[int] = range(6),
                  limits: StageLimits | None = None, clock: Clock | None = None,
                  name: str = "mcs2") -> None:
