@@ -234,3 +234,79 @@ def test_sigterm_mid_stream_stops_every_axis(tmp_path: Path) -> None:
     assert any("aborted" in why for _, why in emu.stream.events)
     records = read_log(log)
     assert records[-1]["status"] == "fault" and "SIGTERM" in records[-1]["error"]
+
+
+def test_system_exit_in_a_tick_still_aborts_stops_and_logs(rig: Rig, tmp_path: Path) -> None:
+    t, base = smooth_plan(3.0, 301, amplitude=150e-6)
+
+    def leave(k: int, _now: float) -> None:
+        if k == 8:
+            raise SystemExit(3)
+
+    ex = rig.executor(leave, tmp_path / "run.jsonl")
+    with pytest.raises(SystemExit):
+        ex.run(ex.prepare(t, base))
+    assert rig.emu.stream.state == ms.IDLE
+    assert any("aborted" in why for _, why in rig.emu.stream.events)
+    assert rig.stopped()
+    final = read_log(tmp_path / "run.jsonl")[-1]
+    assert final["type"] == "final" and final["status"] == "fault"
+    assert "SystemExit" in final["error"]
+
+
+def test_emergency_stop_after_prepositioning_keeps_the_stream_shut(rig: Rig,
+                                                                   tmp_path: Path) -> None:
+    t, base = smooth_plan(1.0, 101, amplitude=150e-6)
+    ex = rig.executor(log=tmp_path / "run.jsonl")
+    traj = ex.prepare(t, base)
+    preposition = ex._preposition
+    opened: list[int] = []
+    player_open = rig.emu.stream.open
+
+    def then_stop(tr: object) -> None:  # the operator's stop lands between the two
+        preposition(tr)  # type: ignore[arg-type]
+        ex.emergency_stop("operator stop")
+
+    def watch_open(mode: int) -> None:
+        opened.append(mode)
+        player_open(mode)
+
+    ex._preposition = then_stop  # type: ignore[method-assign]
+    rig.emu.stream.open = watch_open  # type: ignore[method-assign]
+    with pytest.raises(ExecutionFault, match=r"^operator stop$") as fault:
+        ex.run(traj)
+    assert opened == [] and rig.emu.stream.state == ms.IDLE
+    assert fault.value.result.extras["frames_sent"] == 0
+    assert rig.stopped()
+    final = read_log(tmp_path / "run.jsonl")[-1]
+    assert final["type"] == "final" and final["error"] == "operator stop"
+
+
+@pytest.mark.parametrize("rate", [0, 561, 9999, 500.5, True])
+def test_a_bad_stream_rate_is_refused_by_the_executor(rig: Rig, tmp_path: Path,
+                                                      rate: object) -> None:
+    with pytest.raises(StationError, match=rf"^stream_rate {rate!r}: must be a whole number "
+                                           r"of Hz from 1 to 560$"):
+        Executor(rig.station, mode="stream", stream_rate=rate,  # type: ignore[arg-type]
+                 log_path=tmp_path / "run.jsonl")
+    assert not (tmp_path / "run.jsonl").exists()
+
+
+def test_a_stream_rate_changed_after_checks_faults_with_a_complete_log(
+        rig: Rig, tmp_path: Path) -> None:
+    ex = rig.executor(log=tmp_path / "run.jsonl")
+    traj = ex.prepare(*smooth_plan(0.5, 51))
+    ex.stream_rate = 9999
+    with pytest.raises(ExecutionFault, match="stream_rate 9999"):
+        ex.run(traj)
+    records = read_log(tmp_path / "run.jsonl")
+    assert records[0]["type"] == "header" and records[-1]["type"] == "final"
+    assert all(not rig.ctrl.state(c).moving for c in range(6))
+
+
+def test_cli_refuses_a_stream_rate_without_stream(tmp_path: Path) -> None:
+    plan = write_plan(tmp_path / "plan.json", *smooth_plan(0.2, 21))
+    code, _, err = invoke(str(plan), "--stream-rate", "200", "--log", str(tmp_path / "r.jsonl"))
+    assert code == 2 and err.count("\n") == 1, err
+    assert "--stream-rate: 200 needs --stream" in err
+    assert not (tmp_path / "r.jsonl").exists()

@@ -57,14 +57,14 @@ SeedOpt = Annotated[int, typer.Option(
 StreamOpt = Annotated[bool, typer.Option(
     "--stream", help="On mcs2://: play the plan by the controller's trajectory stream "
                      "(no host control loop; see docs/station.md).")]
-StreamRateOpt = Annotated[int, typer.Option(
-    "--stream-rate", help="Frames per second of --stream (1 to 560).")]
+StreamRateOpt = Annotated[int | None, typer.Option(
+    "--stream-rate", help="Frames per second of --stream (1 to 560; default 500).")]
 
 
 def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = False,
         log: LogOpt = None, period: PeriodOpt = 0.01,
         calibration: CalibrationOpt = None, realtime: RealtimeOpt = False,
-        seed: SeedOpt = 0, stream: StreamOpt = False, stream_rate: StreamRateOpt = 500) -> None:
+        seed: SeedOpt = 0, stream: StreamOpt = False, stream_rate: StreamRateOpt = None) -> None:
     """Execute a plan on a station; exit 1 on a run fault, 2 on bad input.
 
     SIGINT, SIGTERM, SIGHUP: every axis stopped, log completed, exit 130, 143, 129.
@@ -72,7 +72,7 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
     with StopSignals(until_exit=True) as signals:
         try:
             _execute(plan_path, station, dry_run, log, period, calibration, realtime, seed,
-                     signals, stream_rate if stream else None)
+                     signals, stream, stream_rate)
         except KeyboardInterrupt as e:  # one that came after the station was closed
             typer.echo(f"error: {describe_interrupt(e)}", err=True)
             raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
@@ -82,17 +82,19 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
 
 def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, period: float,
              calibration: Path | None, realtime: bool, seed: int, signals: StopSignals,
-             stream_rate: int | None = None) -> None:
+             stream: bool = False, stream_rate: int | None = None) -> None:
     """The work of `run`, under its signal handling."""
     from microdex.io.plan_file import is_full_plan, read_plan_document
     from microdex.station.clock import ManualClock
     from microdex.station.executor import ExecutionFault, Executor
     from microdex.station.station import station_from_url
-    from microdex.station.stream import MAX_RATE
+    from microdex.station.stream import DEFAULT_RATE, MAX_RATE
 
     st = None
     started = False
     try:
+        if stream_rate is not None and not stream:
+            raise InputError("--stream-rate", stream_rate, "needs --stream")
         if stream_rate is not None and not 1 <= stream_rate <= MAX_RATE:
             raise InputError("--stream-rate", stream_rate, f"must be 1 to {MAX_RATE} Hz")
         doc = read_plan_document(plan_path)  # read once: checked here, replayed by the twin
@@ -112,8 +114,8 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             _log_unstarted(log, station, "connect", str(e))
             _fail(signals, e, 1)
         ex = Executor(st, period=period, log_path=log,
-                      mode="feedforward" if stream_rate is None else "stream",
-                      stream_rate=stream_rate or 500)
+                      mode="stream" if stream else "feedforward",
+                      stream_rate=stream_rate or DEFAULT_RATE)
         try:
             traj = ex.prepare(t, base)
         except MicrodexError as e:

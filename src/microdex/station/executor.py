@@ -29,6 +29,7 @@ from microdex.station.results import AxisTracking, ExecutionFault, ExecutionResu
 from microdex.station.runlog import RunLog, describe_calibration, versions
 from microdex.station.signals import describe_interrupt, shielded, signal_name
 from microdex.station.station import Station
+from microdex.station.stream import DEFAULT_RATE, check_rate
 from microdex.station.streaming import feedforward, turning_points
 from microdex.station.trajectory import ActuatorTrajectory, plan_arrays, to_actuator, validate
 from microdex.station.transport import STOP_GRACE
@@ -74,7 +75,7 @@ class Executor:
                  following_error: float = 20e-6, keepalive: float | None = None,
                  watchdog_timeout: float | None = None, log_path: Path | str | None = None,
                  preposition: bool = True, settle_timeout: float = 1.0,
-                 mode: str = "feedforward", stream_rate: int = 500,
+                 mode: str = "feedforward", stream_rate: int = DEFAULT_RATE,
                  on_tick: Callable[[int, float], None] | None = None,
                  on_measured: Callable[[float, np.ndarray], None] | None = None) -> None:
         if not period > 0:
@@ -92,7 +93,7 @@ class Executor:
         if mode not in ("feedforward", "position", "stream"):
             raise StationError(f"streaming mode {mode!r} is not feedforward, position or stream")
         self.mode = mode
-        self.stream_rate = stream_rate
+        self.stream_rate = check_rate(stream_rate)
         self.preposition = preposition
         self.settle_timeout = settle_timeout
         self.on_tick = on_tick

@@ -30,6 +30,8 @@ if TYPE_CHECKING:
 
 MAX_RATE = 560
 """Highest stream rate (Hz) of the MCS2 for six channels."""
+DEFAULT_RATE = 500
+"""Stream rate (Hz) unless one is given."""
 BUFFER_FRAMES = 1024
 """Frames the MCS2 buffers."""
 POLL = 0.05
@@ -65,39 +67,53 @@ def frames_of(traj: ActuatorTrajectory, rate: int) -> np.ndarray:
     return traj.at(np.minimum(traj.t[0] + np.arange(n) / rate, traj.t[-1]))
 
 
+def check_rate(rate: object) -> int:
+    """`rate` (Hz) if a whole number from 1 to MAX_RATE; StationError otherwise."""
+    if isinstance(rate, bool) or not isinstance(rate, int) or not 1 <= rate <= MAX_RATE:
+        raise StationError(f"stream_rate {rate!r}: must be a whole number of Hz from 1 to "
+                           f"{MAX_RATE}")
+    return rate
+
+
 def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> ExecutionResult:
     """Execute `traj` by the trajectory stream at `rate` Hz (see module docstring)."""
-    if not 1 <= rate <= MAX_RATE:
-        raise StationError(f"stream rate {rate!r} Hz must be between 1 and {MAX_RATE}")
     stage = stream_stage(ex)
     clock, log = ex.station.clock, ex._log
     chans = [a.channel for a in ex.station.axes]
-    frames = frames_of(traj, rate)
-    n = len(frames)
-    steps = np.vstack([np.zeros((1, 6)), np.abs(np.diff(frames, axis=0))])
+    frames, steps, n = np.zeros((0, 6)), np.zeros((0, 6)), 0
     errors: list[np.ndarray] = []
     intervals: list[float] = []
     fault: str | None = None
     opened, sent, polls = False, 0, 0
+    escaped: BaseException | None = None
     c_start = clock.now()
     ex._log_header(traj)
-    log.write("event", t=c_start, kind="stream", rate_hz=rate, frames=n)
 
     def send(count: int) -> None:
         nonlocal sent
         chunk = frames[sent:sent + count]
-        stage.stream_frames([dict(zip(chans, map(float, f), strict=True)) for f in chunk])
-        sent += len(chunk)
-        if sent == n:
-            stage.stream_close()
+        with ex._cmd_lock:  # an emergency stop either comes first or stops these frames
+            if ex._halt_reason is not None:
+                raise StationError(ex._halt_reason)
+            stage.stream_frames([dict(zip(chans, map(float, f), strict=True)) for f in chunk])
+            sent += len(chunk)
+            if sent == n:
+                stage.stream_close()
 
     try:
+        frames = frames_of(traj, check_rate(rate))
+        n = len(frames)
+        steps = np.vstack([np.zeros((1, 6)), np.abs(np.diff(frames, axis=0))])
+        log.write("event", t=c_start, kind="stream", rate_hz=rate, frames=n)
         ex._check_ready()
         if ex.preposition:
             log.write("event", t=clock.now(), kind="preposition", target=traj.q[0])
             ex._preposition(traj)
-        stage.stream_open(rate)
-        opened = True
+        with ex._cmd_lock:
+            if ex._halt_reason is not None:  # an emergency stop during pre-positioning
+                raise StationError(ex._halt_reason)
+            opened = True  # set first: a stream_open cut short may still have opened it
+            stage.stream_open(rate)
         send(min(n, BUFFER_FRAMES))
         deadline = clock.now() + traj.duration + END_MARGIN
         last = clock.now()
@@ -143,6 +159,8 @@ def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> Execution
         fault = str(e)
     except Exception as e:  # any other failure must still stop the axes
         fault = f"unexpected {type(e).__name__}: {e}"
+    except BaseException as e:  # SystemExit and the like: stop and log, then let it go on
+        fault, escaped = f"unexpected {type(e).__name__}: {e}", e
     with shielded() as signals:  # later signals wait for the stop and the log
         if fault is None and signals is not None and signals.first is not None:
             fault = f"interrupted by {signal_name(signals.first)}"
@@ -163,6 +181,8 @@ def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> Execution
                                                   "latency_s": stop.latency,
                                                   "real_latency_s": stop.real_latency},
                   signals=[] if signals is None else signals.names())
+        if escaped is not None:
+            raise escaped
         if fault is not None:
             raise ExecutionFault(fault, result)
     return result

@@ -19,14 +19,10 @@ from collections.abc import Callable
 
 from microdex.model.parts import StageLimits
 from microdex.station.physics import ControllerRefused, SimController
+from microdex.station.stream import BUFFER_FRAMES, DEFAULT_RATE, MAX_RATE
 
-BUFFER_FRAMES = 1024
-"""Frames the controller buffers."""
-MAX_RATE = 560
-"""Highest stream rate (Hz), the guide's figure for six channels."""
 PREFILL = 64
 """Frames buffered before a directly triggered stream starts (or fewer, at the close)."""
-DEFAULT_RATE = 500
 
 BUFFER_UNDERFLOW = 0x000C
 BUFFER_OVERFLOW = 0x000D
