@@ -310,3 +310,29 @@ def test_cli_refuses_a_stream_rate_without_stream(tmp_path: Path) -> None:
     assert code == 2 and err.count("\n") == 1, err
     assert "--stream-rate: 200 needs --stream" in err
     assert not (tmp_path / "r.jsonl").exists()
+
+
+def test_a_failed_abort_after_an_earlier_stop_stops_every_axis_again(rig: Rig) -> None:
+    """The emergency stop's record exists before the stream is aborted: if the abort then
+    fails, the stream (which may have opened after that stop) is stopped once more."""
+    t, base = smooth_plan(3.0, 301, amplitude=150e-6)
+    after_stop: list[int] = []
+
+    def stops(c: int) -> int:
+        return sum(why == "stop" for _, why in rig.ctrl.history(c))
+
+    def stop_now(k: int, now: float) -> None:
+        if k == 5:
+            ex.emergency_stop("operator stop")
+            after_stop.extend(stops(c) for c in range(6))
+
+    def refused() -> None:
+        raise StationError("stream abort refused")
+
+    ex = rig.executor(stop_now)
+    traj = ex.prepare(t, base)
+    rig.stage.stream_abort = refused  # type: ignore[method-assign]
+    with pytest.raises(ExecutionFault, match="operator stop"):
+        ex.run(traj)
+    assert all(stops(c) > after_stop[c] for c in range(6))
+    assert rig.stopped()

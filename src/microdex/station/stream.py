@@ -167,10 +167,16 @@ def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> Execution
         stop = None
         if fault is not None:
             log.write("event", sync=True, t=clock.now(), kind="fault", message=fault)
+            earlier, aborted = ex._stop, not opened
             if opened:
                 with contextlib.suppress(StationError):
                     stage.stream_abort()
+                    aborted = True
             stop = ex._halt(fault)
+            if earlier is not None and not aborted:  # that stop may predate the stream
+                failures = ex.station.stop_all()
+                log.write("event", sync=True, t=clock.now(), kind="stop_all", reason=fault,
+                          failures=failures)
         result = ex._result(traj, errors, intervals, polls, clock.now() - c_start, fault, stop)
         result.extras.update(stream_rate_hz=rate, frames=n, frames_sent=sent)
         log.write("final", sync=True, t=clock.now(), status=result.status, error=fault,
