@@ -92,7 +92,7 @@ def test_jog_moves_one_channel_by_the_distance() -> None:
     (["2", "100", "--speed", "1500"], "--speed 1500 µm/s must be at least 0.1 µm/s and at"),
     (["2", "100", "--speed", "0.0004"], "--speed 0.0004 µm/s must be at least 0.1 µm/s"),
     (["2", "100", "--speed", "1e-300"], "--speed 1e-300 µm/s must be at least 0.1 µm/s"),
-    (["7", "100"], "--channel: 7 is not a channel of this station"),
+    (["7", "100"], "CHANNEL: 7 is not a channel of this station"),
 ])
 def test_jog_beyond_travel_or_speed_is_refused_before_motion(args: list[str],
                                                              words: str) -> None:
@@ -197,3 +197,38 @@ def test_help_of_each_bringup_command(command: str, usage: str) -> None:
     res = CliRunner().invoke(app, ["station", command, "--help"], terminal_width=120)
     assert res.exit_code == 0 and usage in res.stdout, res.output
     assert "<bool>" not in res.stdout and "{" not in res.stdout
+
+
+@pytest.mark.parametrize("command", [["jog", "2", "10"], ["home"]])
+def test_motion_with_a_faulted_channel_is_refused(command: list[str]) -> None:
+    with emulated("mcs2", referenced=True) as (ctrl, url):
+        ctrl.inject(Fault("stall", at=ctrl.clock.now(), channel=2))
+        time.sleep(0.01)
+        before = [ctrl.physical_position(ch) for ch in range(6)]
+        code, _, err = invoke("station", *command[:1], url, *command[1:])
+        assert code == 1 and err.count("\n") == 1, err
+        assert "channel fault: finger 2 x (channel 2):" in err, err
+        assert [ctrl.physical_position(ch) for ch in range(6)] == before
+
+
+def test_a_signal_during_the_stop_keeps_the_stop_failed_note() -> None:
+    """A second signal held through `stop_all` comes out as the shield ends; the note of
+    the stop that failed (here: the link is gone) must still be on what propagates."""
+    from microdex.station import station_from_url
+    from microdex.station.bringup import stopping_all
+    from microdex.station.signals import StopSignal, StopSignals
+
+    with emulated("mcs", referenced=True) as (ctrl, url):
+        st = station_from_url(url)
+        stop_all = st.stop_all
+
+        def second_signal_then_stop() -> list[str]:
+            signal.raise_signal(signal.SIGTERM)  # held by the shield
+            return stop_all()
+
+        st.stop_all = second_signal_then_stop  # type: ignore[method-assign]
+        ctrl.inject(Fault("disconnect", at=ctrl.clock.now()))
+        with StopSignals(), pytest.raises(StopSignal) as caught, stopping_all(st):
+            raise KeyboardInterrupt
+        notes = getattr(caught.value, "__notes__", [])
+        assert len(notes) == 1 and notes[0].startswith("stop failed: "), notes

@@ -66,26 +66,42 @@ def status_table(rows: list[ChannelStatus]) -> str:
 @contextmanager
 def stopping_all(st: Station) -> Iterator[None]:
     """On any exception or stop signal inside: stop every axis (shielded from further
-    signals), note a failed stop on the exception, and let it go on."""
+    signals), note a failed stop on the exception, and let it go on. A signal held during
+    the stop comes out as the shield ends; the note goes on it too."""
     try:
         yield
     except BaseException as e:
-        with shielded():
-            failures = st.stop_all()
-        if failures:
-            e.add_note(f"stop failed: {', '.join(failures)}")
+        failures: list[str] = []
+        try:
+            with shielded():
+                failures = st.stop_all()
+        except BaseException as later:
+            if failures:
+                later.add_note(f"stop failed: {', '.join(failures)}")
+            raise
+        finally:
+            if failures:
+                e.add_note(f"stop failed: {', '.join(failures)}")
         raise
 
 
-def select_axes(st: Station, channel: int | None) -> list[AxisRef]:
-    """The axis wired to controller channel `channel`, or every axis when None."""
+def select_axes(st: Station, channel: int | None, field: str = "--channel") -> list[AxisRef]:
+    """The axis wired to controller channel `channel`, or every axis when None; `field`
+    names the argument in the error."""
     if channel is None:
         return list(st.axes)
     found = [a for a in st.axes if a.channel == channel]
     if not found:
-        raise InputError("--channel", channel,
+        raise InputError(field, channel,
                          f"is not a channel of this station ({[a.channel for a in st.axes]})")
     return found
+
+
+def _check_fault(rows: list[ChannelStatus]) -> None:
+    """Refuse, before motion, channels that report a fault (as the executor does)."""
+    faulted = [f"{r.axis} (channel {r.channel}): {r.fault}" for r in rows if r.fault]
+    if faulted:
+        raise StationError(f"channel fault: {'; '.join(faulted)}; clear it before moving")
 
 
 def _check_speed(axes: list[AxisRef], speed: float | None) -> None:
@@ -152,12 +168,15 @@ def jog(st: Station, channel: int, distance: float, *, speed: float | None = Non
     _check_timeout(timeout)
     if not math.isfinite(distance):
         raise InputError("distance", distance, "must be a finite number of µm")
-    axes = select_axes(st, channel)
+    axes = select_axes(st, channel, "CHANNEL")
     if len(axes) != 1:
-        raise InputError("channel", channel, f"is wired to {len(axes)} axes: jog one at a time")
+        raise InputError("CHANNEL", channel, f"is wired to {len(axes)} axes: jog one at a time")
     a = axes[0]
     _check_speed([a], speed)
     reading = a.stage.read([a.channel])[a.channel]
+    _check_fault([ChannelStatus(a.label, a.stage.name, a.channel, reading.position,
+                                reading.status.referenced, reading.status.moving,
+                                reading.status.fault)])
     if not reading.status.referenced:
         raise StationError(f"{a.label} (channel {a.channel}) is not referenced; "
                            f"run `microdex station reference` first")
@@ -178,8 +197,9 @@ def home(st: Station, *, speed: float | None = None,
     order (finger 1 x, finger 1 y, finger 2 x, ...), so that no two axes move together;
     refused before motion unless every channel is referenced. Returns the end positions."""
     _check_timeout(timeout)
-    unreferenced = [f"{r.axis} (channel {r.channel})" for r in channel_status(st)
-                    if not r.referenced]
+    rows = channel_status(st)
+    _check_fault(rows)
+    unreferenced = [f"{r.axis} (channel {r.channel})" for r in rows if not r.referenced]
     if unreferenced:
         raise StationError(f"not referenced: {', '.join(unreferenced)}; run "
                            f"`microdex station reference` first")
