@@ -5,11 +5,14 @@ import os
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from microdex.cli import app
+from microdex.errors import InputError
 from microdex.examples_data import shipped
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -73,3 +76,26 @@ def test_demo_from_an_empty_folder_of_a_built_package(tmp_path: Path) -> None:
     assert len(reports) == 1 and reports[0].stat().st_size > 0
     assert res.stdout.rstrip().endswith(f"report: {Path('runs') / reports[0].parent.name}"
                                         "/report.html")
+
+
+def test_a_file_made_after_the_check_is_not_overwritten(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Another program writes one of the names between the check and the copy."""
+    import microdex.examples_data as ed
+
+    real = ed._writer
+    last = sorted(shipped())[-1]
+
+    def racing(data: bytes) -> Callable[[Path], object]:
+        def write(tmp: Path) -> object:
+            theirs = tmp.parent / last
+            if not theirs.exists():
+                theirs.write_text("# theirs\n")
+            return real(data)(tmp)
+        return write
+
+    monkeypatch.setattr(ed, "_writer", racing)
+    with pytest.raises(InputError, match=f"already holds {last}: not overwritten"):
+        ed.copy_examples(tmp_path / "mine")
+    assert (tmp_path / "mine" / last).read_text() == "# theirs\n"
+    assert not [p for p in (tmp_path / "mine").iterdir() if p.name.startswith(".")]

@@ -15,8 +15,11 @@ from typing import Any
 __all__ = ["write_atomic", "write_json_atomic", "write_text_atomic"]
 
 
-def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
-    """Call `write(tmp)` on a temporary file beside `path`, then move it into place.
+def write_atomic(path: str | Path, write: Callable[[Path], object], *,
+                 overwrite: bool = True) -> Path:
+    """Call `write(tmp)` on a temporary file beside `path`, then move it into place; with
+    `overwrite` False it is linked into place, so an existing `path` (FileExistsError) is
+    never replaced, even one made a moment before.
 
     The folder is created if needed; the file gets mode 0644; on any error the temporary
     file is removed and the target is left as it was. An OSError names the target (not the
@@ -33,7 +36,11 @@ def write_atomic(path: str | Path, write: Callable[[Path], object]) -> Path:
     try:
         write(Path(tmp))
         os.chmod(tmp, 0o644)
-        os.replace(tmp, p)
+        if overwrite:
+            os.replace(tmp, p)
+        else:
+            os.link(tmp, p)
+            os.unlink(tmp)
     except BaseException as e:
         Path(tmp).unlink(missing_ok=True)
         if isinstance(e, OSError):

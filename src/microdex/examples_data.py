@@ -35,7 +35,8 @@ def shipped_path(name: str) -> Path:
 
 def copy_examples(directory: str | Path) -> list[Path]:
     """Copy every shipped example into `directory` (made if needed); refuse, before writing
-    anything, a file that is already there. Each file is written completely or not at all."""
+    anything, a file that is already there. Each file is written completely or not at all,
+    and never over a file (one made since the check is refused too)."""
     d = Path(directory)
     if d.exists() and not d.is_dir():
         raise InputError("DIR", str(d), "is not a folder")
@@ -44,7 +45,14 @@ def copy_examples(directory: str | Path) -> list[Path]:
     if taken:
         raise InputError("DIR", str(d), f"already holds {taken[0]}: not overwritten "
                          "(choose an empty folder)")
-    return [write_atomic(d / name, _writer(src.read_bytes())) for name, src in examples.items()]
+    out = []
+    for name, src in examples.items():
+        try:
+            out.append(write_atomic(d / name, _writer(src.read_bytes()), overwrite=False))
+        except FileExistsError:
+            raise InputError("DIR", str(d), f"already holds {name}: not overwritten "
+                             "(choose an empty folder)") from None
+    return out
 
 
 def _writer(data: bytes) -> Callable[[Path], object]:
