@@ -3,6 +3,8 @@ on the modules imported in a fresh process, never on wall-clock time."""
 
 from __future__ import annotations
 
+import ast
+import importlib
 import json
 import os
 import subprocess
@@ -48,11 +50,55 @@ def test_names_still_resolve_on_first_use() -> None:
     from microdex.planning.assemble import plan as planner
 
     assert plan is planner
-    assert set(microdex.__all__) <= set(dir(microdex))
     for name in microdex.__all__:
         assert getattr(microdex, name) is not None
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         microdex.nope  # noqa: B018
+
+
+PACKAGES = sorted(".".join(p.relative_to(ROOT / "src").parent.parts)
+                  for p in (ROOT / "src" / "microdex").rglob("__init__.py"))
+
+
+def type_checking_imports(package: str) -> dict[str, str]:
+    """Name → module of the imports under `if TYPE_CHECKING:` in `package`'s __init__ ("" for
+    a submodule imported from the package itself)."""
+    path = ROOT / "src" / Path(*package.split(".")) / "__init__.py"
+    found: dict[str, str] = {}
+    for node in ast.parse(path.read_text(encoding="utf-8")).body:
+        if isinstance(node, ast.If) and ast.unparse(node.test) == "TYPE_CHECKING":
+            for imp in node.body:
+                assert isinstance(imp, ast.ImportFrom) and imp.module, ast.unparse(imp)
+                for alias in imp.names:
+                    found[alias.asname or alias.name] = ("" if imp.module == package
+                                                         else imp.module)
+    return found
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_every_public_name_of_every_package_resolves(package: str) -> None:
+    mod = importlib.import_module(package)
+    names = mod.__all__
+    assert len(set(names)) == len(names), package
+    for name in names:
+        value = getattr(mod, name)  # AttributeError if the name is listed but missing
+        assert value is not None, f"{package}.{name}"
+
+
+@pytest.mark.parametrize("package", [p for p in PACKAGES
+                                     if hasattr(importlib.import_module(p), "_WHERE")])
+def test_lazy_tables_agree(package: str) -> None:
+    """The lazy map `_WHERE`, `__all__` and the imports type checkers see list the same
+    names, each from the same module; the only others are defined eagerly (a global such
+    as `__version__`, or a property of the package's module class)."""
+    mod = importlib.import_module(package)
+    where = dict(mod._WHERE)
+    eager = {n for n in mod.__all__ if n not in where
+             and (n in vars(mod) or isinstance(getattr(type(mod), n, None), property))}
+    assert set(mod.__all__) == set(where) | eager
+    typed = type_checking_imports(package)
+    assert {n: m for n, m in typed.items() if n in where} == where
+    assert set(typed) - set(where) <= eager
 
 
 def test_design_stays_the_function_after_its_submodule_is_imported() -> None:
