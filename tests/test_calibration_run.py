@@ -144,7 +144,26 @@ def test_an_acceleration_refusal_names_the_acceleration_that_fits() -> None:
     dt = t[1] - t[0]
     peak = 2 * amp * (2 - 2 * math.cos(w * dt)) / dt**2  # the stages' sampled peak
     assert float(m_fit[1]) == pytest.approx((peak / 11e-3 - 1) * 100, rel=0.01)
-    assert float(m_fit[2]) == pytest.approx(10.0 * 11e-3 / peak, abs=1e-3)
+    # half-scale stages (gain 2): a plan timed at L / 2 = 5 mm/s^2 in the work frame asks
+    # the stages for at most L = 10 mm/s^2, whatever this plan's own peak
+    assert float(m_fit[2]) == pytest.approx(10.0 / 2, abs=1e-3)
+
+
+def test_a_speed_refusal_names_the_speed_that_fits_a_plan_below_the_limit() -> None:
+    # stages at a third of the work frame's scale (gain 3); the plan's work-frame peak
+    # 0.6 mm/s is below the 1 mm/s limit, the stages' 1.8 mm/s above it: fit 1/3 mm/s
+    m = stage_mapping((0.0, 0.0), (0.0, 250e-6), 0.0, (1 / 3, 1 / 3))
+    cal = SyntheticRig(mappings=[m] * 3).true_calibration()
+    t = np.linspace(0.0, 0.1, 11)
+    base = np.zeros((t.size, 3, 2))
+    base[:, :, 0] = 0.6e-3 * t[:, None]  # 0.6 mm/s along work x, constant
+    base[:, :, 1] = 250e-6
+    msg = _refusal(cal, t, base)
+    m_fit = re.search(r"velocity .* \(worst finger \d x, ([\d.]+) % over: .* plan with "
+                      r"stages\.velocity = \"([\d.]+) mm/s\"\)$", msg)
+    assert m_fit is not None, msg
+    assert float(m_fit[1]) == pytest.approx(80.0, rel=1e-6)
+    assert float(m_fit[2]) == pytest.approx(1.0 / 3, abs=1e-3)
 
 
 def _refusal(cal: Calibration, t: np.ndarray, base: np.ndarray) -> str:

@@ -113,7 +113,7 @@ class Executor:
         within the period, without moving anything (dry run)."""
         t, b = plan_arrays(plan, base)
         traj = to_actuator(self.station, t, b)
-        validate(self.station, traj)
+        validate(self.station, traj, base=b)
         if self.mode == "stream":  # the controller times the motion (station.stream)
             from microdex.station.stream import stream_stage
 

@@ -78,20 +78,21 @@ def to_actuator(station: Station, t: np.ndarray, base: np.ndarray) -> ActuatorTr
 
 
 def validate(station: Station, traj: ActuatorTrajectory, *,
-             acceleration_tolerance: float = ACCELERATION_TOLERANCE) -> None:
+             acceleration_tolerance: float = ACCELERATION_TOLERANCE,
+             base: np.ndarray | None = None) -> None:
     """Refuse, before any motion, a trajectory beyond soft limits, travel, speed or acceleration.
 
     The error is one line naming finger, axis, sample time and value; with a calibration,
     also by how much and which frame to check (positions), or the worst axis and the plan's
-    stage limit that would fit (speed, acceleration): the calibration turns and scales each
-    finger's axes against the work frame the plan was timed in, so a plan at the limits can
-    be too fast on some axis.
+    stage limit that would fit (speed, acceleration; needs the work-frame bases `base`,
+    (N, 3, 2)): the calibration turns and scales each finger's axes against the work frame
+    the plan was timed in, so a plan at the limits can be too fast on some axis.
     """
     t, q = traj.t, traj.q
-    dt = np.diff(t)
-    v_all = np.diff(q, axis=0) / dt[:, None]
-    a_all = np.diff(v_all, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
-    calibrated = station.calibration is not None
+    v_all, a_all = _rates(t, q)
+    calibrated = station.calibration is not None and base is not None
+    work_v, work_a = _rates(t, np.asarray(base, dtype=float).reshape(t.size, 6)) if calibrated \
+        else (v_all, a_all)
     for j, ax in enumerate(station.axes):
         stage, ch = ax.stage, ax.channel
         where = ax.label
@@ -110,7 +111,8 @@ def validate(station: Station, traj: ActuatorTrajectory, *,
         over = np.abs(v) > vmax * (1 + 1e-9)
         if over.any():
             k = int(np.argmax(over))
-            hint = _limit_hint(station, v_all, "velocity", 1.0, 1e3, "mm/s") if calibrated else ""
+            hint = (_limit_hint(station, v_all, work_v, "velocity", 1.0, 1e3, "mm/s")
+                    if calibrated else "")
             raise TrajectoryError(f"{where} at t = {t[k]:.4f} s: velocity "
                                   f"{abs(v[k]) * 1e3:.6g} mm/s exceeds {vmax * 1e3:.6g} mm/s"
                                   f"{hint}")
@@ -120,8 +122,9 @@ def validate(station: Station, traj: ActuatorTrajectory, *,
             over = np.abs(a) > amax * (1 + acceleration_tolerance)
             if over.any():
                 k = int(np.argmax(over))
-                hint = (_limit_hint(station, a_all, "acceleration", 1 + acceleration_tolerance,
-                                    1e3, "mm/s^2") if calibrated else "")
+                hint = (_limit_hint(station, a_all, work_a, "acceleration",
+                                    1 + acceleration_tolerance, 1e3, "mm/s^2")
+                        if calibrated else "")
                 raise TrajectoryError(f"{where} at t = {t[k + 1]:.4f} s: acceleration "
                                       f"{abs(a[k]) * 1e3:.6g} mm/s² exceeds "
                                       f"{amax * 1e3:.6g} mm/s²{hint}")
@@ -134,13 +137,30 @@ def _travel_hint(traj: ActuatorTrajectory, j: int, k: int, bound: float) -> str:
             f"reference mark)")
 
 
-def _limit_hint(station: Station, rates: np.ndarray, limit: str, slack: float,
-                scale: float, unit: str) -> str:
-    """The worst axis against its limit, and the plan's stage limit that would fit it."""
-    caps = np.array([getattr(ax.stage, limit)(ax.channel) * slack for ax in station.axes])
-    ratio = np.abs(rates).max(axis=0) / caps
+def _rates(t: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Finite-difference speeds (N-1, m) and accelerations (N-2, m) of samples q (N, m)."""
+    dt = np.diff(t)
+    v = np.diff(q, axis=0) / dt[:, None]
+    return v, np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+
+
+def _limit_hint(station: Station, rates: np.ndarray, work_rates: np.ndarray, limit: str,
+                slack: float, scale: float, unit: str) -> str:
+    """The worst axis against its limit, and the plan's stage limit that would fit it.
+
+    Axis k of finger f moves g_k = peak |stage rate_k| / peak |work rate of f| times as
+    fast as the work frame the plan was timed in (the gain of eq. (19)'s map G_f along
+    this plan), so a plan timed with the stage limit L_k / g_k fits: the fit is min_k of it.
+    """
+    caps = np.array([getattr(ax.stage, limit)(ax.channel) for ax in station.axes])
+    peaks = np.abs(rates).max(axis=0)
+    ratio = peaks / (caps * slack)
     w = int(np.argmax(ratio))
-    fit = math.floor(min(caps / slack) / ratio[w] * scale * 1e3) / 1e3
+    work = np.abs(work_rates).max(axis=0).reshape(3, 2).max(axis=1)
+    work_peak = np.array([work[ax.finger] for ax in station.axes])
+    gain = np.divide(peaks, work_peak, out=np.zeros_like(peaks), where=work_peak > 0)
+    moving = gain > 0
+    fit = math.floor(float(np.min(caps[moving] / gain[moving])) * scale * 1e3) / 1e3
     return (f" (worst {station.axes[w].label}, {(ratio[w] - 1) * 100:.3g} % over: the "
             f"calibration turns and scales the axes the plan was timed in; plan with "
             f"stages.{limit} = \"{fit:g} {unit}\")")
