@@ -301,3 +301,21 @@ def test_a_stall_at_full_speed_resumes_where_the_axes_went(tmp_path: Path) -> No
     (held,) = [r for r in read_log(tmp_path / "run.jsonl") if r.get("kind") == "schedule_held"]
     assert held["k"] == 50 and held["resume_k"] > 50 and not held["keepalive_expired"]
     assert 0 <= result.extras["held_s"] < 0.06
+
+
+def test_system_exit_in_a_tick_stops_every_axis_and_completes_the_log(tmp_path: Path) -> None:
+    station, ctrl = sim_station()
+    t, base = smooth_plan()
+
+    def leave(k: int, _now: float) -> None:
+        if k == 40:
+            raise SystemExit(3)
+
+    ex = Executor(station, period=PERIOD, on_tick=leave, log_path=tmp_path / "run.jsonl")
+    with pytest.raises(SystemExit):
+        ex.run(t, base)
+    assert all(not ctrl.state(c).moving for c in range(6))
+    assert all(any(why == "stop" for _, why in ctrl.history(c)) for c in range(6))
+    final = read_log(tmp_path / "run.jsonl")[-1]
+    assert final["type"] == "final" and final["status"] == "fault"
+    assert "SystemExit" in final["error"]

@@ -357,6 +357,7 @@ class Executor:
         late_ticks = 0
         held = 0.0
         fault: str | None = None
+        escaped: BaseException | None = None
         done = threading.Event()
         watchdog = threading.Thread(target=self._watchdog, args=(done,), daemon=True,
                                     name="microdex-watchdog")
@@ -450,6 +451,8 @@ class Executor:
             fault = str(e)
         except Exception as e:  # any other failure must still stop the axes
             fault = f"unexpected {type(e).__name__}: {e}"
+        except BaseException as e:  # SystemExit and the like: stop and log, then go on
+            fault, escaped = f"unexpected {type(e).__name__}: {e}", e
         finally:
             with shielded() as signals:  # later signals wait for the stop and the log
                 if fault is None and signals is not None and signals.first is not None:
@@ -487,6 +490,8 @@ class Executor:
                                                           "latency_s": stop.latency,
                                                           "real_latency_s": stop.real_latency},
                           signals=[] if signals is None else signals.names())
+                if escaped is not None:
+                    raise escaped
                 if fault is not None:  # inside the shield: a held signal is this fault's
                     raise ExecutionFault(fault, result)
         return result
