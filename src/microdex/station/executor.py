@@ -29,6 +29,7 @@ from microdex.station.results import AxisTracking, ExecutionFault, ExecutionResu
 from microdex.station.runlog import RunLog, describe_calibration, versions
 from microdex.station.signals import describe_interrupt, shielded, signal_name
 from microdex.station.station import Station
+from microdex.station.stream import DEFAULT_RATE, check_rate
 from microdex.station.streaming import feedforward, turning_points
 from microdex.station.trajectory import ActuatorTrajectory, plan_arrays, to_actuator, validate
 from microdex.station.transport import STOP_GRACE
@@ -74,7 +75,7 @@ class Executor:
                  following_error: float = 20e-6, keepalive: float | None = None,
                  watchdog_timeout: float | None = None, log_path: Path | str | None = None,
                  preposition: bool = True, settle_timeout: float = 1.0,
-                 mode: str = "feedforward", stream_rate: int = 500,
+                 mode: str = "feedforward", stream_rate: int = DEFAULT_RATE,
                  on_tick: Callable[[int, float], None] | None = None,
                  on_measured: Callable[[float, np.ndarray], None] | None = None) -> None:
         if not period > 0:
@@ -92,7 +93,7 @@ class Executor:
         if mode not in ("feedforward", "position", "stream"):
             raise StationError(f"streaming mode {mode!r} is not feedforward, position or stream")
         self.mode = mode
-        self.stream_rate = stream_rate
+        self.stream_rate = check_rate(stream_rate)
         self.preposition = preposition
         self.settle_timeout = settle_timeout
         self.on_tick = on_tick
@@ -112,7 +113,7 @@ class Executor:
         within the period, without moving anything (dry run)."""
         t, b = plan_arrays(plan, base)
         traj = to_actuator(self.station, t, b)
-        validate(self.station, traj)
+        validate(self.station, traj, base=b)
         if self.mode == "stream":  # the controller times the motion (station.stream)
             from microdex.station.stream import stream_stage
 
@@ -356,6 +357,7 @@ class Executor:
         late_ticks = 0
         held = 0.0
         fault: str | None = None
+        escaped: BaseException | None = None
         done = threading.Event()
         watchdog = threading.Thread(target=self._watchdog, args=(done,), daemon=True,
                                     name="microdex-watchdog")
@@ -449,6 +451,8 @@ class Executor:
             fault = str(e)
         except Exception as e:  # any other failure must still stop the axes
             fault = f"unexpected {type(e).__name__}: {e}"
+        except BaseException as e:  # SystemExit and the like: stop and log, then go on
+            fault, escaped = f"unexpected {type(e).__name__}: {e}", e
         finally:
             with shielded() as signals:  # later signals wait for the stop and the log
                 if fault is None and signals is not None and signals.first is not None:
@@ -486,6 +490,8 @@ class Executor:
                                                           "latency_s": stop.latency,
                                                           "real_latency_s": stop.real_latency},
                           signals=[] if signals is None else signals.names())
+                if escaped is not None:
+                    raise escaped
                 if fault is not None:  # inside the shield: a held signal is this fault's
                     raise ExecutionFault(fault, result)
         return result
