@@ -23,11 +23,11 @@ from typing import Any
 import numpy as np
 
 from microdex.station.clock import ManualClock
-from microdex.station.errors import ConnectionLost, MotionFault, StationError
+from microdex.station.errors import MotionFault, StationError
 from microdex.station.interfaces import Reading, Stage
 from microdex.station.results import AxisTracking, ExecutionFault, ExecutionResult, StopRecord
 from microdex.station.runlog import RunLog, describe_calibration, versions
-from microdex.station.signals import describe_interrupt, shielded, signal_name
+from microdex.station.signals import describe_fault, shielded, signal_name
 from microdex.station.station import Station
 from microdex.station.stream import DEFAULT_RATE, check_rate
 from microdex.station.streaming import feedforward, turning_points
@@ -443,16 +443,10 @@ class Executor:
             log.write("measured", t=clock.now(), k=k, final=True, q=final)
         except _Halt as e:
             fault = str(e)
-        except KeyboardInterrupt as e:  # Ctrl-C, or a stop signal (microdex.station.signals)
-            fault = describe_interrupt(e)
-        except ConnectionLost as e:
-            fault = f"lost connection: {e}"
-        except StationError as e:
-            fault = str(e)
-        except Exception as e:  # any other failure must still stop the axes
-            fault = f"unexpected {type(e).__name__}: {e}"
+        except (KeyboardInterrupt, Exception) as e:  # Ctrl-C, a stop signal, any failure
+            fault = describe_fault(e)
         except BaseException as e:  # SystemExit and the like: stop and log, then go on
-            fault, escaped = f"unexpected {type(e).__name__}: {e}", e
+            fault, escaped = describe_fault(e), e
         finally:
             with shielded() as signals:  # later signals wait for the stop and the log
                 if fault is None and signals is not None and signals.first is not None:

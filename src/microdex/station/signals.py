@@ -25,6 +25,7 @@ from types import FrameType, TracebackType
 from typing import Any
 
 from microdex.station import transport
+from microdex.station.errors import ConnectionLost, StationError
 
 HANDLED = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP")
                 if hasattr(signal, name))
@@ -81,6 +82,18 @@ class StopSignal(KeyboardInterrupt):
 def describe_interrupt(exc: BaseException) -> str:
     """The fault message of an interruption: the signal's, or Ctrl-C's for a plain one."""
     return str(exc) if isinstance(exc, StopSignal) else "interrupted (Ctrl-C)"
+
+
+def describe_fault(exc: BaseException) -> str:
+    """The run log's one-line fault for an exception that ended a run (any of them must
+    still stop the axes): an interruption, a lost link, a station error, anything else."""
+    if isinstance(exc, KeyboardInterrupt):
+        return describe_interrupt(exc)
+    if isinstance(exc, ConnectionLost):
+        return f"lost connection: {exc}"
+    if isinstance(exc, StationError):
+        return str(exc)
+    return f"unexpected {type(exc).__name__}: {exc}"
 
 
 class StopSignals:

@@ -19,10 +19,10 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from microdex.station.errors import ConnectionLost, MotionFault, StationError
+from microdex.station.errors import MotionFault, StationError
 from microdex.station.interfaces import Reading
 from microdex.station.results import ExecutionFault, ExecutionResult
-from microdex.station.signals import describe_interrupt, shielded, signal_name
+from microdex.station.signals import describe_fault, shielded, signal_name
 from microdex.station.trajectory import ActuatorTrajectory
 
 if TYPE_CHECKING:
@@ -151,16 +151,10 @@ def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> Execution
         opened = False
         final = ex._settle(ex._groups())
         log.write("measured", t=clock.now(), k=n, final=True, q=final)
-    except KeyboardInterrupt as e:  # Ctrl-C, or a stop signal (microdex.station.signals)
-        fault = describe_interrupt(e)
-    except ConnectionLost as e:
-        fault = f"lost connection: {e}"
-    except StationError as e:
-        fault = str(e)
-    except Exception as e:  # any other failure must still stop the axes
-        fault = f"unexpected {type(e).__name__}: {e}"
+    except (KeyboardInterrupt, Exception) as e:  # Ctrl-C, a stop signal, any failure
+        fault = describe_fault(e)
     except BaseException as e:  # SystemExit and the like: stop and log, then let it go on
-        fault, escaped = f"unexpected {type(e).__name__}: {e}", e
+        fault, escaped = describe_fault(e), e
     with shielded() as signals:  # later signals wait for the stop and the log
         if fault is None and signals is not None and signals.first is not None:
             fault = f"interrupted by {signal_name(signals.first)}"
