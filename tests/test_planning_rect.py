@@ -4,17 +4,18 @@ needs depend on the edge lengths, checked against closed forms and simulated."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+import test_planning_tumble as tumble_tests
+from test_planning_tumble import assert_corner_cone_boundary
 
 from microdex import design
 from microdex.errors import PlanningError
 from microdex.io import load_scene
-from microdex.planning import Plan, plan
+from microdex.planning import Plan
 from microdex.sim import simulate_plan
 
 SCENE = load_scene(Path(__file__).resolve().parents[1] / "examples" / "rect_300x150um.toml")
@@ -25,9 +26,8 @@ A_C = F_AD * T * 1e-6  # the corner's pull-off: a 1 um strip of the face, eq. (1
 
 
 def planned(degrees: float, scene=SCENE) -> Plan:
-    task = dataclasses.replace(scene.task, rotation=math.radians(degrees),
-                               translation=(100e-6, 0.0))
-    return plan(scene, task)
+    """The rectangle turned by `degrees` with a 100 µm translation."""
+    return tumble_tests.planned(degrees, scene)
 
 
 def check(p: Plan, rule: str) -> float:
@@ -115,16 +115,7 @@ def test_corner_friction_need_in_closed_form_and_the_refusal_below_it() -> None:
                 S + R_D * (math.pi / 2 - TILT), np.zeros(2))
     need = max(let_go, end)
     assert check(planned(90), "corner friction cone") == pytest.approx(need, rel=1e-6)
-    for mu_s, ok in ((0.99 * need, False), (1.01 * need, True)):
-        scene = dataclasses.replace(SCENE, substrate=dataclasses.replace(SCENE.substrate,
-                                                                         friction=mu_s))
-        if ok:
-            assert all(c.ok for c in planned(90, scene).checks)
-        else:
-            with pytest.raises(PlanningError) as e:
-                planned(90, scene)
-            assert e.value.rule == "corner friction cone"
-            assert f"{need:.4g}" in str(e.value)
+    assert_corner_cone_boundary(SCENE, need)
 
 
 @pytest.mark.parametrize(("degrees", "held"), [(630, "540°"), (-450, "-360°")])

@@ -11,6 +11,7 @@ import pytest
 from test_sim_sequences import paper220
 
 from microdex.errors import PlanningError
+from microdex.model import Scene
 from microdex.planning import Plan, plan
 from microdex.sim import simulate_plan
 
@@ -23,6 +24,21 @@ def planned(degrees: float, scene=SCENE) -> Plan:
     task = dataclasses.replace(scene.task, rotation=math.radians(degrees),
                                translation=(100e-6, 0.0))
     return plan(scene, task)
+
+
+def assert_corner_cone_boundary(scene: Scene, need: float) -> None:
+    """A 90° tumble of `scene` is made at 1.01 × the corner's friction need and refused at
+    0.99 × with the rule and the need in its message."""
+    for mu_s, ok in ((0.99 * need, False), (1.01 * need, True)):
+        sub = dataclasses.replace(scene, substrate=dataclasses.replace(scene.substrate,
+                                                                       friction=mu_s))
+        if ok:
+            assert all(c.ok for c in planned(90, sub).checks)
+        else:
+            with pytest.raises(PlanningError) as e:
+                planned(90, sub)
+            assert e.value.rule == "corner friction cone"
+            assert f"{need:.4g}" in str(e.value)
 
 
 @pytest.fixture(scope="module", params=[90, -90, 270, -270])
@@ -119,16 +135,7 @@ def test_tumble_refused_when_the_substrate_friction_is_too_small() -> None:
     end = lean(math.pi / 2, f, 0.1 * f, s - rd * math.pi / 2, s + rd * (math.pi / 2 - th0),
                np.zeros(2))
     assert need == pytest.approx(max(let_go, end), rel=1e-6)
-    for mu_s, ok in ((0.99 * need, False), (1.01 * need, True)):
-        scene = dataclasses.replace(SCENE, substrate=dataclasses.replace(SCENE.substrate,
-                                                                         friction=mu_s))
-        if ok:
-            assert all(c.ok for c in planned(90, scene).checks)
-        else:
-            with pytest.raises(PlanningError) as e:
-                planned(90, scene)
-            assert e.value.rule == "corner friction cone"
-            assert f"{need:.4g}" in str(e.value)
+    assert_corner_cone_boundary(SCENE, need)
 
 
 @pytest.mark.parametrize("degrees", [450, -450])
