@@ -140,7 +140,7 @@ def test_long_rotations_pass_checks(examples_dir, name: str, degrees: float,
     task = dataclasses.replace(scene.task, rotation=math.radians(degrees),
                                translation=(100 * UM, 0.0), release=release)
     p = plan(scene, task)
-    assert all(c.ok for c in p.checks)
+    assert all(c.ok or c.warning for c in p.checks)  # 450 µN: a warning
     assert p.target_pose[2] == pytest.approx(math.radians(degrees))
     assert p.target_pose[0] == pytest.approx(100 * UM)
     steps = math.ceil(abs(degrees) / 90)
@@ -157,7 +157,7 @@ def test_two_turns_slide_every_fibre_down_to_the_same_height(examples_dir, name:
 
     scene = load_scene(examples_dir / f"{name}.toml")
     p = plan(scene, dataclasses.replace(scene.task, rotation=math.radians(degrees)))
-    assert all(c.ok for c in p.checks)
+    assert all(c.ok or c.warning for c in p.checks)
     assert p.target_pose[2] == pytest.approx(math.radians(degrees))
     release = _phase_mask(p, "release")
     contact_y = p.samples.contact_point[release, :, 1]
@@ -260,7 +260,7 @@ def test_cli_odd_quarter_turn_ends_held(examples_dir, tmp_path) -> None:
     p = load_plan(out)
     assert p.phases[-1].name == "translate" and not p.task.release
     assert p.target_pose[2] == pytest.approx(math.radians(-270))
-    assert all(c.ok for c in p.checks)
+    assert all(c.ok or c.warning for c in p.checks)
 
 
 def test_stiffness_used_is_the_beam_formula(paper_220_plan: Plan, paper_220: Scene) -> None:

@@ -36,7 +36,7 @@ def test_quarter_turns_are_planned_by_a_tumble(tumbled: tuple[int, Plan]) -> Non
     for name in TUMBLE_PHASES:
         assert name in names
     assert names.index("corner_down") < names.index("tumble") < names.index("retract")
-    assert all(c.ok for c in p.checks)
+    assert all(c.ok or c.warning for c in p.checks)
     assert {c.rule for c in p.checks} >= {"corner friction cone", "corner normal force",
                                           "tumble friction cone"}
     x0 = SCENE.initial_pose.x
@@ -123,7 +123,7 @@ def test_tumble_refused_when_the_substrate_friction_is_too_small() -> None:
         scene = dataclasses.replace(SCENE, substrate=dataclasses.replace(SCENE.substrate,
                                                                          friction=mu_s))
         if ok:
-            assert all(c.ok for c in planned(90, scene).checks)
+            assert all(c.ok or c.warning for c in planned(90, scene).checks)
         else:
             with pytest.raises(PlanningError) as e:
                 planned(90, scene)
@@ -138,7 +138,7 @@ def test_long_odd_quarter_turns_are_placed_then_tumbled(degrees: int) -> None:
     p = planned(degrees)
     names = [ph.name for ph in p.phases]
     assert names.count("grasp") == 2 and names.index("release") < names.index("tumble")
-    assert all(c.ok for c in p.checks)
+    assert all(c.ok or c.warning for c in p.checks)
     tr = simulate_plan(p, position_tol=1e-6, angle_tol=math.radians(0.1))
     assert tr.outcome.success, tr.outcome
     assert tr.outcome.pose_error is not None

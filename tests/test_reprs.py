@@ -81,7 +81,7 @@ def test_plan_repr_and_html(paper_220_plan: Plan) -> None:
     text = repr(p)
     assert len(text) < 300 and not FLOAT_NOISE.search(text), text
     assert f"{len(p.phases)} phases" in text and f"{len(p.samples.t)} samples" in text
-    assert "rotate 180°" in text and "all checks ok" in text
+    assert "rotate 180°" in text and "warning: grasp force with stage error" in text
     html = p._repr_html_()
     assert len(html) < 20_000
     t = tags(html)

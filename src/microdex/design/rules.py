@@ -82,3 +82,17 @@ def grasp_normal_force_with_errors(pull_off: float, mu: float, stiffness: float,
     `position_error` needs N >= margin F_ad / (2 mu) + k e (1 / (2 mu) + 1 / 2).
     """
     return margin * pull_off / (2 * mu) + stiffness * position_error * (1 / (2 * mu) + 0.5)
+
+
+def stage_relative_error(sigma: float, n_sigma: float = 2.0) -> float:
+    """Relative positioning error of two stages at n_sigma standard deviations: the
+    difference of two independent errors of standard deviation sigma has sqrt(2) sigma."""
+    return n_sigma * math.sqrt(2.0) * sigma
+
+
+def stage_error_margin(stiffness: float, mu: float, position_error: float) -> float:
+    """Friction-cone margin mu N - |T| a two-finger grip needs against a relative base error
+    e, from (2) and (5): e along the edges adds k e / 2 to |T|, e along the squeeze takes
+    k e / 2 from N, so |T| + k e / 2 <= mu (N - k e / 2) needs mu N - |T| >= k e (1 + mu) / 2.
+    """
+    return stiffness * position_error * (1.0 + mu) / 2.0

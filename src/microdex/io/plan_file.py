@@ -44,7 +44,7 @@ class PlanFile:
     contact_point: Array
     force: Array
     phases: tuple[tuple[str, float, float, tuple[int, ...]], ...]
-    checks: tuple[tuple[str, str, float, float, str, bool], ...]
+    checks: tuple[tuple[str, str, float, float, str, bool, bool], ...]
     execution_time_s: float
     execution_time_lower_bound_s: float
     gait: dict[str, Any]
@@ -221,19 +221,20 @@ def _phases(raw: Any, t: Array) -> tuple[tuple[str, float, float, tuple[int, ...
     return tuple(out)
 
 
-def _checks(raw: Any) -> tuple[tuple[str, str, float, float, str, bool], ...]:
+def _checks(raw: Any) -> tuple[tuple[str, str, float, float, str, bool, bool], ...]:
     out = []
     for i, c in enumerate(_list("checks", raw)):
         fld = f"checks[{i}]"
         c = _table(fld, c)
-        upper = c.get("upper", True)
-        if not isinstance(upper, bool):
-            raise InputError(f"{fld}.upper", _short(upper), "must be true or false")
+        upper, warning = c.get("upper", True), c.get("warning", False)
+        for key, flag in (("upper", upper), ("warning", warning)):
+            if not isinstance(flag, bool):
+                raise InputError(f"{fld}.{key}", _short(flag), "must be true or false")
         out.append((_text(f"{fld}.rule", c.get("rule")),
                     _text(f"{fld}.equation", c.get("equation")),
                     _number(f"{fld}.value", c.get("value")),
                     _number(f"{fld}.limit", c.get("limit")),
-                    _text(f"{fld}.unit", c.get("unit", "")), upper))
+                    _text(f"{fld}.unit", c.get("unit", "")), upper, warning))
     return tuple(out)
 
 

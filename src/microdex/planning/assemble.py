@@ -14,6 +14,7 @@ from microdex.mechanics.fibre import scene_fibre_law
 from microdex.model import Scene, Task
 from microdex.planning.budgets import check_plan_size, check_task
 from microdex.planning.checks import Check
+from microdex.planning.margins import stage_error_checks
 from microdex.planning.plan import Phase, Plan, Samples
 from microdex.planning.planner import Sequence, build_sequence, grasp_force
 from microdex.planning.segments import Segment, unit_steps
@@ -44,7 +45,7 @@ def plan(scene: Scene, task: Task | None = None) -> Plan:
                                 for i, seg in enumerate(segments)])
     checks = _checks(scene, task, seq, samples, phases, detaching)
     for c in checks:
-        if not c.ok:
+        if not c.ok and not c.warning:
             raise PlanningError(c.rule, c.equation, c.message())
     gait = {"pickup": list(seq.pickup),
             "regrasps": [{"new": r.new, "replaces": r.replaced, "edge": r.edge,
@@ -184,6 +185,9 @@ def _checks(scene: Scene, task: Task, seq: Sequence, s: Samples, phases: list[Ph
         checks.append(Check("substrate clearance", "", float(corners[held_mask].min())
                             - scene.substrate.level, 0.0, "m", False))
     checks += seq.extra_checks
+    grip_margin = (mu * normal[rot] - np.abs(tangential[rot]))[touching[rot]]
+    checks += stage_error_checks(scene, seq.grasp_force, task.rotation_force,
+                                 grip_margin if rot.any() else None, bool(seq.regrasps))
     if seq.regrasps:
         r_worst = float(cone[rot].max(initial=0.0))
         checks.append(Check("regrasp pull-off disturbance", "(5)", scene.contact.finger_pull_off,

@@ -8,7 +8,11 @@ from typing import Any
 
 @dataclass(frozen=True)
 class Check:
-    """One check along the plan. `upper` limits need value <= limit, else value >= limit."""
+    """One check along the plan. `upper` limits need value <= limit, else value >= limit.
+
+    A `warning` check does not refuse the plan when it fails: the plan is made and the
+    failure is reported (`plan`, `run`, the web page) before anything moves.
+    """
 
     rule: str
     equation: str
@@ -16,6 +20,7 @@ class Check:
     limit: float
     unit: str = ""
     upper: bool = True
+    warning: bool = False
 
     @property
     def ok(self) -> bool:

@@ -87,8 +87,10 @@ class Plan:
 
     def __repr__(self) -> str:
         dx, dy = self.task.translation
-        failed = [c.rule for c in self.checks if not c.ok]
-        checks = "all checks ok" if not failed else "failed: " + ", ".join(failed)
+        failed = [c.rule for c in self.checks if not c.ok and not c.warning]
+        warned = [c.rule for c in self.checks if not c.ok and c.warning]
+        checks = ("failed: " + ", ".join(failed) if failed else
+                  "warning: " + ", ".join(warned) if warned else "all checks ok")
         regrasps = len(self.gait.get("regrasps", []))
         return (f"Plan(rotate {deg(self.task.rotation)}, translate ({dx * 1e6:.4g}, "
                 f"{dy * 1e6:.4g}) µm; {len(self.phases)} phases, "
@@ -107,7 +109,7 @@ class Plan:
             scale, unit = c.display()
             rows.append((c.rule, c.equation, f"{c.value * scale:.4g}{unit}",
                          f"{'≤' if c.upper else '≥'} {c.limit * scale:.4g}{unit}",
-                         "ok" if c.ok else "NO"))
+                         "ok" if c.ok else "WARNING" if c.warning else "NO"))
         checks = html_table(rows, ("rule", "eq.", "value", "limit", ""), caption="Checks")
         pts = self.scene.body.points
         outlines = [(Pose(*map(float, pose)).to_world(pts), OBJECT_COLOUR)

@@ -9,15 +9,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from microdex.design import rules
 from microdex.errors import PlanningError
 from microdex.io.budgets import active
-from microdex.mechanics import stiffness
-from microdex.mechanics.fibre import scene_fibre_law
 from microdex.model import Scene, Task
 from microdex.planning import budgets, gait
 from microdex.planning.checks import Check
 from microdex.planning.grasp import grasp_direction, landing_contact
+from microdex.planning.margins import demanded_grasp_force
 from microdex.planning.moves import (
     ANGLE_STEP,
     STEP,
@@ -446,21 +444,10 @@ def _at_rest(state: State, n: int) -> tuple[Array, Array, Array, Array]:
 def grasp_force(scene: Scene, task: Task) -> float:
     """The task's normal grasp force, or "auto": (2) with `grasp_margin`, plus what two
     standard deviations of the two stages' relative positioning error (sqrt(2) sigma)
-    demand, with the selected fibre law's secant stiffness F / |d| at that force (k for the
-    linear law; the force is then a fixed point, found by iteration)."""
+    demand (margins.demanded_grasp_force)."""
     if task.grasp_force is not None:
         return task.grasp_force
-    error = 2 * math.sqrt(2) * scene.stages.sigma
-    law = scene_fibre_law(scene)
-    k = stiffness(scene.finger)
-    n = 0.0
-    for _ in range(50):  # the secant stiffness varies slowly with the force: converges fast
-        prev, n = n, rules.grasp_normal_force_with_errors(
-            scene.substrate_pull_off(), scene.contact.friction, k, error, task.grasp_margin)
-        if law.kind == "linear" or abs(n - prev) <= 1e-12 * n:
-            break
-        k = n / float(law.bending(n))
-    return n
+    return demanded_grasp_force(scene, task.grasp_margin)
 
 
 def build_sequence(scene: Scene, task: Task) -> Sequence:

@@ -85,6 +85,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
              stream_rate: int | None = None) -> None:
     """The work of `run`, under its signal handling."""
     from microdex.io.plan_file import is_full_plan, read_plan_document
+    from microdex.planning.margins import margin_warnings
     from microdex.station.clock import ManualClock
     from microdex.station.executor import ExecutionFault, Executor
     from microdex.station.station import station_from_url
@@ -97,6 +98,8 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             raise InputError("--stream-rate", stream_rate, f"must be 1 to {MAX_RATE} Hz")
         doc = read_plan_document(plan_path)  # read once: checked here, replayed by the twin
         t, base = _plan_arrays(doc)
+        for warning in margin_warnings(doc):  # before anything connects or moves
+            typer.echo(f"warning: {warning}", err=True)
         cal = None
         if calibration is not None:
             from microdex.calibration import load_calibration

@@ -89,7 +89,8 @@ def plan_tables(plan: Plan) -> list[Printable]:
     for c in plan.checks:
         scale, unit = c.display()
         rel = "≤" if c.upper else "≥"
-        verdict = "[green]ok[/]" if c.ok else "[red]NO[/]"
+        verdict = ("[green]ok[/]" if c.ok else "[yellow]WARNING[/]" if c.warning
+                   else "[red]NO[/]")
         checks.add_row(c.rule, c.equation, f"{c.value * scale:.4g}{unit}",
                        f"{rel} {c.limit * scale:.4g}{unit}", verdict)
     t0, t1 = plan.manipulation_span()
@@ -103,5 +104,7 @@ def plan_tables(plan: Plan) -> list[Printable]:
         f"execution time {plan.execution_time_s:.2f} s (lower bound from the stage limits "
         f"{plan.execution_time_lower_bound_s:.2f} s); grasp to place {t1 - t0:.2f} s",
         f"manipulation range (x×y): {ranges}",
+        *(f"WARNING {c.rule} {c.equation}: {c.message()}" for c in plan.checks
+          if c.warning and not c.ok),
     )
     return [Printable(phases), Printable(checks, notes)]

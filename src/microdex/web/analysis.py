@@ -114,7 +114,7 @@ def plan_view(p: Plan) -> PlanView:
 def check_out(c: Any) -> CheckOut:
     scale, unit = c.display()
     return CheckOut(rule=c.rule, equation=c.equation, value=c.value, limit=c.limit,
-                    unit=c.unit, upper=c.upper, ok=c.ok,
+                    unit=c.unit, upper=c.upper, ok=c.ok, warning=c.warning,
                     display_value=f"{c.value * scale:.4g}{unit}",
                     display_limit=f"{c.limit * scale:.4g}{unit}")
 

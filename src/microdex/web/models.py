@@ -87,6 +87,7 @@ class CheckOut(BaseModel):
     unit: str
     upper: bool
     ok: bool
+    warning: bool  # a failed warning check leaves the plan made, and is shown as a warning
     display_value: str
     display_limit: str
 

@@ -227,7 +227,14 @@ async function runPlan() {
     p.phases.map((ph) => [ph.name, fmt(ph.t_start), fmt(ph.t_end), ph.fingers.join(", ") || "–"]));
   fillTable($("plan-checks"), ["check", "eq.", "value", "limit", ""],
     p.checks.map((c) => [c.rule, c.equation, c.display_value, (c.upper ? "≤ " : "≥ ") + c.display_limit,
-      c.ok ? "ok" : "FAILED"]), (i) => (p.checks[i].ok ? "ok" : "bad"));
+      c.ok ? "ok" : c.warning ? "WARNING" : "FAILED"]),
+    (i) => (p.checks[i].ok ? "ok" : p.checks[i].warning ? "warn" : "bad"));
+  const warned = p.checks.filter((c) => c.warning && !c.ok);
+  if (warned.length) {
+    $("plan-status").className = "outcome warn";
+    $("plan-status").textContent += " — WARNING: " + warned.map((c) =>
+      `${c.rule} ${c.equation}: ${c.display_value} ${c.upper ? ">" : "<"} ${c.display_limit}`).join("; ");
+  }
   const dl = $("plan-download");
   dl.href = withToken("/api/plans/" + p.id); dl.hidden = false;
   dl.setAttribute("download", `plan-${p.id}.json`);
