@@ -248,7 +248,9 @@ def test_plan(client: TestClient, scene: dict[str, Any]) -> None:
     p = client.post("/api/plan", json={"scene": scene}).json()
     names = [ph["name"] for ph in p["phases"]]
     assert names[:3] == ["approach", "grasp", "lift"] and names.count("rotate") == 2
-    assert all(c["ok"] for c in p["checks"])
+    # the paper's 450 µN is below what the stages' relative error demands: a warning only
+    assert [c["rule"] for c in p["checks"] if not c["ok"]] == ["grasp force with stage error"]
+    assert all(c["warning"] for c in p["checks"] if not c["ok"])
     v = p["view"]
     n = len(v["t"])
     assert 100 < n <= 700 and len(v["base_um"]) == len(v["tip_um"]) == len(v["pose"]) == n

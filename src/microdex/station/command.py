@@ -98,8 +98,6 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             raise InputError("--stream-rate", stream_rate, f"must be 1 to {MAX_RATE} Hz")
         doc = read_plan_document(plan_path)  # read once: checked here, replayed by the twin
         t, base = _plan_arrays(doc)
-        for warning in margin_warnings(doc):  # before anything connects or moves
-            typer.echo(f"warning: {warning}", err=True)
         cal = None
         if calibration is not None:
             from microdex.calibration import load_calibration
@@ -123,6 +121,8 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             _fail(signals, e, 2)
         if dry_run:
             signals.check()
+            for warning in margin_warnings(doc):  # the plan's own warning checks
+                typer.echo(f"warning: {warning}", err=True)
             typer.echo(f"plan valid for {station}: {traj.t.size} samples over "
                        f"{traj.duration:.3f} s")
             return
