@@ -105,6 +105,9 @@ def test_plan_and_simulate_paper_220(page: Any, shots: Path) -> None:
     assert "all limits satisfied" in page.inner_text("#design-status")
     plan_paper_220(page)
     assert page.locator("#plan-checks tr.bad").count() == 0
+    # 450 µN is below what the stages' relative error demands: shown, the plan still made
+    assert page.locator("#plan-checks tr.warn").count() == 1
+    assert "WARNING: grasp force with stage error (2)" in page.inner_text("#plan-status")
     page.wait_for_selector("#base-plot .scatterlayer .trace >> nth=5", timeout=20_000)
     n = int(page.get_attribute("#plan-slider", "max"))
     page.fill("#plan-slider", str(n // 2))
