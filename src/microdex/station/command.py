@@ -85,6 +85,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
              stream: bool = False, stream_rate: int | None = None) -> None:
     """The work of `run`, under its signal handling."""
     from microdex.io.plan_file import is_full_plan, read_plan_document
+    from microdex.planning.margins import margin_warnings
     from microdex.station.clock import ManualClock
     from microdex.station.executor import ExecutionFault, Executor
     from microdex.station.station import station_from_url
@@ -122,6 +123,8 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             _fail(signals, e, 2)
         if dry_run:
             signals.check()
+            for warning in margin_warnings(doc):  # the plan's own warning checks
+                typer.echo(f"warning: {warning}", err=True)
             typer.echo(f"plan valid for {station}: {traj.t.size} samples over "
                        f"{traj.duration:.3f} s")
             return
