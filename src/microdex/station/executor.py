@@ -25,7 +25,13 @@ import numpy as np
 from microdex.station.clock import ManualClock
 from microdex.station.errors import MotionFault, StationError
 from microdex.station.interfaces import Reading, Stage
-from microdex.station.results import AxisTracking, ExecutionFault, ExecutionResult, StopRecord
+from microdex.station.results import (
+    AxisTracking,
+    ExecutionFault,
+    ExecutionResult,
+    StopRecord,
+    final_fields,
+)
 from microdex.station.runlog import RunLog, describe_calibration, versions
 from microdex.station.signals import describe_fault, shielded, signal_name
 from microdex.station.station import Station
@@ -473,17 +479,11 @@ class Executor:
                 result.extras["held_s"] = held
                 result.extras["p99_period"] = (float(np.percentile(intervals, 99)) if intervals
                                                else 0.0)
-                log.write("final", sync=True, t=clock.now(), status=result.status, error=fault,
-                          ticks=result.ticks,
-                          tracking={a.axis: {"rms_m": a.rms, "max_m": a.max}
-                                    for a in result.tracking},
+                log.write("final", sync=True, t=clock.now(), error=fault, ticks=result.ticks,
                           achieved_period_s=result.achieved_period,
                           max_period_s=result.max_period, late_ticks=late_ticks, held_s=held,
-                          stop=None if stop is None else {"reason": stop.reason,
-                                                          "fault_time": stop.fault_time,
-                                                          "latency_s": stop.latency,
-                                                          "real_latency_s": stop.real_latency},
-                          signals=[] if signals is None else signals.names())
+                          **final_fields(result, stop,
+                                         [] if signals is None else signals.names()))
                 if escaped is not None:
                     raise escaped
                 if fault is not None:  # inside the shield: a held signal is this fault's

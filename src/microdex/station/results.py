@@ -59,6 +59,18 @@ class ExecutionResult:
         return "\n".join(lines)
 
 
+def final_fields(result: ExecutionResult, stop: StopRecord | None, signal_names: list[str]
+                 ) -> dict[str, Any]:
+    """The fields of the run log's final record that every executor mode writes."""
+    return {"status": result.status,
+            "tracking": {a.axis: {"rms_m": a.rms, "max_m": a.max} for a in result.tracking},
+            "stop": None if stop is None else {"reason": stop.reason,
+                                               "fault_time": stop.fault_time,
+                                               "latency_s": stop.latency,
+                                               "real_latency_s": stop.real_latency},
+            "signals": signal_names}
+
+
 class ExecutionFault(StationError):
     """A run ended by a fault, after every axis was stopped; `result` says how far it got."""
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from microdex.station.errors import MotionFault, StationError
 from microdex.station.interfaces import Reading
-from microdex.station.results import ExecutionFault, ExecutionResult
+from microdex.station.results import ExecutionFault, ExecutionResult, final_fields
 from microdex.station.signals import describe_fault, shielded, signal_name
 from microdex.station.trajectory import ActuatorTrajectory
 
@@ -173,14 +173,8 @@ def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> Execution
                           failures=failures)
         result = ex._result(traj, errors, intervals, polls, clock.now() - c_start, fault, stop)
         result.extras.update(stream_rate_hz=rate, frames=n, frames_sent=sent)
-        log.write("final", sync=True, t=clock.now(), status=result.status, error=fault,
-                  ticks=polls, frames_sent=sent,
-                  tracking={a.axis: {"rms_m": a.rms, "max_m": a.max} for a in result.tracking},
-                  stop=None if stop is None else {"reason": stop.reason,
-                                                  "fault_time": stop.fault_time,
-                                                  "latency_s": stop.latency,
-                                                  "real_latency_s": stop.real_latency},
-                  signals=[] if signals is None else signals.names())
+        log.write("final", sync=True, t=clock.now(), error=fault, ticks=polls, frames_sent=sent,
+                  **final_fields(result, stop, [] if signals is None else signals.names()))
         if escaped is not None:
             raise escaped
         if fault is not None:
