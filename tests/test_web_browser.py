@@ -61,14 +61,21 @@ def shots(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
             shutil.copy(p, Path(target) / p.name)
 
 
-@pytest.fixture
-def page(browser: Any, server: str) -> Iterator[Any]:
+def open_page(browser: Any, url: str) -> tuple[Any, Any, list[str]]:
+    """A fresh browser context on the page at `url`, once it is ready; (context, page, the
+    page's script errors as they come)."""
     ctx = browser.new_context(viewport={"width": 1280, "height": 900})
     pg = ctx.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
-    pg.goto(server)
+    pg.goto(url)
     pg.wait_for_selector("body[data-ready='1']", timeout=15_000)
+    return ctx, pg, errors
+
+
+@pytest.fixture
+def page(browser: Any, server: str) -> Iterator[Any]:
+    ctx, pg, errors = open_page(browser, server)
     yield pg
     ctx.close()
     assert not errors, errors
@@ -419,12 +426,7 @@ def stalling(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, li
 def test_station_log_shows_schedule_holds_in_words(browser: Any,
                                                    stalling: tuple[str, list[Any]]) -> None:
     url, clocks = stalling
-    ctx = browser.new_context(viewport={"width": 1280, "height": 900})
-    page = ctx.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(url)
-    page.wait_for_selector("body[data-ready='1']", timeout=15_000)
+    ctx, page, errors = open_page(browser, url)
     plan_paper_220(page)
     tab(page, "station")
     page.click("#st-connect")
