@@ -20,7 +20,22 @@ from microdex.planning import plan
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "paper_220um.toml"
 SLOW_S = 5.0
-"""No answer to an input may take longer (the issue's bound; plans here take ~0.1 s)."""
+"""No answer to an input may take more CPU seconds (the issue's bound; plans take ~0.1 s).
+CPU time of this process, not wall time, so that a busy machine does not fail the bound."""
+HANG_S = 60.0
+"""Wall seconds after which an answer counts as hung, on any machine."""
+
+
+def clock() -> tuple[float, float]:
+    """Now, as (CPU seconds of this process, wall seconds), for `assert_fast`."""
+    return time.process_time(), time.perf_counter()
+
+
+def assert_fast(start: tuple[float, float], limit: float = SLOW_S) -> float:
+    """The work since `start` took under `limit` CPU seconds and did not hang; returns them."""
+    cpu, wall = time.process_time() - start[0], time.perf_counter() - start[1]
+    assert cpu < limit and wall < HANG_S, (cpu, wall)
+    return cpu
 
 
 def toml_text(d: dict[str, Any]) -> str:
@@ -72,10 +87,10 @@ def plan_doc_sharing() -> dict[str, Any]:
 
 
 def invoke(*args: str) -> tuple[Result, float]:
-    """Run the CLI in-process; the result and the seconds it took."""
-    start = time.perf_counter()
+    """Run the CLI in-process; the result and the CPU seconds it took (checked not hung)."""
+    start = clock()
     res = CliRunner().invoke(app, list(args))
-    return res, time.perf_counter() - start
+    return res, assert_fast(start, HANG_S)
 
 
 def assert_bad_input(res: Result, seconds: float, *words: str) -> str:

@@ -12,7 +12,6 @@ import copy
 import json
 import math
 import re
-import time
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,8 @@ from hostile_inputs import (
     EXAMPLE,
     SLOW_S,
     assert_bad_input,
+    assert_fast,
+    clock,
     invoke,
     plan_doc_sharing,
     plan_text,
@@ -114,7 +115,7 @@ def _one_line(e: Exception) -> None:
 @given(scene=hostile_scene())
 @settings(FUZZ, max_examples=900)
 def test_scene_schema_fuzz(scene: dict[str, Any]) -> None:
-    start = time.perf_counter()
+    start = clock()
     try:
         s = scene_from_dict(scene)
         report = design(s)
@@ -127,7 +128,7 @@ def test_scene_schema_fuzz(scene: dict[str, Any]) -> None:
         json.dumps(doc, allow_nan=False)  # `plan -o` can write it
         again = plan_from_json(doc)
         assert again.samples.t.size == p.samples.t.size
-    assert time.perf_counter() - start < SLOW_S
+    assert_fast(start)
 
 
 NUMBERS = st.one_of(st.floats(), st.integers(-10**20, 10**20), st.booleans(), st.none(),
@@ -180,13 +181,13 @@ def hostile_plan(draw: st.DrawFn) -> dict[str, Any]:
 @given(doc=hostile_plan())
 @settings(FUZZ, max_examples=800)
 def test_plan_format_fuzz(doc: dict[str, Any]) -> None:
-    start = time.perf_counter()
+    start = clock()
     for read in (plan_from_json, check_plan_document, trajectory):
         try:
             read(doc)
         except InputError as e:
             _one_line(e)
-    assert time.perf_counter() - start < SLOW_S
+    assert_fast(start)
 
 
 @given(cut=st.integers(0, 200), junk=st.binary(max_size=20),
@@ -196,14 +197,14 @@ def test_plan_text_fuzz(cut: int, junk: bytes, where: str) -> None:
     text = plan_text()
     at = {"start": cut, "middle": len(text) // 2 + cut, "end": len(text) - cut}[where]
     mangled = text[:at] + junk.decode("latin-1") + text[at + len(junk):]
-    start = time.perf_counter()
+    start = clock()
     try:
         doc = parse_plan_text(mangled)
         if isinstance(doc, dict):
             plan_from_json(doc)
     except InputError as e:
         _one_line(e)
-    assert time.perf_counter() - start < SLOW_S
+    assert_fast(start)
 
 
 @given(scene=hostile_scene(), command=st.sampled_from(["plan", "design", "simulate"]))

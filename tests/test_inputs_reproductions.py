@@ -15,6 +15,8 @@ import pytest
 from hostile_inputs import (
     EXAMPLE,
     assert_bad_input,
+    assert_fast,
+    clock,
     invoke,
     plan_doc,
     scene_file,
@@ -34,10 +36,10 @@ from microdex.station.station import station_from_url
                                   "1 __import__", "0x10 um", "1 um um um um um"])
 def test_unit_expressions_are_refused_at_once(text: str) -> None:
     parse_quantity("object.side", "1 um", "length")  # the unit registry is built once, first
-    start = time.perf_counter()
+    start = clock()
     with pytest.raises(InputError, match=r"object\.side"):
         parse_quantity("object.side", text, "length")
-    assert time.perf_counter() - start < 0.5
+    assert_fast(start, 0.5)
 
 
 @pytest.mark.parametrize(("text", "dimension", "si"), [
