@@ -11,8 +11,8 @@ from bench_plan import median_ms
 from typer.testing import CliRunner
 
 from microdex.cli import app
-from microdex.io import load_scene
-from microdex.planning import load_plan, plan
+from microdex.io import load_plan, load_scene
+from microdex.planning import plan
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "paper_220um.toml"
 SCENE_CHANGES = {

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from microdex.calibration import SyntheticRig, load_calibration, record_folder
+from microdex.calibration import SyntheticRig
 from microdex.cli import app
+from microdex.io import load_calibration, record_folder
 
 runner = CliRunner()
 

@@ -6,15 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from microdex.calibration import (
-    SyntheticRig,
-    calibration_to_dict,
-    fit_homography,
-    load_calibration,
-    save_calibration,
-)
+from microdex.calibration import SyntheticRig, fit_homography
 from microdex.calibration.frames import Calibration, FingerCalibration
 from microdex.errors import InputError
+from microdex.io import calibration_to_dict, load_calibration, save_calibration
 
 
 @pytest.fixture(scope="module")

@@ -20,9 +20,9 @@ from microdex.calibration import (
 )
 from microdex.calibration.axis_gain import axis_speed_gain
 from microdex.cli import app
+from microdex.io.runlog import read_log
 from microdex.station import ManualClock, TrajectoryError, station_from_url
 from microdex.station.executor import Executor
-from microdex.station.runlog import read_log
 from microdex.vision.camera_model import homogeneous_apply
 
 runner = CliRunner()

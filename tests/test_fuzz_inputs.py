@@ -31,10 +31,10 @@ from hypothesis import strategies as st
 
 from microdex.design import design
 from microdex.errors import InputError, MicrodexError
-from microdex.io import load_scene, scene_from_dict, scene_to_dict
+from microdex.io import load_scene, plan_from_json, scene_from_dict, scene_to_dict
 from microdex.io.plan_file import check_plan_document, parse_plan_text, trajectory
 from microdex.io.scene_file import SCHEMA
-from microdex.planning import plan, plan_from_json
+from microdex.planning import plan
 
 FUZZ = settings(derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,

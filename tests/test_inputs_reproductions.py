@@ -20,10 +20,10 @@ from hostile_inputs import (
     scene_file,
 )
 
+from microdex.budgets import Budgets, parse_budgets
 from microdex.errors import InputError
-from microdex.io.budgets import Budgets, parse_budgets
+from microdex.io import load_plan
 from microdex.io.units import parse_quantity
-from microdex.planning import load_plan
 from microdex.station.station import station_from_url
 
 # -- unit strings: our grammar, no expression evaluation -----------------------------------

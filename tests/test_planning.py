@@ -10,9 +10,10 @@ from typer.testing import CliRunner
 
 from microdex.cli import app
 from microdex.errors import InputError, PlanningError
+from microdex.io import load_plan
 from microdex.mechanics import polygons_overlap, stiffness
 from microdex.model import Scene
-from microdex.planning import Plan, load_plan, plan
+from microdex.planning import Plan, plan
 from microdex.planning.supports import support_template
 
 UM, UN = 1e-6, 1e-6

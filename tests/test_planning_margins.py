@@ -13,8 +13,9 @@ from typer.testing import CliRunner
 
 from microdex.cli import app
 from microdex.errors import InputError
+from microdex.io import load_plan
 from microdex.model import Scene
-from microdex.planning import Plan, load_plan, plan
+from microdex.planning import Plan, plan
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "paper_220um.toml"
 WARNED = "grasp force with stage error"

@@ -12,7 +12,8 @@ import pytest
 from test_sim_sequences import PaperRun, paper220, paper_sequence
 
 from microdex.errors import InputError
-from microdex.sim import Perturbation, Trace, load_trace, simulate, simulate_bases
+from microdex.io import load_trace
+from microdex.sim import Perturbation, Trace, simulate, simulate_bases
 
 SCENE = paper220()
 

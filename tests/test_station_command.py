@@ -125,7 +125,9 @@ def test_calibration_file_used_and_logged(plan: Path, tmp_path: Path) -> None:
     h = np.asarray(cam.work_to_image_matrix, dtype=float)  # actuator frame = work frame
     cal = calibration.Calibration(cam, tuple(calibration.FingerCalibration(h) for _ in range(3)),
                                   date="2026-01-01T00:00:00Z")
-    path = calibration.save_calibration(cal, tmp_path / "cal.json")
+    from microdex.io import save_calibration
+
+    path = save_calibration(cal, tmp_path / "cal.json")
     code, _, err = invoke(str(plan), "--calibration", str(path), "--log", str(tmp_path / "r.jsonl"))
     assert code == 0, err
     logged = next(r for r in read_log(tmp_path / "r.jsonl") if r["type"] == "calibration")

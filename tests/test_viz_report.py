@@ -8,9 +8,10 @@ from pathlib import Path
 import pytest
 
 from microdex.design import design
+from microdex.io import load_plan, load_trace
 from microdex.model import Scene
-from microdex.planning import Plan, load_plan
-from microdex.sim import Perturbation, Trace, load_trace, simulate
+from microdex.planning import Plan
+from microdex.sim import Perturbation, Trace, simulate
 from microdex.viz import fig11_measures, run_summary, write_report
 from microdex.viz import report as report_module
 

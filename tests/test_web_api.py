@@ -16,8 +16,7 @@ with warnings.catch_warnings():  # starlette's TestClient prefers httpx2; httpx 
     from fastapi.testclient import TestClient
 
 from microdex.errors import InputError, MicrodexError, PlanningError
-from microdex.io import load_scene, scene_from_dict
-from microdex.planning import plan_from_json
+from microdex.io import load_scene, plan_from_json, scene_from_dict
 from microdex.web import create_app
 from microdex.web.state import Budgets
 from microdex.web.toml_text import campaign_from_toml, table_toml

@@ -17,7 +17,7 @@ from typing import Any
 import httpx
 import pytest
 
-from microdex.station.runlog import read_log
+from microdex.io.runlog import read_log
 from microdex.web.server import free_port
 
 PAGE = {"X-Microdex": "1"}

@@ -257,7 +257,7 @@ def test_run_progress_is_the_plan_time_reached(tmp_path: Path) -> None:
     # time of the latest command, not the clock
     from types import SimpleNamespace
 
-    from microdex.station.runlog import RunLog
+    from microdex.io.runlog import RunLog
     from microdex.web.station_session import RunJob
 
     log = RunLog(tmp_path / "run.jsonl")

@@ -16,10 +16,10 @@ if TYPE_CHECKING:
     from microdex import campaign
     from microdex.design import DesignReport, design
     from microdex.errors import InputError, MicrodexError, PlanningError
-    from microdex.io import load_scene
+    from microdex.io import load_plan, load_scene, load_trace
     from microdex.model import Body, Finger, Pose, Scene
-    from microdex.planning import Plan, load_plan, plan
-    from microdex.sim import Perturbation, Trace, load_trace, simulate
+    from microdex.planning import Plan, plan
+    from microdex.sim import Perturbation, Trace, simulate
 
 __version__ = "0.1.0"
 
@@ -36,9 +36,9 @@ _WHERE = {
     "Scene": "microdex.model",
     "Trace": "microdex.sim",
     "campaign": "",
-    "load_plan": "microdex.planning",
+    "load_plan": "microdex.io",
     "load_scene": "microdex.io",
-    "load_trace": "microdex.sim",
+    "load_trace": "microdex.io",
     "plan": "microdex.planning",
     "simulate": "microdex.sim",
 }

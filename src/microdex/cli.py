@@ -43,7 +43,7 @@ _VERSION = typer.Option(False, "--version", callback=_print_version, is_eager=Tr
 @app.callback()
 def main(ctx: typer.Context, budget: list[str] = _BUDGET, version: bool = _VERSION) -> None:
     """Dexterous in-hand micro-manipulation with compliant fingers."""
-    from microdex.io.budgets import parse_budgets, using
+    from microdex.budgets import parse_budgets, using
 
     with one_line_errors():
         budgets = parse_budgets(budget)
@@ -188,8 +188,8 @@ def simulate_command(
 
 def load_plan_or_scene(source: str) -> Any:
     """A plan file as it is, or a scene file planned with its own task."""
-    from microdex.io import load_scene
-    from microdex.planning import load_plan, plan
+    from microdex.io import load_plan, load_scene
+    from microdex.planning import plan
 
     if source.endswith(".json"):
         return load_plan(source)

@@ -1,4 +1,5 @@
-"""Calibration of the station: homographies (18)–(19), frames, grid procedure, files.
+"""Calibration of the station: homographies (18)–(19), frames, grid procedure (its files:
+`microdex.io.calib_file` and `microdex.io.calib_replay`).
 
 Names are imported on first use (PEP 562), so that `microdex calibrate --help` and the CLI
 start without loading OpenCV and SciPy.
@@ -10,13 +11,6 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from microdex.calibration.calib_file import (
-        calibration_from_dict,
-        calibration_to_dict,
-        camera_from_dict,
-        load_calibration,
-        save_calibration,
-    )
     from microdex.calibration.error_model import (
         MappingErrorStats,
         estimated_calibration,
@@ -47,7 +41,6 @@ if TYPE_CHECKING:
         observe_grid,
         select_moving_tip,
     )
-    from microdex.calibration.replay import calibrate_from_folder, image_name, record_folder
     from microdex.calibration.synthetic_rig import (
         SyntheticRig,
         Workspace,
@@ -68,26 +61,18 @@ _WHERE = {
     "apply_homography": "microdex.calibration.homography",
     "apply_inverse_homography": "microdex.calibration.homography",
     "base_offsets": "microdex.calibration.frames",
-    "calibrate_from_folder": "microdex.calibration.replay",
     "calibrate_station": "microdex.calibration.procedure",
-    "calibration_from_dict": "microdex.calibration.calib_file",
-    "calibration_to_dict": "microdex.calibration.calib_file",
-    "camera_from_dict": "microdex.calibration.calib_file",
     "default_mappings": "microdex.calibration.synthetic_rig",
     "dlt": "microdex.calibration.homography",
     "estimated_calibration": "microdex.calibration.error_model",
     "fit_finger": "microdex.calibration.procedure",
     "fit_homography": "microdex.calibration.homography",
-    "image_name": "microdex.calibration.replay",
     "invert_homography": "microdex.calibration.homography",
-    "load_calibration": "microdex.calibration.calib_file",
     "mapping_error": "microdex.calibration.frames",
     "mapping_error_stats": "microdex.calibration.error_model",
     "observe_grid": "microdex.calibration.procedure",
     "reached_positions": "microdex.calibration.frames",
-    "record_folder": "microdex.calibration.replay",
     "reprojection_residuals": "microdex.calibration.homography",
-    "save_calibration": "microdex.calibration.calib_file",
     "select_moving_tip": "microdex.calibration.procedure",
     "stage_mapping": "microdex.calibration.synthetic_rig",
 }
@@ -105,26 +90,18 @@ __all__ = [
     "apply_homography",
     "apply_inverse_homography",
     "base_offsets",
-    "calibrate_from_folder",
     "calibrate_station",
-    "calibration_from_dict",
-    "calibration_to_dict",
-    "camera_from_dict",
     "default_mappings",
     "dlt",
     "estimated_calibration",
     "fit_finger",
     "fit_homography",
-    "image_name",
     "invert_homography",
-    "load_calibration",
     "mapping_error",
     "mapping_error_stats",
     "observe_grid",
     "reached_positions",
-    "record_folder",
     "reprojection_residuals",
-    "save_calibration",
     "select_moving_tip",
     "stage_mapping",
 ]

@@ -49,12 +49,12 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
     """The command's work, raising MicrodexError on bad input (imports kept lazy: fast CLI)."""
     import numpy as np
 
-    from microdex.calibration.calib_file import load_calibration, save_calibration
     from microdex.calibration.frames import mapping_error
     from microdex.calibration.procedure import calibrate_station
-    from microdex.calibration.replay import calibrate_from_folder
     from microdex.calibration.synthetic_rig import SyntheticRig, Workspace
     from microdex.io import parse_quantity
+    from microdex.io.calib_file import load_calibration, save_calibration
+    from microdex.io.calib_replay import calibrate_from_folder
 
     if check is not None:
         cal = load_calibration(check)

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from microdex.budgets import active
 from microdex.errors import InputError
-from microdex.io.budgets import active
 from microdex.io.scene_file import scene_from_dict
 from microdex.io.text_input import check_nesting, read_text
 from microdex.model import Scene

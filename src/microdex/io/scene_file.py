@@ -8,8 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from microdex.budgets import active
 from microdex.errors import InputError, shown
-from microdex.io.budgets import active
 from microdex.io.text_input import check_nesting, read_text
 from microdex.io.units import format_si, parse_number, parse_quantity
 from microdex.model import (

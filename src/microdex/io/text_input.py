@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from microdex.budgets import active
 from microdex.errors import InputError
-from microdex.io.budgets import active
 
 _STRINGS = {
     # strings and comments, whose brackets do not nest

@@ -14,6 +14,7 @@ from functools import lru_cache
 
 import pint
 
+from microdex.budgets import PLAUSIBLE
 from microdex.errors import InputError
 
 # dimension name -> (pint dimensionality, example shown in errors)
@@ -27,17 +28,6 @@ DIMENSIONS: dict[str, tuple[str, str]] = {
     "time": ("[time]", "1 s"),
 }
 
-# dimension -> (least, greatest) magnitude in SI of a non-zero value: beyond these a value is
-# a typo or an attack, and the arithmetic downstream would under- or overflow
-PLAUSIBLE: dict[str, tuple[float, float]] = {
-    "length": (1e-12, 10.0),
-    "force": (1e-15, 1e6),
-    "pressure": (1e-6, 1e15),
-    "angle": (1e-12, 1e4),
-    "velocity": (1e-12, 10.0),
-    "acceleration": (1e-12, 1e4),
-    "time": (1e-9, 1e7),
-}
 
 MAX_TEXT = 100
 """Longest quantity string accepted (characters)."""

@@ -1,18 +1,18 @@
-"""Finger base trajectories: grasp, lift, rotation with finger gaiting, place, release."""
+"""Finger base trajectories: grasp, lift, rotation with finger gaiting, place, release.
+
+Plan files are read and written by `microdex.io` (`load_plan`, `save_plan`)."""
 
 from microdex.planning.assemble import plan
 from microdex.planning.checks import Check
 from microdex.planning.grasp import rolled_contacts, two_finger_bases
-from microdex.planning.plan import Phase, Plan, Samples, load_plan, plan_from_json
+from microdex.planning.plan import Phase, Plan, Samples
 
 __all__ = [
     "Check",
     "Phase",
     "Plan",
     "Samples",
-    "load_plan",
     "plan",
-    "plan_from_json",
     "rolled_contacts",
     "two_finger_bases",
 ]

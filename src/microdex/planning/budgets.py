@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from microdex.io.budgets import active
+from microdex.budgets import active
 from microdex.mechanics import stiffness
 from microdex.model import Scene, Task
 from microdex.planning.moves import ANGLE_STEP, STEP

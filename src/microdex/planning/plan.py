@@ -1,8 +1,9 @@
-"""The Plan: timed finger-base trajectories with the intended state, phases and checks."""
+"""The Plan: timed finger-base trajectories with the intended state, phases and checks.
+
+Plain data: its file is written and read by `microdex.io.plans`."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -10,16 +11,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from microdex.atomic import write_json_atomic
-from microdex.errors import InputError
-from microdex.io.plan_file import (
-    PLAN_FORMAT,
-    PLAN_VERSION,
-    PlanFile,
-    check_plan_document,
-    load_plan_file,
-)
-from microdex.io.scene_file import scene_to_dict
 from microdex.model import Pose, Scene, Task
 from microdex.planning.checks import Check
 from microdex.reprs import FINGER_COLOURS, OBJECT_COLOUR, deg, html_block, html_table, svg_figure
@@ -118,60 +109,13 @@ class Plan:
         return html_block(phases, checks, svg_figure(outlines, bases))
 
     def to_json(self) -> dict[str, Any]:
-        """The versioned plan file as a JSON-ready mapping."""
-        scene_dict = scene_to_dict(self.scene)
-        contact = [[None if math.isnan(c[0]) else [float(c[0]), float(c[1])] for c in row]
-                   for row in self.samples.contact_point]
-        return {
-            "format": PLAN_FORMAT,
-            "version": PLAN_VERSION,
-            "scene": scene_dict,
-            "task": scene_to_dict(_with_task(self.scene, self.task))["task"],
-            "phases": [{"name": p.name, "t_start": p.t_start, "t_end": p.t_end,
-                        "fingers": list(p.fingers)} for p in self.phases],
-            "samples": {
-                "t": self.samples.t.tolist(),
-                "base": self.samples.base.tolist(),
-                "object_pose": self.samples.object_pose.tolist(),
-                "contact_point": contact,
-                "force": self.samples.force.tolist(),
-            },
-            "execution_time_s": self.execution_time_s,
-            "execution_time_lower_bound_s": self.execution_time_lower_bound_s,
-            "manipulation_range": self.ranges(),
-            "manipulation_time_s": float(np.subtract(*self.manipulation_span()[::-1])),
-            "gait": self.gait,
-            "checks": [c.to_json() for c in self.checks],
-        }
+        """The versioned plan file as a JSON-ready mapping (`microdex.io.plans.plan_to_json`)."""
+        from microdex.io.plans import plan_to_json
+
+        return plan_to_json(self)
 
     def save(self, path: str | Path) -> Path:
-        """Write the plan file atomically (complete or not at all)."""
-        return write_json_atomic(path, self.to_json())
+        """Write the plan file atomically (`microdex.io.plans.save_plan`)."""
+        from microdex.io.plans import save_plan
 
-
-def _with_task(scene: Scene, task: Task) -> Scene:
-    from dataclasses import replace
-
-    return replace(scene, task=task)
-
-
-def load_plan(path: str | Path) -> Plan:
-    """Read a plan file written by `Plan.save`, checked completely (io.plan_file); a
-    malformed file is an InputError naming the field, the value and the rule."""
-    return _from_file(load_plan_file(path))
-
-
-def plan_from_json(d: Any) -> Plan:
-    """Rebuild a Plan from its JSON mapping, checking every field as `load_plan` does."""
-    if not isinstance(d, dict) or d.get("format") != PLAN_FORMAT:
-        got = d.get("format") if isinstance(d, dict) else type(d).__name__
-        raise InputError("plan.format", got, f"must be '{PLAN_FORMAT}'")
-    return _from_file(check_plan_document(d))
-
-
-def _from_file(f: PlanFile) -> Plan:
-    phases = tuple(Phase(*p) for p in f.phases)
-    checks = tuple(Check(*c) for c in f.checks)
-    samples = Samples(f.t, f.base, f.object_pose, f.contact_point, f.force)
-    return Plan(f.scene, f.scene.task, phases, samples, checks, f.execution_time_s,
-                f.execution_time_lower_bound_s, f.gait)
+        return save_plan(self, path)

@@ -9,8 +9,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from microdex.budgets import active
 from microdex.errors import PlanningError
-from microdex.io.budgets import active
 from microdex.model import Scene, Task
 from microdex.planning import budgets, gait
 from microdex.planning.checks import Check

@@ -9,7 +9,7 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
-from microdex.io.budgets import active
+from microdex.budgets import active
 
 Array = NDArray[np.float64]
 

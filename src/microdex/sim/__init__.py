@@ -9,7 +9,7 @@ from microdex.sim.checks import station_supports
 from microdex.sim.outcome import ANGLE_TOL, FAILURE_KINDS, POSITION_TOL, is_failure
 from microdex.sim.perturb import Perturbation
 from microdex.sim.simulate import SEAT_TOL, TIME_TOL, simulate_bases
-from microdex.sim.trace import Event, Outcome, Trace, load_trace
+from microdex.sim.trace import Event, Outcome, Trace
 
 EVENT_KINDS = (
     "slip_start", "slip_end", "contact_made", "contact_lost", "substrate_detach",
@@ -31,7 +31,6 @@ __all__ = [
     "PlanLike",
     "Trace",
     "is_failure",
-    "load_trace",
     "simulate",
     "simulate_bases",
     "simulate_plan",

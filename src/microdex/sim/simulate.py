@@ -9,9 +9,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from microdex.budgets import PLAUSIBLE, active
 from microdex.errors import InputError
-from microdex.io.budgets import active
-from microdex.io.units import PLAUSIBLE
 from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.sim.checks import (
     check_supports,

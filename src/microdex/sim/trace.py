@@ -1,34 +1,21 @@
-"""Simulation results: events, outcome and the sampled trace, with their files.
+"""Simulation results: events, outcome and the sampled trace (plain data).
 
-`Trace.save(dir)` writes `summary.json` (format `microdex.trace`, version 1: outcome,
-events, phases, substrate states) and `samples.parquet` (one row per sample, SI units).
-Each file is written to a temporary file in the same folder and moved into place with
-`os.replace`, so a file is either complete or absent.
+Its files (`summary.json` and `samples.parquet`) are written and read by `microdex.io.traces`.
 """
 
 from __future__ import annotations
 
-import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
-from microdex.atomic import write_atomic
-from microdex.errors import InputError
 from microdex.model import FINGER_COUNT, Pose
 from microdex.reprs import FINGER_COLOURS, OBJECT_COLOUR, html_block, html_table, svg_figure
-
-FORMAT = "microdex.trace"
-VERSION = 1
-SUMMARY = "summary.json"
-SAMPLES = "samples.parquet"
 
 
 @dataclass(frozen=True)
@@ -218,31 +205,16 @@ class Trace:
         return cols
 
     def summary(self) -> dict[str, Any]:
-        """The content of `summary.json`."""
-        changes: list[list[Any]] = []
-        for k, s in enumerate(self.substrate):
-            if k == 0 or s != self.substrate[k - 1]:
-                changes.append([float(self.t[k]), str(s)])
-        return _clean({
-            "format": FORMAT,
-            "version": VERSION,
-            "outcome": self.outcome.to_dict(),
-            "events": [e.to_dict() for e in self.events],
-            "phases": [dict(p) for p in self.phases],
-            "substrate": changes,
-            "unresolved": list(self.unresolved),
-            "samples": len(self.t),
-        })
+        """The content of `summary.json` (`microdex.io.traces.trace_summary`)."""
+        from microdex.io.traces import trace_summary
+
+        return trace_summary(self)
 
     def save(self, directory: str | Path) -> Path:
-        """Write `summary.json` and `samples.parquet` into `directory` (created if needed)."""
-        d = Path(directory)
-        d.mkdir(parents=True, exist_ok=True)
-        table = pa.table({k: pa.array(v) for k, v in self.columns().items()})
-        write_atomic(d / SAMPLES, lambda p: pq.write_table(table, p))
-        text = json.dumps(self.summary(), indent=2, allow_nan=False)
-        write_atomic(d / SUMMARY, lambda p: Path(p).write_text(text, encoding="utf-8"))
-        return d
+        """Write the trace files into `directory` (`microdex.io.traces.save_trace`)."""
+        from microdex.io.traces import save_trace
+
+        return save_trace(self, directory)
 
 
 def _pose_text(p: Pose) -> str:
@@ -263,56 +235,3 @@ def _fmt(key: str, v: Any) -> str:
         return f"{math.degrees(v):.4g}°"
     scale, unit = _UNITS.get(key, (1.0, ""))
     return f"{v * scale:.4g}{unit}"
-
-
-def _clean(v: Any) -> Any:
-    """JSON-safe copy: NaN/inf become None, NumPy scalars become Python numbers."""
-    if isinstance(v, Mapping):
-        return {str(k): _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    if isinstance(v, np.generic):
-        v = v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
-
-
-def load_trace(directory: str | Path) -> Trace:
-    """Read a trace written by `Trace.save`."""
-    d = Path(directory)
-    try:
-        summary = json.loads((d / SUMMARY).read_text(encoding="utf-8"))
-        table = pq.read_table(d / SAMPLES)
-    except FileNotFoundError as e:
-        raise InputError("trace", str(d), f"has no {Path(e.filename).name}") from None
-    if summary.get("format") != FORMAT or summary.get("version") != VERSION:
-        raise InputError("trace.format", summary.get("format"), f"must be {FORMAT} v{VERSION}")
-    cols = {name: table.column(name).to_numpy(zero_copy_only=False)
-            for name in table.column_names}
-
-    def f(name: str) -> NDArray[np.float64]:
-        return np.asarray(cols[name], dtype=float)
-
-    t = f("t")
-    pose = np.stack([f("obj_x"), f("obj_y"), f("obj_theta")], axis=1)
-
-    def pair(prefix: str) -> NDArray[np.float64]:
-        return np.stack([np.stack([f(f"{prefix}{i}_x"), f(f"{prefix}{i}_y")], axis=1)
-                         for i in range(1, FINGER_COUNT + 1)], axis=1)
-
-    mode = np.stack([np.asarray(cols[f"mode{i}"]).astype(str)
-                     for i in range(1, FINGER_COUNT + 1)], axis=1)
-    sub = np.empty(len(t), dtype="<U14")
-    changes: Sequence[Sequence[Any]] = summary.get("substrate", [])
-    for k, (ts, state) in enumerate(changes):
-        end = changes[k + 1][0] if k + 1 < len(changes) else math.inf
-        sub[(t >= ts) & (t < end)] = state
-    return Trace(
-        t=t, obj_pose=pose, base=pair("base"), tip=pair("tip"), contact=pair("contact"),
-        force=pair("force"), mode=mode, substrate=sub,
-        events=tuple(Event.from_dict(e) for e in summary["events"]),
-        outcome=Outcome.from_dict(summary["outcome"]),
-        phases=tuple(summary.get("phases", [])),
-        unresolved=tuple(float(x) for x in summary.get("unresolved", [])),
-    )

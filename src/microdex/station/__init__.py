@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 from microdex._lazy import lazy_names
 
 if TYPE_CHECKING:
+    from microdex.io.runlog import RunLog, read_log
     from microdex.station.base import BaseStage, StageMove
     from microdex.station.clock import Clock, ManualClock, RealClock
     from microdex.station.errors import (
@@ -31,7 +32,6 @@ if TYPE_CHECKING:
     from microdex.station.mcs2 import Mcs2Stage
     from microdex.station.physics import SimController
     from microdex.station.results import AxisTracking, ExecutionFault, ExecutionResult, StopRecord
-    from microdex.station.runlog import RunLog, read_log
     from microdex.station.sim import SimStage
     from microdex.station.station import AxisRef, Station, station_from_url
     from microdex.station.trajectory import ActuatorTrajectory, plan_arrays, to_actuator, validate
@@ -59,7 +59,7 @@ _WHERE = {
     "MoveHandle": "microdex.station.interfaces",
     "Reading": "microdex.station.interfaces",
     "RealClock": "microdex.station.clock",
-    "RunLog": "microdex.station.runlog",
+    "RunLog": "microdex.io.runlog",
     "SerialTransport": "microdex.station.transport",
     "SimController": "microdex.station.physics",
     "SimStage": "microdex.station.sim",
@@ -72,7 +72,7 @@ _WHERE = {
     "TcpTransport": "microdex.station.transport",
     "TrajectoryError": "microdex.station.errors",
     "plan_arrays": "microdex.station.trajectory",
-    "read_log": "microdex.station.runlog",
+    "read_log": "microdex.io.runlog",
     "station_from_url": "microdex.station.station",
     "to_actuator": "microdex.station.trajectory",
     "validate": "microdex.station.trajectory",

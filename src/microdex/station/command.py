@@ -18,23 +18,26 @@ from microdex.station.signals import StopSignals, describe_interrupt, exit_code,
 if TYPE_CHECKING:
     import numpy as np
 
-
-def load_plan(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Read a plan JSON file → (t, base), checked completely (io.plan_file: a full plan
-    also against its scene's stage limits); InputError on bad content."""
-    from microdex.io.plan_file import read_plan_document
-
-    return _plan_arrays(read_plan_document(path))
+    from microdex.planning import Plan
 
 
-def _plan_arrays(doc: Any) -> tuple[np.ndarray, np.ndarray]:
-    """(t, base) of a plan document, checked completely."""
-    from microdex.io.plan_file import check_plan_document, is_full_plan, trajectory
+def _read_plan(path: Path) -> tuple[Any, Plan | None, np.ndarray, np.ndarray]:
+    """The plan file read once and checked completely (io.plan_file: a full plan also
+    against its scene's stage limits): (document, the Plan of a full plan else None, t,
+    base); InputError on bad content."""
+    from microdex.io.plan_file import (
+        check_plan_document,
+        is_full_plan,
+        read_plan_document,
+        trajectory,
+    )
+    from microdex.io.plans import plan_from_file
 
-    if is_full_plan(doc):
-        checked = check_plan_document(doc)
-        return checked.t, checked.base
-    return trajectory(doc)
+    doc = read_plan_document(path)
+    if not is_full_plan(doc):
+        return (doc, None, *trajectory(doc))
+    plan = plan_from_file(check_plan_document(doc))
+    return doc, plan, plan.samples.t, plan.samples.base
 
 
 PlanArg = Annotated[Path, typer.Argument(help="Plan JSON file (format microdex.plan).")]
@@ -84,7 +87,6 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
              calibration: Path | None, realtime: bool, seed: int, signals: StopSignals,
              stream: bool = False, stream_rate: int | None = None) -> None:
     """The work of `run`, under its signal handling."""
-    from microdex.io.plan_file import is_full_plan, read_plan_document
     from microdex.planning.margins import margin_warnings
     from microdex.station.clock import ManualClock
     from microdex.station.executor import ExecutionFault, Executor
@@ -98,11 +100,10 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             raise InputError("--stream-rate", stream_rate, "needs --stream")
         if stream_rate is not None and not 1 <= stream_rate <= MAX_RATE:
             raise InputError("--stream-rate", stream_rate, f"must be 1 to {MAX_RATE} Hz")
-        doc = read_plan_document(plan_path)  # read once: checked here, replayed by the twin
-        t, base = _plan_arrays(doc)
+        doc, plan, t, base = _read_plan(plan_path)  # read and checked once
         cal = None
         if calibration is not None:
-            from microdex.calibration import load_calibration
+            from microdex.io import load_calibration
 
             cal = load_calibration(calibration)
     except (MicrodexError, OSError) as e:
@@ -114,11 +115,13 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         except StationError as e:
             _log_unstarted(log, station, "connect", str(e))
             _fail(signals, e, 1)
+        twin = _twin(plan, st) if station == "sim" and not dry_run else None
         ex = Executor(st, period=period, log_path=log,
                       mode="stream" if stream else "feedforward",
-                      stream_rate=stream_rate or DEFAULT_RATE)
+                      stream_rate=stream_rate or DEFAULT_RATE,
+                      on_measured=None if twin is None else twin.on_measured)
         try:
-            traj = ex.prepare(t, base)
+            traj = ex.prepare(t, base)  # validated and the link probed once
         except MicrodexError as e:
             _fail(signals, e, 2)
         if dry_run:
@@ -130,8 +133,9 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             return
         started = True  # from here on the executor writes the run log, whatever happens
         try:
-            if station == "sim" and is_full_plan(doc):  # with its scene: drive the twin
-                _run_twin(doc, st, period, log)
+            if twin is not None and plan is not None:  # with its scene: drive the twin
+                twin.follow(plan)
+                _report_twin(twin.finish(ex.run(traj)))
                 signals.check()
                 return
             result = ex.run(traj)
@@ -161,7 +165,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
 def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> None:
     """The run log of a run that never started (a log that cannot be written is not
     what to report: the fault is)."""
-    from microdex.station.runlog import write_unstarted_fault
+    from microdex.io.runlog import write_unstarted_fault
 
     with shielded(), contextlib.suppress(OSError):
         write_unstarted_fault(log, station, phase, message)
@@ -185,13 +189,18 @@ def _close(st: Any) -> None:
         print(f"warning: closing the station failed: {e}", file=sys.stderr)
 
 
-def _run_twin(doc: Any, st: Any, period: float, log: Path | None) -> None:
-    """On the simulated station, also simulate the object under the measured bases."""
-    from microdex.planning import plan_from_json
+def _twin(plan: Plan | None, st: Any) -> Any:
+    """On the simulated station, a full plan's digital twin (its scene simulates the
+    object under the measured bases); None for a bare trajectory."""
+    if plan is None:
+        return None
     from microdex.station.twin import DigitalTwin
 
-    plan = plan_from_json(doc)
-    run = DigitalTwin(plan.scene, st, refresh=0).run(plan, period=period, log_path=log)
+    return DigitalTwin(plan.scene, st, refresh=0)
+
+
+def _report_twin(run: Any) -> None:
+    """The execution and the simulated object; exit 1 if the object's manipulation failed."""
     typer.echo(run.execution.summary())
     typer.echo("simulated object: " + run.trace.describe())
     if not run.trace.outcome.success:

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from microdex.io.runlog import RunLog, describe_calibration, versions
 from microdex.station.clock import ManualClock
 from microdex.station.errors import MotionFault, StationError
 from microdex.station.interfaces import Reading, Stage
@@ -32,7 +33,6 @@ from microdex.station.results import (
     StopRecord,
     final_fields,
 )
-from microdex.station.runlog import RunLog, describe_calibration, versions
 from microdex.station.signals import describe_fault, shielded, signal_name
 from microdex.station.station import Station
 from microdex.station.stream import DEFAULT_RATE, check_rate

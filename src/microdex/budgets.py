@@ -2,7 +2,8 @@
 
 Each budget has a name, a default and a reason (docs/limits.md). The budgets in force are
 those of the current context: `using(...)` raises some for a block (the CLI's
-`--budget NAME=VALUE`); everything else sees the defaults.
+`--budget NAME=VALUE`); everything else sees the defaults. `PLAUSIBLE` bounds the magnitude
+of any quantity read. A leaf module: every layer may use it.
 """
 
 from __future__ import annotations
@@ -38,6 +39,18 @@ class Budgets:
                           f"exceeded: {what} needs {needed:.6g}, the budget is {limit:g} "
                           f"(raise it with --budget {name}=N; see docs/limits.md)")
 
+
+# dimension -> (least, greatest) magnitude in SI of a non-zero value: beyond these a value is
+# a typo or an attack, and the arithmetic downstream would under- or overflow
+PLAUSIBLE: dict[str, tuple[float, float]] = {
+    "length": (1e-12, 10.0),
+    "force": (1e-15, 1e6),
+    "pressure": (1e-6, 1e15),
+    "angle": (1e-12, 1e4),
+    "velocity": (1e-12, 10.0),
+    "acceleration": (1e-12, 1e4),
+    "time": (1e-9, 1e7),
+}
 
 BUDGET_NAMES = tuple(f.name for f in fields(Budgets))
 DEFAULTS = Budgets()

@@ -22,7 +22,6 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
-from microdex.calibration.calib_file import camera_from_dict
 from microdex.calibration.frames import Calibration
 from microdex.calibration.homography import Method
 from microdex.calibration.procedure import (
@@ -33,6 +32,7 @@ from microdex.calibration.procedure import (
     select_moving_tip,
 )
 from microdex.errors import InputError
+from microdex.io.calib_file import camera_from_dict
 from microdex.vision.camera_model import CameraModel
 from microdex.vision.frame import Camera
 from microdex.vision.replay import read_image

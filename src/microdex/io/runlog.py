@@ -34,13 +34,11 @@ def describe_calibration(calibration: Any) -> Any:
     """A JSON-friendly description of a calibration object (None: identity)."""
     if calibration is None:
         return {"type": "identity"}
-    try:
-        from microdex.calibration import Calibration, calibration_to_dict
+    from microdex.calibration.frames import Calibration
+    from microdex.io.calib_file import calibration_to_dict
 
-        if isinstance(calibration, Calibration):
-            return {"type": "Calibration", "data": calibration_to_dict(calibration)}
-    except ImportError:  # pragma: no cover - calibration is part of microdex
-        pass
+    if isinstance(calibration, Calibration):
+        return {"type": "Calibration", "data": calibration_to_dict(calibration)}
     for attr in ("to_dict", "as_dict"):
         fn = getattr(calibration, attr, None)
         if callable(fn):
