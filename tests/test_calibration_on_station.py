@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from microdex.calibration.on_station import calibrate_on_station, finger_positions
+from microdex.station.grid_calibration import calibrate_on_station, finger_positions
 from microdex.cli import app
 from microdex.station import ManualClock, station_from_url
 from microdex.vision import StationView, SyntheticCamera

@@ -12,8 +12,8 @@ import typer
 from typer.testing import CliRunner
 
 from microdex.campaign import CampaignFolder, run_campaign, spec_from_table, tables_equal
-from microdex.campaign.command import campaign
 from microdex.campaign.folder import PARTS
+from microdex.cli.campaign import campaign
 from microdex.errors import InputError
 
 SPEC = {"trials": 6, "seed": 3, "vary": {

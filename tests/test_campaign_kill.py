@@ -26,7 +26,7 @@ from microdex.campaign import run_campaign, tables_equal
 pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
                                 reason="reads /proc; workers die with their parent on Linux")
 
-CLI = ("import sys, typer\nfrom microdex.campaign.command import campaign\n"
+CLI = ("import sys, typer\nfrom microdex.cli.campaign import campaign\n"
        "app = typer.Typer(); app.command()(campaign); app(sys.argv[1:])")
 SPEC = {"trials": 20, "seed": 5, "vary": {
     "friction": {"dist": "uniform", "low": 0.25, "high": 0.4}, "stage_noise": "0.05 um"}}
@@ -59,7 +59,7 @@ def _start(scene: Path, out: Path, *extra: str) -> subprocess.Popen[str]:
 
 
 def _app() -> typer.Typer:
-    from microdex.campaign.command import campaign
+    from microdex.cli.campaign import campaign
 
     app = typer.Typer()
     app.command()(campaign)

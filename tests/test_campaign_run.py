@@ -121,7 +121,7 @@ def test_cli_bad_input_is_one_line_and_exit_2(args: list[str], needle: str,
     import typer
     from typer.testing import CliRunner
 
-    from microdex.campaign.command import campaign
+    from microdex.cli.campaign import campaign
 
     app = typer.Typer()
     app.command()(campaign)

@@ -60,7 +60,7 @@ def test_warnings_never_precede_the_error_line() -> None:
     import numpy as np
     import typer
 
-    from microdex.cli import guarded
+    from microdex.cli.errors import guarded
     from microdex.errors import InputError
 
     demo_app = typer.Typer()

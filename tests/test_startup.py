@@ -131,7 +131,7 @@ def test_design_loads_only_what_it_uses() -> None:
                                                       ["microdex", "sim"],
                                                       ["microdex", "vision"],
                                                       ["microdex", "calibration"])}
-    assert unused - {"microdex.calibration", "microdex.calibration.command"} == set()
+    assert unused - {"microdex.calibration"} == set()
     assert {"microdex.campaign.run", "microdex.station.executor", "microdex.web.app"} \
         & mods == set()
     assert tops(mods) & {"pyarrow", "matplotlib", "fastapi", "uvicorn", "cv2"} == set()

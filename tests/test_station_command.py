@@ -14,8 +14,8 @@ import typer
 from station_contract import smooth_plan
 from typer.testing import CliRunner
 
+from microdex.cli.run import run
 from microdex.station import Fault, SimController, read_log
-from microdex.station.command import run
 from microdex.station.emulators import McsEmulator
 
 app = typer.Typer()

@@ -16,7 +16,7 @@ from typing import Any
 import httpx
 import pytest
 
-from microdex.web import command as web_command
+import microdex.cli.serve as web_command
 from microdex.web import create_app
 from microdex.web.security import is_loopback
 from microdex.web.server import background, free_port

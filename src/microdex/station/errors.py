@@ -9,6 +9,11 @@ class StationError(MicrodexError):
     """A station fault: lost connection, refused or failed move, timeout, emergency stop."""
 
 
+class RequestRefused(StationError):
+    """What was asked cannot be done on this station (its URL, the control period, the
+    streaming mode, the trajectory), refused before anything moved: bad input (exit 2)."""
+
+
 class ConnectionLost(StationError):
     """The link to a controller is gone (closed, reset or silent past its timeout)."""
 
@@ -21,7 +26,7 @@ class MotionFault(StationError):
     """A move that the controller refused or did not complete (stall, end stop, failure)."""
 
 
-class TrajectoryError(StationError, ValueError):
+class TrajectoryError(RequestRefused, ValueError):
     """A trajectory that fails validation; names finger, axis, sample time and value."""
 
 

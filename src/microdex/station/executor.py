@@ -24,7 +24,7 @@ import numpy as np
 
 from microdex.io.runlog import RunLog, describe_calibration, versions
 from microdex.station.clock import ManualClock
-from microdex.station.errors import MotionFault, StationError
+from microdex.station.errors import MotionFault, RequestRefused, StationError
 from microdex.station.interfaces import Reading, Stage
 from microdex.station.results import (
     AxisTracking,
@@ -85,7 +85,7 @@ class Executor:
                  on_tick: Callable[[int, float], None] | None = None,
                  on_measured: Callable[[float, np.ndarray], None] | None = None) -> None:
         if not period > 0:
-            raise StationError(f"control period {period!r} s must be positive")
+            raise RequestRefused(f"control period {period!r} s must be positive")
         self.station = station
         self.period = float(period)
         self.following_error = following_error
@@ -97,7 +97,7 @@ class Executor:
             WATCHDOG_MANUAL if isinstance(station.clock, ManualClock) else max(0.25, 25 * period))
         self.log_path = Path(log_path) if log_path is not None else None
         if mode not in ("feedforward", "position", "stream"):
-            raise StationError(f"streaming mode {mode!r} is not feedforward, position or stream")
+            raise RequestRefused(f"streaming mode {mode!r} is not feedforward, position or stream")
         self.mode = mode
         self.stream_rate = check_rate(stream_rate)
         self.preposition = preposition
@@ -290,7 +290,7 @@ class Executor:
             if best * LINK_MARGIN <= self.period:
                 return
         suggested = math.ceil(best * LINK_MARGIN * 1.2 * 100) / 100
-        raise StationError(
+        raise RequestRefused(
             f"period {self.period * 1e3:.1f} ms is shorter than a control tick on "
             f"{self.station.name} ({best * 1e3:.1f} ms: three reads of every axis, best of "
             f"{LINK_PROBES} probes, with a margin of {LINK_MARGIN}); use a period of "

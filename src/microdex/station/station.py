@@ -12,7 +12,7 @@ import numpy as np
 from microdex.errors import InputError
 from microdex.model.parts import StageLimits
 from microdex.station.clock import Clock
-from microdex.station.errors import ConnectionLost, StationError
+from microdex.station.errors import ConnectionLost, RequestRefused, StationError
 from microdex.station.interfaces import Stage, SupportsSnap
 from microdex.station.transport import SerialTransport, TcpTransport, Transport
 
@@ -169,7 +169,7 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
 
     chans = list(channels)
     if len(chans) != 6:
-        raise StationError(f"channels must list 6 channel numbers, got {chans}")
+        raise RequestRefused(f"channels must list 6 channel numbers, got {chans}")
     parts = _split(url)
     scheme = parts.scheme or url
     options = {k: v[-1] for k, v in parse_qs(parts.query).items()}
@@ -191,7 +191,7 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
         stage = SmarActCtlStage(url.split("://", 1)[1], channels=sorted(set(chans)),
                                 clock=clock, limits=limits)
     else:
-        raise StationError(f"station URL {url!r}: use sim, mcs://HOST:PORT, "
+        raise RequestRefused(f"station URL {url!r}: use sim, mcs://HOST:PORT, "
                            f"mcs+serial://DEVICE, mcs2://HOST:PORT or smaract-ctl://LOCATOR")
     return Station([(stage, c) for c in chans], cameras=cameras, calibration=calibration,
                    name=url)
@@ -223,17 +223,17 @@ def _link(url: str, parts: SplitResult, options: dict[str, str], timeout: float)
     if scheme == "mcs+serial":
         device = parts.netloc + parts.path
         if not device:
-            raise StationError(f"station URL {url!r} needs a device: "
+            raise RequestRefused(f"station URL {url!r} needs a device: "
                                f"mcs+serial:///dev/ttyUSB0 or mcs+serial://COM3")
         baud = options.get("baud", "115200")
         if not baud.isdigit() or int(baud) <= 0:
-            raise StationError(f"station URL {url!r}: baud={baud!r} must be a positive integer")
+            raise RequestRefused(f"station URL {url!r}: baud={baud!r} must be a positive integer")
         return SerialTransport(device, baudrate=int(baud), timeout=timeout)
     if not parts.hostname:
-        raise StationError(f"station URL {url!r} needs a host: {scheme}://HOST:PORT")
+        raise RequestRefused(f"station URL {url!r} needs a host: {scheme}://HOST:PORT")
     port = parts.port or (DEFAULT_PORT if scheme == "mcs2" else None)
     if port is None:
-        raise StationError(f"station URL {url!r} needs a port: mcs://HOST:PORT")
+        raise RequestRefused(f"station URL {url!r} needs a port: mcs://HOST:PORT")
     return TcpTransport(parts.hostname, port, timeout=timeout)
 
 

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from microdex.station.errors import MotionFault, StationError
+from microdex.station.errors import MotionFault, RequestRefused, StationError
 from microdex.station.interfaces import Reading
 from microdex.station.results import ExecutionFault, ExecutionResult, final_fields
 from microdex.station.signals import describe_fault, shielded, signal_name
@@ -56,7 +56,7 @@ def stream_stage(ex: Executor) -> StreamStage:
     """The one stage of the station, if it streams; StationError otherwise."""
     stages = ex.station.stages
     if len(stages) != 1 or not hasattr(stages[0], "stream_open"):
-        raise StationError(f"{ex.station.name}: the trajectory stream needs every axis on "
+        raise RequestRefused(f"{ex.station.name}: the trajectory stream needs every axis on "
                            "one MCS2 controller (mcs2://HOST:PORT)")
     return stages[0]  # type: ignore[return-value]
 
@@ -70,7 +70,7 @@ def frames_of(traj: ActuatorTrajectory, rate: int) -> np.ndarray:
 def check_rate(rate: object) -> int:
     """`rate` (Hz) if a whole number from 1 to MAX_RATE; StationError otherwise."""
     if isinstance(rate, bool) or not isinstance(rate, int) or not 1 <= rate <= MAX_RATE:
-        raise StationError(f"stream_rate {rate!r}: must be a whole number of Hz from 1 to "
+        raise RequestRefused(f"stream_rate {rate!r}: must be a whole number of Hz from 1 to "
                            f"{MAX_RATE}")
     return rate
 

@@ -1,107 +1,18 @@
-"""The `microdex` command line: thin over the library; bad input is one line and exit code 2."""
+"""`microdex design|plan|simulate|demo|examples`: the library's main jobs, thin over it."""
 
 from __future__ import annotations
 
 import json
-import os
 import sys
-import warnings
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from functools import wraps
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import typer
 
-from microdex.cli_help import PlainHelpGroup
-from microdex.errors import InputError, MicrodexError
-
-app = typer.Typer(no_args_is_help=True, add_completion=False, cls=PlainHelpGroup,
-                  rich_markup_mode=None,
-                  help="Dexterous in-hand micro-manipulation with compliant fingers.")
-
-F = TypeVar("F", bound=Callable[..., Any])
-
-_BUDGET = typer.Option([], "--budget", metavar="NAME=VALUE",
-                       help="Raise (or lower) a work budget for this command: samples, "
-                            "regrasps, vertices, duration (s) or depth; see docs/limits.md.")
+from microdex.cli.errors import check_writable
+from microdex.errors import InputError
 
 
-def _print_version(value: bool) -> None:
-    if value:
-        from microdex import __version__
-
-        typer.echo(f"microdex {__version__}")
-        raise typer.Exit()
-
-
-_VERSION = typer.Option(False, "--version", callback=_print_version, is_eager=True,
-                        help="Print the version and exit.")
-
-
-@app.callback()
-def main(ctx: typer.Context, budget: list[str] = _BUDGET, version: bool = _VERSION) -> None:
-    """Dexterous in-hand micro-manipulation with compliant fingers."""
-    from microdex.budgets import parse_budgets, using
-
-    with one_line_errors():
-        budgets = parse_budgets(budget)
-    ctx.with_resource(using(budgets))
-
-
-@contextmanager
-def one_line_errors() -> Iterator[None]:
-    """Turn a MicrodexError, or a file that cannot be written, into one line on stderr and
-    exit code 2. Warnings raised meanwhile are held back: dropped before an error (the error
-    line is the only line), printed after success."""
-    with warnings.catch_warnings(record=True) as caught:
-        try:
-            yield
-        except MicrodexError as e:
-            typer.echo("error: " + str(e).replace("\n", "\\n"), err=True)  # one line
-            raise typer.Exit(2) from None
-        except OSError as e:
-            if e.filename is None:  # not a file: a socket, a device; not bad input
-                raise
-            typer.echo(f"error: {e.filename} cannot be written or read "
-                       f"({e.strerror or type(e).__name__})", err=True)
-            raise typer.Exit(2) from None
-    for w in caught:
-        typer.echo(f"warning: {w.message}", err=True)
-
-
-def check_writable(option: str, path: str) -> None:
-    """Refuse, before any work, an output path whose folder cannot be made or written."""
-    for parent in Path(path).absolute().parents:
-        if parent.exists():
-            if not parent.is_dir():
-                raise InputError(option, path, f"cannot be written: {parent} is not a folder")
-            if not os.access(parent, os.W_OK | os.X_OK):
-                raise InputError(option, path, f"cannot be written: {parent} is read-only")
-            return
-
-
-def guarded(fn: F) -> F:
-    """Decorate a command so that its MicrodexErrors become one line and exit code 2."""
-    @wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        with one_line_errors():
-            return fn(*args, **kwargs)
-    return wrapper  # type: ignore[return-value]
-
-
-@app.command()
-@guarded
-def version() -> None:
-    """Print the version."""
-    from microdex import __version__
-
-    typer.echo(__version__)
-
-
-@app.command("design")
-@guarded
 def design_command(
     scene: str = typer.Argument(..., help="Scene file (TOML)."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
@@ -119,8 +30,6 @@ def design_command(
         design_table(report).print()
 
 
-@app.command("plan")
-@guarded
 def plan_command(
     scene: str = typer.Argument(..., help="Scene file (TOML)."),
     output: str = typer.Option("", "-o", "--output", help="Write the plan JSON here."),
@@ -164,8 +73,6 @@ def task_with_overrides(task: Any, rotate: str, translate: str) -> Any:
     return task
 
 
-@app.command("simulate")
-@guarded
 def simulate_command(
     source: str = typer.Argument(..., help="Scene file (TOML, planned first) or plan (JSON)."),
     output: str = typer.Option("", "-o", "--output", help="Write the trace to this folder."),
@@ -196,8 +103,6 @@ def load_plan_or_scene(source: str) -> Any:
     return plan(load_scene(source))
 
 
-@app.command()
-@guarded
 def demo(
     scene: str = typer.Option("", help="Scene file of the demo (default: the shipped "
                                         "examples/paper_220um.toml)."),
@@ -230,8 +135,6 @@ def demo(
         raise typer.Exit(1)
 
 
-@app.command("examples")
-@guarded
 def examples_command(
     directory: str = typer.Argument(..., metavar="DIR", help="Folder to copy them into."),
 ) -> None:
@@ -240,22 +143,3 @@ def examples_command(
 
     for path in copy_examples(directory):
         typer.echo(str(path))
-
-
-def _register_subsystem_commands() -> None:
-    """Commands whose implementation lives with their subsystem."""
-    from microdex.calibration.command import calibrate
-    from microdex.campaign.command import campaign
-    from microdex.station.command import run, station_app
-    from microdex.station.emulate_command import emulate
-    from microdex.web.command import serve
-
-    app.command("campaign")(campaign)
-    app.command("calibrate")(calibrate)
-    app.command("run")(guarded(run))
-    app.command("emulate")(guarded(emulate))
-    app.command("serve")(serve)
-    app.add_typer(station_app, name="station", cls=PlainHelpGroup)
-
-
-_register_subsystem_commands()

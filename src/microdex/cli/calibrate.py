@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from microdex.cli.errors import fail
 from microdex.errors import InputError, MicrodexError
 
 if TYPE_CHECKING:
@@ -105,7 +106,7 @@ def _opencv_source(camera: str) -> int | str | None:
 def _calibrate_with_opencv(source: int | str, url: str, shape: tuple[int, int], span: float,
                            magnification: float) -> Calibration:
     """A real camera and a real station: grids centred where the operator put the fingers."""
-    from microdex.calibration.on_station import calibrate_on_station
+    from microdex.station.grid_calibration import calibrate_on_station
     from microdex.station import station_from_url
     from microdex.station.signals import active, shielded
     from microdex.vision.camera_model import CameraModel
@@ -156,8 +157,7 @@ def calibrate(
         with signals:
             run_calibrate(camera, output, grid, seed, check, station, span, magnification)
     except MicrodexError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(2) from None
+        fail(exc)
     except StopSignal as sig:
         typer.echo(f"error: {sig}: every axis stopped, no calibration written", err=True)
         raise typer.Exit(sig.exit_code) from None

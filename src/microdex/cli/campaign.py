@@ -1,5 +1,4 @@
-"""`microdex campaign SCENE`: the command-line face of `run_campaign` (register it with
-`app.command("campaign")(campaign)`)."""
+"""`microdex campaign SCENE`: the command-line face of `run_campaign`."""
 
 from __future__ import annotations
 
@@ -41,7 +40,7 @@ def campaign(
     from microdex.campaign.signals import StopSignals, held
     from microdex.campaign.source import load_campaign
     from microdex.campaign.spec import parse_options
-    from microdex.cli import one_line_errors
+    from microdex.cli.errors import one_line_errors
     from microdex.errors import InputError
 
     stop = StopSignals()  # SIGTERM and SIGHUP stop the campaign as Ctrl-C does

@@ -1,5 +1,5 @@
 """`microdex run PLAN --station sim|mcs://HOST:PORT|mcs+serial://DEVICE|mcs2://HOST:PORT
-[--dry-run]`."""
+[--dry-run]`: execute a plan, exit codes as `microdex.cli.errors`."""
 
 from __future__ import annotations
 
@@ -7,10 +7,11 @@ import contextlib
 import signal
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, NoReturn
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
+from microdex.cli.errors import fail
 from microdex.errors import InputError, MicrodexError
 from microdex.station.errors import StationError
 from microdex.station.signals import StopSignals, describe_interrupt, exit_code, shielded
@@ -107,14 +108,14 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
 
             cal = load_calibration(calibration)
     except (MicrodexError, OSError) as e:
-        _fail(signals, e, 2)
+        fail(e, signals=signals)
     try:
         try:
             clock = ManualClock() if station == "sim" and not realtime else None
             st = station_from_url(station, calibration=cal, clock=clock, seed=seed)
         except StationError as e:
             _log_unstarted(log, station, "connect", str(e))
-            _fail(signals, e, 1)
+            fail(e, signals=signals)
         twin = _twin(plan, st) if station == "sim" and not dry_run else None
         ex = Executor(st, period=period, log_path=log,
                       mode="stream" if stream else "feedforward",
@@ -123,7 +124,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         try:
             traj = ex.prepare(t, base)  # validated and the link probed once
         except MicrodexError as e:
-            _fail(signals, e, 2)
+            fail(e, signals=signals)
         if dry_run:
             signals.check()
             for warning in margin_warnings(doc):  # the plan's own warning checks
@@ -142,10 +143,9 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         except ExecutionFault as e:
             signals.acknowledge()  # the axes are stopped and the log complete: report
             typer.echo(e.result.summary(), err=False)
-            typer.echo(f"error: {e}", err=True)
-            raise typer.Exit(1) from None
+            fail(e)
         except MicrodexError as e:
-            _fail(signals, e, 1)
+            fail(e, signals=signals)
         signals.check()
         typer.echo(result.summary())
     except KeyboardInterrupt as e:  # a signal outside the executor's own stop path
@@ -159,7 +159,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         raise typer.Exit(exit_code(signal.SIGINT)) from None
     finally:
         with shielded():
-            _close(st)
+            close_station(st)
 
 
 def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> None:
@@ -171,15 +171,7 @@ def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> 
         write_unstarted_fault(log, station, phase, message)
 
 
-def _fail(signals: StopSignals, error: Exception | str, code: int) -> NoReturn:
-    """One line on stderr and exit `code` — or, if a signal came meanwhile (held through a
-    controller exchange), raise it first: the interruption is what to report."""
-    signals.check()
-    typer.echo(f"error: {error}", err=True)
-    raise typer.Exit(code) from None
-
-
-def _close(st: Any) -> None:
+def close_station(st: Any) -> None:
     """Close the station; a failure is a warning, never hiding the run's outcome."""
     if st is None:
         return
@@ -205,105 +197,3 @@ def _report_twin(run: Any) -> None:
     typer.echo("simulated object: " + run.trace.describe())
     if not run.trace.outcome.success:
         raise typer.Exit(1)
-
-
-# -- `microdex station status|reference|jog|home URL`: bring-up ------------------------------
-
-station_app = typer.Typer(no_args_is_help=True, add_completion=False, rich_markup_mode=None,
-                          help="Bring a station up: status, reference, jog, home.")
-UrlArg = Annotated[str, typer.Argument(
-    metavar="URL", help="sim, mcs://HOST:PORT, mcs+serial://DEVICE or mcs2://HOST:PORT")]
-JsonOpt = Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")]
-ChannelOpt = Annotated[int | None, typer.Option(
-    "--channel", help="Only this controller channel (default: every channel).")]
-DirectionOpt = Annotated[str, typer.Option(
-    "--direction", help="Start the search forward (positive) or backward: the safe side.")]
-SpeedOpt = Annotated[float | None, typer.Option(
-    "--speed", help="Speed (µm/s) of the motion, at most the stage's limit.")]
-TimeoutOpt = Annotated[float | None, typer.Option(
-    "--timeout", help="Deadline (s) of each channel's motion (default: from the travel).")]
-
-
-@station_app.command("status")
-def status_command(url: UrlArg, json_out: JsonOpt = False) -> None:
-    """Each channel's position, referenced or not, moving, error."""
-    import json
-
-    from microdex.station.bringup import channel_status, status_table
-
-    rows = _bringup(url, channel_status)
-    typer.echo(json.dumps([r.as_dict() for r in rows], indent=1) if json_out
-               else status_table(rows))
-
-
-@station_app.command("reference")
-def reference_command(url: UrlArg, channel: ChannelOpt = None,
-                      direction: DirectionOpt = "forward", speed: SpeedOpt = None,
-                      timeout: TimeoutOpt = None) -> None:
-    """Find the reference marks, one channel after another; any failure or signal stops
-    every axis."""
-    from microdex.station.bringup import channel_status, reference, status_table
-
-    def work(st: Any) -> Any:
-        reference(st, channel, direction=direction, speed=_si(speed), timeout=timeout)
-        return channel_status(st)
-
-    typer.echo(status_table(_bringup(url, work)))
-
-
-@station_app.command("jog", context_settings={"ignore_unknown_options": True})
-def jog_command(url: UrlArg,
-                channel: Annotated[int, typer.Argument(help="Controller channel.")],
-                distance: Annotated[float, typer.Argument(
-                    help="Relative move (µm); negative ones as -100.")],
-                speed: SpeedOpt = None, timeout: TimeoutOpt = None) -> None:
-    """Move one referenced channel by DISTANCE µm, within its travel."""
-    from microdex.station.bringup import jog
-
-    where = _bringup(url, lambda st: jog(st, channel, distance * 1e-6, speed=_si(speed),
-                                         timeout=timeout))
-    typer.echo(f"channel {channel} at {where * 1e6:.3f} µm")
-
-
-@station_app.command("home")
-def home_command(url: UrlArg, speed: SpeedOpt = None, timeout: TimeoutOpt = None) -> None:
-    """Move every referenced channel to 0, one at a time."""
-    from microdex.station.bringup import channel_status, home, status_table
-
-    def work(st: Any) -> Any:
-        home(st, speed=_si(speed), timeout=timeout)
-        return channel_status(st)
-
-    typer.echo(status_table(_bringup(url, work)))
-
-
-def _si(speed_um_s: float | None) -> float | None:
-    return None if speed_um_s is None else speed_um_s * 1e-6
-
-
-def _bringup(url: str, work: Any) -> Any:
-    """Connect, do `work(station)`, close: exit 2 on bad input, 1 on a station fault,
-    128 + N on signal N (every axis already stopped by `bringup.stopping_all`)."""
-    from microdex.station.clock import ManualClock
-    from microdex.station.station import station_from_url
-
-    with StopSignals(until_exit=True) as signals:
-        st = None
-        try:
-            st = station_from_url(url, clock=ManualClock() if url == "sim" else None)
-            return work(st)
-        except KeyboardInterrupt as e:
-            typer.echo(f"error: {describe_interrupt(e)}{_notes(e)}", err=True)
-            raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
-        except StationError as e:
-            _fail(signals, f"{e}{_notes(e)}", 1)
-        except MicrodexError as e:
-            _fail(signals, f"{e}{_notes(e)}", 2)
-        finally:
-            with shielded():
-                _close(st)
-
-
-def _notes(e: BaseException) -> str:
-    """A failed stop noted on `e`, as "; stop failed: ..."."""
-    return "".join(f"; {n}" for n in getattr(e, "__notes__", ()))

@@ -1,4 +1,5 @@
-"""The grid procedure on a station's own stages, each grid centred where its finger stands."""
+"""The grid calibration (microdex.calibration, eq. (18)) on a station's own stages, each grid
+centred where its finger stands."""
 
 from __future__ import annotations
 

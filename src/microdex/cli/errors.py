@@ -1,0 +1,86 @@
+"""The one error → exit-code mapping of every command: one line on stderr, then
+
+- 2: bad input — every MicrodexError but a station fault (a station's RequestRefused is
+  bad input too: a URL, period, mode or trajectory refused before anything moved), and a
+  file that cannot be read or written;
+- 1: a station fault — a lost link, a failed move, a timeout, an unreferenced axis, a stop;
+- 128 + N: signal N (the commands that move stages stop every axis first).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from functools import wraps
+from pathlib import Path
+from typing import Any, NoReturn, TypeVar
+
+import typer
+
+from microdex.errors import InputError, MicrodexError
+
+F = TypeVar("F", bound=Callable[..., Any])
+BAD_INPUT = 2
+STATION_FAULT = 1
+
+
+def exit_code_of(error: BaseException) -> int:
+    """1 for a station fault, 2 for bad input (see the module's docstring)."""
+    from microdex.station.errors import RequestRefused, StationError
+
+    if isinstance(error, StationError) and not isinstance(error, RequestRefused):
+        return STATION_FAULT
+    return BAD_INPUT
+
+
+def fail(error: BaseException | str, code: int | None = None,
+         signals: Any = None) -> NoReturn:
+    """One line on stderr and exit `code` (by default `exit_code_of(error)`) — or, if a
+    signal came meanwhile (held through a controller exchange), raise it first: the
+    interruption is what to report."""
+    if signals is not None:
+        signals.check()
+    if code is None:
+        code = exit_code_of(error) if isinstance(error, BaseException) else BAD_INPUT
+    typer.echo("error: " + str(error).replace("\n", "\\n"), err=True)  # one line
+    raise typer.Exit(code) from None
+
+
+@contextmanager
+def one_line_errors() -> Iterator[None]:
+    """Turn a MicrodexError, or a file that cannot be written, into one line on stderr and
+    its exit code. Warnings raised meanwhile are held back: dropped before an error (the
+    error line is the only line), printed after success."""
+    with warnings.catch_warnings(record=True) as caught:
+        try:
+            yield
+        except MicrodexError as e:
+            fail(e)
+        except OSError as e:
+            if e.filename is None:  # not a file: a socket, a device; not bad input
+                raise
+            fail(f"{e.filename} cannot be written or read ({e.strerror or type(e).__name__})")
+    for w in caught:
+        typer.echo(f"warning: {w.message}", err=True)
+
+
+def guarded(fn: F) -> F:
+    """Decorate a command so that its MicrodexErrors become one line and their exit code."""
+    @wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with one_line_errors():
+            return fn(*args, **kwargs)
+    return wrapper  # type: ignore[return-value]
+
+
+def check_writable(option: str, path: str) -> None:
+    """Refuse, before any work, an output path whose folder cannot be made or written."""
+    for parent in Path(path).absolute().parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(option, path, f"cannot be written: {parent} is not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise InputError(option, path, f"cannot be written: {parent} is read-only")
+            return
