@@ -15,9 +15,11 @@ demo: $(STAMP)
 	$(BIN)/microdex demo
 
 # The suite includes tests/test_docs.py, which builds the documentation site with --strict.
+# lint-imports checks the import contracts of pyproject.toml (docs/architecture.md).
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy src
+	$(BIN)/lint-imports
 	$(BIN)/pytest
 
 # The documentation site (MkDocs, Material, mkdocstrings) into site/, warnings as errors.

@@ -49,6 +49,7 @@ nav:
       - Web interface: web.md
       - Limits: limits.md
       - Conventions: conventions.md
+      - Architecture: architecture.md
   - API reference:
       - api/index.md
       - microdex.model: api/model.md
