@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from microdex.station.grid_calibration import calibrate_on_station, finger_positions
 from microdex.cli import app
 from microdex.station import ManualClock, station_from_url
+from microdex.station.grid_calibration import calibrate_on_station, finger_positions
 from microdex.vision import StationView, SyntheticCamera
 from microdex.vision.camera_model import CameraModel
 

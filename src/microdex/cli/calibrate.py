@@ -106,8 +106,8 @@ def _opencv_source(camera: str) -> int | str | None:
 def _calibrate_with_opencv(source: int | str, url: str, shape: tuple[int, int], span: float,
                            magnification: float) -> Calibration:
     """A real camera and a real station: grids centred where the operator put the fingers."""
-    from microdex.station.grid_calibration import calibrate_on_station
     from microdex.station import station_from_url
+    from microdex.station.grid_calibration import calibrate_on_station
     from microdex.station.signals import active, shielded
     from microdex.vision.camera_model import CameraModel
     from microdex.vision.opencv_camera import OpenCVCamera

@@ -1,0 +1,64 @@
+"""The one error → exit-code mapping of microdex.cli.errors: 2 bad input, 1 station fault,
+the same in every command (a station's RequestRefused is bad input)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from station_contract import smooth_plan
+from test_station_command import write_plan
+from typer.testing import CliRunner
+
+from microdex.cli import app
+from microdex.cli.errors import exit_code_of
+from microdex.errors import InputError, PlanningError
+from microdex.station.errors import (
+    ConnectionLost,
+    MotionFault,
+    RequestRefused,
+    StationError,
+    TrajectoryError,
+)
+
+
+@pytest.mark.parametrize(("error", "code"), [
+    (InputError("x", 1, "must be 2"), 2),
+    (PlanningError("rule", "(9)", "no"), 2),
+    (RequestRefused("period too short"), 2),
+    (TrajectoryError("samples.t: not increasing"), 2),
+    (ConnectionLost("gone"), 1),
+    (MotionFault("stall"), 1),
+    (StationError("not referenced"), 1),
+])
+def test_exit_code_of(error: Exception, code: int) -> None:
+    assert exit_code_of(error) == code
+
+
+def _invoke(*args: str) -> tuple[int, str]:
+    res = CliRunner().invoke(app, list(args))
+    return res.exit_code, res.stderr
+
+
+def test_a_station_url_of_no_known_scheme_is_bad_input_in_every_command(
+        tmp_path: Path) -> None:
+    plan = write_plan(tmp_path / "plan.json", *smooth_plan(0.3, 31, amplitude=20e-6))
+    for args in (["run", str(plan), "--station", "ftp://x"], ["station", "status", "ftp://x"],
+                 ["station", "home", "ftp://x"]):
+        code, err = _invoke(*args)
+        assert code == 2, (args, err)
+        assert err.count("\n") == 1 and "station URL 'ftp://x': use sim" in err, err
+
+
+def test_a_period_that_is_not_positive_is_bad_input(tmp_path: Path) -> None:
+    plan = write_plan(tmp_path / "plan.json", *smooth_plan(0.3, 31, amplitude=20e-6))
+    code, err = _invoke("run", str(plan), "--period", "0")
+    assert code == 2 and err.count("\n") == 1 and "control period 0.0 s" in err, err
+
+
+def test_an_unreachable_station_is_a_fault_in_every_command(tmp_path: Path) -> None:
+    plan = write_plan(tmp_path / "plan.json", *smooth_plan(0.3, 31, amplitude=20e-6))
+    for args in (["run", str(plan), "--station", "mcs2://127.0.0.1:1"],
+                 ["station", "status", "mcs2://127.0.0.1:1"]):
+        code, err = _invoke(*args)
+        assert code == 1 and err.count("\n") == 1 and "cannot connect" in err, (args, err)
