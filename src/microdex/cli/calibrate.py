@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from microdex.cli.errors import fail
 from microdex.errors import InputError, MicrodexError
 
 if TYPE_CHECKING:
@@ -49,12 +50,12 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
     """The command's work, raising MicrodexError on bad input (imports kept lazy: fast CLI)."""
     import numpy as np
 
-    from microdex.calibration.calib_file import load_calibration, save_calibration
     from microdex.calibration.frames import mapping_error
     from microdex.calibration.procedure import calibrate_station
-    from microdex.calibration.replay import calibrate_from_folder
     from microdex.calibration.synthetic_rig import SyntheticRig, Workspace
     from microdex.io import parse_quantity
+    from microdex.io.calib_file import load_calibration, save_calibration
+    from microdex.io.calib_replay import calibrate_from_folder
 
     if check is not None:
         cal = load_calibration(check)
@@ -105,8 +106,8 @@ def _opencv_source(camera: str) -> int | str | None:
 def _calibrate_with_opencv(source: int | str, url: str, shape: tuple[int, int], span: float,
                            magnification: float) -> Calibration:
     """A real camera and a real station: grids centred where the operator put the fingers."""
-    from microdex.calibration.on_station import calibrate_on_station
     from microdex.station import station_from_url
+    from microdex.station.grid_calibration import calibrate_on_station
     from microdex.station.signals import active, shielded
     from microdex.vision.camera_model import CameraModel
     from microdex.vision.opencv_camera import OpenCVCamera
@@ -156,8 +157,7 @@ def calibrate(
         with signals:
             run_calibrate(camera, output, grid, seed, check, station, span, magnification)
     except MicrodexError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(2) from None
+        fail(exc)
     except StopSignal as sig:
         typer.echo(f"error: {sig}: every axis stopped, no calibration written", err=True)
         raise typer.Exit(sig.exit_code) from None

@@ -1,0 +1,199 @@
+"""`microdex run PLAN --station sim|mcs://HOST:PORT|mcs+serial://DEVICE|mcs2://HOST:PORT
+[--dry-run]`: execute a plan, exit codes as `microdex.cli.errors`."""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, Any
+
+import typer
+
+from microdex.cli.errors import fail
+from microdex.errors import InputError, MicrodexError
+from microdex.station.errors import StationError
+from microdex.station.signals import StopSignals, describe_interrupt, exit_code, shielded
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from microdex.planning import Plan
+
+
+def _read_plan(path: Path) -> tuple[Any, Plan | None, np.ndarray, np.ndarray]:
+    """The plan file read once and checked completely (io.plan_file: a full plan also
+    against its scene's stage limits): (document, the Plan of a full plan else None, t,
+    base); InputError on bad content."""
+    from microdex.io.plan_file import (
+        check_plan_document,
+        is_full_plan,
+        read_plan_document,
+        trajectory,
+    )
+    from microdex.io.plans import plan_from_file
+
+    doc = read_plan_document(path)
+    if not is_full_plan(doc):
+        return (doc, None, *trajectory(doc))
+    plan = plan_from_file(check_plan_document(doc))
+    return doc, plan, plan.samples.t, plan.samples.base
+
+
+PlanArg = Annotated[Path, typer.Argument(help="Plan JSON file (format microdex.plan).")]
+StationOpt = Annotated[str, typer.Option("--station",
+                                         help="sim, mcs://HOST:PORT, mcs+serial://DEVICE or "
+                                              "mcs2://HOST:PORT")]
+DryRunOpt = Annotated[bool, typer.Option("--dry-run",
+                                         help="Validate against the station, move nothing.")]
+LogOpt = Annotated[Path | None, typer.Option("--log", help="Run log (JSON lines).")]
+PeriodOpt = Annotated[float, typer.Option("--period", help="Control period (s).")]
+CalibrationOpt = Annotated[Path | None, typer.Option(
+    "--calibration", help="Calibration JSON (work frame → actuators); identity if omitted.")]
+RealtimeOpt = Annotated[bool, typer.Option(
+    "--realtime", help="Pace the simulated station on the wall clock (default: simulated "
+                       "time, exact and repeatable; real stations always run in real time).")]
+
+
+SeedOpt = Annotated[int, typer.Option(
+    "--seed", help="Seed of the simulated station's positioning errors.")]
+StreamOpt = Annotated[bool, typer.Option(
+    "--stream", help="On mcs2://: play the plan by the controller's trajectory stream "
+                     "(no host control loop; see docs/station.md).")]
+StreamRateOpt = Annotated[int | None, typer.Option(
+    "--stream-rate", help="Frames per second of --stream (1 to 560; default 500).")]
+
+
+def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = False,
+        log: LogOpt = None, period: PeriodOpt = 0.01,
+        calibration: CalibrationOpt = None, realtime: RealtimeOpt = False,
+        seed: SeedOpt = 0, stream: StreamOpt = False, stream_rate: StreamRateOpt = None) -> None:
+    """Execute a plan on a station; exit 1 on a run fault, 2 on bad input.
+
+    SIGINT, SIGTERM, SIGHUP: every axis stopped, log completed, exit 130, 143, 129.
+    """
+    with StopSignals(until_exit=True) as signals:
+        try:
+            _execute(plan_path, station, dry_run, log, period, calibration, realtime, seed,
+                     signals, stream, stream_rate)
+        except KeyboardInterrupt as e:  # one that came after the station was closed
+            typer.echo(f"error: {describe_interrupt(e)}", err=True)
+            raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
+        except typer.Exit as e:  # a signal sets the status, whatever else went wrong
+            raise typer.Exit(signals.exit_code or e.exit_code) from None
+
+
+def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, period: float,
+             calibration: Path | None, realtime: bool, seed: int, signals: StopSignals,
+             stream: bool = False, stream_rate: int | None = None) -> None:
+    """The work of `run`, under its signal handling."""
+    from microdex.planning.margins import margin_warnings
+    from microdex.station.clock import ManualClock
+    from microdex.station.executor import ExecutionFault, Executor
+    from microdex.station.station import station_from_url
+    from microdex.station.stream import DEFAULT_RATE, MAX_RATE
+
+    st = None
+    started = False
+    try:
+        if stream_rate is not None and not stream:
+            raise InputError("--stream-rate", stream_rate, "needs --stream")
+        if stream_rate is not None and not 1 <= stream_rate <= MAX_RATE:
+            raise InputError("--stream-rate", stream_rate, f"must be 1 to {MAX_RATE} Hz")
+        doc, plan, t, base = _read_plan(plan_path)  # read and checked once
+        cal = None
+        if calibration is not None:
+            from microdex.io import load_calibration
+
+            cal = load_calibration(calibration)
+    except (MicrodexError, OSError) as e:
+        fail(e, signals=signals)
+    try:
+        try:
+            clock = ManualClock() if station == "sim" and not realtime else None
+            st = station_from_url(station, calibration=cal, clock=clock, seed=seed)
+        except StationError as e:
+            _log_unstarted(log, station, "connect", str(e))
+            fail(e, signals=signals)
+        twin = _twin(plan, st) if station == "sim" and not dry_run else None
+        ex = Executor(st, period=period, log_path=log,
+                      mode="stream" if stream else "feedforward",
+                      stream_rate=stream_rate or DEFAULT_RATE,
+                      on_measured=None if twin is None else twin.on_measured)
+        try:
+            traj = ex.prepare(t, base)  # validated and the link probed once
+        except MicrodexError as e:
+            fail(e, signals=signals)
+        if dry_run:
+            signals.check()
+            for warning in margin_warnings(doc):  # the plan's own warning checks
+                typer.echo(f"warning: {warning}", err=True)
+            typer.echo(f"plan valid for {station}: {traj.t.size} samples over "
+                       f"{traj.duration:.3f} s")
+            return
+        started = True  # from here on the executor writes the run log, whatever happens
+        try:
+            if twin is not None and plan is not None:  # with its scene: drive the twin
+                twin.follow(plan)
+                _report_twin(twin.finish(ex.run(traj)))
+                signals.check()
+                return
+            result = ex.run(traj)
+        except ExecutionFault as e:
+            signals.acknowledge()  # the axes are stopped and the log complete: report
+            typer.echo(e.result.summary(), err=False)
+            fail(e)
+        except MicrodexError as e:
+            fail(e, signals=signals)
+        signals.check()
+        typer.echo(result.summary())
+    except KeyboardInterrupt as e:  # a signal outside the executor's own stop path
+        with shielded():
+            failures = [] if st is None else st.stop_all()
+        failed = f"; stop failed: {', '.join(failures)}" if failures else ""
+        if not started:
+            _log_unstarted(log, station, "connect" if st is None else "before the run",
+                           describe_interrupt(e) + failed)
+        typer.echo(f"error: {describe_interrupt(e)}{failed}", err=True)
+        raise typer.Exit(exit_code(signal.SIGINT)) from None
+    finally:
+        with shielded():
+            close_station(st)
+
+
+def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> None:
+    """The run log of a run that never started (a log that cannot be written is not
+    what to report: the fault is)."""
+    from microdex.io.runlog import write_unstarted_fault
+
+    with shielded(), contextlib.suppress(OSError):
+        write_unstarted_fault(log, station, phase, message)
+
+
+def close_station(st: Any) -> None:
+    """Close the station; a failure is a warning, never hiding the run's outcome."""
+    if st is None:
+        return
+    try:
+        st.close()
+    except Exception as e:
+        print(f"warning: closing the station failed: {e}", file=sys.stderr)
+
+
+def _twin(plan: Plan | None, st: Any) -> Any:
+    """On the simulated station, a full plan's digital twin (its scene simulates the
+    object under the measured bases); None for a bare trajectory."""
+    if plan is None:
+        return None
+    from microdex.station.twin import DigitalTwin
+
+    return DigitalTwin(plan.scene, st, refresh=0)
+
+
+def _report_twin(run: Any) -> None:
+    """The execution and the simulated object; exit 1 if the object's manipulation failed."""
+    typer.echo(run.execution.summary())
+    typer.echo("simulated object: " + run.trace.describe())
+    if not run.trace.outcome.success:
+        raise typer.Exit(1)
