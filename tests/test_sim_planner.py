@@ -1,4 +1,4 @@
-"""The planner's paper_220 plan, judged by the simulator (skipped while there is no planner)."""
+"""The planner's paper_220 plan, judged by the simulator."""
 
 from __future__ import annotations
 
@@ -9,17 +9,15 @@ import pytest
 from test_sim_paper220 import check_invariants
 from test_sim_sequences import paper220
 
+from microdex.planning import plan
 from microdex.sim import Trace, simulate_plan, task_target
 
-planning = pytest.importorskip("microdex.planning")
 SCENE = paper220()
 
 
 @pytest.fixture(scope="module")
 def trace() -> Trace:
-    if not hasattr(planning, "plan"):
-        pytest.skip("no microdex.planning.plan yet")
-    return simulate_plan(planning.plan(SCENE))
+    return simulate_plan(plan(SCENE))
 
 
 def test_planned_sequence_succeeds(trace: Trace) -> None:

@@ -60,10 +60,6 @@ class Calibration:
         """Stage positions (..., 2, m) of `finger` to image pixels, eq. (18)."""
         return homogeneous_apply(self._h(finger), points)
 
-    def image_to_actuator(self, finger: int, points: ArrayLike) -> NDArray[np.float64]:
-        """Image pixels (..., 2) to stage positions of `finger` (m), eq. (19)."""
-        return homogeneous_apply(invert_homography(self._h(finger)), points)
-
     def work_to_actuator(self, finger: int, points: ArrayLike) -> NDArray[np.float64]:
         """Work-frame positions (..., 2, m) to stage set-points of `finger`: H_i⁻¹ C, eq. (19)."""
         m = invert_homography(self._h(finger)) @ self.camera.work_to_image_matrix

@@ -102,12 +102,6 @@ class Body:
         """Largest distance from the centroid to a vertex."""
         return float(np.max(np.hypot(self.points[:, 0], self.points[:, 1])))
 
-    def width_across(self, edge: int) -> float:
-        """Distance between edge `edge` and the farthest vertex along its normal."""
-        n = self.normals[edge]
-        proj = self.points @ n
-        return float(proj.max() - proj.min())
-
     def resting_edge(self) -> int:
         """The edge whose outward normal points most nearly down (-y): the one on the substrate."""
         return int(np.argmin(self.normals[:, 1]))

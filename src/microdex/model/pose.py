@@ -41,15 +41,6 @@ class Pose:
         out[..., 1] = -s * dx + c * dy
         return out
 
-    def rotate_vector(self, v: ArrayLike) -> NDArray[np.float64]:
-        """Rotate free vectors (..., 2) from the object frame into the work frame."""
-        p = np.asarray(v, dtype=float)
-        c, s = math.cos(self.theta), math.sin(self.theta)
-        out = np.empty_like(p)
-        out[..., 0] = c * p[..., 0] - s * p[..., 1]
-        out[..., 1] = s * p[..., 0] + c * p[..., 1]
-        return out
-
     def as_array(self) -> NDArray[np.float64]:
         """The pose as [x, y, theta]."""
         return np.array([self.x, self.y, self.theta])

@@ -70,11 +70,6 @@ def shade_phases(ax: Axes, phases: Sequence[Phase], *, label: bool) -> None:
                     fontsize=FONT - 1.5, color="#333333")
 
 
-def object_outline(scene: Scene, pose: Sequence[float]) -> np.ndarray:
-    """The object polygon at `pose` (x, y, theta), work frame, micrometres."""
-    return Pose(*map(float, pose)).to_world(scene.body.points) * UM
-
-
 def fig_trajectories(data: Plan | Trace, *, scene: Scene | None = None) -> Figure:
     """Fig. 11(a): each finger's base in the work plane, with the object at the key
     instants and the substrate, and base x and y against time with the phases shaded.
