@@ -33,6 +33,13 @@ from microdex.station.results import (
     final_fields,
 )
 from microdex.station.runlog import RunLog, describe_calibration, versions
+from microdex.station.schedule import (
+    Groups,
+    RunState,
+    Schedule,
+    tick_count,
+    watchdog_lifetime,
+)
 from microdex.station.signals import describe_fault, shielded, signal_name
 from microdex.station.station import Station
 from microdex.station.stream import DEFAULT_RATE, check_rate
@@ -194,7 +201,7 @@ class Executor:
                             failures=list(failures))
         return record
 
-    def _groups(self) -> list[tuple[Stage, list[int], list[int]]]:
+    def _groups(self) -> Groups:
         """(stage, channels, station-axis indices) per distinct stage."""
         out = []
         for stage in self.station.stages:
@@ -202,7 +209,7 @@ class Executor:
             out.append((stage, [self.station.axes[j].channel for j in idx], idx))
         return out
 
-    def _exchange(self, groups: list[tuple[Stage, list[int], list[int]]],
+    def _exchange(self, groups: Groups,
                   setpoint: np.ndarray | None) -> np.ndarray:
         """Read all axes (and send `setpoint` when given); check statuses; positions (6,)."""
         measured = np.empty(6)
@@ -227,7 +234,7 @@ class Executor:
                                   f"{r.status.fault}")
         return measured
 
-    def _command(self, groups: list[tuple[Stage, list[int], list[int]]], target: np.ndarray,
+    def _command(self, groups: Groups, target: np.ndarray,
                  speed: np.ndarray | None) -> None:
         """Send targets (and speed limits) to every axis, one write per stage."""
         with self._cmd_lock:
@@ -243,17 +250,20 @@ class Executor:
                 stage.read_and_move(targets, [], speeds)
             self._link_times.append(time.perf_counter() - r0)
 
-    def _watchdog(self, done: threading.Event) -> None:
+    def _watchdog(self, done: threading.Event, n_ticks: int) -> None:
         """Stop everything when the loop falls silent or the link cannot carry the period.
 
         A loop stuck in an exchange with a silent or babbling controller is silent too:
         the stop then preempts the link (LineLink.urgent) rather than waiting on it. The
         link's speed is judged in real time only (a manual clock waits for the link).
+        A run of `n_ticks` ticks that never fell silent lasts at most `watchdog_lifetime`;
+        one that outlasts it is stopped too.
         """
         interval = min(self.watchdog_timeout / 4, 0.05)
         limit = max(LINK_OVERRUN * self.period, self.keepalive / 2)
         timed = not isinstance(self.station.clock, ManualClock)  # simulated time waits
-        for _ in range(10_000_000):
+        lifetime = watchdog_lifetime(n_ticks, self.watchdog_timeout)
+        for _ in range(math.ceil(lifetime / interval)):
             if done.wait(interval):
                 return
             silent = time.perf_counter() - self._heartbeat
@@ -269,6 +279,9 @@ class Executor:
                     f"more than {limit * 1e3:.1f} ms; use a period of "
                     f"{math.ceil(tick * LINK_MARGIN * 100) / 100:.2f} s or more")
                 return
+        if not done.is_set():
+            self.emergency_stop(f"watchdog: the run outlasted {lifetime:.1f} s, the most its "
+                                f"{n_ticks} ticks can take without falling silent")
 
     def _check_link(self) -> None:
         """Refuse a period shorter than a control tick, which reads every axis twice and
@@ -353,100 +366,27 @@ class Executor:
         return resume
 
     def _run(self, traj: ActuatorTrajectory) -> ExecutionResult:
-        clock = self.station.clock
-        log = self._log
+        """The host-timed setpoint loop: arm the axes, play every tick of the schedule, land
+        and settle; on any fault or signal `_wind_up` stops every axis first."""
         self._log_header(traj)
-        groups = self._groups()
-        errors: list[np.ndarray] = []
-        intervals: list[float] = []
-        k = 0
-        late_ticks = 0
-        held = 0.0
+        run = RunState(groups=self._groups(), c_start=self.station.clock.now())
+        n_ticks = tick_count(traj.duration, self.period)
+        done = threading.Event()
+        watchdog = threading.Thread(target=self._watchdog, args=(done, n_ticks), daemon=True,
+                                    name="microdex-watchdog")
         fault: str | None = None
         escaped: BaseException | None = None
-        done = threading.Event()
-        watchdog = threading.Thread(target=self._watchdog, args=(done,), daemon=True,
-                                    name="microdex-watchdog")
-        keepalive_on: list[Stage] = []
-        speeds0: list[float] = []
-        c_start = clock.now()
         try:
-            self._check_ready()
-            log.write("event", t=clock.now(), kind="validated", message="trajectory validated")
-            if self.preposition:
-                log.write("event", t=clock.now(), kind="preposition", target=traj.q[0])
-                self._preposition(traj)
-            speeds0 = [a.stage.velocity(a.channel) for a in self.station.axes]
-            for stage, _, _ in groups:
-                if stage.set_keepalive(self.keepalive):
-                    keepalive_on.append(stage)
-            log.write("event", t=clock.now(), kind="start",
-                      keepalive=[s.name for s in keepalive_on])
+            self._arm(traj, run)
             self._heartbeat = time.perf_counter()
             watchdog.start()
-            n_ticks = math.ceil(traj.duration / self.period - 1e-9) + 1
-            taus = np.minimum(traj.t[0] + self.period * np.arange(n_ticks + 1), traj.t[-1])
-            plan = traj.at(taus)
-            turn = turning_points(plan)
-            vmax = np.array(speeds0)
-            amax = np.array([a.stage.acceleration(a.channel) for a in self.station.axes])
-            last_speed: np.ndarray | None = None
-            c0 = clock.now()
-            last_tick = c0
-            while k < n_ticks:
-                clock.sleep_until(c0 + k * self.period)
-                now = clock.now()
-                if k:
-                    intervals.append(now - last_tick)
-                last_tick = now
-                late = now - (c0 + k * self.period)
-                if late > 0.5 * self.period:
-                    late_ticks += 1
-                    log.write("event", t=now, kind="late_tick", k=k, late_s=late)
-                self._heartbeat = time.perf_counter()
-                if self.on_tick is not None:
-                    self.on_tick(k, now)
-                measured = self._exchange(groups, None)
-                t_measured = clock.now()
-                stalled = t_measured - (c0 + k * self.period)
-                if stalled > self.period:  # the loop stalled: resynchronise the schedule
-                    resume = self._resume(plan, measured, k, stalled, keepalive_on, t_measured)
-                    held += stalled - (resume - k) * self.period
-                    k = resume
-                    c0 = t_measured - k * self.period
-                log.write("measured", t=now, k=k, q=measured)
-                if self.on_measured is not None:
-                    self.on_measured(now, measured.copy())
-                err = measured - plan[k]
-                errors.append(err)
-                worst = int(np.argmax(np.abs(err)))
-                if abs(err[worst]) > self.following_error:
-                    ax = self.station.axes[worst]
-                    raise MotionFault(f"{ax.label}: following error {abs(err[worst]) * 1e6:.2f} "
-                                      f"um exceeds {self.following_error * 1e6:.2f} um at "
-                                      f"t = {taus[k]:.4f} s")
-                if self.mode == "feedforward":
-                    target, speed = feedforward(plan, turn, k, measured, self.period, vmax,
-                                                amax, last_speed)
-                    last_speed = speed
-                else:
-                    target, speed = plan[k + 1], None
-                self._command(groups, target, speed)
-                log.write("command", t=now, k=k, tau=float(taus[k + 1]), q=target,
-                          v=speed, plan=plan[k + 1])
-                clock.sleep_until(c0 + (k + 0.5) * self.period)
-                self._heartbeat = time.perf_counter()
-                mid = self._exchange(groups, None)
-                log.write("measured", t=clock.now(), k=k, half=True, q=mid)
-                k += 1
-            k = n_ticks
-            if self.mode == "feedforward":  # land exactly on the last sample
-                self._command(groups, plan[-1], vmax)
-            for stage in keepalive_on:
-                stage.set_keepalive(None)
-            keepalive_on.clear()
-            final = self._settle(groups)
-            log.write("measured", t=clock.now(), k=k, final=True, q=final)
+            sched = self._schedule(traj, run, n_ticks)
+            run.c0 = run.last_tick = self.station.clock.now()
+            for _ in range(n_ticks):  # every pass plays tick k and moves k on by at least one
+                if run.k >= n_ticks:
+                    break
+                self._tick(run, sched)
+            self._land(run, sched)
         except _Halt as e:
             fault = str(e)
         except (KeyboardInterrupt, Exception) as e:  # Ctrl-C, a stop signal, any failure
@@ -454,57 +394,179 @@ class Executor:
         except BaseException as e:  # SystemExit and the like: stop and log, then go on
             fault, escaped = describe_fault(e), e
         finally:
-            with shielded() as signals:  # later signals wait for the stop and the log
-                if fault is None and signals is not None and signals.first is not None:
-                    fault = f"interrupted by {signal_name(signals.first)}"
-                done.set()
-                stop = None
-                if fault is not None:
-                    log.write("event", sync=True, t=clock.now(), kind="fault", message=fault)
-                    stop = self._halt(fault)
-                    if self._halt_reason and self._halt_reason != fault:
-                        fault = f"{self._halt_reason} ({fault})"
-                for stage in keepalive_on:
-                    with contextlib.suppress(StationError):
-                        stage.set_keepalive(None)
-                if speeds0:
-                    with contextlib.suppress(StationError):
-                        for a, v in zip(self.station.axes, speeds0, strict=True):
-                            a.stage.set_velocity(a.channel, v)
-                if watchdog.is_alive():
-                    watchdog.join(timeout=1.0)
-                result = self._result(traj, errors, intervals, k, clock.now() - c_start, fault,
-                                      stop)
-                result.extras["late_ticks"] = late_ticks
-                result.extras["held_s"] = held
-                result.extras["p99_period"] = (float(np.percentile(intervals, 99)) if intervals
-                                               else 0.0)
-                log.write("final", sync=True, t=clock.now(), error=fault, ticks=result.ticks,
-                          achieved_period_s=result.achieved_period,
-                          max_period_s=result.max_period, late_ticks=late_ticks, held_s=held,
-                          **final_fields(result, stop,
-                                         [] if signals is None else signals.names()))
-                if escaped is not None:
-                    raise escaped
-                if fault is not None:  # inside the shield: a held signal is this fault's
-                    raise ExecutionFault(fault, result)
+            result = self._wind_up(traj, run, fault, escaped, done, watchdog)
         return result
 
-    def _settle(self, groups: list[tuple[Stage, list[int], list[int]]]) -> np.ndarray:
+    def _arm(self, traj: ActuatorTrajectory, run: RunState) -> None:
+        """Check every axis is ready, pre-position, note the speeds to restore and switch
+        on the controllers' keep-alive (recorded in `run` as it goes, for `_wind_up`)."""
+        clock, log = self.station.clock, self._log
+        self._check_ready()
+        log.write("event", t=clock.now(), kind="validated", message="trajectory validated")
+        if self.preposition:
+            log.write("event", t=clock.now(), kind="preposition", target=traj.q[0])
+            self._preposition(traj)
+        run.speeds0 = [a.stage.velocity(a.channel) for a in self.station.axes]
+        for stage, _, _ in run.groups:
+            if stage.set_keepalive(self.keepalive):
+                run.keepalive_on.append(stage)
+        log.write("event", t=clock.now(), kind="start",
+                  keepalive=[s.name for s in run.keepalive_on])
+
+    def _schedule(self, traj: ActuatorTrajectory, run: RunState, n_ticks: int) -> Schedule:
+        """The plan sampled at every tick, its turning points and the axes' speed and
+        acceleration limits (read from the stages)."""
+        taus = np.minimum(traj.t[0] + self.period * np.arange(n_ticks + 1), traj.t[-1])
+        plan = traj.at(taus)
+        amax = np.array([a.stage.acceleration(a.channel) for a in self.station.axes])
+        return Schedule(n_ticks=n_ticks, taus=taus, plan=plan, turn=turning_points(plan),
+                         vmax=np.array(run.speeds0), amax=amax)
+
+    def _tick(self, run: RunState, sched: Schedule) -> None:
+        """One control period: wait for tick k, read and check every axis, send the next
+        setpoint, read again half a period later; then move on to tick k + 1."""
+        now = self._await_tick(run)
+        measured = self._measure(run, sched, now)
+        self._send_setpoint(run, sched, measured, now)
+        self.station.clock.sleep_until(run.c0 + (run.k + 0.5) * self.period)
+        self._heartbeat = time.perf_counter()
+        mid = self._exchange(run.groups, None)
+        self._log.write("measured", t=self.station.clock.now(), k=run.k, half=True, q=mid)
+        run.k += 1
+
+    def _await_tick(self, run: RunState) -> float:
+        """Sleep until tick k is due; count it late past half a period; beat the heart and
+        call `on_tick`. Returns the tick's clock time."""
+        clock = self.station.clock
+        due = run.c0 + run.k * self.period
+        clock.sleep_until(due)
+        now = clock.now()
+        if run.k:
+            run.intervals.append(now - run.last_tick)
+        run.last_tick = now
+        late = now - due
+        if late > 0.5 * self.period:
+            run.late_ticks += 1
+            self._log.write("event", t=now, kind="late_tick", k=run.k, late_s=late)
+        self._heartbeat = time.perf_counter()
+        if self.on_tick is not None:
+            self.on_tick(run.k, now)
+        return now
+
+    def _measure(self, run: RunState, sched: Schedule, now: float) -> np.ndarray:
+        """Read every axis; after a stall longer than a period resynchronise the schedule
+        (`_resume`); MotionFault when an axis is farther than `following_error` from the
+        plan. Returns the measured positions (6,)."""
+        measured = self._exchange(run.groups, None)
+        t_measured = self.station.clock.now()
+        stalled = t_measured - (run.c0 + run.k * self.period)
+        if stalled > self.period:
+            resume = self._resume(sched.plan, measured, run.k, stalled, run.keepalive_on,
+                                  t_measured)
+            run.held += stalled - (resume - run.k) * self.period
+            run.k = resume
+            run.c0 = t_measured - run.k * self.period
+        self._log.write("measured", t=now, k=run.k, q=measured)
+        if self.on_measured is not None:
+            self.on_measured(now, measured.copy())
+        err = measured - sched.plan[run.k]
+        run.errors.append(err)
+        worst = int(np.argmax(np.abs(err)))
+        if abs(err[worst]) > self.following_error:
+            ax = self.station.axes[worst]
+            raise MotionFault(f"{ax.label}: following error {abs(err[worst]) * 1e6:.2f} "
+                              f"um exceeds {self.following_error * 1e6:.2f} um at "
+                              f"t = {sched.taus[run.k]:.4f} s")
+        return measured
+
+    def _send_setpoint(self, run: RunState, sched: Schedule, measured: np.ndarray,
+                       now: float) -> None:
+        """Send every axis the setpoint of tick k + 1: the plan's sample ("position") or
+        the feed-forward target and speed limit (station.streaming.feedforward)."""
+        k = run.k
+        if self.mode == "feedforward":
+            target, speed = feedforward(sched.plan, sched.turn, k, measured, self.period,
+                                        sched.vmax, sched.amax, run.last_speed)
+            run.last_speed = speed
+        else:
+            target, speed = sched.plan[k + 1], None
+        self._command(run.groups, target, speed)
+        self._log.write("command", t=now, k=k, tau=float(sched.taus[k + 1]), q=target,
+                        v=speed, plan=sched.plan[k + 1])
+
+    def _land(self, run: RunState, sched: Schedule) -> None:
+        """After the last tick: land exactly on the plan's last sample, switch the
+        keep-alive off and wait for the axes to settle."""
+        run.k = sched.n_ticks
+        if self.mode == "feedforward":
+            self._command(run.groups, sched.plan[-1], sched.vmax)
+        for stage in run.keepalive_on:
+            stage.set_keepalive(None)
+        run.keepalive_on.clear()
+        final = self._settle(run.groups)
+        self._log.write("measured", t=self.station.clock.now(), k=run.k, final=True, q=final)
+
+    def _wind_up(self, traj: ActuatorTrajectory, run: RunState, fault: str | None,
+                 escaped: BaseException | None, done: threading.Event,
+                 watchdog: threading.Thread) -> ExecutionResult:
+        """End the run, shielded from signals: on a fault stop every axis first, then
+        switch the keep-alive off, restore the speeds, write the final record and raise
+        (ExecutionFault, or what escaped); otherwise return the result."""
+        clock, log = self.station.clock, self._log
+        with shielded() as signals:  # later signals wait for the stop and the log
+            if fault is None and signals is not None and signals.first is not None:
+                fault = f"interrupted by {signal_name(signals.first)}"
+            done.set()
+            stop = None
+            if fault is not None:
+                log.write("event", sync=True, t=clock.now(), kind="fault", message=fault)
+                stop = self._halt(fault)
+                if self._halt_reason and self._halt_reason != fault:
+                    fault = f"{self._halt_reason} ({fault})"
+            for stage in run.keepalive_on:
+                with contextlib.suppress(StationError):
+                    stage.set_keepalive(None)
+            if run.speeds0:
+                with contextlib.suppress(StationError):
+                    for a, v in zip(self.station.axes, run.speeds0, strict=True):
+                        a.stage.set_velocity(a.channel, v)
+            if watchdog.is_alive():
+                watchdog.join(timeout=1.0)
+            result = self._result(traj, run.errors, run.intervals, run.k,
+                                  clock.now() - run.c_start, fault, stop)
+            result.extras["late_ticks"] = run.late_ticks
+            result.extras["held_s"] = run.held
+            result.extras["p99_period"] = (float(np.percentile(run.intervals, 99))
+                                           if run.intervals else 0.0)
+            log.write("final", sync=True, t=clock.now(), error=fault, ticks=result.ticks,
+                      achieved_period_s=result.achieved_period,
+                      max_period_s=result.max_period, late_ticks=run.late_ticks,
+                      held_s=run.held,
+                      **final_fields(result, stop, [] if signals is None else signals.names()))
+            if escaped is not None:
+                raise escaped
+            if fault is not None:  # inside the shield: a held signal is this fault's
+                raise ExecutionFault(fault, result)
+        return result
+
+    def _settle(self, groups: Groups) -> np.ndarray:
+        """Wait for every axis to stop moving (StationError after `settle_timeout`), then
+        read them: the final positions (6,)."""
         clock = self.station.clock
         deadline = clock.now() + self.settle_timeout
-        for _ in range(100_000):
+        # each wait is half a period: the deadline is passed within this many reads
+        for _ in range(math.ceil(self.settle_timeout / (self.period / 2)) + 2):
             with self._cmd_lock:
                 if self._halt_reason is not None:
                     raise _Halt(self._halt_reason)
                 moving = any(r.status.moving for stage, chans, _ in groups
                              for r in stage.read(chans).values())
             if not moving:
-                break
+                return self._exchange(groups, None)
             if clock.now() > deadline:
-                raise StationError(f"axes still moving {self.settle_timeout} s after the end")
+                break
             clock.sleep(self.period / 2)
-        return self._exchange(groups, None)
+        raise StationError(f"axes still moving {self.settle_timeout} s after the end")
 
     def _result(self, traj: ActuatorTrajectory, errors: list[np.ndarray],
                 intervals: list[float], ticks: int, duration: float, fault: str | None,
