@@ -12,7 +12,7 @@ from microdex.cli import app
 from microdex.errors import InputError, PlanningError
 from microdex.mechanics import polygons_overlap, stiffness
 from microdex.model import Scene
-from microdex.planning import Plan, load_plan, plan
+from microdex.planning import Plan, load_plan, plan, plan_from_json
 from microdex.planning.supports import support_template
 
 UM, UN = 1e-6, 1e-6
@@ -30,10 +30,10 @@ def test_phase_order_and_paper_gait(paper_220_plan: Plan) -> None:
     assert [ph.name for ph in paper_220_plan.phases] == [
         "approach", "grasp", "lift", "rotate", "regrasp", "rotate", "place", "release",
         "retract"]
-    assert paper_220_plan.gait["pickup"] == [3, 2] or paper_220_plan.gait["pickup"] == [2, 3]
+    assert paper_220_plan.gait.pickup in ((3, 2), (2, 3))
     assert set(paper_220_plan.phases[1].fingers) == {2, 3}
-    (swap,) = paper_220_plan.gait["regrasps"]
-    assert (swap["new"], swap["replaces"]) == (1, 3)
+    (swap,) = paper_220_plan.gait.regrasps
+    assert (swap.new, swap.replaces) == (1, 3)
     assert set(paper_220_plan.phases[5].fingers) == {1, 2}
     assert paper_220_plan.target_pose[2] == pytest.approx(math.pi)
 
@@ -199,7 +199,8 @@ def test_grasp_force_auto_follows_eq_2(su8_400: Scene, paper_design: Scene) -> N
     k = 3 * 400e9 * (math.pi * (3.5 * UM) ** 4 / 4) / (250 * UM) ** 3
     error = 2 * math.sqrt(2) * 1.5 * UM / 4  # two sigma of the relative stage error (R = 4 s)
     expected = 1.1 * pull_off / (2 * 0.25) + k * error * (1 / (2 * 0.25) + 0.5)
-    assert p.gait["grasp_force_N"] == pytest.approx(expected)
+    assert p.gait.grasp_force == pytest.approx(expected)
+    assert p.to_json()["gait"]["grasp_force_N"] == pytest.approx(expected)  # the file's key
     # the 500 um square at 10 kPa needs 1100 uN: Euler-Bernoulli puts the fibre past R_e
     e = _refused(paper_design)
     assert "(13a)" in str(e)
@@ -215,11 +216,33 @@ def test_plan_file_round_trip(paper_220_plan: Plan, tmp_path) -> None:
     assert {"name", "t_start", "t_end", "fingers"} <= set(d["phases"][0])
     assert {"rule", "equation", "ok", "value", "limit"} <= set(d["checks"][0])
     assert d["samples"]["contact_point"][0][0] is None
+    assert set(d["gait"]) == {"pickup", "regrasps", "rotation_steps_deg", "grasp_force_N"}
+    assert set(d["gait"]["regrasps"][0]) == {"new", "replaces", "edge", "theta_deg"}
+    assert d["gait"]["grasp_force_N"] == pytest.approx(450 * UN)  # examples/paper_220um.toml
+    assert sum(d["gait"]["rotation_steps_deg"]) == pytest.approx(180.0)
     q = load_plan(path)
+    assert q.gait == paper_220_plan.gait
     assert np.array_equal(q.samples.base, paper_220_plan.samples.base)
     assert np.array_equal(np.isnan(q.samples.contact_point),
                           np.isnan(paper_220_plan.samples.contact_point))
     assert q.scene == paper_220_plan.scene
+
+
+def test_plan_file_gait_entries_are_checked(paper_220_plan: Plan) -> None:
+    """A regrasp without its fingers, or with an edge that is not text, is refused by name."""
+    d = paper_220_plan.to_json()
+    del d["gait"]["regrasps"][0]["new"]
+    with pytest.raises(InputError, match=r"gait\.regrasps\[0\]\.new"):
+        plan_from_json(d)
+    d = paper_220_plan.to_json()
+    d["gait"]["regrasps"][0]["edge"] = 5
+    with pytest.raises(InputError, match=r"gait\.regrasps\[0\]\.edge"):
+        plan_from_json(d)
+    d = paper_220_plan.to_json()
+    del d["gait"]["grasp_force_N"], d["gait"]["regrasps"][0]["theta_deg"]
+    again = plan_from_json(d)  # optional keys stay absent when written again
+    assert again.gait.grasp_force is None and "grasp_force_N" not in again.to_json()["gait"]
+    assert set(again.to_json()["gait"]["regrasps"][0]) == {"new", "replaces", "edge"}
 
 
 def test_malformed_plan_file(tmp_path) -> None:

@@ -247,9 +247,11 @@ def _gait(raw: Any) -> dict[str, Any]:
     for i, r in enumerate(_list("gait.regrasps", gait.get("regrasps", []))):
         r = _table(f"gait.regrasps[{i}]", r)
         for key in ("new", "replaces"):
-            if key in r and (isinstance(r[key], bool) or r[key] not in (1, 2, 3)):
-                raise InputError(f"gait.regrasps[{i}].{key}", _short(r[key]),
+            if isinstance(r.get(key), bool) or r.get(key) not in (1, 2, 3):
+                raise InputError(f"gait.regrasps[{i}].{key}", _short(r.get(key)),
                                  "must be finger 1, 2 or 3")
+        if "edge" in r and not isinstance(r["edge"], str):
+            raise InputError(f"gait.regrasps[{i}].edge", _short(r["edge"]), "must be text")
         if "theta_deg" in r:
             _number(f"gait.regrasps[{i}].theta_deg", r["theta_deg"])
     for i, s in enumerate(_list("gait.rotation_steps_deg", gait.get("rotation_steps_deg", []))):

@@ -18,6 +18,7 @@ from microdex.planning.margins import stage_error_checks
 from microdex.planning.plan import Phase, Plan, Samples
 from microdex.planning.planner import Sequence, build_sequence, grasp_force
 from microdex.planning.segments import Segment, unit_steps
+from microdex.planning.summary import GaitRegrasp, GaitSummary
 from microdex.planning.timing import segment_timings
 
 Array = NDArray[np.float64]
@@ -31,9 +32,10 @@ def plan(scene: Scene, task: Task | None = None) -> Plan:
     """
     task = task or scene.task
     scene = replace(scene, task=task)
-    _refuse_impossible(scene, task)
+    n_grasp = grasp_force(scene, task)  # resolved once: the planner plans with this force
+    _refuse_impossible(scene, task, n_grasp)
     check_task(scene, task)
-    seq = build_sequence(scene, task)
+    seq = build_sequence(scene, replace(task, grasp_force=n_grasp))
     # a segment that moves no base takes no time and adds no sample (e.g. the pull before
     # the lift without substrate adhesion)
     segments = [seg for i, seg in enumerate(seq.segments)
@@ -47,16 +49,16 @@ def plan(scene: Scene, task: Task | None = None) -> Plan:
     for c in checks:
         if not c.ok and not c.warning:
             raise PlanningError(c.rule, c.equation, c.message())
-    gait = {"pickup": list(seq.pickup),
-            "regrasps": [{"new": r.new, "replaces": r.replaced, "edge": r.edge,
-                          "theta_deg": math.degrees(r.theta)} for r in seq.regrasps],
-            "rotation_steps_deg": [math.degrees(s) for s in seq.steps],
-            "grasp_force_N": seq.grasp_force}
+    gait = GaitSummary(seq.pickup,
+                       tuple(GaitRegrasp(r.new, r.replaced, r.edge, math.degrees(r.theta))
+                             for r in seq.regrasps),
+                       tuple(math.degrees(s) for s in seq.steps), seq.grasp_force)
     return Plan(scene, task, tuple(phases), samples, tuple(checks), float(t[-1]), lower, gait)
 
 
-def _refuse_impossible(scene: Scene, task: Task) -> None:
-    """Refusals that need no plan: orientation of release, radius (17), yield, travel."""
+def _refuse_impossible(scene: Scene, task: Task, n_grasp: float) -> None:
+    """Refusals that need no plan: orientation of release, radius (17), yield at the grasp
+    force `n_grasp` (13a), travel."""
     mu, f = scene.contact.friction, scene.finger
     width = float(scene.body.edge_lengths[0])
     if task.release:
@@ -79,7 +81,6 @@ def _refuse_impossible(scene: Scene, task: Task) -> None:
                                 f"exceeds μ·L/(2Δθ) = {r_max * 1e6:.4g} µm for "
                                 f"{math.degrees(step):.4g}° steps: the grasp would leave its "
                                 "friction cone (6)-(7)")
-    n_grasp = grasp_force(scene, task)
     peak = math.hypot(n_grasp, scene.substrate_pull_off() / 2)
     law = scene_fibre_law(scene)
     sigma = float(law.root_stress(law.bending(peak)))

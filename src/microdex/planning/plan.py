@@ -22,6 +22,7 @@ from microdex.io.plan_file import (
 from microdex.io.scene_file import scene_to_dict
 from microdex.model import Pose, Scene, Task
 from microdex.planning.checks import Check
+from microdex.planning.summary import GaitSummary
 from microdex.reprs import FINGER_COLOURS, OBJECT_COLOUR, deg, html_block, html_table, svg_figure
 
 Array = NDArray[np.float64]
@@ -60,7 +61,7 @@ class Plan:
     checks: tuple[Check, ...]
     execution_time_s: float
     execution_time_lower_bound_s: float
-    gait: dict[str, Any]
+    gait: GaitSummary
 
     @property
     def target_pose(self) -> Array:
@@ -91,7 +92,7 @@ class Plan:
         warned = [c.rule for c in self.checks if not c.ok and c.warning]
         checks = ("failed: " + ", ".join(failed) if failed else
                   "warning: " + ", ".join(warned) if warned else "all checks ok")
-        regrasps = len(self.gait.get("regrasps", []))
+        regrasps = len(self.gait.regrasps)
         return (f"Plan(rotate {deg(self.task.rotation)}, translate ({dx * 1e6:.4g}, "
                 f"{dy * 1e6:.4g}) µm; {len(self.phases)} phases, "
                 f"{regrasps} regrasp{'' if regrasps == 1 else 's'}; {self.execution_time_s:.3g} s "
@@ -140,7 +141,7 @@ class Plan:
             "execution_time_lower_bound_s": self.execution_time_lower_bound_s,
             "manipulation_range": self.ranges(),
             "manipulation_time_s": float(np.subtract(*self.manipulation_span()[::-1])),
-            "gait": self.gait,
+            "gait": self.gait.to_json(),
             "checks": [c.to_json() for c in self.checks],
         }
 
@@ -174,4 +175,4 @@ def _from_file(f: PlanFile) -> Plan:
     checks = tuple(Check(*c) for c in f.checks)
     samples = Samples(f.t, f.base, f.object_pose, f.contact_point, f.force)
     return Plan(f.scene, f.scene.task, phases, samples, checks, f.execution_time_s,
-                f.execution_time_lower_bound_s, f.gait)
+                f.execution_time_lower_bound_s, GaitSummary.from_json(f.gait))

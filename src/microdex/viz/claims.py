@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from microdex.planning import Phase, Plan
+from microdex.planning import GaitRegrasp, Phase, Plan
 from microdex.sim import Trace
 from microdex.viz.series import phase_mask, phase_spans
 
@@ -45,10 +45,10 @@ def fig11_measures(trace: Trace, plan: Plan) -> list[Measure]:
     """The Fig. 11 figures of `trace`, with the pick-up pair and regrasps of `plan.gait`."""
     scene = plan.scene
     phases = phase_spans(trace.phases) or phase_spans(plan.phases)
-    pickup = tuple(int(f) for f in plan.gait.get("pickup", ()))
+    pickup = plan.gait.pickup
     if not pickup:
         pickup = next((p.fingers for p in phases if p.name == "grasp"), ())
-    grasp_force = float(plan.gait.get("grasp_force_N") or scene.task.grasp_force or math.nan)
+    grasp_force = float(plan.gait.grasp_force or scene.task.grasp_force or math.nan)
     f_r = scene.task.rotation_force
     half = scene.substrate_pull_off() / 2
     out: list[Measure] = []
@@ -67,7 +67,7 @@ def fig11_measures(trace: Trace, plan: Plan) -> list[Measure]:
     held = trace.mode[rot] != "free"
     mags = np.linalg.norm(trace.force[rot], axis=2)[held]
     out.append(_range("grip force during the rotations", mags, f_r, ROTATION_TOL))
-    out += _regrasp_peaks(trace, phases, pickup, plan.gait.get("regrasps", []), f_r,
+    out += _regrasp_peaks(trace, phases, pickup, plan.gait.regrasps, f_r,
                           grasp_force)
     return out
 
@@ -81,20 +81,20 @@ def normal_forces(trace: Trace) -> np.ndarray:
 
 
 def _regrasp_peaks(trace: Trace, phases: tuple[Phase, ...], pickup: tuple[int, ...],
-                   regrasps: list[dict[str, int]], f_r: float, limit: float) -> list[Measure]:
+                   regrasps: tuple[GaitRegrasp, ...], f_r: float, limit: float) -> list[Measure]:
     """Peak |f| of the staying finger in each regrasp window (Fig. 11: the peak on finger 2
     when finger 1 lands); it must exceed F_r yet stay below F_grasping."""
     windows = _windows(phases, "regrasp")
     holding = set(pickup)
     out = []
     for swap, (t0, t1) in zip(regrasps, windows, strict=False):
-        staying = sorted(holding - {int(swap["replaces"])})
-        holding = (holding - {int(swap["replaces"])}) | {int(swap["new"])}
+        staying = sorted(holding - {swap.replaces})
+        holding = (holding - {swap.replaces}) | {swap.new}
         sel = (trace.t >= t0) & (trace.t <= t1)
         for f in staying:
             v = _peak(np.linalg.norm(trace.force[sel, f - 1], axis=1))
             ok = None if math.isnan(v) else bool(f_r < v < limit)
-            out.append(Measure(f"peak on the staying finger as finger {swap['new']} lands",
+            out.append(Measure(f"peak on the staying finger as finger {swap.new} lands",
                                f, v, f_r, "N", f"> F_r and < F_grasping = {limit * 1e6:.4g} µN",
                                ok))
     return out

@@ -21,7 +21,7 @@ from microdex.atomic import write_atomic
 from microdex.design import DesignReport
 from microdex.mechanics import stiffness
 from microdex.model import Scene
-from microdex.planning import Plan
+from microdex.planning import GaitSummary, Plan
 from microdex.sim import FAILURE_KINDS, Trace
 from microdex.viz.animation import animate
 from microdex.viz.claims import Measure, fig11_measures
@@ -304,20 +304,18 @@ def _plan(plan: Plan) -> str:
             + "\n<h3>Checks</h3>\n" + checks)
 
 
-def _gait(gait: dict[str, Any]) -> str:
+def _gait(gait: GaitSummary) -> str:
     items = []
-    pickup = gait.get("pickup")
-    if pickup:
-        items.append(f"pick-up by fingers {pickup[0]} and {pickup[1]}")
-    if gait.get("grasp_force_N"):
-        items.append(f"grasp force {_uN(float(gait['grasp_force_N']))}")
-    for r in gait.get("regrasps", []):
-        items.append(f"regrasp at {float(r.get('theta_deg', math.nan)):.4g}°: finger "
-                     f"{r['new']} takes over from finger {r['replaces']}"
-                     + (f" on the {r['edge']} edge" if r.get("edge") else ""))
-    steps = gait.get("rotation_steps_deg")
-    if steps:
-        items.append("rotation steps " + " + ".join(f"{s:.4g}°" for s in steps))
+    if gait.pickup:
+        items.append(f"pick-up by fingers {gait.pickup[0]} and {gait.pickup[1]}")
+    if gait.grasp_force:
+        items.append(f"grasp force {_uN(gait.grasp_force)}")
+    for r in gait.regrasps:
+        theta = math.nan if r.theta_deg is None else r.theta_deg
+        items.append(f"regrasp at {theta:.4g}°: finger {r.new} takes over from finger "
+                     f"{r.replaces}" + (f" on the {r.edge} edge" if r.edge else ""))
+    if gait.rotation_steps_deg:
+        items.append("rotation steps " + " + ".join(f"{s:.4g}°" for s in gait.rotation_steps_deg))
     return "<ul>" + "".join(f"<li>{_e(i)}</li>" for i in items) + "</ul>"
 
 

@@ -96,10 +96,10 @@ def plan_tables(plan: Plan) -> list[Printable]:
     t0, t1 = plan.manipulation_span()
     ranges = ", ".join(f"{k} {v['x_um']:.0f}×{v['y_um']:.0f} µm" for k, v in plan.ranges().items())
     gait = plan.gait
-    swaps = "; ".join(f"{r['new']} takes over from {r['replaces']} at {r['theta_deg']:.0f}°"
-                      for r in gait.get("regrasps", []))
+    swaps = "; ".join(f"{r.new} takes over from {r.replaces} at {r.theta_deg:.0f}°"
+                      for r in gait.regrasps)
     notes = (
-        f"pick-up with fingers {gait['pickup'][0]} and {gait['pickup'][1]}"
+        f"pick-up with fingers {gait.pickup[0]} and {gait.pickup[1]}"
         + (f"; {swaps}" if swaps else ""),
         f"execution time {plan.execution_time_s:.2f} s (lower bound from the stage limits "
         f"{plan.execution_time_lower_bound_s:.2f} s); grasp to place {t1 - t0:.2f} s",

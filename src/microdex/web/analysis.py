@@ -129,7 +129,7 @@ def plan_job(scene: SceneDict, rotation: str | None,
                   execution_time_s=p.execution_time_s,
                   execution_time_lower_bound_s=p.execution_time_lower_bound_s,
                   manipulation_time_s=t1 - t0,
-                  manipulation_range=p.ranges(), gait=jsonable(p.gait),
+                  manipulation_range=p.ranges(), gait=jsonable(p.gait.to_json()),
                   samples=len(p.samples.t), view=plan_view(p))
     return p, out.model_dump()
 
