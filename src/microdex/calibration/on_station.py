@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from microdex.calibration.frames import Calibration
 from microdex.calibration.procedure import Grid, calibrate_station
+from microdex.model import FINGER_COUNT
 from microdex.station.signals import shielded
 from microdex.vision.camera_model import CameraModel
 from microdex.vision.frame import Camera
@@ -17,7 +18,7 @@ from microdex.vision.frame import Camera
 def finger_positions(station: Any) -> NDArray[np.float64]:
     """Each finger's current base position in its actuator frame (3, 2), m."""
     return np.array([[station.axis(f, d).stage.position(station.axis(f, d).channel)
-                      for d in "xy"] for f in range(3)])
+                      for d in "xy"] for f in range(FINGER_COUNT)])
 
 
 def calibrate_on_station(station: Any, camera: Camera, camera_model: CameraModel,

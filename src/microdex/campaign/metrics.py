@@ -64,7 +64,8 @@ def trace_metrics(trace: Trace, friction: float, pull_offs: Sequence[float]) -> 
         dx, dy, dth = o.pose_error
         row["pose_error_um"] = math.hypot(dx, dy) * 1e6
         row["angle_error_deg"] = math.degrees(dth)
-    peak = np.linalg.norm(trace.force, axis=2).max(axis=0) if len(trace.t) else np.zeros(3)
+    peak = (np.linalg.norm(trace.force, axis=2).max(axis=0) if len(trace.t)
+            else np.zeros(FINGER_COUNT))
     for i in range(FINGER_COUNT):
         row[f"peak_force{i + 1}_uN"] = float(peak[i]) * 1e6
     m = friction_margins(trace, friction, pull_offs)

@@ -20,7 +20,7 @@ from microdex.errors import InputError
 from microdex.io.budgets import active
 from microdex.io.scene_file import scene_from_dict
 from microdex.io.text_input import check_nesting, read_text
-from microdex.model import Scene
+from microdex.model import FINGER_COUNT, Scene
 
 Array = NDArray[np.float64]
 PLAN_FORMAT = "microdex.plan"
@@ -165,7 +165,7 @@ def trajectory(doc: dict[str, Any]) -> tuple[Array, Array]:
         raise active().refuse("samples", len(raw_t), "the plan file")
     t = _array("samples.t", raw_t, (-1,))
     check_times(t)
-    base = _array("samples.base", samples.get("base"), (t.size, 3, 2))
+    base = _array("samples.base", samples.get("base"), (t.size, FINGER_COUNT, 2))
     return t, base
 
 
@@ -214,7 +214,7 @@ def _phases(raw: Any, t: Array) -> tuple[tuple[str, float, float, tuple[int, ...
             raise InputError(f"{fld}.t_end", end, f"must satisfy t_start <= t_end within the "
                                                   f"samples' times [{t[0]:.6g}, {t[-1]:.6g}] s")
         fingers = _list(f"{fld}.fingers", p.get("fingers"))
-        if any(isinstance(f, bool) or f not in (1, 2, 3) for f in fingers):
+        if any(isinstance(f, bool) or f not in range(1, FINGER_COUNT + 1) for f in fingers):
             raise InputError(f"{fld}.fingers", _short(fingers), "must list fingers 1, 2 or 3")
         out.append((_text(f"{fld}.name", p.get("name")), start, end,
                     tuple(int(f) for f in fingers)))
@@ -242,12 +242,12 @@ def _gait(raw: Any) -> dict[str, Any]:
     gait = _table("gait", raw)
     pickup = gait.get("pickup", [])
     if not (isinstance(pickup, list) and len(pickup) in (0, 2)
-            and all(not isinstance(f, bool) and f in (1, 2, 3) for f in pickup)):
+            and all(not isinstance(f, bool) and f in range(1, FINGER_COUNT + 1) for f in pickup)):
         raise InputError("gait.pickup", _short(pickup), "must be two fingers of 1, 2, 3")
     for i, r in enumerate(_list("gait.regrasps", gait.get("regrasps", []))):
         r = _table(f"gait.regrasps[{i}]", r)
         for key in ("new", "replaces"):
-            if isinstance(r.get(key), bool) or r.get(key) not in (1, 2, 3):
+            if isinstance(r.get(key), bool) or r.get(key) not in range(1, FINGER_COUNT + 1):
                 raise InputError(f"gait.regrasps[{i}].{key}", _short(r.get(key)),
                                  "must be finger 1, 2 or 3")
         if "edge" in r and not isinstance(r["edge"], str):
@@ -273,7 +273,7 @@ def check_plan_document(doc: dict[str, Any]) -> PlanFile:
     samples = doc["samples"]
     n = t.size
     pose = _array("samples.object_pose", samples.get("object_pose"), (n, 3))
-    force = _array("samples.force", samples.get("force"), (n, 3, 2))
+    force = _array("samples.force", samples.get("force"), (n, FINGER_COUNT, 2))
     contact = _contacts(samples.get("contact_point"), n)
     check_stage_limits(scene, t, base)
     return PlanFile(scene, t, base, pose, contact, force, _phases(doc.get("phases"), t),
@@ -287,16 +287,16 @@ def check_plan_document(doc: dict[str, Any]) -> PlanFile:
 def _contacts(raw: Any, n: int) -> Array:
     """Contact points (N, 3, 2): each entry [x, y] or null (a free finger: NaN)."""
     rows = _list("samples.contact_point", raw)
-    if len(rows) != n or not all(isinstance(r, list) and len(r) == 3 for r in rows):
+    if len(rows) != n or not all(isinstance(r, list) and len(r) == FINGER_COUNT for r in rows):
         raise InputError("samples.contact_point", None, f"must be {n} rows of 3 entries, "
                                                         "each [x, y] or null")
     entries = [c for r in rows for c in r]
     free = np.array([c is None for c in entries], dtype=bool)
-    out = np.full((3 * n, 2), np.nan)
+    out = np.full((FINGER_COUNT * n, 2), np.nan)
     if not free.all():
         out[~free] = _array("samples.contact_point", [c for c in entries if c is not None],
                             (-1, 2))
-    return out.reshape(n, 3, 2)
+    return out.reshape(n, FINGER_COUNT, 2)
 
 
 def load_plan_file(path: str | Path) -> PlanFile:

@@ -13,6 +13,7 @@ from microdex.io.budgets import active
 from microdex.io.text_input import check_nesting, read_text
 from microdex.io.units import format_si, parse_number, parse_quantity
 from microdex.model import (
+    FINGER_COUNT,
     Body,
     ContactParams,
     DesignRange,
@@ -106,7 +107,7 @@ def _parse_value(field: str, value: object, dimension: str) -> Any:
             raise InputError(field, value, "must be true or false")
         return value
     if dimension == "angles":
-        if not isinstance(value, list) or len(value) != 3:
+        if not isinstance(value, list) or len(value) != FINGER_COUNT:
             raise InputError(field, value, "must be a list of three angles, e.g. ['-30 deg', ...]")
         return tuple(parse_quantity(f"{field}[{i}]", v, "angle") for i, v in enumerate(value))
     if dimension == "force_or_auto":

@@ -3,6 +3,7 @@
 from microdex.model.body import Body
 from microdex.model.parts import (
     FIBRE_LAWS,
+    FINGER_COUNT,
     ContactParams,
     DesignRange,
     Finger,
@@ -13,7 +14,7 @@ from microdex.model.parts import (
     Task,
 )
 from microdex.model.pose import Pose
-from microdex.model.scene import FINGER_COUNT, Scene
+from microdex.model.scene import Scene
 
 __all__ = [
     "FIBRE_LAWS",

@@ -7,6 +7,9 @@ from dataclasses import dataclass
 
 from microdex.errors import InputError
 
+FINGER_COUNT = 3
+"""Fingers of the station (and of every plan, trace and file)."""
+
 
 def _positive(field: str, value: float) -> None:
     if not value > 0:
@@ -181,7 +184,7 @@ class StationLayout:
                 (r * math.cos(phi + h), r * math.sin(phi + h)))
 
     def __post_init__(self) -> None:
-        if len(self.support_directions) != 3:
+        if len(self.support_directions) != FINGER_COUNT:
             raise InputError("station.support_directions", self.support_directions,
                              "must list one angle per finger (3)")
         _positive("station.support_length", self.support_length)

@@ -18,8 +18,6 @@ from microdex.model.parts import (
 from microdex.model.pose import Pose
 from microdex.reprs import deg, html_block, html_table, svg_figure, um
 
-FINGER_COUNT = 3
-
 
 @dataclass(frozen=True)
 class Scene:

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from microdex.design import rules
 from microdex.errors import PlanningError
 from microdex.mechanics.fibre import scene_fibre_law
-from microdex.model import Scene, Task
+from microdex.model import FINGER_COUNT, Scene, Task
 from microdex.planning.budgets import check_plan_size, check_task
 from microdex.planning.checks import Check
 from microdex.planning.margins import stage_error_checks
@@ -127,7 +127,7 @@ def _timed(segments: list[Segment], scene: Scene
 
 
 def _detaching_mask(seg: Segment) -> Array:
-    mask = np.zeros((len(seg.s), 3), dtype=bool)
+    mask = np.zeros((len(seg.s), FINGER_COUNT), dtype=bool)
     for f in seg.detaching:
         mask[:, f - 1] = True
     return mask

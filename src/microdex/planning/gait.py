@@ -6,11 +6,17 @@ import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
-from microdex.model import StationLayout
+from microdex.model import FINGER_COUNT, StationLayout
 
 
 def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def third_finger(a: int, b: int) -> int:
+    """The finger (index 0-2) that is neither `a` nor `b`."""
+    (other,) = set(range(FINGER_COUNT)) - {a, b}
+    return other
 
 
 def misalignment(layout: StationLayout, finger: int, position_angle: float) -> float:
@@ -28,7 +34,7 @@ def _turn_score(layout: StationLayout, left: int, right: int, theta: float,
 def pickup_orders(layout: StationLayout, dtheta: float) -> list[tuple[int, int]]:
     """(left, right) finger pairs for the pick-up, best first: during the first rotation
     each finger should stay where its support points away from the object."""
-    pairs = [(a, b) for a in range(3) for b in range(3) if a != b]
+    pairs = [(a, b) for a in range(FINGER_COUNT) for b in range(FINGER_COUNT) if a != b]
 
     def score(p: tuple[int, int]) -> float:
         return _turn_score(layout, p[0], p[1], 0.0, dtheta)

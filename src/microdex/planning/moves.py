@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from microdex.errors import PlanningError
 from microdex.mechanics import outward_normals, stiffness
 from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
-from microdex.model import Scene
+from microdex.model import FINGER_COUNT, Scene
 from microdex.planning.grasp import (
     grasp_direction,
     rolled_contacts,
@@ -94,7 +94,7 @@ class Geometry:
 
 def _fill(n: int, state: State) -> tuple[Array, Array, Array]:
     base = np.repeat(state.base[None], n, axis=0)
-    return base, np.full((n, 3, 2), np.nan), np.zeros((n, 3, 2))
+    return base, np.full((n, FINGER_COUNT, 2), np.nan), np.zeros((n, FINGER_COUNT, 2))
 
 
 def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: Array,
@@ -131,7 +131,7 @@ def held(g: Geometry, phase: str, state: State, pose_end: Array, bending_end: fl
     pose = state.pose[None] + s[:, None] * (pose_end - state.pose)[None]
     base, contact, force = _fill(len(s), state)
     if carry_idle:
-        idle = [i for i in range(3) if i not in (grip.left, grip.right)]
+        idle = [i for i in range(FINGER_COUNT) if i not in (grip.left, grip.right)]
         base[:, idle] += (pose[:, None, :2] - state.pose[None, None, :2])
     bending = grip.bending + s * (bending_end - grip.bending)
     yl, yr = np.full_like(s, grip.y_left), np.full_like(s, grip.y_right)
@@ -178,7 +178,8 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
         return
     hold = state.hold
     if hold is None:
-        b1, c1, f1 = state.base[None].copy(), np.full((1, 3, 2), np.nan), np.zeros((1, 3, 2))
+        b1 = state.base[None].copy()
+        c1, f1 = np.full((1, FINGER_COUNT, 2), np.nan), np.zeros((1, FINGER_COUNT, 2))
         grasp_samples(g, state.pose[None], gr, np.array([gr.y_left]), np.array([gr.y_right]),
                       np.array([gr.bending]), b1, c1, f1)
         hold = (b1[0], c1[0], f1[0])

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from microdex.errors import PlanningError
 from microdex.mechanics.contact import corner_pull_off as mech_corner_pull_off
 from microdex.mechanics.fibre import scene_fibre_law
-from microdex.model import Scene, Task
+from microdex.model import FINGER_COUNT, Scene, Task
 from microdex.planning import gait
 from microdex.planning.checks import Check
 from microdex.planning.grasp import rolled_contacts
@@ -137,8 +137,8 @@ def _crossing(scene: Scene, frame: SwitchFrame, states: list[CornerState],
     statics = []
     for k in (1, 4):  # four fingers' worth of contacts: low, up, top / up, top, bottom
         at = _bases(scene, frame, states[k], fingers)
-        statics.append(float(support_gaps(layout, np.array([at[i] for i in range(3)])[None])
-                             .min()))
+        bases = np.array([at[i] for i in range(FINGER_COUNT)])[None]
+        statics.append(float(support_gaps(layout, bases).min()))
     held = _bases(scene, frame, states[3], fingers)
     p_low, n_low, _ = frame.edges["low"]
     p_bot, n_bot, _ = frame.edges["bottom"]
@@ -146,7 +146,7 @@ def _crossing(scene: Scene, frame: SwitchFrame, states: list[CornerState],
     start, goal = p_low + (rd + gap_r) * n_low, p_bot + (rd + gap_r) * n_bot
     best = Crossing(mover, (fingers["up"], fingers["top"]), sign, -math.inf, "none")
     for name, pts in _routes(scene, frame, start, goal):
-        base = np.empty((len(pts), 3, 2))
+        base = np.empty((len(pts), FINGER_COUNT, 2))
         for i, point in held.items():
             base[:, i] = point
         base[:, mover] = pts
@@ -197,7 +197,7 @@ def refuse_switch(scene: Scene, task: Task) -> None:
             continue
         for left, right in gait.pickup_orders(scene.station, sign * math.pi / 4):
             lo, hi = (left, right) if sign > 0 else (right, left)
-            fingers = {"low": lo, "up": hi, "top": 3 - left - right, "bottom": lo}
+            fingers = {"low": lo, "up": hi, "top": gait.third_finger(left, right), "bottom": lo}
             crossings.append(_crossing(scene, frame, states, fingers, sign))
     if not crossings:
         turn, c = failed[0]

@@ -20,7 +20,7 @@ from microdex.io.plan_file import (
     load_plan_file,
 )
 from microdex.io.scene_file import scene_to_dict
-from microdex.model import Pose, Scene, Task
+from microdex.model import FINGER_COUNT, Pose, Scene, Task
 from microdex.planning.checks import Check
 from microdex.planning.summary import GaitSummary
 from microdex.reprs import FINGER_COLOURS, OBJECT_COLOUR, deg, html_block, html_table, svg_figure
@@ -84,7 +84,8 @@ class Plan:
         sel = (self.samples.t >= t0) & (self.samples.t <= t1)
         b = self.samples.base[sel]
         return {f"finger{i + 1}": {"x_um": float(np.ptp(b[:, i, 0]) * 1e6),
-                                   "y_um": float(np.ptp(b[:, i, 1]) * 1e6)} for i in range(3)}
+                                   "y_um": float(np.ptp(b[:, i, 1]) * 1e6)}
+                for i in range(FINGER_COUNT)}
 
     def __repr__(self) -> str:
         dx, dy = self.task.translation
@@ -115,7 +116,7 @@ class Plan:
         pts = self.scene.body.points
         outlines = [(Pose(*map(float, pose)).to_world(pts), OBJECT_COLOUR)
                     for pose in (self.samples.object_pose[0], self.samples.object_pose[-1])]
-        bases = [(self.samples.base[:, i], FINGER_COLOURS[i]) for i in range(3)]
+        bases = [(self.samples.base[:, i], FINGER_COLOURS[i]) for i in range(FINGER_COUNT)]
         return html_block(phases, checks, svg_figure(outlines, bases))
 
     def to_json(self) -> dict[str, Any]:

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microdex.mechanics import outward_normals
-from microdex.model import StationLayout
+from microdex.model import FINGER_COUNT, StationLayout
 
 Array = NDArray[np.float64]
 
@@ -28,7 +28,7 @@ def _projections(layout: StationLayout) -> tuple[Array, Array, Array]:
     """Separating axes of every pair (6, 1, 3, 2: both templates' edge normals, for pairs
     12, 13, 23), and the extents on them: min of j's template − max of i's, and min of
     i's − max of j's, each (6, 1, 3)."""
-    templates = [support_template(layout, i) for i in range(3)]
+    templates = [support_template(layout, i) for i in range(FINGER_COUNT)]
     axes, ij, ji = [], [], []
     for i, j in PAIRS:
         ax = np.vstack([outward_normals(templates[i]), outward_normals(templates[j])]).T

@@ -26,7 +26,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microdex.mechanics.contact import corner_pull_off
+from microdex.model import FINGER_COUNT
 from microdex.planning.checks import Check
+from microdex.planning.gait import third_finger
 from microdex.planning.moves import ANGLE_STEP, STEP, Grip, State, held, turn
 from microdex.planning.segments import Segment, path_samples, sample_count, to_world
 
@@ -153,7 +155,7 @@ def build(p: _Planner, state: State, sign: int) -> tuple[list[Segment], list[Che
     tilted = st.grip
     assert tilted is not None
     stay, leave = (grip.right, grip.left) if sign > 0 else (grip.left, grip.right)
-    top = 3 - grip.left - grip.right
+    top = third_finger(grip.left, grip.right)
     y_stay = tilted.y_right if sign > 0 else tilted.y_left
     y_leave = tilted.y_left if sign > 0 else tilted.y_right
     roles = {stay: "stay", leave: "leave", top: "top"}
@@ -183,10 +185,10 @@ def build(p: _Planner, state: State, sign: int) -> tuple[list[Segment], list[Che
     segs += left
     # the instant it lets go, the leaving fibre pulls with its pull-off (the paper's worst
     # case): the corner must still hold the other two
-    pull = np.zeros((1, 3, 2))
+    pull = np.zeros((1, FINGER_COUNT, 2))
     pull[0, stay], pull[0, top] = f_tumble[stay][0], f_tumble[top][0]
     pull[0, leave] = p.scene.contact.finger_pull_off * n_leave
-    tb.record(pose, np.zeros((1, 3, 2)), pull, {})
+    tb.record(pose, np.zeros((1, FINGER_COUNT, 2)), pull, {})
     away = _away(p, tb, leave, pivot_w)
     # the two fingers on the corner hold still while the third goes (moves.free_path keeps
     # the rows of the grip's fingers from the state's hold)
@@ -222,8 +224,8 @@ def _open(p: _Planner, st: State, normals: dict[int, Array]) -> tuple[Segment, S
     n = len(s)
     pose = np.repeat(st.pose[None], n, axis=0)
     base = np.repeat(st.base[None], n, axis=0)
-    contact = np.full((n, 3, 2), np.nan)
-    force = np.zeros((n, 3, 2))
+    contact = np.full((n, FINGER_COUNT, 2), np.nan)
+    force = np.zeros((n, FINGER_COUNT, 2))
     for i, nw in normals.items():
         d = s * (bend[i] + g.gap)
         base[:, i] += d[:, None] * nw[None]
@@ -280,8 +282,8 @@ def _load(p: _Planner, tb: Tumble, phase: str, st: State, c_obj: dict[int, Array
     n = len(s)
     pose = np.repeat(st.pose[None], n, axis=0)
     base = np.repeat(base0[None], n, axis=0)
-    contact = np.full((n, 3, 2), np.nan)
-    force = np.zeros((n, 3, 2))
+    contact = np.full((n, FINGER_COUNT, 2), np.nan)
+    force = np.zeros((n, FINGER_COUNT, 2))
     for i in end:
         f = start[i][None] + s[:, None] * (end[i] - start[i])[None]
         base[:, i] = _spring_bases(p, tips[i][None], f)
@@ -343,8 +345,8 @@ def _tumble(p: _Planner, tb: Tumble, st: State, pivot_w: Array, c_obj: dict[int,
     forces = _tumble_forces(p, tb, pivot_w, c_obj, roles, th, th0)
     n = len(s)
     base = np.repeat(st.base[None], n, axis=0)
-    contact = np.full((n, 3, 2), np.nan)
-    force = np.zeros((n, 3, 2))
+    contact = np.full((n, FINGER_COUNT, 2), np.nan)
+    force = np.zeros((n, FINGER_COUNT, 2))
     for i, role in roles.items():
         c_rolled = tb.rolled(role, c_obj[i], th - th0)
         n_w = _dirs(pose, np.repeat(tb.n[role][None], n, 0))

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from microdex.model import FINGER_COUNT
 from microdex.station.errors import TrajectoryError
 from microdex.station.station import Station
 
@@ -50,8 +51,9 @@ def plan_arrays(plan: Any, base: Any = None) -> tuple[np.ndarray, np.ndarray]:
         raise TrajectoryError(f"plan: samples are not numeric ({e})") from None
     if t.ndim != 1 or t.size < 2:
         raise TrajectoryError(f"samples.t: shape {t.shape} must be (N,) with N >= 2")
-    if b.shape != (t.size, 3, 2):
-        raise TrajectoryError(f"samples.base: shape {b.shape} must be ({t.size}, 3, 2)")
+    if b.shape != (t.size, FINGER_COUNT, 2):
+        raise TrajectoryError(f"samples.base: shape {b.shape} must be "
+                              f"({t.size}, {FINGER_COUNT}, 2)")
     if not np.all(np.isfinite(t)):
         raise TrajectoryError("samples.t: contains a non-finite value")
     bad = np.argwhere(~np.isfinite(b))
@@ -70,7 +72,7 @@ def plan_arrays(plan: Any, base: Any = None) -> tuple[np.ndarray, np.ndarray]:
 def to_actuator(station: Station, t: np.ndarray, base: np.ndarray) -> ActuatorTrajectory:
     """Work-frame bases (N, 3, 2) → actuator positions (N, 6) through the calibration."""
     q = np.empty((t.size, 6))
-    for f in range(3):
+    for f in range(FINGER_COUNT):
         q[:, 2 * f: 2 * f + 2] = station.work_to_actuator(f, base[:, f, :])
     if not np.all(np.isfinite(q)):
         raise TrajectoryError("calibration produced non-finite actuator positions")
@@ -156,7 +158,7 @@ def _limit_hint(station: Station, rates: np.ndarray, work_rates: np.ndarray, lim
     peaks = np.abs(rates).max(axis=0)
     ratio = peaks / (caps * slack)
     w = int(np.argmax(ratio))
-    work = np.abs(work_rates).max(axis=0).reshape(3, 2).max(axis=1)
+    work = np.abs(work_rates).max(axis=0).reshape(FINGER_COUNT, 2).max(axis=1)
     work_peak = np.array([work[ax.finger] for ax in station.axes])
     gain = np.divide(peaks, work_peak, out=np.zeros_like(peaks), where=work_peak > 0)
     moving = gain > 0

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from microdex.model import Pose, Scene
+from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.sim import Trace, simulate_plan
 from microdex.station.errors import StationError
 from microdex.station.executor import Executor
@@ -81,8 +81,8 @@ class DigitalTwin:
         with self._lock:
             t = np.asarray(self._t, dtype=float)
             q = np.asarray(self._q, dtype=float).reshape(-1, 6)
-        base = np.empty((len(t), 3, 2))
-        for f in range(3):
+        base = np.empty((len(t), FINGER_COUNT, 2))
+        for f in range(FINGER_COUNT):
             act = q[:, 2 * f: 2 * f + 2]
             cal = self.station.calibration
             base[:, f] = act if cal is None else np.asarray(cal.actuator_to_work(f, act))

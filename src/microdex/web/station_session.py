@@ -28,7 +28,7 @@ import numpy as np
 
 from microdex.errors import InputError, MicrodexError
 from microdex.mechanics import stiffness
-from microdex.model import Pose, StationLayout
+from microdex.model import FINGER_COUNT, Pose, StationLayout
 from microdex.planning import Plan
 from microdex.sim import station_supports
 from microdex.station import (
@@ -242,7 +242,7 @@ class Session:
     def positions(self) -> np.ndarray:
         """Measured base positions (3, 2) in m."""
         return np.array([[a["position_um"] or 0.0 for a in self.axes()[2 * i:2 * i + 2]]
-                         for i in range(3)]) / UM
+                         for i in range(FINGER_COUNT)]) / UM
 
     def stop_all(self, answer: Callable[[dict[str, Any]], None] | None = None
                  ) -> dict[str, Any]:
