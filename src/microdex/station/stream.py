@@ -116,8 +116,11 @@ def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> Execution
             stage.stream_open(rate)
         send(min(n, BUFFER_FRAMES))
         deadline = clock.now() + traj.duration + END_MARGIN
+        overdue = StationError(f"{stage.name}: stream still playing {END_MARGIN} s after the "
+                               "plan's end")
         last = clock.now()
-        for polls in range(1, 10_000_000):
+        # each poll waits POLL: the deadline is passed within this many polls
+        for polls in range(1, math.ceil((traj.duration + END_MARGIN) / POLL) + 3):
             clock.sleep(POLL)
             now = clock.now()
             intervals.append(now - last)
@@ -146,8 +149,9 @@ def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> Execution
             if state == 0 and sent < n:
                 raise StationError(f"{stage.name}: the stream ended before its last frame")
             if now > deadline:
-                raise StationError(f"{stage.name}: stream still playing {END_MARGIN} s after "
-                                   "the plan's end")
+                raise overdue
+        else:  # the deadline passes by the last poll: a stream that has not ended is a fault
+            raise overdue
         opened = False
         final = ex._settle(ex._groups())
         log.write("measured", t=clock.now(), k=n, final=True, q=final)
