@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
@@ -76,35 +77,72 @@ def check_rate(rate: object) -> int:
 
 
 def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> ExecutionResult:
-    """Execute `traj` by the trajectory stream at `rate` Hz (see module docstring)."""
-    stage = stream_stage(ex)
-    clock, log = ex.station.clock, ex._log
-    chans = [a.channel for a in ex.station.axes]
-    frames, steps, n = np.zeros((0, 6)), np.zeros((0, 6)), 0
-    errors: list[np.ndarray] = []
-    intervals: list[float] = []
+    """Execute `traj` by the trajectory stream at `rate` Hz (see module docstring): open
+    and fill the stream, poll until it has played its last frame, settle; on any fault or
+    signal `_Stream.wind_up` aborts the stream and stops every axis first."""
+    clock = ex.station.clock
+    run = _Stream(ex, stream_stage(ex), [a.channel for a in ex.station.axes])
     fault: str | None = None
-    opened, sent, polls = False, 0, 0
     escaped: BaseException | None = None
     c_start = clock.now()
     ex._log_header(traj)
-
-    def send(count: int) -> None:
-        nonlocal sent
-        chunk = frames[sent:sent + count]
-        with ex._cmd_lock:  # an emergency stop either comes first or stops these frames
-            if ex._halt_reason is not None:
-                raise StationError(ex._halt_reason)
-            stage.stream_frames([dict(zip(chans, map(float, f), strict=True)) for f in chunk])
-            sent += len(chunk)
-            if sent == n:
-                stage.stream_close()
-
     try:
-        frames = frames_of(traj, check_rate(rate))
-        n = len(frames)
-        steps = np.vstack([np.zeros((1, 6)), np.abs(np.diff(frames, axis=0))])
-        log.write("event", t=c_start, kind="stream", rate_hz=rate, frames=n)
+        run.start(traj, rate, c_start)
+        deadline = clock.now() + traj.duration + END_MARGIN
+        overdue = StationError(f"{run.stage.name}: stream still playing {END_MARGIN} s after "
+                               "the plan's end")
+        last = clock.now()
+        # each poll waits POLL: the deadline is passed within this many polls
+        for polls in range(1, math.ceil((traj.duration + END_MARGIN) / POLL) + 3):
+            run.polls = polls
+            clock.sleep(POLL)
+            now = clock.now()
+            run.intervals.append(now - last)
+            last = now
+            if run.poll(now):
+                break
+            if now > deadline:
+                raise overdue
+        else:  # the deadline passes by the last poll: a stream that has not ended is a fault
+            raise overdue
+        run.opened = False
+        final = ex._settle(ex._groups())
+        ex._log.write("measured", t=clock.now(), k=run.n, final=True, q=final)
+    except (KeyboardInterrupt, Exception) as e:  # Ctrl-C, a stop signal, any failure
+        fault = describe_fault(e)
+    except BaseException as e:  # SystemExit and the like: stop and log, then let it go on
+        fault, escaped = describe_fault(e), e
+    return run.wind_up(traj, rate, c_start, fault, escaped)
+
+
+@dataclass
+class _Stream:
+    """One streamed run: its frames, how many were sent, whether the stream is open, and
+    what the polls measured (kept for the wind-up even after a fault)."""
+
+    ex: Executor
+    stage: StreamStage
+    chans: list[int]
+    frames: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    steps: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    sent: int = 0
+    opened: bool = False
+    polls: int = 0
+    errors: list[np.ndarray] = field(default_factory=list)
+    intervals: list[float] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        """Frames of the plan."""
+        return len(self.frames)
+
+    def start(self, traj: ActuatorTrajectory, rate: int, t_log: float) -> None:
+        """Sample the frames, check every axis is ready, pre-position, open the stream and
+        fill the controller's buffer."""
+        ex, log, clock = self.ex, self.ex._log, self.ex.station.clock
+        self.frames = frames_of(traj, check_rate(rate))
+        self.steps = np.vstack([np.zeros((1, 6)), np.abs(np.diff(self.frames, axis=0))])
+        log.write("event", t=t_log, kind="stream", rate_hz=rate, frames=self.n)
         ex._check_ready()
         if ex.preposition:
             log.write("event", t=clock.now(), kind="preposition", target=traj.q[0])
@@ -112,78 +150,87 @@ def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> Execution
         with ex._cmd_lock:
             if ex._halt_reason is not None:  # an emergency stop during pre-positioning
                 raise StationError(ex._halt_reason)
-            opened = True  # set first: a stream_open cut short may still have opened it
-            stage.stream_open(rate)
-        send(min(n, BUFFER_FRAMES))
-        deadline = clock.now() + traj.duration + END_MARGIN
-        overdue = StationError(f"{stage.name}: stream still playing {END_MARGIN} s after the "
-                               "plan's end")
-        last = clock.now()
-        # each poll waits POLL: the deadline is passed within this many polls
-        for polls in range(1, math.ceil((traj.duration + END_MARGIN) / POLL) + 3):
-            clock.sleep(POLL)
-            now = clock.now()
-            intervals.append(now - last)
-            last = now
-            if ex.on_tick is not None:
-                ex.on_tick(polls, now)
-            if ex._halt_reason is not None:  # an emergency stop from another thread
+            self.opened = True  # set first: a stream_open cut short may still have opened it
+            self.stage.stream_open(rate)
+        self.send(min(self.n, BUFFER_FRAMES))
+
+    def send(self, count: int) -> None:
+        """Send the next `count` frames; close the stream after the last one."""
+        ex = self.ex
+        chunk = self.frames[self.sent:self.sent + count]
+        with ex._cmd_lock:  # an emergency stop either comes first or stops these frames
+            if ex._halt_reason is not None:
                 raise StationError(ex._halt_reason)
-            state, free, readings = stage.stream_status(chans)
-            measured = check_readings(ex, readings, chans)
-            playing = min(max(sent - (BUFFER_FRAMES - free), 0), n - 1)
-            err = measured - frames[playing]
-            errors.append(err)
-            log.write("measured", t=now, k=playing, q=measured, state=state, free=free)
-            if ex.on_measured is not None:
-                ex.on_measured(now, measured.copy())
-            worst = int(np.argmax(np.abs(err) - steps[playing]))
-            if abs(err[worst]) > ex.following_error + steps[playing][worst]:
-                raise MotionFault(f"{ex.station.axes[worst].label}: following error "
-                                  f"{abs(err[worst]) * 1e6:.2f} um exceeds "
-                                  f"{ex.following_error * 1e6:.2f} um at frame {playing}")
-            if sent < n and free > 0:
-                send(min(free, n - sent))
-            elif sent == n and state == 0:
-                break
-            if state == 0 and sent < n:
-                raise StationError(f"{stage.name}: the stream ended before its last frame")
-            if now > deadline:
-                raise overdue
-        else:  # the deadline passes by the last poll: a stream that has not ended is a fault
-            raise overdue
-        opened = False
-        final = ex._settle(ex._groups())
-        log.write("measured", t=clock.now(), k=n, final=True, q=final)
-    except (KeyboardInterrupt, Exception) as e:  # Ctrl-C, a stop signal, any failure
-        fault = describe_fault(e)
-    except BaseException as e:  # SystemExit and the like: stop and log, then let it go on
-        fault, escaped = describe_fault(e), e
-    with shielded() as signals:  # later signals wait for the stop and the log
-        if fault is None and signals is not None and signals.first is not None:
-            fault = f"interrupted by {signal_name(signals.first)}"
-        stop = None
-        if fault is not None:
-            log.write("event", sync=True, t=clock.now(), kind="fault", message=fault)
-            earlier, aborted = ex._stop, not opened
-            if opened:
-                with contextlib.suppress(StationError):
-                    stage.stream_abort()
-                    aborted = True
-            stop = ex._halt(fault)
-            if earlier is not None and not aborted:  # that stop may predate the stream
-                failures = ex.station.stop_all()
-                log.write("event", sync=True, t=clock.now(), kind="stop_all", reason=fault,
-                          failures=failures)
-        result = ex._result(traj, errors, intervals, polls, clock.now() - c_start, fault, stop)
-        result.extras.update(stream_rate_hz=rate, frames=n, frames_sent=sent)
-        log.write("final", sync=True, t=clock.now(), error=fault, ticks=polls, frames_sent=sent,
-                  **final_fields(result, stop, [] if signals is None else signals.names()))
-        if escaped is not None:
-            raise escaped
-        if fault is not None:
-            raise ExecutionFault(fault, result)
-    return result
+            self.stage.stream_frames([dict(zip(self.chans, map(float, f), strict=True))
+                                      for f in chunk])
+            self.sent += len(chunk)
+            if self.sent == self.n:
+                self.stage.stream_close()
+
+    def poll(self, now: float) -> bool:
+        """One poll at clock time `now`: read the stream's state and every axis, check the
+        following error against the frame being played, top the buffer up. True when the
+        stream has played its last frame; StationError when it ended before it."""
+        ex, n = self.ex, self.n
+        if ex.on_tick is not None:
+            ex.on_tick(self.polls, now)
+        if ex._halt_reason is not None:  # an emergency stop from another thread
+            raise StationError(ex._halt_reason)
+        state, free, readings = self.stage.stream_status(self.chans)
+        measured = check_readings(ex, readings, self.chans)
+        playing = min(max(self.sent - (BUFFER_FRAMES - free), 0), n - 1)
+        err = measured - self.frames[playing]
+        self.errors.append(err)
+        ex._log.write("measured", t=now, k=playing, q=measured, state=state, free=free)
+        if ex.on_measured is not None:
+            ex.on_measured(now, measured.copy())
+        step = self.steps[playing]
+        worst = int(np.argmax(np.abs(err) - step))
+        if abs(err[worst]) > ex.following_error + step[worst]:
+            raise MotionFault(f"{ex.station.axes[worst].label}: following error "
+                              f"{abs(err[worst]) * 1e6:.2f} um exceeds "
+                              f"{ex.following_error * 1e6:.2f} um at frame {playing}")
+        if self.sent < n and free > 0:
+            self.send(min(free, n - self.sent))
+        elif self.sent == n and state == 0:
+            return True
+        if state == 0 and self.sent < n:
+            raise StationError(f"{self.stage.name}: the stream ended before its last frame")
+        return False
+
+    def wind_up(self, traj: ActuatorTrajectory, rate: int, c_start: float, fault: str | None,
+                escaped: BaseException | None) -> ExecutionResult:
+        """End the run, shielded from signals: on a fault abort the stream and stop every
+        axis, then write the final record and raise (ExecutionFault, or what escaped);
+        otherwise return the result."""
+        ex, clock, log = self.ex, self.ex.station.clock, self.ex._log
+        with shielded() as signals:  # later signals wait for the stop and the log
+            if fault is None and signals is not None and signals.first is not None:
+                fault = f"interrupted by {signal_name(signals.first)}"
+            stop = None
+            if fault is not None:
+                log.write("event", sync=True, t=clock.now(), kind="fault", message=fault)
+                earlier, aborted = ex._stop, not self.opened
+                if self.opened:
+                    with contextlib.suppress(StationError):
+                        self.stage.stream_abort()
+                        aborted = True
+                stop = ex._halt(fault)
+                if earlier is not None and not aborted:  # that stop may predate the stream
+                    failures = ex.station.stop_all()
+                    log.write("event", sync=True, t=clock.now(), kind="stop_all",
+                              reason=fault, failures=failures)
+            result = ex._result(traj, self.errors, self.intervals, self.polls,
+                                clock.now() - c_start, fault, stop)
+            result.extras.update(stream_rate_hz=rate, frames=self.n, frames_sent=self.sent)
+            log.write("final", sync=True, t=clock.now(), error=fault, ticks=self.polls,
+                      frames_sent=self.sent,
+                      **final_fields(result, stop, [] if signals is None else signals.names()))
+            if escaped is not None:
+                raise escaped
+            if fault is not None:
+                raise ExecutionFault(fault, result)
+        return result
 
 
 def check_readings(ex: Executor, readings: dict[int, Reading], chans: list[int]) -> np.ndarray:
