@@ -319,3 +319,14 @@ def test_system_exit_in_a_tick_stops_every_axis_and_completes_the_log(tmp_path: 
     final = read_log(tmp_path / "run.jsonl")[-1]
     assert final["type"] == "final" and final["status"] == "fault"
     assert "SystemExit" in final["error"]
+
+
+def test_the_loop_bounds_follow_from_the_plan() -> None:
+    """n ticks = ceil(duration / period) + 1 (the last on the plan's end); the watchdog
+    outlives a run that beats twice a tick: (2 n + 2) silent gaps at most."""
+    from microdex.station.schedule import tick_count, watchdog_lifetime
+
+    assert tick_count(1.0, 0.01) == 101
+    assert tick_count(0.995, 0.01) == 101  # ceil(99.5) + 1
+    assert tick_count(1.0 + 1e-12, 0.01) == 101  # rounding noise adds no tick
+    assert watchdog_lifetime(101, 0.25) == pytest.approx(204 * 0.25)
