@@ -25,6 +25,7 @@ from microdex.io.plan_file import (
 from microdex.io.scene_file import scene_to_dict
 from microdex.planning.checks import Check
 from microdex.planning.plan import Phase, Plan, Samples
+from microdex.planning.summary import GaitSummary
 
 
 def plan_to_json(plan: Plan) -> dict[str, Any]:
@@ -50,7 +51,7 @@ def plan_to_json(plan: Plan) -> dict[str, Any]:
         "execution_time_lower_bound_s": plan.execution_time_lower_bound_s,
         "manipulation_range": plan.ranges(),
         "manipulation_time_s": float(np.subtract(*plan.manipulation_span()[::-1])),
-        "gait": plan.gait,
+        "gait": plan.gait.to_json(),
         "checks": [c.to_json() for c in plan.checks],
     }
 
@@ -80,4 +81,4 @@ def plan_from_file(f: PlanFile) -> Plan:
     checks = tuple(Check(*c) for c in f.checks)
     samples = Samples(f.t, f.base, f.object_pose, f.contact_point, f.force)
     return Plan(f.scene, f.scene.task, phases, samples, checks, f.execution_time_s,
-                f.execution_time_lower_bound_s, f.gait)
+                f.execution_time_lower_bound_s, GaitSummary.from_json(f.gait))

@@ -11,8 +11,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from microdex.model import Pose, Scene, Task
+from microdex.model import FINGER_COUNT, Pose, Scene, Task
 from microdex.planning.checks import Check
+from microdex.planning.summary import GaitSummary
 from microdex.reprs import FINGER_COLOURS, OBJECT_COLOUR, deg, html_block, html_table, svg_figure
 
 Array = NDArray[np.float64]
@@ -51,7 +52,7 @@ class Plan:
     checks: tuple[Check, ...]
     execution_time_s: float
     execution_time_lower_bound_s: float
-    gait: dict[str, Any]
+    gait: GaitSummary
 
     @property
     def target_pose(self) -> Array:
@@ -74,7 +75,8 @@ class Plan:
         sel = (self.samples.t >= t0) & (self.samples.t <= t1)
         b = self.samples.base[sel]
         return {f"finger{i + 1}": {"x_um": float(np.ptp(b[:, i, 0]) * 1e6),
-                                   "y_um": float(np.ptp(b[:, i, 1]) * 1e6)} for i in range(3)}
+                                   "y_um": float(np.ptp(b[:, i, 1]) * 1e6)}
+                for i in range(FINGER_COUNT)}
 
     def __repr__(self) -> str:
         dx, dy = self.task.translation
@@ -82,7 +84,7 @@ class Plan:
         warned = [c.rule for c in self.checks if not c.ok and c.warning]
         checks = ("failed: " + ", ".join(failed) if failed else
                   "warning: " + ", ".join(warned) if warned else "all checks ok")
-        regrasps = len(self.gait.get("regrasps", []))
+        regrasps = len(self.gait.regrasps)
         return (f"Plan(rotate {deg(self.task.rotation)}, translate ({dx * 1e6:.4g}, "
                 f"{dy * 1e6:.4g}) µm; {len(self.phases)} phases, "
                 f"{regrasps} regrasp{'' if regrasps == 1 else 's'}; {self.execution_time_s:.3g} s "
@@ -105,7 +107,7 @@ class Plan:
         pts = self.scene.body.points
         outlines = [(Pose(*map(float, pose)).to_world(pts), OBJECT_COLOUR)
                     for pose in (self.samples.object_pose[0], self.samples.object_pose[-1])]
-        bases = [(self.samples.base[:, i], FINGER_COLOURS[i]) for i in range(3)]
+        bases = [(self.samples.base[:, i], FINGER_COLOURS[i]) for i in range(FINGER_COUNT)]
         return html_block(phases, checks, svg_figure(outlines, bases))
 
     def to_json(self) -> dict[str, Any]:
