@@ -17,8 +17,8 @@ from microdex.planning.checks import Check
 from microdex.planning.margins import stage_error_checks
 from microdex.planning.plan import Phase, Plan, Samples
 from microdex.planning.planner import Sequence, build_sequence, grasp_force
-from microdex.planning.segments import Segment, unit_steps
-from microdex.planning.timing import segment_timings
+from microdex.planning.segments import Segment
+from microdex.planning.timing import plan_times
 
 Array = NDArray[np.float64]
 
@@ -97,16 +97,9 @@ def _refuse_impossible(scene: Scene, task: Task) -> None:
 def _timed(segments: list[Segment], scene: Scene
            ) -> tuple[Array, Array, Array, Array, Array, list[Phase], float]:
     """Concatenate segments on one time axis and merge them into phases."""
-    durations, lowers = segment_timings([seg.base for seg in segments], scene.stages)
-    times, parts = [], []
-    t0 = 0.0
-    for i, (seg, dur) in enumerate(zip(segments, durations, strict=True)):
-        tau = unit_steps(len(seg.s))
-        keep = slice(1, None) if i > 0 else slice(None)
-        times.append((t0 + dur * tau)[keep])
-        parts.append((seg, keep))
-        t0 += dur
-    t = np.concatenate(times)
+    t, lower = plan_times(segments, scene.stages)
+    parts = [(seg, slice(1, None) if i > 0 else slice(None)) for i, seg in enumerate(segments)]
+    times = np.split(t, np.cumsum([len(seg.s) - (i > 0) for i, seg in enumerate(segments)])[:-1])
     base = np.concatenate([s.base[k] for s, k in parts])
     pose = np.concatenate([s.pose[k] for s, k in parts])
     contact = np.concatenate([s.contact[k] for s, k in parts])
@@ -122,7 +115,7 @@ def _timed(segments: list[Segment], scene: Scene
         else:
             phases.append(Phase(seg.phase, start, end, seg.fingers))
         start = end
-    return t, base, pose, contact, force, phases, float(lowers.sum())
+    return t, base, pose, contact, force, phases, lower
 
 
 def _detaching_mask(seg: Segment) -> Array:

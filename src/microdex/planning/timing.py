@@ -1,50 +1,192 @@
-"""Time-parameterisation of segments under per-axis velocity and acceleration limits."""
+"""Time law of a plan's path under per-axis velocity and acceleration limits.
+
+The path is the planner's samples; only the times change. The plan stops at its rest
+points and runs each stretch between two of them time-optimally (bang-coast-bang along the
+path); see docs/planner.md (Timing) for the rest points, the bound and why a closed form.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from microdex.model import StageLimits
+from microdex.planning.segments import Segment
 
 Array = NDArray[np.float64]
+Index = NDArray[np.intp]
+
+PARALLEL = 1e-6
+"""Largest 1 - cos of the angle between the directions of motion either side of a join that
+the plan runs through without stopping."""
 
 
-def segment_timings(bases: Sequence[Array], limits: StageLimits) -> tuple[Array, Array]:
-    """Duration and lower bound of each minimum-jerk segment (samples uniform in time).
+STRAIGHT = 1e-9
+"""Largest distance of a sample from its stretch's chord, over the stretch's length, of a
+straight stretch."""
 
-    Duration: with samples uniform in normalised time tau, axis velocity is (dq/dtau)/T
-    and acceleration (d2q/dtau2)/T^2, so T = max(max|dq/dtau|/v, sqrt(max|d2q/dtau2|/a)),
-    and the speed of the first and last steps, from and to rest, is at most a dt / 2.
-    A segment that moves no axis takes no time.
-    Lower bound on any rest-to-rest traversal of the same path within the limits: each
-    axis must cover its total variation at speed <= v, starting and ending at rest;
-    stopping at reversals only adds time, so one bang-coast-bang move over the total
-    variation bounds it from below. All segments are done at once, on their concatenation.
+TRACKING_SHARE = 0.9
+"""Share of `[stages] acceleration` the time law uses: the host's feed-forward loop
+(station.streaming) needs the rest to catch up with the plan. At the full acceleration the
+digital twin of paper_220 lags by up to 10 µm and the object's corner touches the substrate
+during the place; at 0.9 it tracks within 2.4 µm and 8 of 10 default stations end at the
+target (tests/test_station_twin.py)."""
+
+CURVE_SHARE = 0.5
+"""Share of the acceleration that a curved stretch keeps for turning (the rest speeds up and
+slows down along the path)."""
+
+
+def plan_times(segments: Sequence[Segment], limits: StageLimits) -> tuple[Array, float]:
+    """Times of the plan's samples (each segment's first sample dropped after the first
+    segment, as the plan keeps them) and the lower bound on the duration of any time law of
+    the same path within the limits: the sum of `stretch_bound` over the stretches between
+    rest points (`rest_points`). All stretches are timed at once (`stretch_times`), within
+    TRACKING_SHARE of the acceleration; the bound is at the full limits."""
+    kept = np.array([len(seg.s) - (1 if i else 0) for i, seg in enumerate(segments)])
+    q = np.concatenate([seg.base.reshape(len(seg.s), -1)[1 if i else 0:]
+                        for i, seg in enumerate(segments)])
+    bounds = np.concatenate([[0], (np.cumsum(kept) - 1)[rest_points(segments)]])
+    timed = replace(limits, acceleration=limits.acceleration * TRACKING_SHARE)
+    return stretch_times(q, bounds, timed), stretch_bound(q, bounds, limits)
+
+
+def rest_points(segments: Sequence[Segment]) -> NDArray[np.bool_]:
+    """Whether the plan is at rest at the end of each segment (always at the last): at
+    every contact event (`contact_events`) and at every corner, where the directions of
+    motion either side of the join differ (by more than `PARALLEL`). At a corner the
+    velocity would turn at once, an unbounded acceleration: any time law that keeps the
+    path stops there."""
+    n = np.array([len(seg.s) for seg in segments])
+    first = np.concatenate([[0], np.cumsum(n)[:-1]])
+    last = first + n - 1
+    q = np.concatenate([seg.base for seg in segments]).reshape(int(n.sum()), -1)
+    u = q[last[:-1]] - q[last[:-1] - 1]  # last step before each join
+    w = q[first[1:] + 1] - q[first[1:]]  # first step after it
+    norm = np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1)
+    cos = np.einsum("ij,ij->i", u, w) / np.where(norm > 0, norm, np.inf)
+    return contact_events(segments) | np.concatenate([cos <= 1 - PARALLEL, [True]])
+
+
+def contact_events(segments: Sequence[Segment]) -> NDArray[np.bool_]:
+    """Whether something about the contacts changes at the end of each segment (always at
+    the last): a finger touches or leaves within either segment of the join, either pulls
+    a finger off, or the intended force jumps across the join (the pull-off before the
+    lift). Such a join stays a rest point, as in the rest-to-rest plan."""
+    n = np.array([len(seg.s) for seg in segments])
+    first = np.concatenate([[0], np.cumsum(n)[:-1]])
+    last = first + n - 1
+    touching = np.isfinite(np.concatenate([seg.contact for seg in segments])[..., 0])
+    changes = np.add.reduceat(np.any(touching != np.repeat(touching[first], n, axis=0),
+                                     axis=1), first) > 0
+    steady = ~changes & np.array([not seg.detaching for seg in segments])
+    force = np.concatenate([seg.force for seg in segments]).reshape(len(touching), -1)
+    calm = (steady[:-1] & steady[1:]
+            & np.all(touching[last[:-1]] == touching[first[1:]], axis=1)
+            & np.all(np.abs(force[last[:-1]] - force[first[1:]]) <= 1e-12, axis=1))
+    return np.concatenate([~calm, [True]])
+
+
+def stretch_times(q: Array, bounds: Index, limits: StageLimits) -> Array:
+    """Times (from 0) of samples q (n, m), at rest at the sample indices `bounds` (first and
+    last included), every axis within the stage limits.
+
+    Between rest points the samples are parameterised by their path length in the max
+    norm, sigma (the largest axis step of each step), so no axis moves faster than sigma.
+    Sigma follows the fastest rest-to-rest law within `velocity` and `acceleration`
+    (accelerate, cruise, brake): on a straight stretch, the limiting axis's own optimum,
+    so the stretch takes exactly its bound. On a curved stretch, the turning of the
+    direction r = dq/dsigma adds |dr/dsigma| sigma_dot² to the acceleration: the speed is
+    capped there at sqrt(CURVE_SHARE a / |dr/dsigma|) and sigma accelerates at
+    (1 - CURVE_SHARE) a towards and away from each cap (x = sigma_dot² is the lower
+    envelope of the caps and of 2 alpha |sigma - sigma_j| around them). Each step takes
+    2 dsigma / (sqrt(x_k) + sqrt(x_k+1)), exact for a constant acceleration along the step.
+    Last, each stretch is slowed by the one factor that brings its worst finite-difference
+    speed and acceleration (the change of speed over the mean step, as the station checks
+    it, from and to rest at its ends) within the limits; finite differences of a motion
+    within the limits are weighted means of its speed and acceleration, so a straight
+    stretch needs none.
     """
-    n = np.array([len(b) for b in bases])
-    q = np.concatenate([b.reshape(len(b), -1) for b in bases])
-    start = np.concatenate([[0], np.cumsum(n)[:-1]])
-    pad = np.zeros((2, q.shape[1]))  # so that every segment's start indexes both arrays
-    step = np.abs(np.concatenate([np.diff(q, axis=0), pad[:1]]))
-    bend = np.abs(np.concatenate([np.diff(q, n=2, axis=0), pad]))
-    joins = start[1:]  # differences that straddle two segments count for neither
-    step[joins - 1] = 0.0
-    bend[np.concatenate([joins - 1, joins - 2])] = 0.0
-    total = np.add.reduceat(step, start, axis=0)  # each axis's total variation
-    peak_step = np.maximum.reduceat(step, start, axis=0).max(axis=1)
-    peak_bend = np.maximum.reduceat(bend, start, axis=0).max(axis=1)
-    # each segment starts and ends at rest: its first and last steps may take at most half
-    # the acceleration (the other half is the neighbour's), so that the discrete
-    # acceleration across a join, the change of speed over the mean step, stays within it
-    ends = np.maximum(step[start], step[start + n - 2]).max(axis=1) * (n > 1)
-    dtau = 1.0 / np.maximum(n - 1, 1)
-    duration = np.maximum.reduce([peak_step / dtau / limits.velocity,
-                                  np.sqrt(peak_bend / dtau**2 / limits.acceleration),
-                                  np.sqrt(2 * ends / dtau**2 / limits.acceleration)])
-    return duration, rest_to_rest_time(total, limits).max(axis=1)
+    v, a = limits.velocity, limits.acceleration
+    n = len(q)
+    step = np.diff(q, axis=0)
+    dsig = np.abs(step).max(axis=1) if n > 1 else np.zeros(0)
+    big = np.concatenate([[0.0], np.cumsum(dsig)])
+    which = np.searchsorted(bounds, np.arange(n), side="right") - 1  # stretch of each sample
+    which = np.minimum(which, len(bounds) - 2)
+    sigma = big - big[bounds[which]]
+    lengths = big[bounds[1:]] - big[bounds[:-1]]  # of each stretch
+    r = step / np.where(dsig > 0, dsig, 1.0)[:, None]
+    bend = np.zeros(n)
+    mean = 0.5 * (dsig[1:] + dsig[:-1])
+    bend[1:-1] = np.abs(np.diff(r, axis=0)).max(axis=1) / np.where(mean > 0, mean, np.inf)
+    bend[bounds] = 0.0
+    # straight: every sample on the chord at its sigma (to rounding), where bend is noise
+    chord = (q[bounds[1:]] - q[bounds[:-1]]) / np.where(lengths > 0, lengths, 1.0)[:, None]
+    off = np.abs(q - q[bounds[which]] - chord[which] * sigma[:, None]).max(axis=1)
+    off[bounds] = 0.0
+    curved = np.maximum.reduceat(off, bounds[:-1]) > STRAIGHT * lengths
+    ell = lengths[which[:-1]]  # each step's stretch length, and where the step ends on it
+    dt = bang_coast_bang(big[1:] - big[bounds[which[:-1]]], ell, v, a) \
+        - bang_coast_bang(sigma[:-1], ell, v, a)
+    slow = (1 - CURVE_SHARE) * a
+    for i in np.flatnonzero(curved):
+        k = slice(bounds[i], bounds[i + 1] + 1)
+        along = big[k] - big[bounds[i]]
+        cap = np.minimum(v * v, CURVE_SHARE * a / np.where(bend[k] > 0, bend[k], 1e-300))
+        cap[[0, -1]] = 0.0
+        x = (cap[None, :] + 2 * slow * np.abs(along[:, None] - along[None, :])).min(axis=1)
+        root = np.sqrt(x)
+        dt[bounds[i]:bounds[i + 1]] = 2 * np.diff(along) / (root[1:] + root[:-1])
+    dt *= _slowdown(dt, step, bounds, limits)[which[:-1]]
+    return np.concatenate([[0.0], np.cumsum(dt)])
+
+
+def bang_coast_bang(d: Array, length: Array, v: float, a: float) -> Array:
+    """Time at which the fastest rest-to-rest move over `length` (speed <= v, acceleration
+    <= a) has covered the distance d: d = a t²/2 while accelerating, the cruise at the peak
+    speed min(v, sqrt(a length)), then the mirror image while braking. 0 where length is 0."""
+    peak = np.minimum(v, np.sqrt(a * length))
+    ramp = peak**2 / (2 * a)  # distance to reach the peak speed
+    total = 2 * peak / a + (length - 2 * ramp) / np.where(peak > 0, peak, np.inf)
+    d = np.clip(d, 0.0, length)
+    cruise = peak / a + (d - ramp) / np.where(peak > 0, peak, np.inf)
+    return np.where(d <= ramp, np.sqrt(2 * d / a),
+                    np.where(d >= length - ramp, total - np.sqrt(2 * (length - d) / a), cruise))
+
+
+def _slowdown(dt: Array, step: Array, bounds: Index, limits: StageLimits) -> Array:
+    """Factor (>= 1) for each stretch that brings its finite-difference speeds and
+    accelerations within the limits, from and to rest at its ends (the first and last
+    steps count as a change of speed from or to zero over half the step, the other half
+    being the neighbour's, so that stretches join within the acceleration)."""
+    moving = dt > 0
+    vel = step / np.where(moving, dt, np.inf)[:, None]
+    speed = np.abs(vel).max(axis=1) / limits.velocity
+    acc = np.zeros(len(dt))  # acceleration at the start of each step, over a
+    mean = 0.5 * (dt[1:] + dt[:-1])
+    acc[1:] = np.abs(np.diff(vel, axis=0)).max(axis=1) / np.where(mean > 0, mean, np.inf)
+    starts, ends = bounds[:-1], bounds[1:] - 1
+    acc[starts] = 2 * np.abs(vel[starts]).max(axis=1) / np.where(moving[starts], dt[starts],
+                                                                  np.inf)
+    last = 2 * np.abs(vel[ends]).max(axis=1) / np.where(moving[ends], dt[ends], np.inf)
+    acc /= limits.acceleration
+    worst_acc = np.maximum(np.maximum.reduceat(acc, starts), last / limits.acceleration)
+    return np.maximum.reduce([np.ones(len(starts)), np.maximum.reduceat(speed, starts),
+                              np.sqrt(worst_acc)])
+
+
+def stretch_bound(q: Array, bounds: Index, limits: StageLimits) -> float:
+    """Least time of any motion along samples q (n, m) within the limits, at rest at the
+    sample indices `bounds`: in each stretch each axis must cover its total variation at
+    speed <= v, from and to rest; stopping at its reversals only adds time, so one
+    bang-coast-bang move over it bounds the stretch. The sum over the stretches."""
+    total = np.add.reduceat(np.abs(np.diff(q, axis=0)), bounds[:-1], axis=0) \
+        if len(q) > 1 else np.zeros((1, q.shape[1]))
+    return float(rest_to_rest_time(total, limits).max(axis=1).sum())
 
 
 def rest_to_rest_time(distance: Array, limits: StageLimits) -> Array:
