@@ -81,7 +81,7 @@ def report(name: str, scene: Scene, task: Task) -> None:
     print(f"{name}: execution {exe:.3f} s, lower bound {low:.3f} s, ratio {exe / low:.3f}; "
           f"grasp to place {span[1] - span[0]:.3f} s (bound {g2p_bound:.3f} s; stopping "
           f"only at contact events {g2p_events:.3f} s); {len(stops) - 1} rest-to-rest "
-          f"stretches of {len(segs)} pieces; rest-to-rest minimum jerk "
+          f"stretches of {len(segs)} pieces; before (rest-to-rest minimum jerk) "
           f"{minimum_jerk_time(segs, scene):.3f} s; time law "
           f"{statistics.median(runs) * 1e3:.2f} ms median")
     toppra_compare(segs, stops, scene)
@@ -116,8 +116,8 @@ def toppra_compare(segs: list[Segment], stops: np.ndarray, scene: Scene) -> None
         _, sd, _ = inst.compute_parameterization(0, 0)
         cost += time.perf_counter() - t0
         theirs += float((2 * np.diff(sig) / (sd[1:] + sd[:-1])).sum())
-    print(f"  {curved} curved stretches: closed form {ours:.3f} s, TOPP-RA {theirs:.3f} s "
-          f"(its finite-difference limits unchecked) in {cost * 1e3:.1f} ms")
+    print(f"  {curved} curved stretches at the full limits: closed form {ours:.3f} s, TOPP-RA "
+          f"{theirs:.3f} s (its finite-difference limits unchecked) in {cost * 1e3:.1f} ms")
 
 
 if __name__ == "__main__":
