@@ -67,6 +67,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_rotation_step": Key("angle"),
         "release": Key("bool"),
         "release_force": Key("force"),
+        "release_strategy": Key("text"),
     },
     "stages": {
         "velocity": Key("velocity"),
@@ -263,6 +264,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
             "max_rotation_step": format_si(t.max_rotation_step, "angle"),
             "release": t.release,
             "release_force": format_si(t.release_force, "force"),
+            "release_strategy": t.release_strategy,
         },
         "stages": {
             "velocity": format_si(st.velocity, "velocity"),

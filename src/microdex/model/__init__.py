@@ -3,6 +3,7 @@
 from microdex.model.body import Body
 from microdex.model.parts import (
     FIBRE_LAWS,
+    RELEASE_STRATEGIES,
     ContactParams,
     DesignRange,
     Finger,
@@ -18,6 +19,7 @@ from microdex.model.scene import FINGER_COUNT, Scene
 __all__ = [
     "FIBRE_LAWS",
     "FINGER_COUNT",
+    "RELEASE_STRATEGIES",
     "Body",
     "ContactParams",
     "DesignRange",

@@ -77,12 +77,19 @@ class DesignRange:
             raise InputError("design.side_max", self.side_max, "must not be below design.side_min")
 
 
+RELEASE_STRATEGIES = ("auto", "slide", "press")
+"""How the fibres let go of the placed object (planning/release.py, docs/planner.md):
+"slide" down the side edges and open (today's), "press" the free finger on the top edge
+while the side fibres open, then lift it; "auto" picks from the statics."""
+
+
 @dataclass(frozen=True)
 class Task:
     """What to do with the object: rotate by `rotation` (rad, CCW) and move its centre.
 
     `grasp_force` is the normal squeeze of each pick-up finger (N); None means "auto",
     from eq. (2)-(3) with `grasp_margin`. `rotation_force` is F_r during rotation.
+    `release_strategy` is one of `RELEASE_STRATEGIES`.
     """
 
     rotation: float = 0.0
@@ -93,12 +100,16 @@ class Task:
     max_rotation_step: float = math.pi / 2
     release: bool = True
     release_force: float = 60e-6
+    release_strategy: str = "auto"
 
     def __post_init__(self) -> None:
         if self.grasp_force is not None:
             _positive("task.grasp_force", self.grasp_force)
         _positive("task.rotation_force", self.rotation_force)
         _positive("task.release_force", self.release_force)
+        if self.release_strategy not in RELEASE_STRATEGIES:
+            raise InputError("task.release_strategy", self.release_strategy,
+                             f"must be one of {', '.join(RELEASE_STRATEGIES)}")
         if not self.grasp_margin >= 1:
             raise InputError("task.grasp_margin", self.grasp_margin, "must be at least 1")
         if not 0 < self.max_rotation_step <= math.pi / 2 + 1e-12:

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from microdex.errors import PlanningError
 from microdex.io.budgets import active
 from microdex.model import Scene, Task
-from microdex.planning import budgets, gait
+from microdex.planning import budgets, gait, release
 from microdex.planning.checks import Check
 from microdex.planning.grasp import grasp_direction, landing_contact
 from microdex.planning.margins import demanded_grasp_force
@@ -93,6 +93,7 @@ class _Planner:
         self._search_limit = budgets.search_limit()
         # what follows the last turn: translate, place and release (`finish`), or a tumble
         self.tail: Callable[[State], list[Segment] | None] = self.finish
+        self.release_checks: list[Check] = []  # the release states' checks (`finish`)
 
     # -- geometry helpers ------------------------------------------------------------------
     def park(self, finger: int, centre: Array) -> Array:
@@ -357,7 +358,9 @@ class _Planner:
                 yield r
 
     def finish(self, state: State) -> list[Segment] | None:
-        """Translate, place, release by sliding along the edges, open, retract."""
+        """Translate, place, release by sliding along the edges, open, retract; with the
+        "press" release (release.py) the free finger presses the top edge while the side
+        fibres open and lifts off last."""
         segs: list[Segment] = []
         dx, dy = self.task.translation
         grip = state.grip
@@ -374,19 +377,40 @@ class _Planner:
         segs.append(s)
         s, state = held(self.g, "release", state, rest, self.eps_release)
         segs.append(s)
-        segs.append(self._slide(state))
-        state = State(state.pose, segs[-1].base[-1].copy(), state.grip)
+        slid = self._slide(state)
+        segs.append(slid)
+        state = State(state.pose, slid.base[-1].copy(), state.grip,
+                      (slid.base[-1].copy(), slid.contact[-1].copy(), slid.force[-1].copy()))
+        strategy = release.release_strategy(self.scene)
+        press = release.press_force(self.scene)
+        self.release_checks = release.release_checks(self.scene, strategy, press)
+        top, up = 3 - grip.left - grip.right, np.array([0.0, 1.0])
+        tip = state.pose[:2] + np.array([0.0, self.g.half_height + self.g.radius])
+        if strategy == "press":
+            r = self.approach("release", state, {top: (tip + self.g.gap * up, up)})
+            if r is None:
+                return None
+            segs += r[0]
+            s, state = release.press_move(self.g, "release", r[1], top, tip, press, True)
+            segs.append(s)
+        assert state.hold is not None
+        on_top = (state.hold[1][top].copy(), state.hold[2][top].copy())
         opened = self._open(state)
-        segs.append(opened)
+        up_sides = opened.base[-1].copy()
+        up_sides[[grip.left, grip.right], 1] = state.pose[1]
         state = State(state.pose, opened.base[-1].copy(), None)
-        up = state.base.copy()
-        up[[grip.left, grip.right], 1] = state.pose[1]
-        s, state = free_move(self.g, "retract", state, {grip.left: up[grip.left],
-                                                        grip.right: up[grip.right]})
-        segs.append(s)
-        back = self.retreat("retract", state, {
-            grip.left: self.outward(state.pose, True),
-            grip.right: self.outward(state.pose, False)})
+        lifted, state = free_move(self.g, "retract", state, {grip.left: up_sides[grip.left],
+                                                            grip.right: up_sides[grip.right]})
+        away = {grip.left: self.outward(state.pose, True),
+                grip.right: self.outward(state.pose, False)}
+        if strategy == "press":
+            opened, lifted = (release.pressing(sg, top, *on_top) for sg in (opened, lifted))
+            s, state = release.press_move(self.g, "retract", state, top, tip, press, False)
+            segs += [opened, lifted, s]
+            away[top] = up
+        else:
+            segs += [opened, lifted]
+        back = self.retreat("retract", state, away)
         return None if back is None else segs + back[0]
 
     def _slide(self, state: State) -> Segment:
@@ -460,7 +484,7 @@ def build_sequence(scene: Scene, task: Task) -> Sequence:
     if found is not None:
         pair, segs, regrasps, firsts = found
         return Sequence(segs, pair, regrasps, p.steps, p.grasp_force,
-                        firsts, min(p.support_gap(sg) for sg in segs))
+                        firsts, min(p.support_gap(sg) for sg in segs), tuple(p.release_checks))
     raise PlanningError("support clearance", "", "no finger gait keeps the three supports "
                         "apart and the object off the substrate for this task")
 
