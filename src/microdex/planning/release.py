@@ -39,13 +39,15 @@ PRESS_MARGIN = 2.0  # the press holds PRESS_MARGIN times the side pull-off by fr
 
 
 def release_strategy(scene: Scene) -> str:
-    """The task's strategy; "auto" keeps "slide" wherever its pull-off holds (A_fo <=
-    mu_s A_so, eq. (14)) and presses below that."""
+    """The task's strategy; "auto" presses where the press's pull-offs hold and the slide's
+    does not, A_fo <= A_so < A_fo / mu_s (eq. (14)), and keeps "slide" (today's) elsewhere:
+    above, it holds; below, neither holds by statics (only a symmetric opening does)."""
     chosen = scene.task.release_strategy
     if chosen != "auto":
         return chosen
     a_fo, mu_s = scene.contact.finger_pull_off, scene.substrate.friction
-    return "slide" if a_fo <= mu_s * scene.substrate_pull_off() else "press"
+    a_so = scene.substrate_pull_off()
+    return "press" if a_fo <= a_so < a_fo / mu_s else "slide"
 
 
 def press_force(scene: Scene) -> float:
