@@ -44,8 +44,8 @@ def test_the_strategies_are_a_public_list() -> None:
     (10.0, "slide"),
 ])
 def test_auto_presses_between_the_two_closed_form_cliffs(kpa: float, expected: str) -> None:
-    assert A_FO / FACE == pytest.approx(909.09, rel=1e-4)
-    assert A_FO / (MU_S * FACE) == pytest.approx(3636.4, rel=1e-4)
+    assert abs(A_FO / FACE - 909.09) < 0.01
+    assert abs(A_FO / (MU_S * FACE) - 3636.36) < 0.01
     assert release_strategy(scene_at(kpa * 1e3)) == expected
     assert release_strategy(scene_at(kpa * 1e3, "slide")) == "slide"
     assert release_strategy(scene_at(kpa * 1e3, "press")) == "press"
