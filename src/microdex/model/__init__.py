@@ -4,6 +4,7 @@ from microdex.model.body import Body
 from microdex.model.parts import (
     FIBRE_LAWS,
     FINGER_COUNT,
+    RELEASE_STRATEGIES,
     ContactParams,
     DesignRange,
     Finger,
@@ -19,6 +20,7 @@ from microdex.model.scene import Scene
 __all__ = [
     "FIBRE_LAWS",
     "FINGER_COUNT",
+    "RELEASE_STRATEGIES",
     "Body",
     "ContactParams",
     "DesignRange",
