@@ -128,6 +128,9 @@ def plan_command(
     translate: str = typer.Option("", "--translate", help="Target translation, e.g. 100um,0um."),
     no_release: bool = typer.Option(False, "--no-release",
                                     help="End holding the object (task.release = false)."),
+    orientations: bool = typer.Option(False, "--orientations",
+                                      help="List every resting edge: its turn, whether it is "
+                                           "stable, its plan time or the refusing rule."),
 ) -> None:
     """Plan the finger base trajectories of the scene's task and print phases and checks."""
     from dataclasses import replace
@@ -136,10 +139,22 @@ def plan_command(
     from microdex.planning import plan
     from microdex.viz.tables import plan_tables
 
+    if orientations:
+        for flag, given in (("--rotate", rotate), ("--output", output),
+                            ("--no-release", no_release)):
+            if given:
+                raise InputError(flag, given, "cannot be combined with --orientations (each "
+                                              "edge sets its own turn and is released)")
     if output:
         check_writable("--output", output)
     s = load_scene(scene)
     task = task_with_overrides(s.task, rotate, translate)
+    if orientations:
+        from microdex.planning.orientations import orientations as listed
+
+        for o in listed(s, task):
+            typer.echo(o.line())
+        return
     p = plan(s, replace(task, release=False) if no_release else task)
     for table in plan_tables(p):
         table.print()

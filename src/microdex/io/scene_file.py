@@ -67,6 +67,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_rotation_step": Key("angle"),
         "release": Key("bool"),
         "release_force": Key("force"),
+        "rest_edge": Key("index"),
     },
     "stages": {
         "velocity": Key("velocity"),
@@ -100,6 +101,10 @@ def _parse_value(field: str, value: object, dimension: str) -> Any:
     if dimension == "text":
         if not isinstance(value, str):
             raise InputError(field, value, "must be a string")
+        return value
+    if dimension == "index":
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise InputError(field, value, "must be a whole number >= 0")
         return value
     if dimension == "bool":
         if not isinstance(value, bool):
@@ -263,6 +268,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
             "max_rotation_step": format_si(t.max_rotation_step, "angle"),
             "release": t.release,
             "release_force": format_si(t.release_force, "force"),
+            **({} if t.rest_edge is None else {"rest_edge": t.rest_edge}),
         },
         "stages": {
             "velocity": format_si(st.velocity, "velocity"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -108,9 +109,19 @@ class Body:
         proj = self.points @ n
         return float(proj.max() - proj.min())
 
-    def resting_edge(self) -> int:
-        """The edge whose outward normal points most nearly down (-y): the one on the substrate."""
-        return int(np.argmin(self.normals[:, 1]))
+    def resting_edge(self, angle: float = 0.0) -> int:
+        """The edge whose outward normal points most nearly down (-y) with the body turned by
+        `angle`: the one on the substrate."""
+        n = self.normals
+        return int(np.argmin(math.sin(angle) * n[:, 0] + math.cos(angle) * n[:, 1]))
+
+    def is_stable_on(self, edge: int) -> bool:
+        """Whether the centroid's projection onto edge `edge` falls strictly inside it (the
+        object standing on that edge does not tip over a corner)."""
+        p0 = self.points[edge]
+        d = self.points[(edge + 1) % len(self.points)] - p0
+        t = float(-(p0 @ d) / (d @ d))
+        return 0.0 < t < 1.0
 
     def face_area(self, edge: int) -> float:
         """Area of the face standing on edge `edge`: edge length times thickness (for eq. (14))."""

@@ -83,6 +83,8 @@ class Task:
 
     `grasp_force` is the normal squeeze of each pick-up finger (N); None means "auto",
     from eq. (2)-(3) with `grasp_margin`. `rotation_force` is F_r during rotation.
+    `rest_edge`, when set, is the edge (index in the body's CCW vertex order, edge i from
+    vertex i to i+1) the released object is to rest on (planning/polygon.py).
     """
 
     rotation: float = 0.0
@@ -93,8 +95,14 @@ class Task:
     max_rotation_step: float = math.pi / 2
     release: bool = True
     release_force: float = 60e-6
+    rest_edge: int | None = None
 
     def __post_init__(self) -> None:
+        if self.rest_edge is not None and (isinstance(self.rest_edge, bool)
+                                           or not isinstance(self.rest_edge, int)
+                                           or self.rest_edge < 0):
+            raise InputError("task.rest_edge", self.rest_edge,
+                             "must be a whole number >= 0 (an edge index of the object)")
         if self.grasp_force is not None:
             _positive("task.grasp_force", self.grasp_force)
         _positive("task.rotation_force", self.rotation_force)

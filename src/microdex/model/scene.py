@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from microdex.model.body import Body
@@ -36,16 +37,24 @@ class Scene:
     design_range: DesignRange | None = None
     object_x: float = 0.0
     model: ModelOptions = field(default_factory=ModelOptions)
+    initial_angle: float = 0.0  # the body's angle at rest (not a scene-file key: a polygon's
+    # grip frame, planning/polygon.py, turns the body's vertices and this angle oppositely)
 
     @property
     def initial_pose(self) -> Pose:
-        """The object at rest on the substrate on its lowest edge, centre at `object_x`."""
-        lowest = float(self.body.points[:, 1].min())
-        return Pose(self.object_x, self.substrate.level - lowest, 0.0)
+        """The object at rest on the substrate on its lowest edge, centre at `object_x`,
+        turned by `initial_angle`."""
+        if self.initial_angle == 0.0:
+            lowest = float(self.body.points[:, 1].min())
+        else:
+            c, s = math.cos(self.initial_angle), math.sin(self.initial_angle)
+            lowest = float((s * self.body.points[:, 0] + c * self.body.points[:, 1]).min())
+        return Pose(self.object_x, self.substrate.level - lowest, self.initial_angle)
 
     def substrate_pull_off(self) -> float:
         """Pull-off of the object's resting face from the substrate, eq. (14): f_ad * S."""
-        return self.substrate.adhesion * self.body.face_area(self.body.resting_edge())
+        return self.substrate.adhesion * self.body.face_area(
+            self.body.resting_edge(self.initial_angle))
 
     def _rows(self) -> list[tuple[str, str]]:
         f, c, t = self.finger, self.contact, self.task

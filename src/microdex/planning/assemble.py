@@ -12,9 +12,11 @@ from microdex.design import rules
 from microdex.errors import PlanningError
 from microdex.mechanics.fibre import scene_fibre_law
 from microdex.model import Scene, Task
+from microdex.planning import polygon
 from microdex.planning.budgets import check_plan_size, check_task
 from microdex.planning.checks import Check
 from microdex.planning.margins import stage_error_checks
+from microdex.planning.moves import Geometry
 from microdex.planning.plan import Phase, Plan, Samples
 from microdex.planning.planner import Sequence, build_sequence, grasp_force
 from microdex.planning.segments import Segment, unit_steps
@@ -29,8 +31,16 @@ def plan(scene: Scene, task: Task | None = None) -> Plan:
     The task defaults to the scene's `[task]`. Raises PlanningError naming the rule, the
     equation and the numbers when the plan cannot be made or fails one of its checks.
     """
-    task = task or scene.task
+    task = polygon.resolved(scene, task or scene.task)
     scene = replace(scene, task=task)
+    if scene.body.shape == "polygon":
+        return polygon.plan_polygon(scene, task, _plan_gripped)
+    return _plan_gripped(scene, task)
+
+
+def _plan_gripped(scene: Scene, task: Task) -> Plan:
+    """The plan of a body gripped on its edges facing -x and +x (a square, a rectangle, or
+    a polygon in its grip frame, polygon.py)."""
     _refuse_impossible(scene, task)
     check_task(scene, task)
     seq = build_sequence(scene, task)
@@ -58,8 +68,8 @@ def plan(scene: Scene, task: Task | None = None) -> Plan:
 def _refuse_impossible(scene: Scene, task: Task) -> None:
     """Refusals that need no plan: orientation of release, radius (17), yield, travel."""
     mu, f = scene.contact.friction, scene.finger
-    width = float(scene.body.edge_lengths[0])
-    if task.release:
+    width = Geometry.of(scene).width
+    if task.release and scene.body.shape != "polygon":  # polygons: polygon.check_rest
         quarter = task.rotation / (math.pi / 2)  # odd quarter turns tumble (planner.py)
         if abs(quarter - round(quarter)) > 1e-6:
             raise PlanningError("release", "", f"release asked at "
@@ -144,7 +154,7 @@ def _checks(scene: Scene, task: Task, seq: Sequence, s: Samples, phases: list[Ph
             detaching: Array) -> list[Check]:
     """Every stability and safety rule along the plan, worst sample first."""
     mu, f = scene.contact.friction, scene.finger
-    width = float(scene.body.edge_lengths[0])
+    width = Geometry.of(scene).width
     pull_off = scene.substrate_pull_off()
     fmag = np.hypot(s.force[..., 0], s.force[..., 1])
     law = scene_fibre_law(scene)
@@ -177,7 +187,9 @@ def _checks(scene: Scene, task: Task, seq: Sequence, s: Samples, phases: list[Ph
               float(fmag[reg].max(initial=0.0)), seq.grasp_force, "N"),
         Check("fibre stress", "(13a)", float(law.root_stress(law.bending(float(fmag.max())))),
               f.yield_strength, "Pa"),
-        Check("bending", "(13b)", float(law.bending(float(fmag.max()))), width / 2, "m"),
+        Check("bending", "(13b)", float(law.bending(float(fmag.max()))),
+              (float(scene.body.edge_lengths.min()) if scene.body.shape == "polygon"
+               else width) / 2, "m"),  # a polygon's fibre may touch its shortest edge
         Check("support clearance", "", seq.support_gap, 0.0, "m", False),
         Check("stage travel", "", float(excursion), scene.stages.travel / 2, "m"),
     ]

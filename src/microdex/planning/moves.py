@@ -74,15 +74,16 @@ class Geometry:
     @classmethod
     def of(cls, scene: Scene) -> Geometry:
         b = scene.body
-        if b.shape not in ("square", "rectangle"):
-            raise PlanningError("object shape", "", f"the planner handles squares and rectangles,"
-                                f" not '{b.shape}'")
         normals = outward_normals(b.points)
-        return cls(width=float(b.edge_lengths[0]), half_height=float(b.edge_lengths[1]) / 2,
+        offsets = np.einsum("kj,kj->k", b.points, normals)
+        if b.shape in ("square", "rectangle"):
+            width, half = float(b.edge_lengths[0]), float(b.edge_lengths[1]) / 2
+        else:
+            width, half = _grip_frame(b.points, normals, offsets)
+        return cls(width=width, half_height=half,
                    radius=scene.finger.radius, k=stiffness(scene.finger),
                    gap=scene.station.clearance, level=scene.substrate.level, vertices=b.points,
-                   normals=normals, offsets=np.einsum("kj,kj->k", b.points, normals),
-                   law=scene_fibre_law(scene))
+                   normals=normals, offsets=offsets, law=scene_fibre_law(scene))
 
     def spring_force(self, bending: Array) -> Array:
         """Force vectors (..., 2) of bending vectors (..., 2) under the fibre law."""
@@ -90,6 +91,29 @@ class Geometry:
         ratio = np.divide(self.law.force(mag), mag, out=np.full_like(mag, self.k),
                           where=mag > 0)
         return np.asarray(ratio[..., None] * bending)
+
+
+def _grip_frame(points: Array, normals: Array, offsets: Array) -> tuple[float, float]:
+    """A polygon in its grip frame (planning/polygon.py): the distance between its edges of
+    normals +x and -x, and the half length of their common stretch about the centroid."""
+    right = np.flatnonzero(np.abs(normals[:, 0] - 1) < 1e-9)
+    left = np.flatnonzero(np.abs(normals[:, 0] + 1) < 1e-9)
+    if len(right) != 1 or len(left) != 1:
+        raise PlanningError("grip pair", "", "the polygon has no pair of parallel edges "
+                            "facing +x and -x in its grip frame")
+    r, lf = int(right[0]), int(left[0])
+    if abs(offsets[r] - offsets[lf]) > 1e-9 * (offsets[r] + offsets[lf]):
+        raise PlanningError("grip pair", "", f"edges {r} and {lf} are {offsets[r] * 1e6:.4g} µm "
+                            f"and {offsets[lf] * 1e6:.4g} µm from the centroid: the grasp "
+                            "(10a)/(10b) is planned with the centroid midway")
+    n = len(points)
+    ys = [points[[e, (e + 1) % n], 1] for e in (r, lf)]
+    low, high = max(y.min() for y in ys), min(y.max() for y in ys)
+    half = float(min(-low, high))
+    if not half > 0:
+        raise PlanningError("grip pair", "", f"edges {r} and {lf} share no stretch level with "
+                            "the centroid")
+    return float(offsets[r] + offsets[lf]), half
 
 
 def _fill(n: int, state: State) -> tuple[Array, Array, Array]:

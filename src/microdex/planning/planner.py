@@ -35,6 +35,7 @@ from microdex.planning.supports import support_gaps
 
 Array = NDArray[np.float64]
 TOL = 1e-9
+PRESS = 0.5e-6  # m: a placed polygon's bases go this far down before they open
 
 
 @dataclass(frozen=True)
@@ -368,6 +369,9 @@ class _Planner:
             segs.append(s)
         if not self.task.release:
             return segs
+        if self.scene.body.shape == "polygon":
+            released = self._release_polygon(state)
+            return None if released is None else segs + released
         rest = state.pose.copy()
         rest[1] = self.g.level + self.g.half_height
         s, state = held(self.g, "place", state, rest, grip.bending)
@@ -387,6 +391,55 @@ class _Planner:
         back = self.retreat("retract", state, {
             grip.left: self.outward(state.pose, True),
             grip.right: self.outward(state.pose, False)})
+        return None if back is None else segs + back[0]
+
+    def _release_polygon(self, state: State) -> list[Segment] | None:
+        """Place a polygon on its lowest edge, drop the squeeze to `release_force`, press the
+        bases `PRESS` down (the fibres stick, (2): k PRESS < mu N, so the object is pushed
+        onto the substrate), open straight out along the gripped edges' normals (they need
+        not be vertical, so the fibres do not slide down them), retreat to the parks."""
+        grip = state.grip
+        assert grip is not None
+        g = self.g
+        rest = state.pose.copy()
+        c, sn = math.cos(rest[2]), math.sin(rest[2])
+        rest[1] = g.level - float((sn * g.vertices[:, 0] + c * g.vertices[:, 1]).min())
+        segs: list[Segment] = []
+        s, state = held(g, "place", state, rest, grip.bending)
+        segs.append(s)
+        s, state = held(g, "release", state, rest, self.eps_release)
+        segs.append(s)
+        normals = {grip.left: self.outward(rest, True), grip.right: self.outward(rest, False)}
+        hold = state.hold
+        assert hold is not None
+        n_rel = float(g.law.force(self.eps_release))
+        t_max = self.scene.contact.friction * n_rel
+        if not g.k * PRESS < t_max:
+            raise PlanningError("release press", "(2)", f"pressing {PRESS * 1e6:.3g} µm needs "
+                                f"{g.k * PRESS * 1e6:.4g} µN of friction, above μN = "
+                                f"{t_max * 1e6:.4g} µN at the release force")
+        out = self.eps_release + g.gap
+        n_press = len(path_samples(sample_count(PRESS, 0.0, STEP, ANGLE_STEP)))
+        n_open = len(path_samples(sample_count(out, 0.0, STEP, ANGLE_STEP)))
+        for phase, n in (("place", n_press), ("release", n_open)):
+            sp = path_samples(n)
+            pose, base, contact, force = _at_rest(state, n)
+            down = sp * PRESS if phase == "place" else np.full(n, PRESS)
+            away = np.zeros(n) if phase == "place" else sp * out
+            normal = g.law.force(np.maximum(self.eps_release - away, 0.0))
+            tangential = np.minimum(g.k * down, self.scene.contact.friction * normal)
+            on = normal > 0
+            for i, nw in normals.items():
+                base[:, i] = hold[0][i][None] + away[:, None] * nw[None]
+                base[:, i, 1] -= down
+                contact[:, i] = np.where(on[:, None], hold[1][i][None], np.nan)
+                force[:, i] = (normal / n_rel)[:, None] * hold[2][i][None]
+                force[:, i, 1] -= np.where(on, tangential, 0.0)
+            seg = Segment(phase, sp, pose, base, contact, force,
+                          (grip.left + 1, grip.right + 1))
+            segs.append(seg)
+            state = State(state.pose, seg.base[-1].copy(), state.grip)
+        back = self.retreat("retract", State(state.pose, state.base, None), normals)
         return None if back is None else segs + back[0]
 
     def _slide(self, state: State) -> Segment:
@@ -454,7 +507,8 @@ def build_sequence(scene: Scene, task: Task) -> Sequence:
     """Search the gait and build every segment of the plan (not yet timed)."""
     p = _Planner(scene, task)
     quarter = task.rotation / (math.pi / 2)
-    if task.release and abs(quarter - round(quarter)) <= 1e-6 and round(quarter) % 2:
+    if (task.release and abs(quarter - round(quarter)) <= 1e-6 and round(quarter) % 2
+            and scene.body.shape != "polygon"):
         return _tumbled(p)
     found = _gait_search(p, p.steps[0] if p.steps else 0.0)
     if found is not None:

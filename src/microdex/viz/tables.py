@@ -100,6 +100,8 @@ def plan_tables(plan: Plan) -> list[Printable]:
                       for r in gait.get("regrasps", []))
     notes = (
         f"pick-up with fingers {gait['pickup'][0]} and {gait['pickup'][1]}"
+        + (f" on edges {pair['edges'][0]} and {pair['edges'][1]} (normals "
+           f"{pair['angle_deg']:.4g}° apart)" if (pair := gait.get("grip_pair")) else "")
         + (f"; {swaps}" if swaps else ""),
         f"execution time {plan.execution_time_s:.2f} s (lower bound from the stage limits "
         f"{plan.execution_time_lower_bound_s:.2f} s); grasp to place {t1 - t0:.2f} s",
