@@ -12,6 +12,10 @@ from numpy.typing import NDArray
 from microdex.errors import InputError
 
 
+def _snap(value: float, tiny: float) -> float:
+    return 0.0 if abs(value) < tiny else value
+
+
 @dataclass(frozen=True)
 class Body:
     """A convex polygon in its object frame R_o (origin at its centroid), vertices CCW, metres.
@@ -77,7 +81,11 @@ class Body:
             cross = x * np.roll(y, -1) - np.roll(x, -1) * y
         cx = ((x + np.roll(x, -1)) * cross).sum() / (6 * area)
         cy = ((y + np.roll(y, -1)) * cross).sum() / (6 * area)
-        centred = tuple((float(px - cx), float(py - cy)) for px, py in v)
+        # a coordinate that is only the centroid's rounding error is 0 (the scene file's
+        # plausible lengths start at 1 pm)
+        tiny = 1e-12 * float(np.abs(v).max())
+        centred = tuple((_snap(float(px - cx), tiny), _snap(float(py - cy), tiny))
+                        for px, py in v)
         return cls(centred, thickness, material, "polygon")
 
     @cached_property

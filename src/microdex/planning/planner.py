@@ -421,11 +421,11 @@ class _Planner:
         out = self.eps_release + g.gap
         n_press = len(path_samples(sample_count(PRESS, 0.0, STEP, ANGLE_STEP)))
         n_open = len(path_samples(sample_count(out, 0.0, STEP, ANGLE_STEP)))
-        for phase, n in (("place", n_press), ("release", n_open)):
+        for pressing, n in ((True, n_press), (False, n_open)):
             sp = path_samples(n)
             pose, base, contact, force = _at_rest(state, n)
-            down = sp * PRESS if phase == "place" else np.full(n, PRESS)
-            away = np.zeros(n) if phase == "place" else sp * out
+            down = sp * PRESS if pressing else np.full(n, PRESS)
+            away = np.zeros(n) if pressing else sp * out
             normal = g.law.force(np.maximum(self.eps_release - away, 0.0))
             tangential = np.minimum(g.k * down, self.scene.contact.friction * normal)
             on = normal > 0
@@ -435,7 +435,7 @@ class _Planner:
                 contact[:, i] = np.where(on[:, None], hold[1][i][None], np.nan)
                 force[:, i] = (normal / n_rel)[:, None] * hold[2][i][None]
                 force[:, i, 1] -= np.where(on, tangential, 0.0)
-            seg = Segment(phase, sp, pose, base, contact, force,
+            seg = Segment("release", sp, pose, base, contact, force,
                           (grip.left + 1, grip.right + 1))
             segs.append(seg)
             state = State(state.pose, seg.base[-1].copy(), state.grip)

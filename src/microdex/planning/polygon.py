@@ -23,6 +23,8 @@ from microdex.model import Body, Scene, Task
 from microdex.planning.plan import Plan, Samples
 
 PARALLEL = 1e-6  # rad: a pair this close to antipodal is planned as parallel
+MAX_PAIRS = 4  # usable pairs tried, best first (a many-sided polygon has many)
+SHOWN = 6  # reasons given in a refusal
 DOWN = 1e-6  # rad: an edge this close to facing down rests on the substrate
 
 
@@ -187,13 +189,19 @@ def plan_polygon(scene: Scene, task: Task, plan_framed: Callable[[Scene, Task], 
     rest1 = check_rest(body, task.rotation) if task.release else None
     pairs, reasons = grip_pairs(scene, task, rest0, rest1)
     first: PlanningError | None = None
-    for pair in pairs:
+    failed: list[str] = []  # the pairs tried: each plan's refusal, shown first
+    if len(pairs) > MAX_PAIRS:
+        reasons.append(f"{len(pairs) - MAX_PAIRS} more parallel pairs not tried (the "
+                       f"{MAX_PAIRS} best are)")
+    for pair in pairs[:MAX_PAIRS]:
         sc, alpha = framed(scene, pair)
         try:
             return unframed(plan_framed(sc, task), scene, pair, alpha)
         except PlanningError as e:
             first = first or e
-            reasons.append(f"pair ({pair.right}, {pair.left}): {e}")
+            failed.append(f"pair ({pair.right}, {pair.left}): {e}")
     rule = first.rule if first is not None else "grip pair"
     eq = first.equation if first is not None else "(5)"
-    raise PlanningError(rule, eq, "; ".join(reasons))
+    every = failed + reasons
+    more = f"; … {len(every) - SHOWN} more" if len(every) > SHOWN else ""
+    raise PlanningError(rule, eq, "; ".join(every[:SHOWN]) + more)
