@@ -240,3 +240,14 @@ def test_cli_lists_every_resting_orientation() -> None:
     res = CliRunner().invoke(app, ["plan", str(EXAMPLES / "hexagon_120um.toml"),
                                    "--orientations", "--rotate", "30deg"])
     assert res.exit_code == 2
+
+
+def test_the_60_degree_turn_succeeds_on_the_noisy_simulated_station(tmp_path: Path) -> None:
+    """`microdex run --station sim --seed S` (stage noise, sigma = 0.375 um), S = 0..4: the
+    hexagon's 60° placement succeeds for every seed (0..9 measured: 10 of 10)."""
+    path = plan(HEXAGON).save(tmp_path / "hexagon.json")
+    for seed in range(5):
+        res = CliRunner().invoke(app, ["run", str(path), "--station", "sim", "--seed",
+                                       str(seed)])
+        assert res.exit_code == 0, (seed, res.output)
+        assert "simulated object: success" in res.output
