@@ -251,3 +251,18 @@ def test_the_60_degree_turn_succeeds_on_the_noisy_simulated_station(tmp_path: Pa
                                        str(seed)])
         assert res.exit_code == 0, (seed, res.output)
         assert "simulated object: success" in res.output
+
+
+def test_a_pair_with_the_centroid_off_midway_is_refused_with_its_distances() -> None:
+    """Walls 200 um apart under a roof whose ridge is 60 um right of the middle: the
+    centroid moves right by the roof triangle's share, (60/3 um) x A_t / A (closed form),
+    so the walls are 100 um -/+ that from it; the grasp (10a)/(10b) needs it midway."""
+    pent = [(-100e-6, 0.0), (100e-6, 0.0), (100e-6, 140e-6), (60e-6, 200e-6),
+            (-100e-6, 140e-6)]
+    ar, at = 200e-6 * 140e-6, 200e-6 * 60e-6 / 2
+    shift = (60e-6 / 3) * at / (ar + at)
+    with pytest.raises(PlanningError) as e:
+        plan(_scene_with(pent))
+    assert e.value.rule == "grip pair"
+    assert (f"{(100e-6 - shift) * 1e6:.4g} µm and {(100e-6 + shift) * 1e6:.4g} µm from the "
+            "centroid") in str(e.value)

@@ -102,7 +102,7 @@ def _grip_frame(points: Array, normals: Array, offsets: Array) -> tuple[float, f
         raise PlanningError("grip pair", "", "the polygon has no pair of parallel edges "
                             "facing +x and -x in its grip frame")
     r, lf = int(right[0]), int(left[0])
-    if abs(offsets[r] - offsets[lf]) > 1e-9 * (offsets[r] + offsets[lf]):
+    if abs(offsets[r] - offsets[lf]) > 1e-6 * (offsets[r] + offsets[lf]):
         raise PlanningError("grip pair", "", f"edges {r} and {lf} are {offsets[r] * 1e6:.4g} µm "
                             f"and {offsets[lf] * 1e6:.4g} µm from the centroid: the grasp "
                             "(10a)/(10b) is planned with the centroid midway")
