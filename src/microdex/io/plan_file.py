@@ -258,7 +258,21 @@ def _gait(raw: Any) -> dict[str, Any]:
         _number(f"gait.rotation_steps_deg[{i}]", s)
     if "grasp_force_N" in gait:
         _number("gait.grasp_force_N", gait["grasp_force_N"])
+    if "grip_pair" in gait:
+        _grip_pair(gait["grip_pair"])
     return dict(gait)
+
+
+def _grip_pair(raw: Any) -> None:
+    pair = _table("gait.grip_pair", raw)
+    edges = pair.get("edges")
+    if not (isinstance(edges, list) and len(edges) == 2
+            and all(isinstance(e, int) and not isinstance(e, bool) and 0 <= e < active().vertices
+                    for e in edges)):
+        raise InputError("gait.grip_pair.edges", _short(edges),
+                         "must be two edge indices (whole numbers >= 0)")
+    for key in ("angle_deg", "misalignment_deg"):
+        _number(f"gait.grip_pair.{key}", pair.get(key))
 
 
 def check_plan_document(doc: dict[str, Any]) -> PlanFile:

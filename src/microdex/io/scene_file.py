@@ -69,6 +69,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "release": Key("bool"),
         "release_force": Key("force"),
         "release_strategy": Key("text"),
+        "rest_edge": Key("index"),
     },
     "stages": {
         "velocity": Key("velocity"),
@@ -102,6 +103,10 @@ def _parse_value(field: str, value: object, dimension: str) -> Any:
     if dimension == "text":
         if not isinstance(value, str):
             raise InputError(field, value, "must be a string")
+        return value
+    if dimension == "index":
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise InputError(field, value, "must be a whole number >= 0")
         return value
     if dimension == "bool":
         if not isinstance(value, bool):
@@ -266,6 +271,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
             "release": t.release,
             "release_force": format_si(t.release_force, "force"),
             "release_strategy": t.release_strategy,
+            **({} if t.rest_edge is None else {"rest_edge": t.rest_edge}),
         },
         "stages": {
             "velocity": format_si(st.velocity, "velocity"),

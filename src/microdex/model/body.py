@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -9,6 +10,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microdex.errors import InputError
+
+
+def _snap(value: float, tiny: float) -> float:
+    return 0.0 if abs(value) < tiny else value
 
 
 @dataclass(frozen=True)
@@ -76,7 +81,11 @@ class Body:
             cross = x * np.roll(y, -1) - np.roll(x, -1) * y
         cx = ((x + np.roll(x, -1)) * cross).sum() / (6 * area)
         cy = ((y + np.roll(y, -1)) * cross).sum() / (6 * area)
-        centred = tuple((float(px - cx), float(py - cy)) for px, py in v)
+        # a coordinate that is only the centroid's rounding error is 0 (the scene file's
+        # plausible lengths start at 1 pm)
+        tiny = 1e-12 * float(np.abs(v).max())
+        centred = tuple((_snap(float(px - cx), tiny), _snap(float(py - cy), tiny))
+                        for px, py in v)
         return cls(centred, thickness, material, "polygon")
 
     @cached_property
@@ -102,9 +111,19 @@ class Body:
         """Largest distance from the centroid to a vertex."""
         return float(np.max(np.hypot(self.points[:, 0], self.points[:, 1])))
 
-    def resting_edge(self) -> int:
-        """The edge whose outward normal points most nearly down (-y): the one on the substrate."""
-        return int(np.argmin(self.normals[:, 1]))
+    def resting_edge(self, angle: float = 0.0) -> int:
+        """The edge whose outward normal points most nearly down (-y) with the body turned by
+        `angle`: the one on the substrate."""
+        n = self.normals
+        return int(np.argmin(math.sin(angle) * n[:, 0] + math.cos(angle) * n[:, 1]))
+
+    def is_stable_on(self, edge: int) -> bool:
+        """Whether the centroid's projection onto edge `edge` falls strictly inside it (the
+        object standing on that edge does not tip over a corner)."""
+        p0 = self.points[edge]
+        d = self.points[(edge + 1) % len(self.points)] - p0
+        t = float(-(p0 @ d) / (d @ d))
+        return 0.0 < t < 1.0
 
     def face_area(self, edge: int) -> float:
         """Area of the face standing on edge `edge`: edge length times thickness (for eq. (14))."""
