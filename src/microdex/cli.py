@@ -128,6 +128,10 @@ def plan_command(
     translate: str = typer.Option("", "--translate", help="Target translation, e.g. 100um,0um."),
     no_release: bool = typer.Option(False, "--no-release",
                                     help="End holding the object (task.release = false)."),
+    robust: bool = typer.Option(False, "--robust", help="Choose the forces for the best "
+                                "simulated success under SPEC (docs/campaign.md)."),
+    spec: str = typer.Argument("", metavar="[SPEC.toml]", help="With --robust: the "
+                               "uncertainty (default: the paper's, campaign_paper_220.toml)."),
 ) -> None:
     """Plan the finger base trajectories of the scene's task and print phases and checks."""
     from dataclasses import replace
@@ -138,9 +142,19 @@ def plan_command(
 
     if output:
         check_writable("--output", output)
+    if spec and not robust:
+        raise InputError("SPEC.toml", spec, "is read only with --robust")
     s = load_scene(scene)
     task = task_with_overrides(s.task, rotate, translate)
-    p = plan(s, replace(task, release=False) if no_release else task)
+    task = replace(task, release=False) if no_release else task
+    if robust:
+        from microdex.campaign.robust import robust_plan, summary
+
+        r = robust_plan(replace(s, task=task), spec or None)
+        p = r.plan
+        typer.echo(summary(r))
+    else:
+        p = plan(s, task)
     for table in plan_tables(p):
         table.print()
     if output:

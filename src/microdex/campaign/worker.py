@@ -26,23 +26,30 @@ WALL = "_wall_s"  # key of a row's wall time (s), moved out of the row by the pa
 
 @dataclass(frozen=True)
 class Payload:
-    """What every worker needs: the nominal plan (with its scene) and the spec."""
+    """What every worker needs: the nominal plan (with its scene) and the spec; `others`,
+    more plans compared on the same draws (robust planning): index j * spec.total_trials + k
+    is trial k on plan j (0: `plan`), its row keyed by `candidate` = j."""
 
     plan: Any
     spec: CampaignSpec
+    others: tuple[Any, ...] = ()
 
 
 def run_trial(payload: Payload, index: int) -> Row:
     """Simulate trial `index`: its row of the results table (parameters, then metrics)."""
     start = time.perf_counter()
-    row: Row = {"trial": index, "cell": index // payload.spec.trials}
+    j, k = divmod(index, payload.spec.total_trials)
+    plan = payload.others[j - 1] if j else payload.plan
+    row: Row = {"trial": k, "cell": k // payload.spec.trials}
+    if payload.others:
+        row["candidate"] = j
     try:
-        t = trial(payload.spec, index)
+        t = trial(payload.spec, k)
         row.update(t.values)
-        pert = perturbation(payload.plan.scene, payload.spec, t)
+        pert = perturbation(plan.scene, payload.spec, t)
         # a trial needs the verdict: its run is cut soon after its first certain failure
-        trace = simulate(payload.plan, perturb=pert, seed=t.sim_seed, stop_at_failure=True)
-        sc = pert.apply_scene(payload.plan.scene)
+        trace = simulate(plan, perturb=pert, seed=t.sim_seed, stop_at_failure=True)
+        sc = pert.apply_scene(plan.scene)
         row.update(trace_metrics(trace, sc.contact.friction, pert.pull_offs(sc)))
         row["error"] = None
     except (MicrodexError, ArithmeticError, ValueError) as e:  # a trial that cannot run

@@ -48,6 +48,7 @@ class PlanFile:
     execution_time_s: float
     execution_time_lower_bound_s: float
     gait: dict[str, Any]
+    robust: dict[str, Any] | None = None
 
 
 def _integer(text: str) -> int:
@@ -279,7 +280,28 @@ def check_plan_document(doc: dict[str, Any]) -> PlanFile:
                     _number("execution_time_s", doc.get("execution_time_s")),
                     _number("execution_time_lower_bound_s",
                             doc.get("execution_time_lower_bound_s")),
-                    _gait(doc.get("gait", {})))
+                    _gait(doc.get("gait", {})),
+                    _robust(doc["robust"]) if "robust" in doc else None)
+
+
+def _robust(raw: Any) -> dict[str, Any]:
+    """The robust planning record (optional): a success rate in [0, 1], its 95 % interval
+    around it, a whole number of trials >= 1, the spec (a table) and the chosen parameters."""
+    doc = _table("robust", raw)
+    rate = _number("robust.success_rate", doc.get("success_rate"))
+    if not 0 <= rate <= 1:
+        raise InputError("robust.success_rate", rate, "must be in [0, 1]")
+    raw_iv = _list("robust.interval95", doc.get("interval95"))
+    iv = [_number(f"robust.interval95[{i}]", v) for i, v in enumerate(raw_iv)]
+    if len(iv) != 2 or not 0 <= iv[0] <= rate <= iv[1] <= 1:
+        raise InputError("robust.interval95", _short(raw_iv),
+                         "must be [low, high] with 0 <= low <= success_rate <= high <= 1")
+    n = doc.get("trials")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise InputError("robust.trials", n, "must be a whole number >= 1")
+    _table("robust.spec", doc.get("spec"))
+    _table("robust.parameters", doc.get("parameters"))
+    return dict(doc)
 
 
 def _contacts(raw: Any, n: int) -> Array:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -61,6 +62,7 @@ class Plan:
     execution_time_s: float
     execution_time_lower_bound_s: float
     gait: dict[str, Any]
+    robust: dict[str, Any] | None = None  # robust planning's record (campaign/robust.py)
 
     @property
     def target_pose(self) -> Array:
@@ -142,6 +144,7 @@ class Plan:
             "manipulation_time_s": float(np.subtract(*self.manipulation_span()[::-1])),
             "gait": self.gait,
             "checks": [c.to_json() for c in self.checks],
+            **({} if self.robust is None else {"robust": copy.deepcopy(self.robust)}),
         }
 
     def save(self, path: str | Path) -> Path:
@@ -174,4 +177,4 @@ def _from_file(f: PlanFile) -> Plan:
     checks = tuple(Check(*c) for c in f.checks)
     samples = Samples(f.t, f.base, f.object_pose, f.contact_point, f.force)
     return Plan(f.scene, f.scene.task, phases, samples, checks, f.execution_time_s,
-                f.execution_time_lower_bound_s, f.gait)
+                f.execution_time_lower_bound_s, f.gait, f.robust)
