@@ -40,6 +40,10 @@ def plan_command(
     orientations: bool = typer.Option(False, "--orientations",
                                       help="List every resting edge: its turn, whether it is "
                                            "stable, its plan time or the refusing rule."),
+    robust: bool = typer.Option(False, "--robust", help="Choose the forces for the best "
+                                "simulated success under SPEC (docs/campaign.md)."),
+    spec: str = typer.Argument("", metavar="[SPEC.toml]", help="With --robust: the "
+                               "uncertainty (default: the paper's, campaign_paper_220.toml)."),
 ) -> None:
     """Plan the finger base trajectories of the scene's task and print phases and checks."""
     from dataclasses import replace
@@ -56,6 +60,8 @@ def plan_command(
                                               "edge sets its own turn and is released)")
     if output:
         check_writable("--output", output)
+    if spec and not robust:
+        raise InputError("SPEC.toml", spec, "is read only with --robust")
     s = load_scene(scene)
     task = task_with_overrides(s.task, rotate, translate)
     if orientations:
@@ -64,7 +70,15 @@ def plan_command(
         for o in listed(s, task):
             typer.echo(o.line())
         return
-    p = plan(s, replace(task, release=False) if no_release else task)
+    task = replace(task, release=False) if no_release else task
+    if robust:
+        from microdex.campaign.robust import robust_plan, summary
+
+        r = robust_plan(replace(s, task=task), spec or None)
+        p = r.plan
+        typer.echo(summary(r))
+    else:
+        p = plan(s, task)
     for table in plan_tables(p):
         table.print()
     if output:

@@ -6,6 +6,7 @@ build the planner's plain `Plan`; `save_plan` writes it atomically (complete or 
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -53,6 +54,7 @@ def plan_to_json(plan: Plan) -> dict[str, Any]:
         "manipulation_time_s": float(np.subtract(*plan.manipulation_span()[::-1])),
         "gait": plan.gait.to_json(),
         "checks": [c.to_json() for c in plan.checks],
+        **({} if plan.robust is None else {"robust": copy.deepcopy(plan.robust)}),
     }
 
 
@@ -81,4 +83,4 @@ def plan_from_file(f: PlanFile) -> Plan:
     checks = tuple(Check(*c) for c in f.checks)
     samples = Samples(f.t, f.base, f.object_pose, f.contact_point, f.force)
     return Plan(f.scene, f.scene.task, phases, samples, checks, f.execution_time_s,
-                f.execution_time_lower_bound_s, GaitSummary.from_json(f.gait))
+                f.execution_time_lower_bound_s, GaitSummary.from_json(f.gait), f.robust)

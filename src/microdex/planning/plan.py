@@ -53,6 +53,7 @@ class Plan:
     execution_time_s: float
     execution_time_lower_bound_s: float
     gait: GaitSummary
+    robust: dict[str, Any] | None = None  # robust planning's record (campaign/robust.py)
 
     @property
     def target_pose(self) -> Array:
