@@ -17,12 +17,16 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
-from scipy.special import erfc
+from scipy.special import erfc, ndtri
 
 from microdex.errors import InputError
 
 _MAX_CANDIDATES = 64  # strongest local maxima refined, bounds the time on noisy images
 _CROWDED = 0.15  # ring unevenness above which the disc model is fitted (see _refine)
+_KEEP = 0.8  # share of the smallest pixel differences used by `noise_level`
+_Z = float(ndtri((1 + _KEEP) / 2))
+_TRUNCATION = 1.0 - 2.0 * _Z * math.exp(-_Z * _Z / 2) / math.sqrt(2 * math.pi) / _KEEP
+_ROUNDING = 1.0 / math.sqrt(12.0)  # σ of rounding to integer grey levels
 
 
 def _check_image(image: NDArray[np.generic]) -> NDArray[np.float64]:
@@ -105,10 +109,24 @@ def _refine(
 
 
 def noise_level(image: NDArray[np.generic]) -> float:
-    """Robust estimate of the white noise σ (grey levels) from neighbouring-pixel differences."""
-    img = _check_image(image)
-    d = np.abs(np.diff(img, axis=1))
-    return float(1.4826 * np.median(d) / math.sqrt(2.0))
+    """Robust white-noise σ (grey levels) from neighbouring-pixel differences.
+
+    The variance of the smallest 80 % of the differences, corrected for that truncation of
+    a normal law (edges fall in the discarded 20 %), halved; never below the rounding noise
+    of integer grey levels, 1/√12 (so a clean or JPEG-smoothed frame does not give 0).
+    """
+    return differences_noise(np.diff(_check_image(image), axis=1).ravel())
+
+
+def differences_noise(d: NDArray[np.float64]) -> float:
+    """σ of the pixels whose neighbouring differences are `d` (see `noise_level`)."""
+    d = np.abs(np.asarray(d, dtype=float).ravel())
+    if d.size < 10:
+        raise InputError("image", f"{d.size} differences", "are too few to measure the noise")
+    n = max(int(_KEEP * d.size), 1)
+    kept = np.partition(d, n - 1)[:n]
+    var = float(np.mean(kept**2)) / _TRUNCATION / 2.0
+    return max(math.sqrt(var), _ROUNDING)
 
 
 def fit_disc(

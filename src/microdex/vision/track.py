@@ -1,0 +1,231 @@
+"""Tracking fibre tips: each finger's disc fitted where it must be, keeping its identity.
+
+A tip is searched only inside a window around its prediction (its base seen through the
+finger's homography, eq. (18), or its last position), wide enough for the largest bending
+the fibre survives (eq. (13a)). Candidates are the peaks of a black top-hat in the window;
+each is fitted by `discfit` (a disc, or a disc beside the object's edge), and the one whose
+fit explains the pixels is kept. Every tip comes back with a status; a rejected one has NaN
+coordinates and the reason. Thresholds follow from the camera model (the disc radius in
+pixels) and from the frame itself (its noise and contrast).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from microdex.errors import InputError
+from microdex.mechanics.beam import second_moment, stiffness
+from microdex.model import Finger
+from microdex.vision.camera_model import CameraModel
+from microdex.vision.discfit import DiscFit, fit_disc_window
+from microdex.vision.tips import differences_noise
+
+_CANDIDATES = 4  # top-hat peaks tried per window, strongest first
+_OUTLIERS = 0.25  # share of the disc's pixels the fit may drop (dust) before rejection
+_MODEL_ERR = 0.03  # residual allowed per grey level of depth (the erfc disc is approximate)
+_MAX_BLUR = 5.0  # px: a fitted blur beyond this is not a fibre tip in focus
+_AMBIGUOUS = 0.7  # peaks this strong relative to a kept one are fitted too (ambiguity)
+_FLOOR_PX = 0.05  # σ floor (px): model error of the erfc disc beside an edge
+
+
+@dataclass(frozen=True, eq=False)
+class TipTrack:
+    """One finger's tip in one frame.
+
+    `status` is "tracked" or "lost"; `uv` (px) and `cov_px` (2×2, px²) are NaN when lost,
+    `reason` then says why. `residual` is the fit's RMS residual and `noise` the frame's
+    pixel σ (grey levels); `depth` the disc's darkening.
+    """
+
+    finger: int
+    status: str
+    uv: NDArray[np.float64]
+    cov_px: NDArray[np.float64]
+    residual: float
+    noise: float
+    depth: float
+    reason: str = ""
+
+    @property
+    def tracked(self) -> bool:
+        """True when the tip was located."""
+        return self.status == "tracked"
+
+    @property
+    def sigma_px(self) -> NDArray[np.float64]:
+        """Standard deviations (σu, σv) of `uv` (px)."""
+        return np.sqrt(np.diag(self.cov_px))
+
+
+def tip_radius_px(finger: Finger, camera: CameraModel) -> float:
+    """The fibre's radius R_d in pixels of `camera` (object-plane pixel size)."""
+    return finger.radius / camera.metres_per_pixel
+
+
+def max_bending(finger: Finger) -> float:
+    """Largest bending |B − F| (m) before the root yields, eq. (13a) with eq. (1):
+    F = σ_y I / (H R_d), |d| = F / k."""
+    force = finger.yield_strength * second_moment(finger.radius) / (finger.length
+                                                                    * finger.radius)
+    return float(force / stiffness(finger))
+
+
+def _lost(finger: int, reason: str, noise: float, residual: float = math.nan,
+          depth: float = math.nan) -> TipTrack:
+    nan = np.full(2, math.nan)
+    return TipTrack(finger, "lost", nan, np.full((2, 2), math.nan), residual, noise, depth,
+                    reason)
+
+
+def _window(img: NDArray[np.float64], centre: NDArray[np.float64], half: int
+            ) -> tuple[NDArray[np.float64], int, int] | None:
+    """The square window of half-size `half` around `centre`, clipped to the image."""
+    h, w = img.shape
+    iu, iv = int(np.rint(centre[0])), int(np.rint(centre[1]))
+    u0, v0, u1, v1 = max(iu - half, 0), max(iv - half, 0), min(iu + half + 1, w), \
+        min(iv + half + 1, h)
+    if u1 - u0 < 8 or v1 - v0 < 8:
+        return None
+    return img[v0:v1, u0:u1], u0, v0
+
+
+def _candidates(win: NDArray[np.float64], radius: float) -> list[tuple[int, int, float]]:
+    """The strongest dark-disc peaks (u, v, strength) of a window: black top-hat, smoothed."""
+    f = win.astype(np.float32)
+    k = 2 * math.ceil(2 * radius + 2) + 1
+    closed = cv2.morphologyEx(f, cv2.MORPH_CLOSE,
+                              cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)),
+                              borderType=cv2.BORDER_REPLICATE)
+    th = cv2.GaussianBlur(closed - f, (0, 0), max(radius / 2, 0.8))
+    n = 2 * math.ceil(radius) + 1
+    peak = cv2.dilate(th, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (n, n)))
+    vs, us = np.nonzero((th >= peak) & (th > 0.1 * float(th.max())))
+    order = np.argsort(-th[vs, us])[:_CANDIDATES]
+    return [(int(us[i]), int(vs[i]), float(th[vs[i], us[i]])) for i in order]
+
+
+def _edge_direction(win: NDArray[np.float64], c: NDArray[np.float64], radius: float,
+                    depth: float) -> float | None:
+    """Direction (rad) of a dark shape in the ring around the disc, or None if the ring is
+    even (darkest − brightest of 8 sectors within 15 % of the depth)."""
+    vv, uu = np.mgrid[0:win.shape[0], 0:win.shape[1]]
+    d = np.hypot(uu - c[0], vv - c[1])
+    ring = (d > radius + 3) & (d < radius + 7)
+    sector = np.floor((np.arctan2(vv - c[1], uu - c[0]) + math.pi) / (math.pi / 4)) % 8
+    med = [float(np.median(win[ring & (sector == k)])) if np.any(ring & (sector == k))
+           else math.nan for k in range(8)]
+    if not np.all(np.isfinite(med)) or max(med) - min(med) < 0.15 * max(depth, 1.0):
+        return None
+    return -math.pi + (int(np.argmin(med)) + 0.5) * math.pi / 4
+
+
+def _fit(img: NDArray[np.float64], guess: NDArray[np.float64], radius: float,
+         noise: float) -> tuple[DiscFit | None, int, int]:
+    """The fit (a disc, or a disc beside an edge when the ring around it is uneven) near an
+    image position `guess`; with the window's origin."""
+    half = math.ceil(radius + 9)
+    got = _window(img, guess, half)
+    if got is None:
+        return None, 0, 0
+    win, u0, v0 = got
+    g = (float(guess[0] - u0), float(guess[1] - v0))
+    depth = float(np.percentile(win, 90) - win.min())
+    phi = _edge_direction(win, np.array(g), radius, depth)
+    fit = fit_disc_window(win, g, radius, noise, phi)
+    if phi is not None and (fit is None or fit.params[9] < 2.0 * noise):
+        fit = fit_disc_window(win, g, radius, noise)  # the edge term fitted nothing
+    return fit, u0, v0
+
+
+def _judge(fit: DiscFit, moved: float, radius: float, noise: float, min_depth: float,
+           contrast: float) -> str:
+    """Why a fit is rejected ("" if it is kept); `moved` is its distance from the peak."""
+    if moved > radius + 1.0:
+        return f"the fit drifted {moved:.1f} px from its top-hat peak"
+    if not fit.blur < _MAX_BLUR:
+        return f"fitted blur {fit.blur:.1f} px above {_MAX_BLUR:.0f} px: no fibre in focus"
+    if fit.depth < min_depth:
+        return f"disc depth {fit.depth:.1f} below the frame's threshold {min_depth:.1f}"
+    if fit.outliers > _OUTLIERS:
+        return f"{100 * fit.outliers:.0f} % of the disc unexplained (occluded or dust)"
+    bound = 2.5 * noise + _MODEL_ERR * min(fit.depth, contrast)
+    if fit.rms > bound:
+        return f"fit residual {fit.rms:.1f} above {bound:.1f} grey levels (occluded or dust)"
+    sig = float(np.sqrt(np.max(np.diag(fit.cov))))
+    if not sig < 0.25 * radius:
+        return f"centre σ {sig:.2f} px: the disc is not located"
+    return ""
+
+
+def track_tips(
+    image: NDArray[np.generic],
+    predictions: ArrayLike,
+    radius_px: float,
+    search_px: float,
+    noise: float | None = None,
+) -> tuple[TipTrack, ...]:
+    """Each finger's tip (one per row of `predictions`, px) within `search_px` of it.
+
+    `radius_px` is the fibre radius in pixels (`tip_radius_px`), `noise` the pixel σ (grey
+    levels; measured in the search windows if None).
+    """
+    img = np.asarray(image, dtype=float)
+    if img.ndim != 2 or img.size == 0:
+        raise InputError("image", getattr(img, "shape", None), "must be a non-empty H×W array")
+    pred = np.asarray(predictions, dtype=float).reshape(-1, 2)
+    if not np.all(np.isfinite(pred)):
+        raise InputError("predictions", pred.tolist(), "must be finite pixel positions")
+    if not (math.isfinite(radius_px) and radius_px > 0.5):
+        raise InputError("tip radius", radius_px, "must be a finite number of pixels above 0.5")
+    if not (math.isfinite(search_px) and search_px >= 0):
+        raise InputError("search radius", search_px, "must be a finite number of pixels ≥ 0")
+    half = math.ceil(search_px + 1.5 * radius_px + 10)
+    wins = [_window(img, p, half) for p in pred]
+    if noise is None:
+        diffs = [np.diff(w[0], axis=1).ravel() for w in wins if w is not None]
+        noise = differences_noise(np.concatenate(diffs)) if diffs else 1.0
+    out = []
+    for i, (p, got) in enumerate(zip(pred, wins, strict=True)):
+        if got is None:
+            out.append(_lost(i, f"predicted at ({p[0]:.0f}, {p[1]:.0f}) px, outside the image",
+                             noise))
+            continue
+        win, u0, v0 = got
+        contrast = float(np.percentile(win, 90) - np.percentile(win, 0.5))
+        min_depth = max(5.0 * noise, 0.2 * contrast)
+        kept: list[tuple[DiscFit, NDArray[np.float64]]] = []
+        reason = "no dark disc in the search window"
+        first = 0.0
+        for cu, cv, strength in _candidates(win, radius_px):
+            c = np.array([cu + u0, cv + v0], dtype=float)
+            if math.hypot(*(c - p)) > search_px + radius_px or strength < _AMBIGUOUS * first:
+                continue
+            fit, fu, fv = _fit(img, c, radius_px, noise)
+            if fit is None:
+                reason = "the disc fit failed (window at the image border or no convergence)"
+                continue
+            uv = fit.centre + np.array([fu, fv])
+            why = _judge(fit, math.hypot(*(uv - c)), radius_px, noise, min_depth, contrast)
+            if why:
+                reason = why
+                continue
+            kept.append((fit, uv))
+            first = first or strength
+        if not kept:
+            out.append(_lost(i, reason, noise))
+            continue
+        kept.sort(key=lambda t: -t[0].depth)
+        if len(kept) > 1 and kept[1][0].depth > 0.7 * kept[0][0].depth \
+                and math.hypot(*(kept[0][1] - kept[1][1])) > radius_px:
+            out.append(_lost(i, f"{len(kept)} fibre-like discs in the search window",
+                             noise))
+            continue
+        fit, uv = kept[0]
+        cov = fit.cov + np.eye(2) * _FLOOR_PX**2
+        out.append(TipTrack(i, "tracked", uv, cov, fit.rms, noise, fit.depth))
+    return tuple(out)
