@@ -23,7 +23,8 @@ from scipy.special import erfc
 _SQRT2 = math.sqrt(2.0)
 _SQRTPI = math.sqrt(math.pi)
 _ITERATIONS = 40
-_OUTLIER = 4.0  # residuals beyond this many σ are dropped in the second pass
+_OUTLIER = 4.0  # residuals beyond this many σ (plus the model's mismatch) are dropped
+_MISMATCH = 0.1  # share of the depth by which the erfc disc may miss a blurred disc
 
 
 @dataclass(frozen=True)
@@ -150,7 +151,7 @@ def fit_disc_window(win: NDArray[np.float64], guess: tuple[float, float], radius
         p = got
         res = _model(p, u, v, radius, edge)[0] - y
         sigma = max(noise, 1.4826 * float(np.median(np.abs(res[keep]))))
-        new = np.abs(res) < _OUTLIER * sigma
+        new = np.abs(res) < _OUTLIER * sigma + _MISMATCH * abs(float(p[2]))
         if np.array_equal(new, keep):
             break
         keep = new

@@ -56,26 +56,45 @@ def _above(camera: CameraModel, level: float | None, shape: tuple[int, ...]
 
 
 def _segment(img: NDArray[np.float64], camera: CameraModel, level: float | None,
-             min_area_px: int, tip_radius_px: float) -> NDArray[np.float64]:
-    """Contour points (n, 2) of the largest dark blob above the substrate line."""
+             min_area_px: int, tip_radius_px: float, area_px: float | None = None
+             ) -> NDArray[np.float64]:
+    """Contour points (n, 2) of the largest dark blob above the substrate line.
+
+    The threshold is Otsu's; with the body's expected area `area_px`, Otsu's threshold of
+    the dark class alone is tried too (a third, intermediate level such as a tip holder's
+    shadow), and the blob whose area is nearer the body's is kept.
+    """
     g = np.clip(img, 0, 255).astype(np.uint8)
     region = _above(camera, level, g.shape)
     if region.sum() < min_area_px:
         raise InputError("image", "substrate", "leaves no room above it for an object")
     thr, _ = cv2.threshold(g[region].reshape(-1, 1), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    mask = ((g < thr) & region).astype(np.uint8)
-    # Opening wider than a fibre tip detaches tips touching the object from its blob.
+    thresholds = [thr]
+    dark = g[region & (g < thr)]
+    if area_px is not None and dark.size > min_area_px:
+        thresholds.append(cv2.threshold(dark.reshape(-1, 1), 0, 255,
+                                        cv2.THRESH_BINARY + cv2.THRESH_OTSU)[0])
+    best: tuple[float, NDArray[np.int32], int] | None = None
     k = 2 * math.ceil(tip_radius_px) + 5
-    opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN,
-                              cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
-    if n < 2:
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
+    for t in thresholds:
+        mask = ((g < t) & region).astype(np.uint8)
+        # Opening wider than a fibre tip detaches tips touching the object from its blob.
+        opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
+        if n < 2:
+            continue
+        j = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        area = int(stats[j, cv2.CC_STAT_AREA])
+        miss = 0.0 if area_px is None else abs(math.log(max(area, 1) / area_px))
+        if best is None or miss < best[0]:
+            best = (miss, labels == j, area)
+    if best is None:
         raise InputError("image", "object", "shows no dark object above the substrate")
-    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    if stats[k, cv2.CC_STAT_AREA] < min_area_px:
-        raise InputError("image", f"{int(stats[k, cv2.CC_STAT_AREA])} px",
+    if best[2] < min_area_px:
+        raise InputError("image", f"{best[2]} px",
                          f"largest dark blob is below the minimum object area {min_area_px} px")
-    contours, _ = cv2.findContours((labels == k).astype(np.uint8), cv2.RETR_EXTERNAL,
+    contours, _ = cv2.findContours(best[1].astype(np.uint8), cv2.RETR_EXTERNAL,
                                    cv2.CHAIN_APPROX_NONE)
     return np.asarray(max(contours, key=len).reshape(-1, 2), dtype=float)
 
@@ -141,12 +160,15 @@ def detect_object_pose(
     substrate_level: float | None = 0.0,
     min_area_px: int = 400,
     tip_radius_px: float = 4.0,
+    segment_image: NDArray[np.generic] | None = None,
 ) -> ObjectDetection:
     """Pose (x, y, theta) in W of a dark square or rectangle in `image`.
 
     theta is returned in [−period/2, period/2): period 90° for a square (or `body=None`),
     180° for a rectangle, whose longer measured side is matched to the body's. Fibre tips
-    (radius up to `tip_radius_px`) may touch the edges.
+    (radius up to `tip_radius_px`) may touch the edges. The object is segmented in
+    `segment_image` (e.g. the flat-fielded image; default `image`), its edges located in
+    `image`.
     """
     img = np.asarray(image)
     if img.ndim != 2 or img.size == 0:
@@ -155,7 +177,15 @@ def detect_object_pose(
         raise InputError("body.shape", body.shape, "pose detection supports squares and "
                          "rectangles")
     f = img.astype(float)
-    contour = _segment(f, camera, substrate_level, min_area_px, tip_radius_px)
+    seg = f if segment_image is None else np.asarray(segment_image, dtype=float)
+    if seg.shape != f.shape:
+        raise InputError("segment_image", seg.shape, f"must have the image's shape {f.shape}")
+    area = None
+    if body is not None:
+        x, y = body.points[:, 0], body.points[:, 1]
+        area = abs(float((x * np.roll(y, -1) - np.roll(x, -1) * y).sum())) / 2 \
+            / camera.metres_per_pixel**2
+    contour = _segment(seg, camera, substrate_level, min_area_px, tip_radius_px, area)
     box = cv2.boxPoints(cv2.minAreaRect(contour.astype(np.float32))).astype(float)
     img32 = f.astype(np.float32)
     rms = 0.0

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import linear_sum_assignment
 
 from microdex.errors import InputError
 from microdex.mechanics.beam import second_moment, stiffness
@@ -189,43 +190,60 @@ def track_tips(
     if noise is None:
         diffs = [np.diff(w[0], axis=1).ravel() for w in wins if w is not None]
         noise = differences_noise(np.concatenate(diffs)) if diffs else 1.0
-    out = []
+    found: list[tuple[DiscFit, NDArray[np.float64]]] = []  # accepted discs, all windows
+    reasons = ["no dark disc in the search window"] * len(pred)
     for i, (p, got) in enumerate(zip(pred, wins, strict=True)):
         if got is None:
-            out.append(_lost(i, f"predicted at ({p[0]:.0f}, {p[1]:.0f}) px, outside the image",
-                             noise))
+            reasons[i] = f"predicted at ({p[0]:.0f}, {p[1]:.0f}) px, outside the image"
             continue
         win, u0, v0 = got
         contrast = float(np.percentile(win, 90) - np.percentile(win, 0.5))
         min_depth = max(5.0 * noise, 0.2 * contrast)
-        kept: list[tuple[DiscFit, NDArray[np.float64]]] = []
-        reason = "no dark disc in the search window"
         first = 0.0
         for cu, cv, strength in _candidates(win, radius_px):
             c = np.array([cu + u0, cv + v0], dtype=float)
             if math.hypot(*(c - p)) > search_px + radius_px or strength < _AMBIGUOUS * first:
                 continue
+            if any(math.hypot(*(uv - c)) < radius_px for _, uv in found):
+                first = first or strength  # this disc was fitted from another window
+                continue
             fit, fu, fv = _fit(img, c, radius_px, noise)
             if fit is None:
-                reason = "the disc fit failed (window at the image border or no convergence)"
+                reasons[i] = "the disc fit failed (window at the image border or no convergence)"
                 continue
             uv = fit.centre + np.array([fu, fv])
             why = _judge(fit, math.hypot(*(uv - c)), radius_px, noise, min_depth, contrast)
             if why:
-                reason = why
+                reasons[i] = why
                 continue
-            kept.append((fit, uv))
+            found.append((fit, uv))
             first = first or strength
-        if not kept:
-            out.append(_lost(i, reason, noise))
+    return _assign(pred, found, search_px + radius_px, reasons, noise)
+
+
+def _assign(pred: NDArray[np.float64], found: list[tuple[DiscFit, NDArray[np.float64]]],
+            reach: float, reasons: list[str], noise: float) -> tuple[TipTrack, ...]:
+    """Give each finger one disc within `reach` of its prediction, the total distance least
+    (Hungarian); a finger left with two comparable unclaimed discs is lost (ambiguous)."""
+    n, m = len(pred), len(found)
+    dist = np.array([[math.hypot(*(uv - p)) for _, uv in found] for p in pred]).reshape(n, m)
+    cost = np.where(dist <= reach, dist, 1e9)
+    owner = {int(d): int(i) for i, d in zip(*linear_sum_assignment(cost), strict=True)
+             if cost[i, d] < 1e9}
+    by_finger = {i: d for d, i in owner.items()}
+    out = []
+    for i in range(n):
+        d = by_finger.get(i)
+        if d is None:
+            out.append(_lost(i, reasons[i], noise))
             continue
-        kept.sort(key=lambda t: -t[0].depth)
-        if len(kept) > 1 and kept[1][0].depth > 0.7 * kept[0][0].depth \
-                and math.hypot(*(kept[0][1] - kept[1][1])) > radius_px:
-            out.append(_lost(i, f"{len(kept)} fibre-like discs in the search window",
+        fit, uv = found[d]
+        rivals = [found[k][0].depth for k in range(m) if k != d and k not in owner
+                  and dist[i, k] <= reach]
+        if any(r > _AMBIGUOUS * fit.depth for r in rivals):
+            out.append(_lost(i, f"{len(rivals) + 1} fibre-like discs in the search window",
                              noise))
             continue
-        fit, uv = kept[0]
         cov = fit.cov + np.eye(2) * _FLOOR_PX**2
         out.append(TipTrack(i, "tracked", uv, cov, fit.rms, noise, fit.depth))
     return tuple(out)
