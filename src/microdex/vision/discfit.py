@@ -110,7 +110,7 @@ def _levenberg_marquardt(p: NDArray[np.float64], u: NDArray[np.float64],
         res2 = m2 - y
         cost2 = float(res2 @ res2)
         if np.isfinite(cost2) and cost2 < cost:
-            small = cost - cost2 < 1e-7 * cost or float(np.max(np.abs(step[:2]))) < 1e-4
+            small = cost - cost2 < 1e-7 * cost or float(np.max(np.abs(step[:2]))) < 1e-3
             p, jt, res, cost, lam = q, jt2, res2, cost2, max(lam / 3, 1e-7)
             if small:
                 break
@@ -131,8 +131,8 @@ def fit_disc_window(win: NDArray[np.float64], guess: tuple[float, float], radius
     h, w = win.shape
     vv, uu = np.mgrid[0:h, 0:w]
     u, v, y = uu.ravel().astype(float), vv.ravel().astype(float), win.ravel()
-    bg = float(np.percentile(y, 90))
-    a0 = max(bg - float(np.percentile(y, 2)), 1.0)
+    lo, bg = (float(q) for q in np.percentile(y, [2, 90]))
+    a0 = max(bg - lo, 1.0)
     p0 = [guess[0], guess[1], a0, 1.0, bg, 0.0, 0.0]
     edge = edge_dir is not None
     if edge_dir is not None:

@@ -83,16 +83,17 @@ def _lost(finger: int, reason: str, noise: float, residual: float = math.nan,
                     reason)
 
 
-def _window(img: NDArray[np.float64], centre: NDArray[np.float64], half: int
+def _window(img: NDArray[np.generic], centre: NDArray[np.float64], half: int
             ) -> tuple[NDArray[np.float64], int, int] | None:
-    """The square window of half-size `half` around `centre`, clipped to the image."""
+    """The square window (float) of half-size `half` around `centre`, clipped to the
+    image, and its origin."""
     h, w = img.shape
     iu, iv = int(np.rint(centre[0])), int(np.rint(centre[1]))
     u0, v0, u1, v1 = max(iu - half, 0), max(iv - half, 0), min(iu + half + 1, w), \
         min(iv + half + 1, h)
     if u1 - u0 < 8 or v1 - v0 < 8:
         return None
-    return img[v0:v1, u0:u1], u0, v0
+    return img[v0:v1, u0:u1].astype(float), u0, v0
 
 
 def _candidates(win: NDArray[np.float64], radius: float) -> list[tuple[int, int, float]]:
@@ -117,25 +118,28 @@ def _edge_direction(win: NDArray[np.float64], c: NDArray[np.float64], radius: fl
     vv, uu = np.mgrid[0:win.shape[0], 0:win.shape[1]]
     d = np.hypot(uu - c[0], vv - c[1])
     ring = (d > radius + 3) & (d < radius + 7)
-    sector = np.floor((np.arctan2(vv - c[1], uu - c[0]) + math.pi) / (math.pi / 4)) % 8
-    med = [float(np.median(win[ring & (sector == k)])) if np.any(ring & (sector == k))
-           else math.nan for k in range(8)]
-    if not np.all(np.isfinite(med)) or max(med) - min(med) < 0.15 * max(depth, 1.0):
+    sector = (np.floor((np.arctan2(vv[ring] - c[1], uu[ring] - c[0]) + math.pi)
+                       / (math.pi / 4)) % 8).astype(int)
+    count = np.bincount(sector, minlength=8)
+    if np.any(count == 0):
+        return None
+    med = np.bincount(sector, weights=win[ring], minlength=8) / count  # sector means
+    if med.max() - med.min() < 0.15 * max(depth, 1.0):
         return None
     return -math.pi + (int(np.argmin(med)) + 0.5) * math.pi / 4
 
 
-def _fit(img: NDArray[np.float64], guess: NDArray[np.float64], radius: float,
+def _fit(img: NDArray[np.generic], guess: NDArray[np.float64], radius: float,
          noise: float) -> tuple[DiscFit | None, int, int]:
     """The fit (a disc, or a disc beside an edge when the ring around it is uneven) near an
     image position `guess`; with the window's origin."""
-    half = math.ceil(radius + 9)
+    half = math.ceil(radius + 8)
     got = _window(img, guess, half)
     if got is None:
         return None, 0, 0
     win, u0, v0 = got
     g = (float(guess[0] - u0), float(guess[1] - v0))
-    depth = float(np.percentile(win, 90) - win.min())
+    depth = float(win.max() - win.min())
     phi = _edge_direction(win, np.array(g), radius, depth)
     fit = fit_disc_window(win, g, radius, noise, phi)
     if phi is not None and (fit is None or fit.params[9] < 2.0 * noise):
@@ -175,7 +179,7 @@ def track_tips(
     `radius_px` is the fibre radius in pixels (`tip_radius_px`), `noise` the pixel σ (grey
     levels; measured in the search windows if None).
     """
-    img = np.asarray(image, dtype=float)
+    img = np.asarray(image)  # windows are converted to float one by one
     if img.ndim != 2 or img.size == 0:
         raise InputError("image", getattr(img, "shape", None), "must be a non-empty H×W array")
     pred = np.asarray(predictions, dtype=float).reshape(-1, 2)
@@ -188,7 +192,7 @@ def track_tips(
     half = math.ceil(search_px + 1.5 * radius_px + 10)
     wins = [_window(img, p, half) for p in pred]
     if noise is None:
-        diffs = [np.diff(w[0], axis=1).ravel() for w in wins if w is not None]
+        diffs = [np.diff(w[0][::3], axis=1).ravel() for w in wins if w is not None]
         noise = differences_noise(np.concatenate(diffs)) if diffs else 1.0
     found: list[tuple[DiscFit, NDArray[np.float64]]] = []  # accepted discs, all windows
     reasons = ["no dark disc in the search window"] * len(pred)
@@ -197,28 +201,50 @@ def track_tips(
             reasons[i] = f"predicted at ({p[0]:.0f}, {p[1]:.0f}) px, outside the image"
             continue
         win, u0, v0 = got
-        contrast = float(np.percentile(win, 90) - np.percentile(win, 0.5))
+        contrast = float(np.percentile(win[::2, ::2], 90) - win.min())
         min_depth = max(5.0 * noise, 0.2 * contrast)
         first = 0.0
+        direct = _fit(img, p, radius_px, noise)  # a tip tracked from its last position
+        if direct[0] is not None:
+            uv = direct[0].centre + np.array(direct[1:])
+            if not _judge(direct[0], math.hypot(*(uv - p)), radius_px, noise, min_depth,
+                          contrast):
+                found.append((direct[0], uv))
+                continue
         for cu, cv, strength in _candidates(win, radius_px):
             c = np.array([cu + u0, cv + v0], dtype=float)
             if math.hypot(*(c - p)) > search_px + radius_px or strength < _AMBIGUOUS * first:
                 continue
-            if any(math.hypot(*(uv - c)) < radius_px for _, uv in found):
-                first = first or strength  # this disc was fitted from another window
+            seen = [uv for _, uv in found if math.hypot(*(uv - c)) < radius_px]
+            if seen:  # this disc was fitted from another window
+                first = first or (strength if _nearest(pred, seen[0]) == i else 0.0)
                 continue
             fit, fu, fv = _fit(img, c, radius_px, noise)
             if fit is None:
                 reasons[i] = "the disc fit failed (window at the image border or no convergence)"
                 continue
             uv = fit.centre + np.array([fu, fv])
+            if any(math.hypot(*(uv - other)) < radius_px for _, other in found):
+                continue  # the same disc, reached from another peak
             why = _judge(fit, math.hypot(*(uv - c)), radius_px, noise, min_depth, contrast)
             if why:
                 reasons[i] = why
                 continue
             found.append((fit, uv))
-            first = first or strength
+            first = first or (strength if _nearest(pred, uv) == i else 0.0)
     return _assign(pred, found, search_px + radius_px, reasons, noise)
+
+
+def _alike(a: DiscFit, b: DiscFit) -> bool:
+    """Two fits that could be the same kind of fibre tip: depths within `_AMBIGUOUS` of
+    each other, blurs within 30 %."""
+    ratio = min(a.depth, b.depth) / max(a.depth, b.depth)
+    return ratio > _AMBIGUOUS and abs(a.blur - b.blur) < 0.3 * max(a.blur, b.blur)
+
+
+def _nearest(pred: NDArray[np.float64], uv: NDArray[np.float64]) -> int:
+    """The finger whose prediction is nearest an image position."""
+    return int(np.argmin(np.hypot(*(pred - uv).T)))
 
 
 def _assign(pred: NDArray[np.float64], found: list[tuple[DiscFit, NDArray[np.float64]]],
@@ -238,9 +264,9 @@ def _assign(pred: NDArray[np.float64], found: list[tuple[DiscFit, NDArray[np.flo
             out.append(_lost(i, reasons[i], noise))
             continue
         fit, uv = found[d]
-        rivals = [found[k][0].depth for k in range(m) if k != d and k not in owner
+        rivals = [found[k][0] for k in range(m) if k != d and k not in owner
                   and dist[i, k] <= reach]
-        if any(r > _AMBIGUOUS * fit.depth for r in rivals):
+        if any(_alike(r, fit) for r in rivals):
             out.append(_lost(i, f"{len(rivals) + 1} fibre-like discs in the search window",
                              noise))
             continue
