@@ -149,12 +149,13 @@ def estimate_state(
             tip = force = np.full(2, math.nan)
             cov_tip = cov_f = np.full((2, 2), math.nan)
         fingers.append(FingerEstimate(i, base, tip, cov_tip, force, cov_f, tr))
-    body_px = 2 * float(np.max(np.hypot(*scene.body.points.T))) / cam.metres_per_pixel
     try:
         det = detect_object_pose(image, cam, scene.body, scene.substrate.level,
                                  tip_radius_px=r_px,
-                                 segment_image=flat_field(image, 1.2 * body_px + 4 * r_px))
+                                 segment_image=flat_field(image))
     except InputError as e:
+        if e.field == "camera model":
+            raise
         return VisionEstimate(None, tuple(fingers), str(e))
     check_sides(det, scene)
     return VisionEstimate(det, tuple(fingers))

@@ -1,14 +1,13 @@
 """Flat-fielding: the smooth illumination under an image, estimated from the image itself.
 
-The background field is the morphological closing of the image (a dilation then an erosion,
-which fills every dark feature narrower than the kernel) done at one eighth of the scale,
-then smoothed and scaled back. Dividing by it removes vignetting and gradients, so that a
-global threshold (Otsu) no longer picks a dark corner as the object.
+The background is modelled as a cubic surface in (u, v) (a gradient and a radial
+vignetting are quadratic) fitted at one eighth of the scale to the pixels it explains:
+dark shapes (the object, the substrate, tip holders) lie below it and are dropped,
+iteratively, as one-sided outliers. Dividing by it removes vignetting and gradients, so that
+a global threshold (Otsu) no longer picks a dark corner as the object.
 """
 
 from __future__ import annotations
-
-import math
 
 import cv2
 import numpy as np
@@ -17,29 +16,47 @@ from numpy.typing import NDArray
 from microdex.errors import InputError
 
 _SCALE = 8
+_PASSES = 6
+_BELOW = 2.5  # robust σ below the surface beyond which a pixel is not background
 
 
-def background_field(image: NDArray[np.generic], feature_px: float) -> NDArray[np.float64]:
-    """The background brightness under every pixel, with dark features up to `feature_px`
-    (the largest dark shape's diameter, px) filled in."""
+def _basis(u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The 10 monomials of degree ≤ 3 in (u, v)."""
+    return np.stack([u**i * v**j for i in range(4) for j in range(4 - i)], axis=-1)
+
+
+def background_field(image: NDArray[np.generic]) -> NDArray[np.float64]:
+    """The background brightness under every pixel (a robust cubic surface)."""
     img = np.asarray(image, dtype=np.float32)
     if img.ndim != 2 or img.size == 0:
         raise InputError("image", getattr(img, "shape", None), "must be a non-empty H×W array")
-    if not (math.isfinite(feature_px) and feature_px > 0):
-        raise InputError("feature size", feature_px, "must be a positive number of pixels")
     h, w = img.shape
-    small = cv2.resize(img, (max(w // _SCALE, 1), max(h // _SCALE, 1)),
-                       interpolation=cv2.INTER_AREA)
-    k = 2 * math.ceil(feature_px / _SCALE / 2 + 1) + 1
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))
-    closed = cv2.morphologyEx(small, cv2.MORPH_CLOSE, kernel, borderType=cv2.BORDER_REPLICATE)
-    closed = cv2.GaussianBlur(closed, (0, 0), 1.0)
-    return np.asarray(cv2.resize(closed, (w, h), interpolation=cv2.INTER_LINEAR), dtype=float)
+    small = cv2.resize(img, (max(w // _SCALE, 2), max(h // _SCALE, 2)),
+                       interpolation=cv2.INTER_AREA).astype(float)
+    sv, su = np.mgrid[0:small.shape[0], 0:small.shape[1]]
+    scale = max(small.shape)
+    a = _basis(su.ravel() / scale, sv.ravel() / scale)
+    y = small.ravel()
+    keep = y >= np.median(y)  # start from the brighter half
+    coef = np.zeros(a.shape[1])
+    for _ in range(_PASSES):
+        coef, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
+        res = y - a @ coef
+        sigma = 1.4826 * float(np.median(np.abs(res[keep]))) + 1e-6
+        new = res > -_BELOW * sigma
+        if np.array_equal(new, keep) or new.sum() < a.shape[1] * 4:
+            break
+        keep = new
+    vv, uu = np.mgrid[0:h, 0:w].astype(float)
+    # pixel centres of the small image sit at (k + 0.5) · SCALE − 0.5 in the full one
+    uu = (uu + 0.5) * (small.shape[1] / w) - 0.5
+    vv = (vv + 0.5) * (small.shape[0] / h) - 0.5
+    return np.asarray(_basis(uu / scale, vv / scale) @ coef, dtype=float)
 
 
-def flat_field(image: NDArray[np.generic], feature_px: float) -> NDArray[np.uint8]:
+def flat_field(image: NDArray[np.generic]) -> NDArray[np.uint8]:
     """`image` divided by its background field, rescaled to the field's median level."""
     img = np.asarray(image, dtype=float)
-    bg = np.maximum(background_field(img, feature_px), 1.0)
+    bg = np.maximum(background_field(img), 1.0)
     out = img / bg * float(np.median(bg))
     return np.clip(np.rint(out), 0, 255).astype(np.uint8)

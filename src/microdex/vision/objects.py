@@ -25,6 +25,7 @@ from microdex.vision.camera_model import CameraModel
 
 _HALF_PROFILE = 6.0  # px each side of the edge
 _STEP = 0.25  # px along a profile
+_AREA_MISS = math.log(1.44)  # |ln(blob area / body area)| that means a wrong camera model
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,6 +92,11 @@ def _segment(img: NDArray[np.float64], camera: CameraModel, level: float | None,
             best = (miss, labels == j, area)
     if best is None:
         raise InputError("image", "object", "shows no dark object above the substrate")
+    if area_px is not None and best[0] > _AREA_MISS:
+        raise InputError("camera model", f"object of {best[2]} px",
+                         f"is not the body's {area_px:.0f} px (sides off by more than "
+                         f"{math.expm1(_AREA_MISS / 2):.0%}): the magnification or pixel pitch "
+                         "is wrong")
     if best[2] < min_area_px:
         raise InputError("image", f"{best[2]} px",
                          f"largest dark blob is below the minimum object area {min_area_px} px")

@@ -209,7 +209,8 @@ def track_tips(
             uv = direct[0].centre + np.array(direct[1:])
             if not _judge(direct[0], math.hypot(*(uv - p)), radius_px, noise, min_depth,
                           contrast):
-                found.append((direct[0], uv))
+                if not any(math.hypot(*(uv - other)) < radius_px for _, other in found):
+                    found.append((direct[0], uv))
                 continue
         for cu, cv, strength in _candidates(win, radius_px):
             c = np.array([cu + u0, cv + v0], dtype=float)
@@ -264,6 +265,11 @@ def _assign(pred: NDArray[np.float64], found: list[tuple[DiscFit, NDArray[np.flo
             out.append(_lost(i, reasons[i], noise))
             continue
         fit, uv = found[d]
+        orphan = [j for j in range(n) if j != i and j not in by_finger and dist[j, d] <= reach]
+        if orphan:
+            out.append(_lost(i, f"the only disc within reach of fingers {i} and {orphan[0]}: "
+                             "whose it is is ambiguous", noise))
+            continue
         rivals = [found[k][0] for k in range(m) if k != d and k not in owner
                   and dist[i, k] <= reach]
         if any(_alike(r, fit) for r in rivals):
