@@ -47,11 +47,9 @@ def background_field(image: NDArray[np.generic]) -> NDArray[np.float64]:
         if np.array_equal(new, keep) or new.sum() < a.shape[1] * 4:
             break
         keep = new
-    vv, uu = np.mgrid[0:h, 0:w].astype(float)
-    # pixel centres of the small image sit at (k + 0.5) · SCALE − 0.5 in the full one
-    uu = (uu + 0.5) * (small.shape[1] / w) - 0.5
-    vv = (vv + 0.5) * (small.shape[0] / h) - 0.5
-    return np.asarray(_basis(uu / scale, vv / scale) @ coef, dtype=float)
+    surface = (a @ coef).reshape(small.shape).astype(np.float32)
+    # the smooth surface, interpolated back (pixel centres align as in INTER_AREA)
+    return np.asarray(cv2.resize(surface, (w, h), interpolation=cv2.INTER_LINEAR), dtype=float)
 
 
 def flat_field(image: NDArray[np.generic]) -> NDArray[np.uint8]:
