@@ -13,12 +13,13 @@ an error, not a scaled pose.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from microdex.calibration.frames import Calibration
 from microdex.errors import InputError
 from microdex.mechanics.fibre import FibreLaw, fibre_law
 from microdex.model import Pose, Scene
@@ -28,6 +29,28 @@ from microdex.vision.objects import ObjectDetection, detect_object_pose
 from microdex.vision.track import TipTrack, max_bending, tip_radius_px, track_tips
 
 SIDE_TOLERANCE = 0.05  # relative mismatch of a measured side against the body's
+
+
+class FingerFit(Protocol):
+    """One finger's homography fit: its reprojection RMS (px)."""
+
+    @property
+    def rms_px(self) -> float: ...
+
+
+class StageCameraMap(Protocol):
+    """What the estimator needs of a calibration (microdex.calibration.Calibration): the
+    camera model and each finger's stage → image and stage → work maps, eq. (18)."""
+
+    @property
+    def camera(self) -> CameraModel: ...
+
+    @property
+    def fingers(self) -> Sequence[FingerFit]: ...
+
+    def actuator_to_image(self, finger: int, points: ArrayLike) -> NDArray[np.float64]: ...
+
+    def actuator_to_work(self, finger: int, points: ArrayLike) -> NDArray[np.float64]: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,7 +127,7 @@ def check_sides(detection: ObjectDetection, scene: Scene) -> None:
 
 def estimate_state(
     image: NDArray[np.generic],
-    calibration: Calibration,
+    calibration: StageCameraMap,
     stage: ArrayLike,
     scene: Scene,
     law: FibreLaw | None = None,
