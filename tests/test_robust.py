@@ -17,7 +17,8 @@ from microdex.campaign.source import load_campaign
 from microdex.campaign.worker import Payload, run_trial
 from microdex.cli import app
 from microdex.errors import InputError
-from microdex.planning import load_plan, plan
+from microdex.io import load_plan
+from microdex.planning import plan
 from microdex.planning.margins import demanded_grasp_force
 
 SPEC = "campaign_paper_220.toml"
