@@ -18,7 +18,7 @@ from microdex.planning.checks import Check
 from microdex.planning.margins import stage_error_checks
 from microdex.planning.moves import Geometry
 from microdex.planning.plan import Phase, Plan, Samples
-from microdex.planning.planner import Sequence, build_sequence, grasp_force
+from microdex.planning.planner import GaitPlan, build_sequence, grasp_force
 from microdex.planning.segments import Segment
 from microdex.planning.summary import GaitRegrasp, GaitSummary
 from microdex.planning.timing import plan_times
@@ -144,7 +144,7 @@ def _in(phases: list[Phase], t: Array, names: tuple[str, ...]) -> Array:
     return mask
 
 
-def _checks(scene: Scene, task: Task, seq: Sequence, s: Samples, phases: list[Phase],
+def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Phase],
             detaching: Array) -> list[Check]:
     """Every stability and safety rule along the plan, worst sample first."""
     mu, f = scene.contact.friction, scene.finger

@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from microdex.budgets import active
 from microdex.errors import PlanningError
-from microdex.model import Scene, Task
+from microdex.model import FINGER_COUNT, Scene, Task
 from microdex.planning import budgets, gait, release
 from microdex.planning.checks import Check
 from microdex.planning.grasp import grasp_direction, landing_contact
@@ -49,7 +49,7 @@ class Regrasp:
 
 
 @dataclass(frozen=True)
-class Sequence:
+class GaitPlan:
     """The planner's output before timing: segments, the gait and the forces used."""
 
     segments: list[Segment]
@@ -189,7 +189,7 @@ class _Planner:
         c, s = math.cos(theta), math.sin(theta)
         normal = self.g.normals @ np.array([[c, s], [-s, c]])  # edge normals, work frame
         offset = self.g.offsets + normal @ np.array([x, y])
-        free = ~np.isfinite(seg.contact[..., 0])  # (n, 3)
+        free = ~np.isfinite(seg.contact[..., 0])  # (n, FINGER_COUNT)
         dist = (seg.base @ normal.T - offset).max(axis=2)  # outside the polygon by
         return bool((dist[free] >= self.g.radius * 0.999).all())
 
@@ -239,7 +239,7 @@ class _Planner:
         """Approach (from the parks, or from the bases `start`), grasp at height y on both
         side edges, lift."""
         pose0 = self.scene.initial_pose.as_array()
-        base = (np.array([self.park(i, pose0) for i in range(3)]) if start is None
+        base = (np.array([self.park(i, pose0) for i in range(FINGER_COUNT)]) if start is None
                 else start.copy())
         state = State(pose0, base, None)
         gap = self.g.gap
@@ -268,7 +268,7 @@ class _Planner:
                                   f"{budgets.SEARCH_PER_REGRASP} per budgeted regrasp)")
         grip = state.grip
         assert grip is not None
-        free = 3 - grip.left - grip.right
+        free = gait.third_finger(grip.left, grip.right)
         on_left = choice.replace_left
         replaced = grip.left if on_left else grip.right
         partner_y = grip.y_right if on_left else grip.y_left
@@ -351,7 +351,7 @@ class _Planner:
                          ) -> Iterator[tuple[list[Segment], State, Regrasp]]:
         g2 = state.grip
         assert g2 is not None
-        free = 3 - g2.left - g2.right
+        free = gait.third_finger(g2.left, g2.right)
         for choice in gait.regrasp_orders(self.layout, float(state.pose[2]), dtheta_next,
                                           g2.left, g2.right, free):
             r = self.regrasp(state, choice, dtheta_next)
@@ -388,7 +388,7 @@ class _Planner:
         strategy = release.release_strategy(self.scene)
         press = release.press_force(self.scene)
         self.release_checks = release.release_checks(self.scene, strategy, press)
-        top, up = 3 - grip.left - grip.right, np.array([0.0, 1.0])
+        top, up = gait.third_finger(grip.left, grip.right), np.array([0.0, 1.0])
         tip = state.pose[:2] + np.array([0.0, self.g.half_height + self.g.radius])
         if strategy == "press":
             r = self.approach("release", state, {top: (tip + self.g.gap * up, up)})
@@ -515,7 +515,7 @@ class _Planner:
 def _at_rest(state: State, n: int) -> tuple[Array, Array, Array, Array]:
     """n samples of the state held still: pose, bases, no contacts, no forces."""
     return (np.repeat(state.pose[None], n, axis=0), np.repeat(state.base[None], n, axis=0),
-            np.full((n, 3, 2), np.nan), np.zeros((n, 3, 2)))
+            np.full((n, FINGER_COUNT, 2), np.nan), np.zeros((n, FINGER_COUNT, 2)))
 
 
 def grasp_force(scene: Scene, task: Task) -> float:
@@ -527,7 +527,7 @@ def grasp_force(scene: Scene, task: Task) -> float:
     return demanded_grasp_force(scene, task.grasp_margin)
 
 
-def build_sequence(scene: Scene, task: Task) -> Sequence:
+def build_sequence(scene: Scene, task: Task) -> GaitPlan:
     """Search the gait and build every segment of the plan (not yet timed)."""
     p = _Planner(scene, task)
     quarter = task.rotation / (math.pi / 2)
@@ -537,7 +537,7 @@ def build_sequence(scene: Scene, task: Task) -> Sequence:
     found = _gait_search(p, p.steps[0] if p.steps else 0.0)
     if found is not None:
         pair, segs, regrasps, firsts = found
-        return Sequence(segs, pair, regrasps, p.steps, p.grasp_force,
+        return GaitPlan(segs, pair, regrasps, p.steps, p.grasp_force,
                         firsts, min(p.support_gap(sg) for sg in segs), tuple(p.release_checks))
     raise PlanningError("support clearance", "", "no finger gait keeps the three supports "
                         "apart and the object off the substrate for this task")
@@ -570,7 +570,7 @@ def _gait_search(p: _Planner, first_turn: float, y: float = 0.0
     return None
 
 
-def _tumbled(p: _Planner) -> Sequence:
+def _tumbled(p: _Planner) -> GaitPlan:
     """An odd quarter turn placed by tumbling over a corner (tumble.py) after the turns by a
     multiple of 180° (rolling, regrasps), over the pick-up pairs; refused with the pair
     switch's reasons (pair_switch.py) when no tumble is clear."""
@@ -601,7 +601,7 @@ def _tumbled(p: _Planner) -> Sequence:
              if p.scene.body.shape in ("square", "rectangle") else None)
     if found is not None:
         pair, segs, regrasps, firsts = found
-        return Sequence(segs, pair, regrasps, [*p.steps, sign * tumble.TILT], p.grasp_force,
+        return GaitPlan(segs, pair, regrasps, [*p.steps, sign * tumble.TILT], p.grasp_force,
                         [*firsts, *tilt_first], min(p.support_gap(sg) for sg in segs),
                         tuple(checks))
     if half_turns and p.scene.body.shape in ("square", "rectangle"):
@@ -613,7 +613,7 @@ def _tumbled(p: _Planner) -> Sequence:
 
 
 def _placed_then_tumbled(scene: Scene, task: Task, held_turn: float, sign: int
-                         ) -> Sequence | None:
+                         ) -> GaitPlan | None:
     """The turns by a multiple of 180° placed and released in place as usual, then the
     square picked up again, low, and tumbled by the odd quarter turn to the target."""
     from microdex.planning import tumble
@@ -634,7 +634,7 @@ def _placed_then_tumbled(scene: Scene, task: Task, held_turn: float, sign: int
         if built is None:
             continue
         more = tumble.unframed(picked[0] + built[0], round(held_turn / math.pi))
-        return Sequence(a.segments + more, a.pickup, a.regrasps, [*a.steps, sign * tumble.TILT],
+        return GaitPlan(a.segments + more, a.pickup, a.regrasps, [*a.steps, sign * tumble.TILT],
                         a.grasp_force, [*a.first_contacts, (y, y)],
                         min(a.support_gap, *(q.support_gap(sg) for sg in more)),
                         tuple(built[1]))
