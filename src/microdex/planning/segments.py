@@ -14,9 +14,11 @@ from microdex.budgets import active
 Array = NDArray[np.float64]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Segment:
     """n samples of one smooth move, from rest to rest, belonging to one phase.
+
+    Compared and hashed by identity, so checks can be cached per segment (clearance.py).
 
     `s` is the path parameter at each sample (a minimum-jerk profile of uniform time steps,
     so samples are uniform in time once the segment's duration is known).

@@ -30,6 +30,7 @@ from microdex.model import FINGER_COUNT
 from microdex.planning.checks import Check
 from microdex.planning.gait import third_finger
 from microdex.planning.moves import ANGLE_STEP, STEP, Grip, State, held, turn
+from microdex.planning.routing import approach, retreat, route
 from microdex.planning.segments import Segment, path_samples, sample_count, to_world
 
 if TYPE_CHECKING:
@@ -164,7 +165,7 @@ def build(p: _Planner, state: State, sign: int) -> tuple[list[Segment], list[Che
     pose = st.pose[None]
     n_top = _dirs(pose, tb.n["top"][None][None])[0, 0]
     tip_top = _world(pose, (c_obj[top] + rd * tb.n["top"])[None][None])[0, 0]
-    r = p.approach("corner_land", st, {top: (tip_top + g.gap * n_top, n_top)})
+    r = approach(p.space, "corner_land", st, {top: (tip_top + g.gap * n_top, n_top)})
     if r is None:
         return None
     segs += r[0]
@@ -193,7 +194,7 @@ def build(p: _Planner, state: State, sign: int) -> tuple[list[Segment], list[Che
     # the two fingers on the corner hold still while the third goes (moves.free_path keeps
     # the rows of the grip's fingers from the state's hold)
     holding = State(st.pose, st.base, Grip(stay, top, 0.0, 0.0, 0.0), st.hold)
-    r = p.route("corner_leave", holding, leave, away, n_leave, arriving=False)
+    r = route(p.space, "corner_leave", holding, leave, away, n_leave, arriving=False)
     if r is None:
         return None
     segs += r[0]
@@ -202,13 +203,13 @@ def build(p: _Planner, state: State, sign: int) -> tuple[list[Segment], list[Che
     segs.append(seg)
     seg, st = _seat(p, tb, st, pivot_w, c_obj, {stay: "stay", top: "top"}, th0)
     segs.append(seg)
-    if not p.clear(segs):
+    if not p.space.clear(segs):
         return None
     normals = {i: _dirs(st.pose[None], tb.n[roles[i]][None][None])[0, 0] for i in (stay, top)}
     seg, st = _open(p, st, normals)
     segs.append(seg)
-    back = p.retreat("retract", st, normals)
-    if back is None or not p.clear(back[0]):
+    back = retreat(p.space, "retract", st, normals)
+    if back is None or not p.space.clear(back[0]):
         return None
     return segs + back[0], tb.checks()
 
@@ -327,7 +328,7 @@ def _away(p: _Planner, tb: Tumble, finger: int, pivot_w: Array) -> Array:
     parks (`_Planner.straight_out`), above the substrate."""
     centre = pivot_w + np.array([-tb.sign * tb.b, tb.a])
     phi = p.layout.support_directions[finger]
-    far = p.park_radius + p.g.width + p.layout.park_distance
+    far = p.space.park_radius + p.g.width + p.layout.park_distance
     q = centre + far * np.array([math.cos(phi), math.sin(phi)])
     q[1] = max(q[1], p.g.level + p.g.radius + p.layout.clearance)
     return np.asarray(q)

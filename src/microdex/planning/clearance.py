@@ -1,0 +1,121 @@
+"""Where a finger may be and whether a piece of plan is safe: the parks, the bases on the
+edges, the orbits around the object, and the support and substrate clearances."""
+
+from __future__ import annotations
+
+import math
+from weakref import WeakKeyDictionary
+
+import numpy as np
+from numpy.typing import NDArray
+
+from microdex.model import Scene
+from microdex.planning.grasp import grasp_direction
+from microdex.planning.moves import Geometry
+from microdex.planning.segments import Segment, to_world
+from microdex.planning.supports import support_gaps
+
+Array = NDArray[np.float64]
+TOL = 1e-9
+
+
+class Clearance:
+    """The scene's geometry for routing fingers, and the clearance of segments.
+
+    Segments are immutable, so each one's support gap and clearance are computed once and
+    cached on the segment (weakly: an entry goes with its segment).
+    """
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+        self.g = Geometry.of(scene)
+        self.layout = scene.station
+        self.park_radius = scene.body.circumradius + self.layout.park_distance
+        self._cleared: WeakKeyDictionary[Segment, bool] = WeakKeyDictionary()
+        self._gaps: WeakKeyDictionary[Segment, float] = WeakKeyDictionary()
+
+    def park(self, finger: int, centre: Array) -> Array:
+        """Where an idle finger waits: beyond the object along its support direction."""
+        phi = self.layout.support_directions[finger]
+        p = centre[:2] + self.park_radius * np.array([math.cos(phi), math.sin(phi)])
+        p[1] = max(p[1], self.g.level + self.g.radius + self.layout.clearance)
+        return p
+
+    def edge_base(self, pose: Array, on_left: bool, y: float, y_partner: float,
+                  bending: float) -> Array:
+        """World base of a finger at contact y on the left/right edge, grasping with a
+        partner at y_partner on the other edge, with the given bending, (10) and (11)."""
+        yl, yr = (y, y_partner) if on_left else (y_partner, y)
+        u = grasp_direction(self.g.width, np.array(yl), np.array(yr))
+        sign = 1.0 if on_left else -1.0
+        tip = np.array([-sign * (self.g.width / 2 + self.g.radius), y])
+        return to_world(pose[None], (tip + sign * bending * u)[None])[0]
+
+    def outward(self, pose: Array, on_left: bool) -> Array:
+        """The outward normal of the left/right gripped edge at `pose`."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        sign = -1.0 if on_left else 1.0
+        return np.array([sign * c, sign * s])
+
+    def orbit(self, pose: Array, start: Array, goal: Array, direction: float) -> Array:
+        """Waypoints on a circle around the object from `start`'s bearing to `goal`'s,
+        turning `direction` (+1 CCW), kept above the substrate."""
+        c = pose[:2]
+        a0 = math.atan2(*(start - c)[::-1])
+        a1 = math.atan2(*(goal - c)[::-1])
+        sweep = (a1 - a0) % (2 * math.pi)
+        if direction < 0:
+            sweep -= 2 * math.pi
+        n = max(int(abs(sweep) / math.radians(3)), 2)
+        angles = a0 + np.linspace(0.0, sweep, n)
+        radius = self.scene.body.circumradius + self.g.radius + self.layout.clearance
+        pts = c[None] + radius * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        pts[:, 1] = np.maximum(pts[:, 1], self.g.level + self.g.radius + self.layout.clearance)
+        return np.asarray(pts)
+
+    def straight_out(self, point: Array, normal: Array) -> Array:
+        """A point out from `point` along `normal`, stopping short of the substrate."""
+        far = self.g.width / 2 + self.layout.park_distance
+        floor = self.g.level + self.g.radius + self.layout.clearance / 2
+        if normal[1] < 0:
+            far = min(far, max(point[1] - floor, 0.0) / -normal[1])
+        return np.asarray(point + far * normal)
+
+    def misses_object(self, seg: Segment) -> bool:
+        """Every free fibre of a free move stays clear of the object (conservatively).
+
+        During a free move the object is held still: its polygon is that of the first pose.
+        """
+        x, y, theta = seg.pose[0]
+        c, s = math.cos(theta), math.sin(theta)
+        normal = self.g.normals @ np.array([[c, s], [-s, c]])  # edge normals, work frame
+        offset = self.g.offsets + normal @ np.array([x, y])
+        free = ~np.isfinite(seg.contact[..., 0])  # (n, FINGER_COUNT)
+        dist = (seg.base @ normal.T - offset).max(axis=2)  # outside the polygon by
+        return bool((dist[free] >= self.g.radius * 0.999).all())
+
+    def clear(self, segs: list[Segment]) -> bool:
+        """Supports never overlap and nothing lifted touches the substrate."""
+        return all(self._clear(seg) for seg in segs)
+
+    def _clear(self, seg: Segment) -> bool:
+        """One segment's clearance (cached): supports apart, fibres above the substrate and,
+        while the object is lifted, its corners too."""
+        known = self._cleared.get(seg)
+        if known is not None:
+            return known
+        ok = bool(self.support_gap(seg) > 0
+                  and (seg.base[..., 1] - self.g.radius).min() >= self.g.level - TOL)
+        if ok and seg.phase in ("rotate", "regrasp", "translate"):
+            corners = to_world(seg.pose, np.repeat(self.g.vertices[None], len(seg.s), 0))
+            ok = bool(corners[..., 1].min() >= self.g.level)
+        self._cleared[seg] = ok
+        return ok
+
+    def support_gap(self, seg: Segment) -> float:
+        """Least separation of any two supports over a segment (computed once for each)."""
+        gap = self._gaps.get(seg)
+        if gap is None:
+            gap = float(support_gaps(self.layout, seg.base).min())
+            self._gaps[seg] = gap
+        return gap
