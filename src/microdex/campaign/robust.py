@@ -73,14 +73,16 @@ class RobustResult:
 def default_space(scene: Scene) -> dict[str, tuple[Any, ...]]:
     """The default candidate axes around the scene's task: the grasp force from the least
     the stage-error check of (2) allows up (a larger squeeze breaks more of the weak
-    fibres), the rotation force F_r and the release force at and below the task's."""
+    fibres), the rotation force F_r and the release force at and below the task's, and the
+    release strategy (the press holds the object where the substrate's adhesion is low)."""
     from microdex.planning.margins import demanded_grasp_force
 
     least = demanded_grasp_force(scene) * 1.001  # the check's limit, just passed
     f_r, f_rel = scene.task.rotation_force, scene.task.release_force
     return {"grasp_force": (least, least * 1.04, least * 1.1),
-            "rotation_force": (0.6 * f_r, 0.8 * f_r, f_r),
-            "release_force": (0.5 * f_rel, f_rel)}
+            "rotation_force": (0.8 * f_r, f_r),
+            "release_force": (0.5 * f_rel, f_rel),
+            "release_strategy": ("slide", "press")}
 
 
 def robust_plan(
