@@ -14,7 +14,7 @@ from microdex.mechanics import stiffness
 from microdex.mechanics.contact import CORNER_WIDTH
 from microdex.sim import simulate_bases
 from microdex.sim.corner import corner_pull_off, solve_pivot
-from microdex.sim.geometry import Geometry, geometry_of
+from microdex.sim.geometry import SimGeometry, geometry_of
 from microdex.sim.modes import violations
 from microdex.sim.state import PIVOT, STICK, FingerMode, Modes, Sol
 
@@ -45,12 +45,12 @@ def corner_down(u: float, n1: float, n2: float) -> tuple[list[float], Modes]:
     return base, modes
 
 
-def geometry(mu_s: float) -> Geometry:
+def geometry(mu_s: float) -> SimGeometry:
     g = geometry_of(SCENE)
-    return Geometry(**{**g.__dict__, "mu_s": mu_s})
+    return SimGeometry(**{**g.__dict__, "mu_s": mu_s})
 
 
-def solved(g: Geometry, base: list[float], modes: Modes) -> Sol:
+def solved(g: SimGeometry, base: list[float], modes: Modes) -> Sol:
     sol = solve_pivot(g, modes, base, None)
     assert sol is not None
     return sol

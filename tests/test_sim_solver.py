@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from test_sim_sequences import paper220
 
 from microdex.model import ModelOptions
-from microdex.sim.geometry import Geometry, geometry_of
+from microdex.sim.geometry import SimGeometry, geometry_of
 from microdex.sim.solver import _eval_stick3, evaluate
 from microdex.sim.state import LIFTED, SLIDING, SLIP, STICK, STUCK, FingerMode, Modes
 
@@ -38,7 +38,7 @@ def modes_for(sub: int, kinds: tuple[int, int, int]) -> Modes:
                                                 max_size=6),
        g=st.sampled_from([G, G_ELASTICA]))
 def test_jacobian_matches_finite_differences(sub: int, kinds: tuple[int, int, int], th: float,
-                                             jitter: list[float], g: Geometry) -> None:
+                                             jitter: list[float], g: SimGeometry) -> None:
     modes = modes_for(sub, kinds)
     base = [0.0, 250e-6, -120e-6, 120e-6, 120e-6, 110e-6]
     base = [b + j for b, j in zip(base, jitter, strict=True)]
@@ -80,7 +80,7 @@ def test_jacobian_matches_finite_differences(sub: int, kinds: tuple[int, int, in
 @settings(max_examples=20, deadline=None)
 @given(th=st.floats(-1.0, 1.0), x=st.floats(-10e-6, 10e-6), y=st.floats(100e-6, 140e-6),
        g=st.sampled_from([G, G_ELASTICA]))
-def test_fast_path_equals_general_path(th: float, x: float, y: float, g: Geometry) -> None:
+def test_fast_path_equals_general_path(th: float, x: float, y: float, g: SimGeometry) -> None:
     modes = modes_for(LIFTED, (STICK, STICK, STICK))
     base = [0.0, 250e-6, -120e-6, 120e-6, 120e-6, 110e-6]
     s1, r1, j1 = evaluate(g, modes, base, x, y, th, [], True)

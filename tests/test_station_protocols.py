@@ -336,7 +336,7 @@ def test_a_speed_that_rounds_to_no_limit_is_refused(kind: str, unit: float) -> N
 
 def test_a_slow_move_waits_at_most_the_capped_default_deadline() -> None:
     from microdex.station.base import WAIT_MAX
-    from microdex.station.sim import SimStage
+    from microdex.station.simulated_stage import SimStage
 
     clock = ManualClock()
     stage = SimStage(clock=clock, referenced=True)

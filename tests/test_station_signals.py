@@ -33,7 +33,7 @@ from microdex.station import (
 )
 from microdex.station.emulators import LineServer, Mcs2Emulator, McsEmulator
 from microdex.station.signals import StopSignal, StopSignals, exit_code, shielded
-from microdex.station.sim import SimStage
+from microdex.station.simulated_stage import SimStage
 from microdex.station.transport import LineLink, TcpTransport
 
 CLI = [sys.executable, "-c", "from microdex.cli import app; app()"]

@@ -34,8 +34,8 @@ def emulate(kind: KindArg, port: PortOpt = 0, serial: SerialOpt = False, baud: B
             seed: SeedOpt = 0, referenced: ReferencedOpt = False,
             per_segment: PerSegmentOpt = False) -> None:
     """Serve an emulated SmarAct controller until Ctrl-C; print its station URL first."""
+    from microdex.station.controller_physics import SimController
     from microdex.station.emulators import LineServer, Mcs2Emulator, McsEmulator
-    from microdex.station.physics import SimController
 
     if kind not in ("mcs", "mcs2"):
         raise InputError("kind", kind, "must be mcs or mcs2")

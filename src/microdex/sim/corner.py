@@ -28,7 +28,7 @@ import math
 from typing import Any
 
 from microdex.mechanics.contact import corner_pull_off as mech_corner_pull_off
-from microdex.sim.geometry import Geometry
+from microdex.sim.geometry import SimGeometry
 from microdex.sim.state import LIFTED, PIVOT, PIVOT_SLIDING, SLIP, STICK, Modes, Sol
 
 CORNER_SLIDE_TOL = 1e-6  # m: a corner sliding farther has upset the object
@@ -41,23 +41,23 @@ SNAP_SPAN = 2.0  # ... this many circumradii
 SNAP_BISECT = 40
 
 
-def corner_pull_off(g: Geometry) -> float:
+def corner_pull_off(g: SimGeometry) -> float:
     """Pull-off of a corner contact, eq. (14) on the strip h x w_c (mechanics.contact)."""
     return mech_corner_pull_off(g.adhesion, g.thickness)
 
 
-def vertex_offset(g: Geometry, v: int, th: float) -> tuple[float, float]:
+def vertex_offset(g: SimGeometry, v: int, th: float) -> tuple[float, float]:
     """Vertex v relative to the centre in the work frame at angle th."""
     c, s = math.cos(th), math.sin(th)
     return c * g.vx[v] - s * g.vy[v], s * g.vx[v] + c * g.vy[v]
 
 
-def pivot_x(g: Geometry, modes: Modes, sol: Sol) -> float:
+def pivot_x(g: SimGeometry, modes: Modes, sol: Sol) -> float:
     """Abscissa of the pivot vertex on the substrate at the solved pose."""
     return sol.x + vertex_offset(g, modes.pivot, sol.th)[0]
 
 
-def solve_pivot(g: Geometry, modes: Modes, base: list[float], warm: Sol | None) -> Sol | None:
+def solve_pivot(g: SimGeometry, modes: Modes, base: list[float], warm: Sol | None) -> Sol | None:
     """Equilibrium on a corner by Newton: unknowns theta (and the corner's abscissa when
     sliding) plus each sliding finger's abscissa; None when none is found or it is unstable.
 
@@ -131,7 +131,7 @@ def solve_pivot(g: Geometry, modes: Modes, base: list[float], warm: Sol | None) 
 
 
 def pivot_violations(
-    g: Geometry, modes: Modes, sol: Sol, prev: Sol, stol: float, dtol: float,
+    g: SimGeometry, modes: Modes, sol: Sol, prev: Sol, stol: float, dtol: float,
 ) -> list[tuple[int, str]]:
     """What breaks the corner contact in `sol`: the corner lifts off (N_c < -A_c), a stuck
     corner leaves its cone, a sliding one reverses, another vertex reaches the substrate
@@ -160,7 +160,7 @@ def pivot_violations(
 
 
 def touch(
-    g: Geometry, modes: Modes, at: Sol, t: float, tilt: float,
+    g: SimGeometry, modes: Modes, at: Sol, t: float, tilt: float,
 ) -> tuple[Modes, dict[str, Any]]:
     """A held object's lowest vertex meets the substrate (tilted by `tilt`): it now rests on
     that corner, stuck, at the angle of the touch."""
@@ -173,7 +173,7 @@ def touch(
 
 
 def slide_snap(
-    g: Geometry, modes: Modes, ref: Sol, base: list[float], sigma: float, dtol: float,
+    g: SimGeometry, modes: Modes, ref: Sol, base: list[float], sigma: float, dtol: float,
 ) -> tuple[Modes, Sol] | None:
     """Where a stuck corner pushed out of its cone in direction `sigma` goes when its
     sliding equilibrium lies behind it; None when the slide has a quasi-static equilibrium
@@ -225,7 +225,7 @@ def slide_snap(
 
 
 def pivot_transition(
-    g: Geometry, modes: Modes, kind: str, at: Sol, ref: Sol, t: float,
+    g: SimGeometry, modes: Modes, kind: str, at: Sol, ref: Sol, t: float,
     snapped: tuple[Modes, Sol] | None = None,
 ) -> tuple[Modes, list[dict[str, Any]]]:
     """Apply one corner mode change `kind` found in `at` (`ref`: last consistent state);
@@ -268,7 +268,7 @@ def pivot_transition(
     raise AssertionError(kind)
 
 
-def probe_options(g: Geometry, modes: Modes, cur: Sol) -> list[Modes]:
+def probe_options(g: SimGeometry, modes: Modes, cur: Sol) -> list[Modes]:
     """The corner's modes the engine's mode search tries from `cur`: stuck, sliding either
     way, lifted."""
     held = modes._replace(ax=pivot_x(g, modes, cur), ay=g.level, ath=cur.th)

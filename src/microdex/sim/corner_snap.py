@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from microdex.sim.geometry import Geometry
+from microdex.sim.geometry import SimGeometry
 from microdex.sim.solver import solve
 from microdex.sim.state import STICK, FingerMode, Modes, Sol
 
@@ -17,7 +17,7 @@ SNAP_BISECT = 40
 
 
 def corner_snap(
-    g: Geometry, modes: Modes, who: int, start: float, ref: Sol, base: list[float],
+    g: SimGeometry, modes: Modes, who: int, start: float, ref: Sol, base: list[float],
     ftol: float,
 ) -> FingerMode:
     """Where a tip slipping on a vertex stops when its slip equilibrium lies behind it.

@@ -17,7 +17,7 @@ from itertools import product
 from typing import Any
 
 from microdex.sim import corner
-from microdex.sim.geometry import Geometry
+from microdex.sim.geometry import SimGeometry
 from microdex.sim.modes import (
     EventDict,
     friction_lift,
@@ -93,7 +93,7 @@ def _lerp(a: list[float], b: list[float], lam: float) -> list[float]:
 
 
 def _settle(
-    g: Geometry, modes: Modes, viol: list[Any], sol: Sol | None, ref: Sol,
+    g: SimGeometry, modes: Modes, viol: list[Any], sol: Sol | None, ref: Sol,
     base: list[float], t: float, seat_tol: float, rec: Record,
 ) -> tuple[Modes, Sol, bool]:
     """Change modes at one instant until the solution is consistent (active-set loop).
@@ -117,7 +117,7 @@ def _settle(
 
 
 def _probe(
-    g: Geometry, modes: Modes, cur: Sol, b0: list[float], b1: list[float], lam: float,
+    g: SimGeometry, modes: Modes, cur: Sol, b0: list[float], b1: list[float], lam: float,
     dt: float, t0: float, time_tol: float, rec: Record,
 ) -> tuple[Modes, Sol, float] | None:
     """Search the stick/slip modes of the contacts (and the substrate's stuck/sliding/lifted
@@ -176,7 +176,7 @@ def _probe(
     return (m, s0, lam) if s0 is not None else None
 
 
-def _probe_events(g: Geometry, old: Modes, new: Modes, cur: Sol, t: float, rec: Record) -> None:
+def _probe_events(g: SimGeometry, old: Modes, new: Modes, cur: Sol, t: float, rec: Record) -> None:
     """Events for the mode changes chosen by `_probe`."""
     held = old.sub == LIFTED
     for i, (a, b) in enumerate(zip(old.fingers, new.fingers, strict=True)):
@@ -211,7 +211,7 @@ def _probe_events(g: Geometry, old: Modes, new: Modes, cur: Sol, t: float, rec: 
 
 
 def _give_up(
-    g: Geometry, modes: Modes, cur: Sol, base: list[float], t: float, seat_tol: float,
+    g: SimGeometry, modes: Modes, cur: Sol, base: list[float], t: float, seat_tol: float,
     rec: Record,
 ) -> tuple[Modes, Sol]:
     """No consistent continuation of the step: a held object is lost; one on the substrate
@@ -228,7 +228,7 @@ def _give_up(
 
 
 def run(
-    g: Geometry, t: list[float], bases: list[list[float]], pose0: tuple[float, float, float],
+    g: SimGeometry, t: list[float], bases: list[list[float]], pose0: tuple[float, float, float],
     rest_edge: int, time_tol: float, seat_tol: float,
     stop: Callable[[list[EventDict], float], bool] | None = None,
 ) -> Record:

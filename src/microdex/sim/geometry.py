@@ -16,7 +16,7 @@ from microdex.model import FINGER_COUNT, Scene
 
 
 @dataclass(frozen=True)
-class Geometry:
+class SimGeometry:
     """Constants of one simulation run, SI floats (object frame for the polygon)."""
 
     k: float  # finger stiffness 3EI/H^3, eq. (1)
@@ -61,7 +61,7 @@ class Geometry:
 
 
 def geometry_of(scene: Scene, pull_off: tuple[float, ...] | None = None,
-                worst_case: bool = False) -> Geometry:
+                worst_case: bool = False) -> SimGeometry:
     """Precompute the floats the solver needs from a scene (`pull_off` per finger overrides;
     `worst_case`: adhesion holds the fibres on but adds no friction)."""
     pts = scene.body.points
@@ -77,7 +77,7 @@ def geometry_of(scene: Scene, pull_off: tuple[float, ...] | None = None,
         ln.append(d)
     if pull_off is None:
         pull_off = (scene.contact.finger_pull_off,) * FINGER_COUNT
-    return Geometry(
+    return SimGeometry(
         k=stiffness(scene.finger),
         radius=scene.finger.radius,
         mu=scene.contact.friction,
@@ -98,7 +98,7 @@ def geometry_of(scene: Scene, pull_off: tuple[float, ...] | None = None,
     )
 
 
-def nearest_edge(g: Geometry, qx: float, qy: float) -> tuple[float, int, float]:
+def nearest_edge(g: SimGeometry, qx: float, qy: float) -> tuple[float, int, float]:
     """Signed distance of an object-frame point to the polygon, the nearest edge and abscissa.
 
     Returns (distance, edge, s) with s the abscissa along the edge from its start vertex,
@@ -128,7 +128,7 @@ def nearest_edge(g: Geometry, qx: float, qy: float) -> tuple[float, int, float]:
     return best_d, best_e2, best_s
 
 
-def plane_distance(g: Geometry, qx: float, qy: float) -> float:
+def plane_distance(g: SimGeometry, qx: float, qy: float) -> float:
     """Largest signed distance to an edge line: a lower bound of the true distance (convex)."""
     best = -math.inf
     for e in range(g.n_edges):

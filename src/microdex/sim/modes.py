@@ -2,7 +2,7 @@
 
 A solution found with given modes is *consistent* when every sticking contact lies in its
 friction cone with adhesion, |T| <= mu (N + A_fo) (mu max(N, 0) in the paper's worst case,
-`Geometry.friction_limit`), every contact holds, N >= -A_fo, every
+`SimGeometry.friction_limit`), every contact holds, N >= -A_fo, every
 sliding contact keeps sliding forward, no free tip overlaps the object, the substrate holds
 the object while the pull away is below the pull-off A_so (eq. (14)) and the friction limit,
 and a lifted object stays above the substrate. `violations` lists what breaks; `transition`
@@ -16,7 +16,7 @@ from typing import Any
 
 from microdex.sim import corner
 from microdex.sim.corner_snap import corner_snap
-from microdex.sim.geometry import Geometry, nearest_edge, plane_distance
+from microdex.sim.geometry import SimGeometry, nearest_edge, plane_distance
 from microdex.sim.state import (
     DROPPED,
     FREE,
@@ -36,12 +36,12 @@ Violation = tuple[int, str]
 EventDict = dict[str, Any]
 
 
-def force_tol(g: Geometry) -> float:
+def force_tol(g: SimGeometry) -> float:
     """Force tolerance of the mode tests: 1e-9 of k times the object size (~1e-12 N)."""
     return 1e-9 * g.k * g.lref
 
 
-def sum_tol(g: Geometry, sol: Sol) -> float:
+def sum_tol(g: SimGeometry, sol: Sol) -> float:
     """Tolerance of a test on the sum of the finger forces: `force_tol` plus 1e-6 of the
     forces summed (their sum is known no better: a squeeze of 2 x 450 uN seated on the
     substrate leaves ~1e-10 N, which must not lift an object without adhesion)."""
@@ -49,25 +49,25 @@ def sum_tol(g: Geometry, sol: Sol) -> float:
                                                                          strict=True))
 
 
-def dist_tol(g: Geometry) -> float:
+def dist_tol(g: SimGeometry) -> float:
     """Distance tolerance of the geometric tests: 1e-9 of the object size."""
     return 1e-9 * g.lref
 
 
-def friction_lift(g: Geometry, sol: Sol, i: int) -> float:
+def friction_lift(g: SimGeometry, sol: Sol, i: int) -> float:
     """The component away from the substrate (+y) of finger i's friction on the object, T t:
     the force minus its normal part, f + N n, with n = (tip - contact) / R_d."""
     ny = (sol.tipy[i] - sol.cy[i]) / g.radius
     return sol.fy[i] + sol.N[i] * ny
 
 
-def world_vertices_y(g: Geometry, x: float, y: float, th: float) -> list[float]:
+def world_vertices_y(g: SimGeometry, x: float, y: float, th: float) -> list[float]:
     """Heights of the polygon vertices in the work frame."""
     c, s = math.cos(th), math.sin(th)
     return [y + s * vx + c * vy for vx, vy in zip(g.vx, g.vy, strict=True)]
 
 
-def base_distance(g: Geometry, sol: Sol, bx: float, by: float) -> float:
+def base_distance(g: SimGeometry, sol: Sol, bx: float, by: float) -> float:
     """Signed distance from a base (a free tip) to the object polygon at the solved pose."""
     c, s = math.cos(sol.th), math.sin(sol.th)
     dx, dy = bx - sol.x, by - sol.y
@@ -78,7 +78,7 @@ def base_distance(g: Geometry, sol: Sol, bx: float, by: float) -> float:
     return nearest_edge(g, qx, qy)[0]
 
 
-def vertex_side(g: Geometry, v: int, angle: float) -> str:
+def vertex_side(g: SimGeometry, v: int, angle: float) -> str:
     """Has the direction `angle` (object frame) from vertex v to the tip left the vertex's
     normal cone? "to_in" (over the edge ending at v), "to_out" (the edge starting at v), ""."""
     ux, uy = math.cos(angle), math.sin(angle)
@@ -91,7 +91,7 @@ def vertex_side(g: Geometry, v: int, angle: float) -> str:
     return ""
 
 
-def touch_mode(g: Geometry, at: Sol, bx: float, by: float) -> FingerMode:
+def touch_mode(g: SimGeometry, at: Sol, bx: float, by: float) -> FingerMode:
     """A new sticking contact where the tip at (bx, by) meets the polygon: on an edge, or on
     a vertex when the tip lies in the vertex's normal cone."""
     c, s = math.cos(at.th), math.sin(at.th)
@@ -109,7 +109,7 @@ def touch_mode(g: Geometry, at: Sol, bx: float, by: float) -> FingerMode:
 
 
 def violations(
-    g: Geometry, modes: Modes, sol: Sol | None, prev: Sol, base: list[float]
+    g: SimGeometry, modes: Modes, sol: Sol | None, prev: Sol, base: list[float]
 ) -> list[Violation]:
     """What is inconsistent in `sol` (solved with `modes`); `prev` is the start of the step.
 
@@ -175,7 +175,7 @@ def _event(t: float, kind: str, finger: int | None, **values: Any) -> EventDict:
     return {"t": t, "kind": kind, "finger": None if finger is None else finger + 1, **values}
 
 
-def _seat(g: Geometry, sol: Sol) -> tuple[float, int, float, float, float]:
+def _seat(g: SimGeometry, sol: Sol) -> tuple[float, int, float, float, float]:
     """Tilt of the face nearest the substrate and the pose that lays it flat about its low vertex.
 
     Returns (tilt, edge, x, y, theta).
@@ -200,7 +200,7 @@ def _seat(g: Geometry, sol: Sol) -> tuple[float, int, float, float, float]:
 
 
 def transition(
-    g: Geometry, modes: Modes, viol: list[Violation], sol: Sol | None, ref: Sol,
+    g: SimGeometry, modes: Modes, viol: list[Violation], sol: Sol | None, ref: Sol,
     base: list[float], t: float, seat_tol: float,
 ) -> tuple[Modes, list[EventDict]]:
     """Apply the mode changes for `viol` found in `sol` (`ref`: last consistent state)."""

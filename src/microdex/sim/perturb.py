@@ -38,7 +38,7 @@ class Perturbation:
     fibre not parallel to z (it moves the contact point off the intended one, the paper's
     cause of residual rotation at pick-up); `stage_noise` is the standard deviation (m) of
     each axis's positioning error (stage repeatability), correlated along the axis's travel
-    over `noise_length` (as `station.physics` models it), drawn from the simulation seed.
+    over `noise_length` (as `station.controller_physics` models it), drawn from the simulation seed.
     `scene_map` is any further Scene -> Scene change, applied last.
     """
 

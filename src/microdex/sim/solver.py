@@ -5,7 +5,7 @@ Generalises the paper's P = -K^-1 F_ext, eq. (20): the finger springs f_i = k (B
 abscissa follows s = s0 - R_d (theta - theta0) (the drift of eq. (6)); sliding tips add
 their abscissa as an unknown and the equation T = sigma mu (N + A_fo).
 
-With the elastica (`Geometry.law`) the springs are f_i = F(|d_i|) d_i / |d_i| with the
+With the elastica (`SimGeometry.law`) the springs are f_i = F(|d_i|) d_i / |d_i| with the
 tangent stiffness of the tabulated law in the Jacobian; the linear law keeps f = k d.
 
 Unknowns (at most 3 + 3): the pose (x, y, theta) when lifted, x alone when sliding on the
@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 
-from microdex.sim.geometry import Geometry
+from microdex.sim.geometry import SimGeometry
 from microdex.sim.state import LIFTED, PIVOT, SLIDING, SLIP, STICK, Modes, Sol
 
 MAX_ITER = 30
@@ -53,7 +53,7 @@ def _lin_solve(a: list[list[float]], b: list[float], scale: float) -> list[float
 
 
 def evaluate(
-    g: Geometry, modes: Modes, base: list[float], x: float, y: float, th: float,
+    g: SimGeometry, modes: Modes, base: list[float], x: float, y: float, th: float,
     s_slip: list[float], jac: bool,
 ) -> tuple[Sol, list[float], list[list[float]]]:
     """Residuals (and Jacobian) of equilibrium at a trial pose; also the per-finger forces.
@@ -183,7 +183,7 @@ def evaluate(
 
 
 def _eval_stick3(
-    g: Geometry, modes: Modes, base: list[float], x: float, y: float, th: float, jac: bool,
+    g: SimGeometry, modes: Modes, base: list[float], x: float, y: float, th: float, jac: bool,
 ) -> tuple[Sol, list[float], list[list[float]]]:
     """`evaluate` specialised to a lifted object whose contacts all stick (the common case).
 
@@ -264,7 +264,7 @@ def _stable(jm: list[list[float]], scale: float) -> bool:
     return a00 > tol and m2 > tol * scale and m3 > tol * scale * scale
 
 
-def solve(g: Geometry, modes: Modes, base: list[float], warm: Sol | None) -> Sol | None:
+def solve(g: SimGeometry, modes: Modes, base: list[float], warm: Sol | None) -> Sol | None:
     """Equilibrium for the given modes, by Newton from `warm`; None if none is found or stable.
 
     Stuck on the substrate the pose is the held one (`modes.ax, ay, ath`); sliding frees x;

@@ -17,6 +17,7 @@ if TYPE_CHECKING:
     from microdex.io.runlog import RunLog, read_log
     from microdex.station.base import BaseStage, StageMove
     from microdex.station.clock import Clock, ManualClock, RealClock
+    from microdex.station.controller_physics import SimController
     from microdex.station.errors import (
         BackendUnavailable,
         ConnectionLost,
@@ -30,9 +31,8 @@ if TYPE_CHECKING:
     from microdex.station.interfaces import AxisStatus, MoveHandle, Reading, Stage, SupportsSnap
     from microdex.station.mcs import McsStage
     from microdex.station.mcs2 import Mcs2Stage
-    from microdex.station.physics import SimController
     from microdex.station.results import AxisTracking, ExecutionFault, ExecutionResult, StopRecord
-    from microdex.station.sim import SimStage
+    from microdex.station.simulated_stage import SimStage
     from microdex.station.station import AxisRef, Station, station_from_url
     from microdex.station.trajectory import ActuatorTrajectory, plan_arrays, to_actuator, validate
     from microdex.station.transport import SerialTransport, TcpTransport
@@ -61,8 +61,8 @@ _WHERE = {
     "RealClock": "microdex.station.clock",
     "RunLog": "microdex.io.runlog",
     "SerialTransport": "microdex.station.transport",
-    "SimController": "microdex.station.physics",
-    "SimStage": "microdex.station.sim",
+    "SimController": "microdex.station.controller_physics",
+    "SimStage": "microdex.station.simulated_stage",
     "Stage": "microdex.station.interfaces",
     "StageMove": "microdex.station.base",
     "Station": "microdex.station.station",

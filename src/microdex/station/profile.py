@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 
 @dataclass(frozen=True)
-class Segment:
+class ProfileSegment:
     """Constant-acceleration piece: from time `t0`, position `p0`, velocity `v0`."""
 
     t0: float
@@ -28,7 +28,7 @@ class Segment:
 
 
 def plan_profile(t0: float, p0: float, v0: float, target: float, vmax: float,
-                 amax: float) -> tuple[Segment, ...]:
+                 amax: float) -> tuple[ProfileSegment, ...]:
     """Fastest move from (p0, v0) to rest at `target` with |v| <= vmax and |a| <= amax.
 
     Accelerate (or brake) towards a peak speed, cruise, brake to rest: the closed form
@@ -52,19 +52,19 @@ def plan_profile(t0: float, p0: float, v0: float, target: float, vmax: float,
             d1 = (vmax * vmax - u0 * u0) / (2 * amax)
         cruise = (dp - d1 - vmax * vmax / (2 * amax)) / vmax
         pieces += [(max(cruise, 0.0), 0.0), (vmax / amax, -s * amax)]
-    segments: list[Segment] = []
+    segments: list[ProfileSegment] = []
     t, p, v = t0, p0, v0
     for duration, a in pieces:
         if duration <= 0:
             continue
-        seg = Segment(t, p, v, a, duration)
+        seg = ProfileSegment(t, p, v, a, duration)
         segments.append(seg)
         p, v = seg.at(seg.t1)
         t = seg.t1
     return tuple(segments)
 
 
-def evaluate(segments: tuple[Segment, ...], rest: float, t: float) -> tuple[float, float]:
+def evaluate(segments: tuple[ProfileSegment, ...], rest: float, t: float) -> tuple[float, float]:
     """Position and velocity of a profile at `t`; at rest at `rest` after the last piece."""
     if not segments or t >= segments[-1].t1:
         return rest, 0.0

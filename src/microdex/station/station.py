@@ -165,7 +165,7 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
     """
     from microdex.station.mcs import McsStage
     from microdex.station.mcs2 import Mcs2Stage
-    from microdex.station.sim import SimStage
+    from microdex.station.simulated_stage import SimStage
 
     chans = list(channels)
     if len(chans) != 6:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import re
 
+from microdex.station.controller_physics import ControllerRefused, SimController
 from microdex.station.emulators.server import LineServer
-from microdex.station.physics import ControllerRefused, SimController
 
 _CMD = re.compile(r"^:([A-Z]+)(.*)$")
 _INT = re.compile(r"^-?\d+$")

@@ -6,9 +6,9 @@ from __future__ import annotations
 import re
 
 from microdex.station import mcs2 as bits
+from microdex.station.controller_physics import ControllerRefused, SimController
 from microdex.station.emulators import mcs2_stream as stream
 from microdex.station.emulators.server import LineServer
-from microdex.station.physics import ControllerRefused, SimController
 
 LONG_FORMS = {"CHANNEL": "CHAN", "POSITION": "POS", "STATE": "STAT", "VELOCITY": "VEL",
               "ACCELERATION": "ACC", "REFERENCE": "REF", "SYSTEM": "SYST", "ERROR": "ERR",

@@ -18,7 +18,7 @@ import math
 from collections.abc import Callable
 
 from microdex.model.parts import StageLimits
-from microdex.station.physics import ControllerRefused, SimController
+from microdex.station.controller_physics import ControllerRefused, SimController
 from microdex.station.stream import BUFFER_FRAMES, DEFAULT_RATE, MAX_RATE
 
 PREFILL = 64

@@ -7,7 +7,7 @@ import socket
 import threading
 from collections.abc import Callable
 
-from microdex.station.physics import SimController
+from microdex.station.controller_physics import SimController
 
 Handler = Callable[[str], list[str]]
 

@@ -7,9 +7,9 @@ from collections.abc import Sequence
 from microdex.model.parts import StageLimits
 from microdex.station.base import BaseStage
 from microdex.station.clock import Clock
+from microdex.station.controller_physics import ChannelState, ControllerRefused, SimController
 from microdex.station.errors import ConnectionLost, MotionFault, StationError
 from microdex.station.interfaces import AxisStatus, Reading
-from microdex.station.physics import ChannelState, ControllerRefused, SimController
 
 
 def status_of(state: ChannelState) -> AxisStatus:

@@ -16,7 +16,7 @@ import numpy as np
 from microdex.model.parts import StageLimits
 from microdex.station.clock import Clock, RealClock
 from microdex.station.faults import Fault
-from microdex.station.profile import Segment, evaluate, plan_profile
+from microdex.station.profile import ProfileSegment, evaluate, plan_profile
 
 UNLIMITED_VELOCITY = 0.1
 """Speed (m/s) used when a protocol switches speed control off (value 0)."""
@@ -53,7 +53,7 @@ class _Channel:
     rest: float  # physical rest position of the current profile (m)
     sensor_offset: float
     referenced: bool
-    segments: tuple[Segment, ...] = ()
+    segments: tuple[ProfileSegment, ...] = ()
     t_end: float = 0.0
     t_settled: float = 0.0
     motion_end: float = 0.0
@@ -289,7 +289,8 @@ class SimController:
             pieces = []
             for t_given, p in zip(times, phys, strict=True):
                 t = max(t_given, t_prev + 1e-6)  # a point already due: as soon as possible
-                pieces.append(Segment(t_prev, p_prev, (p - p_prev) / (t - t_prev), 0.0, t - t_prev))
+                speed = (p - p_prev) / (t - t_prev)
+                pieces.append(ProfileSegment(t_prev, p_prev, speed, 0.0, t - t_prev))
                 t_prev, p_prev = t, p
             c.segments = kept + tuple(pieces)
             c.rest = p_prev
