@@ -12,9 +12,9 @@ from microdex.cli import app
 from microdex.errors import InputError, PlanningError
 from microdex.io import load_plan, plan_from_json
 from microdex.mechanics import polygons_overlap, stiffness
+from microdex.mechanics.supports import support_gaps, support_templates
 from microdex.model import Scene
 from microdex.planning import Plan, plan
-from microdex.planning.supports import support_template
 
 UM, UN = 1e-6, 1e-6
 
@@ -113,7 +113,7 @@ def test_timing_within_limits(paper_220_plan: Plan, paper_220: Scene) -> None:
 
 
 def test_supports_never_overlap(paper_220_plan: Plan, paper_220: Scene) -> None:
-    tmpl = [support_template(paper_220.station, i) for i in range(3)]
+    tmpl = support_templates(paper_220.station)
     for n in range(0, len(paper_220_plan.samples.t), 7):
         tri = [tmpl[i] + paper_220_plan.samples.base[n, i] for i in range(3)]
         for a, b in ((0, 1), (0, 2), (1, 2)):
@@ -316,10 +316,8 @@ def _inside(p: np.ndarray, tri: np.ndarray) -> bool:
 
 def test_support_gaps_against_brute_force_geometry(paper_220: Scene) -> None:
     # positive exactly when the triangles are apart, and never more than their distance
-    from microdex.planning.supports import support_gaps
-
     layout = paper_220.station
-    tmpl = [support_template(layout, i) for i in range(3)]
+    tmpl = support_templates(layout)
     rng = np.random.default_rng(7)
     base = rng.uniform(-1.5e-3, 1.5e-3, size=(400, 3, 2))
     gaps = support_gaps(layout, base)
@@ -345,8 +343,6 @@ def test_support_gaps_against_brute_force_geometry(paper_220: Scene) -> None:
 
 def test_support_clearance_check_covers_every_sample(paper_220_plan: Plan,
                                                      paper_220: Scene) -> None:
-    from microdex.planning.supports import support_gaps
-
     (check,) = [c for c in paper_220_plan.checks if c.rule == "support clearance"]
     whole = support_gaps(paper_220.station, paper_220_plan.samples.base).min()
     assert check.value == pytest.approx(whole, rel=1e-12)

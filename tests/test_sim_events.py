@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from test_sim_sequences import Sequence, paper220, smooth, to_world, two_finger_bases
 
+import microdex
 from microdex.errors import InputError
+from microdex.mechanics.supports import support_templates, support_triangles
 from microdex.model import Pose
 from microdex.planning import plan
 from microdex.sim import (
@@ -17,7 +20,6 @@ from microdex.sim import (
     Perturbation,
     simulate_bases,
     simulate_plan,
-    station_supports,
 )
 from microdex.sim.checks import segment_distance
 
@@ -89,7 +91,7 @@ def test_support_collision_when_two_supports_overlap() -> None:
 
 
 def test_station_supports_are_triangles_at_the_bases() -> None:
-    tri = station_supports(SCENE.station)
+    tri = support_templates(SCENE.station)
     assert len(tri) == 3
     for poly, d in zip(tri, SCENE.station.support_directions, strict=True):
         assert np.allclose(poly[0], 0)
@@ -237,20 +239,22 @@ def test_bad_options_are_input_errors() -> None:
 
 def test_one_support_triangle_for_planner_simulator_and_renderer() -> None:
     """Issue 11, finding 7: the planner put the far corners at L (1.956 mm high), the
-    simulator and the renderer at L / cos(half-angle) (2.000 mm high)."""
-    from microdex.planning.supports import support_template
-    from microdex.vision.render import support_triangles
-
+    simulator and the renderer at L / cos(half-angle) (2.000 mm high). Issue 16: one
+    definition, which planner, simulator, renderer, animation and twin import."""
     layout = SCENE.station
-    sim = station_supports(layout)
-    rendered = support_triangles(layout, np.zeros((3, 2)))
+    bases = np.array([[1e-3, 0.0], [0.0, 2e-3], [-1e-3, -1e-3]])
+    placed = support_triangles(layout, bases)
     for i, phi in enumerate(layout.support_directions):
-        planned = support_template(layout, i)
-        assert planned == pytest.approx(sim[i], abs=1e-15)
-        assert rendered[i] == pytest.approx(sim[i], abs=1e-15)
+        tri = support_templates(layout)[i]
+        assert placed[i] == pytest.approx(tri + bases[i], abs=1e-15)
+        assert tri[0] == pytest.approx([0.0, 0.0], abs=1e-15)  # apex at the base
         axis = np.array([math.cos(phi), math.sin(phi)])
-        height = planned[1:] @ axis
+        height = tri[1:] @ axis
         assert height == pytest.approx([layout.support_length] * 2, rel=1e-12)  # 2.000 mm
-        width = np.hypot(*(planned[2] - planned[1]))
+        width = np.hypot(*(tri[2] - tri[1]))
         assert width == pytest.approx(2 * layout.support_length
                                       * math.tan(layout.support_half_angle), rel=1e-12)
+    src = Path(microdex.__file__).parent
+    readers = sorted(p.relative_to(src).as_posix() for p in src.rglob("*.py")
+                     if ".support_triangle(" in p.read_text(encoding="utf-8"))
+    assert readers == ["mechanics/supports.py"]

@@ -17,9 +17,10 @@ from numpy.typing import ArrayLike, NDArray
 from microdex.calibration.frames import Calibration, FingerCalibration
 from microdex.calibration.procedure import Grid
 from microdex.errors import InputError
+from microdex.mechanics.supports import support_triangles
 from microdex.model import Body, Pose, StationLayout
 from microdex.vision.camera_model import CameraModel, homogeneous_apply
-from microdex.vision.render import Optics, StationView, support_triangles
+from microdex.vision.render import Optics, StationView
 from microdex.vision.synthetic import SyntheticCamera
 
 

@@ -1,4 +1,5 @@
-"""Pure mechanics: beam stiffness and stress, contact cones and adhesion, polygon geometry."""
+"""Pure mechanics: beam stiffness and stress, contact cones and adhesion, polygon geometry,
+the finger supports."""
 
 from microdex.mechanics.beam import (
     bending,
@@ -25,6 +26,12 @@ from microdex.mechanics.geometry import (
     point_distance,
     polygons_overlap,
 )
+from microdex.mechanics.supports import (
+    pair_gaps,
+    support_gaps,
+    support_templates,
+    support_triangles,
+)
 
 __all__ = [
     "CORNER_WIDTH",
@@ -38,6 +45,7 @@ __all__ = [
     "friction_margin",
     "holds",
     "outward_normals",
+    "pair_gaps",
     "point_distance",
     "polygons_overlap",
     "pull_off",
@@ -46,4 +54,7 @@ __all__ = [
     "split_force",
     "sticks",
     "stiffness",
+    "support_gaps",
+    "support_templates",
+    "support_triangles",
 ]

@@ -20,12 +20,12 @@ from numpy.typing import NDArray
 from microdex.errors import PlanningError
 from microdex.mechanics.contact import corner_pull_off as mech_corner_pull_off
 from microdex.mechanics.fibre import scene_fibre_law
+from microdex.mechanics.supports import support_gaps
 from microdex.model import FINGER_COUNT, Scene, Task
 from microdex.planning import gait
 from microdex.planning.checks import Check
 from microdex.planning.grasp import rolled_contacts
 from microdex.planning.planner import grasp_force
-from microdex.planning.supports import support_gaps
 from microdex.planning.switch_statics import (
     CornerState,
     SwitchFrame,

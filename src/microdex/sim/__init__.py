@@ -5,7 +5,6 @@ See docs/simulator.md for the model, the solver and its tolerances.
 """
 
 from microdex.sim.adapter import PlanLike, simulate, simulate_plan, task_target
-from microdex.sim.checks import station_supports
 from microdex.sim.outcome import ANGLE_TOL, FAILURE_KINDS, POSITION_TOL, is_failure
 from microdex.sim.perturb import Perturbation
 from microdex.sim.simulate import SEAT_TOL, TIME_TOL, simulate_bases
@@ -34,6 +33,5 @@ __all__ = [
     "simulate",
     "simulate_bases",
     "simulate_plan",
-    "station_supports",
     "task_target",
 ]

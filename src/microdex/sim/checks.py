@@ -14,9 +14,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from microdex.errors import InputError
-from microdex.mechanics import outward_normals
 from microdex.mechanics.fibre import FibreLaw, fibre_law
-from microdex.model import FINGER_COUNT, Finger, StationLayout
+from microdex.mechanics.supports import PAIRS, pair_gaps
+from microdex.model import FINGER_COUNT, Finger
 
 EventDict = dict[str, Any]
 
@@ -191,12 +191,6 @@ def fibre_events(t: NDArray[np.float64], base: NDArray[np.float64], tip: NDArray
     return out
 
 
-def station_supports(layout: StationLayout) -> list[NDArray[np.float64]]:
-    """The support triangles of a `StationLayout`, each in its base's frame (metres, CCW):
-    `StationLayout.support_triangle`."""
-    return [np.array(layout.support_triangle(i)) for i in range(FINGER_COUNT)]
-
-
 def check_supports(supports: Sequence[ArrayLike] | None) -> list[NDArray[np.float64]] | None:
     """Validate per-finger support polygons (convex, CCW, in the base frame, metres)."""
     if supports is None:
@@ -218,20 +212,11 @@ def check_supports(supports: Sequence[ArrayLike] | None) -> list[NDArray[np.floa
 def support_events(t: NDArray[np.float64], base: NDArray[np.float64],
                    supports: list[NDArray[np.float64]]) -> list[EventDict]:
     """`support_collision` when two finger supports (convex polygons fixed to their bases)
-    overlap: separating-axis test on all samples at once (the supports only translate)."""
+    overlap (`pair_gaps` below zero; touching is no collision)."""
     out: list[EventDict] = []
-    n = base.shape[1]
-    for i in range(n):
-        for j in range(i + 1, n):
-            pa, pb = supports[i], supports[j]
-            d = base[:, j, :] - base[:, i, :]  # offset of support j relative to i
-            overlap = np.ones(len(t), dtype=bool)
-            for ax in np.vstack([outward_normals(pa), outward_normals(pb)]):
-                ra, rb = pa @ ax, pb @ ax
-                sh = d @ ax
-                sep = (ra.max() <= rb.min() + sh) | (rb.max() + sh <= ra.min())
-                overlap &= ~sep
-            for k in _rising(overlap):
-                out.append({"t": float(t[k]), "kind": "support_collision", "finger": i + 1,
-                            "other": j + 1})
+    gaps = pair_gaps(supports, base)
+    for p, (i, j) in enumerate(PAIRS):
+        for k in _rising(gaps[:, p] < 0):
+            out.append({"t": float(t[k]), "kind": "support_collision", "finger": i + 1,
+                        "other": j + 1})
     return out

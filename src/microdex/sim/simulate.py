@@ -11,6 +11,7 @@ from numpy.typing import ArrayLike
 
 from microdex.budgets import PLAUSIBLE, active
 from microdex.errors import InputError
+from microdex.mechanics.supports import support_templates
 from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.sim.checks import (
     check_supports,
@@ -18,7 +19,6 @@ from microdex.sim.checks import (
     load_events,
     measured_stage_limit_events,
     stage_limit_events,
-    station_supports,
     substrate_events,
     support_events,
     travel_events,
@@ -163,7 +163,7 @@ def simulate_bases(
     if isinstance(supports, str):
         if supports != "station":
             raise InputError("supports", supports, 'must be polygons or "station"')
-        sups = station_supports(sc.station)
+        sups = support_templates(sc.station)
     else:
         sups = check_supports(supports)
     rng = np.random.default_rng(0 if seed is None else seed)

@@ -99,7 +99,7 @@ class DigitalTwin:
 
     def view(self) -> Any:
         """What the synthetic camera sees now: simulated tips, object pose, supports."""
-        from microdex.planning.supports import support_template
+        from microdex.mechanics.supports import support_triangles
         from microdex.vision import StationView
 
         live = self._live
@@ -111,7 +111,7 @@ class DigitalTwin:
             t, base = self.measured_bases()
             tips = base[-1] if len(t) else np.zeros((0, 2))
             pose = self.scene.initial_pose
-        supports = [support_template(self.scene.station, i) + tips[i] for i in range(len(tips))]
+        supports = list(support_triangles(self.scene.station, tips))
         return StationView.of(tips, self.scene.finger.radius, self.scene.body, pose, supports,
                               self.scene.substrate.level)
 

@@ -9,7 +9,6 @@ from microdex.vision.render import (
     StationView,
     render,
     render_geometry,
-    support_triangles,
     view_of_scene,
 )
 from microdex.vision.replay import ReplayCamera, read_image
@@ -35,7 +34,6 @@ __all__ = [
     "refine_tip",
     "render",
     "render_geometry",
-    "support_triangles",
     "to_grey_uint8",
     "view_of_scene",
 ]

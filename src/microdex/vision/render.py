@@ -18,7 +18,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from microdex.errors import InputError
-from microdex.model import Body, Pose, Scene, StationLayout
+from microdex.mechanics.supports import support_triangles
+from microdex.model import Body, Pose, Scene
 from microdex.vision.camera_model import CameraModel
 
 _SUPERSAMPLE = 16
@@ -92,16 +93,6 @@ class StationView:
             tuple((float(x), float(y)) for x, y in t), tip_radius, body, pose or Pose(), sup,
             substrate_level,
         )
-
-
-def support_triangles(
-    layout: StationLayout, bases: ArrayLike
-) -> tuple[NDArray[np.float64], ...]:
-    """The tip-holder triangles (3, 2) of each finger in W: apex at its base B_i
-    (`StationLayout.support_triangle`)."""
-    b = np.asarray(bases, dtype=float).reshape(-1, 2)
-    return tuple(np.array(layout.support_triangle(i)) + base
-                 for i, base in zip(range(len(layout.support_directions)), b, strict=False))
 
 
 def _defocused_cover(shape: tuple[int, int], polys: Sequence[NDArray[np.float64]],

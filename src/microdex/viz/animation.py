@@ -19,9 +19,9 @@ from matplotlib.patches import Circle, Polygon
 from PIL import Image
 
 from microdex.atomic import write_atomic
+from microdex.mechanics.supports import support_templates
 from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.planning import Phase
-from microdex.planning.supports import support_template
 from microdex.sim import Trace
 from microdex.viz.series import FINGER_COLOURS, phase_spans
 
@@ -118,7 +118,7 @@ class _Artists:
 
     def __init__(self, ax: Axes, scene: Scene, tip_scale: float) -> None:
         self.scene = scene
-        self.templates = [support_template(scene.station, i) * UM for i in range(FINGER_COUNT)]
+        self.templates = [t * UM for t in support_templates(scene.station)]
         self.body = Polygon(scene.body.points * UM, closed=True, fc="#b8c4d6", ec="#2b3a55",
                             lw=1.2, zorder=2)
         ax.add_patch(self.body)

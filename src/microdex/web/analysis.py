@@ -11,9 +11,10 @@ from fastapi.responses import JSONResponse
 
 from microdex.design import design
 from microdex.mechanics import stiffness
+from microdex.mechanics.supports import support_templates
 from microdex.planning import Plan, plan
 from microdex.reprs import FINGER_COLOURS
-from microdex.sim import Trace, simulate, station_supports
+from microdex.sim import Trace, simulate
 from microdex.web.models import (
     CheckOut,
     DesignOut,
@@ -106,7 +107,7 @@ def plan_view(p: Plan) -> PlanView:
                     tip_um=finite(tip * UM, 3), pose=finite(pose, 4),
                     body_um=finite(np.asarray(sc.body.vertices) * UM, 4),
                     finger_radius_um=sc.finger.radius * UM,
-                    supports_um=[finite(tri * UM, 2) for tri in station_supports(sc.station)],
+                    supports_um=[finite(tri * UM, 2) for tri in support_templates(sc.station)],
                     substrate_level_um=sc.substrate.level * UM,
                     finger_colours=list(FINGER_COLOURS))
 

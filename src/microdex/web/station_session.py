@@ -28,9 +28,9 @@ import numpy as np
 
 from microdex.errors import InputError, MicrodexError
 from microdex.mechanics import stiffness
+from microdex.mechanics.supports import support_triangles
 from microdex.model import FINGER_COUNT, Pose, StationLayout
 from microdex.planning import Plan
-from microdex.sim import station_supports
 from microdex.station import (
     Clock,
     ExecutionFault,
@@ -311,7 +311,7 @@ class Session:
         tips = self.positions()
         plan = run.plan if run is not None else None
         layout = plan.scene.station if plan is not None else StationLayout()
-        supports = [tri + tips[i] for i, tri in enumerate(station_supports(layout))]
+        supports = list(support_triangles(layout, tips))
         if plan is None:
             return StationView.of(tips=tips, supports=supports)
         s = plan.samples
@@ -330,7 +330,7 @@ def _trace_view(trace: Any, plan: Plan) -> Any:
     tips = trace.tip[-1]
     x, y, th = trace.obj_pose[-1]
     sc = plan.scene
-    supports = [tri + trace.base[-1, i] for i, tri in enumerate(station_supports(sc.station))]
+    supports = list(support_triangles(sc.station, trace.base[-1]))
     return StationView.of(tips=tips, tip_radius=sc.finger.radius, body=sc.body,
                           pose=Pose(float(x), float(y), float(th)), supports=supports,
                           substrate_level=sc.substrate.level)

@@ -1,0 +1,81 @@
+"""Finger supports (the tip holders): the one polygon definition, at the bases, and the
+clearance between them.
+
+The shape is `StationLayout.support_triangle`; planner, simulator, renderer, animation and
+twin take it from here as arrays, and test clearance with the same separating-axis code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from microdex.mechanics.geometry import outward_normals
+from microdex.model import FINGER_COUNT, StationLayout
+
+Array = NDArray[np.float64]
+Polygons = tuple[tuple[tuple[float, float], ...], ...]
+
+PAIRS = ((0, 1), (0, 2), (1, 2))
+_FIRST, _SECOND = [i for i, _ in PAIRS], [j for _, j in PAIRS]
+
+
+def support_templates(layout: StationLayout) -> list[Array]:
+    """The support triangle of each finger relative to its base, (3, 2) each, CCW, metres
+    (`StationLayout.support_triangle`)."""
+    return [np.array(layout.support_triangle(i), dtype=float) for i in range(FINGER_COUNT)]
+
+
+def support_triangles(layout: StationLayout, bases: ArrayLike) -> tuple[Array, ...]:
+    """The support triangles (3, 2) of each finger in W, apex at its base B_i; `bases` is
+    (F, 2), one row per finger (F <= 3)."""
+    b = np.asarray(bases, dtype=float).reshape(-1, 2)
+    return tuple(t + base for t, base in zip(support_templates(layout), b, strict=False))
+
+
+@lru_cache(maxsize=16)
+def _projections(polygons: Polygons) -> tuple[Array, Array, Array]:
+    """Separating axes of every pair (6 or more, 1, 3, 2: both polygons' edge normals, for
+    pairs 12, 13, 23), and the extents on them: min of j's polygon − max of i's, and min of
+    i's − max of j's, each (axes, 1, 3). Pairs with fewer axes repeat their last one."""
+    shapes = [np.array(p, dtype=float) for p in polygons]
+    count = max(len(shapes[i]) + len(shapes[j]) for i, j in PAIRS)
+    axes, ij, ji = [], [], []
+    for i, j in PAIRS:
+        ax = np.vstack([outward_normals(shapes[i]), outward_normals(shapes[j])])
+        ax = np.vstack([ax, np.repeat(ax[-1:], count - len(ax), axis=0)]).T
+        pi, pj = shapes[i] @ ax, shapes[j] @ ax
+        axes.append(ax)
+        ij.append(pj.min(axis=0) - pi.max(axis=0))
+        ji.append(pi.min(axis=0) - pj.max(axis=0))
+    # the axes of a pair lead, so that the maximum over them runs on whole slabs
+    return (np.array(axes).transpose(2, 0, 1)[:, None], np.array(ij).T[:, None],
+            np.array(ji).T[:, None])
+
+
+def pair_gaps(polygons: Sequence[ArrayLike], base: Array) -> Array:
+    """Separation of every pair of three convex CCW polygons, each fixed to its finger's
+    base (base frame, m), at every sample of `base` (N, 3, 2): (N, 3) for pairs 12, 13, 23.
+
+    Separating-axis test on the polygons' edge normals, all samples at once (the supports
+    only translate): a positive value is a lower bound on the distance between the two
+    polygons; zero means they touch, less that they overlap.
+    """
+    return _gaps(tuple(tuple((float(x), float(y)) for x, y in np.asarray(p, dtype=float))
+                       for p in polygons), base)
+
+
+def support_gaps(layout: StationLayout, base: Array) -> Array:
+    """Separation of every pair of the station's supports at every sample, (N, 3) for
+    pairs 12, 13, 23 (`pair_gaps` of the support triangles; zero or less: they touch)."""
+    return _gaps(tuple(layout.support_triangle(i) for i in range(FINGER_COUNT)), base)
+
+
+def _gaps(polygons: Polygons, base: Array) -> Array:
+    axes, ij, ji = _projections(polygons)
+    rel = base[:, _SECOND] - base[:, _FIRST]  # (N, 3, 2): polygon j's offset from i's
+    d = rel[..., 0] * axes[..., 0] + rel[..., 1] * axes[..., 1]  # (axes, N, 3)
+    return np.asarray(np.maximum(d + ij, ji - d).max(axis=0))
