@@ -71,7 +71,12 @@ def pair_gaps(polygons: Sequence[ArrayLike], base: Array) -> Array:
 def support_gaps(layout: StationLayout, base: Array) -> Array:
     """Separation of every pair of the station's supports at every sample, (N, 3) for
     pairs 12, 13, 23 (`pair_gaps` of the support triangles; zero or less: they touch)."""
-    return _gaps(tuple(layout.support_triangle(i) for i in range(FINGER_COUNT)), base)
+    return _gaps(_station_polygons(layout), base)
+
+
+@lru_cache(maxsize=16)
+def _station_polygons(layout: StationLayout) -> Polygons:
+    return tuple(layout.support_triangle(i) for i in range(FINGER_COUNT))
 
 
 def _gaps(polygons: Polygons, base: Array) -> Array:
