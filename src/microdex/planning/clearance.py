@@ -9,11 +9,11 @@ from weakref import WeakKeyDictionary
 import numpy as np
 from numpy.typing import NDArray
 
+from microdex.mechanics.supports import support_gaps
 from microdex.model import Scene
 from microdex.planning.grasp import grasp_direction
 from microdex.planning.moves import Geometry
 from microdex.planning.segments import Segment, to_world
-from microdex.planning.supports import support_gaps
 
 Array = NDArray[np.float64]
 TOL = 1e-9
