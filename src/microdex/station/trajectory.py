@@ -93,8 +93,8 @@ def validate(station: Station, traj: ActuatorTrajectory, *,
     t, q = traj.t, traj.q
     v_all, a_all = _rates(t, q)
     calibrated = station.calibration is not None and base is not None
-    work_v, work_a = _rates(t, np.asarray(base, dtype=float).reshape(t.size, 6)) if calibrated \
-        else (v_all, a_all)
+    work_base = np.asarray(base, dtype=float).reshape(t.size, FINGER_COUNT, 2) if calibrated \
+        else np.empty((0, FINGER_COUNT, 2))
     for j, ax in enumerate(station.axes):
         stage, ch = ax.stage, ax.channel
         where = ax.label
@@ -113,7 +113,7 @@ def validate(station: Station, traj: ActuatorTrajectory, *,
         over = np.abs(v) > vmax * (1 + 1e-9)
         if over.any():
             k = int(np.argmax(over))
-            hint = (_limit_hint(station, v_all, work_v, "velocity", 1.0, 1e3, "mm/s")
+            hint = (_limit_hint(station, v_all, work_base, "velocity", 1.0, 1e3, "mm/s")
                     if calibrated else "")
             raise TrajectoryError(f"{where} at t = {t[k]:.4f} s: velocity "
                                   f"{abs(v[k]) * 1e3:.6g} mm/s exceeds {vmax * 1e3:.6g} mm/s"
@@ -124,7 +124,7 @@ def validate(station: Station, traj: ActuatorTrajectory, *,
             over = np.abs(a) > amax * (1 + acceleration_tolerance)
             if over.any():
                 k = int(np.argmax(over))
-                hint = (_limit_hint(station, a_all, work_a, "acceleration",
+                hint = (_limit_hint(station, a_all, work_base, "acceleration",
                                     1 + acceleration_tolerance, 1e3, "mm/s^2")
                         if calibrated else "")
                 raise TrajectoryError(f"{where} at t = {t[k + 1]:.4f} s: acceleration "
@@ -146,23 +146,33 @@ def _rates(t: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v, np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
 
 
-def _limit_hint(station: Station, rates: np.ndarray, work_rates: np.ndarray, limit: str,
+def _limit_hint(station: Station, rates: np.ndarray, base: np.ndarray, limit: str,
                 slack: float, scale: float, unit: str) -> str:
     """The worst axis against its limit, and the plan's stage limit that would fit it.
 
-    Axis k of finger f moves g_k = peak |stage rate_k| / peak |work rate of f| times as
-    fast as the work frame the plan was timed in (the gain of eq. (19)'s map G_f along
-    this plan), so a plan timed with the stage limit L_k / g_k fits: the fit is min_k of it.
+    A plan is timed with each work-frame axis within the stage limit L; finger f's stage
+    axis k moves at |Σ_j J_kj ṗ_j| ≤ L Σ_j |J_kj|, J = ∂a/∂p of eq. (19)'s map G_f (central
+    differences through the calibration), so a plan timed with L_k / max Σ_j |J_kj| over
+    its own bases `base` (N, 3, 2) fits, whatever its time law: the fit is min_k of it.
     """
     caps = np.array([getattr(ax.stage, limit)(ax.channel) for ax in station.axes])
     peaks = np.abs(rates).max(axis=0)
     ratio = peaks / (caps * slack)
     w = int(np.argmax(ratio))
-    work = np.abs(work_rates).max(axis=0).reshape(FINGER_COUNT, 2).max(axis=1)
-    work_peak = np.array([work[ax.finger] for ax in station.axes])
-    gain = np.divide(peaks, work_peak, out=np.zeros_like(peaks), where=work_peak > 0)
-    moving = gain > 0
-    fit = math.floor(float(np.min(caps[moving] / gain[moving])) * scale * 1e3) / 1e3
+    gain = np.array([_axis_gain(station, ax.finger, base[:, ax.finger, :], "xy".index(ax.dim))
+                     for ax in station.axes])
+    fit = math.floor(float(np.min(caps / gain)) * scale * 1e3 * (1 + 1e-9)) / 1e3
     return (f" (worst {station.axes[w].label}, {(ratio[w] - 1) * 100:.3g} % over: the "
             f"calibration turns and scales the axes the plan was timed in; plan with "
             f"stages.{limit} = \"{fit:g} {unit}\")")
+
+
+def _axis_gain(station: Station, finger: int, points: np.ndarray, k: int) -> float:
+    """max over `points` (N, 2) of Σ_j |∂a_k/∂p_j| for finger's work → actuator map."""
+    h = 1e-6
+    rows = []
+    for e in np.eye(2) * h:
+        da = station.work_to_actuator(finger, points + e) - \
+            station.work_to_actuator(finger, points - e)
+        rows.append(np.abs(da[:, k]) / (2 * h))
+    return float(np.max(rows[0] + rows[1]))
