@@ -7,7 +7,7 @@ actuator frame (`move_finger_to`); any backend that offers these two calls will 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Protocol, runtime_checkable
@@ -103,14 +103,18 @@ def observe_grid(
     points: ArrayLike,
     tip_radius_px: float,
     min_depth: float = 40.0,
+    on_point: Callable[[int, int], None] | None = None,
 ) -> TipObservations:
-    """Move `finger` through `points` (actuator frame), snap and detect its tip at each."""
+    """Move `finger` through `points` (actuator frame), snap and detect its tip at each;
+    `on_point(done, total)` after each point."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     candidates = []
-    for p in pts:
+    for k, p in enumerate(pts):
         stage.move_finger_to(finger, p)
         frame = camera.snap()
         candidates.append(detect_tips(frame.image, tip_radius_px, min_depth=min_depth))
+        if on_point is not None:
+            on_point(k + 1, len(pts))
     return TipObservations(finger, pts, select_moving_tip(candidates))
 
 
@@ -141,11 +145,13 @@ def calibrate_station(
     park: ArrayLike | None = None,
     method: Method = "ransac",
     threshold_px: float = 2.0,
+    on_point: Callable[[int, int, int], None] | None = None,
 ) -> Calibration:
     """Run the grid procedure for every finger (one grid of actuator points each), eq. (18).
 
     `park`, if given, holds one actuator position per finger where it waits while the
     others are calibrated. `camera_model` maps the image to the work frame.
+    `on_point(finger, done, total)` is told of each grid point observed (finger from 0).
     """
     parked = None if park is None else np.asarray(park, dtype=float).reshape(-1, 2)
     if parked is not None and len(parked) != len(grids):
@@ -158,6 +164,13 @@ def calibrate_station(
             for j, p in enumerate(parked):
                 if j != i:
                     stage.move_finger_to(j, p)
-        fingers.append(fit_finger(observe_grid(stage, camera, i, grid, r_px), method,
-                                  threshold_px))
+        told = None if on_point is None else _for_finger(on_point, i)
+        fingers.append(fit_finger(observe_grid(stage, camera, i, grid, r_px, on_point=told),
+                                  method, threshold_px))
     return Calibration(camera_model, tuple(fingers), now_iso())
+
+
+def _for_finger(on_point: Callable[[int, int, int], None],
+                finger: int) -> Callable[[int, int], None]:
+    """`on_point` with its finger fixed."""
+    return lambda done, total: on_point(finger, done, total)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from contextlib import nullcontext
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -45,17 +46,20 @@ def _summary(cal: Calibration) -> None:
 
 
 def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path | None,
-                  station: str | None = None, span: str = "200 um",
-                  magnification: float = 5.0) -> None:
-    """The command's work, raising MicrodexError on bad input (imports kept lazy: fast CLI)."""
+                  station: str | None = None, span: str = "200 µm",
+                  magnification: float = 5.0, progress: bool = False) -> None:
+    """The command's work, raising MicrodexError on bad input (imports kept lazy: fast CLI);
+    `progress` forces plain progress lines on stderr (see microdex.cli.progress)."""
     import numpy as np
 
     from microdex.calibration.frames import mapping_error
     from microdex.calibration.procedure import calibrate_station
     from microdex.calibration.synthetic_rig import SyntheticRig, Workspace
+    from microdex.cli.progress import CalibrationProgress, progress_mode
     from microdex.io import parse_quantity
     from microdex.io.calib_file import load_calibration, save_calibration
     from microdex.io.calib_replay import calibrate_from_folder
+    from microdex.model import FINGER_COUNT
 
     if check is not None:
         cal = load_calibration(check)
@@ -67,15 +71,18 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
     if station is not None and source is None:
         raise InputError("--station", station, "moves the fingers for --camera opencv:INDEX "
                          "only (the synthetic rig and a replay bring their own)")
+    mode = progress_mode(progress)
     if camera == "synthetic":
         rig = SyntheticRig(seed=seed)
-        cal = calibrate_station(rig, rig.camera, rig.grids(shape), rig.camera_model,
-                                park=rig.park_actuator)
+        grids = rig.grids(shape)
+        with CalibrationProgress(len(grids), mode) as shown:
+            cal = calibrate_station(rig, rig.camera, grids, rig.camera_model,
+                                    park=rig.park_actuator, on_point=shown.update)
         _summary(cal)
         true = rig.true_calibration()
         ws = Workspace().sample(21)
         worst = max(float(mapping_error(true, cal, i, ws).max()) for i in range(len(cal.fingers)))
-        typer.echo(f"largest work-frame error over the workspace: {worst * 1e6:.3f} um")
+        typer.echo(f"largest work-frame error over the workspace: {worst * 1e6:.3f} µm")
     elif camera.startswith("replay:"):
         cal = calibrate_from_folder(camera[len("replay:"):])
         _summary(cal)
@@ -83,8 +90,10 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
         if station is None:
             raise InputError("--camera", camera, "needs --station mcs://HOST:PORT (or mcs2://) "
                              "to move the fingers")
-        cal = _calibrate_with_opencv(source, station, shape,
-                                     parse_quantity("--span", span, "length"), magnification)
+        with CalibrationProgress(FINGER_COUNT, mode) as shown:
+            cal = _calibrate_with_opencv(source, station, shape,
+                                         parse_quantity("--span", span, "length"),
+                                         magnification, shown.update)
         _summary(cal)
     else:
         raise InputError("--camera", camera, "must be synthetic, opencv:INDEX, opencv:URL or "
@@ -104,7 +113,8 @@ def _opencv_source(camera: str) -> int | str | None:
 
 
 def _calibrate_with_opencv(source: int | str, url: str, shape: tuple[int, int], span: float,
-                           magnification: float) -> Calibration:
+                           magnification: float,
+                           on_point: Callable[[int, int, int], None]) -> Calibration:
     """A real camera and a real station: grids centred where the operator put the fingers."""
     from microdex.station import station_from_url
     from microdex.station.grid_calibration import calibrate_on_station
@@ -116,7 +126,7 @@ def _calibrate_with_opencv(source: int | str, url: str, shape: tuple[int, int], 
     with OpenCVCamera(source) as cam:
         st = station_from_url(url)
         try:
-            cal = calibrate_on_station(st, cam, model, shape, span)
+            cal = calibrate_on_station(st, cam, model, shape, span, on_point)
             signals = active()
             if signals is not None:
                 signals.check()  # a signal held through the last exchange: no file
@@ -142,9 +152,12 @@ def calibrate(
         "--station", help="stages that move the fingers for opencv:INDEX: mcs://HOST:PORT "
                           "or mcs2://HOST[:PORT]")] = None,
     span: Annotated[str, typer.Option(
-        "--span", help="grid side around each finger's start position")] = "200 um",
+        "--span", help="grid side around each finger's start position")] = "200 µm",
     magnification: Annotated[float, typer.Option(
-        "--magnification", help="optical magnification of the camera (4.65 um pixels)")] = 5.0,
+        "--magnification", help="optical magnification of the camera (4.65 µm pixels)")] = 5.0,
+    progress: Annotated[bool, typer.Option(
+        "--progress", help="plain progress lines on stderr, one per finger (for logs and CI); "
+                           "a terminal shows a live display without it")] = False,
 ) -> None:
     """Calibrate each finger against the front camera by a grid of moves, eq. (18).
 
@@ -155,7 +168,8 @@ def calibrate(
     signals = StopSignals(until_exit=True) if station is not None else nullcontext()
     try:
         with signals:
-            run_calibrate(camera, output, grid, seed, check, station, span, magnification)
+            run_calibrate(camera, output, grid, seed, check, station, span, magnification,
+                          progress)
     except MicrodexError as exc:
         fail(exc)
     except StopSignal as sig:

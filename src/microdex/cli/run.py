@@ -63,12 +63,16 @@ StreamOpt = Annotated[bool, typer.Option(
                      "(no host control loop; see docs/station.md).")]
 StreamRateOpt = Annotated[int | None, typer.Option(
     "--stream-rate", help="Frames per second of --stream (1 to 560; default 500).")]
+ProgressOpt = Annotated[bool, typer.Option(
+    "--progress", help="Plain progress lines on stderr, one per phase (for logs and CI); "
+                       "a terminal shows a live display without it.")]
 
 
 def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = False,
         log: LogOpt = None, period: PeriodOpt = 0.01,
         calibration: CalibrationOpt = None, realtime: RealtimeOpt = False,
-        seed: SeedOpt = 0, stream: StreamOpt = False, stream_rate: StreamRateOpt = None) -> None:
+        seed: SeedOpt = 0, stream: StreamOpt = False, stream_rate: StreamRateOpt = None,
+        progress: ProgressOpt = False) -> None:
     """Execute a plan on a station; exit 1 on a run fault, 2 on bad input.
 
     SIGINT, SIGTERM, SIGHUP: every axis stopped, log completed, exit 130, 143, 129.
@@ -76,7 +80,7 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
     with StopSignals(until_exit=True) as signals:
         try:
             _execute(plan_path, station, dry_run, log, period, calibration, realtime, seed,
-                     signals, stream, stream_rate)
+                     signals, stream, stream_rate, progress)
         except KeyboardInterrupt as e:  # one that came after the station was closed
             typer.echo(f"error: {describe_interrupt(e)}", err=True)
             raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
@@ -86,8 +90,10 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
 
 def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, period: float,
              calibration: Path | None, realtime: bool, seed: int, signals: StopSignals,
-             stream: bool = False, stream_rate: int | None = None) -> None:
+             stream: bool = False, stream_rate: int | None = None,
+             progress: bool = False) -> None:
     """The work of `run`, under its signal handling."""
+    from microdex.cli.progress import RunProgress, progress_mode
     from microdex.planning.margins import margin_warnings
     from microdex.station.clock import ManualClock
     from microdex.station.executor import ExecutionFault, Executor
@@ -117,10 +123,13 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             _log_unstarted(log, station, "connect", str(e))
             fail(e, signals=signals)
         twin = _twin(plan, st) if station == "sim" and not dry_run else None
+        phases = [] if plan is None else [(p.name, p.t_start, p.t_end) for p in plan.phases]
+        shown = RunProgress(phases, float(t[-1]), progress_mode(progress))
         ex = Executor(st, period=period, log_path=log,
                       mode="stream" if stream else "feedforward",
                       stream_rate=stream_rate or DEFAULT_RATE,
-                      on_measured=None if twin is None else twin.on_measured)
+                      on_measured=None if twin is None else twin.on_measured,
+                      on_progress=None if shown.mode == "off" else shown.update)
         try:
             traj = ex.prepare(t, base)  # validated and the link probed once
         except MicrodexError as e:
@@ -136,10 +145,13 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         try:
             if twin is not None and plan is not None:  # with its scene: drive the twin
                 twin.follow(plan)
-                _report_twin(twin.finish(ex.run(traj)))
+                with shown:
+                    executed = ex.run(traj)
+                _report_twin(twin.finish(executed))
                 signals.check()
                 return
-            result = ex.run(traj)
+            with shown:
+                result = ex.run(traj)
         except ExecutionFault as e:
             signals.acknowledge()  # the axes are stopped and the log complete: report
             typer.echo(e.result.summary(), err=False)

@@ -79,7 +79,9 @@ class Executor:
     stalled loop and only a hung one matters; `on_tick(k, t)` is
     called at each tick (tests use it to inject faults); `on_measured(t, q)` receives the
     six measured actuator positions (m, station axis order) of each tick — the hook for a
-    digital twin (convert with the calibration's `actuator_to_work`).
+    digital twin (convert with the calibration's `actuator_to_work`); `on_progress(tau)`
+    receives, once a tick (once a poll when streaming), the plan time (s) being played —
+    for a progress display, it must only note it and return (the display draws elsewhere).
     `mode` is the setpoint law of the host loop ("feedforward" or "position"), or "stream":
     the MCS2 trajectory stream at `stream_rate` Hz, no host loop (see station.stream).
     """
@@ -90,7 +92,8 @@ class Executor:
                  preposition: bool = True, settle_timeout: float = 1.0,
                  mode: str = "feedforward", stream_rate: int = DEFAULT_RATE,
                  on_tick: Callable[[int, float], None] | None = None,
-                 on_measured: Callable[[float, np.ndarray], None] | None = None) -> None:
+                 on_measured: Callable[[float, np.ndarray], None] | None = None,
+                 on_progress: Callable[[float], None] | None = None) -> None:
         if not period > 0:
             raise RequestRefused(f"control period {period!r} s must be positive")
         self.station = station
@@ -111,6 +114,7 @@ class Executor:
         self.settle_timeout = settle_timeout
         self.on_tick = on_tick
         self.on_measured = on_measured
+        self.on_progress = on_progress
         self._cmd_lock = threading.RLock()
         self._halt_lock = threading.Lock()
         self._halt_reason: str | None = None
@@ -427,6 +431,8 @@ class Executor:
         setpoint, read again half a period later; then move on to tick k + 1."""
         now = self._await_tick(run)
         measured = self._measure(run, sched, now)
+        if self.on_progress is not None:
+            self.on_progress(float(sched.taus[run.k]))
         self._send_setpoint(run, sched, measured, now)
         self.station.clock.sleep_until(run.c0 + (run.k + 0.5) * self.period)
         self._heartbeat = time.perf_counter()

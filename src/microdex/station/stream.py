@@ -128,6 +128,8 @@ class _Stream:
     sent: int = 0
     opened: bool = False
     polls: int = 0
+    t0: float = 0.0
+    rate: int = 1
     errors: list[np.ndarray] = field(default_factory=list)
     intervals: list[float] = field(default_factory=list)
 
@@ -141,6 +143,7 @@ class _Stream:
         fill the controller's buffer."""
         ex, log, clock = self.ex, self.ex._log, self.ex.station.clock
         self.frames = frames_of(traj, check_rate(rate))
+        self.t0, self.rate = float(traj.t[0]), rate
         self.steps = np.vstack([np.zeros((1, 6)), np.abs(np.diff(self.frames, axis=0))])
         log.write("event", t=t_log, kind="stream", rate_hz=rate, frames=self.n)
         ex._check_ready()
@@ -184,6 +187,8 @@ class _Stream:
         ex._log.write("measured", t=now, k=playing, q=measured, state=state, free=free)
         if ex.on_measured is not None:
             ex.on_measured(now, measured.copy())
+        if ex.on_progress is not None:
+            ex.on_progress(self.t0 + playing / self.rate)
         step = self.steps[playing]
         worst = int(np.argmax(np.abs(err) - step))
         if abs(err[worst]) > ex.following_error + step[worst]:
