@@ -106,7 +106,7 @@ def test_examples_by_name(client: TestClient) -> None:
     assert {"paper_220um", "paper_design", "su8_400um"} <= set(names)
     out = client.get("/api/examples/paper_220um").json()
     assert out["summary"]["edge_lengths_um"] == pytest.approx([220.0] * 4)
-    assert out["scene"]["fingers"]["radius"] == "3.5 um"
+    assert out["scene"]["fingers"]["radius"] == "3.5 µm"
     ref = load_scene(Path(__file__).parent.parent / "examples" / "paper_220um.toml")
     got = scene_from_dict(out["scene"])
     assert got.finger.radius == pytest.approx(ref.finger.radius)
@@ -186,7 +186,7 @@ def test_campaign_files_give_their_scene_and_table(client: TestClient,
               client.post("/api/scenes/upload", files={"file": ("c.toml", raw)})):
         assert r.status_code == 200, r.text
         out = r.json()
-        assert out["scene"]["object"]["side"] == "220 um" and out["campaign"] == table
+        assert out["scene"]["object"]["side"] == "220 µm" and out["campaign"] == table
         assert tomllib.loads(out["campaign_toml"])["campaign"] == table  # the same, as TOML
     other = raw.replace(b'scene = "paper_220um.toml"', b'scene = "mine.toml"')
     msg = one_line_error(client.post("/api/scenes/upload", files={"file": ("c.toml", other)}),

@@ -256,7 +256,7 @@ def test_campaign_example_loads_and_toml_campaigns_run(page: Any, tmp_path: Path
     page.wait_for_function("document.getElementById('scene-badge').textContent === "
                            "'scene: campaign_paper_220.toml'")
     no_error(page)
-    assert page.input_value("#f-object-side") == "220 um"
+    assert page.input_value("#f-object-side") == "220 µm"
     tab(page, "campaign")
     page.fill("#camp-spec", "[campaign]\ntrials = 3  # TOML, as in campaign files\nseed = 1\n\n"
                             "[campaign.vary]\nfriction = { dist = \"uniform\", low = 0.26, "

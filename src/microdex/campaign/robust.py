@@ -141,7 +141,7 @@ def summary(r: RobustResult) -> str:
 
 
 def _show(name: str, v: Any) -> str:
-    return f"{v * 1e6:.4g} uN" if name.endswith("_force") and isinstance(v, float) else str(v)
+    return f"{v * 1e6:.4g} µN" if name.endswith("_force") and isinstance(v, float) else str(v)
 
 
 def _spec(spec: CampaignSpec | str | Path | None) -> tuple[CampaignSpec, dict[str, Any]]:

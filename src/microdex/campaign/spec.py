@@ -2,7 +2,7 @@
 
 Written as a `[campaign]` table (in a scene file, or in a file of its own that names its
 scene), or with the compact command-line syntax `NAME=uniform:0.25:0.4`,
-`NAME=0um:20um:5`. See docs/campaign.md.
+`NAME=0µm:20µm:5`. See docs/campaign.md.
 """
 
 from __future__ import annotations
@@ -319,7 +319,7 @@ def parse_vary_option(text: str) -> tuple[str, Distribution]:
 
 
 def parse_sweep_option(text: str) -> Sweep:
-    """`NAME=FROM:TO:STEPS` of `--sweep` (e.g. `calibration_error=0um:20um:5`), or
+    """`NAME=FROM:TO:STEPS` of `--sweep` (e.g. `calibration_error=0µm:20µm:5`), or
     `NAME=V1,V2,...` for explicit values."""
     name, p, rest = _split("--sweep", text)
     fld = f"--sweep {name}"
@@ -328,7 +328,7 @@ def parse_sweep_option(text: str) -> Sweep:
         return Sweep(name, tuple(_admissible(fld, p, _value(fld, p, v)) for v in vals))
     parts = [s.strip() for s in rest.split(":")]
     if len(parts) != 3:
-        raise InputError(fld, rest, "must be FROM:TO:STEPS, e.g. 0um:20um:5")
+        raise InputError(fld, rest, "must be FROM:TO:STEPS, e.g. 0µm:20µm:5")
     lo, hi = _value(f"{fld} from", p, parts[0]), _value(f"{fld} to", p, parts[1])
     return Sweep(name, _grid(fld, p, lo, hi, parts[2]))
 

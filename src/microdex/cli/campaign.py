@@ -10,10 +10,10 @@ import typer
 __all__ = ["campaign"]
 
 _VARY = typer.Option([], "--vary", help="NAME=DIST, repeatable: friction=uniform:0.25:0.4, "
-                     "young_modulus=uniform:200GPa:600GPa, stage_noise=1.5um, "
-                     "radius=normal:3.5um:0.2um.")
+                     "young_modulus=uniform:200GPa:600GPa, stage_noise=1.5µm, "
+                     "radius=normal:3.5µm:0.2µm.")
 _SWEEP = typer.Option([], "--sweep", help="NAME=FROM:TO:STEPS (or NAME=V1,V2,...), one or "
-                      "two: calibration_error=0um:20um:5.")
+                      "two: calibration_error=0µm:20µm:5.")
 
 
 def campaign(

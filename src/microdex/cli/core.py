@@ -34,7 +34,7 @@ def plan_command(
     scene: str = typer.Argument(..., help="Scene file (TOML)."),
     output: str = typer.Option("", "-o", "--output", help="Write the plan JSON here."),
     rotate: str = typer.Option("", "--rotate", help="Target rotation, e.g. -270deg."),
-    translate: str = typer.Option("", "--translate", help="Target translation, e.g. 100um,0um."),
+    translate: str = typer.Option("", "--translate", help="Target translation, e.g. 100µm,0µm."),
     no_release: bool = typer.Option(False, "--no-release",
                                     help="End holding the object (task.release = false)."),
     orientations: bool = typer.Option(False, "--orientations",
@@ -96,7 +96,7 @@ def task_with_overrides(task: Any, rotate: str, translate: str) -> Any:
     if translate:
         parts = translate.split(",")
         if len(parts) != 2:
-            raise InputError("--translate", translate, "must be DX,DY, e.g. 100um,0um")
+            raise InputError("--translate", translate, "must be DX,DY, e.g. 100µm,0µm")
         task = replace(task, translation=tuple(
             parse_quantity("--translate", v.strip(), "length") for v in parts))
     return task

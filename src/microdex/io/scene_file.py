@@ -120,7 +120,7 @@ def _parse_value(field: str, value: object, dimension: str) -> Any:
         return None if value == "auto" else parse_quantity(field, value, "force")
     if dimension == "vector":
         if not isinstance(value, list) or len(value) != 2:
-            raise InputError(field, value, "must be a list of two lengths, e.g. ['100 um', '0 um']")
+            raise InputError(field, value, "must be a list of two lengths, e.g. ['100 µm', '0 µm']")
         return tuple(parse_quantity(f"{field}[{i}]", v, "length") for i, v in enumerate(value))
     if dimension == "points":
         if not isinstance(value, list):

@@ -1,4 +1,5 @@
-"""Quantities with units at the edges: strings such as "220 um" parsed into SI floats.
+"""Quantities with units at the edges: strings such as "220 µm" (or "220 um") parsed into
+SI floats.
 
 The string is parsed by our own grammar (a number, an optional exponent, then unit names
 joined by `*`, `/` or spaces, each with an optional small integer power `**2` or `^2`);
@@ -19,8 +20,8 @@ from microdex.errors import InputError
 
 # dimension name -> (pint dimensionality, example shown in errors)
 DIMENSIONS: dict[str, tuple[str, str]] = {
-    "length": ("[length]", "220 um"),
-    "force": ("[force]", "450 uN"),
+    "length": ("[length]", "220 µm"),
+    "force": ("[force]", "450 µN"),
     "pressure": ("[pressure]", "10 kPa"),
     "angle": ("", "90 deg"),
     "velocity": ("[velocity]", "1 mm/s"),
@@ -72,7 +73,7 @@ def _unit(text: str) -> pint.Unit | None:
 
 
 def parse_quantity(field: str, value: object, dimension: str) -> float:
-    """Parse `value` ("3.5 um", "90 deg", "10 mm/s^2") into an SI float, checking its
+    """Parse `value` ("3.5 µm", "90 deg", "10 mm/s^2") into an SI float, checking its
     dimension and its plausible magnitude (angles come out in radians).
 
     Every value must carry its unit; the error names the field, the value and the rule.

@@ -52,5 +52,5 @@ CORNER_WIDTH = 1e-6  # m: adhesive width of a diced corner on the substrate (its
 
 def corner_pull_off(surface_force: float, thickness: float) -> float:
     """Pull-off of an object's corner on the substrate, eq. (14) on the strip of the
-    thickness h by `CORNER_WIDTH`: f_ad h w_c (1 uN for 10 kPa and 100 um)."""
+    thickness h by `CORNER_WIDTH`: f_ad h w_c (1 µN for 10 kPa and 100 µm)."""
     return pull_off(surface_force, thickness * CORNER_WIDTH)

@@ -41,8 +41,8 @@ class Finger:
 class ContactParams:
     """Finger/object contact: Coulomb friction mu and pull-off force A_fo (newtons).
 
-    The paper gives no finger/object pull-off; 20 uN is our documented default
-    (about a tenth of the substrate pull-off of the paper's 220 um square).
+    The paper gives no finger/object pull-off; 20 µN is our documented default
+    (about a tenth of the substrate pull-off of the paper's 220 µm square).
     """
 
     friction: float = 0.25

@@ -17,7 +17,7 @@ abscissa where it sticks again, lifts off or another vertex comes down (`slide_s
 A corner touch is a failure (`corner_on_substrate`) when the physics says it upsets the
 object, not by the plan's phase names: when the fingers push the corner out of its cone and
 it slides farther than `CORNER_SLIDE_TOL` (a corner meeting the substrate under stage noise
-slides by some 0.06 um at a fraction of a uN before it is loaded: judged, like the face's
+slides by some 0.06 µm at a fraction of a µN before it is loaded: judged, like the face's
 sliding, by the final pose). A corner that sticks is a support: the object may turn on it
 (a tumble) and seats when a face comes down flat (within `seat_tol`, as a landing does).
 """

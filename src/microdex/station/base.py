@@ -58,8 +58,8 @@ class StageMove:
                 if abs(reading.position - self.target) > tol:
                     raise MotionFault(
                         f"{where}: stopped at {reading.position * 1e3:.6f} mm, "
-                        f"{abs(reading.position - self.target) * 1e6:.2f} um from target "
-                        f"{self.target * 1e3:.6f} mm (tolerance {tol * 1e6:.2f} um)")
+                        f"{abs(reading.position - self.target) * 1e6:.2f} µm from target "
+                        f"{self.target * 1e3:.6f} mm (tolerance {tol * 1e6:.2f} µm)")
                 return reading.position
             if clock.now() > deadline:
                 break

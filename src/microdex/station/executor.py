@@ -481,7 +481,7 @@ class Executor:
         if abs(err[worst]) > self.following_error:
             ax = self.station.axes[worst]
             raise MotionFault(f"{ax.label}: following error {abs(err[worst]) * 1e6:.2f} "
-                              f"um exceeds {self.following_error * 1e6:.2f} um at "
+                              f"µm exceeds {self.following_error * 1e6:.2f} µm at "
                               f"t = {sched.taus[run.k]:.4f} s")
         return measured
 

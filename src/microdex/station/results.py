@@ -54,7 +54,7 @@ class ExecutionResult:
         """Tracking errors in µm, one axis a line."""
         lines = [f"{self.status}: {self.ticks} ticks over {self.duration:.3f} s, period "
                  f"{self.achieved_period * 1e3:.3f} ms (max {self.max_period * 1e3:.3f} ms)"]
-        lines += [f"  {a.axis}: tracking RMS {a.rms * 1e6:.3f} um, max {a.max * 1e6:.3f} um"
+        lines += [f"  {a.axis}: tracking RMS {a.rms * 1e6:.3f} µm, max {a.max * 1e6:.3f} µm"
                   for a in self.tracking]
         return "\n".join(lines)
 

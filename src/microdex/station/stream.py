@@ -193,8 +193,8 @@ class _Stream:
         worst = int(np.argmax(np.abs(err) - step))
         if abs(err[worst]) > ex.following_error + step[worst]:
             raise MotionFault(f"{ex.station.axes[worst].label}: following error "
-                              f"{abs(err[worst]) * 1e6:.2f} um exceeds "
-                              f"{ex.following_error * 1e6:.2f} um at frame {playing}")
+                              f"{abs(err[worst]) * 1e6:.2f} µm exceeds "
+                              f"{ex.following_error * 1e6:.2f} µm at frame {playing}")
         if self.sent < n and free > 0:
             self.send(min(free, n - self.sent))
         elif self.sent == n and state == 0:

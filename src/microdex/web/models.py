@@ -69,7 +69,7 @@ class PlanIn(Request):
     scene: SceneDict
     rotation: str | None = Field(None, max_length=64, description='e.g. "180 deg"')
     translation: list[str] | None = Field(None, min_length=2, max_length=2,
-                                          description='e.g. ["100 um", "0 um"]')
+                                          description='e.g. ["100 µm", "0 µm"]')
 
 
 class PhaseOut(BaseModel):

@@ -71,7 +71,7 @@ def summary(scene: Scene) -> dict[str, Any]:
     }
 
 
-UNITS = {"m": ("um", 1e6), "N": ("uN", 1e6), "rad": ("deg", 180 / math.pi),
+UNITS = {"m": ("µm", 1e6), "N": ("µN", 1e6), "rad": ("deg", 180 / math.pi),
          "m/s": ("mm/s", 1e3), "m/s^2": ("mm/s^2", 1e3)}
 
 
