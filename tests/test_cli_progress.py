@@ -169,3 +169,44 @@ def test_phase_at_follows_the_phase_starts() -> None:
     shown = RunProgress(PHASES, 0.3, "off")
     assert [shown.phase_at(t) for t in (0.0, 0.0999, 0.1, 0.2, 0.25, 0.3)] == [0, 0, 2, 2, 3, 3]
     assert np.isclose(shown._percent(0.15), 50.0)
+
+
+def test_a_streamed_run_reports_the_frame_being_played(tmp_path: Path) -> None:
+    from test_station_stream import RATE, Rig
+
+    rig = Rig()
+    taus: list[float] = []
+    try:
+        ex = rig.executor(log=tmp_path / "s.jsonl")
+        ex.on_progress = taus.append
+        result = ex.run(*smooth_plan(0.5, 51, amplitude=20e-6))
+    finally:
+        rig.close()
+    assert result.status == "completed"
+    played = [r["k"] for r in read_log(tmp_path / "s.jsonl")
+              if r["type"] == "measured" and not r.get("final")]
+    assert taus == pytest.approx([k / RATE for k in played])  # once a poll, its frame's time
+    assert taus == sorted(taus) and taus[-1] == pytest.approx(0.5)  # frame 250 of 251
+
+
+def test_calibration_live_display_counts_fingers_and_points() -> None:
+    from microdex.calibration.procedure import calibrate_station
+    from microdex.calibration.synthetic_rig import SyntheticRig
+    from microdex.cli.progress import CalibrationProgress
+
+    rig = SyntheticRig(seed=1)
+    grids = rig.grids((2, 3))
+    seen: list[tuple[int, int, int]] = []
+    term = io.StringIO()
+    shown = CalibrationProgress(len(grids), "live",
+                                console=Console(file=term, force_terminal=True, width=100))
+
+    def told(finger: int, done: int, total: int) -> None:
+        seen.append((finger, done, total))
+        shown.update(finger, done, total)
+
+    with shown:
+        calibrate_station(rig, rig.camera, grids, rig.camera_model, park=rig.park_actuator,
+                          on_point=told)
+    assert seen == [(f, k, 6) for f in range(3) for k in range(1, 7)]
+    assert "finger 3/3" in term.getvalue() and "6/6" in term.getvalue()
