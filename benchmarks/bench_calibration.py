@@ -6,11 +6,9 @@ Run: .venv/bin/python benchmarks/bench_calibration.py
 from __future__ import annotations
 
 import math
-import statistics
-import time
-from collections.abc import Callable
 
 import numpy as np
+from medians import median_time
 
 from microdex.calibration import (
     Calibration,
@@ -32,16 +30,6 @@ from microdex.vision import (
 )
 
 UM = 1e-6
-
-
-def median_time(fn: Callable[[], object], repeat: int) -> float:
-    """Median wall time of `repeat` calls (s)."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> None:

@@ -9,6 +9,8 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from medians import median_time
+
 from microdex.errors import PlanningError
 from microdex.io import load_scene
 from microdex.planning import plan
@@ -17,12 +19,7 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 
 def median_ms(fn, repeat: int) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e3
+    return median_time(fn, repeat) * 1e3
 
 
 def reference_case() -> None:

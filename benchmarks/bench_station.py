@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import importlib.util
 import os
-import statistics
 import threading
 import time
 from collections.abc import Callable
 
 import numpy as np
+from medians import median_time
 
 from microdex.station import (
     ExecutionFault,
@@ -68,13 +68,8 @@ def make(kind: str) -> tuple[BaseStage, list[Callable[[], None]]]:
     return stage, stops
 
 
-def median_us(fn: object, n: int = 2000) -> float:
-    times = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()  # type: ignore[operator]
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times) * 1e6
+def median_us(fn: Callable[[], object], n: int = 2000) -> float:
+    return median_time(fn, n) * 1e6
 
 
 def main() -> None:

@@ -11,11 +11,8 @@ Run: .venv/bin/python benchmarks/bench_vision.py
 
 from __future__ import annotations
 
-import statistics
-import time
-from collections.abc import Callable
-
 import numpy as np
+from medians import median_time
 
 from microdex.calibration.frames import Calibration, FingerCalibration
 from microdex.examples_data import shipped_path
@@ -24,16 +21,6 @@ from microdex.mechanics.beam import stiffness
 from microdex.vision import CameraModel, Optics, detect_tips, render, view_of_scene
 from microdex.vision.estimate import estimate_state
 from microdex.vision.track import max_bending, tip_radius_px, track_tips
-
-
-def median_time(fn: Callable[[], object], repeat: int) -> float:
-    """Median wall time of `repeat` calls (s)."""
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def main() -> None:
