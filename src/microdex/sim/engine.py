@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 from itertools import product
 from typing import Any
 
+import numpy as np
+
 from microdex.sim import corner
 from microdex.sim.geometry import Geometry
 from microdex.sim.modes import (
@@ -86,6 +88,45 @@ class Record:
         self.force.append(frc)
         self.mode.append(tuple(fm.mode for fm in modes.fingers))
         self.sub.append(modes.sub)
+
+
+class FreeSteps:
+    """Which samples need no solve while the object is stuck on the substrate and every
+    finger is free: the solution is then the held pose with no forces, consistent unless a
+    base touches the object. A sample is clear when every base is beyond the polygon's edge
+    lines by more than R_d (plus a margin against rounding), a lower bound of the distance
+    that `modes.violations` tests; the other samples take the general path."""
+
+    def __init__(self, g: Geometry, bases: list[list[float]]) -> None:
+        self.g = g
+        b = np.asarray(bases, dtype=float)
+        self.bx, self.by = b[:, 0::2], b[:, 1::2]  # (N, fingers)
+        # no force can detach or slide the object: zero pull against a non-negative limit
+        self.usable = g.adhesion >= 0 and g.mu_s >= 0
+        self._masks: dict[tuple[float, float, float], list[bool]] = {}
+
+    def clear(self, modes: Modes, j: int) -> bool:
+        """Is sample j consistent with `modes` (stuck, all free) without solving?"""
+        if modes.sub != STUCK or not self.usable:
+            return False
+        if any(fm.mode != FREE for fm in modes.fingers):
+            return False
+        key = (modes.ax, modes.ay, modes.ath)
+        mask = self._masks.get(key)
+        if mask is None:
+            mask = self._masks[key] = self._far(*key)
+        return mask[j]
+
+    def _far(self, x: float, y: float, th: float) -> list[bool]:
+        g = self.g
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = self.bx - x, self.by - y
+        qx, qy = c * dx + s * dy, -s * dx + c * dy
+        plane = np.full(qx.shape, -np.inf)
+        for e in range(g.n_edges):
+            plane = np.maximum(plane, (qx - g.vx[e]) * g.ty[e] - (qy - g.vy[e]) * g.tx[e])
+        margin = g.radius + 1e-6 * g.lref
+        return list((plane > margin).all(axis=1).tolist())
 
 
 def _lerp(a: list[float], b: list[float], lam: float) -> list[float]:
@@ -248,8 +289,15 @@ def run(
             rec.unresolved.append(t[0])
     modes = settled(modes)
     rec.add(t[0], sol, modes, bases[0])
+    free = FreeSteps(g, bases)
     for j in range(1, len(t)):
         b0, b1 = bases[j - 1], bases[j]
+        if free.clear(modes, j):  # stuck, fingers free and far: the held pose, no forces
+            sol = Sol(modes.ax, modes.ay, modes.ath, nf)
+            rec.add(t[j], sol, modes, b1)
+            if stop is not None and stop(rec.events, t[j]):
+                break
+            continue
         t0, dt = t[j - 1], t[j] - t[j - 1]
         lam = 0.0
         cur = sol

@@ -129,11 +129,17 @@ def travel_correlated_error(base: NDArray[np.float64], sigma: float, length: flo
     q = base.reshape(len(base), -1)
     rho = np.exp(-np.abs(np.diff(q, axis=0)) / length)
     kick = rng.normal(0.0, sigma, size=q.shape)
-    err = np.empty_like(q)
-    err[0] = kick[0]
     scale = np.sqrt(1.0 - rho**2)
-    for k in range(1, len(q)):
-        err[k] = rho[k - 1] * err[k - 1] + scale[k - 1] * kick[k]
+    err = np.empty_like(q)
+    # the recursion in Python floats, one axis at a time (a NumPy row per step costs more)
+    for a in range(q.shape[1]):
+        e = float(kick[0, a])
+        col = [e]
+        for r, sc, kk in zip(rho[:, a].tolist(), scale[:, a].tolist(), kick[1:, a].tolist(),
+                             strict=True):
+            e = r * e + sc * kk
+            col.append(e)
+        err[:, a] = col
     return err.reshape(base.shape)
 
 
