@@ -13,7 +13,9 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from itertools import product
+from functools import cached_property
+from itertools import chain, product
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -52,42 +54,74 @@ PROBE_AFTER = 3  # mode changes in a row at one instant before the modes are sea
 
 @dataclass
 class Record:
-    """Samples accumulated as flat Python lists (converted to arrays once at the end)."""
+    """Samples accumulated as references (the solutions are never changed once solved);
+    the arrays are built once, when first read."""
 
     t: list[float] = field(default_factory=list)
-    pose: list[tuple[float, float, float]] = field(default_factory=list)
     base: list[list[float]] = field(default_factory=list)
-    tip: list[list[float]] = field(default_factory=list)
-    contact: list[list[float]] = field(default_factory=list)
-    force: list[list[float]] = field(default_factory=list)
-    mode: list[tuple[int, ...]] = field(default_factory=list)
-    sub: list[int] = field(default_factory=list)
+    sols: list[Sol] = field(default_factory=list)
+    modes: list[Modes] = field(default_factory=list)
     events: list[EventDict] = field(default_factory=list)
     unresolved: list[float] = field(default_factory=list)  # samples left inconsistent
 
     def add(self, t: float, sol: Sol, modes: Modes, base: list[float]) -> None:
         """Append one sample."""
         self.t.append(t)
-        self.pose.append((sol.x, sol.y, sol.th))
+        self.sols.append(sol)
+        self.modes.append(modes)
         self.base.append(base)
-        tip: list[float] = []
-        con: list[float] = []
-        frc: list[float] = []
-        nan = math.nan
-        for i, fm in enumerate(modes.fingers):
-            if fm.mode == FREE:
-                tip += (base[2 * i], base[2 * i + 1])
-                con += (nan, nan)
-                frc += (0.0, 0.0)
-            else:
-                tip += (sol.tipx[i], sol.tipy[i])
-                con += (sol.cx[i], sol.cy[i])
-                frc += (sol.fx[i], sol.fy[i])
-        self.tip.append(tip)
-        self.contact.append(con)
-        self.force.append(frc)
-        self.mode.append(tuple(fm.mode for fm in modes.fingers))
-        self.sub.append(modes.sub)
+
+    @cached_property
+    def mode(self) -> np.ndarray:
+        """Finger modes, (N, fingers) ints."""
+        rows: dict[int, tuple[int, ...]] = {}  # consecutive samples share their Modes
+        for m in self.modes:
+            if id(m) not in rows:
+                rows[id(m)] = tuple(fm.mode for fm in m.fingers)
+        flat = list(chain.from_iterable(rows[id(m)] for m in self.modes))
+        return np.array(flat, dtype=int).reshape(len(self.modes), -1)
+
+    @cached_property
+    def sub(self) -> list[int]:
+        """Substrate modes, one per sample."""
+        return [m.sub for m in self.modes]
+
+    @cached_property
+    def pose(self) -> np.ndarray:
+        """Object pose (x, y, theta), (N, 3)."""
+        flat = list(chain.from_iterable((s.x, s.y, s.th) for s in self.sols))
+        return np.array(flat, dtype=float).reshape(-1, 3)
+
+    def _pairs(self, ax: str, ay: str) -> np.ndarray:
+        n = len(self.sols)
+        xs = np.array(list(chain.from_iterable(map(attrgetter(ax), self.sols))), dtype=float)
+        ys = np.array(list(chain.from_iterable(map(attrgetter(ay), self.sols))), dtype=float)
+        return np.stack([xs.reshape(n, -1), ys.reshape(n, -1)], axis=-1)
+
+    @cached_property
+    def bases(self) -> np.ndarray:
+        """The bases, (N, fingers, 2)."""
+        flat = np.array(list(chain.from_iterable(self.base)), dtype=float)
+        return flat.reshape(len(self.t), -1, 2)
+
+    @cached_property
+    def tip(self) -> np.ndarray:
+        """Tip centres, (N, fingers, 2): the base for a free finger."""
+        return np.where(self._free, self.bases, self._pairs("tipx", "tipy"))
+
+    @cached_property
+    def contact(self) -> np.ndarray:
+        """Contact points, (N, fingers, 2): NaN for a free finger."""
+        return np.where(self._free, math.nan, self._pairs("cx", "cy"))
+
+    @cached_property
+    def force(self) -> np.ndarray:
+        """Finger forces on the object, (N, fingers, 2): zero for a free finger."""
+        return np.where(self._free, 0.0, self._pairs("fx", "fy"))
+
+    @cached_property
+    def _free(self) -> np.ndarray:
+        return (self.mode == FREE)[..., None]
 
 
 class FreeSteps:
@@ -104,6 +138,7 @@ class FreeSteps:
         # no force can detach or slide the object: zero pull against a non-negative limit
         self.usable = g.adhesion >= 0 and g.mu_s >= 0
         self._masks: dict[tuple[float, float, float], list[bool]] = {}
+        self._sols: dict[tuple[float, float, float], Sol] = {}
 
     def clear(self, modes: Modes, j: int) -> bool:
         """Is sample j consistent with `modes` (stuck, all free) without solving?"""
@@ -117,6 +152,14 @@ class FreeSteps:
             mask = self._masks[key] = self._far(*key)
         return mask[j]
 
+    def sol(self, modes: Modes, nf: int) -> Sol:
+        """The solution at the held pose with every finger free (shared: never changed)."""
+        key = (modes.ax, modes.ay, modes.ath)
+        sol = self._sols.get(key)
+        if sol is None:
+            sol = self._sols[key] = Sol(*key, nf)
+        return sol
+
     def _far(self, x: float, y: float, th: float) -> list[bool]:
         g = self.g
         c, s = math.cos(th), math.sin(th)
@@ -126,7 +169,8 @@ class FreeSteps:
         for e in range(g.n_edges):
             plane = np.maximum(plane, (qx - g.vx[e]) * g.ty[e] - (qy - g.vy[e]) * g.tx[e])
         margin = g.radius + 1e-6 * g.lref
-        return list((plane > margin).all(axis=1).tolist())
+        far: np.ndarray = np.all(plane > margin, axis=1)
+        return [bool(v) for v in far]
 
 
 def _lerp(a: list[float], b: list[float], lam: float) -> list[float]:
@@ -293,7 +337,7 @@ def run(
     for j in range(1, len(t)):
         b0, b1 = bases[j - 1], bases[j]
         if free.clear(modes, j):  # stuck, fingers free and far: the held pose, no forces
-            sol = Sol(modes.ax, modes.ay, modes.ath, nf)
+            sol = free.sol(modes, nf)
             rec.add(t[j], sol, modes, b1)
             if stop is not None and stop(rec.events, t[j]):
                 break

@@ -175,9 +175,8 @@ def simulate_bases(
               sc.body.resting_edge(), time_tol, seat_tol, watch)
 
     tt = np.asarray(rec.t)
-    n = len(tt)
-    bb = np.asarray(rec.base).reshape(n, FINGER_COUNT, 2)
-    tip = np.asarray(rec.tip).reshape(n, FINGER_COUNT, 2)
+    bb = rec.bases
+    tip = rec.tip
     raw = list(rec.events)
     raw += load_events(tt, bb, tip, sc.finger, g.edge_min, g.law)
     raw += travel_events(tt, bb, sc.stages.travel)
@@ -194,7 +193,7 @@ def simulate_bases(
     if sups is not None:
         raw += support_events(tt, bb, sups)
     events = tuple(sorted((Event.from_dict(e) for e in raw), key=lambda e: e.t))
-    pose = np.asarray(rec.pose)
+    pose = rec.pose
     final = Pose(*(float(v) for v in pose[-1]))
     resting = rec.sub[-1] == STUCK or not require_resting
     outcome = judge(events, final, resting, target_pose, allowed_slip,
@@ -204,9 +203,9 @@ def simulate_bases(
         obj_pose=pose,
         base=bb,
         tip=tip,
-        contact=np.asarray(rec.contact).reshape(n, FINGER_COUNT, 2),
-        force=np.asarray(rec.force).reshape(n, FINGER_COUNT, 2),
-        mode=np.asarray(MODE_NAMES)[np.asarray(rec.mode)],
+        contact=rec.contact,
+        force=rec.force,
+        mode=np.asarray(MODE_NAMES)[rec.mode],
         substrate=np.asarray(SUBSTRATE_NAMES)[np.asarray(rec.sub)],
         events=events,
         outcome=outcome,

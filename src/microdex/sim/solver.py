@@ -264,6 +264,41 @@ def _stable(jm: list[list[float]], scale: float) -> bool:
     return a00 > tol and m2 > tol * scale and m3 > tol * scale * scale
 
 
+def _solve_stick3(
+    g: Geometry, modes: Modes, base: list[float], x: float, y: float, th: float,
+) -> Sol | None:
+    """`solve` for a lifted object whose contacts all stick on edges: Newton on the pose
+    with the closed-form 3x3 step; the equilibrium must be stable (the same steps as the
+    general loop, without its bookkeeping)."""
+    scale = g.k
+    tol = RES_TOL * g.k * g.lref
+    lref = g.lref
+    for it in range(MAX_ITER):
+        sol, res, jm = _eval_stick3(g, modes, base, x, y, th, True)
+        if max(abs(res[0]), abs(res[1]), abs(res[2])) < tol:
+            return sol if _stable(jm, scale) else None
+        dz = _solve3(jm, res, scale)
+        if dz is None:
+            return None
+        dth = dz[2] / lref
+        if abs(dth) > MAX_DTH:  # damp large rotations, keep the direction
+            f = MAX_DTH / abs(dth)
+            dz = [d * f for d in dz]
+            dth = dz[2] / lref
+        x += dz[0]
+        y += dz[1]
+        th += dth
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            return None
+        if it < MAX_ITER - 1:
+            # after a step the residual is usually converged: test it without the Jacobian,
+            # judging stability on the Jacobian of the step (one sample away at most)
+            sol, res, _ = _eval_stick3(g, modes, base, x, y, th, False)
+            if max(abs(res[0]), abs(res[1]), abs(res[2])) < tol:
+                return sol if _stable(jm, scale) else None
+    return None
+
+
 def solve(g: Geometry, modes: Modes, base: list[float], warm: Sol | None) -> Sol | None:
     """Equilibrium for the given modes, by Newton from `warm`; None if none is found or stable.
 
@@ -300,16 +335,14 @@ def solve(g: Geometry, modes: Modes, base: list[float], warm: Sol | None) -> Sol
     tol = RES_TOL * g.k * g.lref
     lref = g.lref
     check = modes.sub == LIFTED and not slip  # a sticking grasp must be stable
-    fast = check and all(fm.vertex < 0 for fm in modes.fingers)
+    if check and all(fm.vertex < 0 for fm in modes.fingers):
+        return _solve_stick3(g, modes, base, x, y, th)
     jm: list[list[float]] = []
-    for it in range(MAX_ITER):
-        if fast:
-            sol, res, jm = _eval_stick3(g, modes, base, x, y, th, True)
-        else:
-            sol, res, jm = evaluate(g, modes, base, x, y, th, s_slip, True)
+    for _ in range(MAX_ITER):
+        sol, res, jm = evaluate(g, modes, base, x, y, th, s_slip, True)
         if max(abs(r) for r in res) < tol:
             return sol if not check or _stable(jm, scale) else None
-        dz = _solve3(jm, res, scale) if fast else _lin_solve(jm, [-r for r in res], scale)
+        dz = _lin_solve(jm, [-r for r in res], scale)
         if dz is None:
             return None
         if npose == 3:
@@ -327,10 +360,4 @@ def solve(g: Geometry, modes: Modes, base: list[float], warm: Sol | None) -> Sol
             s_slip[j] += dz[npose + j]
         if not all(math.isfinite(v) for v in (x, y, th)):
             return None
-        if fast and it < MAX_ITER - 1:
-            # after a step the residual is usually converged: test it without the Jacobian,
-            # judging stability on the Jacobian of the step (one sample away at most)
-            sol, res, _ = _eval_stick3(g, modes, base, x, y, th, False)
-            if max(abs(r) for r in res) < tol:
-                return sol if _stable(jm, scale) else None
     return None
