@@ -86,6 +86,8 @@ class FailureWatch:
         self.slipping: dict[int, float] = {}  # finger -> start of its unplanned slip
 
     def __call__(self, events: list[dict[str, Any]], t: float) -> bool:
+        if len(events) == self.seen and not self.slipping:  # nothing new, nothing pending
+            return False
         for d in events[self.seen:]:
             e = Event.from_dict(d)
             if e.finger in self.slipping:

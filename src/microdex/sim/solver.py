@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 from microdex.sim.geometry import Geometry
-from microdex.sim.state import LIFTED, PIVOT, SLIDING, SLIP, STICK, Modes, Sol
+from microdex.sim.state import FREE, LIFTED, PIVOT, SLIDING, SLIP, STICK, Modes, Sol
 
 MAX_ITER = 30
 RES_TOL = 1e-11  # residual tolerance, relative to k * lref (about 1e-14 N for paper_220)
@@ -314,6 +314,14 @@ def solve(g: Geometry, modes: Modes, base: list[float], warm: Sol | None) -> Sol
             x, y, th = modes.ax, modes.ay, modes.ath
         else:
             x, y, th = warm.x, warm.y, warm.th
+        held, edges_stick = 0, True  # the common grasp first: sticking on edges only
+        for fm in modes.fingers:
+            held += fm.mode != FREE
+            edges_stick = edges_stick and fm.mode != SLIP and fm.vertex < 0
+        if edges_stick:
+            if held < 2:
+                return None  # one spring cannot hold a free object: no stable grasp
+            return _solve_stick3(g, modes, base, x, y, th)
     elif modes.sub == SLIDING:
         x = modes.ax if warm is None else warm.x
         y, th = modes.ay, modes.ath
@@ -335,8 +343,6 @@ def solve(g: Geometry, modes: Modes, base: list[float], warm: Sol | None) -> Sol
     tol = RES_TOL * g.k * g.lref
     lref = g.lref
     check = modes.sub == LIFTED and not slip  # a sticking grasp must be stable
-    if check and all(fm.vertex < 0 for fm in modes.fingers):
-        return _solve_stick3(g, modes, base, x, y, th)
     jm: list[list[float]] = []
     for _ in range(MAX_ITER):
         sol, res, jm = evaluate(g, modes, base, x, y, th, s_slip, True)
