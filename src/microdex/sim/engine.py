@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from itertools import product
 from typing import Any
+
+import numpy as np
 
 from microdex.sim import corner
 from microdex.sim.geometry import SimGeometry
@@ -26,6 +27,7 @@ from microdex.sim.modes import (
     transition,
     violations,
 )
+from microdex.sim.record import Record
 from microdex.sim.solver import solve
 from microdex.sim.state import (
     DROPPED,
@@ -48,44 +50,53 @@ RATE_KINDS = frozenset({"slip", "stick", "slide", "stop", "detach"})  # friction
 PROBE_AFTER = 3  # mode changes in a row at one instant before the modes are searched
 
 
-@dataclass
-class Record:
-    """Samples accumulated as flat Python lists (converted to arrays once at the end)."""
+class FreeSteps:
+    """Which samples need no solve while the object is stuck on the substrate and every
+    finger is free: the solution is then the held pose with no forces, consistent unless a
+    base touches the object. A sample is clear when every base is beyond the polygon's edge
+    lines by more than R_d (plus a margin against rounding), a lower bound of the distance
+    that `modes.violations` tests; the other samples take the general path."""
 
-    t: list[float] = field(default_factory=list)
-    pose: list[tuple[float, float, float]] = field(default_factory=list)
-    base: list[list[float]] = field(default_factory=list)
-    tip: list[list[float]] = field(default_factory=list)
-    contact: list[list[float]] = field(default_factory=list)
-    force: list[list[float]] = field(default_factory=list)
-    mode: list[tuple[int, ...]] = field(default_factory=list)
-    sub: list[int] = field(default_factory=list)
-    events: list[EventDict] = field(default_factory=list)
-    unresolved: list[float] = field(default_factory=list)  # samples left inconsistent
+    def __init__(self, g: SimGeometry, bases: list[list[float]]) -> None:
+        self.g = g
+        b = np.asarray(bases, dtype=float)
+        self.bx, self.by = b[:, 0::2], b[:, 1::2]  # (N, fingers)
+        # no force can detach or slide the object: zero pull against a non-negative limit
+        self.usable = g.adhesion >= 0 and g.mu_s >= 0
+        self._masks: dict[tuple[float, float, float], list[bool]] = {}
+        self._sols: dict[tuple[float, float, float], Sol] = {}
 
-    def add(self, t: float, sol: Sol, modes: Modes, base: list[float]) -> None:
-        """Append one sample."""
-        self.t.append(t)
-        self.pose.append((sol.x, sol.y, sol.th))
-        self.base.append(base)
-        tip: list[float] = []
-        con: list[float] = []
-        frc: list[float] = []
-        nan = math.nan
-        for i, fm in enumerate(modes.fingers):
-            if fm.mode == FREE:
-                tip += (base[2 * i], base[2 * i + 1])
-                con += (nan, nan)
-                frc += (0.0, 0.0)
-            else:
-                tip += (sol.tipx[i], sol.tipy[i])
-                con += (sol.cx[i], sol.cy[i])
-                frc += (sol.fx[i], sol.fy[i])
-        self.tip.append(tip)
-        self.contact.append(con)
-        self.force.append(frc)
-        self.mode.append(tuple(fm.mode for fm in modes.fingers))
-        self.sub.append(modes.sub)
+    def clear(self, modes: Modes, j: int) -> bool:
+        """Is sample j consistent with `modes` (stuck, all free) without solving?"""
+        if modes.sub != STUCK or not self.usable:
+            return False
+        if any(fm.mode != FREE for fm in modes.fingers):
+            return False
+        key = (modes.ax, modes.ay, modes.ath)
+        mask = self._masks.get(key)
+        if mask is None:
+            mask = self._masks[key] = self._far(*key)
+        return mask[j]
+
+    def sol(self, modes: Modes, nf: int) -> Sol:
+        """The solution at the held pose with every finger free (shared: never changed)."""
+        key = (modes.ax, modes.ay, modes.ath)
+        sol = self._sols.get(key)
+        if sol is None:
+            sol = self._sols[key] = Sol(*key, nf)
+        return sol
+
+    def _far(self, x: float, y: float, th: float) -> list[bool]:
+        g = self.g
+        c, s = math.cos(th), math.sin(th)
+        dx, dy = self.bx - x, self.by - y
+        qx, qy = c * dx + s * dy, -s * dx + c * dy
+        plane = np.full(qx.shape, -np.inf)
+        for e in range(g.n_edges):
+            plane = np.maximum(plane, (qx - g.vx[e]) * g.ty[e] - (qy - g.vy[e]) * g.tx[e])
+        margin = g.radius + 1e-6 * g.lref
+        far: np.ndarray = np.all(plane > margin, axis=1)
+        return [bool(v) for v in far]
 
 
 def _lerp(a: list[float], b: list[float], lam: float) -> list[float]:
@@ -248,8 +259,15 @@ def run(
             rec.unresolved.append(t[0])
     modes = settled(modes)
     rec.add(t[0], sol, modes, bases[0])
+    free = FreeSteps(g, bases)
     for j in range(1, len(t)):
         b0, b1 = bases[j - 1], bases[j]
+        if free.clear(modes, j):  # stuck, fingers free and far: the held pose, no forces
+            sol = free.sol(modes, nf)
+            rec.add(t[j], sol, modes, b1)
+            if stop is not None and stop(rec.events, t[j]):
+                break
+            continue
         t0, dt = t[j - 1], t[j] - t[j - 1]
         lam = 0.0
         cur = sol
