@@ -264,6 +264,17 @@ def _stable(jm: list[list[float]], scale: float) -> bool:
     return a00 > tol and m2 > tol * scale and m3 > tol * scale * scale
 
 
+def _damped(dz: list[float], lref: float) -> tuple[list[float], float]:
+    """A Newton step (dx, dy, lref·dθ, ...) and its dθ, scaled down so that |dθ| ≤ MAX_DTH
+    (large rotations damped, the direction kept)."""
+    dth = dz[2] / lref
+    if abs(dth) > MAX_DTH:
+        f = MAX_DTH / abs(dth)
+        dz = [d * f for d in dz]
+        dth = dz[2] / lref
+    return dz, dth
+
+
 def _solve_stick3(
     g: SimGeometry, modes: Modes, base: list[float], x: float, y: float, th: float,
 ) -> Sol | None:
@@ -280,11 +291,7 @@ def _solve_stick3(
         dz = _solve3(jm, res, scale)
         if dz is None:
             return None
-        dth = dz[2] / lref
-        if abs(dth) > MAX_DTH:  # damp large rotations, keep the direction
-            f = MAX_DTH / abs(dth)
-            dz = [d * f for d in dz]
-            dth = dz[2] / lref
+        dz, dth = _damped(dz, lref)
         x += dz[0]
         y += dz[1]
         th += dth
@@ -352,11 +359,7 @@ def solve(g: SimGeometry, modes: Modes, base: list[float], warm: Sol | None) -> 
         if dz is None:
             return None
         if npose == 3:
-            dth = dz[2] / lref
-            if abs(dth) > MAX_DTH:  # damp large rotations, keep the direction
-                f = MAX_DTH / abs(dth)
-                dz = [d * f for d in dz]
-                dth = dz[2] / lref
+            dz, dth = _damped(dz, lref)
             x += dz[0]
             y += dz[1]
             th += dth
