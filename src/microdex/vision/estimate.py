@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from microdex.errors import InputError
-from microdex.mechanics.fibre import FibreLaw, fibre_law
+from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
 from microdex.model import Pose, Scene
 from microdex.vision.camera_model import CameraModel
 from microdex.vision.flatfield import flat_field
@@ -144,7 +144,7 @@ def estimate_state(
     n = len(calibration.fingers)
     if st.shape != (n, 2) or not np.all(np.isfinite(st)):
         raise InputError("stage", st.shape, f"must be ({n}, 2) finite stage positions (m)")
-    fibre = law or fibre_law(scene.finger, scene.model.fibre)
+    fibre = law or scene_fibre_law(scene)
     r_px = tip_radius_px(scene.finger, cam)
     base_px = np.array([calibration.actuator_to_image(i, st[i]) for i in range(n)])
     search = max_bending(scene.finger) / cam.metres_per_pixel + 2 * r_px

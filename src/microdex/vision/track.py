@@ -20,11 +20,11 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import linear_sum_assignment
 
 from microdex.errors import InputError
-from microdex.mechanics.beam import second_moment, stiffness
+from microdex.mechanics.beam import bending, second_moment
 from microdex.model import Finger
 from microdex.vision.camera_model import CameraModel
 from microdex.vision.discfit import DiscFit, fit_disc_window
-from microdex.vision.tips import differences_noise
+from microdex.vision.tips import _check_radius, differences_noise
 
 _CANDIDATES = 4  # top-hat peaks tried per window, strongest first
 _OUTLIERS = 0.25  # share of the disc's pixels the fit may drop (dust) before rejection
@@ -73,13 +73,13 @@ def max_bending(finger: Finger) -> float:
     F = σ_y I / (H R_d), |d| = F / k."""
     force = finger.yield_strength * second_moment(finger.radius) / (finger.length
                                                                     * finger.radius)
-    return float(force / stiffness(finger))
+    return float(bending(force, finger))
 
 
-def _lost(finger: int, reason: str, noise: float, residual: float = math.nan,
-          depth: float = math.nan) -> TipTrack:
+def _lost(finger: int, reason: str, noise: float) -> TipTrack:
+    """A tip not found: NaN position, covariance, residual and depth, and the reason."""
     nan = np.full(2, math.nan)
-    return TipTrack(finger, "lost", nan, np.full((2, 2), math.nan), residual, noise, depth,
+    return TipTrack(finger, "lost", nan, np.full((2, 2), math.nan), math.nan, noise, math.nan,
                     reason)
 
 
@@ -185,8 +185,7 @@ def track_tips(
     pred = np.asarray(predictions, dtype=float).reshape(-1, 2)
     if not np.all(np.isfinite(pred)):
         raise InputError("predictions", pred.tolist(), "must be finite pixel positions")
-    if not (math.isfinite(radius_px) and radius_px > 0.5):
-        raise InputError("tip radius", radius_px, "must be a finite number of pixels above 0.5")
+    _check_radius(radius_px)
     if not (math.isfinite(search_px) and search_px >= 0):
         raise InputError("search radius", search_px, "must be a finite number of pixels ≥ 0")
     half = math.ceil(search_px + 1.5 * radius_px + 10)
