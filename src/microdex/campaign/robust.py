@@ -181,7 +181,7 @@ def _candidates(scene: Scene, axes: dict[str, Sequence[Any]]
         candidates.append(c)
         try:
             task = replace(scene.task, **c)
-            p = make_plan(replace(scene, task=task), task)
+            p = make_plan(scene, task)
         except (MicrodexError, TypeError) as e:  # refused by the planner or the Task
             c["excluded"] = str(e)
             continue

@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from microdex.model import RELEASE_STRATEGIES, Scene
 from microdex.planning.checks import Check
-from microdex.planning.moves import ANGLE_STEP, STEP, Geometry, State, _touching
+from microdex.planning.moves import ANGLE_STEP, STEP, Geometry, State, _fill, _touching
 from microdex.planning.segments import Segment, path_samples, sample_count
 
 Array = NDArray[np.float64]
@@ -87,9 +87,7 @@ def press_move(g: Geometry, phase: str, state: State, finger: int, tip: Array, p
     s = path_samples(sample_count(travel, 0.0, STEP, ANGLE_STEP))
     n = len(s)
     pose = np.repeat(state.pose[None], n, axis=0)
-    base = np.repeat(state.base[None], n, axis=0)
-    contact = np.full((n, 3, 2), np.nan)
-    force = np.zeros((n, 3, 2))
+    base, contact, force = _fill(n, state)
     if state.hold is not None:
         contact[:] = state.hold[1][None]
         force[:] = state.hold[2][None]

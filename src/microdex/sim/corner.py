@@ -28,6 +28,7 @@ import math
 from typing import Any
 
 from microdex.mechanics.contact import corner_pull_off as mech_corner_pull_off
+from microdex.sim.corner_snap import SNAP_BISECT
 from microdex.sim.geometry import SimGeometry
 from microdex.sim.state import LIFTED, PIVOT, PIVOT_SLIDING, SLIP, STICK, Modes, Sol
 
@@ -38,7 +39,6 @@ MAX_DTH = 0.2  # rad: largest Newton step in angle
 SNAP_FIRST = 1e-9  # m: first step of the slide snap's scan, doubled up to ...
 SNAP_STEP = 2e-6  # m: ... this step, kept up to ...
 SNAP_SPAN = 2.0  # ... this many circumradii
-SNAP_BISECT = 40
 
 
 def corner_pull_off(g: SimGeometry) -> float:
