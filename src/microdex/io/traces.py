@@ -18,7 +18,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
-from microdex.atomic import write_atomic
+from microdex.atomic import write_atomic, write_text_atomic
 from microdex.errors import InputError
 from microdex.model import FINGER_COUNT
 from microdex.sim.trace import Event, Outcome, Trace
@@ -54,7 +54,7 @@ def save_trace(trace: Trace, directory: str | Path) -> Path:
     table = pa.table({k: pa.array(v) for k, v in trace.columns().items()})
     write_atomic(d / SAMPLES, lambda p: pq.write_table(table, p))
     text = json.dumps(trace_summary(trace), indent=2, allow_nan=False)
-    write_atomic(d / SUMMARY, lambda p: Path(p).write_text(text, encoding="utf-8"))
+    write_text_atomic(d / SUMMARY, text)
     return d
 
 
