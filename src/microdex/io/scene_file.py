@@ -15,6 +15,7 @@ from microdex.io.units import format_si, parse_number, parse_quantity
 from microdex.model import (
     FINGER_COUNT,
     Body,
+    CameraSettings,
     ContactParams,
     DesignRange,
     Finger,
@@ -85,6 +86,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "clearance": Key("length"),
     },
     "model": {"fibre": Key("text")},
+    "camera": {
+        "rate": Key("number"),
+        "latency": Key("time"),
+        "noise": Key("number"),
+        "blur": Key("number"),
+        "magnification": Key("number"),
+    },
 }
 REQUIRED_SECTIONS = ("object", "fingers", "contact")
 PLAUSIBLE_NUMBER = (1e-6, 1e6)
@@ -209,6 +217,7 @@ def scene_from_dict(data: Mapping[str, Any], extra_sections: tuple[str, ...] = (
         design_range=DesignRange(**d) if d else None,
         object_x=o.get("x", 0.0),
         model=ModelOptions(**_section(data, "model")),
+        camera=CameraSettings(**_section(data, "camera")),
     )
 
 
@@ -289,6 +298,9 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
         },
     }
     out["model"] = {"fibre": scene.model.fibre}
+    cam = scene.camera
+    out["camera"] = {"rate": cam.rate, "latency": format_si(cam.latency, "time"),
+                     "noise": cam.noise, "blur": cam.blur, "magnification": cam.magnification}
     if scene.design_range is not None:
         out["design"] = {
             "side_min": format_si(scene.design_range.side_min, "length"),

@@ -1,6 +1,7 @@
 """Frozen data of a manipulation: object, fingers, contacts, substrate, stages, task, pose."""
 
 from microdex.model.body import Body
+from microdex.model.camera import CameraSettings
 from microdex.model.parts import (
     FIBRE_LAWS,
     FINGER_COUNT,
@@ -22,6 +23,7 @@ __all__ = [
     "FINGER_COUNT",
     "RELEASE_STRATEGIES",
     "Body",
+    "CameraSettings",
     "ContactParams",
     "DesignRange",
     "Finger",

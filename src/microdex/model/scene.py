@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 from microdex.model.body import Body
+from microdex.model.camera import CameraSettings
 from microdex.model.parts import (
     ContactParams,
     DesignRange,
@@ -22,8 +23,8 @@ from microdex.reprs import deg, html_block, html_table, svg_figure, um
 
 @dataclass(frozen=True)
 class Scene:
-    """The object, the three identical fingers, contacts, substrate, stages, the task and the
-    choices of the physical model."""
+    """The object, the three identical fingers, contacts, substrate, stages, the task, the
+    choices of the physical model and the camera that watches it all."""
 
     body: Body
     finger: Finger = field(default_factory=Finger)
@@ -35,6 +36,7 @@ class Scene:
     design_range: DesignRange | None = None
     object_x: float = 0.0
     model: ModelOptions = field(default_factory=ModelOptions)
+    camera: CameraSettings = field(default_factory=CameraSettings)
     initial_angle: float = 0.0  # the body's angle at rest (not a scene-file key: a polygon's
     # grip frame, planning/polygon.py, turns the body's vertices and this angle oppositely)
 

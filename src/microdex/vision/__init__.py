@@ -1,5 +1,6 @@
 """Cameras (synthetic, OpenCV, replay), the camera model, rendering and detection."""
 
+from microdex.vision.camera_clock import CameraClock
 from microdex.vision.camera_model import CameraModel, homogeneous_apply
 from microdex.vision.frame import Camera, Frame, to_grey_uint8
 from microdex.vision.objects import ObjectDetection, detect_object_pose
@@ -17,6 +18,7 @@ from microdex.vision.tips import detect_tips, fit_disc, noise_level, refine_tip
 
 __all__ = [
     "Camera",
+    "CameraClock",
     "CameraModel",
     "Frame",
     "ObjectDetection",
