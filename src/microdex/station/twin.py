@@ -2,8 +2,10 @@
 
 The executor streams the plan to the simulated stages; every measured tick is mapped back
 to the work frame (through the calibration) and the quasi-static simulator is run on those
-*measured* bases, never on the plan's intended object pose. A synthetic camera shows the
-fibres at their simulated tips and the object at its simulated pose while the run goes on.
+*measured* bases, never on the plan's intended object pose. The twin's camera (`camera()`)
+shows the fibres at their simulated tips and the object at its simulated pose as the
+scene's `[camera]` would: frames exposed at its rate, delivered its latency later, with its
+noise, blur and magnification.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import threading
 import time
 from dataclasses import dataclass
 from types import SimpleNamespace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +24,10 @@ from microdex.station.errors import StationError
 from microdex.station.executor import Executor
 from microdex.station.results import ExecutionResult
 from microdex.station.station import Station
+
+if TYPE_CHECKING:
+    from microdex.station.twin_camera import TwinCamera, TwinState
+    from microdex.vision import CameraModel, Optics
 
 
 @dataclass(frozen=True)
@@ -72,9 +78,42 @@ class DigitalTwin:
         try:
             live = self.simulate()
             if live is not None:
-                self._live = live
+                self._adopt(live)
         finally:
             self._busy.clear()
+
+    def _adopt(self, trace: Trace) -> Trace:
+        """Make `trace` the live one unless a longer one already is (a refresh started
+        earlier may end later); return the live trace."""
+        with self._lock:
+            if self._live is None or trace.t[-1] >= self._live.t[-1]:
+                self._live = trace
+            return self._live
+
+    def now(self) -> float:
+        """The newest measured tick's time on the plan's clock (s)."""
+        with self._lock:
+            if not self._t:
+                raise StationError("digital twin: no measured tick yet")
+            return self._t[-1]
+
+    def state_at(self, t: float) -> TwinState:
+        """The simulated state at plan time `t`, interpolated in the live trace (which is
+        re-simulated first if it does not reach `t` yet); `t` after the newest measured tick
+        is a StationError."""
+        from microdex.station.twin_camera import trace_state
+
+        live = self._live
+        if live is None or live.t[-1] < t:
+            newest = self.now()
+            if t > newest + 1e-9:
+                raise StationError(f"digital twin: no state at {t:.6g} s yet (newest "
+                                   f"measured tick {newest:.6g} s)")
+            fresh = self.simulate()
+            if fresh is None:
+                raise StationError("digital twin: fewer than two measured ticks to simulate")
+            live = self._adopt(fresh)
+        return trace_state(live, t)
 
     def measured_bases(self) -> tuple[np.ndarray, np.ndarray]:
         """Times (N,) on the plan's clock and measured bases (N, 3, 2) in the work frame."""
@@ -115,11 +154,15 @@ class DigitalTwin:
         return StationView.of(tips, self.scene.finger.radius, self.scene.body, pose, supports,
                               self.scene.substrate.level)
 
-    def camera(self, **kwargs: Any) -> Any:
-        """A synthetic camera looking at the twin."""
-        from microdex.vision import SyntheticCamera
+    def camera(self, model: CameraModel | None = None, optics: Optics | None = None,
+               seed: int | None = 0) -> TwinCamera:
+        """The scene's camera looking at the twin: `snap(t)` is the frame delivered by plan
+        time t (default: the newest tick), exposed and timestamped at the scene's
+        `CameraClock.exposure_at(t)`, of the simulated state then; rendered with the scene's
+        noise, blur and magnification unless `model` or `optics` replace them."""
+        from microdex.station.twin_camera import TwinCamera
 
-        return SyntheticCamera(self.view, **kwargs)
+        return TwinCamera(self.scene, self.state_at, self.now, model, optics, seed)
 
     def follow(self, plan: Any) -> None:
         """Take the plan's phases and clock, for an executor of the caller's own that feeds
