@@ -13,7 +13,8 @@ from microdex.errors import InputError
 
 @dataclass(frozen=True, eq=False)
 class Frame:
-    """One grey-level image (H×W, uint8) and the time it was taken (s, `time.time()` clock)."""
+    """One grey-level image (H×W, uint8) and the time it was taken (s: the `time.time()`
+    clock, or a digital twin's plan clock for its frames, exposure instants)."""
 
     image: NDArray[np.uint8]
     timestamp: float
