@@ -284,3 +284,23 @@ def test_snap_after_the_newest_tick_is_refused(paper_220: Scene, paper_220_plan:
     end = float(run.trace.t[-1])
     with pytest.raises(StationError, match="no state at"):
         twin.camera().snap(end + 1.0)
+
+
+def test_trace_state_interpolates_by_time() -> None:
+    from types import SimpleNamespace
+
+    from microdex.station.twin_camera import trace_state
+
+    base = np.zeros((3, 3, 2))
+    tip = np.zeros((3, 3, 2))
+    tip[:, 0, 0] = [0.0, 4e-6, 4e-6]
+    trace = SimpleNamespace(t=np.array([0.0, 0.1, 0.3]), tip=tip, base=base,
+                            obj_pose=np.array([[0.0, 0.0, 0.0], [2e-6, 1e-6, 0.2],
+                                               [2e-6, 5e-6, 0.4]]))
+    s = trace_state(trace, 0.025)  # a quarter of the way from sample 0 to sample 1
+    assert (s.pose.x, s.pose.y, s.pose.theta) == pytest.approx((0.5e-6, 0.25e-6, 0.05))
+    assert s.tips[0, 0] == pytest.approx(1e-6)
+    s = trace_state(trace, 0.25)  # three quarters from sample 1 to sample 2
+    assert (s.pose.y, s.pose.theta) == pytest.approx((4e-6, 0.35))
+    assert trace_state(trace, -1.0).pose.theta == 0.0  # before the trace: its first sample
+    assert trace_state(trace, 9.0).pose.theta == pytest.approx(0.4)  # after: its last
