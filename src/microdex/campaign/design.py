@@ -36,12 +36,14 @@ def stream(seed: int, index: int, name: str) -> np.random.Generator:
 
 @dataclass(frozen=True)
 class Trial:
-    """Trial `index`: its sweep `cell`, its parameter `values` (SI) and simulator seed."""
+    """Trial `index`: its sweep `cell`, its parameter `values` (SI), simulator seed and the
+    index `draw` its random draws come from (`_draw_index`)."""
 
     index: int
     cell: int
     values: dict[str, float]
     sim_seed: int
+    draw: int
 
 
 def trial(spec: CampaignSpec, index: int) -> Trial:
@@ -52,11 +54,24 @@ def trial(spec: CampaignSpec, index: int) -> Trial:
     values: dict[str, float] = {}
     for s, v in zip(spec.sweep, spec.cells[cell], strict=True):
         values[s.parameter] = float(v)
+    draw = _draw_index(spec, cell, index)
     for name, dist in spec.vary:
-        v = dist.sample(stream(spec.seed, index, name))
+        v = dist.sample(stream(spec.seed, draw, name))
         values[name] = PARAMETERS[name].check(f"campaign.vary.{name}", v)
-    sim_seed = int(stream(spec.seed, index, "simulate").integers(0, 2**63 - 1))
-    return Trial(index, cell, values, sim_seed)
+    sim_seed = int(stream(spec.seed, draw, "simulate").integers(0, 2**63 - 1))
+    return Trial(index, cell, values, sim_seed, draw)
+
+
+def _draw_index(spec: CampaignSpec, cell: int, index: int) -> int:
+    """The index whose random draws trial `index` takes: its own, except along a sweep of
+    `closed_loop`, where open and closed loop take the same draws (those of the cell with
+    the axis at its first value), so that they are compared on common random numbers."""
+    axes = [s.parameter for s in spec.sweep]
+    if "closed_loop" not in axes:
+        return index
+    coords = list(spec.cells[cell])
+    coords[axes.index("closed_loop")] = spec.sweep[axes.index("closed_loop")].values[0]
+    return spec.cells.index(tuple(coords)) * spec.trials + index % spec.trials
 
 
 def _directions(seed: int, index: int, name: str) -> np.ndarray:
@@ -78,14 +93,14 @@ def perturbation(scene: Scene, spec: CampaignSpec, t: Trial) -> Perturbation:
     kw: dict[str, object] = {k: v[k] for k in DIRECT if k in v}
     offset = np.zeros((FINGER_COUNT, 2))
     if "calibration_error" in v:
-        offset += v["calibration_error"] * _directions(spec.seed, t.index, "calibration_error")
+        offset += v["calibration_error"] * _directions(spec.seed, t.draw, "calibration_error")
     if "stage_offset" in v:
-        offset += v["stage_offset"] * stream(spec.seed, t.index, "stage_offset.normal").normal(
+        offset += v["stage_offset"] * stream(spec.seed, t.draw, "stage_offset.normal").normal(
             0.0, 1.0, (FINGER_COUNT, 2))
     if "calibration_error" in v or "stage_offset" in v:
         kw["base_offset"] = tuple(tuple(float(c) for c in row) for row in offset)
     if "tilt" in v:
         h = v.get("length", scene.finger.length)
-        off = h * math.sin(v["tilt"]) * _directions(spec.seed, t.index, "tilt")
+        off = h * math.sin(v["tilt"]) * _directions(spec.seed, t.draw, "tilt")
         kw["tilt"] = tuple(tuple(float(c) for c in row) for row in off)
     return Perturbation(**kw)  # type: ignore[arg-type]

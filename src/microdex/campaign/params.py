@@ -25,6 +25,8 @@ class Parameter:
 
     def check(self, field: str, value: float) -> float:
         """The value if admissible, else an InputError naming `field`."""
+        if self.dimension == "switch" and value not in (0.0, 1.0):
+            raise InputError(field, value, f"must be true or false (1 or 0) for {self.name}")
         ok = value > self.minimum if self.strict else value >= self.minimum
         if not ok:
             rel = ">" if self.strict else ">="
@@ -62,6 +64,8 @@ PARAMETERS: dict[str, Parameter] = {p.name: p for p in (
        "constant over the run"),
     _p("tilt", "angle", 0.0, False, 57.29577951308232, "deg",
        "fibre tilt from z: tip offset H_d sin(tilt), each finger in its own random direction"),
+    _p("closed_loop", "switch", 0.0, False, 1.0, "",
+       "1 (true): the trial runs under the closed-loop supervisor; 0 (false): open loop"),
 )}
 
 

@@ -38,16 +38,19 @@ _METRICS: list[tuple[str, pa.DataType]] = [
 
 def schema(spec: CampaignSpec) -> pa.Schema:
     """Columns: trial, cell, each campaign parameter (SI, unit in the field metadata), then
-    the metrics (units in their names)."""
+    the metrics (units in their names), and with the closed loop the supervisor's
+    `stopped` reason."""
     from microdex.campaign.params import PARAMETERS
     from microdex.io.units import SI_UNIT
 
     fields = [pa.field("trial", pa.int64()), pa.field("cell", pa.int64())]
     for n in spec.parameters:
         dim = PARAMETERS[n].dimension
-        unit = "1" if dim == "number" else SI_UNIT[dim]
+        unit = "1" if dim in ("number", "switch") else SI_UNIT[dim]
         fields.append(pa.field(n, pa.float64(), metadata={"unit": unit}))
     fields += [pa.field(n, t) for n, t in _METRICS]
+    if spec.closed_loop or "closed_loop" in spec.parameters:
+        fields.append(pa.field("stopped", pa.string()))  # the supervisor's give-up reason
     return pa.schema(fields, metadata={"format": FORMAT, "version": str(VERSION)})
 
 

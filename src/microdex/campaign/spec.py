@@ -63,14 +63,19 @@ class Sweep:
 @dataclass(frozen=True)
 class CampaignSpec:
     """What a campaign draws: `trials` per sweep cell (the whole campaign without a sweep),
-    the `seed`, the distribution of each varied parameter and up to two sweep axes."""
+    the `seed`, the distribution of each varied parameter and up to two sweep axes;
+    `closed_loop` runs every trial under the closed-loop supervisor (a sweep over the
+    parameter `closed_loop = [false, true]` compares both on the same draws)."""
 
     trials: int = DEFAULT_TRIALS
     seed: int = 0
     vary: tuple[tuple[str, Distribution], ...] = ()
     sweep: tuple[Sweep, ...] = field(default=())
+    closed_loop: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.closed_loop, bool):
+            raise InputError("campaign.closed_loop", self.closed_loop, "must be true or false")
         if isinstance(self.trials, bool) or not isinstance(self.trials, int) or self.trials < 1:
             raise InputError("campaign.trials", self.trials, "must be a whole number >= 1")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
@@ -119,7 +124,7 @@ class CampaignSpec:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready description (SI values)."""
-        return {"trials": self.trials, "seed": self.seed,
+        return {"trials": self.trials, "seed": self.seed, "closed_loop": self.closed_loop,
                 "vary": {n: d.to_dict() for n, d in self.vary},
                 "sweep": [s.to_dict() for s in self.sweep],
                 "total_trials": self.total_trials}
@@ -131,6 +136,12 @@ class CampaignSpec:
 def _value(fld: str, p: Parameter, raw: object, dimension: str | None = None) -> float:
     """A TOML or command-line value of parameter `p` in SI (a bare number for "number")."""
     dim = dimension or p.dimension
+    if dim == "switch":
+        if isinstance(raw, bool) or raw in (0, 1):
+            return float(raw)  # type: ignore[arg-type]
+        if isinstance(raw, str) and raw.strip().lower() in ("true", "false", "0", "1"):
+            return float(raw.strip().lower() in ("true", "1"))
+        raise InputError(fld, raw, "must be true or false")
     if dim == "number":
         if isinstance(raw, str):
             try:
@@ -258,9 +269,9 @@ def spec_from_table(table: Mapping[str, Any], prefix: str = "campaign") -> Campa
     ignored here: `load_campaign` reads it).
     """
     for k in table:
-        if k not in ("trials", "seed", "vary", "sweep", "scene"):
-            raise InputError(f"{prefix}.{k}", table[k],
-                             "is not a campaign key (trials, seed, vary, sweep, scene)")
+        if k not in ("trials", "seed", "vary", "sweep", "scene", "closed_loop"):
+            raise InputError(f"{prefix}.{k}", table[k], "is not a campaign key (trials, seed, "
+                             "vary, sweep, scene, closed_loop)")
     trials = table.get("trials", DEFAULT_TRIALS)
     seed = table.get("seed", 0)
     vary: list[tuple[str, Distribution]] = []
@@ -279,7 +290,11 @@ def spec_from_table(table: Mapping[str, Any], prefix: str = "campaign") -> Campa
     for k, v in (("trials", trials), ("seed", seed)):
         if isinstance(v, bool) or not isinstance(v, int):
             raise InputError(f"{prefix}.{k}", v, "must be a whole number")
-    return CampaignSpec(trials=trials, seed=seed, vary=tuple(vary), sweep=tuple(sweep))
+    closed = table.get("closed_loop", False)
+    if not isinstance(closed, bool):
+        raise InputError(f"{prefix}.closed_loop", closed, "must be true or false")
+    return CampaignSpec(trials=trials, seed=seed, vary=tuple(vary), sweep=tuple(sweep),
+                        closed_loop=closed)
 
 
 # ---------------------------------------------------------------- command line

@@ -47,10 +47,20 @@ def run_trial(payload: Payload, index: int) -> Row:
         t = trial(payload.spec, k)
         row.update(t.values)
         pert = perturbation(plan.scene, payload.spec, t)
+        closed = payload.spec.closed_loop or t.values.get("closed_loop") == 1.0
         # a trial needs the verdict: its run is cut soon after its first certain failure
-        trace = simulate(plan, perturb=pert, seed=t.sim_seed, stop_at_failure=True)
+        if closed:
+            from microdex.closedloop.verdict import supervised_trial
+
+            trace, run = supervised_trial(plan, pert, t.sim_seed, stop_at_failure=True)
+        else:
+            trace = simulate(plan, perturb=pert, seed=t.sim_seed, stop_at_failure=True)
         sc = pert.apply_scene(plan.scene)
         row.update(trace_metrics(trace, sc.contact.friction, pert.pull_offs(sc)))
+        if closed:
+            row["stopped"] = run.stopped  # the supervisor's reason, None when it finished
+            if run.stopped is not None:
+                row.update({"success": False, "cause": "gave_up"})
         row["error"] = None
     except (MicrodexError, ArithmeticError, ValueError) as e:  # a trial that cannot run
         row.update({"success": False, "cause": "error", "error": f"{type(e).__name__}: {e}"})

@@ -63,6 +63,10 @@ StreamOpt = Annotated[bool, typer.Option(
                      "(no host control loop; see docs/station.md).")]
 StreamRateOpt = Annotated[int | None, typer.Option(
     "--stream-rate", help="Frames per second of --stream (1 to 560; default 500).")]
+ClosedLoopOpt = Annotated[bool, typer.Option(
+    "--closed-loop", help="Watch the object and the fibres with the camera and correct the "
+                          "plan (tare, squeeze, lift, pose), on the simulated station; see "
+                          "docs/closed_loop.md.")]
 ProgressOpt = Annotated[bool, typer.Option(
     "--progress", help="Plain progress lines on stderr, one per phase (for logs and CI); "
                        "a terminal shows a live display without it.")]
@@ -72,15 +76,18 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
         log: LogOpt = None, period: PeriodOpt = 0.01,
         calibration: CalibrationOpt = None, realtime: RealtimeOpt = False,
         seed: SeedOpt = 0, stream: StreamOpt = False, stream_rate: StreamRateOpt = None,
-        progress: ProgressOpt = False) -> None:
+        progress: ProgressOpt = False, closed_loop: ClosedLoopOpt = False) -> None:
     """Execute a plan on a station; exit 1 on a run fault, 2 on bad input.
 
     SIGINT, SIGTERM, SIGHUP: every axis stopped, log completed, exit 130, 143, 129.
     """
     with StopSignals(until_exit=True) as signals:
         try:
-            _execute(plan_path, station, dry_run, log, period, calibration, realtime, seed,
-                     signals, stream, stream_rate, progress)
+            if closed_loop:
+                _closed_loop(plan_path, station, dry_run, log, seed, signals)
+            else:
+                _execute(plan_path, station, dry_run, log, period, calibration, realtime,
+                         seed, signals, stream, stream_rate, progress)
         except KeyboardInterrupt as e:  # one that came after the station was closed
             typer.echo(f"error: {describe_interrupt(e)}", err=True)
             raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
@@ -172,6 +179,20 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
     finally:
         with shielded():
             close_station(st)
+
+
+def _closed_loop(plan_path: Path, station: str, dry_run: bool, log: Path | None, seed: int,
+                 signals: StopSignals) -> None:
+    """`run --closed-loop`: read and check the plan, then `cli.closed_loop`."""
+    from microdex.cli.closed_loop import run_closed_loop
+
+    try:
+        if dry_run:
+            raise InputError("--dry-run", True, "cannot be combined with --closed-loop")
+        _, plan, _, _ = _read_plan(plan_path)
+    except (MicrodexError, OSError) as e:
+        fail(e, signals=signals)
+    run_closed_loop(plan, station, log, seed, signals)
 
 
 def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> None:

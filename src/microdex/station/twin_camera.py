@@ -12,7 +12,6 @@ from numpy.typing import NDArray
 from microdex.model import Pose, Scene
 from microdex.sim import Trace
 from microdex.vision import (
-    CameraClock,
     CameraModel,
     Frame,
     Optics,
@@ -20,6 +19,7 @@ from microdex.vision import (
     render,
     view_of_scene,
 )
+from microdex.vision.camera_clock import scene_camera
 
 
 @dataclass(frozen=True, eq=False)
@@ -51,13 +51,6 @@ def trace_state(trace: Trace, t: float) -> TwinState:
     x, y, th = at(trace.obj_pose)
     return TwinState(float(t), Pose(float(x), float(y), float(th)), at(trace.tip),
                      at(trace.base))
-
-
-def scene_camera(scene: Scene) -> tuple[CameraClock, CameraModel, Optics]:
-    """The clock, camera model and optics of a scene's `[camera]` (the rest: defaults)."""
-    cam = scene.camera
-    return (CameraClock.of(cam), CameraModel(magnification=cam.magnification),
-            Optics(noise_sigma=cam.noise, blur_sigma_px=cam.blur))
 
 
 class TwinCamera:

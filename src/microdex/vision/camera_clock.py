@@ -10,7 +10,10 @@ from numpy.typing import NDArray
 
 from microdex.budgets import PLAUSIBLE, active
 from microdex.errors import InputError
+from microdex.model import Scene
 from microdex.model.camera import CameraSettings, check_clock
+from microdex.vision.camera_model import CameraModel
+from microdex.vision.render import Optics
 
 _SNAP = 1e-9
 """Frames: an instant within this share of a frame period of a delivery counts as it
@@ -70,3 +73,10 @@ class CameraClock:
             raise active().refuse("samples", count, f"the frames from {a:g} s to {b:g} s")
         exposures = np.arange(k0, k0 + count, dtype=float) / self.rate
         return exposures, exposures + self.latency
+
+
+def scene_camera(scene: Scene) -> tuple[CameraClock, CameraModel, Optics]:
+    """The clock, camera model and optics of a scene's `[camera]` (the rest: defaults)."""
+    cam = scene.camera
+    return (CameraClock.of(cam), CameraModel(magnification=cam.magnification),
+            Optics(noise_sigma=cam.noise, blur_sigma_px=cam.blur))

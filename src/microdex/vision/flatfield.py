@@ -25,6 +25,13 @@ def _basis(u: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64
     return np.stack([u**i * v**j for i in range(4) for j in range(4 - i)], axis=-1)
 
 
+def _least_squares(a: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
+    """min |a c − y| by the normal equations: 10 unknowns on [0, 1]-scaled monomials are well
+    conditioned, and the sums (einsum, no BLAS threads) stay fast on a loaded machine, where
+    a threaded LAPACK solve of this size took 150 ms."""
+    return np.asarray(np.linalg.solve(np.einsum("ni,nj->ij", a, a), np.einsum("ni,n->i", a, y)))
+
+
 def background_field(image: NDArray[np.generic]) -> NDArray[np.float64]:
     """The background brightness under every pixel (a robust cubic surface)."""
     img = np.asarray(image, dtype=np.float32)
@@ -40,7 +47,7 @@ def background_field(image: NDArray[np.generic]) -> NDArray[np.float64]:
     keep = y >= np.median(y)  # start from the brighter half
     coef = np.zeros(a.shape[1])
     for _ in range(_PASSES):
-        coef, *_ = np.linalg.lstsq(a[keep], y[keep], rcond=None)
+        coef = _least_squares(a[keep], y[keep])
         res = y - a @ coef
         sigma = 1.4826 * float(np.median(np.abs(res[keep]))) + 1e-6
         new = res > -_BELOW * sigma

@@ -1,0 +1,418 @@
+"""The closed-loop supervisor (issue 13): plays a plan on a station and corrects it from the
+camera.
+
+1. Tare: at the end of the approach every fibre is free, so the offset of its tip from its
+   base (calibration error plus fibre tilt) is measured and subtracted from every later
+   command, and added to the base in every force f(B − F) (eq. (1)).
+2. Grasp: the pick-up fingers squeeze to the least grasp force the checks allow at zero
+   adhesion (`replan.plan_for_adhesion`), each finger moved along its contact normal until
+   its estimated normal force is within `force_tolerance` of it (a finger already there is
+   held while the other moves).
+3. Lift: the bases rise in steps; before each step each finger's squeeze is raised only as
+   far as the next step needs, |T| + k δ ≤ `cone_share` μ N (eq. (2) per finger), never
+   beyond the fibre's strength (13a), until the image shows the object off the substrate.
+   The adhesion it took is then known, and the rest is re-planned for it.
+4. After each rotation, translation and regrasp the pose error is measured and corrected
+   by moving the holding fingers (a shift for position, a further roll along the plan's
+   own rotation for the angle), within the friction margin of (5)-(7).
+5. Every measurement and correction is logged; the run stops, all axes still, with a
+   one-line reason when a correction would exceed a limit, the object or a fibre is lost
+   from view, or the object detaches unexpectedly.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from microdex.closedloop.moves import straight_move
+from microdex.closedloop.observe import Observation, observe
+from microdex.closedloop.plant import Plant, SimPlant
+from microdex.closedloop.replan import plan_for_adhesion
+from microdex.errors import MicrodexError, PlanningError
+from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
+from microdex.model import FINGER_COUNT
+from microdex.planning import Plan
+from microdex.planning.segments import minimum_jerk
+from microdex.vision.track import max_bending
+
+Array = NDArray[np.float64]
+LIFT = np.array([0.0, 1.0])  # lifting moves the object in +y, off the substrate (DESIGN §1)
+CHECKPOINTS = ("rotate", "translate", "regrasp")  # phases after which the pose is corrected
+
+
+Observer = Callable[[Any, FibreLaw, Array, float], Observation]
+"""How the supervisor measures: (plant, fibre law, tare, expected angle) -> Observation."""
+
+
+def camera_observer(plant: Plant, law: FibreLaw, tare: Array, theta: float) -> Observation:
+    """A frame of the plant's camera through the vision estimator (`observe`)."""
+    image, stage, exposure = plant.frame()
+    return observe(image, stage, exposure, plant.calibration, plant.scene, law, tare, theta)
+
+
+def model_observer(plant: SimPlant, law: FibreLaw, tare: Array, theta: float) -> Observation:
+    """The simulated plant's measurement model (`SimPlant.measure`): no image."""
+    return plant.measure(law, tare)
+
+
+@dataclass(frozen=True)
+class Policy:
+    """The supervisor's tolerances and limits (SI)."""
+
+    force_tolerance: float = 0.05  # relative error of a squeeze left uncorrected
+    grasp_iterations: int = 4
+    lift_step: float = 1e-6  # m the bases rise between two frames while the object is stuck
+    max_lift: float = 40e-6  # m of rise without detachment before giving up
+    cone_share: float = 0.95  # of μ the tangential/normal ratio may reach at the next step
+    detach_rise: float = 0.5e-6  # m above its resting height: the object has left
+    position_tolerance: float = 0.3e-6  # m of pose error left uncorrected
+    angle_tolerance: float = math.radians(0.03)
+    max_shift: float = 10e-6  # m: a larger pose error is a lost object, not a correction
+    max_turn: float = math.radians(2.0)
+    let_go_share: float = 0.25  # of the planned force: below it a holding fibre let go
+    max_drift: float = 2e-6  # m the released object may move before a fibre carried it
+
+
+class GaveUp(MicrodexError):
+    """The supervisor stopped the run; the message is the one-line reason."""
+
+
+@dataclass(frozen=True)
+class SupervisedRun:
+    """What the supervisor commanded: t (N,), base (N, 3, 2) in W, the phases it played,
+    its log (one JSON-ready dict per measurement or correction), the reason it stopped
+    early (None when it finished), the plan it followed after re-planning, and the wall
+    time (s) its estimation and decisions took per frame."""
+
+    t: Array
+    base: Array
+    phases: tuple[dict[str, Any], ...]
+    log: tuple[dict[str, Any], ...]
+    stopped: str | None
+    plan: Plan
+    decision_s: tuple[float, ...]
+
+
+def _phase_range(p: Plan, name: str, after: int = 0) -> tuple[int, int]:
+    """Sample indices [start, end] of the first phase `name` starting at or after `after`."""
+    t = p.samples.t
+    for ph in p.phases:
+        a = int(np.searchsorted(t, ph.t_start - 1e-12))
+        if ph.name == name and a >= after:
+            return a, int(np.searchsorted(t, ph.t_end - 1e-12))
+    raise GaveUp(f"closed loop: the plan has no {name} phase")
+
+
+class Supervisor:
+    """Runs `plan` on `plant` in closed loop (see the module's steps)."""
+
+    def __init__(self, plan: Plan, plant: Plant, policy: Policy | None = None,
+                 observer: Observer | None = None,
+                 on_log: Callable[[dict[str, Any]], None] | None = None) -> None:
+        self.plan = plan
+        self.plant = plant
+        self.observer = observer or camera_observer
+        self.on_log = on_log
+        self.policy = policy or Policy()
+        self.scene = plan.scene
+        self.law = scene_fibre_law(self.scene)
+        self.mu = self.scene.contact.friction
+        self.tare = np.zeros((FINGER_COUNT, 2))
+        self.log: list[dict[str, Any]] = []
+        self.phases: list[dict[str, Any]] = []
+        self.decision_s: list[float] = []
+        self.force_limit = self.law.k * max_bending(self.scene.finger)  # (13a)
+
+    # -- the plant ---------------------------------------------------------------------------
+
+    def _note(self, kind: str, **values: Any) -> None:
+        self._record({"kind": kind, "t": round(self.plant.now(), 6), **values})
+
+    def _record(self, record: dict[str, Any]) -> None:
+        """Keep a log record and hand it on at once (a run log written as it goes)."""
+        self.log.append(record)
+        if self.on_log is not None:
+            self.on_log(record)
+
+    def _look(self, expected_theta: float) -> Observation:
+        start = time.perf_counter()
+        obs = self.observer(self.plant, self.law, self.tare, expected_theta)
+        self.decision_s.append(time.perf_counter() - start)
+        self._record({"kind": "measure", **obs.to_log()})
+        if obs.pose is None:
+            raise GaveUp(f"object lost from view at t = {obs.t:.3f} s: {obs.object_reason}")
+        return obs
+
+    def _go(self, target: Array, phase: str) -> None:
+        """A straight move of the commanded bases to `target` (3, 2)."""
+        t0 = self.plant.now()
+        t, base = straight_move(self.plant.position(), target, t0, self.plant.limits)
+        self.plant.move(t, base)
+        self._phase(phase, t0, ())
+
+    def _play(self, p: Plan, a: int, b: int, schedule: Array) -> None:
+        """Play samples a+1..b of plan `p`, from where the plant is (sample a), with the tare
+        and the corrections `schedule` (len(p) , 3, 2) applied."""
+        if b <= a:
+            return
+        shift = self.plant.now() - float(p.samples.t[a])
+        t = p.samples.t[a + 1:b + 1] + shift
+        self.plant.move(t, p.samples.base[a + 1:b + 1] - self.tare + schedule[a + 1:b + 1])
+
+    def _phase(self, name: str, t0: float, fingers: tuple[int, ...]) -> None:
+        self.phases.append({"name": name, "t_start": t0, "t_end": self.plant.now(),
+                            "fingers": list(fingers)})
+
+    # -- the steps ---------------------------------------------------------------------------
+
+    def _tare(self) -> None:
+        a, b = _phase_range(self.plan, "approach")
+        t0 = self.plant.now()
+        self.plant.move(self.plan.samples.t[a:b + 1] - self.plan.samples.t[a] + t0 + 1e-3,
+                        self.plan.samples.base[a:b + 1])
+        self._phase("approach", t0, ())
+        obs = self._look(float(self.plan.samples.object_pose[b, 2]))
+        for i, why in enumerate(obs.lost):
+            if why:
+                raise GaveUp(f"finger {i + 1} lost from view at the tare: {why}")
+        self.tare = obs.tips - obs.base  # the free fibre's tip offset (f = 0)
+        self._note("tare", offset_um=np.round(self.tare * 1e6, 4).tolist())
+
+    def _squeeze_to(self, p: Plan, j: int, fingers: tuple[int, ...], obs: Observation
+                    ) -> Observation:
+        """Move each finger along its contact normal until its normal force is the plan's
+        at sample j (`grasp_iterations` frames at most)."""
+        normal = {i: p.samples.force[j, i] / np.linalg.norm(p.samples.force[j, i])
+                  for i in fingers}
+        target = {i: float(np.linalg.norm(p.samples.force[j, i])) for i in fingers}
+        theta = float(p.samples.object_pose[j, 2])
+        for _ in range(self.policy.grasp_iterations):
+            step = np.zeros((FINGER_COUNT, 2))
+            for i in fingers:
+                self._check_tracked(obs, i)
+                err = target[i] - float(obs.forces[i] @ normal[i])
+                if abs(err) > self.policy.force_tolerance * target[i]:
+                    step[i] = normal[i] * err / self.law.k
+            if not step.any():
+                break
+            self._note("squeeze", move_um=np.round(step * 1e6, 4).tolist())
+            self._go(self.plant.position() + step, "squeeze")
+            obs = self._look(theta)
+        return obs
+
+    def _check_tracked(self, obs: Observation, i: int) -> None:
+        if obs.lost[i]:
+            raise GaveUp(f"finger {i + 1} lost from view at t = {obs.t:.3f} s: {obs.lost[i]}")
+
+    def _lift(self, probe: Plan, j: int, fingers: tuple[int, ...], obs: Observation
+              ) -> tuple[Observation, float]:
+        """Raise the bases until the object leaves the substrate; the adhesion (Pa) it took."""
+        pol = self.policy
+        normal = {i: probe.samples.force[j, i] / np.linalg.norm(probe.samples.force[j, i])
+                  for i in fingers}
+        rest_y = obs.pose.y if obs.pose is not None else math.nan
+        theta = float(probe.samples.object_pose[j, 2])
+        k, delta = self.law.k, pol.lift_step
+        risen = 0.0
+        pulled = 0.0
+        while True:
+            step = np.zeros((FINGER_COUNT, 2))
+            for i in fingers:
+                self._check_tracked(obs, i)
+                n_force = float(obs.forces[i] @ normal[i])
+                t_force = abs(float(obs.forces[i] @ LIFT))
+                need = (t_force + k * delta) / (pol.cone_share * self.mu)
+                if math.hypot(need, t_force + k * delta) > self.force_limit:
+                    raise GaveUp(f"finger {i + 1}: the squeeze the lift needs, {need * 1e6:.4g} "
+                                 f"µN, exceeds the fibre's strength, {self.force_limit * 1e6:.4g}"
+                                 f" µN (13a)")
+                step[i] = normal[i] * max(need - n_force, 0.0) / k + LIFT * delta
+            pulled = sum(abs(float(obs.forces[i] @ LIFT)) for i in fingers)
+            self._note("lift_step", move_um=np.round(step * 1e6, 4).tolist())
+            self._go(self.plant.position() + step, "lift")
+            risen += delta
+            obs = self._look(theta)
+            assert obs.pose is not None
+            if obs.pose.y - rest_y > pol.detach_rise:
+                break
+            if risen > pol.max_lift:
+                raise GaveUp(f"no detachment after {risen * 1e6:.3g} µm of lift (limit "
+                             f"{pol.max_lift * 1e6:.3g} µm)")
+        body = self.scene.body
+        area = float(body.edge_lengths[body.resting_edge()]) * body.thickness
+        adhesion = (pulled + 2 * k * delta) / area  # the pull before the last step, + that step
+        self._note("detached", rise_um=round((obs.pose.y - rest_y) * 1e6, 4),
+                   adhesion_kPa=round(adhesion / 1e3, 4))
+        return obs, adhesion
+
+    def _error(self, p: Plan, j: int, obs: Observation) -> tuple[Array, float]:
+        assert obs.pose is not None
+        want = p.samples.object_pose[j]
+        return (np.array([obs.pose.x, obs.pose.y]) - want[:2],
+                float(obs.pose.theta - want[2]))
+
+    def _holding(self, p: Plan, j: int) -> tuple[int, ...]:
+        return tuple(i for i in range(FINGER_COUNT)
+                     if np.isfinite(p.samples.contact_point[j, i]).all())
+
+    def _roll_rate(self, p: Plan, j: int, pair: tuple[int, ...]) -> Array | None:
+        """dB/dθ (3, 2) of the plan's rotation by `pair` that ends or starts at sample j."""
+        th = p.samples.object_pose[:, 2]
+        for lo, hi in ((j, j + 1), (j - 1, j)):
+            a, b = lo, hi
+            while a > 0 and b < len(th) - 1 and abs(th[b] - th[a]) < math.radians(1.0):
+                a, b = (a - 1, b) if hi == j else (a, b + 1)
+            if abs(th[b] - th[a]) >= math.radians(1.0) and \
+                    self._holding(p, a) == pair == self._holding(p, b):
+                rate = np.zeros((FINGER_COUNT, 2))
+                for i in pair:
+                    rate[i] = (p.samples.base[b, i] - p.samples.base[a, i]) / (th[b] - th[a])
+                return rate
+        return None
+
+    def _check_cone(self, obs: Observation, pair: tuple[int, ...], p: Plan, j: int,
+                    turn: float) -> None:
+        """(5)-(7): the contacts' offset along the faces after a further roll by `turn`,
+        |Δy_c| + 2 R_d |turn| ≤ μ L, with L the grip width."""
+        if len(pair) != 2:
+            return
+        a, b = pair
+        n = p.samples.force[j, a] / np.linalg.norm(p.samples.force[j, a])
+        d = obs.tips[b] - obs.tips[a]
+        width = abs(float(d @ n)) - 2 * self.scene.finger.radius
+        offset = abs(float(d @ np.array([-n[1], n[0]])))
+        need = offset + 2 * self.scene.finger.radius * abs(turn)
+        if need > self.mu * width:
+            raise GaveUp(f"a correction of {math.degrees(turn):.3g}° is beyond the friction "
+                         f"cone (6): contact offset {need * 1e6:.3g} µm exceeds μ L = "
+                         f"{self.mu * width * 1e6:.3g} µm")
+
+    def _correct(self, p: Plan, j: int, obs: Observation, schedule: Array) -> Observation:
+        """Measure the pose error at sample j of `p` and correct it with the holding fingers;
+        the corrections persist in `schedule` while each finger holds, fading out over its
+        next free stretch."""
+        pol = self.policy
+        held = self._holding(p, j)
+        for i in held:
+            self._check_tracked(obs, i)
+            planned = float(np.linalg.norm(p.samples.force[j, i]))
+            if float(np.linalg.norm(obs.forces[i])) < pol.let_go_share * planned:
+                raise GaveUp(f"finger {i + 1} let go of the object unexpectedly at t = "
+                             f"{obs.t:.3f} s: {np.linalg.norm(obs.forces[i]) * 1e6:.3g} µN "
+                             f"against {planned * 1e6:.3g} µN planned")
+        shift, turn = self._error(p, j, obs)
+        if float(np.linalg.norm(shift)) > pol.max_shift or abs(turn) > pol.max_turn:
+            raise GaveUp(f"the object is {np.linalg.norm(shift) * 1e6:.3g} µm and "
+                         f"{math.degrees(turn):.3g}° from its planned pose at t = {obs.t:.3f} s"
+                         f" (limits {pol.max_shift * 1e6:.3g} µm, "
+                         f"{math.degrees(pol.max_turn):.3g}°): it detached unexpectedly")
+        if len(held) < 2:
+            return obs
+        move = np.zeros((FINGER_COUNT, 2))
+        if abs(turn) > pol.angle_tolerance:
+            rate = self._roll_rate(p, j, held)
+            if rate is not None:
+                self._check_cone(obs, held, p, j, turn)
+                move -= rate * turn
+        if float(np.linalg.norm(shift)) > pol.position_tolerance:
+            for i in held:
+                move[i] -= shift
+        if not move.any():
+            return obs
+        self._note("correct", error_um=np.round(shift * 1e6, 4).tolist(),
+                   error_deg=round(math.degrees(turn), 5),
+                   move_um=np.round(move * 1e6, 4).tolist())
+        self._go(self.plant.position() + move, "correct")
+        _fade(p, j, held, move, schedule)
+        return self._look(float(p.samples.object_pose[j, 2]))
+
+    def _follow(self, p: Plan, start: int, schedule: Array) -> None:
+        """Play `p` from sample `start` to its end with the corrections `schedule`, adding
+        to them after each checkpoint phase."""
+        t = p.samples.t
+        at = start
+        for ph in p.phases:
+            end = int(np.searchsorted(t, ph.t_end - 1e-12))
+            if end <= at:
+                continue
+            t0 = self.plant.now()
+            self._play(p, at, end, schedule)
+            self._phase(ph.name, t0, ph.fingers)
+            at = end
+            theta = float(p.samples.object_pose[end, 2])
+            if ph.name in CHECKPOINTS:
+                self._correct(p, end, self._look(theta), schedule)
+            elif ph.name in ("release", "retract"):
+                self._check_left(p, end, self._look(theta), ph.name)
+
+    def _check_left(self, p: Plan, j: int, obs: Observation, phase: str) -> None:
+        """After the release the object must stay where it was put: a rise or a drift is
+        a fibre carrying it away."""
+        shift, _ = self._error(p, j, obs)
+        drift = float(np.linalg.norm(shift))
+        if float(shift[1]) > self.policy.detach_rise or drift > self.policy.max_drift:
+            raise GaveUp(f"the object moved {drift * 1e6:.3g} µm ({shift[1] * 1e6:.3g} µm up) "
+                         f"during the {phase} (t = {obs.t:.3f} s): a fibre carried it")
+
+    def run(self) -> SupervisedRun:
+        """Supervise the whole run; a give-up ends it with the axes at rest."""
+        stopped = None
+        followed = self.plan
+        try:
+            self._tare()
+            probe = plan_for_adhesion(self.scene, 0.0)
+            g0, g1 = _phase_range(probe, "grasp")
+            numbers = probe.phases[[ph.name for ph in probe.phases].index("grasp")].fingers
+            fingers = tuple(f - 1 for f in numbers)  # phases number the fingers from 1
+            self._go(probe.samples.base[g0] - self.tare, "approach")
+            zero = np.zeros_like(probe.samples.base)
+            t0 = self.plant.now()
+            self._play(probe, g0, g1, zero)
+            self._phase("grasp", t0, numbers)
+            obs = self._squeeze_to(probe, g1, fingers,
+                                   self._look(float(probe.samples.object_pose[g1, 2])))
+            obs, adhesion = self._lift(probe, g1, fingers, obs)
+            try:
+                followed = plan_for_adhesion(self.scene, adhesion)
+            except PlanningError as e:
+                raise GaveUp(f"holding the object: {e}") from None
+            self._note("replan", adhesion_kPa=round(adhesion / 1e3, 4),
+                       grasp_force_uN=round((followed.gait.grasp_force or 0.0) * 1e6, 3),
+                       rotation_force_uN=round(followed.scene.task.rotation_force * 1e6, 3))
+            _, lift_end = _phase_range(followed, "lift")
+            self._go(followed.samples.base[lift_end] - self.tare, "lift")
+            schedule = np.zeros_like(followed.samples.base)
+            self._correct(followed, lift_end,
+                          self._look(float(followed.samples.object_pose[lift_end, 2])),
+                          schedule)
+            self._follow(followed, lift_end, schedule)
+        except GaveUp as e:
+            stopped = str(e)
+            self._note("stop", reason=stopped)
+        t, base = self.plant.commanded()
+        return SupervisedRun(t, base, tuple(self.phases),
+                             tuple(self.log), stopped, followed, tuple(self.decision_s))
+
+
+def _fade(p: Plan, j: int, held: tuple[int, ...], move: Array, schedule: Array) -> None:
+    """Add `move` to each holding finger's schedule from sample j while it holds, fading
+    to zero over its next free stretch by a minimum-jerk law in time (it lands on the
+    corrected object, and its speed and acceleration change by D/T and 5.77 D/T²)."""
+    free = ~np.isfinite(p.samples.contact_point[:, :, 0])
+    t = p.samples.t
+    n = len(schedule)
+    for i in held:
+        lets_go = next((k for k in range(j + 1, n) if free[k, i]), n)
+        lands = next((k for k in range(lets_go, n) if not free[k, i]), n)
+        schedule[j + 1:lets_go, i] += move[i]
+        if lands > lets_go:
+            t0, t1 = t[lets_go - 1], t[lands - 1]
+            w = 1.0 - minimum_jerk((t[lets_go:lands] - t0) / (t1 - t0))
+            schedule[lets_go:lands, i] += w[:, None] * move[i]

@@ -1,0 +1,203 @@
+"""The closed-loop supervisor on the simulated station (issue 13).
+
+Truth comes from the simulator's own trace of what the supervisor commanded (never from the
+supervisor's measurements); the expected values are the perturbation's inputs and closed
+forms of the paper's equations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from microdex import load_scene
+from microdex.cli import app
+from microdex.closedloop import GaveUp, SimPlant, Supervisor
+from microdex.closedloop.observe import Observation, unwrap
+from microdex.closedloop.plant import MODEL_SIGMA
+from microdex.closedloop.replan import plan_for_adhesion
+from microdex.closedloop.supervisor import Policy, camera_observer, model_observer
+from microdex.closedloop.verdict import supervised_trace, supervised_trial
+from microdex.mechanics.beam import stiffness
+from microdex.model import Pose
+from microdex.planning import plan
+from microdex.sim import Perturbation, simulate
+from microdex.sim.adapter import task_target
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+SCENE = load_scene(EXAMPLES / "paper_220um.toml")
+K = stiffness(SCENE.finger)  # 9.05 N/m
+AREA = 220e-6 * 100e-6  # the resting face, S = L h (14)
+
+
+@pytest.fixture(scope="module")
+def nominal():  # type: ignore[no-untyped-def]
+    return plan(SCENE)
+
+
+def _offsets(magnitude: float, seed: int) -> tuple[tuple[float, float], ...]:
+    phi = np.random.default_rng(seed).uniform(0, 2 * math.pi, 3)
+    return tuple((magnitude * math.cos(a), magnitude * math.sin(a)) for a in phi)
+
+
+def _errors(trace) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    target = task_target(SCENE)
+    x, y, th = trace.obj_pose[-1]
+    return math.hypot(x - target.x, y - target.y), abs(math.degrees(th - target.theta))
+
+
+def _at_rest_after(run) -> bool:  # type: ignore[no-untyped-def]
+    """The commanded bases hold still at the end (the stop leaves every axis at rest)."""
+    return bool(np.array_equal(run.base[-1], run.base[-2]))
+
+
+def test_twin_with_calibration_error_and_tilt_ends_on_target(nominal) -> None:  # type: ignore[no-untyped-def]
+    """4 µm of calibration error and 1° of fibre tilt (H_d sin 1° = 4.36 µm) on every finger,
+    each in its own direction: the camera loop ends within 1 µm and 0.2° of the target
+    (Tamadazte et al.: 0.3 µm, 0.2°); the open-loop plan on the same case misses."""
+    tilt = SCENE.finger.length * math.sin(math.radians(1.0))
+    pert = Perturbation(base_offset=_offsets(4e-6, 1), tilt=_offsets(tilt, 2),
+                        stage_noise=SCENE.stages.sigma)
+    open_loop = simulate(nominal, perturb=pert, seed=3)
+    trace, run = supervised_trial(nominal, pert, seed=3, observer=camera_observer)
+    assert run.stopped is None
+    assert trace.outcome.success, trace.describe()
+    dxy, dth = _errors(trace)
+    assert dxy < 1e-6 and dth < 0.2
+    assert not open_loop.outcome.success or _errors(open_loop)[0] > 1e-6
+
+
+def test_tare_measures_the_calibration_error_and_the_tilt(nominal) -> None:  # type: ignore[no-untyped-def]
+    offset, tilt = _offsets(3e-6, 4), _offsets(2e-6, 5)
+    plant = SimPlant(SCENE, Perturbation(base_offset=offset, tilt=tilt), seed=0)
+    run = Supervisor(nominal, plant, observer=model_observer).run()
+    tare = np.array(next(r for r in run.log if r["kind"] == "tare")["offset_um"]) * 1e-6
+    assert np.abs(tare - (np.array(offset) + np.array(tilt))).max() < 4 * MODEL_SIGMA[2]
+
+
+@pytest.mark.parametrize("adhesion", [2e3, 8e3])
+def test_lift_squeezes_only_as_far_as_detachment_needs(nominal, adhesion: float) -> None:  # type: ignore[no-untyped-def]
+    """The squeeze when the object leaves: eq. (2) per finger at the measured pull,
+    (A_so/2 ± k δ) / (0.95 μ), with A_so = f_ad S; far below the nominal 450 µN at 2 kPa."""
+    mu = SCENE.contact.friction
+    pert = Perturbation(substrate_adhesion=adhesion, finger_pull_off=0.0)
+    plant = SimPlant(SCENE, pert, seed=0)
+    run = Supervisor(nominal, plant, observer=model_observer).run()
+    assert run.stopped is None
+    truth = supervised_trace(plant, run)
+    lifted = np.nonzero(truth.substrate != "stuck")[0][0]  # the instant the object leaves
+    squeeze = np.abs(truth.force[lifted - 1, 1:, 0])  # fingers 2, 3 press along x
+    step = Policy().lift_step
+    pull = adhesion * AREA / 2
+    low = (pull - K * step) / (0.95 * mu)
+    high = (pull + 2 * K * step) / (0.95 * mu)
+    assert np.all(squeeze > 0.97 * low) and np.all(squeeze < 1.03 * high), (squeeze, low, high)
+    if adhesion < 3e3:
+        assert squeeze.max() < 450e-6 / 2.5
+
+
+def test_grasp_squeezes_each_finger_to_the_target(nominal) -> None:  # type: ignore[no-untyped-def]
+    """With 3 µm of calibration error one fibre touches first; both end within 5 % (plus the
+    force noise) of the probe's grasp force."""
+    plant = SimPlant(SCENE, Perturbation(base_offset=_offsets(3e-6, 7)), seed=0)
+    run = Supervisor(nominal, plant, observer=model_observer).run()
+    truth = supervised_trace(plant, run)
+    grasp_end = next(p for p in run.phases if p["name"] == "lift")["t_start"]
+    j = int(np.searchsorted(truth.t, grasp_end)) - 1
+    target = plan_for_adhesion(SCENE, 0.0).gait.grasp_force
+    normal = np.abs(truth.force[j, 1:, 0])
+    assert np.all(np.abs(normal - target) < 0.05 * target + 3 * K * MODEL_SIGMA[2])
+
+
+def test_gives_up_beyond_the_fibres_strength() -> None:
+    """Weak fibres (R_e 1.5 GPa: (13a) allows 202 µN) and 10 kPa: the lift would need about
+    490 µN, so the supervisor stops, axes at rest, with the rule named."""
+    weak = dataclasses.replace(SCENE, finger=dataclasses.replace(SCENE.finger,
+                                                                 yield_strength=1.5e9))
+    p = plan_for_adhesion(weak, 0.0)
+    plant = SimPlant(weak, Perturbation(substrate_adhesion=10e3), seed=0)
+    run = Supervisor(p, plant, observer=model_observer).run()
+    assert run.stopped is not None and "(13a)" in run.stopped and "\n" not in run.stopped
+    assert run.log[-1]["kind"] == "stop" and _at_rest_after(run)
+
+
+def test_gives_up_when_a_fibre_carries_the_object_away(nominal) -> None:
+    """A finger pull-off of 150 µN against the substrate's μ_s A_so = 0.25 · 220 µN = 55 µN:
+    the fibres drag the released object away (74 µm), seen in the image: stopped, one line."""
+    plant = SimPlant(SCENE, Perturbation(finger_pull_off=150e-6), seed=0)
+    run = Supervisor(nominal, plant, observer=model_observer).run()
+    assert run.stopped is not None and "a fibre carried it" in run.stopped
+    assert "\n" not in run.stopped
+    assert run.log[-1]["kind"] == "stop" and _at_rest_after(run)
+
+
+def test_gives_up_when_the_object_is_lost_from_view(nominal) -> None:
+    """A camera drowned in noise (255 grey levels RMS) shows nothing: the first frame stops
+    the run before anything touches the object."""
+    blind = dataclasses.replace(SCENE, camera=dataclasses.replace(SCENE.camera, noise=255.0))
+    plant = SimPlant(blind, seed=0)
+    run = Supervisor(dataclasses.replace(nominal, scene=blind), plant).run()
+    assert run.stopped is not None and "lost from view" in run.stopped
+    assert run.log[-1]["kind"] == "stop" and _at_rest_after(run)
+    assert all(p["name"] == "approach" for p in run.phases)
+
+
+def _observation(tips: np.ndarray) -> Observation:
+    nan = np.full((3, 2), math.nan)
+    return Observation(0.0, Pose(0.0, 170e-6, 0.0), "", nan, tips, nan, np.zeros(3),
+                       ("",) * 3)
+
+
+@pytest.mark.parametrize("turn_deg", [0.5, 2.0])
+def test_correction_beyond_the_friction_cone_is_refused(nominal, turn_deg: float) -> None:  # type: ignore[no-untyped-def]
+    """(6): the contacts' offset along the faces plus 2 R_d |Δθ| must stay within μ L. Tips
+    on the two vertical faces 220 µm apart (L = 220 µm − 0 after the 2 R_d of the tips),
+    offset along y by just under and just over what is left for the turn."""
+    sup = Supervisor(nominal, SimPlant(SCENE))
+    j = next(i for i in range(len(nominal.samples.t))
+             if np.isfinite(nominal.samples.contact_point[i, 1:]).all()
+             and not np.isfinite(nominal.samples.contact_point[i, 0]).any())
+    r = SCENE.finger.radius
+    width = 220e-6
+    room = SCENE.contact.friction * width - 2 * r * math.radians(turn_deg)
+    for offset, ok in ((0.98 * room, True), (1.02 * room, False)):
+        tips = np.array([[0.0, 0.0], [-110e-6 - r, 170e-6], [110e-6 + r, 170e-6 + offset]])
+        obs = _observation(tips)
+        if ok:
+            sup._check_cone(obs, (1, 2), nominal, j, math.radians(turn_deg))
+        else:
+            with pytest.raises(GaveUp, match=r"beyond the friction cone \(6\)"):
+                sup._check_cone(obs, (1, 2), nominal, j, math.radians(turn_deg))
+
+
+def test_unwrap_takes_the_angle_nearest_the_plan() -> None:
+    assert unwrap(math.radians(1.0), math.radians(179.0), math.pi / 2) == pytest.approx(
+        math.radians(181.0))
+    assert unwrap(math.radians(-44.0), 0.0, math.pi / 2) == pytest.approx(math.radians(-44.0))
+
+
+def test_cli_closed_loop_gives_up_in_one_line_with_the_log_complete(tmp_path: Path) -> None:
+    blind = tmp_path / "blind.toml"
+    blind.write_text((EXAMPLES / "paper_220um.toml").read_text()
+                     + "\n[camera]\nnoise = 255\n", encoding="utf-8")
+    plan_file = tmp_path / "p.json"
+    runner = CliRunner()
+    assert runner.invoke(app, ["plan", str(blind), "-o", str(plan_file)]).exit_code == 0
+    log = tmp_path / "run.jsonl"
+    r = runner.invoke(app, ["run", str(plan_file), "--closed-loop", "--log", str(log)])
+    assert r.exit_code == 1
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("error:")]
+    assert len(errors) == 1 and "lost from view" in errors[0]
+    records = [json.loads(ln) for ln in log.read_text().splitlines()]
+    assert records[0]["type"] == "header" and records[-1]["type"] == "final"
+    assert records[-1]["status"] == "fault"
+    assert any(r.get("kind") == "stop" for r in records)
+    refused = runner.invoke(app, ["run", str(plan_file), "--closed-loop",
+                                  "--station", "mcs2://127.0.0.1:1"])
+    assert refused.exit_code == 2 and "simulated station" in refused.stderr
