@@ -138,7 +138,7 @@ def _value(fld: str, p: Parameter, raw: object, dimension: str | None = None) ->
     dim = dimension or p.dimension
     if dim == "switch":
         if isinstance(raw, bool) or raw in (0, 1):
-            return float(raw)  # type: ignore[arg-type]
+            return float(raw)
         if isinstance(raw, str) and raw.strip().lower() in ("true", "false", "0", "1"):
             return float(raw.strip().lower() in ("true", "1"))
         raise InputError(fld, raw, "must be true or false")
