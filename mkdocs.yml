@@ -45,6 +45,7 @@ nav:
       - Campaigns: campaign.md
       - Calibration: calibration.md
       - Station: station.md
+      - Closed loop: closed_loop.md
       - Report: report.md
       - Web interface: web.md
       - Limits: limits.md
@@ -61,6 +62,7 @@ nav:
       - microdex.campaign: api/campaign.md
       - microdex.calibration: api/calibration.md
       - microdex.vision: api/vision.md
+      - microdex.closedloop: api/closedloop.md
       - microdex.station: api/station.md
       - microdex.viz: api/viz.md
       - microdex.web: api/web.md

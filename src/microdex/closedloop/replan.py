@@ -1,15 +1,21 @@
 """Plans for what the camera measured: the least squeeze that the paper's checks accept at
 the substrate adhesion seen at detachment.
 
-The grasp force follows from (2)-(3) at the measured adhesion (the task's "auto"), or from
-the checks' own floor when the adhesion is small; the rotation force F_r is the largest
-(≤ the task's) that passes the regrasp checks (the force peak below F_grasping, IV.D, and
-the pull-off disturbance (5)). The checks still decide: a plan that fails them is not used.
+The release is the press wherever it plans (the fibres' pull-off is not measured, and the
+press holds against one `PRESS_MARGIN` times the scene's, docs/planner.md), else the
+scene's own strategy. The grasp force follows from (2)-(3) at the measured adhesion (the
+task's "auto"), or is raised step by step from a floor when a check needs more; the
+rotation force F_r starts at the task's, at most `PEAK_SHARE` of the grasp force (the
+regrasp's force peak must stay below F_grasping, IV.D: about 1.33 F_r on paper_220), and
+is lowered step by step for the pull-off disturbance (5). The checks still decide: a plan
+that fails them is not used.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -20,42 +26,65 @@ from microdex.planning import Plan, plan
 GRASP_FLOOR = 40e-6  # N: the least grasp force tried
 GRASP_STEP = 1.15  # ratio between grasp forces tried above the floor
 GRASP_CEILING = 2e-3  # N: beyond any fibre's strength (13a) in the paper's range
+PEAK_SHARE = 0.74  # F_r at most this share of the grasp force (1 / 1.35)
 ROTATION_STEP = 0.85  # ratio between rotation forces tried
-ROTATION_FLOOR = 15e-6  # N
+ROTATION_TRIES = 4
+ADHESION_STEP = 250.0  # Pa: the measured adhesion is rounded up to it (plans are cached)
 
 
-def _attempt(scene: Scene, grasp: float | None, rotation: float) -> Plan | None:
-    task = replace(scene.task, grasp_force=grasp, rotation_force=rotation)
+def pickup_fingers(p: Plan) -> tuple[int, ...]:
+    """The fingers (numbered from 1) of the plan's grasp phase."""
+    return next(ph.fingers for ph in p.phases if ph.name == "grasp")
+
+
+def _attempt(scene: Scene, grasp: float | None, rotation: float, release: str,
+             pickup: tuple[int, ...] | None) -> Plan | None:
+    task = replace(scene.task, grasp_force=grasp, rotation_force=rotation,
+                   release_strategy=release)
     try:
-        return plan(replace(scene, task=task))
+        p = plan(replace(scene, task=task))
     except PlanningError:
         return None
+    return p if pickup is None or pickup_fingers(p) == pickup else None
 
 
-def _rotation_forces(scene: Scene) -> list[float]:
-    out, f = [], scene.task.rotation_force
-    while f >= ROTATION_FLOOR:
-        out.append(f)
-        f *= ROTATION_STEP
-    return out
-
-
-def plan_for_adhesion(scene: Scene, adhesion: float, least_grasp: float = 0.0,
-                      most_grasp: float = np.inf) -> Plan:
-    """The plan of `scene` with substrate adhesion `adhesion` (Pa) and the least grasp force
-    in [least_grasp, most_grasp] (N) that passes every check; PlanningError if none does."""
-    sc = replace(scene, substrate=replace(scene.substrate, adhesion=float(adhesion)))
+def _search(scene: Scene, release: str, least: float, most: float,
+            pickup: tuple[int, ...] | None) -> Plan | None:
     grasps: list[float | None] = [None]
-    g = max(GRASP_FLOOR, least_grasp)
-    while g <= min(most_grasp, GRASP_CEILING):
+    g = max(GRASP_FLOOR, least)
+    while g <= min(most, GRASP_CEILING):
         grasps.append(g)
         g *= GRASP_STEP
     for grasp in grasps:
-        for rotation in _rotation_forces(sc):
-            p = _attempt(sc, grasp, rotation)
+        top = scene.task.rotation_force if grasp is None else \
+            min(scene.task.rotation_force, PEAK_SHARE * grasp)
+        for k in range(ROTATION_TRIES):
+            p = _attempt(scene, grasp, top * ROTATION_STEP**k, release, pickup)
             force = None if p is None else p.gait.grasp_force
-            if p is not None and force is not None and least_grasp <= force <= most_grasp:
+            if p is not None and force is not None and least <= force <= most:
                 return p
+    return None
+
+
+@lru_cache(maxsize=256)
+def _cached(scene: Scene, adhesion: float, least: float, most: float,
+            pickup: tuple[int, ...] | None) -> Plan:
+    sc = replace(scene, substrate=replace(scene.substrate, adhesion=adhesion))
+    for release in ("press", scene.task.release_strategy):
+        p = _search(sc, release, least, most, pickup)
+        if p is not None:
+            return p
     raise PlanningError("closed-loop re-plan", "", f"no plan passes the checks at a substrate "
                         f"adhesion of {adhesion / 1e3:.3g} kPa with a grasp force in "
-                        f"[{least_grasp * 1e6:.4g}, {most_grasp * 1e6:.4g}] µN")
+                        f"[{least * 1e6:.4g}, {most * 1e6:.4g}] µN")
+
+
+def plan_for_adhesion(scene: Scene, adhesion: float, least_grasp: float = 0.0,
+                      most_grasp: float = np.inf, pickup: tuple[int, ...] | None = None
+                      ) -> Plan:
+    """The plan of `scene` at substrate adhesion `adhesion` (Pa, rounded up to
+    `ADHESION_STEP`) with the least grasp force in [least_grasp, most_grasp] (N) that passes
+    every check, picking up with the fingers `pickup` (from 1) if given; PlanningError if
+    none does."""
+    rounded = math.ceil(max(adhesion, 0.0) / ADHESION_STEP) * ADHESION_STEP
+    return _cached(scene, rounded, least_grasp, most_grasp, pickup)

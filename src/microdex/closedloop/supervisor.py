@@ -34,12 +34,11 @@ from numpy.typing import NDArray
 from microdex.closedloop.moves import straight_move
 from microdex.closedloop.observe import Observation, observe
 from microdex.closedloop.plant import Plant, SimPlant
-from microdex.closedloop.replan import plan_for_adhesion
+from microdex.closedloop.replan import pickup_fingers, plan_for_adhesion
 from microdex.errors import MicrodexError, PlanningError
 from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
-from microdex.model import FINGER_COUNT
+from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.planning import Plan
-from microdex.planning.segments import minimum_jerk
 from microdex.vision.track import max_bending
 
 Array = NDArray[np.float64]
@@ -98,6 +97,12 @@ class SupervisedRun:
     stopped: str | None
     plan: Plan
     decision_s: tuple[float, ...]
+
+
+def lowest_point(scene: Scene, pose: Pose) -> float:
+    """Height (y) of the object's lowest vertex at `pose` (m): a tilted object resting on a
+    corner is still on the substrate."""
+    return float(pose.to_world(scene.body.points)[:, 1].min())
 
 
 def _phase_range(p: Plan, name: str, after: int = 0) -> tuple[int, int]:
@@ -172,13 +177,13 @@ class Supervisor:
 
     # -- the steps ---------------------------------------------------------------------------
 
-    def _tare(self) -> None:
-        a, b = _phase_range(self.plan, "approach")
+    def _tare(self, probe: Plan) -> None:
+        a, b = _phase_range(probe, "approach")
         t0 = self.plant.now()
-        self.plant.move(self.plan.samples.t[a:b + 1] - self.plan.samples.t[a] + t0 + 1e-3,
-                        self.plan.samples.base[a:b + 1])
+        self.plant.move(probe.samples.t[a:b + 1] - probe.samples.t[a] + t0 + 1e-3,
+                        probe.samples.base[a:b + 1])
         self._phase("approach", t0, ())
-        obs = self._look(float(self.plan.samples.object_pose[b, 2]))
+        obs = self._look(float(probe.samples.object_pose[b, 2]))
         for i, why in enumerate(obs.lost):
             if why:
                 raise GaveUp(f"finger {i + 1} lost from view at the tare: {why}")
@@ -295,9 +300,10 @@ class Supervisor:
                          f"{self.mu * width * 1e6:.3g} µm")
 
     def _correct(self, p: Plan, j: int, obs: Observation, schedule: Array) -> Observation:
-        """Measure the pose error at sample j of `p` and correct it with the holding fingers;
-        the corrections persist in `schedule` while each finger holds, fading out over its
-        next free stretch."""
+        """Measure the pose error at sample j of `p` and correct it with the holding fingers.
+        Each correction stays in `schedule` for the rest of the run: a finger that lets go
+        later lands off by it (below a micrometre), where fading it out over the free
+        stretch would add speed to moves the plan already runs at the stages' limit."""
         pol = self.policy
         held = self._holding(p, j)
         for i in held:
@@ -330,7 +336,7 @@ class Supervisor:
                    error_deg=round(math.degrees(turn), 5),
                    move_um=np.round(move * 1e6, 4).tolist())
         self._go(self.plant.position() + move, "correct")
-        _fade(p, j, held, move, schedule)
+        schedule[j + 1:, list(held)] += move[list(held)]
         return self._look(float(p.samples.object_pose[j, 2]))
 
     def _follow(self, p: Plan, start: int, schedule: Array) -> None:
@@ -357,20 +363,27 @@ class Supervisor:
         a fibre carrying it away."""
         shift, _ = self._error(p, j, obs)
         drift = float(np.linalg.norm(shift))
-        if float(shift[1]) > self.policy.detach_rise or drift > self.policy.max_drift:
-            raise GaveUp(f"the object moved {drift * 1e6:.3g} µm ({shift[1] * 1e6:.3g} µm up) "
-                         f"during the {phase} (t = {obs.t:.3f} s): a fibre carried it")
+        assert obs.pose is not None
+        rise = lowest_point(self.scene, obs.pose) - self.scene.substrate.level
+        if rise > self.policy.detach_rise or drift > self.policy.max_drift:
+            raise GaveUp(f"the object moved {drift * 1e6:.3g} µm, its lowest point "
+                         f"{rise * 1e6:.3g} µm above the substrate, during the {phase} "
+                         f"(t = {obs.t:.3f} s): a fibre carried it")
 
     def run(self) -> SupervisedRun:
         """Supervise the whole run; a give-up ends it with the axes at rest."""
         stopped = None
         followed = self.plan
         try:
-            self._tare()
-            probe = plan_for_adhesion(self.scene, 0.0)
-            g0, g1 = _phase_range(probe, "grasp")
-            numbers = probe.phases[[ph.name for ph in probe.phases].index("grasp")].fingers
+            try:  # the pair that picks up at the scene's (worst-case) adhesion, then at none
+                numbers = pickup_fingers(plan_for_adhesion(self.scene,
+                                                           self.scene.substrate.adhesion))
+                probe = plan_for_adhesion(self.scene, 0.0, pickup=numbers)
+            except PlanningError as e:
+                raise GaveUp(f"before the grasp: {e}") from None
             fingers = tuple(f - 1 for f in numbers)  # phases number the fingers from 1
+            self._tare(probe)
+            g0, g1 = _phase_range(probe, "grasp")
             self._go(probe.samples.base[g0] - self.tare, "approach")
             zero = np.zeros_like(probe.samples.base)
             t0 = self.plant.now()
@@ -380,7 +393,7 @@ class Supervisor:
                                    self._look(float(probe.samples.object_pose[g1, 2])))
             obs, adhesion = self._lift(probe, g1, fingers, obs)
             try:
-                followed = plan_for_adhesion(self.scene, adhesion)
+                followed = plan_for_adhesion(self.scene, adhesion, pickup=numbers)
             except PlanningError as e:
                 raise GaveUp(f"holding the object: {e}") from None
             self._note("replan", adhesion_kPa=round(adhesion / 1e3, 4),
@@ -399,20 +412,3 @@ class Supervisor:
         t, base = self.plant.commanded()
         return SupervisedRun(t, base, tuple(self.phases),
                              tuple(self.log), stopped, followed, tuple(self.decision_s))
-
-
-def _fade(p: Plan, j: int, held: tuple[int, ...], move: Array, schedule: Array) -> None:
-    """Add `move` to each holding finger's schedule from sample j while it holds, fading
-    to zero over its next free stretch by a minimum-jerk law in time (it lands on the
-    corrected object, and its speed and acceleration change by D/T and 5.77 D/T²)."""
-    free = ~np.isfinite(p.samples.contact_point[:, :, 0])
-    t = p.samples.t
-    n = len(schedule)
-    for i in held:
-        lets_go = next((k for k in range(j + 1, n) if free[k, i]), n)
-        lands = next((k for k in range(lets_go, n) if not free[k, i]), n)
-        schedule[j + 1:lets_go, i] += move[i]
-        if lands > lets_go:
-            t0, t1 = t[lets_go - 1], t[lands - 1]
-            w = 1.0 - minimum_jerk((t[lets_go:lands] - t0) / (t1 - t0))
-            schedule[lets_go:lands, i] += w[:, None] * move[i]
