@@ -84,22 +84,25 @@ def test_tare_measures_the_calibration_error_and_the_tilt(nominal) -> None:  # t
 @pytest.mark.parametrize("adhesion", [2e3, 8e3])
 def test_lift_squeezes_only_as_far_as_detachment_needs(nominal, adhesion: float) -> None:  # type: ignore[no-untyped-def]
     """The squeeze when the object leaves: eq. (2) per finger at the measured pull,
-    (A_so/2 ± k δ) / (0.95 μ), with A_so = f_ad S; far below the nominal 450 µN at 2 kPa."""
+    (A_so/2 ± k δ) / (0.95 μ) with A_so = f_ad S, or the grasp the checks need at zero
+    adhesion if that is more; half the nominal 450 µN at 2 kPa."""
     mu = SCENE.contact.friction
     pert = Perturbation(substrate_adhesion=adhesion, finger_pull_off=0.0)
     plant = SimPlant(SCENE, pert, seed=0)
     run = Supervisor(nominal, plant, observer=model_observer).run()
     assert run.stopped is None
     truth = supervised_trace(plant, run)
+    pair = [f - 1 for f in next(p for p in run.phases if p["name"] == "grasp")["fingers"]]
     lifted = np.nonzero(truth.substrate != "stuck")[0][0]  # the instant the object leaves
-    squeeze = np.abs(truth.force[lifted - 1, 1:, 0])  # fingers 2, 3 press along x
+    squeeze = np.abs(truth.force[lifted - 1, pair, 0])  # the pair presses on vertical faces
+    floor = plan_for_adhesion(SCENE, 0.0, pickup=tuple(f + 1 for f in pair)).gait.grasp_force
     step = Policy().lift_step
     pull = adhesion * AREA / 2
-    low = (pull - K * step) / (0.95 * mu)
-    high = (pull + 2 * K * step) / (0.95 * mu)
+    low = max((pull - K * step) / (0.95 * mu), 0.95 * floor)
+    high = max((pull + 2 * K * step) / (0.95 * mu), 1.05 * floor)
     assert np.all(squeeze > 0.97 * low) and np.all(squeeze < 1.03 * high), (squeeze, low, high)
     if adhesion < 3e3:
-        assert squeeze.max() < 450e-6 / 2.5
+        assert squeeze.max() < 450e-6 / 2
 
 
 def test_grasp_squeezes_each_finger_to_the_target(nominal) -> None:  # type: ignore[no-untyped-def]
@@ -108,10 +111,11 @@ def test_grasp_squeezes_each_finger_to_the_target(nominal) -> None:  # type: ign
     plant = SimPlant(SCENE, Perturbation(base_offset=_offsets(3e-6, 7)), seed=0)
     run = Supervisor(nominal, plant, observer=model_observer).run()
     truth = supervised_trace(plant, run)
+    pair = tuple(next(p for p in run.phases if p["name"] == "grasp")["fingers"])
     grasp_end = next(p for p in run.phases if p["name"] == "lift")["t_start"]
     j = int(np.searchsorted(truth.t, grasp_end)) - 1
-    target = plan_for_adhesion(SCENE, 0.0).gait.grasp_force
-    normal = np.abs(truth.force[j, 1:, 0])
+    target = plan_for_adhesion(SCENE, 0.0, pickup=pair).gait.grasp_force
+    normal = np.abs(truth.force[j, [f - 1 for f in pair], 0])
     assert np.all(np.abs(normal - target) < 0.05 * target + 3 * K * MODEL_SIGMA[2])
 
 
