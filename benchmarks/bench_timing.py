@@ -4,26 +4,31 @@ For paper_220 at 180° (and 720°, and su8_400): the planned execution time and 
 bound, grasp to place and its bound, the bound if the plan stopped only at contact events
 (corners rounded: a different path, so not a bound on this plan, but on any plan with its
 contact changes and axis travels), the rest-to-rest minimum-jerk law the pieces had before
-(each piece max(15/8 L/v, sqrt(10/sqrt(3) L/a)) over its largest axis travel L), and the
-time the time law takes. With `toppra` installed, the curved stretches (the rotations) are
-also timed by TOPP-RA on the same samples, for comparison.
+(each piece max(15/8 L/v, sqrt(10/sqrt(3) L/a)) over its largest axis travel L), the
+previous law of the curved stretches (half the acceleration kept for turning, `half_share`)
+measured in the same run, and the time the time law takes (median). Then the spread of the
+ratio over the example scenes at every rotation they plan. With `toppra` installed, the
+curved stretches (the rotations) are also timed by TOPP-RA on the same samples.
 """
 
 import dataclasses
 import itertools
 import math
-import statistics
 import time
 from pathlib import Path
 
 import numpy as np
+from medians import median_time
 
+from microdex.errors import InputError, PlanningError
 from microdex.io import load_scene
 from microdex.model import Scene, Task
 from microdex.planning import plan
 from microdex.planning.planner import build_sequence
 from microdex.planning.segments import Segment
 from microdex.planning.timing import (
+    TRACKING_SHARE,
+    _slowdown,
     contact_events,
     plan_times,
     rest_points,
@@ -72,19 +77,64 @@ def report(name: str, scene: Scene, task: Task) -> None:
     events = sample_bounds(segs, contact_events(segs))
     g2p_bound = span_bound(q, t, stops, span, scene)
     g2p_events = span_bound(q, t, events, span, scene)
-    runs = []
-    for _ in range(30):
-        t0 = time.perf_counter()
-        plan_times(segs, scene.stages)
-        runs.append(time.perf_counter() - t0)
+    cost = median_time(lambda: plan_times(segs, scene.stages), 30)
     exe, low = p.execution_time_s, p.execution_time_lower_bound_s
-    print(f"{name}: execution {exe:.3f} s, lower bound {low:.3f} s, ratio {exe / low:.3f}; "
-          f"grasp to place {span[1] - span[0]:.3f} s (bound {g2p_bound:.3f} s; stopping "
-          f"only at contact events {g2p_events:.3f} s); {len(stops) - 1} rest-to-rest "
-          f"stretches of {len(segs)} pieces; before (rest-to-rest minimum jerk) "
-          f"{minimum_jerk_time(segs, scene):.3f} s; time law "
-          f"{statistics.median(runs) * 1e3:.2f} ms median")
+    before = half_share(q, stops, scene)
+    print(f"{name}: execution {exe:.3f} s, lower bound {low:.3f} s, ratio {exe / low:.3f} "
+          f"(previous curve law {before:.3f} s, {before / low:.3f}); grasp to place "
+          f"{span[1] - span[0]:.3f} s (bound {g2p_bound:.3f} s; stopping only at contact "
+          f"events {g2p_events:.3f} s); {len(stops) - 1} rest-to-rest stretches of "
+          f"{len(segs)} pieces; rest-to-rest minimum jerk {minimum_jerk_time(segs, scene):.3f}"
+          f" s; time law {cost * 1e3:.2f} ms median")
     toppra_compare(segs, stops, scene)
+
+
+def half_share(q: np.ndarray, stops: np.ndarray, scene: Scene) -> float:
+    """The plan's duration with its curved stretches timed by the previous law: the speed
+    capped at sqrt(a/2 / |dr/dsigma|) (r the unit step in the max norm), sigma speeding up
+    and braking at a/2 towards and away from the caps, then the finite-difference slowdown;
+    the straight stretches as the plan times them."""
+    timed = dataclasses.replace(scene.stages, acceleration=scene.stages.acceleration
+                                * TRACKING_SHARE)
+    v, a = timed.velocity, timed.acceleration
+    dt = np.diff(stretch_times(q, stops, timed))
+    for i, j in itertools.pairwise(stops):
+        step = np.diff(q[i:j + 1], axis=0)
+        dsig = np.abs(step).max(axis=1)
+        along = np.concatenate([[0.0], np.cumsum(dsig)])
+        if np.abs(q[i:j + 1] - q[i] - np.outer(along / along[-1], q[j] - q[i])).max() \
+                <= 1e-9 * along[-1]:
+            continue  # straight
+        r = step / dsig[:, None]
+        bend = np.zeros(len(along))
+        bend[1:-1] = np.abs(np.diff(r, axis=0)).max(axis=1) / (0.5 * (dsig[1:] + dsig[:-1]))
+        cap = np.minimum(v * v, a / 2 / np.where(bend > 0, bend, 1e-300))
+        cap[[0, -1]] = 0.0
+        x = (cap[None, :] + a * np.abs(along[:, None] - along[None, :])).min(axis=1)
+        law = 2 * dsig / (np.sqrt(x[1:]) + np.sqrt(x[:-1]))
+        dt[i:j] = law * _slowdown(law, step, np.array([0, j - i]), timed)[0]
+    return float(dt.sum())
+
+
+def spread() -> None:
+    """The ratio to the lower bound over every example scene at every rotation it plans."""
+    ratios = []
+    for path in sorted(EXAMPLES.glob("*.toml")):
+        try:
+            scene = load_scene(path)
+        except InputError:
+            continue  # a campaign or design file, not a scene
+        for deg in (None, 90, 180, 270, 360, 540, 720):
+            task = scene.task if deg is None else dataclasses.replace(
+                scene.task, rotation=math.radians(deg))
+            try:
+                p = plan(scene, task)
+            except (InputError, PlanningError):
+                continue  # not plannable at this rotation
+            ratios.append(p.execution_time_s / p.execution_time_lower_bound_s)
+    print(f"{len(ratios)} plans of {EXAMPLES.name}/*.toml at 90°-720°: ratio to the bound "
+          f"{min(ratios):.3f}-{max(ratios):.3f}, median {float(np.median(ratios)):.3f}, "
+          f"{sum(r <= 1.1 for r in ratios)} within 1.1")
 
 
 def toppra_compare(segs: list[Segment], stops: np.ndarray, scene: Scene) -> None:
@@ -127,3 +177,4 @@ if __name__ == "__main__":
            dataclasses.replace(paper.task, rotation=math.radians(720)))
     su8 = load_scene(EXAMPLES / "su8_400um.toml")
     report("su8_400 default", su8, su8.task)
+    spread()

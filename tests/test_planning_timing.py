@@ -12,7 +12,14 @@ from microdex.model import StageLimits
 from microdex.planning import plan
 from microdex.planning.planner import build_sequence
 from microdex.planning.segments import Segment, path_samples
-from microdex.planning.timing import TRACKING_SHARE, plan_times, rest_points, rest_to_rest_time
+from microdex.planning.timing import (
+    TRACKING_SHARE,
+    TURNING_SHARE,
+    plan_times,
+    rest_points,
+    rest_to_rest_time,
+    stretch_times,
+)
 
 LIMITS = StageLimits(velocity=1e-3, acceleration=10e-3)
 TIMED = dataclasses.replace(LIMITS, acceleration=LIMITS.acceleration * TRACKING_SHARE)
@@ -179,10 +186,91 @@ def test_the_path_is_the_planners_and_contact_changes_are_at_rest(timed_plans: l
         assert events >= 6  # grasp, pull-off, regrasp touch and pull-off, release...
 
 
-def test_paper_220_execution_near_its_lower_bound(timed_plans: list) -> None:
-    """Issue 15 asks for 1.1x; the law makes 1.067x at the full acceleration, and 1.115x at
-    the TRACKING_SHARE the digital twin needs (docs/planner.md, Timing)."""
-    p = timed_plans[0]
-    assert p.execution_time_lower_bound_s <= p.execution_time_s
-    assert p.execution_time_s <= 1.12 * p.execution_time_lower_bound_s
-    assert p.execution_time_s == pytest.approx(float(p.samples.t[-1]))
+def test_paper_220_execution_within_1_1_of_its_lower_bound(timed_plans: list) -> None:
+    """Issue 15 asks for 1.1x at 180° and 720°: the law makes 1.091x at both, at the
+    TRACKING_SHARE and TURNING_SHARE the digital twin needs (docs/planner.md, Timing)."""
+    for p in timed_plans[:2]:
+        assert p.execution_time_lower_bound_s <= p.execution_time_s
+        assert p.execution_time_s <= 1.1 * p.execution_time_lower_bound_s
+        assert p.execution_time_s == pytest.approx(float(p.samples.t[-1]))
+
+
+def _arc(n: int, radius: float = 90e-6) -> Segment:
+    """Fingers 2 and 3 on opposite quarter circles of `radius` (as their bases turn an
+    object), sampled as the planner samples (minimum-jerk path parameters)."""
+    phi = path_samples(n) * math.pi / 2
+    base = np.zeros((n, 3, 2))
+    base[:, 1] = radius * np.stack([np.cos(phi), np.sin(phi)], axis=1)
+    base[:, 2] = -base[:, 1]
+    return Segment("rotate", path_samples(n), np.zeros((n, 3)), base,
+                   np.full((n, 3, 2), np.nan), np.zeros((n, 3, 2)), ())
+
+
+def _arc_optimum(v: float, a: float, radius: float = 90e-6, n: int = 4001) -> float:
+    """Least time along `_arc` from rest to rest, |dq/dt| <= v and |d²q/dt²| <= a on every
+    axis, written from the kinematics on the angle phi (analytic q' and q'' of the circle,
+    y = phi_dot²): the maximum velocity curve by bisection, then the sequential passes of
+    the fastest braking from the end and the fastest speeding up from the start."""
+    phi = np.linspace(0.0, math.pi / 2, n)
+    c, s = np.cos(phi), np.sin(phi)
+    d1 = radius * np.stack([-s, c, s, -c], axis=1)
+    d2 = radius * np.stack([-c, -s, c, s], axis=1)
+
+    def band(y: np.ndarray, i: slice | int) -> tuple[np.ndarray, np.ndarray]:
+        """Range of phi_ddot keeping every axis within a at y = phi_dot² (low > high: none)."""
+        p, r = d1[i], d2[i]
+        y = np.asarray(y)[..., None]
+        moving = np.abs(p) > 1e-15
+        safe = np.where(moving, p, 1.0)
+        ends = np.stack([(-a - r * y) / safe, (a - r * y) / safe])
+        low = np.where(moving, ends.min(axis=0), -np.inf).max(axis=-1)
+        high = np.where(moving, ends.max(axis=0), np.inf).min(axis=-1)
+        still_ok = np.all(moving | (np.abs(r * y) <= a), axis=-1)
+        return np.where(still_ok, low, np.inf), high
+
+    top = (v / np.abs(d1).max(axis=1)) ** 2
+    lo, hi = np.zeros(n), top.copy()
+    ok = band(hi, slice(None))
+    lo = np.where(ok[0] <= ok[1], hi, lo)
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        low, high = band(mid, slice(None))
+        lo, hi = np.where(low <= high, mid, lo), np.where(low <= high, hi, mid)
+    cap = lo
+    cap[[0, -1]] = 0.0
+    h = phi[1] - phi[0]
+    back = np.zeros(n)
+    for i in range(n - 2, -1, -1):
+        back[i] = min(cap[i], back[i + 1] - 2 * h * float(band(back[i + 1], i + 1)[0]))
+    y = np.zeros(n)
+    for i in range(n - 1):
+        y[i + 1] = min(back[i + 1], max(y[i] + 2 * h * float(band(y[i], i)[1]), 0.0))
+    root = np.sqrt(y)
+    return float((2 * h / (root[1:] + root[:-1])).sum())
+
+
+@pytest.mark.parametrize("n", [87, 870])  # as the planner samples a rotation, and 10x finer
+@pytest.mark.parametrize("turning", [TURNING_SHARE, TRACKING_SHARE])
+def test_a_curved_stretch_takes_the_time_optimal_law_within_the_limits(
+        n: int, turning: float) -> None:
+    """Along a turn (a curved stretch: no stop) the plan takes the least time any law along
+    the path can take within the acceleration it is given (the plan's TURNING_SHARE, or all
+    of the TRACKING_SHARE), to its discretisation: within 3 % of the optimum computed
+    independently (the law before this one took 1.45x), never below it by more than the
+    sampling's 0.5 %; and the finite differences of its samples, on the coarse and the ten
+    times finer sampling, are within the limits everywhere."""
+    seg = _arc(n)
+    q = seg.base.reshape(n, -1)
+    if turning == TURNING_SHARE:
+        t, lower = plan_times([seg], LIMITS)
+        assert lower < t[-1]
+    else:
+        t = stretch_times(q, np.array([0, n - 1]), TIMED)
+    best = _arc_optimum(TIMED.velocity, LIMITS.acceleration * turning)
+    assert best * 0.995 <= t[-1] <= best * 1.03, (t[-1], best)
+    dt = np.diff(t)
+    v = np.diff(q, axis=0) / dt[:, None]
+    acc = np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]
+    assert np.abs(v).max() <= TIMED.velocity * (1 + 1e-9)
+    assert np.abs(acc).max() <= TIMED.acceleration * (1 + 1e-9)
+    assert np.abs(v[[0, -1]] / dt[[0, -1], None]).max() <= TIMED.acceleration / 2 * (1 + 1e-9)

@@ -1,8 +1,9 @@
 """Time law of a plan's path under per-axis velocity and acceleration limits.
 
 The path is the planner's samples; only the times change. The plan stops at its rest
-points and runs each stretch between two of them time-optimally (bang-coast-bang along the
-path); see docs/planner.md (Timing) for the rest points, the bound and why a closed form.
+points and runs each stretch between two of them time-optimally: bang-coast-bang along a
+straight stretch, the path-constrained optimum along a curved one (planning/curved.py); see
+docs/planner.md (Timing) for the rest points, the bound and why closed forms.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microdex.model import StageLimits
+from microdex.planning.curved import curved_steps
 from microdex.planning.segments import Segment
 
 Array = NDArray[np.float64]
@@ -35,23 +37,28 @@ digital twin of paper_220 lags by up to 10 µm and the object's corner touches t
 during the place; at 0.9 it tracks within 2.4 µm and 8 of 10 default stations end at the
 target (tests/test_station_twin.py)."""
 
-CURVE_SHARE = 0.5
-"""Share of the acceleration that a curved stretch keeps for turning (the rest speeds up and
-slows down along the path)."""
-
+TURNING_SHARE = 0.6
+"""Share of `[stages] acceleration` the time-optimal law of a curved stretch (a rotation)
+uses along the path (the samples are then checked at TRACKING_SHARE). The faster a turn,
+the further the stages lag behind it and the object with them: at 0.9 the digital twin of
+paper_220 ends its second rotation 0.39° behind the plan (0.31° at 0.6, 0.25° with the
+previous, slower law) and 10 of 300 default stations let the object's corner slip onto the
+substrate in the place that follows (docs/planner.md, Timing)."""
 
 def plan_times(segments: Sequence[Segment], limits: StageLimits) -> tuple[Array, float]:
     """Times of the plan's samples (each segment's first sample dropped after the first
     segment, as the plan keeps them) and the lower bound on the duration of any time law of
     the same path within the limits: the sum of `stretch_bound` over the stretches between
     rest points (`rest_points`). All stretches are timed at once (`stretch_times`), within
-    TRACKING_SHARE of the acceleration; the bound is at the full limits."""
+    TRACKING_SHARE of the acceleration (the curved ones at TURNING_SHARE along the path);
+    the bound is at the full limits."""
     kept = np.array([len(seg.s) - (1 if i else 0) for i, seg in enumerate(segments)])
     q = np.concatenate([seg.base.reshape(len(seg.s), -1)[1 if i else 0:]
                         for i, seg in enumerate(segments)])
     bounds = np.concatenate([[0], (np.cumsum(kept) - 1)[rest_points(segments)]])
     timed = replace(limits, acceleration=limits.acceleration * TRACKING_SHARE)
-    return stretch_times(q, bounds, timed), stretch_bound(q, bounds, limits)
+    return (stretch_times(q, bounds, timed, TURNING_SHARE / TRACKING_SHARE),
+            stretch_bound(q, bounds, limits))
 
 
 def rest_points(segments: Sequence[Segment]) -> NDArray[np.bool_]:
@@ -90,25 +97,24 @@ def contact_events(segments: Sequence[Segment]) -> NDArray[np.bool_]:
     return np.concatenate([~calm, [True]])
 
 
-def stretch_times(q: Array, bounds: Index, limits: StageLimits) -> Array:
+def stretch_times(q: Array, bounds: Index, limits: StageLimits, turning: float = 1.0
+                  ) -> Array:
     """Times (from 0) of samples q (n, m), at rest at the sample indices `bounds` (first and
-    last included), every axis within the stage limits.
+    last included), every axis within the stage limits (a curved stretch's law along its
+    path at `turning` times their acceleration).
 
     Between rest points the samples are parameterised by their path length in the max
     norm, sigma (the largest axis step of each step), so no axis moves faster than sigma.
-    Sigma follows the fastest rest-to-rest law within `velocity` and `acceleration`
-    (accelerate, cruise, brake): on a straight stretch, the limiting axis's own optimum,
-    so the stretch takes exactly its bound. On a curved stretch, the turning of the
-    direction r = dq/dsigma adds |dr/dsigma| sigma_dot² to the acceleration: the speed is
-    capped there at sqrt(CURVE_SHARE a / |dr/dsigma|) and sigma accelerates at
-    (1 - CURVE_SHARE) a towards and away from each cap (x = sigma_dot² is the lower
-    envelope of the caps and of 2 alpha |sigma - sigma_j| around them). Each step takes
-    2 dsigma / (sqrt(x_k) + sqrt(x_k+1)), exact for a constant acceleration along the step.
-    Last, each stretch is slowed by the one factor that brings its worst finite-difference
-    speed and acceleration (the change of speed over the mean step, as the station checks
-    it, from and to rest at its ends) within the limits; finite differences of a motion
-    within the limits are weighted means of its speed and acceleration, so a straight
-    stretch needs none.
+    On a straight stretch sigma follows the fastest rest-to-rest law within `velocity` and
+    `acceleration` (accelerate, cruise, brake): the limiting axis's own optimum, so the
+    stretch takes exactly its bound. On a curved stretch (a rotation) the turning of the
+    path adds q'' sigma_dot² to each axis's acceleration: sigma follows the time-optimal law
+    along the path with every axis within the limits (`curved.curved_steps`). Last, each
+    stretch is slowed by the one factor that brings its worst finite-difference speed and
+    acceleration (the change of speed over the mean step, as the station checks it, from
+    and to rest at its ends) within the limits; finite differences of a motion within the
+    limits are weighted means of its speed and acceleration, so a straight stretch needs
+    none (a curved one about 2 %: the law holds along the path, the check at the samples).
     """
     v, a = limits.velocity, limits.acceleration
     n = len(q)
@@ -119,12 +125,7 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits) -> Array:
     which = np.minimum(which, len(bounds) - 2)
     sigma = big - big[bounds[which]]
     lengths = big[bounds[1:]] - big[bounds[:-1]]  # of each stretch
-    r = step / np.where(dsig > 0, dsig, 1.0)[:, None]
-    bend = np.zeros(n)
-    mean = 0.5 * (dsig[1:] + dsig[:-1])
-    bend[1:-1] = np.abs(np.diff(r, axis=0)).max(axis=1) / np.where(mean > 0, mean, np.inf)
-    bend[bounds] = 0.0
-    # straight: every sample on the chord at its sigma (to rounding), where bend is noise
+    # straight: every sample on the chord at its sigma (to rounding)
     chord = (q[bounds[1:]] - q[bounds[:-1]]) / np.where(lengths > 0, lengths, 1.0)[:, None]
     off = np.abs(q - q[bounds[which]] - chord[which] * sigma[:, None]).max(axis=1)
     off[bounds] = 0.0
@@ -132,15 +133,12 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits) -> Array:
     ell = lengths[which[:-1]]  # each step's stretch length, and where the step ends on it
     dt = bang_coast_bang(big[1:] - big[bounds[which[:-1]]], ell, v, a) \
         - bang_coast_bang(sigma[:-1], ell, v, a)
-    slow = (1 - CURVE_SHARE) * a
-    for i in np.flatnonzero(curved):
-        k = slice(bounds[i], bounds[i + 1] + 1)
-        along = big[k] - big[bounds[i]]
-        cap = np.minimum(v * v, CURVE_SHARE * a / np.where(bend[k] > 0, bend[k], 1e-300))
-        cap[[0, -1]] = 0.0
-        x = (cap[None, :] + 2 * slow * np.abs(along[:, None] - along[None, :])).min(axis=1)
-        root = np.sqrt(x)
-        dt[bounds[i]:bounds[i + 1]] = 2 * np.diff(along) / (root[1:] + root[:-1])
+    starts, ends = bounds[:-1][curved], bounds[1:][curved]
+    if len(starts):
+        steps = curved_steps(q, starts, ends, v, a * turning)
+        k = np.arange(steps.shape[1])
+        inside = k[None, :] < (ends - starts)[:, None]
+        dt[(starts[:, None] + k[None, :])[inside]] = steps[inside]
     dt *= _slowdown(dt, step, bounds, limits)[which[:-1]]
     return np.concatenate([[0.0], np.cumsum(dt)])
 

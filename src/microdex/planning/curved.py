@@ -1,0 +1,111 @@
+"""Time-optimal speed along the curved stretches of a plan (the rotations), every axis within
+its velocity and acceleration: the path-constrained law (TOPP) in closed-form passes.
+
+Along a stretch parameterised by sigma, each axis moves as q_j' sigma_dot and accelerates as
+q_j' sigma_ddot + q_j'' sigma_dot². With x = sigma_dot² (so sigma_ddot = x'/2) the limits are,
+at every sample, x <= v² / max |q_j'|² and -a <= q_j' x'/2 + q_j'' x <= a for every axis: an
+interval [L(x), U(x)] of sigma_ddot bounded by straight lines in x, empty above the maximum
+velocity curve x_max. The fastest law from rest to rest is the lower envelope of the fastest
+acceleration from the start and the fastest braking towards the end, each clipped at x_max
+(the forward and backward passes of numerical TOPP). A pass with a given acceleration d(sigma)
+is a closed form, x(sigma) = D(sigma) + min over sigma_j <= sigma of (x_max(sigma_j) - D(sigma_j))
+with D the integral of 2 d: vectorised over every sample of every curved stretch at once. The
+acceleration U(x) depends on x itself, so the passes are repeated with U and L taken at the
+previous profile (Picard's iteration, which converges like the series of an exponential: ten
+rounds on paper_220's rotations).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+Index = NDArray[np.intp]
+
+ROUNDS = 8
+"""Most rounds of the passes; they stop once the profile no longer changes. Any profile is
+then brought within the limits at the samples by timing.stretch_times."""
+
+TINY = 1e-12
+"""|q'| (over the max norm's 1) of an axis counted as at rest."""
+
+SETTLED = 1e-9
+"""Largest change of x between two rounds, over v², of a settled profile."""
+
+
+def curved_steps(q: Array, starts: Index, ends: Index, v: float, a: float) -> Array:
+    """Durations of the steps of the stretches q[starts[i]:ends[i] + 1] (each from rest to
+    rest, at least three samples), every axis within speed v and acceleration a along the
+    samples' path: a (len(starts), longest - 1) array, zero after each stretch's last step.
+    sigma is the path length in the max norm; q' and q'' are the central differences of the
+    samples in sigma; each step takes 2 dsigma / (sqrt(x_k) + sqrt(x_k+1))."""
+    count = ends - starts + 1
+    k = np.arange(int(count.max()))
+    at = np.minimum(starts[:, None] + k[None, :], ends[:, None])  # (s, n): the end repeated
+    axes = np.flatnonzero(np.ptp(q[at.ravel()], axis=0) > 0)  # the others add no limit
+    path = np.moveaxis(q[at][..., axes], -1, 0)  # (axes, s, n): fast to reduce over axes
+    step = np.diff(path, axis=2)
+    dsig = np.abs(step).max(axis=0)
+    first, second = _derivatives(step / np.where(dsig > 0, dsig, 1.0), dsig, count)
+    # |q'| u + sign(q') q'' x within ±a: u within ±alpha - beta x; an axis at rest (q' = 0)
+    # as one creeping at TINY, whose limit is then |q''| x <= a to rounding
+    size = np.maximum(np.abs(first), TINY)
+    alpha = a / size
+    beta = np.where(first < 0, -second, second) / size
+    top = np.abs(first).max(axis=0)  # 0 after a stretch's end
+    x_max = _max_velocity_curve(alpha, beta, v / np.where(top > 0, top, 1.0))
+    x_max[k[None, :] >= count[:, None] - 1] = 0.0  # at rest at the end (and after it)
+    x_max[:, 0] = 0.0
+    # the forward pass on the rows, the backward pass on the rows reversed, in one array
+    rows = len(count)
+    alpha = np.concatenate([alpha, alpha[..., ::-1]], axis=1)
+    beta = np.concatenate([-beta, beta[..., ::-1]], axis=1)
+    h = np.concatenate([2 * dsig, 2 * dsig[:, ::-1]])
+    cap = np.concatenate([x_max, x_max[:, ::-1]])
+    x = np.zeros(x_max.shape)
+    for _ in range(ROUNDS):
+        rate = (alpha + beta * np.concatenate([x, x[:, ::-1]])).min(axis=0)
+        both = _pass(h * rate[:, :-1], cap)  # fastest speeding up ahead, braking behind
+        new = np.maximum(np.minimum(both[:rows], both[rows:, ::-1]), 0.0)
+        done = np.abs(new - x).max() <= SETTLED * v * v
+        x = new
+        if done:
+            break
+    root = np.sqrt(x)
+    total = root[:, 1:] + root[:, :-1]
+    return np.where(dsig > 0, 2 * dsig / np.where(total > 0, total, np.inf), 0.0)
+
+
+def _pass(gain: Array, x_max: Array) -> Array:
+    """x_k+1 = min(x_max_k+1, x_k + gain_k) from x_0 = x_max_0 along each row, in closed form:
+    x_k = rise_k + min over j <= k of (x_max_j - rise_j), rise the sum of the gains."""
+    rise = np.zeros(x_max.shape)
+    np.cumsum(gain, axis=1, out=rise[:, 1:])
+    return rise + np.minimum.accumulate(x_max - rise, axis=1)
+
+
+def _derivatives(r: Array, dsig: Array, count: Index) -> tuple[Array, Array]:
+    """q' and q'' (axes, s, n) at the samples from the unit steps r (max norm) and their
+    lengths dsig: central differences on the uneven grid inside, the end steps' direction
+    and the neighbour's q'' at the ends."""
+    h0, h1 = dsig[:, :-1], dsig[:, 1:]
+    span = np.where(h0 + h1 > 0, h0 + h1, np.inf)
+    first = np.concatenate([r[..., :1], (r[..., :-1] * h1 + r[..., 1:] * h0) / span,
+                            r[..., -1:]], axis=-1)
+    inner = 2 * (r[..., 1:] - r[..., :-1]) / span
+    second = np.concatenate([inner[..., :1], inner, inner[..., -1:]], axis=-1)
+    rows = np.arange(len(count))
+    first[:, rows, count - 1] = r[:, rows, count - 2]  # a shorter stretch's end
+    second[:, rows, count - 1] = inner[:, rows, np.maximum(count - 3, 0)]
+    return first, second
+
+
+def _max_velocity_curve(alpha: Array, beta: Array, top: Array) -> Array:
+    """Largest x at each sample with some sigma_ddot keeping every axis within its
+    acceleration, and sqrt(x) within `top`: the intervals -alpha - beta x <= u <= alpha -
+    beta x of axes j and k overlap while x (beta_k - beta_j) <= alpha_j + alpha_k."""
+    gap = beta[None] - beta[:, None]
+    pairs = np.where(gap > 0, (alpha[None] + alpha[:, None]) / np.where(gap > 0, gap, 1.0),
+                     np.inf).min(axis=(0, 1))
+    return np.minimum(pairs, top * top)
