@@ -196,14 +196,16 @@ def test_paper_220_execution_within_1_1_of_its_lower_bound(timed_plans: list) ->
 
 
 def _arc(n: int, radius: float = 90e-6) -> Segment:
-    """Fingers 2 and 3 on opposite quarter circles of `radius` (as their bases turn an
-    object), sampled as the planner samples (minimum-jerk path parameters)."""
+    """Fingers 2 and 3, touching an object, on opposite quarter circles of `radius` (as
+    their bases turn it), sampled as the planner samples (minimum-jerk path parameters)."""
     phi = path_samples(n) * math.pi / 2
     base = np.zeros((n, 3, 2))
     base[:, 1] = radius * np.stack([np.cos(phi), np.sin(phi)], axis=1)
     base[:, 2] = -base[:, 1]
-    return Segment("rotate", path_samples(n), np.zeros((n, 3)), base,
-                   np.full((n, 3, 2), np.nan), np.zeros((n, 3, 2)), ())
+    contact = np.full((n, 3, 2), np.nan)
+    contact[:, 1:] = 0.0
+    return Segment("rotate", path_samples(n), np.zeros((n, 3)), base, contact,
+                   np.zeros((n, 3, 2)), (2, 3))
 
 
 def _arc_optimum(v: float, a: float, radius: float = 90e-6, n: int = 4001) -> float:

@@ -43,22 +43,27 @@ uses along the path (the samples are then checked at TRACKING_SHARE). The faster
 the further the stages lag behind it and the object with them: at 0.9 the digital twin of
 paper_220 ends its second rotation 0.39° behind the plan (0.31° at 0.6, 0.25° with the
 previous, slower law) and 10 of 300 default stations let the object's corner slip onto the
-substrate in the place that follows (docs/planner.md, Timing)."""
+substrate in the place that follows (docs/planner.md, Timing). A curved stretch where no
+finger touches (a routed free move) keeps TRACKING_SHARE."""
+
 
 def plan_times(segments: Sequence[Segment], limits: StageLimits) -> tuple[Array, float]:
     """Times of the plan's samples (each segment's first sample dropped after the first
     segment, as the plan keeps them) and the lower bound on the duration of any time law of
     the same path within the limits: the sum of `stretch_bound` over the stretches between
     rest points (`rest_points`). All stretches are timed at once (`stretch_times`), within
-    TRACKING_SHARE of the acceleration (the curved ones at TURNING_SHARE along the path);
-    the bound is at the full limits."""
+    TRACKING_SHARE of the acceleration (the curved ones where a finger touches at
+    TURNING_SHARE along the path); the bound is at the full limits."""
     kept = np.array([len(seg.s) - (1 if i else 0) for i, seg in enumerate(segments)])
     q = np.concatenate([seg.base.reshape(len(seg.s), -1)[1 if i else 0:]
                         for i, seg in enumerate(segments)])
-    bounds = np.concatenate([[0], (np.cumsum(kept) - 1)[rest_points(segments)]])
+    rest = rest_points(segments)
+    bounds = np.concatenate([[0], (np.cumsum(kept) - 1)[rest]])
+    touching = np.zeros(int(rest.sum()), dtype=bool)  # of each stretch
+    np.logical_or.at(touching, np.cumsum(rest) - rest, [bool(seg.fingers) for seg in segments])
     timed = replace(limits, acceleration=limits.acceleration * TRACKING_SHARE)
-    return (stretch_times(q, bounds, timed, TURNING_SHARE / TRACKING_SHARE),
-            stretch_bound(q, bounds, limits))
+    turning = np.where(touching, TURNING_SHARE, TRACKING_SHARE) / TRACKING_SHARE
+    return stretch_times(q, bounds, timed, turning), stretch_bound(q, bounds, limits)
 
 
 def rest_points(segments: Sequence[Segment]) -> NDArray[np.bool_]:
@@ -97,11 +102,11 @@ def contact_events(segments: Sequence[Segment]) -> NDArray[np.bool_]:
     return np.concatenate([~calm, [True]])
 
 
-def stretch_times(q: Array, bounds: Index, limits: StageLimits, turning: float = 1.0
-                  ) -> Array:
+def stretch_times(q: Array, bounds: Index, limits: StageLimits,
+                  turning: float | Array = 1.0) -> Array:
     """Times (from 0) of samples q (n, m), at rest at the sample indices `bounds` (first and
     last included), every axis within the stage limits (a curved stretch's law along its
-    path at `turning` times their acceleration).
+    path at `turning`, one for all or one per stretch, times their acceleration).
 
     Between rest points the samples are parameterised by their path length in the max
     norm, sigma (the largest axis step of each step), so no axis moves faster than sigma.
@@ -135,7 +140,8 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits, turning: float =
         - bang_coast_bang(sigma[:-1], ell, v, a)
     starts, ends = bounds[:-1][curved], bounds[1:][curved]
     if len(starts):
-        steps = curved_steps(q, starts, ends, v, a * turning)
+        share = np.broadcast_to(np.asarray(turning, dtype=float), lengths.shape)[curved]
+        steps = curved_steps(q, starts, ends, v, a * share)
         k = np.arange(steps.shape[1])
         inside = k[None, :] < (ends - starts)[:, None]
         dt[(starts[:, None] + k[None, :])[inside]] = steps[inside]
