@@ -2,17 +2,16 @@
 its velocity and acceleration: the path-constrained law (TOPP) in closed-form passes.
 
 Along a stretch parameterised by sigma, each axis moves as q_j' sigma_dot and accelerates as
-q_j' sigma_ddot + q_j'' sigma_dot². With x = sigma_dot² (so sigma_ddot = x'/2) the limits are,
-at every sample, x <= v² / max |q_j'|² and -a <= q_j' x'/2 + q_j'' x <= a for every axis: an
-interval [L(x), U(x)] of sigma_ddot bounded by straight lines in x, empty above the maximum
-velocity curve x_max. The fastest law from rest to rest is the lower envelope of the fastest
-acceleration from the start and the fastest braking towards the end, each clipped at x_max
-(the forward and backward passes of numerical TOPP). A pass with a given acceleration d(sigma)
-is a closed form, x(sigma) = D(sigma) + min over sigma_j <= sigma of (x_max(sigma_j) - D(sigma_j))
-with D the integral of 2 d: vectorised over every sample of every curved stretch at once. The
-acceleration U(x) depends on x itself, so the passes are repeated with U and L taken at the
-previous profile (Picard's iteration, which converges like the series of an exponential: ten
-rounds on paper_220's rotations).
+q_j' sigma_ddot + q_j'' sigma_dot². With x = sigma_dot² the limits are, at every sample,
+x <= v² / max |q_j'|² and, for every axis, a band of sigma_ddot bounded by straight lines in
+x, empty above the maximum velocity curve x_max. The fastest law from rest to rest is the
+lower envelope of the fastest speeding up from the start and the fastest braking towards the
+end, each clipped at x_max (the forward and backward passes of numerical TOPP). A pass with a
+given sigma_ddot d(sigma) is a closed form, x = D + the running minimum of (x_max - D), D the
+integral of 2 d: vectorised over every sample of every curved stretch at once. The bound on
+sigma_ddot depends on x itself, so the passes are repeated with it taken at the previous
+profile (Picard's rounds, whose error falls like the terms of an exponential's series: 8
+rounds settle paper_220's rotations to 1e-5).
 """
 
 from __future__ import annotations

@@ -42,8 +42,8 @@ TURNING_SHARE = 0.6
 uses along the path (the samples are then checked at TRACKING_SHARE). The faster a turn,
 the further the stages lag behind it and the object with them: at 0.9 the digital twin of
 paper_220 ends its second rotation 0.39° behind the plan (0.31° at 0.6, 0.25° with the
-previous, slower law) and 10 of 300 default stations let the object's corner slip onto the
-substrate in the place that follows (docs/planner.md, Timing). A curved stretch where no
+previous, slower law), and of 300 default stations 16 let the object slip in the place or
+the release that follow (7 at 0.6, 4 before; docs/planner.md, Timing). A curved stretch where no
 finger touches (a routed free move) keeps TRACKING_SHARE."""
 
 
