@@ -20,7 +20,7 @@ Array = NDArray[np.float64]
 Polygons = tuple[tuple[tuple[float, float], ...], ...]
 
 PAIRS = ((0, 1), (0, 2), (1, 2))
-_FIRST, _SECOND = [i for i, _ in PAIRS], [j for _, j in PAIRS]
+_FIRST, _SECOND = np.array([i for i, _ in PAIRS]), np.array([j for _, j in PAIRS])
 
 
 def support_templates(layout: StationLayout) -> list[Array]:

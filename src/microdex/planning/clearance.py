@@ -91,8 +91,8 @@ class Clearance:
         normal = self.g.normals @ np.array([[c, s], [-s, c]])  # edge normals, work frame
         offset = self.g.offsets + normal @ np.array([x, y])
         free = ~np.isfinite(seg.contact[..., 0])  # (n, FINGER_COUNT)
-        dist = (seg.base @ normal.T - offset).max(axis=2)  # outside the polygon by
-        return bool((dist[free] >= self.g.radius * 0.999).all())
+        dist = (seg.base[free] @ normal.T - offset).max(axis=1)  # outside the polygon by
+        return bool((dist >= self.g.radius * 0.999).all())
 
     def clear(self, segs: list[Segment]) -> bool:
         """Supports never overlap and nothing lifted touches the substrate."""
@@ -104,11 +104,12 @@ class Clearance:
         known = self._cleared.get(seg)
         if known is not None:
             return known
-        ok = bool(self.support_gap(seg) > 0
-                  and (seg.base[..., 1] - self.g.radius).min() >= self.g.level - TOL)
+        ok = bool((seg.base[..., 1] - self.g.radius).min() >= self.g.level - TOL)
         if ok and seg.phase in ("rotate", "regrasp", "translate"):
-            corners = to_world(seg.pose, np.repeat(self.g.vertices[None], len(seg.s), 0))
-            ok = bool(corners[..., 1].min() >= self.g.level)
+            theta, v = seg.pose[:, 2, None], self.g.vertices  # the corners' heights, (11)
+            corners = np.sin(theta) * v[:, 0] + np.cos(theta) * v[:, 1] + seg.pose[:, 1, None]
+            ok = bool(corners.min() >= self.g.level)
+        ok = ok and self.support_gap(seg) > 0
         self._cleared[seg] = ok
         return ok
 

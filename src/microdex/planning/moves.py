@@ -12,13 +12,15 @@ from microdex.errors import PlanningError
 from microdex.mechanics import outward_normals, stiffness
 from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
 from microdex.model import FINGER_COUNT, Scene
-from microdex.planning.grasp import (
-    grasp_direction,
-    rolled_contacts,
-    spring_equilibrium,
-    two_finger_bases,
+from microdex.planning.grasp import grasp_direction, rolled_contacts, spring_equilibrium
+from microdex.planning.segments import (
+    Segment,
+    path_samples,
+    rotate,
+    sample_count,
+    to_world,
+    turned,
 )
-from microdex.planning.segments import Segment, path_samples, rotate, sample_count, to_world
 
 Array = NDArray[np.float64]
 
@@ -127,18 +129,22 @@ def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: 
 
     A negative bending means the fibre is short of its edge by that much: no contact.
     """
-    bl, br = two_finger_bases(g.width, g.radius, y_left, y_right, bending)
+    u = grasp_direction(g.width, y_left, y_right)
+    eu = bending[:, None] * u  # the bending along C1C2, (10a)/(10b) (grasp.two_finger_bases)
     pts = np.empty((len(pose), 4, 2))
-    pts[:, 0], pts[:, 1] = bl, br
+    pts[:, 0, 0] = -g.width / 2 - g.radius + eu[:, 0]
+    pts[:, 0, 1] = y_left + eu[:, 1]
+    pts[:, 1, 0] = g.width / 2 + g.radius - eu[:, 0]
+    pts[:, 1, 1] = y_right - eu[:, 1]
     pts[:, 2, 0], pts[:, 2, 1] = -g.width / 2, y_left
     pts[:, 3, 0], pts[:, 3, 1] = g.width / 2, y_right
-    world = to_world(pose, pts)
+    c, sn = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    world = turned(c[:, None], sn[:, None], pose[:, 0, None], pose[:, 1, None], pts)
     base[:, grip.left], base[:, grip.right] = world[:, 0], world[:, 1]
     off = (bending < 0)[:, None]
     contact[:, grip.left] = np.where(off, np.nan, world[:, 2])
     contact[:, grip.right] = np.where(off, np.nan, world[:, 3])
-    f = rotate(pose, g.law.force(np.maximum(bending, 0.0))[:, None]
-               * grasp_direction(g.width, y_left, y_right))
+    f = turned(c, sn, 0.0, 0.0, g.law.force(np.maximum(bending, 0.0))[:, None] * u)
     force[:, grip.left] = f
     force[:, grip.right] = -f
 
@@ -292,39 +298,41 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     base, contact, force = _fill(n, state)
     for i, b in base_end.items():
         base[:, i] = state.base[i][None] + s[:, None] * (b - state.base[i])[None]
-    pose0 = np.repeat(state.pose[None], n, axis=0)
     fingers = sorted(ref_contacts)
+    k = len(fingers)
     c_obj = np.array([[ref_contacts[i][0] * g.width / 2, ref_contacts[i][1]] for i in fingers])
     t_obj = c_obj + np.array([[ref_contacts[i][0] * g.radius, 0.0] for i in fingers])
     normals = np.array([[ref_contacts[i][0], 0.0] for i in fingers])
-    tips0 = to_world(pose0, np.repeat(t_obj[None], n, axis=0))
+    marks = np.concatenate((t_obj, c_obj))[None]  # tips, then contacts (object frame)
+    rest = to_world(state.pose[None], marks)  # at the object's pose before the move
+    tips0, c0 = rest[:, :k], rest[:, k:]
     # the lead fibre touches once its base is pushed past its tip's contact position
     li = fingers.index(lead)
-    push = -np.einsum("nj,nj->n", base[:, lead] - tips0[:, li],
-                      rotate(pose0, np.repeat(normals[None, li], n, axis=0)))
-    touching = np.ones((n, len(fingers)), dtype=bool)
+    out = np.repeat(rotate(state.pose[None], normals[None, li]), n, axis=0)
+    push = -np.einsum("nj,nj->n", base[:, lead] - tips0[:, li], out)
+    touching = np.ones((n, k), dtype=bool)
     touching[:, li] = push > 0
-    c0 = to_world(pose0, np.repeat(c_obj[None], n, axis=0))
+    pose0 = np.repeat(state.pose[None], n, axis=0)
     pose = pose0.copy()
     for lead_on in (True, False):
         mask = touching[:, li] == lead_on
         if not mask.any():
             continue
-        cols = [j for j in range(len(fingers)) if lead_on or j != li]
+        cols = [j for j in range(k) if lead_on or j != li]
         sub = [fingers[j] for j in cols]
-        d = spring_equilibrium(base[mask][:, sub], tips0[mask][:, cols], c0[mask][:, cols],
+        d = spring_equilibrium(base[mask][:, sub], tips0[:, cols], c0[:, cols],
                                pose0[mask, :2], g.k)
         pose[mask] = pose0[mask] + d
-    tips = to_world(pose, np.repeat(t_obj[None], n, axis=0))
-    cw = to_world(pose, np.repeat(c_obj[None], n, axis=0))
-    for j, i in enumerate(fingers):
-        on = touching[:, j]
-        contact[:, i] = np.where(on[:, None], cw[:, j], np.nan)
-        force[:, i] = np.where(on[:, None], g.spring_force(base[:, i] - tips[:, j]), 0.0)
+    moved = to_world(pose, marks)
+    on = touching[..., None]
+    contact[:, fingers] = np.where(on, moved[:, k:], np.nan)
+    force[:, fingers] = np.where(on, g.spring_force(base[:, fingers] - moved[:, :k]), 0.0)
     seg = Segment(phase, s, pose, base, contact, force, _touching(contact),
                   (lead + 1,) if detaching else ())
     return seg, base[-1].copy()
 
 
 def _touching(contact: Array) -> tuple[int, ...]:
-    return tuple(int(i) + 1 for i in np.flatnonzero(np.isfinite(contact[:, :, 0]).any(axis=0)))
+    """The fingers (1-3) in contact at some sample."""
+    on = np.isfinite(contact[:, :, 0]).any(axis=0).tolist()
+    return tuple(i + 1 for i in range(FINGER_COUNT) if on[i])

@@ -60,9 +60,11 @@ def route(c: Clearance, phase: str, state: State, finger: int, goal: Array, norm
 
     for legs in candidates():
         segs, end = [], state
-        for leg in legs:
+        for leg in legs:  # each leg checked as it is built: a route fails at its first bad leg
             seg, end = free_path(c.g, phase, end, finger, leg)
+            if not (c.misses_object(seg) and c.clear([seg])):
+                break
             segs.append(seg)
-        if all(c.misses_object(sg) for sg in segs) and c.clear(segs):
+        else:
             return segs, end
     return None

@@ -65,22 +65,25 @@ def sample_count(max_move: float, max_turn: float, step: float, angle_step: floa
     if not n <= budget.samples:  # one move beyond the whole plan's budget (or NaN)
         raise budget.refuse("samples", n, f"one move of {max_move * 1e6:.6g} µm and "
                                           f"{math.degrees(max_turn):.6g}°")
-    return int(np.ceil(n)) + 2
+    return math.ceil(n) + 2
 
 
 def to_world(pose: Array, points: Array) -> Array:
-    """Object-frame points (n, ..., 2) to the work frame for poses (n, 3), eq. (11)."""
+    """Object-frame points (n or 1, ..., 2) to the work frame for poses (n, 3), eq. (11)."""
     extra = (slice(None),) + (None,) * (points.ndim - 2)
-    c, s = np.cos(pose[:, 2])[extra], np.sin(pose[:, 2])[extra]
+    theta = pose[:, 2][extra]
+    return turned(np.cos(theta), np.sin(theta), pose[:, 0][extra], pose[:, 1][extra], points)
+
+
+def turned(c: Array, s: Array, x0: Array | float, y0: Array | float, points: Array) -> Array:
+    """Points (..., 2) turned by the angles of cosine c and sine s (broadcast against the
+    points' leading axes) and moved by (x0, y0), eq. (11)."""
     x, y = points[..., 0], points[..., 1]
-    out = np.empty(np.broadcast_shapes(points.shape, pose[extra].shape[:-1] + (2,)))
-    out[..., 0] = c * x - s * y + pose[:, 0][extra]
-    out[..., 1] = s * x + c * y + pose[:, 1][extra]
-    return out
+    return np.stack((c * x - s * y + x0, s * x + c * y + y0), axis=-1)
 
 
 def rotate(pose: Array, vectors: Array) -> Array:
     """Object-frame free vectors (n, ..., 2) into the work frame."""
-    zero = pose.copy()
-    zero[:, :2] = 0.0
-    return to_world(zero, vectors)
+    extra = (slice(None),) + (None,) * (vectors.ndim - 2)
+    theta = pose[:, 2][extra]
+    return turned(np.cos(theta), np.sin(theta), 0.0, 0.0, vectors)
