@@ -75,6 +75,17 @@ class Geometry:
 
     @classmethod
     def of(cls, scene: Scene) -> Geometry:
+        """The geometry of `scene` (the last scene's is kept: one plan asks for it thrice;
+        scenes are immutable)."""
+        for known, g in _last_geometry:
+            if known is scene:
+                return g
+        g = cls._of(scene)
+        _last_geometry[:] = [(scene, g)]
+        return g
+
+    @classmethod
+    def _of(cls, scene: Scene) -> Geometry:
         b = scene.body
         normals = outward_normals(b.points)
         offsets = np.einsum("kj,kj->k", b.points, normals)
@@ -93,6 +104,9 @@ class Geometry:
         ratio = np.divide(self.law.force(mag), mag, out=np.full_like(mag, self.k),
                           where=mag > 0)
         return np.asarray(ratio[..., None] * bending)
+
+
+_last_geometry: list[tuple[Scene, Geometry]] = []  # Geometry.of's last scene and its geometry
 
 
 def _grip_frame(points: Array, normals: Array, offsets: Array) -> tuple[float, float]:
@@ -217,6 +231,18 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
         base[:, i], contact[:, i], force[:, i] = hold[0][i], hold[1][i], hold[2][i]
 
 
+def arrival(g: Geometry, state: State, targets: dict[int, Array]) -> State:
+    """The state in which free moves of idle fingers (index -> base target) end: every route
+    (routing.route) ends with a straight leg to its goal, whose last sample is the goal
+    exactly (`free_path`), the gripping fingers held as `_hold_grip` holds them."""
+    base = state.base[None].copy()
+    for i, t in targets.items():
+        base[0, i] = t
+    _hold_grip(g, state, base, np.full((1, FINGER_COUNT, 2), np.nan),
+               np.zeros((1, FINGER_COUNT, 2)))
+    return State(state.pose, base[0], state.grip)
+
+
 def free_move(g: Geometry, phase: str, state: State, targets: dict[int, Array]
               ) -> tuple[Segment, State]:
     """Move idle fingers (index -> base target) in straight lines; the held object stays."""
@@ -334,5 +360,4 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
 
 def _touching(contact: Array) -> tuple[int, ...]:
     """The fingers (1-3) in contact at some sample."""
-    on = np.isfinite(contact[:, :, 0]).any(axis=0).tolist()
-    return tuple(i + 1 for i in range(FINGER_COUNT) if on[i])
+    return tuple((np.flatnonzero(np.isfinite(contact[:, :, 0]).any(axis=0)) + 1).tolist())

@@ -18,7 +18,7 @@ from microdex.planning.checks import Check
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import landing_contact
 from microdex.planning.margins import demanded_grasp_force
-from microdex.planning.moves import Grip, State, compliant, held, lift, squeeze, turn
+from microdex.planning.moves import Grip, State, arrival, compliant, held, lift, squeeze, turn
 from microdex.planning.routing import approach, retreat
 from microdex.planning.segments import Segment
 
@@ -133,30 +133,29 @@ class _Planner:
         sp, pose, eps, gap = self.space, state.pose, self.eps_rot, self.g.gap
         new_grip = (Grip(free, grip.right, y_new, grip.y_right, eps) if on_left
                     else Grip(grip.left, free, grip.y_left, y_new, eps))
-        r = approach(sp, "regrasp", state, {
-            free: (sp.edge_base(pose, on_left, y_new, partner_y, -gap),
-                   sp.outward(pose, on_left))})
-        if r is None:
-            return None
-        segs, st = r
         side = -1 if on_left else 1
         refs = {grip.left: (-1, grip.y_left), grip.right: (1, grip.y_right),
                 free: (side, y_new)}
+        goal = sp.edge_base(pose, on_left, y_new, partner_y, -gap)
+        # the hand-over first (cheap, and where most candidates fail), from where every
+        # clear approach ends (moves.arrival), then the approach itself
         landed = sp.edge_base(pose, on_left, y_new, partner_y, eps)
-        s, b = compliant(self.g, "regrasp", st, refs, {free: landed}, lead=free,
-                         detaching=False)
-        if not sp.clear([s]):
+        land, b = compliant(self.g, "regrasp", arrival(self.g, state, {free: goal}), refs,
+                            {free: landed}, lead=free, detaching=False)
+        if not sp.clear([land]):
             return None
-        segs.append(s)
         st = State(pose, b, grip)
         partner = new_grip.right if on_left else new_grip.left
         leave = sp.edge_base(pose, on_left, replaced_y, partner_y, -gap)
         partner_base = sp.edge_base(pose, not on_left, partner_y, y_new, eps)
-        s, b = compliant(self.g, "regrasp", st, refs, {replaced: leave, partner: partner_base},
-                         lead=replaced, detaching=True)
-        if not sp.clear([s]):
+        off, b = compliant(self.g, "regrasp", st, refs, {replaced: leave, partner: partner_base},
+                           lead=replaced, detaching=True)
+        if not sp.clear([off]):
             return None
-        segs.append(s)
+        r = approach(sp, "regrasp", state, {free: (goal, sp.outward(pose, on_left))})
+        if r is None:
+            return None
+        segs = [*r[0], land, off]
         st = State(pose, b, new_grip)
         back = retreat(sp, "regrasp", st, {replaced: sp.outward(pose, on_left)})
         if back is None:
