@@ -33,6 +33,7 @@ class Clearance:
         self.park_radius = scene.body.circumradius + self.layout.park_distance
         self._cleared: WeakKeyDictionary[Segment, bool] = WeakKeyDictionary()
         self._gaps: WeakKeyDictionary[Segment, float] = WeakKeyDictionary()
+        self._last_gap: tuple[Array, float] | None = None  # `bases_clear`'s bases and gap
 
     def park(self, finger: int, centre: Array) -> Array:
         """Where an idle finger waits: beyond the object along its support direction."""
@@ -113,10 +114,21 @@ class Clearance:
         self._cleared[seg] = ok
         return ok
 
+    def bases_clear(self, base: Array) -> bool:
+        """The checks of `_clear` that need only the bases (n, 3, 2): fibres above the
+        substrate, supports apart (a cheap test before a move's equilibrium is solved)."""
+        if not (base[..., 1] - self.g.radius).min() >= self.g.level - TOL:
+            return False
+        gap = float(support_gaps(self.layout, base).min())
+        self._last_gap = (base, gap)  # for the segment that will carry these bases
+        return gap > 0
+
     def support_gap(self, seg: Segment) -> float:
         """Least separation of any two supports over a segment (computed once for each)."""
         gap = self._gaps.get(seg)
         if gap is None:
-            gap = float(support_gaps(self.layout, seg.base).min())
+            last = self._last_gap
+            gap = (last[1] if last is not None and last[0] is seg.base
+                   else float(support_gaps(self.layout, seg.base).min()))
             self._gaps[seg] = gap
         return gap

@@ -308,22 +308,31 @@ def lift(g: Geometry, state: State, height: float, pull_off: float
     return [pull, follow], end
 
 
+def linear_bases(state: State, base_end: dict[int, Array]) -> tuple[Array, Array]:
+    """Path parameters (n,) and bases (n, 3, 2) of some bases (index -> end) moved in
+    straight lines at a minimum-jerk pace, the others still."""
+    move = max(float(np.hypot(*(b - state.base[i]))) for i, b in base_end.items())
+    s = path_samples(sample_count(move, 0.0, STEP, ANGLE_STEP))
+    base = np.repeat(state.base[None], len(s), axis=0)
+    for i, b in base_end.items():
+        base[:, i] = state.base[i][None] + s[:, None] * (b - state.base[i])[None]
+    return s, base
+
+
 def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tuple[int, float]],
-              base_end: dict[int, Array], lead: int, detaching: bool) -> tuple[Segment, Array]:
-    """Move some bases linearly while up to three fibres stick: the object's small motion
-    and the forces follow from the springs' equilibrium, eq. (20).
+              bases: tuple[Array, Array], lead: int, detaching: bool) -> tuple[Segment, Array]:
+    """Move some bases linearly (`bases`: `linear_bases` from the state) while up to three
+    fibres stick: the object's small motion and the forces follow from the springs'
+    equilibrium, eq. (20).
 
     `ref_contacts` maps finger index -> (side -1 left / +1 right, contact y, object frame);
     finger `lead` is in contact only while its bending along the edge normal is positive;
     when `detaching`, it is being pulled off (its pull-off then holds it, the paper's
     worst case for the finger to detach).
     """
-    move = max(float(np.hypot(*(b - state.base[i]))) for i, b in base_end.items())
-    s = path_samples(sample_count(move, 0.0, STEP, ANGLE_STEP))
+    s, base = bases
     n = len(s)
-    base, contact, force = _fill(n, state)
-    for i, b in base_end.items():
-        base[:, i] = state.base[i][None] + s[:, None] * (b - state.base[i])[None]
+    contact, force = np.full((n, FINGER_COUNT, 2), np.nan), np.zeros((n, FINGER_COUNT, 2))
     fingers = sorted(ref_contacts)
     k = len(fingers)
     c_obj = np.array([[ref_contacts[i][0] * g.width / 2, ref_contacts[i][1]] for i in fingers])

@@ -18,7 +18,17 @@ from microdex.planning.checks import Check
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import landing_contact
 from microdex.planning.margins import demanded_grasp_force
-from microdex.planning.moves import Grip, State, arrival, compliant, held, lift, squeeze, turn
+from microdex.planning.moves import (
+    Grip,
+    State,
+    arrival,
+    compliant,
+    held,
+    lift,
+    linear_bases,
+    squeeze,
+    turn,
+)
 from microdex.planning.routing import approach, retreat
 from microdex.planning.segments import Segment
 
@@ -139,17 +149,21 @@ class _Planner:
         goal = sp.edge_base(pose, on_left, y_new, partner_y, -gap)
         # the hand-over first (cheap, and where most candidates fail), from where every
         # clear approach ends (moves.arrival), then the approach itself
-        landed = sp.edge_base(pose, on_left, y_new, partner_y, eps)
-        land, b = compliant(self.g, "regrasp", arrival(self.g, state, {free: goal}), refs,
-                            {free: landed}, lead=free, detaching=False)
+        st = arrival(self.g, state, {free: goal})
+        bases = linear_bases(st, {free: sp.edge_base(pose, on_left, y_new, partner_y, eps)})
+        if not sp.bases_clear(bases[1]):  # before the equilibrium is solved
+            return None
+        land, b = compliant(self.g, "regrasp", st, refs, bases, lead=free, detaching=False)
         if not sp.clear([land]):
             return None
         st = State(pose, b, grip)
         partner = new_grip.right if on_left else new_grip.left
-        leave = sp.edge_base(pose, on_left, replaced_y, partner_y, -gap)
-        partner_base = sp.edge_base(pose, not on_left, partner_y, y_new, eps)
-        off, b = compliant(self.g, "regrasp", st, refs, {replaced: leave, partner: partner_base},
-                           lead=replaced, detaching=True)
+        bases = linear_bases(st, {
+            replaced: sp.edge_base(pose, on_left, replaced_y, partner_y, -gap),
+            partner: sp.edge_base(pose, not on_left, partner_y, y_new, eps)})
+        if not sp.bases_clear(bases[1]):
+            return None
+        off, b = compliant(self.g, "regrasp", st, refs, bases, lead=replaced, detaching=True)
         if not sp.clear([off]):
             return None
         r = approach(sp, "regrasp", state, {free: (goal, sp.outward(pose, on_left))})
