@@ -33,7 +33,7 @@ class Clearance:
         self.park_radius = scene.body.circumradius + self.layout.park_distance
         self._cleared: WeakKeyDictionary[Segment, bool] = WeakKeyDictionary()
         self._gaps: WeakKeyDictionary[Segment, float] = WeakKeyDictionary()
-        self._last_gap: tuple[Array, float] | None = None  # `bases_clear`'s bases and gap
+        self._pending: list[tuple[Array, float]] = []  # `bases_clear`'s last bases and gaps
 
     def park(self, finger: int, centre: Array) -> Array:
         """Where an idle finger waits: beyond the object along its support direction."""
@@ -120,15 +120,15 @@ class Clearance:
         if not (base[..., 1] - self.g.radius).min() >= self.g.level - TOL:
             return False
         gap = float(support_gaps(self.layout, base).min())
-        self._last_gap = (base, gap)  # for the segment that will carry these bases
+        self._pending = [*self._pending[-3:], (base, gap)]  # for the segments to carry them
         return gap > 0
 
     def support_gap(self, seg: Segment) -> float:
         """Least separation of any two supports over a segment (computed once for each)."""
         gap = self._gaps.get(seg)
         if gap is None:
-            last = self._last_gap
-            gap = (last[1] if last is not None and last[0] is seg.base
-                   else float(support_gaps(self.layout, seg.base).min()))
+            gap = next((g for b, g in self._pending if b is seg.base), None)
+            if gap is None:
+                gap = float(support_gaps(self.layout, seg.base).min())
             self._gaps[seg] = gap
         return gap

@@ -320,7 +320,7 @@ def linear_bases(state: State, base_end: dict[int, Array]) -> tuple[Array, Array
 
 
 def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tuple[int, float]],
-              bases: tuple[Array, Array], lead: int, detaching: bool) -> tuple[Segment, Array]:
+              bases: tuple[Array, Array], lead: int, detaching: bool) -> Segment:
     """Move some bases linearly (`bases`: `linear_bases` from the state) while up to three
     fibres stick: the object's small motion and the forces follow from the springs'
     equilibrium, eq. (20).
@@ -362,9 +362,8 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     on = touching[..., None]
     contact[:, fingers] = np.where(on, moved[:, k:], np.nan)
     force[:, fingers] = np.where(on, g.spring_force(base[:, fingers] - moved[:, :k]), 0.0)
-    seg = Segment(phase, s, pose, base, contact, force, _touching(contact),
-                  (lead + 1,) if detaching else ())
-    return seg, base[-1].copy()
+    return Segment(phase, s, pose, base, contact, force, _touching(contact),
+                   (lead + 1,) if detaching else ())
 
 
 def _touching(contact: Array) -> tuple[int, ...]:

@@ -147,37 +147,33 @@ class _Planner:
         refs = {grip.left: (-1, grip.y_left), grip.right: (1, grip.y_right),
                 free: (side, y_new)}
         goal = sp.edge_base(pose, on_left, y_new, partner_y, -gap)
-        # the hand-over first (cheap, and where most candidates fail), from where every
-        # clear approach ends (moves.arrival), then the approach itself
+        # the commanded bases first (where most candidates fail: the supports), from where
+        # every clear approach ends (moves.arrival); then the retreat, the hand-over's
+        # equilibria and the approach
         st = arrival(self.g, state, {free: goal})
-        bases = linear_bases(st, {free: sp.edge_base(pose, on_left, y_new, partner_y, eps)})
-        if not sp.bases_clear(bases[1]):  # before the equilibrium is solved
+        land = linear_bases(st, {free: sp.edge_base(pose, on_left, y_new, partner_y, eps)})
+        if not sp.bases_clear(land[1]):
             return None
-        land, b = compliant(self.g, "regrasp", st, refs, bases, lead=free, detaching=False)
-        if not sp.clear([land]):
-            return None
-        st = State(pose, b, grip)
+        mid = State(pose, land[1][-1].copy(), grip)
         partner = new_grip.right if on_left else new_grip.left
-        bases = linear_bases(st, {
+        off = linear_bases(mid, {
             replaced: sp.edge_base(pose, on_left, replaced_y, partner_y, -gap),
             partner: sp.edge_base(pose, not on_left, partner_y, y_new, eps)})
-        if not sp.bases_clear(bases[1]):
+        if not sp.bases_clear(off[1]):
             return None
-        off, b = compliant(self.g, "regrasp", st, refs, bases, lead=replaced, detaching=True)
-        if not sp.clear([off]):
+        back = retreat(sp, "regrasp", State(pose, off[1][-1].copy(), new_grip),
+                       {replaced: sp.outward(pose, on_left)})
+        if back is None:
+            return None
+        handover = [compliant(self.g, "regrasp", st, refs, land, lead=free, detaching=False),
+                    compliant(self.g, "regrasp", mid, refs, off, lead=replaced, detaching=True)]
+        if not sp.clear(handover):
             return None
         r = approach(sp, "regrasp", state, {free: (goal, sp.outward(pose, on_left))})
         if r is None:
             return None
-        segs = [*r[0], land, off]
-        st = State(pose, b, new_grip)
-        back = retreat(sp, "regrasp", st, {replaced: sp.outward(pose, on_left)})
-        if back is None:
-            return None
-        segs += back[0]
-        st = back[1]
-        return segs, st, Regrasp(free + 1, replaced + 1, "left" if on_left else "right",
-                                 float(pose[2]))
+        return [*r[0], *handover, *back[0]], back[1], Regrasp(
+            free + 1, replaced + 1, "left" if on_left else "right", float(pose[2]))
 
     def rotations(self, state: State, k: int
                   ) -> tuple[list[Segment], State, list[Regrasp], list[tuple[float, float]]] | None:
