@@ -1,47 +1,120 @@
-"""Median planning time of the paper's reference case at 180 and 720 degrees and of a
-quarter turn placed by a tumble over a corner (90 degrees, 100 um), then the range: every
-multiple of 90 degrees up to three turns, on both example squares."""
+"""Benchmark: median planning time of the paper's reference case at 180 and 720 degrees and
+of a quarter turn placed by a tumble over a corner (90 degrees, 100 um), against an earlier
+commit measured in the same run; with `--range`, every multiple of 90 degrees up to three
+turns on both example squares (this tree only).
 
+The earlier commit (`--before`, default the planner before the speed-up of issue 15) is
+checked out in a temporary git worktree; each round plans in a fresh process on each side,
+the sides alternating so that the shared machine's load hits both alike. Printed: the
+medians over every call of every round, and the ratios before / after.
+Targets: 180 deg <= 1 ms, 720 deg <= 10 ms.
+
+    .venv/bin/python benchmarks/bench_plan.py [--rounds 3] [--repeat 20] [--range]
+"""
+
+from __future__ import annotations
+
+import argparse
 import dataclasses
+import json
 import math
+import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 from medians import median_time
 
-from microdex.errors import PlanningError
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+BEFORE = "c0a7c0c"  # the planner before the hot-path work of issue 15
+CASES = (("180 deg", 180, 0.0, 1), ("720 deg", 720, 0.0, 4),
+         ("90 deg placed (tumble), 100 um", 90, 100e-6, 1))  # name, degrees, dx, repeat / k
+
+MEASURE = """
+import dataclasses, json, math, sys, time
 from microdex.io import load_scene
 from microdex.planning import plan
+scene = load_scene(sys.argv[1])
+repeat = int(sys.argv[2])
+out = {}
+for name, degrees, dx, fewer in json.loads(sys.argv[3]):
+    task = dataclasses.replace(scene.task, rotation=math.radians(degrees), translation=(dx, 0.0))
+    p = plan(scene, task)  # warm up imports and caches
+    times = []
+    for _ in range(max(repeat // fewer, 3)):
+        t0 = time.perf_counter()
+        plan(scene, task)
+        times.append(time.perf_counter() - t0)
+    out[name] = {"times": times, "samples": len(p.samples.t),
+                 "execution": p.execution_time_s, "bound": p.execution_time_lower_bound_s}
+print(json.dumps(out))
+"""
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
-
-def median_ms(fn, repeat: int) -> float:
+def median_ms(fn: Callable[[], object], repeat: int) -> float:
+    """Median wall time of `repeat` calls of `fn`, ms (bench_inputs.py)."""
     return median_time(fn, repeat) * 1e3
 
 
-def reference_case() -> None:
-    scene = load_scene(EXAMPLES / "paper_220um.toml")
-    plan(scene)  # warm up imports and caches
-    for degrees, repeat in ((180, 30), (720, 5)):
-        task = dataclasses.replace(scene.task, rotation=math.radians(degrees))
-        p = plan(scene, task)
-        ms = median_ms(lambda t=task: plan(scene, t), repeat)
-        print(f"plan paper_220 {degrees:4d} deg: median {ms:7.2f} ms over {repeat} runs, "
-              f"{len(p.samples.t)} samples, execution {p.execution_time_s:.2f} s "
-              f"(lower bound {p.execution_time_lower_bound_s:.2f} s)")
-    task = dataclasses.replace(scene.task, rotation=math.radians(90), translation=(100e-6, 0.0))
-    p = plan(scene, task)
-    ms = median_ms(lambda: plan(scene, task), 30)
-    print(f"plan paper_220   90 deg placed (tumble), 100 um: median {ms:7.2f} ms over 30 runs, "
-          f"{len(p.samples.t)} samples, execution {p.execution_time_s:.2f} s")
+def main() -> None:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--before", default=BEFORE, help="git revision to compare against")
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=20, help="plans of 180 deg per round")
+    ap.add_argument("--range", action="store_true", help="also plan the angle ranges")
+    args = ap.parse_args()
+    print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start")
+    with tempfile.TemporaryDirectory() as tmp:
+        old = Path(tmp) / "before"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(old),
+                        args.before], check=True)
+        try:
+            sides = {"before": old, "after": ROOT}
+            got: dict[str, dict[str, list[float]]] = {s: {} for s in sides}
+            info: dict[str, dict[str, float]] = {}
+            for _ in range(args.rounds):
+                for side, tree in sides.items():
+                    for name, res in _measure(tree, args.repeat).items():
+                        got[side].setdefault(name, []).extend(res.pop("times"))
+                        info[name] = res
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                            str(old)], check=True)
+    for name, *_ in CASES:
+        b, a = (statistics.median(got[s][name]) * 1e3 for s in ("before", "after"))
+        i = info[name]
+        print(f"  plan paper_220 {name}: before {b:7.2f} ms, after {a:7.2f} ms  (x{b / a:.2f}; "
+              f"{len(got['after'][name])} calls each), {i['samples']:.0f} samples, execution "
+              f"{i['execution']:.2f} s (lower bound {i['bound']:.2f} s)")
+    print(f"  load average {os.getloadavg()[0]:.1f} at the end (shared machine: compare ratios)")
+    if args.range:
+        for example in ("paper_220um", "su8_400um"):
+            angle_range(example)
+
+
+def _measure(tree: Path, repeat: int) -> dict[str, dict[str, list[float]]]:
+    """One round on the sources of `tree`, in a fresh process."""
+    env = {**os.environ, "PYTHONPATH": str(tree / "src")}
+    out = subprocess.run([sys.executable, "-c", MEASURE, str(EXAMPLES / "paper_220um.toml"),
+                          str(repeat), json.dumps(CASES)], env=env, check=True,
+                         capture_output=True, text=True).stdout
+    res: dict[str, dict[str, list[float]]] = json.loads(out.strip().splitlines()[-1])
+    return res
 
 
 def angle_range(name: str, turns: int = 3) -> None:
     """Plan every multiple of 90° in ±turns·360°, with and without a 100 µm translation;
     multiples of 180° are released, the others end held."""
+    from microdex.errors import PlanningError
+    from microdex.io import load_scene
+    from microdex.planning import plan
+
     scene = load_scene(EXAMPLES / f"{name}.toml")
     outcomes: Counter[str] = Counter()
     planned: list[int] = []
@@ -65,6 +138,4 @@ def angle_range(name: str, turns: int = 3) -> None:
 
 
 if __name__ == "__main__":
-    reference_case()
-    for example in ("paper_220um", "su8_400um"):
-        angle_range(example)
+    main()
