@@ -49,7 +49,7 @@ def _plan_gripped(scene: Scene, task: Task) -> Plan:
     # a segment that moves no base takes no time and adds no sample (e.g. the pull before
     # the lift without substrate adhesion)
     segments = [seg for i, seg in enumerate(seq.segments)
-                if i == 0 or np.ptp(seg.base, axis=0).max() > 0]
+                if i == 0 or not (seg.base == seg.base[0]).all()]
     t, base, pose, contact, force, phases, lower = _timed(segments, scene)
     check_plan_size(len(t), float(t[-1]))
     samples = Samples(t, base, pose, contact, force)
@@ -153,7 +153,8 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
     fmag = np.hypot(s.force[..., 0], s.force[..., 1])
     law = scene_fibre_law(scene)
     held_mask = _in(phases, s.t, ("rotate", "regrasp", "translate"))
-    normal, tangential = _split(s)
+    turn = np.cos(s.object_pose[:, 2]), np.sin(s.object_pose[:, 2])
+    normal, tangential = _split(s, *turn)
     touching = np.isfinite(s.contact_point[..., 0])
     # |T| / (N + A): the pull-off A counts only for a finger being detached (paper II.C)
     credit = np.where(detaching, scene.contact.finger_pull_off, 0.0)
@@ -163,7 +164,7 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
     reg = _in(phases, s.t, ("regrasp",))
     drift = [rules.rolling_offset_ratio(yl, yr, f.radius, step, width)
              for (yl, yr), step in zip(seq.first_contacts, seq.steps, strict=True)]
-    corners = _lowest_corner(scene, s)
+    corners = _lowest_corner(scene, s, *turn)
     # as the plan file is checked on load: within the travel about mid-travel (the work
     # frame's origin) and from the first sample
     excursion = max(np.abs(s.base).max(), np.abs(s.base - s.base[0][None]).max())
@@ -201,11 +202,11 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
     return checks
 
 
-def _split(s: Samples) -> tuple[Array, Array]:
-    """Normal and tangential intended force at each contact (object-frame edge normals)."""
-    theta = s.object_pose[:, 2][:, None]
+def _split(s: Samples, cos: Array, sin: Array) -> tuple[Array, Array]:
+    """Normal and tangential intended force at each contact (object-frame edge normals);
+    `cos` and `sin` of the object's angle at each sample."""
     rel = s.contact_point - s.object_pose[:, None, :2]
-    c, sn = np.cos(theta), np.sin(theta)
+    c, sn = cos[:, None], sin[:, None]
     x_obj = c * rel[..., 0] + sn * rel[..., 1]
     fx = c * s.force[..., 0] + sn * s.force[..., 1]
     fy = -sn * s.force[..., 0] + c * s.force[..., 1]
@@ -213,8 +214,9 @@ def _split(s: Samples) -> tuple[Array, Array]:
     return -side * fx, fy
 
 
-def _lowest_corner(scene: Scene, s: Samples) -> Array:
+def _lowest_corner(scene: Scene, s: Samples, c: Array, sn: Array) -> Array:
+    """The height of the object's lowest corner at each sample (c, sn: cos, sin of its
+    angle), (11)."""
     v = scene.body.points
-    c, sn = np.cos(s.object_pose[:, 2]), np.sin(s.object_pose[:, 2])
     y = s.object_pose[:, 1][:, None] + sn[:, None] * v[None, :, 0] + c[:, None] * v[None, :, 1]
     return np.asarray(y.min(axis=1))

@@ -79,7 +79,11 @@ def turned(c: Array, s: Array, x0: Array | float, y0: Array | float, points: Arr
     """Points (..., 2) turned by the angles of cosine c and sine s (broadcast against the
     points' leading axes) and moved by (x0, y0), eq. (11)."""
     x, y = points[..., 0], points[..., 1]
-    return np.stack((c * x - s * y + x0, s * x + c * y + y0), axis=-1)
+    wx = c * x - s * y + x0
+    out = np.empty(wx.shape + (2,))
+    out[..., 0] = wx
+    out[..., 1] = s * x + c * y + y0
+    return out
 
 
 def rotate(pose: Array, vectors: Array) -> Array:
