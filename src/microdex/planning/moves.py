@@ -260,18 +260,19 @@ def free_move(g: Geometry, phase: str, state: State, targets: dict[int, Array]
 def free_path(g: Geometry, phase: str, state: State, finger: int, waypoints: Array
               ) -> tuple[Segment, State]:
     """Move one idle finger along a polyline (m, 2) at a minimum-jerk pace over its length."""
-    pts = np.vstack([state.base[finger][None], waypoints])
-    lengths = np.hypot(*np.diff(pts, axis=0).T)
+    pts = np.concatenate((state.base[finger][None], waypoints))
+    step = pts[1:] - pts[:-1]
+    lengths = np.hypot(step[:, 0], step[:, 1])
     total = float(lengths.sum())
     s = path_samples(sample_count(total, 0.0, STEP, ANGLE_STEP))
     pose = np.repeat(state.pose[None], len(s), axis=0)
     base, contact, force = _fill(len(s), state)
     if total > 0:
-        at = np.concatenate([[0.0], np.cumsum(lengths)]) / total
+        at = np.concatenate(([0.0], np.cumsum(lengths))) / total
         base[:, finger, 0] = np.interp(s, at, pts[:, 0])
         base[:, finger, 1] = np.interp(s, at, pts[:, 1])
-    _hold_grip(g, state, base, contact, force)
-    seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
+    _hold_grip(g, state, base, contact, force)  # the contacts: the same at every sample
+    seg = Segment(phase, s, pose, base, contact, force, _touching(contact[:1]))
     return seg, _ending(state.pose.copy(), base, contact, force, state.grip)
 
 
