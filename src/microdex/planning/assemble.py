@@ -204,19 +204,19 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
 
 def _split(s: Samples, cos: Array, sin: Array) -> tuple[Array, Array]:
     """Normal and tangential intended force at each contact (object-frame edge normals);
-    `cos` and `sin` of the object's angle at each sample."""
-    rel = s.contact_point - s.object_pose[:, None, :2]
-    c, sn = cos[:, None], sin[:, None]
-    x_obj = c * rel[..., 0] + sn * rel[..., 1]
-    fx = c * s.force[..., 0] + sn * s.force[..., 1]
-    fy = -sn * s.force[..., 0] + c * s.force[..., 1]
+    `cos` and `sin` of the object's angle at each sample. Computed finger by sample (long
+    inner loops), returned sample by finger."""
+    px, py = s.contact_point[..., 0].T, s.contact_point[..., 1].T
+    fxw, fyw = s.force[..., 0].T, s.force[..., 1].T
+    x_obj = cos * (px - s.object_pose[:, 0]) + sin * (py - s.object_pose[:, 1])
+    fx = cos * fxw + sin * fyw
+    fy = -sin * fxw + cos * fyw
     side = np.sign(np.nan_to_num(x_obj))  # left edge -1, right edge +1: outward normal
-    return -side * fx, fy
+    return (-side * fx).T, fy.T
 
 
 def _lowest_corner(scene: Scene, s: Samples, c: Array, sn: Array) -> Array:
     """The height of the object's lowest corner at each sample (c, sn: cos, sin of its
     angle), (11)."""
     v = scene.body.points
-    y = s.object_pose[:, 1][:, None] + sn[:, None] * v[None, :, 0] + c[:, None] * v[None, :, 1]
-    return np.asarray(y.min(axis=1))
+    return np.asarray((s.object_pose[:, 1] + sn * v[:, 0, None] + c * v[:, 1, None]).min(axis=0))

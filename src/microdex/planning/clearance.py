@@ -107,8 +107,9 @@ class Clearance:
             return known
         ok = bool((seg.base[..., 1] - self.g.radius).min() >= self.g.level - TOL)
         if ok and seg.phase in ("rotate", "regrasp", "translate"):
-            theta, v = seg.pose[:, 2, None], self.g.vertices  # the corners' heights, (11)
-            corners = np.sin(theta) * v[:, 0] + np.cos(theta) * v[:, 1] + seg.pose[:, 1, None]
+            theta, v = seg.pose[:, 2], self.g.vertices  # the corners' heights, (11)
+            corners = np.sin(theta) * v[:, 0, None] + np.cos(theta) * v[:, 1, None] \
+                + seg.pose[:, 1]
             ok = bool(corners.min() >= self.g.level)
         ok = ok and self.support_gap(seg) > 0
         self._cleared[seg] = ok
