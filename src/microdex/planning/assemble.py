@@ -211,7 +211,8 @@ def _split(s: Samples, cos: Array, sin: Array) -> tuple[Array, Array]:
     x_obj = cos * (px - s.object_pose[:, 0]) + sin * (py - s.object_pose[:, 1])
     fx = cos * fxw + sin * fyw
     fy = -sin * fxw + cos * fyw
-    side = np.sign(np.nan_to_num(x_obj))  # left edge -1, right edge +1: outward normal
+    side = np.sign(x_obj)  # left edge -1, right edge +1: outward normal; 0 where free
+    side[np.isnan(side)] = 0.0
     return (-side * fx).T, fy.T
 
 
