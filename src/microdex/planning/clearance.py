@@ -92,8 +92,9 @@ class Clearance:
         normal = self.g.normals @ np.array([[c, s], [-s, c]])  # edge normals, work frame
         offset = self.g.offsets + normal @ np.array([x, y])
         free = ~np.isfinite(seg.contact[..., 0])  # (n, FINGER_COUNT)
-        dist = (seg.base[free] @ normal.T - offset).max(axis=1)  # outside the polygon by
-        return bool((dist >= self.g.radius * 0.999).all())
+        bx, by = seg.base[free].T  # the free fibres' bases, one per column
+        dist = normal[:, :1] * bx + normal[:, 1:] * by - offset[:, None]  # edge by base
+        return bool((dist >= self.g.radius * 0.999).any(axis=0).all())  # out of some edge
 
     def clear(self, segs: list[Segment]) -> bool:
         """Supports never overlap and nothing lifted touches the substrate."""
