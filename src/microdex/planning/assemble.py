@@ -49,7 +49,7 @@ def _plan_gripped(scene: Scene, task: Task) -> Plan:
     # a segment that moves no base takes no time and adds no sample (e.g. the pull before
     # the lift without substrate adhesion)
     segments = [seg for i, seg in enumerate(seq.segments)
-                if i == 0 or not (seg.base == seg.base[0]).all()]
+                if i == 0 or _moves(seg.base)]
     t, base, pose, contact, force, phases, lower = _timed(segments, scene)
     check_plan_size(len(t), float(t[-1]))
     samples = Samples(t, base, pose, contact, force)
@@ -64,6 +64,11 @@ def _plan_gripped(scene: Scene, task: Task) -> Plan:
                              for r in seq.regrasps),
                        tuple(math.degrees(s) for s in seq.steps), seq.grasp_force)
     return Plan(scene, task, tuple(phases), samples, tuple(checks), float(t[-1]), lower, gait)
+
+
+def _moves(base: Array) -> bool:
+    """Whether any base moves (the ends differ, or a sample differs from the first)."""
+    return bool((base[0] != base[-1]).any() or (base != base[0]).any())
 
 
 def _refuse_impossible(scene: Scene, task: Task, n_grasp: float) -> None:
