@@ -33,6 +33,7 @@ class Clearance:
         self.park_radius = scene.body.circumradius + self.layout.park_distance
         self._cleared: WeakKeyDictionary[Segment, bool] = WeakKeyDictionary()
         self._gaps: WeakKeyDictionary[Segment, float] = WeakKeyDictionary()
+        self._pending: list[tuple[Array, float]] = []  # `bases_clear`'s last bases and gaps
 
     def park(self, finger: int, centre: Array) -> Array:
         """Where an idle finger waits: beyond the object along its support direction."""
@@ -91,8 +92,9 @@ class Clearance:
         normal = self.g.normals @ np.array([[c, s], [-s, c]])  # edge normals, work frame
         offset = self.g.offsets + normal @ np.array([x, y])
         free = ~np.isfinite(seg.contact[..., 0])  # (n, FINGER_COUNT)
-        dist = (seg.base @ normal.T - offset).max(axis=2)  # outside the polygon by
-        return bool((dist[free] >= self.g.radius * 0.999).all())
+        bx, by = seg.base[free].T  # the free fibres' bases, one per column
+        dist = normal[:, :1] * bx + normal[:, 1:] * by - offset[:, None]  # edge by base
+        return bool((dist >= self.g.radius * 0.999).any(axis=0).all())  # out of some edge
 
     def clear(self, segs: list[Segment]) -> bool:
         """Supports never overlap and nothing lifted touches the substrate."""
@@ -104,18 +106,31 @@ class Clearance:
         known = self._cleared.get(seg)
         if known is not None:
             return known
-        ok = bool(self.support_gap(seg) > 0
-                  and (seg.base[..., 1] - self.g.radius).min() >= self.g.level - TOL)
+        ok = bool((seg.base[..., 1] - self.g.radius).min() >= self.g.level - TOL)
         if ok and seg.phase in ("rotate", "regrasp", "translate"):
-            corners = to_world(seg.pose, np.repeat(self.g.vertices[None], len(seg.s), 0))
-            ok = bool(corners[..., 1].min() >= self.g.level)
+            theta, v = seg.pose[:, 2], self.g.vertices  # the corners' heights, (11)
+            corners = np.sin(theta) * v[:, 0, None] + np.cos(theta) * v[:, 1, None] \
+                + seg.pose[:, 1]
+            ok = bool(corners.min() >= self.g.level)
+        ok = ok and self.support_gap(seg) > 0
         self._cleared[seg] = ok
         return ok
+
+    def bases_clear(self, base: Array) -> bool:
+        """The checks of `_clear` that need only the bases (n, 3, 2): fibres above the
+        substrate, supports apart (a cheap test before a move's equilibrium is solved)."""
+        if not (base[..., 1] - self.g.radius).min() >= self.g.level - TOL:
+            return False
+        gap = float(support_gaps(self.layout, base).min())
+        self._pending = [*self._pending[-3:], (base, gap)]  # for the segments to carry them
+        return gap > 0
 
     def support_gap(self, seg: Segment) -> float:
         """Least separation of any two supports over a segment (computed once for each)."""
         gap = self._gaps.get(seg)
         if gap is None:
-            gap = float(support_gaps(self.layout, seg.base).min())
+            gap = next((g for b, g in self._pending if b is seg.base), None)
+            if gap is None:
+                gap = float(support_gaps(self.layout, seg.base).min())
             self._gaps[seg] = gap
         return gap
