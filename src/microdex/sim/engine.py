@@ -260,7 +260,12 @@ def run(
     modes = settled(modes)
     rec.add(t[0], sol, modes, bases[0])
     free = FreeSteps(g, bases)
-    for j in range(1, len(t)):
+    from microdex.sim import fast  # here, not at import: it loads numba
+
+    block = fast.BlockGeometry(g, bases) if g.linear else None
+    j = 0
+    while j + 1 < len(t):
+        j += 1
         b0, b1 = bases[j - 1], bases[j]
         if free.clear(modes, j):  # stuck, fingers free and far: the held pose, no forces
             sol = free.sol(modes, nf)
@@ -268,6 +273,21 @@ def run(
             if stop is not None and stop(rec.events, t[j]):
                 break
             continue
+        if block is not None and fast.blockable(modes):  # a held grasp: compiled steps
+            sols = fast.run_block(block, modes, j, sol)
+            if sols:
+                modes = settled(modes)
+                stopped = False
+                for sol in sols:
+                    rec.add(t[j], sol, modes, bases[j])
+                    if stop is not None and stop(rec.events, t[j]):
+                        stopped = True
+                        break
+                    j += 1
+                if stopped:
+                    break
+                j -= 1  # the last sample of the block, from which the loop goes on
+                continue
         t0, dt = t[j - 1], t[j] - t[j - 1]
         lam = 0.0
         cur = sol

@@ -1,0 +1,246 @@
+"""The held grasp stepped in compiled code: consecutive samples of a lifted object whose
+contacts all stick on edges (the common grasp), solved and checked without returning to
+Python for each sample.
+
+`stick_block` repeats, sample after sample, what `engine.run` does with such modes: the
+Newton solve of `solver._solve_stick3` (the same operations in the same order, so the same
+bits: the springs of eq. (1), the rolling of eq. (6), the equilibrium of eq. (4))
+warm-started from the previous sample, then the tests of `modes.violations` (contact lost,
+off the edge, Coulomb cone with adhesion, landing). It stops at the first sample that is not
+plainly consistent, or where a free tip comes within R_d of an edge line (the exact distance
+test is Python's), and leaves that sample to the general path. Linear springs only.
+
+Numba is imported by this module only, which `engine.run` imports when a run starts:
+`import microdex` does not load it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from microdex.sim.geometry import SimGeometry
+from microdex.sim.modes import dist_tol, force_tol
+from microdex.sim.solver import MAX_DTH, MAX_ITER, RES_TOL
+from microdex.sim.state import FREE, LIFTED, SLIP, STICK, Modes, Sol
+
+Arr = NDArray[np.float64]
+N_QUANTITIES = 9  # per finger, after the pose: s, fx, fy, cx, cy, tipx, tipy, N, T
+
+
+class BlockGeometry:
+    """The geometry as arrays, with the solver's and the mode tests' tolerances."""
+
+    def __init__(self, g: SimGeometry, bases: list[list[float]]) -> None:
+        self.poly = np.array([g.vx, g.vy, g.tx, g.ty, g.length])
+        self.pull_off = np.array(g.pull_off)
+        self.bases = np.array(bases, dtype=float)
+        self.consts = np.array([
+            g.k, g.radius, g.lref, g.mu, 1.0 if g.worst_case else 0.0, g.level,
+            RES_TOL * g.k * g.lref,  # the residual tolerance of `solver._solve_stick3`
+            1e-10 * g.k**3,  # a singular step in `solver._solve3`
+            force_tol(g), dist_tol(g),
+        ])
+
+
+def blockable(modes: Modes) -> bool:
+    """Are the modes those `stick_block` steps: lifted, at least two contacts, each sticking
+    on an edge (the modes of `solver._solve_stick3`)?"""
+    if modes.sub != LIFTED:
+        return False
+    held = 0
+    for fm in modes.fingers:
+        if fm.mode == SLIP or fm.vertex >= 0:
+            return False
+        held += fm.mode != FREE
+    return held >= 2
+
+
+def run_block(bg: BlockGeometry, modes: Modes, j0: int, warm: Sol) -> list[Sol]:
+    """The solutions of samples j0, j0 + 1, ... while they are consistent with `modes`
+    (`blockable`), each solved from the one before (`warm` first); empty when j0 is not."""
+    nf = len(modes.fingers)
+    fingers = np.array([[fm.mode == STICK, max(fm.edge, 0), fm.s0, fm.th0]
+                        for fm in modes.fingers], dtype=float)
+    out = np.empty((len(bg.bases) - j0, 3 + N_QUANTITIES * nf))
+    n = stick_block(bg.poly, bg.pull_off, bg.consts, fingers, bg.bases, j0,
+                    warm.x, warm.y, warm.th, out)
+    held = [i for i, fm in enumerate(modes.fingers) if fm.mode != FREE]
+    sols = []
+    for row in out[:n].tolist():
+        sol = Sol(row[0], row[1], row[2], nf)
+        for i in held:
+            (sol.s[i], sol.fx[i], sol.fy[i], sol.cx[i], sol.cy[i], sol.tipx[i], sol.tipy[i],
+             sol.N[i], sol.T[i]) = row[3 + i::nf]
+        sols.append(sol)
+    return sols
+
+
+@njit(cache=True)
+def _residual(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: float, th: float,
+              out: Arr, jac: bool) -> tuple[float, ...]:
+    """`solver._eval_stick3` (linear springs): the residual and the Jacobian's six entries;
+    the pose and the per-finger values into `out`."""
+    vx, vy, tx, ty = poly[0], poly[1], poly[2], poly[3]
+    k, rd, lref = consts[0], consts[1], consts[2]
+    nf = len(fingers)
+    c, s_ = math.cos(th), math.sin(th)
+    sfx = sfy = stau = 0.0
+    j00 = j01 = j11 = j02 = j12 = j22 = 0.0
+    out[0], out[1], out[2] = x, y, th
+    for i in range(nf):
+        if fingers[i, 0] == 0.0:
+            continue
+        e = int(fingers[i, 1])
+        ox, oy = tx[e], ty[e]
+        twx, twy = c * ox - s_ * oy, s_ * ox + c * oy
+        si = fingers[i, 2] - rd * (th - fingers[i, 3])  # rolling without sliding, eq. (6)
+        ux, uy = vx[e] + si * ox, vy[e] + si * oy
+        rx, ry = c * ux - s_ * uy, s_ * ux + c * uy
+        tipx, tipy = x + rx + rd * twy, y + ry - rd * twx
+        bx, by = base[2 * i] - tipx, base[2 * i + 1] - tipy  # the bending
+        fx, fy, ka, kc = k * bx, k * by, k, 0.0  # eq. (1)
+        out[3 + i] = si
+        out[3 + nf + i], out[3 + 2 * nf + i] = fx, fy
+        out[3 + 3 * nf + i], out[3 + 4 * nf + i] = x + rx, y + ry
+        out[3 + 5 * nf + i], out[3 + 6 * nf + i] = tipx, tipy
+        out[3 + 7 * nf + i] = -(fx * twy - fy * twx)
+        out[3 + 8 * nf + i] = fx * twx + fy * twy
+        sfx += fx
+        sfy += fy
+        stau += rx * fy - ry * fx
+        if jac:  # as in `solver._eval_stick3`, term for term (the same bits)
+            kxx, kxy, kyy = ka + kc * bx * bx, kc * bx * by, ka + kc * by * by
+            ktx, kty = kxy * rx - kxx * ry, kyy * rx - kxy * ry
+            j00 -= kxx
+            j01 -= kxy
+            j11 -= kyy
+            j02 -= ktx
+            j12 -= kty
+            drx, dry = -ry - rd * twx, rx - rd * twy
+            j22 += drx * fy - dry * fx - rx * kty + ry * ktx
+    return sfx, sfy, stau / lref, j00, j01, j02 / lref, j11, j12 / lref, j22 / (lref * lref)
+
+
+@njit(cache=True)
+def _largest(r0: float, r1: float, r2: float) -> float:
+    """max(abs(r0), abs(r1), abs(r2)) as Python's `max` compares (NaN kept when first)."""
+    m = abs(r0)
+    if abs(r1) > m:
+        m = abs(r1)
+    if abs(r2) > m:
+        m = abs(r2)
+    return m
+
+
+@njit(cache=True)
+def _stable(a: float, b: float, c: float, e: float, f: float, i: float, scale: float) -> bool:
+    """`solver._stable` of the symmetric Jacobian [[a, b, c], [b, e, f], [c, f, i]]."""
+    d, gg, h = b, c, f
+    a00, a11, a22 = -a, -e, -i
+    a01, a02, a12 = -0.5 * (b + d), -0.5 * (c + gg), -0.5 * (f + h)
+    tol = 1e-9 * scale
+    m2 = a00 * a11 - a01 * a01
+    m3 = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) \
+        + a02 * (a01 * a12 - a11 * a02)
+    return a00 > tol and m2 > tol * scale and m3 > tol * scale * scale
+
+
+@njit(cache=True)
+def _solve(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: float, th: float,
+           out: Arr) -> bool:
+    """`solver._solve_stick3`: True with the stable equilibrium in `out`, else False."""
+    scale, lref, tol, singular = consts[0], consts[2], consts[6], consts[7]
+    for it in range(MAX_ITER):
+        r0, r1, r2, a, b, c, e, f, i = _residual(poly, consts, fingers, base, x, y, th, out,
+                                                 True)
+        if _largest(r0, r1, r2) < tol:
+            return _stable(a, b, c, e, f, i, scale)
+        # `solver._solve3` on [[a, b, c], [d, e, f], [gg, h, i]] (symmetric)
+        d, gg, h = b, c, f
+        c1, c2, c3 = e * i - f * h, f * gg - d * i, d * h - e * gg
+        det = a * c1 + b * c2 + c * c3
+        if abs(det) < singular:
+            return False
+        q0, q1, q2 = -r0, -r1, -r2
+        dz0 = (q0 * c1 + b * (f * q2 - q1 * i) + c * (q1 * h - e * q2)) / det
+        dz1 = (a * (q1 * i - f * q2) + q0 * (f * gg - d * i) + c * (d * q2 - q1 * gg)) / det
+        dz2 = (a * (e * q2 - q1 * h) + b * (q1 * gg - d * q2) + q0 * (d * h - e * gg)) / det
+        dth = dz2 / lref  # `solver._damped`
+        if abs(dth) > MAX_DTH:
+            fac = MAX_DTH / abs(dth)
+            dz0, dz1, dz2 = dz0 * fac, dz1 * fac, dz2 * fac
+            dth = dz2 / lref
+        x += dz0
+        y += dz1
+        th += dth
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
+            return False
+        if it < MAX_ITER - 1:
+            r0, r1, r2 = _residual(poly, consts, fingers, base, x, y, th, out, False)[:3]
+            if _largest(r0, r1, r2) < tol:
+                return _stable(a, b, c, e, f, i, scale)
+    return False
+
+
+@njit(cache=True)
+def _consistent(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, base: Arr,
+                row: Arr) -> bool:
+    """`modes.violations` finds nothing in the solution `row` (lifted, sticking on edges),
+    and no free tip is within R_d of an edge line (False: for Python to decide)."""
+    vx, vy, tx, ty, length = poly[0], poly[1], poly[2], poly[3], poly[4]
+    rd, lref, mu, worst, level = consts[1], consts[2], consts[3], consts[4], consts[5]
+    ftol, dtol = consts[8], consts[9]
+    nf = len(fingers)
+    x, y, th = row[0], row[1], row[2]
+    c, s = math.cos(th), math.sin(th)
+    for i in range(nf):
+        if fingers[i, 0] == 0.0:  # free: `modes.base_distance`'s lower bound
+            dx, dy = base[2 * i] - x, base[2 * i + 1] - y
+            qx, qy = c * dx + s * dy, -s * dx + c * dy
+            best = -math.inf
+            for e in range(len(vx)):
+                d = (qx - vx[e]) * ty[e] - (qy - vy[e]) * tx[e]
+                if d > best:
+                    best = d
+            if not best >= rd:
+                return False
+            continue
+        n, t, a = row[3 + 7 * nf + i], row[3 + 8 * nf + i], pull_off[i]
+        if n < -a - ftol:
+            return False
+        si = row[3 + i]
+        if si < -dtol or si > length[int(fingers[i, 1])] + dtol:
+            return False
+        worst_limit = mu * n if n > 0 else 0.0  # `SimGeometry.friction_limit`
+        if abs(t) > (worst_limit if worst != 0.0 else mu * (n + a)) + ftol:
+            return False
+    if y - lref < level - dtol:  # `modes.world_vertices_y`
+        low = math.inf
+        for v in range(len(vx)):
+            h = y + s * vx[v] + c * vy[v]
+            if h < low:
+                low = h
+        if low < level - dtol:
+            return False
+    return True
+
+
+@njit(cache=True)
+def stick_block(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, bases: Arr, j0: int,
+                x: float, y: float, th: float, out: Arr) -> int:
+    """Solve samples j0, j0 + 1, ... into the rows of `out` while each is consistent;
+    return how many were."""
+    n = 0
+    for j in range(j0, len(bases)):
+        row = out[j - j0]
+        if not _solve(poly, consts, fingers, bases[j], x, y, th, row):
+            break
+        if not _consistent(poly, pull_off, consts, fingers, bases[j], row):
+            break
+        x, y, th = row[0], row[1], row[2]
+        n += 1
+    return n
