@@ -340,6 +340,12 @@ def solve(g: SimGeometry, modes: Modes, base: list[float], warm: Sol | None) -> 
         fm = modes.fingers[i]
         sw = warm.s[i] if warm is not None and not fm.fresh else math.nan
         s_slip.append(sw if sw == sw else fm.s0)  # a fresh slip starts where it was
+    if g.linear:  # the same steps, compiled (`fast_solve.newton`)
+        from microdex.sim.fast_solve import solve_general
+
+        if modes.sub == LIFTED and sum(1 for fm in modes.fingers if fm.mode != FREE) < 2:
+            return None  # one spring cannot hold a free object: no stable grasp
+        return solve_general(g, modes, base, x, y, th, s_slip)
     npose = 3 if modes.sub == LIFTED else (1 if modes.sub == SLIDING else 0)
     if npose == 0 and not slip:  # held on the substrate (or dropped): nothing to solve
         sol, _, _ = evaluate(g, modes, base, x, y, th, s_slip, False)
