@@ -20,30 +20,19 @@ import math
 
 import numpy as np
 from numba import njit
-from numpy.typing import NDArray
 
+from microdex.sim.fast_solve import N_QUANTITIES, Arr, arrays, stable, to_sol
 from microdex.sim.geometry import SimGeometry
-from microdex.sim.modes import dist_tol, force_tol
-from microdex.sim.solver import MAX_DTH, MAX_ITER, RES_TOL
+from microdex.sim.solver import MAX_DTH, MAX_ITER
 from microdex.sim.state import FREE, LIFTED, SLIP, STICK, Modes, Sol
-
-Arr = NDArray[np.float64]
-N_QUANTITIES = 9  # per finger, after the pose: s, fx, fy, cx, cy, tipx, tipy, N, T
 
 
 class BlockGeometry:
-    """The geometry as arrays, with the solver's and the mode tests' tolerances."""
+    """The geometry's arrays (`fast_solve.arrays`) and the commanded bases, (N, 2 fingers)."""
 
     def __init__(self, g: SimGeometry, bases: list[list[float]]) -> None:
-        self.poly = np.array([g.vx, g.vy, g.tx, g.ty, g.length])
-        self.pull_off = np.array(g.pull_off)
+        self.poly, self.pull_off, self.consts = arrays(g)
         self.bases = np.array(bases, dtype=float)
-        self.consts = np.array([
-            g.k, g.radius, g.lref, g.mu, 1.0 if g.worst_case else 0.0, g.level,
-            RES_TOL * g.k * g.lref,  # the residual tolerance of `solver._solve_stick3`
-            1e-10 * g.k**3,  # a singular step in `solver._solve3`
-            force_tol(g), dist_tol(g),
-        ])
 
 
 def blockable(modes: Modes) -> bool:
@@ -68,15 +57,7 @@ def run_block(bg: BlockGeometry, modes: Modes, j0: int, warm: Sol) -> list[Sol]:
     out = np.empty((len(bg.bases) - j0, 3 + N_QUANTITIES * nf))
     n = stick_block(bg.poly, bg.pull_off, bg.consts, fingers, bg.bases, j0,
                     warm.x, warm.y, warm.th, out)
-    held = [i for i, fm in enumerate(modes.fingers) if fm.mode != FREE]
-    sols = []
-    for row in out[:n].tolist():
-        sol = Sol(row[0], row[1], row[2], nf)
-        for i in held:
-            (sol.s[i], sol.fx[i], sol.fy[i], sol.cx[i], sol.cy[i], sol.tipx[i], sol.tipy[i],
-             sol.N[i], sol.T[i]) = row[3 + i::nf]
-        sols.append(sol)
-    return sols
+    return [to_sol(row, modes) for row in out[:n].tolist()]
 
 
 @njit(cache=True)
@@ -126,27 +107,14 @@ def _residual(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: floa
 
 
 @njit(cache=True)
-def _largest(r0: float, r1: float, r2: float) -> float:
-    """max(abs(r0), abs(r1), abs(r2)) as Python's `max` compares (NaN kept when first)."""
+def _largest3(r0: float, r1: float, r2: float) -> float:
+    """max(abs(r0), abs(r1), abs(r2)) as Python's `max` compares (a NaN first is kept)."""
     m = abs(r0)
     if abs(r1) > m:
         m = abs(r1)
     if abs(r2) > m:
         m = abs(r2)
     return m
-
-
-@njit(cache=True)
-def _stable(a: float, b: float, c: float, e: float, f: float, i: float, scale: float) -> bool:
-    """`solver._stable` of the symmetric Jacobian [[a, b, c], [b, e, f], [c, f, i]]."""
-    d, gg, h = b, c, f
-    a00, a11, a22 = -a, -e, -i
-    a01, a02, a12 = -0.5 * (b + d), -0.5 * (c + gg), -0.5 * (f + h)
-    tol = 1e-9 * scale
-    m2 = a00 * a11 - a01 * a01
-    m3 = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) \
-        + a02 * (a01 * a12 - a11 * a02)
-    return a00 > tol and m2 > tol * scale and m3 > tol * scale * scale
 
 
 @njit(cache=True)
@@ -157,8 +125,8 @@ def _solve(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: float, 
     for it in range(MAX_ITER):
         r0, r1, r2, a, b, c, e, f, i = _residual(poly, consts, fingers, base, x, y, th, out,
                                                  True)
-        if _largest(r0, r1, r2) < tol:
-            return _stable(a, b, c, e, f, i, scale)
+        if _largest3(r0, r1, r2) < tol:
+            return stable(a, b, c, b, e, f, c, f, i, scale)
         # `solver._solve3` on [[a, b, c], [d, e, f], [gg, h, i]] (symmetric)
         d, gg, h = b, c, f
         c1, c2, c3 = e * i - f * h, f * gg - d * i, d * h - e * gg
@@ -181,8 +149,8 @@ def _solve(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: float, 
             return False
         if it < MAX_ITER - 1:
             r0, r1, r2 = _residual(poly, consts, fingers, base, x, y, th, out, False)[:3]
-            if _largest(r0, r1, r2) < tol:
-                return _stable(a, b, c, e, f, i, scale)
+            if _largest3(r0, r1, r2) < tol:
+                return stable(a, b, c, b, e, f, c, f, i, scale)
     return False
 
 
