@@ -63,20 +63,22 @@ class FreeSteps:
         self.bx, self.by = b[:, 0::2], b[:, 1::2]  # (N, fingers)
         # no force can detach or slide the object: zero pull against a non-negative limit
         self.usable = g.adhesion >= 0 and g.mu_s >= 0
-        self._masks: dict[tuple[float, float, float], list[bool]] = {}
+        self._masks: dict[tuple[float, float, float], np.ndarray] = {}
         self._sols: dict[tuple[float, float, float], Sol] = {}
 
-    def clear(self, modes: Modes, j: int) -> bool:
-        """Is sample j consistent with `modes` (stuck, all free) without solving?"""
+    def clear(self, modes: Modes, j: int) -> int:
+        """How many samples from j on are consistent with `modes` (stuck, all free) without
+        solving?"""
         if modes.sub != STUCK or not self.usable:
-            return False
+            return 0
         if any(fm.mode != FREE for fm in modes.fingers):
-            return False
+            return 0
         key = (modes.ax, modes.ay, modes.ath)
         mask = self._masks.get(key)
         if mask is None:
             mask = self._masks[key] = self._far(*key)
-        return mask[j]
+        ahead = mask[j:]
+        return len(ahead) if ahead.all() else int(np.argmin(ahead))
 
     def sol(self, modes: Modes, nf: int) -> Sol:
         """The solution at the held pose with every finger free (shared: never changed)."""
@@ -86,7 +88,7 @@ class FreeSteps:
             sol = self._sols[key] = Sol(*key, nf)
         return sol
 
-    def _far(self, x: float, y: float, th: float) -> list[bool]:
+    def _far(self, x: float, y: float, th: float) -> np.ndarray:
         g = self.g
         c, s = math.cos(th), math.sin(th)
         dx, dy = self.bx - x, self.by - y
@@ -96,7 +98,7 @@ class FreeSteps:
             plane = np.maximum(plane, (qx - g.vx[e]) * g.ty[e] - (qy - g.vy[e]) * g.tx[e])
         margin = g.radius + 1e-6 * g.lref
         far: np.ndarray = np.all(plane > margin, axis=1)
-        return [bool(v) for v in far]
+        return far
 
 
 def _lerp(a: list[float], b: list[float], lam: float) -> list[float]:
@@ -238,6 +240,17 @@ def _give_up(
     return modes, s
 
 
+def _kept(stop: Callable[[list[EventDict], float], bool] | None, rec: Record,
+          ts: list[float]) -> tuple[int, bool]:
+    """How many of the samples at `ts` (with no new events) a run keeps, and whether it
+    stops there: `stop` is asked after each, as if they were added one by one."""
+    if stop is not None:
+        for q, tq in enumerate(ts):
+            if stop(rec.events, tq):
+                return q + 1, True
+    return len(ts), False
+
+
 def run(
     g: SimGeometry, t: list[float], bases: list[list[float]], pose0: tuple[float, float, float],
     rest_edge: int, time_tol: float, seat_tol: float,
@@ -267,26 +280,24 @@ def run(
     while j + 1 < len(t):
         j += 1
         b0, b1 = bases[j - 1], bases[j]
-        if free.clear(modes, j):  # stuck, fingers free and far: the held pose, no forces
+        n = free.clear(modes, j)
+        if n:  # stuck, fingers free and far: the held pose, no forces
             sol = free.sol(modes, nf)
-            rec.add(t[j], sol, modes, b1)
-            if stop is not None and stop(rec.events, t[j]):
+            kept, stopped = _kept(stop, rec, t[j:j + n])
+            rec.add_many(t[j:j + kept], sol, modes, bases[j:j + kept])
+            if stopped:
                 break
+            j += n - 1
             continue
         if block is not None and fast.blockable(modes):  # a held grasp: compiled steps
-            sols = fast.run_block(block, modes, j, sol)
-            if sols:
-                modes = settled(modes)
-                stopped = False
-                for sol in sols:
-                    rec.add(t[j], sol, modes, bases[j])
-                    if stop is not None and stop(rec.events, t[j]):
-                        stopped = True
-                        break
-                    j += 1
+            rows, last = fast.run_block(block, modes, j, sol)
+            if last is not None:
+                modes, sol, n = settled(modes), last, len(rows)
+                kept, stopped = _kept(stop, rec, t[j:j + n])
+                rec.add_many(t[j:j + kept], rows[:kept], modes, bases[j:j + kept])
                 if stopped:
                     break
-                j -= 1  # the last sample of the block, from which the loop goes on
+                j += n - 1
                 continue
         t0, dt = t[j - 1], t[j] - t[j - 1]
         lam = 0.0

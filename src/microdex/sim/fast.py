@@ -21,8 +21,9 @@ import math
 import numpy as np
 from numba import njit
 
-from microdex.sim.fast_solve import N_QUANTITIES, Arr, arrays, stable, to_sol
+from microdex.sim.fast_solve import Arr, arrays, stable, to_sol
 from microdex.sim.geometry import SimGeometry
+from microdex.sim.record import N_QUANTITIES
 from microdex.sim.solver import MAX_DTH, MAX_ITER
 from microdex.sim.state import FREE, LIFTED, SLIP, STICK, Modes, Sol
 
@@ -48,16 +49,18 @@ def blockable(modes: Modes) -> bool:
     return held >= 2
 
 
-def run_block(bg: BlockGeometry, modes: Modes, j0: int, warm: Sol) -> list[Sol]:
+def run_block(bg: BlockGeometry, modes: Modes, j0: int, warm: Sol) -> tuple[Arr, Sol | None]:
     """The solutions of samples j0, j0 + 1, ... while they are consistent with `modes`
-    (`blockable`), each solved from the one before (`warm` first); empty when j0 is not."""
+    (`blockable`), each solved from the one before (`warm` first): their rows
+    (`record.sol_row`) and the last as a `Sol` (None when j0 is not consistent)."""
     nf = len(modes.fingers)
     fingers = np.array([[fm.mode == STICK, max(fm.edge, 0), fm.s0, fm.th0]
                         for fm in modes.fingers], dtype=float)
-    out = np.empty((len(bg.bases) - j0, 3 + N_QUANTITIES * nf))
+    out = np.full((len(bg.bases) - j0, 3 + N_QUANTITIES * nf), np.nan)
+    out[:, 3 + nf:3 + 3 * nf] = 0.0  # a free finger's force, as in `Sol`
     n = stick_block(bg.poly, bg.pull_off, bg.consts, fingers, bg.bases, j0,
                     warm.x, warm.y, warm.th, out)
-    return [to_sol(row, modes) for row in out[:n].tolist()]
+    return out[:n], (to_sol(out[n - 1].tolist(), modes) if n else None)
 
 
 @njit(cache=True)

@@ -19,11 +19,11 @@ from numpy.typing import NDArray
 
 from microdex.sim.geometry import SimGeometry
 from microdex.sim.modes import dist_tol, force_tol
+from microdex.sim.record import N_QUANTITIES
 from microdex.sim.solver import MAX_DTH, MAX_ITER, RES_TOL
 from microdex.sim.state import FREE, LIFTED, SLIDING, SLIP, STICK, Modes, Sol
 
 Arr = NDArray[np.float64]
-N_QUANTITIES = 9  # per finger, after the pose: s, fx, fy, cx, cy, tipx, tipy, N, T
 # columns of a finger's row in `fingers`
 MODE, EDGE, VERTEX, S0, TH0, SIGMA = range(6)
 _ARRAYS: dict[int, tuple[SimGeometry, Arr, Arr, Arr]] = {}

@@ -1,18 +1,26 @@
-"""The simulator's record of samples: solutions kept by reference while stepping, arrays
-built once when read (`engine.run` fills it, `simulate_bases` reads it)."""
+"""The simulator's record of samples: solutions kept by reference while stepping (one `Sol`
+per sample, or a block of rows from the compiled steps), arrays built once when read
+(`engine.run` fills it, `simulate_bases` reads it)."""
 
 from __future__ import annotations
 
-import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from itertools import chain
-from operator import attrgetter
 
 import numpy as np
 
 from microdex.sim.modes import EventDict
 from microdex.sim.state import FREE, Modes, Sol
+
+N_QUANTITIES = 9  # a row: x, y, th, then s, fx, fy, cx, cy, tipx, tipy, N, T per finger
+
+
+def sol_row(sol: Sol) -> list[float]:
+    """A solution as one row (the layout of the compiled steps' output)."""
+    return [sol.x, sol.y, sol.th, *sol.s, *sol.fx, *sol.fy, *sol.cx, *sol.cy, *sol.tipx,
+            *sol.tipy, *sol.N, *sol.T]
 
 
 @dataclass
@@ -22,17 +30,50 @@ class Record:
 
     t: list[float] = field(default_factory=list)
     base: list[list[float]] = field(default_factory=list)
-    sols: list[Sol] = field(default_factory=list)
     modes: list[Modes] = field(default_factory=list)
     events: list[EventDict] = field(default_factory=list)
     unresolved: list[float] = field(default_factory=list)  # samples left inconsistent
+    parts: list[Sol | np.ndarray] = field(default_factory=list)  # a Sol or a block of rows
 
     def add(self, t: float, sol: Sol, modes: Modes, base: list[float]) -> None:
         """Append one sample."""
         self.t.append(t)
-        self.sols.append(sol)
+        self.parts.append(sol)
         self.modes.append(modes)
         self.base.append(base)
+
+    def add_many(self, t: Sequence[float], sols: Sol | np.ndarray, modes: Modes,
+                 base: Sequence[list[float]]) -> None:
+        """Append samples with the same modes: one solution for all, or a row each."""
+        self.t.extend(t)
+        self.modes.extend([modes] * len(t))
+        self.base.extend(base)
+        if isinstance(sols, Sol):
+            self.parts.extend([sols] * len(t))
+        else:
+            self.parts.append(sols)
+
+    @cached_property
+    def rows(self) -> np.ndarray:
+        """Every sample's solution as a row (`sol_row`), (N, 3 + 9 fingers)."""
+        nf = len(self.modes[0].fingers)
+        blocks: list[np.ndarray] = []
+        pending: list[list[float]] = []
+        made: dict[int, list[float]] = {}  # solutions shared by consecutive samples
+        for p in self.parts:
+            if isinstance(p, Sol):
+                row = made.get(id(p))
+                if row is None:
+                    row = made[id(p)] = sol_row(p)
+                pending.append(row)
+                continue
+            if pending:
+                blocks.append(np.array(pending, dtype=float))
+                pending = []
+            blocks.append(p)
+        if pending:
+            blocks.append(np.array(pending, dtype=float))
+        return np.concatenate(blocks).reshape(len(self.t), 3 + N_QUANTITIES * nf)
 
     @cached_property
     def mode(self) -> np.ndarray:
@@ -52,35 +93,34 @@ class Record:
     @cached_property
     def pose(self) -> np.ndarray:
         """Object pose (x, y, theta), (N, 3)."""
-        flat = list(chain.from_iterable((s.x, s.y, s.th) for s in self.sols))
-        return np.array(flat, dtype=float).reshape(-1, 3)
+        return np.ascontiguousarray(self.rows[:, :3])
 
-    def _pairs(self, ax: str, ay: str) -> np.ndarray:
-        n = len(self.sols)
-        xs = np.array(list(chain.from_iterable(map(attrgetter(ax), self.sols))), dtype=float)
-        ys = np.array(list(chain.from_iterable(map(attrgetter(ay), self.sols))), dtype=float)
-        return np.stack([xs.reshape(n, -1), ys.reshape(n, -1)], axis=-1)
+    def _pairs(self, qx: int, qy: int) -> np.ndarray:
+        """Quantities qx and qy (their index in the row after the pose), (N, fingers, 2)."""
+        nf = self.mode.shape[1]
+        r = self.rows[:, 3:]
+        return np.stack([r[:, qx * nf:(qx + 1) * nf], r[:, qy * nf:(qy + 1) * nf]], axis=-1)
 
     @cached_property
     def bases(self) -> np.ndarray:
         """The bases, (N, fingers, 2)."""
-        flat = np.array(list(chain.from_iterable(self.base)), dtype=float)
+        flat = np.array(self.base, dtype=float)
         return flat.reshape(len(self.t), -1, 2)
 
     @cached_property
     def tip(self) -> np.ndarray:
         """Tip centres, (N, fingers, 2): the base for a free finger."""
-        return np.where(self._free, self.bases, self._pairs("tipx", "tipy"))
+        return np.where(self._free, self.bases, self._pairs(5, 6))
 
     @cached_property
     def contact(self) -> np.ndarray:
         """Contact points, (N, fingers, 2): NaN for a free finger."""
-        return np.where(self._free, math.nan, self._pairs("cx", "cy"))
+        return np.where(self._free, np.nan, self._pairs(3, 4))
 
     @cached_property
     def force(self) -> np.ndarray:
         """Finger forces on the object, (N, fingers, 2): zero for a free finger."""
-        return np.where(self._free, 0.0, self._pairs("fx", "fy"))
+        return np.where(self._free, 0.0, self._pairs(1, 2))
 
     @cached_property
     def _free(self) -> np.ndarray:
