@@ -178,18 +178,25 @@ def test_a_slip_that_cannot_be_resolved_costs_few_solves(paper_220_plan: object,
     """At μ = 0.22 the lift slips and the rotation later reaches states where no set of
     contact modes continues the step; the mode search must then give the step up instead
     of repeating itself (it took 119 509 equilibrium solves, against 1 458 for the nominal
-    run; 4 384 now)."""
+    run; 4 384 now). The held grasp's samples solved in compiled blocks count one solve
+    each, and the sample that ends a block one more."""
     import microdex.sim.engine as engine
-    from microdex.sim import simulate
+    from microdex.sim import fast, simulate
 
     calls = [0]
-    solve = engine.solve
+    solve, run_block = engine.solve, fast.run_block
 
     def counted(*args: object, **kwargs: object) -> object:
         calls[0] += 1
         return solve(*args, **kwargs)  # type: ignore[arg-type]
 
+    def counted_block(*args: object) -> object:
+        rows, last = run_block(*args)  # type: ignore[arg-type]
+        calls[0] += len(rows) + 1
+        return rows, last
+
     monkeypatch.setattr(engine, "solve", counted)
+    monkeypatch.setattr(fast, "run_block", counted_block)
     nominal = simulate(paper_220_plan)
     n_nominal, calls[0] = calls[0], 0
     slipping = simulate(paper_220_plan, perturb=Perturbation(friction=0.22))
