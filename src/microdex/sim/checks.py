@@ -182,9 +182,15 @@ def fibre_events(t: NDArray[np.float64], base: NDArray[np.float64], tip: NDArray
     different heights. The contact itself is not modelled."""
     out: list[EventDict] = []
     n = base.shape[1]
+    lo, hi = np.minimum(base, tip), np.maximum(base, tip)  # bounding boxes, (N, fingers, 2)
     for i in range(n):
         for j in range(i + 1, n):
-            gap = segment_distance(base[:, i], tip[:, i], base[:, j], tip[:, j]) - 2 * radius
+            # boxes further apart than 2 R_d on an axis: the fibres are (distance >= that)
+            near = np.flatnonzero(np.all((lo[:, j] - hi[:, i] <= 2 * radius)
+                                         & (lo[:, i] - hi[:, j] <= 2 * radius), axis=1))
+            gap = np.full(len(t), np.inf)
+            gap[near] = segment_distance(base[near, i], tip[near, i], base[near, j],
+                                         tip[near, j]) - 2 * radius
             for k in _rising(gap < -tol):
                 out.append({"t": float(t[k]), "kind": "fibre_collision", "finger": i + 1,
                             "other": j + 1, "gap": float(gap[k])})

@@ -57,9 +57,8 @@ class FreeSteps:
     lines by more than R_d (plus a margin against rounding), a lower bound of the distance
     that `modes.violations` tests; the other samples take the general path."""
 
-    def __init__(self, g: SimGeometry, bases: list[list[float]]) -> None:
+    def __init__(self, g: SimGeometry, b: np.ndarray) -> None:
         self.g = g
-        b = np.asarray(bases, dtype=float)
         self.bx, self.by = b[:, 0::2], b[:, 1::2]  # (N, fingers)
         # no force can detach or slide the object: zero pull against a non-negative limit
         self.usable = g.adhesion >= 0 and g.mu_s >= 0
@@ -272,10 +271,11 @@ def run(
             rec.unresolved.append(t[0])
     modes = settled(modes)
     rec.add(t[0], sol, modes, bases[0])
-    free = FreeSteps(g, bases)
+    barr = np.asarray(bases, dtype=float)
+    free = FreeSteps(g, barr)
     from microdex.sim import fast  # here, not at import: it loads numba
 
-    block = fast.BlockGeometry(g, bases) if g.linear else None
+    block = fast.BlockGeometry(g, barr) if g.linear else None
     j = 0
     while j + 1 < len(t):
         j += 1

@@ -31,9 +31,9 @@ from microdex.sim.state import FREE, LIFTED, SLIP, STICK, Modes, Sol
 class BlockGeometry:
     """The geometry's arrays (`fast_solve.arrays`) and the commanded bases, (N, 2 fingers)."""
 
-    def __init__(self, g: SimGeometry, bases: list[list[float]]) -> None:
+    def __init__(self, g: SimGeometry, bases: Arr) -> None:
         self.poly, self.pull_off, self.consts = arrays(g)
-        self.bases = np.array(bases, dtype=float)
+        self.bases = bases
 
 
 def blockable(modes: Modes) -> bool:

@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from itertools import chain
+from itertools import groupby
 
 import numpy as np
 
@@ -33,7 +33,8 @@ class Record:
     modes: list[Modes] = field(default_factory=list)
     events: list[EventDict] = field(default_factory=list)
     unresolved: list[float] = field(default_factory=list)  # samples left inconsistent
-    parts: list[Sol | np.ndarray] = field(default_factory=list)  # a Sol or a block of rows
+    # one sample's Sol, a block of rows, or (Sol, n): one solution for n samples
+    parts: list[Sol | np.ndarray | tuple[Sol, int]] = field(default_factory=list)
 
     def add(self, t: float, sol: Sol, modes: Modes, base: list[float]) -> None:
         """Append one sample."""
@@ -48,42 +49,36 @@ class Record:
         self.t.extend(t)
         self.modes.extend([modes] * len(t))
         self.base.extend(base)
-        if isinstance(sols, Sol):
-            self.parts.extend([sols] * len(t))
-        else:
-            self.parts.append(sols)
+        self.parts.append((sols, len(t)) if isinstance(sols, Sol) else sols)
 
     @cached_property
     def rows(self) -> np.ndarray:
         """Every sample's solution as a row (`sol_row`), (N, 3 + 9 fingers)."""
-        nf = len(self.modes[0].fingers)
+        width = 3 + N_QUANTITIES * len(self.modes[0].fingers)
         blocks: list[np.ndarray] = []
         pending: list[list[float]] = []
-        made: dict[int, list[float]] = {}  # solutions shared by consecutive samples
         for p in self.parts:
             if isinstance(p, Sol):
-                row = made.get(id(p))
-                if row is None:
-                    row = made[id(p)] = sol_row(p)
-                pending.append(row)
+                pending.append(sol_row(p))
                 continue
             if pending:
                 blocks.append(np.array(pending, dtype=float))
                 pending = []
-            blocks.append(p)
+            if isinstance(p, tuple):
+                blocks.append(np.broadcast_to(np.array(sol_row(p[0]), dtype=float),
+                                              (p[1], width)))
+            else:
+                blocks.append(p)
         if pending:
             blocks.append(np.array(pending, dtype=float))
-        return np.concatenate(blocks).reshape(len(self.t), 3 + N_QUANTITIES * nf)
+        return np.concatenate(blocks).reshape(len(self.t), width)
 
     @cached_property
     def mode(self) -> np.ndarray:
         """Finger modes, (N, fingers) ints."""
-        rows: dict[int, tuple[int, ...]] = {}  # consecutive samples share their Modes
-        for m in self.modes:
-            if id(m) not in rows:
-                rows[id(m)] = tuple(fm.mode for fm in m.fingers)
-        flat = list(chain.from_iterable(rows[id(m)] for m in self.modes))
-        return np.array(flat, dtype=int).reshape(len(self.modes), -1)
+        runs = [(m, sum(1 for _ in same)) for m, same in groupby(self.modes)]  # shared
+        rows = np.array([[fm.mode for fm in m.fingers] for m, _ in runs], dtype=int)
+        return np.repeat(rows, [n for _, n in runs], axis=0)
 
     @cached_property
     def sub(self) -> list[int]:
