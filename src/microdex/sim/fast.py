@@ -49,13 +49,28 @@ def blockable(modes: Modes) -> bool:
     return held >= 2
 
 
+def _finger_rows(modes: Modes) -> Arr:
+    """The fingers as rows (sticking, edge, s0, th0) for the kernels below."""
+    return np.array([[fm.mode == STICK, max(fm.edge, 0), fm.s0, fm.th0]
+                     for fm in modes.fingers], dtype=float)
+
+
+def solve_stick(g: SimGeometry, modes: Modes, base: list[float], x: float, y: float,
+                th: float) -> Sol | None:
+    """`solver._solve_stick3` compiled: one solve from (x, y, th) (`blockable` modes)."""
+    poly, _, consts = arrays(g)
+    out = np.empty(3 + N_QUANTITIES * len(modes.fingers))
+    if not _solve(poly, consts, _finger_rows(modes), np.array(base), x, y, th, out):
+        return None
+    return to_sol(out.tolist(), modes)
+
+
 def run_block(bg: BlockGeometry, modes: Modes, j0: int, warm: Sol) -> tuple[Arr, Sol | None]:
     """The solutions of samples j0, j0 + 1, ... while they are consistent with `modes`
     (`blockable`), each solved from the one before (`warm` first): their rows
     (`record.sol_row`) and the last as a `Sol` (None when j0 is not consistent)."""
     nf = len(modes.fingers)
-    fingers = np.array([[fm.mode == STICK, max(fm.edge, 0), fm.s0, fm.th0]
-                        for fm in modes.fingers], dtype=float)
+    fingers = _finger_rows(modes)
     out = np.full((len(bg.bases) - j0, 3 + N_QUANTITIES * nf), np.nan)
     out[:, 3 + nf:3 + 3 * nf] = 0.0  # a free finger's force, as in `Sol`
     n = stick_block(bg.poly, bg.pull_off, bg.consts, fingers, bg.bases, j0,

@@ -328,6 +328,10 @@ def solve(g: SimGeometry, modes: Modes, base: list[float], warm: Sol | None) -> 
         if edges_stick:
             if held < 2:
                 return None  # one spring cannot hold a free object: no stable grasp
+            if g.linear:  # the same steps, compiled
+                from microdex.sim.fast import solve_stick
+
+                return solve_stick(g, modes, base, x, y, th)
             return _solve_stick3(g, modes, base, x, y, th)
     elif modes.sub == SLIDING:
         x = modes.ax if warm is None else warm.x
