@@ -1,6 +1,6 @@
 """The held grasp stepped in compiled code: consecutive samples of a lifted object whose
 contacts all stick on edges (the common grasp), solved and checked without returning to
-Python for each sample.
+Python for each sample; and the stage noise's recursion (`recursion`).
 
 `stick_block` repeats, sample after sample, what `engine.run` does with such modes: the
 Newton solve of `solver._solve_stick3` (the same operations in the same order, so the same
@@ -230,3 +230,17 @@ def stick_block(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, bases: Arr,
         x, y, th = row[0], row[1], row[2]
         n += 1
     return n
+
+
+@njit(cache=True)
+def recursion(rho: Arr, scale: Arr, kick: Arr) -> Arr:
+    """e[0] = kick[0], e[t] = rho[t - 1] e[t - 1] + scale[t - 1] kick[t], per column (the
+    Ornstein-Uhlenbeck error of `perturb.travel_correlated_error`)."""
+    err = np.empty_like(kick)
+    for a in range(kick.shape[1]):
+        e = kick[0, a]
+        err[0, a] = e
+        for t in range(1, kick.shape[0]):
+            e = rho[t - 1, a] * e + scale[t - 1, a] * kick[t, a]
+            err[t, a] = e
+    return err

@@ -130,17 +130,9 @@ def travel_correlated_error(base: NDArray[np.float64], sigma: float, length: flo
     rho = np.exp(-np.abs(np.diff(q, axis=0)) / length)
     kick = rng.normal(0.0, sigma, size=q.shape)
     scale = np.sqrt(1.0 - rho**2)
-    err = np.empty_like(q)
-    # the recursion in Python floats, one axis at a time (a NumPy row per step costs more)
-    for a in range(q.shape[1]):
-        e = float(kick[0, a])
-        col = [e]
-        for r, sc, kk in zip(rho[:, a].tolist(), scale[:, a].tolist(), kick[1:, a].tolist(),
-                             strict=True):
-            e = r * e + sc * kk
-            col.append(e)
-        err[:, a] = col
-    return err.reshape(base.shape)
+    from microdex.sim.fast import recursion  # compiled: here, not at import (numba)
+
+    return recursion(rho, scale, kick).reshape(base.shape)
 
 
 def _resized(body: Body, side: float) -> Body:
