@@ -12,11 +12,13 @@ from __future__ import annotations
 import math
 import re
 from functools import lru_cache
-
-import pint
+from typing import TYPE_CHECKING
 
 from microdex.budgets import PLAUSIBLE
 from microdex.errors import InputError
+
+if TYPE_CHECKING:  # pint is imported when a unit is first looked up (it takes ~0.5 s)
+    import pint
 
 # dimension name -> (pint dimensionality, example shown in errors)
 DIMENSIONS: dict[str, tuple[str, str]] = {
@@ -46,12 +48,16 @@ _FACTOR = re.compile(r"(?P<op>\s*[*/]\s*|\s+|)(?P<name>[A-Za-z_]+)"
 @lru_cache(maxsize=1)
 def registry() -> pint.UnitRegistry:
     """The one unit registry (built once: it takes a fraction of a second)."""
+    import pint
+
     return pint.UnitRegistry()
 
 
 @lru_cache(maxsize=256)
 def _unit(text: str) -> pint.Unit | None:
     """The pint unit of a unit text of our grammar, or None if it is not one."""
+    from pint.errors import PintError
+
     reg = registry()
     unit = reg.dimensionless
     pos, count = 0, 0
@@ -65,7 +71,7 @@ def _unit(text: str) -> pint.Unit | None:
             return None
         try:
             named = reg.Unit(m["name"])  # one name: a registry look-up, nothing evaluated
-        except (pint.errors.PintError, AttributeError, ValueError, TypeError):
+        except (PintError, AttributeError, ValueError, TypeError):
             return None
         unit = unit / named**power if m["op"].strip() == "/" else unit * named**power
         pos = m.end()
