@@ -19,7 +19,7 @@ from microdex.campaign.stats import wilson
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-__all__ = ["Binned", "binned_rate", "rate_figure", "success_map"]
+__all__ = ["Binned", "Margins", "binned_rate", "margins_of", "rate_figure", "success_map"]
 
 BINS = 10
 MAX_CATEGORIES = 12
@@ -65,8 +65,20 @@ def binned_rate(table: pa.Table, spec: CampaignSpec, name: str, bins: int = BINS
                   bool(categorical))
 
 
-def rate_figure(table: pa.Table, spec: CampaignSpec, name: str) -> Figure:
-    """Success rate against parameter `name` with 95 % Wilson intervals."""
+Margins = dict[str, float]  # subplot parameters: left, right, bottom, top
+
+
+def margins_of(fig: Figure) -> Margins:
+    """A figure's subplot parameters (to lay out the next rate figure alike)."""
+    p = fig.subplotpars
+    return {"left": p.left, "right": p.right, "bottom": p.bottom, "top": p.top}
+
+
+def rate_figure(table: pa.Table, spec: CampaignSpec, name: str,
+                margins: Margins | None = None) -> Figure:
+    """Success rate against parameter `name` with 95 % Wilson intervals; laid out tight, or
+    with `margins` (those of an earlier rate figure: the same axes labels, the same size,
+    without the cost of another tight layout)."""
     b = binned_rate(table, spec, name)
     fig, ax = plt.subplots(figsize=(5.0, 3.4), dpi=110)
     if not b.categorical:
@@ -85,7 +97,10 @@ def rate_figure(table: pa.Table, spec: CampaignSpec, name: str) -> Figure:
     ax.set_title(f"success against {name} ({int(b.trials.sum())} trials)", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best", framealpha=0.8)
-    fig.tight_layout()
+    if margins is None:
+        fig.tight_layout()
+    else:
+        fig.subplots_adjust(**margins)
     return fig
 
 

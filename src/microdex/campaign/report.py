@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 from microdex.atomic import write_atomic, write_text_atomic
 from microdex.campaign.dists import Fixed
-from microdex.campaign.figures import close, rate_figure, success_map
+from microdex.campaign.figures import Margins, close, margins_of, rate_figure, success_map
 from microdex.campaign.params import PARAMETERS
 
 if TYPE_CHECKING:
@@ -37,10 +37,13 @@ def figures(result: CampaignResult) -> dict[str, bytes]:
     if len(result.spec.sweep) == 2:
         out["success_map.png"] = _png(success_map(result.table, result.spec))
     fixed = {n for n, d in result.spec.vary if isinstance(d, Fixed)}
+    margins: Margins | None = None  # the first rate figure's tight layout serves them all
     for name in result.spec.parameters:
         if name in fixed:  # one value: nothing to plot against
             continue
-        out[f"success_vs_{name}.png"] = _png(rate_figure(result.table, result.spec, name))
+        fig = rate_figure(result.table, result.spec, name, margins)
+        margins = margins or margins_of(fig)
+        out[f"success_vs_{name}.png"] = _png(fig)
     return out
 
 
