@@ -54,8 +54,9 @@ class Execution:
 
 
 def default_chunk_size(total: int, workers: int) -> int:
-    """About 8 chunks per worker, 1 to 16 trials each (a trial takes ~0.1 s)."""
-    return max(1, min(16, math.ceil(total / (8 * max(1, workers)))))
+    """About 8 chunks per worker, 1 to 64 trials each (a trial takes 10-50 ms: fewer, larger
+    chunks cost the parent fewer parts to write and fewer results to collect)."""
+    return max(1, min(64, math.ceil(total / (8 * max(1, workers)))))
 
 
 def chunk_ranges(indices: Sequence[int], size: int) -> list[list[int]]:
