@@ -1,17 +1,20 @@
-"""The held grasp stepped in compiled code: consecutive samples of a lifted object whose
-contacts all stick on edges (the common grasp), solved and checked without returning to
-Python for each sample; and the stage noise's recursion (`recursion`).
+"""Samples stepped in compiled code: consecutive samples with the same modes (the substrate
+stuck, sliding or lifted; every contact on an edge, sticking or slipping) solved and checked
+without returning to Python for each; and the stage noise's recursion (`recursion`).
 
-`stick_block` repeats, sample after sample, what `engine.run` does with such modes: the
-Newton solve of `solver._solve_stick3` (the same operations in the same order, so the same
-bits: the springs of eq. (1), the rolling of eq. (6), the equilibrium of eq. (4))
-warm-started from the previous sample, then the tests of `modes.violations` (contact lost,
-off the edge, Coulomb cone with adhesion, landing). It stops at the first sample that is not
-plainly consistent, or where a free tip comes within R_d of an edge line (the exact distance
-test is Python's), and leaves that sample to the general path. Linear springs only.
+`block` repeats, sample after sample, what `engine.run` does with such modes: the solve of
+`solver.solve` (`_solve`, the closed-form Newton of `solver._solve_stick3` for a lifted
+object whose contacts all stick; else `fast_solve.newton`: the same operations in the same
+order, so the same bits: the springs of eq. (1), the rolling of eq. (6), the equilibrium of
+eq. (4)) warm-started from the previous sample, then the tests of `modes.violations`
+(contact lost, off the edge, Coulomb cone with adhesion, slip reversal, the substrate's
+pull-off of eq. (14) and friction limit, sliding stopped, landing). It stops at the first
+sample that is not plainly consistent, or where a free tip comes within R_d of an edge line
+(the exact distance test is Python's), and leaves that sample to the general path. Linear
+springs only.
 
-Numba is imported by this module only, which `engine.run` imports when a run starts:
-`import microdex` does not load it.
+Numba is imported by this module and `fast_solve` only, which `engine.run` imports when a run
+starts: `import microdex` does not load it.
 """
 
 from __future__ import annotations
@@ -21,60 +24,69 @@ import math
 import numpy as np
 from numba import njit
 
-from microdex.sim.fast_solve import Arr, arrays, stable, to_sol
+from microdex.sim.fast_solve import (
+    EDGE,
+    MODE,
+    S0,
+    SIGMA,
+    TH0,
+    Arr,
+    arrays,
+    finger_rows,
+    newton,
+    stable,
+    to_sol,
+)
 from microdex.sim.geometry import SimGeometry
 from microdex.sim.record import N_QUANTITIES
 from microdex.sim.solver import MAX_DTH, MAX_ITER
-from microdex.sim.state import FREE, LIFTED, SLIP, STICK, Modes, Sol
+from microdex.sim.state import DROPPED, FREE, LIFTED, PIVOT, SLIDING, SLIP, STICK, STUCK, Modes, Sol
 
 
 class BlockGeometry:
     """The geometry's arrays (`fast_solve.arrays`) and the commanded bases, (N, 2 fingers)."""
 
     def __init__(self, g: SimGeometry, bases: Arr) -> None:
+        self.g = g
         self.poly, self.pull_off, self.consts = arrays(g)
         self.bases = bases
 
 
 def blockable(modes: Modes) -> bool:
-    """Are the modes those `stick_block` steps: lifted, at least two contacts, each sticking
-    on an edge (the modes of `solver._solve_stick3`)?"""
-    if modes.sub != LIFTED:
+    """Are the modes those `block` steps: the substrate stuck, sliding or lifted (then with
+    at least two contacts), every contact on an edge?"""
+    if modes.sub == DROPPED or modes.sub >= PIVOT:
         return False
     held = 0
     for fm in modes.fingers:
-        if fm.mode == SLIP or fm.vertex >= 0:
+        if fm.vertex >= 0:
             return False
         held += fm.mode != FREE
-    return held >= 2
-
-
-def _finger_rows(modes: Modes) -> Arr:
-    """The fingers as rows (sticking, edge, s0, th0) for the kernels below."""
-    return np.array([[fm.mode == STICK, max(fm.edge, 0), fm.s0, fm.th0]
-                     for fm in modes.fingers], dtype=float)
+    return held >= 2 or modes.sub != LIFTED
 
 
 def solve_stick(g: SimGeometry, modes: Modes, base: list[float], x: float, y: float,
                 th: float) -> Sol | None:
-    """`solver._solve_stick3` compiled: one solve from (x, y, th) (`blockable` modes)."""
+    """`solver._solve_stick3` compiled: one solve from (x, y, th) (a lifted object whose
+    contacts, two or more, all stick on edges)."""
     poly, _, consts = arrays(g)
     out = np.empty(3 + N_QUANTITIES * len(modes.fingers))
-    if not _solve(poly, consts, _finger_rows(modes), np.array(base), x, y, th, out):
+    if not _solve(poly, consts, finger_rows(modes), np.array(base), x, y, th, out):
         return None
     return to_sol(out.tolist(), modes)
 
 
 def run_block(bg: BlockGeometry, modes: Modes, j0: int, warm: Sol) -> tuple[Arr, Sol | None]:
     """The solutions of samples j0, j0 + 1, ... while they are consistent with `modes`
-    (`blockable`), each solved from the one before (`warm` first): their rows
+    (`blockable`, none `fresh`), each solved from the one before (`warm` first): their rows
     (`record.sol_row`) and the last as a `Sol` (None when j0 is not consistent)."""
     nf = len(modes.fingers)
-    fingers = _finger_rows(modes)
     out = np.full((len(bg.bases) - j0, 3 + N_QUANTITIES * nf), np.nan)
     out[:, 3 + nf:3 + 3 * nf] = 0.0  # a free finger's force, as in `Sol`
-    n = stick_block(bg.poly, bg.pull_off, bg.consts, fingers, bg.bases, j0,
-                    warm.x, warm.y, warm.th, out)
+    held = np.array([modes.ax, modes.ay, modes.ath, modes.sigma_s,
+                     bg.g.sub_pull_off(modes.sub_edge), bg.g.mu_s])
+    n = block(bg.poly, bg.pull_off, bg.consts, finger_rows(modes), modes.sub, held, bg.bases,
+              j0, warm.x, warm.y, warm.th, np.array(warm.s), out)
     return out[:n], (to_sol(out[n - 1].tolist(), modes) if n else None)
 
 
@@ -91,12 +103,12 @@ def _residual(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: floa
     j00 = j01 = j11 = j02 = j12 = j22 = 0.0
     out[0], out[1], out[2] = x, y, th
     for i in range(nf):
-        if fingers[i, 0] == 0.0:
+        if fingers[i, MODE] != STICK:
             continue
-        e = int(fingers[i, 1])
+        e = int(fingers[i, EDGE])
         ox, oy = tx[e], ty[e]
         twx, twy = c * ox - s_ * oy, s_ * ox + c * oy
-        si = fingers[i, 2] - rd * (th - fingers[i, 3])  # rolling without sliding, eq. (6)
+        si = fingers[i, S0] - rd * (th - fingers[i, TH0])  # rolling without sliding, eq. (6)
         ux, uy = vx[e] + si * ox, vy[e] + si * oy
         rx, ry = c * ux - s_ * uy, s_ * ux + c * uy
         tipx, tipy = x + rx + rd * twy, y + ry - rd * twx
@@ -173,18 +185,21 @@ def _solve(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: float, 
 
 
 @njit(cache=True)
-def _consistent(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, base: Arr,
-                row: Arr) -> bool:
-    """`modes.violations` finds nothing in the solution `row` (lifted, sticking on edges),
-    and no free tip is within R_d of an edge line (False: for Python to decide)."""
+def _consistent(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, held: Arr,
+                base: Arr, row: Arr, prev: Arr) -> bool:
+    """`modes.violations` finds nothing in the solution `row` (the modes of `block`; `prev`:
+    the previous sample's row), and no free tip is within R_d of an edge line (False: for
+    Python to decide)."""
     vx, vy, tx, ty, length = poly[0], poly[1], poly[2], poly[3], poly[4]
     rd, lref, mu, worst, level = consts[1], consts[2], consts[3], consts[4], consts[5]
     ftol, dtol = consts[8], consts[9]
+    rtol = 1e-5 * dtol  # slip reversal
     nf = len(fingers)
     x, y, th = row[0], row[1], row[2]
     c, s = math.cos(th), math.sin(th)
     for i in range(nf):
-        if fingers[i, 0] == 0.0:  # free: `modes.base_distance`'s lower bound
+        mode = fingers[i, MODE]
+        if mode == FREE:  # `modes.base_distance`'s lower bound
             dx, dy = base[2 * i] - x, base[2 * i + 1] - y
             qx, qy = c * dx + s * dy, -s * dx + c * dy
             best = -math.inf
@@ -199,35 +214,81 @@ def _consistent(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, base: Arr,
         if n < -a - ftol:
             return False
         si = row[3 + i]
-        if si < -dtol or si > length[int(fingers[i, 1])] + dtol:
+        if si < -dtol or si > length[int(fingers[i, EDGE])] + dtol:
             return False
-        worst_limit = mu * n if n > 0 else 0.0  # `SimGeometry.friction_limit`
-        if abs(t) > (worst_limit if worst != 0.0 else mu * (n + a)) + ftol:
-            return False
-    if y - lref < level - dtol:  # `modes.world_vertices_y`
-        low = math.inf
-        for v in range(len(vx)):
-            h = y + s * vx[v] + c * vy[v]
-            if h < low:
-                low = h
-        if low < level - dtol:
-            return False
-    return True
+        if mode == STICK:
+            worst_limit = mu * n if n > 0 else 0.0  # `SimGeometry.friction_limit`
+            if abs(t) > (worst_limit if worst != 0.0 else mu * (n + a)) + ftol:
+                return False
+        elif prev[3 + i] == prev[3 + i] and (worst == 0.0 or n > 0):
+            ds = si - prev[3 + i]  # the slip part of the motion (rolling moves it -R_d dth)
+            ds += rd * (th - prev[2])
+            if fingers[i, SIGMA] * ds < -rtol:
+                return False
+    if sub == LIFTED:
+        if y - lref < level - dtol:  # `modes.world_vertices_y`
+            low = math.inf
+            for v in range(len(vx)):
+                h = y + s * vx[v] + c * vy[v]
+                if h < low:
+                    low = h
+            if low < level - dtol:
+                return False
+        return True
+    fx = fy = stol = 0.0  # `Sol.force_sum` and `modes.sum_tol`
+    for i in range(nf):
+        fx += row[3 + nf + i]
+        fy += row[3 + 2 * nf + i]
+        stol += abs(row[3 + nf + i]) + abs(row[3 + 2 * nf + i])
+    stol = ftol + 1e-6 * stol
+    a_so, mu_s = held[4], held[5]
+    if fy > a_so + stol:
+        return False
+    if sub == STUCK:
+        return not abs(fx) > mu_s * (a_so - fy) + stol
+    return not held[3] * (x - prev[0]) < -rtol
 
 
 @njit(cache=True)
-def stick_block(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, bases: Arr, j0: int,
-                x: float, y: float, th: float, out: Arr) -> int:
-    """Solve samples j0, j0 + 1, ... into the rows of `out` while each is consistent;
-    return how many were."""
+def block(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, held: Arr,
+          bases: Arr, j0: int, x: float, y: float, th: float, s_prev: Arr, out: Arr) -> int:
+    """Solve samples j0, j0 + 1, ... into the rows of `out` while each is consistent, from
+    the solution (x, y, th, contact abscissae `s_prev`); return how many were. `held`: the
+    held pose (x, y, theta), sigma_s, the substrate's pull-off and friction."""
+    nf = len(fingers)
+    nslip = 0
+    for i in range(nf):
+        if fingers[i, MODE] == SLIP:
+            nslip += 1
+    prev = np.full(3 + nf, np.nan)
+    prev[0], prev[1], prev[2] = x, y, th
+    prev[3:] = s_prev
+    s_slip = np.empty(nslip)
     n = 0
     for j in range(j0, len(bases)):
         row = out[j - j0]
-        if not _solve(poly, consts, fingers, bases[j], x, y, th, row):
+        if sub == LIFTED and nslip == 0:
+            ok = _solve(poly, consts, fingers, bases[j], prev[0], prev[1], prev[2], row)
+        else:  # the start of `solver.solve`: the held pose, or the previous solution
+            q = 0
+            for i in range(nf):
+                if fingers[i, MODE] == SLIP:  # a slip goes on from where it was
+                    sw = prev[3 + i]
+                    s_slip[q] = sw if sw == sw else fingers[i, S0]
+                    q += 1
+            if sub == STUCK:
+                x0, y0, th0 = held[0], held[1], held[2]
+            elif sub == SLIDING:
+                x0, y0, th0 = prev[0], held[1], held[2]
+            else:
+                x0, y0, th0 = prev[0], prev[1], prev[2]
+            ok = newton(poly, pull_off, consts, fingers, sub, held[3], held[5], held[4],
+                        bases[j], x0, y0, th0, s_slip, row)
+        if not ok or not _consistent(poly, pull_off, consts, fingers, sub, held, bases[j],
+                                     row, prev):
             break
-        if not _consistent(poly, pull_off, consts, fingers, bases[j], row):
-            break
-        x, y, th = row[0], row[1], row[2]
+        prev[:3] = row[:3]
+        prev[3:] = row[3:3 + nf]
         n += 1
     return n
 
