@@ -332,7 +332,13 @@ def run(
                 continue
             lo, hi = lam, 1.0
             sol_lo, sol_hi, v_hi = cur, new_sol, viol
-            for _ in range(MAX_BISECT):
+            halved = 0
+            if block is not None and fast.blockable(modes):  # the same halvings, compiled
+                lo, hi, sol_lo, sol_hi, halved, moved = fast.run_bisect(
+                    block, modes, b0, b1, lam, dt, time_tol, cur, new_sol)
+                if moved:
+                    v_hi = violations(g, modes, sol_hi, cur, _lerp(b0, b1, hi))
+            for _ in range(MAX_BISECT - halved):
                 if (hi - lo) * dt <= time_tol:
                     break
                 mid = 0.5 * (lo + hi)

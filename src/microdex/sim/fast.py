@@ -24,6 +24,7 @@ import math
 import numpy as np
 from numba import njit
 
+from microdex.sim.engine import MAX_BISECT
 from microdex.sim.fast_solve import (
     EDGE,
     MODE,
@@ -38,9 +39,20 @@ from microdex.sim.fast_solve import (
     to_sol,
 )
 from microdex.sim.geometry import SimGeometry
-from microdex.sim.record import N_QUANTITIES
+from microdex.sim.record import N_QUANTITIES, sol_row
 from microdex.sim.solver import MAX_DTH, MAX_ITER
-from microdex.sim.state import DROPPED, FREE, LIFTED, PIVOT, SLIDING, SLIP, STICK, STUCK, Modes, Sol
+from microdex.sim.state import (
+    DROPPED,
+    FREE,
+    LIFTED,
+    PIVOT,
+    SLIDING,
+    SLIP,
+    STICK,
+    STUCK,
+    Modes,
+    Sol,
+)
 
 
 class BlockGeometry:
@@ -53,13 +65,13 @@ class BlockGeometry:
 
 
 def blockable(modes: Modes) -> bool:
-    """Are the modes those `block` steps: the substrate stuck, sliding or lifted (then with
-    at least two contacts), every contact on an edge?"""
+    """Are the modes those `block` and `bisect` step: the substrate stuck, sliding or lifted
+    (then with at least two contacts), every contact on an edge, none `fresh`?"""
     if modes.sub == DROPPED or modes.sub >= PIVOT:
         return False
     held = 0
     for fm in modes.fingers:
-        if fm.vertex >= 0:
+        if fm.vertex >= 0 or fm.fresh:
             return False
         held += fm.mode != FREE
     return held >= 2 or modes.sub != LIFTED
@@ -86,8 +98,30 @@ def run_block(bg: BlockGeometry, modes: Modes, j0: int, warm: Sol) -> tuple[Arr,
     held = np.array([modes.ax, modes.ay, modes.ath, modes.sigma_s,
                      bg.g.sub_pull_off(modes.sub_edge), bg.g.mu_s])
     n = block(bg.poly, bg.pull_off, bg.consts, finger_rows(modes), modes.sub, held, bg.bases,
-              j0, warm.x, warm.y, warm.th, np.array(warm.s), out)
+              j0, np.array(sol_row(warm)), out)
     return out[:n], (to_sol(out[n - 1].tolist(), modes) if n else None)
+
+
+def run_bisect(bg: BlockGeometry, modes: Modes, b0: list[float], b1: list[float],
+               lam: float, dt: float, time_tol: float, cur: Sol,
+               hi_sol: Sol | None) -> tuple[float, float, Sol, Sol | None, int, bool]:
+    """`engine.run`'s bisection of the step from b0 (at `lam`) to b1 (`blockable` modes),
+    compiled: (lo, hi, the solutions there, the halvings done, whether hi moved). `cur`
+    is the solution at lam, `hi_sol` the one at the end of the step."""
+    nf = len(modes.fingers)
+    held = np.array([modes.ax, modes.ay, modes.ath, modes.sigma_s,
+                     bg.g.sub_pull_off(modes.sub_edge), bg.g.mu_s])
+    span = np.array([lam, 1.0, dt, time_tol])
+    start = np.array(sol_row(cur))
+    lo_row, hi_row = start.copy(), np.empty(3 + N_QUANTITIES * nf)
+    done = bisect(bg.poly, bg.pull_off, bg.consts, finger_rows(modes), modes.sub, held,
+                  np.array(b0), np.array(b1), span, start, lo_row, hi_row)
+    lo, hi = float(span[0]), float(span[1])
+    sol_lo = cur if lo == lam else to_sol(lo_row.tolist(), modes)
+    if hi == 1.0:
+        return lo, hi, sol_lo, hi_sol, done, False
+    sol_hi = None if math.isnan(hi_row[0]) else to_sol(hi_row.tolist(), modes)
+    return lo, hi, sol_lo, sol_hi, done, True
 
 
 @njit(cache=True)
@@ -185,46 +219,73 @@ def _solve(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: float, 
 
 
 @njit(cache=True)
-def _consistent(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, held: Arr,
-                base: Arr, row: Arr, prev: Arr) -> bool:
-    """`modes.violations` finds nothing in the solution `row` (the modes of `block`; `prev`:
-    the previous sample's row), and no free tip is within R_d of an edge line (False: for
-    Python to decide)."""
+def _touch(poly: Arr, consts: Arr, dx: float, dy: float, c: float, s: float) -> int:
+    """Does a free tip at (dx, dy) from the object's centre (work frame; c, s: the cosine
+    and sine of its angle) overlap the object, as `modes.violations` tests it (its
+    `base_distance` below R_d less the distance tolerance): 1 yes, 0 no, -1 too close to
+    tell (`geometry.nearest_edge`'s distance, a hypot and a tie rule between edges, may
+    differ from this one by a few ulps and ties: left to Python)."""
     vx, vy, tx, ty, length = poly[0], poly[1], poly[2], poly[3], poly[4]
+    rd, lref, dtol = consts[1], consts[2], consts[9]
+    qx, qy = c * dx + s * dy, -s * dx + c * dy
+    best = -math.inf  # `geometry.plane_distance`
+    for e in range(len(vx)):
+        d = (qx - vx[e]) * ty[e] - (qy - vy[e]) * tx[e]
+        if d > best:
+            best = d
+    if best >= rd:
+        return 0
+    if best <= 0.0:  # inside: `nearest_edge` returns this plane distance
+        return 1 if best < rd - dtol else 0
+    near = math.inf
+    for e in range(len(vx)):
+        sa = min(max((qx - vx[e]) * tx[e] + (qy - vy[e]) * ty[e], 0.0), length[e])
+        near = min(near, math.hypot(qx - vx[e] - sa * tx[e], qy - vy[e] - sa * ty[e]))
+    slack = 1e-12 * rd + len(vx) * 1e-9 * lref  # rounding, and the ties `nearest_edge` breaks
+    if near - slack >= rd - dtol:
+        return 0
+    if near + slack < rd - dtol:
+        return 1
+    return -1
+
+
+@njit(cache=True)
+def _consistent(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, held: Arr,
+                base: Arr, row: Arr, prev: Arr) -> int:
+    """Does `modes.violations` find nothing (1) or something (0) in the solution `row` (the
+    modes of `block`; `prev`: the start of the step)? -1: it cannot be told here (a free
+    tip's distance to the object within rounding of the touch threshold)."""
+    vx, vy, length = poly[0], poly[1], poly[4]
     rd, lref, mu, worst, level = consts[1], consts[2], consts[3], consts[4], consts[5]
     ftol, dtol = consts[8], consts[9]
     rtol = 1e-5 * dtol  # slip reversal
     nf = len(fingers)
     x, y, th = row[0], row[1], row[2]
     c, s = math.cos(th), math.sin(th)
+    unsure = False
     for i in range(nf):
         mode = fingers[i, MODE]
-        if mode == FREE:  # `modes.base_distance`'s lower bound
-            dx, dy = base[2 * i] - x, base[2 * i + 1] - y
-            qx, qy = c * dx + s * dy, -s * dx + c * dy
-            best = -math.inf
-            for e in range(len(vx)):
-                d = (qx - vx[e]) * ty[e] - (qy - vy[e]) * tx[e]
-                if d > best:
-                    best = d
-            if not best >= rd:
-                return False
+        if mode == FREE:
+            touch = _touch(poly, consts, base[2 * i] - x, base[2 * i + 1] - y, c, s)
+            if touch == 1:
+                return 0
+            unsure = unsure or touch < 0
             continue
         n, t, a = row[3 + 7 * nf + i], row[3 + 8 * nf + i], pull_off[i]
         if n < -a - ftol:
-            return False
+            return 0
         si = row[3 + i]
         if si < -dtol or si > length[int(fingers[i, EDGE])] + dtol:
-            return False
+            return 0
         if mode == STICK:
             worst_limit = mu * n if n > 0 else 0.0  # `SimGeometry.friction_limit`
             if abs(t) > (worst_limit if worst != 0.0 else mu * (n + a)) + ftol:
-                return False
+                return 0
         elif prev[3 + i] == prev[3 + i] and (worst == 0.0 or n > 0):
             ds = si - prev[3 + i]  # the slip part of the motion (rolling moves it -R_d dth)
             ds += rd * (th - prev[2])
             if fingers[i, SIGMA] * ds < -rtol:
-                return False
+                return 0
     if sub == LIFTED:
         if y - lref < level - dtol:  # `modes.world_vertices_y`
             low = math.inf
@@ -233,8 +294,8 @@ def _consistent(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, h
                 if h < low:
                     low = h
             if low < level - dtol:
-                return False
-        return True
+                return 0
+        return -1 if unsure else 1
     fx = fy = stol = 0.0  # `Sol.force_sum` and `modes.sum_tol`
     for i in range(nf):
         fx += row[3 + nf + i]
@@ -243,54 +304,107 @@ def _consistent(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, h
     stol = ftol + 1e-6 * stol
     a_so, mu_s = held[4], held[5]
     if fy > a_so + stol:
-        return False
+        return 0
+    if sub == STUCK and abs(fx) > mu_s * (a_so - fy) + stol:
+        return 0
+    if sub == SLIDING and held[3] * (x - prev[0]) < -rtol:
+        return 0
+    return -1 if unsure else 1
+
+
+@njit(cache=True)
+def _solve_at(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, held: Arr,
+              base: Arr, warm: Arr, s_slip: Arr, row: Arr) -> bool:
+    """`solver.solve` for the modes of `block` at `base`, from the solution `warm` (a row):
+    True with the (stable) equilibrium in `row`."""
+    if sub == LIFTED and len(s_slip) == 0:
+        return _solve(poly, consts, fingers, base, warm[0], warm[1], warm[2], row)
+    q = 0  # the start of `solver.solve`: the held pose, or the previous solution
+    for i in range(len(fingers)):
+        if fingers[i, MODE] == SLIP:  # a slip goes on from where it was
+            sw = warm[3 + i]
+            s_slip[q] = sw if sw == sw else fingers[i, S0]
+            q += 1
     if sub == STUCK:
-        return not abs(fx) > mu_s * (a_so - fy) + stol
-    return not held[3] * (x - prev[0]) < -rtol
+        x0, y0, th0 = held[0], held[1], held[2]
+    elif sub == SLIDING:
+        x0, y0, th0 = warm[0], held[1], held[2]
+    else:
+        x0, y0, th0 = warm[0], warm[1], warm[2]
+    return newton(poly, pull_off, consts, fingers, sub, held[3], held[5], held[4], base, x0,
+                  y0, th0, s_slip, row)
+
+
+@njit(cache=True)
+def _n_slip(fingers: Arr) -> int:
+    n = 0
+    for i in range(len(fingers)):
+        if fingers[i, MODE] == SLIP:
+            n += 1
+    return n
 
 
 @njit(cache=True)
 def block(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, held: Arr,
-          bases: Arr, j0: int, x: float, y: float, th: float, s_prev: Arr, out: Arr) -> int:
-    """Solve samples j0, j0 + 1, ... into the rows of `out` while each is consistent, from
-    the solution (x, y, th, contact abscissae `s_prev`); return how many were. `held`: the
-    held pose (x, y, theta), sigma_s, the substrate's pull-off and friction."""
+          bases: Arr, j0: int, warm: Arr, out: Arr) -> int:
+    """Solve samples j0, j0 + 1, ... into the rows of `out` while each is consistent, each
+    from the one before (`warm`, a row, first); return how many were. `held`: the held pose
+    (x, y, theta), sigma_s, the substrate's pull-off and friction."""
     nf = len(fingers)
-    nslip = 0
-    for i in range(nf):
-        if fingers[i, MODE] == SLIP:
-            nslip += 1
-    prev = np.full(3 + nf, np.nan)
-    prev[0], prev[1], prev[2] = x, y, th
-    prev[3:] = s_prev
-    s_slip = np.empty(nslip)
+    prev = warm.copy()
+    s_slip = np.empty(_n_slip(fingers))
     n = 0
     for j in range(j0, len(bases)):
         row = out[j - j0]
-        if sub == LIFTED and nslip == 0:
-            ok = _solve(poly, consts, fingers, bases[j], prev[0], prev[1], prev[2], row)
-        else:  # the start of `solver.solve`: the held pose, or the previous solution
-            q = 0
-            for i in range(nf):
-                if fingers[i, MODE] == SLIP:  # a slip goes on from where it was
-                    sw = prev[3 + i]
-                    s_slip[q] = sw if sw == sw else fingers[i, S0]
-                    q += 1
-            if sub == STUCK:
-                x0, y0, th0 = held[0], held[1], held[2]
-            elif sub == SLIDING:
-                x0, y0, th0 = prev[0], held[1], held[2]
-            else:
-                x0, y0, th0 = prev[0], prev[1], prev[2]
-            ok = newton(poly, pull_off, consts, fingers, sub, held[3], held[5], held[4],
-                        bases[j], x0, y0, th0, s_slip, row)
-        if not ok or not _consistent(poly, pull_off, consts, fingers, sub, held, bases[j],
-                                     row, prev):
+        if not _solve_at(poly, pull_off, consts, fingers, sub, held, bases[j], prev, s_slip,
+                         row):
+            break
+        if _consistent(poly, pull_off, consts, fingers, sub, held, bases[j], row, prev) != 1:
             break
         prev[:3] = row[:3]
-        prev[3:] = row[3:3 + nf]
+        prev[3:3 + nf] = row[3:3 + nf]
         n += 1
     return n
+
+
+@njit(cache=True)
+def bisect(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, held: Arr,
+           b0: Arr, b1: Arr, span: Arr, cur: Arr, lo_row: Arr, hi_row: Arr) -> int:
+    """The bisection of `engine.run` within a step from b0 to b1: `span` holds lo, hi, dt,
+    time_tol (lo and hi updated), `cur` the step's start, `lo_row` the solution at lo (the
+    warm start, updated), `hi_row` receives the solution at hi (NaN pose: none). Returns
+    the number of halvings done; it stops early (for Python to go on) at a midpoint it
+    cannot judge."""
+    lo, hi, dt, time_tol = span[0], span[1], span[2], span[3]
+    s_slip = np.empty(_n_slip(fingers))
+    base = np.empty(len(b0))
+    row = np.empty(len(lo_row))
+    done = 0
+    for _ in range(MAX_BISECT):
+        if (hi - lo) * dt <= time_tol:
+            break
+        mid = 0.5 * (lo + hi)
+        for q in range(len(b0)):  # `engine._lerp`
+            base[q] = b0[q] + mid * (b1[q] - b0[q])
+        row[3:] = np.nan  # a free finger's values, as in `Sol`
+        row[3 + len(fingers):3 + 3 * len(fingers)] = 0.0
+        if not _solve_at(poly, pull_off, consts, fingers, sub, held, base, lo_row, s_slip,
+                         row):
+            hi = mid
+            hi_row[:] = np.nan
+        else:
+            ok = _consistent(poly, pull_off, consts, fingers, sub, held, base, row, cur)
+            if ok < 0:
+                break
+            if ok == 1:
+                lo = mid
+                lo_row[:] = row
+            else:
+                hi = mid
+                hi_row[:] = row
+        done += 1
+    span[0], span[1] = lo, hi
+    return done
 
 
 @njit(cache=True)
