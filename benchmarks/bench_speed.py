@@ -5,8 +5,8 @@ The earlier commit (`--before`, default the code before the speed-up) is checked
 temporary git worktree; each round runs the same measurement in a fresh process on each
 side, the sides alternating so that the shared machine's load hits both alike. Printed:
 medians of simulating the planner's paper_220 plan, of one trial of
-examples/campaign_paper_220.toml (run inline), of writing a campaign's report (figures and
-campaign.html, with matplotlib already loaded), and with `--campaign N` the wall time of the
+examples/campaign_paper_220.toml (run inline), of drawing a campaign's figures (the five PNGs
+of campaign.html, matplotlib already loaded), and with `--campaign N` the wall time of the
 whole `microdex campaign` command (N trials, 2 workers); the ratios before / after.
 Targets: simulate <= 10 ms, campaign >= 150 trials/s on 2 workers (whole command, 1000).
 
@@ -46,13 +46,12 @@ pay = Payload(p, src.spec)
 trial = []
 for k in range(int(sys.argv[3])):
     t0 = time.perf_counter(); run_trial(pay, k); trial.append(time.perf_counter() - t0)
-import tempfile
 from microdex.campaign import run_campaign
+from microdex.campaign.report import figures
 res = run_campaign(src.scene, src.spec.with_overrides(trials=20), workers=1, progress=False,
                    plan=p)
-with tempfile.TemporaryDirectory() as d:
-    t0 = time.perf_counter(); res.save(d, figures=False); files = time.perf_counter() - t0
-    t0 = time.perf_counter(); res.save(d); report = time.perf_counter() - t0 - files
+figures(res)  # matplotlib loaded and warmed
+t0 = time.perf_counter(); figures(res); report = time.perf_counter() - t0
 print(json.dumps({"sim": statistics.median(sim), "trial": statistics.median(trial),
                   "report": report}))
 """
@@ -88,13 +87,13 @@ def main() -> None:
           f"{a['sim'] * 1e3:6.1f} ms  (x{b['sim'] / a['sim']:.2f}; target <= 10 ms)")
     print(f"  campaign trial (inline): before {b['trial'] * 1e3:6.1f} ms, after "
           f"{a['trial'] * 1e3:6.1f} ms  (x{b['trial'] / a['trial']:.2f})")
-    print(f"  campaign report (figures, campaign.html): before {b['report']:5.2f} s, after "
+    print(f"  campaign figures (5 PNGs): before {b['report']:5.2f} s, after "
           f"{a['report']:5.2f} s  (x{b['report'] / a['report']:.2f}; matplotlib loaded)")
     if args.campaign:
         n = args.campaign
         print(f"  whole campaign command, {n} trials, 2 workers: before "
               f"{n / b['command']:6.1f} trials/s, after {n / a['command']:6.1f} trials/s  "
-              f"(x{b['command'] / a['command']:.2f}; target >= 150); the report is "
+              f"(x{b['command'] / a['command']:.2f}; target >= 150); the figures are "
               f"{100 * a['report'] / a['command']:.0f} % of it after")
     print(f"  load average {os.getloadavg()[0]:.1f} at the end (shared machine: compare ratios)")
 
