@@ -209,8 +209,8 @@ def test_workers_ignore_ctrl_c_from_their_start(tmp_path: Path, examples_dir) ->
 
 def test_a_killed_worker_ends_the_campaign_with_one_line_and_keeps_the_parts(
         tmp_path: Path, examples_dir) -> None:
-    out = tmp_path / "c"
-    proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2")
+    out = tmp_path / "c"  # enough trials that the pool is still running at the kill
+    proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2", "--trials", "400")
     _wait_for(lambda: len(_parts(out)) >= 1, proc, "a part on disk")
     os.kill(next(filter(_is_worker, _children(proc.pid))), signal.SIGKILL)
     _, stderr = proc.communicate(timeout=DEADLINE_S)
