@@ -13,9 +13,10 @@ A face held by adhesion A_so = f_ad S (eq. (14)) and pressed by a load P has the
   P >= A_fo / mu_s; the top fibre's pull-off is vertical and needs A_fo <= A_so, i.e.
   f_ad >= A_fo / S: a 1/mu_s lower adhesion than "slide".
 
-No release whose last fibre lets go by its pull-off does better: that fibre pulls by A_fo
-along n with n_y >= 0 (its tip is above the substrate), and the substrate holds only while
-A_fo n_y <= A_so and A_fo |n_x| <= mu_s (A_so - A_fo n_y); the least A_so is A_fo, at n = (0, 1).
+No release does better (docs/planner.md, (R1)-(R4)): the last fibre lets go at N = -A_fo
+with no friction left, pulling by A_fo along n with n_y >= 0 (its tip is above the
+substrate), and the substrate holds only while A_so >= A_fo (n_y + |n_x| / mu_s), eq. (14);
+the least A_so is A_fo min(1, 1 / mu_s), at n = (0, 1) for mu_s <= 1: the press's top fibre.
 """
 
 from __future__ import annotations
@@ -41,7 +42,8 @@ PRESS_MARGIN = 2.0  # the press holds PRESS_MARGIN times the side pull-off by fr
 def release_strategy(scene: Scene) -> str:
     """The task's strategy; "auto" presses where the press's pull-offs hold and the slide's
     does not, A_fo <= A_so < A_fo / mu_s (eq. (14)), and keeps "slide" (today's) elsewhere:
-    above, it holds; below, neither holds by statics (only a symmetric opening does)."""
+    above, it holds; below, no release holds (docs/planner.md (R3); the slide's opposite
+    pull-offs cancel only on a perfect station: 1 nm between the bases breaks it)."""
     chosen = scene.task.release_strategy
     if chosen != "auto":
         return chosen
