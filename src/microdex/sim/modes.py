@@ -293,7 +293,7 @@ def transition(
         fx, fy = at.force_sum()
         if kind == "nosolve":
             if modes.sub == SLIDING:
-                sub = sub._replace(sub=STUCK, ax=ref.x, ay=ref.y, ath=ref.th)
+                sub = sub._replace(sub=STUCK, ax=ref.x, ay=modes.ay, ath=modes.ath)
                 events.append(_event(t, "slip_end", None, contact="substrate"))
             else:
                 fingers = [FingerMode() for _ in fingers]
@@ -309,7 +309,7 @@ def transition(
                                  limit=g.mu_s * (g.sub_pull_off(modes.sub_edge) - fy),
                                  held=False))
         elif kind == "stop":
-            sub = sub._replace(sub=STUCK, ax=ref.x, ay=ref.y, ath=ref.th)
+            sub = sub._replace(sub=STUCK, ax=ref.x, ay=modes.ay, ath=modes.ath)
             events.append(_event(t, "slip_end", None, contact="substrate", held=False))
         elif kind == "land":
             tilt, edge, x2, y2, th2 = _seat(g, at)
