@@ -49,7 +49,7 @@ def _plan_gripped(scene: Scene, task: Task) -> Plan:
     # a segment that moves no base takes no time and adds no sample (e.g. the pull before
     # the lift without substrate adhesion)
     segments = [seg for i, seg in enumerate(seq.segments)
-                if i == 0 or np.ptp(seg.base, axis=0).max() > 0]
+                if i == 0 or _moves(seg.base)]
     t, base, pose, contact, force, phases, lower = _timed(segments, scene)
     check_plan_size(len(t), float(t[-1]))
     samples = Samples(t, base, pose, contact, force)
@@ -64,6 +64,11 @@ def _plan_gripped(scene: Scene, task: Task) -> Plan:
                              for r in seq.regrasps),
                        tuple(math.degrees(s) for s in seq.steps), seq.grasp_force)
     return Plan(scene, task, tuple(phases), samples, tuple(checks), float(t[-1]), lower, gait)
+
+
+def _moves(base: Array) -> bool:
+    """Whether any base moves (the ends differ, or a sample differs from the first)."""
+    return bool((base[0] != base[-1]).any() or (base != base[0]).any())
 
 
 def _refuse_impossible(scene: Scene, task: Task, n_grasp: float) -> None:
@@ -153,7 +158,8 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
     fmag = np.hypot(s.force[..., 0], s.force[..., 1])
     law = scene_fibre_law(scene)
     held_mask = _in(phases, s.t, ("rotate", "regrasp", "translate"))
-    normal, tangential = _split(s)
+    turn = np.cos(s.object_pose[:, 2]), np.sin(s.object_pose[:, 2])
+    normal, tangential = _split(s, *turn)
     touching = np.isfinite(s.contact_point[..., 0])
     # |T| / (N + A): the pull-off A counts only for a finger being detached (paper II.C)
     credit = np.where(detaching, scene.contact.finger_pull_off, 0.0)
@@ -163,7 +169,7 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
     reg = _in(phases, s.t, ("regrasp",))
     drift = [rules.rolling_offset_ratio(yl, yr, f.radius, step, width)
              for (yl, yr), step in zip(seq.first_contacts, seq.steps, strict=True)]
-    corners = _lowest_corner(scene, s)
+    corners = _lowest_corner(scene, s, *turn)
     # as the plan file is checked on load: within the travel about mid-travel (the work
     # frame's origin) and from the first sample
     excursion = max(np.abs(s.base).max(), np.abs(s.base - s.base[0][None]).max())
@@ -201,20 +207,22 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
     return checks
 
 
-def _split(s: Samples) -> tuple[Array, Array]:
-    """Normal and tangential intended force at each contact (object-frame edge normals)."""
-    theta = s.object_pose[:, 2][:, None]
-    rel = s.contact_point - s.object_pose[:, None, :2]
-    c, sn = np.cos(theta), np.sin(theta)
-    x_obj = c * rel[..., 0] + sn * rel[..., 1]
-    fx = c * s.force[..., 0] + sn * s.force[..., 1]
-    fy = -sn * s.force[..., 0] + c * s.force[..., 1]
-    side = np.sign(np.nan_to_num(x_obj))  # left edge -1, right edge +1: outward normal
-    return -side * fx, fy
+def _split(s: Samples, cos: Array, sin: Array) -> tuple[Array, Array]:
+    """Normal and tangential intended force at each contact (object-frame edge normals);
+    `cos` and `sin` of the object's angle at each sample. Computed finger by sample (long
+    inner loops), returned sample by finger."""
+    px, py = s.contact_point[..., 0].T, s.contact_point[..., 1].T
+    fxw, fyw = s.force[..., 0].T, s.force[..., 1].T
+    x_obj = cos * (px - s.object_pose[:, 0]) + sin * (py - s.object_pose[:, 1])
+    fx = cos * fxw + sin * fyw
+    fy = -sin * fxw + cos * fyw
+    side = np.sign(x_obj)  # left edge -1, right edge +1: outward normal; 0 where free
+    side[np.isnan(side)] = 0.0
+    return (-side * fx).T, fy.T
 
 
-def _lowest_corner(scene: Scene, s: Samples) -> Array:
+def _lowest_corner(scene: Scene, s: Samples, c: Array, sn: Array) -> Array:
+    """The height of the object's lowest corner at each sample (c, sn: cos, sin of its
+    angle), (11)."""
     v = scene.body.points
-    c, sn = np.cos(s.object_pose[:, 2]), np.sin(s.object_pose[:, 2])
-    y = s.object_pose[:, 1][:, None] + sn[:, None] * v[None, :, 0] + c[:, None] * v[None, :, 1]
-    return np.asarray(y.min(axis=1))
+    return np.asarray((s.object_pose[:, 1] + sn * v[:, 0, None] + c * v[:, 1, None]).min(axis=0))

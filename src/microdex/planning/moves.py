@@ -12,13 +12,15 @@ from microdex.errors import PlanningError
 from microdex.mechanics import outward_normals, stiffness
 from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
 from microdex.model import FINGER_COUNT, Scene
-from microdex.planning.grasp import (
-    grasp_direction,
-    rolled_contacts,
-    spring_equilibrium,
-    two_finger_bases,
+from microdex.planning.grasp import grasp_direction, rolled_contacts, spring_equilibrium
+from microdex.planning.segments import (
+    Segment,
+    path_samples,
+    rotate,
+    sample_count,
+    to_world,
+    turned,
 )
-from microdex.planning.segments import Segment, path_samples, rotate, sample_count, to_world
 
 Array = NDArray[np.float64]
 
@@ -73,6 +75,17 @@ class Geometry:
 
     @classmethod
     def of(cls, scene: Scene) -> Geometry:
+        """The geometry of `scene` (the last scene's is kept: one plan asks for it thrice;
+        scenes are immutable)."""
+        for known, g in _last_geometry:
+            if known is scene:
+                return g
+        g = cls._of(scene)
+        _last_geometry[:] = [(scene, g)]
+        return g
+
+    @classmethod
+    def _of(cls, scene: Scene) -> Geometry:
         b = scene.body
         normals = outward_normals(b.points)
         offsets = np.einsum("kj,kj->k", b.points, normals)
@@ -91,6 +104,9 @@ class Geometry:
         ratio = np.divide(self.law.force(mag), mag, out=np.full_like(mag, self.k),
                           where=mag > 0)
         return np.asarray(ratio[..., None] * bending)
+
+
+_last_geometry: list[tuple[Scene, Geometry]] = []  # Geometry.of's last scene and its geometry
 
 
 def _grip_frame(points: Array, normals: Array, offsets: Array) -> tuple[float, float]:
@@ -127,18 +143,22 @@ def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: 
 
     A negative bending means the fibre is short of its edge by that much: no contact.
     """
-    bl, br = two_finger_bases(g.width, g.radius, y_left, y_right, bending)
+    u = grasp_direction(g.width, y_left, y_right)
+    eu = bending[:, None] * u  # the bending along C1C2, (10a)/(10b) (grasp.two_finger_bases)
     pts = np.empty((len(pose), 4, 2))
-    pts[:, 0], pts[:, 1] = bl, br
+    pts[:, 0, 0] = -g.width / 2 - g.radius + eu[:, 0]
+    pts[:, 0, 1] = y_left + eu[:, 1]
+    pts[:, 1, 0] = g.width / 2 + g.radius - eu[:, 0]
+    pts[:, 1, 1] = y_right - eu[:, 1]
     pts[:, 2, 0], pts[:, 2, 1] = -g.width / 2, y_left
     pts[:, 3, 0], pts[:, 3, 1] = g.width / 2, y_right
-    world = to_world(pose, pts)
+    c, sn = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    world = turned(c[:, None], sn[:, None], pose[:, 0, None], pose[:, 1, None], pts)
     base[:, grip.left], base[:, grip.right] = world[:, 0], world[:, 1]
     off = (bending < 0)[:, None]
     contact[:, grip.left] = np.where(off, np.nan, world[:, 2])
     contact[:, grip.right] = np.where(off, np.nan, world[:, 3])
-    f = rotate(pose, g.law.force(np.maximum(bending, 0.0))[:, None]
-               * grasp_direction(g.width, y_left, y_right))
+    f = turned(c, sn, 0.0, 0.0, g.law.force(np.maximum(bending, 0.0))[:, None] * u)
     force[:, grip.left] = f
     force[:, grip.right] = -f
 
@@ -211,6 +231,18 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
         base[:, i], contact[:, i], force[:, i] = hold[0][i], hold[1][i], hold[2][i]
 
 
+def arrival(g: Geometry, state: State, targets: dict[int, Array]) -> State:
+    """The state in which free moves of idle fingers (index -> base target) end: every route
+    (routing.route) ends with a straight leg to its goal, whose last sample is the goal
+    exactly (`free_path`), the gripping fingers held as `_hold_grip` holds them."""
+    base = state.base[None].copy()
+    for i, t in targets.items():
+        base[0, i] = t
+    _hold_grip(g, state, base, np.full((1, FINGER_COUNT, 2), np.nan),
+               np.zeros((1, FINGER_COUNT, 2)))
+    return State(state.pose, base[0], state.grip)
+
+
 def free_move(g: Geometry, phase: str, state: State, targets: dict[int, Array]
               ) -> tuple[Segment, State]:
     """Move idle fingers (index -> base target) in straight lines; the held object stays."""
@@ -228,18 +260,19 @@ def free_move(g: Geometry, phase: str, state: State, targets: dict[int, Array]
 def free_path(g: Geometry, phase: str, state: State, finger: int, waypoints: Array
               ) -> tuple[Segment, State]:
     """Move one idle finger along a polyline (m, 2) at a minimum-jerk pace over its length."""
-    pts = np.vstack([state.base[finger][None], waypoints])
-    lengths = np.hypot(*np.diff(pts, axis=0).T)
+    pts = np.concatenate((state.base[finger][None], waypoints))
+    step = pts[1:] - pts[:-1]
+    lengths = np.hypot(step[:, 0], step[:, 1])
     total = float(lengths.sum())
     s = path_samples(sample_count(total, 0.0, STEP, ANGLE_STEP))
     pose = np.repeat(state.pose[None], len(s), axis=0)
     base, contact, force = _fill(len(s), state)
     if total > 0:
-        at = np.concatenate([[0.0], np.cumsum(lengths)]) / total
+        at = np.concatenate(([0.0], np.cumsum(lengths))) / total
         base[:, finger, 0] = np.interp(s, at, pts[:, 0])
         base[:, finger, 1] = np.interp(s, at, pts[:, 1])
-    _hold_grip(g, state, base, contact, force)
-    seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
+    _hold_grip(g, state, base, contact, force)  # the contacts: the same at every sample
+    seg = Segment(phase, s, pose, base, contact, force, _touching(contact[:1]))
     return seg, _ending(state.pose.copy(), base, contact, force, state.grip)
 
 
@@ -276,55 +309,64 @@ def lift(g: Geometry, state: State, height: float, pull_off: float
     return [pull, follow], end
 
 
+def linear_bases(state: State, base_end: dict[int, Array]) -> tuple[Array, Array]:
+    """Path parameters (n,) and bases (n, 3, 2) of some bases (index -> end) moved in
+    straight lines at a minimum-jerk pace, the others still."""
+    move = max(float(np.hypot(*(b - state.base[i]))) for i, b in base_end.items())
+    s = path_samples(sample_count(move, 0.0, STEP, ANGLE_STEP))
+    base = np.repeat(state.base[None], len(s), axis=0)
+    for i, b in base_end.items():
+        base[:, i] = state.base[i][None] + s[:, None] * (b - state.base[i])[None]
+    return s, base
+
+
 def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tuple[int, float]],
-              base_end: dict[int, Array], lead: int, detaching: bool) -> tuple[Segment, Array]:
-    """Move some bases linearly while up to three fibres stick: the object's small motion
-    and the forces follow from the springs' equilibrium, eq. (20).
+              bases: tuple[Array, Array], lead: int, detaching: bool) -> Segment:
+    """Move some bases linearly (`bases`: `linear_bases` from the state) while up to three
+    fibres stick: the object's small motion and the forces follow from the springs'
+    equilibrium, eq. (20).
 
     `ref_contacts` maps finger index -> (side -1 left / +1 right, contact y, object frame);
     finger `lead` is in contact only while its bending along the edge normal is positive;
     when `detaching`, it is being pulled off (its pull-off then holds it, the paper's
     worst case for the finger to detach).
     """
-    move = max(float(np.hypot(*(b - state.base[i]))) for i, b in base_end.items())
-    s = path_samples(sample_count(move, 0.0, STEP, ANGLE_STEP))
+    s, base = bases
     n = len(s)
-    base, contact, force = _fill(n, state)
-    for i, b in base_end.items():
-        base[:, i] = state.base[i][None] + s[:, None] * (b - state.base[i])[None]
-    pose0 = np.repeat(state.pose[None], n, axis=0)
+    contact, force = np.full((n, FINGER_COUNT, 2), np.nan), np.zeros((n, FINGER_COUNT, 2))
     fingers = sorted(ref_contacts)
+    k = len(fingers)
     c_obj = np.array([[ref_contacts[i][0] * g.width / 2, ref_contacts[i][1]] for i in fingers])
     t_obj = c_obj + np.array([[ref_contacts[i][0] * g.radius, 0.0] for i in fingers])
     normals = np.array([[ref_contacts[i][0], 0.0] for i in fingers])
-    tips0 = to_world(pose0, np.repeat(t_obj[None], n, axis=0))
+    marks = np.concatenate((t_obj, c_obj))[None]  # tips, then contacts (object frame)
+    rest = to_world(state.pose[None], marks)  # at the object's pose before the move
+    tips0, c0 = rest[:, :k], rest[:, k:]
     # the lead fibre touches once its base is pushed past its tip's contact position
     li = fingers.index(lead)
-    push = -np.einsum("nj,nj->n", base[:, lead] - tips0[:, li],
-                      rotate(pose0, np.repeat(normals[None, li], n, axis=0)))
-    touching = np.ones((n, len(fingers)), dtype=bool)
+    out = np.repeat(rotate(state.pose[None], normals[None, li]), n, axis=0)
+    push = -np.einsum("nj,nj->n", base[:, lead] - tips0[:, li], out)
+    touching = np.ones((n, k), dtype=bool)
     touching[:, li] = push > 0
-    c0 = to_world(pose0, np.repeat(c_obj[None], n, axis=0))
+    pose0 = np.repeat(state.pose[None], n, axis=0)
     pose = pose0.copy()
     for lead_on in (True, False):
         mask = touching[:, li] == lead_on
         if not mask.any():
             continue
-        cols = [j for j in range(len(fingers)) if lead_on or j != li]
+        cols = [j for j in range(k) if lead_on or j != li]
         sub = [fingers[j] for j in cols]
-        d = spring_equilibrium(base[mask][:, sub], tips0[mask][:, cols], c0[mask][:, cols],
+        d = spring_equilibrium(base[mask][:, sub], tips0[:, cols], c0[:, cols],
                                pose0[mask, :2], g.k)
         pose[mask] = pose0[mask] + d
-    tips = to_world(pose, np.repeat(t_obj[None], n, axis=0))
-    cw = to_world(pose, np.repeat(c_obj[None], n, axis=0))
-    for j, i in enumerate(fingers):
-        on = touching[:, j]
-        contact[:, i] = np.where(on[:, None], cw[:, j], np.nan)
-        force[:, i] = np.where(on[:, None], g.spring_force(base[:, i] - tips[:, j]), 0.0)
-    seg = Segment(phase, s, pose, base, contact, force, _touching(contact),
-                  (lead + 1,) if detaching else ())
-    return seg, base[-1].copy()
+    moved = to_world(pose, marks)
+    on = touching[..., None]
+    contact[:, fingers] = np.where(on, moved[:, k:], np.nan)
+    force[:, fingers] = np.where(on, g.spring_force(base[:, fingers] - moved[:, :k]), 0.0)
+    return Segment(phase, s, pose, base, contact, force, _touching(contact),
+                   (lead + 1,) if detaching else ())
 
 
 def _touching(contact: Array) -> tuple[int, ...]:
-    return tuple(int(i) + 1 for i in np.flatnonzero(np.isfinite(contact[:, :, 0]).any(axis=0)))
+    """The fingers (1-3) in contact at some sample."""
+    return tuple((np.flatnonzero(np.isfinite(contact[:, :, 0]).any(axis=0)) + 1).tolist())

@@ -18,7 +18,17 @@ from microdex.planning.checks import Check
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import landing_contact
 from microdex.planning.margins import demanded_grasp_force
-from microdex.planning.moves import Grip, State, compliant, held, lift, squeeze, turn
+from microdex.planning.moves import (
+    Grip,
+    State,
+    arrival,
+    compliant,
+    held,
+    lift,
+    linear_bases,
+    squeeze,
+    turn,
+)
 from microdex.planning.routing import approach, retreat
 from microdex.planning.segments import Segment
 
@@ -133,38 +143,37 @@ class _Planner:
         sp, pose, eps, gap = self.space, state.pose, self.eps_rot, self.g.gap
         new_grip = (Grip(free, grip.right, y_new, grip.y_right, eps) if on_left
                     else Grip(grip.left, free, grip.y_left, y_new, eps))
-        r = approach(sp, "regrasp", state, {
-            free: (sp.edge_base(pose, on_left, y_new, partner_y, -gap),
-                   sp.outward(pose, on_left))})
-        if r is None:
-            return None
-        segs, st = r
         side = -1 if on_left else 1
         refs = {grip.left: (-1, grip.y_left), grip.right: (1, grip.y_right),
                 free: (side, y_new)}
-        landed = sp.edge_base(pose, on_left, y_new, partner_y, eps)
-        s, b = compliant(self.g, "regrasp", st, refs, {free: landed}, lead=free,
-                         detaching=False)
-        if not sp.clear([s]):
+        goal = sp.edge_base(pose, on_left, y_new, partner_y, -gap)
+        # the commanded bases first (where most candidates fail: the supports), from where
+        # every clear approach ends (moves.arrival); then the retreat, the hand-over's
+        # equilibria and the approach
+        st = arrival(self.g, state, {free: goal})
+        land = linear_bases(st, {free: sp.edge_base(pose, on_left, y_new, partner_y, eps)})
+        if not sp.bases_clear(land[1]):
             return None
-        segs.append(s)
-        st = State(pose, b, grip)
+        mid = State(pose, land[1][-1].copy(), grip)
         partner = new_grip.right if on_left else new_grip.left
-        leave = sp.edge_base(pose, on_left, replaced_y, partner_y, -gap)
-        partner_base = sp.edge_base(pose, not on_left, partner_y, y_new, eps)
-        s, b = compliant(self.g, "regrasp", st, refs, {replaced: leave, partner: partner_base},
-                         lead=replaced, detaching=True)
-        if not sp.clear([s]):
+        off = linear_bases(mid, {
+            replaced: sp.edge_base(pose, on_left, replaced_y, partner_y, -gap),
+            partner: sp.edge_base(pose, not on_left, partner_y, y_new, eps)})
+        if not sp.bases_clear(off[1]):
             return None
-        segs.append(s)
-        st = State(pose, b, new_grip)
-        back = retreat(sp, "regrasp", st, {replaced: sp.outward(pose, on_left)})
+        back = retreat(sp, "regrasp", State(pose, off[1][-1].copy(), new_grip),
+                       {replaced: sp.outward(pose, on_left)})
         if back is None:
             return None
-        segs += back[0]
-        st = back[1]
-        return segs, st, Regrasp(free + 1, replaced + 1, "left" if on_left else "right",
-                                 float(pose[2]))
+        handover = [compliant(self.g, "regrasp", st, refs, land, lead=free, detaching=False),
+                    compliant(self.g, "regrasp", mid, refs, off, lead=replaced, detaching=True)]
+        if not sp.clear(handover):
+            return None
+        r = approach(sp, "regrasp", state, {free: (goal, sp.outward(pose, on_left))})
+        if r is None:
+            return None
+        return [*r[0], *handover, *back[0]], back[1], Regrasp(
+            free + 1, replaced + 1, "left" if on_left else "right", float(pose[2]))
 
     def rotations(self, state: State, k: int
                   ) -> tuple[list[Segment], State, list[Regrasp], list[tuple[float, float]]] | None:

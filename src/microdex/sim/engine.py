@@ -57,26 +57,27 @@ class FreeSteps:
     lines by more than R_d (plus a margin against rounding), a lower bound of the distance
     that `modes.violations` tests; the other samples take the general path."""
 
-    def __init__(self, g: SimGeometry, bases: list[list[float]]) -> None:
+    def __init__(self, g: SimGeometry, b: np.ndarray) -> None:
         self.g = g
-        b = np.asarray(bases, dtype=float)
         self.bx, self.by = b[:, 0::2], b[:, 1::2]  # (N, fingers)
         # no force can detach or slide the object: zero pull against a non-negative limit
         self.usable = g.adhesion >= 0 and g.mu_s >= 0
-        self._masks: dict[tuple[float, float, float], list[bool]] = {}
+        self._masks: dict[tuple[float, float, float], np.ndarray] = {}
         self._sols: dict[tuple[float, float, float], Sol] = {}
 
-    def clear(self, modes: Modes, j: int) -> bool:
-        """Is sample j consistent with `modes` (stuck, all free) without solving?"""
+    def clear(self, modes: Modes, j: int) -> int:
+        """How many samples from j on are consistent with `modes` (stuck, all free) without
+        solving?"""
         if modes.sub != STUCK or not self.usable:
-            return False
+            return 0
         if any(fm.mode != FREE for fm in modes.fingers):
-            return False
+            return 0
         key = (modes.ax, modes.ay, modes.ath)
         mask = self._masks.get(key)
         if mask is None:
             mask = self._masks[key] = self._far(*key)
-        return mask[j]
+        ahead = mask[j:]
+        return len(ahead) if ahead.all() else int(np.argmin(ahead))
 
     def sol(self, modes: Modes, nf: int) -> Sol:
         """The solution at the held pose with every finger free (shared: never changed)."""
@@ -86,7 +87,7 @@ class FreeSteps:
             sol = self._sols[key] = Sol(*key, nf)
         return sol
 
-    def _far(self, x: float, y: float, th: float) -> list[bool]:
+    def _far(self, x: float, y: float, th: float) -> np.ndarray:
         g = self.g
         c, s = math.cos(th), math.sin(th)
         dx, dy = self.bx - x, self.by - y
@@ -96,7 +97,7 @@ class FreeSteps:
             plane = np.maximum(plane, (qx - g.vx[e]) * g.ty[e] - (qy - g.vy[e]) * g.tx[e])
         margin = g.radius + 1e-6 * g.lref
         far: np.ndarray = np.all(plane > margin, axis=1)
-        return [bool(v) for v in far]
+        return far
 
 
 def _lerp(a: list[float], b: list[float], lam: float) -> list[float]:
@@ -238,6 +239,17 @@ def _give_up(
     return modes, s
 
 
+def _kept(stop: Callable[[list[EventDict], float], bool] | None, rec: Record,
+          ts: list[float]) -> tuple[int, bool]:
+    """How many of the samples at `ts` (with no new events) a run keeps, and whether it
+    stops there: `stop` is asked after each, as if they were added one by one."""
+    if stop is not None:
+        for q, tq in enumerate(ts):
+            if stop(rec.events, tq):
+                return q + 1, True
+    return len(ts), False
+
+
 def run(
     g: SimGeometry, t: list[float], bases: list[list[float]], pose0: tuple[float, float, float],
     rest_edge: int, time_tol: float, seat_tol: float,
@@ -259,15 +271,34 @@ def run(
             rec.unresolved.append(t[0])
     modes = settled(modes)
     rec.add(t[0], sol, modes, bases[0])
-    free = FreeSteps(g, bases)
-    for j in range(1, len(t)):
+    barr = np.asarray(bases, dtype=float)
+    free = FreeSteps(g, barr)
+    from microdex.sim import fast  # here, not at import: it loads numba
+
+    block = fast.BlockGeometry(g, barr) if g.linear else None
+    j = 0
+    while j + 1 < len(t):
+        j += 1
         b0, b1 = bases[j - 1], bases[j]
-        if free.clear(modes, j):  # stuck, fingers free and far: the held pose, no forces
+        n = free.clear(modes, j)
+        if n:  # stuck, fingers free and far: the held pose, no forces
             sol = free.sol(modes, nf)
-            rec.add(t[j], sol, modes, b1)
-            if stop is not None and stop(rec.events, t[j]):
+            kept, stopped = _kept(stop, rec, t[j:j + n])
+            rec.add_many(t[j:j + kept], sol, modes, bases[j:j + kept])
+            if stopped:
                 break
+            j += n - 1
             continue
+        if block is not None and fast.blockable(modes):  # a held grasp: compiled steps
+            rows, last = fast.run_block(block, modes, j, sol)
+            if last is not None:
+                modes, sol, n = settled(modes), last, len(rows)
+                kept, stopped = _kept(stop, rec, t[j:j + n])
+                rec.add_many(t[j:j + kept], rows[:kept], modes, bases[j:j + kept])
+                if stopped:
+                    break
+                j += n - 1
+                continue
         t0, dt = t[j - 1], t[j] - t[j - 1]
         lam = 0.0
         cur = sol
@@ -301,7 +332,13 @@ def run(
                 continue
             lo, hi = lam, 1.0
             sol_lo, sol_hi, v_hi = cur, new_sol, viol
-            for _ in range(MAX_BISECT):
+            halved = 0
+            if block is not None and fast.blockable(modes):  # the same halvings, compiled
+                lo, hi, sol_lo, sol_hi, halved, moved = fast.run_bisect(
+                    block, modes, b0, b1, lam, dt, time_tol, cur, new_sol)
+                if moved:
+                    v_hi = violations(g, modes, sol_hi, cur, _lerp(b0, b1, hi))
+            for _ in range(MAX_BISECT - halved):
                 if (hi - lo) * dt <= time_tol:
                     break
                 mid = 0.5 * (lo + hi)
