@@ -149,12 +149,13 @@ def test_resume_completes_an_interrupted_campaign(paper_220, nominal_plan,
 def test_a_failure_mid_campaign_ends_it_without_waiting_for_running_chunks(
         paper_220, nominal_plan) -> None:
     """The sink fails (a full disk) at the first chunk: the campaign raises at once; the
-    chunks then running (already handed to the workers: 8 trials each) are killed, not
-    awaited. Judged against the time 8 trials take inline on this machine, now."""
+    chunks then running (already handed to the workers: 32 trials each) are killed, not
+    awaited. Judged against the time 32 trials take inline on this machine, now (chunks
+    long enough that stopping the pool is small beside one, now that a trial takes 20 ms)."""
     import time
 
     t0 = time.perf_counter()
-    run_campaign(paper_220, {**FAST, "trials": 8}, workers=1, plan=nominal_plan,
+    run_campaign(paper_220, {**FAST, "trials": 32}, workers=1, plan=nominal_plan,
                  progress=False)
     chunk = time.perf_counter() - t0
     failed_at: list[float] = []
@@ -164,8 +165,8 @@ def test_a_failure_mid_campaign_ends_it_without_waiting_for_running_chunks(
         raise OSError(28, "No space left on device")
 
     with pytest.raises(OSError, match="No space left"):
-        run_campaign(paper_220, {**FAST, "trials": 48}, workers=2, plan=nominal_plan,
-                     progress=False, chunk_size=8, on_rows=full_disk)
+        run_campaign(paper_220, {**FAST, "trials": 192}, workers=2, plan=nominal_plan,
+                     progress=False, chunk_size=32, on_rows=full_disk)
     after = time.perf_counter() - failed_at[0]
-    print(f"8 trials inline {chunk:.2f} s; the campaign ended {after:.2f} s after the failure")
+    print(f"32 trials inline {chunk:.2f} s; the campaign ended {after:.2f} s after the failure")
     assert after < 0.25 * chunk, (after, chunk)
