@@ -28,8 +28,8 @@ from microdex.campaign.signals import held, spawning
 from microdex.campaign.worker import Payload, Row, init_pool_worker, run_pool_chunk, run_trial
 from microdex.errors import InputError, MicrodexError
 
-__all__ = ["GRACE_S", "Execution", "RowSink", "WorkerDied", "chunk_ranges",
-           "default_chunk_size", "execute"]
+__all__ = ["GRACE_S", "Execution", "LocalPool", "RowSink", "WorkerDied", "chunk_ranges",
+           "default_chunk_size", "execute", "local_pool"]
 
 RowSink = Callable[[list[Row]], None]  # receives the rows of finished trials as they arrive
 
@@ -64,15 +64,48 @@ def chunk_ranges(indices: Sequence[int], size: int) -> list[list[int]]:
     return [ks[a:a + size] for a in range(0, len(ks), size)]
 
 
+@dataclass(frozen=True)
+class LocalPool:
+    """Local worker processes holding one payload, kept across several `execute` calls
+    (robust planning's rungs): the workers start and receive the payload once."""
+
+    payload: Payload
+    workers: int
+    executor: ProcessPoolExecutor
+
+
+@contextmanager
+def local_pool(payload: Payload, workers: int | None = None) -> Iterator[LocalPool | None]:
+    """A `LocalPool` of `workers` processes (default: all cores) for `execute(pool=)`; None
+    for one worker (the trials run inline). Shut down at the end of the block."""
+    if workers is not None and workers < 1:
+        raise InputError("--workers", workers, "must be >= 1")
+    n = workers or os.cpu_count() or 1
+    if n == 1:
+        yield None
+        return
+    pool = LocalPool(payload, n, _new_pool(payload, n))
+    stopped = True
+    try:
+        yield pool
+        stopped = False
+    finally:
+        with held():
+            _shut_down(pool.executor, stopped)
+
+
 def execute(
     payload: Payload, *, workers: int | None = None, scheduler: str | None = None,
     chunk_size: int | None = None, progress: bool = True,
     on_progress: ProgressCallback | None = None, indices: Sequence[int] | None = None,
-    on_rows: RowSink | None = None,
+    on_rows: RowSink | None = None, pool: LocalPool | None = None,
 ) -> Execution:
     """Run the trials `indices` (default: all) of `payload.spec`: on the Dask cluster at
-    `scheduler` when given, else on `workers` local processes (default: all cores; 1 runs
-    inline)."""
+    `scheduler` when given, else on `pool` (a `local_pool` of this payload, left running
+    unless the run stops or fails) or on `workers` new local processes (default: all
+    cores; 1 runs inline)."""
+    if pool is not None and pool.payload is not payload:
+        raise ValueError("execute: the pool holds another payload")
     todo = list(range(payload.spec.total_trials)) if indices is None else list(indices)
     total = len(todo)
     if workers is not None and workers < 1:
@@ -89,7 +122,7 @@ def execute(
                 rows, stopped = _run_dask(client, payload, chunk_ranges(todo, size),
                                           _Collector(rep, on_rows))
         return Execution(rows, stopped, time.perf_counter() - start, "dask", n, size)
-    n = workers or os.cpu_count() or 1
+    n = pool.workers if pool is not None else workers or os.cpu_count() or 1
     size = chunk_size or default_chunk_size(total, n)
     label = f"campaign, {n} worker{'s' if n > 1 else ''}"
     with Reporter(total, label, progress, on_progress) as rep:
@@ -97,7 +130,8 @@ def execute(
         if n == 1:
             rows, stopped = _run_inline(payload, todo, out)
         else:
-            rows, stopped = _run_pool(payload, chunk_ranges(todo, size), n, out)
+            rows, stopped = _run_pool(payload, chunk_ranges(todo, size), n, out,
+                                      None if pool is None else pool.executor)
     return Execution(rows, stopped, time.perf_counter() - start,
                      "inline" if n == 1 else "processes", n, 1 if n == 1 else size)
 
@@ -131,12 +165,19 @@ def _run_inline(payload: Payload, todo: list[int], out: _Collector) -> tuple[lis
     return out.rows, False
 
 
-def _run_pool(payload: Payload, ranges: list[list[int]], n: int,
-              out: _Collector) -> tuple[list[Row], bool]:
+def _new_pool(payload: Payload, n: int) -> ProcessPoolExecutor:
+    """`n` worker processes that receive `payload` once, as they start."""
     blob = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
     # spawn: the parent has threads (progress bar, Dask), which fork does not survive well
-    pool = ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
+    return ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
                                initializer=init_pool_worker, initargs=(blob, os.getpid()))
+
+
+def _run_pool(payload: Payload, ranges: list[list[int]], n: int, out: _Collector,
+              kept: ProcessPoolExecutor | None = None) -> tuple[list[Row], bool]:
+    """The chunks on a new pool, or on the `kept` one (shut down only if the run does not
+    finish)."""
+    pool = kept or _new_pool(payload, n)
     pending: set[Future[list[Row]]] = set()
     stopped = False
     finished = False  # every chunk collected; any other end kills the busy workers
@@ -165,8 +206,9 @@ def _run_pool(payload: Payload, ranges: list[list[int]], n: int,
         raise WorkerDied(f"campaign: a worker process ended abruptly ({e}); the finished "
                          "trials are kept") from None
     finally:
-        with held():  # the shutdown is not cut short by another signal
-            _shut_down(pool, not finished)
+        if kept is None or not finished:
+            with held():  # the shutdown is not cut short by another signal
+                _shut_down(pool, not finished)
     return out.rows, stopped
 
 

@@ -24,12 +24,13 @@ import hashlib
 import math
 import time
 from collections.abc import Mapping, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, replace
 from itertools import pairwise, product
 from pathlib import Path
 from typing import Any
 
-from microdex.campaign.execute import execute
+from microdex.campaign.execute import LocalPool, execute, local_pool
 from microdex.campaign.source import load_campaign
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.stats import wilson
@@ -109,16 +110,26 @@ def robust_plan(
                          "plan check (see `microdex plan`)")
     wins = {j: 0 for j in plans}
     alive, done = sorted(plans), 0
-    for i, n in enumerate(ladder):
-        for j, ok in _trials(plans, alive, replace(sp, trials=n), done, workers, scheduler,
-                             progress).items():
-            wins[j] += ok
-        for j in alive:
-            candidates[j].update(successes=wins[j], trials=n)
-        done = n
-        alive.sort(key=lambda j: -wins[j])  # stable: ties keep the grid's order
-        if i < len(ladder) - 1:
-            alive = alive[:math.ceil(len(alive) / KEEP)]
+    # one payload for every rung (spec of the last rung's trials: trial k draws the same
+    # physics whatever the count), shipped once to workers that live through the search
+    order = sorted(plans)
+    payload = Payload(plans[order[0]], replace(sp, trials=ladder[-1]),
+                      tuple(plans[j] for j in order[1:]))
+    with _pool(payload, workers, scheduler) as pool:
+        for i, n in enumerate(ladder):
+            todo = [order.index(j) * ladder[-1] + k for j in alive for k in range(done, n)]
+            ex = execute(payload, workers=workers, scheduler=scheduler, progress=progress,
+                         indices=todo, pool=pool)
+            if ex.interrupted:
+                raise KeyboardInterrupt
+            for row in ex.rows:
+                wins[order[int(row.get("candidate", 0))]] += bool(row["success"])
+            for j in alive:
+                candidates[j].update(successes=wins[j], trials=n)
+            done = n
+            alive.sort(key=lambda j: -wins[j])  # stable: ties keep the grid's order
+            if i < len(ladder) - 1:
+                alive = alive[:math.ceil(len(alive) / KEEP)]
     best = alive[0]
     params = {k: candidates[best][k] for k in axes}
     n = ladder[-1]
@@ -193,18 +204,7 @@ def _candidates(scene: Scene, axes: dict[str, Sequence[Any]]
     return candidates, plans
 
 
-def _trials(plans: dict[int, Any], alive: list[int], spec: CampaignSpec, first: int,
-            workers: int | None, scheduler: str | None, progress: bool) -> dict[int, int]:
-    """Successes of each candidate of `alive` over trials first..spec.trials - 1, the same
-    draws for all (one Payload, candidate j on index slot alive.index(j))."""
-    ps = [plans[j] for j in alive]
-    t = spec.total_trials
-    todo = [s * t + k for s in range(len(ps)) for k in range(first, spec.trials)]
-    ex = execute(Payload(ps[0], spec, tuple(ps[1:])), workers=workers, scheduler=scheduler,
-                 progress=progress, indices=todo)
-    if ex.interrupted:
-        raise KeyboardInterrupt
-    out = {j: 0 for j in alive}
-    for row in ex.rows:
-        out[alive[int(row.get("candidate", 0))]] += bool(row["success"])
-    return out
+def _pool(payload: Payload, workers: int | None, scheduler: str | None
+          ) -> AbstractContextManager[LocalPool | None]:
+    """The local processes kept for the whole search; none on a Dask cluster."""
+    return nullcontext() if scheduler else local_pool(payload, workers)
