@@ -5,6 +5,7 @@ independent campaign, and the chosen plan on the simulated station."""
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import pytest
 from typer.testing import CliRunner
 
 from microdex.campaign import run_campaign, trial
-from microdex.campaign.robust import robust_plan
+from microdex.campaign.robust import default_space, least_grasp_force, robust_plan
 from microdex.campaign.source import load_campaign
 from microdex.campaign.worker import Payload, run_trial
 from microdex.cli import app
@@ -40,6 +41,18 @@ def small(paper_220, spec_path: Path, least_grasp: float):
     """A small search on the paper's uncertainty: 4 candidates, 4 then 24 trials, inline."""
     return robust_plan(paper_220, spec_path, workers=1, rungs=(4, 24), space={
         "grasp_force": (least_grasp, 450e-6), "rotation_force": (180e-6, 225e-6)})
+
+
+def test_least_grasp_covers_three_sigma(paper_220) -> None:
+    """(2) with errors at 3 sigma, from paper_220's numbers: F_ad / (2 mu) + k e (1 / (2 mu)
+    + 1 / 2), F_ad = 10 kPa x 220 um x 100 um, k = 3 E I / H^3, e = 3 sqrt(2) x 1.5 um / 4."""
+    mu, pull_off = 0.25, 10e3 * 220e-6 * 100e-6
+    k = 3 * 400e9 * (math.pi * 3.5e-6**4 / 4) / 250e-6**3
+    e = 3 * math.sqrt(2) * 1.5e-6 / 4
+    want = pull_off / (2 * mu) + k * e * (1 / (2 * mu) + 0.5)
+    assert least_grasp_force(paper_220) == pytest.approx(1.001 * want, rel=1e-9)
+    assert least_grasp_force(paper_220) > demanded_grasp_force(paper_220)  # the check: 2 sigma
+    assert default_space(paper_220)["grasp_force"][0] == least_grasp_force(paper_220)
 
 
 def test_candidates_share_the_draws(paper_220, spec_path: Path) -> None:

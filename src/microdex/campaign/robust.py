@@ -38,12 +38,13 @@ from microdex.campaign.worker import Payload
 from microdex.errors import InputError, MicrodexError
 from microdex.model import Scene
 
-__all__ = ["DEFAULT_RUNGS", "DEFAULT_SPEC", "KEEP", "RobustResult", "default_space",
-           "robust_plan", "summary"]
+__all__ = ["DEFAULT_RUNGS", "DEFAULT_SPEC", "GRASP_SIGMAS", "KEEP", "RobustResult",
+           "default_space", "least_grasp_force", "robust_plan", "summary"]
 
 DEFAULT_SPEC = "campaign_paper_220.toml"  # the paper's uncertainty (a shipped example)
 DEFAULT_RUNGS = (6, 18, 100)  # trials per candidate at each rung of the halving
 KEEP = 3  # one candidate in KEEP goes on to the next rung
+GRASP_SIGMAS = 3.0  # the least grasp force covers 3 sigma of the stages' relative error
 
 Space = Mapping[str, Sequence[Any]]
 
@@ -73,17 +74,29 @@ class RobustResult:
 
 def default_space(scene: Scene) -> dict[str, tuple[Any, ...]]:
     """The default candidate axes around the scene's task: the grasp force from the least
-    the stage-error check of (2) allows up (a larger squeeze breaks more of the weak
-    fibres), the rotation force F_r and the release force at and below the task's, and the
-    release strategy (the press holds the object where the substrate's adhesion is low)."""
-    from microdex.planning.margins import demanded_grasp_force
-
-    least = demanded_grasp_force(scene) * 1.001  # the check's limit, just passed
+    that covers `GRASP_SIGMAS` standard deviations of the stages' relative error in (2) up
+    (a larger squeeze breaks more of the weak fibres), the rotation force F_r and the
+    release force at and below the task's, and the release strategy (the press holds the
+    object where the substrate's adhesion is low). Where candidates tie, the halving keeps
+    the grid's order (the first value of each axis first)."""
+    least = least_grasp_force(scene)
     f_r, f_rel = scene.task.rotation_force, scene.task.release_force
     return {"grasp_force": (least, least * 1.04, least * 1.1),
             "rotation_force": (0.8 * f_r, f_r),
             "release_force": (0.5 * f_rel, f_rel),
             "release_strategy": ("slide", "press")}
+
+
+def least_grasp_force(scene: Scene, sigmas: float = GRASP_SIGMAS) -> float:
+    """The least grasp force of the search, just above (2) with errors, F_ad / (2 mu) +
+    k e (1 / (2 mu) + 1 / 2), at e = `sigmas` sqrt(2) sigma of the stages (the plan's
+    check takes 2 sigma: at the least force it allows, about one station run in 50 slips at
+    the lift)."""
+    from microdex.planning.margins import demanded_grasp_force
+
+    rep = scene.stages.repeatability * sigmas / 2  # the check's e is at 2 sigma
+    wider = replace(scene, stages=replace(scene.stages, repeatability=rep))
+    return demanded_grasp_force(wider) * 1.001  # the limit, just passed
 
 
 def robust_plan(
