@@ -169,3 +169,29 @@ def test_a_failure_mid_campaign_ends_it_without_waiting_for_running_chunks(
     after = time.perf_counter() - failed_at[0]
     print(f"8 trials inline {chunk:.2f} s; the campaign ended {after:.2f} s after the failure")
     assert after < 0.25 * chunk, (after, chunk)
+
+
+def test_a_kept_pool_runs_several_batches_on_the_same_workers(paper_220, nominal_plan) -> None:
+    """`local_pool` (robust planning's rungs): the workers start once and serve every
+    `execute(pool=)` call; the rows are the inline run's; another payload is refused."""
+    from microdex.campaign.execute import execute, local_pool
+    from microdex.campaign.spec import spec_from_table
+    from microdex.campaign.worker import WALL, Payload
+
+    payload = Payload(nominal_plan, spec_from_table(FAST))
+
+    def rows(**kw) -> list[dict]:
+        got = [execute(payload, progress=False, indices=ks, **kw).rows for ks in ([0, 1], [2, 3])]
+        return sorted(({k: v for k, v in r.items() if k != WALL} for b in got for r in b),
+                      key=lambda r: r["trial"])
+
+    with local_pool(payload, 2) as pool:
+        assert pool is not None
+        kept = rows(pool=pool)
+        first = set(pool.executor._processes)  # the worker processes, by pid
+        rows(pool=pool)
+        assert set(pool.executor._processes) == first and 1 <= len(first) <= 2
+        with pytest.raises(ValueError, match="another payload"):
+            execute(Payload(nominal_plan, spec_from_table(FAST)), pool=pool, progress=False)
+    assert repr(kept) == repr(rows(workers=1))  # repr: NaN equals NaN
+    assert pool.executor._shutdown_thread
