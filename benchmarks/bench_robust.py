@@ -6,12 +6,14 @@ nominal plan on the same draws.
 
 `robust_plan` is what the command calls (its printing aside). `--baseline REV` loads
 campaign/robust.py of git revision REV (default c0a7c0c, before the search kept its pool)
-beside today's; every (code, executor) pair runs `--repeat` times, alternating, and the
-medians are printed with the ratio old / new and the load average of each run (the machine
-is shared: the load, not the code, sets much of the time).
+beside today's, both on today's `default_space`; every (code, executor) pair runs
+`--repeat` times, alternating, and the medians are printed with the ratio old / new and
+the load average of each run (the machine is shared: the load, not the code, sets much of
+the time).
 
     .venv/bin/python benchmarks/bench_robust.py [--repeat 3] [--baseline REV | --no-baseline]
         [--no-dask] [--station-seeds 100] [--compare 1000] [--save robust_220.json]
+    .venv/bin/python benchmarks/bench_robust.py --pool-starts [--repeat 3]
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from contextlib import nullcontext
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -32,7 +35,7 @@ from typing import Any
 from bench_robust_station import station_failures
 
 from microdex.campaign import run_campaign
-from microdex.campaign.robust import RobustResult, robust_plan, summary
+from microdex.campaign.robust import RobustResult, default_space, robust_plan, summary
 from microdex.campaign.source import load_campaign
 from microdex.io import load_scene
 from microdex.planning import plan
@@ -64,6 +67,28 @@ def _baseline(rev: str) -> Callable[..., RobustResult]:
     return module.robust_plan
 
 
+def pool_starts(scene: Any, repeat: int) -> None:
+    """Three rungs of 2 trials on a new pool each (the old search) and on one kept pool."""
+    from microdex.campaign.execute import execute, local_pool
+    from microdex.campaign.worker import Payload
+
+    p = plan(scene)
+    payload = Payload(p, replace(load_campaign(SPEC).spec, trials=100), (p,) * 23)
+    runs: dict[str, list[tuple[float, float]]] = {"a pool per rung": [], "one kept pool": []}
+    for _ in range(repeat):
+        for name, runs_of in runs.items():
+            load, t = os.getloadavg()[0], time.perf_counter()
+            kept = name == "one kept pool"
+            with local_pool(payload, 2) if kept else nullcontext() as pool:
+                for _rung in range(3):  # without a kept pool, each call starts its own
+                    execute(payload, workers=2, progress=False, indices=[4, 5], pool=pool)
+            runs_of.append((time.perf_counter() - t, load))
+    for name, got in runs.items():
+        loads = ", ".join(f"{ld:.1f}" for _, ld in got)
+        print(f"pool start-up, {name}: median {statistics.median(w for w, _ in got):.2f} s "
+              f"for 3 rungs of 2 trials (load {loads})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
@@ -74,11 +99,17 @@ def main() -> None:
     ap.add_argument("--compare", type=int, default=0,
                     help="trials of the spec's seed for the robust and the nominal plan")
     ap.add_argument("--save", default="")
+    ap.add_argument("--pool-starts", action="store_true",
+                    help="only time the pool's start-up: a pool per rung against one kept")
     args = ap.parse_args()
     scene = load_scene(ROOT / "examples" / "paper_220um.toml")
+    if args.pool_starts:
+        pool_starts(scene, args.repeat)
+        return
     codes = {"new": robust_plan}
     if not args.no_baseline:
         codes[f"old {args.baseline}"] = _baseline(args.baseline)
+    space = default_space(scene)  # today's: the old code searches the same candidates
     cluster, address = (None, "") if args.no_dask else _dask()
     executors = {"2 processes": None} | ({} if cluster is None else
                                          {"dask LocalCluster(2)": address})
@@ -90,7 +121,8 @@ def main() -> None:
             for (code, name), runs in times.items():
                 load = os.getloadavg()[0]
                 t = time.perf_counter()
-                r = codes[code](scene, SPEC, workers=2, scheduler=executors[name])
+                r = codes[code](scene, SPEC, workers=2, scheduler=executors[name],
+                                space=space)
                 runs.append((time.perf_counter() - t, load))
                 last = r if code == "new" else last
                 print(f"{code}, {name}: {runs[-1][0]:.1f} s (load {load:.1f}); {summary(r)}")
