@@ -24,12 +24,13 @@ import hashlib
 import math
 import time
 from collections.abc import Mapping, Sequence
+from contextlib import AbstractContextManager, nullcontext
 from dataclasses import dataclass, replace
 from itertools import pairwise, product
 from pathlib import Path
 from typing import Any
 
-from microdex.campaign.execute import execute
+from microdex.campaign.execute import LocalPool, execute, local_pool
 from microdex.campaign.source import load_campaign
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.stats import wilson
@@ -37,12 +38,13 @@ from microdex.campaign.worker import Payload
 from microdex.errors import InputError, MicrodexError
 from microdex.model import Scene
 
-__all__ = ["DEFAULT_RUNGS", "DEFAULT_SPEC", "KEEP", "RobustResult", "default_space",
-           "robust_plan", "summary"]
+__all__ = ["DEFAULT_RUNGS", "DEFAULT_SPEC", "GRASP_SIGMAS", "KEEP", "RobustResult",
+           "default_space", "least_grasp_force", "robust_plan", "summary"]
 
 DEFAULT_SPEC = "campaign_paper_220.toml"  # the paper's uncertainty (a shipped example)
 DEFAULT_RUNGS = (6, 18, 100)  # trials per candidate at each rung of the halving
 KEEP = 3  # one candidate in KEEP goes on to the next rung
+GRASP_SIGMAS = 3.0  # the least grasp force covers 3 sigma of the stages' relative error
 
 Space = Mapping[str, Sequence[Any]]
 
@@ -72,17 +74,29 @@ class RobustResult:
 
 def default_space(scene: Scene) -> dict[str, tuple[Any, ...]]:
     """The default candidate axes around the scene's task: the grasp force from the least
-    the stage-error check of (2) allows up (a larger squeeze breaks more of the weak
-    fibres), the rotation force F_r and the release force at and below the task's, and the
-    release strategy (the press holds the object where the substrate's adhesion is low)."""
-    from microdex.planning.margins import demanded_grasp_force
-
-    least = demanded_grasp_force(scene) * 1.001  # the check's limit, just passed
+    that covers `GRASP_SIGMAS` standard deviations of the stages' relative error in (2) up
+    (a larger squeeze breaks more of the weak fibres), the rotation force F_r and the
+    release force at and below the task's, and the release strategy (the press holds the
+    object where the substrate's adhesion is low). Where candidates tie, the halving keeps
+    the grid's order (the first value of each axis first)."""
+    least = least_grasp_force(scene)
     f_r, f_rel = scene.task.rotation_force, scene.task.release_force
     return {"grasp_force": (least, least * 1.04, least * 1.1),
             "rotation_force": (0.8 * f_r, f_r),
             "release_force": (0.5 * f_rel, f_rel),
             "release_strategy": ("slide", "press")}
+
+
+def least_grasp_force(scene: Scene, sigmas: float = GRASP_SIGMAS) -> float:
+    """The least grasp force of the search, just above (2) with errors, F_ad / (2 mu) +
+    k e (1 / (2 mu) + 1 / 2), at e = `sigmas` sqrt(2) sigma of the stages (the plan's
+    check takes 2 sigma: at the least force it allows, about one station run in 50 slips at
+    the lift)."""
+    from microdex.planning.margins import demanded_grasp_force
+
+    rep = scene.stages.repeatability * sigmas / 2  # the check's e is at 2 sigma
+    wider = replace(scene, stages=replace(scene.stages, repeatability=rep))
+    return demanded_grasp_force(wider) * 1.001  # the limit, just passed
 
 
 def robust_plan(
@@ -109,16 +123,26 @@ def robust_plan(
                          "plan check (see `microdex plan`)")
     wins = {j: 0 for j in plans}
     alive, done = sorted(plans), 0
-    for i, n in enumerate(ladder):
-        for j, ok in _trials(plans, alive, replace(sp, trials=n), done, workers, scheduler,
-                             progress).items():
-            wins[j] += ok
-        for j in alive:
-            candidates[j].update(successes=wins[j], trials=n)
-        done = n
-        alive.sort(key=lambda j: -wins[j])  # stable: ties keep the grid's order
-        if i < len(ladder) - 1:
-            alive = alive[:math.ceil(len(alive) / KEEP)]
+    # one payload for every rung (spec of the last rung's trials: trial k draws the same
+    # physics whatever the count), shipped once to workers that live through the search
+    order = sorted(plans)
+    payload = Payload(plans[order[0]], replace(sp, trials=ladder[-1]),
+                      tuple(plans[j] for j in order[1:]))
+    with _pool(payload, workers, scheduler) as pool:
+        for i, n in enumerate(ladder):
+            todo = [order.index(j) * ladder[-1] + k for j in alive for k in range(done, n)]
+            ex = execute(payload, workers=workers, scheduler=scheduler, progress=progress,
+                         indices=todo, pool=pool)
+            if ex.interrupted:
+                raise KeyboardInterrupt
+            for row in ex.rows:
+                wins[order[int(row.get("candidate", 0))]] += bool(row["success"])
+            for j in alive:
+                candidates[j].update(successes=wins[j], trials=n)
+            done = n
+            alive.sort(key=lambda j: -wins[j])  # stable: ties keep the grid's order
+            if i < len(ladder) - 1:
+                alive = alive[:math.ceil(len(alive) / KEEP)]
     best = alive[0]
     params = {k: candidates[best][k] for k in axes}
     n = ladder[-1]
@@ -193,18 +217,7 @@ def _candidates(scene: Scene, axes: dict[str, Sequence[Any]]
     return candidates, plans
 
 
-def _trials(plans: dict[int, Any], alive: list[int], spec: CampaignSpec, first: int,
-            workers: int | None, scheduler: str | None, progress: bool) -> dict[int, int]:
-    """Successes of each candidate of `alive` over trials first..spec.trials - 1, the same
-    draws for all (one Payload, candidate j on index slot alive.index(j))."""
-    ps = [plans[j] for j in alive]
-    t = spec.total_trials
-    todo = [s * t + k for s in range(len(ps)) for k in range(first, spec.trials)]
-    ex = execute(Payload(ps[0], spec, tuple(ps[1:])), workers=workers, scheduler=scheduler,
-                 progress=progress, indices=todo)
-    if ex.interrupted:
-        raise KeyboardInterrupt
-    out = {j: 0 for j in alive}
-    for row in ex.rows:
-        out[alive[int(row.get("candidate", 0))]] += bool(row["success"])
-    return out
+def _pool(payload: Payload, workers: int | None, scheduler: str | None
+          ) -> AbstractContextManager[LocalPool | None]:
+    """The local processes kept for the whole search; none on a Dask cluster."""
+    return nullcontext() if scheduler else local_pool(payload, workers)
