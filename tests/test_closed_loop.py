@@ -205,3 +205,50 @@ def test_cli_closed_loop_gives_up_in_one_line_with_the_log_complete(tmp_path: Pa
     refused = runner.invoke(app, ["run", str(plan_file), "--closed-loop",
                                   "--station", "mcs2://127.0.0.1:1"])
     assert refused.exit_code == 2 and "simulated station" in refused.stderr
+
+
+def test_a_closed_loop_sweep_takes_the_same_draws_in_both_cells() -> None:
+    from microdex.campaign.design import perturbation, trial
+    from microdex.campaign.spec import spec_from_table
+
+    spec = spec_from_table({"trials": 5, "seed": 3,
+                            "sweep": {"closed_loop": [False, True],
+                                      "calibration_error": ["0 um", "4 um"]},
+                            "vary": {"friction": {"dist": "uniform", "low": 0.25,
+                                                  "high": 0.4}}})
+    for cell in range(2):  # calibration_error 0 and 4 µm, open loop
+        for k in range(spec.trials):
+            a = trial(spec, cell * spec.trials + k)
+            b = trial(spec, (cell + 2) * spec.trials + k)
+            assert (a.values["closed_loop"], b.values["closed_loop"]) == (0.0, 1.0)
+            assert {n: v for n, v in a.values.items() if n != "closed_loop"} == \
+                {n: v for n, v in b.values.items() if n != "closed_loop"}
+            assert a.sim_seed == b.sim_seed
+            assert perturbation(SCENE, spec, a) == perturbation(SCENE, spec, b)
+    other = trial(spec, 1)  # another draw of the open loop
+    assert other.values["friction"] != trial(spec, 0).values["friction"]
+
+
+@pytest.mark.parametrize("table, field", [
+    ({"closed_loop": "yes"}, "campaign.closed_loop"),
+    ({"sweep": {"closed_loop": [False, 2]}}, "campaign.sweep.closed_loop[1]"),
+    ({"sweep": {"closed_loop": ["maybe"]}}, "campaign.sweep.closed_loop[0]"),
+])
+def test_closed_loop_keys_refuse_anything_but_true_and_false(table: dict, field: str) -> None:
+    from microdex.campaign.spec import spec_from_table
+    from microdex.errors import InputError
+
+    with pytest.raises(InputError) as e:
+        spec_from_table(table)
+    assert str(e.value).startswith(field) and "\n" not in str(e.value)
+
+
+def test_a_closed_loop_campaign_records_the_supervisors_stops(nominal) -> None:  # type: ignore[no-untyped-def]
+    from microdex.campaign import run_campaign
+
+    r = run_campaign(SCENE, {"trials": 2, "seed": 1, "closed_loop": True,
+                             "vary": {"substrate_adhesion": "4 kPa"}},
+                     workers=1, plan=nominal, progress=False)
+    rows = r.table.to_pylist()
+    assert [row["stopped"] for row in rows] == [None, None]
+    assert all(row["success"] for row in rows)
