@@ -39,6 +39,7 @@ from microdex.errors import MicrodexError, PlanningError
 from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
 from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.planning import Plan
+from microdex.sim.outcome import POSITION_TOL
 from microdex.vision.track import max_bending
 
 Array = NDArray[np.float64]
@@ -76,7 +77,7 @@ class Policy:
     max_shift: float = 10e-6  # m: a larger pose error is a lost object, not a correction
     max_turn: float = math.radians(2.0)
     let_go_share: float = 0.25  # of the planned force: below it a holding fibre let go
-    max_drift: float = 2e-6  # m the released object may move before a fibre carried it
+    max_drift: float = POSITION_TOL  # m the released object may move (the task's tolerance)
 
 
 class GaveUp(MicrodexError):
