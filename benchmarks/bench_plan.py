@@ -22,13 +22,12 @@ import os
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
-from medians import median_time
+from medians import median_time, tree_at
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -70,22 +69,15 @@ def main() -> None:
     ap.add_argument("--range", action="store_true", help="also plan the angle ranges")
     args = ap.parse_args()
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start")
-    with tempfile.TemporaryDirectory() as tmp:
-        old = Path(tmp) / "before"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(old),
-                        args.before], check=True)
-        try:
-            sides = {"before": old, "after": ROOT}
-            got: dict[str, dict[str, list[float]]] = {s: {} for s in sides}
-            info: dict[str, dict[str, float]] = {}
-            for _ in range(args.rounds):
-                for side, tree in sides.items():
-                    for name, res in _measure(tree, args.repeat).items():
-                        got[side].setdefault(name, []).extend(res.pop("times"))
-                        info[name] = res
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
-                            str(old)], check=True)
+    with tree_at(ROOT, args.before) as old:
+        sides = {"before": old, "after": ROOT}
+        got: dict[str, dict[str, list[float]]] = {s: {} for s in sides}
+        info: dict[str, dict[str, float]] = {}
+        for _ in range(args.rounds):
+            for side, tree in sides.items():
+                for name, res in _measure(tree, args.repeat).items():
+                    got[side].setdefault(name, []).extend(res.pop("times"))
+                    info[name] = res
     for name, *_ in CASES:
         b, a = (statistics.median(got[s][name]) * 1e3 for s in ("before", "after"))
         i = info[name]

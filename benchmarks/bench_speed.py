@@ -25,12 +25,15 @@ import tempfile
 import time
 from pathlib import Path
 
+from medians import tree_at
+
 ROOT = Path(__file__).resolve().parents[1]
 BEFORE = "7228075"  # the commit before the hot-path work of issue 15
 
 MEASURE = """
 import json, statistics, sys, time
 from pathlib import Path
+
 from microdex.campaign.source import load_campaign
 from microdex.campaign.worker import Payload, run_trial
 from microdex.planning import plan
@@ -67,20 +70,13 @@ def main() -> None:
                     help="also time the whole campaign command with this many trials")
     args = ap.parse_args()
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start")
-    with tempfile.TemporaryDirectory() as tmp:
-        old = Path(tmp) / "before"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", "-q", str(old),
-                        args.before], check=True)
-        try:
-            sides = {"before": old, "after": ROOT}
-            got: dict[str, dict[str, list[float]]] = {s: {} for s in sides}
-            for _ in range(args.rounds):
-                for side, tree in sides.items():
-                    for key, v in _measure(tree, args).items():
-                        got[side].setdefault(key, []).append(v)
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
-                            str(old)], check=True)
+    with tree_at(ROOT, args.before) as old:
+        sides = {"before": old, "after": ROOT}
+        got: dict[str, dict[str, list[float]]] = {s: {} for s in sides}
+        for _ in range(args.rounds):
+            for side, tree in sides.items():
+                for key, v in _measure(tree, args).items():
+                    got[side].setdefault(key, []).append(v)
     med = {s: {k: statistics.median(v) for k, v in d.items()} for s, d in got.items()}
     b, a = med["before"], med["after"]
     print(f"  simulate paper_220 plan: before {b['sim'] * 1e3:6.1f} ms, after "

@@ -1,10 +1,15 @@
-"""The one timing helper of the benchmarks: the median wall time of repeated calls."""
+"""The benchmarks' shared helpers: the median wall time of repeated calls, and the code
+before a change in a temporary worktree."""
 
 from __future__ import annotations
 
 import statistics
+import subprocess
+import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
 
 
 def median_time(fn: Callable[[], object], repeat: int) -> float:
@@ -15,3 +20,18 @@ def median_time(fn: Callable[[], object], repeat: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+@contextmanager
+def tree_at(root: Path, revision: str) -> Iterator[Path]:
+    """A temporary git worktree of the repository at `root`, checked out at `revision`
+    (the code a benchmark compares against), removed afterwards."""
+    with tempfile.TemporaryDirectory() as tmp:
+        old = Path(tmp) / "before"
+        subprocess.run(["git", "-C", str(root), "worktree", "add", "--detach", "-q", str(old),
+                        revision], check=True)
+        try:
+            yield old
+        finally:
+            subprocess.run(["git", "-C", str(root), "worktree", "remove", "--force", str(old)],
+                           check=True)

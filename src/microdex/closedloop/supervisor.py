@@ -23,7 +23,6 @@ camera.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -88,8 +87,7 @@ class GaveUp(MicrodexError):
 class SupervisedRun:
     """What the supervisor commanded: t (N,), base (N, 3, 2) in W, the phases it played,
     its log (one JSON-ready dict per measurement or correction), the reason it stopped
-    early (None when it finished), the plan it followed after re-planning, and the wall
-    time (s) its estimation and decisions took per frame."""
+    early (None when it finished) and the plan it followed after re-planning."""
 
     t: Array
     base: Array
@@ -97,7 +95,6 @@ class SupervisedRun:
     log: tuple[dict[str, Any], ...]
     stopped: str | None
     plan: Plan
-    decision_s: tuple[float, ...]
 
 
 def lowest_point(scene: Scene, pose: Pose) -> float:
@@ -106,13 +103,13 @@ def lowest_point(scene: Scene, pose: Pose) -> float:
     return float(pose.to_world(scene.body.points)[:, 1].min())
 
 
-def _phase_range(p: Plan, name: str, after: int = 0) -> tuple[int, int]:
-    """Sample indices [start, end] of the first phase `name` starting at or after `after`."""
+def _phase_range(p: Plan, name: str) -> tuple[int, int]:
+    """Sample indices [start, end] of the plan's first phase `name`."""
     t = p.samples.t
     for ph in p.phases:
-        a = int(np.searchsorted(t, ph.t_start - 1e-12))
-        if ph.name == name and a >= after:
-            return a, int(np.searchsorted(t, ph.t_end - 1e-12))
+        if ph.name == name:
+            return (int(np.searchsorted(t, ph.t_start - 1e-12)),
+                    int(np.searchsorted(t, ph.t_end - 1e-12)))
     raise GaveUp(f"closed loop: the plan has no {name} phase")
 
 
@@ -133,7 +130,6 @@ class Supervisor:
         self.tare = np.zeros((FINGER_COUNT, 2))
         self.log: list[dict[str, Any]] = []
         self.phases: list[dict[str, Any]] = []
-        self.decision_s: list[float] = []
         self.force_limit = self.law.k * max_bending(self.scene.finger)  # (13a)
 
     # -- the plant ---------------------------------------------------------------------------
@@ -148,20 +144,19 @@ class Supervisor:
             self.on_log(record)
 
     def _look(self, expected_theta: float) -> Observation:
-        start = time.perf_counter()
         obs = self.observer(self.plant, self.law, self.tare, expected_theta)
-        self.decision_s.append(time.perf_counter() - start)
         self._record({"kind": "measure", **obs.to_log()})
         if obs.pose is None:
             raise GaveUp(f"object lost from view at t = {obs.t:.3f} s: {obs.object_reason}")
         return obs
 
-    def _go(self, target: Array, phase: str) -> None:
-        """A straight move of the commanded bases to `target` (3, 2)."""
+    def _go(self, target: Array, phase: str, fingers: tuple[int, ...] = ()) -> None:
+        """A straight move of the commanded bases to `target` (3, 2), as phase `phase` with
+        `fingers` (from 0) holding."""
         t0 = self.plant.now()
         t, base = straight_move(self.plant.position(), target, t0, self.plant.limits)
         self.plant.move(t, base)
-        self._phase(phase, t0, ())
+        self._phase(phase, t0, tuple(f + 1 for f in fingers))
 
     def _play(self, p: Plan, a: int, b: int, schedule: Array) -> None:
         """Play samples a+1..b of plan `p`, from where the plant is (sample a), with the tare
@@ -209,7 +204,7 @@ class Supervisor:
             if not step.any():
                 break
             self._note("squeeze", move_um=np.round(step * 1e6, 4).tolist())
-            self._go(self.plant.position() + step, "squeeze")
+            self._go(self.plant.position() + step, "squeeze", fingers)
             obs = self._look(theta)
         return obs
 
@@ -242,7 +237,7 @@ class Supervisor:
                 step[i] = normal[i] * max(need - n_force, 0.0) / k + LIFT * delta
             pulled = sum(abs(float(obs.forces[i] @ LIFT)) for i in fingers)
             self._note("lift_step", move_um=np.round(step * 1e6, 4).tolist())
-            self._go(self.plant.position() + step, "lift")
+            self._go(self.plant.position() + step, "lift", fingers)
             risen += delta
             obs = self._look(theta)
             assert obs.pose is not None
@@ -336,7 +331,7 @@ class Supervisor:
         self._note("correct", error_um=np.round(shift * 1e6, 4).tolist(),
                    error_deg=round(math.degrees(turn), 5),
                    move_um=np.round(move * 1e6, 4).tolist())
-        self._go(self.plant.position() + move, "correct")
+        self._go(self.plant.position() + move, "correct", held)
         schedule[j + 1:, list(held)] += move[list(held)]
         return self._look(float(p.samples.object_pose[j, 2]))
 
@@ -401,7 +396,7 @@ class Supervisor:
                        grasp_force_uN=round((followed.gait.grasp_force or 0.0) * 1e6, 3),
                        rotation_force_uN=round(followed.scene.task.rotation_force * 1e6, 3))
             _, lift_end = _phase_range(followed, "lift")
-            self._go(followed.samples.base[lift_end] - self.tare, "lift")
+            self._go(followed.samples.base[lift_end] - self.tare, "lift", fingers)
             schedule = np.zeros_like(followed.samples.base)
             self._correct(followed, lift_end,
                           self._look(float(followed.samples.object_pose[lift_end, 2])),
@@ -412,4 +407,4 @@ class Supervisor:
             self._note("stop", reason=stopped)
         t, base = self.plant.commanded()
         return SupervisedRun(t, base, tuple(self.phases),
-                             tuple(self.log), stopped, followed, tuple(self.decision_s))
+                             tuple(self.log), stopped, followed)
