@@ -93,13 +93,14 @@ def test_lift_squeezes_only_as_far_as_detachment_needs(nominal, adhesion: float)
     assert run.stopped is None
     truth = supervised_trace(plant, run)
     pair = [f - 1 for f in next(p for p in run.phases if p["name"] == "grasp")["fingers"]]
-    lifted = np.nonzero(truth.substrate != "stuck")[0][0]  # the instant the object leaves
+    leaves = next(e.t for e in truth.events if e.kind == "substrate_detach")
+    lifted = int(np.searchsorted(truth.t, leaves))
     squeeze = np.abs(truth.force[lifted - 1, pair, 0])  # the pair presses on vertical faces
     floor = plan_for_adhesion(SCENE, 0.0, pickup=tuple(f + 1 for f in pair)).gait.grasp_force
-    step = Policy().lift_step
+    step, share = Policy().lift_step, Policy().cone_share
     pull = adhesion * AREA / 2
-    low = max((pull - K * step) / (0.95 * mu), 0.95 * floor)
-    high = max((pull + 2 * K * step) / (0.95 * mu), 1.05 * floor)
+    low = max((pull - K * step) / (share * mu), 0.95 * floor)
+    high = max((pull + 2 * K * step) / (share * mu), 1.05 * floor)
     assert np.all(squeeze > 0.97 * low) and np.all(squeeze < 1.03 * high), (squeeze, low, high)
     if adhesion < 3e3:
         assert squeeze.max() < 450e-6 / 2
@@ -121,7 +122,7 @@ def test_grasp_squeezes_each_finger_to_the_target(nominal) -> None:  # type: ign
 
 def test_gives_up_beyond_the_fibres_strength() -> None:
     """Weak fibres (R_e 1.5 GPa: (13a) allows 202 µN) and 10 kPa: the lift would need about
-    490 µN, so the supervisor stops, axes at rest, with the rule named."""
+    460 µN, so the supervisor stops, axes at rest, with the rule named."""
     weak = dataclasses.replace(SCENE, finger=dataclasses.replace(SCENE.finger,
                                                                  yield_strength=1.5e9))
     p = plan_for_adhesion(weak, 0.0)

@@ -67,7 +67,7 @@ class Policy:
 
     force_tolerance: float = 0.05  # relative error of a squeeze left uncorrected
     grasp_iterations: int = 4
-    lift_step: float = 1e-6  # m the bases rise between two frames while the object is stuck
+    lift_step: float = 0.5e-6  # m the bases rise between two frames while the object sticks
     max_lift: float = 40e-6  # m of rise without detachment before giving up
     cone_share: float = 0.95  # of μ the tangential/normal ratio may reach at the next step
     detach_rise: float = 0.5e-6  # m above its resting height: the object has left
@@ -224,18 +224,22 @@ class Supervisor:
         risen = 0.0
         pulled = 0.0
         while True:
-            step = np.zeros((FINGER_COUNT, 2))
             for i in fingers:
                 self._check_tracked(obs, i)
-                n_force = float(obs.forces[i] @ normal[i])
-                t_force = abs(float(obs.forces[i] @ LIFT))
-                need = (t_force + k * delta) / (pol.cone_share * self.mu)
-                if math.hypot(need, t_force + k * delta) > self.force_limit:
-                    raise GaveUp(f"finger {i + 1}: the squeeze the lift needs, {need * 1e6:.4g} "
-                                 f"µN, exceeds the fibre's strength, {self.force_limit * 1e6:.4g}"
-                                 f" µN (13a)")
-                step[i] = normal[i] * max(need - n_force, 0.0) / k + LIFT * delta
-            pulled = sum(abs(float(obs.forces[i] @ LIFT)) for i in fingers)
+            tangential = {i: abs(float(obs.forces[i] @ LIFT)) for i in fingers}
+            # one squeeze for both: unequal ones push the object sideways on a substrate
+            # that, near detachment, holds almost nothing
+            worst = max(fingers, key=lambda i: tangential[i])
+            need = (tangential[worst] + k * delta) / (pol.cone_share * self.mu)
+            if math.hypot(need, tangential[worst] + k * delta) > self.force_limit:
+                raise GaveUp(f"finger {worst + 1}: the squeeze the lift needs, "
+                             f"{need * 1e6:.4g} µN, exceeds the fibre's strength, "
+                             f"{self.force_limit * 1e6:.4g} µN (13a)")
+            step = np.zeros((FINGER_COUNT, 2))
+            for i in fingers:
+                squeeze = float(obs.forces[i] @ normal[i])
+                step[i] = normal[i] * max(need - squeeze, 0.0) / k + LIFT * delta
+            pulled = sum(tangential.values())
             self._note("lift_step", move_um=np.round(step * 1e6, 4).tolist())
             self._go(self.plant.position() + step, "lift", fingers)
             risen += delta
@@ -366,6 +370,18 @@ class Supervisor:
                          f"{rise * 1e6:.3g} µm above the substrate, during the {phase} "
                          f"(t = {obs.t:.3f} s): a fibre carried it")
 
+    def _replan(self, adhesion: float, pickup: tuple[int, ...]) -> tuple[Plan, float]:
+        """The plan at the measured adhesion; where none passes the checks (the fibres'
+        strength (13a) against the grasp that the lift would have needed: the object is
+        already off the substrate), the plan at the scene's own adhesion, the worst case it
+        was made for. Returns the plan and the adhesion it was made at."""
+        for tried in (adhesion, min(adhesion, self.scene.substrate.adhesion)):
+            try:
+                return plan_for_adhesion(self.scene, tried, pickup=pickup), tried
+            except PlanningError as e:
+                error = e
+        raise GaveUp(f"holding the object: {error}")
+
     def run(self) -> SupervisedRun:
         """Supervise the whole run; a give-up ends it with the axes at rest."""
         stopped = None
@@ -388,10 +404,7 @@ class Supervisor:
             obs = self._squeeze_to(probe, g1, fingers,
                                    self._look(float(probe.samples.object_pose[g1, 2])))
             obs, adhesion = self._lift(probe, g1, fingers, obs)
-            try:
-                followed = plan_for_adhesion(self.scene, adhesion, pickup=numbers)
-            except PlanningError as e:
-                raise GaveUp(f"holding the object: {e}") from None
+            followed, adhesion = self._replan(adhesion, numbers)
             self._note("replan", adhesion_kPa=round(adhesion / 1e3, 4),
                        grasp_force_uN=round((followed.gait.grasp_force or 0.0) * 1e6, 3),
                        rotation_force_uN=round(followed.scene.task.rotation_force * 1e6, 3))
