@@ -37,7 +37,7 @@ def _perturbation(scene: Any) -> Perturbation:
 
 
 class _TimedPlant(SimPlant):
-    """The simulated plant, its own time (simulation, rendering) counted apart."""
+    """The simulated plant, its own time (the re-simulation of each frame) counted apart."""
 
     spent = 0.0
 
@@ -47,14 +47,6 @@ class _TimedPlant(SimPlant):
             return super()._exposed()
         finally:
             self.spent += time.perf_counter() - t0
-
-    def frame(self) -> Any:
-        t0 = time.perf_counter()
-        before = self.spent
-        try:
-            return super().frame()
-        finally:
-            self.spent = before + time.perf_counter() - t0
 
 
 def main() -> None:

@@ -21,7 +21,7 @@ from microdex.cli import app
 from microdex.closedloop import GaveUp, SimPlant, Supervisor
 from microdex.closedloop.observe import Observation, unwrap
 from microdex.closedloop.plant import MODEL_SIGMA
-from microdex.closedloop.replan import plan_for_adhesion
+from microdex.closedloop.replan import PROBE_ADHESION, plan_for_adhesion
 from microdex.closedloop.supervisor import Policy, camera_observer, model_observer
 from microdex.closedloop.verdict import supervised_trace, supervised_trial
 from microdex.mechanics.beam import stiffness
@@ -57,15 +57,16 @@ def _at_rest_after(run) -> bool:  # type: ignore[no-untyped-def]
     return bool(np.array_equal(run.base[-1], run.base[-2]))
 
 
-def test_twin_with_calibration_error_and_tilt_ends_on_target(nominal) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_twin_with_calibration_error_and_tilt_ends_on_target(nominal, seed: int) -> None:  # type: ignore[no-untyped-def]
     """4 µm of calibration error and 1° of fibre tilt (H_d sin 1° = 4.36 µm) on every finger,
     each in its own direction: the camera loop ends within 1 µm and 0.2° of the target
     (Tamadazte et al.: 0.3 µm, 0.2°); the open-loop plan on the same case misses."""
     tilt = SCENE.finger.length * math.sin(math.radians(1.0))
-    pert = Perturbation(base_offset=_offsets(4e-6, 1), tilt=_offsets(tilt, 2),
+    pert = Perturbation(base_offset=_offsets(4e-6, seed - 2), tilt=_offsets(tilt, seed - 1),
                         stage_noise=SCENE.stages.sigma)
-    open_loop = simulate(nominal, perturb=pert, seed=3)
-    trace, run = supervised_trial(nominal, pert, seed=3, observer=camera_observer)
+    open_loop = simulate(nominal, perturb=pert, seed=seed)
+    trace, run = supervised_trial(nominal, pert, seed=seed, observer=camera_observer)
     assert run.stopped is None
     assert trace.outcome.success, trace.describe()
     dxy, dth = _errors(trace)
@@ -96,7 +97,8 @@ def test_lift_squeezes_only_as_far_as_detachment_needs(nominal, adhesion: float)
     leaves = next(e.t for e in truth.events if e.kind == "substrate_detach")
     lifted = int(np.searchsorted(truth.t, leaves))
     squeeze = np.abs(truth.force[lifted - 1, pair, 0])  # the pair presses on vertical faces
-    floor = plan_for_adhesion(SCENE, 0.0, pickup=tuple(f + 1 for f in pair)).gait.grasp_force
+    floor = plan_for_adhesion(SCENE, PROBE_ADHESION,
+                              pickup=tuple(f + 1 for f in pair)).gait.grasp_force
     step, share = Policy().lift_step, Policy().cone_share
     pull = adhesion * AREA / 2
     low = max((pull - K * step) / (share * mu), 0.95 * floor)
@@ -115,7 +117,7 @@ def test_grasp_squeezes_each_finger_to_the_target(nominal) -> None:  # type: ign
     pair = tuple(next(p for p in run.phases if p["name"] == "grasp")["fingers"])
     grasp_end = next(p for p in run.phases if p["name"] == "lift")["t_start"]
     j = int(np.searchsorted(truth.t, grasp_end)) - 1
-    target = plan_for_adhesion(SCENE, 0.0, pickup=pair).gait.grasp_force
+    target = plan_for_adhesion(SCENE, PROBE_ADHESION, pickup=pair).gait.grasp_force
     normal = np.abs(truth.force[j, [f - 1 for f in pair], 0])
     assert np.all(np.abs(normal - target) < 0.05 * target + 3 * K * MODEL_SIGMA[2])
 
@@ -125,7 +127,7 @@ def test_gives_up_beyond_the_fibres_strength() -> None:
     460 µN, so the supervisor stops, axes at rest, with the rule named."""
     weak = dataclasses.replace(SCENE, finger=dataclasses.replace(SCENE.finger,
                                                                  yield_strength=1.5e9))
-    p = plan_for_adhesion(weak, 0.0)
+    p = plan_for_adhesion(weak, PROBE_ADHESION)
     plant = SimPlant(weak, Perturbation(substrate_adhesion=10e3), seed=0)
     run = Supervisor(p, plant, observer=model_observer).run()
     assert run.stopped is not None and "(13a)" in run.stopped and "\n" not in run.stopped
@@ -206,6 +208,10 @@ def test_cli_closed_loop_gives_up_in_one_line_with_the_log_complete(tmp_path: Pa
     refused = runner.invoke(app, ["run", str(plan_file), "--closed-loop",
                                   "--station", "mcs2://127.0.0.1:1"])
     assert refused.exit_code == 2 and "simulated station" in refused.stderr
+    for option in (["--stream"], ["--period", "0.02"], ["--realtime"], ["--dry-run"]):
+        r = runner.invoke(app, ["run", str(plan_file), "--closed-loop", *option])
+        assert r.exit_code == 2 and r.stderr.startswith(f"error: {option[0]}")
+        assert len(r.stderr.strip().splitlines()) == 1
 
 
 def test_a_closed_loop_sweep_takes_the_same_draws_in_both_cells() -> None:
@@ -232,6 +238,9 @@ def test_a_closed_loop_sweep_takes_the_same_draws_in_both_cells() -> None:
 
 @pytest.mark.parametrize("table, field", [
     ({"closed_loop": "yes"}, "campaign.closed_loop"),
+    ({"closed_loop": True, "sweep": {"closed_loop": [False, True]}}, "campaign.closed_loop"),
+    ({"vary": {"closed_loop": {"dist": "uniform", "low": 0, "high": 1}}},
+     "campaign.vary.closed_loop"),
     ({"sweep": {"closed_loop": [False, 2]}}, "campaign.sweep.closed_loop[1]"),
     ({"sweep": {"closed_loop": ["maybe"]}}, "campaign.sweep.closed_loop[0]"),
 ])
@@ -253,3 +262,29 @@ def test_a_closed_loop_campaign_records_the_supervisors_stops(nominal) -> None: 
     rows = r.table.to_pylist()
     assert [row["stopped"] for row in rows] == [None, None]
     assert all(row["success"] for row in rows)
+
+
+def _corrections(run) -> list[float]:  # type: ignore[no-untyped-def]
+    return [float(np.abs(np.array(r["move_um"])).max()) for r in run.log
+            if r["kind"] == "correct"]
+
+
+@pytest.mark.parametrize("example, task", [
+    ("paper_220um.toml", {"translation": (100e-6, 0.0)}),  # a translate checkpoint
+    ("paper_220um.toml", {"release": False}),  # the plan ends on a rotation
+    ("hexagon_120um.toml", {}),  # the grip on slanted faces
+    ("rect_300x150um.toml", {}),  # a tumble: its probe needs some adhesion (5)
+])
+def test_plans_of_every_shape_run_in_closed_loop(example: str, task: dict) -> None:
+    """Other plans than paper_220's, 2 µm of calibration error: the supervisor ends without a
+    stop and every correction stays below 2 µm (a roll's rate is taken from a rotation only,
+    never across a translation)."""
+    scene = load_scene(EXAMPLES / example)
+    scene = dataclasses.replace(scene, task=dataclasses.replace(scene.task, **task))
+    p = plan(scene)
+    plant = SimPlant(p.scene, Perturbation(base_offset=_offsets(2e-6, 9)), seed=0)
+    run = Supervisor(p, plant, observer=model_observer).run()
+    assert run.stopped is None, run.stopped
+    assert all(c < 2.0 for c in _corrections(run)), _corrections(run)
+    if task.get("release", True):
+        assert supervised_trace(plant, run).outcome.success

@@ -2,9 +2,11 @@
 
 Trial k lies in sweep cell k // trials (row-major grid) and is its (k % trials)-th
 replicate. Each varied parameter of trial k draws from its own stream
-`SeedSequence(seed, spawn_key=(k, crc32(name)))` - a child of `SeedSequence(seed)` keyed by
-the trial and the parameter - so a trial's values depend only on the seed, k and the
-parameter's name: not on the executor, the workers, the chunking or the other parameters.
+`SeedSequence(seed, spawn_key=(d, crc32(name)))` - a child of `SeedSequence(seed)` keyed by
+the trial's draw index d and the parameter - so a trial's values depend only on the seed, d
+and the parameter's name: not on the executor, the workers, the chunking or the other
+parameters. d is k, except along a sweep of `closed_loop`, where a cell takes the draws of
+the cell with the sweep's first value (`_draw_index`).
 The random directions of `calibration_error` and `tilt` and the simulator's seed (stage
 noise) have streams of their own.
 """

@@ -76,6 +76,12 @@ class CampaignSpec:
     def __post_init__(self) -> None:
         if not isinstance(self.closed_loop, bool):
             raise InputError("campaign.closed_loop", self.closed_loop, "must be true or false")
+        if self.closed_loop and any(s.parameter == "closed_loop" for s in self.sweep):
+            raise InputError("campaign.closed_loop", True, "cannot be set with a sweep over "
+                             "closed_loop (the sweep's false cells would run closed)")
+        if any(n == "closed_loop" for n, _ in self.vary):
+            raise InputError("campaign.vary.closed_loop", "a distribution",
+                             "must be swept ([false, true]) or set in [campaign], not drawn")
         if isinstance(self.trials, bool) or not isinstance(self.trials, int) or self.trials < 1:
             raise InputError("campaign.trials", self.trials, "must be a whole number >= 1")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:

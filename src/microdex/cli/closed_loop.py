@@ -17,6 +17,7 @@ def run_closed_loop(plan: Any, station: str, log: Path | None, seed: int,
     """Supervise `plan` (a full plan) on the simulated station with the camera and the
     vision estimator; exit 1 when the supervisor stops or the object's manipulation fails."""
     from microdex.closedloop import SimPlant, Supervisor
+    from microdex.closedloop.plant import frame_seed
     from microdex.closedloop.verdict import supervised_trace
     from microdex.io.runlog import FORMAT, VERSION, RunLog, versions
     from microdex.sim import Perturbation
@@ -29,7 +30,8 @@ def run_closed_loop(plan: Any, station: str, log: Path | None, seed: int,
         fail(InputError("--closed-loop", station, "runs on the simulated station (sim) only: "
                         "no hardware plant is built yet"), signals=signals)
     sc = plan.scene
-    plant = SimPlant(sc, Perturbation(stage_noise=sc.stages.sigma), seed=seed, frame_seed=seed)
+    plant = SimPlant(sc, Perturbation(stage_noise=sc.stages.sigma), seed=seed,
+                     frame_seed=frame_seed(seed))
     runlog = RunLog(log)
     status, reason = "fault", "interrupted"
     try:
@@ -49,6 +51,10 @@ def run_closed_loop(plan: Any, station: str, log: Path | None, seed: int,
             fail(f"closed loop stopped, all axes at rest: {run.stopped}", code=1)
         if not trace.outcome.success:
             raise typer.Exit(1)
+    except BaseException as e:  # the final record says what ended the run, then it goes on
+        if not isinstance(e, typer.Exit):
+            reason = str(e) or type(e).__name__
+        raise
     finally:
         runlog.write("final", sync=True, t=plant.now(), status=status, error=reason,
                      frames=plant.frames)

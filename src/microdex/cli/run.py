@@ -84,7 +84,11 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
     with StopSignals(until_exit=True) as signals:
         try:
             if closed_loop:
-                _closed_loop(plan_path, station, dry_run, log, seed, signals)
+                _refuse_with_closed_loop(dry_run=dry_run, stream=stream,
+                                         stream_rate=stream_rate is not None,
+                                         period=period != 0.01, calibration=calibration
+                                         is not None, realtime=realtime, progress=progress)
+                _closed_loop(plan_path, station, log, seed, signals)
             else:
                 _execute(plan_path, station, dry_run, log, period, calibration, realtime,
                          seed, signals, stream, stream_rate, progress)
@@ -181,14 +185,21 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             close_station(st)
 
 
-def _closed_loop(plan_path: Path, station: str, dry_run: bool, log: Path | None, seed: int,
+def _refuse_with_closed_loop(**given: bool) -> None:
+    """The options `run --closed-loop` has no use for: one line naming the first given."""
+    for name, set_ in given.items():
+        if set_:
+            fail(InputError(f"--{name.replace('_', '-')}", "given",
+                            "cannot be combined with --closed-loop (the supervisor plays its "
+                            "own moves on the simulated station)"))
+
+
+def _closed_loop(plan_path: Path, station: str, log: Path | None, seed: int,
                  signals: StopSignals) -> None:
     """`run --closed-loop`: read and check the plan, then `cli.closed_loop`."""
     from microdex.cli.closed_loop import run_closed_loop
 
     try:
-        if dry_run:
-            raise InputError("--dry-run", True, "cannot be combined with --closed-loop")
         _, plan, _, _ = _read_plan(plan_path)
     except (MicrodexError, OSError) as e:
         fail(e, signals=signals)

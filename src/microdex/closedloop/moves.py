@@ -1,5 +1,5 @@
 """The supervisor's own motions: straight, rest-to-rest moves of the bases between two
-configurations, within the stages' limits, and the plan's samples shifted by corrections."""
+configurations, within the stages' limits."""
 
 from __future__ import annotations
 

@@ -52,6 +52,12 @@ class Plant(Protocol):
     def frame(self) -> tuple[NDArray[np.generic], Array, float]: ...
 
 
+def frame_seed(seed: int) -> int:
+    """The camera's noise seed for a run whose stage errors are drawn from `seed`: another
+    stream, so that the frames' noise does not repeat the stages' draws."""
+    return int(np.random.SeedSequence([seed, 1]).generate_state(1)[0])
+
+
 def identity_calibration(scene: Scene) -> Calibration:
     """Stages aligned with W (H_i = C, eq. (18)): the simulated station's bases are commanded
     in W directly; what calibration gets wrong is the perturbation's `base_offset`."""
@@ -130,8 +136,9 @@ class SimPlant:
     def measure(self, law: FibreLaw, tare: Array) -> Observation:
         """That frame's measurement by the measurement model: the true pose and tips with
         Gaussian errors of `MODEL_SIGMA` (m, m, rad, m), no image. Campaigns use it for speed
-        (a rendered frame and its estimate take 0.1-0.3 s); tests/test_closed_loop.py checks
-        that the camera's own errors stay within it."""
+        (a rendered frame and its estimate take 0.1-0.3 s); the camera's own errors on the
+        simulator's states are 0.046 µm, 0.036° and 0.017 µm (tests/test_vision_track.py,
+        which bounds them at 0.5 µm and 0.1°)."""
         truth, j, exposure = self._exposed()
         s_xy, s_th, s_tip = MODEL_SIGMA
         x, y, th = truth.obj_pose[j]

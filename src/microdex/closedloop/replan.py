@@ -30,6 +30,7 @@ PEAK_SHARE = 0.74  # F_r at most this share of the grasp force (1 / 1.35)
 ROTATION_STEP = 0.85  # ratio between rotation forces tried
 ROTATION_TRIES = 4
 ADHESION_STEP = 250.0  # Pa: the measured adhesion is rounded up to it (plans are cached)
+PROBE_ADHESION = ADHESION_STEP  # Pa: the probe's (a tumble's corner cone (5) needs some)
 
 
 def pickup_fingers(p: Plan) -> tuple[int, ...]:

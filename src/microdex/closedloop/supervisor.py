@@ -8,8 +8,9 @@ camera.
    adhesion (`replan.plan_for_adhesion`), each finger moved along its contact normal until
    its estimated normal force is within `force_tolerance` of it (a finger already there is
    held while the other moves).
-3. Lift: the bases rise in steps; before each step each finger's squeeze is raised only as
-   far as the next step needs, |T| + k δ ≤ `cone_share` μ N (eq. (2) per finger), never
+3. Lift: the bases rise in steps; before each step the squeeze is raised only as far as
+   the next step needs at the finger that pulls most, |T| + k δ ≤ `cone_share` μ N (eq. (2)
+   per finger; one squeeze for both, since unequal ones slide the object), never
    beyond the fibre's strength (13a), until the image shows the object off the substrate.
    The adhesion it took is then known, and the rest is re-planned for it.
 4. After each rotation, translation and regrasp the pose error is measured and corrected
@@ -33,7 +34,7 @@ from numpy.typing import NDArray
 from microdex.closedloop.moves import straight_move
 from microdex.closedloop.observe import Observation, observe
 from microdex.closedloop.plant import Plant, SimPlant
-from microdex.closedloop.replan import pickup_fingers, plan_for_adhesion
+from microdex.closedloop.replan import PROBE_ADHESION, pickup_fingers, plan_for_adhesion
 from microdex.errors import MicrodexError, PlanningError
 from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
 from microdex.model import FINGER_COUNT, Pose, Scene
@@ -103,14 +104,19 @@ def lowest_point(scene: Scene, pose: Pose) -> float:
     return float(pose.to_world(scene.body.points)[:, 1].min())
 
 
+def _phase_ranges(p: Plan, name: str) -> list[tuple[int, int]]:
+    """Sample indices [start, end] of each of the plan's phases called `name`."""
+    t = p.samples.t
+    return [(int(np.searchsorted(t, ph.t_start - 1e-12)),
+             int(np.searchsorted(t, ph.t_end - 1e-12))) for ph in p.phases if ph.name == name]
+
+
 def _phase_range(p: Plan, name: str) -> tuple[int, int]:
     """Sample indices [start, end] of the plan's first phase `name`."""
-    t = p.samples.t
-    for ph in p.phases:
-        if ph.name == name:
-            return (int(np.searchsorted(t, ph.t_start - 1e-12)),
-                    int(np.searchsorted(t, ph.t_end - 1e-12)))
-    raise GaveUp(f"closed loop: the plan has no {name} phase")
+    found = _phase_ranges(p, name)
+    if not found:
+        raise GaveUp(f"closed loop: the plan has no {name} phase")
+    return found[0]
 
 
 class Supervisor:
@@ -218,7 +224,8 @@ class Supervisor:
         pol = self.policy
         normal = {i: probe.samples.force[j, i] / np.linalg.norm(probe.samples.force[j, i])
                   for i in fingers}
-        rest_y = obs.pose.y if obs.pose is not None else math.nan
+        assert obs.pose is not None  # `_look` stops the run on a frame without the object
+        rest_y = obs.pose.y
         theta = float(probe.samples.object_pose[j, 2])
         k, delta = self.law.k, pol.lift_step
         risen = 0.0
@@ -226,7 +233,8 @@ class Supervisor:
         while True:
             for i in fingers:
                 self._check_tracked(obs, i)
-            tangential = {i: abs(float(obs.forces[i] @ LIFT)) for i in fingers}
+            tangential = {i: float(np.linalg.norm(obs.forces[i] - (obs.forces[i] @ normal[i])
+                                                  * normal[i])) for i in fingers}
             # one squeeze for both: unequal ones push the object sideways on a substrate
             # that, near detachment, holds almost nothing
             worst = max(fingers, key=lambda i: tangential[i])
@@ -239,7 +247,7 @@ class Supervisor:
             for i in fingers:
                 squeeze = float(obs.forces[i] @ normal[i])
                 step[i] = normal[i] * max(need - squeeze, 0.0) / k + LIFT * delta
-            pulled = sum(tangential.values())
+            pulled = sum(abs(float(obs.forces[i] @ LIFT)) for i in fingers)
             self._note("lift_step", move_um=np.round(step * 1e6, 4).tolist())
             self._go(self.plant.position() + step, "lift", fingers)
             risen += delta
@@ -251,8 +259,9 @@ class Supervisor:
                 raise GaveUp(f"no detachment after {risen * 1e6:.3g} µm of lift (limit "
                              f"{pol.max_lift * 1e6:.3g} µm)")
         body = self.scene.body
-        area = float(body.edge_lengths[body.resting_edge()]) * body.thickness
-        adhesion = (pulled + 2 * k * delta) / area  # the pull before the last step, + that step
+        area = body.face_area(body.resting_edge(self.scene.initial_angle))  # S of (14)
+        # the pull before the last step, plus what that step added
+        adhesion = (pulled + len(fingers) * k * delta) / area
         self._note("detached", rise_um=round((obs.pose.y - rest_y) * 1e6, 4),
                    adhesion_kPa=round(adhesion / 1e3, 4))
         return obs, adhesion
@@ -268,24 +277,30 @@ class Supervisor:
                      if np.isfinite(p.samples.contact_point[j, i]).all())
 
     def _roll_rate(self, p: Plan, j: int, pair: tuple[int, ...]) -> Array | None:
-        """dB/dθ (3, 2) of the plan's rotation by `pair` that ends or starts at sample j."""
+        """dB/dθ (3, 2) of the plan's `rotate` phase by `pair` that ends or starts at sample
+        j, over its samples nearest j that turn the object by at least 1°; None if there is
+        no such phase."""
         th = p.samples.object_pose[:, 2]
-        for lo, hi in ((j, j + 1), (j - 1, j)):
-            a, b = lo, hi
-            while a > 0 and b < len(th) - 1 and abs(th[b] - th[a]) < math.radians(1.0):
-                a, b = (a - 1, b) if hi == j else (a, b + 1)
-            if abs(th[b] - th[a]) >= math.radians(1.0) and \
-                    self._holding(p, a) == pair == self._holding(p, b):
-                rate = np.zeros((FINGER_COUNT, 2))
-                for i in pair:
-                    rate[i] = (p.samples.base[b, i] - p.samples.base[a, i]) / (th[b] - th[a])
-                return rate
+        for start, end in _phase_ranges(p, "rotate"):
+            if j not in (start, end) or self._holding(p, start + 1) != pair:
+                continue
+            a, b = (j, j + 1) if j == start else (j - 1, j)
+            while abs(th[b] - th[a]) < math.radians(1.0) and (b < end if j == start
+                                                              else a > start):
+                a, b = (a, b + 1) if j == start else (a - 1, b)
+            if abs(th[b] - th[a]) < math.radians(1.0):
+                continue
+            rate = np.zeros((FINGER_COUNT, 2))
+            for i in pair:
+                rate[i] = (p.samples.base[b, i] - p.samples.base[a, i]) / (th[b] - th[a])
+            return rate
         return None
 
     def _check_cone(self, obs: Observation, pair: tuple[int, ...], p: Plan, j: int,
                     turn: float) -> None:
-        """(5)-(7): the contacts' offset along the faces after a further roll by `turn`,
-        |Δy_c| + 2 R_d |turn| ≤ μ L, with L the grip width."""
+        """From (6): the contacts' offset along the faces after a further roll by `turn`,
+        conservatively |Δy_c| + 2 R_d |turn| ≤ μ L (either sign of the roll's drift), with
+        L the grip width."""
         if len(pair) != 2:
             return
         a, b = pair
@@ -375,7 +390,7 @@ class Supervisor:
         strength (13a) against the grasp that the lift would have needed: the object is
         already off the substrate), the plan at the scene's own adhesion, the worst case it
         was made for. Returns the plan and the adhesion it was made at."""
-        for tried in (adhesion, min(adhesion, self.scene.substrate.adhesion)):
+        for tried in dict.fromkeys((adhesion, min(adhesion, self.scene.substrate.adhesion))):
             try:
                 return plan_for_adhesion(self.scene, tried, pickup=pickup), tried
             except PlanningError as e:
@@ -390,7 +405,7 @@ class Supervisor:
             try:  # the pair that picks up at the scene's (worst-case) adhesion, then at none
                 numbers = pickup_fingers(plan_for_adhesion(self.scene,
                                                            self.scene.substrate.adhesion))
-                probe = plan_for_adhesion(self.scene, 0.0, pickup=numbers)
+                probe = plan_for_adhesion(self.scene, PROBE_ADHESION, pickup=numbers)
             except PlanningError as e:
                 raise GaveUp(f"before the grasp: {e}") from None
             fingers = tuple(f - 1 for f in numbers)  # phases number the fingers from 1
@@ -415,7 +430,7 @@ class Supervisor:
                           self._look(float(followed.samples.object_pose[lift_end, 2])),
                           schedule)
             self._follow(followed, lift_end, schedule)
-        except GaveUp as e:
+        except MicrodexError as e:  # a give-up, or a frame the estimator refuses
             stopped = str(e)
             self._note("stop", reason=stopped)
         t, base = self.plant.commanded()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from microdex.closedloop.plant import SimPlant
+from microdex.closedloop.plant import SimPlant, frame_seed
 from microdex.closedloop.supervisor import (
     Observer,
     Policy,
@@ -34,6 +34,6 @@ def supervised_trial(plan: Plan, perturb: Perturbation | None = None, seed: int 
                      **options: Any) -> tuple[Trace, SupervisedRun]:
     """Supervise `plan` on the simulated station with the true physics `perturb` and stage
     errors `seed`; the judged trace and what the supervisor did."""
-    plant = SimPlant(plan.scene, perturb, seed=seed, frame_seed=seed % 2**32)
+    plant = SimPlant(plan.scene, perturb, seed=seed, frame_seed=frame_seed(seed))
     run = Supervisor(plan, plant, policy, observer).run()
     return supervised_trace(plant, run, **options), run
