@@ -4,9 +4,10 @@ camera.
 1. Tare: at the end of the approach every fibre is free, so the offset of its tip from its
    base (calibration error plus fibre tilt) is measured and subtracted from every later
    command, and added to the base in every force f(B − F) (eq. (1)).
-2. Grasp: the pick-up fingers squeeze to the least grasp force the checks allow at zero
-   adhesion (`replan.plan_for_adhesion`), each finger moved along its contact normal until
-   its estimated normal force is within `force_tolerance` of it (a finger already there is
+2. Grasp: the pick-up fingers (the pair the press plan uses at the scene's adhesion)
+   squeeze to the least grasp force the checks allow at the probe's adhesion
+   (`replan.PROBE_ADHESION`), each finger moved along its contact normal until its
+   estimated normal force is within `force_tolerance` of it (a finger already there is
    held while the other moves).
 3. Lift: the bases rise in steps; before each step the squeeze is raised only as far as
    the next step needs at the finger that pulls most, |T| + k δ ≤ `cone_share` μ N (eq. (2)
