@@ -215,14 +215,20 @@ def _run_pool(payload: Payload, ranges: list[list[int]], n: int, out: _Collector
 
 def _shut_down(pool: ProcessPoolExecutor, stopped: bool) -> None:
     """Shut the pool down; after a stop or a failure (a sink's disk full, a chunk's error),
-    cancel what is pending, kill the workers still busy and reap them: nothing waits
-    for chunks whose rows would be dropped."""
+    kill the workers still busy and reap them first, then cancel what is pending: nothing
+    waits for chunks whose rows would be dropped. Killing first lets the pool's manager
+    thread see a broken pool and end; shutting down with live workers that are then killed
+    can leave it waiting for ever, and the interpreter's exit joins it (CPython issue
+    94440), which hung a stopped campaign past 240 s."""
     procs = list((getattr(pool, "_processes", None) or {}).values()) if stopped else []
-    pool.shutdown(wait=not stopped, cancel_futures=True)
     for p in procs:
         p.kill()
     for p in procs:
         p.join(timeout=GRACE_S)
+    pool.shutdown(wait=not stopped, cancel_futures=True)
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if stopped and manager is not None:
+        manager.join(timeout=GRACE_S)
 
 
 @contextmanager
