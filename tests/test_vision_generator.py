@@ -274,9 +274,6 @@ def _run(look: Look, frames: int, seed: int) -> tuple[list[float], list[float], 
     return pos, ang, force, z, lost, tracked
 
 
-REFERENCE = ("clean, 0.5 grey noise", "2 grey noise")  # the accuracy conditions
-
-
 @pytest.mark.parametrize("name", list(CONDITIONS))
 def test_every_fibre_tracked_and_honest(name: str) -> None:
     frames = 6
@@ -286,9 +283,7 @@ def test_every_fibre_tracked_and_honest(name: str) -> None:
     assert max(z) <= 3.0  # no tip returned beyond 3σ of its own stated σ
     assert math.sqrt(np.mean(force)) < 10e-6
     assert max(pos) < 0.5e-6
-    # pose within 0.1° on the reference frames; the degraded ones are about tracking (the
-    # edge locator reaches 0.107° at blur 3 px)
-    assert max(ang) < (0.1 if name in REFERENCE else 0.2)
+    assert max(ang) < 0.1  # the pose accuracy, on every look
 
 
 @pytest.mark.parametrize("name", list(HARD))

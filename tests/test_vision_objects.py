@@ -78,3 +78,20 @@ def test_rolled_camera() -> None:
     det = detect_object_pose(img, cam, SQUARE)
     assert math.hypot(det.pose.x - pose.x, det.pose.y - pose.y) < 1 * UM
     assert math.degrees(_angle_error(det.pose.theta, pose.theta, math.pi / 2)) < 0.5
+
+
+@pytest.mark.parametrize(("gap_um", "deg", "blur"), [(4.0, 3.0, 1.0), (6.0, -2.0, 3.0),
+                                                     (5.0, 1.0, 3.0)])
+def test_pose_just_above_the_substrate(gap_um: float, deg: float, blur: float) -> None:
+    # A grasped square lifted a few µm: the substrate's blurred line lies inside the bottom
+    # edge's profiles, and a wide blur reaches past their windows. The 50 % crossing between
+    # the windows' ends was off by 0.07° (4 µm, blur 1 px) and 0.36 µm (5 µm, blur 3 px).
+    pose = Pose(10 * UM, (110 + gap_um) * UM, math.radians(deg))
+    optics = Optics(noise_sigma=2.0, blur_sigma_px=blur)
+    img = render(StationView.of(_contact_tips(pose), R_D, SQUARE, pose), CAM, optics,
+                 np.random.default_rng(1))
+    det = detect_object_pose(img, CAM, SQUARE)
+    assert math.hypot(det.pose.x - pose.x, det.pose.y - pose.y) < 0.1 * UM
+    assert math.degrees(_angle_error(det.pose.theta, pose.theta, math.pi / 2)) < 0.02
+    # the blur is measured: the optics' σ with a pixel's area (variance 1/12 px²)
+    assert det.blur_px == pytest.approx(math.hypot(blur, math.sqrt(1 / 12)), rel=0.1)

@@ -2,12 +2,13 @@
 
 The dark object above the substrate line is segmented (Otsu), its largest blob boxed with
 `cv2.minAreaRect`; each of the four edges is then located to a few hundredths of a pixel
-from intensity profiles across it (the 50 % crossing between the local inside and outside
-levels, which for an anti-aliased blurred edge is the edge itself), and a robust straight
-line is fitted through those points — fibre tips touching an edge are rejected as outliers.
-Corners are the intersections of neighbouring lines; the centre is their mean, the angle
-the mean edge direction modulo the shape's symmetry (90° for a square).
-"""
+from intensity profiles across it: a blurred step a + b Φ((s − e)/σ) is fitted to each
+(`edgefit`; with the substrate's own blurred step where its line crosses the profile outside
+the object), σ per profile first, then their median held with windows of ±(3σ + 2) px.
+Profiles the step does not explain (a fibre tip or dust beside the edge) are dropped, and a
+robust straight line is fitted through the edge points. Corners are the intersections of
+neighbouring lines; the centre is their mean, the angle the mean edge direction modulo the
+shape's symmetry (90° for a square)."""
 
 from __future__ import annotations
 
@@ -22,9 +23,13 @@ from numpy.typing import NDArray
 from microdex.errors import InputError
 from microdex.model import Body, Pose
 from microdex.vision.camera_model import CameraModel
+from microdex.vision.edgefit import fit_steps
 
-_HALF_PROFILE = 6.0  # px each side of the edge
-_STEP = 0.25  # px along a profile
+_HALF_PROFILE = 6.0  # px each side of the edge, at least (3σ + 2 px once σ is known)
+_SAMPLES = 49  # along a profile
+_MIN_STEP = 15.0  # grey levels between the object and the outside
+_RESIDUAL_RATIO, _RESIDUAL_FLOOR = 3.0, 0.5  # a profile's RMS residual beyond this is dropped
+_MIN_POINTS = 8  # edge points a side needs
 _AREA_MISS = math.log(1.44)  # |ln(blob area / body area)| that means a wrong camera model
 
 
@@ -33,7 +38,9 @@ class ObjectDetection:
     """A detected rectangle: pose in W (theta modulo `period`), corners and fit quality.
 
     `corners_px` (4, 2) are in the image; `edge_rms_px` is the RMS distance of the kept
-    edge points to their lines; `side_lengths` (m) are the four measured edge lengths.
+    edge points to their lines; `side_lengths` (m) are the four measured edge lengths;
+    `blur_px` the edges' fitted Gaussian blur σ (px, with the pixels' area and the profiles'
+    interpolation), the median over their profiles.
     """
 
     pose: Pose
@@ -41,6 +48,7 @@ class ObjectDetection:
     corners_px: NDArray[np.float64]
     side_lengths: NDArray[np.float64]
     edge_rms_px: float
+    blur_px: float = math.nan
 
 
 @lru_cache(maxsize=8)
@@ -105,13 +113,34 @@ def _segment(img: NDArray[np.float64], camera: CameraModel, level: float | None,
     return np.asarray(max(contours, key=len).reshape(-1, 2), dtype=float)
 
 
+def _substrate_line(camera: CameraModel, level: float | None
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """A point of the substrate's line y = level in the image and its unit normal pointing
+    into the substrate (None without a substrate)."""
+    if level is None:
+        return None
+    q, q1, below = camera.work_to_image(np.array([[0.0, level], [1e-4, level],
+                                                  [0.0, level - 1e-4]]))
+    t = (q1 - q) / np.hypot(*(q1 - q))
+    normal = np.array([-t[1], t[0]])
+    return q, normal if np.dot(below - q, normal) > 0 else -normal
+
+
 def _edge_points(img32: NDArray[np.float32], p0: NDArray[np.float64], p1: NDArray[np.float64],
-                 outward: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Sub-pixel points of the edge near the segment p0–p1 (outward normal given)."""
+                 outward: NDArray[np.float64], sigma: float | None,
+                 substrate: tuple[NDArray[np.float64], NDArray[np.float64]] | None
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Sub-pixel points of the edge near the segment p0–p1 (outward normal given) and each
+    one's fitted blur σ (px): a blurred step fitted to each profile across the edge
+    (`edgefit`), σ fitted per profile if `sigma` is None, else held. Profiles whose object
+    side reaches the substrate are kept only if too few others remain; profiles that the
+    step does not explain (a fibre tip or dust beside the edge) are dropped."""
     d = p1 - p0
     length = float(np.hypot(*d))
-    t = np.linspace(0.12, 0.88, max(int(length * 0.76), 8))
-    s = np.arange(-_HALF_PROFILE, _HALF_PROFILE + 1e-9, _STEP)
+    half = _HALF_PROFILE if sigma is None else max(_HALF_PROFILE, 3.0 * sigma + 2.0)
+    # one profile per px along the middle 76 %; every other one in the first pass
+    t = np.linspace(0.12, 0.88, max(int(length * (0.38 if sigma is None else 0.76)), 8))
+    s = np.linspace(-half, half, _SAMPLES)
     base = p0[None, :] + t[:, None] * d[None, :]
     pts = base[:, None, :] + s[None, :, None] * outward[None, None, :]
     h, w = img32.shape
@@ -119,20 +148,38 @@ def _edge_points(img32: NDArray[np.float32], p0: NDArray[np.float64], p1: NDArra
               & (pts[..., 1] <= h - 1)).all(axis=1)
     prof = cv2.remap(img32, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32),
                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).astype(float)
-    n_end = round(2.5 / _STEP)
+    n_end = max(round(2.5 / (s[1] - s[0])), 2)
     lo = np.median(prof[:, :n_end], axis=1)  # inside the object (dark)
     hi = np.median(prof[:, -n_end:], axis=1)  # outside
-    mid = 0.5 * (lo + hi)
-    out = []
-    for k in np.nonzero(inside & (hi - lo > 15.0))[0]:
-        above = prof[k] >= mid[k]
-        idx = np.nonzero(~above[:-1] & above[1:])[0]
-        if len(idx) == 0:
-            continue
-        j = idx[np.argmin(np.abs(s[idx]))]
-        f = (mid[k] - prof[k, j]) / (prof[k, j + 1] - prof[k, j])
-        out.append(base[k] + (s[j] + f * _STEP) * outward)
-    return np.asarray(out, dtype=float).reshape(-1, 2)
+    rows = np.nonzero(inside & (hi - lo > _MIN_STEP))[0]
+    empty = np.zeros((0, 2)), np.zeros(0)
+    if len(rows) == 0:
+        return empty
+    prof, base = prof[rows], base[rows]
+    mid = 0.5 * (lo[rows] + hi[rows])[:, None]
+    above = prof >= mid
+    cross = ~above[:, :-1] & above[:, 1:]  # rising 50 % crossings; start at the central one
+    e0 = np.where(cross.any(axis=1), s[np.argmin(np.where(cross, np.abs(s[:-1]), np.inf),
+                                                 axis=1)], 0.0)
+    sig_ref = 1.5 if sigma is None else sigma
+    sub = None
+    mixed = np.zeros(len(rows), dtype=bool)
+    if substrate is not None:
+        q, normal = substrate
+        dist = (pts[rows] - q) @ normal  # (n, m) px into the substrate
+        clear = (dist.max(axis=1) < -3 * sig_ref) | (dist.min(axis=1) > 3 * sig_ref)
+        inner = np.maximum(dist[:, 0], dist[:, 0] + (e0 + 0.5 - s[0]) * (outward @ normal))
+        mixed = ~clear & (inner > -0.5)
+        sub = np.where((clear | mixed)[:, None], -np.inf, dist)
+    fit = fit_steps(prof, s, e0, sig_ref, sigma is None, sub)
+    good = (np.isfinite(fit.e) & (fit.height > _MIN_STEP) & (np.abs(fit.e) < half - 1.0)
+            & np.isfinite(fit.rms))
+    if not good.any():
+        return empty
+    good &= fit.rms <= _RESIDUAL_RATIO * float(np.median(fit.rms[good])) + _RESIDUAL_FLOOR
+    if (good & ~mixed).sum() >= _MIN_POINTS:
+        good &= ~mixed
+    return base[good] + fit.e[good, None] * outward, fit.sigma[good]
 
 
 def _fit_line(pts: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
@@ -194,25 +241,30 @@ def detect_object_pose(
     contour = _segment(seg, camera, substrate_level, min_area_px, tip_radius_px, area)
     box = cv2.boxPoints(cv2.minAreaRect(contour.astype(np.float32))).astype(float)
     img32 = f.astype(np.float32)
-    rms = 0.0
-    for _ in range(2):  # second pass: profiles centred on the refined lines
+    substrate = _substrate_line(camera, substrate_level)
+    rms = blur = 0.0
+    sigma: float | None = None  # the blur, fitted per profile in the first pass
+    for _ in range(2):  # second pass: profiles centred on the refined lines, σ held
         centre = box.mean(axis=0)
         lines = []
         rms_all = []
+        sigmas = []
         for k in range(4):
             p0, p1 = box[k], box[(k + 1) % 4]
             d = (p1 - p0) / np.hypot(*(p1 - p0))
             n = np.array([d[1], -d[0]])
             if np.dot(n, 0.5 * (p0 + p1) - centre) < 0:
                 n = -n
-            pts = _edge_points(img32, p0, p1, n)
-            if len(pts) < 8:
+            pts, sig = _edge_points(img32, p0, p1, n, sigma, substrate)
+            if len(pts) < _MIN_POINTS:
                 raise InputError("image", "object", f"edge {k + 1} could not be located")
             c, direction, r = _fit_line(pts)
             lines.append((c, direction))
             rms_all.append(r)
+            sigmas.append(sig)
         box = np.array([_intersect(*lines[k - 1], *lines[k]) for k in range(4)])
         rms = float(np.sqrt(np.mean(np.square(rms_all))))
+        sigma = blur = float(np.median(np.concatenate(sigmas)))
     work = camera.image_to_work(box)
     centre_w = work.mean(axis=0)
     edges = np.roll(work, -1, axis=0) - work
@@ -229,4 +281,4 @@ def detect_object_pose(
             theta += math.pi / 2
     theta = (theta + period / 2) % period - period / 2
     return ObjectDetection(Pose(float(centre_w[0]), float(centre_w[1]), theta), period, box,
-                           sides, rms)
+                           sides, rms, blur)
