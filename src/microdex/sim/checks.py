@@ -188,6 +188,8 @@ def fibre_events(t: NDArray[np.float64], base: NDArray[np.float64], tip: NDArray
             # boxes further apart than 2 R_d on an axis: the fibres are (distance >= that)
             near = np.flatnonzero(np.all((lo[:, j] - hi[:, i] <= 2 * radius)
                                          & (lo[:, i] - hi[:, j] <= 2 * radius), axis=1))
+            if not len(near):  # no sample where they could touch (the usual case)
+                continue
             gap = np.full(len(t), np.inf)
             gap[near] = segment_distance(base[near, i], tip[near, i], base[near, j],
                                          tip[near, j]) - 2 * radius

@@ -11,9 +11,9 @@ The last consistent state before each change is recorded as an extra sample.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Sequence
 from itertools import product
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -239,27 +239,34 @@ def _give_up(
     return modes, s
 
 
-def _kept(stop: Callable[[list[EventDict], float], bool] | None, rec: Record,
-          ts: list[float]) -> tuple[int, bool]:
+class Stop(Protocol):
+    """Says when a run may end early (`simulate.FailureWatch`): called after each sample
+    with the events so far; `first` answers for a run of samples that added no event."""
+
+    def __call__(self, events: list[EventDict], t: float) -> bool: ...
+
+    def first(self, events: list[EventDict], ts: Sequence[float]) -> int | None: ...
+
+
+def _kept(stop: Stop | None, rec: Record, ts: Sequence[float]) -> tuple[int, bool]:
     """How many of the samples at `ts` (with no new events) a run keeps, and whether it
-    stops there: `stop` is asked after each, as if they were added one by one."""
-    if stop is not None:
-        for q, tq in enumerate(ts):
-            if stop(rec.events, tq):
-                return q + 1, True
-    return len(ts), False
+    stops there: as if `stop` were asked after each, the samples added one by one."""
+    q = None if stop is None else stop.first(rec.events, ts)
+    return (len(ts), False) if q is None else (q + 1, True)
 
 
 def run(
-    g: SimGeometry, t: list[float], bases: list[list[float]], pose0: tuple[float, float, float],
+    g: SimGeometry, t: list[float], barr: np.ndarray, pose0: tuple[float, float, float],
     rest_edge: int, time_tol: float, seat_tol: float,
-    stop: Callable[[list[EventDict], float], bool] | None = None,
+    stop: Stop | None = None,
 ) -> Record:
-    """Simulate the sampled bases from the object at rest at `pose0`; return the record.
+    """Simulate the sampled bases `barr` (N, 2 fingers) from the object at rest at `pose0`;
+    return the record.
 
     `stop(events, t)`, called after each sample, ends the run early when it returns True.
     """
-    rec = Record()
+    rec = Record(barr)
+    bases: list[list[float]] = barr.tolist()
     nf = len(bases[0]) // 2
     modes = Modes(tuple(FingerMode() for _ in range(nf)), STUCK, 0.0, *pose0, rest_edge)
     sol = solve(g, modes, bases[0], None)
@@ -270,8 +277,7 @@ def run(
         if not ok:
             rec.unresolved.append(t[0])
     modes = settled(modes)
-    rec.add(t[0], sol, modes, bases[0])
-    barr = np.asarray(bases, dtype=float)
+    rec.add(t[0], sol, modes, 0)
     free = FreeSteps(g, barr)
     from microdex.sim import fast  # here, not at import: it loads numba
 
@@ -284,7 +290,7 @@ def run(
         if n:  # stuck, fingers free and far: the held pose, no forces
             sol = free.sol(modes, nf)
             kept, stopped = _kept(stop, rec, t[j:j + n])
-            rec.add_many(t[j:j + kept], sol, modes, bases[j:j + kept])
+            rec.add_many(t[j:j + kept], sol, modes, j)
             if stopped:
                 break
             j += n - 1
@@ -294,7 +300,7 @@ def run(
             if last is not None:
                 modes, sol, n = settled(modes), last, len(rows)
                 kept, stopped = _kept(stop, rec, t[j:j + n])
-                rec.add_many(t[j:j + kept], rows[:kept], modes, bases[j:j + kept])
+                rec.add_many(t[j:j + kept], rows[:kept], modes, j)
                 if stopped:
                     break
                 j += n - 1
@@ -372,7 +378,7 @@ def run(
                 rec.unresolved.append(t[j])
         sol = cur
         modes = settled(modes)
-        rec.add(t[j], sol, modes, b1)
+        rec.add(t[j], sol, modes, j)
         if stop is not None and stop(rec.events, t[j]):
             break
     return rec

@@ -56,12 +56,29 @@ from microdex.sim.state import (
 
 
 class BlockGeometry:
-    """The geometry's arrays (`fast_solve.arrays`) and the commanded bases, (N, 2 fingers)."""
+    """The geometry's arrays (`fast_solve.arrays`) and the commanded bases, (N, 2 fingers);
+    the output rows of `block`, allocated once (`rows`)."""
 
     def __init__(self, g: SimGeometry, bases: Arr) -> None:
         self.g = g
         self.poly, self.pull_off, self.consts = arrays(g)
         self.bases = bases
+        nf = bases.shape[1] // 2
+        self._blank = np.full(3 + N_QUANTITIES * nf, np.nan)
+        self._blank[3 + nf:3 + 3 * nf] = 0.0  # a free finger's force, as in `Sol`
+        self._rows = np.empty((len(bases), len(self._blank)))
+        self._rows[:] = self._blank
+        self._dirty = 0  # the leading rows that may have been written since blanked
+
+    def rows(self, n: int) -> Arr:
+        """The first n output rows, blank (NaN, a free finger's zero force)."""
+        self._rows[:self._dirty] = self._blank
+        self._dirty = n
+        return self._rows[:n]
+
+    def written(self, n: int) -> None:
+        """`block` wrote (at most) the first n rows of the last `rows`."""
+        self._dirty = min(self._dirty, n)
 
 
 def blockable(modes: Modes) -> bool:
@@ -92,14 +109,13 @@ def run_block(bg: BlockGeometry, modes: Modes, j0: int, warm: Sol) -> tuple[Arr,
     """The solutions of samples j0, j0 + 1, ... while they are consistent with `modes`
     (`blockable`, none `fresh`), each solved from the one before (`warm` first): their rows
     (`record.sol_row`) and the last as a `Sol` (None when j0 is not consistent)."""
-    nf = len(modes.fingers)
-    out = np.full((len(bg.bases) - j0, 3 + N_QUANTITIES * nf), np.nan)
-    out[:, 3 + nf:3 + 3 * nf] = 0.0  # a free finger's force, as in `Sol`
+    out = bg.rows(len(bg.bases) - j0)
     held = np.array([modes.ax, modes.ay, modes.ath, modes.sigma_s,
                      bg.g.sub_pull_off(modes.sub_edge), bg.g.mu_s])
     n = block(bg.poly, bg.pull_off, bg.consts, finger_rows(modes), modes.sub, held, bg.bases,
               j0, np.array(sol_row(warm)), out)
-    return out[:n], (to_sol(out[n - 1].tolist(), modes) if n else None)
+    bg.written(n + 1)  # the rows kept and the one that was not consistent
+    return out[:n].copy(), (to_sol(out[n - 1].tolist(), modes) if n else None)
 
 
 def run_bisect(bg: BlockGeometry, modes: Modes, b0: list[float], b1: list[float],

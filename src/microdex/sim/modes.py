@@ -45,8 +45,10 @@ def sum_tol(g: SimGeometry, sol: Sol) -> float:
     """Tolerance of a test on the sum of the finger forces: `force_tol` plus 1e-6 of the
     forces summed (their sum is known no better: a squeeze of 2 x 450 µN seated on the
     substrate leaves ~1e-10 N, which must not lift an object without adhesion)."""
-    return force_tol(g) + 1e-6 * sum(abs(fx) + abs(fy) for fx, fy in zip(sol.fx, sol.fy,
-                                                                         strict=True))
+    total = 0.0  # (the sum in finger order, as sum() would: no generator per call)
+    for fx, fy in zip(sol.fx, sol.fy, strict=True):
+        total += abs(fx) + abs(fy)
+    return force_tol(g) + 1e-6 * total
 
 
 def dist_tol(g: SimGeometry) -> float:

@@ -5,9 +5,7 @@ per sample, or a block of rows from the compiled steps), arrays built once when 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from functools import cached_property
-from itertools import groupby
 
 import numpy as np
 
@@ -23,38 +21,53 @@ def sol_row(sol: Sol) -> list[float]:
             *sol.tipy, *sol.N, *sol.T]
 
 
-@dataclass
 class Record:
     """Samples accumulated as references (the solutions are never changed once solved);
-    the arrays are built once, when first read."""
+    the arrays are built once, when first read. `source` holds the sampled bases (N,
+    2 fingers): a sample at one of them is kept as its index, one between two (located by
+    bisection) as its own bases."""
 
-    t: list[float] = field(default_factory=list)
-    base: list[list[float]] = field(default_factory=list)
-    modes: list[Modes] = field(default_factory=list)
-    events: list[EventDict] = field(default_factory=list)
-    unresolved: list[float] = field(default_factory=list)  # samples left inconsistent
-    # one sample's Sol, a block of rows, or (Sol, n): one solution for n samples
-    parts: list[Sol | np.ndarray | tuple[Sol, int]] = field(default_factory=list)
+    def __init__(self, source: np.ndarray) -> None:
+        self.source = source
+        self.t: list[float] = []
+        self.runs: list[tuple[Modes, int]] = []  # the samples' modes: (modes, samples) runs
+        self.events: list[EventDict] = []
+        self.unresolved: list[float] = []  # samples left inconsistent
+        # one sample's Sol, a block of rows, or (Sol, n): one solution for n samples
+        self.parts: list[Sol | np.ndarray | tuple[Sol, int]] = []
+        self._index: list[int] = []  # >= 0: a row of `source`; < 0: -1 - a row of `_extra`
+        self._extra: list[list[float]] = []
 
-    def add(self, t: float, sol: Sol, modes: Modes, base: list[float]) -> None:
-        """Append one sample."""
+    def add(self, t: float, sol: Sol, modes: Modes, base: int | list[float]) -> None:
+        """Append one sample at bases `base`: the index of a source row, or the bases."""
         self.t.append(t)
         self.parts.append(sol)
-        self.modes.append(modes)
-        self.base.append(base)
+        self._modes(modes, 1)
+        if isinstance(base, int):
+            self._index.append(base)
+        else:
+            self._index.append(-1 - len(self._extra))
+            self._extra.append(base)
 
     def add_many(self, t: Sequence[float], sols: Sol | np.ndarray, modes: Modes,
-                 base: Sequence[list[float]]) -> None:
-        """Append samples with the same modes: one solution for all, or a row each."""
+                 start: int) -> None:
+        """Append samples at the source rows from `start` on with the same modes: one
+        solution for all, or a row each."""
         self.t.extend(t)
-        self.modes.extend([modes] * len(t))
-        self.base.extend(base)
+        self._modes(modes, len(t))
+        self._index.extend(range(start, start + len(t)))
         self.parts.append((sols, len(t)) if isinstance(sols, Sol) else sols)
+
+    def _modes(self, modes: Modes, n: int) -> None:
+        if self.runs and self.runs[-1][0] is modes:
+            self.runs[-1] = (modes, self.runs[-1][1] + n)
+        else:
+            self.runs.append((modes, n))
 
     @cached_property
     def rows(self) -> np.ndarray:
         """Every sample's solution as a row (`sol_row`), (N, 3 + 9 fingers)."""
-        width = 3 + N_QUANTITIES * len(self.modes[0].fingers)
+        width = 3 + N_QUANTITIES * len(self.runs[0][0].fingers)
         blocks: list[np.ndarray] = []
         pending: list[list[float]] = []
         for p in self.parts:
@@ -76,14 +89,14 @@ class Record:
     @cached_property
     def mode(self) -> np.ndarray:
         """Finger modes, (N, fingers) ints."""
-        runs = [(m, sum(1 for _ in same)) for m, same in groupby(self.modes)]  # shared
-        rows = np.array([[fm.mode for fm in m.fingers] for m, _ in runs], dtype=int)
-        return np.repeat(rows, [n for _, n in runs], axis=0)
+        rows = np.array([[fm.mode for fm in m.fingers] for m, _ in self.runs], dtype=int)
+        return np.repeat(rows, [n for _, n in self.runs], axis=0)
 
     @cached_property
-    def sub(self) -> list[int]:
-        """Substrate modes, one per sample."""
-        return [m.sub for m in self.modes]
+    def sub(self) -> np.ndarray:
+        """Substrate modes, one per sample (ints)."""
+        return np.repeat(np.array([m.sub for m, _ in self.runs], dtype=int),
+                         [n for _, n in self.runs])
 
     @cached_property
     def pose(self) -> np.ndarray:
@@ -99,8 +112,13 @@ class Record:
     @cached_property
     def bases(self) -> np.ndarray:
         """The bases, (N, fingers, 2)."""
-        flat = np.array(self.base, dtype=float)
-        return flat.reshape(len(self.t), -1, 2)
+        index = np.array(self._index, dtype=np.intp)
+        if self._extra:
+            rows = np.concatenate([self.source, np.array(self._extra, dtype=float)])
+            index = np.where(index >= 0, index, len(self.source) - 1 - index)
+        else:
+            rows = self.source
+        return rows[index].reshape(len(self.t), -1, 2)
 
     @cached_property
     def tip(self) -> np.ndarray:

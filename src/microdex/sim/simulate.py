@@ -103,6 +103,18 @@ class FailureWatch:
         self.seen = len(events)
         return any(t - t0 > LET_GO_GRACE for t0 in self.slipping.values())
 
+    def first(self, events: list[dict[str, Any]], ts: Sequence[float]) -> int | None:
+        """The index of the first time in `ts` (increasing, no new events between them) at
+        which the watch, called at each in turn, says the run has failed; None if none."""
+        if not ts:
+            return None
+        if self(events, ts[0]):
+            return 0
+        if not self.slipping:  # nothing new and nothing pending: never, at any later time
+            return None
+        t0 = min(self.slipping.values())  # t - t0 > GRACE for some t0 iff for the smallest
+        return next((q for q in range(1, len(ts)) if ts[q] - t0 > LET_GO_GRACE), None)
+
 
 def simulate_bases(
     t: ArrayLike,
@@ -173,7 +185,7 @@ def simulate_bases(
     g = geometry_of(sc, pert.pull_offs(sc), worst_case=pull_off == "worst_case")
     p0 = sc.initial_pose
     watch = FailureWatch(allowed_slip) if stop_at_failure else None
-    rec = run(g, ta.tolist(), eff.reshape(len(ta), -1).tolist(), (p0.x, p0.y, p0.theta),
+    rec = run(g, ta.tolist(), eff.reshape(len(ta), -1), (p0.x, p0.y, p0.theta),
               sc.body.resting_edge(), time_tol, seat_tol, watch)
 
     tt = np.asarray(rec.t)
@@ -197,7 +209,7 @@ def simulate_bases(
     events = tuple(sorted((Event.from_dict(e) for e in raw), key=lambda e: e.t))
     pose = rec.pose
     final = Pose(*(float(v) for v in pose[-1]))
-    resting = rec.sub[-1] == STUCK or not require_resting
+    resting = int(rec.sub[-1]) == STUCK or not require_resting
     outcome = judge(events, final, resting, target_pose, allowed_slip,
                     position_tol, angle_tol, rec.unresolved)
     return Trace(
