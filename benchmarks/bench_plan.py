@@ -1,7 +1,9 @@
 """Benchmark: median planning time of the paper's reference case at 180 and 720 degrees and
 of a quarter turn placed by a tumble over a corner (90 degrees, 100 um), against an earlier
 commit measured in the same run; with `--range`, every multiple of 90 degrees up to three
-turns on both example squares (this tree only).
+turns on both example squares (this tree only). `--cpu` times each plan by the CPU time of
+its thread instead of the wall clock (steadier on a loaded machine) and prints the best
+call too.
 
 The earlier commit (`--before`, default the planner before the speed-up of issue 15) is
 checked out in a temporary git worktree; each round plans in a fresh process on each side,
@@ -9,7 +11,7 @@ the sides alternating so that the shared machine's load hits both alike. Printed
 medians over every call of every round, and the ratios before / after.
 Targets: 180 deg <= 1 ms, 720 deg <= 10 ms.
 
-    .venv/bin/python benchmarks/bench_plan.py [--rounds 3] [--repeat 20] [--range]
+    .venv/bin/python benchmarks/bench_plan.py [--rounds 3] [--repeat 20] [--cpu] [--range]
 """
 
 from __future__ import annotations
@@ -41,15 +43,16 @@ from microdex.io import load_scene
 from microdex.planning import plan
 scene = load_scene(sys.argv[1])
 repeat = int(sys.argv[2])
+clock = time.thread_time if sys.argv[4] == "cpu" else time.perf_counter
 out = {}
 for name, degrees, dx, fewer in json.loads(sys.argv[3]):
     task = dataclasses.replace(scene.task, rotation=math.radians(degrees), translation=(dx, 0.0))
     p = plan(scene, task)  # warm up imports and caches
     times = []
     for _ in range(max(repeat // fewer, 3)):
-        t0 = time.perf_counter()
+        t0 = clock()
         plan(scene, task)
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     out[name] = {"times": times, "samples": len(p.samples.t),
                  "execution": p.execution_time_s, "bound": p.execution_time_lower_bound_s}
 print(json.dumps(out))
@@ -66,6 +69,7 @@ def main() -> None:
     ap.add_argument("--before", default=BEFORE, help="git revision to compare against")
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--repeat", type=int, default=20, help="plans of 180 deg per round")
+    ap.add_argument("--cpu", action="store_true", help="time by the thread's CPU time")
     ap.add_argument("--range", action="store_true", help="also plan the angle ranges")
     args = ap.parse_args()
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start")
@@ -73,29 +77,31 @@ def main() -> None:
         sides = {"before": old, "after": ROOT}
         got: dict[str, dict[str, list[float]]] = {s: {} for s in sides}
         info: dict[str, dict[str, float]] = {}
-        for _ in range(args.rounds):
-            for side, tree in sides.items():
-                for name, res in _measure(tree, args.repeat).items():
+        for k in range(args.rounds):  # the sides in turn, each first every other round
+            for side, tree in sorted(sides.items(), reverse=k % 2 == 1):
+                for name, res in _measure(tree, args.repeat, args.cpu).items():
                     got[side].setdefault(name, []).extend(res.pop("times"))
                     info[name] = res
     for name, *_ in CASES:
         b, a = (statistics.median(got[s][name]) * 1e3 for s in ("before", "after"))
         i = info[name]
+        low = [min(got[s][name]) * 1e3 for s in ("before", "after")]
+        best = f"; best {low[0]:.2f} -> {low[1]:.2f} ms" if args.cpu else ""
         print(f"  plan paper_220 {name}: before {b:7.2f} ms, after {a:7.2f} ms  (x{b / a:.2f}; "
-              f"{len(got['after'][name])} calls each), {i['samples']:.0f} samples, execution "
-              f"{i['execution']:.2f} s (lower bound {i['bound']:.2f} s)")
+              f"{len(got['after'][name])} calls each{best}), {i['samples']:.0f} samples, "
+              f"execution {i['execution']:.2f} s (lower bound {i['bound']:.2f} s)")
     print(f"  load average {os.getloadavg()[0]:.1f} at the end (shared machine: compare ratios)")
     if args.range:
         for example in ("paper_220um", "su8_400um"):
             angle_range(example)
 
 
-def _measure(tree: Path, repeat: int) -> dict[str, dict[str, list[float]]]:
-    """One round on the sources of `tree`, in a fresh process."""
+def _measure(tree: Path, repeat: int, cpu: bool) -> dict[str, dict[str, list[float]]]:
+    """One round on the sources of `tree`, in a fresh process (CPU time when `cpu`)."""
     env = {**os.environ, "PYTHONPATH": str(tree / "src")}
     out = subprocess.run([sys.executable, "-c", MEASURE, str(EXAMPLES / "paper_220um.toml"),
-                          str(repeat), json.dumps(CASES)], env=env, check=True,
-                         capture_output=True, text=True).stdout
+                          str(repeat), json.dumps(CASES), "cpu" if cpu else "wall"], env=env,
+                         check=True, capture_output=True, text=True).stdout
     res: dict[str, dict[str, list[float]]] = json.loads(out.strip().splitlines()[-1])
     return res
 

@@ -124,13 +124,13 @@ def test_dry_run_prints_the_warning_before_anything(plans: dict[str, Path]) -> N
     assert res.exit_code == 0 and "warning" not in res.output, res.output
 
 
-def test_the_warning_is_predictive_on_the_simulated_station(plans: dict[str, Path]) -> None:
-    """`microdex run --station sim --seed S`, S = 0..9: the warned 450 uN plan slips for some
-    seeds (seed 0: finger 2 at the lift), the auto plan succeeds for all."""
+def test_both_plans_hold_on_the_simulated_station(plans: dict[str, Path]) -> None:
+    """`microdex run --station sim --seed S`, S = 0..9: the auto plan and the warned 450 uN
+    plan both end on target. The warning is a 3σ bound on the two stages' relative error;
+    the 450 uN plan slipped at the lift (seeds 0 and 8) only while the host's feed-forward
+    settled a resting axis near twice its stage error (station/streaming.py)."""
     runs = {f: [CliRunner().invoke(app, ["run", str(p), "--station", "sim", "--seed",
                                          str(seed)]) for seed in range(10)]
             for f, p in plans.items()}
     codes = {f: [r.exit_code for r in rs] for f, rs in runs.items()}
-    assert set(codes["450 uN"]) <= {0, 1} and codes["450 uN"][0] == 1, codes
-    assert "simulated object: failure: slip_start" in runs["450 uN"][0].output
-    assert codes["auto"] == [0] * 10, codes
+    assert codes == {"450 uN": [0] * 10, "auto": [0] * 10}, codes

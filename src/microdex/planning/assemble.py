@@ -53,8 +53,7 @@ def _plan_gripped(scene: Scene, task: Task) -> Plan:
     t, base, pose, contact, force, phases, lower = _timed(segments, scene)
     check_plan_size(len(t), float(t[-1]))
     samples = Samples(t, base, pose, contact, force)
-    detaching = np.concatenate([_detaching_mask(seg)[1 if i else 0:]
-                                for i, seg in enumerate(segments)])
+    detaching = _detaching_mask(segments)
     checks = _checks(scene, task, seq, samples, phases, detaching)
     for c in checks:
         if not c.ok and not c.warning:
@@ -115,15 +114,14 @@ def _timed(segments: list[Segment], scene: Scene
     """Concatenate segments on one time axis and merge them into phases."""
     t, lower = plan_times(segments, scene.stages)
     parts = [(seg, slice(1, None) if i > 0 else slice(None)) for i, seg in enumerate(segments)]
-    times = np.split(t, np.cumsum([len(seg.s) - (i > 0) for i, seg in enumerate(segments)])[:-1])
+    ends = t[np.cumsum([len(seg.s) - (i > 0) for i, seg in enumerate(segments)]) - 1].tolist()
     base = np.concatenate([s.base[k] for s, k in parts])
     pose = np.concatenate([s.pose[k] for s, k in parts])
     contact = np.concatenate([s.contact[k] for s, k in parts])
     force = np.concatenate([s.force[k] for s, k in parts])
     phases: list[Phase] = []
     start = 0.0
-    for seg, ti in zip(segments, times, strict=True):
-        end = float(ti[-1])
+    for seg, end in zip(segments, ends, strict=True):
         if phases and phases[-1].name == seg.phase:
             last = phases[-1]
             phases[-1] = Phase(last.name, last.t_start, end,
@@ -134,18 +132,26 @@ def _timed(segments: list[Segment], scene: Scene
     return t, base, pose, contact, force, phases, lower
 
 
-def _detaching_mask(seg: Segment) -> Array:
-    mask = np.zeros((len(seg.s), FINGER_COUNT), dtype=bool)
-    for f in seg.detaching:
-        mask[:, f - 1] = True
+def _detaching_mask(segments: list[Segment]) -> Array:
+    """Whether each finger is being pulled off at each of the plan's samples (each
+    segment's first sample dropped after the first segment, as `_timed` keeps them)."""
+    kept = [len(seg.s) - (1 if i else 0) for i, seg in enumerate(segments)]
+    mask = np.zeros((sum(kept), FINGER_COUNT), dtype=bool)
+    start = 0
+    for seg, n in zip(segments, kept, strict=True):
+        for f in seg.detaching:
+            mask[start:start + n, f - 1] = True
+        start += n
     return mask
 
 
 def _in(phases: list[Phase], t: Array, names: tuple[str, ...]) -> Array:
+    """Whether each sample lies in a phase named in `names`, its ends included (`t` never
+    decreases: each phase's samples are one run, found by bisection)."""
     mask = np.zeros(len(t), dtype=bool)
     for p in phases:
         if p.name in names:
-            mask |= (t >= p.t_start) & (t <= p.t_end)
+            mask[t.searchsorted(p.t_start, "left"):t.searchsorted(p.t_end, "right")] = True
     return mask
 
 

@@ -11,9 +11,8 @@ from numpy.typing import NDArray
 
 from microdex.mechanics.supports import support_gaps
 from microdex.model import Scene
-from microdex.planning.grasp import grasp_direction
 from microdex.planning.moves import Geometry
-from microdex.planning.segments import Segment, to_world
+from microdex.planning.segments import Segment
 
 Array = NDArray[np.float64]
 TOL = 1e-9
@@ -34,6 +33,7 @@ class Clearance:
         self._cleared: WeakKeyDictionary[Segment, bool] = WeakKeyDictionary()
         self._gaps: WeakKeyDictionary[Segment, float] = WeakKeyDictionary()
         self._pending: list[tuple[Array, float]] = []  # `bases_clear`'s last bases and gaps
+        self._edge_cache: dict[tuple[float, float, float], tuple[Array, Array, Array]] = {}
 
     def park(self, finger: int, centre: Array) -> Array:
         """Where an idle finger waits: beyond the object along its support direction."""
@@ -47,10 +47,14 @@ class Clearance:
         """World base of a finger at contact y on the left/right edge, grasping with a
         partner at y_partner on the other edge, with the given bending, (10) and (11)."""
         yl, yr = (y, y_partner) if on_left else (y_partner, y)
-        u = grasp_direction(self.g.width, np.array(yl), np.array(yr))
+        r = (yr - yl) / self.g.width  # the grasp direction u (grasp.grasp_direction), (4)
+        ux = 1 / math.sqrt(1 + r * r)
         sign = 1.0 if on_left else -1.0
-        tip = np.array([-sign * (self.g.width / 2 + self.g.radius), y])
-        return to_world(pose[None], (tip + sign * bending * u)[None])[0]
+        push = sign * bending
+        tx = -sign * (self.g.width / 2 + self.g.radius) + push * ux
+        ty = y + push * (r * ux)
+        c, s = math.cos(pose[2]), math.sin(pose[2])  # to the work frame, (11)
+        return np.array([c * tx - s * ty + pose[0], s * tx + c * ty + pose[1]])
 
     def outward(self, pose: Array, on_left: bool) -> Array:
         """The outward normal of the left/right gripped edge at `pose`."""
@@ -87,14 +91,27 @@ class Clearance:
 
         During a free move the object is held still: its polygon is that of the first pose.
         """
-        x, y, theta = seg.pose[0]
-        c, s = math.cos(theta), math.sin(theta)
-        normal = self.g.normals @ np.array([[c, s], [-s, c]])  # edge normals, work frame
-        offset = self.g.offsets + normal @ np.array([x, y])
+        nx, ny, offset = self._edges(seg.pose[0])
         free = ~np.isfinite(seg.contact[..., 0])  # (n, FINGER_COUNT)
         bx, by = seg.base[free].T  # the free fibres' bases, one per column
-        dist = normal[:, :1] * bx + normal[:, 1:] * by - offset[:, None]  # edge by base
+        dist = nx * bx + ny * by - offset  # edge by base
         return bool((dist >= self.g.radius * 0.999).any(axis=0).all())  # out of some edge
+
+    def _edges(self, pose: Array) -> tuple[Array, Array, Array]:
+        """The object's edge normals (x and y, each (k, 1)) and offsets (k, 1) in the work
+        frame at `pose` (kept for the last poses: a regrasp's free moves share one)."""
+        key = (float(pose[0]), float(pose[1]), float(pose[2]))
+        known = self._edge_cache.get(key)
+        if known is None:
+            x, y, theta = key
+            c, s = math.cos(theta), math.sin(theta)
+            normal = self.g.normals @ np.array([[c, s], [-s, c]])  # edge normals, work frame
+            offset = self.g.offsets + normal @ np.array([x, y])
+            known = (normal[:, :1], normal[:, 1:], offset[:, None])
+            if len(self._edge_cache) >= 64:
+                self._edge_cache.clear()
+            self._edge_cache[key] = known
+        return known
 
     def clear(self, segs: list[Segment]) -> bool:
         """Supports never overlap and nothing lifted touches the substrate."""
@@ -106,11 +123,13 @@ class Clearance:
         known = self._cleared.get(seg)
         if known is not None:
             return known
-        ok = bool((seg.base[..., 1] - self.g.radius).min() >= self.g.level - TOL)
+        ok = bool(seg.base[..., 1].min() - self.g.radius >= self.g.level - TOL)
         if ok and seg.phase in ("rotate", "regrasp", "translate"):
-            theta, v = seg.pose[:, 2], self.g.vertices  # the corners' heights, (11)
+            # the object held still (a free move): its corners at one sample
+            pose = seg.pose[:1] if (seg.pose == seg.pose[0]).all() else seg.pose
+            theta, v = pose[:, 2], self.g.vertices  # the corners' heights, (11)
             corners = np.sin(theta) * v[:, 0, None] + np.cos(theta) * v[:, 1, None] \
-                + seg.pose[:, 1]
+                + pose[:, 1]
             ok = bool(corners.min() >= self.g.level)
         ok = ok and self.support_gap(seg) > 0
         self._cleared[seg] = ok
@@ -119,7 +138,7 @@ class Clearance:
     def bases_clear(self, base: Array) -> bool:
         """The checks of `_clear` that need only the bases (n, 3, 2): fibres above the
         substrate, supports apart (a cheap test before a move's equilibrium is solved)."""
-        if not (base[..., 1] - self.g.radius).min() >= self.g.level - TOL:
+        if not base[..., 1].min() - self.g.radius >= self.g.level - TOL:
             return False
         gap = float(support_gaps(self.layout, base).min())
         self._pending = [*self._pending[-3:], (base, gap)]  # for the segments to carry them

@@ -16,6 +16,8 @@ rounds settle paper_220's rotations to 1e-5).
 
 from __future__ import annotations
 
+from itertools import combinations
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -103,8 +105,11 @@ def _derivatives(r: Array, dsig: Array, count: Index) -> tuple[Array, Array]:
 def _max_velocity_curve(alpha: Array, beta: Array, top: Array) -> Array:
     """Largest x at each sample with some sigma_ddot keeping every axis within its
     acceleration, and sqrt(x) within `top`: the intervals -alpha - beta x <= u <= alpha -
-    beta x of axes j and k overlap while x (beta_k - beta_j) <= alpha_j + alpha_k."""
-    gap = beta[None] - beta[:, None]
-    pairs = np.where(gap > 0, (alpha[None] + alpha[:, None]) / np.where(gap > 0, gap, 1.0),
-                     np.inf).min(axis=(0, 1))
-    return np.minimum(pairs, top * top)
+    beta x of axes j and k overlap while x |beta_k - beta_j| <= alpha_j + alpha_k (each
+    pair once)."""
+    pairs = list(combinations(range(len(alpha)), 2))
+    j, k = [p for p, _ in pairs], [p for _, p in pairs]
+    gap = np.abs(beta[k] - beta[j])
+    overlap = np.where(gap > 0, (alpha[j] + alpha[k]) / np.where(gap > 0, gap, 1.0),
+                       np.inf).min(axis=0, initial=np.inf)
+    return np.minimum(overlap, top * top)

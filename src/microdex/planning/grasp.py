@@ -69,28 +69,31 @@ def spring_equilibrium(base: Array, tip: Array, contact: Array, centre: Array,
                        stiffness: float) -> Array:
     """Small displacement (dx, dy, dtheta) of a held object under sticking springs, eq. (20).
 
-    Linearised P = -K^-1 F_ext: `base`, `tip`, `contact` are (n_samples, n_fingers, 2) in the
-    work frame for the fingers in contact, `centre` (n_samples, 2); tips are carried by the
-    object. Returns (n_samples, 3).
+    Linearised P = -K^-1 F_ext: `base` is (n_samples, n_fingers, 2) in the work frame for
+    the fingers in contact, `tip` and `contact` (n_samples or 1, n_fingers, 2), `centre`
+    (n_samples or 1, 2); tips are carried by the object. Returns (n_samples, 3). The lever
+    arms of one centre for all samples are reduced once.
     """
     r = tip - centre[:, None, :]
     rc = contact - centre[:, None, :]
     f = stiffness * (base - tip)
-    fx, fy = f[..., 0].sum(axis=1), f[..., 1].sum(axis=1)
-    tau = (rc[..., 0] * f[..., 1] - rc[..., 1] * f[..., 0]).sum(axis=1)
+    fx, fy = f[..., 0], f[..., 1]
+    rcx, rcy = rc[..., 0], rc[..., 1]
     k = stiffness
     n = base.shape[1]
     # d(force)/d(dx, dy, dtheta) and d(torque)/d(...) for tips moved by (dx - dth ry, dy + dth rx)
-    sx, sy = r[..., 0].sum(axis=1), r[..., 1].sum(axis=1)
     kmat = np.zeros((base.shape[0], 3, 3))
     kmat[:, 0, 0] = -k * n
-    kmat[:, 0, 2] = k * sy
+    kmat[:, 0, 2] = k * r[..., 1].sum(axis=1)
     kmat[:, 1, 1] = -k * n
-    kmat[:, 1, 2] = -k * sx
-    kmat[:, 2, 0] = k * rc[..., 1].sum(axis=1)
-    kmat[:, 2, 1] = -k * rc[..., 0].sum(axis=1)
-    kmat[:, 2, 2] = -k * (rc[..., 0] * r[..., 0] + rc[..., 1] * r[..., 1]).sum(axis=1)
+    kmat[:, 1, 2] = -k * r[..., 0].sum(axis=1)
+    kmat[:, 2, 0] = k * rcy.sum(axis=1)
+    kmat[:, 2, 1] = -k * rcx.sum(axis=1)
+    kmat[:, 2, 2] = -k * (rcx * r[..., 0] + rcy * r[..., 1]).sum(axis=1)
     # the lever arms turn with the object: d(tau)/d(theta) gains -sum(rc . f)
-    kmat[:, 2, 2] -= (rc[..., 0] * f[..., 0] + rc[..., 1] * f[..., 1]).sum(axis=1)
-    rhs = -np.stack([fx, fy, tau], axis=1)
-    return np.linalg.solve(kmat, rhs[..., None])[..., 0]
+    kmat[:, 2, 2] -= (rcx * fx + rcy * fy).sum(axis=1)
+    rhs = np.empty((base.shape[0], 3, 1))
+    rhs[:, 0, 0] = -fx.sum(axis=1)
+    rhs[:, 1, 0] = -fy.sum(axis=1)
+    rhs[:, 2, 0] = -(rcx * fy - rcy * fx).sum(axis=1)
+    return np.asarray(np.linalg.solve(kmat, rhs)[..., 0], dtype=np.float64)

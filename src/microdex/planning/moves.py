@@ -133,7 +133,7 @@ def _grip_frame(points: Array, normals: Array, offsets: Array) -> tuple[float, f
 
 
 def _fill(n: int, state: State) -> tuple[Array, Array, Array]:
-    base = np.repeat(state.base[None], n, axis=0)
+    base = state.base[None].repeat(n, axis=0)
     return base, np.full((n, FINGER_COUNT, 2), np.nan), np.zeros((n, FINGER_COUNT, 2))
 
 
@@ -189,7 +189,7 @@ def squeeze(g: Geometry, phase: str, state: State, grip: Grip, bending_from: flo
             bending_to: float) -> tuple[Segment, State]:
     """Close (or open) a two-finger grasp along its force line at a fixed object pose."""
     s = path_samples(sample_count(abs(bending_to - bending_from), 0.0, STEP, ANGLE_STEP))
-    pose = np.repeat(state.pose[None], len(s), axis=0)
+    pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _fill(len(s), state)
     bending = bending_from + s * (bending_to - bending_from)
     grasp_samples(g, pose, grip, np.full_like(s, grip.y_left), np.full_like(s, grip.y_right),
@@ -205,7 +205,7 @@ def turn(g: Geometry, state: State, dtheta: float) -> tuple[Segment, State]:
     assert grip is not None
     arc = (g.width / 2 + g.radius) * abs(dtheta)
     s = path_samples(sample_count(arc, dtheta, STEP, ANGLE_STEP))
-    pose = np.repeat(state.pose[None], len(s), axis=0)
+    pose = state.pose[None].repeat(len(s), axis=0)
     pose[:, 2] += s * dtheta
     yl, yr = rolled_contacts(grip.y_left, grip.y_right, g.radius, s * dtheta)
     base, contact, force = _fill(len(s), state)
@@ -231,6 +231,15 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
         base[:, i], contact[:, i], force[:, i] = hold[0][i], hold[1][i], hold[2][i]
 
 
+def _held(g: Geometry, state: State, n: int) -> tuple[Array, Array, Array]:
+    """n samples of the state's bases, contacts and forces with its grip held at rest as
+    `_hold_grip` holds it (built on one sample, then repeated)."""
+    base = state.base[None].copy()
+    contact, force = np.full((1, FINGER_COUNT, 2), np.nan), np.zeros((1, FINGER_COUNT, 2))
+    _hold_grip(g, state, base, contact, force)
+    return base.repeat(n, axis=0), contact.repeat(n, axis=0), force.repeat(n, axis=0)
+
+
 def arrival(g: Geometry, state: State, targets: dict[int, Array]) -> State:
     """The state in which free moves of idle fingers (index -> base target) end: every route
     (routing.route) ends with a straight leg to its goal, whose last sample is the goal
@@ -248,11 +257,10 @@ def free_move(g: Geometry, phase: str, state: State, targets: dict[int, Array]
     """Move idle fingers (index -> base target) in straight lines; the held object stays."""
     move = max(float(np.hypot(*(t - state.base[i]))) for i, t in targets.items())
     s = path_samples(sample_count(move, 0.0, STEP, ANGLE_STEP))
-    pose = np.repeat(state.pose[None], len(s), axis=0)
-    base, contact, force = _fill(len(s), state)
+    pose = state.pose[None].repeat(len(s), axis=0)
+    base, contact, force = _held(g, state, len(s))
     for i, t in targets.items():
         base[:, i] = state.base[i][None] + s[:, None] * (t - state.base[i])[None]
-    _hold_grip(g, state, base, contact, force)
     seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
     return seg, _ending(state.pose.copy(), base, contact, force, state.grip)
 
@@ -265,13 +273,12 @@ def free_path(g: Geometry, phase: str, state: State, finger: int, waypoints: Arr
     lengths = np.hypot(step[:, 0], step[:, 1])
     total = float(lengths.sum())
     s = path_samples(sample_count(total, 0.0, STEP, ANGLE_STEP))
-    pose = np.repeat(state.pose[None], len(s), axis=0)
-    base, contact, force = _fill(len(s), state)
+    pose = state.pose[None].repeat(len(s), axis=0)
+    base, contact, force = _held(g, state, len(s))  # the contacts: the same at every sample
     if total > 0:
         at = np.concatenate(([0.0], np.cumsum(lengths))) / total
         base[:, finger, 0] = np.interp(s, at, pts[:, 0])
         base[:, finger, 1] = np.interp(s, at, pts[:, 1])
-    _hold_grip(g, state, base, contact, force)  # the contacts: the same at every sample
     seg = Segment(phase, s, pose, base, contact, force, _touching(contact[:1]))
     return seg, _ending(state.pose.copy(), base, contact, force, state.grip)
 
@@ -290,7 +297,7 @@ def lift(g: Geometry, state: State, height: float, pull_off: float
         raise PlanningError("lift", "(2)", f"lift height {height * 1e6:.4g} µm is below the "
                             f"{detach * 1e6:.4g} µm of bending that detaches the object")
     s = path_samples(sample_count(detach, 0.0, STEP, ANGLE_STEP))
-    pose = np.repeat(state.pose[None], len(s), axis=0)
+    pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _fill(len(s), state)
     yl, yr = np.full_like(s, grip.y_left), np.full_like(s, grip.y_right)
     grasp_samples(g, pose, grip, yl, yr, np.full_like(s, grip.bending), base, contact, force)
@@ -314,7 +321,7 @@ def linear_bases(state: State, base_end: dict[int, Array]) -> tuple[Array, Array
     straight lines at a minimum-jerk pace, the others still."""
     move = max(float(np.hypot(*(b - state.base[i]))) for i, b in base_end.items())
     s = path_samples(sample_count(move, 0.0, STEP, ANGLE_STEP))
-    base = np.repeat(state.base[None], len(s), axis=0)
+    base = state.base[None].repeat(len(s), axis=0)
     for i, b in base_end.items():
         base[:, i] = state.base[i][None] + s[:, None] * (b - state.base[i])[None]
     return s, base
@@ -336,37 +343,45 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     contact, force = np.full((n, FINGER_COUNT, 2), np.nan), np.zeros((n, FINGER_COUNT, 2))
     fingers = sorted(ref_contacts)
     k = len(fingers)
-    c_obj = np.array([[ref_contacts[i][0] * g.width / 2, ref_contacts[i][1]] for i in fingers])
-    t_obj = c_obj + np.array([[ref_contacts[i][0] * g.radius, 0.0] for i in fingers])
-    normals = np.array([[ref_contacts[i][0], 0.0] for i in fingers])
-    marks = np.concatenate((t_obj, c_obj))[None]  # tips, then contacts (object frame)
+    sides = [ref_contacts[i][0] for i in fingers]
+    edge_x = [side * g.width / 2 for side in sides]
+    marks = np.array([[[x + side * g.radius, ref_contacts[i][1]]  # tips, then contacts
+                       for x, side, i in zip(edge_x, sides, fingers, strict=True)]
+                      + [[x, ref_contacts[i][1]] for x, i in zip(edge_x, fingers, strict=True)]])
     rest = to_world(state.pose[None], marks)  # at the object's pose before the move
     tips0, c0 = rest[:, :k], rest[:, k:]
     # the lead fibre touches once its base is pushed past its tip's contact position
     li = fingers.index(lead)
-    out = np.repeat(rotate(state.pose[None], normals[None, li]), n, axis=0)
+    out = rotate(state.pose[None], np.array([[sides[li], 0.0]]))
     push = -np.einsum("nj,nj->n", base[:, lead] - tips0[:, li], out)
-    touching = np.ones((n, k), dtype=bool)
-    touching[:, li] = push > 0
-    pose0 = np.repeat(state.pose[None], n, axis=0)
-    pose = pose0.copy()
-    for lead_on in (True, False):
-        mask = touching[:, li] == lead_on
-        if not mask.any():
-            continue
-        cols = [j for j in range(k) if lead_on or j != li]
-        sub = [fingers[j] for j in cols]
-        d = spring_equilibrium(base[mask][:, sub], tips0[:, cols], c0[:, cols],
-                               pose0[mask, :2], g.k)
-        pose[mask] = pose0[mask] + d
+    lead_on = push > 0
+    pose = state.pose[None].repeat(n, axis=0)
+    centre = state.pose[None, :2]
+    if lead_on.all():  # every sample: the same springs (one equilibrium for all)
+        pose += spring_equilibrium(base[:, fingers], tips0, c0, centre, g.k)
+    else:
+        for on_now in (True, False):
+            mask = lead_on == on_now
+            if not mask.any():
+                continue
+            cols = [j for j in range(k) if on_now or j != li]
+            sub = [fingers[j] for j in cols]
+            pose[mask] += spring_equilibrium(base[mask][:, sub], tips0[:, cols], c0[:, cols],
+                                             centre, g.k)
     moved = to_world(pose, marks)
-    on = touching[..., None]
-    contact[:, fingers] = np.where(on, moved[:, k:], np.nan)
-    force[:, fingers] = np.where(on, g.spring_force(base[:, fingers] - moved[:, :k]), 0.0)
+    if lead_on.all():
+        contact[:, fingers] = moved[:, k:]
+        force[:, fingers] = g.spring_force(base[:, fingers] - moved[:, :k])
+    else:
+        on = np.ones((n, k, 1), dtype=bool)
+        on[:, li, 0] = lead_on
+        contact[:, fingers] = np.where(on, moved[:, k:], np.nan)
+        force[:, fingers] = np.where(on, g.spring_force(base[:, fingers] - moved[:, :k]), 0.0)
     return Segment(phase, s, pose, base, contact, force, _touching(contact),
                    (lead + 1,) if detaching else ())
 
 
 def _touching(contact: Array) -> tuple[int, ...]:
     """The fingers (1-3) in contact at some sample."""
-    return tuple((np.flatnonzero(np.isfinite(contact[:, :, 0]).any(axis=0)) + 1).tolist())
+    on = np.asarray(np.isfinite(contact[:, :, 0]).any(axis=0)).tolist()
+    return tuple(i + 1 for i in range(FINGER_COUNT) if on[i])

@@ -181,5 +181,5 @@ def _open(p: _Planner, state: State) -> Segment:
 
 def _at_rest(state: State, n: int) -> tuple[Array, Array, Array, Array]:
     """n samples of the state held still: pose, bases, no contacts, no forces."""
-    return (np.repeat(state.pose[None], n, axis=0), np.repeat(state.base[None], n, axis=0),
+    return (state.pose[None].repeat(n, axis=0), state.base[None].repeat(n, axis=0),
             np.full((n, FINGER_COUNT, 2), np.nan), np.zeros((n, FINGER_COUNT, 2)))

@@ -33,9 +33,11 @@ straight stretch."""
 TRACKING_SHARE = 0.9
 """Share of `[stages] acceleration` the time law uses: the host's feed-forward loop
 (station.streaming) needs the rest to catch up with the plan. At the full acceleration the
-digital twin of paper_220 lags by up to 10 µm and the object's corner touches the substrate
-during the place; at 0.9 it tracks within 2.4 µm and 8 of 10 default stations end at the
-target (tests/test_station_twin.py)."""
+digital twin of paper_220 lagged by up to 10 µm and the object's corner touched the substrate
+during the place; at 0.9 it tracked within 2.4 µm and 8 of 10 default stations ended at the
+target (tests/test_station_twin.py). Measured with the feed-forward before its two fixes
+(targets never short of the plan, the speed ramp allowed for), which track paper_220 within
+0.96 µm on error-free stages."""
 
 TURNING_SHARE = 0.6
 """Share of `[stages] acceleration` the time-optimal law of a curved stretch (a rotation)
@@ -43,7 +45,8 @@ uses along the path (the samples are then checked at TRACKING_SHARE). The faster
 the further the stages lag behind it and the object with them: at 0.9 the digital twin of
 paper_220 ends its second rotation 0.39° behind the plan (0.31° at 0.6, 0.25° with the
 previous, slower law), and of 300 default stations 16 let the object slip in the place or
-the release that follow (7 at 0.6, 4 before; docs/planner.md, Timing). A curved stretch where no
+the release that follow (7 at 0.6, 4 before; docs/planner.md, Timing; measured with the
+feed-forward before its fixes, see TRACKING_SHARE). A curved stretch where no
 finger touches (a routed free move) keeps TRACKING_SHARE."""
 
 
@@ -92,8 +95,8 @@ def contact_events(segments: Sequence[Segment]) -> NDArray[np.bool_]:
     first = np.concatenate([[0], np.cumsum(n)[:-1]])
     last = first + n - 1
     touching = np.isfinite(np.concatenate([seg.contact for seg in segments])[..., 0])
-    changes = np.add.reduceat(np.any(touching != np.repeat(touching[first], n, axis=0),
-                                     axis=1), first) > 0
+    flips = np.ascontiguousarray(touching.T) != np.repeat(touching[first].T, n, axis=1)
+    changes = np.logical_or.reduceat(flips, first, axis=1).any(axis=0)  # finger by sample
     steady = ~changes & np.array([not seg.detaching for seg in segments])
     force = np.concatenate([seg.force for seg in segments]).reshape(len(touching), -1)
     calm = (steady[:-1] & steady[1:]
@@ -123,21 +126,26 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits,
     """
     v, a = limits.velocity, limits.acceleration
     n = len(q)
-    step = np.diff(q, axis=0)
-    dsig = np.abs(step).max(axis=1) if n > 1 else np.zeros(0)
+    qt = np.ascontiguousarray(q.T)  # axis by sample: the maxima over the axes run along rows
+    step = np.diff(qt, axis=1)
+    dsig = np.abs(step).max(axis=0) if n > 1 else np.zeros(0)
     big = np.concatenate([[0.0], np.cumsum(dsig)])
     which = np.searchsorted(bounds, np.arange(n), side="right") - 1  # stretch of each sample
     which = np.minimum(which, len(bounds) - 2)
     sigma = big - big[bounds[which]]
     lengths = big[bounds[1:]] - big[bounds[:-1]]  # of each stretch
     # straight: every sample on the chord at its sigma (to rounding)
-    chord = (q[bounds[1:]] - q[bounds[:-1]]) / np.where(lengths > 0, lengths, 1.0)[:, None]
-    off = np.abs(q - q[bounds[which]] - chord[which] * sigma[:, None]).max(axis=1)
+    chord = (qt[:, bounds[1:]] - qt[:, bounds[:-1]]) / np.where(lengths > 0, lengths, 1.0)
+    off = np.abs(qt - qt[:, bounds[which]] - chord[:, which] * sigma).max(axis=0)
     off[bounds] = 0.0
     curved = np.maximum.reduceat(off, bounds[:-1]) > STRAIGHT * lengths
-    ell = lengths[which[:-1]]  # each step's stretch length, and where the step ends on it
-    dt = bang_coast_bang(big[1:] - big[bounds[which[:-1]]], ell, v, a) \
-        - bang_coast_bang(sigma[:-1], ell, v, a)
+    # the time of each sample from its stretch's start, and each stretch's duration: a step
+    # ending on a rest point ends its stretch there
+    law = _law(lengths, v, a)
+    at = _covered(sigma, tuple(x[which] for x in law), a)
+    arrive = at[1:].copy()
+    arrive[bounds[1:] - 1] = _covered(lengths, law, a)
+    dt = arrive - at[:-1]
     starts, ends = bounds[:-1][curved], bounds[1:][curved]
     if len(starts):
         share = np.broadcast_to(np.asarray(turning, dtype=float), lengths.shape)[curved]
@@ -153,30 +161,45 @@ def bang_coast_bang(d: Array, length: Array, v: float, a: float) -> Array:
     """Time at which the fastest rest-to-rest move over `length` (speed <= v, acceleration
     <= a) has covered the distance d: d = a t²/2 while accelerating, the cruise at the peak
     speed min(v, sqrt(a length)), then the mirror image while braking. 0 where length is 0."""
+    return _covered(d, _law(np.asarray(length, dtype=float), v, a), a)
+
+
+def _law(length: Array, v: float, a: float) -> tuple[Array, ...]:
+    """`bang_coast_bang`'s quantities of each length: the length, the distance to the peak
+    speed, the peak speed (inf where 0), the total time, the time to the peak, and where
+    the braking starts."""
     peak = np.minimum(v, np.sqrt(a * length))
     ramp = peak**2 / (2 * a)  # distance to reach the peak speed
-    total = 2 * peak / a + (length - 2 * ramp) / np.where(peak > 0, peak, np.inf)
+    speed = np.where(peak > 0, peak, np.inf)
+    total = 2 * peak / a + (length - 2 * ramp) / speed
+    return length, ramp, speed, total, peak / a, length - ramp
+
+
+def _covered(d: Array, law: tuple[Array, ...], a: float) -> Array:
+    """`bang_coast_bang` of d from its length's `_law`."""
+    length, ramp, speed, total, rise, brake = law
     d = np.clip(d, 0.0, length)
-    cruise = peak / a + (d - ramp) / np.where(peak > 0, peak, np.inf)
+    cruise = rise + (d - ramp) / speed
     return np.where(d <= ramp, np.sqrt(2 * d / a),
-                    np.where(d >= length - ramp, total - np.sqrt(2 * (length - d) / a), cruise))
+                    np.where(d >= brake, total - np.sqrt(2 * (length - d) / a), cruise))
 
 
 def _slowdown(dt: Array, step: Array, bounds: Index, limits: StageLimits) -> Array:
-    """Factor (>= 1) for each stretch that brings its finite-difference speeds and
-    accelerations within the limits, from and to rest at its ends (the first and last
-    steps count as a change of speed from or to zero over half the step, the other half
-    being the neighbour's, so that stretches join within the acceleration)."""
+    """Factor (>= 1) for each stretch that brings the finite-difference speeds and
+    accelerations of its steps (`step`, axis by step, taking `dt`) within the limits, from
+    and to rest at its ends (the first and last steps count as a change of speed from or
+    to zero over half the step, the other half being the neighbour's, so that stretches
+    join within the acceleration)."""
     moving = dt > 0
-    vel = step / np.where(moving, dt, np.inf)[:, None]
-    speed = np.abs(vel).max(axis=1) / limits.velocity
+    vel = step / np.where(moving, dt, np.inf)
+    speed = np.abs(vel).max(axis=0) / limits.velocity
     acc = np.zeros(len(dt))  # acceleration at the start of each step, over a
     mean = 0.5 * (dt[1:] + dt[:-1])
-    acc[1:] = np.abs(np.diff(vel, axis=0)).max(axis=1) / np.where(mean > 0, mean, np.inf)
+    acc[1:] = np.abs(np.diff(vel, axis=1)).max(axis=0) / np.where(mean > 0, mean, np.inf)
     starts, ends = bounds[:-1], bounds[1:] - 1
-    acc[starts] = 2 * np.abs(vel[starts]).max(axis=1) / np.where(moving[starts], dt[starts],
-                                                                  np.inf)
-    last = 2 * np.abs(vel[ends]).max(axis=1) / np.where(moving[ends], dt[ends], np.inf)
+    acc[starts] = 2 * np.abs(vel[:, starts]).max(axis=0) / np.where(moving[starts],
+                                                                     dt[starts], np.inf)
+    last = 2 * np.abs(vel[:, ends]).max(axis=0) / np.where(moving[ends], dt[ends], np.inf)
     acc /= limits.acceleration
     worst_acc = np.maximum(np.maximum.reduceat(acc, starts), last / limits.acceleration)
     return np.maximum.reduce([np.ones(len(starts)), np.maximum.reduceat(speed, starts),

@@ -1,0 +1,75 @@
+"""Grasp to place of paper_220 at 180° against 1.0 s (issue 15): the planner's time over the
+options that exist (rotation and grasp force, park distance, clearance), its path's bound,
+and the independent bounds of tests/test_planning_g2p_bound.py (the planner's family at any
+forces; any plan at rest only where a contact changes). Not timed: the plans' durations.
+
+    .venv/bin/python benchmarks/bench_g2p.py
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+
+from bench_timing import pieces, sample_bounds, span_bound  # noqa: E402
+from test_planning_g2p_bound import contact_bound, sequential_bound  # noqa: E402
+
+from microdex.errors import InputError, PlanningError  # noqa: E402
+from microdex.io import load_scene  # noqa: E402
+from microdex.model import Scene, Task  # noqa: E402
+from microdex.planning import plan  # noqa: E402
+from microdex.planning.timing import contact_events, rest_points  # noqa: E402
+
+FORCES_UN = [(450, 150), (450, 225), (450, 337), (550, 400), (None, 337)]
+"""(grasp force or auto, rotation force) in µN; 600 µN breaks (13a), F_r 400 µN at 450 µN
+the regrasp peak."""
+
+
+def grasp_to_place(scene: Scene, task: Task) -> tuple[float, float, float]:
+    """The plan's grasp-to-place time, its path's bound over that span, and the bound of the
+    same path stopped only at its contact events (corners rounded: a different path)."""
+    p = plan(scene, task)
+    t0, t1 = p.manipulation_span()
+    segs = pieces(scene, task)
+    stops = sample_bounds(segs, rest_points(segs))
+    q = p.samples.base.reshape(len(p.samples.t), -1)
+    events = sample_bounds(segs, contact_events(segs))
+    return (t1 - t0, span_bound(q, p.samples.t, stops, (t0, t1), scene),
+            span_bound(q, p.samples.t, events, (t0, t1), scene))
+
+
+def main() -> None:
+    scene = load_scene(ROOT / "examples" / "paper_220um.toml")
+    best = None
+    for (fg, fr), park, gap in itertools.product(FORCES_UN, (20e-6, 80e-6), (5e-6, 15e-6)):
+        sc = dataclasses.replace(scene, station=dataclasses.replace(
+            scene.station, park_distance=park, clearance=gap))
+        task = dataclasses.replace(scene.task, rotation_force=fr * 1e-6,
+                                   grasp_force=None if fg is None else fg * 1e-6)
+        try:
+            took, bound, events = grasp_to_place(sc, task)
+        except (InputError, PlanningError) as e:
+            print(f"F_g {fg} µN, F_r {fr} µN, park {park * 1e6:.0f} µm, clearance "
+                  f"{gap * 1e6:.0f} µm: refused ({e})")
+            continue
+        print(f"F_g {fg or 'auto'} µN, F_r {fr} µN, park {park * 1e6:.0f} µm, clearance "
+              f"{gap * 1e6:.0f} µm: grasp to place {took:.3f} s (path bound {bound:.3f} s; "
+              f"stopping only at contact events {events:.3f} s)")
+        if best is None or took < best[0]:
+            best = (took, bound, fg, fr, park, gap)
+    assert best is not None
+    print(f"best: {best[0]:.3f} s (path bound {best[1]:.3f} s) at F_g {best[2] or 'auto'} µN, "
+          f"F_r {best[3]} µN, park {best[4] * 1e6:.0f} µm, clearance {best[5] * 1e6:.0f} µm")
+    print(f"bound of the planner's family: {sequential_bound(scene, math.pi, 450e-6, 225e-6):.3f}"
+          f" s at 450/225 µN, {sequential_bound(scene, math.pi):.3f} s at any forces; any plan "
+          f"at rest only at contact changes: {contact_bound(scene, math.pi):.3f} s")
+
+
+if __name__ == "__main__":
+    main()
