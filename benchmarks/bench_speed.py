@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -42,13 +43,18 @@ root = Path(sys.argv[1])
 src = load_campaign(root / "examples" / "campaign_paper_220.toml")
 p = plan(src.scene)
 simulate_plan(p, seed=0)
-sim = []
+sim, sim_cpu = [], []
 for k in range(int(sys.argv[2])):
-    t0 = time.perf_counter(); simulate_plan(p, seed=k); sim.append(time.perf_counter() - t0)
+    t0, c0 = time.perf_counter(), time.process_time()
+    simulate_plan(p, seed=k)
+    sim.append(time.perf_counter() - t0); sim_cpu.append(time.process_time() - c0)
 pay = Payload(p, src.spec)
-trial = []
+run_trial(pay, 0)
+trial, trial_cpu = [], []
 for k in range(int(sys.argv[3])):
-    t0 = time.perf_counter(); run_trial(pay, k); trial.append(time.perf_counter() - t0)
+    t0, c0 = time.perf_counter(), time.process_time()
+    run_trial(pay, k)
+    trial.append(time.perf_counter() - t0); trial_cpu.append(time.process_time() - c0)
 from microdex.campaign import run_campaign
 from microdex.campaign.report import figures
 res = run_campaign(src.scene, src.spec.with_overrides(trials=20), workers=1, progress=False,
@@ -56,7 +62,8 @@ res = run_campaign(src.scene, src.spec.with_overrides(trials=20), workers=1, pro
 figures(res)  # matplotlib loaded and warmed
 t0 = time.perf_counter(); figures(res); report = time.perf_counter() - t0
 print(json.dumps({"sim": statistics.median(sim), "trial": statistics.median(trial),
-                  "report": report}))
+                  "sim_cpu": statistics.median(sim_cpu),
+                  "trial_cpu": statistics.median(trial_cpu), "report": report}))
 """
 
 
@@ -83,6 +90,9 @@ def main() -> None:
           f"{a['sim'] * 1e3:6.1f} ms  (x{b['sim'] / a['sim']:.2f}; target <= 10 ms)")
     print(f"  campaign trial (inline): before {b['trial'] * 1e3:6.1f} ms, after "
           f"{a['trial'] * 1e3:6.1f} ms  (x{b['trial'] / a['trial']:.2f})")
+    print(f"  the same in CPU time (less sensitive to the load): simulate {b['sim_cpu'] * 1e3:.1f}"
+          f" -> {a['sim_cpu'] * 1e3:.1f} ms, trial {b['trial_cpu'] * 1e3:.1f} -> "
+          f"{a['trial_cpu'] * 1e3:.1f} ms")
     print(f"  campaign figures (5 PNGs): before {b['report']:5.2f} s, after "
           f"{a['report']:5.2f} s  (x{b['report'] / a['report']:.2f}; matplotlib loaded)")
     if args.campaign:
@@ -91,6 +101,8 @@ def main() -> None:
               f"{n / b['command']:6.1f} trials/s, after {n / a['command']:6.1f} trials/s  "
               f"(x{b['command'] / a['command']:.2f}; target >= 150); the figures are "
               f"{100 * a['report'] / a['command']:.0f} % of it after")
+        print(f"  its CPU time (parent and workers): before {b['command_cpu']:.1f} s, after "
+              f"{a['command_cpu']:.1f} s  (x{b['command_cpu'] / a['command_cpu']:.2f})")
     print(f"  load average {os.getloadavg()[0]:.1f} at the end (shared machine: compare ratios)")
 
 
@@ -103,13 +115,21 @@ def _measure(tree: Path, args: argparse.Namespace) -> dict[str, float]:
     res: dict[str, float] = json.loads(out.strip().splitlines()[-1])
     if args.campaign:
         with tempfile.TemporaryDirectory() as tmp:
+            c0 = _children_cpu()
             t0 = time.perf_counter()
             subprocess.run([sys.executable, "-m", "microdex", "campaign",
                             str(ROOT / "examples" / "campaign_paper_220.toml"), "--trials",
                             str(args.campaign), "--workers", "2", "-o", f"{tmp}/c"],
                            env=env, check=True, capture_output=True)
             res["command"] = time.perf_counter() - t0
+            res["command_cpu"] = _children_cpu() - c0
     return res
+
+
+def _children_cpu() -> float:
+    """User and system CPU time of the finished child processes and theirs (s)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 if __name__ == "__main__":

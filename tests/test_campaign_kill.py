@@ -116,8 +116,15 @@ def _none_left(pids: Callable[[], list[int]]) -> list[int]:
 
 
 def _is_worker(pid: int) -> bool:
+    """A pool worker: spawned (multiprocessing's spawn_main), or forked from the campaign
+    (its parent's process name; not the spawned resource tracker). A forked worker's
+    command line cannot tell: in some sandboxes it reads empty."""
     try:
-        return b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
+        s = _stat(pid)
+        return b"spawn_main" in cmd or (
+            s is not None and b"resource_tracker" not in cmd
+            and Path(f"/proc/{pid}/comm").read_text() == Path(f"/proc/{s[1]}/comm").read_text())
     except OSError:
         return False
 
@@ -125,7 +132,8 @@ def _is_worker(pid: int) -> bool:
 def test_sigkill_loses_only_trials_in_flight_and_resume_gives_the_same_table(
         tmp_path: Path, examples_dir, paper_220, paper_220_plan) -> None:
     scene, out = examples_dir / "paper_220um.toml", tmp_path / "c"
-    proc = _start(scene, out, "--workers", "2")
+    # enough trials that the pool is still running at the kill (20 end in a fraction of a s)
+    proc = _start(scene, out, "--workers", "2", "--trials", "200")
     _wait_for(lambda: len(_parts(out)) >= 2, proc, "two parts on disk")
     descendants = _children(proc.pid)
     assert sum(_is_worker(p) for p in descendants) == 2, descendants
@@ -138,17 +146,18 @@ def test_sigkill_loses_only_trials_in_flight_and_resume_gives_the_same_table(
     assert _none_left(lambda: _living(descendants)) == []  # no orphaned worker
 
     resumed = subprocess.run([sys.executable, "-c", CLI, str(scene), *OPTIONS, "-o", str(out),
-                              "--workers", "1", "--resume"],
+                              "--trials", "200", "--workers", "1", "--resume"],
                              capture_output=True, text=True, timeout=DEADLINE_S)
     assert resumed.returncode == 0, resumed.stderr
-    ref = run_campaign(paper_220, SPEC, workers=1, plan=paper_220_plan, progress=False)
+    ref = run_campaign(paper_220, {**SPEC, "trials": 200}, workers=1, plan=paper_220_plan,
+                       progress=False)
     assert tables_equal(pq.read_table(out / "results.parquet"), ref.table)
     got = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     want = json.loads(json.dumps(ref.summary()))
     for key in ("spec", "requested", "completed", "interrupted", "successes", "success_rate",
                 "interval95", "causes"):
         assert got[key] == want[key], key
-    assert got["plan"]["resumed_trials"] == len(kept) and got["ran"] == 20 - len(kept)
+    assert got["plan"]["resumed_trials"] == len(kept) and got["ran"] == 200 - len(kept)
     assert not (out / "parts").exists()
 
 
@@ -159,9 +168,9 @@ def test_sigkill_loses_only_trials_in_flight_and_resume_gives_the_same_table(
 def test_a_stop_signal_keeps_the_finished_trials(to_group: bool, sig: int, code: int,
                                                  tmp_path: Path, examples_dir) -> None:
     out = tmp_path / "c"
-    # 400 trials (tens of seconds): the signal, sent once a part is on disk, comes before
-    # the last trial however slowly this process is scheduled (20 trials could all finish
-    # while it waited for the CPU)
+    # 400 trials (seconds on 2 workers): the signal, sent once a part is on disk, comes
+    # before the last trial however slowly this process is scheduled (20 trials could all
+    # finish while it waited for the CPU)
     proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2", "--trials", "400")
     _wait_for(lambda: len(_parts(out)) >= 1, proc, "a part on disk")
     if to_group:
@@ -183,8 +192,8 @@ def test_workers_ignore_ctrl_c_from_their_start(tmp_path: Path, examples_dir) ->
     """SIGINT to the workers, again and again from their spawn until they run trials: they
     neither die nor print a traceback; the parent alone decides (here: to go on). Meanwhile
     a second campaign on the folder (this process) is refused: the folder is locked."""
-    out = tmp_path / "c"
-    proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2")
+    out = tmp_path / "c"  # 200 trials: the workers are still running once both are hit
+    proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2", "--trials", "200")
     _wait_for(lambda: any(_is_worker(p) for p in _children(proc.pid)), proc,
               "a worker process")
     hit: set[int] = set()
@@ -197,14 +206,14 @@ def test_workers_ignore_ctrl_c_from_their_start(tmp_path: Path, examples_dir) ->
 
     _wait_for(signal_workers, proc, "a part on disk while signalling the workers")
     second = CliRunner().invoke(_app(), [str(examples_dir / "paper_220um.toml"), *OPTIONS,
-                                         "-o", str(out), "--resume"])  # another process
+                                         "--trials", "200", "-o", str(out), "--resume"])
     assert second.exit_code == 2 and second.output.strip().splitlines()[-1] == (
         f"error: -o: {str(out)!r} is in use by another campaign (pid {proc.pid})")
     stdout, stderr = proc.communicate(timeout=DEADLINE_S)
     assert proc.returncode == 0, stderr
     assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
-    assert pq.read_table(out / "results.parquet").num_rows == 20
-    assert "20/20" in stdout or "/20 trials succeeded" in stdout
+    assert pq.read_table(out / "results.parquet").num_rows == 200
+    assert "200/200" in stdout or "/200 trials succeeded" in stdout
 
 
 def test_a_killed_worker_ends_the_campaign_with_one_line_and_keeps_the_parts(
@@ -219,6 +228,37 @@ def test_a_killed_worker_ends_the_campaign_with_one_line_and_keeps_the_parts(
     assert stderr.strip().splitlines()[-1].startswith(
         "error: campaign: a worker process ended abruptly")
     assert _parts(out) and not (out / "results.parquet").exists()  # kept for --resume
+
+
+DYING_CLI = ("import sys, threading\nfrom multiprocessing import get_context, resource_tracker\n"
+             "resource_tracker.ensure_running()\n"  # the tracker is a real interpreter
+             # a thread: the workers are spawned (from a process without, they are forked)
+             "threading.Thread(target=threading.Event().wait, daemon=True).start()\n"
+             "get_context('spawn').set_executable(sys.argv.pop(1))\n" + CLI)
+
+
+def test_workers_that_die_as_they_start_end_the_campaign_with_one_line(
+        tmp_path: Path, examples_dir) -> None:
+    """Each worker's interpreter exits before it reads anything: the parent must not block
+    writing the payload to the spawn pipe (larger than the pipe's buffer), nor leave the
+    payload's file behind."""
+    dies = tmp_path / "dies.sh"
+    dies.write_text("#!/bin/sh\nexit 3\n")
+    dies.chmod(0o755)
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    proc = subprocess.Popen(
+        [sys.executable, "-c", DYING_CLI, str(dies), str(examples_dir / "paper_220um.toml"),
+         *OPTIONS, "-o", str(tmp_path / "c"), "--workers", "2"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        env={**os.environ, "COLUMNS": "120", "TMPDIR": str(temp)})
+    _STARTED.append(proc)
+    _, stderr = proc.communicate(timeout=DEADLINE_S)
+    assert proc.returncode == 2, stderr
+    assert "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1].startswith(
+        "error: campaign: a worker process ended abruptly"), stderr
+    assert not [p for p in temp.iterdir() if p.name.startswith("microdex-pool-")]
 
 
 def _without_dac_override() -> None:

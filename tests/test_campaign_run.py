@@ -196,3 +196,49 @@ def test_a_kept_pool_runs_several_batches_on_the_same_workers(paper_220, nominal
             execute(Payload(nominal_plan, spec_from_table(FAST)), pool=pool, progress=False)
     assert repr(kept) == repr(rows(workers=1))  # repr: NaN equals NaN
     assert pool.executor._shutdown_thread
+
+
+@pytest.mark.parametrize(("total", "size", "workers"), [(1000, 63, 2), (16, 2, 2), (37, 5, 3),
+                                                         (3, 64, 2)])
+def test_default_chunks_shrink_towards_the_end(total: int, size: int, workers: int) -> None:
+    """Guided chunks: every trial once, in order; none larger than `size`; each at most the
+    rest over 2 workers (but not below the tail size): the last chunks are small."""
+    from microdex.campaign.execute import TAIL_CHUNK, chunk_ranges
+
+    ranges = chunk_ranges(range(total), size, workers)
+    assert [k for r in ranges for k in r] == list(range(total))
+    done = 0
+    for r in ranges:
+        rest = total - done
+        assert 1 <= len(r) <= size
+        assert len(r) <= max(min(TAIL_CHUNK, size), -(-rest // (2 * workers)))
+        done += len(r)
+    assert len(ranges[-1]) <= max(TAIL_CHUNK, -(-total // (2 * workers)))
+    assert [len(r) for r in chunk_ranges(range(10), 3)] == [3, 3, 3, 1]  # fixed sizes
+
+
+def test_the_nominal_outcome_is_that_of_the_plan_simulated_here(paper_220, nominal_plan) -> None:
+    """Made by a worker (spawned, or forked from this process), the nominal outcome is the
+    one of simulating the plan without perturbation in this process."""
+    from microdex.sim import simulate
+
+    r = run_campaign(paper_220, {**FAST, "trials": 2}, workers=2, plan=nominal_plan,
+                     progress=False)
+    assert r.nominal == simulate(nominal_plan).outcome.to_dict()
+
+
+def test_workers_are_forked_only_from_a_process_without_threads() -> None:
+    import threading
+
+    from microdex.campaign.execute import can_fork
+
+    alone = threading.active_count() == 1
+    assert can_fork() is alone
+    go = threading.Event()
+    t = threading.Thread(target=go.wait)
+    t.start()
+    try:
+        assert can_fork() is False
+    finally:
+        go.set()
+        t.join()

@@ -1,8 +1,11 @@
 """Running the trials: inline, on a local process pool, or on a Dask distributed cluster.
 
 Trials go out in chunks (runs of consecutive indices) to amortise shipping; the payload (plan
-and spec) is shipped once per worker (pool initializer, Dask scatter). Results do not
-depend on the executor, the number of workers or the chunk size (see `design.py`).
+and spec) is shipped once per worker (a file the pool initializer reads, Dask scatter).
+Results do not depend on the executor, the number of workers or the chunk size (see
+`design.py`).
+Local workers are forked from a parent without threads (after the nominal run, so that they
+inherit its compiled kernels), else spawned (`can_fork`).
 Ctrl-C (KeyboardInterrupt, also raised by a progress callback) stops cleanly: pending
 chunks are cancelled, running ones are given `GRACE_S` to finish, the workers still busy are
 killed, and every finished trial is kept. `on_rows` receives the rows of each finished chunk
@@ -15,20 +18,32 @@ import math
 import multiprocessing as mp
 import os
 import pickle
+import sys
+import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from typing import Any
 
 from microdex.campaign.progress import ProgressCallback, Reporter
 from microdex.campaign.signals import held, spawning
-from microdex.campaign.worker import Payload, Row, init_pool_worker, run_pool_chunk, run_trial
+from microdex.campaign.worker import (
+    Payload,
+    Row,
+    init_pool_worker,
+    nominal_outcome,
+    run_pool_chunk,
+    run_pool_nominal,
+    run_trial,
+)
 from microdex.errors import InputError, MicrodexError
 
-__all__ = ["GRACE_S", "Execution", "LocalPool", "RowSink", "WorkerDied", "chunk_ranges",
+__all__ = ["GRACE_S", "Execution", "LocalPool", "RowSink", "WorkerDied", "can_fork",
+           "chunk_ranges",
            "default_chunk_size", "execute", "local_pool"]
 
 RowSink = Callable[[list[Row]], None]  # receives the rows of finished trials as they arrive
@@ -43,7 +58,8 @@ class WorkerDied(MicrodexError):
 
 @dataclass(frozen=True)
 class Execution:
-    """Rows of the finished trials (any order), whether it was interrupted, and how."""
+    """Rows of the finished trials (any order), whether it was interrupted, and how; the
+    nominal outcome when asked for (None if the run stopped before it was known)."""
 
     rows: list[Row]
     interrupted: bool
@@ -51,6 +67,7 @@ class Execution:
     executor: str
     workers: int
     chunk_size: int
+    nominal: dict[str, Any] | None = None
 
 
 def default_chunk_size(total: int, workers: int) -> int:
@@ -59,10 +76,23 @@ def default_chunk_size(total: int, workers: int) -> int:
     return max(1, min(64, math.ceil(total / (8 * max(1, workers)))))
 
 
-def chunk_ranges(indices: Sequence[int], size: int) -> list[list[int]]:
-    """The trial indices in chunks of `size` (in order)."""
+TAIL_CHUNK = 4  # trials: the smallest chunk of a shrinking (guided) split
+
+
+def chunk_ranges(indices: Sequence[int], size: int, workers: int = 0) -> list[list[int]]:
+    """The trial indices in chunks of `size` (in order); with `workers`, the chunks shrink
+    towards the end (each at most the rest over 2 `workers`, at least `TAIL_CHUNK`), so
+    that the workers finish together instead of one waiting for another's last chunk."""
     ks = list(indices)
-    return [ks[a:a + size] for a in range(0, len(ks), size)]
+    out: list[list[int]] = []
+    a = 0
+    while a < len(ks):
+        n = size
+        if workers:
+            n = max(min(TAIL_CHUNK, size), min(size, math.ceil((len(ks) - a) / (2 * workers))))
+        out.append(ks[a:a + n])
+        a += n
+    return out
 
 
 @dataclass(frozen=True)
@@ -85,26 +115,28 @@ def local_pool(payload: Payload, workers: int | None = None) -> Iterator[LocalPo
     if n == 1:
         yield None
         return
-    pool = LocalPool(payload, n, _new_pool(payload, n))
-    stopped = True
-    try:
-        yield pool
-        stopped = False
-    finally:
-        with held():
-            _shut_down(pool.executor, stopped)
+    with tempfile.TemporaryDirectory(prefix="microdex-pool-") as folder:
+        pool = LocalPool(payload, n, _new_pool(payload, n, folder))
+        stopped = True
+        try:
+            yield pool
+            stopped = False
+        finally:
+            with held():
+                _shut_down(pool.executor, stopped)
 
 
 def execute(
     payload: Payload, *, workers: int | None = None, scheduler: str | None = None,
     chunk_size: int | None = None, progress: bool = True,
     on_progress: ProgressCallback | None = None, indices: Sequence[int] | None = None,
-    on_rows: RowSink | None = None, pool: LocalPool | None = None,
+    on_rows: RowSink | None = None, pool: LocalPool | None = None, nominal: bool = False,
 ) -> Execution:
     """Run the trials `indices` (default: all) of `payload.spec`: on the Dask cluster at
     `scheduler` when given, else on `pool` (a `local_pool` of this payload, left running
     unless the run stops or fails) or on `workers` new local processes (default: all
-    cores; 1 runs inline)."""
+    cores; 1 runs inline). `nominal`: also simulate the plan unperturbed (in a worker, so
+    that the parent never loads the compiled simulator), `Execution.nominal`."""
     if pool is not None and pool.payload is not payload:
         raise ValueError("execute: the pool holds another payload")
     todo = list(range(payload.spec.total_trials)) if indices is None else list(indices)
@@ -114,27 +146,45 @@ def execute(
     if chunk_size is not None and chunk_size < 1:
         raise InputError("chunk_size", chunk_size, "must be >= 1")
     start = time.perf_counter()
+    nom: dict[str, Any] | None = None
     if scheduler:
         with _dask_client(scheduler) as client:
             n = max(1, sum(w.get("nthreads", 1) for w in
                            client.scheduler_info()["workers"].values()))
             size = chunk_size or default_chunk_size(total, n)
+            ranges = chunk_ranges(todo, size, 0 if chunk_size else n)
             with Reporter(total, f"campaign on {scheduler}", progress, on_progress) as rep:
-                rows, stopped = _run_dask(client, payload, chunk_ranges(todo, size),
-                                          _Collector(rep, on_rows))
-        return Execution(rows, stopped, time.perf_counter() - start, "dask", n, size)
+                rows, stopped, nom = _run_dask(client, payload, ranges,
+                                               _Collector(rep, on_rows), nominal)
+        return Execution(rows, stopped, time.perf_counter() - start, "dask", n, size, nom)
     n = pool.workers if pool is not None else workers or os.cpu_count() or 1
     size = chunk_size or default_chunk_size(total, n)
     label = f"campaign, {n} worker{'s' if n > 1 else ''}"
-    with Reporter(total, label, progress, on_progress) as rep:
-        out = _Collector(rep, on_rows)
-        if n == 1:
-            rows, stopped = _run_inline(payload, todo, out)
-        else:
-            rows, stopped = _run_pool(payload, chunk_ranges(todo, size), n, out,
-                                      None if pool is None else pool.executor)
+    if nominal and (n == 1 or (pool is None and can_fork())):
+        nom = nominal_outcome(payload)  # here: forked workers inherit its compiled kernels
+        nominal = False
+    with ExitStack() as files:  # the payload's folder, when this run makes the pool
+        own = None if n == 1 or pool is not None else _started(
+            payload, n, files.enter_context(tempfile.TemporaryDirectory(
+                prefix="microdex-pool-")))  # before any thread
+        try:
+            with Reporter(total, label, progress, on_progress) as rep:
+                out = _Collector(rep, on_rows)
+                if n == 1:
+                    rows, stopped = _run_inline(payload, todo, out)
+                else:
+                    ranges = chunk_ranges(todo, size, 0 if chunk_size else n)
+                    executor = own if own is not None else pool.executor  # type: ignore[union-attr]
+                    rows, stopped, got = _run_pool(ranges, out, executor, own is not None,
+                                                   nominal)
+                    nom = got if got is not None else nom
+        except BaseException:
+            if own is not None:  # (shut down already, unless the run did not begin)
+                with held():
+                    _shut_down(own, True)
+            raise
     return Execution(rows, stopped, time.perf_counter() - start,
-                     "inline" if n == 1 else "processes", n, 1 if n == 1 else size)
+                     "inline" if n == 1 else "processes", n, 1 if n == 1 else size, nom)
 
 
 class _Collector:
@@ -166,30 +216,70 @@ def _run_inline(payload: Payload, todo: list[int], out: _Collector) -> tuple[lis
     return out.rows, False
 
 
-def _new_pool(payload: Payload, n: int) -> ProcessPoolExecutor:
-    """`n` worker processes that receive `payload` once, as they start."""
-    blob = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
-    # spawn: the parent has threads (progress bar, Dask), which fork does not survive well
-    return ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"),
-                               initializer=init_pool_worker, initargs=(blob, os.getpid()))
+def can_fork() -> bool:
+    """Do new workers fork this process? Only on Linux while it runs no other thread (a
+    progress bar, Dask, a web server: fork does not survive threads well); they then start
+    at once, with its modules and compiled kernels loaded. Otherwise they are spawned: a
+    fresh interpreter, which loads them again (2-4 CPU-s each)."""
+    return sys.platform.startswith("linux") and threading.active_count() == 1
 
 
-def _run_pool(payload: Payload, ranges: list[list[int]], n: int, out: _Collector,
-              kept: ProcessPoolExecutor | None = None) -> tuple[list[Row], bool]:
-    """The chunks on a new pool, or on the `kept` one (shut down only if the run does not
-    finish)."""
-    pool = kept or _new_pool(payload, n)
-    pending: set[Future[list[Row]]] = set()
+def _new_pool(payload: Payload, n: int, folder: str) -> ProcessPoolExecutor:
+    """`n` worker processes that read `payload` once, as they start, from a file written in
+    `folder` (which must outlive the pool). Not through the spawn pipe: the parent keeps the
+    pipe's read end open while it writes, so a child that dies or hangs before reading a
+    payload larger than the pipe's buffer (a plan is about 240 kB) blocks the parent for
+    ever, signals held."""
+    path = os.path.join(folder, "payload.pickle")
+    with open(path, "wb") as f:
+        pickle.dump(payload, f, protocol=pickle.HIGHEST_PROTOCOL)
+    ctx = mp.get_context("fork" if can_fork() else "spawn")
+    return ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=init_pool_worker,
+                               initargs=(path, os.getpid()))
+
+
+def _ready() -> None:
+    """A task that does nothing: its submission starts a pool's workers."""
+
+
+def _started(payload: Payload, n: int, folder: str) -> ProcessPoolExecutor:
+    """`_new_pool` with its workers started (all of them when forked)."""
+    pool = _new_pool(payload, n, folder)
+    with spawning():  # a Ctrl-C waits until they are up
+        try:
+            pool.submit(_ready)
+        except OSError as e:  # a worker died as it started (see `_run_pool`)
+            with held():
+                _shut_down(pool, True)
+            raise WorkerDied(f"campaign: a worker process ended abruptly ({e})") from None
+    return pool
+
+
+def _run_pool(ranges: list[list[int]], out: _Collector, pool: ProcessPoolExecutor,
+              owned: bool, nominal: bool) -> tuple[list[Row], bool, dict[str, Any] | None]:
+    """The chunks (and with `nominal` the nominal outcome, first) on `pool`, shut down at
+    the end when `owned`, else only if the run does not finish."""
+    pending: set[Future[Any]] = set()
+    nom: Future[dict[str, Any]] | None = None
     stopped = False
     finished = False  # every chunk collected; any other end kills the busy workers
     try:
         with spawning():  # submit starts the workers: a Ctrl-C waits until they are up
-            pending = {pool.submit(run_pool_chunk, ks) for ks in ranges}
+            try:
+                nom = pool.submit(run_pool_nominal) if nominal else None
+                pending = {pool.submit(run_pool_chunk, ks) for ks in ranges}
+            except OSError as e:  # a worker died as the next started: the pool's queues
+                raise BrokenProcessPool(str(e)) from None  # were closed under submit
+        if nom is not None:
+            pending.add(nom)
         while pending:  # `pending`: the futures not collected yet
             done, _ = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
             for f in done:
                 pending.discard(f)
-                out.add(f.result())
+                if f is nom:
+                    f.result()  # a nominal run that fails stops the campaign
+                else:
+                    out.add(f.result())
         finished = True
     except KeyboardInterrupt:
         stopped = True
@@ -200,17 +290,24 @@ def _run_pool(payload: Payload, ranges: list[list[int]], n: int, out: _Collector
         except KeyboardInterrupt:  # a second Ctrl-C: do not wait for running chunks
             done = set()
         for f in done:
-            if not f.cancelled() and f.exception() is None:
+            if f is not nom and not f.cancelled() and f.exception() is None:
                 out.add(f.result(), count=False)
     except BrokenProcessPool as e:
         stopped = True
         raise WorkerDied(f"campaign: a worker process ended abruptly ({e}); the finished "
                          "trials are kept") from None
     finally:
-        if kept is None or not finished:
+        if owned or not finished:
             with held():  # the shutdown is not cut short by another signal
                 _shut_down(pool, not finished)
-    return out.rows, stopped
+    return out.rows, stopped, _result(nom)
+
+
+def _result(f: Any) -> Any:
+    """The result of a finished future that did not fail, else None."""
+    if f is None or not f.done() or f.cancelled() or f.exception() is not None:
+        return None
+    return f.result()
 
 
 def _shut_down(pool: ProcessPoolExecutor, stopped: bool) -> None:
@@ -247,13 +344,14 @@ def _dask_client(address: str) -> Iterator[Any]:
         client.close()
 
 
-def _run_dask(client: Any, payload: Payload, ranges: list[list[int]],
-              out: _Collector) -> tuple[list[Row], bool]:
+def _run_dask(client: Any, payload: Payload, ranges: list[list[int]], out: _Collector,
+              nominal: bool = False) -> tuple[list[Row], bool, dict[str, Any] | None]:
     from distributed import as_completed
 
     from microdex.campaign.worker import run_chunk
 
     shared = client.scatter(payload, broadcast=True, hash=False)
+    nom = client.submit(nominal_outcome, shared, pure=False) if nominal else None
     futures = [client.submit(run_chunk, shared, ks, pure=False) for ks in ranges]
     collected: set[str] = set()
     try:
@@ -263,9 +361,10 @@ def _run_dask(client: Any, payload: Payload, ranges: list[list[int]],
             out.add(got)
     except KeyboardInterrupt:
         left = [f for f in futures if f.key not in collected]
-        client.cancel([f for f in left if f.status == "pending"])
+        client.cancel([f for f in left if f.status == "pending"]
+                      + ([nom] if nom is not None and nom.status == "pending" else []))
         for f in left:
             if f.status == "finished":
                 out.add(f.result(), count=False)
-        return out.rows, True
-    return out.rows, False
+        return out.rows, True, None
+    return out.rows, False, None if nom is None else nom.result()

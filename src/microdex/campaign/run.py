@@ -63,9 +63,6 @@ def run_campaign(
         from microdex.planning import plan as make_plan
 
         plan = make_plan(sc)
-    from microdex.sim import simulate
-
-    nominal = simulate(plan).outcome.to_dict()
     kept: list[dict[str, Any]] = []
     if resume is not None:
         if not resume.schema.equals(schema(spec), check_metadata=True):
@@ -75,7 +72,12 @@ def run_campaign(
     todo = [k for k in range(spec.total_trials) if k not in done]
     ex = execute(Payload(plan, spec), workers=workers, scheduler=scheduler,
                  chunk_size=chunk_size, progress=progress, on_progress=on_progress,
-                 indices=todo, on_rows=on_rows)
+                 indices=todo, on_rows=on_rows, nominal=True)
+    nominal = ex.nominal
+    if nominal is None:  # stopped before the nominal run: it is made here
+        from microdex.sim import simulate
+
+        nominal = simulate(plan).outcome.to_dict()
     walls = {int(r["trial"]): float(r.pop(WALL, math.nan)) for r in ex.rows}
     info = {"resumed_trials": len(kept), "samples": len(plan.samples.t),
             "execution_time_s": float(getattr(plan, "execution_time_s", float("nan")))}

@@ -18,7 +18,7 @@ from microdex.campaign.spec import CampaignSpec
 from microdex.errors import MicrodexError
 from microdex.sim import simulate
 
-__all__ = ["WALL", "Payload", "run_chunk", "run_trial"]
+__all__ = ["WALL", "Payload", "nominal_outcome", "run_chunk", "run_trial"]
 
 Row = dict[str, Any]
 WALL = "_wall_s"  # key of a row's wall time (s), moved out of the row by the parent
@@ -68,22 +68,33 @@ def run_trial(payload: Payload, index: int) -> Row:
     return row
 
 
+def nominal_outcome(payload: Payload) -> dict[str, Any]:
+    """The outcome of the nominal plan simulated without perturbation (as a dict)."""
+    return simulate(payload.plan).outcome.to_dict()
+
+
 def run_chunk(payload: Payload, indices: list[int]) -> list[Row]:
     """The trials `indices` (a chunk amortises shipping work to a worker)."""
     return [run_trial(payload, k) for k in indices]
 
 
-# process-pool workers: the payload arrives once, with the initializer
+# process-pool workers: the payload arrives once, read by the initializer
 _WORKER_PAYLOAD: list[Payload] = []
 
 
-def init_pool_worker(blob: bytes, parent: int) -> None:
+def init_pool_worker(payload_file: str, parent: int) -> None:
     """Process-pool initializer: leave the stop signals to the parent process `parent`, die
-    with it, keep the payload."""
+    with it, keep the payload pickled in `payload_file`."""
     become_worker(parent)
-    _WORKER_PAYLOAD[:] = [pickle.loads(blob)]
+    with open(payload_file, "rb") as f:
+        _WORKER_PAYLOAD[:] = [pickle.load(f)]
 
 
 def run_pool_chunk(indices: list[int]) -> list[Row]:
     """A chunk in a process-pool worker, on the payload given to `init_pool_worker`."""
     return run_chunk(_WORKER_PAYLOAD[0], indices)
+
+
+def run_pool_nominal() -> dict[str, Any]:
+    """`nominal_outcome` in a process-pool worker, on the payload of `init_pool_worker`."""
+    return nominal_outcome(_WORKER_PAYLOAD[0])

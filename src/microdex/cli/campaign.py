@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
+
+if TYPE_CHECKING:
+    from microdex.campaign.folder import CampaignFolder
+    from microdex.campaign.worker import Row
 
 __all__ = ["campaign"]
 
@@ -58,7 +64,7 @@ def campaign(
                                      scene=str(src.scene_path)) as folder:
                 result = run_campaign(src.scene, spec, workers=workers or None,
                                       scheduler=scheduler or None, progress=True,
-                                      resume=folder.previous, on_rows=folder.append)
+                                      resume=folder.previous, on_rows=_preloading(folder))
                 result = replace(result, scene_name=str(src.scene_path))
                 with held() as late:  # the final files are written whatever signal comes now
                     folder.finish(result)
@@ -72,3 +78,17 @@ def campaign(
         typer.echo(f"written to {out}/ (results.parquet, summary.json, campaign.html)")
     if result.interrupted or stop.signum is not None:
         raise typer.Exit(stop.exit_code)
+
+
+def _preloading(folder: CampaignFolder) -> Callable[[list[Row]], None]:
+    """`folder.append`, which also loads the report's libraries (matplotlib) with the first
+    rows: while the workers run, rather than after them."""
+    loaded: list[bool] = []
+
+    def append(rows: list[Row]) -> None:
+        folder.append(rows)
+        if not loaded:
+            loaded.append(True)
+            import microdex.campaign.report  # noqa: F401
+
+    return append
