@@ -150,3 +150,25 @@ def stop_time_after(ctrl: SimController, ch: int, t_fault: float) -> float:
     halts = [t for t, why in ctrl.history(ch) if t >= t_fault - 1e-12]
     end = ctrl.motion_end_time(ch)
     return min([*halts, max(end, t_fault)])
+
+
+class StallingClock:
+    """Simulated time whose every `every`-th wait overruns by `stall` s: a host loop that
+    stalls now and then, in a repeatable way."""
+
+    def __init__(self, every: int = 40, stall: float = 0.025) -> None:
+        self._clock = ManualClock()
+        self.every, self.stall, self.calls, self.stalls = every, stall, 0, 0
+
+    def now(self) -> float:
+        return self._clock.now()
+
+    def sleep(self, dt: float) -> None:
+        self._clock.sleep(dt)
+
+    def sleep_until(self, t: float) -> None:
+        self.calls += 1
+        self._clock.sleep_until(t)
+        if self.calls % self.every == 0:
+            self.stalls += 1
+            self._clock.sleep(self.stall)

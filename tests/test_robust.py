@@ -130,6 +130,33 @@ def test_robust_plan_runs_on_the_station(small, seed: int) -> None:
     assert run.trace.outcome.success, run.trace.describe()
 
 
+@pytest.fixture(scope="module")
+def chosen(paper_220):
+    """The default search's choice on paper_220 (docs/campaign.md): the least grasp, the
+    first F_r and release force of the default space (the task's release force), press."""
+    axes = default_space(paper_220)
+    task = replace(paper_220.task, grasp_force=axes["grasp_force"][0],
+                   rotation_force=axes["rotation_force"][0],
+                   release_force=axes["release_force"][0], release_strategy="press")
+    assert axes["release_force"][0] == paper_220.task.release_force
+    return plan(paper_220, task)
+
+
+@pytest.mark.parametrize("seed", [10, 17, 42, 55, 63, 70])
+def test_chosen_plan_on_the_station_seeds_that_failed(chosen, seed: int) -> None:
+    """Seeds where the robust plan failed on the default station (a slip of finger 3 or a
+    corner in the release): the host's feed-forward doubled a resting axis's stage error
+    and led the place's braking by ~1.6 um (station/streaming.py), and 30 uN of release
+    left finger 3 too narrow a cone for a face seating from a tilt."""
+    from microdex.station.clock import ManualClock
+    from microdex.station.station import station_from_url
+    from microdex.station.twin import DigitalTwin
+
+    st = station_from_url("sim", clock=ManualClock(), seed=seed)
+    run = DigitalTwin(chosen.scene, st, refresh=0).run(chosen, period=0.01)
+    assert run.trace.outcome.success, run.trace.describe()
+
+
 def test_cli_spec_needs_robust(examples_dir: Path, spec_path: Path) -> None:
     res = CliRunner().invoke(app, ["plan", str(examples_dir / "paper_220um.toml"),
                                    str(spec_path)])

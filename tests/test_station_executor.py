@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from station_contract import PERIOD, make_backend, smooth_plan, station_on
+from station_contract import PERIOD, StallingClock, make_backend, smooth_plan, station_on
 from test_station_command import invoke, write_plan
 
 from microdex.station import (
@@ -330,3 +330,21 @@ def test_the_loop_bounds_follow_from_the_plan() -> None:
     assert tick_count(0.995, 0.01) == 101  # ceil(99.5) + 1
     assert tick_count(1.0 + 1e-12, 0.01) == 101  # rounding noise adds no tick
     assert watchdog_lifetime(101, 0.25) == pytest.approx(204 * 0.25)
+
+
+def test_a_stalling_host_loop_resumes_in_feedforward_without_a_following_error(
+        tmp_path: Path, examples_dir) -> None:
+    """Every 40th wait of the loop overruns by 25 ms (2.5 periods): each stall is held
+    (`schedule_held`) and the paper plan still completes. After a stall the axes' speed is
+    not the last speed limit sent; ramping from it had finger 2 x 21 µm behind at 0.93 s."""
+    from microdex.io import load_scene
+    from microdex.planning import plan
+
+    clock = StallingClock()
+    station = station_from_url("sim", clock=clock, seed=0)
+    log = tmp_path / "run.jsonl"
+    result = Executor(station, period=PERIOD, log_path=log).run(
+        plan(load_scene(examples_dir / "paper_220um.toml")))
+    assert result.status == "completed", result.error
+    holds = [r for r in read_log(log) if r.get("kind") == "schedule_held"]
+    assert len(holds) >= 5 and clock.stalls >= len(holds)

@@ -272,3 +272,26 @@ def test_an_emergency_stop_is_told_before_its_log_record_and_the_record_follows(
     stops = [i for i, r in enumerate(records) if r.get("kind") == "stop_all"]
     assert [records[i]["reason"] for i in stops] == ["e-stop button"]
     assert records[-1]["type"] == "final" and stops[0] < len(records) - 1
+
+
+@pytest.mark.parametrize("mode", ["feedforward", "position"])
+def test_a_stop_asked_before_the_run_is_kept(tmp_path: Path, mode: str) -> None:
+    """An emergency stop that lands before `run` (the web's run thread starting, or the
+    validation `run` does first) ends the run before anything moves: `run` used to clear it
+    and play the whole plan. The halt is cleared once that run has ended."""
+    from microdex.station import ManualClock
+
+    station, _ = _sim_station(ManualClock())
+    t, base = smooth_plan(0.3, 31, amplitude=30e-6)
+    base = base + 40e-6  # the first sample away from the axes: a pre-positioning would move
+    ex = Executor(station, period=PERIOD, log_path=tmp_path / "r.jsonl", mode=mode)
+    before = [a.stage.read([a.channel])[a.channel].position for a in station.axes]
+    ex.emergency_stop("e-stop button")
+    with pytest.raises(ExecutionFault, match="e-stop button"):
+        ex.run(t, base)
+    after = [a.stage.read([a.channel])[a.channel].position for a in station.axes]
+    assert after == before  # not pre-positioned, not a tick played
+    final = read_log(tmp_path / "r.jsonl")[-1]
+    assert final["type"] == "final" and final["status"] == "fault"
+    assert final["error"] == "e-stop button"
+    assert ex.run(t, base).status == "completed"  # the next run starts clean

@@ -78,12 +78,16 @@ def default_space(scene: Scene) -> dict[str, tuple[Any, ...]]:
     (a larger squeeze breaks more of the weak fibres), the rotation force F_r and the
     release force at and below the task's, and the release strategy (the press holds the
     object where the substrate's adhesion is low). Where candidates tie, the halving keeps
-    the grid's order (the first value of each axis first)."""
+    the grid's order (the first value of each axis first): the release force the task's
+    first, since a lower one must earn its place. It keeps the wider cone mu (F_rel + A_fo)
+    for the tangential load of a face that seats from a tilt (k w theta, 26 uN at 0.76 deg
+    on paper_220), and on paper_220 the two tie on the paper's uncertainty (56 / 100 on
+    the same draws) while 30 uN lets finger 3 slip on 2 to 3 of 100 default stations."""
     least = least_grasp_force(scene)
     f_r, f_rel = scene.task.rotation_force, scene.task.release_force
     return {"grasp_force": (least, least * 1.04, least * 1.1),
             "rotation_force": (0.8 * f_r, f_r),
-            "release_force": (0.5 * f_rel, f_rel),
+            "release_force": (f_rel, 0.5 * f_rel),
             "release_strategy": ("slide", "press")}
 
 

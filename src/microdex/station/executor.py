@@ -158,12 +158,13 @@ class Executor:
 
     def run(self, plan: Any, base: Any = None) -> ExecutionResult:
         """Validate (unless given the trajectory `prepare` returned), then execute; returns
-        the result or raises ExecutionFault after stopping."""
-        traj = plan if isinstance(plan, ActuatorTrajectory) else self.prepare(plan, base)
-        self._log = RunLog(self.log_path)
-        self._halt_reason, self._fault_time, self._stop = None, None, None
-        self._link_times.clear()
+        the result or raises ExecutionFault after stopping. An emergency stop asked before
+        (while this validates, or before the call: a web run's thread starting) ends the run
+        before it moves anything; the halt is cleared when a run ends, for the next one."""
         try:
+            traj = plan if isinstance(plan, ActuatorTrajectory) else self.prepare(plan, base)
+            self._log = RunLog(self.log_path)
+            self._link_times.clear()
             if self.mode == "stream":
                 from microdex.station.stream import run_streamed
 
@@ -171,6 +172,8 @@ class Executor:
             return self._run(traj)
         finally:
             self._log.close()
+            with self._halt_lock:
+                self._halt_reason, self._fault_time, self._stop = None, None, None
 
     # -- internals -----------------------------------------------------------------------
     def _request_halt(self, reason: str, t: float) -> None:
@@ -323,6 +326,8 @@ class Executor:
                                    f"referenced; find the reference marks first")
 
     def _preposition(self, traj: ActuatorTrajectory) -> None:
+        if self._halt_reason is not None:  # a stop asked before the run: nothing moves
+            raise StationError(self._halt_reason)
         start = traj.q[0]
         handles = [a.stage.move_to(a.channel, float(start[j]))
                    for j, a in enumerate(self.station.axes)]
@@ -472,6 +477,7 @@ class Executor:
             run.held += stalled - (resume - run.k) * self.period
             run.k = resume
             run.c0 = t_measured - run.k * self.period
+            run.last_speed = None  # the axes' speed after a stall is not the last one sent
         self._log.write("measured", t=now, k=run.k, q=measured)
         if self.on_measured is not None:
             self.on_measured(now, measured.copy())

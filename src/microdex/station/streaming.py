@@ -43,15 +43,39 @@ def feedforward(plan: np.ndarray, turn: np.ndarray, k: int, measured: np.ndarray
     target is brought closer than the turning point to v·2P + v²/(2 amax) (v the larger of
     this and the previous speed): far enough that the axis never brakes early, near enough
     that an axis cut off from the host (no keep-alive) overruns the plan by at most that.
+    The target is never short of the plan's next setpoint, plan_{k+1}: the measured
+    position carries the stage's own positioning error e, and a target measured + h short
+    of it would settle at it + e, compounding the error (a resting axis with h = |e| / 2
+    came to rest near plan + 2 e).
     """
     t_c = gain_time if gain_time is not None else 4 * period
     cols = np.arange(plan.shape[1])
     target = plan[turn[k], cols]
     v_des = (plan[k + 1] - plan[k]) / period + (plan[k] - measured) / t_c
+    if amax is not None:
+        moving = np.sign(plan[k] - plan[k - 1]) if k else np.zeros_like(v_des)
+        v0 = moving * (previous_speed if previous_speed is not None else np.abs(v_des))
+        v_des = ramped_speed(v_des, v0, period, amax)
     direction = np.sign(target - measured)
     speed = np.clip(direction * v_des, MIN_SPEED, vmax)
     if amax is not None:
         v = speed if previous_speed is None else np.maximum(speed, previous_speed)
         horizon = v * 2 * period + v * v / (2 * amax) + 1e-9
-        target = measured + direction * np.minimum(np.abs(target - measured), horizon)
+        reach = np.maximum(horizon, direction * (plan[k + 1] - measured))
+        target = measured + direction * np.minimum(np.abs(target - measured), reach)
     return target, speed
+
+
+def ramped_speed(v_des: np.ndarray, v0: np.ndarray, period: float, amax: np.ndarray
+                 ) -> np.ndarray:
+    """The speed v (signed) whose move, ramping from v0 to v at `amax` and then holding v,
+    covers v_des * period in one period: v = v0 + u with u |u| / (2 amax) - u P + r = 0,
+    r = (v_des - v0) P (the distance a step change of speed would add). A speed command
+    of v_des itself leaves (v_des - v0)^2 / (2 amax) behind at each change: through a plan's
+    braking at 0.9 amax, 0.4 µm a 10 ms tick, held as a lead of ~1.6 µm by the correction.
+    A change that needs more than amax for the whole period is ramped over it all."""
+    ap = amax * period
+    r = (v_des - v0) * period
+    grow = ap - np.sqrt(np.maximum(ap * ap - 2 * amax * r, 0.0))
+    shrink = -ap + np.sqrt(np.maximum(ap * ap + 2 * amax * r, 0.0))
+    return v0 + np.where(r >= 0, grow, shrink)

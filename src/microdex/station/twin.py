@@ -66,13 +66,20 @@ class DigitalTwin:
         with self._lock:
             if self._t0 is None:
                 self._t0 = t
-            self._t.append(self._plan_t0 + t - self._t0)
-            self._q.append(q.copy())
+            t_plan = self._plan_t0 + t - self._t0
+        self.record(t_plan, q)
+        with self._lock:
             due = self.refresh > 0 and len(self._t) % self.refresh == 0
         if due and not self._busy.is_set():
             # off the control thread: a re-simulation must never delay a tick
             self._busy.set()
             threading.Thread(target=self._refresh, daemon=True, name="microdex-twin").start()
+
+    def record(self, t: float, q: np.ndarray) -> None:
+        """Record the six measured actuator positions `q` at plan time `t` (s)."""
+        with self._lock:
+            self._t.append(float(t))
+            self._q.append(np.array(q, dtype=float))
 
     def _refresh(self) -> None:
         try:
