@@ -108,6 +108,81 @@ def test_lift_squeezes_only_as_far_as_detachment_needs(nominal, adhesion: float)
         assert squeeze.max() < 450e-6 / 2
 
 
+def _friction_record(run) -> dict:  # type: ignore[no-untyped-def]
+    return next(r for r in run.log if r["kind"] == "friction")
+
+
+@pytest.mark.parametrize("mu, pull_off, seed", [(0.35, 15e-6, 0), (0.28, 35e-6, 1)])
+def test_friction_probe_measures_the_drawn_mu(nominal, mu: float, pull_off: float,
+                                              seed: int) -> None:  # type: ignore[no-untyped-def]
+    """Two slips of each pick-up fibre, T = μ (N + A_fo) at each (eq. (2) with the pull-off):
+    μ = ΔT/ΔN within 3 of its own σ of the drawn μ, the μ used below it; each slip on its
+    cone within 4 σ; the slips press the object onto the substrate (their friction's
+    vertical component ≤ 0: not a failure) and the run succeeds."""
+    pert = Perturbation(friction=mu, finger_pull_off=pull_off, substrate_adhesion=5e3,
+                        stage_noise=SCENE.stages.sigma)
+    plant = SimPlant(SCENE, pert, seed=seed)
+    run = Supervisor(nominal, plant, observer=model_observer).run()
+    assert run.stopped is None, run.stopped
+    rec = _friction_record(run)
+    assert abs(rec["mu"] - mu) < 3 * rec["mu_sigma"], rec
+    assert SCENE.contact.friction <= rec["used"] <= mu
+    for finger in (1, 2):
+        for slip in rec[f"finger{finger}"]:
+            assert slip["slid"]
+            cone = mu * (slip["normal_uN"] + pull_off * 1e6)
+            assert abs(slip["tangential_uN"] - cone) < 4 * slip["sigma_uN"], (slip, cone)
+    truth = supervised_trace(plant, run)
+    assert truth.outcome.success, truth.describe()
+    probing = [(p["t_start"], p["t_end"]) for p in run.phases if p["name"] == "friction_probe"]
+    slips = [e for e in truth.events if e.kind == "slip_start" and e.finger is not None
+             and any(a <= e.t <= b for a, b in probing)]
+    assert slips and all(e.values["lift"] <= 0.0 for e in slips)
+
+
+def test_lift_squeezes_for_the_measured_friction(nominal) -> None:  # type: ignore[no-untyped-def]
+    """μ = 0.4, no pull-off, 8 kPa: each finger pulls A_so/2 = 88 µN at detachment, so the
+    least squeeze is 88/0.4 = 220 µN; the scene's μ = 0.25 would take (88 − k δ)/(0.95 ·
+    0.25) = 351 µN at least. The measured cone squeezes within 15 % of the former's floor
+    and well below the latter."""
+    pert = Perturbation(friction=0.4, finger_pull_off=0.0, substrate_adhesion=8e3)
+    plant = SimPlant(SCENE, pert, seed=0)
+    run = Supervisor(nominal, plant, observer=model_observer).run()
+    assert run.stopped is None, run.stopped
+    truth = supervised_trace(plant, run)
+    assert truth.outcome.success, truth.describe()
+    pair = [f - 1 for f in next(p for p in run.phases if p["name"] == "grasp")["fingers"]]
+    leaves = next(e.t for e in truth.events if e.kind == "substrate_detach")
+    squeeze = np.abs(truth.force[int(np.searchsorted(truth.t, leaves)) - 1, pair, 0])
+    pull = 8e3 * AREA / 2
+    scene_mu = (pull - K * Policy().lift_step) / (Policy().cone_share * 0.25)
+    assert np.all(squeeze > 0.97 * pull / 0.4) and np.all(squeeze < 0.85 * scene_mu), squeeze
+
+
+def test_one_frame_seen_risen_is_not_a_detachment(nominal) -> None:  # type: ignore[no-untyped-def]
+    """A frame with the object 1 µm too high (a pose error) early in the lift, at 8 kPa: the
+    next frame does not confirm it, so the lift goes on to the real detachment and measures
+    the adhesion (A_so + 2 k δ at most over S, eq. (14)) rather than the pull so far."""
+    plant = SimPlant(SCENE, Perturbation(substrate_adhesion=8e3, finger_pull_off=0.0), seed=0)
+    state: dict = {}
+
+    def one_bad_frame(pl, law, tare, theta):  # type: ignore[no-untyped-def]
+        obs = model_observer(pl, law, tare, theta)
+        steps = sum(r["kind"] == "lift_step" for r in state["supervisor"].log)
+        if steps == 3 and "bad" not in state:
+            state["bad"] = obs.t
+            obs = dataclasses.replace(obs, pose=Pose(obs.pose.x, obs.pose.y + 1e-6,
+                                                     obs.pose.theta))
+        return obs
+
+    state["supervisor"] = Supervisor(nominal, plant, observer=one_bad_frame)
+    run = state["supervisor"].run()
+    assert "bad" in state and run.stopped is None, run.stopped
+    measured = next(r for r in run.log if r["kind"] == "detached")["adhesion_kPa"] * 1e3
+    assert 0.9 * 8e3 < measured < 8e3 + 2 * K * Policy().lift_step / AREA
+    assert supervised_trace(plant, run).outcome.success
+
+
 def test_grasp_squeezes_each_finger_to_the_target(nominal) -> None:  # type: ignore[no-untyped-def]
     """With 3 µm of calibration error one fibre touches first; both end within 5 % (plus the
     force noise) of the probe's grasp force."""
@@ -207,7 +282,7 @@ def test_cli_closed_loop_gives_up_in_one_line_with_the_log_complete(tmp_path: Pa
     assert any(r.get("kind") == "stop" for r in records)
     refused = runner.invoke(app, ["run", str(plan_file), "--closed-loop",
                                   "--station", "mcs2://127.0.0.1:1"])
-    assert refused.exit_code == 2 and "simulated station" in refused.stderr
+    assert refused.exit_code == 2 and "--camera" in refused.stderr
     for option in (["--stream"], ["--period", "0.02"], ["--realtime"], ["--dry-run"]):
         r = runner.invoke(app, ["run", str(plan_file), "--closed-loop", *option])
         assert r.exit_code == 2 and r.stderr.startswith(f"error: {option[0]}")

@@ -17,6 +17,7 @@ from typing import Any
 
 import httpx
 import pytest
+from station_contract import StallingClock
 
 from microdex.web import create_app
 from microdex.web.server import background
@@ -384,28 +385,42 @@ def test_station_run_in_simulated_time(page: Any, server: str) -> None:
     wait_status(page, "sim: idle")
 
 
-class StallingClock:
-    """Simulated time whose every `every`-th wait overruns by `stall` s: a host loop that
-    stalls now and then, in a repeatable way."""
-
-    def __init__(self, every: int = 40, stall: float = 0.025) -> None:
-        from microdex.station import ManualClock
-
-        self._clock = ManualClock()
-        self.every, self.stall, self.calls, self.stalls = every, stall, 0, 0
-
-    def now(self) -> float:
-        return self._clock.now()
-
-    def sleep(self, dt: float) -> None:
-        self._clock.sleep(dt)
-
-    def sleep_until(self, t: float) -> None:
-        self.calls += 1
-        self._clock.sleep_until(t)
-        if self.calls % self.every == 0:
-            self.stalls += 1
-            self._clock.sleep(self.stall)
+def test_closed_loop_run_shows_the_supervisors_measurements(page: Any, server: str,
+                                                            shots: Path) -> None:
+    """The "closed loop" box: the supervisor plays the plan on the simulated station and the
+    run panel shows its corrections (pose errors), the measured adhesion and the outcome,
+    the camera its own frames."""
+    plan_paper_220(page)
+    tab(page, "station")
+    page.click("#st-connect")
+    page.wait_for_selector("#st-axes tr >> nth=6")
+    page.check("#st-closed")
+    page.click("#st-run")
+    page.wait_for_selector("#st-cl:not([hidden])")
+    page.wait_for_function("document.getElementById('st-camera').naturalWidth === 1024",
+                           timeout=600_000)  # the supervisor's first frame
+    page.wait_for_function("/run (completed|fault|error)/.test("
+                           "document.querySelector('#st-status').textContent)", timeout=900_000)
+    wait_status(page, "run completed")
+    with httpx.Client(base_url=server) as api:
+        run = api.get("/api/station").json()["run"]
+        log = api.get(f"/api/station/runs/{run['id']}/log").json()
+    assert run["closed_loop"] and run["status"] == "completed"
+    corrections = [r for r in log if r.get("kind") == "correct"]
+    (adhesion,) = [r["adhesion_kPa"] for r in log if r.get("kind") == "detached"]
+    rows = [r.split("\t") for r in page.inner_text("#st-cl-table").splitlines()[1:]]
+    assert len(rows) == len(corrections) >= 1
+    for row, rec in zip(rows, corrections, strict=True):  # the pose error of each correction
+        assert [float(x) for x in row[2:]] == pytest.approx(
+            [*rec["error_um"], rec["error_deg"]], rel=1e-3, abs=1e-4)
+    status = page.inner_text("#st-cl-status")
+    assert f"{log[-1]['frames']} frames" in status and "ended: completed" in status
+    assert f"adhesion measured {float(f'{adhesion:.4g}'):g} kPa" in status
+    assert page.inner_text("#st-object").endswith("success")
+    log_text = page.inner_text("#st-log")
+    assert "detached" in log_text and "adhesion" in log_text and "final" in log_text
+    page.screenshot(path=shots / "station-closed-loop.png", full_page=True)
+    page.uncheck("#st-closed")
 
 
 @pytest.fixture(scope="module")

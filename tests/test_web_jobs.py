@@ -273,3 +273,17 @@ def test_run_progress_is_the_plan_time_reached(tmp_path: Path) -> None:
     assert progress["positions_um"] == pytest.approx([1.0] * 6)
     assert job.plan_time() == pytest.approx(3.5)
     log.close()
+
+
+def test_a_session_keeps_the_last_finished_runs_and_every_running_one() -> None:
+    from types import SimpleNamespace
+
+    from microdex.web.station_session import KEPT_RUNS, Session
+
+    session = Session("sim", station_from_url("sim", clock=ManualClock()))
+    jobs = {f"r{i}": SimpleNamespace(running=i == 0) for i in range(KEPT_RUNS + 5)}
+    for run_id, job in jobs.items():
+        session.add(run_id, job)  # type: ignore[arg-type]
+    finished = [f"r{i}" for i in range(1, KEPT_RUNS + 5)]
+    assert list(session.runs) == ["r0", *finished[-KEPT_RUNS:]]
+    assert session.run is jobs[finished[-1]]

@@ -1,5 +1,7 @@
 """`microdex run PLAN --closed-loop`: the plan under the closed-loop supervisor on the
-simulated station, every measurement and correction in the run log."""
+simulated station, or on mcs:// / mcs2:// stages with the digital twin's camera
+(`--camera twin`), every measurement and correction in the run log
+(`microdex.station.closed_loop`, shared with the web page)."""
 
 from __future__ import annotations
 
@@ -9,53 +11,61 @@ from typing import Any
 import typer
 
 from microdex.cli.errors import fail
-from microdex.errors import InputError
+from microdex.errors import InputError, MicrodexError
+
+CAMERAS = ("twin",)
+"""The cameras a closed loop on stages can take."""
 
 
 def run_closed_loop(plan: Any, station: str, log: Path | None, seed: int,
-                    signals: Any) -> None:
-    """Supervise `plan` (a full plan) on the simulated station with the camera and the
-    vision estimator; exit 1 when the supervisor stops or the object's manipulation fails."""
-    from microdex.closedloop import SimPlant, Supervisor
-    from microdex.closedloop.plant import frame_seed
-    from microdex.closedloop.verdict import supervised_trace
-    from microdex.io.runlog import FORMAT, VERSION, RunLog, versions
-    from microdex.sim import Perturbation
+                    signals: Any, camera: str | None = None) -> None:
+    """Supervise `plan` (a full plan) on the simulated station, or on the stages of
+    `station` with `camera`; exit 1 when the supervisor stops, the stages fault or the
+    object's manipulation fails."""
+    from microdex.station.closed_loop import ClosedLoopRun
 
     if plan is None:
         fail(InputError("--closed-loop", "a bare trajectory",
                         "needs a full plan (with its scene) to re-plan from measurements"),
              signals=signals)
-    if station != "sim":
-        fail(InputError("--closed-loop", station, "runs on the simulated station (sim) only: "
-                        "no hardware plant is built yet"), signals=signals)
-    sc = plan.scene
-    plant = SimPlant(sc, Perturbation(stage_noise=sc.stages.sigma), seed=seed,
-                     frame_seed=frame_seed(seed))
-    runlog = RunLog(log)
-    status, reason = "fault", "interrupted"
+    if station == "sim":
+        if camera is not None:
+            fail(InputError("--camera", camera, "is for a closed loop on mcs:// or mcs2:// "
+                                                "(the simulated station has its own camera)"),
+                 signals=signals)
+        out = ClosedLoopRun(plan, log, seed).run()
+    else:
+        out = _on_stages(plan, station, log, seed, signals, camera)
+    typer.echo(out.summary())
+    if out.run.stopped is not None:
+        fail(f"closed loop stopped, all axes at rest: {out.run.stopped}", code=1)
+    if out.trace is None or not out.trace.outcome.success:
+        raise typer.Exit(1)
+
+
+def _on_stages(plan: Any, station: str, log: Path | None, seed: int, signals: Any,
+               camera: str | None) -> Any:
+    """The closed loop on a station's stages; a fault stops every axis (the plant and the
+    executor see to it), completes the log and ends in one line."""
+    from microdex.cli.run import _log_unstarted, close_station
+    from microdex.station.closed_loop import ClosedLoopRun
+    from microdex.station.errors import StationError
+    from microdex.station.station import station_from_url
+
+    if camera not in CAMERAS:
+        given, rule = ("not given", "is needed") if camera is None else (camera, "must be twin")
+        fail(InputError("--camera", given, f"{rule} for a closed loop on {station}: twin is "
+                        "the digital twin's camera, for an emulated controller (no hardware "
+                        "camera is wired to the closed loop yet)"), signals=signals)
     try:
-        runlog.write("header", format=FORMAT, version=VERSION)
-        runlog.write("config", station=station, mode="closed_loop", seed=seed)
-        runlog.write("versions", versions=versions())
-        supervisor = Supervisor(plan, plant, on_log=lambda r: runlog.write("closed_loop", **r))
-        run = supervisor.run()
-        trace = supervised_trace(plant, run)
-        ok = run.stopped is None and trace.outcome.success
-        status = "ok" if ok else "fault"
-        reason = run.stopped or ("" if ok else f"object: {trace.outcome.cause}")
-        corrections = sum(1 for r in run.log if r["kind"] in ("correct", "squeeze"))
-        typer.echo(f"closed loop: {plant.frames} frames, {corrections} corrections, "
-                   f"{run.t[-1]:.3f} s; simulated object: {trace.describe().splitlines()[0]}")
-        if run.stopped is not None:
-            fail(f"closed loop stopped, all axes at rest: {run.stopped}", code=1)
-        if not trace.outcome.success:
-            raise typer.Exit(1)
-    except BaseException as e:  # the final record says what ended the run, then it goes on
-        if not isinstance(e, typer.Exit):
-            reason = str(e) or type(e).__name__
-        raise
+        st = station_from_url(station)
+    except (StationError, MicrodexError) as e:
+        _log_unstarted(log, station, "connect", str(e))
+        fail(e, signals=signals)
+    try:
+        return ClosedLoopRun(plan, log, seed, station=st).run()
+    except MicrodexError as e:  # StationError and ExecutionFault too: the axes are stopped
+        signals.acknowledge()
+        fail(f"closed loop stopped, all axes stopped: {e}", code=1)
     finally:
-        runlog.write("final", sync=True, t=plant.now(), status=status, error=reason,
-                     frames=plant.frames)
-        runlog.close()
+        close_station(st)

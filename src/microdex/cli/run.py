@@ -67,6 +67,10 @@ ClosedLoopOpt = Annotated[bool, typer.Option(
     "--closed-loop", help="Watch the object and the fibres with the camera and correct the "
                           "plan (tare, squeeze, lift, pose), on the simulated station; see "
                           "docs/closed_loop.md.")]
+CameraOpt = Annotated[str | None, typer.Option(
+    "--camera", help="With --closed-loop on mcs:// or mcs2://: the camera; twin is the "
+                     "digital twin's (the object simulated under the measured positions), "
+                     "for an emulated controller.")]
 ProgressOpt = Annotated[bool, typer.Option(
     "--progress", help="Plain progress lines on stderr, one per phase (for logs and CI); "
                        "a terminal shows a live display without it.")]
@@ -76,7 +80,8 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
         log: LogOpt = None, period: PeriodOpt = 0.01,
         calibration: CalibrationOpt = None, realtime: RealtimeOpt = False,
         seed: SeedOpt = 0, stream: StreamOpt = False, stream_rate: StreamRateOpt = None,
-        progress: ProgressOpt = False, closed_loop: ClosedLoopOpt = False) -> None:
+        progress: ProgressOpt = False, closed_loop: ClosedLoopOpt = False,
+        camera: CameraOpt = None) -> None:
     """Execute a plan on a station; exit 1 on a run fault, 2 on bad input.
 
     SIGINT, SIGTERM, SIGHUP: every axis stopped, log completed, exit 130, 143, 129.
@@ -88,8 +93,10 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
                                          stream_rate=stream_rate is not None,
                                          period=period != 0.01, calibration=calibration
                                          is not None, realtime=realtime, progress=progress)
-                _closed_loop(plan_path, station, log, seed, signals)
+                _closed_loop(plan_path, station, log, seed, signals, camera)
             else:
+                if camera is not None:
+                    fail(InputError("--camera", camera, "needs --closed-loop"))
                 _execute(plan_path, station, dry_run, log, period, calibration, realtime,
                          seed, signals, stream, stream_rate, progress)
         except KeyboardInterrupt as e:  # one that came after the station was closed
@@ -187,15 +194,15 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
 
 def _refuse_with_closed_loop(**given: bool) -> None:
     """The options `run --closed-loop` has no use for: one line naming the first given."""
+    from microdex.station.closed_loop import not_with
+
     for name, set_ in given.items():
         if set_:
-            fail(InputError(f"--{name.replace('_', '-')}", "given",
-                            "cannot be combined with --closed-loop (the supervisor plays its "
-                            "own moves on the simulated station)"))
+            fail(not_with(f"--{name.replace('_', '-')}", "--closed-loop"))
 
 
 def _closed_loop(plan_path: Path, station: str, log: Path | None, seed: int,
-                 signals: StopSignals) -> None:
+                 signals: StopSignals, camera: str | None = None) -> None:
     """`run --closed-loop`: read and check the plan, then `cli.closed_loop`."""
     from microdex.cli.closed_loop import run_closed_loop
 
@@ -203,7 +210,7 @@ def _closed_loop(plan_path: Path, station: str, log: Path | None, seed: int,
         _, plan, _, _ = _read_plan(plan_path)
     except (MicrodexError, OSError) as e:
         fail(e, signals=signals)
-    run_closed_loop(plan, station, log, seed, signals)
+    run_closed_loop(plan, station, log, seed, signals, camera)
 
 
 def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> None:

@@ -31,6 +31,13 @@ ROTATION_STEP = 0.85  # ratio between rotation forces tried
 ROTATION_TRIES = 4
 ADHESION_STEP = 250.0  # Pa: the measured adhesion is rounded up to it (plans are cached)
 PROBE_ADHESION = ADHESION_STEP  # Pa: the probe's (a tumble's corner cone (5) needs some)
+FRICTION_STEP = 0.05  # the measured μ is rounded down to it (plans are cached)
+
+
+def measured_friction(mu: float, worst: float) -> float:
+    """The μ a re-plan takes from the measured `mu` (already less its noise bound): rounded
+    down to `FRICTION_STEP`, at least the scene's worst case `worst`."""
+    return max(worst, math.floor(mu / FRICTION_STEP + 1e-9) * FRICTION_STEP)
 
 
 def pickup_fingers(p: Plan) -> tuple[int, ...]:

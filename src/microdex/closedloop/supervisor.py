@@ -9,11 +9,14 @@ camera.
    (`replan.PROBE_ADHESION`), each finger moved along its contact normal until its
    estimated normal force is within `force_tolerance` of it (a finger already there is
    held while the other moves).
-3. Lift: the bases rise in steps; before each step the squeeze is raised only as far as
-   the next step needs at the finger that pulls most, |T| + k δ ≤ `cone_share` μ N (eq. (2)
-   per finger; one squeeze for both, since unequal ones slide the object), never
+3. Friction probe: the tips slide down the faces (their friction pressing the object onto
+   the substrate) until seen to slip, at 0.9 and 0.45 of the grasp's squeeze:
+   T = μ (N + A_fo) at each slip (eq. (2) with the pull-off), so μ = ΔT/ΔN.
+   Lift: the bases rise in steps; before each step the squeeze is raised only as far as
+   the next step needs at the finger that pulls most, |T| + k δ ≤ `cone_share` of the
+   measured cone (one squeeze for both, since unequal ones slide the object), never
    beyond the fibre's strength (13a), until the image shows the object off the substrate.
-   The adhesion it took is then known, and the rest is re-planned for it.
+   The adhesion it took is then known, and the rest is re-planned for it and the μ.
 4. After each rotation, translation and regrasp the pose error is measured and corrected
    by moving the holding fingers (a shift for position, a further roll along the plan's
    own rotation for the angle), within the friction margin of (5)-(7).
@@ -26,25 +29,39 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from microdex.closedloop.friction import (
+    Cone,
+    Slip,
+    combined_slope,
+    drift_sigma,
+    friction_slope,
+)
 from microdex.closedloop.moves import straight_move
 from microdex.closedloop.observe import Observation, observe
 from microdex.closedloop.plant import Plant, SimPlant
-from microdex.closedloop.replan import PROBE_ADHESION, pickup_fingers, plan_for_adhesion
+from microdex.closedloop.replan import (
+    PROBE_ADHESION,
+    measured_friction,
+    pickup_fingers,
+    plan_for_adhesion,
+)
 from microdex.errors import MicrodexError, PlanningError
 from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
 from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.planning import Plan
+from microdex.sim import Perturbation
 from microdex.sim.outcome import POSITION_TOL
 from microdex.vision.track import max_bending
 
 Array = NDArray[np.float64]
 LIFT = np.array([0.0, 1.0])  # lifting moves the object in +y, off the substrate (DESIGN §1)
+NOISE_LENGTH = Perturbation.noise_length  # m: the stages' error decorrelates over this travel
 CHECKPOINTS = ("rotate", "translate", "regrasp")  # phases after which the pose is corrected
 
 
@@ -79,6 +96,11 @@ class Policy:
     max_turn: float = math.radians(2.0)
     let_go_share: float = 0.25  # of the planned force: below it a holding fibre let go
     max_drift: float = POSITION_TOL  # m the released object may move (the task's tolerance)
+    friction_start: float = 0.2  # the friction probe's first travel down, in N/k
+    friction_high: float = 0.9  # the probe's first squeeze, a share of the grasp's
+    friction_end: float = 0.48  # T/N at which it stops if no tip slid: hypot(0.9, 0.43) < 1
+    friction_low: float = 0.5  # the probe's second squeeze, a share of its first
+    friction_sigmas: float = 3.0  # the probe's T and μ are used less this many σ
 
 
 class GaveUp(MicrodexError):
@@ -103,6 +125,14 @@ def lowest_point(scene: Scene, pose: Pose) -> float:
     """Height (y) of the object's lowest vertex at `pose` (m): a tilted object resting on a
     corner is still on the substrate."""
     return float(pose.to_world(scene.body.points)[:, 1].min())
+
+
+def _face_axes(force: Array) -> tuple[Array, Array]:
+    """The unit normal of a contact (along its planned force on the object) and the face's
+    tangent that points down (towards the substrate)."""
+    n = force / np.linalg.norm(force)
+    t = np.array([-n[1], n[0]])
+    return n, (t if float(t @ LIFT) <= 0.0 else -t)
 
 
 def _phase_ranges(p: Plan, name: str) -> list[tuple[int, int]]:
@@ -135,6 +165,7 @@ class Supervisor:
         self.law = scene_fibre_law(self.scene)
         self.mu = self.scene.contact.friction
         self.tare = np.zeros((FINGER_COUNT, 2))
+        self._tare_index = 0
         self.log: list[dict[str, Any]] = []
         self.phases: list[dict[str, Any]] = []
         self.force_limit = self.law.k * max_bending(self.scene.finger)  # (13a)
@@ -191,6 +222,7 @@ class Supervisor:
             if why:
                 raise GaveUp(f"finger {i + 1} lost from view at the tare: {why}")
         self.tare = obs.tips - obs.base  # the free fibre's tip offset (f = 0)
+        self._tare_index = len(self.plant.commanded()[0]) - 1
         self._note("tare", offset_um=np.round(self.tare * 1e6, 4).tolist())
 
     def _squeeze_to(self, p: Plan, j: int, fingers: tuple[int, ...], obs: Observation
@@ -219,8 +251,105 @@ class Supervisor:
         if obs.lost[i]:
             raise GaveUp(f"finger {i + 1} lost from view at t = {obs.t:.3f} s: {obs.lost[i]}")
 
-    def _lift(self, probe: Plan, j: int, fingers: tuple[int, ...], obs: Observation
-              ) -> tuple[Observation, float]:
+    def _friction_probe(self, probe: Plan, j: int, fingers: tuple[int, ...],
+                        obs: Observation) -> tuple[Observation, dict[int, Cone]]:
+        """Measure the pick-up contacts' friction cones before the lift, T = μ (N + A_fo)
+        at the slip (eq. (2) with the finger's pull-off): a slip at N_1 = `friction_high`
+        times the grasp's squeeze (at T/N ≤ `friction_end` the fibre then bends no more
+        than at the grasp), one at `friction_low` N_1 (`_slip`), the grasp's squeeze
+        restored. μ is the slope between the two (the pull-off cancels), less
+        `friction_sigmas` σ, at least the scene's μ; each cone holds its first slip's T_1,
+        less that bound, at N_1. Returns the last frame and the cones."""
+        pol = self.policy
+        k = self.law.k
+        theta = float(probe.samples.object_pose[j, 2])
+        axes = {i: _face_axes(probe.samples.force[j, i]) for i in fingers}
+        grasp = {i: float(obs.forces[i] @ axes[i][0]) for i in fingers}
+        move = np.zeros((FINGER_COUNT, 2))
+        for i in fingers:
+            move[i] = -axes[i][0] * (1 - pol.friction_high) * grasp[i] / k
+        self._go(self.plant.position() + move, "friction_probe", fingers)
+        obs, high = self._slip(self._look(theta), axes, theta)
+        for i in fingers:
+            squeeze = float(obs.forces[i] @ axes[i][0])
+            move[i] = -axes[i][0] * (1 - pol.friction_low) * squeeze / k
+        self._go(self.plant.position() + move, "friction_probe", fingers)
+        obs, low = self._slip(self._look(theta), axes, theta)
+        slopes = [s for i in fingers if (s := friction_slope(high[i], low[i])) is not None]
+        found = combined_slope(slopes)
+        mu = self.mu if found is None else max(found[0] - pol.friction_sigmas * found[1],
+                                               self.mu)
+        for i in fingers:  # back to the grasp's squeeze
+            move[i] = axes[i][0] * (grasp[i] - float(obs.forces[i] @ axes[i][0])) / k
+        self._go(self.plant.position() + move, "friction_probe", fingers)
+        cones = {i: Cone(high[i].normal, high[i].tangential
+                         - pol.friction_sigmas * high[i].sigma, mu) for i in fingers}
+        self._note("friction", mu=None if found is None else round(found[0], 5),
+                   mu_sigma=None if found is None else round(found[1], 5), used=round(mu, 5),
+                   **{f"finger{i + 1}": [{"normal_uN": round(s.normal * 1e6, 3),
+                                          "tangential_uN": round(s.tangential * 1e6, 3),
+                                          "sigma_uN": round(s.sigma * 1e6, 3), "slid": s.slid}
+                                         for s in (high[i], low[i])] for i in fingers})
+        self.mu = mu
+        return self._look(theta), cones
+
+    def _slip(self, obs: Observation, axes: dict[int, tuple[Array, Array]], theta: float
+              ) -> tuple[Observation, dict[int, Slip]]:
+        """Slide the fingers' tips down their faces until they slip: the bases go down,
+        first by `friction_start` N/k, then by `lift_step` a frame, the tips' friction
+        pressing the object onto the substrate (it stays put: no failure). A tip seen to
+        slide down the face (by more than half a step) is on its cone; its finger stops
+        there, or once T/N reaches `friction_end` (a lower bound). The bases then go back
+        up by the tangential deflection seen (T = 0 again). Returns the last frame and
+        each finger's slip."""
+        pol = self.policy
+        k = self.law.k
+        down = np.zeros((FINGER_COUNT, 2))
+        for i in axes:
+            self._check_tracked(obs, i)
+            down[i] = -LIFT * pol.friction_start * float(obs.forces[i] @ axes[i][0]) / k
+        start = len(self.plant.commanded()[0]) - 1
+        slips: dict[int, Slip] = {}
+        before = obs
+        while len(slips) < len(axes):
+            self._go(self.plant.position() + down, "friction_probe", tuple(axes))
+            seen = self._look(theta)
+            down = np.zeros((FINGER_COUNT, 2))
+            for i, (n_i, t_i) in axes.items():
+                if i in slips:
+                    continue
+                self._check_tracked(seen, i)
+                n, t = float(seen.forces[i] @ n_i), float(seen.forces[i] @ t_i)
+                if n <= 0.0:
+                    raise GaveUp(f"finger {i + 1} lost its squeeze in the friction probe: "
+                                 f"N = {n * 1e6:.3g} µN")
+                slid = float((seen.tips[i] - before.tips[i]) @ t_i) > pol.lift_step / 2
+                if slid or t >= pol.friction_end * n:
+                    slips[i] = Slip(n, t, slid, self._friction_sigma(seen, i, n_i, t_i,
+                                                                     t / n, start))
+                else:
+                    down[i] = -LIFT * pol.lift_step
+            before = seen
+        back = np.zeros((FINGER_COUNT, 2))
+        for i, (_, t_i) in axes.items():  # undo the tangential deflection: T = 0
+            back[i] = -t_i * max(float(before.forces[i] @ t_i), 0.0) / k
+        self._go(self.plant.position() + back, "friction_probe", tuple(axes))
+        return self._look(theta), slips
+
+    def _friction_sigma(self, obs: Observation, i: int, n_i: Array, t_i: Array,
+                        mu: float, start: int) -> float:
+        """σ of finger i's T − μ N in a slip (N): the force's measured σ and the change of
+        the stages' error over the path since sample `start` (`drift_sigma`, with the
+        scene's stage σ)."""
+        _, base = self.plant.commanded()
+        path = np.abs(np.diff(base[start:, i], axis=0)).sum(axis=0)  # x, y
+        drift = drift_sigma(path, self.scene.stages.sigma, NOISE_LENGTH)
+        along = t_i - mu * n_i  # T − μ N as a linear form on the base's error
+        stage = self.law.k * float(np.hypot(*(along * drift)))
+        return math.hypot(float(obs.force_sigma[i]) * math.hypot(1.0, mu), stage)
+
+    def _lift(self, probe: Plan, j: int, fingers: tuple[int, ...], obs: Observation,
+              cones: dict[int, Cone] | None = None) -> tuple[Observation, float]:
         """Raise the bases until the object leaves the substrate; the adhesion (Pa) it took."""
         pol = self.policy
         normal = {i: probe.samples.force[j, i] / np.linalg.norm(probe.samples.force[j, i])
@@ -229,6 +358,7 @@ class Supervisor:
         rest_y = obs.pose.y
         theta = float(probe.samples.object_pose[j, 2])
         k, delta = self.law.k, pol.lift_step
+        cones = cones or {i: Cone(0.0, 0.0, self.mu) for i in fingers}  # the cone μ N
         risen = 0.0
         pulled = 0.0
         while True:
@@ -238,8 +368,10 @@ class Supervisor:
                                                   * normal[i])) for i in fingers}
             # one squeeze for both: unequal ones push the object sideways on a substrate
             # that, near detachment, holds almost nothing
-            worst = max(fingers, key=lambda i: tangential[i])
-            need = (tangential[worst] + k * delta) / (pol.cone_share * self.mu)
+            needs = {i: cones[i].squeeze_for((tangential[i] + k * delta) / pol.cone_share)
+                     for i in fingers}
+            worst = max(fingers, key=lambda i: needs[i])
+            need = needs[worst]
             if math.hypot(need, tangential[worst] + k * delta) > self.force_limit:
                 raise GaveUp(f"finger {worst + 1}: the squeeze the lift needs, "
                              f"{need * 1e6:.4g} µN, exceeds the fibre's strength, "
@@ -255,7 +387,14 @@ class Supervisor:
             obs = self._look(theta)
             assert obs.pose is not None
             if obs.pose.y - rest_y > pol.detach_rise:
-                break
+                # confirmed by the next frame, the stages still: a single frame's pose
+                # error (σ 0.1 µm in y with the measurement model) passes 0.5 µm about
+                # once in 6000 frames, and a false detachment re-plans for an adhesion the
+                # object never left
+                obs = self._look(theta)
+                assert obs.pose is not None
+                if obs.pose.y - rest_y > pol.detach_rise:
+                    break
             if risen > pol.max_lift:
                 raise GaveUp(f"no detachment after {risen * 1e6:.3g} µm of lift (limit "
                              f"{pol.max_lift * 1e6:.3g} µm)")
@@ -263,6 +402,7 @@ class Supervisor:
         area = body.face_area(body.resting_edge(self.scene.initial_angle))  # S of (14)
         # the pull before the last step, plus what that step added
         adhesion = (pulled + len(fingers) * k * delta) / area
+        assert obs.pose is not None
         self._note("detached", rise_um=round((obs.pose.y - rest_y) * 1e6, 4),
                    adhesion_kPa=round(adhesion / 1e3, 4))
         return obs, adhesion
@@ -387,13 +527,20 @@ class Supervisor:
                          f"(t = {obs.t:.3f} s): a fibre carried it")
 
     def _replan(self, adhesion: float, pickup: tuple[int, ...]) -> tuple[Plan, float]:
-        """The plan at the measured adhesion; where none passes the checks (the fibres'
-        strength (13a) against the grasp that the lift would have needed: the object is
-        already off the substrate), the plan at the scene's own adhesion, the worst case it
-        was made for. Returns the plan and the adhesion it was made at."""
-        for tried in dict.fromkeys((adhesion, min(adhesion, self.scene.substrate.adhesion))):
+        """The plan at the measured adhesion and friction (`measured_friction`); where
+        none passes the checks, the plan at the scene's μ, then at the scene's own
+        adhesion (the fibres' strength (13a) against the grasp that the lift would have
+        needed: the object is already off the substrate), the worst case it was made for.
+        Returns the plan and the adhesion it was made at."""
+        mu = measured_friction(self.mu, self.scene.contact.friction)
+        worst = min(adhesion, self.scene.substrate.adhesion)
+        error: PlanningError | None = None
+        scene_mu = self.scene.contact.friction
+        for tried, friction in dict.fromkeys(((adhesion, mu), (adhesion, scene_mu),
+                                              (worst, scene_mu))):
+            scene = replace(self.scene, contact=replace(self.scene.contact, friction=friction))
             try:
-                return plan_for_adhesion(self.scene, tried, pickup=pickup), tried
+                return plan_for_adhesion(scene, tried, pickup=pickup), tried
             except PlanningError as e:
                 error = e
         raise GaveUp(f"holding the object: {error}")
@@ -419,9 +566,11 @@ class Supervisor:
             self._phase("grasp", t0, numbers)
             obs = self._squeeze_to(probe, g1, fingers,
                                    self._look(float(probe.samples.object_pose[g1, 2])))
-            obs, adhesion = self._lift(probe, g1, fingers, obs)
+            obs, cones = self._friction_probe(probe, g1, fingers, obs)
+            obs, adhesion = self._lift(probe, g1, fingers, obs, cones)
             followed, adhesion = self._replan(adhesion, numbers)
             self._note("replan", adhesion_kPa=round(adhesion / 1e3, 4),
+                       friction=followed.scene.contact.friction,
                        grasp_force_uN=round((followed.gait.grasp_force or 0.0) * 1e6, 3),
                        rotation_force_uN=round(followed.scene.task.rotation_force * 1e6, 3))
             _, lift_end = _phase_range(followed, "lift")

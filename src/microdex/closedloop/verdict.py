@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
 
 from microdex.closedloop.plant import SimPlant, frame_seed
 from microdex.closedloop.supervisor import (
@@ -12,12 +12,23 @@ from microdex.closedloop.supervisor import (
     Supervisor,
     model_observer,
 )
+from microdex.model import Scene
 from microdex.planning import Plan
 from microdex.sim import Perturbation, Trace
 from microdex.sim.adapter import task_target
 
 
-def supervised_trace(plant: SimPlant, run: SupervisedRun, **options: Any) -> Trace:
+class Judged(Protocol):
+    """A plant that can say what its object truly did: the simulated one, or a station's
+    digital twin under the measured bases."""
+
+    @property
+    def scene(self) -> Scene: ...
+
+    def simulate(self, **options: Any) -> Trace: ...
+
+
+def supervised_trace(plant: Judged, run: SupervisedRun, **options: Any) -> Trace:
     """The true run of what the supervisor commanded, judged against the task's target (the
     object resting there); `options` go to `simulate_bases` (e.g. stop_at_failure)."""
     sc = plant.scene

@@ -6,6 +6,7 @@ import asyncio
 import gc
 import json
 from collections.abc import AsyncIterator
+from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, HTTPException, Request
@@ -15,11 +16,14 @@ from starlette.concurrency import run_in_threadpool
 
 from microdex.errors import InputError
 from microdex.station import Executor, ManualClock
+from microdex.station.closed_loop import not_with, sim_only
 from microdex.web.analysis import jsonable
+from microdex.web.closed_loop_job import ClosedLoopJob
 from microdex.web.estop import StopThread
 from microdex.web.models import Request as Body
 from microdex.web.state import StateDep, WebState, new_id, state_of
 from microdex.web.station_session import (
+    Job,
     RunJob,
     Session,
     default_factory,
@@ -52,6 +56,9 @@ class ConnectIn(Body):
 class RunIn(Body):
     plan_id: str = Field(max_length=64)
     period_s: float = Field(0.01, ge=0.002, le=0.1, description="control period")
+    closed_loop: StrictBool = Field(False, description="simulated station only: the plan "
+                                    "under the closed-loop supervisor (the camera corrects "
+                                    "it, as `microdex run --closed-loop`); no period_s")
 
 
 class StationOut(BaseModel):
@@ -85,11 +92,12 @@ def session_of(state: StateDep) -> Session:
 SessionDep = Annotated[Session, Depends(session_of)]
 
 
-def run_json(run: RunJob | None) -> dict[str, Any] | None:
+def run_json(run: Job | None) -> dict[str, Any] | None:
     """A run's status, progress and result."""
     if run is None:
         return None
     return jsonable({"id": run.id, "plan_id": run.plan_id, "status": run.status,
+                     "closed_loop": isinstance(run, ClosedLoopJob),
                      "message": run.message, "progress": run.progress(),
                      "result": run.result})
 
@@ -138,19 +146,34 @@ def start_run(body: RunIn, state: StateDep,
             raise HTTPException(409, "a run is already in progress")
         run_id = new_id()
         log = state.run_dir / f"run-{run_id}.jsonl"
+        if body.closed_loop:
+            return _start_closed_loop(body, session, plan, run_id, log)
         twin = make_twin(plan, session.station) if is_simulated(session.station) else None
         ex = Executor(session.station, period=body.period_s, log_path=log,
                       on_measured=None if twin is None else twin.on_measured)
         ex.prepare(plan)
         run = RunJob(run_id, body.plan_id, plan, ex, log, twin=twin)
-        session.run = run
-        session.runs[run_id] = run
+        session.add(run_id, run)
         gc.freeze()  # what exists now is never scanned again: no long collection mid-run
         run.start()
     return run_json(run) or {}
 
 
-def run_of(run_id: str, session: Session) -> RunJob:
+def _start_closed_loop(body: RunIn, session: Session, plan: Any, run_id: str,
+                       log: Path) -> dict[str, Any]:
+    """A closed-loop run, refused as `run --closed-loop` refuses (one line naming the
+    field): off the simulated station, or with an option it has no use for."""
+    if not is_simulated(session.station):
+        raise sim_only("closed_loop", session.url)
+    if "period_s" in body.model_fields_set:
+        raise not_with("period_s", "closed_loop")
+    job = ClosedLoopJob(run_id, body.plan_id, plan, log)
+    session.add(run_id, job)
+    job.start()
+    return run_json(job) or {}
+
+
+def run_of(run_id: str, session: Session) -> Job:
     if run_id not in session.runs:
         raise HTTPException(404, f"run {run_id[:64]!r} is not known to this station session")
     return session.runs[run_id]

@@ -39,6 +39,7 @@ from microdex.station import (
     Station,
     station_from_url,
 )
+from microdex.web.closed_loop_job import ClosedLoopJob
 
 SCHEMES = ("sim", "mcs", "mcs2")
 UM = 1e6
@@ -199,6 +200,10 @@ class RunJob:
         return float(t[0] + p["fraction"] * (t[-1] - t[0]))
 
 
+Job = RunJob | ClosedLoopJob
+"""A run of the Station panel: the executor's (open loop) or the supervisor's."""
+
+
 def _result(res: Any) -> dict[str, Any]:
     stop = res.stop
     return {"status": res.status, "ticks": res.ticks, "duration_s": res.duration,
@@ -210,6 +215,9 @@ def _result(res: Any) -> dict[str, Any]:
                 "real_latency_s": stop.real_latency, "failures": list(stop.failures)}}
 
 
+KEPT_RUNS = 16  # finished runs a session keeps in memory
+
+
 class Session:
     """The connected station, its runs and its camera."""
 
@@ -217,20 +225,34 @@ class Session:
         self.url = url
         self.station = station
         self.lock = threading.Lock()
-        self.run: RunJob | None = None
-        self.runs: dict[str, RunJob] = {}
+        self.run: Job | None = None
+        self.runs: dict[str, Job] = {}
         self._camera: Any = None
+
+    def add(self, run_id: str, job: Job) -> None:
+        """`job` becomes the current run; of the finished ones only the last `KEPT_RUNS`
+        stay known (each holds its plan, and a closed-loop one its plant and last frame; the
+        run logs stay on disk)."""
+        self.run = job
+        self.runs[run_id] = job
+        for old in [k for k, j in self.runs.items() if not j.running][:-KEPT_RUNS]:
+            del self.runs[old]
 
     @property
     def busy(self) -> bool:
         return self.run is not None and self.run.running
 
     def axes(self) -> list[dict[str, Any]]:
-        """Every axis: label, position (µm), moving, fault — read now unless a run streams."""
-        if self.busy and self.run is not None:
-            q = self.run.progress()["positions_um"]
+        """Every axis: label, position (µm), moving, fault — read now unless a run streams;
+        since a closed-loop run, its plant's (the supervisor drives the simulated plant,
+        not these stages)."""
+        run = self.run
+        if run is not None and (run.running or isinstance(run, ClosedLoopJob)):
+            q = run.positions_um() if isinstance(run, ClosedLoopJob) \
+                else run.progress()["positions_um"]
             return [{"axis": a.label, "position_um": None if q is None else q[j],
-                     "moving": True, "fault": None} for j, a in enumerate(self.station.axes)]
+                     "moving": run.running, "fault": None}
+                    for j, a in enumerate(self.station.axes)]
         out = []
         with self.lock:
             for a in self.station.axes:
@@ -246,7 +268,8 @@ class Session:
 
     def stop_all(self, answer: Callable[[dict[str, Any]], None] | None = None
                  ) -> dict[str, Any]:
-        """Emergency stop: through the executor when a run streams, else every stage now.
+        """Emergency stop: through the executor when a run streams, else every stage now
+        (and a closed-loop run's plant, whether its thread is up yet or not).
 
         `answer` gets the outcome once every axis has been told to stop: a run then still
         ends (its log, the stages' speeds) in its thread, and `ending` says so."""
@@ -261,9 +284,13 @@ class Session:
             if answer is not None:
                 answer(dict(out))
 
-        if run is not None and run.running:
+        if isinstance(run, RunJob) and run.status == "running":  # its thread may not be up
             run.executor.emergency_stop("emergency stop (operator)",
                                         lambda r: told(list(r.failures), run.running))
+        elif isinstance(run, ClosedLoopJob):  # running, or about to: its thread may not
+            run.emergency_stop()  # be up yet; its plant holds before its next move or frame
+            with self.lock:  # and the connected stages, which it does not drive, stop too
+                told(self.station.stop_all(), run.running)
         else:
             with self.lock:
                 told(self.station.stop_all(), False)
@@ -281,11 +308,12 @@ class Session:
         """One camera frame as PNG bytes."""
         import cv2
 
-        if self.station.cameras:
-            frame = next(iter(self.station.cameras.values())).snap()
-        else:
-            frame = self.camera().snap()
-        ok, buf = cv2.imencode(".png", frame.image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+        run = self.run
+        image = run.image() if isinstance(run, ClosedLoopJob) else None
+        if image is None:
+            cameras = self.station.cameras
+            image = (next(iter(cameras.values())) if cameras else self.camera()).snap().image
+        ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 1])
         if not ok:
             raise MicrodexError("camera frame could not be encoded as PNG")
         return bytes(buf)

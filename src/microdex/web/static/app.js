@@ -569,12 +569,15 @@ async function connectStation() {
 
 async function runOnStation() {
   if (!state.plan) throw new Error("plan first (Plan tab)");
-  const run = await api("POST", "/api/station/runs", { plan_id: state.plan.id });
+  const body = { plan_id: state.plan.id };
+  if ($("st-closed").checked) body.closed_loop = true;
+  const run = await api("POST", "/api/station/runs", body);
   state.run = run.id;
   $("st-run").disabled = true;
   state.stopNote = "";
   $("st-log").replaceChildren();
   showObject(null);
+  showClosedLoop(run);
   $("st-status").textContent = `run ${run.id} running`;
   if (state.runSource) state.runSource.close();
   const es = new EventSource(withToken(`/api/station/runs/${run.id}/stream`));
@@ -589,6 +592,26 @@ function showRun(r) {
   if (q) showAxes(q.map((x, j) => ({ axis: `finger ${Math.floor(j / 2) + 1} ${"xy"[j % 2]}`,
     position_um: x, moving: r.status === "running", fault: null })));
   $("st-status").textContent = `run ${r.id} ${r.status} · ${(100 * r.progress.fraction).toFixed(0)} %`;
+  showClosedLoop(r);
+}
+
+// the supervisor's measurements: each correction's pose error, the adhesion it measured,
+// the re-planned grasp force, the stop reason
+function showClosedLoop(r) {
+  const cl = r && r.progress && r.progress.closed_loop;
+  $("st-cl").hidden = !cl;
+  if (!cl) return;
+  const parts = [`phase ${cl.phase || "planning"}`, `${cl.frames} frames`,
+    `${cl.corrections.length} corrections`, `${cl.squeezes} squeezes`,
+    `adhesion measured ${cl.adhesion_kPa === null ? "–" : fmt(cl.adhesion_kPa) + " kPa"}`];
+  if (cl.grasp_force_uN !== null) parts.push(`grasp re-planned at ${fmt(cl.grasp_force_uN)} µN`);
+  if (cl.stopped) parts.push(`stopped: ${cl.stopped}`);
+  else if (r.status !== "running") parts.push(`ended: ${r.status}${r.message ? " · " + r.message : ""}`);
+  $("st-cl-status").textContent = parts.join(" · ");
+  $("st-cl-status").className = "mono" + (cl.stopped ? " outcome failure" : "");
+  fillTable($("st-cl-table"), ["correction", "t (s)", "pose error x (µm)", "y (µm)", "θ (°)"],
+    cl.corrections.map((c, i) => [String(i + 1), fmt(c.t), fmt(c.error_um[0]), fmt(c.error_um[1]),
+      fmt(c.error_deg)]));
 }
 
 async function endRun(r) {
@@ -599,13 +622,15 @@ async function endRun(r) {
   $("st-status").textContent = (state.stopNote ? state.stopNote + " · " : "") +
     $("st-status").textContent + ` · run ${r.status}${msg}`;
   showObject(r);
+  showClosedLoop(r);
   await showLog(r.id);
 }
 
 function showObject(r) {
   const o = r && r.result && r.result.object;
   const box = $("st-object");
-  box.textContent = o ? "simulated object (digital twin): " + o.text : "";
+  const source = r && r.closed_loop ? "closed loop, judged by the simulator" : "digital twin";
+  box.textContent = o ? `simulated object (${source}): ` + o.text : "";
   box.className = "outcome " + (o ? (o.success ? "success" : "failure") : "");
 }
 
@@ -613,7 +638,9 @@ function showObject(r) {
 function logRows(log) {
   const rows = [];
   for (const x of log) {
-    if (!((x.type === "event" && x.kind !== "late_tick") || x.type === "final")) continue;
+    const shown = (x.type === "event" && x.kind !== "late_tick") || x.type === "final" ||
+      (x.type === "closed_loop" && x.kind !== "measure" && x.kind !== "lift_step");
+    if (!shown) continue;
     const last = rows[rows.length - 1];
     if (x.kind === "schedule_held" && last && last.kind === "schedule_held") {
       last.holds.push(x);
@@ -632,22 +659,35 @@ function logWhat(x) {
       (expired ? ` · keep-alive expired ${expired}×, re-armed` : "");
   }
   if (x.reason || x.message) return x.reason || x.message;
+  if (x.type === "closed_loop") return closedLoopWhat(x);
   if (x.latency_s !== undefined) return `latency ${fmt(x.latency_s)} s`;
   const skip = new Set(["type", "t", "kind", "sync"]);  // anything else: its fields
   return Object.entries(x).filter(([k]) => !skip.has(k))
     .map(([k, v]) => `${k}=${Array.isArray(v) ? v.map((y) => fmt(y)).join("/") : fmt(v)}`).join(", ");
 }
 
+function closedLoopWhat(x) {
+  const um = (v) => v.map((y) => fmt(y)).join(", ");
+  if (x.kind === "correct") return `pose error (${um(x.error_um)}) µm, ${fmt(x.error_deg)}°`;
+  if (x.kind === "detached") return `object off the substrate (${fmt(x.rise_um)} µm): ` +
+    `adhesion ${fmt(x.adhesion_kPa)} kPa`;
+  if (x.kind === "replan") return `re-planned at ${fmt(x.adhesion_kPa)} kPa: grasp ` +
+    `${fmt(x.grasp_force_uN)} µN, rotation ${fmt(x.rotation_force_uN)} µN`;
+  if (x.kind === "tare") return `tip offsets (µm): ${x.offset_um.map((p) => `(${um(p)})`).join(" ")}`;
+  if (x.kind === "squeeze") return `squeeze (µm): ${x.move_um.map((p) => `(${um(p)})`).join(" ")}`;
+  return "";
+}
+
 async function showLog(id) {
   const log = await api("GET", `/api/station/runs/${id}/log`);
   const late = log.filter((x) => x.kind === "late_tick").length;
   const rows = logRows(log);
-  const t0 = rows.length && typeof rows[0].t === "number" ? rows[0].t : 0;
+  const t0 = rows.length && rows[0].type !== "closed_loop" && typeof rows[0].t === "number" ? rows[0].t : 0;
   $("st-late").textContent = late ? `${late} late control ticks (not shown)` : "";
   fillTable($("st-log"), ["t (s)", "record", "what"], rows.map((x) => [
     typeof x.t === "number" ? (x.t - t0).toFixed(3) : "–",
     x.type === "final" ? "final" : x.kind, logWhat(x),
-  ]), (i) => (rows[i].kind === "stop_all" || rows[i].kind === "fault" ? "bad" : ""));
+  ]), (i) => (["stop_all", "fault", "stop"].includes(rows[i].kind) ? "bad" : ""));
 }
 
 async function emergencyStop() {
@@ -664,7 +704,9 @@ async function emergencyStop() {
   if (r.run_id) {
     if (state.runSource) state.runSource.close();
     await showLog(r.run_id);
-    showObject(await api("GET", `/api/station/runs/${r.run_id}`));
+    const run = await api("GET", `/api/station/runs/${r.run_id}`);
+    showObject(run);
+    showClosedLoop(run);
   }
   $("st-run").disabled = !state.plan;
 }
