@@ -200,7 +200,7 @@ def test_a_stop_before_the_first_move_ends_as_the_operators_stop(tmp_path: Path)
 
     planned_ = plan(SCENE)
     log = tmp_path / "run.jsonl"
-    job = ClosedLoopJob("r1", "p1", planned_, log)
+    job = ClosedLoopJob(id="r1", plan_id="p1", plan=planned_, log_path=log)
     job.emergency_stop()  # before the thread starts: deterministic, whatever the load
     job.start()
     assert job.thread is not None
@@ -236,7 +236,7 @@ def test_an_emergency_stop_as_the_run_starts_is_not_lost(tmp_path: Path) -> None
     from microdex.web.station_session import Session
 
     session = Session("sim", station_from_url("sim", clock=ManualClock()))
-    job = ClosedLoopJob("r1", "p1", plan(SCENE), tmp_path / "run.jsonl")
+    job = ClosedLoopJob(id="r1", plan_id="p1", plan=plan(SCENE), log_path=tmp_path / "run.jsonl")
     session.run = job  # as `_start_closed_loop` does, just before `job.start()`
     told = session.stop_all()
     assert told["stopped"] and told["run_id"] == "r1"
@@ -261,7 +261,7 @@ def test_an_emergency_stop_as_an_open_loop_run_starts_is_not_lost(tmp_path: Path
     p = plan(SCENE)
     ex = Executor(station, log_path=tmp_path / "run.jsonl")
     ex.prepare(p)
-    run = RunJob("r1", "p1", p, ex, tmp_path / "run.jsonl")
+    run = RunJob(id="r1", plan_id="p1", plan=p, executor=ex, log_path=tmp_path / "run.jsonl")
     session.run = run  # as `start_run` does, just before `run.start()`
     assert session.stop_all()["stopped"]
     run.start()

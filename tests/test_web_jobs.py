@@ -267,7 +267,8 @@ def test_run_progress_is_the_plan_time_reached(tmp_path: Path) -> None:
     log.write("measured", t=105.0, k=1, q=[1e-6] * 6)  # five seconds of stall
     log.write("command", t=105.0, k=1, tau=3.5, q=[0.0] * 6)
     plan = SimpleNamespace(samples=SimpleNamespace(t=[1.0, 11.0]))
-    job = RunJob("r1", "p1", plan, executor=None, log_path=tmp_path / "run.jsonl")  # type: ignore[arg-type]
+    job = RunJob(id="r1", plan_id="p1", plan=plan, executor=None,  # type: ignore[arg-type]
+                 log_path=tmp_path / "run.jsonl")
     progress = job.progress()
     assert progress["fraction"] == pytest.approx(0.25)
     assert progress["positions_um"] == pytest.approx([1.0] * 6)

@@ -10,6 +10,7 @@ is the state of the final run at that instant.
 
 from __future__ import annotations
 
+import threading
 from typing import Any, Protocol
 
 import numpy as np
@@ -27,6 +28,7 @@ from microdex.vision.estimate import StageCameraMap
 
 Array = NDArray[np.float64]
 MODEL_SIGMA = (0.1e-6, 1e-3, 0.05e-6)  # pose x, y (m), θ (rad, 0.057°), tip (m)
+OPERATOR_STOP = "stopped by operator"
 
 
 class Plant(Protocol):
@@ -66,22 +68,12 @@ def identity_calibration(scene: Scene) -> Calibration:
                                   for _ in range(FINGER_COUNT)))
 
 
-class SimPlant:
-    """The quasi-static simulator as a station: `perturb` and `seed` are the true physics
-    and stage errors (unknown to the supervisor), `frame_seed` the camera's noise."""
+class Commands:
+    """The bases commanded so far, sample by sample: a plant's bookkeeping."""
 
-    def __init__(self, scene: Scene, perturb: Perturbation | None = None, seed: int = 0,
-                 frame_seed: int = 0) -> None:
-        self.scene = scene
-        self.perturb = perturb or Perturbation()
-        self.seed = seed
-        self.limits = scene.stages
-        self.clock, self.camera, self.optics = scene_camera(scene)
-        self.calibration = identity_calibration(scene)
-        self._rng = np.random.default_rng(frame_seed)
+    def __init__(self) -> None:
         self._t: list[float] = []
         self._base: list[Array] = []
-        self.frames = 0
 
     def now(self) -> float:
         """The time of the last commanded sample (s)."""
@@ -93,19 +85,64 @@ class SimPlant:
             raise InputError("plant", "no samples", "has not been moved yet")
         return self._base[-1].copy()
 
-    def move(self, t: Array, base: Array) -> None:
-        """Play samples t (n,) of bases (n, 3, 2), after the last one."""
+    def commanded(self) -> tuple[Array, Array]:
+        """Everything commanded so far: t (N,), base (N, 3, 2)."""
+        return np.asarray(self._t), np.asarray(self._base)
+
+    def _following(self, t: Array, base: Array) -> tuple[Array, Array]:
+        """Samples t (n,) of bases (n, 3, 2) as arrays, checked to follow the last one."""
         ta = np.asarray(t, dtype=float).reshape(-1)
         ba = np.asarray(base, dtype=float).reshape(len(ta), FINGER_COUNT, 2)
         if self._t and len(ta) and not ta[0] > self._t[-1]:
             raise InputError("plant.move t", float(ta[0]),
                              f"must follow the last sample at {self._t[-1]:.6g} s")
-        self._t.extend(ta.tolist())
-        self._base.extend(ba)
+        return ta, ba
 
-    def commanded(self) -> tuple[Array, Array]:
-        """Everything commanded so far: t (N,), base (N, 3, 2)."""
-        return np.asarray(self._t), np.asarray(self._base)
+    def _append(self, t: Array, base: Array) -> None:
+        self._t.extend(t.tolist())
+        self._base.extend(base)
+
+
+class Stoppable:
+    """A plant that an operator may stop from any thread: the request is honoured at its
+    next move or frame (`stop_requested`), with `stop_reason`. It keeps the last image."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.stop_reason: str | None = None
+        self.image: NDArray[np.generic] | None = None
+        self._stop = threading.Event()
+
+    def request_stop(self, reason: str = OPERATOR_STOP) -> None:
+        """Stop at the next move or frame (from any thread): the stages stay at rest."""
+        if not self._stop.is_set():
+            self.stop_reason = reason
+            self._stop.set()
+
+    @property
+    def stop_requested(self) -> bool:
+        return self._stop.is_set()
+
+
+class SimPlant(Commands):
+    """The quasi-static simulator as a station: `perturb` and `seed` are the true physics
+    and stage errors (unknown to the supervisor), `frame_seed` the camera's noise."""
+
+    def __init__(self, scene: Scene, perturb: Perturbation | None = None, seed: int = 0,
+                 frame_seed: int = 0) -> None:
+        super().__init__()
+        self.scene = scene
+        self.perturb = perturb or Perturbation()
+        self.seed = seed
+        self.limits = scene.stages
+        self.clock, self.camera, self.optics = scene_camera(scene)
+        self.calibration = identity_calibration(scene)
+        self._rng = np.random.default_rng(frame_seed)
+        self.frames = 0
+
+    def move(self, t: Array, base: Array) -> None:
+        """Play samples t (n,) of bases (n, 3, 2), after the last one."""
+        self._append(*self._following(t, base))
 
     def simulate(self, **options: Any) -> Trace:
         """The true run of everything commanded so far (`simulate_bases` options)."""

@@ -12,7 +12,6 @@ ends as a supervisor's stop with the reason `OPERATOR_STOP`.
 from __future__ import annotations
 
 import contextlib
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,14 +20,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microdex.closedloop import GaveUp, SimPlant, SupervisedRun, Supervisor
-from microdex.closedloop.plant import frame_seed
+from microdex.closedloop.plant import OPERATOR_STOP, Stoppable, frame_seed
 from microdex.closedloop.verdict import supervised_trace
 from microdex.errors import InputError
 from microdex.io.runlog import FORMAT, VERSION, RunLog, versions
 from microdex.planning import Plan
 from microdex.sim import Perturbation, Trace
 from microdex.station.station import Station
-from microdex.station.station_plant import OPERATOR_STOP, StationPlant
+from microdex.station.station_plant import StationPlant
 
 CORRECTIONS = ("correct", "squeeze")  # the log records that moved the fingers to correct
 NOT_MOVED = "not moved (the run stopped before its first move)"
@@ -46,25 +45,13 @@ def not_with(option: str, flag: str) -> InputError:
                                        "plays its own moves on the simulated station)")
 
 
-class StoppablePlant(SimPlant):
+class StoppablePlant(Stoppable, SimPlant):
     """`SimPlant` that honours a stop request before each move and each frame: the stages
     hold still one frame period where the last rest-to-rest move left them, and the
     supervisor stops (`GaveUp`). It keeps the last image it rendered."""
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self.stop_reason: str | None = None
-        self.image: NDArray[np.generic] | None = None
-        self._stop = threading.Event()
-
-    def request_stop(self, reason: str = OPERATOR_STOP) -> None:
-        """Stop at the next move or frame (from any thread)."""
-        if not self._stop.is_set():
-            self.stop_reason = reason
-            self._stop.set()
-
     def _halt_if_stopped(self) -> None:
-        if not self._stop.is_set():
+        if not self.stop_requested:
             return
         with contextlib.suppress(InputError):  # stopped before the first move: no hold
             here = self.position()

@@ -12,16 +12,14 @@ estimating between two moves are not part of the simulated run (the stages hold 
 
 from __future__ import annotations
 
-import threading
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from microdex.closedloop.plant import identity_calibration
+from microdex.closedloop.plant import OPERATOR_STOP, Commands, Stoppable, identity_calibration
 from microdex.closedloop.supervisor import GaveUp
-from microdex.errors import InputError
-from microdex.model import FINGER_COUNT, Scene
+from microdex.model import Scene
 from microdex.sim import Trace, simulate_bases
 from microdex.station.executor import Executor
 from microdex.station.station import Station
@@ -29,16 +27,16 @@ from microdex.station.twin import DigitalTwin
 from microdex.vision.camera_clock import scene_camera
 
 Array = NDArray[np.float64]
-OPERATOR_STOP = "stopped by operator"
 
 
-class StationPlant:
+class StationPlant(Stoppable, Commands):
     """The `Plant` Protocol over a `Station`: moves through an `Executor` (its options in
     `executor`), frames from the digital twin's camera (noise seed `frame_seed`). Any
     failure stops every axis before it is raised."""
 
     def __init__(self, scene: Scene, station: Station, frame_seed: int = 0,
                  **executor: Any) -> None:
+        super().__init__()
         self.scene = scene
         self.station = station
         self.limits = scene.stages
@@ -47,43 +45,18 @@ class StationPlant:
         self.executor = executor
         self.twin = DigitalTwin(scene, station, refresh=0)
         self.camera = self.twin.camera(seed=frame_seed)
-        self._t: list[float] = []
-        self._base: list[Array] = []
         self._mt: list[float] = []
         self._mq: list[Array] = []
         self.frames = 0
-        self.stop_reason: str | None = None
-        self.image: NDArray[np.generic] | None = None
-        self._stop = threading.Event()
-
-    def request_stop(self, reason: str = OPERATOR_STOP) -> None:
-        """Stop at the next move or frame (from any thread): the stages stay at rest."""
-        if not self._stop.is_set():
-            self.stop_reason = reason
-            self._stop.set()
 
     def _halt_if_stopped(self) -> None:
-        if self._stop.is_set():
+        if self.stop_requested:
             self.stop_all()
             raise GaveUp(self.stop_reason or OPERATOR_STOP)
 
     def stop_all(self) -> list[str]:
         """Stop every axis; the failures to stop (empty when all stopped)."""
         return self.station.stop_all()
-
-    def now(self) -> float:
-        """The time of the last commanded sample (s, plan clock)."""
-        return self._t[-1] if self._t else 0.0
-
-    def position(self) -> Array:
-        """The last commanded bases (3, 2) in W."""
-        if not self._base:
-            raise InputError("plant", "no samples", "has not been moved yet")
-        return self._base[-1].copy()
-
-    def commanded(self) -> tuple[Array, Array]:
-        """Everything commanded so far: t (N,), base (N, 3, 2)."""
-        return np.asarray(self._t), np.asarray(self._base)
 
     def measured(self) -> tuple[Array, Array]:
         """The executor's measured ticks on the plan clock: t (M,), base (M, 3, 2) in W."""
@@ -92,11 +65,7 @@ class StationPlant:
     def move(self, t: Array, base: Array) -> None:
         """Play samples t (n,) of bases (n, 3, 2), after the last one, on the stages."""
         self._halt_if_stopped()
-        ta = np.asarray(t, dtype=float).reshape(-1)
-        ba = np.asarray(base, dtype=float).reshape(len(ta), FINGER_COUNT, 2)
-        if self._t and len(ta) and not ta[0] > self._t[-1]:
-            raise InputError("plant.move t", float(ta[0]),
-                             f"must follow the last sample at {self._t[-1]:.6g} s")
+        ta, ba = self._following(t, base)
         if not len(ta):
             return
         if self._base:  # from where the stages rest
@@ -106,8 +75,7 @@ class StationPlant:
         else:
             seg_t, seg_b = ta, ba
         self._execute(seg_t, seg_b)
-        self._t.extend(ta.tolist())
-        self._base.extend(ba)
+        self._append(ta, ba)
 
     def _execute(self, t: Array, base: Array) -> None:
         """One rest-to-rest segment through the executor; its ticks go to the twin, each

@@ -11,7 +11,6 @@ measured at detachment and the stop reason.
 
 from __future__ import annotations
 
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,9 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from microdex.errors import InputError, MicrodexError
+from microdex.errors import InputError
 from microdex.planning import Plan
 from microdex.station.closed_loop import OPERATOR_STOP, ClosedLoopOutcome, ClosedLoopRun
+from microdex.web.background import BackgroundJob, Outcome
 
 UM = 1e6
 
@@ -58,44 +58,26 @@ def summary(log: list[dict[str, Any]], phase: str | None, frames: int) -> dict[s
     return out
 
 
-@dataclass
-class ClosedLoopJob:
+@dataclass(kw_only=True)
+class ClosedLoopJob(BackgroundJob):
     """One closed-loop run of a plan on the simulated station, in a background thread."""
 
-    id: str
     plan_id: str
     plan: Plan
     log_path: Path
     seed: int = 0
-    status: str = "running"
-    message: str | None = None
-    result: dict[str, Any] | None = None
-    started: float = field(default_factory=time.time)
-    thread: threading.Thread | None = None
     twin: Any = None  # none: the supervisor's plant is the simulation, its frames the camera
-    trace: Any = None
     loop: ClosedLoopRun = field(init=False)
+    kind = "closed-loop"
 
     def __post_init__(self) -> None:
         self.loop = ClosedLoopRun(self.plan, self.log_path, self.seed)
 
-    def start(self) -> None:
-        self.thread = threading.Thread(target=self._work, daemon=True,
-                                       name=f"microdex-closed-loop-{self.id}")
-        self.thread.start()
-
-    def _work(self) -> None:
-        status, message, result = "error", None, None
-        try:
-            out = self.loop.run()
-            self.trace = out.trace
-            status = "completed" if out.status == "ok" else "fault"
-            message, result = out.reason or None, self._result(out)
-        except MicrodexError as e:
-            message = str(e)
-        except Exception as e:  # reported to the page, never raised into the server
-            message = f"unexpected {type(e).__name__}: {e}"
-        self.message, self.result, self.status = message, result, status  # status last
+    def _run(self) -> Outcome:
+        out = self.loop.run()
+        self.trace = out.trace
+        status = "completed" if out.status == "ok" else "fault"
+        return status, out.reason or None, self._result(out)
 
     def _result(self, out: ClosedLoopOutcome) -> dict[str, Any]:
         """The run's result for the page; `object` None when nothing was commanded."""
@@ -108,10 +90,6 @@ class ClosedLoopJob:
                 "corrections": out.corrections, "duration_s": out.duration,
                 "stop": None if out.run.stopped is None else {"reason": out.run.stopped},
                 "object": obj}
-
-    @property
-    def running(self) -> bool:
-        return self.thread is not None and self.thread.is_alive()
 
     def emergency_stop(self, reason: str = OPERATOR_STOP) -> None:
         """Stop before the supervisor's next move or frame, the stages at rest."""

@@ -152,7 +152,8 @@ def start_run(body: RunIn, state: StateDep,
         ex = Executor(session.station, period=body.period_s, log_path=log,
                       on_measured=None if twin is None else twin.on_measured)
         ex.prepare(plan)
-        run = RunJob(run_id, body.plan_id, plan, ex, log, twin=twin)
+        run = RunJob(id=run_id, plan_id=body.plan_id, plan=plan, executor=ex, log_path=log,
+                     twin=twin)
         session.add(run_id, run)
         gc.freeze()  # what exists now is never scanned again: no long collection mid-run
         run.start()
@@ -167,7 +168,7 @@ def _start_closed_loop(body: RunIn, session: Session, plan: Any, run_id: str,
         raise sim_only("closed_loop", session.url)
     if "period_s" in body.model_fields_set:
         raise not_with("period_s", "closed_loop")
-    job = ClosedLoopJob(run_id, body.plan_id, plan, log)
+    job = ClosedLoopJob(id=run_id, plan_id=body.plan_id, plan=plan, log_path=log)
     session.add(run_id, job)
     job.start()
     return run_json(job) or {}

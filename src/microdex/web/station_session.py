@@ -39,6 +39,7 @@ from microdex.station import (
     Station,
     station_from_url,
 )
+from microdex.web.background import BackgroundJob, Outcome
 from microdex.web.closed_loop_job import ClosedLoopJob
 
 SCHEMES = ("sim", "mcs", "mcs2")
@@ -126,45 +127,32 @@ class LogTail:
                 self.events.append(rec)
 
 
-@dataclass
-class RunJob:
+@dataclass(kw_only=True)
+class RunJob(BackgroundJob):
     """One execution of a plan on the station, in a background thread."""
 
-    id: str
     plan_id: str
     plan: Plan
     executor: Executor
     log_path: Path
-    status: str = "running"
-    message: str | None = None
-    result: dict[str, Any] | None = None
-    started: float = field(default_factory=time.time)
-    thread: threading.Thread | None = None
     twin: Any = None
-    trace: Any = None
     tail: LogTail = field(init=False)
+    kind = "run"
 
     def __post_init__(self) -> None:
         self.tail = LogTail(self.log_path)
 
-    def start(self) -> None:
-        self.thread = threading.Thread(target=self._work, daemon=True,
-                                       name=f"microdex-run-{self.id}")
-        self.thread.start()
-
-    def _work(self) -> None:
-        status, message, result = "error", None, None
+    def _run(self) -> Outcome:
         try:
-            status, result = "completed", _result(self.executor.run(self.plan))
+            return "completed", None, _result(self.executor.run(self.plan))
         except ExecutionFault as e:
-            status, message, result = "fault", str(e), _result(e.result)
-        except MicrodexError as e:
-            message = str(e)
-        except Exception as e:  # reported to the page, never raised into the server
-            message = f"unexpected {type(e).__name__}: {e}"
-        if self.twin is not None:
-            result = {**(result or {}), "object": self._simulate_object()}
-        self.message, self.result, self.status = message, result, status  # status last
+            return "fault", str(e), _result(e.result)
+
+    def _completed(self, result: dict[str, Any] | None) -> dict[str, Any] | None:
+        """With the twin's simulated object, however the run ended."""
+        if self.twin is None:
+            return result
+        return {**(result or {}), "object": self._simulate_object()}
 
     def _simulate_object(self) -> dict[str, Any] | None:
         """The twin's object under the whole measured run (after the run: no tick to delay)."""
@@ -177,10 +165,6 @@ class RunJob:
         o = self.trace.outcome
         return {"success": o.success, "cause": o.cause,
                 "text": self.trace.describe().splitlines()[0]}
-
-    @property
-    def running(self) -> bool:
-        return self.thread is not None and self.thread.is_alive()
 
     def progress(self) -> dict[str, Any]:
         """Fraction done, run time and the latest measured positions (µm)."""
