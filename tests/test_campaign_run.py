@@ -5,6 +5,9 @@ Signals and kills of the command are in test_campaign_kill.py."""
 from __future__ import annotations
 
 import json
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -217,28 +220,54 @@ def test_default_chunks_shrink_towards_the_end(total: int, size: int, workers: i
     assert [len(r) for r in chunk_ranges(range(10), 3)] == [3, 3, 3, 1]  # fixed sizes
 
 
-def test_the_nominal_outcome_is_that_of_the_plan_simulated_here(paper_220, nominal_plan) -> None:
-    """Made by a worker (spawned, or forked from this process), the nominal outcome is the
-    one of simulating the plan without perturbation in this process."""
-    from microdex.sim import simulate
-
-    r = run_campaign(paper_220, {**FAST, "trials": 2}, workers=2, plan=nominal_plan,
-                     progress=False)
-    assert r.nominal == simulate(nominal_plan).outcome.to_dict()
-
-
-def test_workers_are_forked_only_from_a_process_without_threads() -> None:
-    import threading
-
-    from microdex.campaign.execute import can_fork
-
-    alone = threading.active_count() == 1
-    assert can_fork() is alone
+@contextmanager
+def another_thread() -> Iterator[None]:
+    """A second thread alive in this process for the block (as a progress bar's)."""
     go = threading.Event()
     t = threading.Thread(target=go.wait)
     t.start()
     try:
-        assert can_fork() is False
+        yield
     finally:
         go.set()
         t.join()
+
+
+@pytest.mark.parametrize("threaded", [False, True])
+def test_the_nominal_outcome_is_that_of_the_plan_simulated_here(paper_220, nominal_plan,
+                                                                threaded: bool) -> None:
+    """Made here (workers forked from a process without threads) or by a spawned worker
+    (another thread alive), the nominal outcome is the one of simulating the plan without
+    perturbation in this process."""
+    from microdex.campaign.execute import can_fork
+    from microdex.sim import simulate
+
+    with another_thread() if threaded else nullcontext():
+        if threaded:
+            assert not can_fork()
+        r = run_campaign(paper_220, {**FAST, "trials": 2}, workers=2, plan=nominal_plan,
+                         progress=False)
+    assert r.nominal == simulate(nominal_plan).outcome.to_dict()
+
+
+def test_workers_are_forked_only_from_a_process_without_threads(nominal_plan,
+                                                                tmp_path: Path) -> None:
+    """A pool made while another thread runs spawns its workers (fork does not survive
+    threads); with this thread alone (as in this test, but for pytest's own) it forks."""
+    from microdex.campaign.execute import _new_pool
+    from microdex.campaign.spec import spec_from_table
+    from microdex.campaign.worker import Payload
+
+    payload = Payload(nominal_plan, spec_from_table(FAST))
+
+    def start_method() -> str:
+        pool = _new_pool(payload, 2, str(tmp_path))
+        try:
+            return str(pool._mp_context.get_start_method())  # type: ignore[attr-defined]
+        finally:
+            pool.shutdown()
+
+    with another_thread():
+        assert start_method() == "spawn"
+    if threading.active_count() == 1:
+        assert start_method() == "fork"

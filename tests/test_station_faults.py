@@ -291,7 +291,11 @@ def test_a_stop_asked_before_the_run_is_kept(tmp_path: Path, mode: str) -> None:
         ex.run(t, base)
     after = [a.stage.read([a.channel])[a.channel].position for a in station.axes]
     assert after == before  # not pre-positioned, not a tick played
-    final = read_log(tmp_path / "r.jsonl")[-1]
+    records = read_log(tmp_path / "r.jsonl")
+    kinds = [r.get("kind") for r in records]
+    assert "stop_all" in kinds and "preposition" not in kinds  # the log says what happened
+    assert records[kinds.index("stop_all")]["reason"] == "e-stop button"
+    final = records[-1]
     assert final["type"] == "final" and final["status"] == "fault"
     assert final["error"] == "e-stop button"
     assert ex.run(t, base).status == "completed"  # the next run starts clean

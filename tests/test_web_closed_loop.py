@@ -109,7 +109,7 @@ def test_closed_loop_refused_off_the_simulated_station_and_with_a_period(
                                           "period_s": 0.01})
     assert r.status_code == 422
     assert r.json()["error"] == ("period_s: 'given' cannot be combined with closed_loop (the "
-                                 "supervisor plays its own moves on the simulated station)")
+                                 "supervisor times its own moves by its camera's frames)")
     r = c.post("/api/station/runs", json={"plan_id": pid, "closed_loop": "yes"})
     assert r.status_code == 422 and r.json()["error"].startswith("body.closed_loop:")
     with Mcs2Emulator(SimController(6, clock=ManualClock(), referenced=True)) as emu:

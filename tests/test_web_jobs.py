@@ -288,3 +288,26 @@ def test_a_session_keeps_the_last_finished_runs_and_every_running_one() -> None:
     finished = [f"r{i}" for i in range(1, KEPT_RUNS + 5)]
     assert list(session.runs) == ["r0", *finished[-KEPT_RUNS:]]
     assert session.run is jobs[finished[-1]]
+
+
+def test_a_job_that_fails_after_its_run_ends_as_an_error_not_running() -> None:
+    """`BackgroundJob`: an exception in `_completed` (a run's twin simulation, say) is
+    reported as one line; the job never stays "running" after its thread has ended."""
+    from dataclasses import dataclass
+
+    from microdex.web.background import BackgroundJob, Outcome
+
+    @dataclass(kw_only=True)
+    class TwinBreaks(BackgroundJob):
+        def _run(self) -> Outcome:
+            return "completed", None, {"moved": True}
+
+        def _completed(self, result: dict[str, Any] | None) -> dict[str, Any] | None:
+            raise ValueError("the twin broke")
+
+    job = TwinBreaks(id="j1")
+    job.start()
+    assert job.thread is not None
+    job.thread.join(timeout=60)
+    assert not job.running
+    assert (job.status, job.message) == ("error", "unexpected ValueError: the twin broke")

@@ -116,7 +116,7 @@ def local_pool(payload: Payload, workers: int | None = None) -> Iterator[LocalPo
         yield None
         return
     with tempfile.TemporaryDirectory(prefix="microdex-pool-") as folder:
-        pool = LocalPool(payload, n, _new_pool(payload, n, folder))
+        pool = LocalPool(payload, n, _started(payload, n, folder))  # before any thread
         stopped = True
         try:
             yield pool
@@ -135,8 +135,10 @@ def execute(
     """Run the trials `indices` (default: all) of `payload.spec`: on the Dask cluster at
     `scheduler` when given, else on `pool` (a `local_pool` of this payload, left running
     unless the run stops or fails) or on `workers` new local processes (default: all
-    cores; 1 runs inline). `nominal`: also simulate the plan unperturbed (in a worker, so
-    that the parent never loads the compiled simulator), `Execution.nominal`."""
+    cores; 1 runs inline). `nominal`: also simulate the plan unperturbed,
+    `Execution.nominal`: here when the trials run inline or on workers forked from here
+    (they inherit its compiled kernels), else in a worker (a spawned worker loads them
+    anyway, and the parent need not)."""
     if pool is not None and pool.payload is not payload:
         raise ValueError("execute: the pool holds another payload")
     todo = list(range(payload.spec.total_trials)) if indices is None else list(indices)

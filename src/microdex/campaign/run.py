@@ -74,10 +74,12 @@ def run_campaign(
                  chunk_size=chunk_size, progress=progress, on_progress=on_progress,
                  indices=todo, on_rows=on_rows, nominal=True)
     nominal = ex.nominal
-    if nominal is None:  # stopped before the nominal run: it is made here
+    if nominal is None:  # stopped before the nominal run: it is made here, signals held
+        from microdex.campaign.signals import held
         from microdex.sim import simulate
 
-        nominal = simulate(plan).outcome.to_dict()
+        with held():  # a second stop must not lose the finished trials' files to it
+            nominal = simulate(plan).outcome.to_dict()
     walls = {int(r["trial"]): float(r.pop(WALL, math.nan)) for r in ex.rows}
     info = {"resumed_trials": len(kept), "samples": len(plan.samples.t),
             "execution_time_s": float(getattr(plan, "execution_time_s", float("nan")))}

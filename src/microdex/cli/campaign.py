@@ -89,6 +89,20 @@ def _preloading(folder: CampaignFolder) -> Callable[[list[Row]], None]:
         folder.append(rows)
         if not loaded:
             loaded.append(True)
-            import microdex.campaign.report  # noqa: F401
+            preload_report()
 
     return append
+
+
+def preload_report() -> None:
+    """Import the report's modules with the stop signals held, then act on one that came:
+    a KeyboardInterrupt raised inside an import leaves matplotlib half-initialised in
+    `sys.modules`, and the report of the interrupted campaign then fails to import."""
+    import signal
+
+    from microdex.campaign.signals import held
+
+    with held() as late:
+        import microdex.campaign.report  # noqa: F401
+    if late:
+        signal.raise_signal(late[0])

@@ -42,7 +42,7 @@ def sim_only(field: str, station: str) -> InputError:
 def not_with(option: str, flag: str) -> InputError:
     """The refusal of an option that a closed-loop run (`flag`) has no use for."""
     return InputError(option, "given", f"cannot be combined with {flag} (the supervisor "
-                                       "plays its own moves on the simulated station)")
+                                       "times its own moves by its camera's frames)")
 
 
 class StoppablePlant(Stoppable, SimPlant):

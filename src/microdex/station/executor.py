@@ -164,6 +164,9 @@ class Executor:
         try:
             traj = plan if isinstance(plan, ActuatorTrajectory) else self.prepare(plan, base)
             self._log = RunLog(self.log_path)
+            with self._halt_lock:
+                if self._stop is not None:  # asked before the run: its record opens this log
+                    self._log_stop(self._stop)
             self._link_times.clear()
             if self.mode == "stream":
                 from microdex.station.stream import run_streamed
@@ -202,11 +205,14 @@ class Executor:
             self._stop = record
             if on_stopped is not None:
                 on_stopped(record)
-            self._log.write("event", sync=True, t=record.stopped_time, kind="stop_all",
-                            reason=record.reason, fault_time=record.fault_time,
-                            latency_s=record.latency, real_latency_s=record.real_latency,
-                            failures=list(failures))
+            self._log_stop(record)
         return record
+
+    def _log_stop(self, record: StopRecord) -> None:
+        self._log.write("event", sync=True, t=record.stopped_time, kind="stop_all",
+                        reason=record.reason, fault_time=record.fault_time,
+                        latency_s=record.latency, real_latency_s=record.real_latency,
+                        failures=list(record.failures))
 
     def _groups(self) -> Groups:
         """(stage, channels, station-axis indices) per distinct stage."""
@@ -328,6 +334,8 @@ class Executor:
     def _preposition(self, traj: ActuatorTrajectory) -> None:
         if self._halt_reason is not None:  # a stop asked before the run: nothing moves
             raise StationError(self._halt_reason)
+        self._log.write("event", t=self.station.clock.now(), kind="preposition",
+                        target=traj.q[0])
         start = traj.q[0]
         handles = [a.stage.move_to(a.channel, float(start[j]))
                    for j, a in enumerate(self.station.axes)]
@@ -413,7 +421,6 @@ class Executor:
         self._check_ready()
         log.write("event", t=clock.now(), kind="validated", message="trajectory validated")
         if self.preposition:
-            log.write("event", t=clock.now(), kind="preposition", target=traj.q[0])
             self._preposition(traj)
         run.speeds0 = [a.stage.velocity(a.channel) for a in self.station.axes]
         for stage, _, _ in run.groups:

@@ -141,14 +141,13 @@ class _Stream:
     def start(self, traj: ActuatorTrajectory, rate: int, t_log: float) -> None:
         """Sample the frames, check every axis is ready, pre-position, open the stream and
         fill the controller's buffer."""
-        ex, log, clock = self.ex, self.ex._log, self.ex.station.clock
+        ex, log = self.ex, self.ex._log
         self.frames = frames_of(traj, check_rate(rate))
         self.t0, self.rate = float(traj.t[0]), rate
         self.steps = np.vstack([np.zeros((1, 6)), np.abs(np.diff(self.frames, axis=0))])
         log.write("event", t=t_log, kind="stream", rate_hz=rate, frames=self.n)
         ex._check_ready()
         if ex.preposition:
-            log.write("event", t=clock.now(), kind="preposition", target=traj.q[0])
             ex._preposition(traj)
         with ex._cmd_lock:
             if ex._halt_reason is not None:  # an emergency stop during pre-positioning

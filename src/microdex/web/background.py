@@ -16,9 +16,10 @@ Outcome = tuple[str, str | None, dict[str, Any] | None]  # status, message, resu
 
 @dataclass(kw_only=True)
 class BackgroundJob:
-    """`start()` runs `_run()` in a daemon thread named `microdex-{kind}-{id}`; a
-    `MicrodexError` ends it as "error" with its one line, any other exception too, as
-    "unexpected ...": neither is ever raised into the server."""
+    """`start()` runs `_run()`, then `_completed()`, in a daemon thread named
+    `microdex-{kind}-{id}`; a `MicrodexError` ends it as "error" with its one line, any other
+    exception too, as "unexpected ...": neither is ever raised into the server, and the job
+    never stays "running" once its thread has ended."""
 
     id: str
     status: str = "running"
@@ -53,6 +54,14 @@ class BackgroundJob:
         except MicrodexError as e:
             message = str(e)
         except Exception as e:  # reported to the page, never raised into the server
-            message = f"unexpected {type(e).__name__}: {e}"
-        result = self._completed(result)
-        self.message, self.result, self.status = message, result, status  # status last
+            message = _unexpected(e)
+        try:
+            result = self._completed(result)
+        except Exception as e:
+            status, message = "error", _unexpected(e)
+        finally:
+            self.message, self.result, self.status = message, result, status  # status last
+
+
+def _unexpected(e: Exception) -> str:
+    return f"unexpected {type(e).__name__}: {e}"
