@@ -19,7 +19,7 @@ from microdex.closedloop.replan import measured_friction
 
 
 def _slip(mu: float, pull_off: float, normal: float, slid: bool = True) -> Slip:
-    return Slip(normal, mu * (normal + pull_off), slid, 1e-6)
+    return Slip(normal, mu * (normal + pull_off), slid, 2e-6, 1e-6)
 
 
 def test_the_slope_of_two_slips_is_mu_whatever_the_pull_off() -> None:

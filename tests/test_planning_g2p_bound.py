@@ -181,6 +181,12 @@ def test_paper_220_bounds() -> None:
     scene = load_scene(EXAMPLES / "paper_220um.toml")
     assert sequential_bound(scene, math.pi) > 1.0
     assert contact_bound(scene, math.pi) < 1.0
+    # the figures README.md and docs/planner.md quote (to their 0.01 s)
+    task = scene.task
+    assert sequential_bound(scene, math.pi) == pytest.approx(1.17, abs=0.005)
+    assert sequential_bound(scene, math.pi, task.grasp_force, task.rotation_force) == \
+        pytest.approx(1.21, abs=0.005)
+    assert contact_bound(scene, math.pi) == pytest.approx(0.37, abs=0.005)
 
 
 def test_chord_travel_closed_forms() -> None:

@@ -29,6 +29,7 @@ from microdex.station.station_plant import StationPlant
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 SCENE = load_scene(EXAMPLES / "paper_220um.toml")
 SEED = 3
+STOP_AT = 7.2  # s of plan time: inside a move of 1.5 s (6.72-8.19 s, the re-planned regrasp)
 
 
 @pytest.fixture(scope="module")
@@ -174,3 +175,32 @@ def test_cli_unreachable_stages_end_in_one_line_and_a_final_record(tmp_path: Pat
     assert len(r.stderr.strip().splitlines()) == 1 and r.stderr.startswith("error:")
     records = [json.loads(ln) for ln in log.read_text().splitlines()]
     assert records[-1]["type"] == "final" and records[-1]["status"] == "fault"
+
+
+def test_an_operator_stop_mid_move_stops_the_stages_at_once(nominal: Plan,
+                                                            emulator: Backend) -> None:
+    """A stop asked while a move plays (here from the twin's tick past STOP_AT s of plan
+    time, inside a move of 1.5 s) stops that move by its executor's emergency stop: the run
+    ends within a tick of the request, not at the move's end, every axis still."""
+    ctrl = emulator.controller
+    assert ctrl is not None
+    loop = ClosedLoopRun(nominal, None, SEED, station=station_on(emulator))
+    plant = loop.plant
+    assert isinstance(plant, StationPlant)
+    record = plant.twin.record
+    asked: list[float] = []
+
+    def record_then_stop(t: float, q: np.ndarray) -> None:
+        record(t, q)
+        if t > STOP_AT and not asked:
+            asked.append(t)
+            loop.stop()
+
+    plant.twin.record = record_then_stop  # type: ignore[method-assign]
+    out = loop.run()
+    assert asked and out.run.stopped == "stopped by operator" and out.status == "fault"
+    t_played, _ = plant.measured()
+    assert t_played[-1] < asked[0] + 0.05  # a move of seconds cut within its ticks
+    ctrl.clock.sleep(0.5)
+    assert not any(ctrl.state(ch).moving for ch in range(6))
+    assert all(ctrl.physical_velocity(ch) == 0.0 for ch in range(6))

@@ -77,6 +77,7 @@ def test_closed_loop_run_completes_with_the_clis_log(tmp_path: Path) -> None:
     assert [(k["error_um"], k["error_deg"]) for k in cl["corrections"]] == \
         [(r["error_um"], r["error_deg"]) for r in corrections]
     assert cl["adhesion_kPa"] == adhesion[0] and cl["stopped"] is None
+    assert cl["friction_mu"] == next(r["used"] for r in log if r.get("kind") == "friction")
     assert cl["frames"] == final["frames"] and done["progress"]["fraction"] == 1.0
     stream = sse(c.get(f"/api/station/runs/{rid}/stream").text)
     assert stream[-1][0] == "end" and stream[-1][1]["progress"]["closed_loop"] == cl

@@ -66,7 +66,7 @@ class Execution:
     elapsed_s: float
     executor: str
     workers: int
-    chunk_size: int
+    chunk_size: int  # trials in the largest chunk (the default chunks shrink towards the end)
     nominal: dict[str, Any] | None = None
 
 

@@ -89,7 +89,7 @@ class CampaignResult:
     elapsed_s: float
     executor: str
     workers: int
-    chunk_size: int
+    chunk_size: int  # trials in the largest chunk (the default chunks shrink towards the end)
     scene_name: str = ""
     nominal: dict[str, Any] = field(default_factory=dict)
     plan_info: dict[str, Any] = field(default_factory=dict)

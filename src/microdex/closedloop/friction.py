@@ -22,12 +22,15 @@ Array = NDArray[np.float64]
 class Slip:
     """One probe of one contact: at the squeeze `normal` N (N) it held `tangential` T (N),
     as measured; `slid` if the tip was seen to slide (T is then its limit μ (N + A_fo)),
-    `sigma` the σ of T − μ N (N)."""
+    `sigma` the σ of T − μ N (N) against the tare (the stages' drift since the tare
+    included: T and N are read against it), `step_sigma` its σ over the probe's own travel
+    to this slip (the drift both slips of a contact share cancels in their difference)."""
 
     normal: float
     tangential: float
     slid: bool
     sigma: float
+    step_sigma: float
 
 
 @dataclass(frozen=True)
@@ -55,7 +58,7 @@ def friction_slope(high: Slip, low: Slip) -> tuple[float, float] | None:
     if not (high.slid and low.slid) or high.normal <= low.normal:
         return None
     dn = high.normal - low.normal
-    return (high.tangential - low.tangential) / dn, math.hypot(high.sigma, low.sigma) / dn
+    return (high.tangential - low.tangential) / dn, math.hypot(high.step_sigma, low.step_sigma) / dn
 
 
 def combined_slope(slopes: list[tuple[float, float]]) -> tuple[float, float] | None:

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -299,7 +300,8 @@ class Supervisor:
         first by `friction_start` N/k, then by `lift_step` a frame, the tips' friction
         pressing the object onto the substrate (it stays put: no failure). A tip seen to
         slide down the face (by more than half a step) is on its cone; its finger stops
-        there, or once T/N reaches `friction_end` (a lower bound). The bases then go back
+        there, or once T/N reaches `friction_end` (a lower bound); a finger that does neither
+        in `max_lift` of travel stops the run. The bases then go back
         up by the tangential deflection seen (T = 0 again). Returns the last frame and
         each finger's slip."""
         pol = self.policy
@@ -310,6 +312,7 @@ class Supervisor:
             down[i] = -LIFT * pol.friction_start * float(obs.forces[i] @ axes[i][0]) / k
         start = len(self.plant.commanded()[0]) - 1
         slips: dict[int, Slip] = {}
+        travel = dict.fromkeys(axes, 0.0)  # m down, by frames
         before = obs
         while len(slips) < len(axes):
             self._go(self.plant.position() + down, "friction_probe", tuple(axes))
@@ -325,10 +328,14 @@ class Supervisor:
                                  f"N = {n * 1e6:.3g} µN")
                 slid = float((seen.tips[i] - before.tips[i]) @ t_i) > pol.lift_step / 2
                 if slid or t >= pol.friction_end * n:
-                    slips[i] = Slip(n, t, slid, self._friction_sigma(seen, i, n_i, t_i,
-                                                                     t / n, start))
+                    sigma = partial(self._friction_sigma, seen, i, n_i, t_i, t / n)
+                    slips[i] = Slip(n, t, slid, sigma(self._tare_index), sigma(start))
+                elif travel[i] >= pol.max_lift:
+                    raise GaveUp(f"finger {i + 1} neither slipped nor loaded its cone in "
+                                 f"{travel[i] * 1e6:.3g} µm of the friction probe")
                 else:
                     down[i] = -LIFT * pol.lift_step
+                    travel[i] += pol.lift_step
             before = seen
         back = np.zeros((FINGER_COUNT, 2))
         for i, (_, t_i) in axes.items():  # undo the tangential deflection: T = 0
@@ -338,9 +345,9 @@ class Supervisor:
 
     def _friction_sigma(self, obs: Observation, i: int, n_i: Array, t_i: Array,
                         mu: float, start: int) -> float:
-        """σ of finger i's T − μ N in a slip (N): the force's measured σ and the change of
-        the stages' error over the path since sample `start` (`drift_sigma`, with the
-        scene's stage σ)."""
+        """σ of finger i's T − μ N in a slip (N), against the forces read at sample
+        `start`: the force's measured σ and the change of the stages' error over the path
+        since then (`drift_sigma`, with the scene's stage σ)."""
         _, base = self.plant.commanded()
         path = np.abs(np.diff(base[start:, i], axis=0)).sum(axis=0)  # x, y
         drift = drift_sigma(path, self.scene.stages.sigma, NOISE_LENGTH)

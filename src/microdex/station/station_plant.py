@@ -21,7 +21,7 @@ from microdex.closedloop.plant import OPERATOR_STOP, Commands, Stoppable, identi
 from microdex.closedloop.supervisor import GaveUp
 from microdex.model import Scene
 from microdex.sim import Trace, simulate_bases
-from microdex.station.executor import Executor
+from microdex.station.executor import ExecutionFault, Executor
 from microdex.station.station import Station
 from microdex.station.twin import DigitalTwin
 from microdex.vision.camera_clock import scene_camera
@@ -42,12 +42,21 @@ class StationPlant(Stoppable, Commands):
         self.limits = scene.stages
         self.clock = scene_camera(scene)[0]
         self.calibration = identity_calibration(scene)
-        self.executor = executor
+        self.executor_options = executor
         self.twin = DigitalTwin(scene, station, refresh=0)
         self.camera = self.twin.camera(seed=frame_seed)
         self._mt: list[float] = []
         self._mq: list[Array] = []
         self.frames = 0
+        self._live: Executor | None = None  # the executor of the move being played
+
+    def request_stop(self, reason: str = OPERATOR_STOP) -> None:
+        """Stop now (from any thread): a move being played is stopped by its executor's
+        emergency stop, every axis at once; no move or frame is begun after it."""
+        super().request_stop(reason)
+        live = self._live
+        if live is not None:
+            live.emergency_stop(reason)
 
     def _halt_if_stopped(self) -> None:
         if self.stop_requested:
@@ -95,12 +104,20 @@ class StationPlant(Stoppable, Commands):
             if last_q and tp <= t1 and (not self._mt or tp > self._mt[-1]):
                 self._record(tp, last_q[0])
 
+        ex = Executor(self.station, on_measured=on_measured, on_progress=on_progress,
+                      **self.executor_options)
+        self._live = ex
         try:
-            Executor(self.station, on_measured=on_measured, on_progress=on_progress,
-                     **self.executor).run(t, base)
-        except BaseException:
+            if self.stop_requested:  # asked as the executor was made: it may have missed it
+                ex.emergency_stop(self.stop_reason or OPERATOR_STOP)
+            ex.run(t, base)
+        except BaseException as e:
             self.stop_all()
+            if self.stop_requested and isinstance(e, ExecutionFault):  # the operator's stop
+                raise GaveUp(self.stop_reason or OPERATOR_STOP) from None
             raise
+        finally:
+            self._live = None
         if last_q and (not self._mt or self._mt[-1] < t1):
             self._record(t1, last_q[0])
 

@@ -39,9 +39,11 @@ def phases_reached(plan: Plan, played: list[dict[str, Any]]) -> int:
 
 def summary(log: list[dict[str, Any]], phase: str | None, frames: int) -> dict[str, Any]:
     """The supervisor's measurements for the page: each correction's pose error, the
-    squeezes, the adhesion measured at detachment, the re-plan's forces, the stop reason."""
+    squeezes, the μ the friction probe let it use, the adhesion measured at detachment, the
+    re-plan's forces, the stop reason."""
     out: dict[str, Any] = {"frames": frames, "phase": phase, "corrections": [], "squeezes": 0,
-                           "adhesion_kPa": None, "grasp_force_uN": None, "stopped": None}
+                           "friction_mu": None, "adhesion_kPa": None, "grasp_force_uN": None,
+                           "stopped": None}
     for r in log:
         kind = r["kind"]
         if kind == "correct":
@@ -49,6 +51,8 @@ def summary(log: list[dict[str, Any]], phase: str | None, frames: int) -> dict[s
                                        "error_deg": r["error_deg"]})
         elif kind == "squeeze":
             out["squeezes"] += 1
+        elif kind == "friction":
+            out["friction_mu"] = r["used"]
         elif kind == "detached":
             out["adhesion_kPa"] = r["adhesion_kPa"]
         elif kind == "replan":

@@ -595,7 +595,7 @@ function showRun(r) {
   showClosedLoop(r);
 }
 
-// the supervisor's measurements: each correction's pose error, the adhesion it measured,
+// the supervisor's measurements: each correction's pose error, the μ and adhesion it measured,
 // the re-planned grasp force, the stop reason
 function showClosedLoop(r) {
   const cl = r && r.progress && r.progress.closed_loop;
@@ -603,6 +603,7 @@ function showClosedLoop(r) {
   if (!cl) return;
   const parts = [`phase ${cl.phase || "planning"}`, `${cl.frames} frames`,
     `${cl.corrections.length} corrections`, `${cl.squeezes} squeezes`,
+    `μ used ${cl.friction_mu === null ? "–" : fmt(cl.friction_mu)}`,
     `adhesion measured ${cl.adhesion_kPa === null ? "–" : fmt(cl.adhesion_kPa) + " kPa"}`];
   if (cl.grasp_force_uN !== null) parts.push(`grasp re-planned at ${fmt(cl.grasp_force_uN)} µN`);
   if (cl.stopped) parts.push(`stopped: ${cl.stopped}`);
@@ -659,7 +660,10 @@ function logWhat(x) {
       (expired ? ` · keep-alive expired ${expired}×, re-armed` : "");
   }
   if (x.reason || x.message) return x.reason || x.message;
-  if (x.type === "closed_loop") return closedLoopWhat(x);
+  if (x.type === "closed_loop") {
+    const what = closedLoopWhat(x);
+    if (what !== null) return what;
+  }
   if (x.latency_s !== undefined) return `latency ${fmt(x.latency_s)} s`;
   const skip = new Set(["type", "t", "kind", "sync"]);  // anything else: its fields
   return Object.entries(x).filter(([k]) => !skip.has(k))
@@ -675,7 +679,9 @@ function closedLoopWhat(x) {
     `${fmt(x.grasp_force_uN)} µN, rotation ${fmt(x.rotation_force_uN)} µN`;
   if (x.kind === "tare") return `tip offsets (µm): ${x.offset_um.map((p) => `(${um(p)})`).join(" ")}`;
   if (x.kind === "squeeze") return `squeeze (µm): ${x.move_um.map((p) => `(${um(p)})`).join(" ")}`;
-  return "";
+  if (x.kind === "friction") return (x.mu === null ? "friction not measured" :
+    `friction μ ${fmt(x.mu)} ± ${fmt(x.mu_sigma)}`) + `, μ used ${fmt(x.used)}`;
+  return null;  // any other record: its fields
 }
 
 async function showLog(id) {
