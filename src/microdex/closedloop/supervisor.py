@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -45,6 +45,7 @@ from microdex.closedloop.friction import (
 from microdex.closedloop.moves import straight_move
 from microdex.closedloop.observe import Observation, observe
 from microdex.closedloop.plant import Plant, SimPlant
+from microdex.closedloop.recover import RecoveryPolicy, ReleaseRecovery
 from microdex.closedloop.replan import (
     PROBE_ADHESION,
     measured_friction,
@@ -101,6 +102,8 @@ class Policy:
     friction_end: float = 0.48  # T/N at which it stops if no tip slid: hypot(0.9, 0.43) < 1
     friction_low: float = 0.5  # the probe's second squeeze, a share of its first
     friction_sigmas: float = 3.0  # the probe's T and μ are used less this many σ
+    # a carried-away released object is put back and pressed off (recover.py); None stops
+    recovery: RecoveryPolicy | None = field(default_factory=RecoveryPolicy)
 
 
 class GaveUp(MicrodexError):
@@ -512,19 +515,29 @@ class Supervisor:
             if ph.name in CHECKPOINTS:
                 self._correct(p, end, self._look(theta), schedule)
             elif ph.name in ("release", "retract"):
-                self._check_left(p, end, self._look(theta), ph.name)
+                self._check_left(p, end, self._look(theta), ph.name, schedule)
 
-    def _check_left(self, p: Plan, j: int, obs: Observation, phase: str) -> None:
+    def _check_left(self, p: Plan, j: int, obs: Observation, phase: str,
+                    schedule: Array) -> None:
         """After the release the object must stay where it was put: a rise or a drift is
-        a fibre carrying it away."""
+        a fibre carrying it away. It is then put back and released by the press
+        (`ReleaseRecovery`), and the bases go back to the plan's at sample j."""
         shift, _ = self._error(p, j, obs)
         drift = float(np.linalg.norm(shift))
         assert obs.pose is not None
         rise = lowest_point(self.scene, obs.pose) - self.scene.substrate.level
         if rise > self.policy.detach_rise or drift > self.policy.max_drift:
-            raise GaveUp(f"the object moved {drift * 1e6:.3g} µm, its lowest point "
-                         f"{rise * 1e6:.3g} µm above the substrate, during the {phase} "
-                         f"(t = {obs.t:.3f} s): a fibre carried it")
+            carried = (f"the object moved {drift * 1e6:.3g} µm, its lowest point "
+                       f"{rise * 1e6:.3g} µm above the substrate, during the {phase} "
+                       f"(t = {obs.t:.3f} s): a fibre carried it")
+            if self.policy.recovery is None:
+                raise GaveUp(carried)
+            self._note("carried", reason=carried)
+            try:
+                ReleaseRecovery(self, p, j, self.policy.recovery).run(obs)
+            except GaveUp as e:
+                raise GaveUp(f"{carried}; {e}") from None
+            self._go(p.samples.base[j] - self.tare + schedule[j], phase)
 
     def _replan(self, adhesion: float, pickup: tuple[int, ...]) -> tuple[Plan, float]:
         """The plan at the measured adhesion and friction (`measured_friction`); where

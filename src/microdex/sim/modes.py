@@ -58,9 +58,12 @@ def dist_tol(g: SimGeometry) -> float:
 
 def friction_lift(g: SimGeometry, sol: Sol, i: int) -> float:
     """The component away from the substrate (+y) of finger i's friction on the object, T t:
-    the force minus its normal part, f + N n, with n = (tip - contact) / R_d."""
+    the force minus its normal part, f + N n, with n = (tip - contact) / R_d. Within
+    `force_tol` of zero it is zero: a friction along a level top edge (a pressing fibre
+    dragged sideways) has a rounding error of ~1e-21 N there, and lifts nothing."""
     ny = (sol.tipy[i] - sol.cy[i]) / g.radius
-    return sol.fy[i] + sol.N[i] * ny
+    lift = sol.fy[i] + sol.N[i] * ny
+    return 0.0 if abs(lift) <= force_tol(g) else lift
 
 
 def world_vertices_y(g: SimGeometry, x: float, y: float, th: float) -> list[float]:
