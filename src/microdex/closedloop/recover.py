@@ -50,8 +50,8 @@ class RecoveryPolicy:
 
     attempts: int = 3  # press releases tried before the run stops
     contact_gap: float = 1.0e-6  # m: a tip nearer the object's outline than R_d + this touches
-    place_tolerance: float = 1.0e-6  # m of position error left after putting it back
-    place_moves: int = 5  # frames to put it back at most
+    place_tolerance: float = 2.0e-6  # m of position error left after putting it back
+    place_moves: int = 12  # frames to put it back at most
     hold_tolerance: float = 1.0e-6  # m the object may move while a fibre opens
     open_step: float = 1.0e-6  # m a stuck fibre opens between two frames
     approach_gap: float = 5e-6  # m above the top edge from which the top finger comes down
@@ -76,8 +76,8 @@ def outline_distance(points: Array, tip: Array) -> tuple[float, Array]:
         dist = float(np.linalg.norm(d))
         if dist < best:
             best, normal = dist, (d / dist if dist > 0 else out)
-    if inside:
-        return -best, normal
+    if inside and best > 0:
+        return -best, -normal
     return best, normal
 
 
@@ -107,12 +107,13 @@ class ReleaseRecovery:
         return obs.pose.to_world(self.scene.body.points)
 
     def stuck(self, obs: Observation) -> dict[int, Array]:
-        """The fibres seen on the object that the plan has free at sample j, each with the
-        outward normal of the face it is on."""
+        """The fibres but the top finger seen on the object that the plan has free at sample
+        j, each with the outward normal of the face it is on."""
         outline = self._outline(obs)
         found = {}
         for i in range(FINGER_COUNT):
-            if obs.lost[i] or np.isfinite(self.plan.samples.contact_point[self.j, i]).all():
+            if i == self.top or obs.lost[i] \
+                    or np.isfinite(self.plan.samples.contact_point[self.j, i]).all():
                 continue
             dist, normal = outline_distance(outline, obs.tips[i])
             if dist < self.radius + self.policy.contact_gap:
@@ -150,9 +151,13 @@ class ReleaseRecovery:
             return obs
         return self._move({self.top: UP * (push - planned) / self.k}, stuck)
 
-    def _put_back(self, obs: Observation, stuck: dict[int, Array]) -> Observation:
+    def _put_back(self, obs: Observation, stuck: dict[int, Array], cap: float
+                  ) -> Observation:
         """The stuck fibres push the object onto the substrate and back to its planned
-        position, each along its face's normal, a frame after each move."""
+        position, each along its face's normal by the error seen, a frame after each move:
+        the object slides once the push passes the friction that holds it, by at most the
+        last move, so it never overshoots by more than one error. No fibre pushes beyond
+        `cap`."""
         pol = self.policy
         for _ in range(pol.place_moves):
             err = self._error(obs)
@@ -160,7 +165,12 @@ class ReleaseRecovery:
             seat = -UP * rise if rise > self.sup.policy.detach_rise else np.zeros(2)
             if abs(float(err[0])) <= pol.place_tolerance and not seat.any():
                 return obs
-            push = {i: seat - n * float(np.array([err[0], 0.0]) @ n) for i, n in stuck.items()}
+            for i, n in stuck.items():
+                if -float(obs.forces[i] @ n) > cap:
+                    raise self._gave_up(f"finger {i + 1} cannot push it back within the "
+                                        f"fibres' limit, {cap * 1e6:.4g} µN")
+            push = {i: seat - n * float(np.array([err[0], 0.0]) @ n)
+                    for i, n in stuck.items()}
             self.sup._note("recover_place", error_um=np.round(err * 1e6, 4).tolist(),
                            rise_um=round(rise * 1e6, 4),
                            move_um={str(i + 1): np.round(m * 1e6, 4).tolist()
@@ -206,9 +216,13 @@ class ReleaseRecovery:
         start = np.array([obs.pose.x, obs.pose.y])
         pull = 0.0
         left = dict(stuck)
+        # first, in one move, as far as the fibres push the object (to no force)
+        unload = {i: n * max(-float(obs.forces[i] @ n), 0.0) / self.k for i, n in left.items()}
+        if any(d.any() for d in unload.values()):
+            obs = self._move(unload, holding)
         travel = 0.0
         # a fibre cannot pull harder than its pull-off nor bend beyond (13a)
-        longest = 2 * self.sup.force_limit / self.k
+        longest = self.sup.force_limit / self.k
         while left:
             obs = self._move({i: n * pol.open_step for i, n in left.items()},
                              (*holding, *left))
@@ -239,9 +253,10 @@ class ReleaseRecovery:
         pol = self.policy
         stuck = self.stuck(obs)
         if not stuck:
+            if not obs.lost[self.top] and self._touching(obs, self.top):
+                raise self._gave_up(f"finger {self.top + 1}, the top finger, holds it: its "
+                                    f"pull-off is beyond the face's hold (docs/planner.md (R3))")
             raise self._gave_up("no fibre is seen on it")
-        if self.top in stuck:
-            raise self._gave_up(f"finger {self.top + 1}, the top finger, is on it")
         pull = max(max(float(obs.forces[i] @ n), 0.0) for i, n in stuck.items())
         # the fibres have borne this in this run: the press never bends one further
         cap = min(self._borne(), self.sup.force_limit)
@@ -256,7 +271,7 @@ class ReleaseRecovery:
                            pull_uN=round(pull * 1e6, 3), press_uN=round(press * 1e6, 3),
                            cap_uN=round(cap * 1e6, 3))
             obs = self._relax_top(obs, tuple(stuck))
-            obs = self._put_back(obs, stuck)
+            obs = self._put_back(obs, stuck, cap)
             obs = self._press(obs, press, tuple(stuck))
             obs, held, seen = self._open(obs, stuck, (self.top,))
             pull = max(pull, seen)
