@@ -211,9 +211,10 @@ def test_gives_up_beyond_the_fibres_strength() -> None:
 
 def test_gives_up_when_a_fibre_carries_the_object_away(nominal) -> None:
     """A finger pull-off of 150 µN against the substrate's μ_s A_so = 0.25 · 220 µN = 55 µN:
-    the fibres drag the released object away (74 µm), seen in the image: stopped, one line."""
+    the fibres drag the released object away (74 µm), seen in the image: with the recovery
+    off (tests/test_closed_loop_recover.py has it on), stopped, one line."""
     plant = SimPlant(SCENE, Perturbation(finger_pull_off=150e-6), seed=0)
-    run = Supervisor(nominal, plant, observer=model_observer).run()
+    run = Supervisor(nominal, plant, Policy(recovery=None), observer=model_observer).run()
     assert run.stopped is not None and "a fibre carried it" in run.stopped
     assert "\n" not in run.stopped
     assert run.log[-1]["kind"] == "stop" and _at_rest_after(run)

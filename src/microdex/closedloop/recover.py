@@ -12,8 +12,10 @@ pressed by P, each side pull-off stays in the pressed face's cone, A_fo <= mu_s 
    each move (the object slides on the substrate once the push passes its cone);
 3. the top finger comes down on the middle of the top edge and presses with P, where
    mu_s (A_so + P) = `PRESS_MARGIN` T, T the largest pull seen on a stuck fibre (it is
-   below that fibre's pull-off, which it did not reach), at most the largest force any fibre
-   of this run has already borne (the same fibres, so no bending beyond what they took);
+   below that fibre's pull-off, which it did not reach) or what the planned release held,
+   mu_s (A_so + P_plan), if more (the pull-off passed it); at most the largest force any
+   fibre of this run has already borne (the same fibres, so no bending beyond what they
+   took);
 4. the stuck fibres open along their faces' normals a step a frame until their tips are
    seen off the object; the object moving again ends the attempt, with a larger T;
 5. the top finger lifts off; the object must be seated where it was put.
@@ -33,7 +35,7 @@ from numpy.typing import NDArray
 from microdex.closedloop.observe import Observation
 from microdex.model import FINGER_COUNT
 from microdex.planning import Plan
-from microdex.planning.release import PRESS_MARGIN
+from microdex.planning.release import PRESS_MARGIN, press_force, release_strategy
 
 if TYPE_CHECKING:
     from microdex.closedloop.supervisor import Supervisor
@@ -257,7 +259,10 @@ class ReleaseRecovery:
                 raise self._gave_up(f"finger {self.top + 1}, the top finger, holds it: its "
                                     f"pull-off is beyond the face's hold (docs/planner.md (R3))")
             raise self._gave_up("no fibre is seen on it")
-        pull = max(max(float(obs.forces[i] @ n), 0.0) for i, n in stuck.items())
+        # the pull-off passed what the planned release holds, mu_s (A_so + P) (14)
+        planned = press_force(self.scene) if release_strategy(self.scene) == "press" else 0.0
+        pull = max([self.mu_s * (self.a_so + planned)]
+                   + [float(obs.forces[i] @ n) for i, n in stuck.items()])
         # the fibres have borne this in this run: the press never bends one further
         cap = min(self._borne(), self.sup.force_limit)
         press = 0.0
