@@ -7,6 +7,8 @@ judges the run on the simulator.
 """
 
 from microdex.closedloop.plant import Plant, SimPlant
+from microdex.closedloop.recover import RecoveryPolicy
 from microdex.closedloop.supervisor import GaveUp, Policy, SupervisedRun, Supervisor
 
-__all__ = ["GaveUp", "Plant", "Policy", "SimPlant", "SupervisedRun", "Supervisor"]
+__all__ = ["GaveUp", "Plant", "Policy", "RecoveryPolicy", "SimPlant", "SupervisedRun",
+           "Supervisor"]
