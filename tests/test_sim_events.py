@@ -21,7 +21,7 @@ from microdex.sim import (
     simulate_bases,
     simulate_plan,
 )
-from microdex.sim.checks import segment_distance
+from microdex.sim.checks import _rising_columns, segment_distance
 
 SCENE = paper220()
 L = 220e-6
@@ -258,3 +258,18 @@ def test_one_support_triangle_for_planner_simulator_and_renderer() -> None:
     readers = sorted(p.relative_to(src).as_posix() for p in src.rglob("*.py")
                      if ".support_triangle(" in p.read_text(encoding="utf-8"))
     assert readers == ["mechanics/supports.py"]
+
+
+@pytest.mark.parametrize("shape", [(40, 3), (9, 3, 2), (1, 4), (0, 3), (2, 1)])
+def test_rising_edges_of_every_column_at_once(shape: tuple[int, ...]) -> None:
+    """Each column's episodes start where a flag is set and the sample before was not
+    (or at the first sample): counted plainly, sample by sample."""
+    rng = np.random.default_rng(len(shape) * 100 + shape[0])
+    for p in (0.0, 0.1, 0.5, 1.0):
+        flag = rng.random(shape) < p
+        cols = flag.reshape(shape[0], math.prod(shape[1:]))
+        got = _rising_columns(flag)
+        assert len(got) == cols.shape[1]
+        for c in range(cols.shape[1]):
+            want = [j for j in range(shape[0]) if cols[j, c] and (j == 0 or not cols[j - 1, c])]
+            assert list(got[c]) == want

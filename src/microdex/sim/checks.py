@@ -7,6 +7,7 @@ Each check reports an event at the first sample of every episode (rising edge).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -26,6 +27,21 @@ def _rising(flag: NDArray[np.bool_]) -> NDArray[np.intp]:
     return np.flatnonzero(flag & ~prev)
 
 
+def _rising_columns(flag: NDArray[np.bool_]) -> list[NDArray[np.intp]]:
+    """`_rising` of each column of `flag` (N, ...: the columns in row-major order), at once:
+    most columns of a trajectory have none."""
+    flat = flag.reshape(len(flag), math.prod(flag.shape[1:]))
+    rise = flat.copy()
+    rise[1:] &= ~flat[:-1]
+    if not rise.any():
+        return [_NONE] * flat.shape[1]
+    cols, rows = np.nonzero(rise.T)
+    return np.split(rows, np.searchsorted(cols, np.arange(1, flat.shape[1])))
+
+
+_NONE = np.zeros(0, dtype=np.intp)
+
+
 def load_events(
     t: NDArray[np.float64], base: NDArray[np.float64], tip: NDArray[np.float64],
     finger: Finger, edge: float, law: FibreLaw | None = None,
@@ -38,12 +54,14 @@ def load_events(
     law = law or fibre_law(finger)
     force = law.force(bend)
     sigma = law.root_stress(bend)
+    overloads = _rising_columns(sigma >= finger.yield_strength)
+    overbent = _rising_columns(bend > edge / 2)
     for i in range(bend.shape[1]):
-        for j in _rising(sigma[:, i] >= finger.yield_strength):
+        for j in overloads[i]:
             out.append({"t": float(t[j]), "kind": "overload", "finger": i + 1,
                         "stress": float(sigma[j, i]), "yield": finger.yield_strength,
                         "force": float(force[j, i])})
-        for j in _rising(bend[:, i] > edge / 2):
+        for j in overbent[i]:
             out.append({"t": float(t[j]), "kind": "over_bending", "finger": i + 1,
                         "bending": float(bend[j, i]), "limit": edge / 2})
     return out
@@ -54,9 +72,10 @@ def travel_events(t: NDArray[np.float64], base: NDArray[np.float64],
     """`travel_exceeded` when a base goes beyond +-travel/2 from its first sample, per axis."""
     out: list[EventDict] = []
     exc = np.abs(base - base[:1])  # (N, 3, 2)
+    beyond = _rising_columns(exc > travel / 2)
     for i in range(base.shape[1]):
         for a, axis in enumerate("xy"):
-            for j in _rising(exc[:, i, a] > travel / 2):
+            for j in beyond[2 * i + a]:
                 out.append({"t": float(t[j]), "kind": "travel_exceeded", "finger": i + 1,
                             "axis": axis, "excursion": float(exc[j, i, a]),
                             "limit": travel / 2})
@@ -77,12 +96,14 @@ def stage_limit_events(t: NDArray[np.float64], base: NDArray[np.float64], veloci
     dt = np.diff(t)
     v = np.diff(base, axis=0) / dt[:, None, None]  # (N-1, 3, 2), over [t_j, t_j+1]
     a = np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None, None]  # at t_1..t_N-2
+    fast = _rising_columns(np.abs(v) > velocity * (1 + STAGE_TOL))
+    sharp = _rising_columns(np.abs(a) > acceleration * (1 + STAGE_TOL))
     for i in range(base.shape[1]):
         for ax, axis in enumerate("xy"):
-            for quantity, values, limit, at in (("velocity", v, velocity, t[:-1]),
-                                                ("acceleration", a, acceleration, t[1:-1])):
-                over = np.abs(values[:, i, ax]) > limit * (1 + STAGE_TOL)
-                for j in _rising(over):
+            for quantity, values, limit, at, rising in (
+                    ("velocity", v, velocity, t[:-1], fast),
+                    ("acceleration", a, acceleration, t[1:-1], sharp)):
+                for j in rising[2 * i + ax]:
                     out.append({"t": float(at[j]), "kind": "stage_limit", "finger": i + 1,
                                 "axis": axis, "quantity": quantity,
                                 "value": float(abs(values[j, i, ax])), "limit": limit})
@@ -140,8 +161,9 @@ def substrate_events(t: NDArray[np.float64], base: NDArray[np.float64],
     its radius R_d above it (by more than `tol`). The contact itself is not modelled."""
     out: list[EventDict] = []
     low = np.minimum(base[..., 1], tip[..., 1]) - radius  # (N, 3)
+    touching = _rising_columns(low < level - tol)
     for i in range(base.shape[1]):
-        for j in _rising(low[:, i] < level - tol):
+        for j in touching[i]:
             out.append({"t": float(t[j]), "kind": "finger_on_substrate", "finger": i + 1,
                         "depth": float(level - low[j, i])})
     return out
@@ -223,8 +245,9 @@ def support_events(t: NDArray[np.float64], base: NDArray[np.float64],
     overlap (`pair_gaps` below zero; touching is no collision)."""
     out: list[EventDict] = []
     gaps = pair_gaps(supports, base)
+    overlaps = _rising_columns(gaps < 0)
     for p, (i, j) in enumerate(PAIRS):
-        for k in _rising(gaps[:, p] < 0):
+        for k in overlaps[p]:
             out.append({"t": float(t[k]), "kind": "support_collision", "finger": i + 1,
                         "other": j + 1})
     return out

@@ -266,14 +266,14 @@ def run(
     `stop(events, t)`, called after each sample, ends the run early when it returns True.
     """
     rec = Record(barr)
-    bases: list[list[float]] = barr.tolist()
-    nf = len(bases[0]) // 2
+    first: list[float] = barr[0].tolist()  # a sample's bases as a list: when it is needed
+    nf = len(first) // 2
     modes = Modes(tuple(FingerMode() for _ in range(nf)), STUCK, 0.0, *pose0, rest_edge)
-    sol = solve(g, modes, bases[0], None)
+    sol = solve(g, modes, first, None)
     assert sol is not None
-    viol = violations(g, modes, sol, sol, bases[0])
+    viol = violations(g, modes, sol, sol, first)
     if viol:
-        modes, sol, ok = _settle(g, modes, viol, sol, sol, bases[0], t[0], seat_tol, rec)
+        modes, sol, ok = _settle(g, modes, viol, sol, sol, first, t[0], seat_tol, rec)
         if not ok:
             rec.unresolved.append(t[0])
     modes = settled(modes)
@@ -285,7 +285,6 @@ def run(
     j = 0
     while j + 1 < len(t):
         j += 1
-        b0, b1 = bases[j - 1], bases[j]
         n = free.clear(modes, j)
         if n:  # stuck, fingers free and far: the held pose, no forces
             sol = free.sol(modes, nf)
@@ -305,6 +304,7 @@ def run(
                     break
                 j += n - 1
                 continue
+        b0, b1 = barr[j - 1].tolist(), barr[j].tolist()
         t0, dt = t[j - 1], t[j] - t[j - 1]
         lam = 0.0
         cur = sol

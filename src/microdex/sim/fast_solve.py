@@ -21,12 +21,13 @@ from microdex.sim.geometry import SimGeometry
 from microdex.sim.modes import dist_tol, force_tol
 from microdex.sim.record import N_QUANTITIES
 from microdex.sim.solver import MAX_DTH, MAX_ITER, RES_TOL
-from microdex.sim.state import FREE, LIFTED, SLIDING, SLIP, STICK, Modes, Sol
+from microdex.sim.state import FREE, LIFTED, SLIDING, SLIP, STICK, FingerMode, Modes, Sol
 
 Arr = NDArray[np.float64]
 # columns of a finger's row in `fingers`
 MODE, EDGE, VERTEX, S0, TH0, SIGMA = range(6)
 _ARRAYS: dict[int, tuple[SimGeometry, Arr, Arr, Arr]] = {}
+_ROWS: dict[int, tuple[tuple[FingerMode, ...], Arr]] = {}  # `finger_rows`, by the tuple's id
 
 
 def arrays(g: SimGeometry) -> tuple[Arr, Arr, Arr]:
@@ -49,9 +50,18 @@ def arrays(g: SimGeometry) -> tuple[Arr, Arr, Arr]:
 
 
 def finger_rows(modes: Modes) -> Arr:
-    """The fingers' modes as rows (mode, edge, vertex, s0, th0, sigma)."""
-    return np.array([[fm.mode, fm.edge, fm.vertex, fm.s0, fm.th0, fm.sigma]
-                     for fm in modes.fingers], dtype=float)
+    """The fingers' modes as rows (mode, edge, vertex, s0, th0, sigma), not to be changed: kept
+    for the tuple `modes.fingers` (modes changed with `_replace` share it)."""
+    fingers = modes.fingers
+    got = _ROWS.get(id(fingers))
+    if got is not None and got[0] is fingers:
+        return got[1]
+    if len(_ROWS) > 256:
+        _ROWS.clear()
+    rows = np.array([[fm.mode, fm.edge, fm.vertex, fm.s0, fm.th0, fm.sigma]
+                     for fm in fingers], dtype=float)
+    _ROWS[id(fingers)] = (fingers, rows)
+    return rows
 
 
 def to_sol(row: list[float], modes: Modes) -> Sol:
