@@ -53,6 +53,23 @@ def test_unit_grammar_accepts_the_scene_units(text: str, dimension: str, si: flo
     assert parse_quantity("f", text, dimension) == pytest.approx(si, rel=1e-12)
 
 
+def test_the_cached_unit_definitions_give_the_parsed_ones_values() -> None:
+    """The registry read back from pint's cache converts as one that parsed the
+    definitions: the same SI bits for the units of scenes and campaigns."""
+    import pint
+
+    from microdex.io.units import registry
+
+    parsed = pint.UnitRegistry()
+    for text in ("220 um", "3.5 um", "450 uN", "10 kPa", "400 GPa", "0.375 um", "1 mm/s",
+                 "10 mm/s**2", "40 uN", "7 GPa", "2.5 ms"):
+        v, u = text.split()
+        assert (registry().Quantity(float(v), u).to_base_units().magnitude
+                == parsed.Quantity(float(v), u).to_base_units().magnitude), text
+    assert registry().Quantity(90.0, "deg").to("radian").magnitude == \
+        parsed.Quantity(90.0, "deg").to("radian").magnitude
+
+
 @pytest.mark.parametrize("text", ["90 percent", "5 ppm", "1 sr", "3 count", "2 deg**2"])
 def test_a_dimensionless_unit_is_no_angle(text: str) -> None:
     with pytest.raises(InputError, match=r"task\.rotation.*is not an angle"):

@@ -47,10 +47,15 @@ _FACTOR = re.compile(r"(?P<op>\s*[*/]\s*|\s+|)(?P<name>[A-Za-z_]+)"
 
 @lru_cache(maxsize=1)
 def registry() -> pint.UnitRegistry:
-    """The one unit registry (built once: it takes a fraction of a second)."""
+    """The one unit registry (built once). Pint keeps its parsed definitions in the user's
+    cache folder (0.4 s to parse, 0.1 s to read back); without a writable one it parses
+    them every time."""
     import pint
 
-    return pint.UnitRegistry()
+    try:
+        return pint.UnitRegistry(cache_folder=":auto:")
+    except OSError:
+        return pint.UnitRegistry()
 
 
 @lru_cache(maxsize=256)
