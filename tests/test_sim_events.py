@@ -21,7 +21,7 @@ from microdex.sim import (
     simulate_bases,
     simulate_plan,
 )
-from microdex.sim.checks import _rising_columns, segment_distance
+from microdex.sim.checks import _rising_columns, segment_distance, stage_limit_events
 
 SCENE = paper220()
 L = 220e-6
@@ -273,3 +273,17 @@ def test_rising_edges_of_every_column_at_once(shape: tuple[int, ...]) -> None:
         for c in range(cols.shape[1]):
             want = [j for j in range(shape[0]) if cols[j, c] and (j == 0 or not cols[j - 1, c])]
             assert list(got[c]) == want
+
+
+def test_stage_limits_of_a_run_cut_short_are_those_of_its_samples() -> None:
+    """`upto` (a run stopped early) gives the events of the first samples alone, also when
+    the arrays change between calls (the whole arrays' events are kept for the last)."""
+    rng = np.random.default_rng(7)
+    t = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, 60))
+    walks = [np.cumsum(rng.normal(0.0, 1e-6, (60, 3, 2)), axis=0) for _ in range(2)]
+    for _ in range(2):
+        for base in walks:
+            for upto in (0, 1, 2, 3, 10, 37, 59, 60):
+                got = stage_limit_events(t, base, 1e-3, 2.0, upto=upto)
+                assert got == stage_limit_events(t[:upto], base[:upto], 1e-3, 2.0)
+            assert stage_limit_events(t, base, 1e-3, 2.0, upto=60)  # the limits are reached

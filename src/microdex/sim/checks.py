@@ -86,11 +86,31 @@ STAGE_TOL = 1e-3  # relative: a plan timed exactly at the limits does not trip t
 
 
 def stage_limit_events(t: NDArray[np.float64], base: NDArray[np.float64], velocity: float,
-                       acceleration: float) -> list[EventDict]:
+                       acceleration: float, upto: int | None = None) -> list[EventDict]:
     """`stage_limit` when a commanded base moves faster than the stages' `velocity` or
     accelerates beyond their `acceleration` ([stages]), per finger and axis: the speed of
-    each step between samples and the change of speed between consecutive steps."""
-    out: list[EventDict] = []
+    each step between samples and the change of speed between consecutive steps. With
+    `upto`, those of the first `upto` samples only (as if given `t[:upto]`, `base[:upto]`),
+    from the whole arrays' events, kept for the last arrays checked (a campaign's trials
+    share the plan's)."""
+    if upto is None:
+        return [e for _, e in _stage_limits(t, base, velocity, acceleration)]
+    key = (velocity, acceleration)
+    if not (_LAST_STAGES and _LAST_STAGES[0] == key and np.array_equal(_LAST_STAGES[1], t)
+            and np.array_equal(_LAST_STAGES[2], base)):
+        _LAST_STAGES[:] = [key, t.copy(), base.copy(),
+                           _stage_limits(t, base, velocity, acceleration)]
+    return [e for need, e in _LAST_STAGES[3] if need <= upto]
+
+
+_LAST_STAGES: list[Any] = []  # (velocity, acceleration), t, base, their `_stage_limits`
+
+
+def _stage_limits(t: NDArray[np.float64], base: NDArray[np.float64], velocity: float,
+                  acceleration: float) -> list[tuple[int, EventDict]]:
+    """The events of `stage_limit_events`, each with the number of leading samples it
+    depends on (a speed on two samples, an acceleration on three)."""
+    out: list[tuple[int, EventDict]] = []
     if len(t) < 2:
         return out
     dt = np.diff(t)
@@ -100,13 +120,14 @@ def stage_limit_events(t: NDArray[np.float64], base: NDArray[np.float64], veloci
     sharp = _rising_columns(np.abs(a) > acceleration * (1 + STAGE_TOL))
     for i in range(base.shape[1]):
         for ax, axis in enumerate("xy"):
-            for quantity, values, limit, at, rising in (
-                    ("velocity", v, velocity, t[:-1], fast),
-                    ("acceleration", a, acceleration, t[1:-1], sharp)):
+            for quantity, values, limit, at, rising, span in (
+                    ("velocity", v, velocity, t[:-1], fast, 2),
+                    ("acceleration", a, acceleration, t[1:-1], sharp, 3)):
                 for j in rising[2 * i + ax]:
-                    out.append({"t": float(at[j]), "kind": "stage_limit", "finger": i + 1,
-                                "axis": axis, "quantity": quantity,
-                                "value": float(abs(values[j, i, ax])), "limit": limit})
+                    out.append((int(j) + span, {
+                        "t": float(at[j]), "kind": "stage_limit", "finger": i + 1,
+                        "axis": axis, "quantity": quantity,
+                        "value": float(abs(values[j, i, ax])), "limit": limit}))
     return out
 
 

@@ -62,7 +62,7 @@ class FreeSteps:
         self.bx, self.by = b[:, 0::2], b[:, 1::2]  # (N, fingers)
         # no force can detach or slide the object: zero pull against a non-negative limit
         self.usable = g.adhesion >= 0 and g.mu_s >= 0
-        self._masks: dict[tuple[float, float, float], np.ndarray] = {}
+        self._masks: dict[tuple[float, float, float], tuple[int, np.ndarray]] = {}
         self._sols: dict[tuple[float, float, float], Sol] = {}
 
     def clear(self, modes: Modes, j: int) -> int:
@@ -73,10 +73,10 @@ class FreeSteps:
         if any(fm.mode != FREE for fm in modes.fingers):
             return 0
         key = (modes.ax, modes.ay, modes.ath)
-        mask = self._masks.get(key)
-        if mask is None:
-            mask = self._masks[key] = self._far(*key)
-        ahead = mask[j:]
+        got = self._masks.get(key)
+        if got is None or j < got[0]:  # (the samples from the first asked on: j only grows)
+            got = self._masks[key] = (j, self._far(*key, j))
+        ahead = got[1][j - got[0]:]
         return len(ahead) if ahead.all() else int(np.argmin(ahead))
 
     def sol(self, modes: Modes, nf: int) -> Sol:
@@ -87,10 +87,10 @@ class FreeSteps:
             sol = self._sols[key] = Sol(*key, nf)
         return sol
 
-    def _far(self, x: float, y: float, th: float) -> np.ndarray:
+    def _far(self, x: float, y: float, th: float, j: int) -> np.ndarray:
         g = self.g
         c, s = math.cos(th), math.sin(th)
-        dx, dy = self.bx - x, self.by - y
+        dx, dy = self.bx[j:] - x, self.by[j:] - y
         qx, qy = c * dx + s * dy, -s * dx + c * dy
         plane = np.full(qx.shape, -np.inf)
         for e in range(g.n_edges):

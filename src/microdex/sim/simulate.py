@@ -200,8 +200,8 @@ def simulate_bases(
             raw += measured_stage_limit_events(ta[:cut], ba[:cut], sc.stages.velocity,
                                                sc.stages.acceleration, sc.stages.sigma)
         else:
-            raw += stage_limit_events(ta[:cut], ba[:cut], sc.stages.velocity,
-                                      sc.stages.acceleration)
+            raw += stage_limit_events(ta, ba, sc.stages.velocity, sc.stages.acceleration,
+                                      upto=cut)
     raw += substrate_events(tt, bb, tip, sc.finger.radius, g.level)
     raw += fibre_events(tt, bb, tip, sc.finger.radius)
     if sups is not None:
