@@ -96,14 +96,15 @@ def stage_limit_events(t: NDArray[np.float64], base: NDArray[np.float64], veloci
     if upto is None:
         return [e for _, e in _stage_limits(t, base, velocity, acceleration)]
     key = (velocity, acceleration)
-    if not (_LAST_STAGES and _LAST_STAGES[0] == key and np.array_equal(_LAST_STAGES[1], t)
-            and np.array_equal(_LAST_STAGES[2], base)):
-        _LAST_STAGES[:] = [key, t.copy(), base.copy(),
-                           _stage_limits(t, base, velocity, acceleration)]
-    return [e for need, e in _LAST_STAGES[3] if need <= upto]
+    last = _LAST_STAGES[0] if _LAST_STAGES else None  # (one read: other threads may replace it)
+    if not (last is not None and last[0] == key and np.array_equal(last[1], t)
+            and np.array_equal(last[2], base)):
+        last = (key, t.copy(), base.copy(), _stage_limits(t, base, velocity, acceleration))
+        _LAST_STAGES[:] = [last]
+    return [e for need, e in last[3] if need <= upto]
 
 
-_LAST_STAGES: list[Any] = []  # (velocity, acceleration), t, base, their `_stage_limits`
+_LAST_STAGES: list[tuple[Any, ...]] = []  # ((velocity, acceleration), t, base, `_stage_limits`)
 
 
 def _stage_limits(t: NDArray[np.float64], base: NDArray[np.float64], velocity: float,
