@@ -54,7 +54,7 @@ def registry() -> pint.UnitRegistry:
 
     try:
         return pint.UnitRegistry(cache_folder=":auto:")
-    except OSError:
+    except Exception:  # no writable folder, a cache another process is writing: parse
         return pint.UnitRegistry()
 
 
