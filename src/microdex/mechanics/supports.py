@@ -38,9 +38,12 @@ def support_triangles(layout: StationLayout, bases: ArrayLike) -> tuple[Array, .
 
 @lru_cache(maxsize=16)
 def _projections(polygons: Polygons) -> tuple[Array, Array, Array]:
-    """Separating axes of every pair (6 or more, 1, 3, 2: both polygons' edge normals, for
-    pairs 12, 13, 23), and the extents on them: min of j's polygon − max of i's, and min of
-    i's − max of j's, each (axes, 1, 3). Pairs with fewer axes repeat their last one."""
+    """Separating axes of every pair (both polygons' edge normals, then the same reversed,
+    for pairs 12, 13, 23) as their x and y components, and the offsets on them, each (axes,
+    1, 3): on an axis n, the min of j's polygon - the max of i's; on -n, the min of i's - the
+    max of j's (so that the gap on -n, (min_i - max_j) - d, is -d + that, the same number).
+    Pairs with fewer axes repeat their last one. Contiguous, so that the broadcasts over the
+    samples run on whole rows."""
     shapes = [np.array(p, dtype=float) for p in polygons]
     count = max(len(shapes[i]) + len(shapes[j]) for i, j in PAIRS)
     axes, ij, ji = [], [], []
@@ -52,8 +55,11 @@ def _projections(polygons: Polygons) -> tuple[Array, Array, Array]:
         ij.append(pj.min(axis=0) - pi.max(axis=0))
         ji.append(pi.min(axis=0) - pj.max(axis=0))
     # the axes of a pair lead, so that the maximum over them runs on whole slabs
-    return (np.array(axes).transpose(2, 0, 1)[:, None], np.array(ij).T[:, None],
-            np.array(ji).T[:, None])
+    both = np.array(axes).transpose(2, 0, 1)[:, None]  # (axes, 1, 3, 2)
+    both = np.concatenate([both, -both])
+    offsets = np.concatenate([np.array(ij).T[:, None], np.array(ji).T[:, None]])
+    return (np.ascontiguousarray(both[..., 0]), np.ascontiguousarray(both[..., 1]),
+            np.ascontiguousarray(offsets))
 
 
 def pair_gaps(polygons: Sequence[ArrayLike], base: Array) -> Array:
@@ -80,7 +86,8 @@ def _station_polygons(layout: StationLayout) -> Polygons:
 
 
 def _gaps(polygons: Polygons, base: Array) -> Array:
-    axes, ij, ji = _projections(polygons)
+    ax_x, ax_y, offset = _projections(polygons)
     rel = base[:, _SECOND] - base[:, _FIRST]  # (N, 3, 2): polygon j's offset from i's
-    d = rel[..., 0] * axes[..., 0] + rel[..., 1] * axes[..., 1]  # (axes, N, 3)
-    return np.asarray(np.maximum(d + ij, ji - d).max(axis=0))
+    gap = rel[..., 0] * ax_x + rel[..., 1] * ax_y  # (axes, N, 3)
+    gap += offset
+    return np.asarray(gap.max(axis=0))
