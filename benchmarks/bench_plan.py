@@ -11,7 +11,13 @@ the sides alternating so that the shared machine's load hits both alike. Printed
 medians over every call of every round, and the ratios before / after.
 Targets: 180 deg <= 1 ms, 720 deg <= 10 ms.
 
+`--instructions` counts instead the instructions each plan executes, under valgrind's
+callgrind (collection switched on around the timed calls only, by a two-line C library
+built with gcc for the run): a count the machine's load does not change, for a change too
+small to show in times on a loaded machine (one process per side, both at once; minutes).
+
     .venv/bin/python benchmarks/bench_plan.py [--rounds 3] [--repeat 20] [--cpu] [--range]
+    .venv/bin/python benchmarks/bench_plan.py --instructions [--repeat 5]
 """
 
 from __future__ import annotations
@@ -21,9 +27,11 @@ import dataclasses
 import json
 import math
 import os
+import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -59,6 +67,28 @@ print(json.dumps(out))
 """
 
 
+COUNTED = """
+import ctypes, dataclasses, json, math, sys
+from microdex.io import load_scene
+from microdex.planning import plan
+collect = ctypes.CDLL(sys.argv[4])
+scene = load_scene(sys.argv[1])
+repeat = int(sys.argv[2])
+for name, degrees, dx, fewer in json.loads(sys.argv[3]):
+    task = dataclasses.replace(scene.task, rotation=math.radians(degrees), translation=(dx, 0.0))
+    plan(scene, task)  # warm up imports and caches, not counted
+    collect.toggle()
+    for _ in range(max(repeat // fewer, 1)):
+        plan(scene, task)
+    collect.toggle()
+    collect.dump()  # this case's count, to its own file
+"""
+TOGGLE_C = """#include <valgrind/callgrind.h>
+void toggle(void) { CALLGRIND_TOGGLE_COLLECT; }
+void dump(void) { CALLGRIND_DUMP_STATS; }
+"""
+
+
 def median_ms(fn: Callable[[], object], repeat: int) -> float:
     """Median wall time of `repeat` calls of `fn`, ms (bench_inputs.py)."""
     return median_time(fn, repeat) * 1e3
@@ -71,8 +101,13 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=20, help="plans of 180 deg per round")
     ap.add_argument("--cpu", action="store_true", help="time by the thread's CPU time")
     ap.add_argument("--range", action="store_true", help="also plan the angle ranges")
+    ap.add_argument("--instructions", action="store_true",
+                    help="count instructions under callgrind instead of timing")
     args = ap.parse_args()
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start")
+    if args.instructions:
+        instructions(args.before, min(args.repeat, 5))
+        return
     with tree_at(ROOT, args.before) as old:
         sides = {"before": old, "after": ROOT}
         got: dict[str, dict[str, list[float]]] = {s: {} for s in sides}
@@ -104,6 +139,50 @@ def _measure(tree: Path, repeat: int, cpu: bool) -> dict[str, dict[str, list[flo
                          check=True, capture_output=True, text=True).stdout
     res: dict[str, dict[str, list[float]]] = json.loads(out.strip().splitlines()[-1])
     return res
+
+
+def instructions(before: str, repeat: int) -> None:
+    """Instructions per plan of each case, before and after, from callgrind's counts."""
+    missing = [tool for tool in ("valgrind", "gcc") if shutil.which(tool) is None]
+    if missing or not Path("/usr/include/valgrind/callgrind.h").exists():
+        sys.exit(f"--instructions needs valgrind, gcc and valgrind/callgrind.h "
+                 f"(missing: {', '.join(missing) or 'callgrind.h'})")
+    with tempfile.TemporaryDirectory() as tmp, tree_at(ROOT, before) as old:
+        lib = Path(tmp) / "libcollect.so"
+        (Path(tmp) / "collect.c").write_text(TOGGLE_C)
+        subprocess.run(["gcc", "-O2", "-shared", "-fPIC", "-o", str(lib),
+                        str(Path(tmp) / "collect.c")], check=True)
+        runs = {}
+        for side, tree in (("before", old), ("after", ROOT)):
+            env = {**os.environ, "PYTHONPATH": str(tree / "src")}
+            runs[side] = subprocess.Popen(
+                ["valgrind", "--tool=callgrind", "--cache-sim=no", "--branch-sim=no",
+                 "--collect-atstart=no", f"--callgrind-out-file={tmp}/{side}.%p",
+                 sys.executable, "-c", COUNTED, str(EXAMPLES / "paper_220um.toml"),
+                 str(repeat), json.dumps(CASES), str(lib)],
+                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        counts = {}
+        for side, run in runs.items():
+            if run.wait() != 0:
+                sys.exit(f"callgrind run of the {side} side failed")
+            counts[side] = _dumped(Path(tmp), side)
+    for k, (name, _, _, fewer) in enumerate(CASES):
+        calls = max(repeat // fewer, 1)
+        b, a = (counts[s][k] / calls / 1e6 for s in ("before", "after"))
+        print(f"  plan paper_220 {name}: before {b:8.2f} M instructions, after {a:8.2f} M "
+              f"(x{b / a:.3f}; {calls} calls each)")
+
+
+def _dumped(folder: Path, side: str) -> list[int]:
+    """The instruction counts of one run's dumps, in order (the `totals:` line of each
+    numbered dump file; the file written at the process's end, nothing collected, left
+    out)."""
+    found = []
+    for path in folder.glob(f"{side}.*.*"):
+        totals = [line for line in path.read_text().splitlines()
+                  if line.startswith(("totals:", "summary:"))]
+        found.append((int(path.name.rsplit(".", 1)[1]), int(totals[0].split()[1])))
+    return [n for _, n in sorted(found)]
 
 
 def angle_range(name: str, turns: int = 3) -> None:
