@@ -43,9 +43,14 @@ def _plan_gripped(scene: Scene, task: Task) -> Plan:
     """The plan of a body gripped on its edges facing -x and +x (a square, a rectangle, or
     a polygon in its grip frame, polygon.py)."""
     n_grasp = grasp_force(scene, task)  # resolved once: the planner plans with this force
-    _refuse_impossible(scene, task, n_grasp)
+    refuse_impossible(scene, task, n_grasp)
     check_task(scene, task)
-    seq = build_sequence(scene, replace(task, grasp_force=n_grasp))
+    return assembled(scene, task, build_sequence(scene, replace(task, grasp_force=n_grasp)))
+
+
+def assembled(scene: Scene, task: Task, seq: GaitPlan) -> Plan:
+    """Time the built sequence `seq`, check it, and make it a Plan (PlanningError on the
+    first failed check)."""
     # a segment that moves no base takes no time and adds no sample (e.g. the pull before
     # the lift without substrate adhesion)
     segments = [seg for i, seg in enumerate(seq.segments)
@@ -70,7 +75,7 @@ def _moves(base: Array) -> bool:
     return bool((base[0] != base[-1]).any() or (base != base[0]).any())
 
 
-def _refuse_impossible(scene: Scene, task: Task, n_grasp: float) -> None:
+def refuse_impossible(scene: Scene, task: Task, n_grasp: float) -> None:
     """Refusals that need no plan: orientation of release, radius (17), yield at the grasp
     force `n_grasp` (13a), travel."""
     mu, f = scene.contact.friction, scene.finger
