@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from microdex.errors import InputError, PlanningError
+from microdex.mechanics import stiffness
 from microdex.model import Pose, Scene
-from microdex.planning import HeldState, Plan, plan, plan_from_held
+from microdex.planning import HeldState, Plan, gripped_at_rotation_force, plan, plan_from_held
 from microdex.sim import simulate_bases
 from microdex.sim.adapter import task_target
 from microdex.sim.outcome import POSITION_TOL
@@ -130,3 +131,23 @@ def test_a_polygon_is_refused(examples_dir) -> None:
     held = HeldState(Pose(0.0, 200e-6, 0.0), 1, 2, 0.0, 0.0, np.zeros((3, 2)))
     with pytest.raises(PlanningError, match="held start"):
         plan_from_held(scene, None, held)
+
+
+def test_gripped_at_the_rotation_force_starts_without_a_settle(paper_220: Scene) -> None:
+    first = replace(paper_220.task, rotation=math.radians(90), release=False,
+                    rotation_force=0.8 * paper_220.task.rotation_force)
+    a = plan(replace(paper_220, task=first))
+    held = _held_at(a, len(a.samples.t) - 1)
+    gripped = gripped_at_rotation_force(paper_220, None, held)
+    idle = 6 - held.left - held.right - 1
+    assert np.array_equal(gripped.bases[idle], held.bases[idle])
+    # the 0.8 F_r squeeze raised to F_r: each holding base 0.2 F_r / k further in, (1)
+    f_r = paper_220.task.rotation_force
+    assert np.linalg.norm(a.samples.force[-1, held.left - 1]) == pytest.approx(0.8 * f_r)
+    moved = np.linalg.norm(gripped.bases - held.bases, axis=1)[[held.left - 1, held.right - 1]]
+    assert moved == pytest.approx(0.2 * f_r / stiffness(paper_220.finger), rel=0.02)
+    q = plan_from_held(paper_220, None, gripped)
+    assert q.phases[0].name != "lift"
+    force = np.linalg.norm(q.samples.force[0], axis=1)
+    assert force[[held.left - 1, held.right - 1]] == pytest.approx(
+        f_r, rel=1e-6)

@@ -105,6 +105,19 @@ def plan_from_held(scene: Scene, task: Task | None, held: HeldState) -> Plan:
     return assembled(scene, task, seq)
 
 
+def gripped_at_rotation_force(scene: Scene, task: Task | None, held: HeldState) -> HeldState:
+    """`held` with its holding fingers' bases where the plan's grip at the rotation force
+    F_r puts them (the contacts and pose as held): `plan_from_held` then starts without
+    settling the grip. A supervisor that measures the bases in error keeps the difference
+    as an offset (the object is in equilibrium with the bases it has)."""
+    task = polygon.resolved(scene, task or scene.task)
+    scene = replace(scene, task=task)
+    p = _Planner(scene, replace(task, grasp_force=grasp_force(scene, task)))
+    grip = _grip(p, held)
+    _, state = _settle(p, State(held.pose.as_array(), held.bases.copy(), grip))
+    return replace(held, bases=state.base.copy())
+
+
 def _turns(p: _Planner, state: State
            ) -> tuple[list[Segment], State, list[Regrasp], list[tuple[float, float]]] | None:
     """The remaining turns as the gait search makes them (`_Planner.rotations`): with the
