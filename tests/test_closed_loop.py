@@ -363,3 +363,49 @@ def test_plans_of_every_shape_run_in_closed_loop(example: str, task: dict) -> No
     assert all(c < 2.0 for c in _corrections(run)), _corrections(run)
     if task.get("release", True):
         assert supervised_trace(plant, run).outcome.success
+
+
+def test_a_pose_error_after_a_rotation_re_plans_the_rest_from_the_held_state(nominal) -> None:  # type: ignore[no-untyped-def]
+    """4 µm of calibration error: the pose after a rotation is off by more than the policy's
+    thresholds, so the rest is re-planned from the measured held state (a `replan` record
+    with the reason and the error); the supervisor then plays that plan (its bases less the
+    tare plus the held offset), and the simulator's run of what was commanded ends on the
+    target."""
+    pert = Perturbation(base_offset=_offsets(4e-6, 1), stage_noise=SCENE.stages.sigma)
+    plant = SimPlant(SCENE, pert, seed=3)
+    run = Supervisor(nominal, plant, observer=model_observer).run()
+    assert run.stopped is None, run.stopped
+    held = [r for r in run.log if r["kind"] == "replan" and "error_um" in r]
+    done = [r for r in held if "failed" not in r]
+    assert done and len(done) == len(run.held_plans) <= Policy().max_replans
+    pol = Policy()
+    for r in done:
+        assert r["reason"].startswith("pose error after the ")
+        assert (math.hypot(*r["error_um"]) > pol.position_tolerance * 1e6
+                or abs(r["error_deg"]) > math.degrees(pol.replan_angle))
+    last, record = run.held_plans[-1], done[-1]
+    tare = np.array(next(r for r in run.log if r["kind"] == "tare")["offset_um"]) * 1e-6
+    offset = np.array(record["offset_um"]) * 1e-6
+    k = int(np.searchsorted(run.t, record["t"], "right")) - 1  # the bases when it re-planned
+    n = int(np.searchsorted(last.samples.t, last.phases[0].t_end - 1e-12)) + 1  # first phase
+    played = run.base[k:k + n]
+    assert np.abs(played - (last.samples.base[:n] - tare + offset)).max() < 2e-10  # log: 0.1 nm
+    assert np.abs(last.samples.object_pose[-1] - task_target(SCENE).as_array()).max() < 1e-9
+    truth = supervised_trace(plant, run)
+    assert truth.outcome.success, truth.describe()
+    assert _errors(truth)[0] < 1e-6
+
+
+def test_where_the_held_re_plan_fails_the_correction_takes_over() -> None:
+    """A hexagon is planned in its grip frame, which `plan_from_held` does not start from:
+    the log says so (`failed`, `fallback`), the shift/roll corrects, the run succeeds."""
+    scene = load_scene(EXAMPLES / "hexagon_120um.toml")
+    p = plan(scene)
+    plant = SimPlant(p.scene, Perturbation(base_offset=_offsets(2e-6, 9)), seed=0)
+    run = Supervisor(p, plant, observer=model_observer).run()
+    assert run.stopped is None, run.stopped
+    failed = [r for r in run.log if r["kind"] == "replan" and "failed" in r]
+    assert failed and all("held start" in r["failed"] and r["fallback"] == "correct"
+                          for r in failed)
+    assert not run.held_plans
+    assert supervised_trace(plant, run).outcome.success

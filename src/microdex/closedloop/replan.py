@@ -1,5 +1,6 @@
 """Plans for what the camera measured: the least squeeze that the paper's checks accept at
-the substrate adhesion seen at detachment.
+the substrate adhesion seen at detachment, and the held state the rest of a plan is
+re-planned from (`held_state`, planning.plan_from_held).
 
 The release is the press wherever it plans (the fibres' pull-off is not measured, and the
 press holds against one `PRESS_MARGIN` times the scene's, docs/planner.md), else the
@@ -18,10 +19,11 @@ from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
+from numpy.typing import NDArray
 
 from microdex.errors import PlanningError
-from microdex.model import Scene
-from microdex.planning import Plan, plan
+from microdex.model import FINGER_COUNT, Pose, Scene
+from microdex.planning import HeldState, Plan, plan
 
 GRASP_FLOOR = 40e-6  # N: the least grasp force tried
 GRASP_STEP = 1.15  # ratio between grasp forces tried above the floor
@@ -96,3 +98,16 @@ def plan_for_adhesion(scene: Scene, adhesion: float, least_grasp: float = 0.0,
     none does."""
     rounded = math.ceil(max(adhesion, 0.0) / ADHESION_STEP) * ADHESION_STEP
     return _cached(scene, rounded, least_grasp, most_grasp, pickup)
+
+
+def held_state(p: Plan, j: int, pose: Pose, tips: NDArray[np.float64],
+               bases: NDArray[np.float64]) -> HeldState | None:
+    """The held state at sample j of `p` as measured: the pair holding there by the plan
+    (its left finger the one on the object's -x edge), the measured pose and tips, the
+    bases `bases` in the plan's frame (commanded plus tare); None unless two fingers hold."""
+    touching = [i for i in range(FINGER_COUNT) if np.isfinite(p.samples.contact_point[j, i]).all()]
+    if len(touching) != 2:
+        return None
+    planned = Pose(*p.samples.object_pose[j]).to_object(p.samples.contact_point[j])
+    left, right = sorted(touching, key=lambda i: float(planned[i, 0]))
+    return HeldState.from_tips(pose, left + 1, right + 1, tips, bases)

@@ -17,9 +17,13 @@ camera.
    measured cone (one squeeze for both, since unequal ones slide the object), never
    beyond the fibre's strength (13a), until the image shows the object off the substrate.
    The adhesion it took is then known, and the rest is re-planned for it and the μ.
-4. After each rotation, translation and regrasp the pose error is measured and corrected
-   by moving the holding fingers (a shift for position, a further roll along the plan's
-   own rotation for the angle), within the friction margin of (5)-(7).
+4. After each rotation, translation and regrasp the pose error is measured. After a
+   rotation, and before the place, an error beyond the policy's thresholds re-plans the
+   rest from the measured held state (planning.plan_from_held: its checks (5)-(7)
+   included) and the run goes on with the new plan. Elsewhere, below those thresholds, or
+   where that re-plan fails, the holding fingers correct it (a shift for position, a
+   further roll along the plan's own rotation for the angle), within the friction margin
+   of (5)-(7).
 5. Every measurement and correction is logged; the run stops, all axes still, with a
    one-line reason when a correction would exceed a limit, the object or a fibre is lost
    from view, or the object detaches unexpectedly.
@@ -47,6 +51,7 @@ from microdex.closedloop.observe import Observation, observe
 from microdex.closedloop.plant import Plant, SimPlant
 from microdex.closedloop.replan import (
     PROBE_ADHESION,
+    held_state,
     measured_friction,
     pickup_fingers,
     plan_for_adhesion,
@@ -54,7 +59,7 @@ from microdex.closedloop.replan import (
 from microdex.errors import MicrodexError, PlanningError
 from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
 from microdex.model import FINGER_COUNT, Pose, Scene
-from microdex.planning import Plan
+from microdex.planning import Plan, gripped_at_rotation_force, plan_from_held
 from microdex.sim import Perturbation
 from microdex.sim.outcome import POSITION_TOL
 from microdex.vision.track import max_bending
@@ -63,6 +68,7 @@ Array = NDArray[np.float64]
 LIFT = np.array([0.0, 1.0])  # lifting moves the object in +y, off the substrate (DESIGN §1)
 NOISE_LENGTH = Perturbation.noise_length  # m: the stages' error decorrelates over this travel
 CHECKPOINTS = ("rotate", "translate", "regrasp")  # phases after which the pose is corrected
+PLACING = ("place", "release")  # a checkpoint before these re-plans, as one after a rotation
 
 
 Observer = Callable[[Any, FibreLaw, Array, float], Observation]
@@ -101,6 +107,12 @@ class Policy:
     friction_end: float = 0.48  # T/N at which it stops if no tip slid: hypot(0.9, 0.43) < 1
     friction_low: float = 0.5  # the probe's second squeeze, a share of its first
     friction_sigmas: float = 3.0  # the probe's T and μ are used less this many σ
+    replan_angle: float = math.radians(0.15)  # a larger error re-plans from the held state
+    # (the position's threshold is `position_tolerance`; both near 3 σ of the measurement
+    # model's 0.1 µm and 0.057°: a smaller error is noise, left to the correction)
+    max_replans: int = 4  # re-plans from a held state in a run; then the shift/roll correction
+    replan_support_gap: float = 2e-6  # m: a held re-plan's supports this close is refused
+    # (the stages' error and the held offsets are about 1 µm: a 0.38 µm gap collided)
 
 
 class GaveUp(MicrodexError):
@@ -111,7 +123,8 @@ class GaveUp(MicrodexError):
 class SupervisedRun:
     """What the supervisor commanded: t (N,), base (N, 3, 2) in W, the phases it played,
     its log (one JSON-ready dict per measurement or correction), the reason it stopped
-    early (None when it finished) and the plan it followed after re-planning."""
+    early (None when it finished), the plan it followed after re-planning for the adhesion,
+    and the plans it re-planned from held states after that, in order."""
 
     t: Array
     base: Array
@@ -119,6 +132,7 @@ class SupervisedRun:
     log: tuple[dict[str, Any], ...]
     stopped: str | None
     plan: Plan
+    held_plans: tuple[Plan, ...] = ()
 
 
 def lowest_point(scene: Scene, pose: Pose) -> float:
@@ -169,6 +183,7 @@ class Supervisor:
         self.log: list[dict[str, Any]] = []
         self.phases: list[dict[str, Any]] = []
         self.force_limit = self.law.k * max_bending(self.scene.finger)  # (13a)
+        self.held_plans: list[Plan] = []
 
     # -- the plant ---------------------------------------------------------------------------
 
@@ -462,19 +477,7 @@ class Supervisor:
         stretch would add speed to moves the plan already runs at the stages' limit."""
         pol = self.policy
         held = self._holding(p, j)
-        for i in held:
-            self._check_tracked(obs, i)
-            planned = float(np.linalg.norm(p.samples.force[j, i]))
-            if float(np.linalg.norm(obs.forces[i])) < pol.let_go_share * planned:
-                raise GaveUp(f"finger {i + 1} let go of the object unexpectedly at t = "
-                             f"{obs.t:.3f} s: {np.linalg.norm(obs.forces[i]) * 1e6:.3g} µN "
-                             f"against {planned * 1e6:.3g} µN planned")
-        shift, turn = self._error(p, j, obs)
-        if float(np.linalg.norm(shift)) > pol.max_shift or abs(turn) > pol.max_turn:
-            raise GaveUp(f"the object is {np.linalg.norm(shift) * 1e6:.3g} µm and "
-                         f"{math.degrees(turn):.3g}° from its planned pose at t = {obs.t:.3f} s"
-                         f" (limits {pol.max_shift * 1e6:.3g} µm, "
-                         f"{math.degrees(pol.max_turn):.3g}°): it detached unexpectedly")
+        shift, turn = self._check_hold(p, j, obs)
         if len(held) < 2:
             return obs
         move = np.zeros((FINGER_COUNT, 2))
@@ -495,13 +498,83 @@ class Supervisor:
         schedule[j + 1:, list(held)] += move[list(held)]
         return self._look(float(p.samples.object_pose[j, 2]))
 
+    def _check_hold(self, p: Plan, j: int, obs: Observation) -> tuple[Array, float]:
+        """The pose error (shift, turn) at sample j of `p`; a stop when a holding fibre let
+        go or the error is beyond the policy's limits (a detached object)."""
+        pol = self.policy
+        for i in self._holding(p, j):
+            self._check_tracked(obs, i)
+            planned = float(np.linalg.norm(p.samples.force[j, i]))
+            if float(np.linalg.norm(obs.forces[i])) < pol.let_go_share * planned:
+                raise GaveUp(f"finger {i + 1} let go of the object unexpectedly at t = "
+                             f"{obs.t:.3f} s: {np.linalg.norm(obs.forces[i]) * 1e6:.3g} µN "
+                             f"against {planned * 1e6:.3g} µN planned")
+        shift, turn = self._error(p, j, obs)
+        if float(np.linalg.norm(shift)) > pol.max_shift or abs(turn) > pol.max_turn:
+            raise GaveUp(f"the object is {np.linalg.norm(shift) * 1e6:.3g} µm and "
+                         f"{math.degrees(turn):.3g}° from its planned pose at t = {obs.t:.3f} s"
+                         f" (limits {pol.max_shift * 1e6:.3g} µm, "
+                         f"{math.degrees(pol.max_turn):.3g}°): it detached unexpectedly")
+        return shift, turn
+
+    def _replan_held(self, p: Plan, j: int, obs: Observation, after: str
+                     ) -> tuple[Plan, Array] | None:
+        """The rest of `p` re-planned from the held state measured at its sample j (after
+        phase `after`) when the pose error there is beyond `position_tolerance` or
+        `replan_angle`, and its
+        corrections schedule; None when it is not, or when no re-plan passes (logged: the
+        correction then takes over).
+
+        The re-plan starts from the grip at F_r at the measured pose and contacts
+        (`gripped_at_rotation_force`), and the holding bases keep their difference from
+        it for the rest of the run: the object is in equilibrium with the bases it has,
+        and the difference is mostly the stages' error since the tare (about 1 µm),
+        which a settle to the model's grip would turn into a roll."""
+        pol = self.policy
+        shift, turn = self._check_hold(p, j, obs)
+        if (float(np.linalg.norm(shift)) <= pol.position_tolerance
+                and abs(turn) <= pol.replan_angle):
+            return None
+        error = {"error_um": np.round(shift * 1e6, 4).tolist(),
+                 "error_deg": round(math.degrees(turn), 5)}
+        reason = f"pose error after the {after}"
+        assert obs.pose is not None
+        held = held_state(p, j, obs.pose, obs.tips, self.plant.position() + self.tare)
+        why = ("the plan holds with two fingers there" if held is None
+               else f"the run's {pol.max_replans} re-plans are spent"
+               if len(self.held_plans) >= pol.max_replans else None)
+        if held is not None and why is None:
+            try:
+                gripped = gripped_at_rotation_force(p.scene, p.task, held)
+                new = plan_from_held(p.scene, p.task, gripped)
+                gap = next(c.value for c in new.checks if c.rule == "support clearance")
+                if gap < pol.replan_support_gap:
+                    raise GaveUp(f"the re-plan's supports come within {gap * 1e6:.3g} µm, "
+                                 f"below the policy's {pol.replan_support_gap * 1e6:.3g} µm")
+            except MicrodexError as e:
+                why = str(e)
+            else:
+                self.held_plans.append(new)
+                schedule = np.zeros_like(new.samples.base)
+                pair = [held.left - 1, held.right - 1]
+                schedule[:, pair] = (held.bases - gripped.bases)[pair]
+                self._note("replan", reason=reason, **error,
+                           offset_um=np.round(schedule[0] * 1e6, 4).tolist(),
+                           phases=[ph.name for ph in new.phases],
+                           regrasps=len(new.gait.regrasps))
+                return new, schedule
+        self._note("replan", reason=reason, **error, failed=why, fallback="correct")
+        return None
+
     def _follow(self, p: Plan, start: int, schedule: Array) -> None:
         """Play `p` from sample `start` to its end with the corrections `schedule`, adding
-        to them after each checkpoint phase."""
-        t = p.samples.t
-        at = start
-        for ph in p.phases:
-            end = int(np.searchsorted(t, ph.t_end - 1e-12))
+        to them after each checkpoint phase, or going on with the rest re-planned from the
+        held state measured after a rotation or before the place (`_replan_held`)."""
+        at, k = start, 0
+        while k < len(p.phases):
+            ph = p.phases[k]
+            k += 1
+            end = int(np.searchsorted(p.samples.t, ph.t_end - 1e-12))
             if end <= at:
                 continue
             t0 = self.plant.now()
@@ -510,7 +583,14 @@ class Supervisor:
             at = end
             theta = float(p.samples.object_pose[end, 2])
             if ph.name in CHECKPOINTS:
-                self._correct(p, end, self._look(theta), schedule)
+                obs = self._look(theta)
+                placing = k < len(p.phases) and p.phases[k].name in PLACING
+                new = (self._replan_held(p, end, obs, ph.name)
+                       if ph.name == "rotate" or placing else None)
+                if new is None:
+                    self._correct(p, end, obs, schedule)
+                else:
+                    (p, schedule), at, k = new, 0, 0
             elif ph.name in ("release", "retract"):
                 self._check_left(p, end, self._look(theta), ph.name)
 
@@ -569,7 +649,8 @@ class Supervisor:
             obs, cones = self._friction_probe(probe, g1, fingers, obs)
             obs, adhesion = self._lift(probe, g1, fingers, obs, cones)
             followed, adhesion = self._replan(adhesion, numbers)
-            self._note("replan", adhesion_kPa=round(adhesion / 1e3, 4),
+            self._note("replan", reason="the adhesion met at detachment",
+                       adhesion_kPa=round(adhesion / 1e3, 4),
                        friction=followed.scene.contact.friction,
                        grasp_force_uN=round((followed.gait.grasp_force or 0.0) * 1e6, 3),
                        rotation_force_uN=round(followed.scene.task.rotation_force * 1e6, 3))
@@ -585,4 +666,4 @@ class Supervisor:
             self._note("stop", reason=stopped)
         t, base = self.plant.commanded()
         return SupervisedRun(t, base, tuple(self.phases),
-                             tuple(self.log), stopped, followed)
+                             tuple(self.log), stopped, followed, tuple(self.held_plans))

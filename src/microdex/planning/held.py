@@ -58,22 +58,13 @@ def plan_from_held(scene: Scene, task: Task | None, held: HeldState) -> Plan:
     pose, plus `task.translation`) and, with `task.release`, placed and released there.
     The same checks as `plan`'s: (2), (3), (5)-(8), (13a)/(13b), clearances, travel.
     InputError on a held state that does not hold; PlanningError when no gait is clear."""
-    task = polygon.resolved(scene, task or scene.task)
-    scene = replace(scene, task=task)
-    if scene.body.shape == "polygon":
-        raise PlanningError("held start", "", "a polygon is planned in its grip frame "
-                            "(polygon.py): starting from a held polygon is not supported")
+    scene, task = _held_task(scene, task)
     n_grasp = grasp_force(scene, task)
     refuse_impossible(scene, task, n_grasp)
     check_task(scene, task)
     task = replace(task, grasp_force=n_grasp)
     nominal = _Planner(scene, task)
     remaining = _remaining(scene, task, held, nominal.lift_height)
-    quarter = task.rotation / (math.pi / 2)
-    if task.release and round(quarter) % 2:
-        raise PlanningError("held start", "", f"an odd quarter turn "
-                            f"({math.degrees(task.rotation):.6g}°) is released by tumbling "
-                            "over a corner (tumble.py): not planned from a held state")
     p = _Planner(replace(scene, task=remaining), remaining)
     grip = _grip(p, held)
     start = State(held.pose.as_array(), held.bases.copy(), grip)
@@ -110,12 +101,26 @@ def gripped_at_rotation_force(scene: Scene, task: Task | None, held: HeldState) 
     F_r puts them (the contacts and pose as held): `plan_from_held` then starts without
     settling the grip. A supervisor that measures the bases in error keeps the difference
     as an offset (the object is in equilibrium with the bases it has)."""
-    task = polygon.resolved(scene, task or scene.task)
-    scene = replace(scene, task=task)
+    scene, task = _held_task(scene, task)
     p = _Planner(scene, replace(task, grasp_force=grasp_force(scene, task)))
     grip = _grip(p, held)
     _, state = _settle(p, State(held.pose.as_array(), held.bases.copy(), grip))
     return replace(held, bases=state.base.copy())
+
+
+def _held_task(scene: Scene, task: Task | None) -> tuple[Scene, Task]:
+    """The scene with the task resolved (`rest_edge`); PlanningError for what is not
+    planned from a held state: a polygon, an odd quarter turn released by a tumble."""
+    task = polygon.resolved(scene, task or scene.task)
+    if scene.body.shape == "polygon":
+        raise PlanningError("held start", "", "a polygon is planned in its grip frame "
+                            "(polygon.py): starting from a held polygon is not supported")
+    quarter = task.rotation / (math.pi / 2)
+    if task.release and round(quarter) % 2:
+        raise PlanningError("held start", "", f"an odd quarter turn "
+                            f"({math.degrees(task.rotation):.6g}°) is released by tumbling "
+                            "over a corner (tumble.py): not planned from a held state")
+    return replace(scene, task=task), task
 
 
 def _turns(p: _Planner, state: State

@@ -51,7 +51,7 @@ def summary(log: list[dict[str, Any]], phase: str | None, frames: int) -> dict[s
             out["squeezes"] += 1
         elif kind == "detached":
             out["adhesion_kPa"] = r["adhesion_kPa"]
-        elif kind == "replan":
+        elif kind == "replan" and "grasp_force_uN" in r:  # the re-plan for the adhesion
             out["grasp_force_uN"] = r["grasp_force_uN"]
         elif kind == "stop":
             out["stopped"] = r["reason"]
