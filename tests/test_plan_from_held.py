@@ -151,3 +151,21 @@ def test_gripped_at_the_rotation_force_starts_without_a_settle(paper_220: Scene)
     force = np.linalg.norm(q.samples.force[0], axis=1)
     assert force[[held.left - 1, held.right - 1]] == pytest.approx(
         f_r, rel=1e-6)
+
+
+def test_a_held_task_ends_at_the_carry_pose(paper_220: Scene) -> None:
+    """Without release the target is the carry pose: the lift raises the centre to one
+    circumradius and one clearance above the substrate, then `translation`; from a held
+    state 2 µm and 0.5° off, the re-plan ends there."""
+    task = replace(paper_220.task, release=False, translation=(50e-6, 20e-6))
+    scene = replace(paper_220, task=task)
+    a = plan(scene)
+    j = _end(a, "lift")
+    held = _held_at(a, j)
+    off = Pose(held.pose.x + 2e-6, held.pose.y, held.pose.theta + math.radians(0.5))
+    q = plan_from_held(scene, None, replace(held, pose=off))
+    p0, body = paper_220.initial_pose, paper_220.body
+    carry = (p0.x + 50e-6, paper_220.substrate.level + body.circumradius
+             + paper_220.station.clearance + 20e-6, p0.theta + task.rotation)
+    assert np.abs(q.samples.object_pose[-1] - carry).max() < 1e-9
+    assert np.abs(a.samples.object_pose[-1] - carry).max() < 1e-9
