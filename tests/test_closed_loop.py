@@ -389,8 +389,12 @@ def test_a_pose_error_after_a_rotation_re_plans_the_rest_from_the_held_state(nom
     offset = np.array(record["offset_um"]) * 1e-6
     k = int(np.searchsorted(run.t, record["t"], "right")) - 1  # the bases when it re-planned
     n = int(np.searchsorted(last.samples.t, last.phases[0].t_end - 1e-12)) + 1  # first phase
-    played = run.base[k:k + n]
-    assert np.abs(played - (last.samples.base[:n] - tare + offset)).max() < 2e-10  # log: 0.1 nm
+    # every base of its first phase was played (the hold samples the plant adds while it
+    # waits for a frame may shift them by a sample or two)
+    played = run.base[max(k - 2, 0):k + n + 2]
+    want = last.samples.base[:n] - tare + offset
+    miss = np.abs(want[:, None] - played[None]).max(axis=(2, 3)).min(axis=1)
+    assert miss.max() < 2e-10  # the log's rounding: 0.1 nm
     assert np.abs(last.samples.object_pose[-1] - task_target(SCENE).as_array()).max() < 1e-9
     truth = supervised_trace(plant, run)
     assert truth.outcome.success, truth.describe()

@@ -3,13 +3,15 @@
 The draw is trial 137 of examples/campaign_closed_loop.toml (seed 2026), the paper's
 uncertainty: its true pull-off, 29.1 µN, in the camera's units (E 249 GPa: c = 400/249)
 is 46.8 µN, beyond the 40 µN that the press planned for the scene's 20 µN holds, so the
-supervisor stopped with "a fibre carried it". Truth is the simulator's trace of what the
+supervisor stopped with "a fibre carried it". The held re-plan is off here (`NO_HELD`): with
+it the supervisor takes another path on this draw, and nothing carries the object. Truth is the simulator's trace of what the
 supervisor commanded; the press is checked against the closed form (14) with the drawn
 values, which the supervisor never sees.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from pathlib import Path
@@ -36,6 +38,7 @@ TRIAL = trial(SPEC, 137)  # E 249 GPa, R_e 3.88 GPa, μ 0.264, f_ad 4.10 kPa, A_
 DRAW = perturbation(SCENE, SPEC, TRIAL)
 SEED = TRIAL.sim_seed  # the draw's stage noise
 C = SCENE.finger.young_modulus / TRIAL.values["young_modulus"]  # camera's forces / true ones
+NO_HELD = Policy(max_replans=0)  # the shift/roll correction after rotations, as in the draw
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +52,8 @@ def _at_rest_after(run) -> bool:  # type: ignore[no-untyped-def]
 
 def test_without_recovery_the_draw_is_carried_away(nominal) -> None:  # type: ignore[no-untyped-def]
     """Today's behaviour (recovery off): the press release leaves the object dragged."""
-    trace, run = supervised_trial(nominal, DRAW, SEED, policy=Policy(recovery=None))
+    trace, run = supervised_trial(nominal, DRAW, SEED,
+                                  policy=dataclasses.replace(NO_HELD, recovery=None))
     assert run.stopped is not None and "a fibre carried it" in run.stopped
     x, _, _ = trace.obj_pose[-1]
     assert abs(x - task_target(SCENE).x) > 5e-6  # beyond the task's tolerance
@@ -61,7 +65,7 @@ def test_a_carried_object_is_put_back_and_pressed_off(nominal) -> None:  # type:
     resting on target with every fibre free, and the press it chose holds the side
     pull-off in the pressed face's cone with the drawn values, A_fo <= μ_s (A_so + P)
     (eq. (14), P in true units: the camera's over c)."""
-    trace, run = supervised_trial(nominal, DRAW, SEED)
+    trace, run = supervised_trial(nominal, DRAW, SEED, policy=NO_HELD)
     kinds = [r["kind"] for r in run.log]
     assert run.stopped is None, run.stopped
     assert "carried" in kinds and "recovered" in kinds
