@@ -3,10 +3,10 @@
 The draw is trial 137 of examples/campaign_closed_loop.toml (seed 2026), the paper's
 uncertainty: its true pull-off, 29.1 µN, in the camera's units (E 249 GPa: c = 400/249)
 is 46.8 µN, beyond the 40 µN that the press planned for the scene's 20 µN holds, so the
-supervisor stopped with "a fibre carried it". The held re-plan is off here (`NO_HELD`): with
-it the supervisor takes another path on this draw, and nothing carries the object. Truth is the simulator's trace of what the
-supervisor commanded; the press is checked against the closed form (14) with the drawn
-values, which the supervisor never sees.
+supervisor stopped with "a fibre carried it". The held re-plan is off here (`NO_HELD`):
+with it the supervisor takes another path on this draw, and nothing carries the object.
+Truth is the simulator's trace of what the supervisor commanded; the press is checked
+against the closed form (14) with the drawn values, which the supervisor never sees.
 """
 
 from __future__ import annotations
