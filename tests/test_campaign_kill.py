@@ -32,6 +32,7 @@ SPEC = {"trials": 20, "seed": 5, "vary": {
     "friction": {"dist": "uniform", "low": 0.25, "high": 0.4}, "stage_noise": "0.05 um"}}
 OPTIONS = ["--trials", "20", "--seed", "5", "--vary", "friction=uniform:0.25:0.4",
            "--vary", "stage_noise=0.05um"]
+KILLED_TRIALS = 1000  # of the SIGKILL test
 DEADLINE_S = 240.0  # for events on a busy machine; the tests normally take seconds
 
 
@@ -132,8 +133,9 @@ def _is_worker(pid: int) -> bool:
 def test_sigkill_loses_only_trials_in_flight_and_resume_gives_the_same_table(
         tmp_path: Path, examples_dir, paper_220, paper_220_plan) -> None:
     scene, out = examples_dir / "paper_220um.toml", tmp_path / "c"
-    # enough trials that the pool is still running at the kill (20 end in a fraction of a s)
-    proc = _start(scene, out, "--workers", "2", "--trials", "200")
+    # enough trials that the pool is still running at the kill: 200 end in about a second
+    # on 2 workers, before a loaded parent has written two parts of them
+    proc = _start(scene, out, "--workers", "2", "--trials", str(KILLED_TRIALS))
     _wait_for(lambda: len(_parts(out)) >= 2, proc, "two parts on disk")
     descendants = _children(proc.pid)
     assert sum(_is_worker(p) for p in descendants) == 2, descendants
@@ -146,18 +148,19 @@ def test_sigkill_loses_only_trials_in_flight_and_resume_gives_the_same_table(
     assert _none_left(lambda: _living(descendants)) == []  # no orphaned worker
 
     resumed = subprocess.run([sys.executable, "-c", CLI, str(scene), *OPTIONS, "-o", str(out),
-                              "--trials", "200", "--workers", "1", "--resume"],
+                              "--trials", str(KILLED_TRIALS), "--workers", "2", "--resume"],
                              capture_output=True, text=True, timeout=DEADLINE_S)
     assert resumed.returncode == 0, resumed.stderr
-    ref = run_campaign(paper_220, {**SPEC, "trials": 200}, workers=1, plan=paper_220_plan,
-                       progress=False)
+    ref = run_campaign(paper_220, {**SPEC, "trials": KILLED_TRIALS}, workers=2,
+                       plan=paper_220_plan, progress=False)
     assert tables_equal(pq.read_table(out / "results.parquet"), ref.table)
     got = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     want = json.loads(json.dumps(ref.summary()))
     for key in ("spec", "requested", "completed", "interrupted", "successes", "success_rate",
                 "interval95", "causes"):
         assert got[key] == want[key], key
-    assert got["plan"]["resumed_trials"] == len(kept) and got["ran"] == 200 - len(kept)
+    assert got["plan"]["resumed_trials"] == len(kept)
+    assert got["ran"] == KILLED_TRIALS - len(kept)
     assert not (out / "parts").exists()
 
 
