@@ -21,6 +21,7 @@ from station_contract import StallingClock
 
 from microdex.web import create_app
 from microdex.web.server import background
+from microdex.web.state import Budgets
 
 CHROMIUM = Path("/usr/bin/chromium")
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -36,7 +37,10 @@ pytestmark = [
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    app = create_app(run_dir=tmp_path_factory.mktemp("runs"))
+    # the workers run at nice 10: on a loaded machine a design can pass the default 10 s
+    # budget (the budgets' own tests: test_web_isolation.py)
+    app = create_app(run_dir=tmp_path_factory.mktemp("runs"),
+                     budgets=Budgets(scene=120.0, plan=240.0, simulate=240.0))
     with background(app) as url:
         yield url
 

@@ -18,6 +18,9 @@ from hypothesis import strategies as st
 from microdex.errors import InputError
 from microdex.station import station_from_url
 from microdex.web import create_app
+from microdex.web.state import Budgets
+
+SLOW_HOST = Budgets(scene=120.0, plan=240.0, simulate=240.0)
 
 with warnings.catch_warnings():  # starlette's TestClient prefers httpx2; httpx works
     warnings.filterwarnings("ignore", "Using `httpx` with `starlette.testclient`")
@@ -135,7 +138,10 @@ def requests(scene: dict[str, Any]) -> st.SearchStrategy[tuple[str, str, dict[st
 def test_fuzzed_requests_never_get_a_5xx() -> None:
     with tempfile.TemporaryDirectory() as runs:
         raise_ = bool(os.environ.get("MICRODEX_FUZZ_RAISE"))  # tracebacks when debugging
-        client = TestClient(create_app(run_dir=Path(runs), station_factory=sim_only),
+        # the workers run at nice 10: on a loaded machine a design can pass the default
+        # 10 s budget, a 503 by design (the budgets' own tests: test_web_isolation.py)
+        app = create_app(run_dir=Path(runs), station_factory=sim_only, budgets=SLOW_HOST)
+        client = TestClient(app,
                             base_url="http://127.0.0.1", raise_server_exceptions=raise_,
                             headers={"X-Microdex": "1"})
         scene = client.get("/api/examples/paper_220um").json()["scene"]
