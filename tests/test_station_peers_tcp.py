@@ -79,7 +79,9 @@ def test_per_segment_peer_at_full_speed(kind: str) -> None:
         # the 10th percentile: the link's round trip, without most of a busy host's
         # scheduling delays (a delayed ACK would be 40 ms in every sample)
         ratio = decile(segmented) / decile(coalesced)
-        assert ratio < 2.0, f"per-segment reads {ratio:.2f}x slower"
+        # a delayed ACK makes them ~60x slower; quiet hosts measure 1.1-1.2x, and a fresh
+        # clone's CI once 2.14x
+        assert ratio < 5.0, f"per-segment reads {ratio:.2f}x slower"
         station = Station([(seg, c) for c in AXES])
         assert Executor(station, period=0.01).prepare(*smooth_plan(0.3, 31)).t.size == 31
 
