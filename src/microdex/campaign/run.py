@@ -15,7 +15,7 @@ from microdex.campaign.progress import ProgressCallback
 from microdex.campaign.results import CampaignResult, rows_to_table, schema
 from microdex.campaign.source import load_campaign
 from microdex.campaign.spec import CampaignSpec, spec_from_table
-from microdex.campaign.worker import WALL, Payload
+from microdex.campaign.worker import WALL, Payload, nominal_outcome
 from microdex.errors import InputError
 from microdex.model import Scene
 
@@ -70,16 +70,16 @@ def run_campaign(
         kept = [r for r in resume.to_pylist() if 0 <= r["trial"] < spec.total_trials]
     done = {int(r["trial"]) for r in kept}
     todo = [k for k in range(spec.total_trials) if k not in done]
-    ex = execute(Payload(plan, spec), workers=workers, scheduler=scheduler,
+    payload = Payload(plan, spec)
+    ex = execute(payload, workers=workers, scheduler=scheduler,
                  chunk_size=chunk_size, progress=progress, on_progress=on_progress,
                  indices=todo, on_rows=on_rows, nominal=True)
     nominal = ex.nominal
     if nominal is None:  # stopped before the nominal run: it is made here, signals held
         from microdex.campaign.signals import held
-        from microdex.sim import simulate
 
         with held():  # a second stop must not lose the finished trials' files to it
-            nominal = simulate(plan).outcome.to_dict()
+            nominal = nominal_outcome(payload)
     walls = {int(r["trial"]): float(r.pop(WALL, math.nan)) for r in ex.rows}
     info = {"resumed_trials": len(kept), "samples": len(plan.samples.t),
             "execution_time_s": float(getattr(plan, "execution_time_s", float("nan")))}

@@ -49,7 +49,6 @@ def _on_stages(plan: Any, station: str, log: Path | None, seed: int, signals: An
     executor see to it), completes the log and ends in one line."""
     from microdex.cli.run import _log_unstarted, close_station
     from microdex.station.closed_loop import ClosedLoopRun
-    from microdex.station.errors import StationError
     from microdex.station.station import station_from_url
 
     if camera not in CAMERAS:
@@ -59,7 +58,7 @@ def _on_stages(plan: Any, station: str, log: Path | None, seed: int, signals: An
                         "camera is wired to the closed loop yet)"), signals=signals)
     try:
         st = station_from_url(station)
-    except (StationError, MicrodexError) as e:
+    except MicrodexError as e:  # StationError too
         _log_unstarted(log, station, "connect", str(e))
         fail(e, signals=signals)
     try:

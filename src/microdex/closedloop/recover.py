@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microdex.closedloop.observe import Observation
+from microdex.mechanics.geometry import closest_point
 from microdex.model import FINGER_COUNT
 from microdex.planning import Plan
 from microdex.planning.release import PRESS_MARGIN, press_force, release_strategy
@@ -60,27 +61,13 @@ class RecoveryPolicy:
 
 
 def outline_distance(points: Array, tip: Array) -> tuple[float, Array]:
-    """Distance from `tip` to the outline of the convex polygon `points` (n, 2) in W, and the
-    unit vector from the outline's nearest point towards the tip (the outward normal there;
-    the nearest edge's outward normal when the tip is inside)."""
-    best, normal = math.inf, np.array([0.0, 1.0])
-    centre = points.mean(axis=0)
-    inside = True
-    for a, b in zip(points, np.roll(points, -1, axis=0), strict=True):
-        edge = b - a
-        out = np.array([edge[1], -edge[0]]) / float(np.linalg.norm(edge))
-        if float((centre - a) @ out) > 0:  # vertices clockwise: the other side is out
-            out = -out
-        if float((tip - a) @ out) > 0:
-            inside = False
-        s = min(max(float((tip - a) @ edge) / float(edge @ edge), 0.0), 1.0)
-        d = tip - (a + s * edge)
-        dist = float(np.linalg.norm(d))
-        if dist < best:
-            best, normal = dist, (d / dist if dist > 0 else out)
-    if inside and best > 0:
-        return -best, -normal
-    return best, normal
+    """Signed distance from `tip` to the outline of the convex polygon `points` (n, 2) in W,
+    either orientation, and the outward normal at the outline's nearest point
+    (`mechanics.geometry.closest_point`)."""
+    x, y = points[:, 0], points[:, 1]
+    clockwise = float(x @ np.roll(y, -1) - y @ np.roll(x, -1)) < 0  # twice the signed area
+    c = closest_point(points[::-1] if clockwise else points, tip)
+    return c.signed_distance, c.normal
 
 
 class ReleaseRecovery:

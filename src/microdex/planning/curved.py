@@ -16,8 +16,6 @@ rounds settle paper_220's rotations to 1e-5).
 
 from __future__ import annotations
 
-from itertools import combinations
-
 import numpy as np
 from numpy.typing import NDArray
 
@@ -107,8 +105,7 @@ def _max_velocity_curve(alpha: Array, beta: Array, top: Array) -> Array:
     acceleration, and sqrt(x) within `top`: the intervals -alpha - beta x <= u <= alpha -
     beta x of axes j and k overlap while x |beta_k - beta_j| <= alpha_j + alpha_k (each
     pair once)."""
-    pairs = list(combinations(range(len(alpha)), 2))
-    j, k = [p for p, _ in pairs], [p for _, p in pairs]
+    j, k = np.triu_indices(len(alpha), 1)  # the pairs j < k, in combinations' order
     gap = np.abs(beta[k] - beta[j])
     overlap = np.where(gap > 0, (alpha[j] + alpha[k]) / np.where(gap > 0, gap, 1.0),
                        np.inf).min(axis=0, initial=np.inf)

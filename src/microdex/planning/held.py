@@ -16,9 +16,9 @@ from microdex.model import FINGER_COUNT, Pose, Scene, Task
 from microdex.planning import polygon
 from microdex.planning.assemble import assembled, refuse_impossible
 from microdex.planning.budgets import check_task
-from microdex.planning.moves import Grip, State, grasp_samples, linear_bases
+from microdex.planning.moves import Grip, State, _held, linear_bases
 from microdex.planning.plan import Plan
-from microdex.planning.planner import GaitPlan, Regrasp, _Planner, grasp_force
+from microdex.planning.planner import GaitPlan, Regrasp, _Planner, grasp_force, lift_height
 from microdex.planning.segments import Segment, to_world
 
 Array = NDArray[np.float64]
@@ -63,8 +63,7 @@ def plan_from_held(scene: Scene, task: Task | None, held: HeldState) -> Plan:
     refuse_impossible(scene, task, n_grasp)
     check_task(scene, task)
     task = replace(task, grasp_force=n_grasp)
-    nominal = _Planner(scene, task)
-    remaining = _remaining(scene, task, held, nominal.lift_height)
+    remaining = _remaining(scene, task, held, lift_height(scene))
     p = _Planner(replace(scene, task=remaining), remaining)
     grip = _grip(p, held)
     start = State(held.pose.as_array(), held.bases.copy(), grip)
@@ -194,10 +193,7 @@ def _settle(p: _Planner, state: State) -> tuple[Segment | None, State]:
     too, moves.held); None when they are there already (within SETTLE_TOL)."""
     grip = state.grip
     assert grip is not None
-    base1 = state.base[None].copy()
-    contact1, force1 = np.full((1, FINGER_COUNT, 2), np.nan), np.zeros((1, FINGER_COUNT, 2))
-    grasp_samples(p.g, state.pose[None], grip, np.array([grip.y_left]),
-                  np.array([grip.y_right]), np.array([grip.bending]), base1, contact1, force1)
+    base1, contact1, force1 = _held(p.g, State(state.pose, state.base, grip), 1)
     goal = {grip.left: base1[0, grip.left], grip.right: base1[0, grip.right]}
     settled = State(state.pose, base1[0].copy(), grip, (base1[0], contact1[0], force1[0]))
     if max(float(np.hypot(*(b - state.base[i]))) for i, b in goal.items()) <= SETTLE_TOL:

@@ -85,8 +85,7 @@ class _Planner:
         self.eps_rot = float(self.g.law.bending(task.rotation_force))
         self.eps_release = float(self.g.law.bending(min(task.release_force, task.rotation_force)))
         self.steps = rotation_steps(task.rotation, task.max_rotation_step)
-        self.lift_height = (self.g.level + scene.body.circumradius + self.layout.clearance) - \
-            scene.initial_pose.y
+        self.lift_height = lift_height(scene)
         self.min_gap = 2 * self.g.radius + self.layout.clearance / 3
         self.slide_end = self.g.level + self.g.radius + self.layout.clearance  # tip height
         self._attempts = 0
@@ -220,6 +219,13 @@ class _Planner:
             r = self.regrasp(state, choice, dtheta_next)
             if r is not None:
                 yield r
+
+
+def lift_height(scene: Scene) -> float:
+    """How far the lift raises the object: its circumcircle one clearance above the
+    substrate."""
+    return (scene.substrate.level + scene.body.circumradius + scene.station.clearance) - \
+        scene.initial_pose.y
 
 
 def grasp_force(scene: Scene, task: Task) -> float:

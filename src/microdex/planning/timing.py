@@ -144,7 +144,7 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits,
     law = _law(lengths, v, a)
     at = _covered(sigma, tuple(x[which] for x in law), a)
     arrive = at[1:].copy()
-    arrive[bounds[1:] - 1] = _covered(lengths, law, a)
+    arrive[bounds[1:] - 1] = law[3]  # each stretch's duration: its whole length covered
     dt = arrive - at[:-1]
     starts, ends = bounds[:-1][curved], bounds[1:][curved]
     if len(starts):

@@ -45,8 +45,7 @@ class StationPlant(Stoppable, Commands):
         self.executor_options = executor
         self.twin = DigitalTwin(scene, station, refresh=0)
         self.camera = self.twin.camera(seed=frame_seed)
-        self._mt: list[float] = []
-        self._mq: list[Array] = []
+        self._last: tuple[float, Array] | None = None  # the last reading recorded: t, q
         self.frames = 0
         self._live: Executor | None = None  # the executor of the move being played
 
@@ -101,7 +100,7 @@ class StationPlant(Stoppable, Commands):
             if not first:
                 first.append(tau)
             tp = t0 + tau - first[0]
-            if last_q and tp <= t1 and (not self._mt or tp > self._mt[-1]):
+            if last_q and tp <= t1 and (self._last is None or tp > self._last[0]):
                 self._record(tp, last_q[0])
 
         ex = Executor(self.station, on_measured=on_measured, on_progress=on_progress,
@@ -118,12 +117,11 @@ class StationPlant(Stoppable, Commands):
             raise
         finally:
             self._live = None
-        if last_q and (not self._mt or self._mt[-1] < t1):
+        if last_q and (self._last is None or self._last[0] < t1):
             self._record(t1, last_q[0])
 
     def _record(self, t: float, q: Array) -> None:
-        self._mt.append(t)
-        self._mq.append(q)
+        self._last = (t, q)
         self.twin.record(t, q)
 
     def frame(self) -> tuple[NDArray[np.generic], Array, float]:
@@ -145,8 +143,8 @@ class StationPlant(Stoppable, Commands):
         if delivery > rest:  # the stages hold still until then: the twin sees it
             self._t.append(delivery)
             self._base.append(self.position())
-            if self._mq:
-                self._record(delivery, self._mq[-1])
+            if self._last is not None:
+                self._record(delivery, self._last[1])
         got = self.camera.snap(delivery)
         return got.image, float(got.timestamp)
 

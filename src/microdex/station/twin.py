@@ -66,9 +66,7 @@ class DigitalTwin:
         with self._lock:
             if self._t0 is None:
                 self._t0 = t
-            t_plan = self._plan_t0 + t - self._t0
-        self.record(t_plan, q)
-        with self._lock:
+            self._append(self._plan_t0 + t - self._t0, q)
             due = self.refresh > 0 and len(self._t) % self.refresh == 0
         if due and not self._busy.is_set():
             # off the control thread: a re-simulation must never delay a tick
@@ -78,8 +76,11 @@ class DigitalTwin:
     def record(self, t: float, q: np.ndarray) -> None:
         """Record the six measured actuator positions `q` at plan time `t` (s)."""
         with self._lock:
-            self._t.append(float(t))
-            self._q.append(np.array(q, dtype=float))
+            self._append(t, q)
+
+    def _append(self, t: float, q: np.ndarray) -> None:  # under the lock
+        self._t.append(float(t))
+        self._q.append(np.array(q, dtype=float))
 
     def _refresh(self) -> None:
         try:

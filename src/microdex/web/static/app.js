@@ -675,10 +675,6 @@ function closedLoopWhat(x) {
   if (x.kind === "correct") return `pose error (${um(x.error_um)}) µm, ${fmt(x.error_deg)}°`;
   if (x.kind === "detached") return `object off the substrate (${fmt(x.rise_um)} µm): ` +
     `adhesion ${fmt(x.adhesion_kPa)} kPa`;
-  if (x.kind === "replan" && x.error_um) return `re-planned from the held state, pose error ` +
-    `(${um(x.error_um)}) µm, ${fmt(x.error_deg)}°` + (x.failed ? `: failed (${x.failed}), corrected` : "");
-  if (x.kind === "replan") return `re-planned at ${fmt(x.adhesion_kPa)} kPa: grasp ` +
-    `${fmt(x.grasp_force_uN)} µN, rotation ${fmt(x.rotation_force_uN)} µN`;
   if (x.kind === "tare") return `tip offsets (µm): ${x.offset_um.map((p) => `(${um(p)})`).join(" ")}`;
   if (x.kind === "squeeze") return `squeeze (µm): ${x.move_um.map((p) => `(${um(p)})`).join(" ")}`;
   if (x.kind === "friction") return (x.mu === null ? "friction not measured" :
