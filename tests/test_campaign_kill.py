@@ -32,7 +32,7 @@ SPEC = {"trials": 20, "seed": 5, "vary": {
     "friction": {"dist": "uniform", "low": 0.25, "high": 0.4}, "stage_noise": "0.05 um"}}
 OPTIONS = ["--trials", "20", "--seed", "5", "--vary", "friction=uniform:0.25:0.4",
            "--vary", "stage_noise=0.05um"]
-KILLED_TRIALS = 1000  # of the SIGKILL test
+KILLED_TRIALS = 1000  # of the tests that stop a campaign: it is still running then
 DEADLINE_S = 240.0  # for events on a busy machine; the tests normally take seconds
 
 
@@ -171,10 +171,11 @@ def test_sigkill_loses_only_trials_in_flight_and_resume_gives_the_same_table(
 def test_a_stop_signal_keeps_the_finished_trials(to_group: bool, sig: int, code: int,
                                                  tmp_path: Path, examples_dir) -> None:
     out = tmp_path / "c"
-    # 400 trials (seconds on 2 workers): the signal, sent once a part is on disk, comes
+    # KILLED_TRIALS (seconds on 2 workers): the signal, sent once a part is on disk, comes
     # before the last trial however slowly this process is scheduled (20 trials could all
     # finish while it waited for the CPU)
-    proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2", "--trials", "400")
+    proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2",
+                  "--trials", str(KILLED_TRIALS))
     _wait_for(lambda: len(_parts(out)) >= 1, proc, "a part on disk")
     if to_group:
         os.killpg(proc.pid, sig)
@@ -186,7 +187,7 @@ def test_a_stop_signal_keeps_the_finished_trials(to_group: bool, sig: int, code:
     table = pq.read_table(out / "results.parquet")
     s = json.loads((out / "summary.json").read_text(encoding="utf-8"))
     assert s["interrupted"] is True and s["completed"] == table.num_rows
-    assert 0 < table.num_rows < 400
+    assert 0 < table.num_rows < KILLED_TRIALS
     assert table.column("trial").to_pylist() == sorted(table.column("trial").to_pylist())
     assert _none_left(lambda: _group(proc.pid)) == []
 
@@ -222,7 +223,8 @@ def test_workers_ignore_ctrl_c_from_their_start(tmp_path: Path, examples_dir) ->
 def test_a_killed_worker_ends_the_campaign_with_one_line_and_keeps_the_parts(
         tmp_path: Path, examples_dir) -> None:
     out = tmp_path / "c"  # enough trials that the pool is still running at the kill
-    proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2", "--trials", "400")
+    proc = _start(examples_dir / "paper_220um.toml", out, "--workers", "2",
+                  "--trials", str(KILLED_TRIALS))
     _wait_for(lambda: len(_parts(out)) >= 1, proc, "a part on disk")
     os.kill(next(filter(_is_worker, _children(proc.pid))), signal.SIGKILL)
     _, stderr = proc.communicate(timeout=DEADLINE_S)

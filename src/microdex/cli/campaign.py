@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import importlib
+import threading
+from contextlib import suppress
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -62,11 +64,13 @@ def campaign(
                        f"(seed {spec.seed}), output {out}", err=True)
             with CampaignFolder.open(out, spec, resume=resume,
                                      scene=str(src.scene_path)) as folder:
+                preload = _ReportPreload(folder)
                 result = run_campaign(src.scene, spec, workers=workers or None,
                                       scheduler=scheduler or None, progress=True,
-                                      resume=folder.previous, on_rows=_preloading(folder))
+                                      resume=folder.previous, on_rows=preload.append)
                 result = replace(result, scene_name=str(src.scene_path))
                 with held() as late:  # the final files are written whatever signal comes now
+                    preload.join()
                     folder.finish(result)
                 if late and stop.signum is None:  # the files are complete; the signal still counts
                     stop.signum = late[0]
@@ -80,29 +84,34 @@ def campaign(
         raise typer.Exit(stop.exit_code)
 
 
-def _preloading(folder: CampaignFolder) -> Callable[[list[Row]], None]:
-    """`folder.append`, which also loads the report's libraries (matplotlib) with the first
-    rows: while the workers run, rather than after them."""
-    loaded: list[bool] = []
+class _ReportPreload:
+    """`folder.append`, which with the first rows also starts loading the report's libraries
+    (matplotlib: seconds on a fresh machine) while the workers run; `join` before the report."""
 
-    def append(rows: list[Row]) -> None:
-        folder.append(rows)
-        if not loaded:
-            loaded.append(True)
-            preload_report()
+    def __init__(self, folder: CampaignFolder) -> None:
+        self.folder = folder
+        self.thread: threading.Thread | None = None
 
-    return append
+    def append(self, rows: list[Row]) -> None:
+        self.folder.append(rows)
+        if self.thread is None:
+            self.thread = preload_report()
+
+    def join(self) -> None:
+        if self.thread is not None:
+            self.thread.join()
 
 
-def preload_report() -> None:
-    """Import the report's modules with the stop signals held, then act on one that came:
-    a KeyboardInterrupt raised inside an import leaves matplotlib half-initialised in
-    `sys.modules`, and the report of the interrupted campaign then fails to import."""
-    import signal
+def preload_report() -> threading.Thread:
+    """Import the report's modules in a daemon thread (started here). A stop signal is the
+    main thread's: it acts at once and cannot interrupt the import half-way, which would
+    leave matplotlib half-initialised in `sys.modules` for the interrupted campaign's report.
+    A failed import is left to the report's own import to raise."""
 
-    from microdex.campaign.signals import held
+    def load() -> None:
+        with suppress(Exception):
+            importlib.import_module("microdex.campaign.report")
 
-    with held() as late:
-        import microdex.campaign.report  # noqa: F401
-    if late:
-        signal.raise_signal(late[0])
+    thread = threading.Thread(target=load, name="report-preload", daemon=True)
+    thread.start()
+    return thread
