@@ -10,6 +10,7 @@ is the state of the final run at that instant.
 
 from __future__ import annotations
 
+import bisect
 import threading
 from typing import Any, Protocol
 
@@ -22,6 +23,7 @@ from microdex.errors import InputError
 from microdex.mechanics.fibre import FibreLaw
 from microdex.model import FINGER_COUNT, Pose, Scene, StageLimits
 from microdex.sim import Perturbation, Trace, simulate_bases
+from microdex.sim.simulate import GrowingRun
 from microdex.vision import render, view_of_scene
 from microdex.vision.camera_clock import scene_camera
 from microdex.vision.estimate import StageCameraMap
@@ -85,9 +87,9 @@ class Commands:
             raise InputError("plant", "no samples", "has not been moved yet")
         return self._base[-1].copy()
 
-    def commanded(self) -> tuple[Array, Array]:
-        """Everything commanded so far: t (N,), base (N, 3, 2)."""
-        return np.asarray(self._t), np.asarray(self._base)
+    def commanded(self, since: int = 0) -> tuple[Array, Array]:
+        """Everything commanded so far (from sample `since` on): t (N,), base (N, 3, 2)."""
+        return np.asarray(self._t[since:]), np.asarray(self._base[since:])
 
     def _following(self, t: Array, base: Array) -> tuple[Array, Array]:
         """Samples t (n,) of bases (n, 3, 2) as arrays, checked to follow the last one."""
@@ -138,6 +140,8 @@ class SimPlant(Commands):
         self.clock, self.camera, self.optics = scene_camera(scene)
         self.calibration = identity_calibration(scene)
         self._rng = np.random.default_rng(frame_seed)
+        self._truth = GrowingRun(scene, perturb=self.perturb, seed=seed)
+        self._simulated = 0  # commanded samples simulated so far
         self.frames = 0
 
     def move(self, t: Array, base: Array) -> None:
@@ -150,24 +154,29 @@ class SimPlant(Commands):
         return simulate_bases(t, base, self.scene, perturb=self.perturb, seed=self.seed,
                               **options)
 
-    def _exposed(self) -> tuple[Trace, int, float]:
+    def _exposed(self) -> tuple[Pose, Array, Array, float]:
         """Wait (holding still) for the first frame exposed after the stages came to rest:
-        the true run, the sample index and the time of its exposure."""
+        the true pose, tips (3, 2) and bases (3, 2) at its exposure, and its time. The true
+        run grows with the commands (`GrowingRun`: the states `simulate` goes through)."""
         rest = self.now()
         delivery = self.clock.next_delivery(rest + self.clock.latency)
         exposure = delivery - self.clock.latency
         if delivery > rest:
             self.move(np.array([delivery]), self.position()[None])
-        truth = self.simulate()
+        t, base = self.commanded(since=self._simulated)
+        if len(t):
+            self._truth.extend(t, base)
+            self._simulated += len(t)
+        truth = self._truth.record
         self.frames += 1
-        return truth, int(np.searchsorted(truth.t, exposure, side="right")) - 1, exposure
+        pose, tip, base = truth.sample(bisect.bisect_right(truth.t, exposure) - 1)
+        return Pose(*map(float, pose)), tip, base, exposure
 
     def frame(self) -> tuple[NDArray[np.generic], Array, float]:
         """That frame, rendered by the synthetic camera: the image, the stage positions at
         its exposure (W) and the exposure time."""
-        truth, j, exposure = self._exposed()
-        view = view_of_scene(self.scene, Pose(*map(float, truth.obj_pose[j])), truth.tip[j],
-                             truth.base[j], supports=True)
+        pose, tip, base, exposure = self._exposed()
+        view = view_of_scene(self.scene, pose, tip, base, supports=True)
         return render(view, self.camera, self.optics, self._rng), self.position(), exposure
 
     def measure(self, law: FibreLaw, tare: Array) -> Observation:
@@ -176,12 +185,12 @@ class SimPlant(Commands):
         (a rendered frame and its estimate take 0.1-0.3 s); the camera's own errors on the
         simulator's states are 0.046 µm, 0.036° and 0.017 µm (tests/test_vision_track.py,
         which bounds them at 0.5 µm and 0.1°)."""
-        truth, j, exposure = self._exposed()
+        true, tip, _, exposure = self._exposed()
         s_xy, s_th, s_tip = MODEL_SIGMA
-        x, y, th = truth.obj_pose[j]
-        pose = Pose(float(x + self._rng.normal(0, s_xy)), float(y + self._rng.normal(0, s_xy)),
-                    float(th + self._rng.normal(0, s_th)))
-        tips = truth.tip[j] + self._rng.normal(0, s_tip, size=(FINGER_COUNT, 2))
+        pose = Pose(true.x + float(self._rng.normal(0, s_xy)),
+                    true.y + float(self._rng.normal(0, s_xy)),
+                    true.theta + float(self._rng.normal(0, s_th)))
+        tips = tip + self._rng.normal(0, s_tip, size=(FINGER_COUNT, 2))
         base = self.position() + tare
         forces = np.array([law.spring(*(base[i] - tips[i]))[:2] for i in range(FINGER_COUNT)])
         sigma = np.full(FINGER_COUNT, law.k * s_tip)

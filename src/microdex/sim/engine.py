@@ -11,12 +11,13 @@ The last consistent state before each change is recorded as an extra sample.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from itertools import product
 from typing import Any, Protocol
 
 import numpy as np
 
+from microdex.errors import InputError
 from microdex.sim import corner
 from microdex.sim.geometry import SimGeometry
 from microdex.sim.modes import (
@@ -265,120 +266,163 @@ def run(
 
     `stop(events, t)`, called after each sample, ends the run early when it returns True.
     """
-    rec = Record(barr)
-    first: list[float] = barr[0].tolist()  # a sample's bases as a list: when it is needed
-    nf = len(first) // 2
-    modes = Modes(tuple(FingerMode() for _ in range(nf)), STUCK, 0.0, *pose0, rest_edge)
-    sol = solve(g, modes, first, None)
-    assert sol is not None
-    viol = violations(g, modes, sol, sol, first)
-    if viol:
-        modes, sol, ok = _settle(g, modes, viol, sol, sol, first, t[0], seat_tol, rec)
-        if not ok:
-            rec.unresolved.append(t[0])
-    modes = settled(modes)
-    rec.add(t[0], sol, modes, 0)
-    free = FreeSteps(g, barr)
-    from microdex.sim import fast  # here, not at import: it loads numba
+    return Run(g, pose0, rest_edge, time_tol, seat_tol, stop).extend(t, barr)
 
-    block = fast.BlockGeometry(g, barr) if g.linear else None
-    j = 0
-    while j + 1 < len(t):
-        j += 1
-        n = free.clear(modes, j)
-        if n:  # stuck, fingers free and far: the held pose, no forces
-            sol = free.sol(modes, nf)
-            kept, stopped = _kept(stop, rec, t[j:j + n])
-            rec.add_many(t[j:j + kept], sol, modes, j)
-            if stopped:
-                break
-            j += n - 1
-            continue
-        if block is not None and fast.blockable(modes):  # a held grasp: compiled steps
-            rows, last = fast.run_block(block, modes, j, sol)
-            if last is not None:
-                modes, sol, n = settled(modes), last, len(rows)
+
+class Run:
+    """`run` for samples that arrive piece by piece (a twin's truth, read between moves):
+    `extend(t, barr)` appends samples after the last and simulates them, going on exactly
+    where the last call stopped (the loop is causal), so that the record is the one `run`
+    makes of all the samples at once (tests/test_sim_growing.py)."""
+
+    def __init__(self, g: SimGeometry, pose0: tuple[float, float, float], rest_edge: int,
+                 time_tol: float, seat_tol: float, stop: Stop | None = None) -> None:
+        self._start = (g, pose0, rest_edge, time_tol, seat_tol, stop)
+        self.t: list[float] = []
+        self.barr = np.empty((0, 0))
+        self.rec = Record(self.barr)
+        self.stopped = False  # `stop` ended the run: later samples are not simulated
+        self._loop: Iterator[None] | None = None
+
+    def extend(self, t: Sequence[float], barr: np.ndarray) -> Record:
+        """Simulate the samples at times `t` (after the last) of bases `barr` (n, 2 fingers);
+        the record of every sample so far."""
+        if len(t) != len(barr):
+            raise InputError("barr", len(barr), f"must have one row per time ({len(t)})")
+        if not len(t):
+            return self.rec
+        self.t.extend(t)
+        self.barr = np.concatenate([self.barr, barr]) if len(self.barr) else np.asarray(barr)
+        self.rec.grown(self.barr)
+        if self._loop is None:
+            self._loop = self._samples()
+        if not self.stopped:
+            next(self._loop, None)
+        return self.rec
+
+    def _samples(self) -> Iterator[None]:
+        """The stepping loop over `self.t`, pausing (a yield) when it runs out of samples."""
+        g, pose0, rest_edge, time_tol, seat_tol, stop = self._start
+        t, barr, rec = self.t, self.barr, self.rec
+        first: list[float] = barr[0].tolist()  # a sample's bases as a list: when it is needed
+        nf = len(first) // 2
+        modes = Modes(tuple(FingerMode() for _ in range(nf)), STUCK, 0.0, *pose0, rest_edge)
+        sol = solve(g, modes, first, None)
+        assert sol is not None
+        viol = violations(g, modes, sol, sol, first)
+        if viol:
+            modes, sol, ok = _settle(g, modes, viol, sol, sol, first, t[0], seat_tol, rec)
+            if not ok:
+                rec.unresolved.append(t[0])
+        modes = settled(modes)
+        rec.add(t[0], sol, modes, 0)
+        free = FreeSteps(g, barr)
+        from microdex.sim import fast  # here, not at import: it loads numba
+
+        block = fast.BlockGeometry(g, barr) if g.linear else None
+        j = 0
+        while True:
+            if j + 1 >= len(t):
+                yield  # out of samples: `extend` brings more (in a new array)
+                barr = self.barr
+                free = FreeSteps(g, barr)
+                block = fast.BlockGeometry(g, barr) if g.linear else None
+                continue
+            j += 1
+            n = free.clear(modes, j)
+            if n:  # stuck, fingers free and far: the held pose, no forces
+                sol = free.sol(modes, nf)
                 kept, stopped = _kept(stop, rec, t[j:j + n])
-                rec.add_many(t[j:j + kept], rows[:kept], modes, j)
+                rec.add_many(t[j:j + kept], sol, modes, j)
                 if stopped:
                     break
                 j += n - 1
                 continue
-        b0, b1 = barr[j - 1].tolist(), barr[j].tolist()
-        t0, dt = t[j - 1], t[j] - t[j - 1]
-        lam = 0.0
-        cur = sol
-        done = False
-        chatter = 0  # mode changes in a row at (nearly) the same instant
-        idle = 0  # searches in a row that changed nothing
-        for _attempt in range(MAX_EVENTS_PER_STEP):
-            if modes.sub == DROPPED:
-                new = solve(g, modes, b1, cur)
-                assert new is not None
-                cur, done = new, True
-                break
-            new_sol = solve(g, modes, b1, cur)
-            viol = violations(g, modes, new_sol, cur, b1)
-            if not viol:
-                assert new_sol is not None
-                cur, done = new_sol, True
-                break
-            if chatter >= PROBE_AFTER:  # modes chatter at one instant: try them all
-                probed = _probe(g, modes, cur, b0, b1, lam, dt, t0, time_tol, rec)
-                if probed is None:
+            if block is not None and fast.blockable(modes):  # a held grasp: compiled steps
+                rows, last = fast.run_block(block, modes, j, sol)
+                if last is not None:
+                    modes, sol, n = settled(modes), last, len(rows)
+                    kept, stopped = _kept(stop, rec, t[j:j + n])
+                    rec.add_many(t[j:j + kept], rows[:kept], modes, j)
+                    if stopped:
+                        break
+                    j += n - 1
+                    continue
+            b0, b1 = barr[j - 1].tolist(), barr[j].tolist()
+            t0, dt = t[j - 1], t[j] - t[j - 1]
+            lam = 0.0
+            cur = sol
+            done = False
+            chatter = 0  # mode changes in a row at (nearly) the same instant
+            idle = 0  # searches in a row that changed nothing
+            for _attempt in range(MAX_EVENTS_PER_STEP):
+                if modes.sub == DROPPED:
+                    new = solve(g, modes, b1, cur)
+                    assert new is not None
+                    cur, done = new, True
                     break
-                idle = idle + 1 if probed[0] == modes and probed[2] == lam else 0
-                if idle >= 2:  # the search keeps the modes and the step cannot go on
+                new_sol = solve(g, modes, b1, cur)
+                viol = violations(g, modes, new_sol, cur, b1)
+                if not viol:
+                    assert new_sol is not None
+                    cur, done = new_sol, True
                     break
-                modes, cur, lam = probed
-                chatter = 0
+                if chatter >= PROBE_AFTER:  # modes chatter at one instant: try them all
+                    probed = _probe(g, modes, cur, b0, b1, lam, dt, t0, time_tol, rec)
+                    if probed is None:
+                        break
+                    idle = idle + 1 if probed[0] == modes and probed[2] == lam else 0
+                    if idle >= 2:  # the search keeps the modes and the step cannot go on
+                        break
+                    modes, cur, lam = probed
+                    chatter = 0
+                    if lam >= 1.0:
+                        done = True
+                        break
+                    continue
+                lo, hi = lam, 1.0
+                sol_lo, sol_hi, v_hi = cur, new_sol, viol
+                halved = 0
+                if block is not None and fast.blockable(modes):  # the same halvings, compiled
+                    lo, hi, sol_lo, sol_hi, halved, moved = fast.run_bisect(
+                        block, modes, b0, b1, lam, dt, time_tol, cur, new_sol)
+                    if moved:
+                        v_hi = violations(g, modes, sol_hi, cur, _lerp(b0, b1, hi))
+                for _ in range(MAX_BISECT - halved):
+                    if (hi - lo) * dt <= time_tol:
+                        break
+                    mid = 0.5 * (lo + hi)
+                    bm = _lerp(b0, b1, mid)
+                    sm = solve(g, modes, bm, sol_lo)
+                    vm = violations(g, modes, sm, cur, bm)
+                    if vm:
+                        hi, sol_hi, v_hi = mid, sm, vm
+                    else:
+                        assert sm is not None
+                        lo, sol_lo = mid, sm
+                if lo > lam:
+                    rec.add(t0 + lo * dt, sol_lo, modes, _lerp(b0, b1, lo))
+                bh = _lerp(b0, b1, hi)
+                n_events = len(rec.events)
+                new_modes, new_cur, ok = _settle(g, modes, v_hi, sol_hi, sol_lo, bh, t0 + hi * dt,
+                                                 seat_tol, rec)
+                if not ok:  # undo, and search the modes from the last consistent state instead
+                    del rec.events[n_events:]
+                    cur, lam, chatter = sol_lo, lo, PROBE_AFTER
+                    continue
+                modes, cur = settled(new_modes), new_cur
+                chatter = chatter + 1 if (hi - lam) * dt <= 4 * time_tol else 0
+                lam = hi
                 if lam >= 1.0:
                     done = True
                     break
-                continue
-            lo, hi = lam, 1.0
-            sol_lo, sol_hi, v_hi = cur, new_sol, viol
-            halved = 0
-            if block is not None and fast.blockable(modes):  # the same halvings, compiled
-                lo, hi, sol_lo, sol_hi, halved, moved = fast.run_bisect(
-                    block, modes, b0, b1, lam, dt, time_tol, cur, new_sol)
-                if moved:
-                    v_hi = violations(g, modes, sol_hi, cur, _lerp(b0, b1, hi))
-            for _ in range(MAX_BISECT - halved):
-                if (hi - lo) * dt <= time_tol:
-                    break
-                mid = 0.5 * (lo + hi)
-                bm = _lerp(b0, b1, mid)
-                sm = solve(g, modes, bm, sol_lo)
-                vm = violations(g, modes, sm, cur, bm)
-                if vm:
-                    hi, sol_hi, v_hi = mid, sm, vm
-                else:
-                    assert sm is not None
-                    lo, sol_lo = mid, sm
-            if lo > lam:
-                rec.add(t0 + lo * dt, sol_lo, modes, _lerp(b0, b1, lo))
-            bh = _lerp(b0, b1, hi)
-            n_events = len(rec.events)
-            new_modes, new_cur, ok = _settle(g, modes, v_hi, sol_hi, sol_lo, bh, t0 + hi * dt,
-                                             seat_tol, rec)
-            if not ok:  # undo, and search the modes from the last consistent state instead
-                del rec.events[n_events:]
-                cur, lam, chatter = sol_lo, lo, PROBE_AFTER
-                continue
-            modes, cur = settled(new_modes), new_cur
-            chatter = chatter + 1 if (hi - lam) * dt <= 4 * time_tol else 0
-            lam = hi
-            if lam >= 1.0:
-                done = True
+            if not done:
+                modes, cur = _give_up(g, modes, cur, b1, t0 + lam * dt, seat_tol, rec)
+                if modes.sub != DROPPED:
+                    rec.unresolved.append(t[j])
+            sol = cur
+            modes = settled(modes)
+            rec.add(t[j], sol, modes, j)
+            if stop is not None and stop(rec.events, t[j]):
                 break
-        if not done:
-            modes, cur = _give_up(g, modes, cur, b1, t0 + lam * dt, seat_tol, rec)
-            if modes.sub != DROPPED:
-                rec.unresolved.append(t[j])
-        sol = cur
-        modes = settled(modes)
-        rec.add(t[j], sol, modes, j)
-        if stop is not None and stop(rec.events, t[j]):
-            break
-    return rec
+        self.stopped = True

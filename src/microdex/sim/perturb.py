@@ -107,32 +107,57 @@ class Perturbation:
         self, base: NDArray[np.float64], rng: np.random.Generator
     ) -> NDArray[np.float64]:
         """Effective bases: command + calibration offset + fibre tilt + stage noise."""
+        return EffectiveBases(self, rng)(base)
+
+
+class EffectiveBases:
+    """`Perturbation.apply_bases` of bases that arrive piece by piece: each call takes the
+    samples after the last and returns the effective bases that one call on all of them
+    would (the noise's draws and its recursion go on where they stopped)."""
+
+    def __init__(self, perturb: Perturbation, rng: np.random.Generator) -> None:
+        self.perturb = perturb
+        self.rng = rng
+        self._last: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+
+    def __call__(self, base: NDArray[np.float64]) -> NDArray[np.float64]:
+        p = self.perturb
         out = np.array(base, dtype=float)
-        for v in (self.base_offset, self.tilt):
+        for v in (p.base_offset, p.tilt):
             a = _triple_pairs("perturb", v)
             if a is not None:
                 out += a[None, :, :]
-        if self.stage_noise > 0:
-            out += travel_correlated_error(np.asarray(base, dtype=float), self.stage_noise,
-                                           self.noise_length, rng)
+        if p.stage_noise > 0 and len(out):
+            command = np.asarray(base, dtype=float)
+            err = travel_correlated_error(command, p.stage_noise, p.noise_length, self.rng,
+                                          self._last)
+            self._last = command[-1], err[-1]
+            out += err
         return out
 
 
-def travel_correlated_error(base: NDArray[np.float64], sigma: float, length: float,
-                            rng: np.random.Generator) -> NDArray[np.float64]:
+def travel_correlated_error(
+    base: NDArray[np.float64], sigma: float, length: float, rng: np.random.Generator,
+    before: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+) -> NDArray[np.float64]:
     """A stationary Ornstein-Uhlenbeck error along each axis's travel, (N, 3, 2).
 
     Between two samples an axis that moved by d keeps a fraction exp(-d / length) of its
     error: a stage holding still keeps its error, set-points far apart are independent,
-    and each axis's error has standard deviation `sigma` throughout.
+    and each axis's error has standard deviation `sigma` throughout. `before`, the bases
+    and error of the sample before the first, continues that error instead of drawing it.
     """
     q = base.reshape(len(base), -1)
-    rho = np.exp(-np.abs(np.diff(q, axis=0)) / length)
     kick = rng.normal(0.0, sigma, size=q.shape)
+    if before is not None:
+        q = np.concatenate([before[0].reshape(1, -1), q])
+        kick = np.concatenate([before[1].reshape(1, -1), kick])
+    rho = np.exp(-np.abs(np.diff(q, axis=0)) / length)
     scale = np.sqrt(1.0 - rho**2)
     from microdex.sim.fast import recursion  # compiled: here, not at import (numba)
 
-    return recursion(rho, scale, kick).reshape(base.shape)
+    err = recursion(rho, scale, kick)
+    return (err if before is None else err[1:]).reshape(base.shape)
 
 
 def _resized(body: Body, side: float) -> Body:

@@ -38,6 +38,14 @@ class Record:
         self._index: list[int] = []  # >= 0: a row of `source`; < 0: -1 - a row of `_extra`
         self._extra: list[list[float]] = []
 
+    def grown(self, source: np.ndarray) -> None:
+        """`source` has grown (the same rows first, more after): the arrays are built anew
+        when next read."""
+        self.source = source
+        for name, attr in vars(Record).items():
+            if isinstance(attr, cached_property):
+                self.__dict__.pop(name, None)
+
     def add(self, t: float, sol: Sol, modes: Modes, base: int | list[float]) -> None:
         """Append one sample at bases `base`: the index of a source row, or the bases."""
         self.t.append(t)
@@ -63,6 +71,38 @@ class Record:
             self.runs[-1] = (modes, self.runs[-1][1] + n)
         else:
             self.runs.append((modes, n))
+
+    def sample(self, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sample j's pose (3,), tips (fingers, 2) and bases (fingers, 2), read without
+        building the arrays (a growing run read near its end, again and again)."""
+        row = np.asarray(self._row_at(j), dtype=float)
+        fingers = self._modes_at(j).fingers
+        nf = len(fingers)
+        i = self._index[j]
+        bases = np.array(self.source[i] if i >= 0 else self._extra[-1 - i], dtype=float)
+        bases = bases.reshape(nf, 2)
+        tip = np.stack([row[3 + 5 * nf:3 + 6 * nf], row[3 + 6 * nf:3 + 7 * nf]], axis=-1)
+        free = np.array([fm.mode == FREE for fm in fingers])[:, None]
+        return row[:3].copy(), np.where(free, bases, tip), bases
+
+    def _row_at(self, j: int) -> Sequence[float]:
+        """Sample j's solution as a row (`sol_row`), found from the last part back."""
+        end = len(self.t)
+        for p in reversed(self.parts):
+            end -= 1 if isinstance(p, Sol) else p[1] if isinstance(p, tuple) else len(p)
+            if j >= end:
+                if isinstance(p, np.ndarray):
+                    return p[j - end]
+                return sol_row(p if isinstance(p, Sol) else p[0])
+        raise IndexError(j)
+
+    def _modes_at(self, j: int) -> Modes:
+        end = len(self.t)
+        for modes, n in reversed(self.runs):
+            end -= n
+            if j >= end:
+                return modes
+        raise IndexError(j)
 
     @cached_property
     def rows(self) -> np.ndarray:

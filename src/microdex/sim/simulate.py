@@ -23,10 +23,11 @@ from microdex.sim.checks import (
     support_events,
     travel_events,
 )
-from microdex.sim.engine import run
+from microdex.sim.engine import Run, Stop
 from microdex.sim.geometry import geometry_of
 from microdex.sim.outcome import ANGLE_TOL, POSITION_TOL, is_failure, judge
-from microdex.sim.perturb import Perturbation
+from microdex.sim.perturb import EffectiveBases, Perturbation
+from microdex.sim.record import Record
 from microdex.sim.state import MODE_NAMES, STUCK, SUBSTRATE_NAMES
 from microdex.sim.trace import Event, Trace
 
@@ -116,6 +117,45 @@ class FailureWatch:
         return next((q for q in range(1, len(ts)) if ts[q] - t0 > LET_GO_GRACE), None)
 
 
+class GrowingRun:
+    """The true run of bases commanded piece by piece and read between the pieces (a
+    digital twin's truth). `extend(t, base)` simulates the samples after the last ones and
+    returns the engine's record of all so far (`t`, `pose`, `tip`, `bases`, ...): the states
+    that `simulate_bases` of all the samples at once, with the same scene, `perturb` and
+    `seed`, goes through, bit for bit (tests/test_sim_growing.py). `stop` (`engine.Stop`)
+    ends the run early."""
+
+    def __init__(self, scene: Scene, *, perturb: Perturbation | None = None,
+                 seed: int | None = None, time_tol: float = TIME_TOL,
+                 seat_tol: float = SEAT_TOL, pull_off: str = "cone",
+                 stop: Stop | None = None) -> None:
+        pert = perturb or Perturbation()
+        self.scene = sc = pert.apply_scene(scene)
+        self.geometry = g = geometry_of(sc, pert.pull_offs(sc),
+                                        worst_case=pull_off == "worst_case")
+        self._bases = EffectiveBases(pert, np.random.default_rng(0 if seed is None else seed))
+        p0 = sc.initial_pose
+        self._run = Run(g, (p0.x, p0.y, p0.theta), sc.body.resting_edge(), time_tol,
+                        seat_tol, stop)
+
+    @property
+    def record(self) -> Record:
+        """The record of every sample simulated so far."""
+        return self._run.rec
+
+    def extend(self, t: ArrayLike, base: ArrayLike) -> Record:
+        """Simulate samples at times `t` (n,), after the last, of bases `base` (n, 3, 2)."""
+        ta, ba = _check_inputs(t, base)
+        if self._run.t and not ta[0] > self._run.t[-1]:
+            raise InputError("t", float(ta[0]),
+                             f"must follow the last sample at {self._run.t[-1]:.6g} s")
+        return self._grow(ta, ba)
+
+    def _grow(self, ta: np.ndarray, ba: np.ndarray) -> Record:
+        eff = self._bases(ba)
+        return self._run.extend(ta.tolist(), eff.reshape(len(ta), -1))
+
+
 def simulate_bases(
     t: ArrayLike,
     base: ArrayLike,
@@ -171,8 +211,10 @@ def simulate_bases(
         raise InputError("pull_off", pull_off, f"must be one of {', '.join(PULL_OFF_MODELS)}")
     if allowed_slip is not None:
         allowed_slip = [(float(a), float(b)) for a, b in allowed_slip]
-    pert = perturb or Perturbation()
-    sc = pert.apply_scene(scene)
+    watch = FailureWatch(allowed_slip) if stop_at_failure else None
+    truth = GrowingRun(scene, perturb=perturb, seed=seed, time_tol=time_tol,
+                       seat_tol=seat_tol, pull_off=pull_off, stop=watch)
+    sc, g = truth.scene, truth.geometry
     sups: list[np.ndarray] | None
     if isinstance(supports, str):
         if supports != "station":
@@ -180,13 +222,7 @@ def simulate_bases(
         sups = support_templates(sc.station)
     else:
         sups = check_supports(supports)
-    rng = np.random.default_rng(0 if seed is None else seed)
-    eff = pert.apply_bases(ba, rng)
-    g = geometry_of(sc, pert.pull_offs(sc), worst_case=pull_off == "worst_case")
-    p0 = sc.initial_pose
-    watch = FailureWatch(allowed_slip) if stop_at_failure else None
-    rec = run(g, ta.tolist(), eff.reshape(len(ta), -1), (p0.x, p0.y, p0.theta),
-              sc.body.resting_edge(), time_tol, seat_tol, watch)
+    rec = truth._grow(ta, ba)
 
     tt = np.asarray(rec.t)
     bb = rec.bases
