@@ -21,7 +21,7 @@ from microdex.cli import app
 from microdex.closedloop import GaveUp, SimPlant, Supervisor
 from microdex.closedloop.observe import Observation, unwrap
 from microdex.closedloop.plant import MODEL_SIGMA
-from microdex.closedloop.replan import PROBE_ADHESION, plan_for_adhesion
+from microdex.closedloop.replan import PROBE_ADHESION, holding_fingers, plan_for_adhesion
 from microdex.closedloop.supervisor import Policy, camera_observer, model_observer
 from microdex.closedloop.verdict import supervised_trace, supervised_trial
 from microdex.mechanics.beam import stiffness
@@ -257,6 +257,22 @@ def test_correction_beyond_the_friction_cone_is_refused(nominal, turn_deg: float
         else:
             with pytest.raises(GaveUp, match=r"beyond the friction cone \(6\)"):
                 sup._check_cone(obs, (1, 2), nominal, j, math.radians(turn_deg))
+
+
+def test_holding_fingers_are_the_phases_fingers(nominal) -> None:  # type: ignore[no-untyped-def]
+    """The fingers on the object at a sample are those its phase names (the planner writes
+    the phases apart from the samples' contacts): all of them throughout a lift, rotation
+    or place, none in an approach or retract, and some of them while a grasp, regrasp or
+    release makes or breaks contacts."""
+    t = nominal.samples.t
+    for ph in nominal.phases:
+        named = {f - 1 for f in ph.fingers}
+        for j in np.flatnonzero((t > ph.t_start + 1e-9) & (t < ph.t_end - 1e-9)):
+            held = holding_fingers(nominal, int(j))
+            if ph.name in ("grasp", "regrasp", "release"):
+                assert set(held) <= named, (ph, j, held)
+            else:
+                assert held == tuple(sorted(named)), (ph, j, held)
 
 
 def test_unwrap_takes_the_angle_nearest_the_plan() -> None:

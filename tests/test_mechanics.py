@@ -77,6 +77,21 @@ def test_distance_is_rigid_invariant(x: float, y: float, theta: float) -> None:
     assert d1 == pytest.approx(d0, rel=1e-9, abs=1e-15)
 
 
+def test_lowest_vertex_height_closed_forms() -> None:
+    """`Body.lowest_y`: a w x h rectangle's lowest vertex lies h/2 below its centre, w/2
+    turned by 90°; a square of side a turned by 45° stands on a corner a/√2 below it; the
+    centre's x does not matter."""
+    w, h = 4e-6, 2e-6
+    r = Body.rectangle(w, h, 1e-6)
+    assert r.lowest_y(Pose(3e-6, 5e-6, 0.0)) == pytest.approx(5e-6 - h / 2, abs=1e-18)
+    assert r.lowest_y(Pose(-7e-6, 5e-6, math.pi / 2)) == pytest.approx(5e-6 - w / 2,
+                                                                        abs=1e-18)
+    a = 2e-6
+    sq = Body.square(a, 1e-6)
+    assert sq.lowest_y(Pose(theta=math.pi / 4)) == pytest.approx(-a / math.sqrt(2), abs=1e-18)
+    assert sq.lowest_y(Pose(theta=0.3)) > -a / math.sqrt(2)  # only the diagonal reaches it
+
+
 def test_pose_round_trip_and_matrix() -> None:
     pose = Pose(1e-4, 2e-4, 0.7)
     p = np.array([[3e-5, -4e-5], [1e-6, 2e-6]])

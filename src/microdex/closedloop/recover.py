@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microdex.closedloop.observe import Observation
+from microdex.closedloop.replan import holding_fingers
 from microdex.mechanics.geometry import closest_point
 from microdex.model import FINGER_COUNT
 from microdex.planning import Plan
@@ -99,10 +100,10 @@ class ReleaseRecovery:
         """The fibres but the top finger seen on the object that the plan has free at sample
         j, each with the outward normal of the face it is on."""
         outline = self._outline(obs)
+        planned = holding_fingers(self.plan, self.j)
         found = {}
         for i in range(FINGER_COUNT):
-            if i == self.top or obs.lost[i] \
-                    or np.isfinite(self.plan.samples.contact_point[self.j, i]).all():
+            if i == self.top or obs.lost[i] or i in planned:
                 continue
             dist, normal = outline_distance(outline, obs.tips[i])
             if dist < self.radius + self.policy.contact_gap:
@@ -114,7 +115,8 @@ class ReleaseRecovery:
         return dist < self.radius + self.policy.contact_gap
 
     def _rise(self, obs: Observation) -> float:
-        return float(self._outline(obs)[:, 1].min()) - self.scene.substrate.level
+        assert obs.pose is not None
+        return self.scene.body.lowest_y(obs.pose) - self.scene.substrate.level
 
     def _error(self, obs: Observation) -> Array:
         assert obs.pose is not None

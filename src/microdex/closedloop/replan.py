@@ -100,12 +100,19 @@ def plan_for_adhesion(scene: Scene, adhesion: float, least_grasp: float = 0.0,
     return _cached(scene, rounded, least_grasp, most_grasp, pickup)
 
 
+def holding_fingers(p: Plan, j: int) -> tuple[int, ...]:
+    """The fingers (from 0) that the plan `p` has on the object at sample j (their contact
+    points are not NaN)."""
+    return tuple(i for i in range(FINGER_COUNT)
+                 if np.isfinite(p.samples.contact_point[j, i]).all())
+
+
 def held_state(p: Plan, j: int, pose: Pose, tips: NDArray[np.float64],
                bases: NDArray[np.float64]) -> HeldState | None:
     """The held state at sample j of `p` as measured: the pair holding there by the plan
     (its left finger the one on the object's -x edge), the measured pose and tips, the
     bases `bases` in the plan's frame (commanded plus tare); None unless two fingers hold."""
-    touching = [i for i in range(FINGER_COUNT) if np.isfinite(p.samples.contact_point[j, i]).all()]
+    touching = holding_fingers(p, j)
     if len(touching) != 2:
         return None
     planned = Pose(*p.samples.object_pose[j]).to_object(p.samples.contact_point[j])

@@ -54,13 +54,14 @@ from microdex.closedloop.recover import RecoveryPolicy, ReleaseRecovery
 from microdex.closedloop.replan import (
     PROBE_ADHESION,
     held_state,
+    holding_fingers,
     measured_friction,
     pickup_fingers,
     plan_for_adhesion,
 )
 from microdex.errors import MicrodexError, PlanningError
 from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
-from microdex.model import FINGER_COUNT, Pose, Scene
+from microdex.model import FINGER_COUNT
 from microdex.planning import Plan, gripped_at_rotation_force, plan_from_held
 from microdex.sim import Perturbation
 from microdex.sim.outcome import POSITION_TOL
@@ -137,12 +138,6 @@ class SupervisedRun:
     stopped: str | None
     plan: Plan
     held_plans: tuple[Plan, ...] = ()
-
-
-def lowest_point(scene: Scene, pose: Pose) -> float:
-    """Height (y) of the object's lowest vertex at `pose` (m): a tilted object resting on a
-    corner is still on the substrate."""
-    return float(pose.to_world(scene.body.points)[:, 1].min())
 
 
 def _face_axes(force: Array) -> tuple[Array, Array]:
@@ -438,17 +433,13 @@ class Supervisor:
         return (np.array([obs.pose.x, obs.pose.y]) - want[:2],
                 float(obs.pose.theta - want[2]))
 
-    def _holding(self, p: Plan, j: int) -> tuple[int, ...]:
-        return tuple(i for i in range(FINGER_COUNT)
-                     if np.isfinite(p.samples.contact_point[j, i]).all())
-
     def _roll_rate(self, p: Plan, j: int, pair: tuple[int, ...]) -> Array | None:
         """dB/dθ (3, 2) of the plan's `rotate` phase by `pair` that ends or starts at sample
         j, over its samples nearest j that turn the object by at least 1°; None if there is
         no such phase."""
         th = p.samples.object_pose[:, 2]
         for start, end in _phase_ranges(p, "rotate"):
-            if j not in (start, end) or self._holding(p, start + 1) != pair:
+            if j not in (start, end) or holding_fingers(p, start + 1) != pair:
                 continue
             a, b = (j, j + 1) if j == start else (j - 1, j)
             while abs(th[b] - th[a]) < math.radians(1.0) and (b < end if j == start
@@ -486,7 +477,7 @@ class Supervisor:
         later lands off by it (below a micrometre), where fading it out over the free
         stretch would add speed to moves the plan already runs at the stages' limit."""
         pol = self.policy
-        held = self._holding(p, j)
+        held = holding_fingers(p, j)
         shift, turn = self._check_hold(p, j, obs)
         if len(held) < 2:
             return obs
@@ -512,7 +503,7 @@ class Supervisor:
         """The pose error (shift, turn) at sample j of `p`; a stop when a holding fibre let
         go or the error is beyond the policy's limits (a detached object)."""
         pol = self.policy
-        for i in self._holding(p, j):
+        for i in holding_fingers(p, j):
             self._check_tracked(obs, i)
             planned = float(np.linalg.norm(p.samples.force[j, i]))
             if float(np.linalg.norm(obs.forces[i])) < pol.let_go_share * planned:
@@ -612,7 +603,7 @@ class Supervisor:
         shift, _ = self._error(p, j, obs)
         drift = float(np.linalg.norm(shift))
         assert obs.pose is not None
-        rise = lowest_point(self.scene, obs.pose) - self.scene.substrate.level
+        rise = self.scene.body.lowest_y(obs.pose) - self.scene.substrate.level
         if rise > self.policy.detach_rise or drift > self.policy.max_drift:
             carried = (f"the object moved {drift * 1e6:.3g} µm, its lowest point "
                        f"{rise * 1e6:.3g} µm above the substrate, during the {phase} "

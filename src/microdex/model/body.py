@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microdex.errors import InputError
+from microdex.model.pose import Pose
 
 
 def _snap(value: float, tiny: float) -> float:
@@ -124,6 +125,11 @@ class Body:
         d = self.points[(edge + 1) % len(self.points)] - p0
         t = float(-(p0 @ d) / (d @ d))
         return 0.0 < t < 1.0
+
+    def lowest_y(self, pose: Pose) -> float:
+        """Height y in W of the body's lowest vertex at `pose` (m); `Pose(theta=a)` gives
+        it relative to the centroid with the body turned by a."""
+        return float(pose.to_world(self.points)[:, 1].min())
 
     def face_area(self, edge: int) -> float:
         """Area of the face standing on edge `edge`: edge length times thickness (for eq. (14))."""

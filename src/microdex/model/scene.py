@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 from microdex.model.body import Body
@@ -44,11 +43,7 @@ class Scene:
     def initial_pose(self) -> Pose:
         """The object at rest on the substrate on its lowest edge, centre at `object_x`,
         turned by `initial_angle`."""
-        if self.initial_angle == 0.0:
-            lowest = float(self.body.points[:, 1].min())
-        else:
-            c, s = math.cos(self.initial_angle), math.sin(self.initial_angle)
-            lowest = float((s * self.body.points[:, 0] + c * self.body.points[:, 1]).min())
+        lowest = self.body.lowest_y(Pose(theta=self.initial_angle))
         return Pose(self.object_x, self.substrate.level - lowest, self.initial_angle)
 
     def substrate_pull_off(self) -> float:

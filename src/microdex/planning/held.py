@@ -168,7 +168,7 @@ def _grip(p: _Planner, held: HeldState) -> Grip:
         if not abs(y) <= reach:
             raise InputError(name, y, f"must lie on the gripped edge, within ±{reach:.4g} m "
                              "(half its length less R_d)")
-    lowest = float(pose.to_world(p.scene.body.points)[:, 1].min())
+    lowest = p.scene.body.lowest_y(pose)
     if not lowest > g.level:
         raise InputError("held.pose", (pose.x, pose.y, pose.theta), f"puts the object's "
                          f"lowest corner at y = {lowest:.4g} m, not above the substrate "

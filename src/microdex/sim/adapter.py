@@ -8,7 +8,6 @@ is allowed by name: slips are judged by the physics (`outcome.is_failure`).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -39,8 +38,7 @@ def task_target(scene: Scene) -> Pose:
     p0 = scene.initial_pose
     dx, dy = scene.task.translation
     theta = p0.theta + scene.task.rotation
-    v = scene.body.points
-    lowest = float((math.sin(theta) * v[:, 0] + math.cos(theta) * v[:, 1]).min())
+    lowest = scene.body.lowest_y(Pose(theta=theta))
     rise = scene.substrate.level - lowest - p0.y
     return Pose(p0.x + dx, p0.y + dy + rise, theta)
 
