@@ -21,7 +21,13 @@ from microdex.sim import (
     simulate_bases,
     simulate_plan,
 )
-from microdex.sim.checks import _rising_columns, segment_distance, stage_limit_events
+from microdex.sim.checks import (
+    STAGE_CACHE,
+    _cached_stage_limits,
+    _rising_columns,
+    segment_distance,
+    stage_limit_events,
+)
 
 SCENE = paper220()
 L = 220e-6
@@ -287,3 +293,26 @@ def test_stage_limits_of_a_run_cut_short_are_those_of_its_samples() -> None:
                 got = stage_limit_events(t, base, 1e-3, 2.0, upto=upto)
                 assert got == stage_limit_events(t[:upto], base[:upto], 1e-3, 2.0)
             assert stage_limit_events(t, base, 1e-3, 2.0, upto=60)  # the limits are reached
+
+
+def test_stage_limits_kept_for_a_few_trajectories_follow_their_arrays() -> None:
+    """The kept events are those of the arrays as they are now: an array changed in place
+    after a call gives its new events (the cache keeps copies, even where the change
+    leaves the arrays' sum as it was), and no more than `STAGE_CACHE` trajectories are
+    kept."""
+    rng = np.random.default_rng(11)
+    t = np.cumsum(rng.uniform(0.5e-3, 1.5e-3, 40))
+    base = np.zeros((40, 3, 2))
+    step = 2.0**-20  # m (about 1 µm): the sums below are exact
+    base[20:, 1, 0] = step * np.arange(20)  # finger 2 moves at about 1 mm/s from sample 20
+    base[30:, 1, 0] += 64 * step  # and jumps at sample 30
+    got = stage_limit_events(t, base, 1e-3, 2.0, upto=40)
+    assert got == stage_limit_events(t, base, 1e-3, 2.0) and got
+    assert {e["finger"] for e in got} == {2}
+    base[:, [1, 2]] = base[:, [2, 1]]  # now finger 3 moves so: the same sum
+    got = stage_limit_events(t, base, 1e-3, 2.0, upto=40)
+    assert got == stage_limit_events(t, base, 1e-3, 2.0) and got
+    assert {e["finger"] for e in got} == {3}
+    for k in range(2 * STAGE_CACHE):
+        stage_limit_events(t, base + k * step, 1e-3, 2.0, upto=40)
+    assert _cached_stage_limits.cache_info().currsize <= STAGE_CACHE

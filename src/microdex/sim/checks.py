@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -91,20 +92,41 @@ def stage_limit_events(t: NDArray[np.float64], base: NDArray[np.float64], veloci
     accelerates beyond their `acceleration` ([stages]), per finger and axis: the speed of
     each step between samples and the change of speed between consecutive steps. With
     `upto`, those of the first `upto` samples only (as if given `t[:upto]`, `base[:upto]`),
-    from the whole arrays' events, kept for the last arrays checked (a campaign's trials
-    share the plan's)."""
+    from the whole arrays' events, which are kept for the last `STAGE_CACHE` trajectories
+    checked (a campaign's trials share the plan's)."""
     if upto is None:
         return [e for _, e in _stage_limits(t, base, velocity, acceleration)]
-    key = (velocity, acceleration)
-    last = _LAST_STAGES[0] if _LAST_STAGES else None  # (one read: other threads may replace it)
-    if not (last is not None and last[0] == key and np.array_equal(last[1], t)
-            and np.array_equal(last[2], base)):
-        last = (key, t.copy(), base.copy(), _stage_limits(t, base, velocity, acceleration))
-        _LAST_STAGES[:] = [last]
-    return [e for need, e in last[3] if need <= upto]
+    timed = _cached_stage_limits(_Trajectory(t, base), velocity, acceleration)
+    return [e for need, e in timed if need <= upto]
 
 
-_LAST_STAGES: list[tuple[Any, ...]] = []  # ((velocity, acceleration), t, base, `_stage_limits`)
+STAGE_CACHE = 4  # trajectories whose stage-limit events are kept (a few plans at a time)
+
+
+class _Trajectory:
+    """A copy of commanded samples (t, base), hashable: the key of `_cached_stage_limits`
+    (equal when the arrays are; the hash reads their shapes, last time and sum)."""
+
+    __slots__ = ("base", "key", "t")
+
+    def __init__(self, t: NDArray[np.float64], base: NDArray[np.float64]) -> None:
+        self.t, self.base = t.copy(), base.copy()
+        self.key = hash((t.shape, base.shape, float(t[-1]) if len(t) else 0.0,
+                         float(base.sum())))
+
+    def __hash__(self) -> int:
+        return self.key
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Trajectory) and np.array_equal(self.t, other.t) \
+            and np.array_equal(self.base, other.base)
+
+
+@lru_cache(maxsize=STAGE_CACHE)
+def _cached_stage_limits(run: _Trajectory, velocity: float, acceleration: float
+                         ) -> tuple[tuple[int, EventDict], ...]:
+    """`_stage_limits` of `run`, kept for the last `STAGE_CACHE` calls' arguments."""
+    return tuple(_stage_limits(run.t, run.base, velocity, acceleration))
 
 
 def _stage_limits(t: NDArray[np.float64], base: NDArray[np.float64], velocity: float,
