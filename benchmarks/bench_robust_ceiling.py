@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def main() -> None:
     from microdex.campaign.execute import execute
-    from microdex.campaign.robust import _candidates, default_space
+    from microdex.campaign.robust import candidate_plans, default_space
     from microdex.campaign.source import load_campaign
     from microdex.campaign.stats import wilson
     from microdex.campaign.worker import Payload
@@ -31,7 +31,7 @@ def main() -> None:
     n = args.draws
     scene = load_campaign(ROOT / "examples" / "paper_220um.toml").scene
     spec = replace(load_campaign(ROOT / "examples" / "campaign_paper_220.toml").spec, trials=n)
-    _, plans = _candidates(scene, default_space(scene))
+    _, plans = candidate_plans(scene, default_space(scene))
     order = sorted(plans)
     payload = Payload(plans[order[0]], spec, tuple(plans[j] for j in order[1:]))
     load, t0 = os.getloadavg()[0], time.perf_counter()

@@ -39,7 +39,7 @@ from microdex.errors import InputError, MicrodexError
 from microdex.model import Scene
 
 __all__ = ["DEFAULT_RUNGS", "DEFAULT_SPEC", "GRASP_SIGMAS", "KEEP", "RobustResult",
-           "default_space", "least_grasp_force", "robust_plan", "summary"]
+           "candidate_plans", "default_space", "least_grasp_force", "robust_plan", "summary"]
 
 DEFAULT_SPEC = "campaign_paper_220.toml"  # the paper's uncertainty (a shipped example)
 DEFAULT_RUNGS = (6, 18, 100)  # trials per candidate at each rung of the halving
@@ -121,7 +121,7 @@ def robust_plan(
                          "robust planning draws the spec's distributions: give no sweep")
     ladder = _rungs(rungs)
     axes = dict(default_space(sc) if space is None else space)
-    candidates, plans = _candidates(sc, axes)
+    candidates, plans = candidate_plans(sc, axes)
     if not plans:
         raise InputError("--robust", len(candidates), "candidates: none passes every "
                          "plan check (see `microdex plan`)")
@@ -196,9 +196,12 @@ def _rungs(rungs: Sequence[int]) -> tuple[int, ...]:
     return out
 
 
-def _candidates(scene: Scene, axes: dict[str, Sequence[Any]]
-                ) -> tuple[list[dict[str, Any]], dict[int, Any]]:
-    """Every combination of the axes, and the plans of those that pass every check."""
+def candidate_plans(scene: Scene, axes: Space
+                    ) -> tuple[list[dict[str, Any]], dict[int, Any]]:
+    """The candidates of the search on `scene`: every combination j of the `axes` (Task
+    fields to their values, e.g. `default_space`) as a dict of those fields, with the
+    reason under "excluded" where the planner refuses it or a check fails, and the plans
+    of the others by j (each plan's task is the scene's with those fields replaced)."""
     from microdex.planning import plan as make_plan
 
     names = list(axes)
