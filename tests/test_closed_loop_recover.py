@@ -79,6 +79,12 @@ def test_a_carried_object_is_put_back_and_pressed_off(nominal) -> None:  # type:
     a_so, a_fo = DRAW.substrate_adhesion * AREA, DRAW.finger_pull_off
     assert a_fo <= SCENE.substrate.friction * (a_so + press)
     assert a_fo <= a_so  # the top fibre's vertical pull-off holds (R3): a release exists
+    # no press beyond the largest force a fibre bore before the recovery, read from the log
+    borne = max(math.hypot(*f) for r in run.log[:kinds.index("carried")]
+                if r["kind"] == "measure" for f in r["forces_uN"] if None not in f)
+    for r in run.log:
+        if r["kind"] == "recover":
+            assert r["press_uN"] <= r["cap_uN"] <= borne + 1e-3, (r, borne)
 
 
 def test_without_a_release_it_stops_in_one_line_axes_at_rest(nominal) -> None:  # type: ignore[no-untyped-def]

@@ -238,9 +238,10 @@ class ReleaseRecovery:
 
     # -- the attempts ------------------------------------------------------------------------
 
-    def run(self, obs: Observation) -> Observation:
-        """Recover from the frame `obs` that shows the object carried away; the frame after
-        the release that held, or GaveUp."""
+    def run(self, obs: Observation, borne: float) -> Observation:
+        """Recover from the frame `obs` that shows the object carried away, `borne` (N) the
+        largest force a fibre was seen to bear so far in the run; the frame after the
+        release that held, or GaveUp."""
         pol = self.policy
         stuck = self.stuck(obs)
         if not stuck:
@@ -253,7 +254,7 @@ class ReleaseRecovery:
         pull = max([self.mu_s * (self.a_so + planned)]
                    + [float(obs.forces[i] @ n) for i, n in stuck.items()])
         # the fibres have borne this in this run: the press never bends one further
-        cap = min(self._borne(), self.sup.force_limit)
+        cap = min(borne, self.sup.force_limit)
         press = 0.0
         for attempt in range(1, pol.attempts + 1):
             need = PRESS_MARGIN * pull / self.mu_s - self.a_so  # mu_s (A_so + P) = 2 T, (14)
@@ -285,15 +286,6 @@ class ReleaseRecovery:
         raise self._gave_up(f"still carried after {pol.attempts} attempts, pressing up to "
                             f"{press * 1e6:.4g} µN (the fibres' limit {cap * 1e6:.4g} µN)")
 
-    def _borne(self) -> float:
-        """The largest force any fibre was seen to bear so far in the run (N)."""
-        most = 0.0
-        for r in self.sup.log:
-            if r.get("kind") == "measure":
-                for f in r["forces_uN"]:
-                    if f[0] is not None and f[1] is not None:
-                        most = max(most, math.hypot(f[0], f[1]) * 1e-6)
-        return most
 
 
 def _top_edge(outline: Array) -> tuple[Array, Array]:

@@ -182,6 +182,7 @@ class Supervisor:
         self.log: list[dict[str, Any]] = []
         self.phases: list[dict[str, Any]] = []
         self.force_limit = self.law.k * max_bending(self.scene.finger)  # (13a)
+        self.borne = 0.0  # N: the largest force a fibre was seen to bear so far
         self.held_plans: list[Plan] = []
 
     # -- the plant ---------------------------------------------------------------------------
@@ -198,6 +199,8 @@ class Supervisor:
     def _look(self, expected_theta: float) -> Observation:
         obs = self.observer(self.plant, self.law, self.tare, expected_theta)
         self._record({"kind": "measure", **obs.to_log()})
+        seen = np.hypot(*obs.forces.T)
+        self.borne = max(self.borne, float(np.max(seen, initial=0.0, where=np.isfinite(seen))))
         if obs.pose is None:
             raise GaveUp(f"object lost from view at t = {obs.t:.3f} s: {obs.object_reason}")
         return obs
@@ -612,7 +615,7 @@ class Supervisor:
                 raise GaveUp(carried)
             self._note("carried", reason=carried)
             try:
-                ReleaseRecovery(self, p, j, self.policy.recovery).run(obs)
+                ReleaseRecovery(self, p, j, self.policy.recovery).run(obs, self.borne)
             except GaveUp as e:
                 raise GaveUp(f"{carried}; {e}") from None
             self._go(p.samples.base[j] - self.tare + schedule[j], phase)
