@@ -44,7 +44,7 @@ class DigitalTwin:
     `scene` is the simulated world: the plan's own scene, or another one (a typical rather
     than worst-case adhesion, say) to see how the plan fares in it. `refresh` is how many
     measured ticks pass between two updates of the live object state (each update
-    re-simulates the run so far: the simulator is a batch solver); 0 turns live updates off,
+    re-simulates the run so far); 0 turns live updates off,
     which a real-time run should do (the re-simulation competes for the interpreter).
     """
 
