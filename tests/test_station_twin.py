@@ -78,3 +78,14 @@ def test_a_world_unlike_the_plan_fails(paper_220: Scene, paper_220_plan: Plan) -
         paper_220.contact, friction=0.05))
     run = DigitalTwin(slippery, _station(paper_220, 0.1e-6)).run(paper_220_plan)
     assert not run.trace.outcome.success
+
+
+def test_the_live_states_are_those_of_the_finished_run(twin_run) -> None:
+    """The live states grew with the ticks (25 at a time during the run, the default
+    `refresh`); they are the finished run's simulation of all the ticks, bit for bit."""
+    twin, run = twin_run
+    live = twin.live_states()
+    assert live is not None and len(live.t) == len(run.trace.t) > 400
+    for name in ("t", "obj_pose", "tip", "base"):
+        assert np.array_equal(getattr(live, name), getattr(run.trace, name)), name
+    assert twin._grown == len(twin.measured_bases()[0])

@@ -20,6 +20,7 @@ import numpy as np
 
 from microdex.model import FINGER_COUNT, Pose, Scene
 from microdex.sim import Trace, simulate_plan
+from microdex.sim.simulate import GrowingRun
 from microdex.station.errors import StationError
 from microdex.station.executor import Executor
 from microdex.station.results import ExecutionResult
@@ -28,6 +29,17 @@ from microdex.station.station import Station
 if TYPE_CHECKING:
     from microdex.station.twin_camera import TwinCamera, TwinState
     from microdex.vision import CameraModel, Optics
+
+
+@dataclass(frozen=True)
+class LiveStates:
+    """The simulated object under the measured ticks so far: times (N,), poses (N, 3),
+    tips and bases (N, 3, 2), as in a `Trace`."""
+
+    t: np.ndarray
+    obj_pose: np.ndarray
+    tip: np.ndarray
+    base: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -43,9 +55,10 @@ class DigitalTwin:
 
     `scene` is the simulated world: the plan's own scene, or another one (a typical rather
     than worst-case adhesion, say) to see how the plan fares in it. `refresh` is how many
-    measured ticks pass between two updates of the live object state (each update
-    re-simulates the run so far); 0 turns live updates off,
-    which a real-time run should do (the re-simulation competes for the interpreter).
+    measured ticks pass between two updates of the live object state; 0 turns live updates
+    off. The live state is one simulation grown with the ticks (`sim.GrowingRun`: an update
+    simulates only the ticks since the last one), the states that `simulate` of all the
+    ticks goes through.
     """
 
     def __init__(self, scene: Scene, station: Station, refresh: int = 25) -> None:
@@ -57,7 +70,10 @@ class DigitalTwin:
         self._t0: float | None = None
         self._plan_t0 = 0.0
         self._lock = threading.Lock()
-        self._live: Trace | None = None
+        self._live: Trace | LiveStates | None = None
+        self._truth = GrowingRun(scene)
+        self._grown = 0  # measured ticks simulated by `_truth`
+        self._growing = threading.Lock()  # `_truth` is grown by one thread at a time
         self._phases: list[Any] = []
         self._busy = threading.Event()
 
@@ -84,13 +100,26 @@ class DigitalTwin:
 
     def _refresh(self) -> None:
         try:
-            live = self.simulate()
+            live = self.live_states()
             if live is not None:
                 self._adopt(live)
         finally:
             self._busy.clear()
 
-    def _adopt(self, trace: Trace) -> Trace:
+    def live_states(self) -> LiveStates | None:
+        """The simulated states under the ticks measured so far (None before two ticks),
+        the growing simulation first extended by the ticks since its last update."""
+        with self._growing:
+            t, base = self.measured_bases()
+            if len(t) < 2:
+                return None
+            if len(t) > self._grown:
+                self._truth.extend(t[self._grown:], base[self._grown:])
+                self._grown = len(t)
+            rec = self._truth.record
+            return LiveStates(np.asarray(rec.t), rec.pose, rec.tip, rec.bases)
+
+    def _adopt(self, trace: Trace | LiveStates) -> Trace | LiveStates:
         """Make `trace` the live one unless a longer one already is (a refresh started
         earlier may end later); return the live trace."""
         with self._lock:
@@ -117,7 +146,7 @@ class DigitalTwin:
             if t > newest + 1e-9:
                 raise StationError(f"digital twin: no state at {t:.6g} s yet (newest "
                                    f"measured tick {newest:.6g} s)")
-            fresh = self.simulate()
+            fresh = self.live_states()
             if fresh is None:
                 raise StationError("digital twin: fewer than two measured ticks to simulate")
             live = self._adopt(fresh)

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from microdex.model import Pose, Scene
-from microdex.sim import Trace
 from microdex.vision import (
     CameraModel,
     Frame,
@@ -36,7 +36,21 @@ class TwinState:
         return view_of_scene(scene, self.pose, self.tips, self.bases, supports=True)
 
 
-def trace_state(trace: Trace, t: float) -> TwinState:
+class States(Protocol):
+    """Simulated states over time (a `sim.Trace`, or the twin's live states): times (N,),
+    object poses (N, 3), tips and bases (N, 3, 2)."""
+
+    @property
+    def t(self) -> NDArray[np.float64]: ...
+    @property
+    def obj_pose(self) -> NDArray[np.float64]: ...
+    @property
+    def tip(self) -> NDArray[np.float64]: ...
+    @property
+    def base(self) -> NDArray[np.float64]: ...
+
+
+def trace_state(trace: States, t: float) -> TwinState:
     """The trace's state at time `t`, linearly interpolated between its two samples around
     `t` (the first or last sample outside the trace's span)."""
     ts = trace.t
