@@ -44,7 +44,7 @@ from microdex.web.closed_loop_job import ClosedLoopJob
 
 SCHEMES = ("sim", "mcs", "mcs2")
 UM = 1e6
-TWIN_REFRESH = 50  # ticks between live re-simulations of the twin (each re-simulates it all)
+TWIN_REFRESH = 50  # ticks between live updates of the twin (each simulates the ticks since)
 
 
 def is_simulated(station: Station) -> bool:
