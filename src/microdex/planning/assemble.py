@@ -166,11 +166,15 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
     mu, f = scene.contact.friction, scene.finger
     width = Geometry.of(scene).width
     pull_off = scene.substrate_pull_off()
-    fmag = np.hypot(s.force[..., 0], s.force[..., 1])
+    # x and y, finger by sample (contiguous rows: the long loops run along them)
+    contact_rows, force_rows = (np.ascontiguousarray(a.transpose(2, 1, 0))
+                                for a in (s.contact_point, s.force))
+    fmag = np.hypot(*force_rows).T
+    peak = float(fmag.max())
     law = scene_fibre_law(scene)
     held_mask = _in(phases, s.t, ("rotate", "regrasp", "translate"))
     turn = np.cos(s.object_pose[:, 2]), np.sin(s.object_pose[:, 2])
-    normal, tangential = _split(s, *turn)
+    normal, tangential = _split(s.object_pose, contact_rows, force_rows, *turn)
     touching = np.isfinite(s.contact_point[..., 0])
     # |T| / (N + A): the pull-off A counts only for a finger being detached (paper II.C)
     credit = np.where(detaching, scene.contact.finger_pull_off, 0.0)
@@ -196,9 +200,9 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
         Check("regrasp friction cone", "(5)", float(cone[reg].max(initial=0.0)), mu),
         Check("regrasp force peak below F_grasping", "IV.D",
               float(fmag[reg].max(initial=0.0)), seq.grasp_force, "N"),
-        Check("fibre stress", "(13a)", float(law.root_stress(law.bending(float(fmag.max())))),
+        Check("fibre stress", "(13a)", float(law.root_stress(law.bending(peak))),
               f.yield_strength, "Pa"),
-        Check("bending", "(13b)", float(law.bending(float(fmag.max()))),
+        Check("bending", "(13b)", float(law.bending(peak)),
               (float(scene.body.edge_lengths.min()) if scene.body.shape == "polygon"
                else width) / 2, "m"),  # a polygon's fibre may touch its shortest edge
         Check("support clearance", "", seq.support_gap, 0.0, "m", False),
@@ -218,13 +222,14 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
     return checks
 
 
-def _split(s: Samples, cos: Array, sin: Array) -> tuple[Array, Array]:
+def _split(pose: Array, contact: Array, force: Array, cos: Array, sin: Array
+           ) -> tuple[Array, Array]:
     """Normal and tangential intended force at each contact (object-frame edge normals);
-    `cos` and `sin` of the object's angle at each sample. Computed finger by sample (long
-    inner loops), returned sample by finger."""
-    px, py = s.contact_point[..., 0].T, s.contact_point[..., 1].T
-    fxw, fyw = s.force[..., 0].T, s.force[..., 1].T
-    x_obj = cos * (px - s.object_pose[:, 0]) + sin * (py - s.object_pose[:, 1])
+    `contact` and `force` (2, 3, n): x and y, finger by sample; `cos` and `sin` of the
+    object's angle at each sample. Computed finger by sample (long inner loops), returned
+    sample by finger."""
+    (px, py), (fxw, fyw) = contact, force
+    x_obj = cos * (px - pose[:, 0]) + sin * (py - pose[:, 1])
     fx = cos * fxw + sin * fyw
     fy = -sin * fxw + cos * fyw
     side = np.sign(x_obj)  # left edge -1, right edge +1: outward normal; 0 where free

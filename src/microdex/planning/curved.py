@@ -42,8 +42,10 @@ def curved_steps(q: Array, starts: Index, ends: Index, v: float, a: Array) -> Ar
     count = ends - starts + 1
     k = np.arange(int(count.max()))
     at = np.minimum(starts[:, None] + k[None, :], ends[:, None])  # (s, n): the end repeated
-    axes = np.flatnonzero(np.ptp(q[at.ravel()], axis=0) > 0)  # the others add no limit
-    path = np.moveaxis(q[at][..., axes], -1, 0)  # (axes, s, n): fast to reduce over axes
+    samples = q[at]  # (s, n, m)
+    axes = np.flatnonzero(np.ptp(samples.reshape(-1, q.shape[1]), axis=0) > 0)  # the others
+    # add no limit; (axes, s, n): fast to reduce over axes
+    path = np.moveaxis(samples[..., axes], -1, 0)
     step = np.diff(path, axis=2)
     dsig = np.abs(step).max(axis=0)
     first, second = _derivatives(step / np.where(dsig > 0, dsig, 1.0), dsig, count)

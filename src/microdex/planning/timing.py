@@ -130,19 +130,23 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits,
     step = np.diff(qt, axis=1)
     dsig = np.abs(step).max(axis=0) if n > 1 else np.zeros(0)
     big = np.concatenate([[0.0], np.cumsum(dsig)])
-    which = np.searchsorted(bounds, np.arange(n), side="right") - 1  # stretch of each sample
-    which = np.minimum(which, len(bounds) - 2)
-    sigma = big - big[bounds[which]]
+    # the samples of each stretch: from its first rest point to before the next (the last
+    # stretch to the end); `which` is the stretch of each sample
+    count = np.diff(bounds)
+    count[-1] += 1
+    which = np.repeat(np.arange(len(count)), count)
+    sigma = big - np.repeat(big[bounds[:-1]], count)
     lengths = big[bounds[1:]] - big[bounds[:-1]]  # of each stretch
     # straight: every sample on the chord at its sigma (to rounding)
     chord = (qt[:, bounds[1:]] - qt[:, bounds[:-1]]) / np.where(lengths > 0, lengths, 1.0)
-    off = np.abs(qt - qt[:, bounds[which]] - chord[:, which] * sigma).max(axis=0)
+    off = np.abs(qt - np.repeat(qt[:, bounds[:-1]], count, axis=1)
+                 - np.repeat(chord, count, axis=1) * sigma).max(axis=0)
     off[bounds] = 0.0
     curved = np.maximum.reduceat(off, bounds[:-1]) > STRAIGHT * lengths
     # the time of each sample from its stretch's start, and each stretch's duration: a step
     # ending on a rest point ends its stretch there
     law = _law(lengths, v, a)
-    at = _covered(sigma, tuple(x[which] for x in law), a)
+    at = _covered(sigma, tuple(np.repeat(x, count) for x in law), a)
     arrive = at[1:].copy()
     arrive[bounds[1:] - 1] = law[3]  # each stretch's duration: its whole length covered
     dt = arrive - at[:-1]
