@@ -20,7 +20,8 @@ Array = NDArray[np.float64]
 Polygons = tuple[tuple[tuple[float, float], ...], ...]
 
 PAIRS = ((0, 1), (0, 2), (1, 2))
-_FIRST, _SECOND = np.array([i for i, _ in PAIRS]), np.array([j for _, j in PAIRS])
+# the rows of each pair's first and second base's x in bases laid out (2 F, N): x, y of each
+_FIRST, _SECOND = np.array([2 * i for i, _ in PAIRS]), np.array([2 * j for _, j in PAIRS])
 
 
 def support_templates(layout: StationLayout) -> list[Array]:
@@ -40,7 +41,7 @@ def support_triangles(layout: StationLayout, bases: ArrayLike) -> tuple[Array, .
 def _projections(polygons: Polygons) -> tuple[Array, Array, Array]:
     """Separating axes of every pair (both polygons' edge normals, then the same reversed,
     for pairs 12, 13, 23) as their x and y components, and the offsets on them, each (axes,
-    1, 3): on an axis n, the min of j's polygon - the max of i's; on -n, the min of i's - the
+    3, 1): on an axis n, the min of j's polygon - the max of i's; on -n, the min of i's - the
     max of j's (so that the gap on -n, (min_i - max_j) - d, is -d + that, the same number).
     Pairs with fewer axes repeat their last one. Contiguous, so that the broadcasts over the
     samples run on whole rows."""
@@ -55,11 +56,11 @@ def _projections(polygons: Polygons) -> tuple[Array, Array, Array]:
         ij.append(pj.min(axis=0) - pi.max(axis=0))
         ji.append(pi.min(axis=0) - pj.max(axis=0))
     # the axes of a pair lead, so that the maximum over them runs on whole slabs
-    both = np.array(axes).transpose(2, 0, 1)[:, None]  # (axes, 1, 3, 2)
+    both = np.array(axes).transpose(2, 0, 1)  # (axes, 3, 2)
     both = np.concatenate([both, -both])
-    offsets = np.concatenate([np.array(ij).T[:, None], np.array(ji).T[:, None]])
-    return (np.ascontiguousarray(both[..., 0]), np.ascontiguousarray(both[..., 1]),
-            np.ascontiguousarray(offsets))
+    offsets = np.concatenate([np.array(ij).T, np.array(ji).T])
+    return (np.ascontiguousarray(both[..., 0, None]), np.ascontiguousarray(both[..., 1, None]),
+            np.ascontiguousarray(offsets[..., None]))
 
 
 def pair_gaps(polygons: Sequence[ArrayLike], base: Array) -> Array:
@@ -87,7 +88,8 @@ def _station_polygons(layout: StationLayout) -> Polygons:
 
 def _gaps(polygons: Polygons, base: Array) -> Array:
     ax_x, ax_y, offset = _projections(polygons)
-    rel = base[:, _SECOND] - base[:, _FIRST]  # (N, 3, 2): polygon j's offset from i's
-    gap = rel[..., 0] * ax_x + rel[..., 1] * ax_y  # (axes, N, 3)
-    gap += offset
-    return np.asarray(gap.max(axis=0))
+    rows = base.reshape(len(base), -1).T  # (6, N): each finger's x and y by sample
+    # polygon j's offset from i's, pair by sample: the broadcasts run along whole rows
+    gap = (rows[_SECOND] - rows[_FIRST]) * ax_x + (rows[_SECOND + 1] - rows[_FIRST + 1]) * ax_y
+    gap += offset  # (axes, 3, N)
+    return np.asarray(gap.max(axis=0).T)

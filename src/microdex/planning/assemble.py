@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from itertools import groupby
 
 import numpy as np
 from numpy.typing import NDArray
@@ -126,13 +127,12 @@ def _timed(segments: list[Segment], scene: Scene
     force = np.concatenate([s.force[k] for s, k in parts])
     phases: list[Phase] = []
     start = 0.0
-    for seg, end in zip(segments, ends, strict=True):
-        if phases and phases[-1].name == seg.phase:
-            last = phases[-1]
-            phases[-1] = Phase(last.name, last.t_start, end,
-                               tuple(sorted(set(last.fingers) | set(seg.fingers))))
-        else:
-            phases.append(Phase(seg.phase, start, end, seg.fingers))
+    for name, group in groupby(zip(segments, ends, strict=True), key=lambda x: x[0].phase):
+        run = list(group)  # consecutive segments of one phase: one Phase
+        end = run[-1][1]
+        fingers = run[0][0].fingers if len(run) == 1 else \
+            tuple(sorted(set().union(*(seg.fingers for seg, _ in run))))
+        phases.append(Phase(name, start, end, fingers))
         start = end
     return t, base, pose, contact, force, phases, lower
 

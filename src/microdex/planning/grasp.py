@@ -81,19 +81,18 @@ def spring_equilibrium(base: Array, tip: Array, contact: Array, centre: Array,
     rcx, rcy = rc[..., 0], rc[..., 1]
     k = stiffness
     n = base.shape[1]
+    arms = np.concatenate([r, rc], axis=-1).sum(axis=1)  # sums of r_x, r_y, rc_x, rc_y
     # d(force)/d(dx, dy, dtheta) and d(torque)/d(...) for tips moved by (dx - dth ry, dy + dth rx)
     kmat = np.zeros((base.shape[0], 3, 3))
-    kmat[:, 0, 0] = -k * n
-    kmat[:, 0, 2] = k * r[..., 1].sum(axis=1)
-    kmat[:, 1, 1] = -k * n
-    kmat[:, 1, 2] = -k * r[..., 0].sum(axis=1)
-    kmat[:, 2, 0] = k * rcy.sum(axis=1)
-    kmat[:, 2, 1] = -k * rcx.sum(axis=1)
+    kmat[:, 0, 0] = kmat[:, 1, 1] = -k * n
+    kmat[:, 0, 2] = k * arms[:, 1]
+    kmat[:, 1, 2] = -k * arms[:, 0]
+    kmat[:, 2, 0] = k * arms[:, 3]
+    kmat[:, 2, 1] = -k * arms[:, 2]
     kmat[:, 2, 2] = -k * (rcx * r[..., 0] + rcy * r[..., 1]).sum(axis=1)
     # the lever arms turn with the object: d(tau)/d(theta) gains -sum(rc . f)
     kmat[:, 2, 2] -= (rcx * fx + rcy * fy).sum(axis=1)
     rhs = np.empty((base.shape[0], 3, 1))
-    rhs[:, 0, 0] = -fx.sum(axis=1)
-    rhs[:, 1, 0] = -fy.sum(axis=1)
+    rhs[:, :2, 0] = -f.sum(axis=1)
     rhs[:, 2, 0] = -(rcx * fy - rcy * fx).sum(axis=1)
     return np.asarray(np.linalg.solve(kmat, rhs)[..., 0], dtype=np.float64)

@@ -132,9 +132,16 @@ def _grip_frame(points: Array, normals: Array, offsets: Array) -> tuple[float, f
     return float(offsets[r] + offsets[lf]), half
 
 
+_NO_CONTACT = np.full((1, FINGER_COUNT, 2), np.nan)  # one sample of every finger free
+
+
+def _free(n: int) -> tuple[Array, Array]:
+    """Contacts and forces of n samples with every finger free: NaN and zero."""
+    return _NO_CONTACT.repeat(n, axis=0), np.zeros((n, FINGER_COUNT, 2))
+
+
 def _fill(n: int, state: State) -> tuple[Array, Array, Array]:
-    base = state.base[None].repeat(n, axis=0)
-    return base, np.full((n, FINGER_COUNT, 2), np.nan), np.zeros((n, FINGER_COUNT, 2))
+    return state.base[None].repeat(n, axis=0), *_free(n)
 
 
 def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: Array,
@@ -223,7 +230,7 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
     hold = state.hold
     if hold is None:
         b1 = state.base[None].copy()
-        c1, f1 = np.full((1, FINGER_COUNT, 2), np.nan), np.zeros((1, FINGER_COUNT, 2))
+        c1, f1 = _free(1)
         grasp_samples(g, state.pose[None], gr, np.array([gr.y_left]), np.array([gr.y_right]),
                       np.array([gr.bending]), b1, c1, f1)
         hold = (b1[0], c1[0], f1[0])
@@ -235,7 +242,7 @@ def _held(g: Geometry, state: State, n: int) -> tuple[Array, Array, Array]:
     """n samples of the state's bases, contacts and forces with its grip held at rest as
     `_hold_grip` holds it (built on one sample, then repeated)."""
     base = state.base[None].copy()
-    contact, force = np.full((1, FINGER_COUNT, 2), np.nan), np.zeros((1, FINGER_COUNT, 2))
+    contact, force = _free(1)
     _hold_grip(g, state, base, contact, force)
     return base.repeat(n, axis=0), contact.repeat(n, axis=0), force.repeat(n, axis=0)
 
@@ -247,8 +254,7 @@ def arrival(g: Geometry, state: State, targets: dict[int, Array]) -> State:
     base = state.base[None].copy()
     for i, t in targets.items():
         base[0, i] = t
-    _hold_grip(g, state, base, np.full((1, FINGER_COUNT, 2), np.nan),
-               np.zeros((1, FINGER_COUNT, 2)))
+    _hold_grip(g, state, base, *_free(1))
     return State(state.pose, base[0], state.grip)
 
 
@@ -275,7 +281,11 @@ def free_path(g: Geometry, phase: str, state: State, finger: int, waypoints: Arr
     s = path_samples(sample_count(total, 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _held(g, state, len(s))  # the contacts: the same at every sample
-    if total > 0:
+    if total > 0 and len(waypoints) == 1:  # one leg: np.interp's line, its ends exact
+        line = s[:, None] * step[0] + pts[0]
+        line[0], line[-1] = pts
+        base[:, finger] = line
+    elif total > 0:
         at = np.concatenate(([0.0], np.cumsum(lengths))) / total
         base[:, finger, 0] = np.interp(s, at, pts[:, 0])
         base[:, finger, 1] = np.interp(s, at, pts[:, 1])
@@ -340,7 +350,7 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     """
     s, base = bases
     n = len(s)
-    contact, force = np.full((n, FINGER_COUNT, 2), np.nan), np.zeros((n, FINGER_COUNT, 2))
+    contact, force = _free(n)
     fingers = sorted(ref_contacts)
     k = len(fingers)
     sides = [ref_contacts[i][0] for i in fingers]
