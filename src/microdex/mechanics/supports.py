@@ -20,8 +20,10 @@ Array = NDArray[np.float64]
 Polygons = tuple[tuple[tuple[float, float], ...], ...]
 
 PAIRS = ((0, 1), (0, 2), (1, 2))
-# the rows of each pair's first and second base's x in bases laid out (2 F, N): x, y of each
-_FIRST, _SECOND = np.array([2 * i for i, _ in PAIRS]), np.array([2 * j for _, j in PAIRS])
+# in bases laid out (2 F, N), x then y of each finger: the rows of the x of each pair's
+# second and first base, then of their y
+_SECOND = np.array([2 * j + c for c in (0, 1) for _, j in PAIRS])
+_FIRST = np.array([2 * i + c for c in (0, 1) for i, _ in PAIRS])
 
 
 def support_templates(layout: StationLayout) -> list[Array]:
@@ -89,7 +91,7 @@ def _station_polygons(layout: StationLayout) -> Polygons:
 def _gaps(polygons: Polygons, base: Array) -> Array:
     ax_x, ax_y, offset = _projections(polygons)
     rows = base.reshape(len(base), -1).T  # (6, N): each finger's x and y by sample
-    # polygon j's offset from i's, pair by sample: the broadcasts run along whole rows
-    gap = (rows[_SECOND] - rows[_FIRST]) * ax_x + (rows[_SECOND + 1] - rows[_FIRST + 1]) * ax_y
-    gap += offset  # (axes, 3, N)
+    rel = rows[_SECOND] - rows[_FIRST]  # polygon j's offset from i's: x of each pair, then y
+    gap = rel[:3] * ax_x + rel[3:] * ax_y  # (axes, 3, N): the broadcasts run along whole rows
+    gap += offset
     return np.asarray(gap.max(axis=0).T)

@@ -16,6 +16,8 @@ rounds settle paper_220's rotations to 1e-5).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -45,8 +47,8 @@ def curved_steps(q: Array, starts: Index, ends: Index, v: float, a: Array) -> Ar
     samples = q[at]  # (s, n, m)
     axes = np.flatnonzero(np.ptp(samples.reshape(-1, q.shape[1]), axis=0) > 0)  # the others
     # add no limit; (axes, s, n): fast to reduce over axes
-    path = np.moveaxis(samples[..., axes], -1, 0)
-    step = np.diff(path, axis=2)
+    path = samples[..., axes].transpose(2, 0, 1)
+    step = path[..., 1:] - path[..., :-1]
     dsig = np.abs(step).max(axis=0)
     first, second = _derivatives(step / np.where(dsig > 0, dsig, 1.0), dsig, count)
     # |q'| u + sign(q') q'' x within ±a: u within ±alpha - beta x; an axis at rest (q' = 0)
@@ -102,12 +104,20 @@ def _derivatives(r: Array, dsig: Array, count: Index) -> tuple[Array, Array]:
     return first, second
 
 
+@lru_cache(maxsize=8)
+def _pairs(n: int) -> tuple[Index, Index]:
+    """The pairs j < k of n axes, in combinations' order (read-only: shared)."""
+    j, k = np.triu_indices(n, 1)
+    j.flags.writeable = k.flags.writeable = False
+    return j, k
+
+
 def _max_velocity_curve(alpha: Array, beta: Array, top: Array) -> Array:
     """Largest x at each sample with some sigma_ddot keeping every axis within its
     acceleration, and sqrt(x) within `top`: the intervals -alpha - beta x <= u <= alpha -
     beta x of axes j and k overlap while x |beta_k - beta_j| <= alpha_j + alpha_k (each
     pair once)."""
-    j, k = np.triu_indices(len(alpha), 1)  # the pairs j < k, in combinations' order
+    j, k = _pairs(len(alpha))
     gap = np.abs(beta[k] - beta[j])
     overlap = np.where(gap > 0, (alpha[j] + alpha[k]) / np.where(gap > 0, gap, 1.0),
                        np.inf).min(axis=0, initial=np.inf)

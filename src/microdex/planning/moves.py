@@ -393,5 +393,5 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
 
 def _touching(contact: Array) -> tuple[int, ...]:
     """The fingers (1-3) in contact at some sample."""
-    on = np.asarray(np.isfinite(contact[:, :, 0]).any(axis=0)).tolist()
+    on = np.logical_or.reduce(np.isfinite(contact[:, :, 0]), axis=0).tolist()
     return tuple(i + 1 for i in range(FINGER_COUNT) if on[i])

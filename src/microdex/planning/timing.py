@@ -127,7 +127,7 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits,
     v, a = limits.velocity, limits.acceleration
     n = len(q)
     qt = np.ascontiguousarray(q.T)  # axis by sample: the maxima over the axes run along rows
-    step = np.diff(qt, axis=1)
+    step = qt[:, 1:] - qt[:, :-1]
     dsig = np.abs(step).max(axis=0) if n > 1 else np.zeros(0)
     big = np.concatenate([[0.0], np.cumsum(dsig)])
     # the samples of each stretch: from its first rest point to before the next (the last
@@ -196,14 +196,14 @@ def _slowdown(dt: Array, step: Array, bounds: Index, limits: StageLimits) -> Arr
     join within the acceleration)."""
     moving = dt > 0
     vel = step / np.where(moving, dt, np.inf)
-    speed = np.abs(vel).max(axis=0) / limits.velocity
+    fastest = np.abs(vel).max(axis=0)  # of each step, over the axes
+    speed = fastest / limits.velocity
     acc = np.zeros(len(dt))  # acceleration at the start of each step, over a
     mean = 0.5 * (dt[1:] + dt[:-1])
-    acc[1:] = np.abs(np.diff(vel, axis=1)).max(axis=0) / np.where(mean > 0, mean, np.inf)
+    acc[1:] = np.abs(vel[:, 1:] - vel[:, :-1]).max(axis=0) / np.where(mean > 0, mean, np.inf)
     starts, ends = bounds[:-1], bounds[1:] - 1
-    acc[starts] = 2 * np.abs(vel[:, starts]).max(axis=0) / np.where(moving[starts],
-                                                                     dt[starts], np.inf)
-    last = 2 * np.abs(vel[:, ends]).max(axis=0) / np.where(moving[ends], dt[ends], np.inf)
+    acc[starts] = 2 * fastest[starts] / np.where(moving[starts], dt[starts], np.inf)
+    last = 2 * fastest[ends] / np.where(moving[ends], dt[ends], np.inf)
     acc /= limits.acceleration
     worst_acc = np.maximum(np.maximum.reduceat(acc, starts), last / limits.acceleration)
     return np.maximum.reduce([np.ones(len(starts)), np.maximum.reduceat(speed, starts),
