@@ -106,7 +106,7 @@ class Body:
         n = np.stack([d[:, 1], -d[:, 0]], axis=1)
         return n / self.edge_lengths[:, None]
 
-    @property
+    @cached_property
     def circumradius(self) -> float:
         """Largest distance from the centroid to a vertex."""
         return float(np.max(np.hypot(self.points[:, 0], self.points[:, 1])))

@@ -75,13 +75,14 @@ class Geometry:
 
     @classmethod
     def of(cls, scene: Scene) -> Geometry:
-        """The geometry of `scene` (the last scene's is kept: one plan asks for it thrice;
-        scenes are immutable)."""
+        """The geometry of `scene` (kept for the last scene's parts it is made of: one plan
+        asks for it thrice, of two scenes with other tasks; scenes are immutable)."""
+        parts = _geometry_parts(scene)
         for known, g in _last_geometry:
-            if known is scene:
+            if all(a is b for a, b in zip(known, parts, strict=True)):
                 return g
         g = cls._of(scene)
-        _last_geometry[:] = [(scene, g)]
+        _last_geometry[:] = [(parts, g)]
         return g
 
     @classmethod
@@ -106,7 +107,12 @@ class Geometry:
         return np.asarray(ratio[..., None] * bending)
 
 
-_last_geometry: list[tuple[Scene, Geometry]] = []  # Geometry.of's last scene and its geometry
+_last_geometry: list[tuple[tuple[object, ...], Geometry]] = []  # Geometry.of's last parts, geometry
+
+
+def _geometry_parts(scene: Scene) -> tuple[object, ...]:
+    """The parts of a scene its Geometry is made of (`Geometry._of`)."""
+    return scene.body, scene.finger, scene.station, scene.substrate, scene.model
 
 
 def _grip_frame(points: Array, normals: Array, offsets: Array) -> tuple[float, float]:
@@ -162,9 +168,10 @@ def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: 
     c, sn = np.cos(pose[:, 2]), np.sin(pose[:, 2])
     world = turned(c[:, None], sn[:, None], pose[:, 0, None], pose[:, 1, None], pts)
     base[:, grip.left], base[:, grip.right] = world[:, 0], world[:, 1]
-    off = (bending < 0)[:, None]
-    contact[:, grip.left] = np.where(off, np.nan, world[:, 2])
-    contact[:, grip.right] = np.where(off, np.nan, world[:, 3])
+    contact[:, grip.left], contact[:, grip.right] = world[:, 2], world[:, 3]
+    off = bending < 0
+    if off.any():  # short of its edge: no contact
+        contact[off, grip.left] = contact[off, grip.right] = np.nan
     f = turned(c, sn, 0.0, 0.0, g.law.force(np.maximum(bending, 0.0))[:, None] * u)
     force[:, grip.left] = f
     force[:, grip.right] = -f
