@@ -34,6 +34,7 @@ class Clearance:
         self._gaps: WeakKeyDictionary[Segment, float] = WeakKeyDictionary()
         self._pending: list[tuple[Array, float]] = []  # `bases_clear`'s last bases and gaps
         self._edge_cache: dict[tuple[float, float, float], tuple[Array, Array, Array]] = {}
+        self._still: dict[tuple[float, float], bool] = {}  # `_lifted_clear`'s poses
 
     def park(self, finger: int, centre: Array) -> Array:
         """Where an idle finger waits: beyond the object along its support direction."""
@@ -125,15 +126,30 @@ class Clearance:
             return known
         ok = bool(seg.base[..., 1].min() - self.g.radius >= self.g.level - TOL)
         if ok and seg.phase in ("rotate", "regrasp", "translate"):
-            # the object held still (a free move): its corners at one sample
-            pose = seg.pose[:1] if (seg.pose == seg.pose[0]).all() else seg.pose
-            theta, v = pose[:, 2], self.g.vertices  # the corners' heights, (11)
-            corners = np.sin(theta) * v[:, 0, None] + np.cos(theta) * v[:, 1, None] \
-                + pose[:, 1]
-            ok = bool(corners.min() >= self.g.level)
+            if (seg.pose == seg.pose[0]).all():  # the object held still (a free move)
+                ok = self._lifted_clear(float(seg.pose[0, 1]), float(seg.pose[0, 2]))
+            else:
+                ok = bool(self._corners(seg.pose).min() >= self.g.level)
         ok = ok and self.support_gap(seg) > 0
         self._cleared[seg] = ok
         return ok
+
+    def _corners(self, pose: Array) -> Array:
+        """The heights of the object's corners (k, n) at poses (n, 3), (11)."""
+        theta, v = pose[:, 2], self.g.vertices
+        return np.asarray(np.sin(theta) * v[:, 0, None] + np.cos(theta) * v[:, 1, None]
+                          + pose[:, 1])
+
+    def _lifted_clear(self, y: float, theta: float) -> bool:
+        """Whether the object at height y and angle theta is above the substrate (kept for
+        the last poses: a regrasp's free moves share one)."""
+        known = self._still.get((y, theta))
+        if known is None:
+            known = bool(self._corners(np.array([[0.0, y, theta]])).min() >= self.g.level)
+            if len(self._still) >= 64:
+                self._still.clear()
+            self._still[(y, theta)] = known
+        return known
 
     def bases_clear(self, base: Array) -> bool:
         """The checks of `_clear` that need only the bases (n, 3, 2): fibres above the

@@ -16,7 +16,6 @@ from microdex.planning.grasp import grasp_direction, rolled_contacts, spring_equ
 from microdex.planning.segments import (
     Segment,
     path_samples,
-    rotate,
     sample_count,
     to_world,
     turned,
@@ -365,11 +364,12 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     marks = np.array([[[x + side * g.radius, ref_contacts[i][1]]  # tips, then contacts
                        for x, side, i in zip(edge_x, sides, fingers, strict=True)]
                       + [[x, ref_contacts[i][1]] for x, i in zip(edge_x, fingers, strict=True)]])
-    rest = to_world(state.pose[None], marks)  # at the object's pose before the move
+    c, sn = np.cos(state.pose[None, 2:]), np.sin(state.pose[None, 2:])  # (1, 1) each
+    rest = turned(c, sn, state.pose[0], state.pose[1], marks)  # at the pose before the move
     tips0, c0 = rest[:, :k], rest[:, k:]
     # the lead fibre touches once its base is pushed past its tip's contact position
     li = fingers.index(lead)
-    out = rotate(state.pose[None], np.array([[sides[li], 0.0]]))
+    out = turned(c[0], sn[0], 0.0, 0.0, np.array([[sides[li], 0.0]]))  # its edge's normal
     push = -np.einsum("nj,nj->n", base[:, lead] - tips0[:, li], out)
     lead_on = push > 0
     pose = state.pose[None].repeat(n, axis=0)

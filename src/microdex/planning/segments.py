@@ -84,10 +84,3 @@ def turned(c: Array, s: Array, x0: Array | float, y0: Array | float, points: Arr
     out[..., 0] = wx
     out[..., 1] = s * x + c * y + y0
     return out
-
-
-def rotate(pose: Array, vectors: Array) -> Array:
-    """Object-frame free vectors (n, ..., 2) into the work frame."""
-    extra = (slice(None),) + (None,) * (vectors.ndim - 2)
-    theta = pose[:, 2][extra]
-    return turned(np.cos(theta), np.sin(theta), 0.0, 0.0, vectors)

@@ -81,7 +81,7 @@ def rest_points(segments: Sequence[Segment]) -> NDArray[np.bool_]:
     q = np.concatenate([seg.base for seg in segments]).reshape(int(n.sum()), -1)
     u = q[last[:-1]] - q[last[:-1] - 1]  # last step before each join
     w = q[first[1:] + 1] - q[first[1:]]  # first step after it
-    norm = np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1)
+    norm = np.sqrt((u * u).sum(axis=1)) * np.sqrt((w * w).sum(axis=1))  # np.linalg.norm's
     cos = np.einsum("ij,ij->i", u, w) / np.where(norm > 0, norm, np.inf)
     return contact_events(segments) | np.concatenate([cos <= 1 - PARALLEL, [True]])
 
