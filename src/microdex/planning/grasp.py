@@ -66,21 +66,26 @@ def landing_contact(y_partner: float, y_replaced: float, radius: float, dtheta_n
 
 
 def spring_equilibrium(base: Array, tip: Array, contact: Array, centre: Array,
-                       stiffness: float) -> Array:
+                       stiffness: float, on: NDArray[np.bool_] | None = None) -> Array:
     """Small displacement (dx, dy, dtheta) of a held object under sticking springs, eq. (20).
 
     Linearised P = -K^-1 F_ext: `base` is (n_samples, n_fingers, 2) in the work frame for
     the fingers in contact, `tip` and `contact` (n_samples or 1, n_fingers, 2), `centre`
     (n_samples or 1, 2); tips are carried by the object. Returns (n_samples, 3). The lever
-    arms of one centre for all samples are reduced once.
+    arms of one centre for all samples are reduced once. `on` (n_samples, n_fingers), when
+    given, marks the fingers in contact at each sample: the equilibrium of those alone
+    (the others' terms are zero, so their sums are those of the touching ones).
     """
     r = tip - centre[:, None, :]
     rc = contact - centre[:, None, :]
     f = stiffness * (base - tip)
+    n: int | Array = base.shape[1]
+    if on is not None:  # a fibre off at a sample adds nothing there (its terms are +0.0)
+        r, rc, f = (np.where(on[..., None], a, 0.0) for a in (r, rc, f))
+        n = on.sum(axis=1)
     fx, fy = f[..., 0], f[..., 1]
     rcx, rcy = rc[..., 0], rc[..., 1]
     k = stiffness
-    n = base.shape[1]
     arms = np.concatenate([r, rc], axis=-1).sum(axis=1)  # sums of r_x, r_y, rc_x, rc_y
     # d(force)/d(dx, dy, dtheta) and d(torque)/d(...) for tips moved by (dx - dth ry, dy + dth rx)
     kmat = np.zeros((base.shape[0], 3, 3))

@@ -376,24 +376,18 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     centre = state.pose[None, :2]
     if lead_on.all():  # every sample: the same springs (one equilibrium for all)
         pose += spring_equilibrium(base[:, fingers], tips0, c0, centre, g.k)
-    else:
-        for on_now in (True, False):
-            mask = lead_on == on_now
-            if not mask.any():
-                continue
-            cols = [j for j in range(k) if on_now or j != li]
-            sub = [fingers[j] for j in cols]
-            pose[mask] += spring_equilibrium(base[mask][:, sub], tips0[:, cols], c0[:, cols],
-                                             centre, g.k)
+    else:  # the lead's spring where it touches
+        on = np.ones((n, k), dtype=bool)
+        on[:, li] = lead_on
+        pose += spring_equilibrium(base[:, fingers], tips0, c0, centre, g.k, on)
     moved = to_world(pose, marks)
     if lead_on.all():
         contact[:, fingers] = moved[:, k:]
         force[:, fingers] = g.spring_force(base[:, fingers] - moved[:, :k])
     else:
-        on = np.ones((n, k, 1), dtype=bool)
-        on[:, li, 0] = lead_on
-        contact[:, fingers] = np.where(on, moved[:, k:], np.nan)
-        force[:, fingers] = np.where(on, g.spring_force(base[:, fingers] - moved[:, :k]), 0.0)
+        contact[:, fingers] = np.where(on[..., None], moved[:, k:], np.nan)
+        force[:, fingers] = np.where(on[..., None],
+                                     g.spring_force(base[:, fingers] - moved[:, :k]), 0.0)
     return Segment(phase, s, pose, base, contact, force, _touching(contact),
                    (lead + 1,) if detaching else ())
 
