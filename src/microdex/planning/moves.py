@@ -16,7 +16,6 @@ from microdex.planning.grasp import grasp_direction, rolled_contacts, spring_equ
 from microdex.planning.segments import (
     Segment,
     path_samples,
-    rotate,
     sample_count,
     to_world,
     turned,
@@ -75,13 +74,14 @@ class Geometry:
 
     @classmethod
     def of(cls, scene: Scene) -> Geometry:
-        """The geometry of `scene` (the last scene's is kept: one plan asks for it thrice;
-        scenes are immutable)."""
+        """The geometry of `scene` (kept for the last scene's parts it is made of: one plan
+        asks for it thrice, of two scenes with other tasks; scenes are immutable)."""
+        parts = _geometry_parts(scene)
         for known, g in _last_geometry:
-            if known is scene:
+            if all(a is b for a, b in zip(known, parts, strict=True)):
                 return g
         g = cls._of(scene)
-        _last_geometry[:] = [(scene, g)]
+        _last_geometry[:] = [(parts, g)]
         return g
 
     @classmethod
@@ -106,7 +106,12 @@ class Geometry:
         return np.asarray(ratio[..., None] * bending)
 
 
-_last_geometry: list[tuple[Scene, Geometry]] = []  # Geometry.of's last scene and its geometry
+_last_geometry: list[tuple[tuple[object, ...], Geometry]] = []  # Geometry.of's last parts, geometry
+
+
+def _geometry_parts(scene: Scene) -> tuple[object, ...]:
+    """The parts of a scene its Geometry is made of (`Geometry._of`)."""
+    return scene.body, scene.finger, scene.station, scene.substrate, scene.model
 
 
 def _grip_frame(points: Array, normals: Array, offsets: Array) -> tuple[float, float]:
@@ -132,9 +137,16 @@ def _grip_frame(points: Array, normals: Array, offsets: Array) -> tuple[float, f
     return float(offsets[r] + offsets[lf]), half
 
 
+_NO_CONTACT = np.full((1, FINGER_COUNT, 2), np.nan)  # one sample of every finger free
+
+
+def _free(n: int) -> tuple[Array, Array]:
+    """Contacts and forces of n samples with every finger free: NaN and zero."""
+    return _NO_CONTACT.repeat(n, axis=0), np.zeros((n, FINGER_COUNT, 2))
+
+
 def _fill(n: int, state: State) -> tuple[Array, Array, Array]:
-    base = state.base[None].repeat(n, axis=0)
-    return base, np.full((n, FINGER_COUNT, 2), np.nan), np.zeros((n, FINGER_COUNT, 2))
+    return state.base[None].repeat(n, axis=0), *_free(n)
 
 
 def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: Array,
@@ -155,9 +167,10 @@ def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: 
     c, sn = np.cos(pose[:, 2]), np.sin(pose[:, 2])
     world = turned(c[:, None], sn[:, None], pose[:, 0, None], pose[:, 1, None], pts)
     base[:, grip.left], base[:, grip.right] = world[:, 0], world[:, 1]
-    off = (bending < 0)[:, None]
-    contact[:, grip.left] = np.where(off, np.nan, world[:, 2])
-    contact[:, grip.right] = np.where(off, np.nan, world[:, 3])
+    contact[:, grip.left], contact[:, grip.right] = world[:, 2], world[:, 3]
+    off = bending < 0
+    if off.any():  # short of its edge: no contact
+        contact[off, grip.left] = contact[off, grip.right] = np.nan
     f = turned(c, sn, 0.0, 0.0, g.law.force(np.maximum(bending, 0.0))[:, None] * u)
     force[:, grip.left] = f
     force[:, grip.right] = -f
@@ -223,7 +236,7 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
     hold = state.hold
     if hold is None:
         b1 = state.base[None].copy()
-        c1, f1 = np.full((1, FINGER_COUNT, 2), np.nan), np.zeros((1, FINGER_COUNT, 2))
+        c1, f1 = _free(1)
         grasp_samples(g, state.pose[None], gr, np.array([gr.y_left]), np.array([gr.y_right]),
                       np.array([gr.bending]), b1, c1, f1)
         hold = (b1[0], c1[0], f1[0])
@@ -235,7 +248,7 @@ def _held(g: Geometry, state: State, n: int) -> tuple[Array, Array, Array]:
     """n samples of the state's bases, contacts and forces with its grip held at rest as
     `_hold_grip` holds it (built on one sample, then repeated)."""
     base = state.base[None].copy()
-    contact, force = np.full((1, FINGER_COUNT, 2), np.nan), np.zeros((1, FINGER_COUNT, 2))
+    contact, force = _free(1)
     _hold_grip(g, state, base, contact, force)
     return base.repeat(n, axis=0), contact.repeat(n, axis=0), force.repeat(n, axis=0)
 
@@ -247,8 +260,7 @@ def arrival(g: Geometry, state: State, targets: dict[int, Array]) -> State:
     base = state.base[None].copy()
     for i, t in targets.items():
         base[0, i] = t
-    _hold_grip(g, state, base, np.full((1, FINGER_COUNT, 2), np.nan),
-               np.zeros((1, FINGER_COUNT, 2)))
+    _hold_grip(g, state, base, *_free(1))
     return State(state.pose, base[0], state.grip)
 
 
@@ -275,7 +287,11 @@ def free_path(g: Geometry, phase: str, state: State, finger: int, waypoints: Arr
     s = path_samples(sample_count(total, 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _held(g, state, len(s))  # the contacts: the same at every sample
-    if total > 0:
+    if total > 0 and len(waypoints) == 1:  # one leg: np.interp's line, its ends exact
+        line = s[:, None] * step[0] + pts[0]
+        line[0], line[-1] = pts
+        base[:, finger] = line
+    elif total > 0:
         at = np.concatenate(([0.0], np.cumsum(lengths))) / total
         base[:, finger, 0] = np.interp(s, at, pts[:, 0])
         base[:, finger, 1] = np.interp(s, at, pts[:, 1])
@@ -340,7 +356,7 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     """
     s, base = bases
     n = len(s)
-    contact, force = np.full((n, FINGER_COUNT, 2), np.nan), np.zeros((n, FINGER_COUNT, 2))
+    contact, force = _free(n)
     fingers = sorted(ref_contacts)
     k = len(fingers)
     sides = [ref_contacts[i][0] for i in fingers]
@@ -348,40 +364,35 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     marks = np.array([[[x + side * g.radius, ref_contacts[i][1]]  # tips, then contacts
                        for x, side, i in zip(edge_x, sides, fingers, strict=True)]
                       + [[x, ref_contacts[i][1]] for x, i in zip(edge_x, fingers, strict=True)]])
-    rest = to_world(state.pose[None], marks)  # at the object's pose before the move
+    c, sn = np.cos(state.pose[None, 2:]), np.sin(state.pose[None, 2:])  # (1, 1) each
+    rest = turned(c, sn, state.pose[0], state.pose[1], marks)  # at the pose before the move
     tips0, c0 = rest[:, :k], rest[:, k:]
     # the lead fibre touches once its base is pushed past its tip's contact position
     li = fingers.index(lead)
-    out = rotate(state.pose[None], np.array([[sides[li], 0.0]]))
+    out = turned(c[0], sn[0], 0.0, 0.0, np.array([[sides[li], 0.0]]))  # its edge's normal
     push = -np.einsum("nj,nj->n", base[:, lead] - tips0[:, li], out)
     lead_on = push > 0
     pose = state.pose[None].repeat(n, axis=0)
     centre = state.pose[None, :2]
     if lead_on.all():  # every sample: the same springs (one equilibrium for all)
         pose += spring_equilibrium(base[:, fingers], tips0, c0, centre, g.k)
-    else:
-        for on_now in (True, False):
-            mask = lead_on == on_now
-            if not mask.any():
-                continue
-            cols = [j for j in range(k) if on_now or j != li]
-            sub = [fingers[j] for j in cols]
-            pose[mask] += spring_equilibrium(base[mask][:, sub], tips0[:, cols], c0[:, cols],
-                                             centre, g.k)
+    else:  # the lead's spring where it touches
+        on = np.ones((n, k), dtype=bool)
+        on[:, li] = lead_on
+        pose += spring_equilibrium(base[:, fingers], tips0, c0, centre, g.k, on)
     moved = to_world(pose, marks)
     if lead_on.all():
         contact[:, fingers] = moved[:, k:]
         force[:, fingers] = g.spring_force(base[:, fingers] - moved[:, :k])
     else:
-        on = np.ones((n, k, 1), dtype=bool)
-        on[:, li, 0] = lead_on
-        contact[:, fingers] = np.where(on, moved[:, k:], np.nan)
-        force[:, fingers] = np.where(on, g.spring_force(base[:, fingers] - moved[:, :k]), 0.0)
+        contact[:, fingers] = np.where(on[..., None], moved[:, k:], np.nan)
+        force[:, fingers] = np.where(on[..., None],
+                                     g.spring_force(base[:, fingers] - moved[:, :k]), 0.0)
     return Segment(phase, s, pose, base, contact, force, _touching(contact),
                    (lead + 1,) if detaching else ())
 
 
 def _touching(contact: Array) -> tuple[int, ...]:
     """The fingers (1-3) in contact at some sample."""
-    on = np.asarray(np.isfinite(contact[:, :, 0]).any(axis=0)).tolist()
+    on = np.logical_or.reduce(np.isfinite(contact[:, :, 0]), axis=0).tolist()
     return tuple(i + 1 for i in range(FINGER_COUNT) if on[i])

@@ -81,7 +81,7 @@ def rest_points(segments: Sequence[Segment]) -> NDArray[np.bool_]:
     q = np.concatenate([seg.base for seg in segments]).reshape(int(n.sum()), -1)
     u = q[last[:-1]] - q[last[:-1] - 1]  # last step before each join
     w = q[first[1:] + 1] - q[first[1:]]  # first step after it
-    norm = np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1)
+    norm = np.sqrt((u * u).sum(axis=1)) * np.sqrt((w * w).sum(axis=1))  # np.linalg.norm's
     cos = np.einsum("ij,ij->i", u, w) / np.where(norm > 0, norm, np.inf)
     return contact_events(segments) | np.concatenate([cos <= 1 - PARALLEL, [True]])
 
@@ -127,22 +127,26 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits,
     v, a = limits.velocity, limits.acceleration
     n = len(q)
     qt = np.ascontiguousarray(q.T)  # axis by sample: the maxima over the axes run along rows
-    step = np.diff(qt, axis=1)
+    step = qt[:, 1:] - qt[:, :-1]
     dsig = np.abs(step).max(axis=0) if n > 1 else np.zeros(0)
     big = np.concatenate([[0.0], np.cumsum(dsig)])
-    which = np.searchsorted(bounds, np.arange(n), side="right") - 1  # stretch of each sample
-    which = np.minimum(which, len(bounds) - 2)
-    sigma = big - big[bounds[which]]
+    # the samples of each stretch: from its first rest point to before the next (the last
+    # stretch to the end); `which` is the stretch of each sample
+    count = np.diff(bounds)
+    count[-1] += 1
+    which = np.repeat(np.arange(len(count)), count)
+    sigma = big - np.repeat(big[bounds[:-1]], count)
     lengths = big[bounds[1:]] - big[bounds[:-1]]  # of each stretch
     # straight: every sample on the chord at its sigma (to rounding)
     chord = (qt[:, bounds[1:]] - qt[:, bounds[:-1]]) / np.where(lengths > 0, lengths, 1.0)
-    off = np.abs(qt - qt[:, bounds[which]] - chord[:, which] * sigma).max(axis=0)
+    off = np.abs(qt - np.repeat(qt[:, bounds[:-1]], count, axis=1)
+                 - np.repeat(chord, count, axis=1) * sigma).max(axis=0)
     off[bounds] = 0.0
     curved = np.maximum.reduceat(off, bounds[:-1]) > STRAIGHT * lengths
     # the time of each sample from its stretch's start, and each stretch's duration: a step
     # ending on a rest point ends its stretch there
     law = _law(lengths, v, a)
-    at = _covered(sigma, tuple(x[which] for x in law), a)
+    at = _covered(sigma, tuple(np.repeat(x, count) for x in law), a)
     arrive = at[1:].copy()
     arrive[bounds[1:] - 1] = law[3]  # each stretch's duration: its whole length covered
     dt = arrive - at[:-1]
@@ -192,14 +196,14 @@ def _slowdown(dt: Array, step: Array, bounds: Index, limits: StageLimits) -> Arr
     join within the acceleration)."""
     moving = dt > 0
     vel = step / np.where(moving, dt, np.inf)
-    speed = np.abs(vel).max(axis=0) / limits.velocity
+    fastest = np.abs(vel).max(axis=0)  # of each step, over the axes
+    speed = fastest / limits.velocity
     acc = np.zeros(len(dt))  # acceleration at the start of each step, over a
     mean = 0.5 * (dt[1:] + dt[:-1])
-    acc[1:] = np.abs(np.diff(vel, axis=1)).max(axis=0) / np.where(mean > 0, mean, np.inf)
+    acc[1:] = np.abs(vel[:, 1:] - vel[:, :-1]).max(axis=0) / np.where(mean > 0, mean, np.inf)
     starts, ends = bounds[:-1], bounds[1:] - 1
-    acc[starts] = 2 * np.abs(vel[:, starts]).max(axis=0) / np.where(moving[starts],
-                                                                     dt[starts], np.inf)
-    last = 2 * np.abs(vel[:, ends]).max(axis=0) / np.where(moving[ends], dt[ends], np.inf)
+    acc[starts] = 2 * fastest[starts] / np.where(moving[starts], dt[starts], np.inf)
+    last = 2 * fastest[ends] / np.where(moving[ends], dt[ends], np.inf)
     acc /= limits.acceleration
     worst_acc = np.maximum(np.maximum.reduceat(acc, starts), last / limits.acceleration)
     return np.maximum.reduce([np.ones(len(starts)), np.maximum.reduceat(speed, starts),
