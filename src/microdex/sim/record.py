@@ -75,6 +75,8 @@ class Record:
     def sample(self, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Sample j's pose (3,), tips (fingers, 2) and bases (fingers, 2), read without
         building the arrays (a growing run read near its end, again and again)."""
+        if not 0 <= j < len(self.t):
+            raise IndexError(f"sample {j} of {len(self.t)}")
         row = np.asarray(self._row_at(j), dtype=float)
         fingers = self._modes_at(j).fingers
         nf = len(fingers)
