@@ -220,6 +220,49 @@ def test_metrics_of_the_nominal_plan(paper_220_plan) -> None:
     assert np.nanmax(m) <= 1e-12
 
 
+def test_margins_and_peak_forces_are_those_of_each_sample_computed_alone(
+        paper_220_plan) -> None:
+    """friction_margins and the peak forces against a per-sample, per-finger computation
+    in plain Python: N = -f.n, |T| = |f x n|, n = (tip - contact) / |tip - contact|."""
+    from microdex.sim import simulate
+
+    tr = simulate(paper_220_plan)
+    mu, pull = 0.3, (10e-6, 20e-6, 30e-6)
+    m = friction_margins(tr, mu, pull)
+    row = trace_metrics(tr, mu, pull)
+    peak = [0.0] * 3
+    for k in range(len(tr.t)):
+        for i in range(3):
+            fx, fy = (float(v) for v in tr.force[k, i])
+            peak[i] = max(peak[i], math.hypot(fx, fy))
+            dx, dy = (float(v) for v in tr.tip[k, i] - tr.contact[k, i])
+            d = math.hypot(dx, dy)
+            if not (tr.mode[k, i] == "stick" and tr.substrate[k] == "lifted" and d > 0):
+                assert math.isnan(m[k, i])
+                continue
+            n = -(fx * dx + fy * dy) / d
+            t = abs(fx * dy - fy * dx) / d
+            if n < 0:
+                assert math.isnan(m[k, i])
+            else:
+                assert m[k, i] == pytest.approx(mu * (n + pull[i]) - t, rel=1e-9, abs=1e-18)
+    for i in range(3):
+        assert row[f"peak_force{i + 1}_uN"] == pytest.approx(peak[i] * 1e6, rel=1e-12)
+    assert np.isfinite(m).sum() > 100  # the test saw held, sticking contacts
+
+
+def test_vector_lengths_have_the_bits_of_numpys_norm() -> None:
+    from microdex.campaign.metrics import _length
+
+    rng = np.random.default_rng(4)
+    v = rng.normal(size=(500, 3, 2)) * 10.0 ** rng.integers(-200, 200, (500, 3, 1))
+    v[0, 0] = (np.nan, 1.0)
+    v[0, 1] = (np.inf, -2.0)
+    v[0, 2] = (0.0, -0.0)
+    with np.errstate(over="ignore", under="ignore", invalid="ignore"):  # both overflow
+        assert _length(v).tobytes() == np.linalg.norm(v, axis=2).tobytes()
+
+
 def test_campaign_file_names_its_scene(tmp_path, examples_dir) -> None:
     src = load_campaign(examples_dir / "campaign_paper_220.toml")
     assert src.scene_path.name == "paper_220um.toml"

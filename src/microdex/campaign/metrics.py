@@ -26,17 +26,25 @@ def friction_margins(
     N = -f.n and |T| = |f x n| with f the force of the finger on the object.
     """
     d = trace.tip - trace.contact
-    dist = np.linalg.norm(d, axis=2)
+    dist = _length(d)
     with np.errstate(invalid="ignore", divide="ignore"):
         n = d / dist[..., None]
     f = trace.force
-    normal = -(f * n).sum(axis=2)
+    normal = -(f[..., 0] * n[..., 0] + f[..., 1] * n[..., 1])
     tang = np.abs(f[..., 0] * n[..., 1] - f[..., 1] * n[..., 0])
     a = np.asarray(pull_offs, dtype=float)[None, :]
     margin = friction * (normal + a) - tang
     held = (trace.substrate == "lifted")[:, None]
     ok = (trace.mode == "stick") & held & np.isfinite(margin) & (dist > 0) & (normal >= 0)
     return np.where(ok, margin, np.nan)
+
+
+def _length(v: np.ndarray) -> np.ndarray:
+    """Lengths of the 2-vectors along the last axis: sqrt(x x + y y), the same bits as
+    `np.linalg.norm(v, axis=-1)` without its slow reduction over a short axis."""
+    x, y = v[..., 0], v[..., 1]
+    out: np.ndarray = np.sqrt(x * x + y * y)
+    return out
 
 
 def _phase_at(trace: Trace, t: float) -> str | None:
@@ -64,7 +72,7 @@ def trace_metrics(trace: Trace, friction: float, pull_offs: Sequence[float]) -> 
         dx, dy, dth = o.pose_error
         row["pose_error_um"] = math.hypot(dx, dy) * 1e6
         row["angle_error_deg"] = math.degrees(dth)
-    peak = (np.linalg.norm(trace.force, axis=2).max(axis=0) if len(trace.t)
+    peak = (_length(trace.force).max(axis=0) if len(trace.t)
             else np.zeros(FINGER_COUNT))
     for i in range(FINGER_COUNT):
         row[f"peak_force{i + 1}_uN"] = float(peak[i]) * 1e6
