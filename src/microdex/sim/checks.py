@@ -252,8 +252,8 @@ def fibre_events(t: NDArray[np.float64], base: NDArray[np.float64], tip: NDArray
     for i in range(n):
         for j in range(i + 1, n):
             # boxes further apart than 2 R_d on an axis: the fibres are (distance >= that)
-            near = np.flatnonzero(np.all((lo[:, j] - hi[:, i] <= 2 * radius)
-                                         & (lo[:, i] - hi[:, j] <= 2 * radius), axis=1))
+            close = (lo[:, j] - hi[:, i] <= 2 * radius) & (lo[:, i] - hi[:, j] <= 2 * radius)
+            near = np.flatnonzero(close[:, 0] & close[:, 1])  # on both axes (x, y)
             if not len(near):  # no sample where they could touch (the usual case)
                 continue
             gap = np.full(len(t), np.inf)
