@@ -165,26 +165,20 @@ def execute(
     if nominal and (n == 1 or (pool is None and can_fork())):
         nom = nominal_outcome(payload)  # here: forked workers inherit its compiled kernels
         nominal = False
-    with ExitStack() as files:  # the payload's folder, when this run makes the pool
-        own = None if n == 1 or pool is not None else _started(
-            payload, n, files.enter_context(tempfile.TemporaryDirectory(
-                prefix="microdex-pool-")))  # before any thread
-        try:
-            with Reporter(total, label, progress, on_progress) as rep:
-                out = _Collector(rep, on_rows)
-                if n == 1:
-                    rows, stopped = _run_inline(payload, todo, out)
-                else:
-                    ranges = chunk_ranges(todo, size, 0 if chunk_size else n)
-                    executor = own if own is not None else pool.executor  # type: ignore[union-attr]
-                    rows, stopped, got = _run_pool(ranges, out, executor, own is not None,
-                                                   nominal)
-                    nom = got if got is not None else nom
-        except BaseException:
-            if own is not None:  # (shut down already, unless the run did not begin)
-                with held():
-                    _shut_down(own, True)
-            raise
+    with ExitStack() as stack:  # the pool this run makes, if any: before any thread
+        executor = pool.executor if pool is not None else None
+        if executor is None and n > 1:
+            own = stack.enter_context(local_pool(payload, n))
+            assert own is not None  # (more than one worker)
+            executor = own.executor
+        with Reporter(total, label, progress, on_progress) as rep:
+            out = _Collector(rep, on_rows)
+            if executor is None:
+                rows, stopped = _run_inline(payload, todo, out)
+            else:
+                ranges = chunk_ranges(todo, size, 0 if chunk_size else n)
+                rows, stopped, got = _run_pool(ranges, out, executor, nominal)
+                nom = got if got is not None else nom
     return Execution(rows, stopped, time.perf_counter() - start,
                      "inline" if n == 1 else "processes", n, 1 if n == 1 else size, nom)
 
@@ -258,9 +252,9 @@ def _started(payload: Payload, n: int, folder: str) -> ProcessPoolExecutor:
 
 
 def _run_pool(ranges: list[list[int]], out: _Collector, pool: ProcessPoolExecutor,
-              owned: bool, nominal: bool) -> tuple[list[Row], bool, dict[str, Any] | None]:
-    """The chunks (and with `nominal` the nominal outcome, first) on `pool`, shut down at
-    the end when `owned`, else only if the run does not finish."""
+              nominal: bool) -> tuple[list[Row], bool, dict[str, Any] | None]:
+    """The chunks (and with `nominal` the nominal outcome, first) on `pool`, shut down (its
+    busy workers killed) if the run does not finish."""
     pending: set[Future[Any]] = set()
     nom: Future[dict[str, Any]] | None = None
     stopped = False
@@ -299,9 +293,9 @@ def _run_pool(ranges: list[list[int]], out: _Collector, pool: ProcessPoolExecuto
         raise WorkerDied(f"campaign: a worker process ended abruptly ({e}); the finished "
                          "trials are kept") from None
     finally:
-        if owned or not finished:
+        if not finished:
             with held():  # the shutdown is not cut short by another signal
-                _shut_down(pool, not finished)
+                _shut_down(pool, True)
     return out.rows, stopped, _result(nom)
 
 
