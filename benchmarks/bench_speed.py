@@ -6,8 +6,7 @@ temporary git worktree; each round runs the same measurement in a fresh process 
 side, the sides alternating so that the shared machine's load hits both alike. Printed:
 medians of simulating the planner's paper_220 plan, of one trial of
 examples/campaign_paper_220.toml (run inline), of drawing a campaign's figures (the five PNGs
-of campaign.html, matplotlib already loaded; their CPU time in the drawing process and in
-all, a forked child's included), and with `--campaign N` the wall time of the
+of campaign.html, matplotlib already loaded), and with `--campaign N` the wall time of the
 whole `microdex campaign` command (N trials, 2 workers); the ratios before / after.
 Targets: simulate <= 10 ms, campaign >= 150 trials/s on 2 workers (whole command, 1000).
 
@@ -60,17 +59,11 @@ from microdex.campaign import run_campaign
 from microdex.campaign.report import figures
 res = run_campaign(src.scene, src.spec.with_overrides(trials=20), workers=1, progress=False,
                    plan=p)
-import resource
 figures(res)  # matplotlib loaded and warmed
-kids = lambda: sum(getattr(resource.getrusage(resource.RUSAGE_CHILDREN), f)
-                   for f in ("ru_utime", "ru_stime"))
-t0, c0, k0 = time.perf_counter(), time.process_time(), kids()
-figures(res)
-report, report_here = time.perf_counter() - t0, time.process_time() - c0
+t0 = time.perf_counter(); figures(res); report = time.perf_counter() - t0
 print(json.dumps({"sim": statistics.median(sim), "trial": statistics.median(trial),
                   "sim_cpu": statistics.median(sim_cpu),
-                  "trial_cpu": statistics.median(trial_cpu), "report": report,
-                  "report_here": report_here, "report_cpu": report_here + kids() - k0}))
+                  "trial_cpu": statistics.median(trial_cpu), "report": report}))
 """
 
 
@@ -102,9 +95,6 @@ def main() -> None:
           f"{a['trial_cpu'] * 1e3:.1f} ms")
     print(f"  campaign figures (5 PNGs): before {b['report']:5.2f} s, after "
           f"{a['report']:5.2f} s  (x{b['report'] / a['report']:.2f}; matplotlib loaded)")
-    print(f"  their CPU time in the drawing process (the serial part) / in all: before "
-          f"{b['report_here']:.2f} / {b['report_cpu']:.2f} s, after {a['report_here']:.2f} / "
-          f"{a['report_cpu']:.2f} s")
     if args.campaign:
         n = args.campaign
         print(f"  whole campaign command, {n} trials, 2 workers: before "
