@@ -11,7 +11,7 @@ The last consistent state before each change is recorded as an extra sample.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from itertools import product
 from typing import Any, Protocol
 
@@ -282,7 +282,7 @@ class Run:
         self.barr = np.empty((0, 0))
         self.rec = Record(self.barr)
         self.stopped = False  # `stop` ended the run: later samples are not simulated
-        self._loop: Iterator[None] | None = None
+        self._at: tuple[Modes, Sol, int] | None = None  # the modes and solution at sample j
 
     def extend(self, t: Sequence[float], barr: np.ndarray) -> Record:
         """Simulate the samples at times `t` (after the last) of bases `barr` (n, 2 fingers);
@@ -294,19 +294,17 @@ class Run:
         self.t.extend(t)
         self.barr = np.concatenate([self.barr, barr]) if len(self.barr) else np.asarray(barr)
         self.rec.grown(self.barr)
-        if self._loop is None:
-            self._loop = self._samples()
         if not self.stopped:
-            next(self._loop, None)
+            self._step()
         return self.rec
 
-    def _samples(self) -> Iterator[None]:
-        """The stepping loop over `self.t`, pausing (a yield) when it runs out of samples."""
-        g, pose0, rest_edge, time_tol, seat_tol, stop = self._start
-        t, barr, rec = self.t, self.barr, self.rec
-        first: list[float] = barr[0].tolist()  # a sample's bases as a list: when it is needed
-        nf = len(first) // 2
-        modes = Modes(tuple(FingerMode() for _ in range(nf)), STUCK, 0.0, *pose0, rest_edge)
+    def _first(self) -> tuple[Modes, Sol, int]:
+        """The object at rest at sample 0, its modes settled."""
+        g, pose0, rest_edge, _, seat_tol, _ = self._start
+        rec, t = self.rec, self.t
+        first: list[float] = self.barr[0].tolist()
+        modes = Modes(tuple(FingerMode() for _ in range(len(first) // 2)), STUCK, 0.0, *pose0,
+                      rest_edge)
         sol = solve(g, modes, first, None)
         assert sol is not None
         viol = violations(g, modes, sol, sol, first)
@@ -316,18 +314,20 @@ class Run:
                 rec.unresolved.append(t[0])
         modes = settled(modes)
         rec.add(t[0], sol, modes, 0)
+        return modes, sol, 0
+
+    def _step(self) -> None:
+        """The stepping loop, from the last sample simulated to the last of `self.t` (a plain
+        loop: as a generator it made a simulation 7-10 % slower in CPython 3.11)."""
+        g, _, _, time_tol, seat_tol, stop = self._start
+        t, barr, rec = self.t, self.barr, self.rec
+        modes, sol, j = self._at or self._first()
+        nf = len(modes.fingers)
         free = FreeSteps(g, barr)
         from microdex.sim import fast  # here, not at import: it loads numba
 
         block = fast.BlockGeometry(g, barr) if g.linear else None
-        j = 0
-        while True:
-            if j + 1 >= len(t):
-                yield  # out of samples: `extend` brings more (in a new array)
-                barr = self.barr
-                free = FreeSteps(g, barr)
-                block = fast.BlockGeometry(g, barr) if g.linear else None
-                continue
+        while j + 1 < len(t):
             j += 1
             n = free.clear(modes, j)
             if n:  # stuck, fingers free and far: the held pose, no forces
@@ -425,4 +425,7 @@ class Run:
             rec.add(t[j], sol, modes, j)
             if stop is not None and stop(rec.events, t[j]):
                 break
+        else:
+            self._at = (modes, sol, j)  # out of samples: `extend` brings more
+            return
         self.stopped = True
