@@ -1,5 +1,6 @@
-"""Shared fixtures: the shipped example scenes."""
+"""Shared fixtures (the shipped example scenes) and the session's Ctrl-C disposition."""
 
+import signal
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,15 @@ from microdex.planning import Plan, plan
 from microdex.sim import Trace, simulate
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Ctrl-C acts as in a terminal, for the session and every command it starts. A shell
+    starts a background job (`pytest &`, nohup, some CI runners) with SIGINT ignored, and
+    children inherit that: the emulators' and the commands' Ctrl-C tests then wait in vain
+    for their child to stop, and a shield re-raises its held SIGINT into nothing."""
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
