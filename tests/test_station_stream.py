@@ -33,6 +33,9 @@ from microdex.station.emulators import mcs2_stream as ms
 from microdex.station.stream import POLL
 
 RATE = 500
+LINK_TIMEOUT = 10.0
+"""Real seconds a reply may take: the rig's time is a manual clock, and a loaded host once
+kept a reply past the link's 1 s default (a "lost connection" before the drop was cut)."""
 
 
 class Rig:
@@ -42,7 +45,8 @@ class Rig:
         self.clock = ManualClock()
         self.ctrl = SimController(6, clock=self.clock, seed=seed, referenced=True)
         self.emu = Mcs2Emulator(self.ctrl).start()
-        self.stage = Mcs2Stage(TcpTransport(self.emu.host, self.emu.port), clock=self.clock)
+        self.stage = Mcs2Stage(TcpTransport(self.emu.host, self.emu.port, timeout=LINK_TIMEOUT),
+                                clock=self.clock)
         self.station = Station([(self.stage, c) for c in range(6)], name="mcs2-emulator")
 
     def executor(self, on_tick: Callable[[int, float], None] | None = None,
@@ -134,8 +138,9 @@ def test_dropped_link_stops_every_axis(rig: Rig) -> None:
             rig.ctrl.inject(Fault("disconnect", at=now))
 
     ex.on_tick = drop
-    with pytest.raises(ExecutionFault, match="lost connection"):
+    with pytest.raises(ExecutionFault, match="lost connection") as info:
         ex.run(traj)
+    assert cut, f"the link was lost before it was cut: {info.value}"
     assert rig.stopped()
     stops = [t for c in range(6) for t, why in rig.ctrl.history(c) if why == "stop"]
     assert len(stops) >= 6 and min(stops) - cut[0] <= POLL
