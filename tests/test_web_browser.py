@@ -35,12 +35,17 @@ pytestmark = [
 ]
 
 
+SLOW_HOST = Budgets(scene=120.0, plan=240.0, simulate=240.0)
+"""the workers run at nice 10: on a loaded machine a design can pass the default 10 s
+budget (the budgets' own tests: test_web_isolation.py)"""
+WAIT_MS = int(SLOW_HOST.plan * 1000)
+"""The longest a page waits for anything (ms): the server's own limit on a plan or a
+simulation, so that a loaded host's slow answer is awaited, not taken for a missing one."""
+
+
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    # the workers run at nice 10: on a loaded machine a design can pass the default 10 s
-    # budget (the budgets' own tests: test_web_isolation.py)
-    app = create_app(run_dir=tmp_path_factory.mktemp("runs"),
-                     budgets=Budgets(scene=120.0, plan=240.0, simulate=240.0))
+    app = create_app(run_dir=tmp_path_factory.mktemp("runs"), budgets=SLOW_HOST)
     with background(app) as url:
         yield url
 
@@ -70,11 +75,12 @@ def open_page(browser: Any, url: str) -> tuple[Any, Any, list[str]]:
     """A fresh browser context on the page at `url`, once it is ready; (context, page, the
     page's script errors as they come)."""
     ctx = browser.new_context(viewport={"width": 1280, "height": 900})
+    ctx.set_default_timeout(WAIT_MS)
     pg = ctx.new_page()
     errors: list[str] = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
     pg.goto(url)
-    pg.wait_for_selector("body[data-ready='1']", timeout=15_000)
+    pg.wait_for_selector("body[data-ready='1']")
     return ctx, pg, errors
 
 
@@ -106,7 +112,7 @@ def plan_paper_220(page: Any) -> None:
     assert page.input_value("#example") == "paper_220um"
     tab(page, "plan")
     page.click("#plan-btn")
-    page.wait_for_selector("#plan-phases tr >> nth=9", timeout=15_000)
+    page.wait_for_selector("#plan-phases tr >> nth=9")
 
 
 def test_plan_and_simulate_paper_220(page: Any, shots: Path) -> None:
@@ -120,7 +126,7 @@ def test_plan_and_simulate_paper_220(page: Any, shots: Path) -> None:
     # 450 µN is below what the stages' relative error demands: shown, the plan still made
     assert page.locator("#plan-checks tr.warn").count() == 1
     assert "WARNING: grasp force with stage error (2)" in page.inner_text("#plan-status")
-    page.wait_for_selector("#base-plot .scatterlayer .trace >> nth=5", timeout=20_000)
+    page.wait_for_selector("#base-plot .scatterlayer .trace >> nth=5")
     n = int(page.get_attribute("#plan-slider", "max"))
     page.fill("#plan-slider", str(n // 2))
     page.dispatch_event("#plan-slider", "input")
@@ -137,7 +143,7 @@ def test_plan_and_simulate_paper_220(page: Any, shots: Path) -> None:
 
     tab(page, "simulate")
     page.click("#sim-btn")
-    page.wait_for_selector("#sim-outcome.success", timeout=20_000)
+    page.wait_for_selector("#sim-outcome.success")
     assert page.inner_text("#sim-outcome") == "success"
     page.wait_for_selector("#force-plot .scatterlayer .trace >> nth=2")
     assert page.locator("#force-plot .scatterlayer .trace").count() == 3
@@ -166,8 +172,7 @@ def test_station_run_and_emergency_stop(page: Any, server: str, shots: Path) -> 
     page.wait_for_selector("#st-axes tr >> nth=6")
     page.click("#st-run")
     page.wait_for_function(
-        "/running · [1-9][0-9]? %/.test(document.querySelector('#st-status').textContent)",
-        timeout=15_000)
+        "/running · [1-9][0-9]? %/.test(document.querySelector('#st-status').textContent)")
     first = page.inner_text("#st-axes")
     page.wait_for_function(f"document.querySelector('#st-axes').innerText !== {first!r}")
     page.wait_for_function("document.getElementById('st-camera').naturalWidth === 320")
@@ -233,7 +238,7 @@ def test_campaign_live_progress_and_charts(page: Any, shots: Path) -> None:
     page.click("#camp-start")
     page.wait_for_function(
         "document.getElementById('camp-progress').textContent.includes('trials/s')")
-    page.wait_for_selector("#camp-chart-0 .scatterlayer .trace", timeout=60_000)
+    page.wait_for_selector("#camp-chart-0 .scatterlayer .trace")
     assert "completed: 6/6 trials" in page.inner_text("#camp-progress")
     assert "trials succeeded" in page.inner_text("#camp-summary")
     page.screenshot(path=shots / "campaign.png", full_page=True)
@@ -268,8 +273,7 @@ def test_campaign_example_loads_and_toml_campaigns_run(page: Any, tmp_path: Path
                             "high = 0.34 }\n")
     page.click("#camp-start")
     page.wait_for_function(
-        "document.getElementById('camp-progress').textContent.includes('completed: 3/3')",
-        timeout=90_000)
+        "document.getElementById('camp-progress').textContent.includes('completed: 3/3')")
     no_error(page)
     page.wait_for_selector("#camp-start:not([disabled])")
     page.fill("#camp-spec", "[campaign]\ntrials = = 3\n")
@@ -282,7 +286,7 @@ def test_refused_plan_clears_the_last_one_and_release_toggles(page: Any) -> None
     plan_paper_220(page)
     tab(page, "simulate")
     page.click("#sim-btn")
-    page.wait_for_selector("#sim-outcome.success", timeout=20_000)
+    page.wait_for_selector("#sim-outcome.success")
     tab(page, "plan")
     assert page.is_checked("#plan-release")  # the example asks for release
     page.fill("#plan-rotation", "45 deg")
@@ -300,7 +304,7 @@ def test_refused_plan_clears_the_last_one_and_release_toggles(page: Any) -> None
     assert page.locator("#sim-events tr").count() == 0
     page.uncheck("#plan-release")  # what the refusal suggests: task.release = false
     page.click("#plan-btn")
-    page.wait_for_selector("#plan-phases tr >> nth=3", timeout=15_000)
+    page.wait_for_selector("#plan-phases tr >> nth=3")
     assert page.evaluate("window.microdex.plan.view.pose.at(-1)[2]") == pytest.approx(45.0)
     assert "release" not in [r.split("\t")[0] for r in
                              page.inner_text("#plan-phases").splitlines()]
@@ -336,7 +340,7 @@ def test_animation_scale_bar_labels_orientation_and_report_colours(page: Any) ->
     assert fills == list(FINGER_COLOURS)
     assert [page.locator("#anim .tip").nth(f).get_attribute("fill") for f in range(3)] == \
         list(FINGER_COLOURS)
-    page.wait_for_selector("#base-plot .scatterlayer .trace >> nth=5", timeout=20_000)
+    page.wait_for_selector("#base-plot .scatterlayer .trace >> nth=5")
     base = page.evaluate("document.getElementById('base-plot').data.map(d => d.line.color)")
     assert base == [c for c in FINGER_COLOURS for _ in range(2)]
     offset = page.evaluate("window.microdex.anim.label_offset")
@@ -453,7 +457,7 @@ def test_station_log_shows_schedule_holds_in_words(browser: Any,
     page.click("#st-run")
     wait_status(page, "run ")
     page.wait_for_function("/run (completed|fault)/.test("
-                           "document.querySelector('#st-status').textContent)", timeout=60_000)
+                           "document.querySelector('#st-status').textContent)")
     page.wait_for_selector("#st-log tr >> nth=3")
     with httpx.Client(base_url=url) as api:
         run_id = api.get("/api/station").json()["run"]["id"]
