@@ -209,8 +209,14 @@ def test_workers_ignore_ctrl_c_from_their_start(tmp_path: Path, examples_dir) ->
         return len(_parts(out)) >= 1 and len(hit) == 2
 
     _wait_for(signal_workers, proc, "a part on disk while signalling the workers")
-    second = CliRunner().invoke(_app(), [str(examples_dir / "paper_220um.toml"), *OPTIONS,
-                                         "--trials", "200", "-o", str(out), "--resume"])
+    # paused (SIGSTOP) until the second campaign on its folder is refused: on a loaded host
+    # all 200 trials once ended before that one came to the lock
+    os.kill(proc.pid, signal.SIGSTOP)
+    try:
+        second = CliRunner().invoke(_app(), [str(examples_dir / "paper_220um.toml"), *OPTIONS,
+                                             "--trials", "200", "-o", str(out), "--resume"])
+    finally:
+        os.kill(proc.pid, signal.SIGCONT)
     assert second.exit_code == 2 and second.output.strip().splitlines()[-1] == (
         f"error: -o: {str(out)!r} is in use by another campaign (pid {proc.pid})")
     stdout, stderr = proc.communicate(timeout=DEADLINE_S)
