@@ -287,7 +287,6 @@ class ReleaseRecovery:
                             f"{press * 1e6:.4g} µN (the fibres' limit {cap * 1e6:.4g} µN)")
 
 
-
 def _top_edge(outline: Array) -> tuple[Array, Array]:
     """The ends of the edge of `outline` whose outward normal points most nearly up."""
     centre = outline.mean(axis=0)

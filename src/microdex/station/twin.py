@@ -110,12 +110,12 @@ class DigitalTwin:
         """The simulated states under the ticks measured so far (None before two ticks),
         the growing simulation first extended by the ticks since its last update."""
         with self._growing:
-            t, base = self.measured_bases()
-            if len(t) < 2:
+            t, base = self.measured_bases(since=self._grown)  # the ticks not simulated yet
+            if self._grown + len(t) < 2:
                 return None
-            if len(t) > self._grown:
-                self._truth.extend(t[self._grown:], base[self._grown:])
-                self._grown = len(t)
+            if len(t):
+                self._truth.extend(t, base)
+                self._grown += len(t)
             rec = self._truth.record
             return LiveStates(np.asarray(rec.t), rec.pose, rec.tip, rec.bases)
 
@@ -152,11 +152,12 @@ class DigitalTwin:
             live = self._adopt(fresh)
         return trace_state(live, t)
 
-    def measured_bases(self) -> tuple[np.ndarray, np.ndarray]:
-        """Times (N,) on the plan's clock and measured bases (N, 3, 2) in the work frame."""
+    def measured_bases(self, since: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """Times (N,) on the plan's clock and measured bases (N, 3, 2) in the work frame (of
+        the ticks from `since` on)."""
         with self._lock:
-            t = np.asarray(self._t, dtype=float)
-            q = np.asarray(self._q, dtype=float).reshape(-1, 6)
+            t = np.asarray(self._t[since:], dtype=float)
+            q = np.asarray(self._q[since:], dtype=float).reshape(-1, 6)
         base = np.empty((len(t), FINGER_COUNT, 2))
         for f in range(FINGER_COUNT):
             act = q[:, 2 * f: 2 * f + 2]
