@@ -398,7 +398,7 @@ def test_a_pose_error_after_a_rotation_re_plans_the_rest_from_the_held_state(nom
     pol = Policy()
     for r in done:
         assert r["reason"].startswith("pose error after the ")
-        assert (math.hypot(*r["error_um"]) > pol.position_tolerance * 1e6
+        assert (math.hypot(*r["error_um"]) > pol.replan_shift * 1e6
                 or abs(r["error_deg"]) > math.degrees(pol.replan_angle))
     last, record = run.held_plans[-1], done[-1]
     tare = np.array(next(r for r in run.log if r["kind"] == "tare")["offset_um"]) * 1e-6
@@ -419,11 +419,14 @@ def test_a_pose_error_after_a_rotation_re_plans_the_rest_from_the_held_state(nom
 
 def test_where_the_held_re_plan_fails_the_correction_takes_over() -> None:
     """A hexagon is planned in its grip frame, which `plan_from_held` does not start from:
-    the log says so (`failed`, `fallback`), the shift/roll corrects, the run succeeds."""
+    the log says so (`failed`, `fallback`), the shift/roll corrects, the run succeeds. The
+    policy re-plans from 0.3 µm (its default 0.6 µm leaves this run's errors, 0.44-0.61 µm,
+    to the correction alone)."""
     scene = load_scene(EXAMPLES / "hexagon_120um.toml")
     p = plan(scene)
     plant = SimPlant(p.scene, Perturbation(base_offset=_offsets(2e-6, 9)), seed=0)
-    run = Supervisor(p, plant, observer=model_observer).run()
+    policy = Policy(replan_shift=0.3e-6)
+    run = Supervisor(p, plant, policy, observer=model_observer).run()
     assert run.stopped is None, run.stopped
     failed = [r for r in run.log if r["kind"] == "replan" and "failed" in r]
     assert failed and all("held start" in r["failed"] and r["fallback"] == "correct"

@@ -112,9 +112,11 @@ class Policy:
     friction_sigmas: float = 3.0  # the probe's T and μ are used less this many σ
     # a carried-away released object is put back and pressed off (recover.py); None stops
     recovery: RecoveryPolicy | None = field(default_factory=RecoveryPolicy)
-    replan_angle: float = math.radians(0.15)  # a larger error re-plans from the held state
-    # (the position's threshold is `position_tolerance`; both near 3 σ of the measurement
-    # model's 0.1 µm and 0.057°: a smaller error is noise, left to the correction)
+    # a larger error re-plans from the held state (about 6 and 5 σ of the measurement
+    # model's 0.1 µm and 0.057°); a smaller one is left to the correction: at 3 σ (0.3 µm,
+    # 0.15°) 150 draws of the paper's uncertainty re-planned 352 times for one success less
+    replan_shift: float = 0.6e-6  # m
+    replan_angle: float = math.radians(0.3)
     max_replans: int = 4  # re-plans from a held state in a run; then the shift/roll correction
     replan_support_gap: float = 2e-6  # m: a held re-plan's supports this close is refused
     # (the stages' error and the held offsets are about 1 µm: a 0.38 µm gap collided)
@@ -524,7 +526,7 @@ class Supervisor:
     def _replan_held(self, p: Plan, j: int, obs: Observation, after: str
                      ) -> tuple[Plan, Array] | None:
         """The rest of `p` re-planned from the held state measured at its sample j (after
-        phase `after`) when the pose error there is beyond `position_tolerance` or
+        phase `after`) when the pose error there is beyond `replan_shift` or
         `replan_angle`, and its
         corrections schedule; None when it is not, or when no re-plan passes (logged: the
         correction then takes over).
@@ -536,8 +538,7 @@ class Supervisor:
         which a settle to the model's grip would turn into a roll."""
         pol = self.policy
         shift, turn = self._check_hold(p, j, obs)
-        if (float(np.linalg.norm(shift)) <= pol.position_tolerance
-                and abs(turn) <= pol.replan_angle):
+        if float(np.linalg.norm(shift)) <= pol.replan_shift and abs(turn) <= pol.replan_angle:
             return None
         error = {"error_um": np.round(shift * 1e6, 4).tolist(),
                  "error_deg": round(math.degrees(turn), 5)}
