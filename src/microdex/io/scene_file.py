@@ -71,6 +71,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "release_force": Key("force"),
         "release_strategy": Key("text"),
         "rest_edge": Key("index"),
+        "overlap_free_moves": Key("bool"),
     },
     "stages": {
         "velocity": Key("velocity"),
@@ -281,6 +282,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
             "release_force": format_si(t.release_force, "force"),
             "release_strategy": t.release_strategy,
             **({} if t.rest_edge is None else {"rest_edge": t.rest_edge}),
+            **({"overlap_free_moves": True} if t.overlap_free_moves else {}),
         },
         "stages": {
             "velocity": format_si(st.velocity, "velocity"),

@@ -95,6 +95,8 @@ class Task:
     `release_strategy` is one of `RELEASE_STRATEGIES`.
     `rest_edge`, when set, is the edge (index in the body's CCW vertex order, edge i from
     vertex i to i+1) the released object is to rest on (planning/polygon.py).
+    `overlap_free_moves` runs the idle finger's moves during the strokes where they stay
+    outside the disc the turning object sweeps (planning/overlap.py).
     """
 
     rotation: float = 0.0
@@ -107,8 +109,12 @@ class Task:
     release_force: float = 60e-6
     release_strategy: str = "auto"
     rest_edge: int | None = None
+    overlap_free_moves: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.overlap_free_moves, bool):
+            raise InputError("task.overlap_free_moves", self.overlap_free_moves,
+                             "must be true or false")
         if self.rest_edge is not None and (isinstance(self.rest_edge, bool)
                                            or not isinstance(self.rest_edge, int)
                                            or self.rest_edge < 0):

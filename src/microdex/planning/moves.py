@@ -212,12 +212,13 @@ def squeeze(g: Geometry, phase: str, state: State, grip: Grip, bending_from: flo
     return seg, _ending(state.pose.copy(), base, contact, force, new_grip)
 
 
-def turn(g: Geometry, state: State, dtheta: float) -> tuple[Segment, State]:
-    """Rotate the held object by dtheta about its centre, both fibres rolling, (6), (10), (11)."""
+def turn(g: Geometry, state: State, dtheta: float, samples: int = 0) -> tuple[Segment, State]:
+    """Rotate the held object by dtheta about its centre, both fibres rolling, (6), (10), (11),
+    in at least `samples` samples."""
     grip = state.grip
     assert grip is not None
     arc = (g.width / 2 + g.radius) * abs(dtheta)
-    s = path_samples(sample_count(arc, dtheta, STEP, ANGLE_STEP))
+    s = path_samples(max(sample_count(arc, dtheta, STEP, ANGLE_STEP), samples))
     pose = state.pose[None].repeat(len(s), axis=0)
     pose[:, 2] += s * dtheta
     yl, yr = rolled_contacts(grip.y_left, grip.y_right, g.radius, s * dtheta)

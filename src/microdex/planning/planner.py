@@ -29,6 +29,7 @@ from microdex.planning.moves import (
     squeeze,
     turn,
 )
+from microdex.planning.overlap import overlapped
 from microdex.planning.routing import approach, retreat
 from microdex.planning.segments import Segment
 
@@ -93,6 +94,8 @@ class _Planner:
         # what follows the last turn: translate, place and release (`finish`), or a tumble
         self.tail: Callable[[State], list[Segment] | None] = partial(placing.finish, self)
         self.release_checks: list[Check] = []  # the release states' checks (`finish`)
+        # each stroke's start and angle, to sample it again finer (`[task] overlap_free_moves`)
+        self.strokes: dict[Segment, tuple[State, float]] = {}
 
     def pick_up(self, left: int, right: int, y: float = 0.0, start: Array | None = None
                 ) -> tuple[list[Segment], State] | None:
@@ -118,6 +121,11 @@ class _Planner:
         s, state = held(self.g, "lift", state, state.pose, self.eps_rot)
         segs.append(s)
         return segs, state
+
+    def resampled(self, stroke: Segment, samples: int) -> Segment | None:
+        """A stroke of the search sampled again in `samples` samples (None if not one)."""
+        known = self.strokes.get(stroke)
+        return None if known is None else turn(self.g, known[0], known[1], samples)[0]
 
     def regrasp(self, state: State, choice: gait.RegraspChoice, dtheta_next: float
                 ) -> tuple[list[Segment], State, Regrasp] | None:
@@ -181,6 +189,8 @@ class _Planner:
         assert grip is not None
         first = (grip.y_left, grip.y_right)
         seg, st = turn(self.g, state, self.steps[k])
+        if self.task.overlap_free_moves:
+            self.strokes[seg] = (state, self.steps[k])
         if not self.space.clear([seg]):
             return None
         if k == len(self.steps) - 1:
@@ -247,6 +257,8 @@ def build_sequence(scene: Scene, task: Task) -> GaitPlan:
     found = _gait_search(p, p.steps[0] if p.steps else 0.0)
     if found is not None:
         pair, segs, regrasps, firsts = found
+        if task.overlap_free_moves:
+            segs = overlapped(p.space, segs, p.resampled)
         return GaitPlan(segs, pair, regrasps, p.steps, p.grasp_force, firsts,
                         min(p.space.support_gap(sg) for sg in segs), tuple(p.release_checks))
     raise PlanningError("support clearance", "", "no finger gait keeps the three supports "
@@ -311,6 +323,8 @@ def _tumbled(p: _Planner) -> GaitPlan:
              if p.scene.body.shape in ("square", "rectangle") else None)
     if found is not None:
         pair, segs, regrasps, firsts = found
+        if p.task.overlap_free_moves:
+            segs = overlapped(p.space, segs, p.resampled)
         return GaitPlan(segs, pair, regrasps, [*p.steps, sign * tumble.TILT], p.grasp_force,
                         [*firsts, *tilt_first], min(p.space.support_gap(sg) for sg in segs),
                         tuple(checks))

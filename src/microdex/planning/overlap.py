@@ -1,0 +1,228 @@
+"""Free-finger moves run during the strokes (`[task] overlap_free_moves`, docs/planner.md).
+
+A rotation (`moves.turn`) sweeps the object over the disc of its circumradius R_c about its
+centre (11). The idle finger may move during the stroke while its tip stays outside that
+disc, R_c + R_d plus a third of the clearance from the centre: the replaced finger's way
+back to its park once it is out of the disc, and the free finger's approach to a waiting
+point outside the disc from where a straight leg with the object still reaches its landing
+point. Each overlapped stroke keeps the planner's clearance (supports, substrate); where no
+candidate route is clear the pieces stay one after the other.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+
+import numpy as np
+from numpy.typing import NDArray
+
+from microdex.model import FINGER_COUNT
+from microdex.planning.clearance import Clearance
+from microdex.planning.moves import ANGLE_STEP, STEP
+from microdex.planning.segments import Segment, path_samples, sample_count
+from microdex.planning.timing import plan_times
+
+Array = NDArray[np.float64]
+
+
+Resample = Callable[[Segment, int], "Segment | None"]
+"""A stroke of the plan sampled again in (at least) n samples, or None."""
+
+
+def overlapped(space: Clearance, segments: list[Segment], resample: Resample) -> list[Segment]:
+    """The segments with each stroke's neighbouring free moves of its idle finger run during
+    it where that is faster and a clear route exists (the retreat before it, the approach
+    after it); `resample` samples a stroke finer for a long route."""
+    out = list(segments)
+    k = 0
+    while k < len(out):
+        f = idle_finger(out[k])
+        if f is not None:
+            merged = _merge(space, out, k, f, resample)
+            if merged is not None:
+                first, last, new = merged
+                out[first:last] = new
+                k = first + new.index(next(s for s in new if s.phase == "rotate"))
+        k += 1
+    return out
+
+
+def idle_finger(seg: Segment) -> int | None:
+    """The finger (index) idle and still during a stroke: a rotation about a fixed centre by
+    two touching fingers; None for any other segment."""
+    if seg.phase != "rotate" or len(seg.fingers) != 2:
+        return None
+    if (seg.pose[:, :2] != seg.pose[0, :2]).any() or seg.pose[0, 2] == seg.pose[-1, 2]:
+        return None
+    f = next(i for i in range(FINGER_COUNT) if i + 1 not in seg.fingers)
+    return f if bool((seg.base[:, f] == seg.base[0, f]).all()) else None
+
+
+def swept_reach(space: Clearance) -> float:
+    """Least distance of an idle tip's centre from the turning object's centre: R_c + R_d
+    and a third of the clearance (the margin `min_gap` keeps between fibres)."""
+    return (space.scene.body.circumradius + space.g.radius + space.layout.clearance / 3)
+
+
+def _free_run(segments: list[Segment], start: int, step: int, f: int, pose: Array) -> int:
+    """The end (exclusive, walking by `step`) of the run of regrasp free moves of finger f
+    alone from index `start`, the object still at `pose`."""
+    i = start
+    while 0 <= i < len(segments):
+        seg = segments[i]
+        others = [j for j in range(FINGER_COUNT) if j != f]
+        if (seg.phase != "regrasp" or f + 1 in seg.fingers or (seg.pose != pose).any()
+                or (seg.base[:, others] != seg.base[0, others]).any()):
+            break
+        i += step
+    return i
+
+
+def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resample
+           ) -> tuple[int, int, list[Segment]] | None:
+    """The fastest clear replacement (by the time law, timing.plan_times) of the retreat run
+    before stroke k, the stroke and the approach run after it (either run may be empty):
+    a leg out of the disc, the stroke with the idle finger moving, a leg in; either run may
+    stay as it was. None if nothing is faster than the pieces one after the other."""
+    turn = segs[k]
+    first = _free_run(segs, k - 1, -1, f, turn.pose[0]) + 1
+    last = _free_run(segs, k + 1, 1, f, turn.pose[-1])
+    if first == k and last == k + 1:
+        return None
+    park = turn.base[0, f]
+    before, after = segs[first:k], segs[k + 1:last]
+    outs: list[Segment | None] = [None, *(_exits(space, segs[first], f, True) if before else ())]
+    ins: list[Segment | None] = [None, *(_exits(space, segs[last - 1], f, False) if after else ())]
+    best, best_time = None, _duration(space, [*before, turn, *after])
+    for leg_out in outs:
+        for leg_in in ins:
+            if leg_out is None and leg_in is None:
+                continue
+            a = park if leg_out is None else leg_out.base[-1, f]
+            b = park if leg_in is None else leg_in.base[0, f]
+            for stroke in _clear_strokes(space, turn, f, a, b, park, resample):
+                new = [*(before if leg_out is None else [leg_out]), stroke,
+                       *(after if leg_in is None else [leg_in])]
+                took = _duration(space, new)
+                if took < best_time:
+                    best, best_time = new, took
+    return None if best is None else (first, last, best)
+
+
+def _duration(space: Clearance, pieces: list[Segment]) -> float:
+    """How long the time law takes over the pieces (from rest to rest); infinite where it
+    cannot time them (a step of no time: the path turns too sharply for its samples)."""
+    t = plan_times(pieces, space.scene.stages)[0]
+    return float(t[-1]) if bool((np.diff(t) > 0).all()) else math.inf
+
+
+def _exits(space: Clearance, seg: Segment, f: int, leaving: bool) -> Iterator[Segment]:
+    """Clear straight legs of finger f, the object still, between its point beside the edge
+    (where the run of `seg` starts when `leaving`, else where it ends) and a point outside
+    the swept disc: out along the edge's normal (leaving: after one clearance out), or
+    along the edge either way."""
+    at = 0 if leaving else -1
+    pose, base = seg.pose[at], seg.base[at].copy()
+    c, p = pose[:2], base[f]
+    n = _edge_normal(space, pose, p)
+    reach = swept_reach(space)
+    near = p + space.g.gap * n if leaving else p
+    for u in (n, np.array([-n[1], n[0]]), np.array([n[1], -n[0]])):
+        far = near + _exit_distance(near - c, u, reach) * u
+        pts = [p, near, far] if leaving else [far, p]
+        pts = [q for i, q in enumerate(pts) if i == 0 or np.hypot(*(q - pts[i - 1])) > 0]
+        if len(pts) < 2:
+            continue
+        start = base.copy()
+        start[f] = pts[0]
+        leg = _free_leg(seg, at, start, f, np.array(pts))
+        if space.misses_object(leg) and space.clear([leg]):
+            yield leg
+
+
+def _edge_normal(space: Clearance, pose: Array, p: Array) -> Array:
+    """Outward normal (work frame) of the object's edge the point p lies farthest beyond."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    normals = space.g.normals @ np.array([[c, s], [-s, c]])
+    beyond = normals @ (p - pose[:2]) - space.g.offsets
+    return np.asarray(normals[int(np.argmax(beyond))])
+
+
+def _exit_distance(w: Array, u: Array, reach: float) -> float:
+    """Least d >= 0 with |w + d u| >= reach (u a unit vector): the far root of the circle's
+    quadratic d² + 2 (w·u) d + |w|² - reach² = 0, or 0 when w is outside already."""
+    wu, ww = float(w @ u), float(w @ w)
+    if ww >= reach * reach:
+        return 0.0
+    return -wu + math.sqrt(wu * wu - ww + reach * reach)
+
+
+def _free_leg(template: Segment, at: int, start: Array, f: int, pts: Array) -> Segment:
+    """Finger f along the polyline `pts` at a minimum-jerk pace, the object and the other
+    fingers as at sample `at` of `template` (a free move: they are still)."""
+    length = float(np.hypot(*np.diff(pts, axis=0).T).sum())
+    s = path_samples(sample_count(length, 0.0, STEP, ANGLE_STEP))
+    n = len(s)
+    base = start[None].repeat(n, axis=0)
+    base[:, f] = _along(pts, s)
+    return Segment(template.phase, s, template.pose[at][None].repeat(n, axis=0), base,
+                   template.contact[at][None].repeat(n, axis=0),
+                   template.force[at][None].repeat(n, axis=0), template.fingers)
+
+
+def _along(pts: Array, s: Array) -> Array:
+    """Points at the fractions s of the polyline's length (its ends exact)."""
+    lengths = np.hypot(*np.diff(pts, axis=0).T)
+    at = np.concatenate(([0.0], np.cumsum(lengths))) / lengths.sum()
+    out = np.stack([np.interp(s, at, pts[:, 0]), np.interp(s, at, pts[:, 1])], axis=1)
+    out[0], out[-1] = pts[0], pts[-1]
+    return out
+
+
+def _clear_strokes(space: Clearance, turn: Segment, f: int, a: Array, b: Array, park: Array,
+                   resample: Resample) -> Iterator[Segment]:
+    """The stroke with finger f moving from a to b at the stroke's pace (its path parameter)
+    by each clear route: straight, by the park, around the disc either way; sampled again
+    where the route needs more samples than the stroke (STEP)."""
+    c = turn.pose[0, :2]
+    reach = swept_reach(space)
+    routes = [[a, b], [a, park, b]]
+    routes += [[a, *_arc(c, a, b, d, reach), b] for d in (1.0, -1.0)]
+    for pts in routes:
+        pts = [q for i, q in enumerate(pts) if i == 0 or np.hypot(*(q - pts[i - 1])) > 0]
+        poly = np.array(pts)
+        if len(poly) < 2 or _least_distance(poly, c) < reach * (1 - 1e-9):
+            continue
+        length = float(np.hypot(*np.diff(poly, axis=0).T).sum())
+        n = sample_count(length, 0.0, STEP, ANGLE_STEP)
+        stroke = turn if n <= len(turn.s) else resample(turn, n)
+        if stroke is None:
+            continue
+        base = stroke.base.copy()
+        base[:, f] = _along(poly, stroke.s)
+        seg = Segment(stroke.phase, stroke.s, stroke.pose, base, stroke.contact, stroke.force,
+                      stroke.fingers, stroke.detaching)
+        if space.clear([seg]):
+            yield seg
+
+
+def _arc(c: Array, a: Array, b: Array, direction: float, reach: float) -> Array:
+    """Points around c from a's bearing to b's, turning `direction` (+1 CCW), far enough out
+    (reach / cos of half their angular step) that the chords between them stay >= reach."""
+    a0 = math.atan2(a[1] - c[1], a[0] - c[0])
+    sweep = (math.atan2(b[1] - c[1], b[0] - c[0]) - a0) % (2 * math.pi)
+    if direction < 0:
+        sweep -= 2 * math.pi
+    n = max(int(abs(sweep) / math.radians(3)), 2)
+    angles = a0 + np.linspace(0.0, sweep, n)
+    radius = reach / math.cos(abs(sweep) / (2 * (n - 1)))
+    return np.asarray(c[None] + radius * np.stack([np.cos(angles), np.sin(angles)], axis=1))
+
+
+def _least_distance(poly: Array, c: Array) -> float:
+    """Least distance of the point c from the polyline (m, 2), over its whole legs."""
+    a, d = poly[:-1], np.diff(poly, axis=0)
+    dd = np.einsum("ij,ij->i", d, d)
+    t = np.clip(np.einsum("ij,ij->i", c - a, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    return float(np.hypot(*(a + t[:, None] * d - c).T).min())
