@@ -1,0 +1,162 @@
+"""`[task] overlap_free_moves`: the idle finger's retreat and approach run during the strokes
+(planning/overlap.py). Judged on the assembled plan's samples by plain geometry here (point
+to edge distances of the object polygon), finite differences of the bases, the supports'
+separation and the simulator, against the same plan without the option."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import Counter
+from functools import lru_cache
+
+import numpy as np
+import pytest
+from test_sim_sequences import EXAMPLES
+
+from microdex.errors import InputError
+from microdex.io import load_scene
+from microdex.io.scene_file import scene_from_dict, scene_to_dict
+from microdex.mechanics.supports import support_gaps
+from microdex.model import Task
+from microdex.planning import plan
+from microdex.planning.plan import Plan
+from microdex.sim import simulate_plan
+
+CASES = [("paper_220um", 180), ("paper_220um", 720), ("su8_400um", 180)]
+
+
+@lru_cache(maxsize=8)
+def planned(name: str, degrees: int, overlap: bool) -> Plan:
+    scene = load_scene(EXAMPLES / f"{name}.toml")
+    return plan(scene, dataclasses.replace(scene.task, rotation=math.radians(degrees),
+                                           overlap_free_moves=overlap))
+
+
+def polygon_distance(point: np.ndarray, corners: np.ndarray) -> float:
+    """Distance of a point from a convex polygon (corners CCW, (k, 2)): 0 inside, else the
+    least distance to its edges."""
+    a, b = corners, np.roll(corners, -1, axis=0)
+    d = b - a
+    rel = point[None] - a
+    if (d[:, 0] * rel[:, 1] - d[:, 1] * rel[:, 0] >= 0).all():
+        return 0.0
+    t = np.clip((rel * d).sum(axis=1) / (d * d).sum(axis=1), 0.0, 1.0)
+    return float(np.hypot(*(rel - t[:, None] * d).T).min())
+
+
+def corners_at(p: Plan, pose: np.ndarray) -> np.ndarray:
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    pts = p.scene.body.points
+    return np.stack([c * pts[:, 0] - s * pts[:, 1] + pose[0],
+                     s * pts[:, 0] + c * pts[:, 1] + pose[1]], axis=1)
+
+
+def free_moving_in_rotations(p: Plan) -> int:
+    """Samples of the rotations at which a finger that touches nothing moves."""
+    s = p.samples
+    count = 0
+    for ph in p.phases:
+        if ph.name != "rotate":
+            continue
+        m = np.flatnonzero((s.t >= ph.t_start) & (s.t <= ph.t_end))
+        free = ~np.isfinite(s.contact_point[m[1:], :, 0])
+        moved = np.hypot(*np.diff(s.base[m], axis=0).transpose(2, 0, 1)) > 0
+        count += int((free & moved).sum())
+    return count
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_free_moves_run_during_the_strokes_and_shorten_grasp_to_place(name: str,
+                                                                      degrees: int) -> None:
+    on, off = planned(name, degrees, True), planned(name, degrees, False)
+    assert free_moving_in_rotations(off) == 0
+    assert free_moving_in_rotations(on) > 50
+    span_on, span_off = (b - a for a, b in (on.manipulation_span(), off.manipulation_span()))
+    assert span_on < span_off - 0.15
+    assert on.execution_time_s < off.execution_time_s - 0.15
+    assert on.gait == off.gait  # the same grasps and regrasps, only the free moves moved
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_no_free_tip_enters_the_region_the_turning_object_sweeps(name: str,
+                                                                 degrees: int) -> None:
+    """At every sample of every rotation each finger that touches nothing is at least R_d
+    from the object's polygon at every angle of that rotation (the region it sweeps, at the
+    plan's samples), and at every sample of the plan at least R_d from the polygon there."""
+    p = planned(name, degrees, True)
+    s, radius = p.samples, p.scene.finger.radius
+    free = ~np.isfinite(s.contact_point[..., 0])
+    for i in range(len(s.t)):
+        polygon = corners_at(p, s.object_pose[i])
+        for f in np.flatnonzero(free[i]):
+            assert polygon_distance(s.base[i, f], polygon) >= radius * (1 - 1e-9)
+    checked = 0
+    for ph in p.phases:
+        if ph.name != "rotate":
+            continue
+        m = np.flatnonzero((s.t >= ph.t_start) & (s.t <= ph.t_end))
+        polygons = [corners_at(p, s.object_pose[j]) for j in m]
+        for i in m:
+            for f in np.flatnonzero(free[i]):
+                least = min(polygon_distance(s.base[i, f], q) for q in polygons)
+                assert least >= radius * (1 - 1e-9), (ph, i, f, least)
+                checked += 1
+    assert checked > 100
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_overlapped_plan_keeps_the_stage_limits_and_the_supports_apart(name: str,
+                                                                       degrees: int) -> None:
+    """Finite differences of the commanded bases within the stages' speed and acceleration
+    (the change of speed over the mean step, from and to rest at the ends), every pair of
+    supports apart at every sample, the stage travel, and every planner check ok."""
+    p = planned(name, degrees, True)
+    st, t = p.scene.stages, p.samples.t
+    q = p.samples.base.reshape(len(t), -1)
+    dt = np.diff(t)
+    assert (dt > 0).all()
+    vel = np.diff(q, axis=0) / dt[:, None]
+    assert np.abs(vel).max() <= st.velocity * (1 + 1e-6)
+    padded = np.concatenate([np.zeros((1, q.shape[1])), vel, np.zeros((1, q.shape[1]))])
+    mean = np.concatenate([[dt[0] / 2], (dt[1:] + dt[:-1]) / 2, [dt[-1] / 2]])
+    assert (np.abs(np.diff(padded, axis=0)) / mean[:, None]).max() <= st.acceleration * (1 + 1e-6)
+    assert support_gaps(p.scene.station, p.samples.base).min() > 0
+    assert np.abs(p.samples.base).max() <= st.travel / 2
+    assert all(c.ok or c.warning for c in p.checks)
+
+
+def landings(p: Plan) -> Counter[int]:
+    """Planned contacts made per finger (1-3): free at one sample, touching at the next."""
+    on = np.isfinite(p.samples.contact_point[..., 0])
+    made = ~on[:-1] & on[1:]
+    return Counter({f + 1: int(made[:, f].sum()) for f in range(3)})
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_overlapped_plan_simulates_to_the_target(name: str, degrees: int) -> None:
+    """The simulator ends at the target within 1 µm and 0.1°, with one contact made per
+    planned landing and the same events as the plan without the option."""
+    on, off = planned(name, degrees, True), planned(name, degrees, False)
+    tr = simulate_plan(on, position_tol=1e-6, angle_tol=math.radians(0.1))
+    assert tr.outcome.success, tr.outcome
+    made = Counter(e.finger for e in tr.events if e.kind == "contact_made")
+    assert made == landings(on)
+    ref = simulate_plan(off, position_tol=1e-6, angle_tol=math.radians(0.1))
+    assert Counter((e.kind, e.finger) for e in tr.events) == \
+        Counter((e.kind, e.finger) for e in ref.events)
+
+
+def test_bad_value_is_refused_naming_the_field() -> None:
+    with pytest.raises(InputError, match=r"task\.overlap_free_moves"):
+        Task(overlap_free_moves="yes")  # type: ignore[arg-type]
+    scene = load_scene(EXAMPLES / "paper_220um.toml")
+    data = scene_to_dict(scene)
+    assert "overlap_free_moves" not in data["task"]  # the default writes nothing new
+    data["task"]["overlap_free_moves"] = 1
+    with pytest.raises(InputError, match=r"task\.overlap_free_moves.*true or false"):
+        scene_from_dict(data)
+    data["task"]["overlap_free_moves"] = True
+    again = scene_from_dict(data)
+    assert again.task.overlap_free_moves is True
+    assert scene_to_dict(again)["task"]["overlap_free_moves"] is True
