@@ -12,7 +12,8 @@ candidate route is clear the pieces stay one after the other.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,10 +22,14 @@ from microdex.model import FINGER_COUNT
 from microdex.planning.clearance import Clearance
 from microdex.planning.moves import ANGLE_STEP, STEP
 from microdex.planning.segments import Segment, path_samples, sample_count
-from microdex.planning.timing import plan_times
+from microdex.planning.timing import TURNING_SHARE, plan_times, rest_to_rest_time
 
 Array = NDArray[np.float64]
 
+
+EXIT_ANGLES = tuple(math.radians(a) for a in (0, 30, -30, 45, -45, 60, -60, 90, -90))
+"""Directions of the legs out of (into) the swept disc, from the edge's outward normal: each
+moves away from the edge, so the tip stays beyond it."""
 
 Resample = Callable[[Segment, int], "Segment | None"]
 """A stroke of the plan sampled again in (at least) n samples, or None."""
@@ -84,7 +89,13 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
     """The fastest clear replacement (by the time law, timing.plan_times) of the retreat run
     before stroke k, the stroke and the approach run after it (either run may be empty):
     a leg out of the disc, the stroke with the idle finger moving, a leg in; either run may
-    stay as it was. None if nothing is faster than the pieces one after the other."""
+    stay as it was. None if nothing is faster than the pieces one after the other.
+
+    Every join is a rest point (a corner: the idle finger alone moves either side of the
+    stroke), so the time is the sum of the pieces' times. The candidates are tried in the
+    order of a lower bound: their legs' times and the longer of the bare stroke's and the
+    idle finger's own rest-to-rest travel at TURNING_SHARE; they stop once it is no shorter
+    than the best so far."""
     turn = segs[k]
     first = _free_run(segs, k - 1, -1, f, turn.pose[0]) + 1
     last = _free_run(segs, k + 1, 1, f, turn.pose[-1])
@@ -92,22 +103,51 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
         return None
     park = turn.base[0, f]
     before, after = segs[first:k], segs[k + 1:last]
-    outs: list[Segment | None] = [None, *(_exits(space, segs[first], f, True) if before else ())]
-    ins: list[Segment | None] = [None, *(_exits(space, segs[last - 1], f, False) if after else ())]
-    best, best_time = None, _duration(space, [*before, turn, *after])
-    for leg_out in outs:
-        for leg_in in ins:
-            if leg_out is None and leg_in is None:
-                continue
+    outs = _timed_legs(space, before, _exits(space, segs[first], f, True) if before else ())
+    ins = _timed_legs(space, after, _exits(space, segs[last - 1], f, False) if after else ())
+    bare = _duration(space, [turn])
+    resample = _kept(resample)
+    best, best_time = None, outs[0][1] + bare + ins[0][1]
+    tried = []
+    limits = space.scene.stages
+    turning = replace(limits, acceleration=limits.acceleration * TURNING_SHARE)
+    for leg_out, t_out in outs:
+        for leg_in, t_in in ins:
             a = park if leg_out is None else leg_out.base[-1, f]
             b = park if leg_in is None else leg_in.base[0, f]
-            for stroke in _clear_strokes(space, turn, f, a, b, park, resample):
-                new = [*(before if leg_out is None else [leg_out]), stroke,
-                       *(after if leg_in is None else [leg_in])]
-                took = _duration(space, new)
-                if took < best_time:
-                    best, best_time = new, took
+            # the stroke takes at least the bare turn and the idle finger's own travel at
+            # the turning law's acceleration
+            alone = float(rest_to_rest_time(np.abs(b - a), turning).max())
+            tried.append((t_out + t_in + max(bare, alone), t_out, t_in, leg_out, leg_in, a, b))
+    tried.sort(key=lambda x: x[0])
+    for least, t_out, t_in, leg_out, leg_in, a, b in tried:
+        if least >= best_time:
+            break
+        for stroke in _clear_strokes(space, turn, f, a, b, resample):
+            took = t_out + _duration(space, [stroke]) + t_in
+            if took < best_time:
+                best_time = took
+                best = [*(before if leg_out is None else [leg_out]), stroke,
+                        *(after if leg_in is None else [leg_in])]
     return None if best is None else (first, last, best)
+
+
+def _kept(resample: Resample) -> Resample:
+    """`resample` keeping each sample count's stroke (the candidates share them)."""
+    known: dict[tuple[Segment, int], Segment | None] = {}
+
+    def again(stroke: Segment, n: int) -> Segment | None:
+        if (stroke, n) not in known:
+            known[stroke, n] = resample(stroke, n)
+        return known[stroke, n]
+    return again
+
+
+def _timed_legs(space: Clearance, run: list[Segment], legs: Iterable[Segment]
+                ) -> list[tuple[Segment | None, float]]:
+    """The run as it is (None) and each leg, with their times."""
+    return [(None, _duration(space, run) if run else 0.0),
+            *((leg, _duration(space, [leg])) for leg in legs)]
 
 
 def _duration(space: Clearance, pieces: list[Segment]) -> float:
@@ -121,14 +161,16 @@ def _exits(space: Clearance, seg: Segment, f: int, leaving: bool) -> Iterator[Se
     """Clear straight legs of finger f, the object still, between its point beside the edge
     (where the run of `seg` starts when `leaving`, else where it ends) and a point outside
     the swept disc: out along the edge's normal (leaving: after one clearance out), or
-    along the edge either way."""
+    turned from it towards the edge either way by up to 90° (EXIT_ANGLES)."""
     at = 0 if leaving else -1
     pose, base = seg.pose[at], seg.base[at].copy()
     c, p = pose[:2], base[f]
     n = _edge_normal(space, pose, p)
     reach = swept_reach(space)
     near = p + space.g.gap * n if leaving else p
-    for u in (n, np.array([-n[1], n[0]]), np.array([n[1], -n[0]])):
+    e = np.array([-n[1], n[0]])
+    for phi in EXIT_ANGLES:
+        u = math.cos(phi) * n + math.sin(phi) * e
         far = near + _exit_distance(near - c, u, reach) * u
         pts = [p, near, far] if leaving else [far, p]
         pts = [q for i, q in enumerate(pts) if i == 0 or np.hypot(*(q - pts[i - 1])) > 0]
@@ -180,22 +222,21 @@ def _along(pts: Array, s: Array) -> Array:
     return out
 
 
-def _clear_strokes(space: Clearance, turn: Segment, f: int, a: Array, b: Array, park: Array,
+def _clear_strokes(space: Clearance, turn: Segment, f: int, a: Array, b: Array,
                    resample: Resample) -> Iterator[Segment]:
-    """The stroke with finger f moving from a to b at the stroke's pace (its path parameter)
-    by each clear route: straight, by the park, around the disc either way; sampled again
+    """The stroke with finger f moving from a to b at the stroke's pace (its path parameter):
+    straight if that is clear, else around the disc either way where clear; sampled again
     where the route needs more samples than the stroke (STEP)."""
     c = turn.pose[0, :2]
     reach = swept_reach(space)
-    routes = [[a, b], [a, park, b]]
-    routes += [[a, *_arc(c, a, b, d, reach), b] for d in (1.0, -1.0)]
-    for pts in routes:
+    routes = [[a, b], *([a, *_arc(c, a, b, d, reach), b] for d in (1.0, -1.0))]
+    for r, pts in enumerate(routes):
         pts = [q for i, q in enumerate(pts) if i == 0 or np.hypot(*(q - pts[i - 1])) > 0]
         poly = np.array(pts)
         if len(poly) < 2 or _least_distance(poly, c) < reach * (1 - 1e-9):
             continue
         length = float(np.hypot(*np.diff(poly, axis=0).T).sum())
-        n = sample_count(length, 0.0, STEP, ANGLE_STEP)
+        n = -(-sample_count(length, 0.0, STEP, ANGLE_STEP) // 16) * 16  # shared by several
         stroke = turn if n <= len(turn.s) else resample(turn, n)
         if stroke is None:
             continue
@@ -205,6 +246,8 @@ def _clear_strokes(space: Clearance, turn: Segment, f: int, a: Array, b: Array, 
                       stroke.fingers, stroke.detaching)
         if space.clear([seg]):
             yield seg
+            if r == 0:
+                return
 
 
 def _arc(c: Array, a: Array, b: Array, direction: float, reach: float) -> Array:
