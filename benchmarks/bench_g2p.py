@@ -1,9 +1,12 @@
 """Grasp to place of paper_220 at 180° against 1.0 s (issue 15): the planner's time over the
 options that exist (rotation and grasp force, park distance, clearance), its path's bound,
 and the independent bounds of tests/test_planning_g2p_bound.py (the planner's family at any
-forces; any plan at rest only where a contact changes). Not timed: the plans' durations.
+forces; any plan at rest only where a contact changes). First, `[task] overlap_free_moves`
+against the default in the same run (paper_220 at 180° and 720°, su8_400): grasp to place,
+execution and its lower bound, and the median wall time of `plan`. Not timed otherwise: the
+plans' durations.
 
-    .venv/bin/python benchmarks/bench_g2p.py
+    .venv/bin/python benchmarks/bench_g2p.py [overlap]
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 from bench_timing import pieces, sample_bounds, span_bound  # noqa: E402
+from medians import median_time  # noqa: E402
 from test_planning_g2p_bound import contact_bound, sequential_bound  # noqa: E402
 
 from microdex.errors import InputError, PlanningError  # noqa: E402
@@ -44,7 +48,34 @@ def grasp_to_place(scene: Scene, task: Task) -> tuple[float, float, float]:
             span_bound(q, p.samples.t, events, (t0, t1), scene))
 
 
+OVERLAP_CASES = [("paper_220um", 180), ("paper_220um", 720), ("su8_400um", 180)]
+
+
+def overlap_figures() -> None:
+    """Each case with and without `[task] overlap_free_moves`, planned in the same run."""
+    for name, degrees in OVERLAP_CASES:
+        scene = load_scene(ROOT / "examples" / f"{name}.toml")
+        rows = []
+        for on in (False, True):
+            task = dataclasses.replace(scene.task, rotation=math.radians(degrees),
+                                       overlap_free_moves=on)
+            p = plan(scene, task)
+            t0, t1 = p.manipulation_span()
+            took = median_time(lambda sc=scene, t=task: plan(sc, t), 5)
+            run, bound = p.execution_time_s, p.execution_time_lower_bound_s
+            rows.append((t1 - t0, run, bound, took))
+            print(f"{name} {degrees}°, overlap_free_moves = {str(on).lower()}: grasp to place "
+                  f"{t1 - t0:.3f} s, execution {run:.3f} s (lower bound {bound:.3f} s, "
+                  f"{run / bound:.3f}x); plan {took * 1e3:.1f} ms (median of 5)")
+        (g0, e0, _, c0), (g1, e1, _, c1) = rows
+        print(f"  overlapped / default: grasp to place {g1 / g0:.3f}, execution {e1 / e0:.3f}, "
+              f"plan time {c1 / c0:.2f}")
+
+
 def main() -> None:
+    overlap_figures()
+    if sys.argv[1:] == ["overlap"]:
+        return
     scene = load_scene(ROOT / "examples" / "paper_220um.toml")
     best = None
     for (fg, fr), park, gap in itertools.product(FORCES_UN, (20e-6, 80e-6), (5e-6, 15e-6)):
