@@ -159,20 +159,20 @@ def _duration(space: Clearance, pieces: list[Segment]) -> float:
 
 def _exits(space: Clearance, seg: Segment, f: int, leaving: bool) -> Iterator[Segment]:
     """Clear straight legs of finger f, the object still, between its point beside the edge
-    (where the run of `seg` starts when `leaving`, else where it ends) and a point outside
-    the swept disc: out along the edge's normal (leaving: after one clearance out), or
-    turned from it towards the edge either way by up to 90° (EXIT_ANGLES)."""
+    (where the run of `seg` starts when `leaving`, else where it ends; one clearance off the
+    edge, as the hand-over leaves it and the landing starts) and a point outside the swept
+    disc: out along the edge's normal, or turned from it towards the edge either way by up
+    to 90° (EXIT_ANGLES)."""
     at = 0 if leaving else -1
     pose, base = seg.pose[at], seg.base[at].copy()
     c, p = pose[:2], base[f]
     n = _edge_normal(space, pose, p)
     reach = swept_reach(space)
-    near = p + space.g.gap * n if leaving else p
     e = np.array([-n[1], n[0]])
     for phi in EXIT_ANGLES:
         u = math.cos(phi) * n + math.sin(phi) * e
-        far = near + _exit_distance(near - c, u, reach) * u
-        pts = [p, near, far] if leaving else [far, p]
+        far = p + _exit_distance(p - c, u, reach) * u
+        pts = [p, far] if leaving else [far, p]
         pts = [q for i, q in enumerate(pts) if i == 0 or np.hypot(*(q - pts[i - 1])) > 0]
         if len(pts) < 2:
             continue
