@@ -22,7 +22,12 @@ from microdex.model import FINGER_COUNT
 from microdex.planning.clearance import Clearance
 from microdex.planning.moves import ANGLE_STEP, STEP
 from microdex.planning.segments import Segment, path_samples, sample_count
-from microdex.planning.timing import TURNING_SHARE, plan_times, rest_to_rest_time
+from microdex.planning.timing import (
+    TRACKING_SHARE,
+    TURNING_SHARE,
+    plan_times,
+    rest_to_rest_time,
+)
 
 Array = NDArray[np.float64]
 
@@ -30,6 +35,10 @@ Array = NDArray[np.float64]
 EXIT_ANGLES = tuple(math.radians(a) for a in (0, 30, -30, 45, -45, 60, -60, 90, -90))
 """Directions of the legs out of (into) the swept disc, from the edge's outward normal: each
 moves away from the edge, so the tip stays beyond it."""
+
+TIMED_STROKES = 12
+"""Most candidate strokes timed for one stroke of the plan (the best by their lower bound:
+the planning time stays a few times the default's)."""
 
 Resample = Callable[[Segment, int], "Segment | None"]
 """A stroke of the plan sampled again in (at least) n samples, or None."""
@@ -95,7 +104,7 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
     stroke), so the time is the sum of the pieces' times. The candidates are tried in the
     order of a lower bound: their legs' times and the longer of the bare stroke's and the
     idle finger's own rest-to-rest travel at TURNING_SHARE; they stop once it is no shorter
-    than the best so far."""
+    than the best so far, or after TIMED_STROKES strokes timed."""
     turn = segs[k]
     first = _free_run(segs, k - 1, -1, f, turn.pose[0]) + 1
     last = _free_run(segs, k + 1, 1, f, turn.pose[-1])
@@ -120,10 +129,12 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
             alone = float(rest_to_rest_time(np.abs(b - a), turning).max())
             tried.append((t_out + t_in + max(bare, alone), t_out, t_in, leg_out, leg_in, a, b))
     tried.sort(key=lambda x: x[0])
+    timed = 0
     for least, t_out, t_in, leg_out, leg_in, a, b in tried:
-        if least >= best_time:
+        if least >= best_time or timed >= TIMED_STROKES:
             break
         for stroke in _clear_strokes(space, turn, f, a, b, resample):
+            timed += 1
             took = t_out + _duration(space, [stroke]) + t_in
             if took < best_time:
                 best_time = took
@@ -145,9 +156,14 @@ def _kept(resample: Resample) -> Resample:
 
 def _timed_legs(space: Clearance, run: list[Segment], legs: Iterable[Segment]
                 ) -> list[tuple[Segment | None, float]]:
-    """The run as it is (None) and each leg, with their times."""
+    """The run as it is (None) and each leg, with their times: a leg is one straight
+    stretch, which the time law runs in the rest-to-rest time of its largest axis travel
+    at TRACKING_SHARE (timing.stretch_times)."""
+    limits = space.scene.stages
+    tracking = replace(limits, acceleration=limits.acceleration * TRACKING_SHARE)
     return [(None, _duration(space, run) if run else 0.0),
-            *((leg, _duration(space, [leg])) for leg in legs)]
+            *((leg, float(rest_to_rest_time(np.abs(leg.base[-1] - leg.base[0]),
+                                            tracking).max())) for leg in legs)]
 
 
 def _duration(space: Clearance, pieces: list[Segment]) -> float:
