@@ -23,14 +23,17 @@ from microdex.planning import plan
 from microdex.planning.plan import Plan
 from microdex.sim import simulate_plan
 
-CASES = [("paper_220um", 180), ("paper_220um", 720), ("su8_400um", 180)]
+CASES = [("paper_220um", 180), ("paper_220um", 720), ("su8_400um", 180),
+         ("rect_300x150um", 360), ("release_low_adhesion", 180), ("pentagon_house", None)]
+"""(example, rotation in degrees or None for its own task: the pentagon's rest edge)"""
 
 
-@lru_cache(maxsize=8)
-def planned(name: str, degrees: int, overlap: bool) -> Plan:
+@lru_cache(maxsize=16)
+def planned(name: str, degrees: int | None, overlap: bool) -> Plan:
     scene = load_scene(EXAMPLES / f"{name}.toml")
-    return plan(scene, dataclasses.replace(scene.task, rotation=math.radians(degrees),
-                                           overlap_free_moves=overlap))
+    task = scene.task if degrees is None else dataclasses.replace(
+        scene.task, rotation=math.radians(degrees))
+    return plan(scene, dataclasses.replace(task, overlap_free_moves=overlap))
 
 
 def polygon_distance(point: np.ndarray, corners: np.ndarray) -> float:
@@ -68,7 +71,7 @@ def free_moving_in_rotations(p: Plan) -> int:
 
 @pytest.mark.parametrize("name,degrees", CASES)
 def test_free_moves_run_during_the_strokes_and_shorten_grasp_to_place(name: str,
-                                                                      degrees: int) -> None:
+                                                                      degrees: int | None) -> None:
     on, off = planned(name, degrees, True), planned(name, degrees, False)
     assert free_moving_in_rotations(off) == 0
     assert free_moving_in_rotations(on) > 50
@@ -80,7 +83,7 @@ def test_free_moves_run_during_the_strokes_and_shorten_grasp_to_place(name: str,
 
 @pytest.mark.parametrize("name,degrees", CASES)
 def test_no_free_tip_enters_the_region_the_turning_object_sweeps(name: str,
-                                                                 degrees: int) -> None:
+                                                                 degrees: int | None) -> None:
     """At every sample of every rotation each finger that touches nothing is at least R_d
     from the object's polygon at every angle of that rotation (the region it sweeps, at the
     plan's samples), and at every sample of the plan at least R_d from the polygon there."""
@@ -107,7 +110,7 @@ def test_no_free_tip_enters_the_region_the_turning_object_sweeps(name: str,
 
 @pytest.mark.parametrize("name,degrees", CASES)
 def test_overlapped_plan_keeps_the_stage_limits_and_the_supports_apart(name: str,
-                                                                       degrees: int) -> None:
+                                                                       degrees: int | None) -> None:
     """Finite differences of the commanded bases within the stages' speed and acceleration
     (the change of speed over the mean step, from and to rest at the ends), every pair of
     supports apart at every sample, the stage travel, and every planner check ok."""
@@ -134,7 +137,7 @@ def landings(p: Plan) -> Counter[int]:
 
 
 @pytest.mark.parametrize("name,degrees", CASES)
-def test_overlapped_plan_simulates_to_the_target(name: str, degrees: int) -> None:
+def test_overlapped_plan_simulates_to_the_target(name: str, degrees: int | None) -> None:
     """The simulator ends at the target within 1 µm and 0.1°, with one contact made per
     planned landing and the same events as the plan without the option."""
     on, off = planned(name, degrees, True), planned(name, degrees, False)
