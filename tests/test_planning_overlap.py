@@ -108,6 +108,41 @@ def test_no_free_tip_enters_the_region_the_turning_object_sweeps(name: str,
     assert checked > 100
 
 
+def fibre_tips(p: Plan) -> np.ndarray:
+    """Each fibre's tip centre at each sample: its base when free, else its contact point
+    moved R_d out along the outward normal of the polygon edge it lies on."""
+    s, radius = p.samples, p.scene.finger.radius
+    out = s.base.copy()
+    for i, f in zip(*np.nonzero(np.isfinite(s.contact_point[..., 0])), strict=True):
+        w = corners_at(p, s.object_pose[i])
+        d = np.roll(w, -1, axis=0) - w
+        q = s.contact_point[i, f]
+        off = np.abs(d[:, 0] * (q[1] - w[:, 1]) - d[:, 1] * (q[0] - w[:, 0])) / np.hypot(*d.T)
+        e = int(np.argmin(off))
+        out[i, f] = q + radius * np.array([d[e, 1], -d[e, 0]]) / np.hypot(*d[e])  # CCW: out
+    return out
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_free_fibres_stay_apart_from_the_others(name: str, degrees: int | None) -> None:
+    """At every sample each fibre that touches nothing is at least 2 R_d from every other
+    fibre's projection (base to tip centre)."""
+    p = planned(name, degrees, True)
+    s, tips = p.samples, fibre_tips(p)
+    free = ~np.isfinite(s.contact_point[..., 0])
+    for f in range(3):
+        for j in range(3):
+            if j == f:
+                continue
+            rows = np.flatnonzero(free[:, f])
+            pt, a, b = s.base[rows, f], s.base[rows, j], tips[rows, j]
+            d = b - a
+            dd = (d * d).sum(axis=1)
+            t = np.clip(((pt - a) * d).sum(axis=1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+            gap = np.hypot(*(a + t[:, None] * d - pt).T)
+            assert gap.min() >= 2 * p.scene.finger.radius, (f, j, gap.min())
+
+
 @pytest.mark.parametrize("name,degrees", CASES)
 def test_overlapped_plan_keeps_the_stage_limits_and_the_supports_apart(name: str,
                                                                        degrees: int | None) -> None:

@@ -3,10 +3,11 @@
 A rotation (`moves.turn`) sweeps the object over the disc of its circumradius R_c about its
 centre (11). The idle finger may move during the stroke while its tip stays outside that
 disc, R_c + R_d plus a third of the clearance from the centre: the replaced finger's way
-back to its park once it is out of the disc, and the free finger's approach to a waiting
+back to its park (or on to its next waiting point) once it is out of the disc, and the free
+finger's approach to a waiting
 point outside the disc from where a straight leg with the object still reaches its landing
-point. Each overlapped stroke keeps the planner's clearance (supports, substrate); where no
-candidate route is clear the pieces stay one after the other.
+point. Each overlapped stroke keeps the planner's clearance (supports, substrate), each leg
+the fibres apart; where no candidate route is clear the pieces stay one after the other.
 """
 
 from __future__ import annotations
@@ -82,10 +83,10 @@ def swept_reach(space: Clearance) -> float:
 def _free_run(segments: list[Segment], start: int, step: int, f: int, pose: Array) -> int:
     """The end (exclusive, walking by `step`) of the run of regrasp free moves of finger f
     alone from index `start`, the object still at `pose`."""
+    others = [j for j in range(FINGER_COUNT) if j != f]
     i = start
     while 0 <= i < len(segments):
         seg = segments[i]
-        others = [j for j in range(FINGER_COUNT) if j != f]
         if (seg.phase != "regrasp" or f + 1 in seg.fingers or (seg.pose != pose).any()
                 or (seg.base[:, others] != seg.base[0, others]).any()):
             break
@@ -195,8 +196,31 @@ def _exits(space: Clearance, seg: Segment, f: int, leaving: bool) -> Iterator[Se
         start = base.copy()
         start[f] = pts[0]
         leg = _free_leg(seg, at, start, f, np.array(pts))
-        if space.misses_object(leg) and space.clear([leg]):
+        if space.misses_object(leg) and _apart(space, leg, f) and space.clear([leg]):
             yield leg
+
+
+def _apart(space: Clearance, leg: Segment, f: int) -> bool:
+    """Whether finger f stays clear of the other fibres along a free leg (they are still):
+    at least 2 R_d and a third of the clearance (the planner's `min_gap`) from each one's
+    projection, base to tip, whose tip lies within R_d of its contact."""
+    need = 3 * space.g.radius + space.layout.clearance / 3
+    for j in range(FINGER_COUNT):
+        if j == f:
+            continue
+        base, contact = leg.base[0, j], leg.contact[0, j]
+        end = contact if np.isfinite(contact[0]) else base
+        if _point_distances(leg.base[:, f], base, end).min() < need:
+            return False
+    return True
+
+
+def _point_distances(points: Array, a: Array, b: Array) -> Array:
+    """Distances of points (n, 2) from the segment a-b."""
+    d = b - a
+    dd = float(d @ d)
+    t = np.clip((points - a) @ d / dd, 0.0, 1.0) if dd > 0 else np.zeros(len(points))
+    return np.asarray(np.hypot(*(a + t[:, None] * d - points).T))
 
 
 def _edge_normal(space: Clearance, pose: Array, p: Array) -> Array:
