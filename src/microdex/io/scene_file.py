@@ -72,6 +72,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "release_strategy": Key("text"),
         "rest_edge": Key("index"),
         "overlap_free_moves": Key("bool"),
+        "relax_while_rising": Key("bool"),
     },
     "stages": {
         "velocity": Key("velocity"),
@@ -283,6 +284,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
             "release_strategy": t.release_strategy,
             **({} if t.rest_edge is None else {"rest_edge": t.rest_edge}),
             **({"overlap_free_moves": True} if t.overlap_free_moves else {}),
+            **({"relax_while_rising": True} if t.relax_while_rising else {}),
         },
         "stages": {
             "velocity": format_si(st.velocity, "velocity"),

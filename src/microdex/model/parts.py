@@ -96,7 +96,9 @@ class Task:
     `rest_edge`, when set, is the edge (index in the body's CCW vertex order, edge i from
     vertex i to i+1) the released object is to rest on (planning/polygon.py).
     `overlap_free_moves` runs the idle finger's moves during the strokes where they stay
-    outside the disc the turning object sweeps (planning/overlap.py).
+    outside the disc the turning object sweeps (planning/overlap.py); `relax_while_rising`
+    relaxes the grip from the grasp force to F_r while the lift raises the object, in one
+    move, instead of after it.
     """
 
     rotation: float = 0.0
@@ -110,11 +112,12 @@ class Task:
     release_strategy: str = "auto"
     rest_edge: int | None = None
     overlap_free_moves: bool = False
+    relax_while_rising: bool = False
 
     def __post_init__(self) -> None:
-        if not isinstance(self.overlap_free_moves, bool):
-            raise InputError("task.overlap_free_moves", self.overlap_free_moves,
-                             "must be true or false")
+        for name in ("overlap_free_moves", "relax_while_rising"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"task.{name}", getattr(self, name), "must be true or false")
         if self.rest_edge is not None and (isinstance(self.rest_edge, bool)
                                            or not isinstance(self.rest_edge, int)
                                            or self.rest_edge < 0):

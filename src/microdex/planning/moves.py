@@ -300,10 +300,11 @@ def free_path(g: Geometry, phase: str, state: State, finger: int, waypoints: Arr
     return seg, _ending(state.pose.copy(), base, contact, force, state.grip)
 
 
-def lift(g: Geometry, state: State, height: float, pull_off: float
-         ) -> tuple[list[Segment], State]:
+def lift(g: Geometry, state: State, height: float, pull_off: float,
+         bending_end: float | None = None) -> tuple[list[Segment], State]:
     """Raise the bases by `height`: first the fibres bend along y until their tangential
-    forces reach the pull-off (half each, (2)) and the object detaches, then it follows."""
+    forces reach the pull-off (half each, (2)) and the object detaches, then it follows,
+    the grip's bending changing linearly to `bending_end` if given."""
     grip = state.grip
     assert grip is not None
     detach = pull_off / (2 * g.k)
@@ -329,7 +330,7 @@ def lift(g: Geometry, state: State, height: float, pull_off: float
     up[1] += detach
     moved = State(up, base[-1].copy(), grip)
     follow, end = held(g, "lift", moved, state.pose + np.array([0.0, height, 0.0]),
-                       grip.bending)
+                       grip.bending if bending_end is None else bending_end)
     return [pull, follow], end
 
 

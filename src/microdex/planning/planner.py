@@ -100,7 +100,8 @@ class _Planner:
     def pick_up(self, left: int, right: int, y: float = 0.0, start: Array | None = None
                 ) -> tuple[list[Segment], State] | None:
         """Approach (from the parks, or from the bases `start`), grasp at height y on both
-        side edges, lift."""
+        side edges, lift and relax the grip to F_r (while rising with
+        `[task] relax_while_rising`, else after)."""
         sp = self.space
         pose0 = self.scene.initial_pose.as_array()
         base = (np.array([sp.park(i, pose0) for i in range(FINGER_COUNT)]) if start is None
@@ -116,6 +117,9 @@ class _Planner:
         segs, state = r
         s, state = squeeze(self.g, "grasp", state, grip, -gap, self.eps_grasp)
         segs.append(s)
+        if self.task.relax_while_rising:  # one diagonal move: rise and relax to F_r
+            pulled, state = lift(self.g, state, self.lift_height, self.pull_off, self.eps_rot)
+            return segs + pulled, state
         pulled, state = lift(self.g, state, self.lift_height, self.pull_off)
         segs += pulled
         s, state = held(self.g, "lift", state, state.pose, self.eps_rot)
