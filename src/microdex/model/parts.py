@@ -95,6 +95,10 @@ class Task:
     `release_strategy` is one of `RELEASE_STRATEGIES`.
     `rest_edge`, when set, is the edge (index in the body's CCW vertex order, edge i from
     vertex i to i+1) the released object is to rest on (planning/polygon.py).
+    `overlap_free_moves` runs the idle finger's moves during the strokes where they stay
+    outside the disc the turning object sweeps (planning/overlap.py); `relax_while_rising`
+    relaxes the grip from the grasp force to F_r while the lift raises the object, in one
+    move, instead of after it.
     """
 
     rotation: float = 0.0
@@ -107,8 +111,13 @@ class Task:
     release_force: float = 60e-6
     release_strategy: str = "auto"
     rest_edge: int | None = None
+    overlap_free_moves: bool = False
+    relax_while_rising: bool = False
 
     def __post_init__(self) -> None:
+        for name in ("overlap_free_moves", "relax_while_rising"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"task.{name}", getattr(self, name), "must be true or false")
         if self.rest_edge is not None and (isinstance(self.rest_edge, bool)
                                            or not isinstance(self.rest_edge, int)
                                            or self.rest_edge < 0):

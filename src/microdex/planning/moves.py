@@ -212,12 +212,13 @@ def squeeze(g: Geometry, phase: str, state: State, grip: Grip, bending_from: flo
     return seg, _ending(state.pose.copy(), base, contact, force, new_grip)
 
 
-def turn(g: Geometry, state: State, dtheta: float) -> tuple[Segment, State]:
-    """Rotate the held object by dtheta about its centre, both fibres rolling, (6), (10), (11)."""
+def turn(g: Geometry, state: State, dtheta: float, samples: int = 0) -> tuple[Segment, State]:
+    """Rotate the held object by dtheta about its centre, both fibres rolling, (6), (10), (11),
+    in at least `samples` samples."""
     grip = state.grip
     assert grip is not None
     arc = (g.width / 2 + g.radius) * abs(dtheta)
-    s = path_samples(sample_count(arc, dtheta, STEP, ANGLE_STEP))
+    s = path_samples(max(sample_count(arc, dtheta, STEP, ANGLE_STEP), samples))
     pose = state.pose[None].repeat(len(s), axis=0)
     pose[:, 2] += s * dtheta
     yl, yr = rolled_contacts(grip.y_left, grip.y_right, g.radius, s * dtheta)
@@ -299,10 +300,11 @@ def free_path(g: Geometry, phase: str, state: State, finger: int, waypoints: Arr
     return seg, _ending(state.pose.copy(), base, contact, force, state.grip)
 
 
-def lift(g: Geometry, state: State, height: float, pull_off: float
-         ) -> tuple[list[Segment], State]:
+def lift(g: Geometry, state: State, height: float, pull_off: float,
+         bending_end: float | None = None) -> tuple[list[Segment], State]:
     """Raise the bases by `height`: first the fibres bend along y until their tangential
-    forces reach the pull-off (half each, (2)) and the object detaches, then it follows."""
+    forces reach the pull-off (half each, (2)) and the object detaches, then it follows,
+    the grip's bending changing linearly to `bending_end` if given."""
     grip = state.grip
     assert grip is not None
     detach = pull_off / (2 * g.k)
@@ -328,7 +330,7 @@ def lift(g: Geometry, state: State, height: float, pull_off: float
     up[1] += detach
     moved = State(up, base[-1].copy(), grip)
     follow, end = held(g, "lift", moved, state.pose + np.array([0.0, height, 0.0]),
-                       grip.bending)
+                       grip.bending if bending_end is None else bending_end)
     return [pull, follow], end
 
 
