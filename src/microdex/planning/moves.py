@@ -154,26 +154,33 @@ def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: 
     """Write the two gripping fingers' bases (10a)/(10b) via (11), contacts and forces in place.
 
     A negative bending means the fibre is short of its edge by that much: no contact.
+    The bases and contacts (moved by the pose) and the force (turned only) go to the work
+    frame in one rotation.
     """
     u = grasp_direction(g.width, y_left, y_right)
     eu = bending[:, None] * u  # the bending along C1C2, (10a)/(10b) (grasp.two_finger_bases)
-    pts = np.empty((len(pose), 4, 2))
+    pts = np.empty((len(pose), 5, 2))  # left base, right base, left, right contact; force
     pts[:, 0, 0] = -g.width / 2 - g.radius + eu[:, 0]
     pts[:, 0, 1] = y_left + eu[:, 1]
     pts[:, 1, 0] = g.width / 2 + g.radius - eu[:, 0]
     pts[:, 1, 1] = y_right - eu[:, 1]
     pts[:, 2, 0], pts[:, 2, 1] = -g.width / 2, y_left
     pts[:, 3, 0], pts[:, 3, 1] = g.width / 2, y_right
-    c, sn = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-    world = turned(c[:, None], sn[:, None], pose[:, 0, None], pose[:, 1, None], pts)
+    np.multiply(g.law.force(np.maximum(bending, 0.0))[:, None], u, out=pts[:, 4])
+    c, sn = np.cos(pose[:, 2])[:, None], np.sin(pose[:, 2])[:, None]
+    x, y = pts[..., 0], pts[..., 1]
+    world = np.empty(pts.shape)
+    world[..., 0] = c * x - sn * y
+    world[..., 1] = sn * x + c * y
+    world[:, :4] += pose[:, None, :2]  # eq. (11)
+    world[:, 4] += 0.0  # as the turn of a vector by `turned` (-0.0 becomes 0.0)
     base[:, grip.left], base[:, grip.right] = world[:, 0], world[:, 1]
     contact[:, grip.left], contact[:, grip.right] = world[:, 2], world[:, 3]
     off = bending < 0
     if off.any():  # short of its edge: no contact
         contact[off, grip.left] = contact[off, grip.right] = np.nan
-    f = turned(c, sn, 0.0, 0.0, g.law.force(np.maximum(bending, 0.0))[:, None] * u)
-    force[:, grip.left] = f
-    force[:, grip.right] = -f
+    force[:, grip.left] = world[:, 4]
+    np.negative(world[:, 4], out=force[:, grip.right])
 
 
 def held(g: Geometry, phase: str, state: State, pose_end: Array, bending_end: float,
@@ -356,38 +363,44 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     """
     s, base = bases
     n = len(s)
-    contact, force = _free(n)
     fingers = sorted(ref_contacts)
     k = len(fingers)
+    every = k == FINGER_COUNT  # all three stick: the segment's arrays are theirs alone
     sides = [ref_contacts[i][0] for i in fingers]
-    edge_x = [side * g.width / 2 for side in sides]
-    marks = np.array([[[x + side * g.radius, ref_contacts[i][1]]  # tips, then contacts
-                       for x, side, i in zip(edge_x, sides, fingers, strict=True)]
-                      + [[x, ref_contacts[i][1]] for x, i in zip(edge_x, fingers, strict=True)]])
+    marks = np.empty((1, 2 * k, 2))  # tips, then contacts
+    for j, (side, i) in enumerate(zip(sides, fingers, strict=True)):
+        x = side * g.width / 2
+        marks[0, j] = x + side * g.radius, ref_contacts[i][1]
+        marks[0, k + j] = x, ref_contacts[i][1]
     c, sn = np.cos(state.pose[None, 2:]), np.sin(state.pose[None, 2:])  # (1, 1) each
     rest = turned(c, sn, state.pose[0], state.pose[1], marks)  # at the pose before the move
     tips0, c0 = rest[:, :k], rest[:, k:]
     # the lead fibre touches once its base is pushed past its tip's contact position
     li = fingers.index(lead)
-    out = turned(c[0], sn[0], 0.0, 0.0, np.array([[sides[li], 0.0]]))  # its edge's normal
-    push = -np.einsum("nj,nj->n", base[:, lead] - tips0[:, li], out)
-    lead_on = push > 0
+    out = turned(c[0], sn[0], 0.0, 0.0, np.array([[sides[li], 0.0]]))[0]  # its edge's normal
+    ahead = base[:, lead] - tips0[:, li]
+    lead_on = ahead[:, 0] * out[0] + ahead[:, 1] * out[1] < 0  # pushed in along -normal
+    held = base if every else base[:, fingers]
     pose = state.pose[None].repeat(n, axis=0)
     centre = state.pose[None, :2]
     if lead_on.all():  # every sample: the same springs (one equilibrium for all)
-        pose += spring_equilibrium(base[:, fingers], tips0, c0, centre, g.k)
+        pose += spring_equilibrium(held, tips0, c0, centre, g.k)
     else:  # the lead's spring where it touches
         on = np.ones((n, k), dtype=bool)
         on[:, li] = lead_on
-        pose += spring_equilibrium(base[:, fingers], tips0, c0, centre, g.k, on)
+        pose += spring_equilibrium(held, tips0, c0, centre, g.k, on)
     moved = to_world(pose, marks)
+    pushed = g.spring_force(held - moved[:, :k])
     if lead_on.all():
-        contact[:, fingers] = moved[:, k:]
-        force[:, fingers] = g.spring_force(base[:, fingers] - moved[:, :k])
+        touch, load = moved[:, k:], pushed
     else:
-        contact[:, fingers] = np.where(on[..., None], moved[:, k:], np.nan)
-        force[:, fingers] = np.where(on[..., None],
-                                     g.spring_force(base[:, fingers] - moved[:, :k]), 0.0)
+        touch = np.where(on[..., None], moved[:, k:], np.nan)
+        load = np.where(on[..., None], pushed, 0.0)
+    if every:
+        contact, force = touch, load
+    else:
+        contact, force = _free(n)
+        contact[:, fingers], force[:, fingers] = touch, load
     return Segment(phase, s, pose, base, contact, force, _touching(contact),
                    (lead + 1,) if detaching else ())
 
