@@ -253,11 +253,10 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
 
 def _held(g: Geometry, state: State, n: int) -> tuple[Array, Array, Array]:
     """n samples of the state's bases, contacts and forces with its grip held at rest as
-    `_hold_grip` holds it (built on one sample, then repeated)."""
-    base = state.base[None].copy()
-    contact, force = _free(1)
+    `_hold_grip` holds it."""
+    base, contact, force = _fill(n, state)
     _hold_grip(g, state, base, contact, force)
-    return base.repeat(n, axis=0), contact.repeat(n, axis=0), force.repeat(n, axis=0)
+    return base, contact, force
 
 
 def arrival(g: Geometry, state: State, targets: dict[int, Array]) -> State:
@@ -287,17 +286,23 @@ def free_move(g: Geometry, phase: str, state: State, targets: dict[int, Array]
 def free_path(g: Geometry, phase: str, state: State, finger: int, waypoints: Array
               ) -> tuple[Segment, State]:
     """Move one idle finger along a polyline (m, 2) at a minimum-jerk pace over its length."""
-    pts = np.concatenate((state.base[finger][None], waypoints))
-    step = pts[1:] - pts[:-1]
-    lengths = np.hypot(step[:, 0], step[:, 1])
-    total = float(lengths.sum())
+    start = state.base[finger]
+    if len(waypoints) == 1:  # one leg
+        step = waypoints[0] - start
+        total = float(np.hypot(step[0], step[1]))
+    else:
+        pts = np.concatenate((start[None], waypoints))
+        steps = pts[1:] - pts[:-1]
+        lengths = np.hypot(steps[:, 0], steps[:, 1])
+        total = float(lengths.sum())
     s = path_samples(sample_count(total, 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _held(g, state, len(s))  # the contacts: the same at every sample
-    if total > 0 and len(waypoints) == 1:  # one leg: np.interp's line, its ends exact
-        line = s[:, None] * step[0] + pts[0]
-        line[0], line[-1] = pts
-        base[:, finger] = line
+    if total > 0 and len(waypoints) == 1:  # np.interp's line, its ends exact
+        line = base[:, finger]
+        np.multiply(s[:, None], step, out=line)
+        line += start
+        line[0], line[-1] = start, waypoints[0]
     elif total > 0:
         at = np.concatenate(([0.0], np.cumsum(lengths))) / total
         base[:, finger, 0] = np.interp(s, at, pts[:, 0])
