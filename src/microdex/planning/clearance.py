@@ -90,13 +90,16 @@ class Clearance:
     def misses_object(self, seg: Segment) -> bool:
         """Every free fibre of a free move stays clear of the object (conservatively).
 
-        During a free move the object is held still: its polygon is that of the first pose.
+        During a free move the object is held still (its polygon is that of the first pose)
+        and the contacts do not change: the free fibres are those free at the first sample.
         """
         nx, ny, offset = self._edges(seg.pose[0])
-        free = ~np.isfinite(seg.contact[..., 0])  # (n, FINGER_COUNT)
-        bx, by = seg.base[free].T  # the free fibres' bases, one per column
-        dist = nx * bx + ny * by - offset  # edge by base
-        return bool((dist >= self.g.radius * 0.999).any(axis=0).all())  # out of some edge
+        clear = self.g.radius * 0.999
+        for i in np.flatnonzero(~np.isfinite(seg.contact[0, :, 0])).tolist():
+            dist = nx * seg.base[:, i, 0] + ny * seg.base[:, i, 1] - offset  # edge by sample
+            if not (dist >= clear).any(axis=0).all():  # out of some edge at every sample
+                return False
+        return True
 
     def _edges(self, pose: Array) -> tuple[Array, Array, Array]:
         """The object's edge normals (x and y, each (k, 1)) and offsets (k, 1) in the work
