@@ -154,33 +154,26 @@ def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: 
     """Write the two gripping fingers' bases (10a)/(10b) via (11), contacts and forces in place.
 
     A negative bending means the fibre is short of its edge by that much: no contact.
-    The bases and contacts (moved by the pose) and the force (turned only) go to the work
-    frame in one rotation.
     """
     u = grasp_direction(g.width, y_left, y_right)
     eu = bending[:, None] * u  # the bending along C1C2, (10a)/(10b) (grasp.two_finger_bases)
-    pts = np.empty((len(pose), 5, 2))  # left base, right base, left, right contact; force
+    pts = np.empty((len(pose), 4, 2))
     pts[:, 0, 0] = -g.width / 2 - g.radius + eu[:, 0]
     pts[:, 0, 1] = y_left + eu[:, 1]
     pts[:, 1, 0] = g.width / 2 + g.radius - eu[:, 0]
     pts[:, 1, 1] = y_right - eu[:, 1]
     pts[:, 2, 0], pts[:, 2, 1] = -g.width / 2, y_left
     pts[:, 3, 0], pts[:, 3, 1] = g.width / 2, y_right
-    np.multiply(g.law.force(np.maximum(bending, 0.0))[:, None], u, out=pts[:, 4])
-    c, sn = np.cos(pose[:, 2])[:, None], np.sin(pose[:, 2])[:, None]
-    x, y = pts[..., 0], pts[..., 1]
-    world = np.empty(pts.shape)
-    world[..., 0] = c * x - sn * y
-    world[..., 1] = sn * x + c * y
-    world[:, :4] += pose[:, None, :2]  # eq. (11)
-    world[:, 4] += 0.0  # as the turn of a vector by `turned` (-0.0 becomes 0.0)
+    c, sn = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    world = turned(c[:, None], sn[:, None], pose[:, 0, None], pose[:, 1, None], pts)
     base[:, grip.left], base[:, grip.right] = world[:, 0], world[:, 1]
     contact[:, grip.left], contact[:, grip.right] = world[:, 2], world[:, 3]
     off = bending < 0
     if off.any():  # short of its edge: no contact
         contact[off, grip.left] = contact[off, grip.right] = np.nan
-    force[:, grip.left] = world[:, 4]
-    np.negative(world[:, 4], out=force[:, grip.right])
+    f = turned(c, sn, 0.0, 0.0, g.law.force(np.maximum(bending, 0.0))[:, None] * u)
+    force[:, grip.left] = f
+    force[:, grip.right] = -f
 
 
 def held(g: Geometry, phase: str, state: State, pose_end: Array, bending_end: float,
