@@ -149,11 +149,13 @@ def _fill(n: int, state: State) -> tuple[Array, Array, Array]:
     return state.base[None].repeat(n, axis=0), *_free(n)
 
 
-def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: Array,
-                  bending: Array, base: Array, contact: Array, force: Array) -> None:
+def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array | float,
+                  y_right: Array | float, bending: Array, base: Array, contact: Array,
+                  force: Array) -> None:
     """Write the two gripping fingers' bases (10a)/(10b) via (11), contacts and forces in place.
 
-    A negative bending means the fibre is short of its edge by that much: no contact.
+    The contacts' y are per sample or, when the contacts stay, one float each. A negative
+    bending means the fibre is short of its edge by that much: no contact.
     """
     u = grasp_direction(g.width, y_left, y_right)
     eu = bending[:, None] * u  # the bending along C1C2, (10a)/(10b) (grasp.two_finger_bases)
@@ -191,8 +193,7 @@ def held(g: Geometry, phase: str, state: State, pose_end: Array, bending_end: fl
         idle = [i for i in range(FINGER_COUNT) if i not in (grip.left, grip.right)]
         base[:, idle] += (pose[:, None, :2] - state.pose[None, None, :2])
     bending = grip.bending + s * (bending_end - grip.bending)
-    yl, yr = np.full_like(s, grip.y_left), np.full_like(s, grip.y_right)
-    grasp_samples(g, pose, grip, yl, yr, bending, base, contact, force)
+    grasp_samples(g, pose, grip, grip.y_left, grip.y_right, bending, base, contact, force)
     seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
     return seg, _ending(pose_end.copy(), base, contact, force,
                         replace(grip, bending=bending_end))
@@ -205,8 +206,7 @@ def squeeze(g: Geometry, phase: str, state: State, grip: Grip, bending_from: flo
     pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _fill(len(s), state)
     bending = bending_from + s * (bending_to - bending_from)
-    grasp_samples(g, pose, grip, np.full_like(s, grip.y_left), np.full_like(s, grip.y_right),
-                  bending, base, contact, force)
+    grasp_samples(g, pose, grip, grip.y_left, grip.y_right, bending, base, contact, force)
     seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
     new_grip = replace(grip, bending=bending_to) if bending_to >= 0 else None
     return seg, _ending(state.pose.copy(), base, contact, force, new_grip)
@@ -237,8 +237,8 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
     if hold is None:
         b1 = state.base[None].copy()
         c1, f1 = _free(1)
-        grasp_samples(g, state.pose[None], gr, np.array([gr.y_left]), np.array([gr.y_right]),
-                      np.array([gr.bending]), b1, c1, f1)
+        grasp_samples(g, state.pose[None], gr, gr.y_left, gr.y_right, np.array([gr.bending]),
+                      b1, c1, f1)
         hold = (b1[0], c1[0], f1[0])
     for i in (gr.left, gr.right):
         base[:, i], contact[:, i], force[:, i] = hold[0][i], hold[1][i], hold[2][i]
@@ -320,8 +320,8 @@ def lift(g: Geometry, state: State, height: float, pull_off: float
     s = path_samples(sample_count(detach, 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _fill(len(s), state)
-    yl, yr = np.full_like(s, grip.y_left), np.full_like(s, grip.y_right)
-    grasp_samples(g, pose, grip, yl, yr, np.full_like(s, grip.bending), base, contact, force)
+    grasp_samples(g, pose, grip, grip.y_left, grip.y_right, np.full_like(s, grip.bending), base,
+                  contact, force)
     for i in (grip.left, grip.right):  # each fibre's bending: its squeeze plus the lift's
         bend = force[:, i] / max(float(g.law.force(grip.bending)), 1e-30) * grip.bending
         bend[:, 1] += s * detach
@@ -365,19 +365,21 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     k = len(fingers)
     every = k == FINGER_COUNT  # all three stick: the segment's arrays are theirs alone
     sides = [ref_contacts[i][0] for i in fingers]
-    marks = np.empty((1, 2 * k, 2))  # tips, then contacts
-    for j, (side, i) in enumerate(zip(sides, fingers, strict=True)):
-        x = side * g.width / 2
-        marks[0, j] = x + side * g.radius, ref_contacts[i][1]
-        marks[0, k + j] = x, ref_contacts[i][1]
-    c, sn = np.cos(state.pose[None, 2:]), np.sin(state.pose[None, 2:])  # (1, 1) each
-    rest = turned(c, sn, state.pose[0], state.pose[1], marks)  # at the pose before the move
+    edge_x = [side * g.width / 2 for side in sides]
+    points = ([(x + side * g.radius, ref_contacts[i][1])  # tips, then contacts
+               for x, side, i in zip(edge_x, sides, fingers, strict=True)]
+              + [(x, ref_contacts[i][1]) for x, i in zip(edge_x, fingers, strict=True)])
+    marks = np.array([points])
+    # at the pose before the move, (11): a few points, in floats (as `turned`)
+    c, sn = float(np.cos(state.pose[2:])[0]), float(np.sin(state.pose[2:])[0])
+    px, py = float(state.pose[0]), float(state.pose[1])
+    rest = np.array([[(c * x - sn * y + px, sn * x + c * y + py) for x, y in points]])
     tips0, c0 = rest[:, :k], rest[:, k:]
-    # the lead fibre touches once its base is pushed past its tip's contact position
+    # the lead fibre touches once its base is pushed past its tip's contact position, in
+    # along its edge's outward normal (side cos, side sin)
     li = fingers.index(lead)
-    out = turned(c[0], sn[0], 0.0, 0.0, np.array([[sides[li], 0.0]]))[0]  # its edge's normal
     ahead = base[:, lead] - tips0[:, li]
-    lead_on = ahead[:, 0] * out[0] + ahead[:, 1] * out[1] < 0  # pushed in along -normal
+    lead_on = ahead[:, 0] * (sides[li] * c) + ahead[:, 1] * (sides[li] * sn) < 0
     held = base if every else base[:, fingers]
     pose = state.pose[None].repeat(n, axis=0)
     centre = state.pose[None, :2]
