@@ -127,7 +127,8 @@ class Clearance:
         known = self._cleared.get(seg)
         if known is not None:
             return known
-        ok = bool(seg.base[..., 1].min() - self.g.radius >= self.g.level - TOL)
+        # bases that `bases_clear` passed are above the substrate: not tested again
+        ok = self._checked_gap(seg.base) is not None or self._above(seg.base)
         if ok and seg.phase in ("rotate", "regrasp", "translate"):
             if (seg.pose == seg.pose[0]).all():  # the object held still (a free move)
                 ok = self._lifted_clear(float(seg.pose[0, 1]), float(seg.pose[0, 2]))
@@ -154,10 +155,18 @@ class Clearance:
             self._still[(y, theta)] = known
         return known
 
+    def _above(self, base: Array) -> bool:
+        """Every fibre of the bases (n, 3, 2) above the substrate."""
+        return bool(base[..., 1].min() - self.g.radius >= self.g.level - TOL)
+
+    def _checked_gap(self, base: Array) -> float | None:
+        """The support gap `bases_clear` found for these very bases, if it did."""
+        return next((g for b, g in self._pending if b is base), None)
+
     def bases_clear(self, base: Array) -> bool:
         """The checks of `_clear` that need only the bases (n, 3, 2): fibres above the
         substrate, supports apart (a cheap test before a move's equilibrium is solved)."""
-        if not base[..., 1].min() - self.g.radius >= self.g.level - TOL:
+        if not self._above(base):
             return False
         gap = float(support_gaps(self.layout, base).min())
         self._pending = [*self._pending[-3:], (base, gap)]  # for the segments to carry them
@@ -167,7 +176,7 @@ class Clearance:
         """Least separation of any two supports over a segment (computed once for each)."""
         gap = self._gaps.get(seg)
         if gap is None:
-            gap = next((g for b, g in self._pending if b is seg.base), None)
+            gap = self._checked_gap(seg.base)
             if gap is None:
                 gap = float(support_gaps(self.layout, seg.base).min())
             self._gaps[seg] = gap
