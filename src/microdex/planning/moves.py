@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,6 +36,10 @@ class Grip:
     y_left: float
     y_right: float
     bending: float
+
+    def bent(self, bending: float) -> Grip:
+        """The same grip at another bending (a constructor call: `replace` is slower)."""
+        return Grip(self.left, self.right, self.y_left, self.y_right, bending)
 
 
 @dataclass(frozen=True)
@@ -196,7 +200,7 @@ def held(g: Geometry, phase: str, state: State, pose_end: Array, bending_end: fl
     grasp_samples(g, pose, grip, grip.y_left, grip.y_right, bending, base, contact, force)
     seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
     return seg, _ending(pose_end.copy(), base, contact, force,
-                        replace(grip, bending=bending_end))
+                        grip.bent(bending_end))
 
 
 def squeeze(g: Geometry, phase: str, state: State, grip: Grip, bending_from: float,
@@ -208,7 +212,7 @@ def squeeze(g: Geometry, phase: str, state: State, grip: Grip, bending_from: flo
     bending = bending_from + s * (bending_to - bending_from)
     grasp_samples(g, pose, grip, grip.y_left, grip.y_right, bending, base, contact, force)
     seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
-    new_grip = replace(grip, bending=bending_to) if bending_to >= 0 else None
+    new_grip = grip.bent(bending_to) if bending_to >= 0 else None
     return seg, _ending(state.pose.copy(), base, contact, force, new_grip)
 
 
@@ -224,7 +228,7 @@ def turn(g: Geometry, state: State, dtheta: float) -> tuple[Segment, State]:
     base, contact, force = _fill(len(s), state)
     grasp_samples(g, pose, grip, yl, yr, np.full_like(s, grip.bending), base, contact, force)
     seg = Segment("rotate", s, pose, base, contact, force, _touching(contact))
-    new_grip = replace(grip, y_left=float(yl[-1]), y_right=float(yr[-1]))
+    new_grip = Grip(grip.left, grip.right, float(yl[-1]), float(yr[-1]), grip.bending)
     return seg, _ending(pose[-1].copy(), base, contact, force, new_grip)
 
 
