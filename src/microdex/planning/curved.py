@@ -60,21 +60,24 @@ def curved_steps(q: Array, starts: Index, ends: Index, v: float, a: Array) -> Ar
     x_max = _max_velocity_curve(alpha, beta, v / np.where(top > 0, top, 1.0))
     x_max[k[None, :] >= count[:, None] - 1] = 0.0  # at rest at the end (and after it)
     x_max[:, 0] = 0.0
-    # the forward pass on the rows, the backward pass on the rows reversed, in one array
+    # the forward pass on the rows, the backward pass on the rows reversed, in one array:
+    # its second half is the first one mirrored (stretches and samples reversed), so that
+    # the profile of both passes is their minimum with the array mirrored
     rows = len(count)
-    alpha = np.concatenate([alpha, alpha[..., ::-1]], axis=1)
-    beta = np.concatenate([-beta, beta[..., ::-1]], axis=1)
-    h = np.concatenate([2 * dsig, 2 * dsig[:, ::-1]])
-    cap = np.concatenate([x_max, x_max[:, ::-1]])
-    x = np.zeros(x_max.shape)
+    alpha = np.concatenate([alpha, alpha[..., ::-1, ::-1]], axis=1)
+    beta = np.concatenate([-beta, beta[..., ::-1, ::-1]], axis=1)
+    h = np.concatenate([2 * dsig, (2 * dsig)[::-1, ::-1]])
+    cap = np.concatenate([x_max, x_max[::-1, ::-1]])
+    x = np.zeros(cap.shape)  # the profile, and mirrored
     for _ in range(ROUNDS):
-        rate = (alpha + beta * np.concatenate([x, x[:, ::-1]])).min(axis=0)
+        rate = (alpha + beta * x).min(axis=0)
         both = _pass(h * rate[:, :-1], cap)  # fastest speeding up ahead, braking behind
-        new = np.maximum(np.minimum(both[:rows], both[rows:, ::-1]), 0.0)
+        new = np.maximum(np.minimum(both, both[::-1, ::-1]), 0.0)
         done = np.abs(new - x).max() <= SETTLED * v * v
         x = new
         if done:
             break
+    x = x[:rows]
     root = np.sqrt(x)
     total = root[:, 1:] + root[:, :-1]
     return np.where(dsig > 0, 2 * dsig / np.where(total > 0, total, np.inf), 0.0)
