@@ -115,8 +115,9 @@ class Body:
     def resting_edge(self, angle: float = 0.0) -> int:
         """The edge whose outward normal points most nearly down (-y) with the body turned by
         `angle`: the one on the substrate."""
-        n = self.normals
-        return int(np.argmin(math.sin(angle) * n[:, 0] + math.cos(angle) * n[:, 1]))
+        s, c = math.sin(angle), math.cos(angle)
+        heights = [s * nx + c * ny for nx, ny in self.normals.tolist()]  # floats: a few edges
+        return heights.index(min(heights))  # the first lowest, as argmin
 
     def is_stable_on(self, edge: int) -> bool:
         """Whether the centroid's projection onto edge `edge` falls strictly inside it (the
