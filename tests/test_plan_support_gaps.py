@@ -9,7 +9,7 @@ import numpy as np
 from test_sim_sequences import paper220
 
 from microdex.mechanics.geometry import outward_normals
-from microdex.mechanics.supports import PAIRS, support_gaps
+from microdex.mechanics.supports import PAIRS, least_support_gap, support_gaps
 from microdex.model import FINGER_COUNT
 
 SCENE = paper220()
@@ -47,4 +47,5 @@ def test_support_gaps_are_the_per_sample_numbers_to_the_bit() -> None:
         want = _reference(base)
         assert got.shape == want.shape == (n, 3)
         assert got.tobytes() == want.tobytes()
+        assert least_support_gap(SCENE.station, base) == want.min()  # the planner's number
         assert (got < 0).any() or n < 21  # some overlap: both branches are exercised

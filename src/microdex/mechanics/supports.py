@@ -20,10 +20,20 @@ Array = NDArray[np.float64]
 Polygons = tuple[tuple[tuple[float, float], ...], ...]
 
 PAIRS = ((0, 1), (0, 2), (1, 2))
-# in bases laid out (2 F, N), x then y of each finger: the rows of the x of each pair's
-# second and first base, then of their y
-_SECOND = np.array([2 * j + c for c in (0, 1) for _, j in PAIRS])
-_FIRST = np.array([2 * i + c for c in (0, 1) for i, _ in PAIRS])
+
+
+def _relative_matrix() -> Array:
+    """Bases laid out (N, 2 F), x then y of each finger, times this: each pair's second base
+    less its first, x of each pair then y, (N, 6). Its entries are 0 and ±1, so each result
+    is one subtraction rounded once, whatever the order of the matrix product's sums."""
+    m = np.zeros((2 * FINGER_COUNT, 6))
+    for c in (0, 1):
+        for p, (i, j) in enumerate(PAIRS):
+            m[2 * j + c, 3 * c + p], m[2 * i + c, 3 * c + p] = 1.0, -1.0
+    return m
+
+
+_RELATIVE = _relative_matrix()
 
 
 def support_templates(layout: StationLayout) -> list[Array]:
@@ -88,10 +98,20 @@ def _station_polygons(layout: StationLayout) -> Polygons:
     return tuple(layout.support_triangle(i) for i in range(FINGER_COUNT))
 
 
+def least_support_gap(layout: StationLayout, base: Array) -> float:
+    """The least separation of any two of the station's supports over the samples of
+    `base` (N, 3, 2): the minimum of `support_gaps`, without its transpose."""
+    return float(_axis_gaps(_station_polygons(layout), base).min())
+
+
 def _gaps(polygons: Polygons, base: Array) -> Array:
+    return np.asarray(_axis_gaps(polygons, base).T)
+
+
+def _axis_gaps(polygons: Polygons, base: Array) -> Array:
+    """`pair_gaps` as (3, N): pairs by sample."""
     ax_x, ax_y, offset = _projections(polygons)
-    rows = base.reshape(len(base), -1).T  # (6, N): each finger's x and y by sample
-    rel = rows[_SECOND] - rows[_FIRST]  # polygon j's offset from i's: x of each pair, then y
+    rel = (base.reshape(len(base), -1) @ _RELATIVE).T  # polygon j's offset from i's, (6, N)
     gap = rel[:3] * ax_x + rel[3:] * ax_y  # (axes, 3, N): the broadcasts run along whole rows
     gap += offset
-    return np.asarray(gap.max(axis=0).T)
+    return np.asarray(gap.max(axis=0))

@@ -9,7 +9,7 @@ from weakref import WeakKeyDictionary
 import numpy as np
 from numpy.typing import NDArray
 
-from microdex.mechanics.supports import support_gaps
+from microdex.mechanics.supports import least_support_gap
 from microdex.model import Scene
 from microdex.planning.moves import Geometry
 from microdex.planning.segments import Segment
@@ -168,7 +168,7 @@ class Clearance:
         substrate, supports apart (a cheap test before a move's equilibrium is solved)."""
         if not self._above(base):
             return False
-        gap = float(support_gaps(self.layout, base).min())
+        gap = least_support_gap(self.layout, base)
         self._pending = [*self._pending[-3:], (base, gap)]  # for the segments to carry them
         return gap > 0
 
@@ -178,6 +178,6 @@ class Clearance:
         if gap is None:
             gap = self._checked_gap(seg.base)
             if gap is None:
-                gap = float(support_gaps(self.layout, seg.base).min())
+                gap = least_support_gap(self.layout, seg.base)
             self._gaps[seg] = gap
         return gap
