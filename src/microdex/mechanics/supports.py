@@ -23,13 +23,13 @@ PAIRS = ((0, 1), (0, 2), (1, 2))
 
 
 def _relative_matrix() -> Array:
-    """Bases laid out (N, 2 F), x then y of each finger, times this: each pair's second base
-    less its first, x of each pair then y, (N, 6). Its entries are 0 and ±1, so each result
-    is one subtraction rounded once, whatever the order of the matrix product's sums."""
-    m = np.zeros((2 * FINGER_COUNT, 6))
+    """This times the bases laid out (2 F, N), x then y of each finger by sample: each pair's
+    second base less its first, x of each pair then y, (6, N). Its entries are 0 and ±1, so
+    each result is one subtraction rounded once, whatever the order of the product's sums."""
+    m = np.zeros((6, 2 * FINGER_COUNT))
     for c in (0, 1):
         for p, (i, j) in enumerate(PAIRS):
-            m[2 * j + c, 3 * c + p], m[2 * i + c, 3 * c + p] = 1.0, -1.0
+            m[3 * c + p, 2 * j + c], m[3 * c + p, 2 * i + c] = 1.0, -1.0
     return m
 
 
@@ -111,7 +111,7 @@ def _gaps(polygons: Polygons, base: Array) -> Array:
 def _axis_gaps(polygons: Polygons, base: Array) -> Array:
     """`pair_gaps` as (3, N): pairs by sample."""
     ax_x, ax_y, offset = _projections(polygons)
-    rel = (base.reshape(len(base), -1) @ _RELATIVE).T  # polygon j's offset from i's, (6, N)
+    rel = _RELATIVE @ base.reshape(len(base), -1).T  # polygon j's offset from i's, (6, N)
     gap = rel[:3] * ax_x + rel[3:] * ax_y  # (axes, 3, N): the broadcasts run along whole rows
     gap += offset
     return np.asarray(gap.max(axis=0))
