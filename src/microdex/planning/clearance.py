@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microdex.mechanics.supports import least_support_gap
-from microdex.model import Scene
+from microdex.model import FINGER_COUNT, Scene
 from microdex.planning.moves import Geometry
 from microdex.planning.segments import Segment
 
@@ -94,12 +94,11 @@ class Clearance:
         and the contacts do not change: the free fibres are those free at the first sample.
         """
         nx, ny, offset = self._edges(seg.pose[0])
-        clear = self.g.radius * 0.999
-        for i in np.flatnonzero(~np.isfinite(seg.contact[0, :, 0])).tolist():
-            dist = nx * seg.base[:, i, 0] + ny * seg.base[:, i, 1] - offset  # edge by sample
-            if not (dist >= clear).any(axis=0).all():  # out of some edge at every sample
-                return False
-        return True
+        free = np.flatnonzero(~np.isfinite(seg.contact[0, :, 0]))
+        base = seg.base if len(free) == FINGER_COUNT else seg.base[:, free]
+        x, y = base.reshape(-1, 2).T  # the free fibres' bases, one per column
+        dist = nx * x + ny * y - offset  # edge by base
+        return bool((dist >= self.g.radius * 0.999).any(axis=0).all())  # out of some edge
 
     def _edges(self, pose: Array) -> tuple[Array, Array, Array]:
         """The object's edge normals (x and y, each (k, 1)) and offsets (k, 1) in the work
@@ -111,7 +110,7 @@ class Clearance:
             c, s = math.cos(theta), math.sin(theta)
             normal = self.g.normals @ np.array([[c, s], [-s, c]])  # edge normals, work frame
             offset = self.g.offsets + normal @ np.array([x, y])
-            known = (normal[:, :1], normal[:, 1:], offset[:, None])
+            known = (normal[:, :1].copy(), normal[:, 1:].copy(), offset[:, None])  # contiguous
             if len(self._edge_cache) >= 64:
                 self._edge_cache.clear()
             self._edge_cache[key] = known
