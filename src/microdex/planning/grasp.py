@@ -6,6 +6,8 @@ and x = +L/2 (the "right" edge, +x); contacts are given by their y along those e
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -25,6 +27,10 @@ def rolled_contacts(y_left0: float, y_right0: float, radius: float,
 
 def grasp_direction(side: float, y_left: ArrayLike, y_right: ArrayLike) -> Array:
     """Unit vector from the left contact to the right one, (..., 2): both forces lie on it, (4)."""
+    if isinstance(y_left, float) and isinstance(y_right, float):  # one pair: in floats
+        r = (y_right - y_left) / side
+        ux = 1 / math.sqrt(1 + r * r)
+        return np.array([ux, r * ux])
     yl, yr = np.asarray(y_left, dtype=float), np.asarray(y_right, dtype=float)
     r = (yr - yl) / side
     u = np.empty(r.shape + (2,))
