@@ -11,7 +11,7 @@ from test_sim_sequences import paper220
 
 from microdex.model import FINGER_COUNT
 from microdex.planning.clearance import Clearance
-from microdex.planning.grasp import grasp_direction, two_finger_bases
+from microdex.planning.grasp import grasp_direction, landing_contact, two_finger_bases
 from microdex.planning.moves import Geometry, Grip, State, compliant, grasp_samples, linear_bases
 from microdex.planning.segments import Segment
 
@@ -141,3 +141,22 @@ def test_bases_refused_at_the_substrate_are_refused_in_their_segment() -> None:
     assert not c.clear([seg])
     ok = _free_move(c, -(G.width / 2 + 5 * G.radius))
     assert c.bases_clear(ok.base) and c.clear([ok])
+
+
+def test_a_landing_contact_from_numpy_numbers_is_the_one_from_floats() -> None:
+    """(12): the free fibre aims at y_partner -/+ R_d dtheta and lands at least min_gap
+    from the replaced contact on the chosen side; numpy numbers (a measured held state,
+    planning/held.py) give the same as floats."""
+    r, dth, gap = 3.5e-6, math.pi / 2, 12e-6
+    for partner, replaced, on_left, far in ((1e-5, -2e-5, True, False),
+                                            (1e-5, 0.5e-5, True, False),
+                                            (-3e-5, 2e-5, False, True)):
+        ideal = partner - r * dth if on_left else partner + r * dth
+        got = landing_contact(partner, replaced, r, dth, on_left, gap, far)
+        assert got == landing_contact(np.float64(partner), np.float64(replaced), r, dth,
+                                      on_left, gap, far)
+        side = 1.0 if (ideal >= replaced) != far else -1.0
+        if abs(ideal - replaced) >= gap and (ideal - replaced) * side > 0:
+            assert got == ideal
+        else:
+            assert got == replaced + side * gap

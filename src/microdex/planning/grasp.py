@@ -66,7 +66,7 @@ def landing_contact(y_partner: float, y_replaced: float, radius: float, dtheta_n
     drift = radius * dtheta_next
     ideal = y_partner - drift if on_left else y_partner + drift
     side_sign = 1.0 if (ideal >= y_replaced) != prefer_far_side else -1.0
-    away = ideal - y_replaced
+    away = float(ideal - y_replaced)
     if abs(away) >= min_gap and (away > 0) - (away < 0) == side_sign:  # its sign
         return float(ideal)
     return float(y_replaced + side_sign * min_gap)
