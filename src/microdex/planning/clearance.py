@@ -9,8 +9,8 @@ from weakref import WeakKeyDictionary
 import numpy as np
 from numpy.typing import NDArray
 
-from microdex.mechanics.supports import support_gaps
-from microdex.model import Scene
+from microdex.mechanics.supports import least_support_gap
+from microdex.model import FINGER_COUNT, Scene
 from microdex.planning.moves import Geometry
 from microdex.planning.segments import Segment
 
@@ -90,12 +90,14 @@ class Clearance:
     def misses_object(self, seg: Segment) -> bool:
         """Every free fibre of a free move stays clear of the object (conservatively).
 
-        During a free move the object is held still: its polygon is that of the first pose.
+        During a free move the object is held still (its polygon is that of the first pose)
+        and the contacts do not change: the free fibres are those free at the first sample.
         """
         nx, ny, offset = self._edges(seg.pose[0])
-        free = ~np.isfinite(seg.contact[..., 0])  # (n, FINGER_COUNT)
-        bx, by = seg.base[free].T  # the free fibres' bases, one per column
-        dist = nx * bx + ny * by - offset  # edge by base
+        free = np.flatnonzero(~np.isfinite(seg.contact[0, :, 0]))
+        base = seg.base if len(free) == FINGER_COUNT else seg.base[:, free]
+        x, y = base.reshape(-1, 2).T  # the free fibres' bases, one per column
+        dist = nx * x + ny * y - offset  # edge by base
         return bool((dist >= self.g.radius * 0.999).any(axis=0).all())  # out of some edge
 
     def _edges(self, pose: Array) -> tuple[Array, Array, Array]:
@@ -108,7 +110,7 @@ class Clearance:
             c, s = math.cos(theta), math.sin(theta)
             normal = self.g.normals @ np.array([[c, s], [-s, c]])  # edge normals, work frame
             offset = self.g.offsets + normal @ np.array([x, y])
-            known = (normal[:, :1], normal[:, 1:], offset[:, None])
+            known = (normal[:, :1].copy(), normal[:, 1:].copy(), offset[:, None])  # contiguous
             if len(self._edge_cache) >= 64:
                 self._edge_cache.clear()
             self._edge_cache[key] = known
@@ -124,7 +126,8 @@ class Clearance:
         known = self._cleared.get(seg)
         if known is not None:
             return known
-        ok = bool(seg.base[..., 1].min() - self.g.radius >= self.g.level - TOL)
+        # bases that `bases_clear` passed are above the substrate: not tested again
+        ok = self._checked_gap(seg.base) is not None or self._above(seg.base)
         if ok and seg.phase in ("rotate", "regrasp", "translate"):
             if (seg.pose == seg.pose[0]).all():  # the object held still (a free move)
                 ok = self._lifted_clear(float(seg.pose[0, 1]), float(seg.pose[0, 2]))
@@ -151,12 +154,20 @@ class Clearance:
             self._still[(y, theta)] = known
         return known
 
+    def _above(self, base: Array) -> bool:
+        """Every fibre of the bases (n, 3, 2) above the substrate."""
+        return bool(base[..., 1].min() - self.g.radius >= self.g.level - TOL)
+
+    def _checked_gap(self, base: Array) -> float | None:
+        """The support gap `bases_clear` found for these very bases, if it did."""
+        return next((g for b, g in self._pending if b is base), None)
+
     def bases_clear(self, base: Array) -> bool:
         """The checks of `_clear` that need only the bases (n, 3, 2): fibres above the
         substrate, supports apart (a cheap test before a move's equilibrium is solved)."""
-        if not base[..., 1].min() - self.g.radius >= self.g.level - TOL:
+        if not self._above(base):
             return False
-        gap = float(support_gaps(self.layout, base).min())
+        gap = least_support_gap(self.layout, base)
         self._pending = [*self._pending[-3:], (base, gap)]  # for the segments to carry them
         return gap > 0
 
@@ -164,8 +175,8 @@ class Clearance:
         """Least separation of any two supports over a segment (computed once for each)."""
         gap = self._gaps.get(seg)
         if gap is None:
-            gap = next((g for b, g in self._pending if b is seg.base), None)
+            gap = self._checked_gap(seg.base)
             if gap is None:
-                gap = float(support_gaps(self.layout, seg.base).min())
+                gap = least_support_gap(self.layout, seg.base)
             self._gaps[seg] = gap
         return gap

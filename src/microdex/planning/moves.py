@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,6 +36,10 @@ class Grip:
     y_left: float
     y_right: float
     bending: float
+
+    def bent(self, bending: float) -> Grip:
+        """The same grip at another bending (a constructor call: `replace` is slower)."""
+        return Grip(self.left, self.right, self.y_left, self.y_right, bending)
 
 
 @dataclass(frozen=True)
@@ -149,11 +153,13 @@ def _fill(n: int, state: State) -> tuple[Array, Array, Array]:
     return state.base[None].repeat(n, axis=0), *_free(n)
 
 
-def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array, y_right: Array,
-                  bending: Array, base: Array, contact: Array, force: Array) -> None:
+def grasp_samples(g: Geometry, pose: Array, grip: Grip, y_left: Array | float,
+                  y_right: Array | float, bending: Array, base: Array, contact: Array,
+                  force: Array) -> None:
     """Write the two gripping fingers' bases (10a)/(10b) via (11), contacts and forces in place.
 
-    A negative bending means the fibre is short of its edge by that much: no contact.
+    The contacts' y are per sample or, when the contacts stay, one float each. A negative
+    bending means the fibre is short of its edge by that much: no contact.
     """
     u = grasp_direction(g.width, y_left, y_right)
     eu = bending[:, None] * u  # the bending along C1C2, (10a)/(10b) (grasp.two_finger_bases)
@@ -191,11 +197,10 @@ def held(g: Geometry, phase: str, state: State, pose_end: Array, bending_end: fl
         idle = [i for i in range(FINGER_COUNT) if i not in (grip.left, grip.right)]
         base[:, idle] += (pose[:, None, :2] - state.pose[None, None, :2])
     bending = grip.bending + s * (bending_end - grip.bending)
-    yl, yr = np.full_like(s, grip.y_left), np.full_like(s, grip.y_right)
-    grasp_samples(g, pose, grip, yl, yr, bending, base, contact, force)
+    grasp_samples(g, pose, grip, grip.y_left, grip.y_right, bending, base, contact, force)
     seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
     return seg, _ending(pose_end.copy(), base, contact, force,
-                        replace(grip, bending=bending_end))
+                        grip.bent(bending_end))
 
 
 def squeeze(g: Geometry, phase: str, state: State, grip: Grip, bending_from: float,
@@ -205,10 +210,9 @@ def squeeze(g: Geometry, phase: str, state: State, grip: Grip, bending_from: flo
     pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _fill(len(s), state)
     bending = bending_from + s * (bending_to - bending_from)
-    grasp_samples(g, pose, grip, np.full_like(s, grip.y_left), np.full_like(s, grip.y_right),
-                  bending, base, contact, force)
+    grasp_samples(g, pose, grip, grip.y_left, grip.y_right, bending, base, contact, force)
     seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
-    new_grip = replace(grip, bending=bending_to) if bending_to >= 0 else None
+    new_grip = grip.bent(bending_to) if bending_to >= 0 else None
     return seg, _ending(state.pose.copy(), base, contact, force, new_grip)
 
 
@@ -225,7 +229,7 @@ def turn(g: Geometry, state: State, dtheta: float, samples: int = 0) -> tuple[Se
     base, contact, force = _fill(len(s), state)
     grasp_samples(g, pose, grip, yl, yr, np.full_like(s, grip.bending), base, contact, force)
     seg = Segment("rotate", s, pose, base, contact, force, _touching(contact))
-    new_grip = replace(grip, y_left=float(yl[-1]), y_right=float(yr[-1]))
+    new_grip = Grip(grip.left, grip.right, float(yl[-1]), float(yr[-1]), grip.bending)
     return seg, _ending(pose[-1].copy(), base, contact, force, new_grip)
 
 
@@ -238,8 +242,8 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
     if hold is None:
         b1 = state.base[None].copy()
         c1, f1 = _free(1)
-        grasp_samples(g, state.pose[None], gr, np.array([gr.y_left]), np.array([gr.y_right]),
-                      np.array([gr.bending]), b1, c1, f1)
+        grasp_samples(g, state.pose[None], gr, gr.y_left, gr.y_right, np.array([gr.bending]),
+                      b1, c1, f1)
         hold = (b1[0], c1[0], f1[0])
     for i in (gr.left, gr.right):
         base[:, i], contact[:, i], force[:, i] = hold[0][i], hold[1][i], hold[2][i]
@@ -247,11 +251,10 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
 
 def _held(g: Geometry, state: State, n: int) -> tuple[Array, Array, Array]:
     """n samples of the state's bases, contacts and forces with its grip held at rest as
-    `_hold_grip` holds it (built on one sample, then repeated)."""
-    base = state.base[None].copy()
-    contact, force = _free(1)
+    `_hold_grip` holds it."""
+    base, contact, force = _fill(n, state)
     _hold_grip(g, state, base, contact, force)
-    return base.repeat(n, axis=0), contact.repeat(n, axis=0), force.repeat(n, axis=0)
+    return base, contact, force
 
 
 def arrival(g: Geometry, state: State, targets: dict[int, Array]) -> State:
@@ -281,17 +284,23 @@ def free_move(g: Geometry, phase: str, state: State, targets: dict[int, Array]
 def free_path(g: Geometry, phase: str, state: State, finger: int, waypoints: Array
               ) -> tuple[Segment, State]:
     """Move one idle finger along a polyline (m, 2) at a minimum-jerk pace over its length."""
-    pts = np.concatenate((state.base[finger][None], waypoints))
-    step = pts[1:] - pts[:-1]
-    lengths = np.hypot(step[:, 0], step[:, 1])
-    total = float(lengths.sum())
+    start = state.base[finger]
+    if len(waypoints) == 1:  # one leg
+        step = waypoints[0] - start
+        total = float(np.hypot(step[0], step[1]))
+    else:
+        pts = np.concatenate((start[None], waypoints))
+        steps = pts[1:] - pts[:-1]
+        lengths = np.hypot(steps[:, 0], steps[:, 1])
+        total = float(lengths.sum())
     s = path_samples(sample_count(total, 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _held(g, state, len(s))  # the contacts: the same at every sample
-    if total > 0 and len(waypoints) == 1:  # one leg: np.interp's line, its ends exact
-        line = s[:, None] * step[0] + pts[0]
-        line[0], line[-1] = pts
-        base[:, finger] = line
+    if total > 0 and len(waypoints) == 1:  # np.interp's line, its ends exact
+        line = base[:, finger]
+        np.multiply(s[:, None], step, out=line)
+        line += start
+        line[0], line[-1] = start, waypoints[0]
     elif total > 0:
         at = np.concatenate(([0.0], np.cumsum(lengths))) / total
         base[:, finger, 0] = np.interp(s, at, pts[:, 0])
@@ -317,8 +326,8 @@ def lift(g: Geometry, state: State, height: float, pull_off: float,
     s = path_samples(sample_count(detach, 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _fill(len(s), state)
-    yl, yr = np.full_like(s, grip.y_left), np.full_like(s, grip.y_right)
-    grasp_samples(g, pose, grip, yl, yr, np.full_like(s, grip.bending), base, contact, force)
+    grasp_samples(g, pose, grip, grip.y_left, grip.y_right, np.full_like(s, grip.bending), base,
+                  contact, force)
     for i in (grip.left, grip.right):  # each fibre's bending: its squeeze plus the lift's
         bend = force[:, i] / max(float(g.law.force(grip.bending)), 1e-30) * grip.bending
         bend[:, 1] += s * detach
@@ -358,38 +367,46 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     """
     s, base = bases
     n = len(s)
-    contact, force = _free(n)
     fingers = sorted(ref_contacts)
     k = len(fingers)
+    every = k == FINGER_COUNT  # all three stick: the segment's arrays are theirs alone
     sides = [ref_contacts[i][0] for i in fingers]
     edge_x = [side * g.width / 2 for side in sides]
-    marks = np.array([[[x + side * g.radius, ref_contacts[i][1]]  # tips, then contacts
-                       for x, side, i in zip(edge_x, sides, fingers, strict=True)]
-                      + [[x, ref_contacts[i][1]] for x, i in zip(edge_x, fingers, strict=True)]])
-    c, sn = np.cos(state.pose[None, 2:]), np.sin(state.pose[None, 2:])  # (1, 1) each
-    rest = turned(c, sn, state.pose[0], state.pose[1], marks)  # at the pose before the move
+    points = ([(x + side * g.radius, ref_contacts[i][1])  # tips, then contacts
+               for x, side, i in zip(edge_x, sides, fingers, strict=True)]
+              + [(x, ref_contacts[i][1]) for x, i in zip(edge_x, fingers, strict=True)])
+    marks = np.array([points])
+    # at the pose before the move, (11): a few points, in floats (as `turned`)
+    c, sn = float(np.cos(state.pose[2:])[0]), float(np.sin(state.pose[2:])[0])
+    px, py = float(state.pose[0]), float(state.pose[1])
+    rest = np.array([[(c * x - sn * y + px, sn * x + c * y + py) for x, y in points]])
     tips0, c0 = rest[:, :k], rest[:, k:]
-    # the lead fibre touches once its base is pushed past its tip's contact position
+    # the lead fibre touches once its base is pushed past its tip's contact position, in
+    # along its edge's outward normal (side cos, side sin)
     li = fingers.index(lead)
-    out = turned(c[0], sn[0], 0.0, 0.0, np.array([[sides[li], 0.0]]))  # its edge's normal
-    push = -np.einsum("nj,nj->n", base[:, lead] - tips0[:, li], out)
-    lead_on = push > 0
+    ahead = base[:, lead] - tips0[:, li]
+    lead_on = ahead[:, 0] * (sides[li] * c) + ahead[:, 1] * (sides[li] * sn) < 0
+    held = base if every else base[:, fingers]
     pose = state.pose[None].repeat(n, axis=0)
     centre = state.pose[None, :2]
     if lead_on.all():  # every sample: the same springs (one equilibrium for all)
-        pose += spring_equilibrium(base[:, fingers], tips0, c0, centre, g.k)
+        pose += spring_equilibrium(held, tips0, c0, centre, g.k)
     else:  # the lead's spring where it touches
         on = np.ones((n, k), dtype=bool)
         on[:, li] = lead_on
-        pose += spring_equilibrium(base[:, fingers], tips0, c0, centre, g.k, on)
+        pose += spring_equilibrium(held, tips0, c0, centre, g.k, on)
     moved = to_world(pose, marks)
+    pushed = g.spring_force(held - moved[:, :k])
     if lead_on.all():
-        contact[:, fingers] = moved[:, k:]
-        force[:, fingers] = g.spring_force(base[:, fingers] - moved[:, :k])
+        touch, load = moved[:, k:], pushed
     else:
-        contact[:, fingers] = np.where(on[..., None], moved[:, k:], np.nan)
-        force[:, fingers] = np.where(on[..., None],
-                                     g.spring_force(base[:, fingers] - moved[:, :k]), 0.0)
+        touch = np.where(on[..., None], moved[:, k:], np.nan)
+        load = np.where(on[..., None], pushed, 0.0)
+    if every:
+        contact, force = touch, load
+    else:
+        contact, force = _free(n)
+        contact[:, fingers], force[:, fingers] = touch, load
     return Segment(phase, s, pose, base, contact, force, _touching(contact),
                    (lead + 1,) if detaching else ())
 
