@@ -1,6 +1,7 @@
 """The calibration file: versioned JSON, atomic writes, one-line errors naming the field."""
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -114,3 +115,55 @@ def test_undated_calibration_is_dated_on_save(tmp_path: Path) -> None:
     assert back.date.endswith("+00:00")
     p = np.array([1e-4, 3e-4])
     assert np.allclose(back.work_to_actuator(2, p), true.work_to_actuator(2, p), atol=1e-15)
+
+
+@pytest.mark.parametrize(("kind", "words"), [
+    ("binary", "is binary"), ("latin-1", "not UTF-8"), ("utf-16", "UTF-16"),
+    ("nested", "budget depth"), ("long integer", "5000 digits"), ("empty", "not valid JSON")])
+def test_hostile_file_is_one_line(tmp_path: Path, calibration: Calibration, kind: str,
+                                  words: str) -> None:
+    text = json.dumps(calibration_to_dict(calibration))
+    data = {"binary": bytes(range(256)),
+            "latin-1": text.replace("microdex", "micródex").encode("latin-1"),
+            "utf-16": text.encode("utf-16"),
+            "nested": ("[" * 100_000 + "]" * 100_000).encode(),
+            "long integer": text.replace('"version": 1', '"version": ' + "7" * 5000).encode(),
+            "empty": b""}[kind]
+    path = tmp_path / "bad.json"
+    path.write_bytes(data)
+    with pytest.raises(InputError, match=words) as err:
+        load_calibration(path)
+    assert "\n" not in str(err.value) and "bad.json" in str(err.value)
+
+
+def test_homographies_near_the_float_limit_load_without_a_warning(
+        tmp_path: Path, calibration: Calibration) -> None:
+    """A homography is defined up to scale: scaled by 1e300 it maps as before (its
+    determinant overflows, silently); one whose rows overflow together is singular."""
+    h = calibration.fingers[1].homography
+    scaled = (h * (1e300 / abs(h).max())).tolist()
+    overflowing = [[1e308, 1e308, 0], [1e308, 1e308, 0], [0, 0, 1]]
+    path = tmp_path / "cal.json"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a RuntimeWarning would print before the error line
+        path.write_text(json.dumps(_edit(calibration, lambda d: d["fingers"][1].update(
+            homography=scaled))))
+        p = np.array([1e-4, 2e-4])
+        np.testing.assert_allclose(load_calibration(path).work_to_actuator(1, p),
+                                   calibration.work_to_actuator(1, p), rtol=1e-12)
+        path.write_text(json.dumps(_edit(calibration, lambda d: d["fingers"][1].update(
+            homography=overflowing))))
+        with pytest.raises(InputError) as err:
+            load_calibration(path)
+    assert err.value.field == "fingers[1].homography"
+
+
+@pytest.mark.parametrize("number", [True, 1.0])
+def test_a_finger_number_is_an_integer(tmp_path: Path, calibration: Calibration,
+                                       number: object) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(_edit(calibration, lambda d: d["fingers"][0].update(
+        finger=number))))
+    with pytest.raises(InputError) as err:
+        load_calibration(path)
+    assert err.value.field == "fingers[0].finger"

@@ -175,3 +175,17 @@ def _refusal(cal: Calibration, t: np.ndarray, base: np.ndarray) -> str:
     finally:
         station.close()
     return str(info.value)
+
+
+@pytest.mark.parametrize("fingers", [1, 2, 4])
+def test_a_calibration_of_another_finger_count_is_refused(tmp_path: Path, examples_dir: Path,
+                                                          fingers: int) -> None:
+    cal, plan = tmp_path / "calib.json", tmp_path / "plan.json"
+    _cli("calibrate", "--camera", "synthetic", "--grid", "3x3", "-o", str(cal))
+    doc = json.loads(cal.read_text())
+    doc["fingers"] = [dict(doc["fingers"][k % 3], finger=k + 1) for k in range(fingers)]
+    cal.write_text(json.dumps(doc))
+    _cli("plan", str(examples_dir / "paper_220um.toml"), "-o", str(plan))
+    _, err = _cli("run", str(plan), "--dry-run", "--calibration", str(cal), code=2)
+    assert err.count("\n") == 1 and err.startswith("error: calibration: "), err
+    assert f"{fingers} fingers" in err and "3 fingers" in err, err

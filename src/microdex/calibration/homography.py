@@ -65,9 +65,17 @@ def _as_matrix(h: ArrayLike) -> NDArray[np.float64]:
     m = np.asarray(h, dtype=float)
     if m.shape != (3, 3) or not np.all(np.isfinite(m)):
         raise InputError("homography", m.shape, "must be a 3×3 matrix of finite numbers")
-    if abs(np.linalg.det(m)) < 1e-300 or np.linalg.cond(m) > 1e15:
+    if is_singular(m):
         raise InputError("homography", "matrix", "is singular and cannot be inverted, eq. (19)")
     return m
+
+
+def is_singular(m: NDArray[np.float64]) -> bool:
+    """A 3×3 matrix too close to singular to invert: |det| below 1e-300 or condition number
+    above 1e15. A homography is defined up to scale, so a determinant that overflows is no
+    reason; a NaN from overflowing entries is."""
+    with np.errstate(all="ignore"):
+        return not abs(np.linalg.det(m)) >= 1e-300 or not np.linalg.cond(m) <= 1e15
 
 
 def normalisation(points: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -25,7 +25,9 @@ import numpy as np
 
 from microdex.atomic import write_text_atomic
 from microdex.calibration.frames import Calibration, FingerCalibration
+from microdex.calibration.homography import is_singular
 from microdex.errors import InputError
+from microdex.io.text_input import check_nesting, integer_parser, read_text
 from microdex.vision.camera_model import CameraModel
 
 FORMAT = "microdex.calibration"
@@ -69,12 +71,10 @@ def _compact(text: str) -> str:
 def load_calibration(path: Path | str) -> Calibration:
     """Read a calibration file; a malformed one raises InputError naming the field."""
     p = Path(path)
+    text = read_text(p)  # bounded; undecodable or binary files named
+    check_nesting(text, f"calibration file {p}", "json")
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError("calibration file", str(p), f"cannot be read ({exc.strerror})") from None
-    try:
-        data = json.loads(text)
+        data = json.loads(text, parse_int=integer_parser(f"calibration file {p}"))
     except json.JSONDecodeError as exc:
         raise InputError("calibration file", str(p),
                          f"is not valid JSON (line {exc.lineno}: {exc.msg})") from None
@@ -136,10 +136,10 @@ def camera_from_dict(d: Any) -> CameraModel:
 def _finger(d: Any, k: int) -> FingerCalibration:
     where = f"fingers[{k}]"
     num = _get(d, "finger", where)
-    if num != k + 1:
+    if isinstance(num, bool) or not isinstance(num, int) or num != k + 1:
         raise InputError(f"{where}.finger", num, f"must be {k + 1} (fingers in order from 1)")
     h = _matrix(_get(d, "homography", where), f"{where}.homography", 3, 3)
-    if abs(np.linalg.det(h)) < 1e-300 or np.linalg.cond(h) > 1e15:
+    if is_singular(h):
         raise InputError(f"{where}.homography", "matrix", "is singular, eq. (19) needs H⁻¹")
     rms = _number(_get(d, "rms_px", where), f"{where}.rms_px")
     if rms < 0:

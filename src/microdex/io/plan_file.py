@@ -19,14 +19,12 @@ from numpy.typing import NDArray
 from microdex.budgets import active
 from microdex.errors import InputError
 from microdex.io.scene_file import scene_from_dict
-from microdex.io.text_input import check_nesting, read_text
+from microdex.io.text_input import check_nesting, integer_parser, read_text
 from microdex.model import FINGER_COUNT, Scene
 
 Array = NDArray[np.float64]
 PLAN_FORMAT = "microdex.plan"
 PLAN_VERSION = 1
-MAX_DIGITS = 30
-"""Longest integer literal accepted (a float has 17 significant digits)."""
 VELOCITY_SLACK = 1e-6
 """Relative slack on the velocity between two samples."""
 ACCELERATION_SLACK = 0.10
@@ -51,13 +49,6 @@ class PlanFile:
     robust: dict[str, Any] | None = None
 
 
-def _integer(text: str) -> int:
-    if len(text.lstrip("-")) > MAX_DIGITS:
-        raise InputError("plan", None, f"holds an integer of {len(text)} digits: beyond "
-                                       f"{MAX_DIGITS} digits no number is meaningful")
-    return int(text)
-
-
 def _constant(name: str) -> None:
     raise InputError("plan", name, "is not a JSON number (NaN and Infinity are refused)")
 
@@ -66,7 +57,7 @@ def parse_plan_text(text: str, where: str = "plan") -> Any:
     """Parse JSON text of a plan: nesting within budget, no NaN/Infinity, no huge integers."""
     check_nesting(text, where, "json")
     try:
-        return json.loads(text, parse_int=_integer, parse_constant=_constant)
+        return json.loads(text, parse_int=integer_parser(where), parse_constant=_constant)
     except json.JSONDecodeError as e:
         raise InputError(where, None, f"is not JSON ({e.msg}, line {e.lineno})") from None
     except RecursionError:

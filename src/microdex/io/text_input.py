@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import codecs
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,8 @@ _STRINGS = {
 
 
 MAX_INPUT_BYTES = 256 << 20  # a plan at the samples budget is ~100 MB of JSON
+MAX_DIGITS = 30
+"""Longest integer literal accepted in JSON (a float has 17 significant digits)."""
 
 
 def read_text(path: str | Path) -> str:
@@ -47,6 +50,17 @@ def read_text(path: str | Path) -> str:
         raise InputError(str(p), None, f"is not UTF-8 text (byte 0x{data[e.start]:02x} at "
                                        f"offset {e.start})") from None
     return text.removeprefix("\ufeff")
+
+
+def integer_parser(where: str) -> Callable[[str], int]:
+    """A `parse_int` for json.loads that refuses, naming `where`, a literal longer than
+    MAX_DIGITS digits (Python's int() refuses 4300 with a ValueError, slowly)."""
+    def parse(text: str) -> int:
+        if len(text.lstrip("-")) > MAX_DIGITS:
+            raise InputError(where, None, f"holds an integer of {len(text)} digits: beyond "
+                                          f"{MAX_DIGITS} digits no number is meaningful")
+        return int(text)
+    return parse
 
 
 def nesting_depth(text: str, syntax: str) -> int:

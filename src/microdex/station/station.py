@@ -10,7 +10,7 @@ from urllib.parse import SplitResult, parse_qs, urlsplit
 import numpy as np
 
 from microdex.errors import InputError
-from microdex.model.parts import StageLimits
+from microdex.model.parts import FINGER_COUNT, StageLimits
 from microdex.station.clock import Clock
 from microdex.station.errors import ConnectionLost, RequestRefused, StationError
 from microdex.station.interfaces import Stage, SupportsSnap
@@ -61,7 +61,7 @@ class Station:
             refs.append(AxisRef(i // 2, AXIS_NAMES[i % 2], stage, ch))
         self.axes: tuple[AxisRef, ...] = tuple(refs)
         self.cameras: dict[str, SupportsSnap] = dict(cameras or {})
-        self.calibration = calibration
+        self.calibration = _checked(calibration)
         self.name = name
 
     @property
@@ -151,6 +151,15 @@ class Station:
         }
 
 
+def _checked(calibration: Any) -> Any:
+    """`calibration`, refused if it calibrates another number of fingers than a station's."""
+    calibrated = getattr(calibration, "fingers", None)
+    if calibrated is not None and len(calibrated) != FINGER_COUNT:
+        raise InputError("calibration", f"{len(calibrated)} fingers",
+                         f"must calibrate the station's {FINGER_COUNT} fingers")
+    return calibration
+
+
 def station_from_url(url: str = "sim", *, clock: Clock | None = None,
                      channels: Sequence[int] = DEFAULT_CHANNELS,
                      limits: StageLimits | None = None, calibration: Any = None,
@@ -167,6 +176,7 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
     from microdex.station.mcs2 import Mcs2Stage
     from microdex.station.simulated_stage import SimStage
 
+    _checked(calibration)  # before connecting
     chans = list(channels)
     if len(chans) != 6:
         raise RequestRefused(f"channels must list 6 channel numbers, got {chans}")
