@@ -114,6 +114,7 @@ def test_save_writes_table_summary_figures_and_page(paper_220, nominal_plan,
 @pytest.mark.parametrize(("args", "needle"), [
     (["--vary", "frction=0.3"], "--vary frction"),
     (["--vary", "friction=gauss:0.3:0.1"], "distribution must be one of"),
+    (["--vary", "friction=uniform:1e308:1e308"], "--vary friction.low"),
     (["--sweep", "friction=0.1:0.4"], "--sweep friction"),
     (["--workers", "-1"], "--workers"),
     (["--sweep", "friction=0.1,0.2", "--sweep", "radius=3um,4um", "--sweep", "side=1um,2um"],

@@ -83,6 +83,13 @@ def test_table_parses_every_distribution_in_si() -> None:
     ({"runs": 3}, "campaign.runs"),
     ({"vary": {"friction": 0.3}, "sweep": {"friction": [0.1, 0.2]}}, "campaign.friction"),
     ({"sweep": {"friction": [0.1], "radius": ["3 um"], "side": ["200 um"]}}, "campaign.sweep"),
+    # dimensionless values of a scene's plausible magnitude only (1e308 broke the figures)
+    ({"vary": {"friction": {"dist": "uniform", "low": 1e308, "high": 1e308}}},
+     "campaign.vary.friction.low"),
+    ({"vary": {"friction": {"dist": "choice", "values": [0.3, 0.4], "weights": [1e308, 1e308]}}},
+     "campaign.vary.friction.weights[0]"),
+    ({"sweep": {"substrate_friction": {"from": 0.3, "to": 1e300, "steps": 3}}},
+     "campaign.sweep.substrate_friction.to"),
 ])
 def test_bad_tables_name_the_field(table: dict, field: str) -> None:
     with pytest.raises(InputError) as e:

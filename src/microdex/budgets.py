@@ -50,6 +50,7 @@ PLAUSIBLE: dict[str, tuple[float, float]] = {
     "velocity": (1e-12, 10.0),
     "acceleration": (1e-12, 1e4),
     "time": (1e-9, 1e7),
+    "number": (1e-6, 1e6),  # dimensionless: friction coefficients, margins
 }
 
 BUDGET_NAMES = tuple(f.name for f in fields(Budgets))

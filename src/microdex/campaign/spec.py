@@ -154,7 +154,7 @@ def _value(fld: str, p: Parameter, raw: object, dimension: str | None = None) ->
                 raw = float(raw)
             except ValueError:
                 raise InputError(fld, raw, "must be a number") from None
-        return parse_number(fld, raw)
+        return parse_number(fld, raw, plausible=True)
     if isinstance(raw, int | float) and not isinstance(raw, bool) and raw == 0:
         return 0.0  # a bare 0 needs no unit
     return parse_quantity(fld, raw, dim)
@@ -209,7 +209,8 @@ def _make_dist(fld: str, p: Parameter, kind: str, get: Mapping[str, Any]) -> Dis
         w = get["weights"]
         if not isinstance(w, list | tuple) or len(w) != len(vals):
             raise InputError(f"{fld}.weights", w, f"must be a list of {len(vals)} numbers")
-        weights = tuple(parse_number(f"{fld}.weights[{i}]", x) for i, x in enumerate(w))
+        weights = tuple(parse_number(f"{fld}.weights[{i}]", x, plausible=True)
+                        for i, x in enumerate(w))
         if any(x < 0 for x in weights) or sum(weights) <= 0:
             raise InputError(f"{fld}.weights", w, "must be >= 0 with a positive sum")
     return Choice(vals, weights)

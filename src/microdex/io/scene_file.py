@@ -95,19 +95,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
 }
 REQUIRED_SECTIONS = ("object", "fingers", "contact")
-PLAUSIBLE_NUMBER = (1e-6, 1e6)
-"""Least and greatest magnitude of a non-zero dimensionless value (friction, margin)."""
 SHAPES = ("square", "rectangle", "polygon")
 
 
 def _parse_value(field: str, value: object, dimension: str) -> Any:
     if dimension == "number":
-        number = parse_number(field, value)
-        lo, hi = PLAUSIBLE_NUMBER
-        if number != 0 and not lo <= abs(number) <= hi:
-            raise InputError(field, value, f"must be 0 or of magnitude between {lo:g} and "
-                                           f"{hi:g}")
-        return number
+        return parse_number(field, value, plausible=True)
     if dimension == "text":
         if not isinstance(value, str):
             raise InputError(field, value, "must be a string")

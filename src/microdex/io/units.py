@@ -126,8 +126,9 @@ def _a(dimension: str) -> str:
     return f"{'an' if dimension[0] in 'aeiou' else 'a'} {dimension}"
 
 
-def parse_number(field: str, value: object) -> float:
-    """A dimensionless number such as a friction coefficient."""
+def parse_number(field: str, value: object, plausible: bool = False) -> float:
+    """A dimensionless number such as a friction coefficient; `plausible`: 0 or of a
+    magnitude within PLAUSIBLE["number"]."""
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise InputError(field, value, "must be a number")
     try:
@@ -136,6 +137,9 @@ def parse_number(field: str, value: object) -> float:
         raise InputError(field, None, "must be finite: an integer beyond the floats") from None
     if not math.isfinite(number):
         raise InputError(field, value, "must be finite")
+    lo, hi = PLAUSIBLE["number"]
+    if plausible and number != 0 and not lo <= abs(number) <= hi:
+        raise InputError(field, value, f"must be 0 or of magnitude between {lo:g} and {hi:g}")
     return number
 
 
