@@ -332,3 +332,12 @@ def test_an_endless_input_file_is_refused_after_a_bounded_read() -> None:
 
     with pytest.raises(InputError, match=rf"/dev/zero is larger than {MAX_INPUT_BYTES >> 20} MiB"):
         read_text("/dev/zero")
+
+
+def test_a_file_name_with_a_nul_byte_is_one_line(tmp_path: Path) -> None:
+    """A campaign file's `scene` is a path taken from a file: it may hold a NUL byte."""
+    campaign = tmp_path / "c.toml"
+    campaign.write_text('scene = "paper\\u0000.toml"\n')
+    res, s = invoke("campaign", str(campaign), "-o", str(tmp_path / "out"))
+    assert_bad_input(res, s, "NUL")
+    assert not (tmp_path / "out").exists()

@@ -35,6 +35,8 @@ def read_text(path: str | Path) -> str:
     except OSError as e:
         raise InputError(str(p), None, f"cannot be read (cannot read the file: "
                                        f"{e.strerror or e})") from None
+    except ValueError:  # open() refuses a NUL byte, which no file name holds
+        raise InputError("file name", str(p), "holds a NUL byte: no file is named so") from None
     if len(data) > MAX_INPUT_BYTES:
         raise InputError(str(p), None, f"is larger than {MAX_INPUT_BYTES >> 20} MiB, the "
                                        f"most an input file may hold")
