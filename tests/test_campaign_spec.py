@@ -4,10 +4,12 @@ Perturbation of a trial, metrics and statistics."""
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
 
+from microdex.budgets import Budgets, using
 from microdex.campaign import (
     CampaignSpec,
     Choice,
@@ -287,3 +289,24 @@ def test_campaign_file_names_its_scene(tmp_path, examples_dir) -> None:
                  encoding="utf-8")
     src = load_campaign(s)
     assert src.spec.trials == 7 and dict(src.spec.vary)["friction"] == Fixed(0.3)
+
+
+@pytest.mark.parametrize(("table", "needs"), [
+    ({"trials": 10**10}, "needs 1e+10"),
+    ({"trials": 1000, "sweep": {"friction": {"from": 0.1, "to": 0.4, "steps": 10**9}}},
+     "needs 1e+09"),
+    ({"trials": 2000, "sweep": {"friction": {"from": 0.1, "to": 0.4, "steps": 10},
+                                "radius": {"from": "3 um", "to": "4 um", "steps": 10}}},
+     "needs 200000")])
+def test_the_trials_budget_refuses_before_any_work(table: dict, needs: str) -> None:
+    """A campaign of 1e10 trials listed them all first (7 GB in 20 s); a sweep of 1e9
+    steps made its grid. Refused at once, naming the budget; a raised budget lets it in."""
+    start = time.process_time()
+    with pytest.raises(InputError) as e:
+        spec_from_table(table)
+    assert time.process_time() - start < 1.0
+    assert e.value.field == "budget trials" and needs in str(e.value), str(e.value)
+    assert "--budget trials=N" in str(e.value)
+    if table["trials"] == 2000:
+        with using(Budgets(trials=200_000)):
+            assert spec_from_table(table).total_trials == 200_000

@@ -31,6 +31,8 @@ class Budgets:
     """Duration of one plan (s)."""
     depth: int = 32
     """Nesting of brackets and tables in a scene or plan file."""
+    trials: int = 100_000
+    """Trials of one campaign (sweep cells x trials per cell)."""
 
     def refuse(self, name: str, needed: float, what: str) -> InputError:
         """The one-line error of an input that needs `needed` of budget `name`."""

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from microdex.budgets import active
 from microdex.campaign.dists import (
     DIST_KINDS,
     Choice,
@@ -89,6 +90,10 @@ class CampaignSpec:
         if len(self.sweep) > MAX_SWEEPS:
             raise InputError("campaign.sweep", [s.parameter for s in self.sweep],
                              f"may hold at most {MAX_SWEEPS} parameters (a 1-D or 2-D grid)")
+        total = self.trials * math.prod(len(s.values) for s in self.sweep)
+        if total > active().trials:
+            cells = f" x {total // self.trials} sweep cells" if self.sweep else ""
+            raise active().refuse("trials", total, f"campaign.trials {self.trials}{cells}")
         names = [n for n, _ in self.vary] + [s.parameter for s in self.sweep]
         for n in names:
             parameter("campaign", n)
@@ -243,6 +248,8 @@ def _grid(fld: str, p: Parameter, lo: float, hi: float, steps: object) -> tuple[
         raise InputError(f"{fld}.steps", steps, "must be a whole number >= 1")
     if steps == 1 and lo != hi:
         raise InputError(f"{fld}.steps", steps, "must be >= 2 when from != to")
+    if steps > active().trials:  # each step is a cell of at least one trial
+        raise active().refuse("trials", steps, f"{fld} in {steps} steps")
     vals = tuple(float(v) for v in np.linspace(lo, hi, steps))
     for v in vals:
         _admissible(fld, p, v)

@@ -24,7 +24,8 @@ app = typer.Typer(no_args_is_help=True, add_completion=False, cls=PlainHelpGroup
 
 _BUDGET = typer.Option([], "--budget", metavar="NAME=VALUE",
                        help="Raise (or lower) a work budget for this command: samples, "
-                            "regrasps, vertices, duration (s) or depth; see docs/limits.md.")
+                            "regrasps, vertices, duration (s), depth or trials; see "
+                            "docs/limits.md.")
 
 
 def _print_version(value: bool) -> None:
