@@ -6,6 +6,8 @@ from __future__ import annotations
 import gzip
 import json
 import math
+import os
+import stat
 import subprocess
 import sys
 import time
@@ -303,6 +305,35 @@ def test_plan_output_into_a_folder_is_one_line(tmp_path: Path) -> None:
     assert res.exit_code == 2 and res.stderr.count("\n") == 1, res.stderr
     assert "out.json" in res.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]  # no temporary file
+
+
+def test_an_output_that_is_no_regular_file_is_left_alone(tmp_path: Path) -> None:
+    """`-o` naming a pipe (or, for root, /dev/full or /dev/stdout) was replaced by a
+    regular file: the rename of the atomic write took the device node's place."""
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    for args in (["plan", str(EXAMPLE), "-o", str(fifo)],
+                 ["calibrate", "--grid", "3x3", "-o", str(fifo)]):
+        res, s = invoke(*args)
+        assert_bad_input(res, s, str(fifo), "not a regular file")
+        assert stat.S_ISFIFO(fifo.lstat().st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]  # no temporary file
+
+
+def test_an_output_symlink_is_written_through(tmp_path: Path) -> None:
+    """The link stays a link; the file it names gets the plan (it was the link that was
+    replaced); a dangling link into a missing folder is refused, no folder made."""
+    (tmp_path / "plans").mkdir()
+    link = tmp_path / "latest.json"
+    link.symlink_to(tmp_path / "plans" / "p.json")
+    res, _ = invoke("plan", str(EXAMPLE), "-o", str(link))
+    assert res.exit_code == 0, res.stderr
+    assert link.is_symlink() and load_plan(tmp_path / "plans" / "p.json").samples.t.size > 2
+    dangling = tmp_path / "dangling.json"
+    dangling.symlink_to(tmp_path / "missing" / "p.json")
+    res, s = invoke("plan", str(EXAMPLE), "-o", str(dangling))
+    assert_bad_input(res, s, str(dangling))
+    assert not (tmp_path / "missing").exists() and dangling.is_symlink()
 
 
 # -- a few as real processes ---------------------------------------------------------------

@@ -5,8 +5,10 @@ A leaf module (it imports nothing of microdex) so that every layer can use it.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -23,13 +25,16 @@ def write_atomic(path: str | Path, write: Callable[[Path], object], *,
 
     The folder is created if needed; the file gets mode 0644; on any error the temporary
     file is removed and the target is left as it was. An OSError names the target (not the
-    temporary file), so that the user is told which output could not be written.
+    temporary file), so that the user is told which output could not be written. A
+    symbolic link is written through (the file it names is replaced, the link stays); a
+    target that is there and no regular file (a device, a pipe, a folder) is refused.
     """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)  # its error names the folder
+    real = _regular_target(p)
     try:
         # same suffix as the target: writers that infer the format from it keep working
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix, dir=p.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.stem}.", suffix=p.suffix, dir=real.parent)
     except OSError as e:
         raise _naming(e, p) from e
     os.close(fd)
@@ -37,9 +42,9 @@ def write_atomic(path: str | Path, write: Callable[[Path], object], *,
         write(Path(tmp))
         os.chmod(tmp, 0o644)
         if overwrite:
-            os.replace(tmp, p)
+            os.replace(tmp, real)
         else:
-            os.link(tmp, p)
+            os.link(tmp, real)
             os.unlink(tmp)
     except BaseException as e:
         Path(tmp).unlink(missing_ok=True)
@@ -47,6 +52,22 @@ def write_atomic(path: str | Path, write: Callable[[Path], object], *,
             raise _naming(e, p) from e
         raise
     return p
+
+
+def _regular_target(path: Path) -> Path:
+    """The file that writing `path` replaces: the path, or the file its links lead to;
+    an OSError naming `path` if that is there and no regular file."""
+    real = Path(os.path.realpath(path))
+    try:
+        mode = real.stat().st_mode
+    except FileNotFoundError:
+        return real
+    if stat.S_ISDIR(mode):
+        raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
+    if not stat.S_ISREG(mode):
+        raise OSError(errno.EEXIST, "not a regular file: a device, a pipe or a socket is "
+                                    "never replaced", str(path))
+    return real
 
 
 def _naming(error: OSError, target: Path) -> OSError:

@@ -10,8 +10,8 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from microdex.cli.errors import fail
-from microdex.errors import InputError, MicrodexError
+from microdex.cli.errors import one_line_errors
+from microdex.errors import InputError
 
 if TYPE_CHECKING:
     from microdex.calibration.frames import Calibration
@@ -167,11 +167,9 @@ def calibrate(
 
     signals = StopSignals(until_exit=True) if station is not None else nullcontext()
     try:
-        with signals:
+        with signals, one_line_errors():
             run_calibrate(camera, output, grid, seed, check, station, span, magnification,
                           progress)
-    except MicrodexError as exc:
-        fail(exc)
     except StopSignal as sig:
         typer.echo(f"error: {sig}: every axis stopped, no calibration written", err=True)
         raise typer.Exit(sig.exit_code) from None
