@@ -51,6 +51,18 @@ def test_exact_points_recover_the_homography() -> None:
     assert np.allclose(fit.matrix / fit.matrix[2, 2], h / h[2, 2], rtol=1e-7, atol=1e-9)
 
 
+@pytest.mark.parametrize("method", ["ransac", "none"])
+def test_four_points_determine_the_homography(method: str) -> None:
+    """The least the fit accepts: four corners give H exactly (its polish raised a scipy
+    ValueError, 8 residuals for 9 parameters: `calibrate --grid 2x2` was a traceback)."""
+    _, h, grid, img = _truth(1)
+    corners = [0, 6, 42, 48]  # of the 7x7 grid
+    fit = fit_homography(grid[corners], img[corners], method=method)
+    assert fit.rms_px < 1e-6 and fit.inliers.all()
+    assert np.allclose(fit.matrix / fit.matrix[2, 2], h / h[2, 2], rtol=1e-7, atol=1e-9)
+    assert np.max(np.abs(apply_homography(fit.matrix, grid) - img)) < 1e-5  # every point
+
+
 @pytest.mark.parametrize("finger", [0, 1, 2])
 def test_half_pixel_noise(finger: int) -> None:
     rig, _h, grid, img = _truth(finger)

@@ -119,7 +119,8 @@ def dlt(actuator: NDArray[np.float64], image: NDArray[np.float64]) -> NDArray[np
     one, zero = np.ones(n), np.zeros(n)
     rows[0::2] = np.stack([-x, -y, -one, zero, zero, zero, u * x, u * y, u], axis=1)
     rows[1::2] = np.stack([zero, zero, zero, -x, -y, -one, v * x, v * y, v], axis=1)
-    _, _, vt = np.linalg.svd(rows, full_matrices=False)
+    # the null vector is the last of 9 right singular vectors: four points give 8 rows only
+    _, _, vt = np.linalg.svd(rows, full_matrices=2 * n < 9)
     hn = vt[-1].reshape(3, 3)
     h = np.linalg.inv(tb) @ hn @ ta
     return np.asarray(h / h[2, 2])
@@ -135,7 +136,11 @@ def reprojection_residuals(
 
 def _polish(h: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]
             ) -> NDArray[np.float64]:
-    """Levenberg–Marquardt on the pixel reprojection error, parameterised in normalised frames."""
+    """Levenberg–Marquardt on the pixel reprojection error, parameterised in normalised frames.
+    Four points determine H: their DLT is exact, and has nothing to polish (8 residuals
+    for 9 parameters, which LM refuses)."""
+    if len(a) <= 4:
+        return h / h[2, 2]
     ta, tb = normalisation(a), normalisation(b)
     pa = homogeneous_apply(ta, a)
     hn = tb @ h @ np.linalg.inv(ta)
