@@ -62,3 +62,16 @@ def test_an_unreachable_station_is_a_fault_in_every_command(tmp_path: Path) -> N
                  ["station", "status", "mcs2://127.0.0.1:1"]):
         code, err = _invoke(*args)
         assert code == 1 and err.count("\n") == 1 and "cannot connect" in err, (args, err)
+
+
+@pytest.mark.parametrize("command", [["run", "PLAN", "--dry-run"], ["emulate", "mcs"],
+                                     ["calibrate", "--grid", "3x3", "-o", "OUT"]])
+def test_a_negative_seed_is_bad_input_in_every_command(tmp_path: Path,
+                                                       command: list[str]) -> None:
+    """numpy's seed sequence refuses a negative seed with a ValueError (a traceback)."""
+    plan = write_plan(tmp_path / "plan.json", *smooth_plan(0.3, 31, amplitude=20e-6))
+    args = [{"PLAN": str(plan), "OUT": str(tmp_path / "c.json")}.get(a, a) for a in command]
+    code, err = _invoke(*args, "--seed", "-1")
+    assert code == 2 and err.count("\n") == 1, err
+    assert err.startswith("error: seed: -1 must be a whole number >= 0"), err
+    assert not (tmp_path / "c.json").exists()

@@ -3,6 +3,7 @@ complete parseable log, and end the run with a clear StationError."""
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from collections.abc import Iterator
@@ -176,6 +177,57 @@ def test_interrupt_or_exception_stops_and_logs(tmp_path: Path, exc: type, text: 
     assert stop is not None
     assert_all_stopped_within(ctrl, stop.fault_time, PERIOD)
     check_log(tmp_path / "r.jsonl", "fault")
+
+
+@pytest.mark.parametrize("where", ["mid-run", "at the fault record"])
+def test_a_run_log_that_cannot_be_written_stops_every_axis(tmp_path: Path, where: str) -> None:
+    """The disk fills (here: the file-size limit, RLIMIT_FSIZE, a real EFBIG) mid-run, or
+    just as a fault's record is written: the run ends with a fault naming the log, every
+    axis stopped (the fault record was written before the stop, whose write failure
+    skipped it)."""
+    import resource
+    import signal
+
+    from microdex.station import ManualClock
+
+    station, ctrl = _sim_station(ManualClock())
+    log = tmp_path / "r.jsonl"
+    limit = resource.getrlimit(resource.RLIMIT_FSIZE)
+    previous = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # EFBIG instead of the signal
+
+    def on_tick(k: int, now: float) -> None:
+        if k == 20:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (log.stat().st_size, limit[1]))
+            if where == "at the fault record":
+                raise RuntimeError("boom")
+
+    ex = Executor(station, period=PERIOD, log_path=log, on_tick=on_tick)
+    try:
+        with pytest.raises(ExecutionFault) as info:
+            ex.run(*smooth_plan())
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, limit)
+        signal.signal(signal.SIGXFSZ, previous)
+    assert ("boom" if where == "at the fault record" else "r.jsonl") in str(info.value)
+    stop = info.value.result.stop
+    assert stop is not None
+    assert_all_stopped_within(ctrl, stop.fault_time, PERIOD)
+    assert read_log(log)[0]["type"] == "header"  # what was written before stays readable
+
+
+def test_a_run_log_on_a_full_device_is_one_line(tmp_path: Path) -> None:
+    """/dev/full: the header's write fails, before anything moves; no traceback."""
+    from typer.testing import CliRunner
+
+    from microdex.cli import app
+
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps({"format": "microdex.plan", "samples": {
+        "t": [0.0, 0.1], "base": [[[0.0, 0.0]] * 3] * 2}}))
+    res = CliRunner().invoke(app, ["run", str(plan), "--log", "/dev/full"])
+    assert res.exception is None or isinstance(res.exception, SystemExit), res.exception
+    assert res.exit_code == 2, res.stderr
+    assert res.stderr.count("\n") == 1 and "/dev/full" in res.stderr, res.stderr
 
 
 def test_watchdog_stops_a_silent_loop(tmp_path: Path) -> None:

@@ -32,6 +32,13 @@ class InputError(MicrodexError, ValueError):
                          else f"{field}: {shown(value)} {rule}")
 
 
+def checked_seed(seed: int | None) -> int | None:
+    """A random seed as numpy takes it (None or a whole number >= 0), else an InputError."""
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        raise InputError("seed", seed, "must be a whole number >= 0")
+    return seed
+
+
 class PlanningError(MicrodexError):
     """A plan that cannot be made: names the rule, the equation and the numbers."""
 

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from microdex.calibration.frames import Calibration, FingerCalibration
 from microdex.calibration.procedure import Grid
-from microdex.errors import InputError
+from microdex.errors import InputError, checked_seed
 from microdex.mechanics.supports import support_triangles
 from microdex.model import Body, Pose, StationLayout
 from microdex.vision.camera_model import CameraModel, homogeneous_apply
@@ -114,7 +114,7 @@ class SyntheticRig:
         self.body: Body | None = None
         self.pose = Pose()
         self.layout = layout
-        self._rng = np.random.default_rng(seed)
+        self._rng = np.random.default_rng(checked_seed(seed))
         park = np.asarray(park_work, dtype=float).reshape(-1, 2)
         if len(park) != len(self.mappings):
             raise InputError("park_work", len(park), "must give one position per finger")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -57,7 +58,12 @@ def versions() -> dict[str, str]:
 
 
 class RunLog:
-    """Append JSON records, one per line, each flushed at once (fsync for events)."""
+    """Append JSON records, one per line, each flushed at once (fsync for events).
+
+    A write that fails (a full disk) raises an OSError naming the log, once: the file is
+    closed and later writes are dropped, so that the records of the stop that follows
+    cannot fail again on their way to it; `error` keeps that first failure.
+    """
 
     def __init__(self, path: Path | str | None) -> None:
         self.path = Path(path) if path is not None else None
@@ -67,6 +73,7 @@ class RunLog:
             self._file = self.path.open("w", encoding="utf-8")
         self._lock = threading.Lock()
         self.records = 0
+        self.error: OSError | None = None
 
     def write(self, record_type: str, /, *, sync: bool = False, **fields: Any) -> None:
         """Write one record {"type": record_type, "wall": unix time, **fields}."""
@@ -77,19 +84,35 @@ class RunLog:
         with self._lock:
             if self._file.closed:
                 return
-            self._file.write(line + "\n")
-            self._file.flush()
-            if sync:
-                os.fsync(self._file.fileno())
+            try:
+                self._file.write(line + "\n")
+                self._file.flush()
+                if sync:
+                    os.fsync(self._file.fileno())
+            except OSError as e:
+                raise self._failed(e) from e
             self.records += 1
 
     def close(self) -> None:
-        """Flush and close."""
+        """Flush and close (an OSError naming the log if the last records cannot be)."""
         with self._lock:
             if self._file is not None and not self._file.closed:
-                self._file.flush()
-                os.fsync(self._file.fileno())
+                try:
+                    self._file.flush()
+                    os.fsync(self._file.fileno())
+                except OSError as e:
+                    raise self._failed(e) from e
                 self._file.close()
+
+    def _failed(self, error: OSError) -> OSError:
+        """Close the file without flushing it again; the error, naming the log."""
+        assert self._file is not None
+        with contextlib.suppress(OSError):
+            os.close(self._file.fileno())  # the buffered lines cannot be written either
+        with contextlib.suppress(OSError, ValueError):
+            self._file.close()
+        self.error = OSError(error.errno, error.strerror, str(self.path))
+        return self.error
 
 
 def write_unstarted_fault(path: Path | str | None, station: str, phase: str,

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from microdex.errors import checked_seed
 from microdex.model.parts import StageLimits
 from microdex.station.clock import Clock, RealClock
 from microdex.station.faults import Fault
@@ -93,7 +94,7 @@ class SimController:
         self.settle_tau = settle_tau
         self.settle_time = settle_time
         self.error_length = error_length
-        self._rng = np.random.default_rng(seed)
+        self._rng = np.random.default_rng(checked_seed(seed))
         self._lock = threading.RLock()
         half = self.limits.travel / 2
         self.physical_range = (-half, half)

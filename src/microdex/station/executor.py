@@ -32,6 +32,7 @@ from microdex.station.results import (
     ExecutionResult,
     StopRecord,
     final_fields,
+    with_log_failure,
 )
 from microdex.station.schedule import (
     Groups,
@@ -209,10 +210,17 @@ class Executor:
         return record
 
     def _log_stop(self, record: StopRecord) -> None:
-        self._log.write("event", sync=True, t=record.stopped_time, kind="stop_all",
-                        reason=record.reason, fault_time=record.fault_time,
-                        latency_s=record.latency, real_latency_s=record.real_latency,
-                        failures=list(record.failures))
+        self._record("event", t=record.stopped_time, kind="stop_all",
+                     reason=record.reason, fault_time=record.fault_time,
+                     latency_s=record.latency, real_latency_s=record.real_latency,
+                     failures=list(record.failures))
+
+    def _record(self, record_type: str, /, **fields: Any) -> None:
+        """Write (and sync) a record of a run's stop or end: a log that cannot be written
+        then must not keep an axis moving (its failure is kept in `RunLog.error`, reported
+        by `with_log_failure`)."""
+        with contextlib.suppress(OSError):
+            self._log.write(record_type, sync=True, **fields)
 
     def _groups(self) -> Groups:
         """(stage, channels, station-axis indices) per distinct stage."""
@@ -538,7 +546,7 @@ class Executor:
             done.set()
             stop = None
             if fault is not None:
-                log.write("event", sync=True, t=clock.now(), kind="fault", message=fault)
+                self._record("event", t=clock.now(), kind="fault", message=fault)
                 stop = self._halt(fault)
                 if self._halt_reason and self._halt_reason != fault:
                     fault = f"{self._halt_reason} ({fault})"
@@ -557,13 +565,14 @@ class Executor:
             result.extras["held_s"] = run.held
             result.extras["p99_period"] = (float(np.percentile(run.intervals, 99))
                                            if run.intervals else 0.0)
-            log.write("final", sync=True, t=clock.now(), error=fault, ticks=result.ticks,
-                      achieved_period_s=result.achieved_period,
-                      max_period_s=result.max_period, late_ticks=run.late_ticks,
-                      held_s=run.held,
-                      **final_fields(result, stop, [] if signals is None else signals.names()))
+            self._record("final", t=clock.now(), error=fault, ticks=result.ticks,
+                         achieved_period_s=result.achieved_period,
+                         max_period_s=result.max_period, late_ticks=run.late_ticks,
+                         held_s=run.held,
+                         **final_fields(result, stop, [] if signals is None else signals.names()))
             if escaped is not None:
                 raise escaped
+            fault = with_log_failure(fault, log)
             if fault is not None:  # inside the shield: a held signal is this fault's
                 raise ExecutionFault(fault, result)
         return result
@@ -600,3 +609,4 @@ class Executor:
                                ticks=ticks, duration=duration, period=self.period,
                                achieved_period=float(iv.mean()), max_period=float(iv.max()),
                                log_path=self.log_path, error=fault, stop=stop)
+

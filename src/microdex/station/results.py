@@ -4,9 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from microdex.station.errors import StationError
+
+if TYPE_CHECKING:
+    from microdex.io.runlog import RunLog
 
 
 @dataclass(frozen=True)
@@ -77,3 +80,13 @@ class ExecutionFault(StationError):
     def __init__(self, message: str, result: ExecutionResult) -> None:
         super().__init__(message)
         self.result = result
+
+
+def with_log_failure(fault: str | None, log: RunLog) -> str | None:
+    """The fault a run ends with, given that its log may have failed: the log's error
+    raised if the run went through, added to the fault otherwise."""
+    if log.error is None:
+        return fault
+    if fault is None:
+        raise log.error  # the run went through; its log is incomplete
+    return fault if str(log.error) in fault else f"{fault} (and {log.error})"

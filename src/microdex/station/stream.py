@@ -22,7 +22,12 @@ import numpy as np
 
 from microdex.station.errors import MotionFault, RequestRefused, StationError
 from microdex.station.interfaces import Reading
-from microdex.station.results import ExecutionFault, ExecutionResult, final_fields
+from microdex.station.results import (
+    ExecutionFault,
+    ExecutionResult,
+    final_fields,
+    with_log_failure,
+)
 from microdex.station.signals import describe_fault, shielded, signal_name
 from microdex.station.trajectory import ActuatorTrajectory
 
@@ -213,7 +218,7 @@ class _Stream:
                 fault = f"interrupted by {signal_name(signals.first)}"
             stop = None
             if fault is not None:
-                log.write("event", sync=True, t=clock.now(), kind="fault", message=fault)
+                ex._record("event", t=clock.now(), kind="fault", message=fault)
                 earlier, aborted = ex._stop, not self.opened
                 if self.opened:
                     with contextlib.suppress(StationError):
@@ -222,16 +227,17 @@ class _Stream:
                 stop = ex._halt(fault)
                 if earlier is not None and not aborted:  # that stop may predate the stream
                     failures = ex.station.stop_all()
-                    log.write("event", sync=True, t=clock.now(), kind="stop_all",
-                              reason=fault, failures=failures)
+                    ex._record("event", t=clock.now(), kind="stop_all", reason=fault,
+                               failures=failures)
             result = ex._result(traj, self.errors, self.intervals, self.polls,
                                 clock.now() - c_start, fault, stop)
             result.extras.update(stream_rate_hz=rate, frames=self.n, frames_sent=self.sent)
-            log.write("final", sync=True, t=clock.now(), error=fault, ticks=self.polls,
-                      frames_sent=self.sent,
-                      **final_fields(result, stop, [] if signals is None else signals.names()))
+            ex._record("final", t=clock.now(), error=fault, ticks=self.polls,
+                       frames_sent=self.sent,
+                       **final_fields(result, stop, [] if signals is None else signals.names()))
             if escaped is not None:
                 raise escaped
+            fault = with_log_failure(fault, log)
             if fault is not None:
                 raise ExecutionFault(fault, result)
         return result
