@@ -75,3 +75,18 @@ def test_a_negative_seed_is_bad_input_in_every_command(tmp_path: Path,
     assert code == 2 and err.count("\n") == 1, err
     assert err.startswith("error: seed: -1 must be a whole number >= 0"), err
     assert not (tmp_path / "c.json").exists()
+
+
+@pytest.mark.parametrize(("period", "words"), [
+    ("inf", "control period inf s must be positive and finite"),
+    ("nan", "control period nan s must be positive and finite"),
+    ("1e-9", "budget samples exceeded: control ticks of a 0.3 s plan at a period of 1e-09 s"),
+    ("1e-300", "budget samples exceeded")])
+def test_a_period_that_cannot_be_run_is_bad_input(tmp_path: Path, period: str,
+                                                  words: str) -> None:
+    """A period of 1e-9 s allocated 4.8e9 ticks mid-run (a MemoryError fault), inf sent
+    NaN setpoints: refused before anything moves, in the dry run too."""
+    plan = write_plan(tmp_path / "plan.json", *smooth_plan(0.3, 31, amplitude=20e-6))
+    for dry in ([], ["--dry-run"]):
+        code, err = _invoke("run", str(plan), "--period", period, *dry)
+        assert code == 2 and err.count("\n") == 1 and words in err, err

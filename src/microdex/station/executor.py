@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from microdex.budgets import active
 from microdex.io.runlog import RunLog, describe_calibration, versions
 from microdex.station.clock import ManualClock
 from microdex.station.errors import MotionFault, RequestRefused, StationError
@@ -95,8 +96,8 @@ class Executor:
                  on_tick: Callable[[int, float], None] | None = None,
                  on_measured: Callable[[float, np.ndarray], None] | None = None,
                  on_progress: Callable[[float], None] | None = None) -> None:
-        if not period > 0:
-            raise RequestRefused(f"control period {period!r} s must be positive")
+        if not (period > 0 and math.isfinite(period)):
+            raise RequestRefused(f"control period {period!r} s must be positive and finite")
         self.station = station
         self.period = float(period)
         self.following_error = following_error
@@ -132,6 +133,10 @@ class Executor:
         t, b = plan_arrays(plan, base)
         traj = to_actuator(self.station, t, b)
         validate(self.station, traj, base=b)
+        ticks = tick_count(traj.duration, self.period)
+        if self.mode != "stream" and ticks > active().samples:  # each a setpoint, measured
+            raise active().refuse("samples", ticks, f"control ticks of a {traj.duration:g} s "
+                                                    f"plan at a period of {self.period:g} s")
         if self.mode == "stream":  # the controller times the motion (station.stream)
             from microdex.station.stream import stream_stage
 
