@@ -102,6 +102,9 @@ def test_malformed_file_exit_2(tmp_path: Path, content: str, words: str) -> None
         (["--camera", "opencv:rtsp://127.0.0.1:9/x", "--station", "sim"], "cannot be opened"),
         (["--camera", "webcam"], "synthetic, opencv:INDEX, opencv:URL or replay:DIR"),
         (["--grid", "7x1"], "grid.shape"),
+        # 1000x1000 moved each finger a million times (0.04 s a point on the synthetic rig)
+        (["--grid", "1000x1000"], "grid.shape: (1000, 1000) must be two integers from 2 to 50"),
+        (["--grid", "99999999999999999999x2"], "grid.shape"),
         (["--grid", "seven"], "NXxNY"),
         (["--camera", "replay:/nonexistent/folder"], "not a folder"),
     ],

@@ -23,6 +23,10 @@ from microdex.vision.frame import Camera
 from microdex.vision.tips import detect_tips
 
 STATIC_TOLERANCE_PX = 2.0
+MAX_GRID_SIDE = 50
+"""Most grid points along a side: 2,500 moves and images per finger (~5 min on the
+synthetic rig at the measured 0.04 s a point, longer on a station; 1000x1000 would take
+~35 h)."""
 
 
 @runtime_checkable
@@ -43,8 +47,9 @@ class Grid:
     shape: tuple[int, int] = (7, 7)
 
     def __post_init__(self) -> None:
-        if any(not (isinstance(n, int) and n >= 2) for n in self.shape):
-            raise InputError("grid.shape", self.shape, "must be two integers ≥ 2")
+        if any(not (isinstance(n, int) and 2 <= n <= MAX_GRID_SIDE) for n in self.shape):
+            raise InputError("grid.shape", self.shape,
+                             f"must be two integers from 2 to {MAX_GRID_SIDE}")
         if any(not (math.isfinite(s) and s > 0) for s in self.span):
             raise InputError("grid.span", self.span, "must be two positive lengths")
         if any(not math.isfinite(c) for c in self.centre):
