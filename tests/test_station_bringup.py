@@ -127,6 +127,15 @@ def test_a_vanishing_speed_on_the_simulator_is_refused_not_waited_for() -> None:
     assert code == 2 and err.count("\n") == 1 and "at least 0.1 µm/s" in err, err
 
 
+@pytest.mark.parametrize("command", [["jog", "sim", "0", "10"], ["reference", "sim"],
+                                     ["home", "sim"]])
+def test_a_timeout_beyond_the_plausible_is_one_line(command: list[str]) -> None:
+    """1e308 s overflowed the count of polls: an OverflowError traceback."""
+    code, _, err = invoke("station", *command, "--timeout", "1e308")
+    assert code == 2 and err.count("\n") == 1, err
+    assert err.startswith("error: --timeout: 1e+308 must be a positive number of seconds"), err
+
+
 def test_bad_direction_is_one_line_and_exit_2() -> None:
     code, _, err = invoke("station", "reference", "sim", "--direction", "up")
     assert code == 2 and err.count("\n") == 1

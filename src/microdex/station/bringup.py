@@ -13,6 +13,7 @@ from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from microdex.budgets import PLAUSIBLE
 from microdex.errors import InputError
 from microdex.station.errors import StationError
 from microdex.station.signals import shielded
@@ -129,8 +130,10 @@ def _at_speed(a: AxisRef, speed: float | None) -> Iterator[None]:
 
 
 def _check_timeout(timeout: float | None) -> None:
-    if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
-        raise InputError("--timeout", timeout, "must be a positive number of seconds")
+    most = PLAUSIBLE["time"][1]
+    if timeout is not None and not 0 < timeout <= most:
+        raise InputError("--timeout", timeout, f"must be a positive number of seconds, at "
+                                               f"most {most:g}")
 
 
 def reference(st: Station, channel: int | None = None, *, direction: str = "forward",
