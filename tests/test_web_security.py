@@ -258,6 +258,24 @@ def test_serve_demands_a_token_off_loopback(monkeypatch: pytest.MonkeyPatch,
     assert "access token" not in capsys.readouterr().out
 
 
+@pytest.mark.parametrize(("args", "words"), [
+    (["--port", "99999"], "--port: 99999 must be within 0..65535"),
+    (["--port", "-1"], "--port: -1 must be within 0..65535"),
+    (["--host", "999.1.1.1"], "--host: '999.1.1.1' cannot be resolved"),
+    (["--host", "\u2603"], "--host: '\u2603' cannot be resolved")])
+def test_serve_refuses_a_bad_address_in_one_line(args: list[str], words: str) -> None:
+    """A port out of range was a traceback from the socket's bind (OverflowError); a host
+    that does not resolve, uvicorn's own log line and exit 3."""
+    from typer.testing import CliRunner
+
+    from microdex.cli import app
+
+    res = CliRunner().invoke(app, ["serve", *args])
+    assert res.exception is None or isinstance(res.exception, SystemExit), res.exception
+    assert res.exit_code == 2 and res.stderr.count("\n") == 1, res.stderr
+    assert res.stderr.startswith(f"error: {words}"), res.stderr
+
+
 def test_access_rules() -> None:
     assert web_command.access("127.0.0.1", "") is None
     assert web_command.access("::1", "") is None

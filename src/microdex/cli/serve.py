@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import socket
 import sys
 from typing import Annotated
 
 import typer
+
+from microdex.errors import InputError
 
 
 def access(host: str, token: str) -> str | None:
@@ -30,6 +33,7 @@ def serve(
 
     from microdex.web.app import create_app
 
+    check_address(host, port)
     tok = access(host, token)
     shown = f"[{host}]" if ":" in host else host
     if tok and not token:
@@ -37,3 +41,15 @@ def serve(
     typer.echo(f"microdex serving on http://{shown}:{port}/" + (f"?token={tok}" if tok else ""))
     sys.stdout.flush()  # the operator (or a script reading the pipe) needs the URL now
     uvicorn.run(create_app(token=tok), host=host, port=port, log_level="warning")
+
+
+def check_address(host: str, port: int) -> None:
+    """Refuse, before the server starts, a port out of range or a host that does not
+    resolve (the socket's bind raised an OverflowError; uvicorn logged and exited 3)."""
+    if not 0 <= port <= 65535:
+        raise InputError("--port", port, "must be within 0..65535")
+    try:
+        socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except (OSError, UnicodeError) as e:
+        why = getattr(e, "strerror", None) or str(e)
+        raise InputError("--host", host, f"cannot be resolved ({why})") from None
