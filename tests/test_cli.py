@@ -1,10 +1,14 @@
 """The command line: simulate's exit codes and the demo's run folder."""
 
 import json
+import signal
+import subprocess
 import sys
+import time
 import warnings
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from microdex.cli import app
@@ -47,6 +51,32 @@ def test_demo_writes_a_complete_run_folder(tmp_path: Path) -> None:
                  "forces.png", "trajectories.png", "animation.gif"):
         assert (run / name).stat().st_size > 0, name
     assert f"report: {run / 'report.html'}" in res.stdout
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_while_the_demo_writes_leaves_no_run_folder(tmp_path: Path,
+                                                             signum: int) -> None:
+    """Sent as soon as the run folder appears (its figures and animation take seconds
+    more): one line, 128 + N, and no half-written folder (SIGTERM printed nothing and left
+    plan.json and design.json without their report; Ctrl-C too, silently)."""
+    runs = tmp_path / "runs"
+    proc = subprocess.Popen([sys.executable, "-c", "from microdex.cli import app; app()",
+                             "demo", "--runs", str(runs)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        deadline = time.monotonic() + 120  # a hang bound only: the event is the folder
+        while not (runs.exists() and any(runs.iterdir())) and proc.poll() is None:
+            assert time.monotonic() < deadline, "no run folder"
+            time.sleep(0.01)
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + signum, (proc.returncode, err)
+    assert err.count("\n") == 1 and err.startswith("error: interrupted by "), err
+    assert signal.Signals(signum).name in err
+    assert not any(runs.iterdir()), list(runs.rglob("*"))
 
 
 def _print_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,

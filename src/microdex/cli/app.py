@@ -12,7 +12,7 @@ from microdex.cli.calibrate import calibrate
 from microdex.cli.campaign import campaign
 from microdex.cli.core import demo, design_command, examples_command, plan_command, simulate_command
 from microdex.cli.emulate import emulate
-from microdex.cli.errors import guarded, one_line_errors
+from microdex.cli.errors import guarded, interruptible, one_line_errors
 from microdex.cli.help import PlainHelpGroup
 from microdex.cli.run import run
 from microdex.cli.serve import serve
@@ -59,11 +59,11 @@ def version() -> None:
     typer.echo(__version__)
 
 
-app.command("design")(guarded(design_command))
-app.command("plan")(guarded(plan_command))
-app.command("simulate")(guarded(simulate_command))
-app.command("demo")(guarded(demo))
-app.command("examples")(guarded(examples_command))
+app.command("design")(guarded(interruptible(design_command)))
+app.command("plan")(guarded(interruptible(plan_command)))
+app.command("simulate")(guarded(interruptible(simulate_command)))
+app.command("demo")(guarded(interruptible(demo)))
+app.command("examples")(guarded(interruptible(examples_command)))
 app.command("campaign")(campaign)
 app.command("calibrate")(calibrate)
 app.command("run")(guarded(run))

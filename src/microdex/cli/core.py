@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 from pathlib import Path
 from typing import Any
@@ -158,7 +159,13 @@ def demo(
         table.print()
     trace = simulate(p)
     run_dir = Path(runs) / f"{Path(scene).stem}-{time.strftime('%Y%m%d-%H%M%S')}"
-    path = write_report(run_dir, scene=s, design_report=report, plan=p, trace=trace)
+    made = not run_dir.exists()
+    try:
+        path = write_report(run_dir, scene=s, design_report=report, plan=p, trace=trace)
+    except BaseException:  # a signal, a full disk: no half-written run folder of its own
+        if made:
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
     typer.echo(run_summary(path, plan=p, trace=trace))
     if not trace.outcome.success:
         raise typer.Exit(1)

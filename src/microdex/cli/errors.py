@@ -75,6 +75,23 @@ def guarded(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+def interruptible(fn: F) -> F:
+    """Decorate a command that moves nothing: SIGINT, SIGTERM or SIGHUP ends it with one
+    line and 128 + N, its files not half-written (the atomic writes remove their temporary
+    file; SIGTERM's default action left it and printed nothing)."""
+    @wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from microdex.station.signals import StopSignals, describe_interrupt
+
+        with StopSignals(until_exit=True) as signals:
+            try:
+                return fn(*args, **kwargs)
+            except KeyboardInterrupt as e:
+                typer.echo(f"error: {describe_interrupt(e)}: nothing more written", err=True)
+                raise typer.Exit(signals.exit_code or 130) from None
+    return wrapper  # type: ignore[return-value]
+
+
 def check_writable(option: str, path: str) -> None:
     """Refuse, before any work, an output path whose folder cannot be made or written."""
     for parent in Path(path).absolute().parents:
