@@ -103,3 +103,15 @@ def test_an_earlier_campaigns_figures_are_removed(
         f.finish(reference)
     assert (d / "success_vs_friction.png").exists()
     assert not (d / "success_vs_radius.png").exists()
+
+
+@pytest.mark.parametrize("text", ["[" * 100_000 + "]" * 100_000,
+                                  '{"spec": ' + "7" * 5000 + "}", "\udcff"])
+def test_a_damaged_manifest_is_one_line_on_resume(spec, tmp_path: Path, text: str) -> None:
+    """campaign.json nested 100,000 deep raised a RecursionError through --resume."""
+    d = tmp_path / "c"
+    CampaignFolder.open(d, spec).close()
+    (d / "campaign.json").write_bytes(text.encode("utf-8", "surrogateescape"))
+    with pytest.raises(InputError, match=r"campaign\.json' cannot be read") as e:
+        CampaignFolder.open(d, spec, resume=True)
+    assert "\n" not in str(e.value)

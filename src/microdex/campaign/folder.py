@@ -186,6 +186,6 @@ def _stored_spec(d: Path) -> Any:
             return json.loads((d / name).read_text(encoding="utf-8"))["spec"]
         except FileNotFoundError:
             continue
-        except (OSError, ValueError, KeyError, TypeError):
+        except (OSError, ValueError, KeyError, TypeError, RecursionError):
             raise InputError("--resume", str(d / name), "cannot be read") from None
     return None
