@@ -75,6 +75,22 @@ def test_replay_degenerate_grid(tmp_path: Path, replay_dir: Path) -> None:
     assert "finger3_004.png" in err
 
 
+@pytest.mark.parametrize(("name", "data", "words"), [
+    ("positions.json", bytes(range(256)), "is binary"),
+    ("positions.json", b"[" * 100_000 + b"]" * 100_000, "budget depth"),
+    ("camera.json", b'{"width_px": ' + b"7" * 5000 + b"}", "5000 digits"),
+    ("camera.json", "{\"width_px\": 1024, \"é\": 1}".encode("latin-1"), "not UTF-8")])
+def test_replay_files_that_are_no_json_text(tmp_path: Path, replay_dir: Path, name: str,
+                                            data: bytes, words: str) -> None:
+    """Read like every input file (a UnicodeDecodeError, RecursionError or ValueError
+    traceback before)."""
+    (replay_dir / name).write_bytes(data)
+    code, _, err = _invoke("--camera", f"replay:{replay_dir}", "-o", str(tmp_path / "c.json"))
+    _one_line_error(code, err)
+    assert words in err and name in err, err
+    assert not (tmp_path / "c.json").exists()
+
+
 @pytest.mark.parametrize(
     ("content", "words"),
     [

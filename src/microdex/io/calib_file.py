@@ -27,7 +27,7 @@ from microdex.atomic import write_text_atomic
 from microdex.calibration.frames import Calibration, FingerCalibration
 from microdex.calibration.homography import is_singular
 from microdex.errors import InputError
-from microdex.io.text_input import check_nesting, integer_parser, read_text
+from microdex.io.text_input import read_json
 from microdex.vision.camera_model import CameraModel
 
 FORMAT = "microdex.calibration"
@@ -71,10 +71,8 @@ def _compact(text: str) -> str:
 def load_calibration(path: Path | str) -> Calibration:
     """Read a calibration file; a malformed one raises InputError naming the field."""
     p = Path(path)
-    text = read_text(p)  # bounded; undecodable or binary files named
-    check_nesting(text, f"calibration file {p}", "json")
     try:
-        data = json.loads(text, parse_int=integer_parser(f"calibration file {p}"))
+        data = read_json(p)  # bounded; undecodable, binary or nested files named
     except json.JSONDecodeError as exc:
         raise InputError("calibration file", str(p),
                          f"is not valid JSON (line {exc.lineno}: {exc.msg})") from None

@@ -33,6 +33,7 @@ from microdex.calibration.procedure import (
 )
 from microdex.errors import InputError
 from microdex.io.calib_file import camera_from_dict
+from microdex.io.text_input import read_json
 from microdex.vision.camera_model import CameraModel
 from microdex.vision.frame import Camera
 from microdex.vision.replay import read_image
@@ -47,11 +48,10 @@ def image_name(finger: int, index: int) -> str:
 
 
 def _load_json(path: Path) -> Any:
+    if not path.is_file():
+        raise InputError("replay folder", str(path.parent), f"has no readable {path.name}")
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except OSError:
-        raise InputError("replay folder", str(path.parent), f"has no readable {path.name}"
-                         ) from None
+        return read_json(path)  # binary, undecodable or nested files named
     except json.JSONDecodeError as exc:
         raise InputError(path.name, str(path), f"is not valid JSON (line {exc.lineno})"
                          ) from None

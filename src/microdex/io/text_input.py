@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import codecs
+import json
 import re
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -52,6 +54,15 @@ def read_text(path: str | Path) -> str:
         raise InputError(str(p), None, f"is not UTF-8 text (byte 0x{data[e.start]:02x} at "
                                        f"offset {e.start})") from None
     return text.removeprefix("\ufeff")
+
+
+def read_json(path: str | Path) -> Any:
+    """A JSON file read as every input file is (`read_text`), nested within the `depth`
+    budget, no integer beyond MAX_DIGITS digits; malformed JSON raises
+    json.JSONDecodeError, for the caller to name the file's role."""
+    text = read_text(path)
+    check_nesting(text, str(path), "json")
+    return json.loads(text, parse_int=integer_parser(str(path)))
 
 
 def integer_parser(where: str) -> Callable[[str], int]:
