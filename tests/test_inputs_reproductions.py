@@ -358,6 +358,20 @@ def test_as_subprocess(tmp_path: Path, case: str) -> None:
     assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("error: "), proc.stderr
 
 
+def test_a_pipe_nobody_writes_is_read_as_empty(tmp_path: Path) -> None:
+    """Opening a named pipe waited for a writer forever; a pipe that is written still is
+    read (`microdex plan /dev/stdin`, process substitution)."""
+    fifo = tmp_path / "scene.toml"
+    os.mkfifo(fifo)
+    exe = Path(sys.executable).parent / "microdex"
+    proc = subprocess.run([str(exe), "design", str(fifo)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2 and proc.stderr == "error: [object] section is missing\n"
+    proc = subprocess.run([str(exe), "design", "/dev/stdin"], input=EXAMPLE.read_text(),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "(2)" in proc.stdout, proc.stderr
+
+
 def test_an_endless_input_file_is_refused_after_a_bounded_read() -> None:
     from microdex.io.text_input import MAX_INPUT_BYTES, read_text
 

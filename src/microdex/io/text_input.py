@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import codecs
 import json
+import os
 import re
 from collections.abc import Callable
 from pathlib import Path
@@ -32,7 +33,11 @@ def read_text(path: str | Path) -> str:
     InputError naming the file."""
     p = Path(path)
     try:
-        with p.open("rb") as f:  # bounded: /dev/zero or a FIFO must not fill the memory
+        # a named pipe opens at once (not blocking until a writer comes: none may), then
+        # reads as usual: what a writer sends, or nothing if none has it open
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb") as f:  # bounded: /dev/zero must not fill the memory
             data = f.read(MAX_INPUT_BYTES + 1)
     except OSError as e:
         raise InputError(str(p), None, f"cannot be read (cannot read the file: "
