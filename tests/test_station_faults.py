@@ -4,6 +4,10 @@ complete parseable log, and end the run with a clear StationError."""
 from __future__ import annotations
 
 import json
+import os
+import stat
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Iterator
@@ -228,6 +232,21 @@ def test_a_run_log_on_a_full_device_is_one_line(tmp_path: Path) -> None:
     assert res.exception is None or isinstance(res.exception, SystemExit), res.exception
     assert res.exit_code == 2, res.stderr
     assert res.stderr.count("\n") == 1 and "/dev/full" in res.stderr, res.stderr
+
+
+def test_a_run_log_that_is_a_pipe_is_refused_before_the_run(tmp_path: Path) -> None:
+    """Opening a named pipe for writing waited for a reader forever, before the run."""
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps({"format": "microdex.plan", "samples": {
+        "t": [0.0, 0.1], "base": [[[0.0, 0.0]] * 3] * 2}}))
+    fifo = tmp_path / "run.jsonl"
+    os.mkfifo(fifo)
+    exe = Path(sys.executable).parent / "microdex"
+    proc = subprocess.run([str(exe), "run", str(plan), "--log", str(fifo)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert "run.jsonl cannot be written or read (not a regular file" in proc.stderr
+    assert stat.S_ISFIFO(fifo.lstat().st_mode)
 
 
 def test_watchdog_stops_a_silent_loop(tmp_path: Path) -> None:

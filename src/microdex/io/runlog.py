@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import errno
 import json
 import os
 import platform
@@ -70,6 +71,9 @@ class RunLog:
         self._file: IO[str] | None = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+            if self.path.exists() and not self.path.is_file():  # a pipe's open would wait
+                raise OSError(errno.EEXIST, "not a regular file: a folder, a device or a "
+                                            "pipe is never a run log", str(self.path))
             self._file = self.path.open("w", encoding="utf-8")
         self._lock = threading.Lock()
         self.records = 0
