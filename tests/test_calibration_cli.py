@@ -75,6 +75,22 @@ def test_replay_degenerate_grid(tmp_path: Path, replay_dir: Path) -> None:
     assert "finger3_004.png" in err
 
 
+@pytest.mark.parametrize(("name", "data", "words"), [
+    ("positions.json", bytes(range(256)), "is binary"),
+    ("positions.json", b"[" * 100_000 + b"]" * 100_000, "budget depth"),
+    ("camera.json", b'{"width_px": ' + b"7" * 5000 + b"}", "5000 digits"),
+    ("camera.json", "{\"width_px\": 1024, \"é\": 1}".encode("latin-1"), "not UTF-8")])
+def test_replay_files_that_are_no_json_text(tmp_path: Path, replay_dir: Path, name: str,
+                                            data: bytes, words: str) -> None:
+    """Read like every input file (a UnicodeDecodeError, RecursionError or ValueError
+    traceback before)."""
+    (replay_dir / name).write_bytes(data)
+    code, _, err = _invoke("--camera", f"replay:{replay_dir}", "-o", str(tmp_path / "c.json"))
+    _one_line_error(code, err)
+    assert words in err and name in err, err
+    assert not (tmp_path / "c.json").exists()
+
+
 @pytest.mark.parametrize(
     ("content", "words"),
     [
@@ -102,6 +118,9 @@ def test_malformed_file_exit_2(tmp_path: Path, content: str, words: str) -> None
         (["--camera", "opencv:rtsp://127.0.0.1:9/x", "--station", "sim"], "cannot be opened"),
         (["--camera", "webcam"], "synthetic, opencv:INDEX, opencv:URL or replay:DIR"),
         (["--grid", "7x1"], "grid.shape"),
+        # 1000x1000 moved each finger a million times (0.04 s a point on the synthetic rig)
+        (["--grid", "1000x1000"], "grid.shape: (1000, 1000) must be two integers from 2 to 50"),
+        (["--grid", "99999999999999999999x2"], "grid.shape"),
         (["--grid", "seven"], "NXxNY"),
         (["--camera", "replay:/nonexistent/folder"], "not a folder"),
     ],

@@ -6,6 +6,8 @@ from __future__ import annotations
 import gzip
 import json
 import math
+import os
+import stat
 import subprocess
 import sys
 import time
@@ -305,6 +307,35 @@ def test_plan_output_into_a_folder_is_one_line(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]  # no temporary file
 
 
+def test_an_output_that_is_no_regular_file_is_left_alone(tmp_path: Path) -> None:
+    """`-o` naming a pipe (or, for root, /dev/full or /dev/stdout) was replaced by a
+    regular file: the rename of the atomic write took the device node's place."""
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    for args in (["plan", str(EXAMPLE), "-o", str(fifo)],
+                 ["calibrate", "--grid", "3x3", "-o", str(fifo)]):
+        res, s = invoke(*args)
+        assert_bad_input(res, s, str(fifo), "not a regular file")
+        assert stat.S_ISFIFO(fifo.lstat().st_mode)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]  # no temporary file
+
+
+def test_an_output_symlink_is_written_through(tmp_path: Path) -> None:
+    """The link stays a link; the file it names gets the plan (it was the link that was
+    replaced); a dangling link into a missing folder is refused, no folder made."""
+    (tmp_path / "plans").mkdir()
+    link = tmp_path / "latest.json"
+    link.symlink_to(tmp_path / "plans" / "p.json")
+    res, _ = invoke("plan", str(EXAMPLE), "-o", str(link))
+    assert res.exit_code == 0, res.stderr
+    assert link.is_symlink() and load_plan(tmp_path / "plans" / "p.json").samples.t.size > 2
+    dangling = tmp_path / "dangling.json"
+    dangling.symlink_to(tmp_path / "missing" / "p.json")
+    res, s = invoke("plan", str(EXAMPLE), "-o", str(dangling))
+    assert_bad_input(res, s, str(dangling))
+    assert not (tmp_path / "missing").exists() and dangling.is_symlink()
+
+
 # -- a few as real processes ---------------------------------------------------------------
 
 
@@ -327,8 +358,31 @@ def test_as_subprocess(tmp_path: Path, case: str) -> None:
     assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("error: "), proc.stderr
 
 
+def test_a_pipe_nobody_writes_is_read_as_empty(tmp_path: Path) -> None:
+    """Opening a named pipe waited for a writer forever; a pipe that is written still is
+    read (`microdex plan /dev/stdin`, process substitution)."""
+    fifo = tmp_path / "scene.toml"
+    os.mkfifo(fifo)
+    exe = Path(sys.executable).parent / "microdex"
+    proc = subprocess.run([str(exe), "design", str(fifo)], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2 and proc.stderr == "error: [object] section is missing\n"
+    proc = subprocess.run([str(exe), "design", "/dev/stdin"], input=EXAMPLE.read_text(),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "(2)" in proc.stdout, proc.stderr
+
+
 def test_an_endless_input_file_is_refused_after_a_bounded_read() -> None:
     from microdex.io.text_input import MAX_INPUT_BYTES, read_text
 
     with pytest.raises(InputError, match=rf"/dev/zero is larger than {MAX_INPUT_BYTES >> 20} MiB"):
         read_text("/dev/zero")
+
+
+def test_a_file_name_with_a_nul_byte_is_one_line(tmp_path: Path) -> None:
+    """A campaign file's `scene` is a path taken from a file: it may hold a NUL byte."""
+    campaign = tmp_path / "c.toml"
+    campaign.write_text('scene = "paper\\u0000.toml"\n')
+    res, s = invoke("campaign", str(campaign), "-o", str(tmp_path / "out"))
+    assert_bad_input(res, s, "NUL")
+    assert not (tmp_path / "out").exists()

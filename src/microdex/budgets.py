@@ -31,6 +31,8 @@ class Budgets:
     """Duration of one plan (s)."""
     depth: int = 32
     """Nesting of brackets and tables in a scene or plan file."""
+    trials: int = 100_000
+    """Trials of one campaign (sweep cells x trials per cell)."""
 
     def refuse(self, name: str, needed: float, what: str) -> InputError:
         """The one-line error of an input that needs `needed` of budget `name`."""
@@ -50,6 +52,7 @@ PLAUSIBLE: dict[str, tuple[float, float]] = {
     "velocity": (1e-12, 10.0),
     "acceleration": (1e-12, 1e4),
     "time": (1e-9, 1e7),
+    "number": (1e-6, 1e6),  # dimensionless: friction coefficients, margins
 }
 
 BUDGET_NAMES = tuple(f.name for f in fields(Budgets))

@@ -65,9 +65,17 @@ def _as_matrix(h: ArrayLike) -> NDArray[np.float64]:
     m = np.asarray(h, dtype=float)
     if m.shape != (3, 3) or not np.all(np.isfinite(m)):
         raise InputError("homography", m.shape, "must be a 3×3 matrix of finite numbers")
-    if abs(np.linalg.det(m)) < 1e-300 or np.linalg.cond(m) > 1e15:
+    if is_singular(m):
         raise InputError("homography", "matrix", "is singular and cannot be inverted, eq. (19)")
     return m
+
+
+def is_singular(m: NDArray[np.float64]) -> bool:
+    """A 3×3 matrix too close to singular to invert: |det| below 1e-300 or condition number
+    above 1e15. A homography is defined up to scale, so a determinant that overflows is no
+    reason; a NaN from overflowing entries is."""
+    with np.errstate(all="ignore"):
+        return not abs(np.linalg.det(m)) >= 1e-300 or not np.linalg.cond(m) <= 1e15
 
 
 def normalisation(points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -111,7 +119,8 @@ def dlt(actuator: NDArray[np.float64], image: NDArray[np.float64]) -> NDArray[np
     one, zero = np.ones(n), np.zeros(n)
     rows[0::2] = np.stack([-x, -y, -one, zero, zero, zero, u * x, u * y, u], axis=1)
     rows[1::2] = np.stack([zero, zero, zero, -x, -y, -one, v * x, v * y, v], axis=1)
-    _, _, vt = np.linalg.svd(rows, full_matrices=False)
+    # the null vector is the last of 9 right singular vectors: four points give 8 rows only
+    _, _, vt = np.linalg.svd(rows, full_matrices=2 * n < 9)
     hn = vt[-1].reshape(3, 3)
     h = np.linalg.inv(tb) @ hn @ ta
     return np.asarray(h / h[2, 2])
@@ -127,7 +136,11 @@ def reprojection_residuals(
 
 def _polish(h: NDArray[np.float64], a: NDArray[np.float64], b: NDArray[np.float64]
             ) -> NDArray[np.float64]:
-    """Levenberg–Marquardt on the pixel reprojection error, parameterised in normalised frames."""
+    """Levenberg–Marquardt on the pixel reprojection error, parameterised in normalised frames.
+    Four points determine H: their DLT is exact, and has nothing to polish (8 residuals
+    for 9 parameters, which LM refuses)."""
+    if len(a) <= 4:
+        return h / h[2, 2]
     ta, tb = normalisation(a), normalisation(b)
     pa = homogeneous_apply(ta, a)
     hn = tb @ h @ np.linalg.inv(ta)

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from microdex.budgets import active
 from microdex.campaign.dists import (
     DIST_KINDS,
     Choice,
@@ -89,6 +90,10 @@ class CampaignSpec:
         if len(self.sweep) > MAX_SWEEPS:
             raise InputError("campaign.sweep", [s.parameter for s in self.sweep],
                              f"may hold at most {MAX_SWEEPS} parameters (a 1-D or 2-D grid)")
+        total = self.trials * math.prod(len(s.values) for s in self.sweep)
+        if total > active().trials:
+            cells = f" x {total // self.trials} sweep cells" if self.sweep else ""
+            raise active().refuse("trials", total, f"campaign.trials {self.trials}{cells}")
         names = [n for n, _ in self.vary] + [s.parameter for s in self.sweep]
         for n in names:
             parameter("campaign", n)
@@ -154,7 +159,7 @@ def _value(fld: str, p: Parameter, raw: object, dimension: str | None = None) ->
                 raw = float(raw)
             except ValueError:
                 raise InputError(fld, raw, "must be a number") from None
-        return parse_number(fld, raw)
+        return parse_number(fld, raw, plausible=True)
     if isinstance(raw, int | float) and not isinstance(raw, bool) and raw == 0:
         return 0.0  # a bare 0 needs no unit
     return parse_quantity(fld, raw, dim)
@@ -209,7 +214,8 @@ def _make_dist(fld: str, p: Parameter, kind: str, get: Mapping[str, Any]) -> Dis
         w = get["weights"]
         if not isinstance(w, list | tuple) or len(w) != len(vals):
             raise InputError(f"{fld}.weights", w, f"must be a list of {len(vals)} numbers")
-        weights = tuple(parse_number(f"{fld}.weights[{i}]", x) for i, x in enumerate(w))
+        weights = tuple(parse_number(f"{fld}.weights[{i}]", x, plausible=True)
+                        for i, x in enumerate(w))
         if any(x < 0 for x in weights) or sum(weights) <= 0:
             raise InputError(f"{fld}.weights", w, "must be >= 0 with a positive sum")
     return Choice(vals, weights)
@@ -242,6 +248,8 @@ def _grid(fld: str, p: Parameter, lo: float, hi: float, steps: object) -> tuple[
         raise InputError(f"{fld}.steps", steps, "must be a whole number >= 1")
     if steps == 1 and lo != hi:
         raise InputError(f"{fld}.steps", steps, "must be >= 2 when from != to")
+    if steps > active().trials:  # each step is a cell of at least one trial
+        raise active().refuse("trials", steps, f"{fld} in {steps} steps")
     vals = tuple(float(v) for v in np.linspace(lo, hi, steps))
     for v in vals:
         _admissible(fld, p, v)

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import errno
 import json
 import os
 import platform
@@ -57,16 +59,25 @@ def versions() -> dict[str, str]:
 
 
 class RunLog:
-    """Append JSON records, one per line, each flushed at once (fsync for events)."""
+    """Append JSON records, one per line, each flushed at once (fsync for events).
+
+    A write that fails (a full disk) raises an OSError naming the log, once: the file is
+    closed and later writes are dropped, so that the records of the stop that follows
+    cannot fail again on their way to it; `error` keeps that first failure.
+    """
 
     def __init__(self, path: Path | str | None) -> None:
         self.path = Path(path) if path is not None else None
         self._file: IO[str] | None = None
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+            if self.path.exists() and not self.path.is_file():  # a pipe's open would wait
+                raise OSError(errno.EEXIST, "not a regular file: a folder, a device or a "
+                                            "pipe is never a run log", str(self.path))
             self._file = self.path.open("w", encoding="utf-8")
         self._lock = threading.Lock()
         self.records = 0
+        self.error: OSError | None = None
 
     def write(self, record_type: str, /, *, sync: bool = False, **fields: Any) -> None:
         """Write one record {"type": record_type, "wall": unix time, **fields}."""
@@ -77,19 +88,35 @@ class RunLog:
         with self._lock:
             if self._file.closed:
                 return
-            self._file.write(line + "\n")
-            self._file.flush()
-            if sync:
-                os.fsync(self._file.fileno())
+            try:
+                self._file.write(line + "\n")
+                self._file.flush()
+                if sync:
+                    os.fsync(self._file.fileno())
+            except OSError as e:
+                raise self._failed(e) from e
             self.records += 1
 
     def close(self) -> None:
-        """Flush and close."""
+        """Flush and close (an OSError naming the log if the last records cannot be)."""
         with self._lock:
             if self._file is not None and not self._file.closed:
-                self._file.flush()
-                os.fsync(self._file.fileno())
+                try:
+                    self._file.flush()
+                    os.fsync(self._file.fileno())
+                except OSError as e:
+                    raise self._failed(e) from e
                 self._file.close()
+
+    def _failed(self, error: OSError) -> OSError:
+        """Close the file without flushing it again; the error, naming the log."""
+        assert self._file is not None
+        with contextlib.suppress(OSError):
+            os.close(self._file.fileno())  # the buffered lines cannot be written either
+        with contextlib.suppress(OSError, ValueError):
+            self._file.close()
+        self.error = OSError(error.errno, error.strerror, str(self.path))
+        return self.error
 
 
 def write_unstarted_fault(path: Path | str | None, station: str, phase: str,

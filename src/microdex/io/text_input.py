@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import codecs
+import json
+import os
 import re
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -20,6 +24,8 @@ _STRINGS = {
 
 
 MAX_INPUT_BYTES = 256 << 20  # a plan at the samples budget is ~100 MB of JSON
+MAX_DIGITS = 30
+"""Longest integer literal accepted in JSON (a float has 17 significant digits)."""
 
 
 def read_text(path: str | Path) -> str:
@@ -27,11 +33,17 @@ def read_text(path: str | Path) -> str:
     InputError naming the file."""
     p = Path(path)
     try:
-        with p.open("rb") as f:  # bounded: /dev/zero or a FIFO must not fill the memory
+        # a named pipe opens at once (not blocking until a writer comes: none may), then
+        # reads as usual: what a writer sends, or nothing if none has it open
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb") as f:  # bounded: /dev/zero must not fill the memory
             data = f.read(MAX_INPUT_BYTES + 1)
     except OSError as e:
         raise InputError(str(p), None, f"cannot be read (cannot read the file: "
                                        f"{e.strerror or e})") from None
+    except ValueError:  # open() refuses a NUL byte, which no file name holds
+        raise InputError("file name", str(p), "holds a NUL byte: no file is named so") from None
     if len(data) > MAX_INPUT_BYTES:
         raise InputError(str(p), None, f"is larger than {MAX_INPUT_BYTES >> 20} MiB, the "
                                        f"most an input file may hold")
@@ -47,6 +59,26 @@ def read_text(path: str | Path) -> str:
         raise InputError(str(p), None, f"is not UTF-8 text (byte 0x{data[e.start]:02x} at "
                                        f"offset {e.start})") from None
     return text.removeprefix("\ufeff")
+
+
+def read_json(path: str | Path) -> Any:
+    """A JSON file read as every input file is (`read_text`), nested within the `depth`
+    budget, no integer beyond MAX_DIGITS digits; malformed JSON raises
+    json.JSONDecodeError, for the caller to name the file's role."""
+    text = read_text(path)
+    check_nesting(text, str(path), "json")
+    return json.loads(text, parse_int=integer_parser(str(path)))
+
+
+def integer_parser(where: str) -> Callable[[str], int]:
+    """A `parse_int` for json.loads that refuses, naming `where`, a literal longer than
+    MAX_DIGITS digits (Python's int() refuses 4300 with a ValueError, slowly)."""
+    def parse(text: str) -> int:
+        if len(text.lstrip("-")) > MAX_DIGITS:
+            raise InputError(where, None, f"holds an integer of {len(text)} digits: beyond "
+                                          f"{MAX_DIGITS} digits no number is meaningful")
+        return int(text)
+    return parse
 
 
 def nesting_depth(text: str, syntax: str) -> int:
