@@ -614,4 +614,3 @@ class Executor:
                                ticks=ticks, duration=duration, period=self.period,
                                achieved_period=float(iv.mean()), max_period=float(iv.max()),
                                log_path=self.log_path, error=fault, stop=stop)
-
