@@ -386,3 +386,11 @@ def test_a_file_name_with_a_nul_byte_is_one_line(tmp_path: Path) -> None:
     res, s = invoke("campaign", str(campaign), "-o", str(tmp_path / "out"))
     assert_bad_input(res, s, "NUL")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_converted_value_is_shown_without_the_conversions_rounding(tmp_path: Path) -> None:
+    """"-220 um" is -0.00021999999999999998 m after the unit conversion: the error shows
+    -0.00022, the value the user wrote, in SI."""
+    res, cpu = invoke("plan", str(scene_file(tmp_path / "s.toml", object__side="-220 um")))
+    line = assert_bad_input(res, cpu, "object.side")
+    assert "object.side: -0.00022 must be positive" in line, line

@@ -9,7 +9,10 @@ class MicrodexError(Exception):
 
 def shown(value: object) -> str:
     """A value's repr short enough for a one-line error: long strings, deep or long
-    containers and huge integers are abbreviated, never expanded in full."""
+    containers and huge integers are abbreviated, never expanded in full; a float to 12
+    significant digits (-0.00022, not the unit conversion's -0.00021999999999999998)."""
+    if isinstance(value, float):
+        return f"{value:.12g}"
     try:
         return _SHORT.repr(value)
     except (ValueError, RecursionError):  # an integer too long to print, say
