@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 import tomllib
 import warnings
 from pathlib import Path
@@ -341,3 +342,33 @@ def test_microdex_errors_become_4xx_with_their_line() -> None:
     assert one_line_error(c.get("/boom/other"), 400) == "station: link lost"
     assert "not" in one_line_error(c.get("/nowhere"), 404).lower()
     assert one_line_error(c.post("/api/health"), 405)
+
+
+class _EndingRun:
+    """A run that ends at the first look at `running`, between two snapshots."""
+
+    id, plan_id, message, result = "r1", "p1", None, None
+
+    def __init__(self) -> None:
+        self.status = "running"
+
+    @property
+    def running(self) -> bool:
+        self.status = "completed"
+        return False
+
+    def progress(self) -> dict[str, Any]:
+        return {"fraction": 1.0}
+
+
+def test_the_streams_end_event_carries_the_runs_final_status(
+        client: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A run that ends while the stream takes its snapshot: `end` says how it ended, not
+    the snapshot's "running" (the page showed "run running" after a completed run)."""
+    import microdex.web.station as routes
+
+    assert client.post("/api/station/connect", json={"url": "sim"}).status_code == 200
+    monkeypatch.setattr(routes, "run_of", lambda run_id, session: _EndingRun())
+    text = client.get("/api/station/runs/r1/stream").text
+    end = text.split("event: end\ndata: ", 1)[1].split("\n", 1)[0]
+    assert json.loads(end)["status"] == "completed"

@@ -206,9 +206,10 @@ async def stream(run_id: str, request: Request,
         for _ in range(10_000_000):
             if await request.is_disconnected():
                 return
-            data = await asyncio.to_thread(run_json, run)
+            ended = not run.running  # before the snapshot: a run that ends after this
+            data = await asyncio.to_thread(run_json, run)  # is sent once more, ended
             yield f"data: {json.dumps(data)}\n\n"
-            if not run.running:
+            if ended:
                 yield f"event: end\ndata: {json.dumps(data)}\n\n"
                 return
             await asyncio.sleep(STREAM_PERIOD)
