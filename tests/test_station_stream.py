@@ -3,6 +3,7 @@ the plan; a buffer underflow, a dropped link and a signal stop every axis."""
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -14,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from station_contract import smooth_plan
+from test_station_chords import circle_plan, finer_interval
 from test_station_command import invoke, write_plan
 
 from microdex.station import (
@@ -30,6 +32,7 @@ from microdex.station import (
 )
 from microdex.station.emulators import Mcs2Emulator
 from microdex.station.emulators import mcs2_stream as ms
+from microdex.station.errors import RequestRefused
 from microdex.station.stream import POLL
 
 RATE = 500
@@ -160,6 +163,16 @@ def test_signal_aborts_the_stream_and_stops_every_axis(rig: Rig) -> None:
     assert rig.stopped()
     assert any("aborted" in why for _, why in rig.emu.stream.events)
     assert rig.emu.stream.state == ms.IDLE
+
+
+def test_a_stream_rate_coarse_against_the_plan_is_refused(rig: Rig) -> None:
+    t, base = circle_plan()
+    before = [rig.ctrl.physical_position(ch) for ch in range(6)]
+    with pytest.raises(RequestRefused, match=r"^stream_rate 20 Hz: the straight moves") as e:
+        Executor(rig.station, mode="stream", stream_rate=20).prepare(t, base)
+    rate = math.ceil(1 / finer_interval(str(e.value)))
+    assert Executor(rig.station, mode="stream", stream_rate=rate).prepare(t, base)
+    assert [rig.ctrl.physical_position(ch) for ch in range(6)] == before
 
 
 def test_stream_needs_an_mcs2_station() -> None:

@@ -133,8 +133,9 @@ def test_a_hostile_upload_during_a_run_delays_neither_the_loop_nor_the_estop(
     with server(tmp_path) as url:
         c = httpx.Client(base_url=url, headers=PAGE, timeout=60)
         scene = c.get("/api/examples/paper_220um").json()["scene"]
-        scene["stages"]["velocity"] = "0.1 mm/s"  # 8 um a period; a run of 45 s, stopped
-        # long before
+        scene["stages"]["velocity"] = "0.1 mm/s"  # 8 um a period; a run of 27 s, stopped
+        # long before; corners cut by 0.36 um between its setpoints (1 um is refused)
+        scene["stages"]["acceleration"] = "0.5 mm/s^2"
         plan_id = c.post("/api/plan", json={"scene": scene}).json()["id"]
         assert c.post("/api/station/connect", json={"url": emulated}).status_code == 200
         estops = []

@@ -24,6 +24,7 @@ import numpy as np
 
 from microdex.budgets import active
 from microdex.io.runlog import RunLog, describe_calibration, versions
+from microdex.station.chords import check_interval
 from microdex.station.clock import ManualClock
 from microdex.station.errors import MotionFault, RequestRefused, StationError
 from microdex.station.interfaces import Reading, Stage
@@ -133,6 +134,10 @@ class Executor:
         t, b = plan_arrays(plan, base)
         traj = to_actuator(self.station, t, b)
         validate(self.station, traj, base=b)
+        if self.mode == "stream":
+            check_interval(traj, 1 / self.stream_rate, f"stream_rate {self.stream_rate} Hz")
+        else:
+            check_interval(traj, self.period, f"control period {self.period:g} s")
         ticks = tick_count(traj.duration, self.period)
         if self.mode != "stream" and ticks > active().samples:  # each a setpoint, measured
             raise active().refuse("samples", ticks, f"control ticks of a {traj.duration:g} s "

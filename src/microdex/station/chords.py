@@ -1,0 +1,58 @@
+"""How far the straight moves between a run's setpoints leave the planned path.
+
+The executor sends the plan sampled every control period (or every stream frame), and the
+stages move straight from one setpoint to the next. A period coarse against the plan's
+curves cuts its corners: at 1 s, paper_220's free moves ran 265 µm off their routes, through
+where the object is. So a run whose setpoint interval leaves the path by more than
+`CHORD_TOLERANCE` is refused before anything moves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from microdex.station.errors import RequestRefused
+from microdex.station.trajectory import ActuatorTrajectory
+
+CHORD_TOLERANCE = 1e-6
+"""Farthest (m) a straight move between two setpoints may pass from the plan's samples: the
+size of the stages' relative positioning error that the planner's margins already cover,
+and below its clearances (a third of the clearance, 1.7 µm or more)."""
+
+HALVINGS = 30
+"""Most halvings of the interval tried for the hint."""
+
+
+def chord_deviation(traj: ActuatorTrajectory, interval: float) -> tuple[float, float]:
+    """The largest distance (m, in the six actuator axes) of a plan sample from the straight
+    segment between the setpoints every `interval` s that bracket it, and its time (s)."""
+    t, q = traj.t, traj.q
+    n = max(int(np.ceil(traj.duration / interval - 1e-9)), 1)
+    ticks = np.minimum(t[0] + interval * np.arange(n + 1), t[-1])
+    at = traj.at(ticks)
+    j = np.clip(np.searchsorted(ticks, t, side="right") - 1, 0, n - 1)
+    a, chord = at[j], at[j + 1] - at[j]
+    length2 = np.einsum("ij,ij->i", chord, chord)
+    u = np.einsum("ij,ij->i", q - a, chord) / np.where(length2 > 0, length2, 1.0)
+    off = q - a - np.clip(u, 0.0, 1.0)[:, None] * chord
+    d = np.sqrt(np.einsum("ij,ij->i", off, off))
+    k = int(np.argmax(d))
+    return float(d[k]), float(t[k])
+
+
+def check_interval(traj: ActuatorTrajectory, interval: float, what: str) -> None:
+    """Refuse (one line naming `what`, the deviation and a finer interval that keeps within
+    the tolerance) setpoints every `interval` s that leave the plan's path by more than
+    `CHORD_TOLERANCE`."""
+    off, at = chord_deviation(traj, interval)
+    if off <= CHORD_TOLERANCE:
+        return
+    finer = interval
+    for _ in range(HALVINGS):
+        finer /= 2
+        if chord_deviation(traj, finer)[0] <= CHORD_TOLERANCE:
+            break
+    raise RequestRefused(f"{what}: the straight moves between its setpoints would leave the "
+                         f"plan's path by {off * 1e6:.3g} µm at t = {at:.4f} s (at most "
+                         f"{CHORD_TOLERANCE * 1e6:g} µm); use setpoints every {finer:.3g} s "
+                         f"({1 / finer:.3g} Hz) or more often")
