@@ -2,7 +2,7 @@
 
 The executor sends the plan sampled every control period (or every stream frame), and the
 stages move straight from one setpoint to the next. A period coarse against the plan's
-curves cuts its corners: at 1 s, paper_220's free moves ran 265 µm off their routes, through
+curves cuts its corners: at 1 s, paper_220's free moves ran 212 µm off their routes, through
 where the object is. So a run whose setpoint interval leaves the path by more than
 `CHORD_TOLERANCE` is refused before anything moves.
 """
