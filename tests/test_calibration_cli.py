@@ -40,6 +40,31 @@ def test_synthetic_run(tmp_path: Path) -> None:
     assert code == 0 and "valid calibration" in stdout
 
 
+def test_the_synthetic_rig_is_calibrated_at_the_magnification_asked(tmp_path: Path) -> None:
+    # the option was ignored by the synthetic rig: the file said 5× whatever was asked
+    out = tmp_path / "calib.json"
+    code, _, err = _invoke("--grid", "4x4", "--magnification", "2.5", "-o", str(out))
+    assert code == 0, err
+    cal = load_calibration(out)
+    assert cal.camera.magnification == 2.5
+    # a tip 100 µm right of another lies 100 µm / (4.65 µm / 2.5) = 53.8 px from it
+    h = cal.fingers[0].homography
+    a = np.array([[0.0, 0.0], [100e-6, 0.0]])
+    image = np.array([h @ [x, y, 1.0] for x, y in a])
+    image = image[:, :2] / image[:, 2:]
+    assert np.linalg.norm(image[1] - image[0]) == pytest.approx(100e-6 / (4.65e-6 / 2.5),
+                                                                 rel=0.02)
+
+
+def test_a_grid_out_of_the_cameras_view_is_refused(tmp_path: Path) -> None:
+    # at 20× the field is 238 µm wide and the parked fingers 860 µm apart: a tip was found
+    # at 4 of 49 points, and a homography through 4 points fits them exactly (rms 0)
+    code, _, err = _invoke("--magnification", "20", "-o", str(tmp_path / "c.json"))
+    _one_line_error(code, err)
+    assert "finger 1 tips found: 4 of 49 grid points, fewer than the 37 needed" in err
+    assert not (tmp_path / "c.json").exists()
+
+
 @pytest.fixture
 def replay_dir(tmp_path: Path) -> Path:
     rig = SyntheticRig(seed=5)
@@ -91,6 +116,20 @@ def test_replay_files_that_are_no_json_text(tmp_path: Path, replay_dir: Path, na
     assert not (tmp_path / "c.json").exists()
 
 
+def test_a_camera_of_absurd_size_or_magnification_in_a_file_is_refused(tmp_path: Path) -> None:
+    code, _, err = _invoke("--grid", "3x3", "-o", str(tmp_path / "c.json"))
+    assert code == 0, err
+    doc = json.loads((tmp_path / "c.json").read_text())
+    for key, value, words in (("width_px", 10**6, "camera.width: 1000000 must be at most 8192"),
+                              ("magnification", 1e-9, "camera.magnification: 1e-09 must make")):
+        bad = json.loads(json.dumps(doc))
+        bad["camera"][key] = value
+        (tmp_path / "bad.json").write_text(json.dumps(bad))
+        code, _, err = _invoke("--check", str(tmp_path / "bad.json"))
+        _one_line_error(code, err)
+        assert words in err
+
+
 @pytest.mark.parametrize(
     ("content", "words"),
     [
@@ -123,6 +162,10 @@ def test_malformed_file_exit_2(tmp_path: Path, content: str, words: str) -> None
         (["--grid", "99999999999999999999x2"], "grid.shape"),
         (["--grid", "seven"], "NXxNY"),
         (["--camera", "replay:/nonexistent/folder"], "not a folder"),
+        (["--magnification", "1e-9"], "object-plane pixel (pixel pitch / magnification = "
+                                      "4.65e+03 m) 10 nm to 100 µm"),
+        (["--magnification", "1e9"], "camera.magnification: 1000000000 must make"),
+        (["--camera", "replay:/tmp", "--magnification", "3"], "a replay folder's camera.json"),
     ],
 )
 def test_bad_options_exit_2(tmp_path: Path, args: list[str], words: str) -> None:

@@ -124,6 +124,7 @@ def test_camera_section_round_trips(paper_220: Scene) -> None:
     ("noise", -1, "camera.noise"), ("noise", 300, "camera.noise"), ("blur", 60, "camera.blur"),
     ("blur", "2 px", "camera.blur"), ("magnification", 0, "camera.magnification"),
     ("magnification", -5, "camera.magnification"), ("fps", 30, "camera.fps"),
+    ("magnification", 1e-9, "camera.magnification"), ("magnification", 1e9, "camera.magnification"),
 ])
 def test_camera_section_rejects_bad_values(paper_220: Scene, key: str, value: object,
                                            field: str) -> None:

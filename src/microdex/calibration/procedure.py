@@ -27,6 +27,10 @@ MAX_GRID_SIDE = 50
 """Most grid points along a side: 2,500 moves and images per finger (~5 min on the
 synthetic rig at the measured 0.04 s a point, longer on a station; 1000x1000 would take
 ~35 h)."""
+SEEN_SHARE = 0.75
+"""Share of a finger's grid points at which its tip must be found: fewer means the grid
+leaves the camera's view (at 20× the synthetic rig's tips were found at 4 of 49 points, and
+a homography through 4 points fits them exactly, rms 0, whatever they are)."""
 
 
 @runtime_checkable
@@ -128,6 +132,11 @@ def fit_finger(
 ) -> FingerCalibration:
     """H_i of eq. (18) from one finger's observations (points without a tip are dropped)."""
     ok = obs.found
+    needed = math.ceil(SEEN_SHARE * ok.size)
+    if ok.sum() < needed:
+        raise InputError(f"finger {obs.finger + 1} tips found", int(ok.sum()),
+                         f"of {ok.size} grid points, fewer than the {needed} needed (is the grid "
+                         "in the camera's view?)")
     a, b = obs.actuator[ok], obs.image[ok]
     try:
         fit = fit_homography(a, b, method=method, threshold_px=threshold_px)

@@ -15,6 +15,7 @@ from microdex.errors import InputError
 
 if TYPE_CHECKING:
     from microdex.calibration.frames import Calibration
+    from microdex.vision.camera_model import CameraModel
 
 
 def _grid_shape(text: str) -> tuple[int, int]:
@@ -47,7 +48,7 @@ def _summary(cal: Calibration) -> None:
 
 def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path | None,
                   station: str | None = None, span: str = "200 µm",
-                  magnification: float = 5.0, progress: bool = False) -> None:
+                  magnification: float | None = None, progress: bool = False) -> None:
     """The command's work, raising MicrodexError on bad input (imports kept lazy: fast CLI);
     `progress` forces plain progress lines on stderr (see microdex.cli.progress)."""
     import numpy as np
@@ -60,6 +61,7 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
     from microdex.io.calib_file import load_calibration, save_calibration
     from microdex.io.calib_replay import calibrate_from_folder
     from microdex.model import FINGER_COUNT
+    from microdex.vision.camera_model import CameraModel
 
     if check is not None:
         cal = load_calibration(check)
@@ -71,9 +73,13 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
     if station is not None and source is None:
         raise InputError("--station", station, "moves the fingers for --camera opencv:INDEX "
                          "only (the synthetic rig and a replay bring their own)")
+    if magnification is not None and source is None and camera != "synthetic":
+        raise InputError("--magnification", magnification, "is for --camera synthetic and "
+                         "opencv (a replay folder's camera.json sets its camera)")
+    model = CameraModel(magnification=5.0 if magnification is None else magnification)
     mode = progress_mode(progress)
     if camera == "synthetic":
-        rig = SyntheticRig(seed=seed)
+        rig = SyntheticRig(seed=seed, camera_model=model)
         grids = rig.grids(shape)
         with CalibrationProgress(len(grids), mode) as shown:
             cal = calibrate_station(rig, rig.camera, grids, rig.camera_model,
@@ -93,7 +99,7 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
         with CalibrationProgress(FINGER_COUNT, mode) as shown:
             cal = _calibrate_with_opencv(source, station, shape,
                                          parse_quantity("--span", span, "length"),
-                                         magnification, shown.update)
+                                         model, shown.update)
         _summary(cal)
     else:
         raise InputError("--camera", camera, "must be synthetic, opencv:INDEX, opencv:URL or "
@@ -113,16 +119,14 @@ def _opencv_source(camera: str) -> int | str | None:
 
 
 def _calibrate_with_opencv(source: int | str, url: str, shape: tuple[int, int], span: float,
-                           magnification: float,
+                           model: CameraModel,
                            on_point: Callable[[int, int, int], None]) -> Calibration:
     """A real camera and a real station: grids centred where the operator put the fingers."""
     from microdex.station import station_from_url
     from microdex.station.grid_calibration import calibrate_on_station
     from microdex.station.signals import active, shielded
-    from microdex.vision.camera_model import CameraModel
     from microdex.vision.opencv_camera import OpenCVCamera
 
-    model = CameraModel(magnification=magnification)
     with OpenCVCamera(source) as cam:
         st = station_from_url(url)
         try:
@@ -153,8 +157,9 @@ def calibrate(
                           "or mcs2://HOST[:PORT]")] = None,
     span: Annotated[str, typer.Option(
         "--span", help="grid side around each finger's start position")] = "200 µm",
-    magnification: Annotated[float, typer.Option(
-        "--magnification", help="optical magnification of the camera (4.65 µm pixels)")] = 5.0,
+    magnification: Annotated[float | None, typer.Option(
+        "--magnification", help="optical magnification of the camera (4.65 µm pixels), "
+                                "synthetic or opencv; default 5")] = None,
     progress: Annotated[bool, typer.Option(
         "--progress", help="plain progress lines on stderr, one per finger (for logs and CI); "
                            "a terminal shows a live display without it")] = False,

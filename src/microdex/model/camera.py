@@ -15,6 +15,11 @@ MAX_BLUR = 50.0
 """Widest Gaussian blur accepted (px σ): beyond it no fibre tip is left to see."""
 MAX_NOISE = 255.0
 """Largest image noise accepted (grey levels RMS): the whole range of an 8-bit frame."""
+PIXEL_PITCH = 4.65e-6
+"""The synthetic camera's sensor pixel (m)."""
+OBJECT_PIXEL_RANGE = (10e-9, 100e-6)
+"""Smallest and largest object-plane pixel accepted (m): 10 nm is 20 times below an optical
+microscope's resolution, 100 µm the size of the smallest part."""
 
 
 def _real(field: str, value: object) -> float:
@@ -30,6 +35,17 @@ def check_clock(rate: object, latency: object) -> None:
         raise InputError("camera.rate", rate, f"must be in (0, {MAX_RATE:g}] frames/s")
     if not 0 <= _real("camera.latency", latency) <= MAX_LATENCY:
         raise InputError("camera.latency", latency, f"must be in [0, {MAX_LATENCY:g}] s")
+
+
+def check_magnification(magnification: float, pixel_pitch: float = PIXEL_PITCH) -> None:
+    """A magnification's rule: the object-plane pixel pitch / magnification within
+    OBJECT_PIXEL_RANGE (pitch and magnification finite and positive, checked before)."""
+    low, high = OBJECT_PIXEL_RANGE
+    if not low <= pixel_pitch / magnification <= high:
+        raise InputError("camera.magnification", magnification,
+                         f"must make the object-plane pixel (pixel pitch / magnification = "
+                         f"{pixel_pitch / magnification:.3g} m) {low * 1e9:g} nm to "
+                         f"{high * 1e6:g} µm")
 
 
 @dataclass(frozen=True)
@@ -58,3 +74,4 @@ class CameraSettings:
             raise InputError("camera.blur", self.blur, f"must be in [0, {MAX_BLUR:g}] px")
         if not _real("camera.magnification", self.magnification) > 0:
             raise InputError("camera.magnification", self.magnification, "must be positive")
+        check_magnification(self.magnification)

@@ -10,6 +10,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from microdex.errors import InputError
+from microdex.model.camera import PIXEL_PITCH, check_magnification
+
+MAX_SIDE_PX = 8192
+"""Widest and tallest frame accepted (px): 67 megapixels, more than this field's sensors;
+a frame is rendered and searched whole, so a larger one only exhausts memory."""
 
 
 def _finite_positive(field: str, value: float) -> None:
@@ -41,7 +46,7 @@ class CameraModel:
     width: int = 1024
     height: int = 768
     magnification: float = 5.0
-    pixel_pitch: float = 4.65e-6
+    pixel_pitch: float = PIXEL_PITCH
     origin_px: tuple[float, float] = (511.5, 640.0)
     roll: float = 0.0
 
@@ -50,8 +55,11 @@ class CameraModel:
             v = getattr(self, name)
             if not (isinstance(v, int) and v > 0):
                 raise InputError(f"camera.{name}", v, "must be a positive integer")
+            if v > MAX_SIDE_PX:
+                raise InputError(f"camera.{name}", v, f"must be at most {MAX_SIDE_PX} px")
         _finite_positive("camera.magnification", self.magnification)
         _finite_positive("camera.pixel_pitch", self.pixel_pitch)
+        check_magnification(self.magnification, self.pixel_pitch)
         if len(self.origin_px) != 2 or not all(math.isfinite(c) for c in self.origin_px):
             raise InputError("camera.origin_px", self.origin_px, "must be two finite numbers")
         if not math.isfinite(self.roll):
