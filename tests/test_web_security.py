@@ -241,21 +241,47 @@ def test_serve_demands_a_token_off_loopback(monkeypatch: pytest.MonkeyPatch,
     calls: list[dict[str, Any]] = []
     import uvicorn
 
-    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: calls.append({"app": app, **kw}))
-    web_command.serve(host="0.0.0.0", port=8123, token="")
+    class Served:  # the server's start: the app and the socket it would serve on
+        def __init__(self, config: uvicorn.Config) -> None:
+            self.app = config.app
+
+        def run(self, sockets: list[Any]) -> None:
+            calls.append({"app": self.app, "address": sockets[0].getsockname()})
+            sockets[0].close()
+
+    monkeypatch.setattr(uvicorn, "Server", Served)
+    web_command.serve(host="0.0.0.0", port=0, token="")
     out = capsys.readouterr().out
     token = calls[-1]["app"].state.token
+    host, port = calls[-1]["address"]
     assert token and len(token) >= 24 and f"access token: {token}" in out
-    assert f"http://0.0.0.0:8123/?token={token}" in out
-    assert calls[-1]["host"] == "0.0.0.0" and calls[-1]["port"] == 8123
+    assert host == "0.0.0.0" and f"http://0.0.0.0:{port}/?token={token}" in out and port > 0
 
-    web_command.serve()  # loopback: no token
-    assert calls[-1]["app"].state.token is None and calls[-1]["host"] == "127.0.0.1"
+    web_command.serve(port=0)  # loopback: no token
+    assert calls[-1]["app"].state.token is None and calls[-1]["address"][0] == "127.0.0.1"
     assert "token" not in capsys.readouterr().out
 
-    web_command.serve(host="127.0.0.1", port=8000, token="given")
+    web_command.serve(host="127.0.0.1", port=0, token="given")
     assert calls[-1]["app"].state.token == "given"
     assert "access token" not in capsys.readouterr().out
+
+
+def test_serve_on_a_port_in_use_says_so_in_one_line_before_any_url() -> None:
+    """It printed its URL, then uvicorn's `ERROR: [Errno 98] ...` and exit 3."""
+    import socket
+
+    from typer.testing import CliRunner
+
+    from microdex.cli import app
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        res = CliRunner().invoke(app, ["serve", "--port", str(port)])
+    assert res.exit_code == 2 and res.stdout == "", res.stdout
+    assert res.stderr == (f"error: --port: {port} cannot be bound on 127.0.0.1 "
+                          "(Address already in use)\n")
 
 
 @pytest.mark.parametrize(("args", "words"), [

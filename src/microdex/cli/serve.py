@@ -34,13 +34,16 @@ def serve(
     from microdex.web.app import create_app
 
     check_address(host, port)
+    sock = bound_socket(host, port)  # before the URL is shown: it must be ours
     tok = access(host, token)
     shown = f"[{host}]" if ":" in host else host
     if tok and not token:
         typer.echo(f"access token: {tok}")
-    typer.echo(f"microdex serving on http://{shown}:{port}/" + (f"?token={tok}" if tok else ""))
+    typer.echo(f"microdex serving on http://{shown}:{sock.getsockname()[1]}/"
+               + (f"?token={tok}" if tok else ""))
     sys.stdout.flush()  # the operator (or a script reading the pipe) needs the URL now
-    uvicorn.run(create_app(token=tok), host=host, port=port, log_level="warning")
+    config = uvicorn.Config(create_app(token=tok), log_level="warning")
+    uvicorn.Server(config).run(sockets=[sock])
 
 
 def check_address(host: str, port: int) -> None:
@@ -53,3 +56,17 @@ def check_address(host: str, port: int) -> None:
     except (OSError, UnicodeError) as e:
         why = getattr(e, "strerror", None) or str(e)
         raise InputError("--host", host, f"cannot be resolved ({why})") from None
+
+
+def bound_socket(host: str, port: int) -> socket.socket:
+    """A TCP socket bound to (host, port) for the server; a port in use or not ours to bind
+    is a one-line InputError (uvicorn printed the URL first, then its own ERROR, exit 3)."""
+    family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+    sock = socket.socket(family, kind, proto)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds
+    try:
+        sock.bind(address)
+    except OSError as e:
+        sock.close()
+        raise InputError("--port", port, f"cannot be bound on {host} ({e.strerror})") from None
+    return sock
