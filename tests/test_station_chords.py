@@ -10,6 +10,7 @@ import pytest
 from station_contract import smooth_plan
 from test_station_command import invoke, write_plan
 
+from microdex.budgets import Budgets, using
 from microdex.station import Executor, ManualClock, SimController, SimStage, Station
 from microdex.station.chords import CHORD_TOLERANCE, chord_deviation
 from microdex.station.errors import RequestRefused
@@ -85,3 +86,16 @@ def test_run_with_a_period_longer_than_the_plan_stops_before_motion(tmp_path: Pa
         code, _, err = invoke(str(plan), "--period", "2", *args)
         assert code == 2 and err.count("\n") == 1, err
         assert err.startswith("error: control period 2 s: the straight moves")
+
+
+def test_no_hint_beyond_the_samples_budget() -> None:
+    # a corner passed at speed (no rest): cut by about v × interval / 2, 3.5 µm at the
+    # budget's finest interval, 1/20 s
+    t = np.array([0.0, 0.5, 1.0])
+    base = np.zeros((3, 3, 2))
+    base[1, 0, 0] = base[2, 0, 0] = 100e-6
+    base[2, 0, 1] = 100e-6
+    st, _ = sim_station()
+    with using(Budgets(samples=20)), pytest.raises(RequestRefused) as e:
+        Executor(st, period=0.3).prepare(t, base)
+    assert str(e.value).endswith("no interval within 20 setpoints keeps within it")

@@ -19,15 +19,11 @@ CHORD_TOLERANCE = 1e-6
 size of the stages' relative positioning error that the planner's margins already cover,
 and below its clearances (a third of the clearance, 1.7 µm or more)."""
 
-HALVINGS = 30
-"""Most halvings of the interval tried for the hint."""
-
-
 def chord_deviation(traj: ActuatorTrajectory, interval: float) -> tuple[float, float]:
     """The largest distance (m, in the six actuator axes) of a plan sample from the straight
     segment between the setpoints every `interval` s that bracket it, and its time (s)."""
     t, q = traj.t, traj.q
-    n = max(int(np.ceil(traj.duration / interval - 1e-9)), 1)
+    n = max(_intervals(traj, interval), 1)
     ticks = np.minimum(t[0] + interval * np.arange(n + 1), t[-1])
     at = traj.at(ticks)
     j = np.clip(np.searchsorted(ticks, t, side="right") - 1, 0, n - 1)
@@ -40,19 +36,25 @@ def chord_deviation(traj: ActuatorTrajectory, interval: float) -> tuple[float, f
     return float(d[k]), float(t[k])
 
 
-def check_interval(traj: ActuatorTrajectory, interval: float, what: str) -> None:
-    """Refuse (one line naming `what`, the deviation and a finer interval that keeps within
-    the tolerance) setpoints every `interval` s that leave the plan's path by more than
-    `CHORD_TOLERANCE`."""
+def check_interval(traj: ActuatorTrajectory, interval: float, what: str,
+                   most: int) -> None:
+    """Refuse (one line naming `what`, the deviation and, if one of at most `most` setpoints
+    exists, a finer interval that keeps within the tolerance) setpoints every `interval` s
+    that leave the plan's path by more than `CHORD_TOLERANCE`. The caller bounds `interval`
+    to `most` setpoints."""
     off, at = chord_deviation(traj, interval)
     if off <= CHORD_TOLERANCE:
         return
-    finer = interval
-    for _ in range(HALVINGS):
+    finer = interval / 2
+    while _intervals(traj, finer) < most and chord_deviation(traj, finer)[0] > CHORD_TOLERANCE:
         finer /= 2
-        if chord_deviation(traj, finer)[0] <= CHORD_TOLERANCE:
-            break
+    hint = (f"use setpoints every {finer:.3g} s ({1 / finer:.3g} Hz) or more often"
+            if _intervals(traj, finer) < most else
+            f"no interval within {most} setpoints keeps within it")
     raise RequestRefused(f"{what}: the straight moves between its setpoints would leave the "
                          f"plan's path by {off * 1e6:.3g} µm at t = {at:.4f} s (at most "
-                         f"{CHORD_TOLERANCE * 1e6:g} µm); use setpoints every {finer:.3g} s "
-                         f"({1 / finer:.3g} Hz) or more often")
+                         f"{CHORD_TOLERANCE * 1e6:g} µm); {hint}")
+
+
+def _intervals(traj: ActuatorTrajectory, interval: float) -> int:
+    return int(np.ceil(traj.duration / interval - 1e-9))

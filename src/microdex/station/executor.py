@@ -134,14 +134,16 @@ class Executor:
         t, b = plan_arrays(plan, base)
         traj = to_actuator(self.station, t, b)
         validate(self.station, traj, base=b)
-        if self.mode == "stream":
-            check_interval(traj, 1 / self.stream_rate, f"stream_rate {self.stream_rate} Hz")
-        else:
-            check_interval(traj, self.period, f"control period {self.period:g} s")
         ticks = tick_count(traj.duration, self.period)
-        if self.mode != "stream" and ticks > active().samples:  # each a setpoint, measured
+        most = active().samples
+        if self.mode != "stream" and ticks > most:  # each a setpoint, measured
             raise active().refuse("samples", ticks, f"control ticks of a {traj.duration:g} s "
                                                     f"plan at a period of {self.period:g} s")
+        if self.mode == "stream":  # at most MAX_RATE frames a second of a budgeted duration
+            check_interval(traj, 1 / self.stream_rate, f"stream_rate {self.stream_rate} Hz",
+                           most)
+        else:
+            check_interval(traj, self.period, f"control period {self.period:g} s", most)
         if self.mode == "stream":  # the controller times the motion (station.stream)
             from microdex.station.stream import stream_stage
 
