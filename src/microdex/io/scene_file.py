@@ -73,6 +73,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "rest_edge": Key("index"),
         "overlap_free_moves": Key("bool"),
         "relax_while_rising": Key("bool"),
+        "simultaneous_hand_over": Key("bool"),
     },
     "stages": {
         "velocity": Key("velocity"),
@@ -278,6 +279,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
             **({} if t.rest_edge is None else {"rest_edge": t.rest_edge}),
             **({"overlap_free_moves": True} if t.overlap_free_moves else {}),
             **({"relax_while_rising": True} if t.relax_while_rising else {}),
+            **({"simultaneous_hand_over": True} if t.simultaneous_hand_over else {}),
         },
         "stages": {
             "velocity": format_si(st.velocity, "velocity"),

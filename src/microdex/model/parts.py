@@ -98,7 +98,8 @@ class Task:
     `overlap_free_moves` runs the idle finger's moves during the strokes where they stay
     outside the disc the turning object sweeps (planning/overlap.py); `relax_while_rising`
     relaxes the grip from the grasp force to F_r while the lift raises the object, in one
-    move, instead of after it.
+    move, instead of after it; `simultaneous_hand_over` lands the free finger and unloads
+    the replaced one in one move of a regrasp, instead of one after the other.
     """
 
     rotation: float = 0.0
@@ -113,9 +114,10 @@ class Task:
     rest_edge: int | None = None
     overlap_free_moves: bool = False
     relax_while_rising: bool = False
+    simultaneous_hand_over: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("overlap_free_moves", "relax_while_rising"):
+        for name in ("overlap_free_moves", "relax_while_rising", "simultaneous_hand_over"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"task.{name}", getattr(self, name), "must be true or false")
         if self.rest_edge is not None and (isinstance(self.rest_edge, bool)

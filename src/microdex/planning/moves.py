@@ -355,7 +355,8 @@ def linear_bases(state: State, base_end: dict[int, Array]) -> tuple[Array, Array
 
 
 def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tuple[int, float]],
-              bases: tuple[Array, Array], lead: int, detaching: bool) -> Segment:
+              bases: tuple[Array, Array], lead: int, detaching: bool,
+              leaving: int | None = None) -> Segment:
     """Move some bases linearly (`bases`: `linear_bases` from the state) while up to three
     fibres stick: the object's small motion and the forces follow from the springs'
     equilibrium, eq. (20).
@@ -363,13 +364,67 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     `ref_contacts` maps finger index -> (side -1 left / +1 right, contact y, object frame);
     finger `lead` is in contact only while its bending along the edge normal is positive;
     when `detaching`, it is being pulled off (its pull-off then holds it, the paper's
-    worst case for the finger to detach).
+    worst case for the finger to detach). With `leaving` (a simultaneous hand-over,
+    `hand_over_modes`) the lead lands while finger `leaving` is pulled off, each contact
+    judged at the equilibrium itself; `detaching` then names `leaving`.
     """
+    if leaving is not None:
+        ref_contacts, on_modes = hand_over_modes(g, state, ref_contacts, bases, lead, leaving)
+        return _compliant(g, phase, state, ref_contacts, bases, lead, on_modes,
+                          (leaving + 1,) if detaching else ())
+    return _compliant(g, phase, state, ref_contacts, bases, lead, None,
+                      (lead + 1,) if detaching else ())
+
+
+def _compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tuple[int, float]],
+               bases: tuple[Array, Array], lead: int, on_modes: NDArray[np.bool_] | None,
+               detaching: tuple[int, ...]) -> Segment:
+    """`compliant` with the fingers in contact at each sample given (`on_modes`, (n, k) in
+    the fingers' order) or, when None, the lead judged by its base against its tip at rest."""
     s, base = bases
     n = len(s)
     fingers = sorted(ref_contacts)
     k = len(fingers)
     every = k == FINGER_COUNT  # all three stick: the segment's arrays are theirs alone
+    sides, marks, tips0, c0, (c, sn) = _rest_marks(g, state, ref_contacts)
+    on = on_modes
+    if on is None:
+        # the lead fibre touches once its base is pushed past its tip's contact position, in
+        # along its edge's outward normal (side cos, side sin)
+        li = fingers.index(lead)
+        ahead = base[:, lead] - tips0[:, li]
+        lead_on = ahead[:, 0] * (sides[li] * c) + ahead[:, 1] * (sides[li] * sn) < 0
+        if not lead_on.all():
+            on = np.ones((n, k), dtype=bool)
+            on[:, li] = lead_on
+    held = base if every else base[:, fingers]
+    pose = state.pose[None].repeat(n, axis=0)
+    centre = state.pose[None, :2]
+    if on is None:  # every sample: the same springs (one equilibrium for all)
+        pose += spring_equilibrium(held, tips0, c0, centre, g.k)
+    else:  # the lead's spring where it touches
+        pose += spring_equilibrium(held, tips0, c0, centre, g.k, on)
+    moved = to_world(pose, marks)
+    pushed = g.spring_force(held - moved[:, :k])
+    if on is None:
+        touch, load = moved[:, k:], pushed
+    else:
+        touch = np.where(on[..., None], moved[:, k:], np.nan)
+        load = np.where(on[..., None], pushed, 0.0)
+    if every:
+        contact, force = touch, load
+    else:
+        contact, force = _free(n)
+        contact[:, fingers], force[:, fingers] = touch, load
+    return Segment(phase, s, pose, base, contact, force, _touching(contact), detaching)
+
+
+def _rest_marks(g: Geometry, state: State, ref_contacts: dict[int, tuple[int, float]]
+                ) -> tuple[list[int], Array, Array, Array, tuple[float, float]]:
+    """The fingers' sides, their tips then contacts in the object frame (1, 2k, 2), the same
+    at the state's pose (tips and contacts, each (1, k, 2)), and that pose's cos and sin."""
+    fingers = sorted(ref_contacts)
+    k = len(fingers)
     sides = [ref_contacts[i][0] for i in fingers]
     edge_x = [side * g.width / 2 for side in sides]
     points = ([(x + side * g.radius, ref_contacts[i][1])  # tips, then contacts
@@ -380,35 +435,65 @@ def compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tup
     c, sn = float(np.cos(state.pose[2:])[0]), float(np.sin(state.pose[2:])[0])
     px, py = float(state.pose[0]), float(state.pose[1])
     rest = np.array([[(c * x - sn * y + px, sn * x + c * y + py) for x, y in points]])
-    tips0, c0 = rest[:, :k], rest[:, k:]
-    # the lead fibre touches once its base is pushed past its tip's contact position, in
-    # along its edge's outward normal (side cos, side sin)
-    li = fingers.index(lead)
-    ahead = base[:, lead] - tips0[:, li]
-    lead_on = ahead[:, 0] * (sides[li] * c) + ahead[:, 1] * (sides[li] * sn) < 0
-    held = base if every else base[:, fingers]
-    pose = state.pose[None].repeat(n, axis=0)
-    centre = state.pose[None, :2]
-    if lead_on.all():  # every sample: the same springs (one equilibrium for all)
-        pose += spring_equilibrium(held, tips0, c0, centre, g.k)
-    else:  # the lead's spring where it touches
-        on = np.ones((n, k), dtype=bool)
-        on[:, li] = lead_on
-        pose += spring_equilibrium(held, tips0, c0, centre, g.k, on)
-    moved = to_world(pose, marks)
-    pushed = g.spring_force(held - moved[:, :k])
-    if lead_on.all():
-        touch, load = moved[:, k:], pushed
-    else:
-        touch = np.where(on[..., None], moved[:, k:], np.nan)
-        load = np.where(on[..., None], pushed, 0.0)
-    if every:
-        contact, force = touch, load
-    else:
-        contact, force = _free(n)
-        contact[:, fingers], force[:, fingers] = touch, load
-    return Segment(phase, s, pose, base, contact, force, _touching(contact),
-                   (lead + 1,) if detaching else ())
+    return sides, marks, rest[:, :k], rest[:, k:], (c, sn)
+
+
+def hand_over_modes(g: Geometry, state: State, ref_contacts: dict[int, tuple[int, float]],
+                    bases: tuple[Array, Array], landing: int, leaving: int
+                    ) -> tuple[dict[int, tuple[int, float]], NDArray[np.bool_]]:
+    """The contacts of a simultaneous hand-over of three fingers, judged at the springs'
+    equilibrium (20) itself: the `landing` fibre touches where its unbent tip (its base)
+    first reaches its edge on the object the other two hold, and sticks there; the
+    `leaving` fibre is in contact while its bending along its edge's normal is positive
+    (its pull-off counted by the checks, as for a sequential hand-over).
+
+    Returns the references with the landing contact where it touched, and the fingers in
+    contact at each sample (n, 3). PlanningError if the landing fibre never touches or the
+    leaving one leaves first (the object would be dropped).
+    """
+    s, base = bases
+    fingers = sorted(ref_contacts)
+    li, di = fingers.index(landing), fingers.index(leaving)
+    on = np.ones((len(s), len(fingers)), dtype=bool)
+    on[:, li] = False
+    pose = _held_pose(g, state, ref_contacts, base, on)
+    side = ref_contacts[landing][0]
+    x_obj, y_obj = _in_object_frame(pose, base[:, landing])
+    short = side * x_obj - (g.width / 2 + g.radius)  # > 0: the tip short of its edge
+    reached = np.flatnonzero(short <= 0)
+    if not len(reached):
+        raise PlanningError("hand-over", "(20)", f"finger {landing + 1} stays "
+                            f"{float(short.min()) * 1e6:.4g} µm short of its edge")
+    j = int(reached[0])
+    at = 0.0 if j == 0 else float(short[j - 1] / (short[j - 1] - short[j]))
+    y_touch = float(y_obj[j]) if j == 0 else float(y_obj[j - 1] + at * (y_obj[j] - y_obj[j - 1]))
+    refs = {**ref_contacts, landing: (side, y_touch)}
+    on[j:, li] = True
+    pose = _held_pose(g, state, refs, base, on)
+    x_obj, _ = _in_object_frame(pose, base[:, leaving])
+    pressed = (g.width / 2 + g.radius) - ref_contacts[leaving][0] * x_obj  # bending, inward
+    if not (pressed[:j] > 0).all():
+        raise PlanningError("hand-over", "(20)", f"finger {leaving + 1} leaves its edge before "
+                            f"finger {landing + 1} touches: the object would be dropped")
+    gone = np.flatnonzero(pressed[j:] <= 0)
+    if len(gone):
+        on[j + int(gone[0]):, di] = False
+    return refs, on
+
+
+def _held_pose(g: Geometry, state: State, ref_contacts: dict[int, tuple[int, float]],
+               base: Array, on: NDArray[np.bool_]) -> Array:
+    """The object's poses (n, 3) at the springs' equilibrium (20) of the fingers `on`."""
+    _, _, tips0, c0, _ = _rest_marks(g, state, ref_contacts)
+    return np.asarray(state.pose[None] + spring_equilibrium(
+        base[:, sorted(ref_contacts)], tips0, c0, state.pose[None, :2], g.k, on))
+
+
+def _in_object_frame(pose: Array, point: Array) -> tuple[Array, Array]:
+    """Work-frame points (n, 2) in the object frames of poses (n, 3), inverse of (11)."""
+    c, sn = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    dx, dy = point[:, 0] - pose[:, 0], point[:, 1] - pose[:, 1]
+    return c * dx + sn * dy, -sn * dx + c * dy
 
 
 def _touching(contact: Array) -> tuple[int, ...]:

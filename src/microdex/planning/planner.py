@@ -17,6 +17,7 @@ from microdex.planning import budgets, gait, placing
 from microdex.planning.checks import Check
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import landing_contact
+from microdex.planning.hand_over import simultaneous_bases
 from microdex.planning.margins import demanded_grasp_force
 from microdex.planning.moves import (
     Grip,
@@ -161,23 +162,37 @@ class _Planner:
         # the commanded bases first (where most candidates fail: the supports), from where
         # every clear approach ends (moves.arrival); then the retreat, the hand-over's
         # equilibria and the approach
-        st = arrival(self.g, state, {free: goal})
-        land = linear_bases(st, {free: sp.edge_base(pose, on_left, y_new, partner_y, eps)})
-        if not sp.bases_clear(land[1]):
-            return None
-        mid = State(pose, land[1][-1].copy(), grip)
         partner = new_grip.right if on_left else new_grip.left
-        off = linear_bases(mid, {
-            replaced: sp.edge_base(pose, on_left, replaced_y, partner_y, -gap),
-            partner: sp.edge_base(pose, not on_left, partner_y, y_new, eps)})
-        if not sp.bases_clear(off[1]):
-            return None
-        back = retreat(sp, "regrasp", State(pose, off[1][-1].copy(), new_grip),
+        if self.task.simultaneous_hand_over:  # (iii): one move, landing while unloading
+            found = simultaneous_bases(sp, state, refs, free, replaced, partner, on_left, goal,
+                                       eps)
+            if found is None:
+                return None
+            st, both, goal = found
+            end = both[1][-1]
+        else:
+            st = arrival(self.g, state, {free: goal})
+            land = linear_bases(st, {free: sp.edge_base(pose, on_left, y_new, partner_y, eps)})
+            if not sp.bases_clear(land[1]):
+                return None
+            mid = State(pose, land[1][-1].copy(), grip)
+            off = linear_bases(mid, {
+                replaced: sp.edge_base(pose, on_left, replaced_y, partner_y, -gap),
+                partner: sp.edge_base(pose, not on_left, partner_y, y_new, eps)})
+            if not sp.bases_clear(off[1]):
+                return None
+            end = off[1][-1]
+        back = retreat(sp, "regrasp", State(pose, end.copy(), new_grip),
                        {replaced: sp.outward(pose, on_left)})
         if back is None:
             return None
-        handover = [compliant(self.g, "regrasp", st, refs, land, lead=free, detaching=False),
-                    compliant(self.g, "regrasp", mid, refs, off, lead=replaced, detaching=True)]
+        if self.task.simultaneous_hand_over:
+            handover = [compliant(self.g, "regrasp", st, refs, both, lead=free, detaching=True,
+                                  leaving=replaced)]
+        else:
+            handover = [
+                compliant(self.g, "regrasp", st, refs, land, lead=free, detaching=False),
+                compliant(self.g, "regrasp", mid, refs, off, lead=replaced, detaching=True)]
         if not sp.clear(handover):
             return None
         r = approach(sp, "regrasp", state, {free: (goal, sp.outward(pose, on_left))})

@@ -1,0 +1,237 @@
+"""`[task] simultaneous_hand_over`: in a regrasp the free finger loads while the replaced
+finger unloads, in one move (planning/hand_over.py, (iii) of docs/planner.md). Judged on the
+assembled plan's samples by plain arithmetic here (force and torque balance, the friction
+cones (5), eq. (1) from the beam formula), closed forms of the staying finger's force in the
+springs' equilibrium (20) and of the rest-to-rest time law, the supports' separation and the
+simulator, against the same plan without the option."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import Counter
+from functools import lru_cache
+
+import numpy as np
+import pytest
+from test_sim_sequences import EXAMPLES
+
+from microdex.errors import InputError
+from microdex.io import load_scene
+from microdex.io.scene_file import scene_from_dict, scene_to_dict
+from microdex.mechanics.supports import support_gaps
+from microdex.model import Task
+from microdex.planning import plan
+from microdex.planning.plan import Plan
+from microdex.planning.timing import TRACKING_SHARE
+from microdex.sim import Perturbation, simulate_plan
+
+CASES = [("paper_220um", 180), ("paper_220um", 720), ("su8_400um", 180)]
+
+
+@lru_cache(maxsize=8)
+def planned(name: str, degrees: int, together: bool) -> Plan:
+    scene = load_scene(EXAMPLES / f"{name}.toml")
+    task = dataclasses.replace(scene.task, rotation=math.radians(degrees),
+                               simultaneous_hand_over=together)
+    return plan(scene, task)
+
+
+def stiffness(p: Plan) -> float:
+    f = p.scene.finger
+    return 3 * f.young_modulus * (math.pi * f.radius**4 / 4) / f.length**3  # eq. (1)
+
+
+def hand_overs(p: Plan) -> list[np.ndarray]:
+    """For each regrasp in turn, the first later run of regrasp samples at which its new
+    finger and the one it replaces both move and the new one comes into contact (with the
+    sample before): the simultaneous hand-overs; none in a sequential one (the landing
+    moves the new finger alone)."""
+    s = p.samples
+    moved = (np.diff(s.base, axis=0) != 0).any(axis=2)  # (n - 1, 3)
+    on = np.isfinite(s.contact_point[..., 0])
+    inside = np.zeros(len(s.t) - 1, dtype=bool)
+    for ph in p.phases:
+        if ph.name == "regrasp":
+            inside |= (s.t[1:] > ph.t_start) & (s.t[1:] <= ph.t_end)
+    out, after = [], 0
+    for r in p.gait.regrasps:
+        new, old = r.new - 1, r.replaces - 1
+        steps = np.flatnonzero(inside & moved[:, new] & moved[:, old]) + 1
+        steps = steps[steps > after]
+        runs = np.split(steps, np.flatnonzero(np.diff(steps) > 1) + 1) if len(steps) else []
+        for run in runs:
+            if not on[run[0] - 1, new] and on[run[-1], new]:
+                out.append(np.concatenate(([run[0] - 1], run)))
+                after = int(run[-1])
+                break
+    return out
+
+
+def normal_tangential(p: Plan, i: int, f: int) -> tuple[float, float]:
+    """N (pushing in) and T of finger f's intended force at sample i: the contact's edge
+    (left or right in the object frame) gives the outward normal."""
+    s = p.samples
+    x, y, th = s.object_pose[i]
+    c, sn = math.cos(th), math.sin(th)
+    d = s.contact_point[i, f] - (x, y)
+    side = math.copysign(1.0, c * d[0] + sn * d[1])
+    n = np.array([side * c, side * sn])
+    force = s.force[i, f]
+    return float(-force @ n), float(force @ np.array([-n[1], n[0]]))
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_one_move_keeps_balance_and_the_cones_at_every_sample(name: str, degrees: int) -> None:
+    """At every sample of each hand-over: the springs' forces balance and so do their
+    torques about the centre (eq. (20) linearised: to 1e-3 of the forces); every touching
+    fibre is inside its cone (5), |T| <= mu N with N > 0, the replaced one |T| <= mu (N + A_fo)
+    (its pull-off counted, as the planner's checks count it); each force is k (B - F), eq. (1)
+    with k from the beam formula, the tip F a fibre radius out from the contact along the
+    edge's normal; each contact stays on one material point of the object while it touches
+    (sticking: no slip)."""
+    p = planned(name, degrees, True)
+    runs = hand_overs(p)
+    assert len(runs) == len(p.gait.regrasps) >= 1
+    assert not hand_overs(planned(name, degrees, False))
+    s, mu = p.samples, p.scene.contact.friction
+    a_fo, k, r_d = p.scene.contact.finger_pull_off, stiffness(p), p.scene.finger.radius
+    for run, r in zip(runs, p.gait.regrasps, strict=True):
+        on = np.isfinite(s.contact_point[run, :, 0])
+        new, old = r.new - 1, r.replaces - 1
+        assert not on[0, new] and on[-1, new] and on[0, old] and not on[-1, old]
+        assert on.sum(axis=1).min() == 2 and on.sum(axis=1).max() == 3
+        # the new fibre touches before the replaced one leaves: never one finger alone
+        assert np.flatnonzero(on[:, new])[0] < np.flatnonzero(~on[:, old])[0]
+        scale = float(np.abs(s.force[run]).max())
+        for j, i in enumerate(run):
+            f = s.force[i]
+            assert np.abs(f.sum(axis=0)).max() < 1e-3 * scale
+            arm = np.nan_to_num(s.contact_point[i] - s.object_pose[i, :2])
+            torque = (arm[:, 0] * f[:, 1] - arm[:, 1] * f[:, 0]).sum()
+            assert abs(torque) < 1e-3 * scale * p.scene.body.edge_lengths[0]
+            for finger in np.flatnonzero(on[j]):
+                n_force, t_force = normal_tangential(p, i, finger)
+                credit = a_fo if finger == old else 0.0
+                assert n_force > 0
+                assert abs(t_force) <= mu * (n_force + credit)
+                x, y, th = s.object_pose[i]
+                outward = s.contact_point[i, finger] - (x, y)
+                c, sn = math.cos(th), math.sin(th)
+                side = math.copysign(1.0, c * outward[0] + sn * outward[1])
+                tip = s.contact_point[i, finger] + r_d * side * np.array([c, sn])
+                np.testing.assert_allclose(f[finger], k * (s.base[i, finger] - tip),
+                                           rtol=0, atol=1e-9 * scale)
+        for finger in range(3):
+            touching = run[on[:, finger]]
+            x, y, th = s.object_pose[touching].T
+            d = s.contact_point[touching, finger] - np.column_stack([x, y])
+            along = -np.sin(th) * d[:, 0] + np.cos(th) * d[:, 1]  # y in the object frame
+            assert np.ptp(along) < 1e-12
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_the_staying_finger_never_peaks_at_four_thirds_f_r(name: str, degrees: int) -> None:
+    """Three sticking springs of stiffness k along the grasp line, eq. (20) in one dimension:
+    the staying finger carries k (p_new + p_old + 2 p_stay) / 3 for base penetrations p.
+    Sequentially the new fibre lands to F_r/k with the other two at F_r/k: 4/3 F_r (the
+    planner's peak, §IV.D). In one move p_new + p_old stays F_r/k - gap (the new base comes
+    from one clearance short, the old one goes back to one clearance off), so while three
+    touch the staying finger carries F_r - k gap/3, and two carry at most F_r: the peak is
+    F_r, a quarter below the sequential one."""
+    p, ref = planned(name, degrees, True), planned(name, degrees, False)
+    f_r, k, gap = p.task.rotation_force, stiffness(p), p.scene.station.clearance
+    three = 0
+    for q, together in ((ref, False), (p, True)):
+        s = q.samples
+        all_on = np.isfinite(s.contact_point[..., 0]).all(axis=1)
+        starts = np.flatnonzero(all_on & ~np.roll(all_on, 1))
+        for first in starts:
+            run = first + np.flatnonzero(np.cumprod(all_on[first:]))
+            stay = staying(q, int(first))
+            force = np.hypot(*s.force[run, stay].T)
+            if together:
+                assert force == pytest.approx(f_r - k * gap / 3, rel=1e-2)
+            else:
+                assert force.max() == pytest.approx(4 / 3 * f_r, rel=2e-3)
+            three += 1
+    assert three == 2 * len(p.gait.regrasps)
+    s = p.samples
+    for run, r in zip(hand_overs(p), p.gait.regrasps, strict=True):
+        stay = ({1, 2, 3} - {r.new, r.replaces}).pop() - 1
+        peak = float(np.hypot(*s.force[run, stay].T).max())
+        assert peak == pytest.approx(f_r, rel=1e-3)
+        assert peak < 4 / 3 * f_r
+    check = next(c for c in p.checks if c.rule == "regrasp force peak below F_grasping")
+    assert check.ok and check.value < 4 / 3 * f_r
+    ref_check = next(c for c in ref.checks if c.rule == "regrasp force peak below F_grasping")
+    assert ref_check.value == pytest.approx(4 / 3 * f_r, rel=2e-3)
+
+
+def staying(p: Plan, i: int) -> int:
+    """The finger alone on its edge at sample i, three touching (object-frame x signs)."""
+    s = p.samples
+    x, y, th = s.object_pose[i]
+    d = s.contact_point[i] - (x, y)
+    sides = np.sign(math.cos(th) * d[:, 0] + math.sin(th) * d[:, 1])
+    return int(next(f for f in range(3) if (sides == sides[f]).sum() == 1))
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_one_rest_to_rest_move_is_saved_per_regrasp(name: str, degrees: int) -> None:
+    """Each landing and each leaving moves a base by gap + F_r/k along the grasp line
+    (nearly an axis at these angles): in one move the plan saves one rest-to-rest time
+    2 sqrt(d / a) per regrasp (d <= v^2/a), at the time law's acceleration share."""
+    p, ref = planned(name, degrees, True), planned(name, degrees, False)
+    assert p.gait.pickup == ref.gait.pickup and p.gait.regrasps == ref.gait.regrasps
+    d = p.scene.station.clearance + p.task.rotation_force / stiffness(p)
+    a = TRACKING_SHARE * p.scene.stages.acceleration
+    assert d <= p.scene.stages.velocity**2 / a
+    saved = len(p.gait.regrasps) * 2 * math.sqrt(d / a)
+    assert ref.execution_time_s - p.execution_time_s == pytest.approx(saved, rel=2e-2)
+    assert all(c.ok or c.warning for c in p.checks)
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_the_supports_stay_apart_at_every_sample(name: str, degrees: int) -> None:
+    p = planned(name, degrees, True)
+    gaps = support_gaps(p.scene.station, p.samples.base)
+    assert np.min(gaps) > 0
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_the_simulator_ends_at_the_target_with_the_same_contacts(name: str,
+                                                                 degrees: int) -> None:
+    """Without noise and, at 180°, with the stages' noise (sigma = repeatability / 4, seeds
+    0-2): the object ends at the target within 1 µm and 0.1°, the contacts made and lost by
+    each finger those of the plan without the option. (At 720° with noise the default plan
+    itself ends beyond 1 µm for seeds 1, 3 and 4 of 0-5, the option for seed 1: measured,
+    docs/planner.md.)"""
+    p, ref = planned(name, degrees, True), planned(name, degrees, False)
+    tol = {"position_tol": 1e-6, "angle_tol": math.radians(0.1)}
+    noise = Perturbation(stage_noise=p.scene.stages.sigma)
+
+    def contacts(tr: object) -> Counter[tuple[str, int | None]]:
+        return Counter((e.kind, e.finger) for e in tr.events  # type: ignore[attr-defined]
+                       if e.kind in ("contact_made", "contact_lost"))
+
+    for seed in (None, 0, 1, 2) if degrees == 180 else (None,):
+        pert = None if seed is None else noise
+        tr = simulate_plan(p, perturb=pert, seed=seed, **tol)
+        assert tr.outcome.success, (seed, tr.outcome)
+        base = simulate_plan(ref, perturb=pert, seed=seed, **tol)
+        assert contacts(tr) == contacts(base), seed
+
+
+def test_bad_value_is_refused_naming_the_field() -> None:
+    with pytest.raises(InputError, match=r"task\.simultaneous_hand_over.*true or false"):
+        Task(simultaneous_hand_over="yes")  # type: ignore[arg-type]
+    data = scene_to_dict(load_scene(EXAMPLES / "paper_220um.toml"))
+    assert "simultaneous_hand_over" not in data["task"]  # the default writes nothing new
+    data["task"]["simultaneous_hand_over"] = 1
+    with pytest.raises(InputError, match=r"task\.simultaneous_hand_over.*true or false"):
+        scene_from_dict(data)
+    data["task"]["simultaneous_hand_over"] = True
+    again = scene_from_dict(data)
+    assert again.task.simultaneous_hand_over is True
+    assert scene_to_dict(again)["task"]["simultaneous_hand_over"] is True
