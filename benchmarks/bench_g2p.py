@@ -2,10 +2,10 @@
 options that exist (rotation and grasp force, park distance, clearance), its path's bound,
 and the independent bounds of tests/test_planning_g2p_bound.py (the planner's family at any
 forces; any plan at rest only where a contact changes). First, `[task] overlap_free_moves`
-(and with `relax_while_rising` too) against the default in the same run (paper_220 at 180°
-and 720°, su8_400): grasp to place,
-execution and its lower bound, and the median wall time of `plan`. Not timed otherwise: the
-plans' durations.
+(with `relax_while_rising` too), `simultaneous_hand_over` alone and all three against the
+default in the same run (paper_220 at 180° and 720°, su8_400): grasp to place,
+execution and its lower bound, and the median wall time of `plan`; then all three at larger
+rotation forces. Not timed otherwise: the plans' durations.
 
     .venv/bin/python benchmarks/bench_g2p.py [overlap]
 """
@@ -52,32 +52,63 @@ def grasp_to_place(scene: Scene, task: Task) -> tuple[float, float, float]:
 OVERLAP_CASES = [("paper_220um", 180), ("paper_220um", 720), ("su8_400um", 180)]
 
 
+OPTION_ROWS = [("default", False, False, False), ("overlapped", True, False, False),
+               ("both", True, True, False), ("hand-over", False, False, True),
+               ("all three", True, True, True)]
+"""(label, overlap_free_moves, relax_while_rising, simultaneous_hand_over)"""
+
+
 def overlap_figures() -> None:
-    """Each case by default, with `[task] overlap_free_moves`, and with `relax_while_rising`
-    too, planned in the same run."""
+    """Each case by default, with `[task] overlap_free_moves`, with `relax_while_rising`
+    too, with `simultaneous_hand_over` alone and with all three, planned in the same run."""
     for name, degrees in OVERLAP_CASES:
         scene = load_scene(ROOT / "examples" / f"{name}.toml")
         rows = []
-        for on, relax in ((False, False), (True, False), (True, True)):
+        for _, on, relax, together in OPTION_ROWS:
             task = dataclasses.replace(scene.task, rotation=math.radians(degrees),
-                                       overlap_free_moves=on, relax_while_rising=relax)
+                                       overlap_free_moves=on, relax_while_rising=relax,
+                                       simultaneous_hand_over=together)
             p = plan(scene, task)
             t0, t1 = p.manipulation_span()
             took = median_time(lambda sc=scene, t=task: plan(sc, t), 5)
             run, bound = p.execution_time_s, p.execution_time_lower_bound_s
             rows.append((t1 - t0, run, bound, took))
             print(f"{name} {degrees}°, overlap_free_moves = {str(on).lower()}, relax_while_"
-                  f"rising = {str(relax).lower()}: grasp to place "
+                  f"rising = {str(relax).lower()}, simultaneous_hand_over = "
+                  f"{str(together).lower()}: grasp to place "
                   f"{t1 - t0:.3f} s, execution {run:.3f} s (lower bound {bound:.3f} s, "
                   f"{run / bound:.3f}x); plan {took * 1e3:.1f} ms (median of 5)")
         (g0, e0, _, c0), *others = rows
-        for label, (g1, e1, _, c1) in zip(("overlapped", "both"), others, strict=True):
+        for (label, *_), (g1, e1, _, c1) in zip(OPTION_ROWS[1:], others, strict=True):
             print(f"  {label} / default: grasp to place {g1 / g0:.3f}, execution "
                   f"{e1 / e0:.3f}, plan time {c1 / c0:.2f}")
 
 
+def larger_rotation_force() -> None:
+    """paper_220 at 180° with all three options at F_r 225-400 µN (F_g 450 µN): without the
+    4/3 F_r peak a larger F_r passes the regrasp's check; the strokes' bases come closer
+    (m >= L + 2R_d - 2F_r/k) but each hand-over moves gap + F_r/k."""
+    scene = load_scene(ROOT / "examples" / "paper_220um.toml")
+    for fr in (225, 300, 337, 400):
+        for together in (False, True):
+            task = dataclasses.replace(scene.task, rotation=math.pi, overlap_free_moves=True,
+                                       relax_while_rising=True, simultaneous_hand_over=together,
+                                       rotation_force=fr * 1e-6)
+            try:
+                p = plan(scene, task)
+            except PlanningError as e:
+                print(f"F_r {fr} µN, simultaneous_hand_over = {str(together).lower()}: "
+                      f"refused ({e})")
+                continue
+            t0, t1 = p.manipulation_span()
+            print(f"F_r {fr} µN, simultaneous_hand_over = {str(together).lower()}: grasp to "
+                  f"place {t1 - t0:.3f} s, execution {p.execution_time_s:.3f} s (lower bound "
+                  f"{p.execution_time_lower_bound_s:.3f} s)")
+
+
 def main() -> None:
     overlap_figures()
+    larger_rotation_force()
     if sys.argv[1:] == ["overlap"]:
         return
     scene = load_scene(ROOT / "examples" / "paper_220um.toml")
