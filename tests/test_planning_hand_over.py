@@ -27,13 +27,16 @@ from microdex.planning.timing import TRACKING_SHARE
 from microdex.sim import Perturbation, simulate_plan
 
 CASES = [("paper_220um", 180), ("paper_220um", 720), ("su8_400um", 180)]
+ALL_THREE = [("paper_220um", 180), ("su8_400um", 180)]
+"""Also planned with `overlap_free_moves` and `relax_while_rising`."""
 
 
-@lru_cache(maxsize=8)
-def planned(name: str, degrees: int, together: bool) -> Plan:
+@lru_cache(maxsize=16)
+def planned(name: str, degrees: int, together: bool, others: bool = False) -> Plan:
     scene = load_scene(EXAMPLES / f"{name}.toml")
     task = dataclasses.replace(scene.task, rotation=math.radians(degrees),
-                               simultaneous_hand_over=together)
+                               simultaneous_hand_over=together, overlap_free_moves=others,
+                               relax_while_rising=others)
     return plan(scene, task)
 
 
@@ -81,19 +84,22 @@ def normal_tangential(p: Plan, i: int, f: int) -> tuple[float, float]:
     return float(-force @ n), float(force @ np.array([-n[1], n[0]]))
 
 
-@pytest.mark.parametrize("name,degrees", CASES)
-def test_one_move_keeps_balance_and_the_cones_at_every_sample(name: str, degrees: int) -> None:
+@pytest.mark.parametrize("name,degrees,others", [(*c, False) for c in CASES]
+                         + [(*c, True) for c in ALL_THREE])
+def test_one_move_keeps_balance_and_the_cones_at_every_sample(name: str, degrees: int,
+                                                              others: bool) -> None:
     """At every sample of each hand-over: the springs' forces balance and so do their
     torques about the centre (eq. (20) linearised: to 1e-3 of the forces); every touching
     fibre is inside its cone (5), |T| <= mu N with N > 0, the replaced one |T| <= mu (N + A_fo)
     (its pull-off counted, as the planner's checks count it); each force is k (B - F), eq. (1)
     with k from the beam formula, the tip F a fibre radius out from the contact along the
     edge's normal; each contact stays on one material point of the object while it touches
-    (sticking: no slip)."""
-    p = planned(name, degrees, True)
+    (sticking: no slip); and the new and the replaced fibre touch exactly where their bases
+    are pressed past their tips' place on the edge of the object at its intended pose."""
+    p = planned(name, degrees, True, others)
     runs = hand_overs(p)
     assert len(runs) == len(p.gait.regrasps) >= 1
-    assert not hand_overs(planned(name, degrees, False))
+    assert not hand_overs(planned(name, degrees, False, others))
     s, mu = p.samples, p.scene.contact.friction
     a_fo, k, r_d = p.scene.contact.finger_pull_off, stiffness(p), p.scene.finger.radius
     for run, r in zip(runs, p.gait.regrasps, strict=True):
@@ -122,6 +128,13 @@ def test_one_move_keeps_balance_and_the_cones_at_every_sample(name: str, degrees
                 tip = s.contact_point[i, finger] + r_d * side * np.array([c, sn])
                 np.testing.assert_allclose(f[finger], k * (s.base[i, finger] - tip),
                                            rtol=0, atol=1e-9 * scale)
+        x, y, th = s.object_pose[run].T
+        for finger, side in ((new, -1.0 if r.edge == "left" else 1.0), (old, None)):
+            d = s.base[run, finger] - np.column_stack([x, y])
+            x_obj = np.cos(th) * d[:, 0] + np.sin(th) * d[:, 1]
+            side = side if side is not None else float(np.sign(x_obj[0]))
+            pressed = p.scene.body.edge_lengths[0] / 2 + r_d - side * x_obj
+            np.testing.assert_array_equal(on[:, finger], pressed > 0)
         for finger in range(3):
             touching = run[on[:, finger]]
             x, y, th = s.object_pose[touching].T
@@ -178,6 +191,22 @@ def staying(p: Plan, i: int) -> int:
 
 
 @pytest.mark.parametrize("name,degrees", CASES)
+def test_the_turns_are_the_sequential_plans(name: str, degrees: int) -> None:
+    """The fibre touches at the contact the sequential plan lands it on and the move ends
+    with the object back at its pose, so every rotation's bases and intended poses are the
+    sequential plan's (to 1e-12 m and rad)."""
+    p, ref = planned(name, degrees, True), planned(name, degrees, False)
+    turns = [[ph for ph in q.phases if ph.name == "rotate"] for q in (p, ref)]
+    assert len(turns[0]) == len(turns[1]) == len(p.gait.rotation_steps_deg)
+    for a, b in zip(*turns, strict=True):
+        sa, sb = (q.samples for q in (p, ref))
+        ma = (sa.t >= a.t_start) & (sa.t <= a.t_end)
+        mb = (sb.t >= b.t_start) & (sb.t <= b.t_end)
+        np.testing.assert_allclose(sa.base[ma], sb.base[mb], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sa.object_pose[ma], sb.object_pose[mb], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
 def test_one_rest_to_rest_move_is_saved_per_regrasp(name: str, degrees: int) -> None:
     """Each landing and each leaving moves a base by gap + F_r/k along the grasp line
     (nearly an axis at these angles): in one move the plan saves one rest-to-rest time
@@ -192,22 +221,24 @@ def test_one_rest_to_rest_move_is_saved_per_regrasp(name: str, degrees: int) -> 
     assert all(c.ok or c.warning for c in p.checks)
 
 
-@pytest.mark.parametrize("name,degrees", CASES)
-def test_the_supports_stay_apart_at_every_sample(name: str, degrees: int) -> None:
-    p = planned(name, degrees, True)
+@pytest.mark.parametrize("name,degrees,others", [(*c, False) for c in CASES]
+                         + [(*c, True) for c in ALL_THREE])
+def test_the_supports_stay_apart_at_every_sample(name: str, degrees: int, others: bool) -> None:
+    p = planned(name, degrees, True, others)
     gaps = support_gaps(p.scene.station, p.samples.base)
     assert np.min(gaps) > 0
 
 
-@pytest.mark.parametrize("name,degrees", CASES)
-def test_the_simulator_ends_at_the_target_with_the_same_contacts(name: str,
-                                                                 degrees: int) -> None:
+@pytest.mark.parametrize("name,degrees,others", [(*c, False) for c in CASES]
+                         + [(*c, True) for c in ALL_THREE])
+def test_the_simulator_ends_at_the_target_with_the_same_contacts(name: str, degrees: int,
+                                                                 others: bool) -> None:
     """Without noise and, at 180°, with the stages' noise (sigma = repeatability / 4, seeds
     0-2): the object ends at the target within 1 µm and 0.1°, the contacts made and lost by
     each finger those of the plan without the option. (At 720° with noise the default plan
     itself ends beyond 1 µm for seeds 1, 3 and 4 of 0-5, the option for seed 1: measured,
-    docs/planner.md.)"""
-    p, ref = planned(name, degrees, True), planned(name, degrees, False)
+    docs/planner.md.) With the other two options too, against the plan with them alone."""
+    p, ref = planned(name, degrees, True, others), planned(name, degrees, False, others)
     tol = {"position_tol": 1e-6, "angle_tol": math.radians(0.1)}
     noise = Perturbation(stage_noise=p.scene.stages.sigma)
 
