@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from test_sim_sequences import EXAMPLES
 
-from microdex.errors import InputError
+from microdex.errors import InputError, PlanningError
 from microdex.io import load_scene
 from microdex.io.scene_file import scene_from_dict, scene_to_dict
 from microdex.mechanics.supports import support_gaps
@@ -266,3 +266,45 @@ def test_bad_value_is_refused_naming_the_field() -> None:
     again = scene_from_dict(data)
     assert again.task.simultaneous_hand_over is True
     assert scene_to_dict(again)["task"]["simultaneous_hand_over"] is True
+
+
+def test_a_grip_too_weak_to_wait_for_the_landing_is_refused_with_its_numbers() -> None:
+    """Before the new fibre touches, the replaced one and its partner alone hold, in series:
+    the object moves back with the unloading, and in one dimension the new fibre touches
+    when the grip has fallen to F_r - k gap/3 (k gap/3 = 45.3 µN on paper_220). At
+    F_r = 40 µN the grip is lost first (the object would drop): refused, naming the rule; at
+    60 µN the fibre lands but the grip left, about 15 µN, cannot take the replaced fibre's
+    20 µN pull-off (the disturbance check, below); at 80 µN planned, its least grip
+    F_r - k gap/3."""
+    scene = load_scene(EXAMPLES / "paper_220um.toml")
+    k, gap = stiffness(planned("paper_220um", 180, True)), scene.station.clearance
+    assert k * gap / 3 == pytest.approx(45.26e-6, rel=1e-3)
+    task = dataclasses.replace(scene.task, rotation=math.pi, simultaneous_hand_over=True)
+    with pytest.raises(PlanningError, match=r"hand-over \(20\): finger 3's bending falls to "
+                       r"-0\.\d+ µm before finger 1 touches.*45\.26 µN"):
+        plan(scene, dataclasses.replace(task, rotation_force=40e-6))
+    with pytest.raises(PlanningError, match=r"regrasp pull-off disturbance \(5\): 20 µN "
+                       r"exceeds the limit 1\d\.\d+ µN"):
+        plan(scene, dataclasses.replace(task, rotation_force=60e-6))
+    p = plan(scene, dataclasses.replace(task, rotation_force=80e-6))
+    run = hand_overs(p)[0]
+    stay = 1  # finger 2 stays (the paper's gait: 1 takes over from 3)
+    assert p.gait.regrasps[0].new == 1 and p.gait.regrasps[0].replaces == 3
+    grip = np.hypot(*p.samples.force[run, stay].T)
+    assert grip.min() == pytest.approx(80e-6 - k * gap / 3, rel=2e-2)
+
+
+def test_the_pull_off_disturbance_is_judged_at_the_least_grip_of_the_hand_over() -> None:
+    """When the replaced fibre lets go it pulls by A_fo; the new pair then grips with the
+    staying finger's F_r - k gap/3 (closed form above), not F_r: the check's limit is that
+    grip times (1 - r/mu), r the rotations' worst cone ratio, as the planner's check is
+    for F_r sequentially."""
+    p, ref = planned("paper_220um", 180, True), planned("paper_220um", 180, False)
+    k, gap, f_r = stiffness(p), p.scene.station.clearance, p.task.rotation_force
+    mu = p.scene.contact.friction
+    r_worst = next(c for c in ref.checks if c.rule == "rotation friction cone").value
+    check = next(c for c in p.checks if c.rule == "regrasp pull-off disturbance")
+    seq = next(c for c in ref.checks if c.rule == "regrasp pull-off disturbance")
+    assert seq.limit == pytest.approx(f_r * (1 - r_worst / mu), rel=1e-12)
+    assert check.limit == pytest.approx((f_r - k * gap / 3) * (1 - r_worst / mu), rel=1e-2)
+    assert check.ok and check.limit < seq.limit

@@ -217,9 +217,19 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
                                  grip_margin if rot.any() else None, bool(seq.regrasps))
     if seq.regrasps:
         r_worst = float(cone[rot].max(initial=0.0))
+        grip = task.rotation_force
+        if task.simultaneous_hand_over:  # the grip dips while the new fibre takes its share
+            grip = min(grip, _least_regrasp_grip(fmag, touching, reg))
         checks.append(Check("regrasp pull-off disturbance", "(5)", scene.contact.finger_pull_off,
-                            task.rotation_force * (1 - r_worst / mu), "N"))
+                            grip * (1 - r_worst / mu), "N"))
     return checks
+
+
+def _least_regrasp_grip(fmag: Array, touching: Array, reg: Array) -> float:
+    """The least grip over the regrasps' samples held by two fingers or more: at each, the
+    largest finger force (the finger alone on its edge carries the others' sum)."""
+    held = reg & (touching.sum(axis=1) >= 2)
+    return float(fmag[held].max(axis=1).min(initial=np.inf))
 
 
 def _split(pose: Array, contact: Array, force: Array, cos: Array, sin: Array

@@ -64,6 +64,8 @@ def simultaneous_bases(sp: Clearance, state: State, refs: dict[int, tuple[int, f
         h1 = miss(*found[:2])
         if abs(h1) <= TOUCH_TOL:
             break
+        if h1 == h0:  # the landing does not depend on the waiting point: none lands there
+            return None
         d0, d1, h0 = d1, d1 - h1 * (d1 - d0) / (h1 - h0), h1
     else:
         return None

@@ -467,14 +467,19 @@ def hand_over_modes(g: Geometry, state: State, ref_contacts: dict[int, tuple[int
     j = int(reached[0])
     at = 0.0 if j == 0 else float(short[j - 1] / (short[j - 1] - short[j]))
     y_touch = float(y_obj[j]) if j == 0 else float(y_obj[j - 1] + at * (y_obj[j] - y_obj[j - 1]))
+    # the grip of the replaced fibre and its partner until then, at the samples and the touch
+    pressed = _pressed(g, pose, base[:, leaving], ref_contacts[leaving][0])
+    held = np.append(pressed[:j], pressed[j - 1] + at * (pressed[j] - pressed[j - 1])
+                     if j else pressed[0])
+    if not (held > 0).all():
+        raise PlanningError("hand-over", "(20)", f"finger {leaving + 1}'s bending falls to "
+                            f"{float(held.min()) * 1e6:.4g} µm before finger {landing + 1} "
+                            "touches: the object would be dropped (the grip must exceed about "
+                            f"k clearance/3 = {g.k * g.gap / 3 * 1e6:.4g} µN)")
     refs = {**ref_contacts, landing: (side, y_touch)}
     on[j:, li] = True
     pose = _held_pose(g, state, refs, base, on)
-    x_obj, _ = _in_object_frame(pose, base[:, leaving])
-    pressed = (g.width / 2 + g.radius) - ref_contacts[leaving][0] * x_obj  # bending, inward
-    if not (pressed[:j] > 0).all():
-        raise PlanningError("hand-over", "(20)", f"finger {leaving + 1} leaves its edge before "
-                            f"finger {landing + 1} touches: the object would be dropped")
+    pressed = _pressed(g, pose, base[:, leaving], ref_contacts[leaving][0])
     gone = np.flatnonzero(pressed[j:] <= 0)
     if len(gone):
         on[j + int(gone[0]):, di] = False
@@ -487,6 +492,13 @@ def _held_pose(g: Geometry, state: State, ref_contacts: dict[int, tuple[int, flo
     _, _, tips0, c0, _ = _rest_marks(g, state, ref_contacts)
     return np.asarray(state.pose[None] + spring_equilibrium(
         base[:, sorted(ref_contacts)], tips0, c0, state.pose[None, :2], g.k, on))
+
+
+def _pressed(g: Geometry, pose: Array, base: Array, side: int) -> Array:
+    """A fibre's bending along its edge's inward normal (n,) at the object's poses (n, 3):
+    how far its base (n, 2) is past its tip's place on the edge (side -1 left, +1 right)."""
+    x_obj, _ = _in_object_frame(pose, base)
+    return np.asarray((g.width / 2 + g.radius) - side * x_obj)
 
 
 def _in_object_frame(pose: Array, point: Array) -> tuple[Array, Array]:
