@@ -20,8 +20,8 @@ from microdex.errors import InputError, PlanningError
 from microdex.io import load_scene
 from microdex.io.scene_file import scene_from_dict, scene_to_dict
 from microdex.mechanics.supports import support_gaps
-from microdex.model import Task
-from microdex.planning import plan
+from microdex.model import Pose, Task
+from microdex.planning import HeldState, plan, plan_from_held
 from microdex.planning.plan import Plan
 from microdex.planning.timing import TRACKING_SHARE
 from microdex.sim import Perturbation, simulate_plan
@@ -308,3 +308,22 @@ def test_the_pull_off_disturbance_is_judged_at_the_least_grip_of_the_hand_over()
     assert seq.limit == pytest.approx(f_r * (1 - r_worst / mu), rel=1e-12)
     assert check.limit == pytest.approx((f_r - k * gap / 3) * (1 - r_worst / mu), rel=1e-2)
     assert check.ok and check.limit < seq.limit
+
+
+def test_plan_from_held_keeps_the_option() -> None:
+    """From the state the option's plan of paper_220 reaches after its lift, `plan_from_held`
+    with the same task gives the rest of that plan: its one-move hand-over included."""
+    p = planned("paper_220um", 180, True)
+    s = p.samples
+    lift_end = next(ph.t_end for ph in p.phases if ph.name == "lift")
+    j = int(np.searchsorted(s.t, lift_end - 1e-12))
+    pose = Pose(*s.object_pose[j])
+    local = pose.to_object(s.contact_point[j])
+    left, right = sorted((i for i in range(3) if np.isfinite(s.contact_point[j, i, 0])),
+                         key=lambda i: local[i, 0])
+    held = HeldState(pose, left + 1, right + 1, float(local[left, 1]), float(local[right, 1]),
+                     s.base[j].copy())
+    q = plan_from_held(p.scene, p.task, held)
+    assert q.samples.base.shape == s.base[j:].shape
+    assert np.abs(q.samples.base - s.base[j:]).max() < 1e-15
+    assert len(hand_overs(q)) == 1
