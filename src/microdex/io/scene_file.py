@@ -73,6 +73,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "rest_edge": Key("index"),
         "overlap_free_moves": Key("bool"),
         "relax_while_rising": Key("bool"),
+        "blend_lift_and_place": Key("bool"),
     },
     "stages": {
         "velocity": Key("velocity"),
@@ -278,6 +279,7 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
             **({} if t.rest_edge is None else {"rest_edge": t.rest_edge}),
             **({"overlap_free_moves": True} if t.overlap_free_moves else {}),
             **({"relax_while_rising": True} if t.relax_while_rising else {}),
+            **({"blend_lift_and_place": True} if t.blend_lift_and_place else {}),
         },
         "stages": {
             "velocity": format_si(st.velocity, "velocity"),

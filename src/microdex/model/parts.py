@@ -98,7 +98,8 @@ class Task:
     `overlap_free_moves` runs the idle finger's moves during the strokes where they stay
     outside the disc the turning object sweeps (planning/overlap.py); `relax_while_rising`
     relaxes the grip from the grasp force to F_r while the lift raises the object, in one
-    move, instead of after it.
+    move, instead of after it; `blend_lift_and_place` squeezes and pulls the object off the
+    substrate in one diagonal move (planning/blend.py).
     """
 
     rotation: float = 0.0
@@ -113,9 +114,10 @@ class Task:
     rest_edge: int | None = None
     overlap_free_moves: bool = False
     relax_while_rising: bool = False
+    blend_lift_and_place: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("overlap_free_moves", "relax_while_rising"):
+        for name in ("overlap_free_moves", "relax_while_rising", "blend_lift_and_place"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"task.{name}", getattr(self, name), "must be true or false")
         if self.rest_edge is not None and (isinstance(self.rest_edge, bool)

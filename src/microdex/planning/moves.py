@@ -316,13 +316,7 @@ def lift(g: Geometry, state: State, height: float, pull_off: float,
     the grip's bending changing linearly to `bending_end` if given."""
     grip = state.grip
     assert grip is not None
-    detach = pull_off / (2 * g.k)
-    for _ in range(8):  # the y bending whose force (on the squeezed fibre) is half the pull-off
-        total = math.hypot(grip.bending, detach)
-        detach = pull_off / 2 * total / float(g.law.force(total))
-    if detach >= height:
-        raise PlanningError("lift", "(2)", f"lift height {height * 1e6:.4g} µm is below the "
-                            f"{detach * 1e6:.4g} µm of bending that detaches the object")
+    detach = detach_bending(g, grip.bending, pull_off, height)
     s = path_samples(sample_count(detach, 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _fill(len(s), state)
@@ -334,13 +328,36 @@ def lift(g: Geometry, state: State, height: float, pull_off: float,
         force[:, i] = g.spring_force(bend)
         base[:, i, 1] += s * detach
     pull = Segment("lift", s, pose, base, contact, force, _touching(contact))
-    # detached: the springs relax, the object sits at the bases' height and follows them
+    follow, end = detached(g, state, base[-1], detach, height,
+                           grip.bending if bending_end is None else bending_end)
+    return [pull, follow], end
+
+
+def detach_bending(g: Geometry, bending: float, pull_off: float, height: float) -> float:
+    """The y bending of a fibre squeezed by `bending` whose force along y is half the
+    pull-off (2), (14); refused when the lift's `height` does not exceed it."""
+    detach = pull_off / (2 * g.k)
+    for _ in range(8):  # the y bending whose force (on the squeezed fibre) is half the pull-off
+        total = math.hypot(bending, detach)
+        detach = pull_off / 2 * total / float(g.law.force(total))
+    if detach >= height:
+        raise PlanningError("lift", "(2)", f"lift height {height * 1e6:.4g} µm is below the "
+                            f"{detach * 1e6:.4g} µm of bending that detaches the object")
+    return detach
+
+
+def detached(g: Geometry, state: State, base: Array, detach: float, height: float,
+             bending_end: float) -> tuple[Segment, State]:
+    """After the pull-off from `state` (the object at rest, the bases now at `base`, bent
+    by `detach` along y): the springs relax, the object sits at the bases' height and
+    follows them up to `height` above its rest, the grip's bending changing linearly to
+    `bending_end`."""
+    grip = state.grip
+    assert grip is not None
     up = state.pose.copy()
     up[1] += detach
-    moved = State(up, base[-1].copy(), grip)
-    follow, end = held(g, "lift", moved, state.pose + np.array([0.0, height, 0.0]),
-                       grip.bending if bending_end is None else bending_end)
-    return [pull, follow], end
+    moved = State(up, base.copy(), grip)
+    return held(g, "lift", moved, state.pose + np.array([0.0, height, 0.0]), bending_end)
 
 
 def linear_bases(state: State, base_end: dict[int, Array]) -> tuple[Array, Array]:

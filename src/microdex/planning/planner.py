@@ -14,6 +14,7 @@ from microdex.budgets import active
 from microdex.errors import PlanningError
 from microdex.model import FINGER_COUNT, Scene, Task
 from microdex.planning import budgets, gait, placing
+from microdex.planning.blend import pull_off_rise, squeeze_and_pull_off
 from microdex.planning.checks import Check
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import landing_contact
@@ -23,6 +24,7 @@ from microdex.planning.moves import (
     State,
     arrival,
     compliant,
+    detached,
     held,
     lift,
     linear_bases,
@@ -101,7 +103,8 @@ class _Planner:
                 ) -> tuple[list[Segment], State] | None:
         """Approach (from the parks, or from the bases `start`), grasp at height y on both
         side edges, lift and relax the grip to F_r (while rising with
-        `[task] relax_while_rising`, else after)."""
+        `[task] relax_while_rising`, else after); with `[task] blend_lift_and_place` the
+        squeeze and the pull-off are one diagonal move (blend.py)."""
         sp = self.space
         pose0 = self.scene.initial_pose.as_array()
         base = (np.array([sp.park(i, pose0) for i in range(FINGER_COUNT)]) if start is None
@@ -109,12 +112,26 @@ class _Planner:
         state = State(pose0, base, None)
         gap = self.g.gap
         grip = Grip(left, right, y, y, -gap)
-        pre = {left: (sp.edge_base(pose0, True, y, y, -gap), sp.outward(pose0, True)),
-               right: (sp.edge_base(pose0, False, y, y, -gap), sp.outward(pose0, False))}
+        blend = self.task.blend_lift_and_place
+        drop = np.array([0.0, blend and gap * pull_off_rise(
+            self.g, self.eps_grasp, self.pull_off, self.lift_height)])
+        pre = {left: (sp.edge_base(pose0, True, y, y, -gap) - drop, sp.outward(pose0, True)),
+               right: (sp.edge_base(pose0, False, y, y, -gap) - drop, sp.outward(pose0, False))}
         r = approach(sp, "approach", state, pre)
         if r is None:
             return None
         segs, state = r
+        if blend:
+            eps_end = self.eps_rot if self.task.relax_while_rising else self.eps_grasp
+            s, state, detach = squeeze_and_pull_off(self.g, state, grip, gap, self.eps_grasp,
+                                                    self.pull_off, self.lift_height)
+            follow, state = detached(self.g, state, s.base[-1], detach, self.lift_height,
+                                     eps_end)
+            segs += [s, follow]
+            if not self.task.relax_while_rising:
+                s, state = held(self.g, "lift", state, state.pose, self.eps_rot)
+                segs.append(s)
+            return segs, state
         s, state = squeeze(self.g, "grasp", state, grip, -gap, self.eps_grasp)
         segs.append(s)
         if self.task.relax_while_rising:  # one diagonal move: rise and relax to F_r
