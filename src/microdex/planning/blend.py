@@ -1,13 +1,16 @@
-"""Blended pick-up (`[task] blend_lift_and_place`, docs/planner.md): the squeeze and the
-pull-off as one straight diagonal move of the bases, in along the grasp line and up."""
+"""Blended moves (`[task] blend_lift_and_place`, docs/planner.md): the squeeze and the
+pull-off as one straight diagonal move of the bases, in along the grasp line and up; the
+rise into the first stroke and the last stroke into the place as curved strokes."""
 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
+from microdex.planning.grasp import rolled_contacts
 from microdex.planning.moves import (
     ANGLE_STEP,
     STEP,
@@ -19,8 +22,12 @@ from microdex.planning.moves import (
     _touching,
     detach_bending,
     grasp_samples,
+    held,
 )
 from microdex.planning.segments import Segment, path_samples, sample_count
+
+if TYPE_CHECKING:
+    from microdex.planning.planner import _Planner
 
 Array = NDArray[np.float64]
 
@@ -61,3 +68,123 @@ def squeeze_and_pull_off(g: Geometry, state: State, grip: Grip, gap: float, bend
     seg = Segment("grasp", s, pose, base, contact, force, _touching(contact))
     end = _ending(state.pose.copy(), base, contact, force, grip.bent(bending))
     return seg, end, detach
+
+
+RAMPS = tuple(np.linspace(1.0, 0.1, 19))
+"""Shares of a blended stroke over which its rise (or its descent) runs, tried gentlest
+first."""
+
+CHECKED = 2001
+"""Points of the path parameter at which a ramp's corner clearance is tested."""
+
+
+def ramp(v: Array) -> Array:
+    """The rise's share done at v (its share of the ramp): 1 - (1 - v)², C1 with the rest
+    of the stroke (flat from v = 1 on), fastest at the start."""
+    w = np.clip(v, 0.0, 1.0)
+    return np.asarray(1.0 - (1.0 - w) ** 2)
+
+
+def lowest_corner(g: Geometry, height: Array, theta: Array) -> Array:
+    """The height of the object's lowest corner with its centre at `height` and its angle
+    `theta`, (11)."""
+    v = g.vertices
+    return np.asarray(height + (np.sin(theta)[:, None] * v[None, :, 0]
+                                + np.cos(theta)[:, None] * v[None, :, 1]).min(axis=1))
+
+
+def rising_stroke(g: Geometry, stroke: State, dtheta: float, low: float, bending_from: float,
+                  clearance: float, rising: bool) -> list[Segment] | None:
+    """The stroke from `stroke` by `dtheta` with the centre rising from `low` to the
+    stroke's height and the grip's bending from `bending_from` to the stroke's (`rising`),
+    or, the other way, lowering to `low` at its end, the bending kept: one curved path, the
+    object turning at a steady rate while its height changes over the first (last) share
+    `r` of the stroke by `ramp`, the gentlest of `RAMPS` that keeps every corner at least
+    `clearance` above the substrate (tested at `CHECKED` points, the object's angle and
+    height there), both fibres rolling, (6), (10), (11). The stroke's own end (start) is
+    bit for bit the plain stroke's (`moves.turn`). None if no ramp keeps the corners clear.
+
+    Rising, the path's first step is a piece of its own, phase "lift" (the object leaving
+    the substrate; the rest is "rotate"), run through without a stop: the pieces join on
+    the same curve."""
+    grip = stroke.grip
+    assert grip is not None
+    top, theta0 = float(stroke.pose[1]), float(stroke.pose[2])
+    drop = top - low
+    u = np.linspace(0.0, 1.0, CHECKED)
+    angle = theta0 + u * dtheta
+    for r in RAMPS:
+        height = top - drop * (1.0 - ramp((u if rising else 1.0 - u) / r))
+        if (lowest_corner(g, height, angle) - g.level >= clearance - 1e-15).all():
+            break
+    else:
+        return None
+    arc = (g.width / 2 + g.radius) * abs(dtheta)
+    move = arc + (drop + abs(bending_from - grip.bending)) * 2 / r  # its fastest, per unit
+    s = path_samples(sample_count(move, dtheta, STEP, ANGLE_STEP))
+    if not rising:
+        return [_stroke_piece(g, "rotate", stroke, dtheta, drop, r, None, s)]
+    first = min(STEP / move, 0.5)  # one base step
+    ends = (path_samples(3) * first, first + (1.0 - first) * s)
+    return [_stroke_piece(g, phase, stroke, dtheta, drop, r, bending_from, at)
+            for phase, at in zip(("lift", "rotate"), ends, strict=True)]
+
+
+def _stroke_piece(g: Geometry, phase: str, stroke: State, dtheta: float, drop: float,
+                  r: float, bending_from: float | None, u: Array) -> Segment:
+    """The samples at path parameters u of `rising_stroke`'s path (rising when
+    `bending_from` is given, else lowering), stored with the piece's own path parameter."""
+    grip = stroke.grip
+    assert grip is not None
+    rising = bending_from is not None
+    left = 1.0 - ramp((u if rising else 1.0 - u) / r)  # the share of the rise still to come
+    pose = stroke.pose[None].repeat(len(u), axis=0)
+    pose[:, 2] += u * dtheta
+    pose[:, 1] -= drop * left
+    bending = np.full_like(u, grip.bending) if bending_from is None else \
+        grip.bending + (bending_from - grip.bending) * left
+    yl, yr = rolled_contacts(grip.y_left, grip.y_right, g.radius, u * dtheta)
+    base, contact, force = _fill(len(u), stroke)
+    grasp_samples(g, pose, grip, yl, yr, bending, base, contact, force)
+    s = (u - u[0]) / (u[-1] - u[0])
+    return Segment(phase, s, pose, base, contact, force, _touching(contact))
+
+
+def blended_strokes(p: _Planner, segments: list[Segment]) -> list[Segment]:
+    """The plan's segments with the rise after the pull-off (and the relax) run into the
+    first stroke, and the last stroke run into the place down to a third of the clearance
+    above the substrate (`rising_stroke`), where those strokes are the planner's own (the
+    idle finger still) and the blended stroke is clear (supports, fibres, corners); the
+    place ends with a short vertical move, the object touching down level."""
+    out = list(segments)
+    gap = p.layout.clearance / 3
+    first = next((i for i, sg in enumerate(out) if sg.phase == "rotate"), None)
+    if first is None:
+        return out
+    grasp = max((i for i in range(first) if out[i].phase == "grasp"), default=None)
+    known = p.strokes.get(out[first])
+    if (known is not None and grasp is not None and first > grasp + 1
+            and all(sg.phase == "lift" for sg in out[grasp + 1:first])):
+        low = out[grasp + 1].pose[0]
+        start = float(lowest_corner(p.g, low[1:2], low[2:3])[0]) - p.g.level
+        made = rising_stroke(p.g, known[0], known[1], float(low[1]), p.eps_grasp,
+                             min(gap, start), True)
+        if made is not None and p.space.clear(made):
+            out[grasp + 1:first + 1] = made
+    last = max(i for i, sg in enumerate(out) if sg.phase == "rotate")
+    known = p.strokes.get(out[last])
+    if known is None or last + 1 >= len(out) or out[last + 1].phase != "place":
+        return out
+    rest = out[last + 1].pose[-1]
+    made = rising_stroke(p.g, known[0], known[1], float(rest[1]) + gap, 0.0, gap, False)
+    if made is None or not p.space.clear(made):
+        return out
+    lowered = made[0]
+    grip = known[0].grip
+    assert grip is not None
+    yl, yr = rolled_contacts(grip.y_left, grip.y_right, p.g.radius, 1.0 * known[1])
+    end = State(lowered.pose[-1].copy(), lowered.base[-1].copy(),
+                Grip(grip.left, grip.right, float(yl), float(yr), grip.bending))
+    place, _ = held(p.g, "place", end, rest.copy(), grip.bending)
+    out[last:last + 2] = [lowered, place]
+    return out

@@ -14,7 +14,7 @@ from microdex.budgets import active
 from microdex.errors import PlanningError
 from microdex.model import FINGER_COUNT, Scene, Task
 from microdex.planning import budgets, gait, placing
-from microdex.planning.blend import pull_off_rise, squeeze_and_pull_off
+from microdex.planning.blend import blended_strokes, pull_off_rise, squeeze_and_pull_off
 from microdex.planning.checks import Check
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import landing_contact
@@ -34,6 +34,7 @@ from microdex.planning.moves import (
 from microdex.planning.overlap import overlapped
 from microdex.planning.routing import approach, retreat
 from microdex.planning.segments import Segment
+from microdex.planning.timing import plan_times
 
 Array = NDArray[np.float64]
 TOL = 1e-9
@@ -210,7 +211,7 @@ class _Planner:
         assert grip is not None
         first = (grip.y_left, grip.y_right)
         seg, st = turn(self.g, state, self.steps[k])
-        if self.task.overlap_free_moves:
+        if self.task.overlap_free_moves or self.task.blend_lift_and_place:
             self.strokes[seg] = (state, self.steps[k])
         if not self.space.clear([seg]):
             return None
@@ -278,12 +279,28 @@ def build_sequence(scene: Scene, task: Task) -> GaitPlan:
     found = _gait_search(p, p.steps[0] if p.steps else 0.0)
     if found is not None:
         pair, segs, regrasps, firsts = found
-        if task.overlap_free_moves:
-            segs = overlapped(p.space, segs, p.resampled)
+        segs = _shortened(p, segs)
         return GaitPlan(segs, pair, regrasps, p.steps, p.grasp_force, firsts,
                         min(p.space.support_gap(sg) for sg in segs), tuple(p.release_checks))
     raise PlanningError("support clearance", "", "no finger gait keeps the three supports "
                         "apart and the object off the substrate for this task")
+
+
+def _shortened(p: _Planner, segs: list[Segment]) -> list[Segment]:
+    """The found gait's segments with `[task] overlap_free_moves` (overlap.py) and
+    `blend_lift_and_place` (blend.py) applied: with both, the faster by the time law of the
+    strokes blended first (not overlapped then) and the strokes overlapped first (those left
+    bare blended then)."""
+    task = p.task
+    if task.blend_lift_and_place and task.overlap_free_moves:
+        candidates = [overlapped(p.space, blended_strokes(p, segs), p.resampled),
+                      blended_strokes(p, overlapped(p.space, segs, p.resampled))]
+        return min(candidates, key=lambda c: float(plan_times(c, p.scene.stages)[0][-1]))
+    if task.blend_lift_and_place:
+        return blended_strokes(p, segs)
+    if task.overlap_free_moves:
+        return overlapped(p.space, segs, p.resampled)
+    return segs
 
 
 def _gait_search(p: _Planner, first_turn: float, y: float = 0.0
