@@ -1,0 +1,199 @@
+"""`[task] blend_lift_and_place` (planning/blend.py): the squeeze and the pull-off as one
+diagonal move, the rise into the first stroke and the last stroke into the place. Judged on
+the assembled plan's samples by plain arithmetic here (the cone from the force components,
+the corners from the pose and the body's vertices, eq. (1) for the bending), against the
+same plan without the option and the simulator."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections import Counter
+from functools import lru_cache
+
+import numpy as np
+import pytest
+from test_sim_sequences import EXAMPLES
+
+from microdex.errors import InputError
+from microdex.io import load_scene
+from microdex.io.scene_file import scene_from_dict, scene_to_dict
+from microdex.model import Task
+from microdex.planning import plan
+from microdex.planning.plan import Phase, Plan
+from microdex.planning.timing import TRACKING_SHARE
+from microdex.sim import Perturbation, simulate_plan
+
+CASES = [("paper_220um", 180), ("paper_220um", 720), ("su8_400um", 180)]
+NOISE = Perturbation(stage_noise=0.375e-6)  # the stages' 1.5 um repeatability, sigma
+CONTACT_EVENTS = ("contact_made", "contact_lost", "substrate_detach", "substrate_attach")
+
+
+@lru_cache(maxsize=16)
+def planned(name: str, degrees: int, blend: bool, others: bool = False) -> Plan:
+    scene = load_scene(EXAMPLES / f"{name}.toml")
+    return plan(scene, dataclasses.replace(scene.task, rotation=math.radians(degrees),
+                                           blend_lift_and_place=blend,
+                                           overlap_free_moves=others, relax_while_rising=others))
+
+
+def phase(p: Plan, name: str, which: int = 0) -> Phase:
+    return [ph for ph in p.phases if ph.name == name][which]
+
+
+def within(p: Plan, ph: Phase) -> np.ndarray:
+    t = p.samples.t
+    return np.flatnonzero((t >= ph.t_start) & (t <= ph.t_end))
+
+
+def span(p: Plan) -> float:
+    a, b = p.manipulation_span()
+    return b - a
+
+
+def stiffness(p: Plan) -> float:
+    """k = 3EI/H³, eq. (1)."""
+    f = p.scene.finger
+    return 3 * f.young_modulus * (math.pi * f.radius**4 / 4) / f.length**3
+
+
+def pull_off(p: Plan) -> float:
+    """F_ad = f_ad S, eq. (14): the square lies on a face of its side by its thickness."""
+    b = p.scene.body
+    side = float(np.ptp(np.asarray(b.vertices)[:, 0]))
+    return p.scene.substrate.adhesion * side * b.thickness
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_the_diagonal_squeeze_stays_in_the_cone_and_ends_at_the_pull_off(name: str,
+                                                                         degrees: int) -> None:
+    """At every sample of the grasp each touching fibre's tangential force (y, the edges
+    vertical) is at most its normal force (x) times (F_ad/2)/F_g ≤ μ, eq. (2), (5); at the
+    last one the two carry F_ad up (14) and squeeze with F_g; the contacts are the plain
+    plan's, and the grasp phase takes the squeeze's rest-to-rest time over gap + F_g/k,
+    eq. (1), its largest axis: the pull-off's time is saved."""
+    on, off = planned(name, degrees, True), planned(name, degrees, False)
+    mu = on.scene.contact.friction
+    f_g, f_ad = on.gait.grasp_force, pull_off(on)  # the force it says it grasps with
+    assert f_g is not None and f_ad / (2 * f_g) <= mu
+    m = within(on, phase(on, "grasp"))
+    fx, fy = on.samples.force[m, :, 0], on.samples.force[m, :, 1]
+    touching = np.isfinite(on.samples.contact_point[m, :, 0])
+    assert touching[-1].sum() == 2 and not touching[0].any()
+    assert (np.abs(fy) <= np.abs(fx) * f_ad / (2 * f_g) * (1 + 1e-9) + 1e-15).all()
+    assert (np.abs(fy[touching]) <= mu * np.abs(fx[touching])).all()
+    assert (np.abs(fy[touching]) > 0).any()  # the bases do rise during the squeeze
+    assert fy[-1].sum() == pytest.approx(f_ad, rel=1e-9)
+    assert np.abs(fx[-1][touching[-1]]) == pytest.approx([f_g, f_g], rel=1e-9)
+    ref = within(off, phase(off, "grasp"))
+    np.testing.assert_array_equal(on.samples.contact_point[m[-1]],
+                                  off.samples.contact_point[ref[-1]])
+    travel = on.scene.station.clearance + f_g / stiffness(on)
+    a = TRACKING_SHARE * on.scene.stages.acceleration
+    grasp = phase(on, "grasp")
+    assert grasp.t_end - grasp.t_start == pytest.approx(2 * math.sqrt(travel / a), rel=1e-6)
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_no_corner_goes_below_the_substrate_while_lifted(name: str, degrees: int) -> None:
+    """From the pull-off to the touch-down every corner of the object stays above the
+    substrate, and during the rotations at least a third of the clearance (or where it
+    started, the pull-off's bending) above it, while the first stroke rises and the last
+    one lowers the object as it turns."""
+    p = planned(name, degrees, True)
+    s, pts = p.samples, np.asarray(p.scene.body.vertices)
+    level = p.scene.substrate.level
+    start, end = phase(p, "grasp").t_end, phase(p, "place").t_end
+    m = (s.t > start) & (s.t < end)
+    th, y = s.object_pose[:, 2], s.object_pose[:, 1]
+    corners = y[:, None] + np.sin(th)[:, None] * pts[None, :, 0] + \
+        np.cos(th)[:, None] * pts[None, :, 1]
+    lowest = corners.min(axis=1) - level
+    assert (lowest[m] > 0).all()
+    detached = lowest[within(p, phase(p, "grasp"))[-1]]
+    least = min(p.scene.station.clearance / 3, float(detached))
+    for ph in (ph for ph in p.phases if ph.name == "rotate"):
+        assert lowest[within(p, ph)].min() >= least - 1e-12
+    for ph, rising in ((phase(p, "rotate"), True), (phase(p, "rotate", -1), False)):
+        k = within(p, ph)
+        dy, dth = np.diff(y[k]), np.diff(th[k])
+        moving = (dy > 1e-9) if rising else (dy < -1e-9)
+        assert (moving & (np.abs(dth) > 0)).any()  # height and angle change together
+    assert lowest[within(p, phase(p, "place"))[-1]] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_the_grip_stays_in_its_cone_while_the_blended_strokes_turn(name: str,
+                                                                   degrees: int) -> None:
+    """In every rotation each touching fibre's force, split along its edge's normal and
+    tangent at the object's angle, satisfies |T| ≤ μN (5), and the plan is shorter."""
+    on, off = planned(name, degrees, True), planned(name, degrees, False)
+    s, mu = on.samples, on.scene.contact.friction
+    for ph in (ph for ph in on.phases if ph.name == "rotate"):
+        k = within(on, ph)
+        th = s.object_pose[k, 2][:, None]
+        touch = np.isfinite(s.contact_point[k, :, 0])
+        fx, fy = s.force[k, :, 0], s.force[k, :, 1]
+        normal = np.abs(np.cos(th) * fx + np.sin(th) * fy)
+        tangent = np.abs(-np.sin(th) * fx + np.cos(th) * fy)
+        assert (tangent[touch] <= mu * normal[touch]).all()
+    assert span(on) < span(off) - 0.15
+    assert all(c.ok or c.warning for c in on.checks)
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_with_the_other_options_it_is_never_slower(name: str, degrees: int) -> None:
+    both = planned(name, degrees, True, True)
+    assert span(both) < span(planned(name, degrees, False, True)) - 0.05
+    assert all(c.ok or c.warning for c in both.checks)
+
+
+def events(p: Plan, **kw: object) -> tuple[bool, Counter[tuple[str, int | None]]]:
+    tr = simulate_plan(p, position_tol=1e-6, angle_tol=math.radians(0.1), **kw)
+    return tr.outcome.success, Counter((e.kind, e.finger) for e in tr.events)
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_the_simulator_agrees(name: str, degrees: int) -> None:
+    """On a perfect station the plan ends at the target with the same events as the plan
+    without the option, the object leaving the substrate when the diagonal squeeze ends."""
+    on = planned(name, degrees, True)
+    ok, got = events(on)
+    assert ok
+    assert got == events(planned(name, degrees, False))[1]
+    tr = simulate_plan(on, position_tol=1e-6, angle_tol=math.radians(0.1))
+    detach = next(e.t for e in tr.events if e.kind == "substrate_detach")
+    assert detach == pytest.approx(phase(on, "grasp").t_end, abs=2e-3)
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+@pytest.mark.parametrize("seed", [0, 2, 5])
+@pytest.mark.parametrize("others", [False, True])
+def test_with_stage_noise_the_simulator_ends_at_the_target(name: str, degrees: int, seed: int,
+                                                           others: bool) -> None:
+    """With the stages' noise the plan (alone, and with overlap_free_moves and
+    relax_while_rising) ends at the target with the contact events of the default plan
+    (made, lost, the substrate left and touched again)."""
+    ok, got = events(planned(name, degrees, True, others), perturb=NOISE, seed=seed)
+    ok_ref, ref = events(planned(name, degrees, False), perturb=NOISE, seed=seed)
+    assert ok and ok_ref
+
+    def contacts(c: Counter[tuple[str, int | None]]) -> Counter[tuple[str, int | None]]:
+        return Counter({k: v for k, v in c.items() if k[0] in CONTACT_EVENTS})
+
+    assert contacts(got) == contacts(ref)
+
+
+def test_bad_value_is_refused_naming_the_field() -> None:
+    with pytest.raises(InputError, match=r"task\.blend_lift_and_place.*true or false"):
+        Task(blend_lift_and_place="yes")  # type: ignore[arg-type]
+    scene = load_scene(EXAMPLES / "paper_220um.toml")
+    data = scene_to_dict(scene)
+    assert "blend_lift_and_place" not in data["task"]  # the default writes nothing new
+    data["task"]["blend_lift_and_place"] = 1
+    with pytest.raises(InputError, match=r"task\.blend_lift_and_place.*true or false"):
+        scene_from_dict(data)
+    data["task"]["blend_lift_and_place"] = True
+    again = scene_from_dict(data)
+    assert again.task.blend_lift_and_place is True
+    assert scene_to_dict(again)["task"]["blend_lift_and_place"] is True
