@@ -2,8 +2,8 @@
 options that exist (rotation and grasp force, park distance, clearance), its path's bound,
 and the independent bounds of tests/test_planning_g2p_bound.py (the planner's family at any
 forces; any plan at rest only where a contact changes). First, `[task] overlap_free_moves`
-(and with `relax_while_rising` too) against the default in the same run (paper_220 at 180°
-and 720°, su8_400): grasp to place,
+(and with `relax_while_rising` too), `blend_lift_and_place` alone and all three against the
+default in the same run (paper_220 at 180° and 720°, su8_400): grasp to place,
 execution and its lower bound, and the median wall time of `plan`. Not timed otherwise: the
 plans' durations.
 
@@ -52,26 +52,32 @@ def grasp_to_place(scene: Scene, task: Task) -> tuple[float, float, float]:
 OVERLAP_CASES = [("paper_220um", 180), ("paper_220um", 720), ("su8_400um", 180)]
 
 
+VARIANTS = [("default", False, False, False), ("overlapped", True, False, False),
+            ("overlapped + relaxed", True, True, False), ("blended", False, False, True),
+            ("all three", True, True, True)]
+"""(label, overlap_free_moves, relax_while_rising, blend_lift_and_place)"""
+
+
 def overlap_figures() -> None:
-    """Each case by default, with `[task] overlap_free_moves`, and with `relax_while_rising`
-    too, planned in the same run."""
+    """Each case by default, with `[task] overlap_free_moves`, with `relax_while_rising`
+    too, with `blend_lift_and_place` alone and with all three, planned in the same run."""
     for name, degrees in OVERLAP_CASES:
         scene = load_scene(ROOT / "examples" / f"{name}.toml")
         rows = []
-        for on, relax in ((False, False), (True, False), (True, True)):
+        for label, on, relax, blend in VARIANTS:
             task = dataclasses.replace(scene.task, rotation=math.radians(degrees),
-                                       overlap_free_moves=on, relax_while_rising=relax)
+                                       overlap_free_moves=on, relax_while_rising=relax,
+                                       blend_lift_and_place=blend)
             p = plan(scene, task)
             t0, t1 = p.manipulation_span()
             took = median_time(lambda sc=scene, t=task: plan(sc, t), 5)
             run, bound = p.execution_time_s, p.execution_time_lower_bound_s
             rows.append((t1 - t0, run, bound, took))
-            print(f"{name} {degrees}°, overlap_free_moves = {str(on).lower()}, relax_while_"
-                  f"rising = {str(relax).lower()}: grasp to place "
+            print(f"{name} {degrees}°, {label}: grasp to place "
                   f"{t1 - t0:.3f} s, execution {run:.3f} s (lower bound {bound:.3f} s, "
                   f"{run / bound:.3f}x); plan {took * 1e3:.1f} ms (median of 5)")
         (g0, e0, _, c0), *others = rows
-        for label, (g1, e1, _, c1) in zip(("overlapped", "both"), others, strict=True):
+        for (label, *_), (g1, e1, _, c1) in zip(VARIANTS[1:], others, strict=True):
             print(f"  {label} / default: grasp to place {g1 / g0:.3f}, execution "
                   f"{e1 / e0:.3f}, plan time {c1 / c0:.2f}")
 

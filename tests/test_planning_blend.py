@@ -148,6 +148,28 @@ def test_with_the_other_options_it_is_never_slower(name: str, degrees: int) -> N
     assert all(c.ok or c.warning for c in both.checks)
 
 
+@pytest.mark.parametrize("name,degrees", CASES)
+def test_an_idle_finger_moving_during_a_blended_stroke_stays_out_of_the_swept_disc(
+        name: str, degrees: int) -> None:
+    """With all three options the idle finger's moves also run during the blended strokes:
+    at every sample of the lift and the rotations a finger that touches nothing is at least
+    R_c + R_d from the object's centre (R_c from the body's vertices), while that centre
+    rises or lowers in some of them."""
+    p = planned(name, degrees, True, True)
+    s = p.samples
+    reach = float(np.hypot(*np.asarray(p.scene.body.vertices).T).max()) + p.scene.finger.radius
+    moving_centre = 0
+    for ph in (ph for ph in p.phases if ph.name in ("lift", "rotate")):
+        k = within(p, ph)
+        free = ~np.isfinite(s.contact_point[k, :, 0])
+        d = np.hypot(*(s.base[k] - s.object_pose[k, None, :2]).transpose(2, 0, 1))
+        assert (d[free] >= reach).all()
+        moved = np.hypot(*np.diff(s.base[k], axis=0).transpose(2, 0, 1)) > 0
+        if (free[1:] & moved).any() and np.ptp(s.object_pose[k, 1]) > 1e-6:
+            moving_centre += 1
+    assert moving_centre >= 1
+
+
 def events(p: Plan, **kw: object) -> tuple[bool, Counter[tuple[str, int | None]]]:
     tr = simulate_plan(p, position_tol=1e-6, angle_tol=math.radians(0.1), **kw)
     return tr.outcome.success, Counter((e.kind, e.finger) for e in tr.events)

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from microdex.model import FINGER_COUNT
 from microdex.planning.grasp import rolled_contacts
 from microdex.planning.moves import (
     ANGLE_STEP,
@@ -24,7 +25,9 @@ from microdex.planning.moves import (
     grasp_samples,
     held,
 )
+from microdex.planning.overlap import swept_reach
 from microdex.planning.segments import Segment, path_samples, sample_count
+from microdex.planning.timing import plan_times
 
 if TYPE_CHECKING:
     from microdex.planning.planner import _Planner
@@ -70,6 +73,9 @@ def squeeze_and_pull_off(g: Geometry, state: State, grip: Grip, gap: float, bend
     return seg, end, detach
 
 
+Route = tuple[int, Array, Array]
+"""An idle finger (index), the path parameters of a stroke's samples and its bases there."""
+
 RAMPS = tuple(np.linspace(1.0, 0.1, 19))
 """Shares of a blended stroke over which its rise (or its descent) runs, tried gentlest
 first."""
@@ -94,7 +100,8 @@ def lowest_corner(g: Geometry, height: Array, theta: Array) -> Array:
 
 
 def rising_stroke(g: Geometry, stroke: State, dtheta: float, low: float, bending_from: float,
-                  clearance: float, rising: bool) -> list[Segment] | None:
+                  clearance: float, rising: bool, idle: Route | None = None
+                  ) -> list[Segment] | None:
     """The stroke from `stroke` by `dtheta` with the centre rising from `low` to the
     stroke's height and the grip's bending from `bending_from` to the stroke's (`rising`),
     or, the other way, lowering to `low` at its end, the bending kept: one curved path, the
@@ -103,6 +110,8 @@ def rising_stroke(g: Geometry, stroke: State, dtheta: float, low: float, bending
     `clearance` above the substrate (tested at `CHECKED` points, the object's angle and
     height there), both fibres rolling, (6), (10), (11). The stroke's own end (start) is
     bit for bit the plain stroke's (`moves.turn`). None if no ramp keeps the corners clear.
+    `idle`, when given, is an idle finger's route during the stroke (overlap.py), kept at
+    the same path parameter, i.e. at the same angle of the object.
 
     Rising, the path's first step is a piece of its own, phase "lift" (the object leaving
     the substrate; the rest is "rotate"), run through without a stop: the pieces join on
@@ -121,19 +130,22 @@ def rising_stroke(g: Geometry, stroke: State, dtheta: float, low: float, bending
         return None
     arc = (g.width / 2 + g.radius) * abs(dtheta)
     move = arc + (drop + abs(bending_from - grip.bending)) * 2 / r  # its fastest, per unit
-    s = path_samples(sample_count(move, dtheta, STEP, ANGLE_STEP))
+    s = path_samples(max(sample_count(move, dtheta, STEP, ANGLE_STEP),
+                         0 if idle is None else len(idle[1])))
     if not rising:
-        return [_stroke_piece(g, "rotate", stroke, dtheta, drop, r, None, s)]
+        return [_stroke_piece(g, "rotate", stroke, dtheta, drop, r, None, s, idle)]
     first = min(STEP / move, 0.5)  # one base step
     ends = (path_samples(3) * first, first + (1.0 - first) * s)
-    return [_stroke_piece(g, phase, stroke, dtheta, drop, r, bending_from, at)
+    return [_stroke_piece(g, phase, stroke, dtheta, drop, r, bending_from, at, idle)
             for phase, at in zip(("lift", "rotate"), ends, strict=True)]
 
 
 def _stroke_piece(g: Geometry, phase: str, stroke: State, dtheta: float, drop: float,
-                  r: float, bending_from: float | None, u: Array) -> Segment:
+                  r: float, bending_from: float | None, u: Array, idle: Route | None
+                  ) -> Segment:
     """The samples at path parameters u of `rising_stroke`'s path (rising when
-    `bending_from` is given, else lowering), stored with the piece's own path parameter."""
+    `bending_from` is given, else lowering), the idle finger on its route, stored with the
+    piece's own path parameter."""
     grip = stroke.grip
     assert grip is not None
     rising = bending_from is not None
@@ -146,6 +158,10 @@ def _stroke_piece(g: Geometry, phase: str, stroke: State, dtheta: float, drop: f
     yl, yr = rolled_contacts(grip.y_left, grip.y_right, g.radius, u * dtheta)
     base, contact, force = _fill(len(u), stroke)
     grasp_samples(g, pose, grip, yl, yr, bending, base, contact, force)
+    if idle is not None:  # along the route's samples, linearly between them
+        f, at, route = idle
+        base[:, f, 0] = np.interp(u, at, route[:, 0])
+        base[:, f, 1] = np.interp(u, at, route[:, 1])
     s = (u - u[0]) / (u[-1] - u[0])
     return Segment(phase, s, pose, base, contact, force, _touching(contact))
 
@@ -153,31 +169,35 @@ def _stroke_piece(g: Geometry, phase: str, stroke: State, dtheta: float, drop: f
 def blended_strokes(p: _Planner, segments: list[Segment]) -> list[Segment]:
     """The plan's segments with the rise after the pull-off (and the relax) run into the
     first stroke, and the last stroke run into the place down to a third of the clearance
-    above the substrate (`rising_stroke`), where those strokes are the planner's own (the
-    idle finger still) and the blended stroke is clear (supports, fibres, corners); the
-    place ends with a short vertical move, the object touching down level."""
+    above the substrate (`rising_stroke`), where the blended stroke is clear (supports,
+    fibres, corners), faster (`_faster`) and, if the idle finger moves during it
+    (overlap.py), its tip stays out of the disc the object sweeps about its moving centre
+    (`_outside`); the place ends with a short vertical move, the object touching down
+    level."""
     out = list(segments)
     gap = p.layout.clearance / 3
     first = next((i for i, sg in enumerate(out) if sg.phase == "rotate"), None)
     if first is None:
         return out
     grasp = max((i for i in range(first) if out[i].phase == "grasp"), default=None)
-    known = p.strokes.get(out[first])
+    known = _stroke_of(p, out[first])
     if (known is not None and grasp is not None and first > grasp + 1
             and all(sg.phase == "lift" for sg in out[grasp + 1:first])):
         low = out[grasp + 1].pose[0]
         start = float(lowest_corner(p.g, low[1:2], low[2:3])[0]) - p.g.level
         made = rising_stroke(p.g, known[0], known[1], float(low[1]), p.eps_grasp,
-                             min(gap, start), True)
-        if made is not None and p.space.clear(made):
+                             min(gap, start), True, known[2])
+        if (made is not None and p.space.clear(made) and _outside(p, made, known[2])
+                and _faster(p, made, out[grasp + 1:first + 1])):
             out[grasp + 1:first + 1] = made
     last = max(i for i, sg in enumerate(out) if sg.phase == "rotate")
-    known = p.strokes.get(out[last])
+    known = _stroke_of(p, out[last])
     if known is None or last + 1 >= len(out) or out[last + 1].phase != "place":
         return out
     rest = out[last + 1].pose[-1]
-    made = rising_stroke(p.g, known[0], known[1], float(rest[1]) + gap, 0.0, gap, False)
-    if made is None or not p.space.clear(made):
+    made = rising_stroke(p.g, known[0], known[1], float(rest[1]) + gap, 0.0, gap, False,
+                         known[2])
+    if made is None or not p.space.clear(made) or not _outside(p, made, known[2]):
         return out
     lowered = made[0]
     grip = known[0].grip
@@ -186,5 +206,48 @@ def blended_strokes(p: _Planner, segments: list[Segment]) -> list[Segment]:
     end = State(lowered.pose[-1].copy(), lowered.base[-1].copy(),
                 Grip(grip.left, grip.right, float(yl), float(yr), grip.bending))
     place, _ = held(p.g, "place", end, rest.copy(), grip.bending)
-    out[last:last + 2] = [lowered, place]
+    if _faster(p, [lowered, place], out[last:last + 2]):
+        out[last:last + 2] = [lowered, place]
     return out
+
+
+def _faster(p: _Planner, new: list[Segment], old: list[Segment]) -> bool:
+    """Whether the pieces `new` take less time than `old` by the time law (timing.py):
+    both run between the same two rest points, so the plan's time changes by the
+    difference."""
+    limits = p.scene.stages
+    return bool(plan_times(new, limits)[0][-1] < plan_times(old, limits)[0][-1])
+
+
+def _stroke_of(p: _Planner, seg: Segment) -> tuple[State, float, Route | None] | None:
+    """The start and angle of a stroke of the gait search (`_Planner.strokes`), found by its
+    end poses when overlap.py has resampled it or moved its idle finger, and then the idle
+    finger's route; None if `seg` is no such stroke."""
+    known = p.strokes.get(seg)
+    if known is not None:
+        return known[0], known[1], None
+    if seg.phase != "rotate" or len(seg.fingers) != 2:
+        return None
+    for stroke, (state, dtheta) in p.strokes.items():
+        if (stroke.pose[0] == seg.pose[0]).all() and (stroke.pose[-1] == seg.pose[-1]).all():
+            f = next(i for i in range(FINGER_COUNT) if i + 1 not in seg.fingers)
+            return state, dtheta, (f, seg.s, seg.base[:, f].copy())
+    return None
+
+
+def _outside(p: _Planner, pieces: list[Segment], idle: Route | None) -> bool:
+    """Whether the idle finger's tip stays at least `overlap.swept_reach` from the object's
+    centre over the pieces, between the samples too: both move linearly in the same time
+    between two samples, so the tip relative to the centre runs along the segment between
+    its two relative positions, whose least distance from the origin is a closed form."""
+    if idle is None:
+        return True
+    reach = swept_reach(p.space)
+    for seg in pieces:
+        rel = seg.base[:, idle[0]] - seg.pose[:, :2]
+        a, step = rel[:-1], np.diff(rel, axis=0)
+        length = (step * step).sum(axis=1)
+        t = np.clip(-(a * step).sum(axis=1) / np.where(length > 0, length, 1.0), 0.0, 1.0)
+        if np.hypot(*(a + t[:, None] * step).T).min() < reach * (1 - 1e-12):
+            return False
+    return True

@@ -34,7 +34,6 @@ from microdex.planning.moves import (
 from microdex.planning.overlap import overlapped
 from microdex.planning.routing import approach, retreat
 from microdex.planning.segments import Segment
-from microdex.planning.timing import plan_times
 
 Array = NDArray[np.float64]
 TOL = 1e-9
@@ -287,19 +286,12 @@ def build_sequence(scene: Scene, task: Task) -> GaitPlan:
 
 
 def _shortened(p: _Planner, segs: list[Segment]) -> list[Segment]:
-    """The found gait's segments with `[task] overlap_free_moves` (overlap.py) and
-    `blend_lift_and_place` (blend.py) applied: with both, the faster by the time law of the
-    strokes blended first (not overlapped then) and the strokes overlapped first (those left
-    bare blended then)."""
-    task = p.task
-    if task.blend_lift_and_place and task.overlap_free_moves:
-        candidates = [overlapped(p.space, blended_strokes(p, segs), p.resampled),
-                      blended_strokes(p, overlapped(p.space, segs, p.resampled))]
-        return min(candidates, key=lambda c: float(plan_times(c, p.scene.stages)[0][-1]))
-    if task.blend_lift_and_place:
-        return blended_strokes(p, segs)
-    if task.overlap_free_moves:
-        return overlapped(p.space, segs, p.resampled)
+    """The found gait's segments with `[task] overlap_free_moves` (overlap.py), then
+    `blend_lift_and_place` (blend.py, on the strokes as overlapped) applied."""
+    if p.task.overlap_free_moves:
+        segs = overlapped(p.space, segs, p.resampled)
+    if p.task.blend_lift_and_place:
+        segs = blended_strokes(p, segs)
     return segs
 
 
