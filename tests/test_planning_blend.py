@@ -18,6 +18,7 @@ from test_sim_sequences import EXAMPLES
 from microdex.errors import InputError
 from microdex.io import load_scene
 from microdex.io.scene_file import scene_from_dict, scene_to_dict
+from microdex.mechanics.supports import support_gaps
 from microdex.model import Task
 from microdex.planning import plan
 from microdex.planning.plan import Phase, Plan
@@ -70,8 +71,8 @@ def test_the_diagonal_squeeze_stays_in_the_cone_and_ends_at_the_pull_off(name: s
     """At every sample of the grasp each touching fibre's tangential force (y, the edges
     vertical) is at most its normal force (x) times (F_ad/2)/F_g ≤ μ, eq. (2), (5); at the
     last one the two carry F_ad up (14) and squeeze with F_g; the contacts are the plain
-    plan's, and the grasp phase takes the squeeze's rest-to-rest time over gap + F_g/k,
-    eq. (1), its largest axis: the pull-off's time is saved."""
+    plan's, and the grasp takes at least the plain squeeze's rest-to-rest time over
+    gap + F_g/k, eq. (1), and less than it and the plain pull-off's over F_ad/(2k)."""
     on, off = planned(name, degrees, True), planned(name, degrees, False)
     mu = on.scene.contact.friction
     f_g, f_ad = on.gait.grasp_force, pull_off(on)  # the force it says it grasps with
@@ -88,10 +89,12 @@ def test_the_diagonal_squeeze_stays_in_the_cone_and_ends_at_the_pull_off(name: s
     ref = within(off, phase(off, "grasp"))
     np.testing.assert_array_equal(on.samples.contact_point[m[-1]],
                                   off.samples.contact_point[ref[-1]])
-    travel = on.scene.station.clearance + f_g / stiffness(on)
-    a = TRACKING_SHARE * on.scene.stages.acceleration
-    grasp = phase(on, "grasp")
-    assert grasp.t_end - grasp.t_start == pytest.approx(2 * math.sqrt(travel / a), rel=1e-6)
+    k, a = stiffness(on), on.scene.stages.acceleration
+    squeeze = 2 * math.sqrt((on.scene.station.clearance + f_g / k) / (TRACKING_SHARE * a))
+    pull = 2 * math.sqrt(f_ad / (2 * k) / (TRACKING_SHARE * a))  # the plain pull-off
+    took = [ph.t_end - ph.t_start for ph in (phase(on, "grasp"), phase(off, "grasp"))]
+    assert took[1] == pytest.approx(squeeze, rel=1e-6)
+    assert squeeze <= took[0] < squeeze + pull
 
 
 @pytest.mark.parametrize("name,degrees", CASES)
@@ -168,6 +171,25 @@ def test_an_idle_finger_moving_during_a_blended_stroke_stays_out_of_the_swept_di
         if (free[1:] & moved).any() and np.ptp(s.object_pose[k, 1]) > 1e-6:
             moving_centre += 1
     assert moving_centre >= 1
+
+
+@pytest.mark.parametrize("name,degrees", CASES)
+@pytest.mark.parametrize("others", [False, True])
+def test_the_stage_limits_and_the_supports_hold(name: str, degrees: int, others: bool) -> None:
+    """Finite differences of the commanded bases within the stages' speed and acceleration
+    (the change of speed over the mean step, from and to rest at the ends) and every pair
+    of supports apart at every sample."""
+    p = planned(name, degrees, True, others)
+    st, t = p.scene.stages, p.samples.t
+    q = p.samples.base.reshape(len(t), -1)
+    dt = np.diff(t)
+    assert (dt > 0).all()
+    vel = np.diff(q, axis=0) / dt[:, None]
+    assert np.abs(vel).max() <= st.velocity * (1 + 1e-6)
+    padded = np.concatenate([np.zeros((1, q.shape[1])), vel, np.zeros((1, q.shape[1]))])
+    mean = np.concatenate([[dt[0] / 2], (dt[1:] + dt[:-1]) / 2, [dt[-1] / 2]])
+    assert (np.abs(np.diff(padded, axis=0)) / mean[:, None]).max() <= st.acceleration * (1 + 1e-6)
+    assert support_gaps(p.scene.station, p.samples.base).min() > 0
 
 
 def events(p: Plan, **kw: object) -> tuple[bool, Counter[tuple[str, int | None]]]:

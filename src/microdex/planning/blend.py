@@ -1,10 +1,9 @@
 """Blended moves (`[task] blend_lift_and_place`, docs/planner.md): the squeeze and the
-pull-off as one straight diagonal move of the bases, in along the grasp line and up; the
+pull-off as one diagonal move of the bases, in along the grasp line and up; the
 rise into the first stroke and the last stroke into the place as curved strokes."""
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -35,38 +34,34 @@ if TYPE_CHECKING:
 Array = NDArray[np.float64]
 
 
-def pull_off_rise(g: Geometry, bending: float, pull_off: float, height: float) -> float:
-    """The bases' rise per unit of normal bending in the diagonal squeeze: the y bending
-    that detaches the object (2), (14) over the grasp bending `bending` (1)."""
-    return detach_bending(g, bending, pull_off, height) / bending
-
-
 def squeeze_and_pull_off(g: Geometry, state: State, grip: Grip, gap: float, bending: float,
                          pull_off: float, height: float) -> tuple[Segment, State, float]:
-    """Close the grasp `grip` from `gap` short of its edges to `bending` along its force
-    line while the bases rise by `pull_off_rise` times the normal bending, in one straight
-    move; the state's bases start that rise times `gap` below the grasp height, so each
-    fibre touches at its contact. Each touching fibre's bending vector, and so its force,
-    keeps the direction it has when the object detaches: |T|/N is the pull-off's ratio
-    (F_ad/2)/N ≤ μ (2) at every sample, and the two fibres carry the pull-off F_ad (14) at
-    the end. Returns the segment (phase "grasp"), the state at rest on the substrate at its
-    end (to be `moves.detached`) and the y bending that detached the object."""
-    rise = pull_off_rise(g, bending, pull_off, height)
-    travel = bending + gap
-    s = path_samples(sample_count(travel * math.hypot(1.0, rise), 0.0, STEP, ANGLE_STEP))
+    """Close the grasp `grip` from `gap` short of its edges to `bending` e_g along its force
+    line while, once the fibres touch, the bases rise: one move whose path turns smoothly.
+    From the contact on, with v from 0 to 1, the normal bending is e = e_g (2v - v²) and
+    the y bending t = t_d v² (t_d the one that detaches the object, (2), (14)): no rise
+    before the contact nor its slope at it, and at the end the bases go up alone, as the
+    pull-off does at the full squeeze. Each fibre's tangential over normal force is then
+    t/e = (t_d/e_g) v/(2 - v): at most the pull-off's ratio (F_ad/2)/N ≤ μ (2), (5),
+    reached at the end, where the two fibres carry the pull-off F_ad (14). Returns the
+    segment (phase "grasp"), the state at rest on the substrate at its end (to be
+    `moves.detached`) and t_d."""
+    detach = detach_bending(g, bending, pull_off, height)
+    s = path_samples(sample_count(bending + gap + detach, 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None].repeat(len(s), axis=0)
     base, contact, force = _fill(len(s), state)
-    normal = -gap + s * travel
+    touch = gap / (gap + 2 * bending)  # the contact's s: de/ds the same either side
+    v = np.clip((s - touch) / (1.0 - touch), 0.0, 1.0)
+    normal = np.where(s < touch, -gap + gap * s / touch, bending * (2 * v - v * v))
+    normal[-1] = bending
     grasp_samples(g, pose, grip, grip.y_left, grip.y_right, normal, base, contact, force)
-    detach = rise * bending
-    lift = rise * normal
-    lift[-1] = detach  # the pull-off's bending exactly at the end
-    on = normal >= 0
+    pressed = np.maximum(normal, 0.0)
+    lift = detach * v * v
     for i in (grip.left, grip.right):
         base[:, i, 1] += lift
         unit = force[-1, i] / np.hypot(*force[-1, i])  # the normal force's direction
-        bend = np.maximum(normal, 0.0)[:, None] * unit[None]
-        bend[:, 1] += np.where(on, lift, 0.0)
+        bend = pressed[:, None] * unit[None]
+        bend[:, 1] += lift
         force[:, i] = g.spring_force(bend)
     seg = Segment("grasp", s, pose, base, contact, force, _touching(contact))
     end = _ending(state.pose.copy(), base, contact, force, grip.bent(bending))

@@ -14,7 +14,7 @@ from microdex.budgets import active
 from microdex.errors import PlanningError
 from microdex.model import FINGER_COUNT, Scene, Task
 from microdex.planning import budgets, gait, placing
-from microdex.planning.blend import blended_strokes, pull_off_rise, squeeze_and_pull_off
+from microdex.planning.blend import blended_strokes, squeeze_and_pull_off
 from microdex.planning.checks import Check
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import landing_contact
@@ -112,16 +112,13 @@ class _Planner:
         state = State(pose0, base, None)
         gap = self.g.gap
         grip = Grip(left, right, y, y, -gap)
-        blend = self.task.blend_lift_and_place
-        drop = np.array([0.0, blend and gap * pull_off_rise(
-            self.g, self.eps_grasp, self.pull_off, self.lift_height)])
-        pre = {left: (sp.edge_base(pose0, True, y, y, -gap) - drop, sp.outward(pose0, True)),
-               right: (sp.edge_base(pose0, False, y, y, -gap) - drop, sp.outward(pose0, False))}
+        pre = {left: (sp.edge_base(pose0, True, y, y, -gap), sp.outward(pose0, True)),
+               right: (sp.edge_base(pose0, False, y, y, -gap), sp.outward(pose0, False))}
         r = approach(sp, "approach", state, pre)
         if r is None:
             return None
         segs, state = r
-        if blend:
+        if self.task.blend_lift_and_place:
             eps_end = self.eps_rot if self.task.relax_while_rising else self.eps_grasp
             s, state, detach = squeeze_and_pull_off(self.g, state, grip, gap, self.eps_grasp,
                                                     self.pull_off, self.lift_height)
