@@ -99,7 +99,8 @@ class Task:
     outside the disc the turning object sweeps (planning/overlap.py); `relax_while_rising`
     relaxes the grip from the grasp force to F_r while the lift raises the object, in one
     move, instead of after it; `blend_lift_and_place` squeezes and pulls the object off the
-    substrate in one diagonal move (planning/blend.py).
+    substrate in one diagonal move, runs the rise into the first stroke and the last stroke
+    into the place (planning/blend.py).
     """
 
     rotation: float = 0.0
