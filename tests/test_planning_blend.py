@@ -145,7 +145,7 @@ def test_the_grip_stays_in_its_cone_while_the_blended_strokes_turn(name: str,
 
 
 @pytest.mark.parametrize("name,degrees", CASES)
-def test_with_the_other_options_it_is_never_slower(name: str, degrees: int) -> None:
+def test_with_the_other_options_it_is_faster_still(name: str, degrees: int) -> None:
     both = planned(name, degrees, True, True)
     assert span(both) < span(planned(name, degrees, False, True)) - 0.05
     assert all(c.ok or c.warning for c in both.checks)

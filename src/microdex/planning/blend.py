@@ -116,10 +116,10 @@ def rising_stroke(g: Geometry, stroke: State, dtheta: float, low: float, bending
     top, theta0 = float(stroke.pose[1]), float(stroke.pose[2])
     drop = top - low
     u = np.linspace(0.0, 1.0, CHECKED)
-    angle = theta0 + u * dtheta
+    below = lowest_corner(g, np.zeros(CHECKED), theta0 + u * dtheta)  # under the centre
     for r in RAMPS:
         height = top - drop * (1.0 - ramp((u if rising else 1.0 - u) / r))
-        if (lowest_corner(g, height, angle) - g.level >= clearance - 1e-15).all():
+        if (height + below - g.level >= clearance - 1e-15).all():
             break
     else:
         return None
