@@ -122,7 +122,13 @@ def test_no_corner_goes_below_the_substrate_while_lifted(name: str, degrees: int
         dy, dth = np.diff(y[k]), np.diff(th[k])
         moving = (dy > 1e-9) if rising else (dy < -1e-9)
         assert (moving & (np.abs(dth) > 0)).any()  # height and angle change together
-    assert lowest[within(p, phase(p, "place"))[-1]] == pytest.approx(0.0, abs=1e-12)
+    place = within(p, phase(p, "place"))
+    assert lowest[place[-1]] == pytest.approx(0.0, abs=1e-12)
+    # the last few micrometres straight down, level: the object's final angle throughout
+    assert (th[place] == th[place[-1]]).all() and (np.diff(y[place]) < 0).all()
+    assert math.remainder(th[place[-1]] - p.target_pose[2], 2 * math.pi) == \
+        pytest.approx(0.0, abs=1e-12)
+    assert y[place[0]] - y[place[-1]] == pytest.approx(p.scene.station.clearance / 3, rel=1e-9)
 
 
 @pytest.mark.parametrize("name,degrees", CASES)
