@@ -2,10 +2,10 @@
 options that exist (rotation and grasp force, park distance, clearance), its path's bound,
 and the independent bounds of tests/test_planning_g2p_bound.py (the planner's family at any
 forces; any plan at rest only where a contact changes). First, `[task] overlap_free_moves`
-(with `relax_while_rising` too), `simultaneous_hand_over` alone and all three against the
-default in the same run (paper_220 at 180° and 720°, su8_400): grasp to place,
-execution and its lower bound, and the median wall time of `plan`; then all three at larger
-rotation forces. Not timed otherwise: the plans' durations.
+(and with `relax_while_rising` too), `simultaneous_hand_over` alone, `blend_lift_and_place`
+alone and all four against the default in the same run (paper_220 at 180° and 720°,
+su8_400): grasp to place, execution and its lower bound, and the median wall time of `plan`;
+then all but the blend at larger rotation forces. Not timed otherwise: the plans' durations.
 
     .venv/bin/python benchmarks/bench_g2p.py [overlap]
 """
@@ -52,34 +52,38 @@ def grasp_to_place(scene: Scene, task: Task) -> tuple[float, float, float]:
 OVERLAP_CASES = [("paper_220um", 180), ("paper_220um", 720), ("su8_400um", 180)]
 
 
-OPTION_ROWS = [("default", False, False, False), ("overlapped", True, False, False),
-               ("both", True, True, False), ("hand-over", False, False, True),
-               ("all three", True, True, True)]
-"""(label, overlap_free_moves, relax_while_rising, simultaneous_hand_over)"""
+VARIANTS = [("default", False, False, False, False), ("overlapped", True, False, False, False),
+            ("overlapped + relaxed", True, True, False, False),
+            ("hand-over", False, False, True, False), ("blended", False, False, False, True),
+            ("overlapped + relaxed + hand-over", True, True, True, False),
+            ("overlapped + relaxed + blended", True, True, False, True),
+            ("all four", True, True, True, True)]
+"""(label, overlap_free_moves, relax_while_rising, simultaneous_hand_over,
+blend_lift_and_place)"""
 
 
 def overlap_figures() -> None:
     """Each case by default, with `[task] overlap_free_moves`, with `relax_while_rising`
-    too, with `simultaneous_hand_over` alone and with all three, planned in the same run."""
+    too, with `simultaneous_hand_over` or `blend_lift_and_place` alone and with the others,
+    planned in the same run."""
     for name, degrees in OVERLAP_CASES:
         scene = load_scene(ROOT / "examples" / f"{name}.toml")
         rows = []
-        for _, on, relax, together in OPTION_ROWS:
+        for label, on, relax, together, blend in VARIANTS:
             task = dataclasses.replace(scene.task, rotation=math.radians(degrees),
                                        overlap_free_moves=on, relax_while_rising=relax,
-                                       simultaneous_hand_over=together)
+                                       simultaneous_hand_over=together,
+                                       blend_lift_and_place=blend)
             p = plan(scene, task)
             t0, t1 = p.manipulation_span()
             took = median_time(lambda sc=scene, t=task: plan(sc, t), 5)
             run, bound = p.execution_time_s, p.execution_time_lower_bound_s
             rows.append((t1 - t0, run, bound, took))
-            print(f"{name} {degrees}°, overlap_free_moves = {str(on).lower()}, relax_while_"
-                  f"rising = {str(relax).lower()}, simultaneous_hand_over = "
-                  f"{str(together).lower()}: grasp to place "
+            print(f"{name} {degrees}°, {label}: grasp to place "
                   f"{t1 - t0:.3f} s, execution {run:.3f} s (lower bound {bound:.3f} s, "
                   f"{run / bound:.3f}x); plan {took * 1e3:.1f} ms (median of 5)")
         (g0, e0, _, c0), *others = rows
-        for (label, *_), (g1, e1, _, c1) in zip(OPTION_ROWS[1:], others, strict=True):
+        for (label, *_), (g1, e1, _, c1) in zip(VARIANTS[1:], others, strict=True):
             print(f"  {label} / default: grasp to place {g1 / g0:.3f}, execution "
                   f"{e1 / e0:.3f}, plan time {c1 / c0:.2f}")
 

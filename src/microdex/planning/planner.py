@@ -14,6 +14,7 @@ from microdex.budgets import active
 from microdex.errors import PlanningError
 from microdex.model import FINGER_COUNT, Scene, Task
 from microdex.planning import budgets, gait, placing
+from microdex.planning.blend import blended_strokes, squeeze_and_pull_off
 from microdex.planning.checks import Check
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import landing_contact
@@ -24,6 +25,7 @@ from microdex.planning.moves import (
     State,
     arrival,
     compliant,
+    detached,
     held,
     lift,
     linear_bases,
@@ -102,7 +104,8 @@ class _Planner:
                 ) -> tuple[list[Segment], State] | None:
         """Approach (from the parks, or from the bases `start`), grasp at height y on both
         side edges, lift and relax the grip to F_r (while rising with
-        `[task] relax_while_rising`, else after)."""
+        `[task] relax_while_rising`, else after); with `[task] blend_lift_and_place` the
+        squeeze and the pull-off are one diagonal move (blend.py)."""
         sp = self.space
         pose0 = self.scene.initial_pose.as_array()
         base = (np.array([sp.park(i, pose0) for i in range(FINGER_COUNT)]) if start is None
@@ -116,6 +119,17 @@ class _Planner:
         if r is None:
             return None
         segs, state = r
+        if self.task.blend_lift_and_place:
+            eps_end = self.eps_rot if self.task.relax_while_rising else self.eps_grasp
+            s, state, detach = squeeze_and_pull_off(self.g, state, grip, gap, self.eps_grasp,
+                                                    self.pull_off, self.lift_height)
+            follow, state = detached(self.g, state, s.base[-1], detach, self.lift_height,
+                                     eps_end)
+            segs += [s, follow]
+            if not self.task.relax_while_rising:
+                s, state = held(self.g, "lift", state, state.pose, self.eps_rot)
+                segs.append(s)
+            return segs, state
         s, state = squeeze(self.g, "grasp", state, grip, -gap, self.eps_grasp)
         segs.append(s)
         if self.task.relax_while_rising:  # one diagonal move: rise and relax to F_r
@@ -208,7 +222,7 @@ class _Planner:
         assert grip is not None
         first = (grip.y_left, grip.y_right)
         seg, st = turn(self.g, state, self.steps[k])
-        if self.task.overlap_free_moves:
+        if self.task.overlap_free_moves or self.task.blend_lift_and_place:
             self.strokes[seg] = (state, self.steps[k])
         if not self.space.clear([seg]):
             return None
@@ -276,12 +290,21 @@ def build_sequence(scene: Scene, task: Task) -> GaitPlan:
     found = _gait_search(p, p.steps[0] if p.steps else 0.0)
     if found is not None:
         pair, segs, regrasps, firsts = found
-        if task.overlap_free_moves:
-            segs = overlapped(p.space, segs, p.resampled)
+        segs = _shortened(p, segs)
         return GaitPlan(segs, pair, regrasps, p.steps, p.grasp_force, firsts,
                         min(p.space.support_gap(sg) for sg in segs), tuple(p.release_checks))
     raise PlanningError("support clearance", "", "no finger gait keeps the three supports "
                         "apart and the object off the substrate for this task")
+
+
+def _shortened(p: _Planner, segs: list[Segment]) -> list[Segment]:
+    """The found gait's segments with `[task] overlap_free_moves` (overlap.py), then
+    `blend_lift_and_place` (blend.py, on the strokes as overlapped) applied."""
+    if p.task.overlap_free_moves:
+        segs = overlapped(p.space, segs, p.resampled)
+    if p.task.blend_lift_and_place:
+        segs = blended_strokes(p, segs)
+    return segs
 
 
 def _gait_search(p: _Planner, first_turn: float, y: float = 0.0
