@@ -31,11 +31,13 @@ CONTACT_EVENTS = ("contact_made", "contact_lost", "substrate_detach", "substrate
 
 
 @lru_cache(maxsize=16)
-def planned(name: str, degrees: int, blend: bool, others: bool = False) -> Plan:
+def planned(name: str, degrees: int, blend: bool, others: bool = False,
+            hand_over: bool = False) -> Plan:
     scene = load_scene(EXAMPLES / f"{name}.toml")
     return plan(scene, dataclasses.replace(scene.task, rotation=math.radians(degrees),
                                            blend_lift_and_place=blend,
-                                           overlap_free_moves=others, relax_while_rising=others))
+                                           overlap_free_moves=others, relax_while_rising=others,
+                                           simultaneous_hand_over=hand_over))
 
 
 def phase(p: Plan, name: str, which: int = 0) -> Phase:
@@ -98,12 +100,14 @@ def test_the_diagonal_squeeze_stays_in_the_cone_and_ends_at_the_pull_off(name: s
 
 
 @pytest.mark.parametrize("name,degrees", CASES)
-def test_no_corner_goes_below_the_substrate_while_lifted(name: str, degrees: int) -> None:
+@pytest.mark.parametrize("all_four", [False, True])
+def test_no_corner_goes_below_the_substrate_while_lifted(name: str, degrees: int,
+                                                         all_four: bool) -> None:
     """From the pull-off to the touch-down every corner of the object stays above the
     substrate, and during the rotations at least a third of the clearance (or where it
     started, the pull-off's bending) above it, while the first stroke rises and the last
-    one lowers the object as it turns."""
-    p = planned(name, degrees, True)
+    one lowers the object as it turns (alone and with the three other options)."""
+    p = planned(name, degrees, True, all_four, all_four)
     s, pts = p.samples, np.asarray(p.scene.body.vertices)
     level = p.scene.substrate.level
     start, end = phase(p, "grasp").t_end, phase(p, "place").t_end
@@ -155,16 +159,20 @@ def test_with_the_other_options_it_is_faster_still(name: str, degrees: int) -> N
     both = planned(name, degrees, True, True)
     assert span(both) < span(planned(name, degrees, False, True)) - 0.05
     assert all(c.ok or c.warning for c in both.checks)
+    four = planned(name, degrees, True, True, True)  # one rest-to-rest move less a regrasp
+    assert span(four) < span(both) - 0.1
+    assert all(c.ok or c.warning for c in four.checks)
 
 
 @pytest.mark.parametrize("name,degrees", CASES)
+@pytest.mark.parametrize("hand_over", [False, True])
 def test_an_idle_finger_moving_during_a_blended_stroke_stays_out_of_the_swept_disc(
-        name: str, degrees: int) -> None:
+        name: str, degrees: int, hand_over: bool) -> None:
     """With all three options the idle finger's moves also run during the blended strokes:
     at every sample of the lift and the rotations a finger that touches nothing is at least
     R_c + R_d from the object's centre (R_c from the body's vertices), while that centre
-    rises or lowers in some of them."""
-    p = planned(name, degrees, True, True)
+    rises or lowers in some of them (with `simultaneous_hand_over` too: all four options)."""
+    p = planned(name, degrees, True, True, hand_over)
     s = p.samples
     reach = float(np.hypot(*np.asarray(p.scene.body.vertices).T).max()) + p.scene.finger.radius
     moving_centre = 0
@@ -180,12 +188,13 @@ def test_an_idle_finger_moving_during_a_blended_stroke_stays_out_of_the_swept_di
 
 
 @pytest.mark.parametrize("name,degrees", CASES)
-@pytest.mark.parametrize("others", [False, True])
-def test_the_stage_limits_and_the_supports_hold(name: str, degrees: int, others: bool) -> None:
+@pytest.mark.parametrize("others,hand_over", [(False, False), (True, False), (True, True)])
+def test_the_stage_limits_and_the_supports_hold(name: str, degrees: int, others: bool,
+                                                hand_over: bool) -> None:
     """Finite differences of the commanded bases within the stages' speed and acceleration
     (the change of speed over the mean step, from and to rest at the ends) and every pair
     of supports apart at every sample."""
-    p = planned(name, degrees, True, others)
+    p = planned(name, degrees, True, others, hand_over)
     st, t = p.scene.stages, p.samples.t
     q = p.samples.base.reshape(len(t), -1)
     dt = np.diff(t)
@@ -218,13 +227,14 @@ def test_the_simulator_agrees(name: str, degrees: int) -> None:
 
 @pytest.mark.parametrize("name,degrees", CASES)
 @pytest.mark.parametrize("seed", [0, 2, 5])
-@pytest.mark.parametrize("others", [False, True])
+@pytest.mark.parametrize("others,hand_over", [(False, False), (True, False), (True, True)])
 def test_with_stage_noise_the_simulator_ends_at_the_target(name: str, degrees: int, seed: int,
-                                                           others: bool) -> None:
-    """With the stages' noise the plan (alone, and with overlap_free_moves and
-    relax_while_rising) ends at the target with the contact events of the default plan
-    (made, lost, the substrate left and touched again)."""
-    ok, got = events(planned(name, degrees, True, others), perturb=NOISE, seed=seed)
+                                                           others: bool, hand_over: bool
+                                                           ) -> None:
+    """With the stages' noise the plan (alone, with overlap_free_moves and
+    relax_while_rising, and with simultaneous_hand_over too) ends at the target with the
+    contact events of the default plan (made, lost, the substrate left and touched again)."""
+    ok, got = events(planned(name, degrees, True, others, hand_over), perturb=NOISE, seed=seed)
     ok_ref, ref = events(planned(name, degrees, False), perturb=NOISE, seed=seed)
     assert ok and ok_ref
 
