@@ -81,12 +81,32 @@ def test_free_moves_run_during_the_strokes_and_shorten_grasp_to_place(name: str,
     assert on.gait == off.gait  # the same grasps and regrasps, only the free moves moved
 
 
+def least_between(d: np.ndarray, moved: np.ndarray) -> np.ndarray:
+    """Least distance, between each two samples, that distances d (n,) at the samples allow
+    when the tip and the polygon move linearly by at most `moved` (n - 1,) in all: a
+    fraction λ of the way the distance is within λ·moved of d_i and (1 - λ)·moved of d_i+1."""
+    return (d[:-1] + d[1:] - moved) / 2
+
+
+def sweep_gaps(p: Plan, f: int, rows: np.ndarray) -> np.ndarray:
+    """For successive samples `rows` of one rotation at which finger f touches nothing: the
+    least distance of its tip from the object's polygon that the continuous bound allows
+    between each two (the polygon turning by Δθ about its centre and moving by Δc: no point
+    of it moves more than R_c |Δθ| + |Δc|; the tip moves by its step)."""
+    s = p.samples
+    d = np.array([polygon_distance(s.base[i, f], corners_at(p, s.object_pose[i])) for i in rows])
+    pose = s.object_pose[rows]
+    r_c = float(np.hypot(*p.scene.body.points.T).max())
+    moved = (r_c * np.abs(np.diff(pose[:, 2])) + np.hypot(*np.diff(pose[:, :2], axis=0).T)
+             + np.hypot(*np.diff(s.base[rows, f], axis=0).T))
+    return least_between(d, moved)
+
+
 @pytest.mark.parametrize("name,degrees", CASES)
-def test_no_free_tip_enters_the_region_the_turning_object_sweeps(name: str,
-                                                                 degrees: int | None) -> None:
-    """At every sample of every rotation each finger that touches nothing is at least R_d
-    from the object's polygon at every angle of that rotation (the region it sweeps, at the
-    plan's samples), and at every sample of the plan at least R_d from the polygon there."""
+def test_no_free_tip_enters_the_turning_object(name: str, degrees: int | None) -> None:
+    """At every sample of the plan each finger that touches nothing is at least R_d from the
+    object's polygon there; during each rotation also between the samples, by the
+    continuous bound (`sweep_gaps`), with the polygon at its pose at each instant."""
     p = planned(name, degrees, True)
     s, radius = p.samples, p.scene.finger.radius
     free = ~np.isfinite(s.contact_point[..., 0])
@@ -99,13 +119,43 @@ def test_no_free_tip_enters_the_region_the_turning_object_sweeps(name: str,
         if ph.name != "rotate":
             continue
         m = np.flatnonzero((s.t >= ph.t_start) & (s.t <= ph.t_end))
-        polygons = [corners_at(p, s.object_pose[j]) for j in m]
-        for i in m:
-            for f in np.flatnonzero(free[i]):
-                least = min(polygon_distance(s.base[i, f], q) for q in polygons)
-                assert least >= radius * (1 - 1e-9), (ph, i, f, least)
-                checked += 1
+        for f in range(3):
+            rows = m[free[m, f]]
+            if len(rows) < 2:
+                continue
+            assert (np.diff(rows) == 1).all()  # free through the rotation
+            gaps = sweep_gaps(p, f, rows)
+            assert gaps.min() >= radius, (ph, f, gaps.min())
+            checked += len(gaps)
     assert checked > 100
+
+
+def test_the_continuous_bound_sees_a_tip_entered_between_two_samples() -> None:
+    """A corner that sweeps through a still tip between two samples (clear at both) is
+    caught by the test's bound and by the planner's check (turning_gap.clear_of_object)."""
+    from microdex.planning.clearance import Clearance
+    from microdex.planning.segments import Segment
+    from microdex.planning.turning_gap import clear_of_object
+
+    p = planned("paper_220um", 180, True)
+    half = p.scene.body.circumradius / math.sqrt(2)  # the square's half side
+    tip = np.array([half + 10e-6, 0.0])  # 10 µm off the right edge, at its middle
+    # the turn by 90° in three samples: 0°, 45° (a corner points at the tip), 90°
+    turning = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, math.pi / 4], [0.0, 0.0, math.pi / 2]])
+    coarse = turning[[0, 2]]
+    d = [polygon_distance(tip, corners_at(p, q)) for q in coarse]
+    assert min(d) > 9e-6  # clear at both samples of the coarse turn
+    assert polygon_distance(tip, corners_at(p, turning[1])) == 0.0  # inside half way
+    moved = np.array([p.scene.body.circumradius * math.pi / 2])
+    assert least_between(np.array(d), moved)[0] < p.scene.finger.radius
+    # the planner's check refuses it (the tip 10 µm off is also within R_d + clearance/3)
+    n = 2
+    seg = Segment("rotate", np.array([0.0, 1.0]), coarse, np.zeros((n, 3, 2)),
+                  np.full((n, 3, 2), np.nan), np.zeros((n, 3, 2)), ())
+    space = Clearance(p.scene)
+    assert not clear_of_object(space, seg, np.array([tip, tip]))
+    far = np.array([half + 200e-6, 0.0])  # beyond the circumcircle: clear at every instant
+    assert clear_of_object(space, seg, np.array([far, far]))
 
 
 def fibre_tips(p: Plan) -> np.ndarray:

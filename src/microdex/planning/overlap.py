@@ -15,11 +15,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import replace
+from itertools import islice
 
 import numpy as np
 from numpy.typing import NDArray
 
-from microdex.model import FINGER_COUNT
+from microdex.model import FINGER_COUNT, StageLimits
 from microdex.planning.clearance import Clearance
 from microdex.planning.moves import ANGLE_STEP, STEP
 from microdex.planning.segments import Segment, path_samples, sample_count
@@ -29,6 +30,7 @@ from microdex.planning.timing import (
     plan_times,
     rest_to_rest_time,
 )
+from microdex.planning.turning_gap import apart_from_fibres, clear_of_object
 
 Array = NDArray[np.float64]
 
@@ -40,6 +42,15 @@ moves away from the edge, so the tip stays beyond it."""
 TIMED_STROKES = 12
 """Most candidate strokes timed for one stroke of the plan (the best by their lower bound:
 the planning time stays a few times the default's)."""
+
+HANDLES = (1.0, 2.0, 3.0, 4.0)
+"""Handle lengths of a folded route's curve (overlap._folded_routes), in exit distances."""
+
+FOLDED_TIMED = 4
+"""Most clear folded routes timed for one candidate (the shortest control polygons)."""
+
+CHECKED_TOGETHER = 64
+"""Folded routes checked at once, in the samples their longest needs."""
 
 Resample = Callable[[Segment, int], "Segment | None"]
 """A stroke of the plan sampled again in (at least) n samples, or None."""
@@ -115,6 +126,11 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
     before, after = segs[first:k], segs[k + 1:last]
     outs = _timed_legs(space, before, _exits(space, segs[first], f, True) if before else ())
     ins = _timed_legs(space, after, _exits(space, segs[last - 1], f, False) if after else ())
+    # folded: the whole run during the stroke, from (to) its point beside the edge
+    leaving = segs[first].base[0, f] if before else None
+    landing = segs[last - 1].base[-1, f] if after else None
+    outs += [(FOLDED, 0.0)] if before else []
+    ins += [(FOLDED, 0.0)] if after else []
     bare = _duration(space, [turn])
     resample = _kept(resample)
     best, best_time = None, outs[0][1] + bare + ins[0][1]
@@ -123,8 +139,11 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
     turning = replace(limits, acceleration=limits.acceleration * TURNING_SHARE)
     for leg_out, t_out in outs:
         for leg_in, t_in in ins:
-            a = park if leg_out is None else leg_out.base[-1, f]
-            b = park if leg_in is None else leg_in.base[0, f]
+            if (isinstance(leg_out, Segment) and leg_in is FOLDED) or \
+                    (leg_out is FOLDED and isinstance(leg_in, Segment)):
+                continue  # a folded run with a leg at rest on the other side: never faster
+            a = _joint(leg_out, park, leaving, -1, f)
+            b = _joint(leg_in, park, landing, 0, f)
             # the stroke takes at least the bare turn and the idle finger's own travel at
             # the turning law's acceleration
             alone = float(rest_to_rest_time(np.abs(b - a), turning).max())
@@ -134,14 +153,45 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
     for least, t_out, t_in, leg_out, leg_in, a, b in tried:
         if least >= best_time or timed >= TIMED_STROKES:
             break
-        for stroke in _clear_strokes(space, turn, f, a, b, resample):
+        out_folded, in_folded = leg_out is FOLDED, leg_in is FOLDED
+        strokes: Iterable[Segment]
+        if out_folded or in_folded:
+            routes = _folded_routes(space, turn, a, b, out_folded, in_folded)
+            strokes = islice(_folded_strokes(space, turn, f, routes, bare, turning,
+                                             best_time - t_out - t_in, resample), FOLDED_TIMED)
+        else:
+            strokes = _clear_strokes(space, turn, f, a, b, resample)
+        for stroke in strokes:
             timed += 1
             took = t_out + _duration(space, [stroke]) + t_in
             if took < best_time:
                 best_time = took
-                best = [*(before if leg_out is None else [leg_out]), stroke,
-                        *(after if leg_in is None else [leg_in])]
+                best = [*_kept_run(before, leg_out), stroke, *_kept_run(after, leg_in)]
     return None if best is None else (first, last, best)
+
+
+class _Folded:
+    """A run of free moves folded into the stroke whole: none of it stays at rest."""
+
+
+FOLDED = _Folded()
+Leg = Segment | _Folded | None
+"""A run kept as it is (None), replaced by a straight leg at rest, or FOLDED."""
+
+
+def _joint(leg: Leg, park: Array, beside: Array | None, end: int, f: int) -> Array:
+    """Where finger f is as the stroke starts (end -1 of the leg out) or ends (end 0 of the
+    leg in): at its park if the run stays, at the leg's end, or beside the edge if folded."""
+    if isinstance(leg, Segment):
+        return np.asarray(leg.base[end, f])
+    if leg is None or beside is None:
+        return park
+    return beside
+
+
+def _kept_run(run: list[Segment], leg: Leg) -> list[Segment]:
+    """What stays of a run at rest beside the stroke: all of it, its leg, or nothing."""
+    return run if leg is None else [leg] if isinstance(leg, Segment) else []
 
 
 def _kept(resample: Resample) -> Resample:
@@ -156,7 +206,7 @@ def _kept(resample: Resample) -> Resample:
 
 
 def _timed_legs(space: Clearance, run: list[Segment], legs: Iterable[Segment]
-                ) -> list[tuple[Segment | None, float]]:
+                ) -> list[tuple[Leg, float]]:
     """The run as it is (None) and each leg, with their times: a leg is one straight
     stretch, which the time law runs in the rest-to-rest time of its largest axis travel
     at TRACKING_SHARE (timing.stretch_times)."""
@@ -275,19 +325,134 @@ def _clear_strokes(space: Clearance, turn: Segment, f: int, a: Array, b: Array,
         poly = np.array(pts)
         if len(poly) < 2 or _least_distance(poly, c) < reach * (1 - 1e-9):
             continue
-        length = float(np.hypot(*np.diff(poly, axis=0).T).sum())
-        n = -(-sample_count(length, 0.0, STEP, ANGLE_STEP) // 16) * 16  # shared by several
-        stroke = turn if n <= len(turn.s) else resample(turn, n)
+        stroke = _sampled(turn, float(np.hypot(*np.diff(poly, axis=0).T).sum()), resample)
         if stroke is None:
             continue
-        base = stroke.base.copy()
-        base[:, f] = _along(poly, stroke.s)
-        seg = Segment(stroke.phase, stroke.s, stroke.pose, base, stroke.contact, stroke.force,
-                      stroke.fingers, stroke.detaching)
-        if space.clear([seg]):
+        tip = _along(poly, stroke.s)
+        seg = _with_tip(stroke, f, tip)
+        if apart_from_fibres(space, stroke, f, tip) and space.clear([seg]):
             yield seg
             if r == 0:
                 return
+
+
+def _sampled(turn: Segment, length: float, resample: Resample) -> Segment | None:
+    """The stroke in enough samples for a route of the idle tip of this length (STEP): as
+    it is, or sampled again (a multiple of 16 samples, shared by several routes)."""
+    n = -(-sample_count(length, 0.0, STEP, ANGLE_STEP) // 16) * 16
+    return turn if n <= len(turn.s) else resample(turn, n)
+
+
+def _with_tip(stroke: Segment, f: int, tip: Array) -> Segment:
+    """The stroke with finger f's base at the points `tip` (one a sample)."""
+    base = stroke.base.copy()
+    base[:, f] = tip
+    return Segment(stroke.phase, stroke.s, stroke.pose, base, stroke.contact, stroke.force,
+                   stroke.fingers, stroke.detaching)
+
+
+def _folded_strokes(space: Clearance, turn: Segment, f: int, ctrl: Array, bare: float,
+                    turning: StageLimits, within: float, resample: Resample
+                    ) -> Iterator[Segment]:
+    """The stroke with finger f along each clear folded route (Bézier control points ctrl,
+    (m, 4, 2)) whose lower bound (`_route_bounds`) is below `within`, the least bound first.
+    Clear: the tip off the object at its pose at each instant and the fibres apart
+    (turning_gap.py), and the planner's clearance."""
+    bounds = np.maximum(_route_bounds(ctrl, turning), bare)
+    keep = np.flatnonzero(bounds < within)
+    ctrl = ctrl[keep[np.argsort(bounds[keep], kind="stable")]]
+    for lo in range(0, len(ctrl), CHECKED_TOGETHER):
+        stroke, tips = _sampled_curves(turn, ctrl[lo:lo + CHECKED_TOGETHER], resample)
+        if stroke is None:
+            continue
+        tips = tips[clear_of_object(space, stroke, tips)]
+        for tip in tips[apart_from_fibres(space, stroke, f, tips)]:
+            seg = _with_tip(stroke, f, tip)
+            if space.clear([seg]):
+                yield seg
+
+
+def _route_bounds(ctrl: Array, turning: StageLimits) -> Array:
+    """A lower bound on the time of a stroke along each route (ctrl (m, 4, 2)): the time law
+    stops each axis of the tip where it turns back, so each axis takes at least the sum of
+    the rest-to-rest times of its monotone pieces at the turning law's acceleration (a
+    cubic's: split at the roots in (0, 1) of its derivative, a quadratic)."""
+    d = np.diff(ctrl, axis=1)  # (m, 3, 2): the derivative's Bézier coefficients / 3
+    qa, qb, qc = d[:, 0] - 2 * d[:, 1] + d[:, 2], 2 * (d[:, 1] - d[:, 0]), d[:, 0]
+    square = qb * qb - 4 * qa * qc
+    disc = np.sqrt(np.maximum(square, 0.0))
+    flat = np.abs(qa) < 1e-12 * (np.abs(qb) + np.abs(qc) + 1e-300)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        roots = np.where(flat[..., None],
+                         np.stack([-qc / qb, -qc / qb], axis=-1),
+                         np.stack([(-qb - disc) / (2 * qa), (-qb + disc) / (2 * qa)], axis=-1))
+    # only sign changes split a piece (a split elsewhere would add time)
+    turns = (flat & (qb != 0)) | (~flat & (square > 0))
+    roots = np.where(turns[..., None], roots, 0.0)
+    roots = np.clip(np.nan_to_num(roots, nan=0.0, posinf=0.0, neginf=0.0), 0.0, 1.0)
+    at = np.sort(np.concatenate([np.zeros(roots.shape[:-1] + (1,)), roots,
+                                 np.ones(roots.shape[:-1] + (1,))], axis=-1), axis=-1)
+    w = np.stack([(1 - at) ** 3, 3 * (1 - at) ** 2 * at, 3 * (1 - at) * at ** 2, at ** 3],
+                 axis=-1)  # (m, 2 axes, 4 points, 4 weights)
+    x = np.einsum("mapk,mka->map", w, ctrl)
+    pieces = np.abs(np.diff(x, axis=-1))
+    return np.asarray(rest_to_rest_time(pieces, turning).sum(axis=-1).max(axis=-1))
+
+
+def _sampled_curves(turn: Segment, ctrl: Array, resample: Resample
+                    ) -> tuple[Segment | None, Array]:
+    """The stroke sampled so that no tip of the curves ctrl (m, 4, 2) moves more than STEP
+    between two samples, and the tips at its samples (m, n, 2)."""
+    stroke: Segment | None = turn
+    while stroke is not None:
+        tips = _bezier(ctrl, stroke.s)
+        most = float(np.hypot(*np.moveaxis(np.diff(tips, axis=1), -1, 0)).max())
+        if most <= STEP:
+            return stroke, tips
+        stroke = resample(turn, -(-int(len(stroke.s) * most / STEP * 1.05 + 1) // 16) * 16)
+    return None, np.empty((0, 2))
+
+
+def _folded_routes(space: Clearance, turn: Segment, a: Array, b: Array, leaving: bool,
+                   landing: bool) -> Array:
+    """Control points (m, 4, 2) of cubic Bézier curves from a to b that leave the edge
+    beside a (`leaving`) and come in to the edge beside b (`landing`) along a direction of
+    EXIT_ANGLES from its normal, their handle HANDLES times the exit distance out of the
+    swept disc; an end not beside an edge has its handle a third of the way along the
+    chord (a Bézier curve is no longer than its control polygon)."""
+    c = turn.pose[0, :2]
+    reach = swept_reach(space)
+
+    def handles(p: Array, pose: Array, beside: bool, other: Array) -> list[Array]:
+        if not beside:
+            return [p + (other - p) / 3]
+        n = _edge_normal(space, pose, p)
+        e = np.array([-n[1], n[0]])
+        out = []
+        for phi in EXIT_ANGLES:
+            u = math.cos(phi) * n + math.sin(phi) * e
+            d = _exit_distance(p - c, u, reach)
+            out += [p + k * d * u for k in HANDLES]
+        return out
+
+    out = []
+    for h0 in handles(a, turn.pose[0], leaving, b):
+        for h1 in handles(b, turn.pose[-1], landing, a):
+            out.append([a, h0, h1, b])
+            if not landing:
+                out.append([a, h0, b + (h0 - b) / 3, b])
+            if not leaving:
+                out.append([a, a + (h1 - a) / 3, h1, b])
+    return np.array(out)
+
+
+def _bezier(ctrl: Array, s: Array) -> Array:
+    """Cubic Bézier curves of the control points ctrl (m, 4, 2) at the parameters s:
+    (m, len(s), 2), their ends exact."""
+    w = np.stack([(1 - s) ** 3, 3 * (1 - s) ** 2 * s, 3 * (1 - s) * s ** 2, s ** 3], axis=1)
+    out = np.matmul(w[None], ctrl)
+    out[:, 0], out[:, -1] = ctrl[:, 0], ctrl[:, -1]
+    return np.asarray(out)
 
 
 def _arc(c: Array, a: Array, b: Array, direction: float, reach: float) -> Array:

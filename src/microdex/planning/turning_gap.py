@@ -1,0 +1,75 @@
+"""Whether an idle tip moving during a stroke stays clear of the turning object and of the
+other fibres at every instant, not only at the samples (`[task] overlap_free_moves`,
+overlap.py).
+
+Between samples i and i+1 the plan moves linearly in its parameters: the object turns by
+Δθ about its centre and the centre moves by Δc, so no point of its polygon moves by more
+than B = R_c |Δθ| + |Δc|, a fraction λ of the way by at most λB (R_c the circumradius,
+eq. (11)); the tip moves by λ of its step. A distance d_i at sample i and d_{i+1} at the next
+is then at least max(d_i - λB', d_{i+1} - (1 - λ)B') ≥ (d_i + d_{i+1} - B')/2 in between,
+with B' the sum of the two moves. Each check requires that bound above its gap.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from microdex.model import FINGER_COUNT
+from microdex.planning.clearance import Clearance
+from microdex.planning.segments import Segment
+
+Array = NDArray[np.float64]
+
+
+def clear_of_object(space: Clearance, stroke: Segment, tips: Array) -> Array:
+    """Whether the tip centres `tips` (..., n, 2), one at each sample of the stroke, stay at
+    least R_d + clearance/3 (the planner's gap between fibres, less R_d) from the object's
+    polygon at its pose at each instant, between the samples too: one answer per route."""
+    c, s = np.cos(stroke.pose[:, 2]), np.sin(stroke.pose[:, 2])
+    rel = tips - stroke.pose[:, :2]
+    nx, ny = space.g.normals[:, 0], space.g.normals[:, 1]
+    # each edge's outward normal turned by theta, dotted with the tip's offset from the centre
+    along = ((c[:, None] * nx - s[:, None] * ny) * rel[..., :1]
+             + (s[:, None] * nx + c[:, None] * ny) * rel[..., 1:])
+    # beyond its farthest edge: a lower bound of the distance from the convex polygon
+    gaps = (along - space.g.offsets).max(axis=-1)
+    radius = float(np.hypot(*space.g.vertices.T).max())
+    moved = (radius * np.abs(np.diff(stroke.pose[:, 2]))
+             + np.hypot(*np.diff(stroke.pose[:, :2], axis=0).T) + _steps(tips))
+    return _bounded_above(gaps, moved, space.g.radius + space.layout.clearance / 3)
+
+
+def apart_from_fibres(space: Clearance, stroke: Segment, f: int, tips: Array) -> Array:
+    """Whether the tip centres `tips` (..., n, 2) of finger f stay at least 3 R_d +
+    clearance/3 from each other fibre's projection, base to contact (its tip lies within R_d
+    of it), at each instant of the stroke: the planner's fibre gap 2 R_d + clearance/3
+    (overlap._apart). One answer per route."""
+    need = 3 * space.g.radius + space.layout.clearance / 3
+    step = _steps(tips)
+    ok = np.ones(tips.shape[:-2], dtype=bool)
+    for j in range(FINGER_COUNT):
+        if j == f:
+            continue
+        a = stroke.base[:, j]
+        b = np.where(np.isfinite(stroke.contact[:, j]), stroke.contact[:, j], a)
+        d = b - a
+        dd = (d * d).sum(axis=1)
+        t = np.clip(((tips - a) * d).sum(axis=-1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+        gaps = np.hypot(*np.moveaxis(a + t[..., None] * d - tips, -1, 0))
+        ends = np.maximum(np.hypot(*np.diff(a, axis=0).T), np.hypot(*np.diff(b, axis=0).T))
+        ok &= _bounded_above(gaps, step + ends, need)
+    return ok
+
+
+def _steps(points: Array) -> Array:
+    """Lengths of the steps between successive samples (..., n - 1) of points (..., n, 2)."""
+    d = np.diff(points, axis=-2)
+    return np.asarray(np.hypot(d[..., 0], d[..., 1]))
+
+
+def _bounded_above(gaps: Array, moved: Array, need: float) -> Array:
+    """Whether the gaps (..., n) at the samples, and their bound between each two (the
+    module's docstring), are at least `need`."""
+    between = (gaps[..., :-1] + gaps[..., 1:] - moved) / 2
+    return np.asarray((gaps.min(axis=-1) >= need) & (between.min(axis=-1) >= need))
