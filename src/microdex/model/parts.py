@@ -96,7 +96,8 @@ class Task:
     `rest_edge`, when set, is the edge (index in the body's CCW vertex order, edge i from
     vertex i to i+1) the released object is to rest on (planning/polygon.py).
     `overlap_free_moves` runs the idle finger's moves during the strokes where they stay
-    outside the disc the turning object sweeps (planning/overlap.py); `relax_while_rising`
+    clear of the turning object, outside the disc it sweeps or off its polygon at each
+    instant (planning/overlap.py); `relax_while_rising`
     relaxes the grip from the grasp force to F_r while the lift raises the object, in one
     move, instead of after it.
     """

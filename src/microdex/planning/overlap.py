@@ -4,10 +4,13 @@ A rotation (`moves.turn`) sweeps the object over the disc of its circumradius R_
 centre (11). The idle finger may move during the stroke while its tip stays outside that
 disc, R_c + R_d plus a third of the clearance from the centre: the replaced finger's way
 back to its park (or on to its next waiting point) once it is out of the disc, and the free
-finger's approach to a waiting
-point outside the disc from where a straight leg with the object still reaches its landing
-point. Each overlapped stroke keeps the planner's clearance (supports, substrate), each leg
-the fibres apart; where no candidate route is clear the pieces stay one after the other.
+finger's approach to a waiting point outside the disc from where a straight leg with the
+object still reaches its landing point. Or the whole run is folded into the stroke: the
+tip leaves the edge beside it (comes in to the edge it lands on) during the stroke, on a
+cubic curve checked against the object's polygon at its pose at each instant, between the
+samples too (turning_gap.py). Each overlapped stroke keeps the planner's clearance
+(supports, substrate) and the fibres apart; where no candidate route is clear the pieces
+stay one after the other.
 """
 
 from __future__ import annotations
@@ -47,10 +50,10 @@ HANDLES = (1.0, 2.0, 3.0, 4.0)
 """Handle lengths of a folded route's curve (overlap._folded_routes), in exit distances."""
 
 FOLDED_TIMED = 4
-"""Most clear folded routes timed for one candidate (the shortest control polygons)."""
+"""Most clear folded routes timed for one candidate (the least bound first)."""
 
 CHECKED_TOGETHER = 64
-"""Folded routes checked at once, in the samples their longest needs."""
+"""Folded routes checked at once, in the samples the fastest of them needs."""
 
 Resample = Callable[[Segment, int], "Segment | None"]
 """A stroke of the plan sampled again in (at least) n samples, or None."""
@@ -110,13 +113,15 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
     """The fastest clear replacement (by the time law, timing.plan_times) of the retreat run
     before stroke k, the stroke and the approach run after it (either run may be empty):
     a leg out of the disc, the stroke with the idle finger moving, a leg in; either run may
-    stay as it was. None if nothing is faster than the pieces one after the other.
+    stay as it was, or be folded into the stroke whole (no leg at rest). None if nothing is
+    faster than the pieces one after the other.
 
     Every join is a rest point (a corner: the idle finger alone moves either side of the
     stroke), so the time is the sum of the pieces' times. The candidates are tried in the
     order of a lower bound: their legs' times and the longer of the bare stroke's and the
     idle finger's own rest-to-rest travel at TURNING_SHARE; they stop once it is no shorter
-    than the best so far, or after TIMED_STROKES strokes timed."""
+    than the best so far, or after TIMED_STROKES strokes timed (a folded candidate's routes
+    in the order of their own bound, `_route_bounds`, at most FOLDED_TIMED of them)."""
     turn = segs[k]
     first = _free_run(segs, k - 1, -1, f, turn.pose[0]) + 1
     last = _free_run(segs, k + 1, 1, f, turn.pose[-1])
@@ -141,7 +146,9 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
         for leg_in, t_in in ins:
             if (isinstance(leg_out, Segment) and leg_in is FOLDED) or \
                     (leg_out is FOLDED and isinstance(leg_in, Segment)):
-                continue  # a folded run with a leg at rest on the other side: never faster
+                # not tried: on paper_220 at 720° they gained 0.02 s of 11.7 s for twice the
+                # planning time
+                continue
             a = _joint(leg_out, park, leaving, -1, f)
             b = _joint(leg_in, park, landing, 0, f)
             # the stroke takes at least the bare turn and the idle finger's own travel at
@@ -418,14 +425,12 @@ def _folded_routes(space: Clearance, turn: Segment, a: Array, b: Array, leaving:
     """Control points (m, 4, 2) of cubic Bézier curves from a to b that leave the edge
     beside a (`leaving`) and come in to the edge beside b (`landing`) along a direction of
     EXIT_ANGLES from its normal, their handle HANDLES times the exit distance out of the
-    swept disc; an end not beside an edge has its handle a third of the way along the
-    chord (a Bézier curve is no longer than its control polygon)."""
+    swept disc; the handle of an end not beside an edge a third of the way to the other end
+    or to the other end's handle."""
     c = turn.pose[0, :2]
     reach = swept_reach(space)
 
-    def handles(p: Array, pose: Array, beside: bool, other: Array) -> list[Array]:
-        if not beside:
-            return [p + (other - p) / 3]
+    def off_edge(p: Array, pose: Array) -> list[Array]:
         n = _edge_normal(space, pose, p)
         e = np.array([-n[1], n[0]])
         out = []
@@ -435,15 +440,14 @@ def _folded_routes(space: Clearance, turn: Segment, a: Array, b: Array, leaving:
             out += [p + k * d * u for k in HANDLES]
         return out
 
-    out = []
-    for h0 in handles(a, turn.pose[0], leaving, b):
-        for h1 in handles(b, turn.pose[-1], landing, a):
-            out.append([a, h0, h1, b])
-            if not landing:
-                out.append([a, h0, b + (h0 - b) / 3, b])
-            if not leaving:
-                out.append([a, a + (h1 - a) / 3, h1, b])
-    return np.array(out)
+    if leaving and landing:
+        return np.array([[a, h0, h1, b] for h0 in off_edge(a, turn.pose[0])
+                         for h1 in off_edge(b, turn.pose[-1])])
+    if leaving:
+        return np.array([[a, h, b + (q - b) / 3, b] for h in off_edge(a, turn.pose[0])
+                         for q in (a, h)])
+    return np.array([[a, a + (q - a) / 3, h, b] for h in off_edge(b, turn.pose[-1])
+                     for q in (b, h)])
 
 
 def _bezier(ctrl: Array, s: Array) -> Array:
