@@ -1,0 +1,153 @@
+"""planning/turning_gap.py: an idle tip clear of the turning object and of the other fibres
+at every instant of a stroke, judged here against the same motion cut into many more steps
+(exact Euclidean distances from the polygon and from the fibre segments); and the folded
+routes' lower bound (overlap._route_bounds) against the monotone pieces of densely sampled
+curves."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from test_sim_sequences import EXAMPLES
+
+from microdex.io import load_scene
+from microdex.planning.clearance import Clearance
+from microdex.planning.overlap import _bezier, _route_bounds
+from microdex.planning.segments import Segment
+from microdex.planning.timing import rest_to_rest_time
+from microdex.planning.turning_gap import apart_from_fibres, clear_of_object
+
+SCENE = load_scene(EXAMPLES / "paper_220um.toml")
+SPACE = Clearance(SCENE)
+HALF = SCENE.body.circumradius / math.sqrt(2)  # the square's half side
+NEED = SCENE.finger.radius + SCENE.station.clearance / 3
+
+
+def stroke(angles: np.ndarray, base: np.ndarray | None = None,
+           contact: np.ndarray | None = None) -> Segment:
+    """A turn of the object about the origin through `angles`, the fingers' bases and
+    contacts given (or all free at the origin)."""
+    n = len(angles)
+    pose = np.zeros((n, 3))
+    pose[:, 2] = angles
+    return Segment("rotate", np.linspace(0.0, 1.0, n), pose,
+                   np.zeros((n, 3, 2)) if base is None else base,
+                   np.full((n, 3, 2), np.nan) if contact is None else contact,
+                   np.zeros((n, 3, 2)), ())
+
+
+def square_distance(p: np.ndarray, theta: float) -> float:
+    """Euclidean distance of p from the square turned by theta (0 inside)."""
+    c, s = math.cos(theta), math.sin(theta)
+    q = np.array([c * p[0] + s * p[1], -s * p[0] + c * p[1]])  # into the square's frame
+    out = np.maximum(np.abs(q) - HALF, 0.0)
+    return float(np.hypot(*out))
+
+
+def finely(angles: np.ndarray, tips: np.ndarray, k: int = 400) -> tuple[np.ndarray, np.ndarray]:
+    """The same piecewise-linear motion at k points between each two samples."""
+    lam = np.linspace(0.0, 1.0, k, endpoint=False)
+    a = np.concatenate([angles[i] + lam * (angles[i + 1] - angles[i])
+                        for i in range(len(angles) - 1)] + [angles[-1:]])
+    t = np.concatenate([tips[i] + lam[:, None] * (tips[i + 1] - tips[i])
+                        for i in range(len(tips) - 1)] + [tips[-1:]])
+    return a, t
+
+
+def test_clear_of_object_agrees_with_the_motion_cut_finer() -> None:
+    """Over random tip paths around a turning square: whatever the check passes stays at
+    least R_d + clearance/3 from the square at every one of 400 instants between each two
+    samples; and some paths that are clear at every sample but not between are refused."""
+    rng = np.random.default_rng(7)
+    passed = refused_between = 0
+    for _ in range(400):
+        n = int(rng.integers(2, 6))
+        angles = np.sort(rng.uniform(0.0, math.pi / 2, n))
+        radius = rng.uniform(HALF, 1.6 * SCENE.body.circumradius, n)
+        bearing = rng.uniform(-math.pi, math.pi) + np.cumsum(rng.normal(0, 0.3, n))
+        tips = np.stack([radius * np.cos(bearing), radius * np.sin(bearing)], axis=1)
+        ok = bool(clear_of_object(SPACE, stroke(angles), tips))
+        a, t = finely(angles, tips)
+        least = min(square_distance(p, th) for p, th in zip(t, a, strict=True))
+        at_samples = min(square_distance(p, th) for p, th in zip(tips, angles, strict=True))
+        if ok:
+            passed += 1
+            assert least >= NEED * (1 - 1e-9), (least, NEED)
+        elif at_samples >= NEED and least < NEED:
+            refused_between += 1
+    assert passed > 20 and refused_between > 5, (passed, refused_between)
+
+
+def test_a_corner_sweeping_through_a_still_tip_is_refused() -> None:
+    tip = np.array([HALF + 10e-6, 0.0])  # 10 µm off the right edge's middle
+    angles = np.array([0.0, math.pi / 2])
+    assert min(square_distance(tip, th) for th in angles) > NEED  # clear at both samples
+    assert square_distance(tip, math.pi / 4) == 0.0  # a corner passes through it
+    assert not clear_of_object(SPACE, stroke(angles), np.array([tip, tip]))
+    fine = np.linspace(0.0, math.pi / 2, 200)  # sampled finely, the bound still refuses it
+    assert not clear_of_object(SPACE, stroke(fine), np.repeat(tip[None], 200, axis=0))
+    # well outside the swept disc (the check's distance beyond the farthest edge is below
+    # the Euclidean one off a corner: by up to √2 for a square)
+    far = np.array([SCENE.body.circumradius + 3 * NEED, 0.0])
+    assert clear_of_object(SPACE, stroke(fine), np.repeat(far[None], 200, axis=0))
+
+
+def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    d = b - a
+    t = 0.0 if d @ d == 0 else min(max(float((p - a) @ d / (d @ d)), 0.0), 1.0)
+    return float(np.hypot(*(a + t * d - p)))
+
+
+def test_apart_from_fibres_agrees_with_the_motion_cut_finer() -> None:
+    """Finger 1's tip moving past finger 2's fibre (base to contact, both moving): passed
+    only where it stays 3 R_d + clearance/3 from that segment at every instant, finger 3's
+    far away; a tip that jumps across the fibre between two samples is refused."""
+    need = 3 * SCENE.finger.radius + SCENE.station.clearance / 3
+    rng = np.random.default_rng(3)
+    passed = refused_between = 0
+    for _ in range(300):
+        n = int(rng.integers(2, 5))
+        base = np.zeros((n, 3, 2))
+        contact = np.full((n, 3, 2), np.nan)
+        base[:, 1] = [0.0, -200e-6] + rng.normal(0, 5e-6, (n, 2))
+        contact[:, 1] = [0.0, 0.0] + rng.normal(0, 5e-6, (n, 2))
+        base[:, 2], contact[:, 2] = [1e-3, 0.0], [1e-3, 0.0]
+        tips = np.stack([rng.uniform(-90e-6, 90e-6, n), rng.uniform(-150e-6, -50e-6, n)], 1)
+        ok = bool(apart_from_fibres(SPACE, stroke(np.zeros(n), base, contact), 0, tips))
+        lam = np.linspace(0.0, 1.0, 300)
+        least = at_samples = math.inf
+        for i in range(n - 1):
+            for x in lam:
+                p = tips[i] + x * (tips[i + 1] - tips[i])
+                a = base[i, 1] + x * (base[i + 1, 1] - base[i, 1])
+                b = contact[i, 1] + x * (contact[i + 1, 1] - contact[i, 1])
+                least = min(least, segment_distance(p, a, b))
+        for i in range(n):
+            at_samples = min(at_samples, segment_distance(tips[i], base[i, 1], contact[i, 1]))
+        if ok:
+            passed += 1
+            assert least >= need * (1 - 1e-9)
+        elif at_samples >= need and least < need:
+            refused_between += 1
+    assert passed > 20 and refused_between > 5, (passed, refused_between)
+
+
+def test_route_bounds_are_the_monotone_pieces_of_the_curves() -> None:
+    """Each axis's rest-to-rest times summed over its monotone pieces, found here from
+    20001 points of each curve, equal the bound from the cubic's derivative roots."""
+    rng = np.random.default_rng(0)
+    ctrl = rng.normal(size=(200, 4, 2)) * 1e-4
+    ctrl[:5, 1] = ctrl[:5, 0]  # handles at an end: a double root there
+    ctrl[5:10, 2] = ctrl[5:10, 1]
+    limits = SCENE.stages
+    bounds = _route_bounds(ctrl, limits)
+    x = _bezier(ctrl, np.linspace(0.0, 1.0, 20001))
+    for i in range(len(ctrl)):
+        times = []
+        for axis in range(2):
+            d = np.diff(x[i, :, axis])
+            cuts = np.flatnonzero(np.sign(d[1:]) * np.sign(d[:-1]) < 0) + 1
+            pieces = np.abs([p.sum() for p in np.split(d, cuts)])
+            times.append(float(rest_to_rest_time(pieces, limits).sum()))
+        assert math.isclose(bounds[i], max(times), rel_tol=1e-4, abs_tol=1e-6), i
