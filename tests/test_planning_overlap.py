@@ -148,14 +148,14 @@ def test_the_continuous_bound_sees_a_tip_entered_between_two_samples() -> None:
     assert polygon_distance(tip, corners_at(p, turning[1])) == 0.0  # inside half way
     moved = np.array([p.scene.body.circumradius * math.pi / 2])
     assert least_between(np.array(d), moved)[0] < p.scene.finger.radius
-    # the planner's check refuses it (the tip 10 µm off is also within R_d + clearance/3)
+    # the planner's check refuses it (10 µm off at both samples: more than R_d + clearance/3)
     n = 2
     seg = Segment("rotate", np.array([0.0, 1.0]), coarse, np.zeros((n, 3, 2)),
                   np.full((n, 3, 2), np.nan), np.zeros((n, 3, 2)), ())
     space = Clearance(p.scene)
-    assert not clear_of_object(space, seg, np.array([tip, tip]))
+    assert not clear_of_object(space, seg, np.array([[tip, tip]]))[0]
     far = np.array([half + 200e-6, 0.0])  # beyond the circumcircle: clear at every instant
-    assert clear_of_object(space, seg, np.array([far, far]))
+    assert clear_of_object(space, seg, np.array([[far, far]]))[0]
 
 
 def fibre_tips(p: Plan) -> np.ndarray:

@@ -67,7 +67,7 @@ def test_clear_of_object_agrees_with_the_motion_cut_finer() -> None:
         radius = rng.uniform(HALF, 1.6 * SCENE.body.circumradius, n)
         bearing = rng.uniform(-math.pi, math.pi) + np.cumsum(rng.normal(0, 0.3, n))
         tips = np.stack([radius * np.cos(bearing), radius * np.sin(bearing)], axis=1)
-        ok = bool(clear_of_object(SPACE, stroke(angles), tips))
+        ok = bool(clear_of_object(SPACE, stroke(angles), tips[None])[0])
         a, t = finely(angles, tips)
         least = min(square_distance(p, th) for p, th in zip(t, a, strict=True))
         at_samples = min(square_distance(p, th) for p, th in zip(tips, angles, strict=True))
@@ -84,13 +84,11 @@ def test_a_corner_sweeping_through_a_still_tip_is_refused() -> None:
     angles = np.array([0.0, math.pi / 2])
     assert min(square_distance(tip, th) for th in angles) > NEED  # clear at both samples
     assert square_distance(tip, math.pi / 4) == 0.0  # a corner passes through it
-    assert not clear_of_object(SPACE, stroke(angles), np.array([tip, tip]))
+    assert not clear_of_object(SPACE, stroke(angles), np.array([[tip, tip]]))[0]
     fine = np.linspace(0.0, math.pi / 2, 200)  # sampled finely, the bound still refuses it
-    assert not clear_of_object(SPACE, stroke(fine), np.repeat(tip[None], 200, axis=0))
-    # well outside the swept disc (the check's distance beyond the farthest edge is below
-    # the Euclidean one off a corner: by up to √2 for a square)
-    far = np.array([SCENE.body.circumradius + 3 * NEED, 0.0])
-    assert clear_of_object(SPACE, stroke(fine), np.repeat(far[None], 200, axis=0))
+    assert not clear_of_object(SPACE, stroke(fine), np.repeat(tip[None, None], 200, axis=1))[0]
+    far = np.array([SCENE.body.circumradius + NEED + 2e-6, 0.0])  # just outside the disc
+    assert clear_of_object(SPACE, stroke(fine), np.repeat(far[None, None], 200, axis=1))[0]
 
 
 def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:

@@ -23,21 +23,35 @@ Array = NDArray[np.float64]
 
 
 def clear_of_object(space: Clearance, stroke: Segment, tips: Array) -> Array:
-    """Whether the tip centres `tips` (..., n, 2), one at each sample of the stroke, stay at
-    least R_d + clearance/3 (the planner's gap between fibres, less R_d) from the object's
-    polygon at its pose at each instant, between the samples too: one answer per route."""
-    c, s = np.cos(stroke.pose[:, 2]), np.sin(stroke.pose[:, 2])
-    rel = tips - stroke.pose[:, :2]
-    nx, ny = space.g.normals[:, 0], space.g.normals[:, 1]
-    # each edge's outward normal turned by theta, dotted with the tip's offset from the centre
-    along = ((c[:, None] * nx - s[:, None] * ny) * rel[..., :1]
-             + (s[:, None] * nx + c[:, None] * ny) * rel[..., 1:])
-    # beyond its farthest edge: a lower bound of the distance from the convex polygon
-    gaps = (along - space.g.offsets).max(axis=-1)
-    radius = float(np.hypot(*space.g.vertices.T).max())
-    moved = (radius * np.abs(np.diff(stroke.pose[:, 2]))
-             + np.hypot(*np.diff(stroke.pose[:, :2], axis=0).T) + _steps(tips))
-    return _bounded_above(gaps, moved, space.g.radius + space.layout.clearance / 3)
+    """Whether the routes of tip centres `tips` (m, n, 2), one point at each sample of the
+    stroke, stay at least R_d + clearance/3 (the planner's gap between fibres, less R_d)
+    from the object's polygon at its pose at each instant, between the samples too."""
+    pose = stroke.pose
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    rel = tips - pose[:, :2]
+    # into the object's frame, where its edges are fixed
+    x = c * rel[..., 0] + s * rel[..., 1]
+    y = -s * rel[..., 0] + c * rel[..., 1]
+    g = space.g
+    beyond = (x[..., None] * g.normals[:, 0] + y[..., None] * g.normals[:, 1]
+              - g.offsets).max(axis=-1)
+    ok = beyond.min(axis=-1) > 0  # inside the polygon at a sample: not clear
+    radius = float(np.hypot(*g.vertices.T).max())
+    turned = radius * np.abs(np.diff(pose[:, 2])) + np.hypot(*np.diff(pose[:, :2], axis=0).T)
+    out = np.zeros(len(tips), dtype=bool)
+    out[ok] = _bounded_above(_edge_distances(space, x[ok], y[ok]), turned + _steps(tips[ok]),
+                             g.radius + space.layout.clearance / 3)
+    return out
+
+
+def _edge_distances(space: Clearance, x: Array, y: Array) -> Array:
+    """Euclidean distances of points outside the object's convex polygon, given in its
+    frame (coordinates x and y, (...)), from it: from the nearest of its edges."""
+    a = space.g.vertices
+    d = np.roll(a, -1, axis=0) - a
+    px, py = x[..., None] - a[:, 0], y[..., None] - a[:, 1]  # from each corner
+    t = np.clip((px * d[:, 0] + py * d[:, 1]) / (d * d).sum(axis=1), 0.0, 1.0)
+    return np.asarray(np.hypot(px - t * d[:, 0], py - t * d[:, 1]).min(axis=-1))
 
 
 def apart_from_fibres(space: Clearance, stroke: Segment, f: int, tips: Array) -> Array:
