@@ -157,9 +157,12 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
             tried.append((t_out + t_in + max(bare, alone), t_out, t_in, leg_out, leg_in, a, b))
     tried.sort(key=lambda x: x[0])
     timed = 0
+    legs: dict[Segment, bool] = {}
     for least, t_out, t_in, leg_out, leg_in, a, b in tried:
         if least >= best_time or timed >= TIMED_STROKES:
             break
+        if not (_clear_leg(space, leg_out, f, legs) and _clear_leg(space, leg_in, f, legs)):
+            continue
         out_folded, in_folded = leg_out is FOLDED, leg_in is FOLDED
         strokes: Iterable[Segment]
         if out_folded or in_folded:
@@ -232,11 +235,11 @@ def _duration(space: Clearance, pieces: list[Segment]) -> float:
 
 
 def _exits(space: Clearance, seg: Segment, f: int, leaving: bool) -> Iterator[Segment]:
-    """Clear straight legs of finger f, the object still, between its point beside the edge
+    """Straight legs of finger f, the object still, between its point beside the edge
     (where the run of `seg` starts when `leaving`, else where it ends; one clearance off the
     edge, as the hand-over leaves it and the landing starts) and a point outside the swept
     disc: out along the edge's normal, or turned from it towards the edge either way by up
-    to 90° (EXIT_ANGLES)."""
+    to 90° (EXIT_ANGLES); not yet checked (`_clear_leg`)."""
     at = 0 if leaving else -1
     pose, base = seg.pose[at], seg.base[at].copy()
     c, p = pose[:2], base[f]
@@ -252,9 +255,17 @@ def _exits(space: Clearance, seg: Segment, f: int, leaving: bool) -> Iterator[Se
             continue
         start = base.copy()
         start[f] = pts[0]
-        leg = _free_leg(seg, at, start, f, np.array(pts))
-        if space.misses_object(leg) and _apart(space, leg, f) and space.clear([leg]):
-            yield leg
+        yield _free_leg(seg, at, start, f, np.array(pts))
+
+
+def _clear_leg(space: Clearance, leg: Leg, f: int, known: dict[Segment, bool]) -> bool:
+    """Whether a leg at rest (if it is one) stays beyond an edge, the fibres apart and keeps
+    the planner's clearance; each leg's answer kept in `known`."""
+    if not isinstance(leg, Segment):
+        return True
+    if leg not in known:
+        known[leg] = space.misses_object(leg) and _apart(space, leg, f) and space.clear([leg])
+    return known[leg]
 
 
 def _apart(space: Clearance, leg: Segment, f: int) -> bool:
