@@ -146,8 +146,8 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
         for leg_in, t_in in ins:
             if (isinstance(leg_out, Segment) and leg_in is FOLDED) or \
                     (leg_out is FOLDED and isinstance(leg_in, Segment)):
-                # not tried: on paper_220 at 720° they gained 0.02 s of 11.7 s for twice the
-                # planning time
+                # not tried: on paper_220 at 720° they gained nothing (11.552 s either way)
+                # for 1.7 times the planning time
                 continue
             a = _joint(leg_out, park, leaving, -1, f)
             b = _joint(leg_in, park, landing, 0, f)
