@@ -99,7 +99,11 @@ class Task:
     clear of the turning object, outside the disc it sweeps or off its polygon at each
     instant (planning/overlap.py); `relax_while_rising`
     relaxes the grip from the grasp force to F_r while the lift raises the object, in one
-    move, instead of after it.
+    move, instead of after it; `simultaneous_hand_over` lands the free finger and unloads
+    the replaced one in one move of a regrasp, instead of one after the other;
+    `blend_lift_and_place` squeezes and pulls the object off the substrate in one
+    diagonal move, runs the rise into the first stroke and the last stroke into the
+    place (planning/blend.py).
     """
 
     rotation: float = 0.0
@@ -114,9 +118,12 @@ class Task:
     rest_edge: int | None = None
     overlap_free_moves: bool = False
     relax_while_rising: bool = False
+    simultaneous_hand_over: bool = False
+    blend_lift_and_place: bool = False
 
     def __post_init__(self) -> None:
-        for name in ("overlap_free_moves", "relax_while_rising"):
+        for name in ("overlap_free_moves", "relax_while_rising", "simultaneous_hand_over",
+                     "blend_lift_and_place"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"task.{name}", getattr(self, name), "must be true or false")
         if self.rest_edge is not None and (isinstance(self.rest_edge, bool)

@@ -14,15 +14,18 @@ from microdex.budgets import active
 from microdex.errors import PlanningError
 from microdex.model import FINGER_COUNT, Scene, Task
 from microdex.planning import budgets, gait, placing
+from microdex.planning.blend import blended_strokes, squeeze_and_pull_off
 from microdex.planning.checks import Check
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import landing_contact
+from microdex.planning.hand_over import simultaneous_bases
 from microdex.planning.margins import demanded_grasp_force
 from microdex.planning.moves import (
     Grip,
     State,
     arrival,
     compliant,
+    detached,
     held,
     lift,
     linear_bases,
@@ -101,7 +104,8 @@ class _Planner:
                 ) -> tuple[list[Segment], State] | None:
         """Approach (from the parks, or from the bases `start`), grasp at height y on both
         side edges, lift and relax the grip to F_r (while rising with
-        `[task] relax_while_rising`, else after)."""
+        `[task] relax_while_rising`, else after); with `[task] blend_lift_and_place` the
+        squeeze and the pull-off are one diagonal move (blend.py)."""
         sp = self.space
         pose0 = self.scene.initial_pose.as_array()
         base = (np.array([sp.park(i, pose0) for i in range(FINGER_COUNT)]) if start is None
@@ -115,6 +119,17 @@ class _Planner:
         if r is None:
             return None
         segs, state = r
+        if self.task.blend_lift_and_place:
+            eps_end = self.eps_rot if self.task.relax_while_rising else self.eps_grasp
+            s, state, detach = squeeze_and_pull_off(self.g, state, grip, gap, self.eps_grasp,
+                                                    self.pull_off, self.lift_height)
+            follow, state = detached(self.g, state, s.base[-1], detach, self.lift_height,
+                                     eps_end)
+            segs += [s, follow]
+            if not self.task.relax_while_rising:
+                s, state = held(self.g, "lift", state, state.pose, self.eps_rot)
+                segs.append(s)
+            return segs, state
         s, state = squeeze(self.g, "grasp", state, grip, -gap, self.eps_grasp)
         segs.append(s)
         if self.task.relax_while_rising:  # one diagonal move: rise and relax to F_r
@@ -161,23 +176,37 @@ class _Planner:
         # the commanded bases first (where most candidates fail: the supports), from where
         # every clear approach ends (moves.arrival); then the retreat, the hand-over's
         # equilibria and the approach
-        st = arrival(self.g, state, {free: goal})
-        land = linear_bases(st, {free: sp.edge_base(pose, on_left, y_new, partner_y, eps)})
-        if not sp.bases_clear(land[1]):
-            return None
-        mid = State(pose, land[1][-1].copy(), grip)
         partner = new_grip.right if on_left else new_grip.left
-        off = linear_bases(mid, {
-            replaced: sp.edge_base(pose, on_left, replaced_y, partner_y, -gap),
-            partner: sp.edge_base(pose, not on_left, partner_y, y_new, eps)})
-        if not sp.bases_clear(off[1]):
-            return None
-        back = retreat(sp, "regrasp", State(pose, off[1][-1].copy(), new_grip),
+        if self.task.simultaneous_hand_over:  # (iii): one move, landing while unloading
+            found = simultaneous_bases(sp, state, refs, free, replaced, partner, on_left, goal,
+                                       eps)
+            if found is None:
+                return None
+            st, both, goal = found
+            end = both[1][-1]
+        else:
+            st = arrival(self.g, state, {free: goal})
+            land = linear_bases(st, {free: sp.edge_base(pose, on_left, y_new, partner_y, eps)})
+            if not sp.bases_clear(land[1]):
+                return None
+            mid = State(pose, land[1][-1].copy(), grip)
+            off = linear_bases(mid, {
+                replaced: sp.edge_base(pose, on_left, replaced_y, partner_y, -gap),
+                partner: sp.edge_base(pose, not on_left, partner_y, y_new, eps)})
+            if not sp.bases_clear(off[1]):
+                return None
+            end = off[1][-1]
+        back = retreat(sp, "regrasp", State(pose, end.copy(), new_grip),
                        {replaced: sp.outward(pose, on_left)})
         if back is None:
             return None
-        handover = [compliant(self.g, "regrasp", st, refs, land, lead=free, detaching=False),
-                    compliant(self.g, "regrasp", mid, refs, off, lead=replaced, detaching=True)]
+        if self.task.simultaneous_hand_over:
+            handover = [compliant(self.g, "regrasp", st, refs, both, lead=free, detaching=True,
+                                  leaving=replaced)]
+        else:
+            handover = [
+                compliant(self.g, "regrasp", st, refs, land, lead=free, detaching=False),
+                compliant(self.g, "regrasp", mid, refs, off, lead=replaced, detaching=True)]
         if not sp.clear(handover):
             return None
         r = approach(sp, "regrasp", state, {free: (goal, sp.outward(pose, on_left))})
@@ -193,7 +222,7 @@ class _Planner:
         assert grip is not None
         first = (grip.y_left, grip.y_right)
         seg, st = turn(self.g, state, self.steps[k])
-        if self.task.overlap_free_moves:
+        if self.task.overlap_free_moves or self.task.blend_lift_and_place:
             self.strokes[seg] = (state, self.steps[k])
         if not self.space.clear([seg]):
             return None
@@ -261,12 +290,21 @@ def build_sequence(scene: Scene, task: Task) -> GaitPlan:
     found = _gait_search(p, p.steps[0] if p.steps else 0.0)
     if found is not None:
         pair, segs, regrasps, firsts = found
-        if task.overlap_free_moves:
-            segs = overlapped(p.space, segs, p.resampled)
+        segs = _shortened(p, segs)
         return GaitPlan(segs, pair, regrasps, p.steps, p.grasp_force, firsts,
                         min(p.space.support_gap(sg) for sg in segs), tuple(p.release_checks))
     raise PlanningError("support clearance", "", "no finger gait keeps the three supports "
                         "apart and the object off the substrate for this task")
+
+
+def _shortened(p: _Planner, segs: list[Segment]) -> list[Segment]:
+    """The found gait's segments with `[task] overlap_free_moves` (overlap.py), then
+    `blend_lift_and_place` (blend.py, on the strokes as overlapped) applied."""
+    if p.task.overlap_free_moves:
+        segs = overlapped(p.space, segs, p.resampled)
+    if p.task.blend_lift_and_place:
+        segs = blended_strokes(p, segs)
+    return segs
 
 
 def _gait_search(p: _Planner, first_turn: float, y: float = 0.0

@@ -24,6 +24,7 @@ import numpy as np
 
 from microdex.budgets import active
 from microdex.io.runlog import RunLog, describe_calibration, versions
+from microdex.station.chords import check_interval
 from microdex.station.clock import ManualClock
 from microdex.station.errors import MotionFault, RequestRefused, StationError
 from microdex.station.interfaces import Reading, Stage
@@ -134,9 +135,15 @@ class Executor:
         traj = to_actuator(self.station, t, b)
         validate(self.station, traj, base=b)
         ticks = tick_count(traj.duration, self.period)
-        if self.mode != "stream" and ticks > active().samples:  # each a setpoint, measured
+        most = active().samples
+        if self.mode != "stream" and ticks > most:  # each a setpoint, measured
             raise active().refuse("samples", ticks, f"control ticks of a {traj.duration:g} s "
                                                     f"plan at a period of {self.period:g} s")
+        if self.mode == "stream":  # at most MAX_RATE frames a second of a budgeted duration
+            check_interval(traj, 1 / self.stream_rate, f"stream_rate {self.stream_rate} Hz",
+                           most)
+        else:
+            check_interval(traj, self.period, f"control period {self.period:g} s", most)
         if self.mode == "stream":  # the controller times the motion (station.stream)
             from microdex.station.stream import stream_stage
 
