@@ -455,3 +455,23 @@ def test_a_re_plan_whose_supports_come_closer_than_the_stages_error_is_refused()
                            "less than the stages' relative error 1.06 µm")
     assert not any(e.kind == "support_collision" for e in trace.events)
     assert run.stopped in [r.get("reason") for r in run.log if r["kind"] == "stop"]
+
+
+def test_a_blended_plan_is_supervised_with_the_supervisors_own_lift() -> None:
+    """`blend_lift_and_place` runs the rise into the first stroke; the supervisor squeezes
+    and lifts by itself, then follows the plan from the lift's end. Followed blended, the
+    first stroke rose and relaxed the grip under a squeeze the supervisor had set: draw 9
+    of the paper's uncertainty, with all four of the planner's options, slipped in the lift
+    (as 72 of 1000 did), and succeeds supervised with the plan re-made without the blend."""
+    from microdex.campaign.design import perturbation, trial
+    from microdex.campaign.source import load_campaign
+
+    spec = dataclasses.replace(load_campaign(EXAMPLES / "campaign_closed_loop.toml").spec,
+                               sweep=(), closed_loop=True)
+    scene = dataclasses.replace(SCENE, task=dataclasses.replace(
+        SCENE.task, blend_lift_and_place=True, overlap_free_moves=True,
+        relax_while_rising=True, simultaneous_hand_over=True))
+    draw = trial(spec, 9)
+    trace, run = supervised_trial(plan(scene), perturbation(scene, spec, draw), draw.sim_seed)
+    assert run.stopped is None and trace.outcome.success, trace.describe()
+    assert not run.plan.scene.task.blend_lift_and_place

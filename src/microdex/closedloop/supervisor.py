@@ -177,7 +177,10 @@ class Supervisor:
         self.observer = observer or camera_observer
         self.on_log = on_log
         self.policy = policy or Policy()
-        self.scene = plan.scene
+        # its own squeeze and lift (steps 2-4) take the place of a blended one, whose rise
+        # runs into the first stroke: the plans it follows are made without the blend
+        self.scene = replace(plan.scene, task=replace(plan.scene.task,
+                                                      blend_lift_and_place=False))
         self.law = scene_fibre_law(self.scene)
         self.mu = self.scene.contact.friction
         self.tare = np.zeros((FINGER_COUNT, 2))
