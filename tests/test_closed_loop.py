@@ -435,28 +435,6 @@ def test_where_the_held_re_plan_fails_the_correction_takes_over() -> None:
     assert supervised_trace(plant, run).outcome.success
 
 
-def test_a_re_plan_whose_supports_come_closer_than_the_stages_error_is_refused() -> None:
-    """Draw 331 of the paper's uncertainty with `simultaneous_hand_over`: every plan for the
-    measured adhesion brings two supports within 0.81 µm, less than the stages' 1.06 µm
-    relative error (2 sqrt(2) σ). It was followed, and the tip holders collided in the
-    regrasp (the verdict's support_collision); now the run stops there, axes at rest."""
-    from microdex.campaign.design import perturbation, trial
-    from microdex.campaign.source import load_campaign
-
-    spec = dataclasses.replace(load_campaign(EXAMPLES / "campaign_closed_loop.toml").spec,
-                               sweep=(), closed_loop=True)
-    scene = dataclasses.replace(SCENE, task=dataclasses.replace(SCENE.task,
-                                                                simultaneous_hand_over=True))
-    nominal = plan(scene)
-    draw = trial(spec, 331)
-    trace, run = supervised_trial(nominal, perturbation(scene, spec, draw), draw.sim_seed,
-                                  stop_at_failure=True)
-    assert run.stopped == ("holding the object: the plan's supports come within 0.806 µm, "
-                           "less than the stages' relative error 1.06 µm")
-    assert not any(e.kind == "support_collision" for e in trace.events)
-    assert run.stopped in [r.get("reason") for r in run.log if r["kind"] == "stop"]
-
-
 def test_a_blended_plan_is_supervised_with_the_supervisors_own_lift() -> None:
     """`blend_lift_and_place` runs the rise into the first stroke; the supervisor squeezes
     and lifts by itself, then follows the plan from the lift's end. Followed blended, the

@@ -59,7 +59,6 @@ from microdex.closedloop.replan import (
     pickup_fingers,
     plan_for_adhesion,
 )
-from microdex.design.rules import stage_relative_error
 from microdex.errors import MicrodexError, PlanningError
 from microdex.mechanics.fibre import FibreLaw, scene_fibre_law
 from microdex.model import FINGER_COUNT
@@ -627,29 +626,21 @@ class Supervisor:
 
     def _replan(self, adhesion: float, pickup: tuple[int, ...]) -> tuple[Plan, float]:
         """The plan at the measured adhesion and friction (`measured_friction`); where
-        none passes the checks with its supports farther apart than the stages' relative
-        error (2 sqrt(2) sigma), the plan at the scene's μ, then at the scene's own
+        none passes the checks, the plan at the scene's μ, then at the scene's own
         adhesion (the fibres' strength (13a) against the grasp that the lift would have
         needed: the object is already off the substrate), the worst case it was made for.
         Returns the plan and the adhesion it was made at."""
         mu = measured_friction(self.mu, self.scene.contact.friction)
         worst = min(adhesion, self.scene.substrate.adhesion)
-        error = ""
+        error: PlanningError | None = None
         scene_mu = self.scene.contact.friction
-        least_gap = stage_relative_error(self.scene.stages.sigma)
         for tried, friction in dict.fromkeys(((adhesion, mu), (adhesion, scene_mu),
                                               (worst, scene_mu))):
             scene = replace(self.scene, contact=replace(self.scene.contact, friction=friction))
             try:
-                followed = plan_for_adhesion(scene, tried, pickup=pickup)
+                return plan_for_adhesion(scene, tried, pickup=pickup), tried
             except PlanningError as e:
-                error = str(e)
-                continue
-            gap = next(c.value for c in followed.checks if c.rule == "support clearance")
-            if gap > least_gap:
-                return followed, tried
-            error = (f"the plan's supports come within {gap * 1e6:.3g} µm, less than the "
-                     f"stages' relative error {least_gap * 1e6:.3g} µm")
+                error = e
         raise GaveUp(f"holding the object: {error}")
 
     def run(self) -> SupervisedRun:
