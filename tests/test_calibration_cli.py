@@ -164,8 +164,12 @@ def test_malformed_file_exit_2(tmp_path: Path, content: str, words: str) -> None
         (["--camera", "replay:/nonexistent/folder"], "not a folder"),
         (["--magnification", "1e-9"], "object-plane pixel (pixel pitch / magnification = "
                                       "4.65e+03 m) 10 nm to 100 µm"),
-        (["--magnification", "1e9"], "camera.magnification: 1000000000 must make"),
+        # the flag is named, not the camera file's key (it said camera.magnification)
+        (["--magnification", "1e9"], "error: --magnification: 1000000000 must make"),
+        (["--magnification", "0"], "error: --magnification: 0 must be a finite positive"),
         (["--camera", "replay:/tmp", "--magnification", "3"], "a replay folder's camera.json"),
+        # an unknown camera is the --camera's fault (it blamed --magnification)
+        (["--camera", "webcam", "--magnification", "3"], "error: --camera: 'webcam' must be"),
     ],
 )
 def test_bad_options_exit_2(tmp_path: Path, args: list[str], words: str) -> None:

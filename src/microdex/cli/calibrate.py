@@ -61,7 +61,6 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
     from microdex.io.calib_file import load_calibration, save_calibration
     from microdex.io.calib_replay import calibrate_from_folder
     from microdex.model import FINGER_COUNT
-    from microdex.vision.camera_model import CameraModel
 
     if check is not None:
         cal = load_calibration(check)
@@ -73,13 +72,12 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
     if station is not None and source is None:
         raise InputError("--station", station, "moves the fingers for --camera opencv:INDEX "
                          "only (the synthetic rig and a replay bring their own)")
-    if magnification is not None and source is None and camera != "synthetic":
+    if magnification is not None and camera.startswith("replay:"):
         raise InputError("--magnification", magnification, "is for --camera synthetic and "
                          "opencv (a replay folder's camera.json sets its camera)")
-    model = CameraModel(magnification=5.0 if magnification is None else magnification)
     mode = progress_mode(progress)
     if camera == "synthetic":
-        rig = SyntheticRig(seed=seed, camera_model=model)
+        rig = SyntheticRig(seed=seed, camera_model=_camera_model(magnification))
         grids = rig.grids(shape)
         with CalibrationProgress(len(grids), mode) as shown:
             cal = calibrate_station(rig, rig.camera, grids, rig.camera_model,
@@ -99,7 +97,7 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
         with CalibrationProgress(FINGER_COUNT, mode) as shown:
             cal = _calibrate_with_opencv(source, station, shape,
                                          parse_quantity("--span", span, "length"),
-                                         model, shown.update)
+                                         _camera_model(magnification), shown.update)
         _summary(cal)
     else:
         raise InputError("--camera", camera, "must be synthetic, opencv:INDEX, opencv:URL or "
@@ -108,6 +106,16 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
         raise InputError("calibration", "rms_px", "is not finite")
     save_calibration(cal, output)
     typer.echo(f"wrote {output}")
+
+
+def _camera_model(magnification: float | None) -> CameraModel:
+    """The camera at `--magnification` (default 5), its errors naming the flag."""
+    from microdex.vision.camera_model import CameraModel
+
+    try:
+        return CameraModel(magnification=5.0 if magnification is None else magnification)
+    except InputError as e:
+        raise InputError("--magnification", magnification, e.rule) from None
 
 
 def _opencv_source(camera: str) -> int | str | None:
