@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from station_contract import smooth_plan
-from test_station_chords import circle_plan, finer_interval
+from test_station_chords import RADIUS, TURN, circle_plan
 from test_station_command import invoke, write_plan
 
 from microdex.station import (
@@ -30,10 +30,12 @@ from microdex.station import (
     TcpTransport,
     read_log,
 )
+from microdex.station.chords import CHORD_TOLERANCE, check_stream_rate
 from microdex.station.emulators import Mcs2Emulator
 from microdex.station.emulators import mcs2_stream as ms
 from microdex.station.errors import RequestRefused
 from microdex.station.stream import POLL
+from microdex.station.trajectory import ActuatorTrajectory
 
 RATE = 500
 LINK_TIMEOUT = 10.0
@@ -170,9 +172,41 @@ def test_a_stream_rate_coarse_against_the_plan_is_refused(rig: Rig) -> None:
     before = [rig.ctrl.physical_position(ch) for ch in range(6)]
     with pytest.raises(RequestRefused, match=r"^stream_rate 20 Hz: the straight moves") as e:
         Executor(rig.station, mode="stream", stream_rate=20).prepare(t, base)
-    rate = math.ceil(1 / finer_interval(str(e.value)))
+    rate = faster_rate(str(e.value))
     assert Executor(rig.station, mode="stream", stream_rate=rate).prepare(t, base)
     assert [rig.ctrl.physical_position(ch) for ch in range(6)] == before
+
+
+def faster_rate(message: str) -> int:
+    """The stream rate the refusal names: a whole number of Hz the stream takes (it named
+    an interval, at 300 Hz one of 600 Hz, above MAX_RATE), within the sagitta's closed
+    form."""
+    assert "\n" not in message and "the plan's path by" in message, message
+    rate = int(message.split("use stream_rate ")[1].split(" Hz")[0])
+    assert 1 <= rate <= ms_max_rate()
+    assert math.sqrt(3) * RADIUS * (1 - math.cos(math.pi / (rate * TURN))) <= CHORD_TOLERANCE
+    return rate
+
+
+def ms_max_rate() -> int:
+    from microdex.station.stream import MAX_RATE
+
+    return MAX_RATE
+
+
+def test_a_fast_curve_names_a_rate_the_stream_can_run_or_none() -> None:
+    # the circle 16 times faster: at 300 Hz a chord spans 2π 16/300 (√3 × its sagitta
+    # 1.21 µm), at 560 Hz 2π 16/560 (0.35 µm); 40 times faster 560 Hz leaves it by 2.17 µm
+    t, base = circle_plan()
+    for speed, rate, words in ((16, 300, "use stream_rate 560 Hz or more (at most 560)"),
+                               (40, 560, "no stream rate up to 560 Hz keeps within it")):
+        traj = ActuatorTrajectory(t=t / speed, q=base.reshape(t.size, 6), labels=tuple("abcdef"))
+        with pytest.raises(RequestRefused, match=rf"^stream_rate {rate} Hz: the straight") as e:
+            check_stream_rate(traj, rate, ms_max_rate())
+        assert str(e.value).endswith(words), str(e.value)
+        sagitta = math.sqrt(3) * RADIUS * (1 - math.cos(math.pi * speed / rate))
+        off = float(str(e.value).split("plan's path by ")[1].split(" µm")[0])
+        assert off == pytest.approx(sagitta * 1e6, rel=5e-3)  # printed to 3 digits
 
 
 def test_stream_needs_an_mcs2_station() -> None:

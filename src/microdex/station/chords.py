@@ -51,9 +51,31 @@ def check_interval(traj: ActuatorTrajectory, interval: float, what: str,
     hint = (f"use setpoints every {finer:.3g} s ({1 / finer:.3g} Hz) or more often"
             if _intervals(traj, finer) < most else
             f"no interval within {most} setpoints keeps within it")
-    raise RequestRefused(f"{what}: the straight moves between its setpoints would leave the "
-                         f"plan's path by {off * 1e6:.3g} µm at t = {at:.4f} s (at most "
-                         f"{CHORD_TOLERANCE * 1e6:g} µm); {hint}")
+    raise _refused(what, off, at, hint)
+
+
+def check_stream_rate(traj: ActuatorTrajectory, rate: int, fastest: int) -> None:
+    """Refuse (one line, as `check_interval`) frames streamed at `rate` Hz that leave the
+    plan's path by more than `CHORD_TOLERANCE`, naming the first of the doubled rates, up
+    to `fastest` Hz (the stream's own bound), that keeps within it, if one does."""
+    off, at = chord_deviation(traj, 1 / rate)
+    if off <= CHORD_TOLERANCE:
+        return
+    faster = rate
+    while faster < fastest:
+        faster = min(2 * faster, fastest)
+        if chord_deviation(traj, 1 / faster)[0] <= CHORD_TOLERANCE:
+            hint = f"use stream_rate {faster} Hz or more (at most {fastest})"
+            break
+    else:
+        hint = f"no stream rate up to {fastest} Hz keeps within it"
+    raise _refused(f"stream_rate {rate} Hz", off, at, hint)
+
+
+def _refused(what: str, off: float, at: float, hint: str) -> RequestRefused:
+    return RequestRefused(f"{what}: the straight moves between its setpoints would leave the "
+                          f"plan's path by {off * 1e6:.3g} µm at t = {at:.4f} s (at most "
+                          f"{CHORD_TOLERANCE * 1e6:g} µm); {hint}")
 
 
 def _intervals(traj: ActuatorTrajectory, interval: float) -> int:

@@ -24,7 +24,7 @@ import numpy as np
 
 from microdex.budgets import active
 from microdex.io.runlog import RunLog, describe_calibration, versions
-from microdex.station.chords import check_interval
+from microdex.station.chords import check_interval, check_stream_rate
 from microdex.station.clock import ManualClock
 from microdex.station.errors import MotionFault, RequestRefused, StationError
 from microdex.station.interfaces import Reading, Stage
@@ -139,16 +139,13 @@ class Executor:
         if self.mode != "stream" and ticks > most:  # each a setpoint, measured
             raise active().refuse("samples", ticks, f"control ticks of a {traj.duration:g} s "
                                                     f"plan at a period of {self.period:g} s")
-        if self.mode == "stream":  # at most MAX_RATE frames a second of a budgeted duration
-            check_interval(traj, 1 / self.stream_rate, f"stream_rate {self.stream_rate} Hz",
-                           most)
-        else:
-            check_interval(traj, self.period, f"control period {self.period:g} s", most)
         if self.mode == "stream":  # the controller times the motion (station.stream)
-            from microdex.station.stream import stream_stage
+            from microdex.station.stream import MAX_RATE, stream_stage
 
+            check_stream_rate(traj, self.stream_rate, MAX_RATE)
             stream_stage(self)
         else:
+            check_interval(traj, self.period, f"control period {self.period:g} s", most)
             self._check_link()
         return traj
 
