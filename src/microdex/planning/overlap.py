@@ -410,8 +410,7 @@ def _route_bounds(ctrl: Array, turning: StageLimits) -> Array:
     roots = np.clip(np.nan_to_num(roots, nan=0.0, posinf=0.0, neginf=0.0), 0.0, 1.0)
     at = np.sort(np.concatenate([np.zeros(roots.shape[:-1] + (1,)), roots,
                                  np.ones(roots.shape[:-1] + (1,))], axis=-1), axis=-1)
-    w = np.stack([(1 - at) ** 3, 3 * (1 - at) ** 2 * at, 3 * (1 - at) * at ** 2, at ** 3],
-                 axis=-1)  # (m, 2 axes, 4 points, 4 weights)
+    w = _bernstein(at, -1)  # (m, 2 axes, 4 points, 4 weights)
     x = np.einsum("mapk,mka->map", w, ctrl)
     pieces = np.abs(np.diff(x, axis=-1))
     return np.asarray(rest_to_rest_time(pieces, turning).sum(axis=-1).max(axis=-1))
@@ -464,10 +463,15 @@ def _folded_routes(space: Clearance, turn: Segment, a: Array, b: Array, leaving:
 def _bezier(ctrl: Array, s: Array) -> Array:
     """Cubic Bézier curves of the control points ctrl (m, 4, 2) at the parameters s:
     (m, len(s), 2), their ends exact."""
-    w = np.stack([(1 - s) ** 3, 3 * (1 - s) ** 2 * s, 3 * (1 - s) * s ** 2, s ** 3], axis=1)
-    out = np.matmul(w[None], ctrl)
+    out = np.matmul(_bernstein(s, 1)[None], ctrl)
     out[:, 0], out[:, -1] = ctrl[:, 0], ctrl[:, -1]
     return np.asarray(out)
+
+
+def _bernstein(s: Array, axis: int) -> Array:
+    """The cubic Bernstein weights at the parameters s, stacked along `axis`."""
+    return np.stack([(1 - s) ** 3, 3 * (1 - s) ** 2 * s, 3 * (1 - s) * s ** 2, s ** 3],
+                    axis=axis)
 
 
 def _arc(c: Array, a: Array, b: Array, direction: float, reach: float) -> Array:
