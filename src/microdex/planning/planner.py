@@ -119,26 +119,21 @@ class _Planner:
         if r is None:
             return None
         segs, state = r
+        relax = self.task.relax_while_rising  # one diagonal move: rise and relax to F_r
         if self.task.blend_lift_and_place:
-            eps_end = self.eps_rot if self.task.relax_while_rising else self.eps_grasp
             s, state, detach = squeeze_and_pull_off(self.g, state, grip, gap, self.eps_grasp,
                                                     self.pull_off, self.lift_height)
             follow, state = detached(self.g, state, s.base[-1], detach, self.lift_height,
-                                     eps_end)
+                                     self.eps_rot if relax else self.eps_grasp)
             segs += [s, follow]
-            if not self.task.relax_while_rising:
-                s, state = held(self.g, "lift", state, state.pose, self.eps_rot)
-                segs.append(s)
-            return segs, state
-        s, state = squeeze(self.g, "grasp", state, grip, -gap, self.eps_grasp)
-        segs.append(s)
-        if self.task.relax_while_rising:  # one diagonal move: rise and relax to F_r
-            pulled, state = lift(self.g, state, self.lift_height, self.pull_off, self.eps_rot)
-            return segs + pulled, state
-        pulled, state = lift(self.g, state, self.lift_height, self.pull_off)
-        segs += pulled
-        s, state = held(self.g, "lift", state, state.pose, self.eps_rot)
-        segs.append(s)
+        else:
+            s, state = squeeze(self.g, "grasp", state, grip, -gap, self.eps_grasp)
+            pulled, state = lift(self.g, state, self.lift_height, self.pull_off,
+                                 self.eps_rot if relax else None)
+            segs += [s, *pulled]
+        if not relax:
+            s, state = held(self.g, "lift", state, state.pose, self.eps_rot)
+            segs.append(s)
         return segs, state
 
     def resampled(self, stroke: Segment, samples: int) -> Segment | None:
