@@ -266,6 +266,40 @@ def test_serve_demands_a_token_off_loopback(monkeypatch: pytest.MonkeyPatch,
     assert "access token" not in capsys.readouterr().out
 
 
+def test_a_client_connecting_as_the_url_is_printed_is_not_refused(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A script reading the URL connects at once: the port is listening by then, so the
+    connection waits in the backlog until the server runs (it was bound only, and the
+    connection refused while the app was still being made)."""
+    import socket
+
+    import uvicorn
+
+    answers: list[str] = []
+
+    def connect_at_the_url(message: str) -> None:
+        if "serving on" in message:
+            port = int(message.rsplit(":", 1)[1].strip("/"))
+            with socket.socket() as client:
+                try:
+                    client.connect(("127.0.0.1", port))
+                    answers.append("connected")
+                except ConnectionRefusedError:
+                    answers.append("refused")
+
+    class Served:
+        def __init__(self, config: uvicorn.Config) -> None:
+            pass
+
+        def run(self, sockets: list[Any]) -> None:
+            sockets[0].close()
+
+    monkeypatch.setattr(web_command.typer, "echo", connect_at_the_url)
+    monkeypatch.setattr(uvicorn, "Server", Served)
+    web_command.serve(port=0)
+    assert answers == ["connected"]
+
+
 def test_serve_on_a_port_in_use_says_so_in_one_line_before_any_url() -> None:
     """It printed its URL, then uvicorn's `ERROR: [Errno 98] ...` and exit 3."""
     import socket

@@ -59,8 +59,9 @@ def check_address(host: str, port: int) -> None:
 
 
 def bound_socket(host: str, port: int) -> socket.socket:
-    """A TCP socket bound to (host, port) for the server; a port in use or not ours to bind
-    is a one-line InputError (uvicorn printed the URL first, then its own ERROR, exit 3)."""
+    """A TCP socket bound to (host, port) and listening, for the server (a client that
+    connects before it runs waits in the backlog); a port in use or not ours to bind is a
+    one-line InputError (uvicorn printed the URL first, then its own ERROR, exit 3)."""
     family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
     sock = socket.socket(family, kind, proto)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds
@@ -69,4 +70,5 @@ def bound_socket(host: str, port: int) -> socket.socket:
     except OSError as e:
         sock.close()
         raise InputError("--port", port, f"cannot be bound on {host} ({e.strerror})") from None
+    sock.listen(2048)  # uvicorn's backlog
     return sock
