@@ -17,7 +17,8 @@ from microdex.station.trajectory import ActuatorTrajectory
 CHORD_TOLERANCE = 1e-6
 """Farthest (m) a straight move between two setpoints may pass from the plan's samples: the
 size of the stages' relative positioning error that the planner's margins already cover,
-and below its clearances (a third of the clearance, 1.7 µm or more)."""
+and below its gaps at the default clearance (a third of 15 µm; a scene's clearance under
+3 µm makes them smaller than this)."""
 
 def chord_deviation(traj: ActuatorTrajectory, interval: float) -> tuple[float, float]:
     """The largest distance (m, in the six actuator axes) of a plan sample from the straight
