@@ -75,7 +75,7 @@ def test_the_executor_refuses_a_coarse_period_and_names_a_fine_enough_one() -> N
 def finer_interval(message: str) -> float:
     """The interval the refusal names, checked against the closed form of the sagitta."""
     assert "\n" not in message and "the plan's path by" in message, message
-    finer = float(message.split("use setpoints every ")[1].split(" s")[0])
+    finer = finer_interval_of(message)
     assert math.sqrt(3) * RADIUS * (1 - math.cos(math.pi * finer / TURN)) <= CHORD_TOLERANCE
     return finer
 
@@ -88,14 +88,35 @@ def test_run_with_a_period_longer_than_the_plan_stops_before_motion(tmp_path: Pa
         assert err.startswith("error: control period 2 s: the straight moves")
 
 
-def test_no_hint_beyond_the_samples_budget() -> None:
-    # a corner passed at speed (no rest): cut by about v × interval / 2, 3.5 µm at the
-    # budget's finest interval, 1/20 s
+def corner_plan() -> tuple[np.ndarray, np.ndarray]:
+    """A corner passed at speed (no rest) at t = 0.5 s: a chord across it cuts it."""
     t = np.array([0.0, 0.5, 1.0])
     base = np.zeros((3, 3, 2))
     base[1, 0, 0] = base[2, 0, 0] = 100e-6
     base[2, 0, 1] = 100e-6
+    return t, base
+
+
+def test_no_hint_beyond_the_samples_budget() -> None:
+    # 20 setpoints: the finest interval 1/19 s cuts the corner by 100 µm / 19 / √2 = 3.7 µm
     st, _ = sim_station()
     with using(Budgets(samples=20)), pytest.raises(RequestRefused) as e:
-        Executor(st, period=0.3).prepare(t, base)
-    assert str(e.value).endswith("no interval within 20 setpoints keeps within it")
+        Executor(st, period=0.3).prepare(*corner_plan())
+    assert str(e.value).endswith("setpoints every 0.0526316 s, the finest of the 20 the "
+                                 "budget allows, leave it too")
+    assert 100e-6 / 19 / math.sqrt(2) > CHORD_TOLERANCE
+
+
+def test_the_budgets_finest_interval_is_tried_past_the_halvings() -> None:
+    # 21 setpoints: 1/20 s puts a setpoint on the corner (no cut), where the halvings of
+    # 0.3 s (0.15, 0.075 s cut it; 0.0375 s is 28 setpoints) found none and said so
+    st, _ = sim_station()
+    with using(Budgets(samples=21)):
+        with pytest.raises(RequestRefused) as e:
+            Executor(st, period=0.3).prepare(*corner_plan())
+        assert finer_interval_of(str(e.value)) == 0.05
+        assert Executor(st, period=0.05).prepare(*corner_plan())
+
+
+def finer_interval_of(message: str) -> float:
+    return float(message.split("use setpoints every ")[1].split(" s")[0])

@@ -39,19 +39,22 @@ def chord_deviation(traj: ActuatorTrajectory, interval: float) -> tuple[float, f
 
 def check_interval(traj: ActuatorTrajectory, interval: float, what: str,
                    most: int) -> None:
-    """Refuse (one line naming `what`, the deviation and, if one of at most `most` setpoints
-    exists, a finer interval that keeps within the tolerance) setpoints every `interval` s
-    that leave the plan's path by more than `CHORD_TOLERANCE`. The caller bounds `interval`
-    to `most` setpoints."""
+    """Refuse (one line naming `what`, the deviation and a finer interval that keeps within
+    the tolerance, if one of the halvings of `interval` or the finest interval of at most
+    `most` setpoints does) setpoints every `interval` s that leave the plan's path by more
+    than `CHORD_TOLERANCE`. The caller bounds `interval` to `most` setpoints."""
     off, at = chord_deviation(traj, interval)
     if off <= CHORD_TOLERANCE:
         return
+    finest = traj.duration / max(most - 1, 1)  # most setpoints: most - 1 intervals
     finer = interval / 2
-    while _intervals(traj, finer) < most and chord_deviation(traj, finer)[0] > CHORD_TOLERANCE:
+    while finer > finest and chord_deviation(traj, finer)[0] > CHORD_TOLERANCE:
         finer /= 2
-    hint = (f"use setpoints every {finer:.3g} s ({1 / finer:.3g} Hz) or more often"
-            if _intervals(traj, finer) < most else
-            f"no interval within {most} setpoints keeps within it")
+    finer = max(finer, finest)
+    hint = (f"use setpoints every {finer:.6g} s ({1 / finer:.6g} Hz) or more often"
+            if finer < interval and chord_deviation(traj, finer)[0] <= CHORD_TOLERANCE else
+            f"setpoints every {finest:.6g} s, the finest of the {most} the budget allows, "
+            "leave it too")
     raise _refused(what, off, at, hint)
 
 
