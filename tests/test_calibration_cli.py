@@ -121,7 +121,9 @@ def test_a_camera_of_absurd_size_or_magnification_in_a_file_is_refused(tmp_path:
     assert code == 0, err
     doc = json.loads((tmp_path / "c.json").read_text())
     for key, value, words in (("width_px", 10**6, "camera.width: 1000000 must be at most 8192"),
-                              ("magnification", 1e-9, "camera.magnification: 1e-09 must make")):
+                              ("magnification", 1e-9, "camera.magnification: 1e-09 must make"),
+                              # a 1 m pixel blamed the magnification
+                              ("pixel_pitch_m", 1.0, "camera.pixel_pitch: 1 must be 0.5 to 50")):
         bad = json.loads(json.dumps(doc))
         bad["camera"][key] = value
         (tmp_path / "bad.json").write_text(json.dumps(bad))
@@ -170,6 +172,8 @@ def test_malformed_file_exit_2(tmp_path: Path, content: str, words: str) -> None
         (["--camera", "replay:/tmp", "--magnification", "3"], "a replay folder's camera.json"),
         # an unknown camera is the --camera's fault (it blamed --magnification)
         (["--camera", "webcam", "--magnification", "3"], "error: --camera: 'webcam' must be"),
+        # --check reads the file's camera: the flag did nothing there, silently
+        (["--check", "c.json", "--magnification", "3"], "is not used by --check"),
     ],
 )
 def test_bad_options_exit_2(tmp_path: Path, args: list[str], words: str) -> None:

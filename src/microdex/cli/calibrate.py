@@ -63,6 +63,9 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
     from microdex.model import FINGER_COUNT
 
     if check is not None:
+        if magnification is not None:
+            raise InputError("--magnification", magnification, "is not used by --check (the "
+                             "file's camera holds its own)")
         cal = load_calibration(check)
         typer.echo(f"{check}: valid calibration of {len(cal.fingers)} fingers, {cal.date}")
         _summary(cal)

@@ -17,6 +17,8 @@ MAX_NOISE = 255.0
 """Largest image noise accepted (grey levels RMS): the whole range of an 8-bit frame."""
 PIXEL_PITCH = 4.65e-6
 """The synthetic camera's sensor pixel (m)."""
+PIXEL_PITCH_RANGE = (0.5e-6, 50e-6)
+"""Smallest and largest sensor pixel accepted (m): machine-vision sensors have 0.8 to 25 µm."""
 OBJECT_PIXEL_RANGE = (10e-9, 100e-6)
 """Smallest and largest object-plane pixel accepted (m): 10 nm is 20 times below an optical
 microscope's resolution, 100 µm the size of the smallest part."""
@@ -38,8 +40,13 @@ def check_clock(rate: object, latency: object) -> None:
 
 
 def check_magnification(magnification: float, pixel_pitch: float = PIXEL_PITCH) -> None:
-    """A magnification's rule: the object-plane pixel pitch / magnification within
-    OBJECT_PIXEL_RANGE (pitch and magnification finite and positive, checked before)."""
+    """A camera's rules: the sensor pixel within PIXEL_PITCH_RANGE and the object-plane
+    pixel, pitch / magnification, within OBJECT_PIXEL_RANGE (pitch and magnification finite
+    and positive, checked before)."""
+    low, high = PIXEL_PITCH_RANGE
+    if not low <= pixel_pitch <= high:
+        raise InputError("camera.pixel_pitch", pixel_pitch,
+                         f"must be {low * 1e6:g} to {high * 1e6:g} µm")
     low, high = OBJECT_PIXEL_RANGE
     if not low <= pixel_pitch / magnification <= high:
         raise InputError("camera.magnification", magnification,
