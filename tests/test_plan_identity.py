@@ -1,6 +1,8 @@
 """The planner's speed-ups (issue 15) give the same plans as the code before them: digests
 of every example plan's samples recorded with c0a7c0c in tests/data/plan_reference.json
-(python tests/plan_fingerprint.py; regenerate only for a deliberate change of the plans).
+(python tests/plan_fingerprint.py; regenerate only for a deliberate change of the plans:
+the checks' digests were, for the warning on the supports' gap against the stages' error,
+every other digest unchanged).
 
 Geometry (bases, poses, contacts, forces vs sample index, the phases, the checks) and the
 time law are compared separately: a change of timing.py's time law shows in

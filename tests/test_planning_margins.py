@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from microdex.cli import app
 from microdex.errors import InputError
-from microdex.io import load_plan
+from microdex.io import load_plan, load_scene
 from microdex.model import Scene
 from microdex.planning import Plan, plan
 
@@ -134,3 +134,22 @@ def test_both_plans_hold_on_the_simulated_station(plans: dict[str, Path]) -> Non
             for f, p in plans.items()}
     codes = {f: [r.exit_code for r in rs] for f, rs in runs.items()}
     assert codes == {"450 uN": [0] * 10, "auto": [0] * 10}, codes
+
+
+def test_supports_closer_than_the_stages_relative_error_are_a_warning(tmp_path: Path) -> None:
+    """The hexagon resting on its edge 4 has one gait, whose tip holders pass 0.746 µm apart:
+    more than the planner's 0 (the plan is made) but less than two sigma of two stages'
+    relative error, 2 sqrt(2) x 1.5 µm / 4 = 1.06 µm, which `run --dry-run` says first."""
+    hexagon = load_scene(EXAMPLE.parent / "hexagon_120um.toml")
+    p = plan(hexagon, dataclasses.replace(hexagon.task, rest_edge=4, rotation=0.0))
+    gap = next(c for c in p.checks if c.rule == "support clearance with stage error")
+    assert gap.warning and not gap.ok
+    assert gap.limit == pytest.approx(2 * math.sqrt(2) * 1.5e-6 / 4)
+    assert gap.value == next(c.value for c in p.checks if c.rule == "support clearance")
+    path = p.save(tmp_path / "hexagon_edge4.json")
+    res = CliRunner().invoke(app, ["run", str(path), "--dry-run"])
+    assert res.exit_code == 0, res.output
+    assert ("warning: support clearance with stage error: 0.7463 µm is below the limit "
+            "1.061 µm") in res.stderr
+    ok = next(c for c in plan(hexagon).checks if c.rule == "support clearance with stage error")
+    assert ok.ok and ok.value > 1.06e-6

@@ -214,7 +214,8 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
     checks += seq.extra_checks
     grip_margin = (mu * normal[rot] - np.abs(tangential[rot]))[touching[rot]]
     checks += stage_error_checks(scene, seq.grasp_force, task.rotation_force,
-                                 grip_margin if rot.any() else None, bool(seq.regrasps))
+                                 grip_margin if rot.any() else None, bool(seq.regrasps),
+                                 seq.support_gap)
     if seq.regrasps:
         r_worst = float(cone[rot].max(initial=0.0))
         grip = task.rotation_force

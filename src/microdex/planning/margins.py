@@ -1,5 +1,6 @@
 """Margins against the stages' relative positioning error: (2) and the cone (5) of the
-grips, checked as warnings (the plan is made, and says so before anything moves)."""
+grips, and the supports' gaps, checked as warnings (the plan is made, and says so before
+anything moves)."""
 
 from __future__ import annotations
 
@@ -45,14 +46,18 @@ def demanded_grasp_force(scene: Scene, margin: float = 1.0) -> float:
 
 
 def stage_error_checks(scene: Scene, grasp_force: float, rotation_force: float,
-                       cone_margin: Array | None, regrasps: bool) -> list[Check]:
+                       cone_margin: Array | None, regrasps: bool,
+                       support_gap: float) -> list[Check]:
     """Warnings when a margin is below what the relative stage error demands: the grasp
-    force against (2) with errors, the rotation grip's least cone margin mu N - |T| (N,
+    force against (2) with errors, the least gap of two supports (m) against e itself (two
+    tip holders on their own stages), the rotation grip's least cone margin mu N - |T| (N,
     `cone_margin`, None without rotation) against k e (1 + mu) / 2 (5), and with regrasps
     that margin against the finger pull-off mu A plus the same term (5)."""
     mu, e = scene.contact.friction, relative_error(scene)
     checks = [Check("grasp force with stage error", "(2)", grasp_force,
-                    demanded_grasp_force(scene), "N", upper=False, warning=True)]
+                    demanded_grasp_force(scene), "N", upper=False, warning=True),
+              Check("support clearance with stage error", "", support_gap, e, "m",
+                    upper=False, warning=True)]
     if cone_margin is None or cone_margin.size == 0:
         return checks
     demand = rules.stage_error_margin(secant_stiffness(scene, rotation_force), mu, e)
@@ -76,7 +81,7 @@ def margin_warnings(doc: dict[str, Any]) -> list[str]:
         chk = Check(str(c.get("rule")), str(c.get("equation")), _num(c.get("value")),
                     _num(c.get("limit")), str(c.get("unit", "")), c.get("upper") is not False,
                     True)
-        out.append(f"{chk.rule} {chk.equation}: {chk.message()}")
+        out.append(f"{' '.join(filter(None, (chk.rule, chk.equation)))}: {chk.message()}")
     return out
 
 
