@@ -16,11 +16,8 @@ import pytest
 from test_planning_overlap import sweep_gaps
 from test_sim_sequences import EXAMPLES
 
-from microdex.errors import InputError
 from microdex.io import load_scene
-from microdex.io.scene_file import scene_from_dict, scene_to_dict
 from microdex.mechanics.supports import support_gaps
-from microdex.model import Task
 from microdex.planning import plan
 from microdex.planning.plan import Phase, Plan
 from microdex.planning.timing import TRACKING_SHARE
@@ -264,18 +261,3 @@ def test_with_stage_noise_the_simulator_ends_at_the_target(name: str, degrees: i
         return Counter({k: v for k, v in c.items() if k[0] in CONTACT_EVENTS})
 
     assert contacts(got) == contacts(ref)
-
-
-def test_bad_value_is_refused_naming_the_field() -> None:
-    with pytest.raises(InputError, match=r"task\.blend_lift_and_place.*true or false"):
-        Task(blend_lift_and_place="yes")  # type: ignore[arg-type]
-    scene = load_scene(EXAMPLES / "paper_220um.toml")
-    data = scene_to_dict(scene)
-    assert "blend_lift_and_place" not in data["task"]  # the default writes nothing new
-    data["task"]["blend_lift_and_place"] = 1
-    with pytest.raises(InputError, match=r"task\.blend_lift_and_place.*true or false"):
-        scene_from_dict(data)
-    data["task"]["blend_lift_and_place"] = True
-    again = scene_from_dict(data)
-    assert again.task.blend_lift_and_place is True
-    assert scene_to_dict(again)["task"]["blend_lift_and_place"] is True

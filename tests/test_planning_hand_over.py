@@ -16,11 +16,10 @@ import numpy as np
 import pytest
 from test_sim_sequences import EXAMPLES
 
-from microdex.errors import InputError, PlanningError
+from microdex.errors import PlanningError
 from microdex.io import load_scene
-from microdex.io.scene_file import scene_from_dict, scene_to_dict
 from microdex.mechanics.supports import support_gaps
-from microdex.model import Pose, Task
+from microdex.model import Pose
 from microdex.planning import HeldState, plan, plan_from_held
 from microdex.planning.plan import Plan
 from microdex.planning.timing import TRACKING_SHARE
@@ -252,20 +251,6 @@ def test_the_simulator_ends_at_the_target_with_the_same_contacts(name: str, degr
         assert tr.outcome.success, (seed, tr.outcome)
         base = simulate_plan(ref, perturb=pert, seed=seed, **tol)
         assert contacts(tr) == contacts(base), seed
-
-
-def test_bad_value_is_refused_naming_the_field() -> None:
-    with pytest.raises(InputError, match=r"task\.simultaneous_hand_over.*true or false"):
-        Task(simultaneous_hand_over="yes")  # type: ignore[arg-type]
-    data = scene_to_dict(load_scene(EXAMPLES / "paper_220um.toml"))
-    assert "simultaneous_hand_over" not in data["task"]  # the default writes nothing new
-    data["task"]["simultaneous_hand_over"] = 1
-    with pytest.raises(InputError, match=r"task\.simultaneous_hand_over.*true or false"):
-        scene_from_dict(data)
-    data["task"]["simultaneous_hand_over"] = True
-    again = scene_from_dict(data)
-    assert again.task.simultaneous_hand_over is True
-    assert scene_to_dict(again)["task"]["simultaneous_hand_over"] is True
 
 
 def test_a_grip_too_weak_to_wait_for_the_landing_is_refused_with_its_numbers() -> None:

@@ -14,11 +14,8 @@ import numpy as np
 import pytest
 from test_sim_sequences import EXAMPLES
 
-from microdex.errors import InputError
 from microdex.io import load_scene
-from microdex.io.scene_file import scene_from_dict, scene_to_dict
 from microdex.mechanics.supports import support_gaps
-from microdex.model import Task
 from microdex.planning import plan
 from microdex.planning.plan import Plan
 from microdex.sim import simulate_plan
@@ -233,18 +230,3 @@ def test_overlapped_plan_simulates_to_the_target(name: str, degrees: int | None)
     ref = simulate_plan(off, position_tol=1e-6, angle_tol=math.radians(0.1))
     assert Counter((e.kind, e.finger) for e in tr.events) == \
         Counter((e.kind, e.finger) for e in ref.events)
-
-
-def test_bad_value_is_refused_naming_the_field() -> None:
-    with pytest.raises(InputError, match=r"task\.overlap_free_moves"):
-        Task(overlap_free_moves="yes")  # type: ignore[arg-type]
-    scene = load_scene(EXAMPLES / "paper_220um.toml")
-    data = scene_to_dict(scene)
-    assert "overlap_free_moves" not in data["task"]  # the default writes nothing new
-    data["task"]["overlap_free_moves"] = 1
-    with pytest.raises(InputError, match=r"task\.overlap_free_moves.*true or false"):
-        scene_from_dict(data)
-    data["task"]["overlap_free_moves"] = True
-    again = scene_from_dict(data)
-    assert again.task.overlap_free_moves is True
-    assert scene_to_dict(again)["task"]["overlap_free_moves"] is True

@@ -12,9 +12,7 @@ import numpy as np
 import pytest
 from test_sim_sequences import EXAMPLES
 
-from microdex.errors import InputError
 from microdex.io import load_scene
-from microdex.model import Task
 from microdex.planning import plan
 from microdex.planning.plan import Plan
 from microdex.planning.timing import TRACKING_SHARE
@@ -76,8 +74,3 @@ def test_the_simulator_agrees() -> None:
     ref = simulate_plan(off, position_tol=1e-6, angle_tol=math.radians(0.1))
     assert Counter((e.kind, e.finger) for e in tr.events) == \
         Counter((e.kind, e.finger) for e in ref.events)
-
-
-def test_bad_value_is_refused_naming_the_field() -> None:
-    with pytest.raises(InputError, match=r"task\.relax_while_rising.*true or false"):
-        Task(relax_while_rising=0)  # type: ignore[arg-type]

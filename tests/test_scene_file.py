@@ -9,6 +9,7 @@ from typer.testing import CliRunner
 from microdex.cli import app
 from microdex.errors import InputError
 from microdex.io import load_scene, scene_from_dict, scene_to_dict
+from microdex.model import Task
 
 
 def test_paper_220_in_si(paper_220) -> None:
@@ -84,3 +85,20 @@ def test_good_base_loads(tmp_path: Path) -> None:
     s = load_scene(p)
     assert s.substrate.friction == 0.25  # defaults to the finger friction
     assert s.task.rotation == 0.0
+
+
+@pytest.mark.parametrize("name", ["overlap_free_moves", "relax_while_rising",
+                                  "simultaneous_hand_over", "blend_lift_and_place"])
+def test_a_task_switch_is_true_or_false_and_written_back_only_when_set(paper_220,
+                                                                        name: str) -> None:
+    with pytest.raises(InputError, match=rf"task\.{name}.*true or false"):
+        Task(**{name: "yes"})
+    data = scene_to_dict(paper_220)
+    assert name not in data["task"]  # the default writes nothing new
+    data["task"][name] = 1
+    with pytest.raises(InputError, match=rf"task\.{name}.*true or false"):
+        scene_from_dict(data)
+    data["task"][name] = True
+    again = scene_from_dict(data)
+    assert getattr(again.task, name) is True
+    assert scene_to_dict(again)["task"][name] is True
