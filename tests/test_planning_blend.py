@@ -13,11 +13,11 @@ from functools import lru_cache
 
 import numpy as np
 import pytest
+from plan_limits import assert_within_stages
 from test_planning_overlap import sweep_gaps
 from test_sim_sequences import EXAMPLES
 
 from microdex.io import load_scene
-from microdex.mechanics.supports import support_gaps
 from microdex.planning import plan
 from microdex.planning.plan import Phase, Plan
 from microdex.planning.timing import TRACKING_SHARE
@@ -209,16 +209,7 @@ def test_the_stage_limits_and_the_supports_hold(name: str, degrees: int, others:
     (the change of speed over the mean step, from and to rest at the ends) and every pair
     of supports apart at every sample."""
     p = planned(name, degrees, True, others, hand_over)
-    st, t = p.scene.stages, p.samples.t
-    q = p.samples.base.reshape(len(t), -1)
-    dt = np.diff(t)
-    assert (dt > 0).all()
-    vel = np.diff(q, axis=0) / dt[:, None]
-    assert np.abs(vel).max() <= st.velocity * (1 + 1e-6)
-    padded = np.concatenate([np.zeros((1, q.shape[1])), vel, np.zeros((1, q.shape[1]))])
-    mean = np.concatenate([[dt[0] / 2], (dt[1:] + dt[:-1]) / 2, [dt[-1] / 2]])
-    assert (np.abs(np.diff(padded, axis=0)) / mean[:, None]).max() <= st.acceleration * (1 + 1e-6)
-    assert support_gaps(p.scene.station, p.samples.base).min() > 0
+    assert_within_stages(p)
 
 
 def events(p: Plan, **kw: object) -> tuple[bool, Counter[tuple[str, int | None]]]:

@@ -12,10 +12,10 @@ from functools import lru_cache
 
 import numpy as np
 import pytest
+from plan_limits import assert_within_stages
 from test_sim_sequences import EXAMPLES
 
 from microdex.io import load_scene
-from microdex.mechanics.supports import support_gaps
 from microdex.planning import plan
 from microdex.planning.plan import Plan
 from microdex.sim import simulate_plan
@@ -197,17 +197,8 @@ def test_overlapped_plan_keeps_the_stage_limits_and_the_supports_apart(name: str
     (the change of speed over the mean step, from and to rest at the ends), every pair of
     supports apart at every sample, the stage travel, and every planner check ok."""
     p = planned(name, degrees, True)
-    st, t = p.scene.stages, p.samples.t
-    q = p.samples.base.reshape(len(t), -1)
-    dt = np.diff(t)
-    assert (dt > 0).all()
-    vel = np.diff(q, axis=0) / dt[:, None]
-    assert np.abs(vel).max() <= st.velocity * (1 + 1e-6)
-    padded = np.concatenate([np.zeros((1, q.shape[1])), vel, np.zeros((1, q.shape[1]))])
-    mean = np.concatenate([[dt[0] / 2], (dt[1:] + dt[:-1]) / 2, [dt[-1] / 2]])
-    assert (np.abs(np.diff(padded, axis=0)) / mean[:, None]).max() <= st.acceleration * (1 + 1e-6)
-    assert support_gaps(p.scene.station, p.samples.base).min() > 0
-    assert np.abs(p.samples.base).max() <= st.travel / 2
+    assert_within_stages(p)
+    assert np.abs(p.samples.base).max() <= p.scene.stages.travel / 2
     assert all(c.ok or c.warning for c in p.checks)
 
 
