@@ -20,6 +20,7 @@ size of the stages' relative positioning error that the planner's margins alread
 and below its gaps at the default clearance (a third of 15 µm; a scene's clearance under
 3 µm makes them smaller than this)."""
 
+
 def chord_deviation(traj: ActuatorTrajectory, interval: float) -> tuple[float, float]:
     """The largest distance (m, in the six actuator axes) of a plan sample from the straight
     segment between the setpoints every `interval` s that bracket it, and its time (s)."""
