@@ -17,12 +17,12 @@ from microdex.planning.moves import (
     Geometry,
     Grip,
     State,
-    _ending,
-    _fill,
-    _touching,
     detach_bending,
+    ending_state,
     grasp_samples,
     held,
+    state_arrays,
+    touching_fingers,
 )
 from microdex.planning.overlap import swept_reach
 from microdex.planning.segments import Segment, path_samples, sample_count
@@ -49,7 +49,7 @@ def squeeze_and_pull_off(g: Geometry, state: State, grip: Grip, gap: float, bend
     detach = detach_bending(g, bending, pull_off, height)
     s = path_samples(sample_count(bending + gap + detach, 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None].repeat(len(s), axis=0)
-    base, contact, force = _fill(len(s), state)
+    base, contact, force = state_arrays(len(s), state)
     touch = gap / (gap + 2 * bending)  # the contact's s: de/ds the same either side
     v = np.clip((s - touch) / (1.0 - touch), 0.0, 1.0)
     normal = np.where(s < touch, -gap + gap * s / touch, bending * (2 * v - v * v))
@@ -63,8 +63,8 @@ def squeeze_and_pull_off(g: Geometry, state: State, grip: Grip, gap: float, bend
         bend = pressed[:, None] * unit[None]
         bend[:, 1] += lift
         force[:, i] = g.spring_force(bend)
-    seg = Segment("grasp", s, pose, base, contact, force, _touching(contact))
-    end = _ending(state.pose.copy(), base, contact, force, grip.bent(bending))
+    seg = Segment("grasp", s, pose, base, contact, force, touching_fingers(contact))
+    end = ending_state(state.pose.copy(), base, contact, force, grip.bent(bending))
     return seg, end, detach
 
 
@@ -151,14 +151,14 @@ def _stroke_piece(g: Geometry, phase: str, stroke: State, dtheta: float, drop: f
     bending = np.full_like(u, grip.bending) if bending_from is None else \
         grip.bending + (bending_from - grip.bending) * left
     yl, yr = rolled_contacts(grip.y_left, grip.y_right, g.radius, u * dtheta)
-    base, contact, force = _fill(len(u), stroke)
+    base, contact, force = state_arrays(len(u), stroke)
     grasp_samples(g, pose, grip, yl, yr, bending, base, contact, force)
     if idle is not None:  # along the route's samples, linearly between them
         f, at, route = idle
         base[:, f, 0] = np.interp(u, at, route[:, 0])
         base[:, f, 1] = np.interp(u, at, route[:, 1])
     s = (u - u[0]) / (u[-1] - u[0])
-    return Segment(phase, s, pose, base, contact, force, _touching(contact))
+    return Segment(phase, s, pose, base, contact, force, touching_fingers(contact))
 
 
 def blended_strokes(p: _Planner, segments: list[Segment]) -> list[Segment]:

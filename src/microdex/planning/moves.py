@@ -56,7 +56,8 @@ class State:
     hold: tuple[Array, Array, Array] | None = None
 
 
-def _ending(pose: Array, base: Array, contact: Array, force: Array, grip: Grip | None) -> State:
+def ending_state(pose: Array, base: Array, contact: Array, force: Array,
+                 grip: Grip | None) -> State:
     """The state at the last sample of a move that ends with the grip at rest."""
     return State(pose, base[-1].copy(), grip, (base[-1], contact[-1], force[-1]))
 
@@ -149,7 +150,8 @@ def _free(n: int) -> tuple[Array, Array]:
     return _NO_CONTACT.repeat(n, axis=0), np.zeros((n, FINGER_COUNT, 2))
 
 
-def _fill(n: int, state: State) -> tuple[Array, Array, Array]:
+def state_arrays(n: int, state: State) -> tuple[Array, Array, Array]:
+    """n samples of the state's bases, no contact and no force (to be filled by a move)."""
     return state.base[None].repeat(n, axis=0), *_free(n)
 
 
@@ -192,14 +194,14 @@ def held(g: Geometry, phase: str, state: State, pose_end: Array, bending_end: fl
     db = abs(bending_end - grip.bending)
     s = path_samples(sample_count(move + db, 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None] + s[:, None] * (pose_end - state.pose)[None]
-    base, contact, force = _fill(len(s), state)
+    base, contact, force = state_arrays(len(s), state)
     if carry_idle:
         idle = [i for i in range(FINGER_COUNT) if i not in (grip.left, grip.right)]
         base[:, idle] += (pose[:, None, :2] - state.pose[None, None, :2])
     bending = grip.bending + s * (bending_end - grip.bending)
     grasp_samples(g, pose, grip, grip.y_left, grip.y_right, bending, base, contact, force)
-    seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
-    return seg, _ending(pose_end.copy(), base, contact, force,
+    seg = Segment(phase, s, pose, base, contact, force, touching_fingers(contact))
+    return seg, ending_state(pose_end.copy(), base, contact, force,
                         grip.bent(bending_end))
 
 
@@ -208,12 +210,12 @@ def squeeze(g: Geometry, phase: str, state: State, grip: Grip, bending_from: flo
     """Close (or open) a two-finger grasp along its force line at a fixed object pose."""
     s = path_samples(sample_count(abs(bending_to - bending_from), 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None].repeat(len(s), axis=0)
-    base, contact, force = _fill(len(s), state)
+    base, contact, force = state_arrays(len(s), state)
     bending = bending_from + s * (bending_to - bending_from)
     grasp_samples(g, pose, grip, grip.y_left, grip.y_right, bending, base, contact, force)
-    seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
+    seg = Segment(phase, s, pose, base, contact, force, touching_fingers(contact))
     new_grip = grip.bent(bending_to) if bending_to >= 0 else None
-    return seg, _ending(state.pose.copy(), base, contact, force, new_grip)
+    return seg, ending_state(state.pose.copy(), base, contact, force, new_grip)
 
 
 def turn(g: Geometry, state: State, dtheta: float, samples: int = 0) -> tuple[Segment, State]:
@@ -226,11 +228,11 @@ def turn(g: Geometry, state: State, dtheta: float, samples: int = 0) -> tuple[Se
     pose = state.pose[None].repeat(len(s), axis=0)
     pose[:, 2] += s * dtheta
     yl, yr = rolled_contacts(grip.y_left, grip.y_right, g.radius, s * dtheta)
-    base, contact, force = _fill(len(s), state)
+    base, contact, force = state_arrays(len(s), state)
     grasp_samples(g, pose, grip, yl, yr, np.full_like(s, grip.bending), base, contact, force)
-    seg = Segment("rotate", s, pose, base, contact, force, _touching(contact))
+    seg = Segment("rotate", s, pose, base, contact, force, touching_fingers(contact))
     new_grip = Grip(grip.left, grip.right, float(yl[-1]), float(yr[-1]), grip.bending)
-    return seg, _ending(pose[-1].copy(), base, contact, force, new_grip)
+    return seg, ending_state(pose[-1].copy(), base, contact, force, new_grip)
 
 
 def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Array) -> None:
@@ -252,7 +254,7 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
 def _held(g: Geometry, state: State, n: int) -> tuple[Array, Array, Array]:
     """n samples of the state's bases, contacts and forces with its grip held at rest as
     `_hold_grip` holds it."""
-    base, contact, force = _fill(n, state)
+    base, contact, force = state_arrays(n, state)
     _hold_grip(g, state, base, contact, force)
     return base, contact, force
 
@@ -277,8 +279,8 @@ def free_move(g: Geometry, phase: str, state: State, targets: dict[int, Array]
     base, contact, force = _held(g, state, len(s))
     for i, t in targets.items():
         base[:, i] = state.base[i][None] + s[:, None] * (t - state.base[i])[None]
-    seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
-    return seg, _ending(state.pose.copy(), base, contact, force, state.grip)
+    seg = Segment(phase, s, pose, base, contact, force, touching_fingers(contact))
+    return seg, ending_state(state.pose.copy(), base, contact, force, state.grip)
 
 
 def free_path(g: Geometry, phase: str, state: State, finger: int, waypoints: Array
@@ -305,8 +307,8 @@ def free_path(g: Geometry, phase: str, state: State, finger: int, waypoints: Arr
         at = np.concatenate(([0.0], np.cumsum(lengths))) / total
         base[:, finger, 0] = np.interp(s, at, pts[:, 0])
         base[:, finger, 1] = np.interp(s, at, pts[:, 1])
-    seg = Segment(phase, s, pose, base, contact, force, _touching(contact[:1]))
-    return seg, _ending(state.pose.copy(), base, contact, force, state.grip)
+    seg = Segment(phase, s, pose, base, contact, force, touching_fingers(contact[:1]))
+    return seg, ending_state(state.pose.copy(), base, contact, force, state.grip)
 
 
 def lift(g: Geometry, state: State, height: float, pull_off: float,
@@ -319,7 +321,7 @@ def lift(g: Geometry, state: State, height: float, pull_off: float,
     detach = detach_bending(g, grip.bending, pull_off, height)
     s = path_samples(sample_count(detach, 0.0, STEP, ANGLE_STEP))
     pose = state.pose[None].repeat(len(s), axis=0)
-    base, contact, force = _fill(len(s), state)
+    base, contact, force = state_arrays(len(s), state)
     grasp_samples(g, pose, grip, grip.y_left, grip.y_right, np.full_like(s, grip.bending), base,
                   contact, force)
     for i in (grip.left, grip.right):  # each fibre's bending: its squeeze plus the lift's
@@ -327,7 +329,7 @@ def lift(g: Geometry, state: State, height: float, pull_off: float,
         bend[:, 1] += s * detach
         force[:, i] = g.spring_force(bend)
         base[:, i, 1] += s * detach
-    pull = Segment("lift", s, pose, base, contact, force, _touching(contact))
+    pull = Segment("lift", s, pose, base, contact, force, touching_fingers(contact))
     follow, end = detached(g, state, base[-1], detach, height,
                            grip.bending if bending_end is None else bending_end)
     return [pull, follow], end
@@ -433,7 +435,7 @@ def _compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tu
     else:
         contact, force = _free(n)
         contact[:, fingers], force[:, fingers] = touch, load
-    return Segment(phase, s, pose, base, contact, force, _touching(contact), detaching)
+    return Segment(phase, s, pose, base, contact, force, touching_fingers(contact), detaching)
 
 
 def _rest_marks(g: Geometry, state: State, ref_contacts: dict[int, tuple[int, float]]
@@ -525,7 +527,7 @@ def _in_object_frame(pose: Array, point: Array) -> tuple[Array, Array]:
     return c * dx + sn * dy, -sn * dx + c * dy
 
 
-def _touching(contact: Array) -> tuple[int, ...]:
+def touching_fingers(contact: Array) -> tuple[int, ...]:
     """The fingers (1-3) in contact at some sample."""
     on = np.logical_or.reduce(np.isfinite(contact[:, :, 0]), axis=0).tolist()
     return tuple(i + 1 for i in range(FINGER_COUNT) if on[i])

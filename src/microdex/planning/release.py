@@ -28,7 +28,14 @@ from numpy.typing import NDArray
 
 from microdex.model import RELEASE_STRATEGIES, Scene
 from microdex.planning.checks import Check
-from microdex.planning.moves import ANGLE_STEP, STEP, Geometry, State, _fill, _touching
+from microdex.planning.moves import (
+    ANGLE_STEP,
+    STEP,
+    Geometry,
+    State,
+    state_arrays,
+    touching_fingers,
+)
 from microdex.planning.segments import Segment, path_samples, sample_count
 
 Array = NDArray[np.float64]
@@ -89,7 +96,7 @@ def press_move(g: Geometry, phase: str, state: State, finger: int, tip: Array, p
     s = path_samples(sample_count(travel, 0.0, STEP, ANGLE_STEP))
     n = len(s)
     pose = np.repeat(state.pose[None], n, axis=0)
-    base, contact, force = _fill(n, state)
+    base, contact, force = state_arrays(n, state)
     if state.hold is not None:
         contact[:] = state.hold[1][None]
         force[:] = state.hold[2][None]
@@ -100,7 +107,7 @@ def press_move(g: Geometry, phase: str, state: State, finger: int, tip: Array, p
     contact[:, finger] = np.where(on[:, None], (tip - np.array([0.0, g.radius]))[None], np.nan)
     force[:, finger, 0] = 0.0
     force[:, finger, 1] = -np.where(on, g.law.force(np.maximum(depth, 0.0)), 0.0)
-    seg = Segment(phase, s, pose, base, contact, force, _touching(contact))
+    seg = Segment(phase, s, pose, base, contact, force, touching_fingers(contact))
     end = (base[-1].copy(), contact[-1].copy(), force[-1].copy())
     return seg, State(state.pose.copy(), base[-1].copy(), state.grip, end)
 
@@ -110,4 +117,4 @@ def pressing(seg: Segment, finger: int, contact: Array, force: Array) -> Segment
     stays where the press left it)."""
     c, f = seg.contact.copy(), seg.force.copy()
     c[:, finger], f[:, finger] = contact[None], force[None]
-    return replace(seg, contact=c, force=f, fingers=_touching(c))
+    return replace(seg, contact=c, force=f, fingers=touching_fingers(c))
