@@ -15,9 +15,11 @@ Targets: 180 deg <= 1 ms, 720 deg <= 10 ms.
 callgrind (collection switched on around the timed calls only, by a two-line C library
 built with gcc for the run): a count the machine's load does not change, for a change too
 small to show in times on a loaded machine (one process per side, both at once; minutes).
+`--options` plans with the four `[task]` options of the fast plans on both sides.
 
     .venv/bin/python benchmarks/bench_plan.py [--rounds 3] [--repeat 20] [--cpu] [--range]
     .venv/bin/python benchmarks/bench_plan.py --instructions [--repeat 5]
+    .venv/bin/python benchmarks/bench_plan.py --options --before 576aac1 [--instructions]
 """
 
 from __future__ import annotations
@@ -45,6 +47,10 @@ BEFORE = "c0a7c0c"  # the planner before the hot-path work of issue 15
 CASES = (("180 deg", 180, 0.0, 1), ("720 deg", 720, 0.0, 4),
          ("90 deg placed (tumble), 100 um", 90, 100e-6, 1))  # name, degrees, dx, repeat / k
 
+OPTIONS = ("overlap_free_moves", "relax_while_rising", "simultaneous_hand_over",
+           "blend_lift_and_place")
+"""The `[task]` options that `--options` sets on every plan (docs/planner.md)."""
+
 MEASURE = """
 import dataclasses, json, math, sys, time
 from microdex.io import load_scene
@@ -52,9 +58,11 @@ from microdex.planning import plan
 scene = load_scene(sys.argv[1])
 repeat = int(sys.argv[2])
 clock = time.thread_time if sys.argv[4] == "cpu" else time.perf_counter
+options = dict.fromkeys(json.loads(sys.argv[5]), True)
 out = {}
 for name, degrees, dx, fewer in json.loads(sys.argv[3]):
-    task = dataclasses.replace(scene.task, rotation=math.radians(degrees), translation=(dx, 0.0))
+    task = dataclasses.replace(scene.task, rotation=math.radians(degrees), translation=(dx, 0.0),
+                               **options)
     p = plan(scene, task)  # warm up imports and caches
     times = []
     for _ in range(max(repeat // fewer, 3)):
@@ -74,8 +82,10 @@ from microdex.planning import plan
 collect = ctypes.CDLL(sys.argv[4])
 scene = load_scene(sys.argv[1])
 repeat = int(sys.argv[2])
+options = dict.fromkeys(json.loads(sys.argv[5]), True)
 for name, degrees, dx, fewer in json.loads(sys.argv[3]):
-    task = dataclasses.replace(scene.task, rotation=math.radians(degrees), translation=(dx, 0.0))
+    task = dataclasses.replace(scene.task, rotation=math.radians(degrees), translation=(dx, 0.0),
+                               **options)
     plan(scene, task)  # warm up imports and caches, not counted
     collect.toggle()
     for _ in range(max(repeat // fewer, 1)):
@@ -103,10 +113,14 @@ def main() -> None:
     ap.add_argument("--range", action="store_true", help="also plan the angle ranges")
     ap.add_argument("--instructions", action="store_true",
                     help="count instructions under callgrind instead of timing")
+    ap.add_argument("--options", action="store_true",
+                    help="plan with the four [task] options of the fast plans (OPTIONS) on "
+                         "both sides (--before must know them)")
     args = ap.parse_args()
+    options = list(OPTIONS) if args.options else []
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start")
     if args.instructions:
-        instructions(args.before, min(args.repeat, 5))
+        instructions(args.before, min(args.repeat, 5), options)
         return
     with tree_at(ROOT, args.before) as old:
         sides = {"before": old, "after": ROOT}
@@ -114,7 +128,7 @@ def main() -> None:
         info: dict[str, dict[str, float]] = {}
         for k in range(args.rounds):  # the sides in turn, each first every other round
             for side, tree in sorted(sides.items(), reverse=k % 2 == 1):
-                for name, res in _measure(tree, args.repeat, args.cpu).items():
+                for name, res in _measure(tree, args.repeat, args.cpu, options).items():
                     got[side].setdefault(name, []).extend(res.pop("times"))
                     info[name] = res
     for name, *_ in CASES:
@@ -131,17 +145,19 @@ def main() -> None:
             angle_range(example)
 
 
-def _measure(tree: Path, repeat: int, cpu: bool) -> dict[str, dict[str, list[float]]]:
+def _measure(tree: Path, repeat: int, cpu: bool, options: list[str]
+             ) -> dict[str, dict[str, list[float]]]:
     """One round on the sources of `tree`, in a fresh process (CPU time when `cpu`)."""
     env = {**os.environ, "PYTHONPATH": str(tree / "src")}
     out = subprocess.run([sys.executable, "-c", MEASURE, str(EXAMPLES / "paper_220um.toml"),
-                          str(repeat), json.dumps(CASES), "cpu" if cpu else "wall"], env=env,
+                          str(repeat), json.dumps(CASES), "cpu" if cpu else "wall",
+                          json.dumps(options)], env=env,
                          check=True, capture_output=True, text=True).stdout
     res: dict[str, dict[str, list[float]]] = json.loads(out.strip().splitlines()[-1])
     return res
 
 
-def instructions(before: str, repeat: int) -> None:
+def instructions(before: str, repeat: int, options: list[str]) -> None:
     """Instructions per plan of each case, before and after, from callgrind's counts."""
     missing = [tool for tool in ("valgrind", "gcc") if shutil.which(tool) is None]
     if missing or not Path("/usr/include/valgrind/callgrind.h").exists():
@@ -159,7 +175,7 @@ def instructions(before: str, repeat: int) -> None:
                 ["valgrind", "--tool=callgrind", "--cache-sim=no", "--branch-sim=no",
                  "--collect-atstart=no", f"--callgrind-out-file={tmp}/{side}.%p",
                  sys.executable, "-c", COUNTED, str(EXAMPLES / "paper_220um.toml"),
-                 str(repeat), json.dumps(CASES), str(lib)],
+                 str(repeat), json.dumps(CASES), str(lib), json.dumps(options)],
                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         counts = {}
         for side, run in runs.items():

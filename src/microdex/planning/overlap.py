@@ -53,7 +53,11 @@ FOLDED_TIMED = 4
 """Most clear folded routes timed for one candidate (the least bound first)."""
 
 CHECKED_TOGETHER = 64
-"""Folded routes checked at once, in the samples the fastest of them needs."""
+"""Folded routes sampled at once, in the samples the fastest of them needs."""
+
+CHECKED_FIRST = 8
+"""Of those, the routes checked first, then twice as many at a time (the least bounds
+first: the caller takes only the first few that are clear)."""
 
 Resample = Callable[[Segment, int], "Segment | None"]
 """A stroke of the plan sampled again in (at least) n samples, or None."""
@@ -383,11 +387,20 @@ def _folded_strokes(space: Clearance, turn: Segment, f: int, ctrl: Array, bare: 
         stroke, tips = _sampled_curves(turn, ctrl[lo:lo + CHECKED_TOGETHER], resample)
         if stroke is None:
             continue
-        tips = tips[clear_of_object(space, stroke, tips)]
-        for tip in tips[apart_from_fibres(space, stroke, f, tips)]:
-            seg = _with_tip(stroke, f, tip)
-            if space.clear([seg]):
-                yield seg
+        for some in _doubling_parts(tips, CHECKED_FIRST):  # the caller may stop early
+            some = some[clear_of_object(space, stroke, some)]
+            for tip in some[apart_from_fibres(space, stroke, f, some)]:
+                seg = _with_tip(stroke, f, tip)
+                if space.clear([seg]):
+                    yield seg
+
+
+def _doubling_parts(items: Array, first: int) -> Iterator[Array]:
+    """`items` in consecutive parts of `first`, then twice as many each time."""
+    lo, n = 0, first
+    while lo < len(items):
+        yield items[lo:lo + n]
+        lo, n = lo + n, 2 * n
 
 
 def _route_bounds(ctrl: Array, turning: StageLimits) -> Array:
@@ -451,8 +464,8 @@ def _folded_routes(space: Clearance, turn: Segment, a: Array, b: Array, leaving:
         return out
 
     if leaving and landing:
-        return np.array([[a, h0, h1, b] for h0 in off_edge(a, turn.pose[0])
-                         for h1 in off_edge(b, turn.pose[-1])])
+        ins = off_edge(b, turn.pose[-1])
+        return np.array([[a, h0, h1, b] for h0 in off_edge(a, turn.pose[0]) for h1 in ins])
     if leaving:
         return np.array([[a, h, b + (q - b) / 3, b] for h in off_edge(a, turn.pose[0])
                          for q in (a, h)])

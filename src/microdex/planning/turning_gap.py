@@ -22,26 +22,47 @@ from microdex.planning.segments import Segment
 Array = NDArray[np.float64]
 
 
+COARSE = 8
+"""Every COARSE-th sample is tested first (`clear_of_object`): most routes that enter the
+object do so at one of them, and only the others are tested at every sample."""
+
+
 def clear_of_object(space: Clearance, stroke: Segment, tips: Array) -> Array:
     """Whether the routes of tip centres `tips` (m, n, 2), one point at each sample of the
     stroke, stay at least R_d + clearance/3 (the planner's gap between fibres, less R_d)
     from the object's polygon at its pose at each instant, between the samples too."""
-    pose = stroke.pose
-    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-    rel = tips - pose[:, :2]
-    # into the object's frame, where its edges are fixed
-    x = c * rel[..., 0] + s * rel[..., 1]
-    y = -s * rel[..., 0] + c * rel[..., 1]
-    g = space.g
-    beyond = (x[..., None] * g.normals[:, 0] + y[..., None] * g.normals[:, 1]
-              - g.offsets).max(axis=-1)
-    ok = beyond.min(axis=-1) > 0  # inside the polygon at a sample: not clear
+    pose, g = stroke.pose, space.g
+    out = np.zeros(len(tips), dtype=bool)
+    rows = np.flatnonzero(_outside(space, pose[::COARSE], tips[:, ::COARSE]))
+    x, y = _object_frame(pose, tips[rows])
+    ok = _beyond(space, x, y).min(axis=-1) > 0  # inside the polygon at a sample: not clear
+    rows = rows[ok]
     radius = float(np.hypot(*g.vertices.T).max())
     turned = radius * np.abs(np.diff(pose[:, 2])) + np.hypot(*np.diff(pose[:, :2], axis=0).T)
-    out = np.zeros(len(tips), dtype=bool)
-    out[ok] = _bounded_above(_edge_distances(space, x[ok], y[ok]), turned + _steps(tips[ok]),
-                             g.radius + space.layout.clearance / 3)
+    out[rows] = _bounded_above(_edge_distances(space, x[ok], y[ok]),
+                               turned + _steps(tips[rows]), g.radius + space.layout.clearance / 3)
     return out
+
+
+def _object_frame(pose: Array, tips: Array) -> tuple[Array, Array]:
+    """The points `tips` (m, n, 2), one at each pose (n, 3), in the object's frame, where its
+    edges are fixed: their coordinates x and y, (m, n) each."""
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    rel = tips - pose[:, :2]
+    return c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]
+
+
+def _beyond(space: Clearance, x: Array, y: Array) -> Array:
+    """How far points (object frame, (...)) lie beyond the edge they are farthest beyond:
+    positive outside the convex polygon."""
+    g = space.g
+    return np.asarray((x[..., None] * g.normals[:, 0] + y[..., None] * g.normals[:, 1]
+                       - g.offsets).max(axis=-1))
+
+
+def _outside(space: Clearance, pose: Array, tips: Array) -> Array:
+    """Whether each route of `tips` (m, n, 2) is outside the polygon at each of the poses."""
+    return np.asarray(_beyond(space, *_object_frame(pose, tips)).min(axis=-1) > 0)
 
 
 def _edge_distances(space: Clearance, x: Array, y: Array) -> Array:
