@@ -389,6 +389,8 @@ def _folded_strokes(space: Clearance, turn: Segment, f: int, ctrl: Array, bare: 
             continue
         for some in _doubling_parts(tips, CHECKED_FIRST):  # the caller may stop early
             some = some[clear_of_object(space, stroke, some)]
+            if not len(some):
+                continue
             for tip in some[apart_from_fibres(space, stroke, f, some)]:
                 seg = _with_tip(stroke, f, tip)
                 if space.clear([seg]):

@@ -34,6 +34,8 @@ def clear_of_object(space: Clearance, stroke: Segment, tips: Array) -> Array:
     pose, g = stroke.pose, space.g
     out = np.zeros(len(tips), dtype=bool)
     rows = np.flatnonzero(_outside(space, pose[::COARSE], tips[:, ::COARSE]))
+    if not len(rows):
+        return out
     x, y = _object_frame(pose, tips[rows])
     ok = _beyond(space, x, y).min(axis=-1) > 0  # inside the polygon at a sample: not clear
     rows = rows[ok]
