@@ -276,3 +276,24 @@ def test_a_curved_stretch_takes_the_time_optimal_law_within_the_limits(
     assert np.abs(v).max() <= TIMED.velocity * (1 + 1e-9)
     assert np.abs(acc).max() <= TIMED.acceleration * (1 + 1e-9)
     assert np.abs(v[[0, -1]] / dt[[0, -1], None]).max() <= TIMED.acceleration / 2 * (1 + 1e-9)
+
+
+def test_a_free_finger_moving_during_a_turn_keeps_the_tracking_share() -> None:
+    """A finger that touches nothing while the others turn the object (an idle finger's
+    route during a stroke) is timed at TRACKING_SHARE, the turning fingers at TURNING_SHARE:
+    the stretch is faster than the free finger's own rest-to-rest move at TURNING_SHARE
+    could be, no faster than at TRACKING_SHARE, and by finite differences the free axis
+    accelerates beyond TURNING_SHARE while the turning axes stay within it."""
+    n, travel = 870, 300e-6
+    seg = _arc(n)
+    seg.base[:, 0, 0] = travel * seg.s  # finger 1, free, along x at the stroke's pace
+    t, _ = plan_times([seg], LIMITS)
+    turning = dataclasses.replace(LIMITS, acceleration=LIMITS.acceleration * TURNING_SHARE)
+    assert float(rest_to_rest_time(np.array(travel), TIMED)) * 0.995 <= t[-1]
+    assert t[-1] < float(rest_to_rest_time(np.array(travel), turning))
+    dt = np.diff(t)
+    v = np.diff(seg.base.reshape(n, -1), axis=0) / dt[:, None]
+    acc = np.abs(np.diff(v, axis=0) / (0.5 * (dt[1:] + dt[:-1]))[:, None]).max(axis=0)
+    assert acc[0] > turning.acceleration * 1.1
+    assert acc[0] <= TIMED.acceleration * (1 + 1e-9)
+    assert acc[2:].max() <= turning.acceleration * 1.03

@@ -37,8 +37,9 @@ SETTLED = 1e-9
 
 def curved_steps(q: Array, starts: Index, ends: Index, v: float, a: Array) -> Array:
     """Durations of the steps of the stretches q[starts[i]:ends[i] + 1] (each from rest to
-    rest, at least three samples), every axis within speed v and acceleration a[i] along
-    the samples' path: a (len(starts), longest - 1) array, zero after each stretch's last step.
+    rest, at least three samples), every axis j within speed v and acceleration a[j, i]
+    along the samples' path: a (len(starts), longest - 1) array, zero after each stretch's
+    last step.
     sigma is the path length in the max norm; q' and q'' are the central differences of the
     samples in sigma; each step takes 2 dsigma / (sqrt(x_k) + sqrt(x_k+1))."""
     count = ends - starts + 1
@@ -54,7 +55,7 @@ def curved_steps(q: Array, starts: Index, ends: Index, v: float, a: Array) -> Ar
     # |q'| u + sign(q') q'' x within ±a: u within ±alpha - beta x; an axis at rest (q' = 0)
     # as one creeping at TINY, whose limit is then |q''| x <= a to rounding
     size = np.maximum(np.abs(first), TINY)
-    alpha = a[:, None] / size
+    alpha = a[axes][..., None] / size
     beta = np.where(first < 0, -second, second) / size
     top = np.abs(first).max(axis=0)  # 0 after a stretch's end
     x_max = _max_velocity_curve(alpha, beta, v / np.where(top > 0, top, 1.0))

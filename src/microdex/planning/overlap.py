@@ -29,7 +29,6 @@ from microdex.planning.moves import ANGLE_STEP, STEP
 from microdex.planning.segments import Segment, path_samples, sample_count
 from microdex.planning.timing import (
     TRACKING_SHARE,
-    TURNING_SHARE,
     plan_times,
     rest_to_rest_time,
 )
@@ -123,7 +122,8 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
     Every join is a rest point (a corner: the idle finger alone moves either side of the
     stroke), so the time is the sum of the pieces' times. The candidates are tried in the
     order of a lower bound: their legs' times and the longer of the bare stroke's and the
-    idle finger's own rest-to-rest travel at TURNING_SHARE; they stop once it is no shorter
+    idle finger's own rest-to-rest travel at TRACKING_SHARE (an idle finger's axes keep it
+    in a stroke, timing.TURNING_SHARE); they stop once it is no shorter
     than the best so far, or after TIMED_STROKES strokes timed (a folded candidate's routes
     in the order of their own bound, `_route_bounds`, at most FOLDED_TIMED of them)."""
     turn = segs[k]
@@ -145,7 +145,7 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
     best, best_time = None, outs[0][1] + bare + ins[0][1]
     tried = []
     limits = space.scene.stages
-    turning = replace(limits, acceleration=limits.acceleration * TURNING_SHARE)
+    idle = replace(limits, acceleration=limits.acceleration * TRACKING_SHARE)
     for leg_out, t_out in outs:
         for leg_in, t_in in ins:
             if (isinstance(leg_out, Segment) and leg_in is FOLDED) or \
@@ -155,9 +155,8 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
                 continue
             a = _joint(leg_out, park, leaving, -1, f)
             b = _joint(leg_in, park, landing, 0, f)
-            # the stroke takes at least the bare turn and the idle finger's own travel at
-            # the turning law's acceleration
-            alone = float(rest_to_rest_time(np.abs(b - a), turning).max())
+            # the stroke takes at least the bare turn and the idle finger's own travel
+            alone = float(rest_to_rest_time(np.abs(b - a), idle).max())
             tried.append((t_out + t_in + max(bare, alone), t_out, t_in, leg_out, leg_in, a, b))
     tried.sort(key=lambda x: x[0])
     timed = 0
@@ -171,7 +170,7 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
         strokes: Iterable[Segment]
         if out_folded or in_folded:
             routes = _folded_routes(space, turn, a, b, out_folded, in_folded)
-            strokes = islice(_folded_strokes(space, turn, f, routes, bare, turning,
+            strokes = islice(_folded_strokes(space, turn, f, routes, bare, idle,
                                              best_time - t_out - t_in, resample), FOLDED_TIMED)
         else:
             strokes = _clear_strokes(space, turn, f, a, b, resample)
@@ -374,13 +373,13 @@ def _with_tip(stroke: Segment, f: int, tip: Array) -> Segment:
 
 
 def _folded_strokes(space: Clearance, turn: Segment, f: int, ctrl: Array, bare: float,
-                    turning: StageLimits, within: float, resample: Resample
+                    idle: StageLimits, within: float, resample: Resample
                     ) -> Iterator[Segment]:
     """The stroke with finger f along each clear folded route (Bézier control points ctrl,
     (m, 4, 2)) whose lower bound (`_route_bounds`) is below `within`, the least bound first.
     Clear: the tip off the object at its pose at each instant and the fibres apart
     (turning_gap.py), and the planner's clearance."""
-    bounds = np.maximum(_route_bounds(ctrl, turning), bare)
+    bounds = np.maximum(_route_bounds(ctrl, idle), bare)
     keep = np.flatnonzero(bounds < within)
     ctrl = ctrl[keep[np.argsort(bounds[keep], kind="stable")]]
     for lo in range(0, len(ctrl), CHECKED_TOGETHER):
@@ -405,10 +404,10 @@ def _doubling_parts(items: Array, first: int) -> Iterator[Array]:
         lo, n = lo + n, 2 * n
 
 
-def _route_bounds(ctrl: Array, turning: StageLimits) -> Array:
+def _route_bounds(ctrl: Array, idle: StageLimits) -> Array:
     """A lower bound on the time of a stroke along each route (ctrl (m, 4, 2)): the time law
     stops each axis of the tip where it turns back, so each axis takes at least the sum of
-    the rest-to-rest times of its monotone pieces at the turning law's acceleration (a
+    the rest-to-rest times of its monotone pieces within the `idle` finger's limits (a
     cubic's: split at the roots in (0, 1) of its derivative, a quadratic)."""
     d = np.diff(ctrl, axis=1)  # (m, 3, 2): the derivative's Bézier coefficients / 3
     qa, qb, qc = d[:, 0] - 2 * d[:, 1] + d[:, 2], 2 * (d[:, 1] - d[:, 0]), d[:, 0]
@@ -428,7 +427,7 @@ def _route_bounds(ctrl: Array, turning: StageLimits) -> Array:
     w = _bernstein(at, -1)  # (m, 2 axes, 4 points, 4 weights)
     x = np.einsum("mapk,mka->map", w, ctrl)
     pieces = np.abs(np.diff(x, axis=-1))
-    return np.asarray(rest_to_rest_time(pieces, turning).sum(axis=-1).max(axis=-1))
+    return np.asarray(rest_to_rest_time(pieces, idle).sum(axis=-1).max(axis=-1))
 
 
 def _sampled_curves(turn: Segment, ctrl: Array, resample: Resample

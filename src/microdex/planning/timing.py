@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import NDArray
 
-from microdex.model import StageLimits
+from microdex.model import FINGER_COUNT, StageLimits
 from microdex.planning.curved import curved_steps
 from microdex.planning.segments import Segment
 
@@ -46,8 +46,9 @@ the further the stages lag behind it and the object with them: at 0.9 the digita
 paper_220 ends its second rotation 0.39° behind the plan (0.31° at 0.6, 0.25° with the
 previous, slower law), and of 300 default stations 16 let the object slip in the place or
 the release that follow (7 at 0.6, 4 before; docs/planner.md, Timing; measured with the
-feed-forward before its fixes, see TRACKING_SHARE). A curved stretch where no
-finger touches (a routed free move) keeps TRACKING_SHARE."""
+feed-forward before its fixes, see TRACKING_SHARE). It holds for the axes of the fingers
+that touch during the stretch: the others' lag does not turn the object, and they keep
+TRACKING_SHARE (a routed free move, an idle finger moving during a stroke)."""
 
 
 def plan_times(segments: Sequence[Segment], limits: StageLimits) -> tuple[Array, float]:
@@ -55,17 +56,18 @@ def plan_times(segments: Sequence[Segment], limits: StageLimits) -> tuple[Array,
     segment, as the plan keeps them) and the lower bound on the duration of any time law of
     the same path within the limits: the sum of `stretch_bound` over the stretches between
     rest points (`rest_points`). All stretches are timed at once (`stretch_times`), within
-    TRACKING_SHARE of the acceleration (the curved ones where a finger touches at
-    TURNING_SHARE along the path); the bound is at the full limits."""
+    TRACKING_SHARE of the acceleration (on the curved ones, the axes of a finger that
+    touches at TURNING_SHARE); the bound is at the full limits."""
     kept = np.array([len(seg.s) - (1 if i else 0) for i, seg in enumerate(segments)])
     q = np.concatenate([seg.base.reshape(len(seg.s), -1)[1 if i else 0:]
                         for i, seg in enumerate(segments)])
     rest = rest_points(segments)
     bounds = np.concatenate([[0], (np.cumsum(kept) - 1)[rest]])
-    touching = np.zeros(int(rest.sum()), dtype=bool)  # of each stretch
-    np.logical_or.at(touching, np.cumsum(rest) - rest, [bool(seg.fingers) for seg in segments])
+    touching = np.zeros((int(rest.sum()), FINGER_COUNT), dtype=bool)  # stretch by finger
+    np.logical_or.at(touching, np.cumsum(rest) - rest,
+                     [[f + 1 in seg.fingers for f in range(FINGER_COUNT)] for seg in segments])
     timed = replace(limits, acceleration=limits.acceleration * TRACKING_SHARE)
-    turning = np.where(touching, TURNING_SHARE, TRACKING_SHARE) / TRACKING_SHARE
+    turning = np.where(touching, TURNING_SHARE, TRACKING_SHARE).repeat(2, axis=1) / TRACKING_SHARE
     return stretch_times(q, bounds, timed, turning), stretch_bound(q, bounds, limits)
 
 
@@ -109,7 +111,8 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits,
                   turning: float | Array = 1.0) -> Array:
     """Times (from 0) of samples q (n, m), at rest at the sample indices `bounds` (first and
     last included), every axis within the stage limits (a curved stretch's law along its
-    path at `turning`, one for all or one per stretch, times their acceleration).
+    path at `turning` times their acceleration: one for all, one per stretch, or one per
+    stretch and axis (stretches, m)).
 
     Between rest points the samples are parameterised by their path length in the max
     norm, sigma (the largest axis step of each step), so no axis moves faster than sigma.
@@ -152,7 +155,9 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits,
     dt = arrive - at[:-1]
     starts, ends = bounds[:-1][curved], bounds[1:][curved]
     if len(starts):
-        share = np.broadcast_to(np.asarray(turning, dtype=float), lengths.shape)[curved]
+        share = np.asarray(turning, dtype=float)
+        share = np.broadcast_to(share.T if share.ndim == 2 else share,
+                                (q.shape[1], len(lengths)))[:, curved]
         steps = curved_steps(q, starts, ends, v, a * share)
         k = np.arange(steps.shape[1])
         inside = k[None, :] < (ends - starts)[:, None]
