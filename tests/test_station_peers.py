@@ -311,6 +311,27 @@ def test_a_channel_count_in_words_is_one_line(kind: str, reply: bytes, words: st
         assert p.stops_after(c0) == list(range(6))
 
 
+def test_a_position_beyond_any_float_is_one_line() -> None:
+    """An MCS position of 400 digits (nm) does not fit a float: a malformed reply that
+    fails the link, not an OverflowError; `microdex station status` says so in one line."""
+    with peer("mcs") as p:
+        st = station_from_url(p.url)
+        try:
+            p.proxy.substitutions = {b":P0,0": b":P0," + b"9" * 400}
+            with pytest.raises(StationError, match=r"malformed reply ':P0,9999") as info:
+                st.stages[0].read([0])
+            assert "\n" not in str(info.value)
+            with pytest.raises(ConnectionLost, match="malformed reply"):  # out of step
+                st.stages[0].read([1])
+        finally:
+            st.close()
+        cli = subprocess.run([sys.executable, "-c", "from microdex.cli import app; app()",
+                              "station", "status", p.url], capture_output=True, text=True,
+                             timeout=60)
+    assert cli.returncode == 1, cli.stderr
+    assert cli.stderr.count("\n") == 1 and "malformed reply ':P0,9999" in cli.stderr
+
+
 RUN = [sys.executable, "-c", "from microdex.cli import app; app()", "run"]
 
 

@@ -29,7 +29,11 @@ ERROR_NAMES = {1: "syntax error", 2: "invalid command", 3: "overflow", 4: "parse
                147: "range limit reached", 148: "physical position unknown",
                150: "command not processable"}
 HOLD_FOREVER_MS = 60000
-_REPLY = re.compile(r"^:([A-Z]+)(-?\d+)((?:,-?\d+)*)$")
+MAX_DIGITS = 19
+"""Most digits of a reply's number: the controller's values are 32- or 64-bit integers,
+and a longer one (a garbled reply) would not even convert to a float."""
+_NUMBER = rf"-?\d{{1,{MAX_DIGITS}}}"
+_REPLY = re.compile(rf"^:([A-Z]+)({_NUMBER})((?:,{_NUMBER})*)$")
 
 
 def parse_reply(reply: str) -> tuple[str, int, list[int]]:
