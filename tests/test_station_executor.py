@@ -22,6 +22,7 @@ from microdex.station import (
     read_log,
     station_from_url,
 )
+from microdex.station.errors import RequestRefused
 
 
 class Offset:
@@ -180,8 +181,26 @@ def test_station_from_url_sim_and_errors() -> None:
         station_from_url("sim", channels=[0, 1])
     with pytest.raises(StationError, match="needs a device"):
         station_from_url("mcs+serial://")
-    with pytest.raises(StationError, match="baud='fast' must be a positive integer"):
+    with pytest.raises(StationError, match="baud='fast' must be a whole number from 1 to"):
         station_from_url("mcs+serial:///dev/ttyUSB0?baud=fast")
+
+
+@pytest.mark.parametrize("baud", ["99999999999999999999", "0", "12000001"])
+def test_a_baud_rate_beyond_any_serial_port_is_refused_in_one_line(baud: str) -> None:
+    """A rate too large for the port's C long raised OverflowError (a traceback) from
+    deep in pyserial; every rate outside 1 to MAX_BAUD is refused before the port opens."""
+    pytest.importorskip("serial")
+    import os
+
+    master, slave = os.openpty()
+    try:
+        with pytest.raises(RequestRefused, match=rf"baud={baud!r} must be a whole number "
+                                                 rf"from 1 to 12000000") as info:
+            station_from_url(f"mcs+serial://{os.ttyname(slave)}?baud={baud}")
+        assert "\n" not in str(info.value)
+    finally:
+        os.close(master)
+        os.close(slave)
 
 
 def test_station_from_url_over_a_serial_port(tmp_path: Path) -> None:

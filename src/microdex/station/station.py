@@ -19,6 +19,9 @@ from microdex.station.transport import SerialTransport, TcpTransport, Transport
 AXIS_NAMES = ("x", "y")
 DEFAULT_CHANNELS = (0, 1, 2, 3, 4, 5)
 """Finger 1 x, finger 1 y, finger 2 x, ... → controller channels."""
+MAX_BAUD = 12_000_000
+"""Fastest serial rate (baud) a station URL takes: beyond that of any USB-serial adapter
+(a larger one did not even fit the port driver's integer)."""
 
 
 @dataclass(frozen=True)
@@ -236,8 +239,9 @@ def _link(url: str, parts: SplitResult, options: dict[str, str], timeout: float)
             raise RequestRefused(f"station URL {url!r} needs a device: "
                                f"mcs+serial:///dev/ttyUSB0 or mcs+serial://COM3")
         baud = options.get("baud", "115200")
-        if not baud.isdigit() or int(baud) <= 0:
-            raise RequestRefused(f"station URL {url!r}: baud={baud!r} must be a positive integer")
+        if not (baud.isascii() and baud.isdigit() and 1 <= int(baud) <= MAX_BAUD):
+            raise RequestRefused(f"station URL {url!r}: baud={baud!r} must be a whole number "
+                                 f"from 1 to {MAX_BAUD}")
         return SerialTransport(device, baudrate=int(baud), timeout=timeout)
     if not parts.hostname:
         raise RequestRefused(f"station URL {url!r} needs a host: {scheme}://HOST:PORT")
