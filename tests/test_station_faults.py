@@ -370,3 +370,35 @@ def test_a_stop_asked_before_the_run_is_kept(tmp_path: Path, mode: str) -> None:
     assert final["type"] == "final" and final["status"] == "fault"
     assert final["error"] == "e-stop button"
     assert ex.run(t, base).status == "completed"  # the next run starts clean
+
+
+def test_an_emergency_stop_during_pre_positioning_stops_the_moves_not_yet_sent(
+        tmp_path: Path) -> None:
+    """The operator's stop lands after the third pre-positioning move went out: the moves
+    of the other three axes used to follow it (an explicit move ends a stop), and as the
+    run's stop was already recorded, nothing stopped them again. (A streamed run
+    pre-positions by the same `Executor._preposition`.)"""
+    from microdex.station import ManualClock
+
+    station, ctrl = _sim_station(ManualClock())
+    t, base = smooth_plan(0.5, 51, amplitude=30e-6)
+    base = base + 40e-6  # the first sample away from the axes: pre-positioning moves them
+    ex = Executor(station, period=PERIOD, log_path=tmp_path / "r.jsonl")
+    move_to = ctrl.move_to
+
+    def operator_stop_after_channel_2(ch: int, target: float) -> None:
+        move_to(ch, target)
+        if ch == 2:  # another thread's stop, done before the next command goes out
+            th = threading.Thread(target=ex.emergency_stop, args=("operator stop",))
+            th.start()
+            th.join(timeout=10.0)
+
+    ctrl.move_to = operator_stop_after_channel_2  # type: ignore[method-assign]
+    with pytest.raises(ExecutionFault) as info:
+        ex.run(t, base)
+    moving = [c for c in range(6) if ctrl.state(c).moving]
+    assert moving == [], f"channels {moving} still moving after the operator's stop"
+    assert str(info.value) == "operator stop"  # not the moves it cut short
+    assert all(ctrl.history(c)[-1][1] == "stop" for c in range(3))
+    final = read_log(tmp_path / "r.jsonl")[-1]
+    assert final["type"] == "final" and final["error"] == "operator stop"

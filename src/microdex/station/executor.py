@@ -349,13 +349,20 @@ class Executor:
                                    f"referenced; find the reference marks first")
 
     def _preposition(self, traj: ActuatorTrajectory) -> None:
+        """Move every axis to the plan's first sample and wait. The moves go out under the
+        command lock, the halt looked at before each: a stop asked meanwhile (from another
+        thread) either comes after them all or keeps the rest from going out."""
         if self._halt_reason is not None:  # a stop asked before the run: nothing moves
             raise StationError(self._halt_reason)
         self._log.write("event", t=self.station.clock.now(), kind="preposition",
                         target=traj.q[0])
         start = traj.q[0]
-        handles = [a.stage.move_to(a.channel, float(start[j]))
-                   for j, a in enumerate(self.station.axes)]
+        handles = []
+        with self._cmd_lock:
+            for j, a in enumerate(self.station.axes):
+                if self._halt_reason is not None:
+                    raise StationError(self._halt_reason)
+                handles.append(a.stage.move_to(a.channel, float(start[j])))
         for a, h in zip(self.station.axes, handles, strict=True):
             try:
                 h.wait()
