@@ -377,3 +377,50 @@ def test_a_signal_mid_calibration_stops_every_axis_and_writes_no_file(
     assert proc.returncode == exit_code(sent[0][0]), err
     assert err.count("\n") == 1 and signal.Signals(sent[0][0]).name in err, err
     assert not output.exists()
+
+
+class SignalledCalibration:
+    """The identity calibration; a SIGHUP arrives as the run log describes it."""
+
+    def work_to_actuator(self, finger: int, pts: np.ndarray) -> np.ndarray:
+        return np.asarray(pts, dtype=float)
+
+    def to_dict(self) -> dict[str, str]:
+        signal.raise_signal(HUP)
+        return {"type": "identity"}
+
+
+@pytest.mark.parametrize("mode", ["feedforward", "stream"])
+def test_a_signal_while_the_log_header_is_written_completes_the_log(
+        mode: str, tmp_path: Path) -> None:
+    """The header used to be written before the run's fault handling: a signal there ended
+    the run with the log's header only, no fault, stop or final record."""
+    clock = ManualClock()
+    ctrl = SimController(6, clock=clock, referenced=True, seed=3)
+    server = None
+    if mode == "stream":
+        server = Mcs2Emulator(ctrl).start()
+        from microdex.station import Mcs2Stage
+
+        stage = Mcs2Stage(TcpTransport(server.host, server.port, timeout=2.0), clock=clock)
+    else:
+        stage = SimStage(ctrl)
+    station = Station([(stage, c) for c in range(6)], calibration=SignalledCalibration())
+    log = tmp_path / "r.jsonl"
+    try:
+        ex = Executor(station, log_path=log, mode=mode)
+        traj = ex.prepare(*smooth_plan(0.5, 51))
+        with StopSignals(), pytest.raises(ExecutionFault, match="interrupted by SIGHUP"):
+            try:
+                ex.run(traj)
+            except KeyboardInterrupt as e:  # not the run's one-line fault
+                pytest.fail(f"the signal escaped the run: {e}")
+    finally:
+        stage.close()
+        if server is not None:
+            server.stop()
+    records = read_log(log)
+    kinds = [r.get("kind") for r in records if r["type"] == "event"]
+    assert "fault" in kinds and "stop_all" in kinds
+    assert records[-1]["type"] == "final" and records[-1]["status"] == "fault"
+    assert all(not ctrl.state(c).moving for c in range(6))

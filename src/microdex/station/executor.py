@@ -408,8 +408,8 @@ class Executor:
 
     def _run(self, traj: ActuatorTrajectory) -> ExecutionResult:
         """The host-timed setpoint loop: arm the axes, play every tick of the schedule, land
-        and settle; on any fault or signal `_wind_up` stops every axis first."""
-        self._log_header(traj)
+        and settle; on any fault or signal (even one while the log's header is written)
+        `_wind_up` stops every axis first."""
         run = RunState(groups=self._groups(), c_start=self.station.clock.now())
         n_ticks = tick_count(traj.duration, self.period)
         done = threading.Event()
@@ -418,6 +418,7 @@ class Executor:
         fault: str | None = None
         escaped: BaseException | None = None
         try:
+            self._log_header(traj)
             self._arm(traj, run)
             self._heartbeat = time.perf_counter()
             watchdog.start()

@@ -86,13 +86,16 @@ def describe_interrupt(exc: BaseException) -> str:
 
 def describe_fault(exc: BaseException) -> str:
     """The run log's one-line fault for an exception that ended a run (any of them must
-    still stop the axes): an interruption, a lost link, a station error, anything else."""
+    still stop the axes): an interruption, a lost link, a station error, a file (the run
+    log) that cannot be written, anything else."""
     if isinstance(exc, KeyboardInterrupt):
         return describe_interrupt(exc)
     if isinstance(exc, ConnectionLost):
         return f"lost connection: {exc}"
     if isinstance(exc, StationError):
         return str(exc)
+    if isinstance(exc, OSError) and exc.filename is not None:  # the run log's disk
+        return f"file error: {exc}"
     return f"unexpected {type(exc).__name__}: {exc}"
 
 

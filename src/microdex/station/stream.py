@@ -90,8 +90,8 @@ def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> Execution
     fault: str | None = None
     escaped: BaseException | None = None
     c_start = clock.now()
-    ex._log_header(traj)
     try:
+        ex._log_header(traj)  # a signal while it is written is a fault too
         run.start(traj, rate, c_start)
         deadline = clock.now() + traj.duration + END_MARGIN
         overdue = StationError(f"{run.stage.name}: stream still playing {END_MARGIN} s after "
