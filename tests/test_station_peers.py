@@ -332,6 +332,22 @@ def test_a_position_beyond_any_float_is_one_line() -> None:
     assert cli.stderr.count("\n") == 1 and "malformed reply ':P0,9999" in cli.stderr
 
 
+def test_an_acknowledge_in_place_of_a_position_is_out_of_step() -> None:
+    """`:E0,0` (an acknowledge: a reply out of step) answering `:GP0` was reported as
+    "error 0 (code 0)", an error that is none, and the link was kept."""
+    with peer("mcs") as p:
+        st = station_from_url(p.url)
+        try:
+            p.proxy.substitutions = {b":P0,0": b":E0,0"}
+            with pytest.raises(StationError, match=r"expected :P, got ':E0,0'") as info:
+                st.stages[0].read([0])
+            assert "code 0" not in str(info.value)
+            with pytest.raises(ConnectionLost, match="expected :P"):  # the link is failed
+                st.stages[0].read([1])
+        finally:
+            st.close()
+
+
 RUN = [sys.executable, "-c", "from microdex.cli import app; app()", "run"]
 
 

@@ -114,7 +114,7 @@ class McsStage(BaseStage):
 
     def _value(self, reply: str, expect: str) -> int:
         name, src, vals = self._parse(reply)
-        if name == "E" and vals:
+        if name == "E" and vals and vals[0] != 0:  # an acknowledge here is out of step
             raise StationError(f"{self.name} channel {src}: {error_text(vals[0])} "
                                f"(code {vals[0]})")
         if name != expect or not vals:
