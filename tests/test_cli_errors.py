@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from station_contract import smooth_plan
 from test_station_command import write_plan
@@ -90,3 +91,22 @@ def test_a_period_that_cannot_be_run_is_bad_input(tmp_path: Path, period: str,
     for dry in ([], ["--dry-run"]):
         code, err = _invoke("run", str(plan), "--period", period, *dry)
         assert code == 2 and err.count("\n") == 1 and words in err, err
+
+
+@pytest.mark.parametrize("period", ["1e6", "1e300", "1.5"])
+def test_a_period_longer_than_a_straight_plan_is_bad_input(tmp_path: Path,
+                                                          period: str) -> None:
+    """A straight plan passes the chord check at any period: at 1e6 s a real station's host
+    slept 11 days between the first and last setpoints of a 0.5 s plan, and 1e300 s ended
+    in "unexpected OverflowError" from the sleep. Refused before anything moves; a period
+    up to 1 s still plays a shorter plan (a closed loop's short segments)."""
+    t = np.array([0.0, 0.5])
+    base = np.zeros((2, 3, 2))
+    base[1, :, 0] = 20e-6
+    plan = write_plan(tmp_path / "plan.json", t, base)
+    for dry in ([], ["--dry-run"]):
+        code, err = _invoke("run", str(plan), "--period", period, *dry)
+        assert code == 2 and err.count("\n") == 1, err
+        assert f"control period {float(period):g} s must be at most the plan's duration " \
+               "(0.5 s) or 1 s" in err, err
+    assert _invoke("run", str(plan), "--period", "1")[0] == 0

@@ -53,6 +53,10 @@ from microdex.station.transport import STOP_GRACE
 WATCHDOG_MANUAL = 10.0
 """Default watchdog timeout (real s) on a manual clock: a busy host may pause a simulated
 run for a second or more, which endangers nothing there."""
+LONGEST_EXTRA_PERIOD = 1.0
+"""Longest control period (s) beyond the plan's duration: a shorter plan (a closed loop's
+one-sample segment) is played in one period, and a longer period would only keep the host
+waiting (at 1e6 s, 11 days for a 1 s plan)."""
 LINK_PROBES = 30
 """Most probes of the link check before a run; the best one is the link's own speed (a
 busy host only ever adds to it), so the check ends at the first probe that fits."""
@@ -146,6 +150,10 @@ class Executor:
             stream_stage(self)
         else:
             check_interval(traj, self.period, f"control period {self.period:g} s", most)
+            if self.period > max(traj.duration, LONGEST_EXTRA_PERIOD):  # a straight plan
+                raise RequestRefused(  # passes any chord check: the host would sleep it
+                    f"control period {self.period:g} s must be at most the plan's duration "
+                    f"({traj.duration:g} s) or {LONGEST_EXTRA_PERIOD:g} s")
             self._check_link()
         return traj
 
