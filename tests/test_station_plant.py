@@ -22,7 +22,7 @@ from microdex import load_scene
 from microdex.cli import app
 from microdex.planning import Plan, plan
 from microdex.sim.adapter import task_target
-from microdex.station import Fault
+from microdex.station import Fault, read_log
 from microdex.station.closed_loop import ClosedLoopOutcome, ClosedLoopRun
 from microdex.station.station_plant import StationPlant
 
@@ -204,3 +204,36 @@ def test_an_operator_stop_mid_move_stops_the_stages_at_once(nominal: Plan,
     ctrl.clock.sleep(0.5)
     assert not any(ctrl.state(ch).moving for ch in range(6))
     assert all(ctrl.physical_velocity(ch) == 0.0 for ch in range(6))
+
+
+def test_a_signal_between_two_moves_stops_every_axis(nominal: Plan, emulator: Backend,
+                                                     tmp_path: Path) -> None:
+    """A SIGTERM while the supervisor looks or plans (its run log's record of a frame's
+    measurement), after moves were played: the stages held where the last move left them,
+    never told to stop, as the plant stops only on a failure of its own moves and frames."""
+    import signal
+
+    from microdex.station.signals import StopSignal, StopSignals
+
+    ctrl = emulator.controller
+    assert ctrl is not None
+    log = tmp_path / "run.jsonl"
+    loop = ClosedLoopRun(nominal, log, SEED, station=station_on(emulator))
+    write = loop.runlog.write
+    signalled: list[float] = []
+
+    def write_then_signal(record_type: str, /, **fields: object) -> None:
+        write(record_type, **fields)
+        if fields.get("kind") == "measure" and loop.plant.frames >= 2 and not signalled:
+            signalled.append(ctrl.clock.now())
+            signal.raise_signal(signal.SIGTERM)
+
+    loop.runlog.write = write_then_signal  # type: ignore[method-assign]
+    with StopSignals(), pytest.raises(StopSignal, match="SIGTERM"):
+        loop.run()
+    assert signalled
+    told = [ch for ch in range(6)
+            if any(why == "stop" and when >= signalled[0] for when, why in ctrl.history(ch))]
+    assert told == list(range(6)), "the stages were left holding, not stopped"
+    final = read_log(log)[-1]
+    assert final["type"] == "final" and final["status"] == "fault"

@@ -26,6 +26,7 @@ from microdex.errors import InputError
 from microdex.io.runlog import FORMAT, VERSION, RunLog, versions
 from microdex.planning import Plan
 from microdex.sim import Perturbation, Trace
+from microdex.station.signals import shielded
 from microdex.station.station import Station
 from microdex.station.station_plant import StationPlant
 
@@ -122,6 +123,16 @@ class ClosedLoopRun:
         """Ask the run to stop at its next frame (from any thread)."""
         self.plant.request_stop(reason)
 
+    def _stop_stages(self) -> str:
+        """Stop every axis of the station (shielded from signals) after an exception or a
+        signal: its plant stops them on a failure of its own moves and frames, not on one
+        while the supervisor looks or plans between them. "; stop failed: ..." or ""."""
+        if not isinstance(self.plant, StationPlant):
+            return ""
+        with shielded():
+            failures = self.plant.stop_all()
+        return f"; stop failed: {', '.join(failures)}" if failures else ""
+
     def run(self) -> ClosedLoopOutcome:
         """Supervise the run; the log ends with its `final` record whatever happens (an
         exception is re-raised after it)."""
@@ -140,7 +151,7 @@ class ClosedLoopRun:
                 NOT_MOVED if trace is None else str(trace.outcome.cause)))
             return ClosedLoopOutcome(run, trace, status, reason, self.plant.frames)
         except BaseException as e:  # the final record says what ended the run
-            reason = str(e) or type(e).__name__
+            reason = (str(e) or type(e).__name__) + self._stop_stages()
             raise
         finally:
             log.write("final", sync=True, t=self.plant.now(), status=status, error=reason,
