@@ -348,6 +348,24 @@ def test_an_acknowledge_in_place_of_a_position_is_out_of_step() -> None:
             st.close()
 
 
+def test_a_reply_for_another_channel_is_out_of_step() -> None:
+    """`:GP1` answered by channel 0's `:P0,...`: the host took it for channel 1's position,
+    so a channel could run away while the host read another one."""
+    with peer("mcs") as p:
+        st = station_from_url(p.url)
+        try:
+            assert st.stages[0].read([1])[1].position == 0.0  # its reply is `:P1,0`
+            p.proxy.substitutions = {b":P1,0": b":P0,0"}
+            with pytest.raises(StationError, match=r"reply ':P0,0' of channel 0 to a query "
+                                                   r"of channel 1") as info:
+                st.stages[0].read([1])
+            assert "\n" not in str(info.value)
+            with pytest.raises(ConnectionLost, match="of channel 0 to a query of channel 1"):
+                st.stages[0].read([2])  # the link is failed
+        finally:
+            st.close()
+
+
 RUN = [sys.executable, "-c", "from microdex.cli import app; app()", "run"]
 
 

@@ -112,13 +112,17 @@ class McsStage(BaseStage):
         for line, reply in zip(lines, replies, strict=True):
             self._ack(reply, -1, f"{what} {line}")
 
-    def _value(self, reply: str, expect: str) -> int:
+    def _value(self, reply: str, expect: str, ch: int) -> int:
+        """The value of reply ``:<expect><ch>,<value>`` to a query of channel `ch`."""
         name, src, vals = self._parse(reply)
         if name == "E" and vals and vals[0] != 0:  # an acknowledge here is out of step
             raise StationError(f"{self.name} channel {src}: {error_text(vals[0])} "
                                f"(code {vals[0]})")
         if name != expect or not vals:
             raise self._desync(f"expected :{expect}, got {reply[:80]!r}")
+        if src != ch:  # another channel's reading taken for this one's
+            raise self._desync(f"reply {reply[:80]!r} of channel {src} to a query of "
+                               f"channel {ch}")
         return vals[0]
 
     # -- backend hooks ------------------------------------------------------------
@@ -131,9 +135,9 @@ class McsStage(BaseStage):
     def _parse_read(self, axes: list[int], replies: list[str]) -> dict[int, Reading]:
         out = {}
         for i, ch in enumerate(axes):
-            pos = self._value(replies[3 * i], "P") * 1e-9
-            code = self._value(replies[3 * i + 1], "S")
-            known = self._value(replies[3 * i + 2], "PPK") != 0
+            pos = self._value(replies[3 * i], "P", ch) * 1e-9
+            code = self._value(replies[3 * i + 1], "S", ch)
+            known = self._value(replies[3 * i + 2], "PPK", ch) != 0
             fault = None
             target = self._targets.get(ch)
             if code == 9:
