@@ -366,6 +366,24 @@ def test_a_reply_for_another_channel_is_out_of_step() -> None:
             st.close()
 
 
+def test_a_stop_confirmed_on_a_second_connection_reads_its_errors_there() -> None:
+    """The MCS2 link is reset with an error in the controller's queue; the stop, confirmed on
+    a second connection, counted that error and read it on the first, dead link: a stop
+    that went through was reported failed ("connection closed"), and not tried again."""
+    with peer("mcs2") as p:
+        assert isinstance(p.server, Mcs2Emulator)
+        st = station_from_url(p.url)
+        try:
+            c0 = p.controller.clock.now()
+            p.server.errors.append(-100)  # e.g. a command cut short on the link that died
+            p.proxy.misbehave("close")
+            assert st.stop_all() == []
+            assert p.stops_after(c0) == list(range(6))
+            assert p.server.errors == []  # read, on the connection that counted it
+        finally:
+            st.close()
+
+
 RUN = [sys.executable, "-c", "from microdex.cli import app; app()", "run"]
 
 

@@ -102,10 +102,12 @@ class Mcs2Stage(BaseStage):
             raise StationError(message)
         return int(text)
 
-    def _drain_errors(self) -> list[tuple[int, str]]:
+    def _drain_errors(self, link: LineLink | None = None) -> list[tuple[int, str]]:
+        """Read the controller's error queue (on `link`, by default the stage's) until it
+        is empty: (code, message) of each error."""
         errors = []
         for _ in range(64):
-            reply = self.link.exchange([":SYST:ERR?"], 1)[0]
+            reply = (link or self.link).exchange([":SYST:ERR?"], 1)[0]
             code_s, _, msg = reply.partition(",")
             code = self._int(code_s, "an error (:SYST:ERR?)")
             if code == 0:
@@ -121,10 +123,12 @@ class Mcs2Stage(BaseStage):
                                      motion=motion)
         return self._check_errors(lines, replies)
 
-    def _check_errors(self, lines: list[str], replies: list[str]) -> list[str]:
-        """Raise on the queued errors counted by the last reply; the other replies."""
+    def _check_errors(self, lines: list[str], replies: list[str],
+                      link: LineLink | None = None) -> list[str]:
+        """Raise on the queued errors counted by the last reply (read on `link`, the one
+        that counted them; by default the stage's); the other replies."""
         if self._int(replies[-1], "the error count (:SYST:ERR:COUN?)"):
-            errors = self._drain_errors()
+            errors = self._drain_errors(link)
             code, msg = errors[0] if errors else (0, "unknown error")
             kind = MotionFault if code == -200 else StationError
             raise kind(f"{self.name}: controller error {code} {msg!r} "
@@ -160,7 +164,8 @@ class Mcs2Stage(BaseStage):
 
     def _raw_stop(self, axes: list[int]) -> None:
         lines = [f":STOP{ch}" for ch in axes]
-        self._check_errors(lines, self.link.urgent([*lines, ":SYST:ERR:COUN?"], 1))
+        self.link.urgent([*lines, ":SYST:ERR:COUN?"], 1,
+                         after=lambda link, replies: self._check_errors(lines, replies, link))
 
     def _raw_set_velocity(self, axis: int, velocity: float) -> None:
         self._send([f":CHAN{axis}:VEL {round(velocity * 1e12)}"], [])
@@ -202,9 +207,12 @@ class Mcs2Stage(BaseStage):
         """Abort the stream (every channel stops at once); preempts a stuck exchange. An
         error it queues (no stream left to abort) is drained: the stop that follows must
         not report it."""
-        count = self.link.urgent([":STR:ABOR", ":SYST:ERR:COUN?"], 1)[0]
-        if self._int(count, "the error count (:SYST:ERR:COUN?)"):
-            self._drain_errors()
+        def drain(link: LineLink, replies: list[str]) -> list[str]:
+            if self._int(replies[0], "the error count (:SYST:ERR:COUN?)"):
+                self._drain_errors(link)
+            return replies
+
+        self.link.urgent([":STR:ABOR", ":SYST:ERR:COUN?"], 1, after=drain)
 
     def close(self) -> None:
         """Close the link."""

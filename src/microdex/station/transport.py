@@ -14,6 +14,7 @@ import contextlib
 import socket
 import threading
 import time
+from collections.abc import Callable
 from typing import Any, Literal, Protocol
 
 from microdex.station.errors import BackendUnavailable, ConnectionLost, StationError
@@ -28,6 +29,8 @@ controller acknowledges a stop in milliseconds, and the stop was already written
 _QUICKACK = getattr(socket, "TCP_QUICKACK", None)  # Linux
 Motion = Literal["streamed", "new"] | None
 """what an exchange's lines do: stream a setpoint, start an explicit move, or neither"""
+After = Callable[["LineLink", list[str]], list[str]]
+"""what `LineLink.urgent` does with a stop's replies, on the link that returned them"""
 
 
 class Transport(Protocol):
@@ -312,8 +315,8 @@ class LineLink:
         """Mark the link unusable (lost, or out of step with the controller's replies)."""
         self.broken = self.broken or reason
 
-    def urgent(self, lines: list[str], n_replies: int, *, grace: float = STOP_GRACE
-               ) -> list[str]:
+    def urgent(self, lines: list[str], n_replies: int, *, grace: float = STOP_GRACE,
+               after: After | None = None) -> list[str]:
         """Send stop `lines` now and return their replies, whatever the link's state.
 
         On a healthy link this is an `exchange` (waiting at most `grace` s for one running
@@ -321,7 +324,9 @@ class LineLink:
         are written anyway (after an end of line that terminates any partial command),
         the link is aborted so the stuck reader fails at once, and the lines are sent
         again on a second connection (line deadline `CONFIRM_TIMEOUT`), whose replies are
-        returned. ConnectionLost says
+        returned. `after(link, replies)`, if given, runs on the link that returned them (the
+        second connection is still open then: an MCS2 error count is read where it was
+        counted) and its result is returned instead. ConnectionLost says
         whether the stop was at least written when no connection could confirm it.
         """
         if self.lock.acquire(timeout=grace):
@@ -329,7 +334,8 @@ class LineLink:
                 self.stopped = True
                 if not self.broken:
                     with contextlib.suppress(ConnectionLost):
-                        return self.exchange(lines, n_replies)
+                        replies = self.exchange(lines, n_replies)
+                        return replies if after is None else after(self, replies)
             finally:
                 self.lock.release()
         else:
@@ -346,10 +352,13 @@ class LineLink:
         except ConnectionLost as e:
             raise ConnectionLost(f"stop {written}; no second connection: {e}") from None
         try:
-            return second.exchange(lines, n_replies)
+            replies = second.exchange(lines, n_replies)
         except ConnectionLost as e:
+            second.close()
             raise ConnectionLost(f"stop {written}; not confirmed on a second connection: "
                                  f"{e}") from None
+        try:
+            return replies if after is None else after(second, replies)
         finally:
             second.close()
 
