@@ -46,9 +46,26 @@ def test_run_on_sim_prints_tracking(plan: Path, tmp_path: Path) -> None:
     assert read_log(tmp_path / "run.jsonl")[-1]["status"] == "completed"
 
 
-def test_dry_run_moves_nothing(plan: Path) -> None:
-    code, out, _ = invoke(str(plan), "--dry-run")
-    assert code == 0 and "plan valid" in out
+def test_dry_run_moves_nothing(tmp_path: Path) -> None:
+    """Against an emulated controller (it only asserted the printout on the simulated
+    station, which it could not look at): no channel is given a target or moves, though
+    the plan starts 40 µm away, where a run would pre-position every axis."""
+    t, base = smooth_plan(0.3, 31, amplitude=20e-6)
+    plan = write_plan(tmp_path / "plan.json", t, base + 40e-6)
+    ctrl = SimController(6, referenced=True, seed=2)
+    server = McsEmulator(ctrl).start()
+    try:
+        before = [ctrl.state(ch) for ch in range(6)]
+        code, out, err = invoke(str(plan), "--dry-run", "--station",
+                                f"mcs://127.0.0.1:{server.port}", "--period", "0.05")
+        after = [ctrl.state(ch) for ch in range(6)]
+    finally:
+        server.stop()
+    assert code == 0 and "plan valid" in out, err
+    assert [s.target for s in after] == [s.target for s in before]
+    assert not any(s.moving for s in after)
+    assert [s.position for s in after] == pytest.approx([s.position for s in before],
+                                                        abs=1e-9)
 
 
 def test_bad_input_exits_2(tmp_path: Path) -> None:
