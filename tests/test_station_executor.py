@@ -367,3 +367,21 @@ def test_a_stalling_host_loop_resumes_in_feedforward_without_a_following_error(
     assert result.status == "completed", result.error
     holds = [r for r in read_log(log) if r.get("kind") == "schedule_held"]
     assert len(holds) >= 5 and clock.stalls >= len(holds)
+
+
+@pytest.mark.parametrize(("option", "value"), [
+    ("following_error", float("nan")), ("following_error", 0.0), ("following_error", -1e-6),
+    ("keepalive", float("nan")), ("keepalive", 0.0), ("keepalive", float("inf")),
+    ("watchdog_timeout", float("nan")), ("watchdog_timeout", -1.0),
+    ("settle_timeout", float("nan")), ("settle_timeout", 0.0)])
+def test_a_safety_bound_that_cannot_hold_is_refused(option: str, value: float) -> None:
+    """A NaN following error never tripped (|e| > nan is false) and a NaN watchdog timeout
+    killed the watchdog thread at its first wait: both runs went on unguarded; a keep-alive
+    of 0 s switched the controller's keep-alive off. Refused in one line, nothing moved."""
+    stage = SimStage(channels=range(6), clock=ManualClock(), referenced=True)
+    station = Station([(stage, c) for c in range(6)])
+    unit = "m" if option == "following_error" else "s"
+    with pytest.raises(RequestRefused, match=rf"^{option} {value!r} {unit} must be positive "
+                                             r"and finite$") as info:
+        Executor(station, **{option: value})
+    assert "\n" not in str(info.value)

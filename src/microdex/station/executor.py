@@ -13,6 +13,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import math
+import numbers
 import statistics
 import threading
 import time
@@ -73,6 +74,16 @@ class _Halt(Exception):
     """Raised inside the loop when another thread halted the run."""
 
 
+def _check_bounds(**bounds: tuple[float | None, str]) -> None:
+    """Refuse a safety bound (value, unit) that cannot hold: not positive and finite (a NaN
+    following error never trips, a NaN watchdog timeout ends the watchdog at its first
+    wait, a 0 s keep-alive switches it off); None is the default."""
+    for name, (value, unit) in bounds.items():
+        if value is not None and not (isinstance(value, numbers.Real) and value > 0
+                                      and math.isfinite(value)):
+            raise RequestRefused(f"{name} {value!r} {unit} must be positive and finite")
+
+
 class Executor:
     """Stream a plan to a station safely (see module docstring).
 
@@ -103,6 +114,9 @@ class Executor:
                  on_progress: Callable[[float], None] | None = None) -> None:
         if not (period > 0 and math.isfinite(period)):
             raise RequestRefused(f"control period {period!r} s must be positive and finite")
+        _check_bounds(following_error=(following_error, "m"), keepalive=(keepalive, "s"),
+                      watchdog_timeout=(watchdog_timeout, "s"),
+                      settle_timeout=(settle_timeout, "s"))
         self.station = station
         self.period = float(period)
         self.following_error = following_error
