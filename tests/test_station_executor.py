@@ -376,7 +376,7 @@ def test_a_stalling_host_loop_resumes_in_feedforward_without_a_following_error(
     ("settle_timeout", float("nan")), ("settle_timeout", 0.0)])
 def test_a_safety_bound_that_cannot_hold_is_refused(option: str, value: float) -> None:
     """A NaN following error never tripped (|e| > nan is false) and a NaN watchdog timeout
-    killed the watchdog thread at its first wait: both runs went on unguarded; a keep-alive
+    killed the watchdog thread as it started: both runs went on unguarded; a keep-alive
     of 0 s switched the controller's keep-alive off. Refused in one line, nothing moved."""
     stage = SimStage(channels=range(6), clock=ManualClock(), referenced=True)
     station = Station([(stage, c) for c in range(6)])
