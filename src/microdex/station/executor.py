@@ -76,8 +76,8 @@ class _Halt(Exception):
 
 def _check_bounds(**bounds: tuple[float | None, str]) -> None:
     """Refuse a safety bound (value, unit) that cannot hold: not positive and finite (a NaN
-    following error never trips, a NaN watchdog timeout ends the watchdog as it starts
-    wait, a 0 s keep-alive switches it off); None is the default."""
+    following error never trips, a NaN watchdog timeout ends the watchdog as it starts, a
+    0 s keep-alive switches it off); None is the default."""
     for name, (value, unit) in bounds.items():
         if value is not None and not (isinstance(value, numbers.Real) and value > 0
                                       and math.isfinite(value)):
