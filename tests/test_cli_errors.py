@@ -110,3 +110,17 @@ def test_a_period_longer_than_a_straight_plan_is_bad_input(tmp_path: Path,
         assert f"control period {float(period):g} s must be at most the plan's duration " \
                "(0.5 s) or 1 s" in err, err
     assert _invoke("run", str(plan), "--period", "1")[0] == 0
+
+
+def test_a_period_whose_tick_count_overflows_is_bad_input(tmp_path: Path) -> None:
+    """1000 s / 1e-306 s is beyond any float: the tick count raised OverflowError (a
+    traceback) instead of the samples budget's one line."""
+    t = np.array([0.0, 1000.0])
+    base = np.zeros((2, 3, 2))
+    base[1, :, 0] = 1e-6
+    plan = write_plan(tmp_path / "plan.json", t, base)
+    for dry in ([], ["--dry-run"]):
+        code, err = _invoke("run", str(plan), "--period", "1e-306", *dry)
+        assert code == 2 and err.count("\n") == 1, err
+        assert "budget samples exceeded: control ticks of a 1000 s plan at a period of " \
+               "1e-306 s needs inf" in err, err

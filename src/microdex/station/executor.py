@@ -152,7 +152,8 @@ class Executor:
         t, b = plan_arrays(plan, base)
         traj = to_actuator(self.station, t, b)
         validate(self.station, traj, base=b)
-        ticks = tick_count(traj.duration, self.period)
+        ratio = traj.duration / self.period  # beyond any float at a vanishing period
+        ticks: float = tick_count(traj.duration, self.period) if math.isfinite(ratio) else ratio
         most = active().samples
         if self.mode != "stream" and ticks > most:  # each a setpoint, measured
             raise active().refuse("samples", ticks, f"control ticks of a {traj.duration:g} s "
