@@ -384,6 +384,28 @@ def test_a_stop_confirmed_on_a_second_connection_reads_its_errors_there() -> Non
             st.close()
 
 
+def test_a_stop_reads_the_errors_it_counted_in_one_exchange() -> None:
+    """30 errors queued on an MCS2 whose replies come 0.2 s late: the stop read them one
+    exchange each (6 s; 64 of them at 0.9 s, within the link's timeout, kept a stop path
+    busy a minute); it reads them all in one."""
+    with peer("mcs2") as p:
+        assert isinstance(p.server, Mcs2Emulator)
+        st = station_from_url(p.url)
+        try:
+            p.proxy.lag = 0.2
+            p.proxy.misbehave("lag")
+            p.server.errors.extend([-100] * 30)
+            t0 = time.monotonic()
+            with pytest.raises(StationError, match=r"controller error -100 'Command error' "
+                                                   r"\(after :STOP0"):
+                st.stages[0].stop_all()
+            elapsed = time.monotonic() - t0
+            assert p.server.errors == []
+        finally:
+            st.close()
+    assert elapsed < 3.0, f"{elapsed:.2f} s"
+
+
 RUN = [sys.executable, "-c", "from microdex.cli import app; app()", "run"]
 
 

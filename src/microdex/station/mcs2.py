@@ -48,6 +48,8 @@ FAULT_BITS = ((MOVEMENT_FAILED, "movement failed"), (END_STOP_REACHED, "end stop
 REF_START_DIR = 0x0001
 """Referencing option bit 0: start the search backwards (stored reference, docs/station.md)."""
 REF_AUTO_ZERO = 0x0004
+MAX_ERRORS = 64
+"""Most errors read from the controller's queue at once (the emulator's holds 32)."""
 
 
 def decode_state(state: int) -> AxisStatus:
@@ -102,17 +104,24 @@ class Mcs2Stage(BaseStage):
             raise StationError(message)
         return int(text)
 
-    def _drain_errors(self, link: LineLink | None = None) -> list[tuple[int, str]]:
-        """Read the controller's error queue (on `link`, by default the stage's) until it
-        is empty: (code, message) of each error."""
-        errors = []
-        for _ in range(64):
-            reply = (link or self.link).exchange([":SYST:ERR?"], 1)[0]
-            code_s, _, msg = reply.partition(",")
-            code = self._int(code_s, "an error (:SYST:ERR?)")
-            if code == 0:
+    def _drain_errors(self, link: LineLink | None = None, count: int = 0
+                      ) -> list[tuple[int, str]]:
+        """Read the controller's error queue on `link` (by default the stage's): the `count`
+        errors an error count reported, in one exchange (one deadline, however slow the
+        link), or with no count one at a time until it is empty; at most `MAX_ERRORS`.
+        (code, message) of each error."""
+        link = link or self.link
+        batch = min(max(count, 1), MAX_ERRORS)
+        errors: list[tuple[int, str]] = []
+        for _ in range(MAX_ERRORS):
+            for reply in link.exchange([":SYST:ERR?"] * batch, batch):
+                code_s, _, msg = reply.partition(",")
+                code = self._int(code_s, "an error (:SYST:ERR?)")
+                if code == 0:
+                    return errors
+                errors.append((code, msg.strip().strip('"')))
+            if count or len(errors) >= MAX_ERRORS:
                 break
-            errors.append((code, msg.strip().strip('"')))
         return errors
 
     def _send(self, sets: list[str], queries: list[str], *, queries_first: bool = False,
@@ -127,8 +136,9 @@ class Mcs2Stage(BaseStage):
                       link: LineLink | None = None) -> list[str]:
         """Raise on the queued errors counted by the last reply (read on `link`, the one
         that counted them; by default the stage's); the other replies."""
-        if self._int(replies[-1], "the error count (:SYST:ERR:COUN?)"):
-            errors = self._drain_errors(link)
+        count = self._int(replies[-1], "the error count (:SYST:ERR:COUN?)")
+        if count:
+            errors = self._drain_errors(link, count)
             code, msg = errors[0] if errors else (0, "unknown error")
             kind = MotionFault if code == -200 else StationError
             raise kind(f"{self.name}: controller error {code} {msg!r} "
@@ -208,8 +218,9 @@ class Mcs2Stage(BaseStage):
         error it queues (no stream left to abort) is drained: the stop that follows must
         not report it."""
         def drain(link: LineLink, replies: list[str]) -> list[str]:
-            if self._int(replies[0], "the error count (:SYST:ERR:COUN?)"):
-                self._drain_errors(link)
+            count = self._int(replies[0], "the error count (:SYST:ERR:COUN?)")
+            if count:
+                self._drain_errors(link, count)
             return replies
 
         self.link.urgent([":STR:ABOR", ":SYST:ERR:COUN?"], 1, after=drain)
