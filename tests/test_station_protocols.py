@@ -345,3 +345,21 @@ def test_a_slow_move_waits_at_most_the_capped_default_deadline() -> None:
     with pytest.raises(StationError, match="move not finished after 600 s"):
         stage.move_to(0, 8e-3).wait()
     assert WAIT_MAX <= clock.now() - t0 <= WAIT_MAX + 0.1
+
+
+def test_a_keepalive_below_a_millisecond_is_not_switched_off() -> None:
+    """`:K<ms>` of a 0.4 ms keep-alive rounded to `:K0`, which switches the MCS keep-alive
+    off: a lost host then left the axes going. It is armed at the shortest, 1 ms."""
+    clock = ManualClock()
+    ctrl = SimController(6, clock=clock, referenced=True, seed=1)
+    with McsEmulator(ctrl) as server:
+        stage = McsStage(TcpTransport(server.host, server.port, timeout=2.0),
+                         clock=clock, keepalive_command=True)
+        try:
+            stage.move_to(0, 2e-3)
+            assert stage.set_keepalive(0.4e-3)
+            clock.advance(0.05)  # the host falls silent, the axis still far from its target
+            assert [why for _, why in ctrl.history(0)] == ["keepalive"]
+            assert not ctrl.state(0).moving
+        finally:
+            stage.close()

@@ -264,7 +264,9 @@ class BaseStage:
         return self.status(axis).referenced
 
     def set_keepalive(self, timeout: float | None) -> bool:
-        """Arm the controller keep-alive; False when this backend has none."""
+        """Arm the controller keep-alive (s; None or 0: off, a positive one at least the
+        controller's unit, so that it never rounds to off); False when this backend has
+        none."""
         return self._raw_keepalive(timeout)
 
     def close(self) -> None:

@@ -190,7 +190,8 @@ class McsStage(BaseStage):
     def _raw_keepalive(self, timeout: float | None) -> bool:
         if not self.keepalive_command:
             return False
-        self._acks([f":K{round((timeout or 0) * 1e3)}"], "keep-alive")
+        ms = max(1, round(timeout * 1e3)) if timeout else 0  # :K0 is "off"
+        self._acks([f":K{ms}"], "keep-alive")
         return True
 
     def close(self) -> None:
