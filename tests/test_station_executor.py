@@ -22,6 +22,7 @@ from microdex.station import (
     read_log,
     station_from_url,
 )
+from microdex.station.errors import RequestRefused
 
 
 class Offset:
@@ -180,8 +181,26 @@ def test_station_from_url_sim_and_errors() -> None:
         station_from_url("sim", channels=[0, 1])
     with pytest.raises(StationError, match="needs a device"):
         station_from_url("mcs+serial://")
-    with pytest.raises(StationError, match="baud='fast' must be a positive integer"):
+    with pytest.raises(StationError, match="baud='fast' must be a whole number from 1 to"):
         station_from_url("mcs+serial:///dev/ttyUSB0?baud=fast")
+
+
+@pytest.mark.parametrize("baud", ["99999999999999999999", "0", "12000001"])
+def test_a_baud_rate_beyond_any_serial_port_is_refused_in_one_line(baud: str) -> None:
+    """A rate too large for the port's C long raised OverflowError (a traceback) from
+    deep in pyserial; every rate outside 1 to MAX_BAUD is refused before the port opens."""
+    pytest.importorskip("serial")
+    import os
+
+    master, slave = os.openpty()
+    try:
+        with pytest.raises(RequestRefused, match=rf"baud={baud!r} must be a whole number "
+                                                 rf"from 1 to 12000000") as info:
+            station_from_url(f"mcs+serial://{os.ttyname(slave)}?baud={baud}")
+        assert "\n" not in str(info.value)
+    finally:
+        os.close(master)
+        os.close(slave)
 
 
 def test_station_from_url_over_a_serial_port(tmp_path: Path) -> None:
@@ -348,3 +367,21 @@ def test_a_stalling_host_loop_resumes_in_feedforward_without_a_following_error(
     assert result.status == "completed", result.error
     holds = [r for r in read_log(log) if r.get("kind") == "schedule_held"]
     assert len(holds) >= 5 and clock.stalls >= len(holds)
+
+
+@pytest.mark.parametrize(("option", "value"), [
+    ("following_error", float("nan")), ("following_error", 0.0), ("following_error", -1e-6),
+    ("keepalive", float("nan")), ("keepalive", 0.0), ("keepalive", float("inf")),
+    ("watchdog_timeout", float("nan")), ("watchdog_timeout", -1.0),
+    ("settle_timeout", float("nan")), ("settle_timeout", 0.0)])
+def test_a_safety_bound_that_cannot_hold_is_refused(option: str, value: float) -> None:
+    """A NaN following error never tripped (|e| > nan is false) and a NaN watchdog timeout
+    killed the watchdog thread as it started: both runs went on unguarded; a keep-alive
+    of 0 s switched the controller's keep-alive off. Refused in one line, nothing moved."""
+    stage = SimStage(channels=range(6), clock=ManualClock(), referenced=True)
+    station = Station([(stage, c) for c in range(6)])
+    unit = "m" if option == "following_error" else "s"
+    with pytest.raises(RequestRefused, match=rf"^{option} {value!r} {unit} must be positive "
+                                             r"and finite$") as info:
+        Executor(station, **{option: value})
+    assert "\n" not in str(info.value)

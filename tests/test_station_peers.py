@@ -311,6 +311,101 @@ def test_a_channel_count_in_words_is_one_line(kind: str, reply: bytes, words: st
         assert p.stops_after(c0) == list(range(6))
 
 
+def test_a_position_beyond_any_float_is_one_line() -> None:
+    """An MCS position of 400 digits (nm) does not fit a float: a malformed reply that
+    fails the link, not an OverflowError; `microdex station status` says so in one line."""
+    with peer("mcs") as p:
+        st = station_from_url(p.url)
+        try:
+            p.proxy.substitutions = {b":P0,0": b":P0," + b"9" * 400}
+            with pytest.raises(StationError, match=r"malformed reply ':P0,9999") as info:
+                st.stages[0].read([0])
+            assert "\n" not in str(info.value)
+            with pytest.raises(ConnectionLost, match="malformed reply"):  # out of step
+                st.stages[0].read([1])
+        finally:
+            st.close()
+        cli = subprocess.run([sys.executable, "-c", "from microdex.cli import app; app()",
+                              "station", "status", p.url], capture_output=True, text=True,
+                             timeout=60)
+    assert cli.returncode == 1, cli.stderr
+    assert cli.stderr.count("\n") == 1 and "malformed reply ':P0,9999" in cli.stderr
+
+
+def test_an_acknowledge_in_place_of_a_position_is_out_of_step() -> None:
+    """`:E0,0` (an acknowledge: a reply out of step) answering `:GP0` was reported as
+    "error 0 (code 0)", an error that is none, and the link was kept."""
+    with peer("mcs") as p:
+        st = station_from_url(p.url)
+        try:
+            p.proxy.substitutions = {b":P0,0": b":E0,0"}
+            with pytest.raises(StationError, match=r"expected :P, got ':E0,0'") as info:
+                st.stages[0].read([0])
+            assert "code 0" not in str(info.value)
+            with pytest.raises(ConnectionLost, match="expected :P"):  # the link is failed
+                st.stages[0].read([1])
+        finally:
+            st.close()
+
+
+def test_a_reply_for_another_channel_is_out_of_step() -> None:
+    """`:GP1` answered by channel 0's `:P0,...`: the host took it for channel 1's position,
+    so a channel could run away while the host read another one."""
+    with peer("mcs") as p:
+        st = station_from_url(p.url)
+        try:
+            assert st.stages[0].read([1])[1].position == 0.0  # its reply is `:P1,0`
+            p.proxy.substitutions = {b":P1,0": b":P0,0"}
+            with pytest.raises(StationError, match=r"reply ':P0,0' of channel 0 to a query "
+                                                   r"of channel 1") as info:
+                st.stages[0].read([1])
+            assert "\n" not in str(info.value)
+            with pytest.raises(ConnectionLost, match="of channel 0 to a query of channel 1"):
+                st.stages[0].read([2])  # the link is failed
+        finally:
+            st.close()
+
+
+def test_a_stop_confirmed_on_a_second_connection_reads_its_errors_there() -> None:
+    """The MCS2 link is reset with an error in the controller's queue; the stop, confirmed on
+    a second connection, counted that error and read it on the first, dead link: a stop
+    that went through was reported failed ("connection closed"), and not tried again."""
+    with peer("mcs2") as p:
+        assert isinstance(p.server, Mcs2Emulator)
+        st = station_from_url(p.url)
+        try:
+            c0 = p.controller.clock.now()
+            p.server.errors.append(-100)  # e.g. a command cut short on the link that died
+            p.proxy.misbehave("close")
+            assert st.stop_all() == []
+            assert p.stops_after(c0) == list(range(6))
+            assert p.server.errors == []  # read, on the connection that counted it
+        finally:
+            st.close()
+
+
+def test_a_stop_reads_the_errors_it_counted_in_one_exchange() -> None:
+    """30 errors queued on an MCS2 whose replies come 0.2 s late: the stop read them one
+    exchange each (6 s; 64 of them at 0.9 s, within the link's timeout, kept a stop path
+    busy a minute); it reads them all in one."""
+    with peer("mcs2") as p:
+        assert isinstance(p.server, Mcs2Emulator)
+        st = station_from_url(p.url)
+        try:
+            p.proxy.lag = 0.2
+            p.proxy.misbehave("lag")
+            p.server.errors.extend([-100] * 30)
+            t0 = time.monotonic()
+            with pytest.raises(StationError, match=r"controller error -100 'Command error' "
+                                                   r"\(after :STOP0"):
+                st.stages[0].stop_all()
+            elapsed = time.monotonic() - t0
+            assert p.server.errors == []
+        finally:
+            st.close()
+    assert elapsed < 3.0, f"{elapsed:.2f} s"
+
+
 RUN = [sys.executable, "-c", "from microdex.cli import app; app()", "run"]
 
 

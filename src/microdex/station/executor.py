@@ -13,6 +13,7 @@ from __future__ import annotations
 import collections
 import contextlib
 import math
+import numbers
 import statistics
 import threading
 import time
@@ -53,6 +54,10 @@ from microdex.station.transport import STOP_GRACE
 WATCHDOG_MANUAL = 10.0
 """Default watchdog timeout (real s) on a manual clock: a busy host may pause a simulated
 run for a second or more, which endangers nothing there."""
+LONGEST_EXTRA_PERIOD = 1.0
+"""Longest control period (s) beyond the plan's duration: a shorter plan (a closed loop's
+one-sample segment) is played in one period, and a longer period would only keep the host
+waiting (at 1e6 s, 11 days for a 1 s plan)."""
 LINK_PROBES = 30
 """Most probes of the link check before a run; the best one is the link's own speed (a
 busy host only ever adds to it), so the check ends at the first probe that fits."""
@@ -67,6 +72,16 @@ than this many periods (or half the keep-alive, if longer): control is then lost
 
 class _Halt(Exception):
     """Raised inside the loop when another thread halted the run."""
+
+
+def _check_bounds(**bounds: tuple[float | None, str]) -> None:
+    """Refuse a safety bound (value, unit) that cannot hold: not positive and finite (a NaN
+    following error never trips, a NaN watchdog timeout ends the watchdog as it starts, a
+    0 s keep-alive switches it off); None is the default."""
+    for name, (value, unit) in bounds.items():
+        if value is not None and not (isinstance(value, numbers.Real) and value > 0
+                                      and math.isfinite(value)):
+            raise RequestRefused(f"{name} {value!r} {unit} must be positive and finite")
 
 
 class Executor:
@@ -99,6 +114,9 @@ class Executor:
                  on_progress: Callable[[float], None] | None = None) -> None:
         if not (period > 0 and math.isfinite(period)):
             raise RequestRefused(f"control period {period!r} s must be positive and finite")
+        _check_bounds(following_error=(following_error, "m"), keepalive=(keepalive, "s"),
+                      watchdog_timeout=(watchdog_timeout, "s"),
+                      settle_timeout=(settle_timeout, "s"))
         self.station = station
         self.period = float(period)
         self.following_error = following_error
@@ -134,7 +152,8 @@ class Executor:
         t, b = plan_arrays(plan, base)
         traj = to_actuator(self.station, t, b)
         validate(self.station, traj, base=b)
-        ticks = tick_count(traj.duration, self.period)
+        ratio = traj.duration / self.period  # beyond any float at a vanishing period
+        ticks: float = tick_count(traj.duration, self.period) if math.isfinite(ratio) else ratio
         most = active().samples
         if self.mode != "stream" and ticks > most:  # each a setpoint, measured
             raise active().refuse("samples", ticks, f"control ticks of a {traj.duration:g} s "
@@ -146,6 +165,10 @@ class Executor:
             stream_stage(self)
         else:
             check_interval(traj, self.period, f"control period {self.period:g} s", most)
+            if self.period > max(traj.duration, LONGEST_EXTRA_PERIOD):  # a straight plan
+                raise RequestRefused(  # passes any chord check: the host would sleep it
+                    f"control period {self.period:g} s must be at most the plan's duration "
+                    f"({traj.duration:g} s) or {LONGEST_EXTRA_PERIOD:g} s")
             self._check_link()
         return traj
 
@@ -349,13 +372,20 @@ class Executor:
                                    f"referenced; find the reference marks first")
 
     def _preposition(self, traj: ActuatorTrajectory) -> None:
+        """Move every axis to the plan's first sample and wait. The moves go out under the
+        command lock, the halt looked at before each: a stop asked meanwhile (from another
+        thread) either comes after them all or keeps the rest from going out."""
         if self._halt_reason is not None:  # a stop asked before the run: nothing moves
             raise StationError(self._halt_reason)
         self._log.write("event", t=self.station.clock.now(), kind="preposition",
                         target=traj.q[0])
         start = traj.q[0]
-        handles = [a.stage.move_to(a.channel, float(start[j]))
-                   for j, a in enumerate(self.station.axes)]
+        handles = []
+        with self._cmd_lock:
+            for j, a in enumerate(self.station.axes):
+                if self._halt_reason is not None:
+                    raise StationError(self._halt_reason)
+                handles.append(a.stage.move_to(a.channel, float(start[j])))
         for a, h in zip(self.station.axes, handles, strict=True):
             try:
                 h.wait()
@@ -401,8 +431,8 @@ class Executor:
 
     def _run(self, traj: ActuatorTrajectory) -> ExecutionResult:
         """The host-timed setpoint loop: arm the axes, play every tick of the schedule, land
-        and settle; on any fault or signal `_wind_up` stops every axis first."""
-        self._log_header(traj)
+        and settle; on any fault or signal (even one while the log's header is written)
+        `_wind_up` stops every axis first."""
         run = RunState(groups=self._groups(), c_start=self.station.clock.now())
         n_ticks = tick_count(traj.duration, self.period)
         done = threading.Event()
@@ -411,6 +441,7 @@ class Executor:
         fault: str | None = None
         escaped: BaseException | None = None
         try:
+            self._log_header(traj)
             self._arm(traj, run)
             self._heartbeat = time.perf_counter()
             watchdog.start()
