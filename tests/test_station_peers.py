@@ -406,6 +406,25 @@ def test_a_stop_reads_the_errors_it_counted_in_one_exchange() -> None:
     assert elapsed < 3.0, f"{elapsed:.2f} s"
 
 
+def test_an_acknowledge_of_another_channel_is_out_of_step() -> None:
+    """`:SCLS1,...` acknowledged by channel 0's `:E0,0`: the host took it for channel 1's,
+    so a command could go unanswered unseen (the replies then out of step)."""
+    with peer("mcs") as p:
+        st = station_from_url(p.url)
+        try:
+            stage = st.stages[0]
+            stage.set_velocity(1, 1e-4)  # its acknowledge is `:E1,0`
+            p.proxy.substitutions = {b":E1,0": b":E0,0"}
+            with pytest.raises(StationError, match=r"acknowledge ':E0,0' of channel 0 to set "
+                                                   r"speed :SCLS1,100000 \(channel 1\)") as info:
+                stage.set_velocity(1, 1e-4)
+            assert "\n" not in str(info.value)
+            with pytest.raises(ConnectionLost, match="of channel 0 to set speed"):
+                stage.read([2])  # the link is failed
+        finally:
+            st.close()
+
+
 RUN = [sys.executable, "-c", "from microdex.cli import app; app()", "run"]
 
 

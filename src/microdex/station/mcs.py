@@ -99,6 +99,8 @@ class McsStage(BaseStage):
             raise self._desync(str(e).removeprefix("MCS: ")) from None
 
     def _ack(self, reply: str, ch: int, what: str) -> None:
+        """Check the reply ``:E<ch>,<code>`` to a command of channel `ch` (-1: a command of
+        the controller, no channel): code 0 acknowledges it."""
         name, src, vals = self._parse(reply)
         if name != "E" or not vals:
             raise self._desync(f"unexpected reply {reply[:80]!r} to {what}")
@@ -106,11 +108,16 @@ class McsStage(BaseStage):
             kind = MotionFault if vals[0] in (142, 146, 147, 150) else StationError
             raise kind(f"{self.name} channel {src}: {what} refused: {error_text(vals[0])} "
                        f"(code {vals[0]})")
+        if src != ch:  # another command's acknowledge: the replies are out of step
+            raise self._desync(f"acknowledge {reply[:80]!r} of channel {src} to {what} "
+                               f"(channel {ch})")
 
-    def _acks(self, lines: list[str], what: str, motion: Motion = None) -> None:
+    def _acks(self, lines: list[str], channels: list[int], what: str,
+              motion: Motion = None) -> None:
+        """Send the commands `lines`, of `channels` (one each), and check their replies."""
         replies = self.link.exchange(lines, len(lines), motion=motion)
-        for line, reply in zip(lines, replies, strict=True):
-            self._ack(reply, -1, f"{what} {line}")
+        for line, ch, reply in zip(lines, channels, replies, strict=True):
+            self._ack(reply, ch, f"{what} {line}")
 
     def _value(self, reply: str, expect: str, ch: int) -> int:
         """The value of reply ``:<expect><ch>,<value>`` to a query of channel `ch`."""
@@ -152,7 +159,7 @@ class McsStage(BaseStage):
         return out
 
     def _raw_move(self, targets: dict[int, float]) -> None:
-        self._acks(self._move_lines(targets), "move", "new")
+        self._acks(self._move_lines(targets), list(targets), "move", "new")
 
     def _raw_read(self, axes: list[int]) -> dict[int, Reading]:
         lines = self._read_lines(axes)
@@ -166,32 +173,34 @@ class McsStage(BaseStage):
         replies = self.link.exchange(reads + moves, len(reads) + len(moves),
                                      motion="streamed" if moves else None)
         readings = self._parse_read(axes, replies[:len(reads)])
-        for line, reply in zip(moves, replies[len(reads):], strict=True):
-            self._ack(reply, -1, f"move {line}")
+        for line, ch, reply in zip(moves, [*velocities, *targets], replies[len(reads):],
+                                   strict=True):
+            self._ack(reply, ch, f"move {line}")
         return readings
 
     def _raw_stop(self, axes: list[int]) -> None:
         lines = [f":S{ch}" for ch in axes]
-        for line, reply in zip(lines, self.link.urgent(lines, len(lines)), strict=True):
-            self._ack(reply, -1, f"stop {line}")
+        for line, ch, reply in zip(lines, axes, self.link.urgent(lines, len(lines)),
+                                   strict=True):
+            self._ack(reply, ch, f"stop {line}")
 
     def _raw_set_velocity(self, axis: int, velocity: float) -> None:
-        self._acks([f":SCLS{axis},{round(velocity * 1e9)}"], "set speed")
+        self._acks([f":SCLS{axis},{round(velocity * 1e9)}"], [axis], "set speed")
 
     def _raw_set_acceleration(self, axis: int, acceleration: float) -> None:
-        self._acks([f":SCLA{axis},{round(acceleration * 1e6)}"], "set acceleration")
+        self._acks([f":SCLA{axis},{round(acceleration * 1e6)}"], [axis], "set acceleration")
 
     def _raw_reference(self, axis: int, backward: bool) -> None:
         """``:FRM<ch>,<direction>,<hold ms>,<auto zero>``, direction 0 forward, 1 backward
         (the guide's order; the values are assumed, docs/station.md)."""
-        self._acks([f":FRM{axis},{int(backward)},{HOLD_FOREVER_MS},1"], "find reference mark",
-                   "new")
+        self._acks([f":FRM{axis},{int(backward)},{HOLD_FOREVER_MS},1"], [axis],
+                   "find reference mark", "new")
 
     def _raw_keepalive(self, timeout: float | None) -> bool:
         if not self.keepalive_command:
             return False
         ms = max(1, round(timeout * 1e3)) if timeout else 0  # :K0 is "off"
-        self._acks([f":K{ms}"], "keep-alive")
+        self._acks([f":K{ms}"], [-1], "keep-alive")
         return True
 
     def close(self) -> None:
