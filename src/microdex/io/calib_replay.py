@@ -6,7 +6,7 @@ Folder layout:
   "fingers": [[[X, Y], ...], [[X, Y], ...], [[X, Y], ...]]}`` — for each finger (finger 1
   first) the stage positions of its grid, actuator frame, metres;
 - ``finger{N}_{K:03d}.png``: the image taken with finger N (from 1) at its K-th position
-  (K from 0), e.g. ``finger2_013.png``;
+  (K from 0), e.g. ``finger2_013.png``, a regular file of the camera's size;
 - ``camera.json`` (optional): the camera model, as the ``camera`` field of a calibration
   file; the default 1024×768, ×5, 4.65 µm model otherwise.
 """
@@ -107,7 +107,12 @@ def calibrate_from_folder(
             path = root / image_name(i, k)
             if not path.exists():
                 raise InputError("replay image", path.name, f"is missing from {root}")
-            candidates.append(detect_tips(read_image(path).image, r_px, min_depth=min_depth))
+            image = read_image(path).image
+            if image.shape != (camera.height, camera.width):
+                raise InputError("replay image", path.name,
+                                 f"is {image.shape[1]}×{image.shape[0]} px, not the "
+                                 f"{camera.width}×{camera.height} px of the folder's camera")
+            candidates.append(detect_tips(image, r_px, min_depth=min_depth))
         obs = TipObservations(i, pts, select_moving_tip(candidates))
         fingers.append(fit_finger(obs, method, threshold_px))
     return Calibration(camera, tuple(fingers), now_iso())

@@ -2,21 +2,67 @@
 
 from __future__ import annotations
 
+import io
 import os
+import stat
+import warnings
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 from microdex.errors import InputError
+from microdex.vision.camera_model import MAX_SIDE_PX
 from microdex.vision.frame import Frame, to_grey_uint8
+
+MAX_IMAGE_BYTES = 256 * 2**20
+"""Largest image file read (bytes): an 8192 px square frame of 32-bit pixels, uncompressed."""
+
+
+def _image_bytes(path: Path) -> tuple[bytes, float]:
+    """The bytes and modification time of a regular image file (a pipe, device or folder
+    is refused without waiting on it)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as e:
+        raise InputError("image", str(path), f"cannot be opened ({e.strerror})") from None
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(f.fileno())
+        if not stat.S_ISREG(st.st_mode):
+            raise InputError("image", str(path), "is not a regular file")
+        if st.st_size > MAX_IMAGE_BYTES:
+            raise InputError("image", str(path), f"is larger than {MAX_IMAGE_BYTES} bytes")
+        return f.read(MAX_IMAGE_BYTES + 1), st.st_mtime
+
+
+def _check_size(path: Path, data: bytes) -> None:
+    """Refuse, from the header alone, an image larger than any frame (MAX_SIDE_PX a side)."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            with Image.open(io.BytesIO(data)) as img:
+                width, height = img.size
+    except Image.DecompressionBombError:  # Pillow's own bound, far above ours
+        raise InputError("image", str(path), f"has more than {Image.MAX_IMAGE_PIXELS or 0} "
+                                             f"pixels: a frame is at most {MAX_SIDE_PX} px a "
+                                             "side") from None
+    except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
+        raise InputError("image", str(path), "cannot be read as an image") from None
+    if max(width, height) > MAX_SIDE_PX:
+        raise InputError("image", str(path), f"is {width}×{height} px: a frame is at most "
+                                             f"{MAX_SIDE_PX} px a side")
 
 
 def read_image(path: Path) -> Frame:
     """Read one image file as a grey frame stamped with the file's modification time."""
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    data, mtime = _image_bytes(Path(path))
+    _check_size(Path(path), data)
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise InputError("image", str(path), "cannot be read as an image")
-    return Frame(to_grey_uint8(img), os.path.getmtime(path))
+    return Frame(to_grey_uint8(img), mtime)
 
 
 class ReplayCamera:
