@@ -30,7 +30,7 @@ from microdex.web.analysis import jsonable
 from microdex.web.models import JobOut, SceneDict
 from microdex.web.models import Request as Body
 from microdex.web.scenes import parse_scene
-from microdex.web.state import StateDep, WebState
+from microdex.web.state import RUNNING_CAMPAIGNS, StateDep, WebState
 from microdex.web.toml_text import campaign_from_toml
 from microdex.web.workers import answer, context, lower_priority, outcome
 
@@ -75,6 +75,14 @@ class CampaignJob:
     result: dict[str, Any] | None = None
     process: Any = None
     conn: Connection | None = None
+    slot: threading.Semaphore | None = None
+    """the server's campaign slot this job holds until it ends"""
+
+    def free_slot(self) -> None:
+        """Give the job's campaign slot back (once)."""
+        slot, self.slot = self.slot, None
+        if slot is not None:
+            slot.release()
 
     def cancel(self) -> None:
         """Ask the campaign's process to stop after the current trial."""
@@ -216,6 +224,7 @@ def _follow(job: CampaignJob, budget: float) -> None:
         if job.process is not None:
             job.process.join(timeout=10.0)
         job.conn.close()
+        job.free_slot()
 
 
 def stop_all(state: WebState) -> None:
@@ -230,6 +239,18 @@ def start(body: CampaignIn, state: StateDep) -> JobOut:
     if not available():
         raise HTTPException(409, "microdex.campaign is not available in this build")
     plan = state.plans.get(body.plan_id) if body.plan_id else None
+    if not state.campaign_slots.acquire(blocking=False):
+        raise HTTPException(503, f"campaign: {RUNNING_CAMPAIGNS} campaigns are running, the "
+                                 "most this server runs at once: cancel one or wait for it")
+    try:
+        return _start(body, state, plan)
+    except BaseException:
+        state.campaign_slots.release()
+        raise
+
+
+def _start(body: CampaignIn, state: WebState, plan: Any) -> JobOut:
+    """Start the campaign's process and its follower, which frees the slot `start` took."""
     ctx = context()
     conn, child = ctx.Pipe()
     job = CampaignJob(id="", total=0, conn=conn)
@@ -251,8 +272,14 @@ def start(body: CampaignIn, state: StateDep) -> JobOut:
         answer(first[1])
     job.total = first[1]
     job.id = state.campaigns.add(job)
-    threading.Thread(target=_follow, args=(job, state.budgets.campaign), daemon=True,
-                     name=f"microdex-campaign-{job.id}").start()
+    job.slot = state.campaign_slots  # from here on the follower gives it back
+    try:
+        threading.Thread(target=_follow, args=(job, state.budgets.campaign), daemon=True,
+                         name=f"microdex-campaign-{job.id}").start()
+    except BaseException:
+        job.slot = None  # `start` gives it back
+        job.kill("the server could not follow the campaign")
+        raise
     return job.out()
 
 

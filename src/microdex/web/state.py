@@ -23,11 +23,14 @@ def new_id() -> str:
 
 
 class Store(Generic[V]):
-    """A bounded, thread-safe id → value map; the oldest entries go first."""
+    """A bounded, thread-safe id → value map; the oldest entries go first, except those
+    `keep` holds (a running job): the store then grows past its capacity."""
 
-    def __init__(self, kind: str, capacity: int) -> None:
+    def __init__(self, kind: str, capacity: int,
+                 keep: Callable[[V], bool] | None = None) -> None:
         self.kind = kind
         self.capacity = capacity
+        self.keep = keep
         self._items: OrderedDict[str, V] = OrderedDict()
         self._lock = threading.Lock()
 
@@ -36,8 +39,10 @@ class Store(Generic[V]):
         key = new_id()
         with self._lock:
             self._items[key] = value
-            while len(self._items) > self.capacity:
-                self._items.popitem(last=False)
+            excess = len(self._items) - self.capacity
+            for old in [k for k, v in self._items.items()
+                        if self.keep is None or not self.keep(v)][:max(0, excess)]:
+                del self._items[old]
         return key
 
     def get(self, key: str) -> V:
@@ -50,6 +55,15 @@ class Store(Generic[V]):
     def values(self) -> list[V]:
         with self._lock:
             return list(self._items.values())
+
+
+RUNNING_CAMPAIGNS = 2
+"""Campaigns run at once (each a process, for up to the campaign budget); one more is
+refused until one ends."""
+
+
+def _running(job: Any) -> bool:
+    return bool(job.status == "running")
 
 
 @dataclass(frozen=True)
@@ -72,7 +86,9 @@ class WebState:
     run_dir: Path
     station_factory: Callable[..., Any]  # (url) or (url, clock=...) for simulated time
     plans: Store[Any] = field(default_factory=lambda: Store("plan", 32))
-    campaigns: Store[Any] = field(default_factory=lambda: Store("campaign", 16))
+    campaigns: Store[Any] = field(default_factory=lambda: Store("campaign", 16, _running))
+    campaign_slots: threading.Semaphore = field(
+        default_factory=lambda: threading.BoundedSemaphore(RUNNING_CAMPAIGNS))
     budgets: Budgets = field(default_factory=Budgets)
     work: WorkerPool = field(default_factory=WorkerPool.shared)
     station: Any = None
