@@ -115,3 +115,23 @@ def test_a_damaged_manifest_is_one_line_on_resume(spec, tmp_path: Path, text: st
     with pytest.raises(InputError, match=r"campaign\.json' cannot be read") as e:
         CampaignFolder.open(d, spec, resume=True)
     assert "\n" not in str(e.value)
+
+
+@pytest.mark.timeout(60)  # the pipe was waited on forever: fail, never hang the suite
+@pytest.mark.parametrize(("name", "target"), [("campaign.json", "fifo"),
+                                              ("summary.json", "fifo"),
+                                              ("campaign.json", "/dev/zero")])
+def test_a_manifest_that_is_no_regular_file_is_one_line_on_resume(
+        spec, tmp_path: Path, name: str, target: str) -> None:
+    """A folder someone else wrote: its campaign.json a pipe (read forever) or a link to
+    /dev/zero (read until the kernel killed the process, exit 137)."""
+    d = tmp_path / "c"
+    CampaignFolder.open(d, spec).close()
+    (d / "campaign.json").unlink()
+    if target == "fifo":
+        os.mkfifo(d / name)
+    else:
+        (d / name).symlink_to(target)
+    with pytest.raises(InputError, match=rf"{name}' is not a regular file") as e:
+        CampaignFolder.open(d, spec, resume=True)
+    assert "\n" not in str(e.value)

@@ -36,6 +36,7 @@ from microdex.campaign.results import (
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.worker import WALL, Row
 from microdex.errors import InputError
+from microdex.io.text_input import read_json
 
 __all__ = ["LOCK", "MANIFEST", "PARTS", "CampaignFolder"]
 
@@ -180,12 +181,16 @@ def _previous(d: Path, spec: CampaignSpec) -> pa.Table:
 
 
 def _stored_spec(d: Path) -> Any:
-    """The spec recorded in the folder (campaign.json, else an older summary.json)."""
+    """The spec recorded in the folder (campaign.json, else an older summary.json); a
+    pipe or device there is refused, never read (a folder someone else wrote)."""
     for name in (MANIFEST, SUMMARY):
-        try:
-            return json.loads((d / name).read_text(encoding="utf-8"))["spec"]
-        except FileNotFoundError:
+        path = d / name
+        if not os.path.lexists(path):
             continue
-        except (OSError, ValueError, KeyError, TypeError, RecursionError):
-            raise InputError("--resume", str(d / name), "cannot be read") from None
+        if not path.is_file():
+            raise InputError("--resume", str(path), "is not a regular file")
+        try:
+            return read_json(path)["spec"]
+        except (InputError, OSError, ValueError, KeyError, TypeError, RecursionError):
+            raise InputError("--resume", str(path), "cannot be read") from None
     return None
