@@ -342,3 +342,48 @@ def test_access_rules() -> None:
     assert web_command.access("10.0.0.1", "abc") == "abc"
     a, b = web_command.access("0.0.0.0", ""), web_command.access("0.0.0.0", "")
     assert a and b and a != b
+
+
+@pytest.mark.parametrize("token", ["a&b", "a#b", "50%off", "two words", "line\nbreak",
+                                   "p\u00e4sswort", "tab\there", "semi;colon"])
+def test_serve_refuses_a_token_that_cannot_travel_in_its_url(
+        monkeypatch: pytest.MonkeyPatch, token: str) -> None:
+    """`--token 'a&b'` printed http://...:8000/?token=a&b, a URL whose token reads 'a':
+    every request from it was refused (401); a newline broke the printed line in two."""
+    import uvicorn
+    from typer.testing import CliRunner
+
+    from microdex.cli import app
+
+    class Refused:
+        def __init__(self, config: object) -> None:
+            raise AssertionError("the server started")
+
+    monkeypatch.setattr(uvicorn, "Server", Refused)
+    res = CliRunner().invoke(app, ["serve", "--port", "0", "--token", token])
+    assert res.exception is None or isinstance(res.exception, SystemExit), res.exception
+    assert res.exit_code == 2 and res.stdout == "", res.stdout
+    assert res.stderr.count("\n") == 1 and res.stderr.startswith("error: --token: "), \
+        res.stderr
+    assert "letters, digits" in res.stderr
+
+
+def test_serve_takes_a_token_of_url_safe_characters(monkeypatch: pytest.MonkeyPatch) -> None:
+    import uvicorn
+
+    served: list[str] = []
+
+    class Recorded:
+        def __init__(self, config: object) -> None:
+            pass
+
+        def run(self, sockets: list[object]) -> None:
+            served.append("run")
+            for s in sockets:
+                s.close()  # type: ignore[attr-defined]
+
+    monkeypatch.setattr(uvicorn, "Server", Recorded)
+    lines: list[str] = []
+    monkeypatch.setattr(web_command.typer, "echo", lines.append)
+    web_command.serve(port=0, token="Ab-9._~z")
+    assert served == ["run"] and lines[-1].endswith("/?token=Ab-9._~z")

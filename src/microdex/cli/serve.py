@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import socket
 import sys
 from typing import Annotated
@@ -34,6 +35,7 @@ def serve(
     from microdex.web.app import create_app
 
     check_address(host, port)
+    check_token(token)
     sock = bound_socket(host, port)  # before the URL is shown: it must be ours
     tok = access(host, token)
     shown = f"[{host}]" if ":" in host else host
@@ -44,6 +46,19 @@ def serve(
     sys.stdout.flush()  # the operator (or a script reading the pipe) needs the URL now
     config = uvicorn.Config(create_app(token=tok), log_level="warning")
     uvicorn.Server(config).run(sockets=[sock])
+
+
+URL_SAFE = re.compile(r"[A-Za-z0-9._~-]+")
+"""The characters a token may hold: those a URL's query carries as they are (the
+generated tokens are of these)."""
+
+
+def check_token(token: str) -> None:
+    """Refuse a `--token` that the printed URL (`?token=`) or a header cannot carry as
+    it is: `a&b` reached the server as `a`, a newline broke the printed line."""
+    if token and not URL_SAFE.fullmatch(token):
+        raise InputError("--token", token, "must hold only letters, digits and - . _ ~ "
+                                           "(it travels in the URL and a header as it is)")
 
 
 def check_address(host: str, port: int) -> None:
