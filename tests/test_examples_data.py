@@ -55,6 +55,17 @@ def test_examples_into_a_file_is_refused(tmp_path: Path) -> None:
     assert res.stderr.strip() == f"error: DIR: {str(f)!r} is not a folder"
 
 
+def test_examples_into_a_dangling_link_says_so(tmp_path: Path) -> None:
+    """It said the link 'already holds 01_design_plan_simulate.ipynb': it holds nothing."""
+    link = tmp_path / "link"
+    link.symlink_to(tmp_path / "missing" / "folder")
+    res = CliRunner().invoke(app, ["examples", str(link)])
+    assert res.exit_code == 2
+    assert res.stderr.strip() == (f"error: DIR: {str(link)!r} is a link to a missing folder "
+                                  f"({str(tmp_path / 'missing' / 'folder')!r})")
+    assert not (tmp_path / "missing").exists()
+
+
 def test_demo_from_an_empty_folder_of_a_built_package(tmp_path: Path) -> None:
     """Build the package as a wheel would hold it (setuptools build_py, from a copy of the
     sources), then run `microdex demo` from an empty folder with only that build on the path."""

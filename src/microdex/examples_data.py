@@ -41,6 +41,9 @@ def copy_examples(directory: str | Path) -> list[Path]:
     d = Path(directory)
     if d.exists() and not d.is_dir():
         raise InputError("DIR", str(d), "is not a folder")
+    if d.is_symlink() and not d.exists():  # no folder is made at the link's target
+        raise InputError("DIR", str(d), f"is a link to a missing folder "
+                                        f"({str(d.readlink())!r})")
     examples = shipped()
     taken = [n for n in examples if (d / n).exists() or (d / n).is_symlink()]
     if taken:
