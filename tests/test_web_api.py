@@ -372,3 +372,28 @@ def test_the_streams_end_event_carries_the_runs_final_status(
     text = client.get("/api/station/runs/r1/stream").text
     end = text.split("event: end\ndata: ", 1)[1].split("\n", 1)[0]
     assert json.loads(end)["status"] == "completed"
+
+
+@pytest.mark.parametrize(("raw", "rule"), [
+    ('"\\ud800"', "printable"), ('"SU-8\\u001b[2J"', "printable"),
+    ('"\\u202eevil"', "printable"), ('"' + "x" * 101 + '"', "100 characters")])
+def test_a_text_field_with_a_lone_surrogate_or_control_character_is_422(
+        client: TestClient, scene: dict[str, Any], raw: str, rule: str) -> None:
+    """object.material "\\ud800" (valid JSON) was a 500: the answer echoing it could not be
+    encoded; an escape sequence or a text of any length went through to every output."""
+    s = copy.deepcopy(scene)
+    s["object"]["material"] = "PLACEHOLDER"
+    body = json.dumps({"scene": s}).replace('"PLACEHOLDER"', raw)
+    for path in ("/api/scenes/validate", "/api/plan"):
+        r = client.post(path, content=body, headers={"content-type": "application/json"})
+        msg = one_line_error(r, 422)
+        assert msg.startswith("object.material: ") and rule in msg, msg
+
+
+def test_a_printable_unicode_material_is_kept(client: TestClient,
+                                              scene: dict[str, Any]) -> None:
+    s = copy.deepcopy(scene)
+    s["object"]["material"] = "Si₃N₄ / SU-8 (höhe 5 µm) 🙂"
+    r = client.post("/api/scenes/validate", json={"scene": s})
+    assert r.status_code == 200 and r.json()["scene"]["object"]["material"] == \
+        s["object"]["material"]

@@ -11,7 +11,7 @@ from typing import Any
 from microdex.budgets import active
 from microdex.errors import InputError, shown
 from microdex.io.text_input import check_nesting, read_text
-from microdex.io.units import format_si, parse_number, parse_quantity
+from microdex.io.units import MAX_TEXT, format_si, parse_number, parse_quantity
 from microdex.model import (
     FINGER_COUNT,
     Body,
@@ -108,6 +108,10 @@ def _parse_value(field: str, value: object, dimension: str) -> Any:
     if dimension == "text":
         if not isinstance(value, str):
             raise InputError(field, value, "must be a string")
+        if len(value) > MAX_TEXT:
+            raise InputError(field, value[:20] + "...", f"is longer than {MAX_TEXT} characters")
+        if not value.isprintable():  # control and format characters, lone surrogates
+            raise InputError(field, value, "must be printable text (no control characters)")
         return value
     if dimension == "index":
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
