@@ -375,12 +375,12 @@ def test_the_streams_end_event_carries_the_runs_final_status(
 
 
 @pytest.mark.parametrize(("raw", "rule"), [
-    ('"\\ud800"', "printable"), ('"SU-8\\u001b[2J"', "printable"),
+    ('"SU-8\\u001b[2J"', "printable"),
     ('"\\u202eevil"', "printable"), ('"' + "x" * 101 + '"', "100 characters")])
-def test_a_text_field_with_a_lone_surrogate_or_control_character_is_422(
+def test_a_text_field_with_a_control_character_or_too_long_is_422(
         client: TestClient, scene: dict[str, Any], raw: str, rule: str) -> None:
-    """object.material "\\ud800" (valid JSON) was a 500: the answer echoing it could not be
-    encoded; an escape sequence or a text of any length went through to every output."""
+    """An escape sequence, a right-to-left override or a text of any length went through
+    to every output (a lone surrogate: below)."""
     s = copy.deepcopy(scene)
     s["object"]["material"] = "PLACEHOLDER"
     body = json.dumps({"scene": s}).replace('"PLACEHOLDER"', raw)
@@ -397,3 +397,25 @@ def test_a_printable_unicode_material_is_kept(client: TestClient,
     r = client.post("/api/scenes/validate", json={"scene": s})
     assert r.status_code == 200 and r.json()["scene"]["object"]["material"] == \
         s["object"]["material"]
+
+
+@pytest.mark.parametrize(("path", "template", "where"), [
+    ("/api/scenes/validate", '{"scene": {"object": {}, "campaign": {"trials": %s}}}',
+     "scene.campaign.trials"),
+    ("/api/scenes/validate", '{"scene": {"object": {}, "campaign": {%s: 1}}}',
+     "scene.campaign"),
+    ("/api/campaigns", '{"scene": {"object": {}}, "campaign": {"trials": 2, %s: 1}}',
+     "campaign"),
+    ("/api/campaigns", '{"scene": {"object": {}}, "campaign": {"vary": {%s: "1 um"}}}',
+     "campaign.vary"),
+    ("/api/design", '{"scene": {"object": {"material": [%s]}}}', "scene.object.material[0]"),
+])
+def test_a_lone_surrogate_anywhere_in_a_body_is_one_line_422(
+        client: TestClient, path: str, template: str, where: str) -> None:
+    """JSON may escape half a surrogate pair ("\\ud800"), which no UTF-8 answer can hold:
+    a campaign table or key holding one was echoed back (or named in the error) and the
+    server answered 500."""
+    body = template % '"\\ud800"'
+    msg = one_line_error(client.post(path, content=body,
+                                     headers={"content-type": "application/json"}), 422)
+    assert f"body.{where}" in msg and "lone surrogate" in msg, msg

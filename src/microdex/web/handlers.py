@@ -31,6 +31,8 @@ def validation_message(errors: list[Any]) -> str:
     msg = e.get("msg", "invalid")
     if e.get("type") == "extra_forbidden":
         msg = "is not a known field"
+    elif e.get("type") == "lone_surrogate":
+        loc += e["ctx"]["path"]
     elif e.get("type") == "string_pattern_mismatch":
         msg = f"{str(e.get('input'))[:80]!r} is not of the form {e['ctx']['pattern']}"
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""

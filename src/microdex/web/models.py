@@ -4,16 +4,54 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic_core import PydanticCustomError
 
 SceneDict = dict[str, dict[str, Any]]
 """A scene-file mapping: sections of keys with unit strings, as in the TOML files."""
 
 
 class Request(BaseModel):
-    """Base of every request body: unknown fields are refused."""
+    """Base of every request body: unknown fields are refused, and so is half a surrogate
+    pair ("\\ud800", valid JSON) in any key or string, which no UTF-8 answer can hold."""
 
     model_config = ConfigDict(extra="forbid")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _utf8_only(cls, data: Any) -> Any:
+        where = lone_surrogate(data)
+        if where is not None:
+            raise PydanticCustomError("lone_surrogate", "holds a lone surrogate: not UTF-8 text",
+                                      {"path": where})
+        return data
+
+
+def _encodes(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+def lone_surrogate(data: Any) -> str | None:
+    """The path (`.key[i]`) of the first key or string of a JSON value that is no UTF-8
+    text, or None (iterative: the JSON parser bounds the depth, not this)."""
+    todo: list[tuple[str, Any]] = [("", data)]
+    while todo:
+        path, v = todo.pop()
+        if isinstance(v, str) and not _encodes(v):
+            return path
+        if isinstance(v, dict):
+            for k, x in v.items():
+                name = k if isinstance(k, str) and _encodes(k) else None
+                if name is None:
+                    return path
+                todo.append((f"{path}.{name}", x))
+        elif isinstance(v, list):
+            todo += [(f"{path}[{i}]", x) for i, x in enumerate(v)]
+    return None
 
 
 class ErrorOut(BaseModel):
