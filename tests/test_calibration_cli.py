@@ -174,6 +174,15 @@ def test_malformed_file_exit_2(tmp_path: Path, content: str, words: str) -> None
         (["--camera", "webcam", "--magnification", "3"], "error: --camera: 'webcam' must be"),
         # --check reads the file's camera: the flag did nothing there, silently
         (["--check", "c.json", "--magnification", "3"], "is not used by --check"),
+        # --span moves only opencv's grids: the synthetic rig and a replay ignored it
+        (["--span", "1 m"], "error: --span: '1 m' is for --camera opencv"),
+        (["--camera", "replay:/tmp", "--span", "100 um"], "error: --span: '100 um' is for"),
+        # a span of no size reached the station as grid.span, after the camera was opened
+        (["--camera", "opencv:7", "--station", "sim", "--span", "0 um"],
+         "error: --span: '0 um' must be a positive length"),
+        (["--camera", "opencv:7", "--station", "sim", "--span", "-5 um"],
+         "error: --span: '-5 um' must be a positive length"),
+        (["--camera", "opencv:7", "--station", "sim", "--span", "nan um"], "error: --span: "),
     ],
 )
 def test_bad_options_exit_2(tmp_path: Path, args: list[str], words: str) -> None:

@@ -47,7 +47,7 @@ def _summary(cal: Calibration) -> None:
 
 
 def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path | None,
-                  station: str | None = None, span: str = "200 µm",
+                  station: str | None = None, span: str | None = None,
                   magnification: float | None = None, progress: bool = False) -> None:
     """The command's work, raising MicrodexError on bad input (imports kept lazy: fast CLI);
     `progress` forces plain progress lines on stderr (see microdex.cli.progress)."""
@@ -75,6 +75,9 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
     if station is not None and source is None:
         raise InputError("--station", station, "moves the fingers for --camera opencv:INDEX "
                          "only (the synthetic rig and a replay bring their own)")
+    if span is not None and source is None:
+        raise InputError("--span", span, "is for --camera opencv only (the synthetic rig's "
+                         "grids cover its workspace, a replay's are recorded)")
     if magnification is not None and camera.startswith("replay:"):
         raise InputError("--magnification", magnification, "is for --camera synthetic and "
                          "opencv (a replay folder's camera.json sets its camera)")
@@ -97,9 +100,11 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
         if station is None:
             raise InputError("--camera", camera, "needs --station mcs://HOST:PORT (or mcs2://) "
                              "to move the fingers")
+        side = parse_quantity("--span", DEFAULT_SPAN if span is None else span, "length")
+        if not side > 0:
+            raise InputError("--span", span, "must be a positive length, e.g. '200 µm'")
         with CalibrationProgress(FINGER_COUNT, mode) as shown:
-            cal = _calibrate_with_opencv(source, station, shape,
-                                         parse_quantity("--span", span, "length"),
+            cal = _calibrate_with_opencv(source, station, shape, side,
                                          _camera_model(magnification), shown.update)
         _summary(cal)
     else:
@@ -152,6 +157,7 @@ def _calibrate_with_opencv(source: int | str, url: str, shape: tuple[int, int], 
 
 
 DEFAULT_OUTPUT = Path("calib.json")
+DEFAULT_SPAN = "200 µm"
 
 
 def calibrate(
@@ -166,8 +172,9 @@ def calibrate(
     station: Annotated[str | None, typer.Option(
         "--station", help="stages that move the fingers for opencv:INDEX: mcs://HOST:PORT "
                           "or mcs2://HOST[:PORT]")] = None,
-    span: Annotated[str, typer.Option(
-        "--span", help="grid side around each finger's start position")] = "200 µm",
+    span: Annotated[str | None, typer.Option(
+        "--span", help="grid side around each finger's start position, opencv only; "
+                       f"default {DEFAULT_SPAN}")] = None,
     magnification: Annotated[float | None, typer.Option(
         "--magnification", help="optical magnification of the camera (4.65 µm pixels), "
                                 "synthetic or opencv; default 5")] = None,
