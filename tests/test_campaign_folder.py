@@ -135,3 +135,18 @@ def test_a_manifest_that_is_no_regular_file_is_one_line_on_resume(
     with pytest.raises(InputError, match=rf"{name}' is not a regular file") as e:
         CampaignFolder.open(d, spec, resume=True)
     assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("huge", [False, True])
+def test_more_local_workers_than_four_a_core_is_one_line(tmp_path: Path, examples_dir,
+                                                         huge: bool) -> None:
+    """`--workers 99999` forked worker after worker until the kernel killed the campaign
+    (exit 137); nothing is started now, nothing written."""
+    from microdex.campaign.execute import MAX_LOCAL_WORKERS
+
+    n = 10**5 if huge else MAX_LOCAL_WORKERS + 1
+    code, lines = _cli([str(examples_dir / "paper_220um.toml"), "--trials", "2",
+                        "--workers", str(n), "-o", str(tmp_path / "c")])
+    assert code == 2 and lines == [f"error: --workers: {n} must be at most "
+                                   f"{MAX_LOCAL_WORKERS} (4 a core)"], lines
+    assert not (tmp_path / "c").exists()

@@ -105,12 +105,25 @@ class LocalPool:
     executor: ProcessPoolExecutor
 
 
+MAX_LOCAL_WORKERS = 4 * (os.cpu_count() or 1)
+"""Most local worker processes, 4 a core (`--workers 99999` forked worker after worker
+until the kernel killed the campaign)."""
+
+
+def check_local_workers(workers: int | None) -> None:
+    """Refuse a number of local workers below 1 or above MAX_LOCAL_WORKERS (None: all
+    cores)."""
+    if workers is not None and workers < 1:
+        raise InputError("--workers", workers, "must be >= 1")
+    if workers is not None and workers > MAX_LOCAL_WORKERS:
+        raise InputError("--workers", workers, f"must be at most {MAX_LOCAL_WORKERS} (4 a core)")
+
+
 @contextmanager
 def local_pool(payload: Payload, workers: int | None = None) -> Iterator[LocalPool | None]:
     """A `LocalPool` of `workers` processes (default: all cores) for `execute(pool=)`; None
     for one worker (the trials run inline). Shut down at the end of the block."""
-    if workers is not None and workers < 1:
-        raise InputError("--workers", workers, "must be >= 1")
+    check_local_workers(workers)
     n = workers or os.cpu_count() or 1
     if n == 1:
         yield None

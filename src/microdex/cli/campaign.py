@@ -43,6 +43,7 @@ def campaign(
                                 "and run only the missing ones."),
 ) -> None:
     """Robustness campaign: simulate the nominal plan under perturbed physics, many times."""
+    from microdex.campaign.execute import check_local_workers
     from microdex.campaign.folder import CampaignFolder
     from microdex.campaign.run import run_campaign
     from microdex.campaign.signals import StopSignals, held
@@ -55,6 +56,8 @@ def campaign(
     with one_line_errors(), stop:
         if workers < 0:
             raise InputError("--workers", workers, "must be >= 0")
+        if not scheduler:
+            check_local_workers(workers or None)
         try:
             src = load_campaign(scene)
             v, s = parse_options(vary, sweep)
