@@ -128,6 +128,22 @@ def test_bad_vary_options_name_the_field(text: str, field: str) -> None:
     assert e.value.field == field
 
 
+@pytest.mark.parametrize(("vary", "sweep", "field"), [
+    (["friction=0.3", "friction=0.4"], [], "--vary"),
+    ([], ["friction=0.1,0.2", "friction=0.3,0.4"], "--sweep"),
+    (["friction=0.3"], ["friction=0.1,0.2"], "--vary and --sweep"),
+])
+def test_a_parameter_given_twice_on_the_command_line_is_refused(
+        vary: list[str], sweep: list[str], field: str) -> None:
+    """`--vary friction=0.3 --vary friction=0.4` ran at 0.4 without a word."""
+    from microdex.campaign.spec import parse_options
+
+    with pytest.raises(InputError) as e:
+        parse_options(vary, sweep)
+    assert e.value.field == field and e.value.value == "friction"
+    assert "given twice" in str(e.value)
+
+
 def test_bad_sweep_option() -> None:
     with pytest.raises(InputError) as e:
         parse_sweep_option("calibration_error=0um:20um")

@@ -365,5 +365,15 @@ def parse_sweep_option(text: str) -> Sweep:
 def parse_options(
     vary: Iterable[str], sweep: Iterable[str]
 ) -> tuple[list[tuple[str, Distribution]], list[Sweep]]:
-    """All `--vary` and `--sweep` options."""
-    return [parse_vary_option(v) for v in vary], [parse_sweep_option(s) for s in sweep]
+    """All `--vary` and `--sweep` options; a parameter given twice is refused (the last
+    one replaced the first without a word)."""
+    v = [parse_vary_option(x) for x in vary]
+    s = [parse_sweep_option(x) for x in sweep]
+    varied, swept = [n for n, _ in v], [x.parameter for x in s]
+    for name in dict.fromkeys(varied + swept):
+        n_v, n_s = varied.count(name), swept.count(name)
+        if n_v + n_s > 1:
+            option = "--vary" if n_s == 0 else "--sweep" if n_v == 0 else "--vary and --sweep"
+            raise InputError(option, name, "is given twice: each parameter takes one "
+                                           "distribution or one sweep")
+    return v, s
