@@ -103,3 +103,21 @@ def test_colour_and_16_bit_frames_of_the_cameras_size_still_calibrate(
         cv2.imread(str(rep / "finger1_001.png"), cv2.IMREAD_UNCHANGED), cv2.COLOR_GRAY2BGR))
     cal = calibrate_from_folder(rep)
     assert int(cal.fingers[0].inliers.sum()) == 9
+
+
+@pytest.mark.parametrize("count", [1, 2, 4])
+def test_a_replay_folder_of_another_finger_count_is_refused(folder: Path, tmp_path: Path,
+                                                            count: int) -> None:
+    """positions.json listing one finger wrote a one-finger calibration, which every run
+    then refused (`calibrate --check` called it valid)."""
+    import json
+
+    rep = copy_of(folder, tmp_path / "rep")
+    doc = json.loads((rep / "positions.json").read_text())
+    doc["fingers"] = [doc["fingers"][k % 3] for k in range(count)]
+    (rep / "positions.json").write_text(json.dumps(doc))
+    res, seconds = invoke("calibrate", "--camera", f"replay:{rep}",
+                          "-o", str(tmp_path / "c.json"))
+    assert_bad_input(res, seconds, "positions.json fingers", f"{count} grids",
+                     "the 3 fingers")
+    assert not (tmp_path / "c.json").exists()

@@ -34,6 +34,7 @@ from microdex.calibration.procedure import (
 from microdex.errors import InputError
 from microdex.io.calib_file import camera_from_dict
 from microdex.io.text_input import read_json
+from microdex.model import FINGER_COUNT
 from microdex.vision.camera_model import CameraModel
 from microdex.vision.frame import Camera
 from microdex.vision.replay import read_image
@@ -68,6 +69,9 @@ def read_positions(folder: Path) -> list[np.ndarray]:
     fingers = data.get("fingers")
     if not isinstance(fingers, list) or not fingers:
         raise InputError("positions.json fingers", fingers, "must be a non-empty list")
+    if len(fingers) != FINGER_COUNT:
+        raise InputError("positions.json fingers", f"{len(fingers)} grids",
+                         f"must list the {FINGER_COUNT} fingers' grids, finger 1 first")
     out = []
     for i, pts in enumerate(fingers):
         try:
