@@ -115,3 +115,38 @@ def test_a_damaged_manifest_is_one_line_on_resume(spec, tmp_path: Path, text: st
     with pytest.raises(InputError, match=r"campaign\.json' cannot be read") as e:
         CampaignFolder.open(d, spec, resume=True)
     assert "\n" not in str(e.value)
+
+
+@pytest.mark.timeout(60)  # the pipe was waited on forever: fail, never hang the suite
+@pytest.mark.parametrize(("name", "target"), [("campaign.json", "fifo"),
+                                              ("summary.json", "fifo"),
+                                              ("campaign.json", "/dev/zero")])
+def test_a_manifest_that_is_no_regular_file_is_one_line_on_resume(
+        spec, tmp_path: Path, name: str, target: str) -> None:
+    """A folder someone else wrote: its campaign.json a pipe (read forever) or a link to
+    /dev/zero (read until the kernel killed the process, exit 137)."""
+    d = tmp_path / "c"
+    CampaignFolder.open(d, spec).close()
+    (d / "campaign.json").unlink()
+    if target == "fifo":
+        os.mkfifo(d / name)
+    else:
+        (d / name).symlink_to(target)
+    with pytest.raises(InputError, match=rf"{name}' is not a regular file") as e:
+        CampaignFolder.open(d, spec, resume=True)
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("huge", [False, True])
+def test_more_local_workers_than_four_a_core_is_one_line(tmp_path: Path, examples_dir,
+                                                         huge: bool) -> None:
+    """`--workers 99999` forked worker after worker until the kernel killed the campaign
+    (exit 137); nothing is started now, nothing written."""
+    from microdex.campaign.execute import MAX_LOCAL_WORKERS
+
+    n = 10**5 if huge else MAX_LOCAL_WORKERS + 1
+    code, lines = _cli([str(examples_dir / "paper_220um.toml"), "--trials", "2",
+                        "--workers", str(n), "-o", str(tmp_path / "c")])
+    assert code == 2 and lines == [f"error: --workers: {n} must be at most "
+                                   f"{MAX_LOCAL_WORKERS} (4 a core)"], lines
+    assert not (tmp_path / "c").exists()

@@ -372,3 +372,50 @@ def test_the_streams_end_event_carries_the_runs_final_status(
     text = client.get("/api/station/runs/r1/stream").text
     end = text.split("event: end\ndata: ", 1)[1].split("\n", 1)[0]
     assert json.loads(end)["status"] == "completed"
+
+
+@pytest.mark.parametrize(("raw", "rule"), [
+    ('"SU-8\\u001b[2J"', "printable"),
+    ('"\\u202eevil"', "printable"), ('"' + "x" * 101 + '"', "100 characters")])
+def test_a_text_field_with_a_control_character_or_too_long_is_422(
+        client: TestClient, scene: dict[str, Any], raw: str, rule: str) -> None:
+    """An escape sequence, a right-to-left override or a text of any length went through
+    to every output (a lone surrogate: below)."""
+    s = copy.deepcopy(scene)
+    s["object"]["material"] = "PLACEHOLDER"
+    body = json.dumps({"scene": s}).replace('"PLACEHOLDER"', raw)
+    for path in ("/api/scenes/validate", "/api/plan"):
+        r = client.post(path, content=body, headers={"content-type": "application/json"})
+        msg = one_line_error(r, 422)
+        assert msg.startswith("object.material: ") and rule in msg, msg
+
+
+def test_a_printable_unicode_material_is_kept(client: TestClient,
+                                              scene: dict[str, Any]) -> None:
+    s = copy.deepcopy(scene)
+    s["object"]["material"] = "Si₃N₄ / SU-8 (höhe 5 µm) 🙂"
+    r = client.post("/api/scenes/validate", json={"scene": s})
+    assert r.status_code == 200 and r.json()["scene"]["object"]["material"] == \
+        s["object"]["material"]
+
+
+@pytest.mark.parametrize(("path", "template", "where"), [
+    ("/api/scenes/validate", '{"scene": {"object": {}, "campaign": {"trials": %s}}}',
+     "scene.campaign.trials"),
+    ("/api/scenes/validate", '{"scene": {"object": {}, "campaign": {%s: 1}}}',
+     "scene.campaign"),
+    ("/api/campaigns", '{"scene": {"object": {}}, "campaign": {"trials": 2, %s: 1}}',
+     "campaign"),
+    ("/api/campaigns", '{"scene": {"object": {}}, "campaign": {"vary": {%s: "1 um"}}}',
+     "campaign.vary"),
+    ("/api/design", '{"scene": {"object": {"material": [%s]}}}', "scene.object.material[0]"),
+])
+def test_a_lone_surrogate_anywhere_in_a_body_is_one_line_422(
+        client: TestClient, path: str, template: str, where: str) -> None:
+    """JSON may escape half a surrogate pair ("\\ud800"), which no UTF-8 answer can hold:
+    a campaign table or key holding one was echoed back (or named in the error) and the
+    server answered 500."""
+    body = template % '"\\ud800"'
+    msg = one_line_error(client.post(path, content=body,
+                                     headers={"content-type": "application/json"}), 422)
+    assert f"body.{where}" in msg and "lone surrogate" in msg, msg

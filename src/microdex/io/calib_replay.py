@@ -6,7 +6,7 @@ Folder layout:
   "fingers": [[[X, Y], ...], [[X, Y], ...], [[X, Y], ...]]}`` — for each finger (finger 1
   first) the stage positions of its grid, actuator frame, metres;
 - ``finger{N}_{K:03d}.png``: the image taken with finger N (from 1) at its K-th position
-  (K from 0), e.g. ``finger2_013.png``;
+  (K from 0), e.g. ``finger2_013.png``, a regular file of the camera's size;
 - ``camera.json`` (optional): the camera model, as the ``camera`` field of a calibration
   file; the default 1024×768, ×5, 4.65 µm model otherwise.
 """
@@ -34,6 +34,7 @@ from microdex.calibration.procedure import (
 from microdex.errors import InputError
 from microdex.io.calib_file import camera_from_dict
 from microdex.io.text_input import read_json
+from microdex.model import FINGER_COUNT
 from microdex.vision.camera_model import CameraModel
 from microdex.vision.frame import Camera
 from microdex.vision.replay import read_image
@@ -68,6 +69,9 @@ def read_positions(folder: Path) -> list[np.ndarray]:
     fingers = data.get("fingers")
     if not isinstance(fingers, list) or not fingers:
         raise InputError("positions.json fingers", fingers, "must be a non-empty list")
+    if len(fingers) != FINGER_COUNT:
+        raise InputError("positions.json fingers", f"{len(fingers)} grids",
+                         f"must list the {FINGER_COUNT} fingers' grids, finger 1 first")
     out = []
     for i, pts in enumerate(fingers):
         try:
@@ -107,7 +111,12 @@ def calibrate_from_folder(
             path = root / image_name(i, k)
             if not path.exists():
                 raise InputError("replay image", path.name, f"is missing from {root}")
-            candidates.append(detect_tips(read_image(path).image, r_px, min_depth=min_depth))
+            image = read_image(path).image
+            if image.shape != (camera.height, camera.width):
+                raise InputError("replay image", path.name,
+                                 f"is {image.shape[1]}×{image.shape[0]} px, not the "
+                                 f"{camera.width}×{camera.height} px of the folder's camera")
+            candidates.append(detect_tips(image, r_px, min_depth=min_depth))
         obs = TipObservations(i, pts, select_moving_tip(candidates))
         fingers.append(fit_finger(obs, method, threshold_px))
     return Calibration(camera, tuple(fingers), now_iso())
