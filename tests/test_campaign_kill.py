@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -310,3 +311,32 @@ def test_an_unwritable_output_folder_is_one_line_and_exit_2(inside: bool,
         for p in sorted(root.rglob("*"), reverse=True):
             p.rmdir() if p.is_dir() else p.unlink()
         root.rmdir()
+
+
+def test_the_pool_shutdown_race_of_cpython_is_not_printed() -> None:
+    """CPython 3.11's pool manager thread can fail with 'dictionary changed size during
+    iteration' while a broken pool shuts down and a submit spawns one more worker (seen once
+    in CI: a traceback beside the campaign's one-line error); that one failure of that thread
+    is not printed while a pool runs, any other still is."""
+    from microdex.campaign.execute import _quiet_race
+
+    class _ExecutorManagerThread(threading.Thread):  # the name of concurrent.futures' class
+        def __init__(self, message: str) -> None:
+            super().__init__()
+            self.message = message
+
+        def run(self) -> None:
+            raise RuntimeError(self.message)
+
+    seen: list[str] = []
+    saved = threading.excepthook  # what would print them (pytest's own hook here)
+    threading.excepthook = lambda args: seen.append(str(args.exc_value))
+    try:
+        with _quiet_race():
+            for message in ("dictionary changed size during iteration", "another failure"):
+                t = _ExecutorManagerThread(message)
+                t.start()
+                t.join()
+    finally:
+        threading.excepthook = saved
+    assert seen == ["another failure"]

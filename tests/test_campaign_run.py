@@ -78,10 +78,13 @@ def test_interrupt_by_callback_keeps_finished_trials(paper_220, nominal_plan) ->
             raise KeyboardInterrupt
 
     for workers in (1, 2):
-        r = run_campaign(paper_220, FAST, workers=workers, plan=nominal_plan, progress=False,
+        # on 2 workers, enough chunks that some are still queued when the interrupt comes
+        # however fast the trials run (at most a chunk a worker and one more are in flight)
+        spec = FAST if workers == 1 else {**FAST, "trials": 64}
+        r = run_campaign(paper_220, spec, workers=workers, plan=nominal_plan, progress=False,
                          chunk_size=2, on_progress=stop)
         assert r.interrupted
-        assert 4 <= r.completed < 16
+        assert 4 <= r.completed < spec["trials"]
         ref = run_campaign(paper_220, {**FAST, "trials": 16}, workers=1, plan=nominal_plan,
                            progress=False) if workers == 1 else None
         if ref is not None:  # the kept rows are the same trials as an uninterrupted run

@@ -128,7 +128,7 @@ def local_pool(payload: Payload, workers: int | None = None) -> Iterator[LocalPo
     if n == 1:
         yield None
         return
-    with tempfile.TemporaryDirectory(prefix="microdex-pool-") as folder:
+    with tempfile.TemporaryDirectory(prefix="microdex-pool-") as folder, _quiet_race():
         pool = LocalPool(payload, n, _started(payload, n, folder))  # before any thread
         stopped = True
         try:
@@ -137,6 +137,28 @@ def local_pool(payload: Payload, workers: int | None = None) -> Iterator[LocalPo
         finally:
             with held():
                 _shut_down(pool.executor, stopped)
+
+
+@contextmanager
+def _quiet_race() -> Iterator[None]:
+    """While a pool runs, a RuntimeError 'dictionary changed size during iteration' of a
+    pool's manager thread is not printed: CPython 3.11's concurrent.futures iterates the
+    workers as it shuts a broken pool down while a `submit` may be spawning one more (a
+    worker that dies as it starts). The pool is broken then, which `_run_pool` reports
+    in one line (WorkerDied); any other exception of any thread is printed as before."""
+    previous = threading.excepthook
+
+    def hook(args: threading.ExceptHookArgs) -> None:
+        if not (args.exc_type is RuntimeError and args.thread is not None
+                and type(args.thread).__name__ == "_ExecutorManagerThread"
+                and "changed size during iteration" in str(args.exc_value)):
+            previous(args)
+
+    threading.excepthook = hook
+    try:
+        yield
+    finally:
+        threading.excepthook = previous
 
 
 def execute(
