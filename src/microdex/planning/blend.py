@@ -24,9 +24,9 @@ from microdex.planning.moves import (
     state_arrays,
     touching_fingers,
 )
-from microdex.planning.overlap import swept_reach
 from microdex.planning.segments import Segment, path_samples, sample_count
 from microdex.planning.timing import plan_times
+from microdex.planning.turning_gap import apart_from_fibres, clear_of_object
 
 if TYPE_CHECKING:
     from microdex.planning.planner import _Planner
@@ -166,8 +166,8 @@ def blended_strokes(p: _Planner, segments: list[Segment]) -> list[Segment]:
     first stroke, and the last stroke run into the place down to a third of the clearance
     above the substrate (`rising_stroke`), where the blended stroke is clear (supports,
     fibres, corners), faster (`_faster`) and, if the idle finger moves during it
-    (overlap.py), its tip stays out of the disc the object sweeps about its moving centre
-    (`_outside`); the place ends with a short vertical move, the object touching down
+    (overlap.py), its tip stays clear of the object at its moving pose and of the other
+    fibres (`_clear_of_idle`); the place ends with a short vertical move, the object touching down
     level."""
     out = list(segments)
     gap = p.layout.clearance / 3
@@ -182,7 +182,7 @@ def blended_strokes(p: _Planner, segments: list[Segment]) -> list[Segment]:
         start = float(lowest_corner(p.g, low[1:2], low[2:3])[0]) - p.g.level
         made = rising_stroke(p.g, known[0], known[1], float(low[1]), p.eps_grasp,
                              min(gap, start), True, known[2])
-        if (made is not None and p.space.clear(made) and _outside(p, made, known[2])
+        if (made is not None and p.space.clear(made) and _clear_of_idle(p, made, known[2])
                 and _faster(p, made, out[grasp + 1:first + 1])):
             out[grasp + 1:first + 1] = made
     last = max(i for i, sg in enumerate(out) if sg.phase == "rotate")
@@ -192,7 +192,7 @@ def blended_strokes(p: _Planner, segments: list[Segment]) -> list[Segment]:
     rest = out[last + 1].pose[-1]
     made = rising_stroke(p.g, known[0], known[1], float(rest[1]) + gap, 0.0, gap, False,
                          known[2])
-    if made is None or not p.space.clear(made) or not _outside(p, made, known[2]):
+    if made is None or not p.space.clear(made) or not _clear_of_idle(p, made, known[2]):
         return out
     lowered = made[0]
     grip = known[0].grip
@@ -230,19 +230,13 @@ def _stroke_of(p: _Planner, seg: Segment) -> tuple[State, float, Route | None] |
     return None
 
 
-def _outside(p: _Planner, pieces: list[Segment], idle: Route | None) -> bool:
-    """Whether the idle finger's tip stays at least `overlap.swept_reach` from the object's
-    centre over the pieces, between the samples too: both move linearly in the same time
-    between two samples, so the tip relative to the centre runs along the segment between
-    its two relative positions, whose least distance from the origin is a closed form."""
+def _clear_of_idle(p: _Planner, pieces: list[Segment], idle: Route | None) -> bool:
+    """Whether the idle finger's tip, on its route during the pieces, stays clear of the
+    object at its moving pose and of the other fibres at every instant, between the samples
+    too: the tests overlap.py applies to its folded routes (turning_gap.py)."""
     if idle is None:
         return True
-    reach = swept_reach(p.space)
-    for seg in pieces:
-        rel = seg.base[:, idle[0]] - seg.pose[:, :2]
-        a, step = rel[:-1], np.diff(rel, axis=0)
-        length = (step * step).sum(axis=1)
-        t = np.clip(-(a * step).sum(axis=1) / np.where(length > 0, length, 1.0), 0.0, 1.0)
-        if np.hypot(*(a + t[:, None] * step).T).min() < reach * (1 - 1e-12):
-            return False
-    return True
+    f = idle[0]
+    return all(bool(clear_of_object(p.space, seg, seg.base[None, :, f])[0]
+                    and apart_from_fibres(p.space, seg, f, seg.base[None, :, f])[0])
+               for seg in pieces)
