@@ -112,7 +112,7 @@ def half_share(q: np.ndarray, stops: np.ndarray, scene: Scene) -> float:
         cap[[0, -1]] = 0.0
         x = (cap[None, :] + a * np.abs(along[:, None] - along[None, :])).min(axis=1)
         law = 2 * dsig / (np.sqrt(x[1:]) + np.sqrt(x[:-1]))
-        dt[i:j] = law * _slowdown(law, step, np.array([0, j - i]), timed)[0]
+        dt[i:j] = law * _slowdown(law, step.T, np.array([0, j - i]), timed)[0]  # axis by step
     return float(dt.sum())
 
 

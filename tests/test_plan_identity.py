@@ -4,7 +4,8 @@ of every example plan's samples recorded with c0a7c0c in tests/data/plan_referen
 the checks' digests were, for the warning on the supports' gap against the stages' error,
 every other digest unchanged; then the times of paper_220_270 and release_low_adhesion, for
 a free finger's axes at TRACKING_SHARE in a curved stretch: 8.391 -> 8.378 s and 6.660 ->
-6.658 s, every other digest unchanged).
+6.658 s, every other digest unchanged; then every plan's times, for TURNING_SHARE 0.6 ->
+0.9: paper_220 4.812 -> 4.715 s, every geometry digest unchanged).
 
 Geometry (bases, poses, contacts, forces vs sample index, the phases, the checks) and the
 time law are compared separately: a change of timing.py's time law shows in

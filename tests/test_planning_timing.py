@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from test_sim_sequences import paper220
 
+import microdex.planning.timing as timing
 from microdex.model import StageLimits
 from microdex.planning import plan
 from microdex.planning.planner import build_sequence
@@ -23,6 +24,8 @@ from microdex.planning.timing import (
 
 LIMITS = StageLimits(velocity=1e-3, acceleration=10e-3)
 TIMED = dataclasses.replace(LIMITS, acceleration=LIMITS.acceleration * TRACKING_SHARE)
+LOWER_SHARE = 0.6
+"""A turning share below the tracking share (TURNING_SHARE's value until 2026-12-18)."""
 """The limits the time law uses (a share of the acceleration kept for the feedback loop)."""
 
 
@@ -187,8 +190,9 @@ def test_the_path_is_the_planners_and_contact_changes_are_at_rest(timed_plans: l
 
 
 def test_paper_220_execution_within_1_1_of_its_lower_bound(timed_plans: list) -> None:
-    """Issue 15 asks for 1.1x at 180° and 720°: the law makes 1.091x at both, at the
-    TRACKING_SHARE and TURNING_SHARE the digital twin needs (docs/planner.md, Timing)."""
+    """Issue 15 asks for 1.1x at 180° and 720°: the law makes 1.069x and 1.065x (1.091x at
+    both with the turning share of 60 % before 2026-12-18), at the TRACKING_SHARE and
+    TURNING_SHARE the digital twin needs (docs/planner.md, Timing)."""
     for p in timed_plans[:2]:
         assert p.execution_time_lower_bound_s <= p.execution_time_s
         assert p.execution_time_s <= 1.1 * p.execution_time_lower_bound_s
@@ -252,22 +256,22 @@ def _arc_optimum(v: float, a: float, radius: float = 90e-6, n: int = 4001) -> fl
 
 
 @pytest.mark.parametrize("n", [87, 870])  # as the planner samples a rotation, and 10x finer
-@pytest.mark.parametrize("turning", [TURNING_SHARE, TRACKING_SHARE])
+@pytest.mark.parametrize("turning", [LOWER_SHARE, TURNING_SHARE])
 def test_a_curved_stretch_takes_the_time_optimal_law_within_the_limits(
-        n: int, turning: float) -> None:
+        n: int, turning: float, monkeypatch: pytest.MonkeyPatch) -> None:
     """Along a turn (a curved stretch: no stop) the plan takes the least time any law along
-    the path can take within the acceleration it is given (the plan's TURNING_SHARE, or all
-    of the TRACKING_SHARE), to its discretisation: within 3 % of the optimum computed
-    independently (the law before this one took 1.45x), never below it by more than the
-    sampling's 0.5 %; and the finite differences of its samples, on the coarse and the ten
-    times finer sampling, are within the limits everywhere."""
+    the path can take within the acceleration it is given (TURNING_SHARE, as the plan's
+    and a lower one, set as a slower station would), to its discretisation: within 3 % of
+    the optimum computed independently (the law before this one took 1.45x), never below
+    it by more than the sampling's 0.5 %; and the finite differences of its samples, on
+    the coarse and the ten times finer sampling, are within the limits everywhere."""
+    monkeypatch.setattr(timing, "TURNING_SHARE", turning)
     seg = _arc(n)
     q = seg.base.reshape(n, -1)
-    if turning == TURNING_SHARE:
-        t, lower = plan_times([seg], LIMITS)
-        assert lower < t[-1]
-    else:
-        t = stretch_times(q, np.array([0, n - 1]), TIMED)
+    t, lower = plan_times([seg], LIMITS)
+    assert lower < t[-1]
+    assert t[-1] == pytest.approx(stretch_times(q, np.array([0, n - 1]), TIMED,
+                                                turning / TRACKING_SHARE)[-1], rel=1e-9)
     best = _arc_optimum(TIMED.velocity, LIMITS.acceleration * turning)
     assert best * 0.995 <= t[-1] <= best * 1.03, (t[-1], best)
     dt = np.diff(t)
@@ -278,17 +282,20 @@ def test_a_curved_stretch_takes_the_time_optimal_law_within_the_limits(
     assert np.abs(v[[0, -1]] / dt[[0, -1], None]).max() <= TIMED.acceleration / 2 * (1 + 1e-9)
 
 
-def test_a_free_finger_moving_during_a_turn_keeps_the_tracking_share() -> None:
+def test_a_free_finger_moving_during_a_turn_keeps_the_tracking_share(
+        monkeypatch: pytest.MonkeyPatch) -> None:
     """A finger that touches nothing while the others turn the object (an idle finger's
-    route during a stroke) is timed at TRACKING_SHARE, the turning fingers at TURNING_SHARE:
+    route during a stroke) is timed at TRACKING_SHARE, the turning fingers at TURNING_SHARE
+    (here lower, as a slower station would set it):
     the stretch is faster than the free finger's own rest-to-rest move at TURNING_SHARE
     could be, no faster than at TRACKING_SHARE, and by finite differences the free axis
     accelerates beyond TURNING_SHARE while the turning axes stay within it."""
+    monkeypatch.setattr(timing, "TURNING_SHARE", LOWER_SHARE)
     n, travel = 870, 300e-6
     seg = _arc(n)
     seg.base[:, 0, 0] = travel * seg.s  # finger 1, free, along x at the stroke's pace
     t, _ = plan_times([seg], LIMITS)
-    turning = dataclasses.replace(LIMITS, acceleration=LIMITS.acceleration * TURNING_SHARE)
+    turning = dataclasses.replace(LIMITS, acceleration=LIMITS.acceleration * LOWER_SHARE)
     assert float(rest_to_rest_time(np.array(travel), TIMED)) * 0.995 <= t[-1]
     assert t[-1] < float(rest_to_rest_time(np.array(travel), turning))
     dt = np.diff(t)

@@ -39,16 +39,18 @@ target (tests/test_station_twin.py). Measured with the feed-forward before its t
 (targets never short of the plan, the speed ramp allowed for), which track paper_220 within
 0.96 µm on error-free stages."""
 
-TURNING_SHARE = 0.6
+TURNING_SHARE = 0.9
 """Share of `[stages] acceleration` the time-optimal law of a curved stretch (a rotation)
-uses along the path (the samples are then checked at TRACKING_SHARE). The faster a turn,
-the further the stages lag behind it and the object with them: at 0.9 the digital twin of
-paper_220 ends its second rotation 0.39° behind the plan (0.31° at 0.6, 0.25° with the
-previous, slower law), and of 300 default stations 16 let the object slip in the place or
-the release that follow (7 at 0.6, 4 before; docs/planner.md, Timing; measured with the
-feed-forward before its fixes, see TRACKING_SHARE). It holds for the axes of the fingers
-that touch during the stretch: the others' lag does not turn the object, and they keep
-TRACKING_SHARE (a routed free move, an idle finger moving during a stroke)."""
+uses along the path for the axes of the fingers that touch during it (the samples are then
+checked at TRACKING_SHARE): their lag behind the plan turns the object; the others' does
+not, and they keep TRACKING_SHARE (a routed free move, an idle finger moving during a
+stroke). It was 0.6 while the host's feed-forward fell short of the plan: the digital twin
+of paper_220 then ended its second rotation 0.39° behind at 0.9, and 16 of 300 default
+stations slipped in the place or the release (7 at 0.6). With the feed-forward's two fixes
+(see TRACKING_SHARE) the twin ends at the target on 294, 293 and 296 of those 300 stations
+at 0.6, 0.75 and 0.9, and with the four [task] options of the fast plans on 293 and 296 at
+0.6 and 0.9 (benchmarks/bench_turning_share.py, docs/planner.md, Timing): it no longer asks
+for less than the tracking share. A station whose stages lag more sets it lower."""
 
 
 def plan_times(segments: Sequence[Segment], limits: StageLimits) -> tuple[Array, float]:
