@@ -12,6 +12,7 @@ import math
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from typer.testing import CliRunner
 
 from microdex import load_scene
 from microdex.cli import app
+from microdex.io.runlog import RunLog
 from microdex.planning import Plan, plan
 from microdex.sim.adapter import task_target
 from microdex.station import Fault, read_log
@@ -207,7 +209,8 @@ def test_an_operator_stop_mid_move_stops_the_stages_at_once(nominal: Plan,
 
 
 def test_a_signal_between_two_moves_stops_every_axis(nominal: Plan, emulator: Backend,
-                                                     tmp_path: Path) -> None:
+                                                     tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     """A SIGTERM while the supervisor looks or plans (its run log's record of a frame's
     measurement), after moves were played: the stages held where the last move left them,
     never told to stop, as the plant stops only on a failure of its own moves and frames."""
@@ -219,16 +222,16 @@ def test_a_signal_between_two_moves_stops_every_axis(nominal: Plan, emulator: Ba
     assert ctrl is not None
     log = tmp_path / "run.jsonl"
     loop = ClosedLoopRun(nominal, log, SEED, station=station_on(emulator))
-    write = loop.runlog.write
     signalled: list[float] = []
 
-    def write_then_signal(record_type: str, /, **fields: object) -> None:
-        write(record_type, **fields)
-        if fields.get("kind") == "measure" and loop.plant.frames >= 2 and not signalled:
-            signalled.append(ctrl.clock.now())
-            signal.raise_signal(signal.SIGTERM)
+    class SignallingLog(RunLog):  # the run opens its log: a real one, signalling once
+        def write(self, record_type: str, /, *, sync: bool = False, **fields: Any) -> None:
+            super().write(record_type, sync=sync, **fields)
+            if fields.get("kind") == "measure" and loop.plant.frames >= 2 and not signalled:
+                signalled.append(ctrl.clock.now())
+                signal.raise_signal(signal.SIGTERM)
 
-    loop.runlog.write = write_then_signal  # type: ignore[method-assign]
+    monkeypatch.setattr("microdex.station.closed_loop.RunLog", SignallingLog)
     with StopSignals(), pytest.raises(StopSignal, match="SIGTERM"):
         loop.run()
     assert signalled

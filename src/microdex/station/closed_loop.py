@@ -26,7 +26,7 @@ from microdex.errors import InputError
 from microdex.io.runlog import FORMAT, VERSION, RunLog, versions
 from microdex.planning import Plan
 from microdex.sim import Perturbation, Trace
-from microdex.station.signals import shielded
+from microdex.station.signals import Release, deferred, shielded
 from microdex.station.station import Station
 from microdex.station.station_plant import StationPlant
 
@@ -115,7 +115,8 @@ class ClosedLoopRun:
                                         seed=seed, frame_seed=frame_seed(seed))
         else:
             self.plant = StationPlant(sc, station, frame_seed(seed), **executor)
-        self.runlog = RunLog(log)
+        self.log_path = log
+        self.runlog = RunLog(None)  # opened by `run`, under its signal handling
         self.supervisor = Supervisor(plan, self.plant,
                                      on_log=lambda r: self.runlog.write("closed_loop", **r))
 
@@ -136,12 +137,18 @@ class ClosedLoopRun:
     def run(self) -> ClosedLoopOutcome:
         """Supervise the run; the log ends with its `final` record whatever happens (an
         exception is re-raised after it)."""
+        with deferred() as release:  # a signal from the log's opening on is raised below
+            self.runlog = log = RunLog(self.log_path)
+            return self._supervise(log, release)
+
+    def _supervise(self, log: RunLog, release: Release) -> ClosedLoopOutcome:
+        """`run` once its log is open: header, the supervisor, the final record."""
         status, reason = "fault", "interrupted"
-        log = self.runlog
         try:
             log.write("header", format=FORMAT, version=VERSION)
             log.write("config", station=self.station_name, mode="closed_loop", seed=self.seed)
             log.write("versions", versions=versions())
+            release()  # a signal held since the log opened: the header is written
             run = self.supervisor.run()
             # a stop before the first move (while the supervisor plans) commanded nothing
             trace = supervised_trace(self.plant, run) if run.t.size else None

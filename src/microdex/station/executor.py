@@ -44,7 +44,7 @@ from microdex.station.schedule import (
     tick_count,
     watchdog_lifetime,
 )
-from microdex.station.signals import describe_fault, shielded, signal_name
+from microdex.station.signals import Release, deferred, describe_fault, shielded, signal_name
 from microdex.station.station import Station
 from microdex.station.stream import DEFAULT_RATE, check_rate
 from microdex.station.streaming import feedforward, turning_points
@@ -196,16 +196,18 @@ class Executor:
         before it moves anything; the halt is cleared when a run ends, for the next one."""
         try:
             traj = plan if isinstance(plan, ActuatorTrajectory) else self.prepare(plan, base)
-            self._log = RunLog(self.log_path)
-            with self._halt_lock:
-                if self._stop is not None:  # asked before the run: its record opens this log
-                    self._log_stop(self._stop)
-            self._link_times.clear()
-            if self.mode == "stream":
-                from microdex.station.stream import run_streamed
+            # a signal from the log's opening on is raised inside the run's fault handling
+            with deferred() as release:
+                self._log = RunLog(self.log_path)
+                with self._halt_lock:
+                    if self._stop is not None:  # asked before the run: it opens this log
+                        self._log_stop(self._stop)
+                self._link_times.clear()
+                if self.mode == "stream":
+                    from microdex.station.stream import run_streamed
 
-                return run_streamed(self, traj, self.stream_rate)
-            return self._run(traj)
+                    return run_streamed(self, traj, self.stream_rate, release)
+                return self._run(traj, release)
         finally:
             self._log.close()
             with self._halt_lock:
@@ -429,10 +431,10 @@ class Executor:
                         keepalive_expired=expired and bool(keepalive_on))
         return resume
 
-    def _run(self, traj: ActuatorTrajectory) -> ExecutionResult:
+    def _run(self, traj: ActuatorTrajectory, release: Release) -> ExecutionResult:
         """The host-timed setpoint loop: arm the axes, play every tick of the schedule, land
-        and settle; on any fault or signal (even one while the log's header is written)
-        `_wind_up` stops every axis first."""
+        and settle; on any fault or signal (even one held since the log opened, raised by
+        `release` once the header is written) `_wind_up` stops every axis first."""
         run = RunState(groups=self._groups(), c_start=self.station.clock.now())
         n_ticks = tick_count(traj.duration, self.period)
         done = threading.Event()
@@ -441,7 +443,8 @@ class Executor:
         fault: str | None = None
         escaped: BaseException | None = None
         try:
-            self._log_header(traj)
+            self._log_header(traj)  # still held: a log a signal ends opens with it
+            release()
             self._arm(traj, run)
             self._heartbeat = time.perf_counter()
             watchdog.start()

@@ -5,11 +5,13 @@ KeyboardInterrupt, so every Ctrl-C clean-up path runs) in the main thread; every
 is recorded and ignored, so nothing cuts short the stop of the axes or the writing of the
 log. Code that must finish once started (a stop path) runs under `shielded()`: a first
 signal arriving there is held and raised when the shield ends, unless an exception is
-already on its way. A first signal that arrives during an exchange with a controller
-(in module `transport`) is raised as soon as the exchange is over (looked at again every
-`LINK_RETRY` s by SIGALRM, where the platform has it and nothing else uses it): raised
-inside, it could drop a reply that the link still counts on, and the stop would then
-wait for it in vain.
+already on its way. Between opening something (a run log, a controller's link) and the
+`try` whose handling closes it, `deferred()` holds a first signal until that `try` calls
+its release: raised there, it finds the handling in place. A first signal that arrives
+during an exchange with a controller (in module `transport`) is raised as soon as the
+exchange is over (looked at again every `LINK_RETRY` s by SIGALRM, where the platform
+has it and nothing else uses it): raised inside, it could drop a reply that the link
+still counts on, and the stop would then wait for it in vain.
 The commands exit with `exit_code(signum)`, 128 + the signal number, as a shell reports
 a process ended by that signal: 130 SIGINT, 143 SIGTERM, 129 SIGHUP.
 """
@@ -19,7 +21,7 @@ from __future__ import annotations
 import signal
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType, TracebackType
 from typing import Any
@@ -265,3 +267,48 @@ def shielded() -> Iterator[StopSignals | None]:
             guard.__exit__(None, None, None)
             if guard.first is not None:
                 signal.raise_signal(guard.first)
+
+
+Release = Callable[[], None]
+"""Ends a `deferred` window, raising a stop signal held over it."""
+
+
+@contextmanager
+def deferred() -> Iterator[Release]:
+    """Hold a first stop signal from here until the release this yields is called: the
+    first statement of the `try` whose handling closes what the window opened (a run log,
+    a link), so that the signal is raised there and not before it. Leaving the block
+    releases too: a signal held is then raised at its end, unless an exception (the
+    opening failed) is on its way. Without a `StopSignals` in force it installs one until
+    the release, as `shielded` does, and then delivers a signal held to the previous
+    handlers. In another thread (which signals never interrupt) it holds nothing."""
+    main = threading.current_thread() is threading.main_thread()
+    guard = _active if main else None
+    own = guard is None and main
+    if own:
+        guard = StopSignals().__enter__()
+    if guard is None:
+        yield lambda: None
+        return
+    held = guard
+    held._enter_shield()
+    open_ = [True]
+
+    def release(propagating: bool = False) -> None:
+        if not open_:
+            return
+        open_.clear()
+        if not own:
+            held._leave_shield(propagating)
+            return
+        held._shield_depth -= 1
+        held.__exit__(None, None, None)
+        if held.first is not None:
+            signal.raise_signal(held.first)
+
+    try:
+        yield release
+    except BaseException:
+        release(propagating=True)
+        raise
+    release()

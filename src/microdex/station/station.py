@@ -14,6 +14,7 @@ from microdex.model.parts import FINGER_COUNT, StageLimits
 from microdex.station.clock import Clock
 from microdex.station.errors import ConnectionLost, RequestRefused, StationError
 from microdex.station.interfaces import Stage, SupportsSnap
+from microdex.station.signals import deferred
 from microdex.station.transport import SerialTransport, TcpTransport, Transport
 
 AXIS_NAMES = ("x", "y")
@@ -191,13 +192,20 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
         stage = SimStage(channels=list(range(max(chans) + 1)), clock=clock, limits=limits,
                          seed=seed, referenced=True)
     elif scheme in ("mcs", "mcs2", "mcs+serial"):
-        transport = _link(url, parts, options, timeout)
-        if scheme != "mcs2":
-            stage = McsStage(transport, channels=sorted(set(chans)), clock=clock, limits=limits,
-                             keepalive_command=options.get("keepalive") in ("1", "true"))
-        else:
-            stage = Mcs2Stage(transport, channels=sorted(set(chans)), clock=clock,
-                              limits=limits)
+        with deferred() as release:  # a signal once connected waits for the try that closes
+            transport = _link(url, parts, options, timeout)
+            try:
+                release()
+                if scheme != "mcs2":
+                    stage = McsStage(transport, channels=sorted(set(chans)), clock=clock,
+                                     limits=limits,
+                                     keepalive_command=options.get("keepalive") in ("1", "true"))
+                else:
+                    stage = Mcs2Stage(transport, channels=sorted(set(chans)), clock=clock,
+                                      limits=limits)
+            except BaseException:  # a failed handshake, or a signal before or during it
+                transport.close()
+                raise
     elif scheme == "smaract-ctl":
         from microdex.station.vendor import SmarActCtlStage
 

@@ -28,7 +28,7 @@ from microdex.station.results import (
     final_fields,
     with_log_failure,
 )
-from microdex.station.signals import describe_fault, shielded, signal_name
+from microdex.station.signals import Release, describe_fault, shielded, signal_name
 from microdex.station.trajectory import ActuatorTrajectory
 
 if TYPE_CHECKING:
@@ -81,17 +81,20 @@ def check_rate(rate: object) -> int:
     return rate
 
 
-def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int) -> ExecutionResult:
+def run_streamed(ex: Executor, traj: ActuatorTrajectory, rate: int,
+                 release: Release) -> ExecutionResult:
     """Execute `traj` by the trajectory stream at `rate` Hz (see module docstring): open
     and fill the stream, poll until it has played its last frame, settle; on any fault or
-    signal `_Stream.wind_up` aborts the stream and stops every axis first."""
+    signal (even one held since the log opened, raised by `release` once the header is
+    written) `_Stream.wind_up` aborts the stream and stops every axis first."""
     clock = ex.station.clock
     run = _Stream(ex, stream_stage(ex), [a.channel for a in ex.station.axes])
     fault: str | None = None
     escaped: BaseException | None = None
     c_start = clock.now()
     try:
-        ex._log_header(traj)  # a signal while it is written is a fault too
+        ex._log_header(traj)  # still held: a log a signal ends opens with it
+        release()
         run.start(traj, rate, c_start)
         deadline = clock.now() + traj.duration + END_MARGIN
         overdue = StationError(f"{run.stage.name}: stream still playing {END_MARGIN} s after "

@@ -1,0 +1,184 @@
+"""Stop signals in the windows between opening something and the handling that closes it:
+the run log opened before the run's fault handling is in place, a controller's socket
+connected before the stage that closes it exists.
+
+Each signal is raised by a hook at exactly that point (`os.kill` of this process from the
+function that opens the log or the link), in `microdex run` invoked in-process on an
+emulated controller whose own record tells what the axes did: deterministic, no timing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import pytest
+from station_contract import smooth_plan
+from typer.testing import CliRunner, Result
+
+from microdex.cli import app
+from microdex.io.runlog import RunLog, read_log
+from microdex.station import SimController
+from microdex.station.emulators import Mcs2Emulator, McsEmulator
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+EMULATORS = {"mcs": McsEmulator, "mcs2": Mcs2Emulator}
+PERIOD = "0.2"  # the link check passes on a loaded host; nothing moves before the signal
+
+
+class SignalledRunLog(RunLog):
+    """A real run log; SIGTERM reaches this process as soon as its file is open."""
+
+    def __init__(self, path: Path | str | None) -> None:
+        super().__init__(path)
+        if path is not None:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+
+@contextmanager
+def emulated(kind: str) -> Iterator[tuple[SimController, str]]:
+    ctrl = SimController(6, referenced=True, seed=5)
+    with EMULATORS[kind](ctrl) as emu:
+        yield ctrl, f"{kind}://127.0.0.1:{emu.port}"
+
+
+def invoke(args: list[str]) -> Result:
+    return CliRunner().invoke(app, args)
+
+
+def check_one_line(r: Result) -> None:
+    """Exit 143, one line on stderr naming the signal, no traceback."""
+    assert r.exit_code == 143, (r.exit_code, r.stderr, r.exception)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and "SIGTERM" in lines[0], lines
+    assert "Traceback" not in r.output
+
+
+def check_stopped(ctrl: SimController) -> None:
+    """Every channel told to stop, none moving."""
+    assert not any(ctrl.state(ch).moving for ch in range(6))
+    assert all(any(why == "stop" for _, why in ctrl.history(ch)) for ch in range(6)), \
+        [ctrl.history(ch) for ch in range(6)]
+
+
+def check_complete(log: Path) -> list[dict[str, Any]]:
+    """Header first; a fault naming the signal, the stop of every axis, the final record."""
+    records = read_log(log)
+    assert records and records[0]["type"] == "header", records
+    kinds = [r.get("kind") for r in records if r["type"] == "event"]
+    assert "fault" in kinds, records
+    assert records[-1]["type"] == "final" and records[-1]["status"] == "fault", records
+    assert "SIGTERM" in records[-1]["error"]
+    return records
+
+
+@pytest.fixture(scope="module")
+def trajectory_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    t, base = smooth_plan(1.0, 101, amplitude=50e-6)
+    path = tmp_path_factory.mktemp("plan") / "plan.json"
+    path.write_text(json.dumps({"format": "microdex.plan",
+                                "samples": {"t": t.tolist(), "base": base.tolist()}}))
+    return path
+
+
+@pytest.mark.parametrize(("kind", "extra"), [("mcs", []), ("mcs2", []),
+                                             ("mcs2", ["--stream"])])
+def test_a_signal_as_the_run_log_opens_stops_the_axes_and_completes_it(
+        kind: str, extra: list[str], trajectory_file: Path, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The log used to be opened before the run's fault handling was installed: a signal
+    there left an empty log (no header, fault or final record)."""
+    monkeypatch.setattr("microdex.station.executor.RunLog", SignalledRunLog)
+    log = tmp_path / "run.jsonl"
+    with emulated(kind) as (ctrl, url):
+        r = invoke(["run", str(trajectory_file), "--station", url, "--log", str(log),
+                    "--period", PERIOD, *extra])
+        check_stopped(ctrl)
+    check_one_line(r)
+    records = check_complete(log)
+    assert records[-1]["signals"] == ["SIGTERM"] and records[-1]["stop"] is not None
+    assert any(rec.get("kind") == "stop_all" for rec in records)
+
+
+@pytest.fixture(scope="module")
+def full_plan_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("full") / "p.json"
+    r = invoke(["plan", str(EXAMPLES / "paper_220um.toml"), "-o", str(path)])
+    assert r.exit_code == 0, r.output
+    return path
+
+
+def test_a_signal_as_the_closed_loop_log_opens_completes_it(
+        full_plan_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr("microdex.station.closed_loop.RunLog", SignalledRunLog)
+    log = tmp_path / "run.jsonl"
+    with emulated("mcs2") as (ctrl, url):
+        r = invoke(["run", str(full_plan_file), "--closed-loop", "--station", url,
+                    "--camera", "twin", "--log", str(log)])
+        check_stopped(ctrl)
+    check_one_line(r)
+    records = read_log(log)
+    assert records[0]["type"] == "header", records
+    assert records[-1]["type"] == "final" and records[-1]["status"] == "fault", records
+    assert "SIGTERM" in records[-1]["error"]
+
+
+class Listener:
+    """A TCP server that accepts one connection and reports whether the peer closed it
+    (end of file) before anything was sent."""
+
+    def __init__(self) -> None:
+        self.server = socket.create_server(("127.0.0.1", 0))
+        self.port = self.server.getsockname()[1]
+        self.received: bytes | None = None
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        self.server.settimeout(60.0)
+        conn, _ = self.server.accept()
+        with conn:
+            conn.settimeout(10.0)
+            try:
+                self.received = conn.recv(100)  # b"": closed by the peer
+            except TimeoutError:
+                self.received = None
+
+    def result(self) -> bytes | None:
+        self._thread.join(timeout=30.0)
+        self.server.close()
+        return self.received
+
+
+@pytest.mark.parametrize("kind", ["mcs", "mcs2"])
+def test_a_signal_between_connect_and_handshake_closes_the_socket(
+        kind: str, trajectory_file: Path, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Nothing has moved; the command still ends in one line, the socket closed at once
+    (it used to stay open with the interruption's traceback) and a log that says the run
+    never started."""
+    from microdex.station import station as station_module
+
+    link = station_module._link
+
+    def signalled_link(*args: Any, **kwargs: Any) -> Any:
+        transport = link(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return transport
+
+    monkeypatch.setattr(station_module, "_link", signalled_link)
+    listener = Listener()
+    log = tmp_path / "run.jsonl"
+    r = invoke(["run", str(trajectory_file), "--station", f"{kind}://127.0.0.1:{listener.port}",
+                "--log", str(log)])
+    assert listener.result() == b"", "the socket was left open (or a command was sent)"
+    check_one_line(r)
+    records = read_log(log)
+    assert records[-1]["type"] == "final" and "SIGTERM" in records[-1]["error"]
