@@ -5,10 +5,12 @@ The plan is sampled at the stream rate (default 500 Hz; at most 560 Hz for six c
 into frames, the buffer (1024 frames, 2 s at 500 Hz) is filled, and the host then only
 polls every `POLL` s: it tops the buffer up, reads every axis and checks statuses and the
 following error against the frame being played (known from the buffer's fill level, not
-from a host clock). Safety does not depend on the host: a buffer underflow (the host fell
-silent) or a dropped link stops every channel in the controller. On any fault, signal or
-exception the host aborts the stream and stops every axis, completes the run log and
-raises `ExecutionFault`.
+from a host clock). The host trusts the controller's free-buffer count only as far as
+its own count allows: one above the buffer less the frames sent and not yet playable at
+the stream rate is refused as a fault. Safety does not depend on the host: a buffer
+underflow (the host fell silent) or a dropped link stops every channel in the controller.
+On any fault, signal or exception the host aborts the stream and stops every axis,
+completes the run log and raises `ExecutionFault`.
 """
 
 from __future__ import annotations
@@ -44,6 +46,9 @@ POLL = 0.05
 """Host poll interval (s): buffer top-up and fault checks, 25 frames at 500 Hz."""
 END_MARGIN = 5.0
 """Seconds beyond the plan's duration after which a stream that has not ended is a fault."""
+CLOCK_TOLERANCE = 1e-3
+"""How much faster than the host's clock the controller's may run, in the bound on the
+frames it can have played (quartz clocks differ by some 1e-5)."""
 
 
 class StreamStage(Protocol):
@@ -135,6 +140,7 @@ class _Stream:
     steps: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
     sent: int = 0
     opened: bool = False
+    opened_at: float = math.inf
     polls: int = 0
     t0: float = 0.0
     rate: int = 1
@@ -161,6 +167,7 @@ class _Stream:
             if ex._halt_reason is not None:  # an emergency stop during pre-positioning
                 raise StationError(ex._halt_reason)
             self.opened = True  # set first: a stream_open cut short may still have opened it
+            self.opened_at = ex.station.clock.now()  # no frame is played before it
             self.stage.stream_open(rate)
         self.send(min(self.n, BUFFER_FRAMES))
 
@@ -187,6 +194,10 @@ class _Stream:
         if ex._halt_reason is not None:  # an emergency stop from another thread
             raise StationError(ex._halt_reason)
         state, free, readings = self.stage.stream_status(self.chans)
+        if state == 0 and self.sent < n:  # no frame goes to an ended stream
+            raise StationError(f"{self.stage.name}: the stream ended before its last frame")
+        if state:  # an idle stream's count says nothing of frames to send
+            self.check_free(free, ex.station.clock.now())
         measured = check_readings(ex, readings, self.chans)
         playing = min(max(self.sent - (BUFFER_FRAMES - free), 0), n - 1)
         err = measured - self.frames[playing]
@@ -204,11 +215,25 @@ class _Stream:
                               f"{ex.following_error * 1e6:.2f} µm at frame {playing}")
         if self.sent < n and free > 0:
             self.send(min(free, n - self.sent))
-        elif self.sent == n and state == 0:
-            return True
-        if state == 0 and self.sent < n:
-            raise StationError(f"{self.stage.name}: the stream ended before its last frame")
-        return False
+        return state == 0
+
+    def playable(self, now: float) -> int:
+        """The most frames the controller can have played by clock time `now`: those sent,
+        or as many as the stream rate allows since the stream was opened."""
+        elapsed = max(now - self.opened_at, 0.0) * self.rate * (1 + CLOCK_TOLERANCE)
+        return min(self.sent, math.floor(elapsed) + 1)
+
+    def check_free(self, free: int, now: float) -> None:
+        """Refuse (StationError) a free buffer count that cannot be true at `now`: outside
+        0 to BUFFER_FRAMES, or more than the buffer less the frames sent and not yet
+        playable. The host thus never sends more than its own count says the buffer can
+        hold; an overstatement within it still ends in the controller's overflow stop."""
+        most = BUFFER_FRAMES - (self.sent - self.playable(now))
+        if not 0 <= free <= most:
+            raise StationError(
+                f"{self.stage.name}: free stream buffer reported {free} frames, impossible: "
+                f"at most {most} (a buffer of {BUFFER_FRAMES}, {self.sent} frames sent, at "
+                f"most {self.playable(now)} played at {self.rate} Hz)")
 
     def wind_up(self, traj: ActuatorTrajectory, rate: int, c_start: float, fault: str | None,
                 escaped: BaseException | None) -> ExecutionResult:
