@@ -182,3 +182,73 @@ def test_a_signal_between_connect_and_handshake_closes_the_socket(
     check_one_line(r)
     records = read_log(log)
     assert records[-1]["type"] == "final" and "SIGTERM" in records[-1]["error"]
+
+
+def check_unstarted(log: Path, phase: str) -> None:
+    """The log of a run that never started: header, the fault in `phase`, final record."""
+    records = read_log(log)
+    assert [r["type"] for r in records] == ["header", "config", "versions", "event", "final"]
+    assert records[3]["kind"] == "fault" and records[3]["phase"] == phase, records
+    assert records[-1]["status"] == "fault" and "SIGTERM" in records[-1]["error"]
+
+
+def test_a_signal_after_the_dry_checks_before_the_run_log_writes_an_unstarted_log(
+        trajectory_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The command counted the run as started (its log the executor's) from before the
+    progress display began: a signal there left no log at all."""
+    from microdex.cli.progress import RunProgress
+
+    def signalled_enter(self: RunProgress) -> RunProgress:
+        os.kill(os.getpid(), signal.SIGTERM)
+        return self
+
+    monkeypatch.setattr(RunProgress, "__enter__", signalled_enter)
+    log = tmp_path / "run.jsonl"
+    with emulated("mcs") as (ctrl, url):
+        r = invoke(["run", str(trajectory_file), "--station", url, "--log", str(log),
+                    "--period", PERIOD])
+        check_stopped(ctrl)
+    check_one_line(r)
+    check_unstarted(log, "before the run")
+
+
+def test_a_signal_while_connecting_a_closed_loop_writes_an_unstarted_log(
+        full_plan_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from microdex.station import station as station_module
+
+    link = station_module._link
+
+    def signalled_link(*args: Any, **kwargs: Any) -> Any:
+        transport = link(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return transport
+
+    monkeypatch.setattr(station_module, "_link", signalled_link)
+    listener = Listener()
+    log = tmp_path / "run.jsonl"
+    r = invoke(["run", str(full_plan_file), "--closed-loop", "--station",
+                f"mcs2://127.0.0.1:{listener.port}", "--camera", "twin", "--log", str(log)])
+    assert listener.result() == b""
+    check_one_line(r)
+    check_unstarted(log, "connect")
+
+
+def test_a_signal_while_a_closed_loop_is_set_up_stops_and_writes_an_unstarted_log(
+        full_plan_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Between the connection and the run's own log (the plant, the digital twin being
+    built): the stages stopped, one line, a log that says the run never started."""
+    from microdex.station.station_plant import StationPlant
+
+    class SignalledPlant(StationPlant):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr("microdex.station.closed_loop.StationPlant", SignalledPlant)
+    log = tmp_path / "run.jsonl"
+    with emulated("mcs2") as (ctrl, url):
+        r = invoke(["run", str(full_plan_file), "--closed-loop", "--station", url,
+                    "--camera", "twin", "--log", str(log)])
+        check_stopped(ctrl)
+    check_one_line(r)
+    check_unstarted(log, "before the run")

@@ -12,6 +12,7 @@ import typer
 
 from microdex.cli.errors import fail
 from microdex.errors import InputError, MicrodexError
+from microdex.station.signals import describe_interrupt, shielded
 
 CAMERAS = ("twin",)
 """The cameras a closed loop on stages can take."""
@@ -56,15 +57,32 @@ def _on_stages(plan: Any, station: str, log: Path | None, seed: int, signals: An
         fail(InputError("--camera", given, f"{rule} for a closed loop on {station}: twin is "
                         "the digital twin's camera, for an emulated controller (no hardware "
                         "camera is wired to the closed loop yet)"), signals=signals)
+    st = loop = None
     try:
         st = station_from_url(station)
-    except MicrodexError as e:  # StationError too
-        _log_unstarted(log, station, "connect", str(e))
-        fail(e, signals=signals)
-    try:
-        return ClosedLoopRun(plan, log, seed, station=st).run()
+        loop = ClosedLoopRun(plan, log, seed, station=st)
+        return loop.run()
     except MicrodexError as e:  # StationError and ExecutionFault too: the axes are stopped
+        if st is None:
+            _log_unstarted(log, station, "connect", str(e))
+            fail(e, signals=signals)
         signals.acknowledge()
         fail(f"closed loop stopped, all axes stopped: {e}", code=1)
+    except KeyboardInterrupt as e:  # a signal before the run's own handling (and log)
+        if loop is None or loop.runlog.path is None:
+            failed = _stop_all(st)
+            _log_unstarted(log, station, "connect" if st is None else "before the run",
+                           describe_interrupt(e) + failed)
+        raise
     finally:
-        close_station(st)
+        with shielded():
+            close_station(st)
+
+
+def _stop_all(st: Any) -> str:
+    """Stop every axis of `st` (if connected), shielded: "; stop failed: ..." or ""."""
+    if st is None:
+        return ""
+    with shielded():
+        failures = st.stop_all()
+    return f"; stop failed: {', '.join(failures)}" if failures else ""

@@ -118,8 +118,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
     from microdex.station.station import station_from_url
     from microdex.station.stream import DEFAULT_RATE, MAX_RATE
 
-    st = None
-    started = False
+    st = ex = None
     try:
         if stream_rate is not None and not stream:
             raise InputError("--stream-rate", stream_rate, "needs --stream")
@@ -159,7 +158,6 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             typer.echo(f"plan valid for {station}: {traj.t.size} samples over "
                        f"{traj.duration:.3f} s")
             return
-        started = True  # from here on the executor writes the run log, whatever happens
         try:
             if twin is not None and plan is not None:  # with its scene: drive the twin
                 twin.follow(plan)
@@ -182,7 +180,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         with shielded():
             failures = [] if st is None else st.stop_all()
         failed = f"; stop failed: {', '.join(failures)}" if failures else ""
-        if not started:
+        if ex is None or not ex.log_opened:  # else the executor completes its own log
             _log_unstarted(log, station, "connect" if st is None else "before the run",
                            describe_interrupt(e) + failed)
         typer.echo(f"error: {describe_interrupt(e)}{failed}", err=True)

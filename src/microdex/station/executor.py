@@ -146,6 +146,11 @@ class Executor:
         self._log = RunLog(None)
 
     # -- public -----------------------------------------------------------------------
+    @property
+    def log_opened(self) -> bool:
+        """Whether `run` has opened its run log (it then completes it, whatever happens)."""
+        return self._log.path is not None
+
     def prepare(self, plan: Any, base: Any = None) -> ActuatorTrajectory:
         """Convert and validate a plan, and check that the links carry a control tick
         within the period, without moving anything (dry run)."""
