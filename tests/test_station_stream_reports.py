@@ -35,15 +35,18 @@ BUFFER = ms.BUFFER_FRAMES
 
 
 class MisreportingMcs2(Mcs2Emulator):
-    """The MCS2 emulator answering `:STR:FREE?` with `report(true free frames)`."""
+    """The MCS2 emulator answering `:STR:FREE?` (or another stream query, `query`) with
+    `report(the true value)`."""
 
-    def __init__(self, controller: SimController, report: Callable[[int], int]) -> None:
+    def __init__(self, controller: SimController, report: Callable[[int], int],
+                 query: str = "FREE?") -> None:
         super().__init__(controller)
         self.report = report
+        self.query = query
 
     def _stream(self, prop: str, arg: str) -> list[str]:
         replies = super()._stream(prop, arg)
-        if prop == "FREE?" and replies:
+        if prop == self.query and replies:
             return [str(self.report(int(replies[0])))]
         return replies
 
@@ -51,10 +54,10 @@ class MisreportingMcs2(Mcs2Emulator):
 class Rig:
     """A misreporting emulator on a manual clock (exact, repeatable) and a station on it."""
 
-    def __init__(self, report: Callable[[int], int]) -> None:
+    def __init__(self, report: Callable[[int], int], query: str = "FREE?") -> None:
         self.clock = ManualClock()
         self.ctrl = SimController(6, clock=self.clock, seed=4, referenced=True)
-        self.emu = MisreportingMcs2(self.ctrl, report).start()
+        self.emu = MisreportingMcs2(self.ctrl, report, query).start()
         self.stage = Mcs2Stage(TcpTransport(self.emu.host, self.emu.port, timeout=10.0),
                                clock=self.clock)
         self.station = Station([(self.stage, c) for c in range(6)], name="mcs2-emulator")
@@ -64,12 +67,15 @@ class Rig:
         self.emu.stop()
 
 
+Rigged = Callable[..., Rig]
+
+
 @pytest.fixture
-def rigged() -> Iterator[Callable[[Callable[[int], int]], Rig]]:
+def rigged() -> Iterator[Rigged]:
     made: list[Rig] = []
 
-    def make(report: Callable[[int], int]) -> Rig:
-        made.append(Rig(report))
+    def make(report: Callable[[int], int], query: str = "FREE?") -> Rig:
+        made.append(Rig(report, query))
         return made[-1]
 
     yield make
@@ -100,7 +106,7 @@ REPORTS = {
 
 @pytest.mark.parametrize("case", list(REPORTS))
 def test_an_impossible_free_buffer_report_is_refused_before_an_overflow(
-        case: str, rigged: Callable[[Callable[[int], int]], Rig], tmp_path: Path) -> None:
+        case: str, rigged: Rigged, tmp_path: Path) -> None:
     rig = rigged(REPORTS[case])
     fault = stream(rig, tmp_path / "run.jsonl")
     message = str(fault)
@@ -115,7 +121,7 @@ def test_an_impossible_free_buffer_report_is_refused_before_an_overflow(
 
 
 def test_an_understated_free_buffer_is_played_to_the_end(
-        rigged: Callable[[Callable[[int], int]], Rig], tmp_path: Path) -> None:
+        rigged: Rigged, tmp_path: Path) -> None:
     # less free than there is is possible (a report taken earlier): the host sends less
     rig = rigged(lambda free: max(free - 30, 0))
     ex = Executor(rig.station, mode="stream", stream_rate=RATE, log_path=tmp_path / "r.jsonl")
@@ -134,3 +140,16 @@ def test_cli_ends_an_overstating_controller_in_one_line(tmp_path: Path) -> None:
     assert code == 1, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "free stream buffer" in lines[0], lines
+
+
+@pytest.mark.parametrize("state", [3, 7, -1])
+def test_an_unknown_stream_state_is_refused_at_the_first_poll(state: int, rigged: Rigged,
+                                                              tmp_path: Path) -> None:
+    # not idle, armed or running: the host used to go on polling a stream of unknown state
+    # until its end margin (5 s past the plan) ran out
+    rig = rigged(lambda _: state, "STAT?")
+    fault = stream(rig, tmp_path / "run.jsonl")
+    assert f"stream state {state}" in str(fault), fault
+    assert fault.result.ticks == 1
+    assert any("aborted" in why for _, why in rig.emu.stream.events)
+    assert all(not rig.ctrl.state(c).moving for c in range(6))

@@ -48,6 +48,8 @@ FAULT_BITS = ((MOVEMENT_FAILED, "movement failed"), (END_STOP_REACHED, "end stop
 REF_START_DIR = 0x0001
 """Referencing option bit 0: start the search backwards (stored reference, docs/station.md)."""
 REF_AUTO_ZERO = 0x0004
+STREAM_STATES = (0, 1, 2)
+"""`:STR:STAT?`: idle, armed (buffering), running (assumed codes, docs/station.md)."""
 MAX_ERRORS = 64
 """Most errors read from the controller's queue at once (the emulator's holds 32)."""
 
@@ -206,6 +208,9 @@ class Mcs2Stage(BaseStage):
         chans = [self._check_axis(a) for a in axes]
         replies = self._send([], [":STR:STAT?", ":STR:FREE?", *self._queries(chans)])
         state = self._int(replies[0], "the stream state (:STR:STAT?)")
+        if state not in STREAM_STATES:
+            raise StationError(f"{self.name}: stream state {state} (:STR:STAT?) is not 0 "
+                               f"idle, 1 armed or 2 running")
         free = self._int(replies[1], "the free stream buffer (:STR:FREE?)")
         return state, free, self._parse(chans, replies[2:])
 
