@@ -147,7 +147,9 @@ class McsStage(BaseStage):
             known = self._value(replies[3 * i + 2], "PPK", ch) != 0
             fault = None
             target = self._targets.get(ch)
-            if code == 9:
+            if code not in STATUS_NAMES:  # whether it moves is not known: stop it
+                fault = f"unknown status {code} (not an MCS status code)"
+            elif code == 9:
                 fault = "movement locked"
             elif code == 0 and target is not None:
                 # moves hold forever, so "stopped" with a target pending means the
