@@ -252,3 +252,41 @@ def test_a_signal_while_a_closed_loop_is_set_up_stops_and_writes_an_unstarted_lo
         check_stopped(ctrl)
     check_one_line(r)
     check_unstarted(log, "before the run")
+
+
+# -- the window itself, in-process ---------------------------------------------------------
+def test_deferred_holds_a_signal_until_its_release_raises_it() -> None:
+    from microdex.station.signals import StopSignal, StopSignals, deferred
+
+    done: list[str] = []
+    with StopSignals() as guard, deferred() as release:
+        signal.raise_signal(signal.SIGHUP)
+        signal.raise_signal(signal.SIGINT)  # recorded, ignored: one is held
+        done.append("opened")
+        with pytest.raises(StopSignal, match="SIGHUP"):
+            release()
+        release()  # once only
+    assert done == ["opened"] and guard.names() == ["SIGHUP", "SIGINT"]
+
+
+def test_deferred_without_a_guard_delivers_the_signal_at_the_release() -> None:
+    from microdex.station.signals import deferred
+
+    done: list[str] = []
+    with deferred() as release:
+        signal.raise_signal(signal.SIGINT)
+        done.append("opened")
+        assert signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+        with pytest.raises(KeyboardInterrupt) as info:
+            release()
+    assert done == ["opened"] and type(info.value) is KeyboardInterrupt
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_a_deferred_window_left_by_an_exception_does_not_raise_the_signal() -> None:
+    from microdex.station.signals import StopSignals, deferred
+
+    with StopSignals() as guard, pytest.raises(OSError, match="disk"), deferred():
+        signal.raise_signal(signal.SIGTERM)
+        raise OSError("disk full")  # the opening failed: that is what to report
+    assert guard.exit_code == 143
