@@ -81,3 +81,34 @@ def test_vendor_backend_moves_reads_and_streams(ctl: types.ModuleType) -> None:
         stream(0.01, {0: np.array([0.0, 20e-3])})
     station.close()
 
+
+
+def test_a_failed_setup_after_open_closes_the_device(ctl: types.ModuleType) -> None:
+    # the device was opened and its settings refused: the handle used to stay open
+    def refuse(*args: Any) -> None:
+        ctl.state["calls"].append(("SetProperty_i32", args))
+        raise RuntimeError("permission denied")
+
+    ctl.SetProperty_i32 = refuse  # type: ignore[attr-defined]
+    with pytest.raises(StationError, match="permission denied"):
+        station_from_url("smaract-ctl://network:sn:MCS2-0001", clock=ManualClock())
+    assert ("Close", (7,)) in ctl.state["calls"]
+
+
+def test_a_signal_right_after_open_closes_the_device(ctl: types.ModuleType) -> None:
+    import os
+    import signal
+
+    from microdex.station.signals import StopSignal, StopSignals
+
+    opened = ctl.Open
+
+    def open_then_signal(*args: Any) -> Any:
+        handle = opened(*args)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return handle
+
+    ctl.Open = open_then_signal  # type: ignore[attr-defined]
+    with StopSignals(), pytest.raises(StopSignal, match="SIGTERM"):
+        station_from_url("smaract-ctl://network:sn:MCS2-0001", clock=ManualClock())
+    assert ("Close", (7,)) in ctl.state["calls"]

@@ -21,6 +21,7 @@ from microdex.station.clock import Clock
 from microdex.station.errors import BackendUnavailable, StationError
 from microdex.station.interfaces import Reading
 from microdex.station.mcs2 import REF_START_DIR, decode_state
+from microdex.station.signals import deferred
 
 MISSING = ("the SmarAct vendor backend needs SmarAct's Python package 'smaract.ctl' "
            "(from the MCS2 SDK), which is not installed; use mcs2://HOST:PORT instead")
@@ -49,14 +50,20 @@ class SmarActCtlStage(BaseStage):
                  name: str = "smaract-ctl") -> None:
         self.ctl = load_ctl()
         super().__init__(list(channels), limits=limits, clock=clock, name=name)
-        try:
-            self.handle = self.ctl.Open(locator)
-        except Exception as e:
-            raise StationError(f"{name}: cannot open {locator!r}: {e}") from None
-        for ch in self._axes:
-            self._set_i32(ch, "MOVE_MODE", self.ctl.MoveMode.CL_ABSOLUTE)
-            self._raw_set_velocity(ch, self._vel[ch])
-            self._raw_set_acceleration(ch, self._acc[ch])
+        with deferred() as release:  # a signal once open waits for the try that closes
+            try:
+                self.handle = self.ctl.Open(locator)
+            except Exception as e:
+                raise StationError(f"{name}: cannot open {locator!r}: {e}") from None
+            try:
+                release()
+                for ch in self._axes:
+                    self._set_i32(ch, "MOVE_MODE", self.ctl.MoveMode.CL_ABSOLUTE)
+                    self._raw_set_velocity(ch, self._vel[ch])
+                    self._raw_set_acceleration(ch, self._acc[ch])
+            except BaseException:  # a refused setting, or a signal: the device is closed
+                self.close()
+                raise
 
     def _call(self, fn: str, *args: Any) -> Any:
         try:
