@@ -7,6 +7,9 @@ emulator that changes only the one answer.
 
 from __future__ import annotations
 
+import math
+import re
+import time
 from pathlib import Path
 
 import pytest
@@ -19,10 +22,13 @@ from microdex.station import (
     McsStage,
     SimController,
     Station,
+    StationError,
     TcpTransport,
     read_log,
+    station_from_url,
 )
 from microdex.station.emulators import McsEmulator
+from microdex.station.executor import LINK_CHECK_BUDGET
 
 
 class UnknownStatusMcs(McsEmulator):
@@ -57,3 +63,36 @@ def test_an_unknown_mcs_status_of_a_moving_axis_stops_every_axis(code: int,
     assert all(any(why == "stop" for _, why in ctrl.history(c)) for c in range(6))
     records = read_log(tmp_path / "run.jsonl")
     assert records[-1]["type"] == "final" and f"unknown status {code}" in records[-1]["error"]
+
+
+class SlowMcs(McsEmulator):
+    """The MCS emulator taking `delay` s over every batch of commands once `slow` is set."""
+
+    def __init__(self, controller: SimController, delay: float) -> None:
+        super().__init__(controller)
+        self.delay = delay
+        self.slow = False
+
+    def answer_lines(self, buf: bytes) -> tuple[list[bytes], bytes] | None:
+        if self.slow:
+            time.sleep(self.delay)
+        return super().answer_lines(buf)
+
+
+def test_a_controller_answering_slowly_is_refused_within_the_link_checks_budget() -> None:
+    """Each probe of the link check is a round trip: at 0.25 s one, its 30 probes kept the
+    check (and the operator) waiting 7.5 s, 27 s at 0.9 s, to refuse a 10 ms period. A
+    busier host only makes the probes slower: fewer of them, never more."""
+    delay = 0.25
+    with SlowMcs(SimController(6, referenced=True, seed=1), delay) as emu:
+        st = station_from_url(f"mcs://127.0.0.1:{emu.port}")
+        try:
+            emu.slow = True
+            with pytest.raises(StationError, match="shorter than a control tick") as info:
+                Executor(st, period=0.01).prepare(*smooth_plan(0.5, 51))
+        finally:
+            st.close()
+    found = re.search(r"best of (\d+) probes", str(info.value))
+    assert found is not None, str(info.value)
+    probes = int(found.group(1))
+    assert 1 <= probes <= math.floor(LINK_CHECK_BUDGET / delay) + 1, str(info.value)

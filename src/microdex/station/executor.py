@@ -61,6 +61,9 @@ waiting (at 1e6 s, 11 days for a 1 s plan)."""
 LINK_PROBES = 30
 """Most probes of the link check before a run; the best one is the link's own speed (a
 busy host only ever adds to it), so the check ends at the first probe that fits."""
+LINK_CHECK_BUDGET = 2.0
+"""Real seconds after which the link check stops probing a link too slow for the period
+(at 0.9 s a round trip, its LINK_PROBES probes took 27 s to refuse it)."""
 LINK_MARGIN = 1.25
 """A control tick (three reads of every axis) times this must fit in the period."""
 LINK_WINDOW = 75
@@ -346,27 +349,31 @@ class Executor:
     def _check_link(self) -> None:
         """Refuse a period shorter than a control tick, which reads every axis twice and
         sends each a setpoint: about three reads of every axis, timed in real time before
-        anything moves. The best of up to LINK_PROBES probes is the link's own speed,
-        since a busy host only adds to it; with a margin (LINK_MARGIN) it must fit in the
-        period. During the run the watchdog keeps measuring. A serial line at 115200
-        baud needs about 35 ms. On a manual clock, simulated time waits for the link, so
-        there is nothing to check."""
+        anything moves. The best of up to LINK_PROBES probes (as many as LINK_CHECK_BUDGET
+        allows) is the link's own speed, since a busy host only adds to it; with a margin
+        (LINK_MARGIN) it must fit in the period. During the run the watchdog keeps
+        measuring. A serial line at 115200 baud needs about 35 ms. On a manual clock,
+        simulated time waits for the link, so there is nothing to check."""
         if isinstance(self.station.clock, ManualClock):
             return
         groups = self._groups()
         best = math.inf
+        start, probes = time.perf_counter(), 0
         for _ in range(LINK_PROBES):
+            probes += 1
             r0 = time.perf_counter()
             for stage, chans, _ in groups:
                 stage.read(chans)
             best = min(best, 3 * (time.perf_counter() - r0))
             if best * LINK_MARGIN <= self.period:
                 return
+            if time.perf_counter() - start >= LINK_CHECK_BUDGET:
+                break
         suggested = math.ceil(best * LINK_MARGIN * 1.2 * 100) / 100
         raise RequestRefused(
             f"period {self.period * 1e3:.1f} ms is shorter than a control tick on "
             f"{self.station.name} ({best * 1e3:.1f} ms: three reads of every axis, best of "
-            f"{LINK_PROBES} probes, with a margin of {LINK_MARGIN}); use a period of "
+            f"{probes} probes, with a margin of {LINK_MARGIN}); use a period of "
             f"{suggested:.2f} s or more")
 
     def _check_ready(self) -> None:
