@@ -33,6 +33,16 @@ EMULATORS = {"mcs": McsEmulator, "mcs2": Mcs2Emulator}
 PERIOD = "0.2"  # the link check passes on a loaded host; nothing moves before the signal
 
 
+@pytest.fixture(autouse=True)
+def handlers_restored() -> Iterator[None]:
+    """A command stopped by a signal ignores signals until its process exits; in-process,
+    the test's handlers come back after it."""
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    yield
+    for s, handler in saved.items():
+        signal.signal(s, handler)
+
+
 class SignalledRunLog(RunLog):
     """A real run log; SIGTERM reaches this process as soon as its file is open."""
 
@@ -290,3 +300,34 @@ def test_a_deferred_window_left_by_an_exception_does_not_raise_the_signal() -> N
         signal.raise_signal(signal.SIGTERM)
         raise OSError("disk full")  # the opening failed: that is what to report
     assert guard.exit_code == 143
+
+
+class WatchedMcs(McsEmulator):
+    """The MCS emulator; `ended` is set when a host connection ends (the host closed it)."""
+
+    def __init__(self, controller: SimController) -> None:
+        super().__init__(controller)
+        self.ended = threading.Event()
+
+    def _serve(self, conn: socket.socket) -> None:
+        super()._serve(conn)
+        self.ended.set()
+
+
+def test_a_signal_after_the_handshake_as_the_station_is_assembled_closes_the_link(
+        trajectory_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from microdex.station import station as station_module
+
+    class SignalledStation(station_module.Station):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(station_module, "Station", SignalledStation)
+    log = tmp_path / "run.jsonl"
+    with WatchedMcs(SimController(6, referenced=True, seed=5)) as emu:
+        r = invoke(["run", str(trajectory_file), "--station", f"mcs://127.0.0.1:{emu.port}",
+                    "--log", str(log)])
+        assert emu.ended.wait(10.0), "the link was left open"
+    check_one_line(r)
+    check_unstarted(log, "connect")

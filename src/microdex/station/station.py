@@ -187,6 +187,10 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
     parts = _split(url)
     scheme = parts.scheme or url
     options = {k: v[-1] for k, v in parse_qs(parts.query).items()}
+    def assembled(stage: Stage) -> Station:
+        return Station([(stage, c) for c in chans], cameras=cameras, calibration=calibration,
+                       name=url)
+
     stage: Stage
     if scheme == "sim":
         stage = SimStage(channels=list(range(max(chans) + 1)), clock=clock, limits=limits,
@@ -203,7 +207,8 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
                 else:
                     stage = Mcs2Stage(transport, channels=sorted(set(chans)), clock=clock,
                                       limits=limits)
-            except BaseException:  # a failed handshake, or a signal before or during it
+                return assembled(stage)
+            except BaseException:  # a failed handshake, or a signal before it is returned
                 transport.close()
                 raise
     elif scheme == "smaract-ctl":
@@ -214,8 +219,7 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
     else:
         raise RequestRefused(f"station URL {url!r}: use sim, mcs://HOST:PORT, "
                            f"mcs+serial://DEVICE, mcs2://HOST:PORT or smaract-ctl://LOCATOR")
-    return Station([(stage, c) for c in chans], cameras=cameras, calibration=calibration,
-                   name=url)
+    return assembled(stage)
 
 
 def _split(url: str) -> SplitResult:
