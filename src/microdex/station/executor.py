@@ -151,7 +151,8 @@ class Executor:
     # -- public -----------------------------------------------------------------------
     @property
     def log_opened(self) -> bool:
-        """Whether `run` has opened its run log (it then completes it, whatever happens)."""
+        """Whether `run` has opened its run log file (it then completes it, whatever
+        happens; never without a `log_path`)."""
         return self._log.path is not None
 
     def prepare(self, plan: Any, base: Any = None) -> ActuatorTrajectory:
