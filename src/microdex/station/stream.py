@@ -194,11 +194,11 @@ class _Stream:
         if ex._halt_reason is not None:  # an emergency stop from another thread
             raise StationError(ex._halt_reason)
         state, free, readings = self.stage.stream_status(self.chans)
+        measured = check_readings(ex, readings, self.chans)  # a faulted axis says why first
         if state == 0 and self.sent < n:  # no frame goes to an ended stream
             raise StationError(f"{self.stage.name}: the stream ended before its last frame")
         if state:  # an idle stream's count says nothing of frames to send
             self.check_free(free, ex.station.clock.now())
-        measured = check_readings(ex, readings, self.chans)
         playing = min(max(self.sent - (BUFFER_FRAMES - free), 0), n - 1)
         err = measured - self.frames[playing]
         self.errors.append(err)
