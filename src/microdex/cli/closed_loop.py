@@ -48,7 +48,7 @@ def _on_stages(plan: Any, station: str, log: Path | None, seed: int, signals: An
                camera: str | None) -> Any:
     """The closed loop on a station's stages; a fault stops every axis (the plant and the
     executor see to it), completes the log and ends in one line."""
-    from microdex.cli.run import _log_unstarted, close_station
+    from microdex.cli.run import _log_unstarted, close_station, stop_all
     from microdex.station.closed_loop import ClosedLoopRun
     from microdex.station.station import station_from_url
 
@@ -70,7 +70,7 @@ def _on_stages(plan: Any, station: str, log: Path | None, seed: int, signals: An
         fail(f"closed loop stopped, all axes stopped: {e}", code=1)
     except KeyboardInterrupt as e:  # a signal before the run's own handling (and log)
         if loop is None or loop.runlog.path is None:
-            failed = _stop_all(st)
+            failed = stop_all(st)
             _log_unstarted(log, station, "connect" if st is None else "before the run",
                            describe_interrupt(e) + failed)
         raise
@@ -78,11 +78,3 @@ def _on_stages(plan: Any, station: str, log: Path | None, seed: int, signals: An
         with shielded():
             close_station(st)
 
-
-def _stop_all(st: Any) -> str:
-    """Stop every axis of `st` (if connected), shielded: "; stop failed: ..." or ""."""
-    if st is None:
-        return ""
-    with shielded():
-        failures = st.stop_all()
-    return f"; stop failed: {', '.join(failures)}" if failures else ""

@@ -177,9 +177,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         signals.check()
         typer.echo(result.summary())
     except KeyboardInterrupt as e:  # a signal outside the executor's own stop path
-        with shielded():
-            failures = [] if st is None else st.stop_all()
-        failed = f"; stop failed: {', '.join(failures)}" if failures else ""
+        failed = stop_all(st)
         if ex is None or not ex.log_opened:  # else the executor completes its own log
             _log_unstarted(log, station, "connect" if st is None else "before the run",
                            describe_interrupt(e) + failed)
@@ -218,6 +216,16 @@ def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> 
 
     with shielded(), contextlib.suppress(OSError):
         write_unstarted_fault(log, station, phase, message)
+
+
+def stop_all(st: Any) -> str:
+    """Stop every axis of station `st` (if connected), shielded from signals: "; stop
+    failed: ..." or ""."""
+    if st is None:
+        return ""
+    with shielded():
+        failures = st.stop_all()
+    return f"; stop failed: {', '.join(failures)}" if failures else ""
 
 
 def close_station(st: Any) -> None:

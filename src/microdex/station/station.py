@@ -187,6 +187,7 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
     parts = _split(url)
     scheme = parts.scheme or url
     options = {k: v[-1] for k, v in parse_qs(parts.query).items()}
+
     def assembled(stage: Stage) -> Station:
         return Station([(stage, c) for c in chans], cameras=cameras, calibration=calibration,
                        name=url)
