@@ -118,8 +118,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
     from microdex.station.station import station_from_url
     from microdex.station.stream import DEFAULT_RATE, MAX_RATE
 
-    st = None
-    started = False
+    st = ex = None
     try:
         if stream_rate is not None and not stream:
             raise InputError("--stream-rate", stream_rate, "needs --stream")
@@ -159,7 +158,6 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             typer.echo(f"plan valid for {station}: {traj.t.size} samples over "
                        f"{traj.duration:.3f} s")
             return
-        started = True  # from here on the executor writes the run log, whatever happens
         try:
             if twin is not None and plan is not None:  # with its scene: drive the twin
                 twin.follow(plan)
@@ -179,10 +177,8 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
         signals.check()
         typer.echo(result.summary())
     except KeyboardInterrupt as e:  # a signal outside the executor's own stop path
-        with shielded():
-            failures = [] if st is None else st.stop_all()
-        failed = f"; stop failed: {', '.join(failures)}" if failures else ""
-        if not started:
+        failed = stop_all(st)
+        if ex is None or not ex.log_opened:  # else the executor completes its own log
             _log_unstarted(log, station, "connect" if st is None else "before the run",
                            describe_interrupt(e) + failed)
         typer.echo(f"error: {describe_interrupt(e)}{failed}", err=True)
@@ -220,6 +216,16 @@ def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> 
 
     with shielded(), contextlib.suppress(OSError):
         write_unstarted_fault(log, station, phase, message)
+
+
+def stop_all(st: Any) -> str:
+    """Stop every axis of station `st` (if connected), shielded from signals: "; stop
+    failed: ..." or ""."""
+    if st is None:
+        return ""
+    with shielded():
+        failures = st.stop_all()
+    return f"; stop failed: {', '.join(failures)}" if failures else ""
 
 
 def close_station(st: Any) -> None:

@@ -44,7 +44,7 @@ from microdex.station.schedule import (
     tick_count,
     watchdog_lifetime,
 )
-from microdex.station.signals import describe_fault, shielded, signal_name
+from microdex.station.signals import Release, deferred, describe_fault, shielded, signal_name
 from microdex.station.station import Station
 from microdex.station.stream import DEFAULT_RATE, check_rate
 from microdex.station.streaming import feedforward, turning_points
@@ -61,6 +61,9 @@ waiting (at 1e6 s, 11 days for a 1 s plan)."""
 LINK_PROBES = 30
 """Most probes of the link check before a run; the best one is the link's own speed (a
 busy host only ever adds to it), so the check ends at the first probe that fits."""
+LINK_CHECK_BUDGET = 2.0
+"""Real seconds after which the link check stops probing a link too slow for the period
+(at 0.9 s a round trip, its LINK_PROBES probes took 27 s to refuse it)."""
 LINK_MARGIN = 1.25
 """A control tick (three reads of every axis) times this must fit in the period."""
 LINK_WINDOW = 75
@@ -146,6 +149,12 @@ class Executor:
         self._log = RunLog(None)
 
     # -- public -----------------------------------------------------------------------
+    @property
+    def log_opened(self) -> bool:
+        """Whether `run` has opened its run log file (it then completes it, whatever
+        happens; never without a `log_path`)."""
+        return self._log.path is not None
+
     def prepare(self, plan: Any, base: Any = None) -> ActuatorTrajectory:
         """Convert and validate a plan, and check that the links carry a control tick
         within the period, without moving anything (dry run)."""
@@ -196,16 +205,18 @@ class Executor:
         before it moves anything; the halt is cleared when a run ends, for the next one."""
         try:
             traj = plan if isinstance(plan, ActuatorTrajectory) else self.prepare(plan, base)
-            self._log = RunLog(self.log_path)
-            with self._halt_lock:
-                if self._stop is not None:  # asked before the run: its record opens this log
-                    self._log_stop(self._stop)
-            self._link_times.clear()
-            if self.mode == "stream":
-                from microdex.station.stream import run_streamed
+            # a signal from the log's opening on is raised inside the run's fault handling
+            with deferred() as release:
+                self._log = RunLog(self.log_path)
+                with self._halt_lock:
+                    if self._stop is not None:  # asked before the run: it opens this log
+                        self._log_stop(self._stop)
+                self._link_times.clear()
+                if self.mode == "stream":
+                    from microdex.station.stream import run_streamed
 
-                return run_streamed(self, traj, self.stream_rate)
-            return self._run(traj)
+                    return run_streamed(self, traj, self.stream_rate, release)
+                return self._run(traj, release)
         finally:
             self._log.close()
             with self._halt_lock:
@@ -339,27 +350,31 @@ class Executor:
     def _check_link(self) -> None:
         """Refuse a period shorter than a control tick, which reads every axis twice and
         sends each a setpoint: about three reads of every axis, timed in real time before
-        anything moves. The best of up to LINK_PROBES probes is the link's own speed,
-        since a busy host only adds to it; with a margin (LINK_MARGIN) it must fit in the
-        period. During the run the watchdog keeps measuring. A serial line at 115200
-        baud needs about 35 ms. On a manual clock, simulated time waits for the link, so
-        there is nothing to check."""
+        anything moves. The best of up to LINK_PROBES probes (as many as LINK_CHECK_BUDGET
+        allows) is the link's own speed, since a busy host only adds to it; with a margin
+        (LINK_MARGIN) it must fit in the period. During the run the watchdog keeps
+        measuring. A serial line at 115200 baud needs about 35 ms. On a manual clock,
+        simulated time waits for the link, so there is nothing to check."""
         if isinstance(self.station.clock, ManualClock):
             return
         groups = self._groups()
         best = math.inf
+        start, probes = time.perf_counter(), 0
         for _ in range(LINK_PROBES):
+            probes += 1
             r0 = time.perf_counter()
             for stage, chans, _ in groups:
                 stage.read(chans)
             best = min(best, 3 * (time.perf_counter() - r0))
             if best * LINK_MARGIN <= self.period:
                 return
+            if time.perf_counter() - start >= LINK_CHECK_BUDGET:
+                break
         suggested = math.ceil(best * LINK_MARGIN * 1.2 * 100) / 100
         raise RequestRefused(
             f"period {self.period * 1e3:.1f} ms is shorter than a control tick on "
             f"{self.station.name} ({best * 1e3:.1f} ms: three reads of every axis, best of "
-            f"{LINK_PROBES} probes, with a margin of {LINK_MARGIN}); use a period of "
+            f"{probes} probes, with a margin of {LINK_MARGIN}); use a period of "
             f"{suggested:.2f} s or more")
 
     def _check_ready(self) -> None:
@@ -429,10 +444,10 @@ class Executor:
                         keepalive_expired=expired and bool(keepalive_on))
         return resume
 
-    def _run(self, traj: ActuatorTrajectory) -> ExecutionResult:
+    def _run(self, traj: ActuatorTrajectory, release: Release) -> ExecutionResult:
         """The host-timed setpoint loop: arm the axes, play every tick of the schedule, land
-        and settle; on any fault or signal (even one while the log's header is written)
-        `_wind_up` stops every axis first."""
+        and settle; on any fault or signal (even one held since the log opened, raised by
+        `release` once the header is written) `_wind_up` stops every axis first."""
         run = RunState(groups=self._groups(), c_start=self.station.clock.now())
         n_ticks = tick_count(traj.duration, self.period)
         done = threading.Event()
@@ -441,7 +456,8 @@ class Executor:
         fault: str | None = None
         escaped: BaseException | None = None
         try:
-            self._log_header(traj)
+            self._log_header(traj)  # still held: a log a signal ends opens with it
+            release()
             self._arm(traj, run)
             self._heartbeat = time.perf_counter()
             watchdog.start()

@@ -14,6 +14,7 @@ from microdex.model.parts import FINGER_COUNT, StageLimits
 from microdex.station.clock import Clock
 from microdex.station.errors import ConnectionLost, RequestRefused, StationError
 from microdex.station.interfaces import Stage, SupportsSnap
+from microdex.station.signals import deferred
 from microdex.station.transport import SerialTransport, TcpTransport, Transport
 
 AXIS_NAMES = ("x", "y")
@@ -186,18 +187,31 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
     parts = _split(url)
     scheme = parts.scheme or url
     options = {k: v[-1] for k, v in parse_qs(parts.query).items()}
+
+    def assembled(stage: Stage) -> Station:
+        return Station([(stage, c) for c in chans], cameras=cameras, calibration=calibration,
+                       name=url)
+
     stage: Stage
     if scheme == "sim":
         stage = SimStage(channels=list(range(max(chans) + 1)), clock=clock, limits=limits,
                          seed=seed, referenced=True)
     elif scheme in ("mcs", "mcs2", "mcs+serial"):
-        transport = _link(url, parts, options, timeout)
-        if scheme != "mcs2":
-            stage = McsStage(transport, channels=sorted(set(chans)), clock=clock, limits=limits,
-                             keepalive_command=options.get("keepalive") in ("1", "true"))
-        else:
-            stage = Mcs2Stage(transport, channels=sorted(set(chans)), clock=clock,
-                              limits=limits)
+        with deferred() as release:  # a signal once connected waits for the try that closes
+            transport = _link(url, parts, options, timeout)
+            try:
+                release()
+                if scheme != "mcs2":
+                    stage = McsStage(transport, channels=sorted(set(chans)), clock=clock,
+                                     limits=limits,
+                                     keepalive_command=options.get("keepalive") in ("1", "true"))
+                else:
+                    stage = Mcs2Stage(transport, channels=sorted(set(chans)), clock=clock,
+                                      limits=limits)
+                return assembled(stage)
+            except BaseException:  # a failed handshake, or a signal before it is returned
+                transport.close()
+                raise
     elif scheme == "smaract-ctl":
         from microdex.station.vendor import SmarActCtlStage
 
@@ -206,8 +220,7 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
     else:
         raise RequestRefused(f"station URL {url!r}: use sim, mcs://HOST:PORT, "
                            f"mcs+serial://DEVICE, mcs2://HOST:PORT or smaract-ctl://LOCATOR")
-    return Station([(stage, c) for c in chans], cameras=cameras, calibration=calibration,
-                   name=url)
+    return assembled(stage)
 
 
 def _split(url: str) -> SplitResult:
