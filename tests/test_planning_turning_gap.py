@@ -149,3 +149,49 @@ def test_route_bounds_are_the_monotone_pieces_of_the_curves() -> None:
             pieces = np.abs([p.sum() for p in np.split(d, cuts)])
             times.append(float(rest_to_rest_time(pieces, limits).sum()))
         assert math.isclose(bounds[i], max(times), rel_tol=1e-4, abs_tol=1e-6), i
+
+
+def moving(pose: np.ndarray) -> Segment:
+    """A stroke of the object through the poses (n, 3), its centre moving as well as turning
+    (as a blended stroke rises or lowers it, blend.py), the fingers free at the origin."""
+    n = len(pose)
+    return Segment("rotate", np.linspace(0.0, 1.0, n), pose, np.zeros((n, 3, 2)),
+                   np.full((n, 3, 2), np.nan), np.zeros((n, 3, 2)), ())
+
+
+def test_clear_of_object_bounds_the_centres_move_too() -> None:
+    """Over random tip paths about a square that turns and whose centre moves (by up to
+    40 µm a step): whatever the check passes stays at least R_d + clearance/3 from the
+    square at every one of 400 instants between each two samples (the pose and the tip
+    linear between them); some paths clear at every sample but not between are refused;
+    and a square that slides through a still tip between two samples, not turning (Δθ = 0,
+    the bound all |Δc|), is refused."""
+    rng = np.random.default_rng(11)
+    lam = np.linspace(0.0, 1.0, 400, endpoint=False)
+    passed = refused_between = 0
+    for _ in range(400):
+        n = int(rng.integers(2, 6))
+        pose = np.zeros((n, 3))
+        pose[:, 2] = np.sort(rng.uniform(0.0, math.pi / 4, n))
+        pose[:, :2] = np.cumsum(rng.normal(0.0, 20e-6, (n, 2)), axis=0)
+        radius = rng.uniform(HALF, 1.6 * SCENE.body.circumradius, n)
+        bearing = rng.uniform(-math.pi, math.pi) + np.cumsum(rng.normal(0, 0.3, n))
+        tips = np.stack([radius * np.cos(bearing), radius * np.sin(bearing)], axis=1)
+        ok = bool(clear_of_object(SPACE, moving(pose), tips[None])[0])
+        least = min(square_distance(tips[i] + x * (tips[i + 1] - tips[i])
+                                    - pose[i, :2] - x * (pose[i + 1, :2] - pose[i, :2]),
+                                    pose[i, 2] + x * (pose[i + 1, 2] - pose[i, 2]))
+                    for i in range(n - 1) for x in lam)
+        at_samples = min(square_distance(p - q[:2], q[2]) for p, q in zip(tips, pose,
+                                                                         strict=True))
+        if ok:
+            passed += 1
+            assert least >= NEED * (1 - 1e-9), (least, NEED)
+        elif at_samples >= NEED and least < NEED:
+            refused_between += 1
+    assert passed > 20 and refused_between > 5, (passed, refused_between)
+    tip = np.array([0.0, -HALF - NEED - 1e-6])  # just clear below the square at rest
+    slide = np.zeros((2, 3))
+    slide[1, :2] = [0.0, -2 * HALF - 2 * NEED - 2e-6]  # to just clear above it: through it
+    assert min(square_distance(tip - q[:2], 0.0) for q in slide) > NEED
+    assert not clear_of_object(SPACE, moving(slide), np.array([[tip, tip]]))[0]
