@@ -14,12 +14,13 @@ from functools import lru_cache
 import numpy as np
 import pytest
 from plan_limits import assert_within_stages
-from test_planning_overlap import sweep_gaps
+from test_planning_overlap import corners_at, polygon_distance
 from test_sim_sequences import EXAMPLES
 
 from microdex.io import load_scene
-from microdex.planning import plan
+from microdex.planning import blend, plan
 from microdex.planning.plan import Phase, Plan
+from microdex.planning.segments import Segment
 from microdex.planning.timing import TRACKING_SHARE
 from microdex.sim import Perturbation, simulate_plan
 
@@ -168,30 +169,113 @@ def test_with_the_other_options_it_is_faster_still(name: str, degrees: int) -> N
     assert all(c.ok or c.warning for c in four.checks)
 
 
+DENSE = np.linspace(0.0, 1.0, 65)
+"""Instants between two samples at which `test_idle_tips_keep_the_planners_gaps_between_the_
+samples` measures: the stages run linearly between the samples (station/trajectory.py)."""
+
+
+def between(x: np.ndarray, i: np.ndarray) -> np.ndarray:
+    """x (n, ...) at the instants DENSE of each step from sample i to i + 1, linearly."""
+    lam = DENSE.reshape(1, -1, *([1] * (x.ndim - 1)))
+    return np.asarray(x[i][:, None] + lam * (x[i + 1] - x[i])[:, None])
+
+
+def polygon_gaps(points: np.ndarray, pose: np.ndarray, body: np.ndarray) -> np.ndarray:
+    """Distances of points (m, 2) from the convex polygon `body` (corners CCW, its frame)
+    at the poses (m, 3): 0 inside, else the least distance from its edges."""
+    c, s = np.cos(pose[:, 2:]), np.sin(pose[:, 2:])
+    a = np.stack([c * body[:, 0] - s * body[:, 1] + pose[:, :1],
+                  s * body[:, 0] + c * body[:, 1] + pose[:, 1:2]], axis=-1)  # (m, k, 2)
+    d = np.roll(a, -1, axis=1) - a
+    rel = points[:, None] - a
+    inside = (d[..., 0] * rel[..., 1] - d[..., 1] * rel[..., 0] >= 0).all(axis=1)
+    t = np.clip((rel * d).sum(axis=-1) / (d * d).sum(axis=-1), 0.0, 1.0)
+    edge = np.hypot(*np.moveaxis(rel - t[..., None] * d, -1, 0)).min(axis=1)
+    return np.asarray(np.where(inside, 0.0, edge))
+
+
+def segment_gaps(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances of points (m, 2) from the segments a-b (m, 2 each)."""
+    d = b - a
+    dd = (d * d).sum(axis=1)
+    t = np.clip(((points - a) * d).sum(axis=1) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    return np.asarray(np.hypot(*(a + t[:, None] * d - points).T))
+
+
 @pytest.mark.parametrize("name,degrees", CASES)
 @pytest.mark.parametrize("hand_over", [False, True])
-def test_an_idle_finger_moving_during_the_lift_and_the_strokes_stays_off_the_object(
-        name: str, degrees: int, hand_over: bool) -> None:
-    """With all three options (and with `simultaneous_hand_over` too: all four), at every
-    sample of the lift and the rotations a finger that touches nothing is off the object's
-    polygon at its pose there and, by the continuous bound of test_planning_overlap (the
-    polygon turning and its centre moving), between the samples too, also where the
-    first stroke rises and the last one lowers the object; and some idle finger moves in
-    them."""
+def test_idle_tips_keep_the_planners_gaps_between_the_samples(name: str, degrees: int,
+                                                              hand_over: bool) -> None:
+    """With all three options (and all four), in the lift, the rotations and the place, each
+    free tip measured at 65 instants of every step between two samples, the bases and the
+    object's pose linear in between (no bound assumed): at least R_d + clearance/3 from the
+    object's polygon there (the planner's gap, turning_gap.py) and 3 R_d + clearance/3
+    from each other fibre, base to contact; and the idle finger does move while the first
+    stroke rises and the last one lowers the object."""
     p = planned(name, degrees, True, True, hand_over)
-    s, radius = p.samples, p.scene.finger.radius
-    moving = 0
-    for ph in (ph for ph in p.phases if ph.name in ("lift", "rotate")):
-        k = within(p, ph)
-        free = ~np.isfinite(s.contact_point[k, :, 0])
-        for f in range(3):
-            rows = k[free[:, f]]
-            if len(rows) < 2:
-                continue
-            assert (np.diff(rows) == 1).all()
-            assert sweep_gaps(p, f, rows).min() >= radius
-            moving += int((np.hypot(*np.diff(s.base[rows, f], axis=0).T) > 0).sum())
-    assert moving > 50
+    s, radius, gap = p.samples, p.scene.finger.radius, p.scene.station.clearance / 3
+    free = ~np.isfinite(s.contact_point[..., 0])
+    steps = np.unique(np.concatenate([within(p, ph)[:-1] for ph in p.phases
+                                      if ph.name in ("lift", "rotate", "place")]))
+    rising = moved = 0
+    for f in range(3):
+        i = steps[free[steps, f] & free[steps + 1, f]]  # finger f touching nothing
+        if not len(i):
+            continue
+        tip = between(s.base[:, f], i).reshape(-1, 2)
+        pose = between(s.object_pose, i).reshape(-1, 3)
+        d = polygon_gaps(tip, pose, np.asarray(p.scene.body.points))
+        assert d.min() >= (radius + gap) * (1 - 1e-9), (f, d.min())
+        for j in set(range(3)) - {f}:
+            a = between(s.base[:, j], i).reshape(-1, 2)
+            b = between(np.where(np.isfinite(s.contact_point[:, j]), s.contact_point[:, j],
+                                 s.base[:, j]), i).reshape(-1, 2)
+            assert segment_gaps(tip, a, b).min() >= (3 * radius + gap) * (1 - 1e-9)
+        going = np.hypot(*(s.base[i + 1, f] - s.base[i, f]).T) > 0
+        changing = np.abs(s.object_pose[i + 1, 1] - s.object_pose[i, 1]) > 1e-9
+        turning = s.object_pose[i + 1, 2] != s.object_pose[i, 2]
+        rising += int((going & changing & turning).sum())
+        moved += int(going.sum())
+    assert moved > 50 and rising > 20, (moved, rising)
+
+
+def test_a_blended_stroke_whose_idle_tip_crosses_the_object_is_refused(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The pieces `_clear_of_idle` passed while paper_220 at 180° was planned with all four
+    options (the rising first stroke and the lowering last one, their idle finger on its
+    folded route), each with one step of the idle tip made to jump across the object, clear
+    of its polygon at both samples (beyond its circumcircle by R_d + clearance/3): refused
+    in whichever piece the jump is, as the unchanged pieces are passed."""
+    seen: list[tuple[object, list[Segment], tuple | None, bool]] = []
+    check = blend._clear_of_idle
+
+    def recorded(p: object, pieces: list[Segment], idle: tuple | None) -> bool:
+        ok = check(p, pieces, idle)
+        seen.append((p, pieces, idle, ok))
+        return ok
+
+    monkeypatch.setattr(blend, "_clear_of_idle", recorded)
+    scene = load_scene(EXAMPLES / "paper_220um.toml")
+    made = plan(scene, dataclasses.replace(scene.task, rotation=math.pi,
+                                           blend_lift_and_place=True, overlap_free_moves=True,
+                                           relax_while_rising=True, simultaneous_hand_over=True))
+    passed = [(p, pieces, idle) for p, pieces, idle, ok in seen if ok and idle is not None]
+    assert sum(len(pieces) for _, pieces, _ in passed) >= 3  # the rise's two, the descent
+    reach = scene.body.circumradius + scene.finger.radius + scene.station.clearance / 3
+    for p, pieces, idle in passed:
+        assert check(p, pieces, idle)
+        f = idle[0]
+        for k, seg in enumerate(pieces):
+            i = len(seg.s) // 2
+            base = seg.base.copy()
+            c0, c1 = seg.pose[i, :2], seg.pose[i + 1, :2]
+            base[i, f] = c0 + [0.0, reach + 1e-6]  # above the object, clear of it
+            base[i + 1, f] = c1 - [0.0, reach + 1e-6]  # below it: through it in between
+            for at in (i, i + 1):
+                assert polygon_distance(base[at, f], corners_at(made, seg.pose[at])) \
+                    > scene.finger.radius + scene.station.clearance / 3
+            jumped = dataclasses.replace(seg, base=base)
+            assert not check(p, [*pieces[:k], jumped, *pieces[k + 1:]], idle), (k, seg.phase)
 
 
 @pytest.mark.parametrize("name,degrees", CASES)
