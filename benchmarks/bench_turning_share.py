@@ -1,5 +1,5 @@
 """Benchmark: the paper_220 plan timed with other shares of the acceleration for the turning
-fingers' axes (`timing.TURNING_SHARE`, 0.6) and run on the default simulated station for
+fingers' axes (`timing.TURNING_SHARE`, 0.9) and run on the default simulated station for
 seeds 0..N-1, as `microdex run PLAN --seed S` runs it (bench_robust_station.py): grasp to
 place, execution against its lower bound, and how many seeds end at the target, with the
 first failures. Not timed: it asks what a faster turn costs on the digital twin.

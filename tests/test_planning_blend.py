@@ -160,7 +160,7 @@ def test_the_grip_stays_in_its_cone_while_the_blended_strokes_turn(name: str,
 def test_with_the_other_options_it_is_faster_still(name: str, degrees: int) -> None:
     """Faster than overlap + relax alone, by the squeeze and pull-off in one move and the
     rise and the place run into the strokes that carry the idle finger's runs
-    (overlap.py): 0.12-0.16 s here."""
+    (overlap.py): 0.19-0.24 s here."""
     both = planned(name, degrees, True, True)
     assert span(both) < span(planned(name, degrees, False, True)) - 0.1
     assert all(c.ok or c.warning for c in both.checks)

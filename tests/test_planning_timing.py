@@ -24,9 +24,9 @@ from microdex.planning.timing import (
 
 LIMITS = StageLimits(velocity=1e-3, acceleration=10e-3)
 TIMED = dataclasses.replace(LIMITS, acceleration=LIMITS.acceleration * TRACKING_SHARE)
+"""The limits the time law uses (a share of the acceleration kept for the feedback loop)."""
 LOWER_SHARE = 0.6
 """A turning share below the tracking share (TURNING_SHARE's value until 2026-12-18)."""
-"""The limits the time law uses (a share of the acceleration kept for the feedback loop)."""
 
 
 def _segment(start: np.ndarray, move: np.ndarray, n: int, touching: bool = False) -> Segment:

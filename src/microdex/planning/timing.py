@@ -50,7 +50,8 @@ stations slipped in the place or the release (7 at 0.6). With the feed-forward's
 (see TRACKING_SHARE) the twin ends at the target on 294, 293 and 296 of those 300 stations
 at 0.6, 0.75 and 0.9, and with the four [task] options of the fast plans on 293 and 296 at
 0.6 and 0.9 (benchmarks/bench_turning_share.py, docs/planner.md, Timing): it no longer asks
-for less than the tracking share. A station whose stages lag more sets it lower."""
+for less than the tracking share. A station whose stages lag more would need it lower
+(a constant: bench_turning_share.py sets it in each of its processes)."""
 
 
 def plan_times(segments: Sequence[Segment], limits: StageLimits) -> tuple[Array, float]:
