@@ -1,8 +1,11 @@
 """The speed-ups of the simulator's and the campaign's hot paths (issue 15) give the same
 numbers as the code before them: fingerprints (sample counts, events, final poses, sums of
 every trace array, modes, verdicts, a seeded campaign's table) recorded with that code in
-tests/data/sim_reference.json (regenerate only for a deliberate change of the physics).
-Floats are compared to 1e-12 relative; today's code reproduces them exactly."""
+tests/data/sim_reference.json (regenerate only for a deliberate change of the physics or
+the plans: re-recorded for TURNING_SHARE 0.6 -> 0.9, the same samples, event kinds, final
+poses and verdicts, the event times earlier and the rect_300x150 trace sums within 3e-9
+relative, from the event bisection's time tolerance on shorter steps). Floats are compared
+to 1e-12 relative; today's code reproduces them exactly."""
 
 from __future__ import annotations
 
