@@ -3,16 +3,19 @@ they arrive, so that a killed campaign loses only the trials in flight and `--re
 the others up; the final files written at the end.
 
     DIR/.campaign.lock            flock()ed by the campaign using DIR (the OS releases it)
-    DIR/campaign.json             the spec, written when the campaign starts
-    DIR/parts/part-NNNNNN.parquet finished trials, one file per finished chunk (+ wall time)
+    DIR/campaign.json             the spec and the scene, written when the campaign starts
+    DIR/parts/part-NNNNNN.parquet finished trials, one file per finished chunk (+ wall time),
+                                  its metadata naming the campaign (spec and scene digests)
     DIR/results.parquet, summary.json, *.png, campaign.html   the final files
 
 Every file is written atomically; once the final table is written, the parts are removed.
+A resume reads back only this campaign's trials (resumed.py checks every row).
 """
 
 from __future__ import annotations
 
 import fcntl
+import hashlib
 import json
 import math
 import os
@@ -33,10 +36,12 @@ from microdex.campaign.results import (
     rows_to_table,
     schema,
 )
+from microdex.campaign.resumed import checked_rows, rows_agree
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.worker import WALL, Row
 from microdex.errors import InputError
 from microdex.io.text_input import read_json
+from microdex.model import Scene
 
 __all__ = ["LOCK", "MANIFEST", "PARTS", "CampaignFolder"]
 
@@ -51,17 +56,24 @@ class CampaignFolder:
     """The output folder of one running campaign (a context manager: `close` unlocks it)."""
 
     def __init__(self, path: Path, spec: CampaignSpec, lock_fd: int,
-                 previous: pa.Table | None, next_part: int) -> None:
+                 previous: pa.Table | None, next_part: int, identity: dict[str, str],
+                 cut_short: list[Path]) -> None:
         self.path, self.spec, self.previous = path, spec, previous
-        self._fd, self._next = lock_fd, next_part
+        self.cut_short = cut_short  # finished files found cut short: their trials run again
+        self._fd, self._next, self._identity = lock_fd, next_part, identity
 
     @classmethod
     def open(cls, path: str | Path, spec: CampaignSpec, *, resume: bool = False,
-             scene: str = "") -> CampaignFolder:
-        """Create and lock `path` for a campaign of `spec`. Without `resume` it must not hold
-        finished trials already; with it, they are read (`previous`) and must be of `spec`.
-        Refused (InputError): an unwritable folder, one in use by another campaign."""
+             scene: str = "", nominal: Scene | None = None) -> CampaignFolder:
+        """Create and lock `path` for a campaign of `spec` on the `nominal` scene (its file
+        name `scene`). Without `resume` it must not hold finished trials already; with it,
+        they are read (`previous`) and must be this campaign's: the spec, the scene (when
+        both runs name it) and every row are checked (resumed.py). A finished file that is
+        no Parquet file (cut short by a crash of the machine) is set aside (`cut_short`):
+        its trials run again. Refused (InputError): an unwritable folder, one in use by
+        another campaign, another campaign's trials."""
         d = Path(path)
+        identity = _identity(spec, nominal)
         if resume and not d.is_dir():
             raise InputError("--resume", str(d), "holds no campaign to resume")
         try:
@@ -71,7 +83,7 @@ class CampaignFolder:
             raise InputError("-o", str(d), f"is not a writable folder ({e.strerror})") from None
         try:
             _lock(fd, d)
-            previous = _previous(d, spec) if resume else None
+            previous, cut = _previous(d, spec, identity, scene) if resume else (None, [])
             if not resume:
                 _refuse_earlier(d)
             for pattern in _TEMPORARIES:  # left by a campaign killed while writing
@@ -79,8 +91,8 @@ class CampaignFolder:
                     p.unlink(missing_ok=True)
             (d / PARTS).mkdir(exist_ok=True)
             write_json_atomic(d / MANIFEST, {"format": FORMAT, "version": VERSION,
-                                             "scene": scene, "spec": spec.to_dict()},
-                              indent=2)
+                                             "scene": scene, "spec": spec.to_dict(),
+                                             **_scene_key(identity)}, indent=2)
             nxt = 1 + max((_part_number(p) for p in (d / PARTS).glob("part-*.parquet")),
                           default=0)
         except OSError as e:
@@ -89,13 +101,15 @@ class CampaignFolder:
         except BaseException:
             os.close(fd)
             raise
-        return cls(d, spec, fd, previous, nxt)
+        return cls(d, spec, fd, previous, nxt, identity, cut)
 
     def append(self, rows: list[Row]) -> None:
         """Write finished rows (with their `WALL` time) as a new part, atomically."""
         ordered = sorted(rows, key=lambda r: int(r["trial"]))
         table = rows_to_table(ordered, self.spec).append_column(
             WALL, pa.array([float(r.get(WALL, math.nan)) for r in ordered], pa.float64()))
+        table = table.replace_schema_metadata({**(table.schema.metadata or {}),
+                                               **_part_metadata(self._identity)})
         name = self.path / PARTS / f"part-{self._next:06d}.parquet"
         try:
             write_atomic(name, lambda p: pq.write_table(table, p))
@@ -158,31 +172,101 @@ def _refuse_earlier(d: Path) -> None:
                          "or choose another folder")
 
 
-def _previous(d: Path, spec: CampaignSpec) -> pa.Table:
-    """The finished trials in `d` (final table and parts), checked to be of `spec`."""
-    stored = _stored_spec(d)
+def _identity(spec: CampaignSpec, nominal: Scene | None) -> dict[str, str]:
+    """Digests naming the campaign: of its spec, and of its nominal scene when known."""
+    out = {"spec_sha256": _digest(spec.to_dict())}
+    if nominal is not None:
+        from microdex.io import scene_to_dict
+
+        out["scene_sha256"] = _digest(scene_to_dict(nominal))
+    return out
+
+
+def _digest(data: Any) -> str:
+    text = json.dumps(data, sort_keys=True, ensure_ascii=False, allow_nan=True)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _scene_key(identity: dict[str, str]) -> dict[str, str]:
+    return {k: v for k, v in identity.items() if k == "scene_sha256"}
+
+
+_PART_KEY = b"microdex.campaign"  # a part's schema metadata: the campaign's identity
+
+
+def _part_metadata(identity: dict[str, str]) -> dict[bytes, bytes]:
+    return {_PART_KEY: json.dumps(identity, sort_keys=True).encode()}
+
+
+def _previous(d: Path, spec: CampaignSpec, identity: dict[str, str],
+              scene: str) -> tuple[pa.Table, list[Path]]:
+    """The finished trials in `d` (final table and parts), checked to be this campaign's
+    (`identity`), and the finished files set aside as cut short."""
+    stored = _stored_manifest(d)
     if stored is None:
         raise InputError("--resume", str(d), "holds no campaign to resume")
-    if stored != json.loads(json.dumps(spec.to_dict())):
+    if stored.get("spec") != json.loads(json.dumps(spec.to_dict())):
         raise InputError("--resume", str(d), "holds a campaign with another spec")
+    _check_scene(d, stored, identity, scene)
     want = schema(spec)
     rows: dict[int, Row] = {}
+    origin: dict[int, Path] = {}
+    cut: list[Path] = []
     for f in _finished_files(d):
-        try:
-            t = pq.read_table(f)
-        except (OSError, ValueError) as e:
-            raise InputError("--resume", str(f), f"cannot be read ({e})") from None
-        if WALL in t.column_names:
-            t = t.drop_columns([WALL])
-        if not t.schema.equals(want, check_metadata=True):
-            raise InputError("--resume", str(f), "is not a table of this campaign")
-        rows.update((int(r["trial"]), r) for r in t.to_pylist())
-    return rows_to_table(list(rows.values()), spec)
+        t = _read_finished(f, identity, want)
+        if t is None:
+            cut.append(f)
+            continue
+        for k, row in checked_rows(t, spec, f"--resume {f}").items():
+            if k in rows and not rows_agree(rows[k], row):
+                raise InputError(f"--resume {f}: trial", k,
+                                 f"differs from its row in {origin[k]}: rows of two runs")
+            rows[k], origin[k] = row, f
+    return rows_to_table(list(rows.values()), spec), cut
 
 
-def _stored_spec(d: Path) -> Any:
-    """The spec recorded in the folder (campaign.json, else an older summary.json); a
-    pipe or device there is refused, never read (a folder someone else wrote)."""
+def _check_scene(d: Path, stored: dict[str, Any], identity: dict[str, str],
+                 scene: str) -> None:
+    """The scene of the stored campaign must be this one: by digest, or by file name for a
+    folder written before the digest was recorded."""
+    theirs, ours = stored.get("scene_sha256"), identity.get("scene_sha256")
+    if theirs is not None and ours is not None and theirs != ours:
+        raise InputError("--resume", str(d / MANIFEST), "holds a campaign of another scene "
+                         f"(or of {stored.get('scene')!r} since edited): its trials would "
+                         "be mixed with this scene's")
+    if theirs is None and stored.get("scene") and scene and stored["scene"] != scene:
+        raise InputError("--resume", str(d / MANIFEST), "holds a campaign of another scene "
+                         f"({stored['scene']!r})")
+
+
+def _read_finished(f: Path, identity: dict[str, str], want: pa.Schema) -> pa.Table | None:
+    """A finished file's table (without the wall time), checked to be of this campaign; None
+    when it is no Parquet file (cut short)."""
+    if not f.is_file():
+        raise InputError("--resume", str(f), "is not a regular file")
+    try:
+        t = pq.read_table(f)
+    except pa.ArrowInvalid:
+        return None
+    except (OSError, ValueError) as e:
+        raise InputError("--resume", str(f), f"cannot be read ({e})") from None
+    meta = dict(t.schema.metadata or {})
+    theirs = json.loads(meta.pop(_PART_KEY, b"{}"))
+    if any(theirs.get(k, v) != v for k, v in identity.items()):
+        raise InputError("--resume", str(f), "holds trials of another campaign (another "
+                         "scene, spec or seed)")
+    t = t.replace_schema_metadata(meta)
+    if WALL in t.column_names:
+        t = t.drop_columns([WALL])
+    if not t.schema.equals(want, check_metadata=True):
+        raise InputError("--resume", str(f), "is not a table of this campaign")
+    return t
+
+
+def _stored_manifest(d: Path) -> dict[str, Any] | None:
+    """What the folder records of its campaign (campaign.json, else an older summary.json):
+    its spec and scene; a pipe or device there is refused, never read (a folder someone
+    else wrote)."""
     for name in (MANIFEST, SUMMARY):
         path = d / name
         if not os.path.lexists(path):
@@ -190,7 +274,10 @@ def _stored_spec(d: Path) -> Any:
         if not path.is_file():
             raise InputError("--resume", str(path), "is not a regular file")
         try:
-            return read_json(path)["spec"]
-        except (InputError, OSError, ValueError, KeyError, TypeError, RecursionError):
+            data = read_json(path)
+        except (InputError, OSError, ValueError, RecursionError):
             raise InputError("--resume", str(path), "cannot be read") from None
+        if not isinstance(data, dict) or "spec" not in data:
+            raise InputError("--resume", str(path), "cannot be read (it records no spec)")
+        return data
     return None

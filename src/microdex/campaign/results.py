@@ -19,7 +19,7 @@ from microdex.model import FINGER_COUNT
 from microdex.reprs import html_block, html_table
 
 __all__ = ["FORMAT", "RESULTS", "SUMMARY", "VERSION", "CampaignResult", "rows_to_table",
-           "tables_equal"]
+           "tables_equal", "values_equal"]
 
 FORMAT = "microdex.campaign"
 VERSION = 1
@@ -69,13 +69,15 @@ def tables_equal(a: pa.Table, b: pa.Table) -> bool:
     if not a.schema.equals(b.schema, check_metadata=True) or a.num_rows != b.num_rows:
         return False
 
-    def same(x: Any, y: Any) -> bool:
-        return x == y or (isinstance(x, float) and isinstance(y, float)
-                          and math.isnan(x) and math.isnan(y))
-
-    return all(same(x, y) for name in a.column_names
+    return all(values_equal(x, y) for name in a.column_names
                for x, y in zip(a.column(name).to_pylist(), b.column(name).to_pylist(),
                                strict=True))
+
+
+def values_equal(x: Any, y: Any) -> bool:
+    """x == y, NaN equal to NaN."""
+    return bool(x == y) or (isinstance(x, float) and isinstance(y, float)
+                            and math.isnan(x) and math.isnan(y))
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ import pyarrow as pa
 from microdex.campaign.execute import RowSink, execute
 from microdex.campaign.progress import ProgressCallback
 from microdex.campaign.results import CampaignResult, rows_to_table, schema
+from microdex.campaign.resumed import checked_rows
 from microdex.campaign.source import load_campaign
 from microdex.campaign.spec import CampaignSpec, spec_from_table
 from microdex.campaign.worker import WALL, Payload, nominal_outcome
@@ -44,7 +45,8 @@ def run_campaign(
     of a Dask distributed scheduler instead. `on_progress(done, total)` is called as chunks
     finish; KeyboardInterrupt (Ctrl-C, or raised by it) stops the campaign and keeps the
     finished trials (`interrupted=True`). `resume`, the table of an earlier run of the same
-    spec, keeps its rows and runs only the missing trials (trials are deterministic).
+    spec, keeps its rows and runs only the missing trials (trials are deterministic); a row
+    that is not this spec's (its trial, cell or drawn values) is refused (resumed.py).
     `on_rows(rows)` receives the rows of finished trials as they arrive (with their wall
     time under `WALL`), e.g. `CampaignFolder.append`, which writes them to disk.
     """
@@ -67,7 +69,7 @@ def run_campaign(
     if resume is not None:
         if not resume.schema.equals(schema(spec), check_metadata=True):
             raise InputError("resume", resume.schema.names, "is not a table of this campaign")
-        kept = [r for r in resume.to_pylist() if 0 <= r["trial"] < spec.total_trials]
+        kept = list(checked_rows(resume, spec, "resume").values())
     done = {int(r["trial"]) for r in kept}
     todo = [k for k in range(spec.total_trials) if k not in done]
     payload = Payload(plan, spec)

@@ -65,8 +65,11 @@ def campaign(
             out = Path(output or f"campaign-{src.path.stem}")
             typer.echo(f"campaign: {spec.total_trials} trials of {src.scene_path} "
                        f"(seed {spec.seed}), output {out}", err=True)
-            with CampaignFolder.open(out, spec, resume=resume,
-                                     scene=str(src.scene_path)) as folder:
+            with CampaignFolder.open(out, spec, resume=resume, scene=str(src.scene_path),
+                                     nominal=src.scene) as folder:
+                for cut in folder.cut_short:
+                    typer.echo(f"resume: {cut} is cut short (a crash while it was "
+                               "written): its trials run again", err=True)
                 preload = _ReportPreload(folder)
                 result = run_campaign(src.scene, spec, workers=workers or None,
                                       scheduler=scheduler or None, progress=True,

@@ -1,0 +1,101 @@
+"""Finished trials read back to resume a campaign, checked to be this campaign's own.
+
+Trials are deterministic (design.py): trial k's sweep cell and parameter values follow from
+the spec alone, so a row whose values are not those the spec draws for its trial belongs to
+another campaign (another seed, distribution or sweep) or was edited. Its metrics must be
+what a trial can produce (finite where a trial writes a number, none below zero where none
+can be). A broken rule is one line naming where the row comes from, the column and the rule.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import pyarrow as pa
+
+from microdex.campaign.design import trial
+from microdex.campaign.results import values_equal
+from microdex.campaign.spec import CampaignSpec
+from microdex.errors import InputError, MicrodexError
+from microdex.model import FINGER_COUNT
+
+__all__ = ["checked_rows", "rows_agree"]
+
+Row = dict[str, Any]
+
+_AT_LEAST_ZERO = ("failure_t", "pose_error_um",
+                  *(f"peak_force{i + 1}_uN" for i in range(FINGER_COUNT)))
+
+
+def checked_rows(table: pa.Table, spec: CampaignSpec, where: str) -> dict[int, Row]:
+    """The rows of `table` by trial index, each checked to be a row `spec` can produce; a
+    trial given twice is refused. InputError naming `where` (a file, or "resume")."""
+    rows: dict[int, Row] = {}
+    for row in table.to_pylist():
+        k = check_row(row, spec, where)
+        if k in rows:
+            raise InputError(f"{where}: trial", k, "is given twice")
+        rows[k] = row
+    return rows
+
+
+def rows_agree(a: Row, b: Row) -> bool:
+    """The same columns and values, NaN equal to NaN (a trial's row in two files)."""
+    return a.keys() == b.keys() and all(values_equal(a[c], b[c]) for c in a)
+
+
+def check_row(row: Row, spec: CampaignSpec, where: str) -> int:
+    """Check one row (see the module's rules); its trial index."""
+    k = row["trial"]
+    if not isinstance(k, int) or not 0 <= k < spec.total_trials:
+        raise InputError(f"{where}: trial", k, "is not a trial of this campaign "
+                                               f"(0 to {spec.total_trials - 1})")
+    if row["cell"] != k // spec.trials:
+        raise InputError(f"{where}: cell", row["cell"],
+                         f"must be {k // spec.trials}, the sweep cell of trial {k}")
+    drawn = _drawn(spec, k)
+    for name in spec.parameters:
+        want, got = drawn.get(name, math.nan), row[name]
+        if not (got == want or (math.isnan(want) and got is not None and math.isnan(got))):
+            raise InputError(f"{where}: {name}", got, "is not the value this campaign draws "
+                             f"for trial {k} ({want:.12g}): a row of another campaign, "
+                             "or edited")
+    _check_metrics(row, k, where)
+    return k
+
+
+def _drawn(spec: CampaignSpec, k: int) -> dict[str, float]:
+    """The parameter values trial k draws; none (NaN in its row) when its draw is refused
+    (the trial's row then records the error, worker.run_trial)."""
+    try:
+        return trial(spec, k).values
+    except (MicrodexError, ArithmeticError, ValueError):
+        return {}
+
+
+def _check_metrics(row: Row, k: int, where: str) -> None:
+    def refuse(column: str, rule: str) -> InputError:
+        return InputError(f"{where}: {column}", row[column], f"(trial {k}) {rule}")
+
+    success, cause = row["success"], row["cause"]
+    if not isinstance(success, bool):
+        raise refuse("success", "must be true or false")
+    if success and cause is not None:
+        raise refuse("cause", "must be empty for a success")
+    if not success and not cause:
+        raise refuse("cause", "must name the cause of a failure")
+    for column in _AT_LEAST_ZERO:
+        v = row[column]
+        if v is None or not (0 <= v < math.inf or math.isnan(v)):
+            raise refuse(column, "must be >= 0 or NaN")
+    angle = row["angle_error_deg"]
+    if angle is None or not (-180 <= angle <= 180 or math.isnan(angle)):
+        raise refuse("angle_error_deg", "must lie in [-180, 180] or be NaN")
+    margin = row["min_friction_margin_uN"]
+    if margin is None or math.isinf(margin):
+        raise refuse("min_friction_margin_uN", "must be finite or NaN")
+    if row["events"] is not None and row["events"] < 0:
+        raise refuse("events", "must be >= 0")
+    if row["failure_finger"] not in (None, *range(1, FINGER_COUNT + 1)):
+        raise refuse("failure_finger", "must be 1, 2, 3 or empty")
