@@ -261,8 +261,8 @@ def test_serve_demands_a_token_off_loopback(monkeypatch: pytest.MonkeyPatch,
     assert calls[-1]["app"].state.token is None and calls[-1]["address"][0] == "127.0.0.1"
     assert "token" not in capsys.readouterr().out
 
-    web_command.serve(host="127.0.0.1", port=0, token="given")
-    assert calls[-1]["app"].state.token == "given"
+    web_command.serve(host="127.0.0.1", port=0, token="given-token-16ch")
+    assert calls[-1]["app"].state.token == "given-token-16ch"
     assert "access token" not in capsys.readouterr().out
 
 
@@ -385,5 +385,36 @@ def test_serve_takes_a_token_of_url_safe_characters(monkeypatch: pytest.MonkeyPa
     monkeypatch.setattr(uvicorn, "Server", Recorded)
     lines: list[str] = []
     monkeypatch.setattr(web_command.typer, "echo", lines.append)
-    web_command.serve(port=0, token="Ab-9._~z")
-    assert served == ["run"] and lines[-1].endswith("/?token=Ab-9._~z")
+    web_command.serve(port=0, token="Ab-9._~z" * 2)
+    assert served == ["run"] and lines[-1].endswith("/?token=Ab-9._~zAb-9._~z")
+
+
+@pytest.mark.parametrize("token", ["x", "abc", "Ab-9._~z", "a" * 15])
+def test_serve_refuses_a_token_too_short_to_be_a_secret(
+        monkeypatch: pytest.MonkeyPatch, token: str) -> None:
+    """`--token x` served the dashboard to anyone who tried one character."""
+    import uvicorn
+    from typer.testing import CliRunner
+
+    from microdex.cli import app
+
+    class Refused:
+        def __init__(self, config: object) -> None:
+            raise AssertionError("the server started")
+
+    monkeypatch.setattr(uvicorn, "Server", Refused)
+    res = CliRunner().invoke(app, ["serve", "--port", "0", "--token", token])
+    assert res.exception is None or isinstance(res.exception, SystemExit), res.exception
+    assert res.exit_code == 2 and res.stdout == "", res.stdout
+    assert res.stderr == (f"error: --token: {token!r} must be at least 16 characters: a "
+                          "shorter one can be guessed (leave --token out for a random one "
+                          "of 32)\n"), res.stderr
+
+
+def test_the_generated_token_meets_the_minimum() -> None:
+    from microdex.web.security import new_token
+
+    for _ in range(20):
+        token = new_token()
+        web_command.check_token(token)
+        assert len(token) == 32

@@ -53,12 +53,22 @@ URL_SAFE = re.compile(r"[A-Za-z0-9._~-]+")
 generated tokens are of these)."""
 
 
+MIN_TOKEN = 16
+"""The shortest `--token`: 16 of the 66 URL-safe characters are 96 bits when drawn at
+random, beyond guessing over the network (the generated tokens have 32, 192 bits)."""
+
+
 def check_token(token: str) -> None:
     """Refuse a `--token` that the printed URL (`?token=`) or a header cannot carry as
-    it is: `a&b` reached the server as `a`, a newline broke the printed line."""
+    it is (`a&b` reached the server as `a`, a newline broke the printed line), or that is
+    too short to be a secret (`MIN_TOKEN`: `--token x` let in whoever tried one letter)."""
     if token and not URL_SAFE.fullmatch(token):
         raise InputError("--token", token, "must hold only letters, digits and - . _ ~ "
                                            "(it travels in the URL and a header as it is)")
+    if token and len(token) < MIN_TOKEN:
+        raise InputError("--token", token, f"must be at least {MIN_TOKEN} characters: a "
+                         "shorter one can be guessed (leave --token out for a random one "
+                         "of 32)")
 
 
 def check_address(host: str, port: int) -> None:
