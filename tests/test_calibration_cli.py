@@ -211,3 +211,37 @@ def test_unreachable_stream_is_one_line_from_the_process(tmp_path: Path) -> None
         env={k: v for k, v in os.environ.items() if k != "OPENCV_FFMPEG_LOGLEVEL"})
     _one_line_error(r.returncode, r.stderr)
     assert "cannot be opened" in r.stderr
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder", "device", "read-only folder",
+                                  "file as folder"])
+def test_an_output_that_cannot_be_written_is_refused_before_the_grid_runs(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, kind: str) -> None:
+    """`-o PIPE` ran the whole calibration grid, then refused its output."""
+    import microdex.calibration.procedure as procedure
+
+    def grid_ran(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the calibration grid ran")
+
+    monkeypatch.setattr(procedure, "calibrate_station", grid_ran)
+    target = tmp_path / "out"
+    if kind == "fifo":
+        os.mkfifo(target)
+    elif kind == "folder":
+        target.mkdir()
+    elif kind == "device":
+        target = Path("/dev/null")
+    elif kind == "read-only folder":
+        if os.geteuid() == 0:
+            pytest.skip("root writes a read-only folder")
+        target.mkdir(mode=0o555)
+        target = target / "calib.json"
+    else:
+        target.write_text("a file", encoding="utf-8")
+        target = target / "calib.json"
+    code, stdout, err = _invoke("--camera", "synthetic", "--grid", "3x3", "-o", str(target))
+    _one_line_error(code, err)
+    assert err.startswith(f"error: --output: {str(target)!r} cannot be written"), err
+    assert stdout == ""
+    if kind == "fifo":
+        assert target.exists() and not target.is_file()  # left as it was

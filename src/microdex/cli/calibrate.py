@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from microdex.cli.errors import one_line_errors
+from microdex.cli.errors import check_writable, one_line_errors
 from microdex.errors import InputError
 
 if TYPE_CHECKING:
@@ -70,6 +70,7 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
         typer.echo(f"{check}: valid calibration of {len(cal.fingers)} fingers, {cal.date}")
         _summary(cal)
         return
+    check_writable("--output", str(output))  # before the grid: -o PIPE ran it all first
     shape = _grid_shape(grid)
     source = _opencv_source(camera)
     if station is not None and source is None:

@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import os
+import stat
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -93,7 +94,18 @@ def interruptible(fn: F) -> F:
 
 
 def check_writable(option: str, path: str) -> None:
-    """Refuse, before any work, an output path whose folder cannot be made or written."""
+    """Refuse, before any work, an output path whose folder cannot be made or written, or
+    that is there and no regular file (a folder; a pipe, a device or a socket, which the
+    atomic write never replaces: `-o PIPE` ran the whole work first)."""
+    try:
+        mode = Path(path).stat().st_mode  # through a link: the file it names is replaced
+    except OSError:
+        mode = None
+    if mode is not None and stat.S_ISDIR(mode):
+        raise InputError(option, path, "cannot be written: it is a folder")
+    if mode is not None and not stat.S_ISREG(mode):
+        raise InputError(option, path, "cannot be written: it is no regular file (a pipe, "
+                                       "a device or a socket is never replaced)")
     for parent in Path(path).absolute().parents:
         if parent.exists():
             if not parent.is_dir():
