@@ -121,3 +121,82 @@ def test_a_replay_folder_of_another_finger_count_is_refused(folder: Path, tmp_pa
     assert_bad_input(res, seconds, "positions.json fingers", f"{count} grids",
                      "the 3 fingers")
     assert not (tmp_path / "c.json").exists()
+
+
+def exr(width: int, height: int) -> bytes:
+    """A valid uncompressed OpenEXR image of one HALF channel Y, all zeros (the format's
+    scanline layout: magic, version, header attributes, offset table, one block a row)."""
+    def attr(name: str, kind: str, value: bytes) -> bytes:
+        return name.encode() + b"\0" + kind.encode() + b"\0" + struct.pack("<i", len(value)) \
+            + value
+
+    box = struct.pack("<4i", 0, 0, width - 1, height - 1)
+    channels = b"Y\0" + struct.pack("<iB3xii", 1, 0, 1, 1) + b"\0"
+    header = (b"\x76\x2f\x31\x01" + struct.pack("<i", 2)
+              + attr("channels", "chlist", channels)
+              + attr("compression", "compression", b"\0")
+              + attr("dataWindow", "box2i", box) + attr("displayWindow", "box2i", box)
+              + attr("lineOrder", "lineOrder", b"\0")
+              + attr("pixelAspectRatio", "float", struct.pack("<f", 1.0))
+              + attr("screenWindowCenter", "v2f", struct.pack("<2f", 0.0, 0.0))
+              + attr("screenWindowWidth", "float", struct.pack("<f", 1.0)) + b"\0")
+    row = bytes(2 * width)
+    start = len(header) + 8 * height
+    offsets = b"".join(struct.pack("<Q", start + y * (8 + len(row))) for y in range(height))
+    blocks = b"".join(struct.pack("<ii", y, len(row)) + row for y in range(height))
+    return header + offsets + blocks
+
+
+GREY = (np.arange(48 * 64) * 7 % 251).astype(np.uint8).reshape(48, 64)
+
+READ = ["png", "tif", "bmp", "jpg", "jp2", "webp", "avif", "pgm", "ppm", "pfm", "gif"]
+"""Extensions of the formats the replay reads (both Pillow's header reader and OpenCV's
+decoder support them); lossless ones must give back the very pixels."""
+
+
+@pytest.mark.parametrize("ext", READ)
+def test_every_format_the_replay_names_is_read(tmp_path: Path, ext: str) -> None:
+    path = tmp_path / f"frame.{ext}"
+    if ext == "gif":  # OpenCV writes no GIF: Pillow does
+        from PIL import Image
+
+        Image.fromarray(GREY).save(path)
+    else:
+        image = {"ppm": cv2.merge([GREY] * 3), "pfm": GREY.astype(np.float32)}.get(ext, GREY)
+        lossless = [cv2.IMWRITE_JPEG2000_COMPRESSION_X1000, 1000] if ext == "jp2" else []
+        assert cv2.imwrite(str(path), image, lossless)
+    got = read_image(path).image
+    assert got.shape == GREY.shape and got.dtype == np.uint8
+    lossy = ext in ("jpg", "webp", "avif")
+    assert np.abs(got.astype(int) - GREY).max() <= (40 if lossy else 0)
+
+
+def test_a_16_bit_tiff_is_read_as_its_high_byte(tmp_path: Path) -> None:
+    path = tmp_path / "frame.tif"
+    assert cv2.imwrite(str(path), GREY.astype(np.uint16) * 256 + 17)
+    assert np.array_equal(read_image(path).image, GREY)
+
+
+@pytest.mark.parametrize("kind", ["exr", "hdr", "pam", "psd", "ras"])
+def test_a_format_the_replay_does_not_read_names_those_it_reads(tmp_path: Path,
+                                                               kind: str) -> None:
+    """An OpenEXR frame (no reader here: OpenCV is built without it), a Radiance HDR or a
+    PAM (OpenCV decodes them, but no header reader bounds their pixels first), a PSD
+    (Pillow reads its header, OpenCV cannot decode it): each was "cannot be read as an
+    image", which told a user with a real image nothing. A Sun raster was read as a black
+    frame (OpenCV decodes its own 8-bit rasters to zeros), without a word."""
+    path = tmp_path / f"frame.{kind}"
+    if kind == "exr":
+        path.write_bytes(exr(64, 48))
+    elif kind == "psd":  # a minimal PSD header: Pillow names it, OpenCV has no decoder
+        path.write_bytes(b"8BPS" + struct.pack(">H6xHIIHH", 1, 1, 48, 64, 8, 1)
+                         + struct.pack(">III", 0, 0, 0) + struct.pack(">H", 0) + bytes(64 * 48))
+    else:
+        image = cv2.merge([GREY.astype(np.float32)] * 3) if kind == "hdr" else GREY
+        assert cv2.imwrite(str(path), image)
+        assert cv2.imread(str(path), cv2.IMREAD_UNCHANGED) is not None  # OpenCV decodes it
+    with pytest.raises(InputError) as e:
+        read_image(path)
+    text = str(e.value)
+    assert "\n" not in text and f"frame.{kind}" in text, text
+    assert "the replay reads PNG, TIFF, BMP, JPEG" in text, text

@@ -1,4 +1,5 @@
-"""Replay a folder of images as a camera (PNG files, in name order)."""
+"""Replay a folder of images as a camera (PNG files by default, in name order); a frame is
+read when its header names a format of `FORMATS` and a size within any frame's."""
 
 from __future__ import annotations
 
@@ -35,21 +36,36 @@ def _image_bytes(path: Path) -> tuple[bytes, float]:
         return f.read(MAX_IMAGE_BYTES + 1), st.st_mtime
 
 
-def _check_size(path: Path, data: bytes) -> None:
-    """Refuse, from the header alone, an image larger than any frame (MAX_SIDE_PX a side)."""
+FORMATS = {"PNG": "PNG", "TIFF": "TIFF", "BMP": "BMP", "JPEG": "JPEG",
+           "JPEG2000": "JPEG 2000", "WEBP": "WebP", "AVIF": "AVIF", "GIF": "GIF",
+           "PPM": "PNM (PGM, PPM, PBM, PFM)"}
+"""The image formats read (Pillow's names: their displayed names): those whose size Pillow
+reads from the header and whose pixels OpenCV decodes, each tested with a file written by
+the test. Not: OpenEXR (this OpenCV has no reader), Radiance HDR and PAM (OpenCV decodes
+them, but no header reader bounds their pixels first), Sun raster (OpenCV decoded its own
+8-bit files as black)."""
+
+_READS = "the replay reads " + ", ".join(FORMATS.values()) + " files"
+
+
+def _check_header(path: Path, data: bytes) -> None:
+    """Refuse, from the header alone, an image of a format not read (`FORMATS`) or larger
+    than any frame (MAX_SIDE_PX a side)."""
     from PIL import Image, UnidentifiedImageError
 
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", Image.DecompressionBombWarning)
             with Image.open(io.BytesIO(data)) as img:
-                width, height = img.size
+                kind, (width, height) = img.format, img.size
     except Image.DecompressionBombError:  # Pillow's own bound, far above ours
         raise InputError("image", str(path), f"has more than {Image.MAX_IMAGE_PIXELS or 0} "
                                              f"pixels: a frame is at most {MAX_SIDE_PX} px a "
                                              "side") from None
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError):
-        raise InputError("image", str(path), "cannot be read as an image") from None
+        raise InputError("image", str(path), f"cannot be read as an image: {_READS}") from None
+    if kind not in FORMATS:
+        raise InputError("image", str(path), f"is a {kind} image: {_READS}")
     if max(width, height) > MAX_SIDE_PX:
         raise InputError("image", str(path), f"is {width}×{height} px: a frame is at most "
                                              f"{MAX_SIDE_PX} px a side")
@@ -58,15 +74,16 @@ def _check_size(path: Path, data: bytes) -> None:
 def read_image(path: Path) -> Frame:
     """Read one image file as a grey frame stamped with the file's modification time."""
     data, mtime = _image_bytes(Path(path))
-    _check_size(Path(path), data)
+    _check_header(Path(path), data)
     img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None:
-        raise InputError("image", str(path), "cannot be read as an image")
+        raise InputError("image", str(path), f"cannot be decoded: {_READS}")
     return Frame(to_grey_uint8(img), mtime)
 
 
 class ReplayCamera:
-    """Returns the `*.png` images of `folder` one per snap, sorted by name; then raises."""
+    """Returns the `pattern` images of `folder` (default `*.png`; any of `FORMATS`) one per
+    snap, sorted by name; then raises."""
 
     def __init__(self, folder: Path | str, pattern: str = "*.png") -> None:
         self.folder = Path(folder)
