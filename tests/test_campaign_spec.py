@@ -100,6 +100,42 @@ def test_bad_tables_name_the_field(table: dict, field: str) -> None:
     assert "\n" not in str(e.value)
 
 
+@pytest.mark.parametrize(("table", "field"), [
+    # each drew values no scene holds (inf, 1e40 Pa, 2e18 m): the trials were simulated and
+    # reported as overloads, physical failures of impossible physics
+    ({"vary": {"friction": {"dist": "lognormal", "median": 0.3, "sigma": 1e5}}},
+     "campaign.vary.friction.sigma"),
+    ({"vary": {"young_modulus": {"dist": "lognormal", "median": "400 GPa", "sigma": 50}}},
+     "campaign.vary.young_modulus.sigma"),
+    ({"vary": {"radius": {"dist": "lognormal", "median": "3.5 um", "sigma": 30}}},
+     "campaign.vary.radius.sigma"),
+    ({"vary": {"side": {"dist": "normal", "mean": "220 um", "std": "5 m"}}},
+     "campaign.vary.side.std"),
+])
+def test_a_distribution_drawing_beyond_plausible_magnitudes_is_refused(
+        table: dict, field: str) -> None:
+    with pytest.raises(InputError, match="six standard deviations") as e:
+        spec_from_table(table)
+    assert e.value.field == field and "\n" not in str(e.value)
+
+
+def test_bounds_keep_a_wide_distribution_plausible() -> None:
+    spec = spec_from_table({"vary": {"radius": {"dist": "lognormal", "median": "3.5 um",
+                                                "sigma": 30, "low": "1 um", "high": "9 um"}},
+                            "trials": 3})
+    assert dict(spec.vary)["radius"].high == pytest.approx(9e-6)  # type: ignore[union-attr]
+    # six standard deviations reach 0.6: plausible (the bound is the parameter's 0)
+    assert parse_vary_option("friction=normal:0.3:0.05")[1] == Normal(0.3, 0.05, 0.0, math.inf)
+
+
+def test_a_draw_that_is_not_finite_is_refused() -> None:
+    from microdex.campaign.params import PARAMETERS
+
+    for value in (math.inf, math.nan):
+        with pytest.raises(InputError, match="must be finite"):
+            PARAMETERS["friction"].check("campaign.vary.friction", value)
+
+
 def test_compact_cli_syntax() -> None:
     assert parse_vary_option("friction=uniform:0.25:0.4") == ("friction", Uniform(0.25, 0.4))
     assert parse_vary_option("young_modulus=uniform:200GPa:600GPa") == (

@@ -3,6 +3,7 @@ simulator's `Perturbation`."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from microdex.errors import InputError
@@ -25,6 +26,8 @@ class Parameter:
 
     def check(self, field: str, value: float) -> float:
         """The value if admissible, else an InputError naming `field`."""
+        if not math.isfinite(value):
+            raise InputError(field, value, f"must be finite for {self.name}")
         if self.dimension == "switch" and value not in (0.0, 1.0):
             raise InputError(field, value, f"must be true or false (1 or 0) for {self.name}")
         ok = value > self.minimum if self.strict else value >= self.minimum

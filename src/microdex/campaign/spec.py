@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from microdex.budgets import active
+from microdex.budgets import PLAUSIBLE, active
 from microdex.campaign.dists import (
     DIST_KINDS,
     Choice,
@@ -40,6 +40,9 @@ __all__ = [
 
 DEFAULT_TRIALS = 100
 MAX_SWEEPS = 2
+SPREAD = 6.0
+"""Standard deviations a normal or lognormal draw is expected within (beyond: 2e-9 of the
+draws, at most one in 5,000 campaigns of the 100,000-trial budget)."""
 DIST_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {  # required, optional
     "fixed": (("value",), ()),
     "uniform": (("low", "high"), ()),
@@ -191,6 +194,8 @@ def _make_dist(fld: str, p: Parameter, kind: str, get: Mapping[str, Any]) -> Dis
         lo = max(lo, p.minimum)
         if not hi > lo:
             raise InputError(f"{fld}.high", get.get("high"), "must be above low")
+        _plausible_spread(f"{fld}.std", get["std"], p,
+                          max(lo, mean - SPREAD * std), min(hi, mean + SPREAD * std))
         return Normal(mean, std, lo, hi)
     if kind == "lognormal":
         median, sigma = val("median"), val("sigma", "number")
@@ -202,6 +207,9 @@ def _make_dist(fld: str, p: Parameter, kind: str, get: Mapping[str, Any]) -> Dis
         hi = val("high") if "high" in get else math.inf
         if not hi > lo:
             raise InputError(f"{fld}.high", get.get("high"), "must be above low")
+        spread = math.exp(min(SPREAD * sigma, 700.0))  # e^700: beyond any magnitude, finite
+        _plausible_spread(f"{fld}.sigma", get["sigma"], p, max(lo, median / spread),
+                          min(hi, median * spread), positive=True)
         return LogNormal(median, sigma, lo, hi)
     # choice
     raw = get["values"]
@@ -219,6 +227,19 @@ def _make_dist(fld: str, p: Parameter, kind: str, get: Mapping[str, Any]) -> Dis
         if any(x < 0 for x in weights) or sum(weights) <= 0:
             raise InputError(f"{fld}.weights", w, "must be >= 0 with a positive sum")
     return Choice(vals, weights)
+
+
+def _plausible_spread(fld: str, raw: object, p: Parameter, low: float, high: float,
+                      positive: bool = False) -> None:
+    """Refuse a spread whose draws within `SPREAD` standard deviations, [low, high], leave
+    the plausible magnitudes of the parameter's dimension (`positive`: never 0, so too
+    small a magnitude is refused too): its trials would simulate impossible physics."""
+    least, greatest = PLAUSIBLE.get(p.dimension, PLAUSIBLE["number"])
+    if max(abs(low), abs(high)) > greatest or (positive and 0 < low < least):
+        raise InputError(fld, raw, f"draws values from {low:.3g} to {high:.3g} within six "
+                         "standard deviations, beyond the plausible magnitudes "
+                         f"{least:g} to {greatest:g} (SI) of a {p.dimension}: narrow it, or "
+                         "bound it with low and high")
 
 
 def _dist_from_toml(fld: str, p: Parameter, raw: object) -> Distribution:
