@@ -299,7 +299,7 @@ def test_unwritable_outputs(tmp_path: Path) -> None:
 
 
 def test_plan_output_into_a_folder_is_one_line(tmp_path: Path) -> None:
-    """The target is a folder: the write itself fails (after the plan); nothing is left."""
+    """The target is a folder: refused (before the plan: it failed after it); nothing is left."""
     (tmp_path / "out.json").mkdir()
     res, _ = invoke("plan", str(EXAMPLE), "-o", str(tmp_path / "out.json"))
     assert res.exit_code == 2 and res.stderr.count("\n") == 1, res.stderr

@@ -104,8 +104,8 @@ def check_writable(option: str, path: str) -> None:
     if mode is not None and stat.S_ISDIR(mode):
         raise InputError(option, path, "cannot be written: it is a folder")
     if mode is not None and not stat.S_ISREG(mode):
-        raise InputError(option, path, "cannot be written: it is no regular file (a pipe, "
-                                       "a device or a socket is never replaced)")
+        raise InputError(option, path, "cannot be written: it is not a regular file (a "
+                                       "pipe, a device or a socket is never replaced)")
     for parent in Path(path).absolute().parents:
         if parent.exists():
             if not parent.is_dir():
