@@ -156,7 +156,31 @@ def test_nesting_depth(tmp_path: Path) -> None:
         assert_bad_input(res, s, "budget depth", "1000 deep")
 
 
-@pytest.mark.parametrize(("case", "word"), [("dotted", "fingers.a"), ("newline", "'a\\nb'"),
+@pytest.mark.parametrize("text", [
+    "a" + ".a" * 20_000 + " = 1\n",  # a dotted key: 16 s of parsing (60,000: 208 s)
+    "[fingers" + ".a" * 20_000 + "]\nx = 1\n",  # a table header
+    "x = {" + "a." * 20_000 + "a = 1}\n",  # in an inline table
+    '"a"' + '."a"' * 20_000 + " = 1\n",  # of quoted parts
+])
+def test_a_key_dotted_deeper_than_the_budget_is_refused_before_parsing(
+        tmp_path: Path, text: str) -> None:
+    """tomllib takes time quadratic in a key's parts: a 40 KB scene file took 16 s CPU
+    before its one-line error; the bracket count did not see dotted keys."""
+    path = tmp_path / "s.toml"
+    path.write_text(EXAMPLE.read_text() + text, encoding="utf-8")
+    res, s = invoke("plan", str(path))
+    assert_bad_input(res, s, "budget depth", "20001 deep")
+
+
+def test_dotted_keys_and_floats_within_the_budget_are_read(tmp_path: Path) -> None:
+    from microdex.io.text_input import nesting_depth
+
+    assert nesting_depth("a.b.c = 1.5\nx = [1.25, 2.5]\n", "toml") == 3
+    assert nesting_depth('"a.b.c.d.e" = "1.2.3.4.5" # x.y.z.w\n', "toml") == 1
+    assert nesting_depth("[a.b]\nc = {d.e = [[1]]}\n", "toml") == 3  # the deeper of both
+
+
+@pytest.mark.parametrize(("case", "word"), [("dotted", "budget depth"), ("newline", "'a\\nb'"),
                                             ("long value", "object.shape"),
                                             ("long section", "is not a known section")])
 def test_errors_stay_one_short_line(tmp_path: Path, case: str, word: str) -> None:

@@ -179,6 +179,18 @@ def test_upload_refusals(client: TestClient, examples_dir: Path) -> None:
     assert "file" in one_line_error(client.post("/api/scenes/upload"), 422)
 
 
+@pytest.mark.parametrize("tail", [b"a" + b".a" * 25_000 + b" = 1\n",
+                                  b"[fingers" + b".a" * 25_000 + b"]\n"])
+def test_an_uploaded_key_dotted_beyond_the_depth_budget_is_refused_before_parsing(
+        client: TestClient, examples_dir: Path, tail: bytes) -> None:
+    """A 50 KB upload of one dotted key kept a worker parsing until the server's time
+    budget stopped it (503): tomllib's time is quadratic in a key's parts."""
+    raw = (examples_dir / "paper_220um.toml").read_bytes() + tail
+    msg = one_line_error(client.post("/api/scenes/upload", files={"file": ("d.toml", raw)}),
+                         422)
+    assert "budget depth" in msg and "25001 deep" in msg and "d.toml" in msg, msg
+
+
 def test_campaign_files_give_their_scene_and_table(client: TestClient,
                                                   examples_dir: Path) -> None:
     raw = (examples_dir / "campaign_paper_220.toml").read_bytes()

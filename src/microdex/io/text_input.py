@@ -82,16 +82,34 @@ def integer_parser(where: str) -> Callable[[str], int]:
 
 
 def nesting_depth(text: str, syntax: str) -> int:
-    """The deepest nesting of [] and {} in JSON or TOML text, outside strings and comments."""
+    """The deepest nesting of [] and {} in JSON or TOML text, outside strings and comments;
+    in TOML, or the most parts of a dotted key (`a.b.c`: 3), if more: tomllib's time is
+    quadratic in them (20,000 parts: 16 s)."""
     bare = _STRINGS[syntax].sub("", text).encode("utf-8", "replace")
     b = np.frombuffer(bare, dtype=np.uint8)
     step = (np.isin(b, (ord("["), ord("{"))).astype(np.int64)
             - np.isin(b, (ord("]"), ord("}"))))
-    return int(np.cumsum(step).max(initial=0))
+    brackets = int(np.cumsum(step).max(initial=0))
+    return max(brackets, _dotted_parts(b)) if syntax == "toml" else brackets
+
+
+_KEY_BYTES = np.zeros(256, dtype=bool)
+_KEY_BYTES[np.frombuffer(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
+                         b"0123456789_- \t.", dtype=np.uint8)] = True
+
+
+def _dotted_parts(bare: np.ndarray) -> int:
+    """The most dot-separated parts in a run of bare-key characters, spaces and dots of
+    TOML text without its strings (a quoted key part is gone, its dots remain); a float's
+    one dot counts 2, as `a.b` does."""
+    run = np.cumsum(~_KEY_BYTES[bare])  # a new run at every other character
+    dots = np.bincount(run, weights=bare == ord("."))
+    return int(dots.max(initial=0)) + 1
 
 
 def check_nesting(text: str, where: str, syntax: str) -> None:
     """Refuse text nested deeper than the `depth` budget, before a parser recurses into it."""
     depth = nesting_depth(text, syntax)
     if depth > active().depth:
-        raise active().refuse("depth", depth, f"{where} (brackets nested {depth} deep)")
+        raise active().refuse("depth", depth, f"{where} (brackets or a dotted key nested "
+                                               f"{depth} deep)")

@@ -12,6 +12,7 @@ from starlette.concurrency import run_in_threadpool
 
 from microdex.errors import InputError
 from microdex.io import read_toml, scene_from_dict, scene_to_dict
+from microdex.io.text_input import check_nesting
 from microdex.mechanics import stiffness
 from microdex.model import Scene
 from microdex.web.models import ExampleInfo, SceneDict, SceneIn, SceneOut
@@ -176,6 +177,7 @@ def parse_upload(raw: bytes, name: str) -> dict[str, Any]:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise InputError(f"scene file {name}", None, "is not UTF-8 text") from None
+    check_nesting(text, f"scene file {name}", "toml")  # before tomllib's quadratic time
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
