@@ -411,6 +411,26 @@ def test_serve_refuses_a_token_too_short_to_be_a_secret(
                           "of 32)\n"), res.stderr
 
 
+def test_serve_refuses_a_token_too_long_for_a_request_header(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """`--token` of 100,000 letters served, printing a 100 KB URL that no request could
+    carry: the server's header limit (h11: 16 KiB) refused them all."""
+    import uvicorn
+    from typer.testing import CliRunner
+
+    from microdex.cli import app
+
+    class Refused:
+        def __init__(self, config: object) -> None:
+            raise AssertionError("the server started")
+
+    monkeypatch.setattr(uvicorn, "Server", Refused)
+    res = CliRunner().invoke(app, ["serve", "--port", "0", "--token", "a" * 100_000])
+    assert res.exit_code == 2 and res.stdout == "", res.stdout
+    assert res.stderr.count("\n") == 1 and "must be at most 256 characters" in res.stderr
+    web_command.check_token("a" * 256)
+
+
 def test_the_generated_token_meets_the_minimum() -> None:
     from microdex.web.security import new_token
 

@@ -53,9 +53,10 @@ URL_SAFE = re.compile(r"[A-Za-z0-9._~-]+")
 generated tokens are of these)."""
 
 
-MIN_TOKEN = 16
+MIN_TOKEN, MAX_TOKEN = 16, 256
 """The shortest `--token`: 16 of the 66 URL-safe characters are 96 bits when drawn at
-random, beyond guessing over the network (the generated tokens have 32, 192 bits)."""
+random, beyond guessing over the network (the generated tokens have 32, 192 bits); the
+longest: it travels in every request, whose headers the server bounds (h11: 16 KiB)."""
 
 
 def check_token(token: str) -> None:
@@ -69,6 +70,9 @@ def check_token(token: str) -> None:
         raise InputError("--token", token, f"must be at least {MIN_TOKEN} characters: a "
                          "shorter one can be guessed (leave --token out for a random one "
                          "of 32)")
+    if len(token) > MAX_TOKEN:
+        raise InputError("--token", token, f"must be at most {MAX_TOKEN} characters (it "
+                                           "travels in every request's URL or header)")
 
 
 def check_address(host: str, port: int) -> None:
