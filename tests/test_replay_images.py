@@ -200,3 +200,37 @@ def test_a_format_the_replay_does_not_read_names_those_it_reads(tmp_path: Path,
     text = str(e.value)
     assert "\n" not in text and f"frame.{kind}" in text, text
     assert "the replay reads PNG, TIFF, BMP, JPEG" in text, text
+
+
+class _StopsAfter:
+    """The rig's camera, interrupted (Ctrl-C) at its `n`-th snap."""
+
+    def __init__(self, camera: object, n: int) -> None:
+        self.camera, self.left = camera, n
+
+    def snap(self) -> object:
+        self.left -= 1
+        if self.left < 0:
+            raise KeyboardInterrupt
+        return self.camera.snap()  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("camera_model", ["same", "none"])
+def test_a_recording_cut_short_leaves_no_folder_that_calibrates(
+        tmp_path: Path, camera_model: str) -> None:
+    """Recording again into a folder and interrupted: the earlier positions.json (and
+    camera.json) were kept beside the new images, a folder that calibrated from images of
+    two recordings; positions.json is now written last, once every image is in place."""
+    from microdex.vision.camera_model import CameraModel
+
+    rig = SyntheticRig(seed=0)
+    root = record_folder(tmp_path / "rec", rig, rig.camera, rig.grids((3, 3)),
+                         CameraModel(magnification=2.5))
+    calibrate_from_folder(root)  # complete: it calibrates
+    again = rig.camera_model if camera_model == "same" else None
+    with pytest.raises(KeyboardInterrupt):
+        record_folder(root, rig, _StopsAfter(rig.camera, 5), rig.grids((3, 3)), again)
+    assert not (root / "camera.json").exists()
+    with pytest.raises(InputError, match=r"has no readable positions\.json"):
+        calibrate_from_folder(root)
+    assert not [p for p in root.iterdir() if p.name.startswith(".")]  # no temporary file

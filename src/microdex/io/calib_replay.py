@@ -14,7 +14,7 @@ Folder layout:
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
+from microdex.atomic import write_atomic, write_json_atomic
 from microdex.calibration.frames import Calibration
 from microdex.calibration.homography import Method
 from microdex.calibration.procedure import (
@@ -122,6 +123,10 @@ def calibrate_from_folder(
     return Calibration(camera, tuple(fingers), now_iso())
 
 
+def _bytes_writer(data: bytes) -> Callable[[Path], int]:
+    return lambda path: path.write_bytes(data)
+
+
 def record_folder(
     folder: Path | str,
     stage: FingerStage,
@@ -129,20 +134,26 @@ def record_folder(
     grids: Sequence[ArrayLike],
     camera_model: CameraModel | None = None,
 ) -> Path:
-    """Run the grid moves and write a replay folder (images, positions.json, camera.json)."""
+    """Run the grid moves and write a replay folder (images, camera.json, positions.json),
+    every file atomically. positions.json comes last: a folder without it is incomplete
+    (the earlier recording's is removed first, and its camera.json)."""
     root = Path(folder)
     root.mkdir(parents=True, exist_ok=True)
+    for name in ("positions.json", "camera.json"):
+        (root / name).unlink(missing_ok=True)
     listed = []
     for i, grid in enumerate(grids):
         pts = np.asarray(grid, dtype=float).reshape(-1, 2)
         for k, p in enumerate(pts):
             stage.move_finger_to(i, p)
-            if not cv2.imwrite(str(root / image_name(i, k)), camera.snap().image):
-                raise InputError("replay folder", str(root), "cannot be written")
+            ok, png = cv2.imencode(".png", camera.snap().image)
+            if not ok:
+                raise InputError("replay folder", str(root), "cannot be written (an image "
+                                                             "OpenCV cannot encode as PNG)")
+            write_atomic(root / image_name(i, k), _bytes_writer(png.tobytes()))
         listed.append(pts.tolist())
-    doc = {"format": POSITIONS_FORMAT, "version": 1, "fingers": listed}
-    (root / "positions.json").write_text(json.dumps(doc) + "\n", encoding="utf-8")
     if camera_model is not None:
-        (root / "camera.json").write_text(json.dumps(camera_model.to_dict()) + "\n",
-                                          encoding="utf-8")
+        write_json_atomic(root / "camera.json", camera_model.to_dict())
+    doc = {"format": POSITIONS_FORMAT, "version": 1, "fingers": listed}
+    write_json_atomic(root / "positions.json", doc)
     return root
