@@ -136,6 +136,14 @@ def test_a_trial_given_twice_is_refused_unless_both_rows_agree(
         assert f.previous is not None and f.previous.num_rows == 6
 
 
+def test_a_part_of_more_rows_than_the_campaign_has_trials_is_refused_before_its_rows_are_read(
+        killed: Path, spec, tmp_path: Path) -> None:
+    d = _copy(killed, tmp_path)
+    part = _parts(d)[0]
+    _edit(part, lambda rows: rows.extend([dict(rows[0])] * 10))
+    _refused(d, spec, str(part), "holds 11 rows", "6 trials")
+
+
 def test_a_part_of_another_campaign_is_refused(paper_220, paper_220_plan, killed: Path,
                                                spec, tmp_path: Path) -> None:
     """Draws that do not depend on the seed (a fixed stage noise) look alike in two

@@ -31,6 +31,9 @@ _AT_LEAST_ZERO = ("failure_t", "pose_error_um",
 def checked_rows(table: pa.Table, spec: CampaignSpec, where: str) -> dict[int, Row]:
     """The rows of `table` by trial index, each checked to be a row `spec` can produce; a
     trial given twice is refused. InputError naming `where` (a file, or "resume")."""
+    if table.num_rows > spec.total_trials:  # before its rows are made Python objects
+        raise InputError(where, None, f"holds {table.num_rows} rows: more than the "
+                                      f"campaign's {spec.total_trials} trials")
     rows: dict[int, Row] = {}
     for row in table.to_pylist():
         k = check_row(row, spec, where)
