@@ -19,12 +19,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from microdex.campaign.dists import Fixed
 from microdex.campaign.params import PARAMETERS
 from microdex.campaign.spec import CampaignSpec
 from microdex.model import FINGER_COUNT, Scene
 from microdex.sim import Perturbation
 
-__all__ = ["Trial", "perturbation", "stream", "trial"]
+__all__ = ["Trial", "drawn_values", "perturbation", "stream", "trial"]
 
 DIRECT = ("friction", "substrate_adhesion", "substrate_friction", "finger_pull_off",
           "young_modulus", "yield_strength", "radius", "length", "side", "stage_noise")
@@ -53,15 +54,29 @@ def trial(spec: CampaignSpec, index: int) -> Trial:
     if not 0 <= index < spec.total_trials:
         raise IndexError(index)
     cell = index // spec.trials
+    draw = _draw_index(spec, cell, index)
+    sim_seed = int(stream(spec.seed, draw, "simulate").integers(0, 2**63 - 1))
+    return Trial(index, cell, _values(spec, cell, draw), sim_seed, draw)
+
+
+def drawn_values(spec: CampaignSpec, index: int) -> dict[str, float]:
+    """`trial(spec, index).values` alone (what a resume checks its rows against)."""
+    if not 0 <= index < spec.total_trials:
+        raise IndexError(index)
+    cell = index // spec.trials
+    return _values(spec, cell, _draw_index(spec, cell, index))
+
+
+def _values(spec: CampaignSpec, cell: int, draw: int) -> dict[str, float]:
+    """The swept values of `cell`, then each varied parameter's draw of index `draw` (a
+    fixed value draws nothing: its stream is not made)."""
     values: dict[str, float] = {}
     for s, v in zip(spec.sweep, spec.cells[cell], strict=True):
         values[s.parameter] = float(v)
-    draw = _draw_index(spec, cell, index)
     for name, dist in spec.vary:
-        v = dist.sample(stream(spec.seed, draw, name))
+        v = dist.value if isinstance(dist, Fixed) else dist.sample(stream(spec.seed, draw, name))
         values[name] = PARAMETERS[name].check(f"campaign.vary.{name}", v)
-    sim_seed = int(stream(spec.seed, draw, "simulate").integers(0, 2**63 - 1))
-    return Trial(index, cell, values, sim_seed, draw)
+    return values
 
 
 def _draw_index(spec: CampaignSpec, cell: int, index: int) -> int:

@@ -14,7 +14,7 @@ from typing import Any
 
 import pyarrow as pa
 
-from microdex.campaign.design import trial
+from microdex.campaign.design import drawn_values
 from microdex.campaign.results import values_equal
 from microdex.campaign.spec import CampaignSpec
 from microdex.errors import InputError, MicrodexError
@@ -72,7 +72,7 @@ def _drawn(spec: CampaignSpec, k: int) -> dict[str, float]:
     """The parameter values trial k draws; none (NaN in its row) when its draw is refused
     (the trial's row then records the error, worker.run_trial)."""
     try:
-        return trial(spec, k).values
+        return drawn_values(spec, k)
     except (MicrodexError, ArithmeticError, ValueError):
         return {}
 
