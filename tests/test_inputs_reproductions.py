@@ -144,6 +144,17 @@ def test_budget_option_parsing() -> None:
             parse_budgets([bad])
 
 
+def test_a_scene_file_given_for_a_plan_says_so(tmp_path: Path) -> None:
+    """`microdex run --dry-run scene.toml` said "is not JSON (Expecting value, line 1)"."""
+    res, s = invoke("run", "--dry-run", str(EXAMPLE))
+    assert_bad_input(res, s, str(EXAMPLE), "is a scene file (TOML), not a plan",
+                     "microdex plan SCENE -o plan.json")
+    other = tmp_path / "p.json"
+    other.write_text("{not json", encoding="utf-8")
+    res, s = invoke("run", "--dry-run", str(other))
+    assert_bad_input(res, s, "is not JSON")
+
+
 def test_nesting_depth(tmp_path: Path) -> None:
     deep_toml = tmp_path / "deep.toml"
     deep_toml.write_text("a = " + "[" * 600 + "]" * 600 + "\n")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -53,15 +54,23 @@ def _constant(name: str) -> None:
     raise InputError("plan", name, "is not a JSON number (NaN and Infinity are refused)")
 
 
+_SCENE_HEADER = re.compile(r"^[ \t]*\[object\][ \t]*(?:#.*)?$", re.MULTILINE)
+"""A scene file's `[object]` table header, on a line of its own."""
+
+
 def parse_plan_text(text: str, where: str = "plan") -> Any:
     """Parse JSON text of a plan: nesting within budget, no NaN/Infinity, no huge integers."""
     check_nesting(text, where, "json")
     try:
         return json.loads(text, parse_int=integer_parser(where), parse_constant=_constant)
     except json.JSONDecodeError as e:
+        if _SCENE_HEADER.search(text):
+            raise InputError(where, None, "is a scene file (TOML), not a plan: make one with "
+                                          "`microdex plan SCENE -o plan.json`") from None
         raise InputError(where, None, f"is not JSON ({e.msg}, line {e.lineno})") from None
     except RecursionError:
         raise InputError(where, None, "is nested too deeply to be a plan file") from None
+
 
 
 def read_plan_document(path: str | Path) -> dict[str, Any]:
