@@ -161,6 +161,19 @@ def test_a_part_of_another_campaign_is_refused(paper_220, paper_220_plan, killed
              nominal=paper_220)
 
 
+@pytest.mark.parametrize(("change", "words"), [
+    ({"trials": 7}, "trials 6 there, 7 here"),
+    ({"seed": 4}, "seed 3 there, 4 here"),
+    ({"vary": {"friction": 0.3}}, "vary {'friction': {'dist': 'uniform'"),
+])
+def test_another_spec_is_named_by_its_first_difference(
+        killed: Path, tmp_path: Path, change: dict[str, Any], words: str) -> None:
+    """A resume with another --trials was "holds a campaign with another spec", no more."""
+    d = _copy(killed, tmp_path)
+    text = _refused(d, spec_from_table({**SPEC, **change}), "another spec", words)
+    assert "resume with the same spec" in text
+
+
 def test_another_scene_is_refused_on_resume(paper_220, su8_400, killed: Path, spec,
                                             tmp_path: Path) -> None:
     d = _copy(killed, tmp_path)

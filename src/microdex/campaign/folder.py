@@ -39,7 +39,7 @@ from microdex.campaign.results import (
 from microdex.campaign.resumed import checked_rows, rows_agree
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.worker import WALL, Row
-from microdex.errors import InputError
+from microdex.errors import InputError, shown
 from microdex.io.text_input import read_json
 from microdex.model import Scene
 
@@ -205,8 +205,10 @@ def _previous(d: Path, spec: CampaignSpec, identity: dict[str, str],
     stored = _stored_manifest(d)
     if stored is None:
         raise InputError("--resume", str(d), "holds no campaign to resume")
-    if stored.get("spec") != json.loads(json.dumps(spec.to_dict())):
-        raise InputError("--resume", str(d), "holds a campaign with another spec")
+    ours = json.loads(json.dumps(spec.to_dict()))
+    if stored.get("spec") != ours:
+        raise InputError("--resume", str(d), "holds a campaign with another spec: "
+                         f"{_difference(stored.get('spec'), ours)} (resume with the same spec)")
     _check_scene(d, stored, identity, scene)
     want = schema(spec)
     rows: dict[int, Row] = {}
@@ -223,6 +225,16 @@ def _previous(d: Path, spec: CampaignSpec, identity: dict[str, str],
                                  f"differs from its row in {origin[k]}: rows of two runs")
             rows[k], origin[k] = row, f
     return rows_to_table(list(rows.values()), spec), cut
+
+
+def _difference(theirs: Any, ours: dict[str, Any]) -> str:
+    """The first key of the spec that differs, as "KEY V there, W here" (values shortened)."""
+    if not isinstance(theirs, dict):
+        return "it records no spec table"
+    for key in ours:
+        if theirs.get(key) != ours[key]:
+            return f"{key} {shown(theirs.get(key))} there, {shown(ours[key])} here"
+    return f"{next(k for k in theirs if k not in ours)} there"
 
 
 def _check_scene(d: Path, stored: dict[str, Any], identity: dict[str, str],
