@@ -150,3 +150,23 @@ def test_more_local_workers_than_four_a_core_is_one_line(tmp_path: Path, example
     assert code == 2 and lines == [f"error: --workers: {n} must be at most "
                                    f"{MAX_LOCAL_WORKERS} (4 a core)"], lines
     assert not (tmp_path / "c").exists()
+
+
+def test_a_scene_file_name_that_is_not_utf8_is_recorded_escaped(tmp_path: Path,
+                                                                examples_dir) -> None:
+    """A scene named with a byte that is not UTF-8 (b'sc\\xffene.toml') stopped the campaign
+    with a traceback: campaign.json could not encode its name."""
+    import json
+
+    name = os.fsdecode(b"sc\xffene.toml")
+    scene = tmp_path / name
+    scene.write_bytes((examples_dir / "paper_220um.toml").read_bytes())
+    out = tmp_path / "c"
+    code, lines = _cli([str(scene), "--trials", "1", "--workers", "1", "-o", str(out)])
+    assert code == 0, lines
+    for file in ("campaign.json", "summary.json"):
+        recorded = json.loads((out / file).read_text(encoding="utf-8"))["scene"]
+        assert recorded.endswith("sc\\xffene.toml"), recorded
+    code, lines = _cli([str(scene), "--trials", "1", "--workers", "1", "-o", str(out),
+                        "--resume"])
+    assert code == 0, lines

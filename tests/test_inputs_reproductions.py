@@ -155,6 +155,16 @@ def test_a_scene_file_given_for_a_plan_says_so(tmp_path: Path) -> None:
     assert_bad_input(res, s, "is not JSON")
 
 
+def test_outputs_named_with_bytes_that_are_not_utf8_are_written(tmp_path: Path) -> None:
+    """`simulate -o DIR` and `demo` into a folder named b"t\xff" stopped with a traceback:
+    Parquet's writer could not encode the file's name."""
+    out = tmp_path / os.fsdecode(b"t\xff")
+    res, _ = invoke("simulate", str(EXAMPLE), "-o", str(out))
+    assert res.exit_code == 0, res.stderr
+    assert (out / "samples.parquet").stat().st_size > 0 and (out / "summary.json").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["samples.parquet", "summary.json"]
+
+
 def test_nesting_depth(tmp_path: Path) -> None:
     deep_toml = tmp_path / "deep.toml"
     deep_toml.write_text("a = " + "[" * 600 + "]" * 600 + "\n")

@@ -12,9 +12,9 @@ import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
-__all__ = ["write_atomic", "write_json_atomic", "write_text_atomic"]
+__all__ = ["write_atomic", "write_file_atomic", "write_json_atomic", "write_text_atomic"]
 
 
 def write_atomic(path: str | Path, write: Callable[[Path], object], *,
@@ -73,6 +73,17 @@ def _regular_target(path: Path) -> Path:
 def _naming(error: OSError, target: Path) -> OSError:
     """The same kind of OSError, naming the target file."""
     return type(error)(error.errno, error.strerror, str(target))
+
+
+def write_file_atomic(path: str | Path, write: Callable[[BinaryIO], object]) -> Path:
+    """`write_atomic` for writers of an open binary file (Parquet's): the file is opened
+    here, so that a name of bytes that are not UTF-8 is written (pyarrow, given the name,
+    could not encode it)."""
+    def to_file(tmp: Path) -> None:
+        with open(tmp, "wb") as f:
+            write(f)
+
+    return write_atomic(path, to_file)
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:

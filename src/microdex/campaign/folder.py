@@ -26,7 +26,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from microdex.atomic import write_atomic, write_json_atomic
+from microdex.atomic import write_file_atomic, write_json_atomic
 from microdex.campaign.results import (
     FORMAT,
     RESULTS,
@@ -40,7 +40,7 @@ from microdex.campaign.resumed import checked_rows, rows_agree
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.worker import WALL, Row
 from microdex.errors import InputError, shown
-from microdex.io.text_input import read_json
+from microdex.io.text_input import path_text, read_json
 from microdex.model import Scene
 
 __all__ = ["LOCK", "MANIFEST", "PARTS", "CampaignFolder"]
@@ -91,7 +91,7 @@ class CampaignFolder:
                     p.unlink(missing_ok=True)
             (d / PARTS).mkdir(exist_ok=True)
             write_json_atomic(d / MANIFEST, {"format": FORMAT, "version": VERSION,
-                                             "scene": scene, "spec": spec.to_dict(),
+                                             "scene": path_text(scene), "spec": spec.to_dict(),
                                              **_scene_key(identity)}, indent=2)
             nxt = 1 + max((_part_number(p) for p in (d / PARTS).glob("part-*.parquet")),
                           default=0)
@@ -112,7 +112,7 @@ class CampaignFolder:
                                                **_part_metadata(self._identity)})
         name = self.path / PARTS / f"part-{self._next:06d}.parquet"
         try:
-            write_atomic(name, lambda p: pq.write_table(table, p))
+            write_file_atomic(name, lambda f: pq.write_table(table, f))
         except OSError as e:
             raise InputError("-o", str(self.path), f"cannot be written ({e.strerror}); the "
                              "trials written so far are kept (--resume)") from None
@@ -246,7 +246,7 @@ def _check_scene(d: Path, stored: dict[str, Any], identity: dict[str, str],
         raise InputError("--resume", str(d / MANIFEST), "holds a campaign of another scene "
                          f"(or of {stored.get('scene')!r} since edited): its trials would "
                          "be mixed with this scene's")
-    if theirs is None and stored.get("scene") and scene and stored["scene"] != scene:
+    if theirs is None and stored.get("scene") and scene and stored["scene"] != path_text(scene):
         raise InputError("--resume", str(d / MANIFEST), "holds a campaign of another scene "
                          f"({stored['scene']!r})")
 

@@ -12,7 +12,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from microdex.atomic import write_atomic, write_text_atomic
+from microdex.atomic import write_file_atomic, write_text_atomic
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.stats import ranked_causes, wilson
 from microdex.model import FINGER_COUNT
@@ -226,7 +226,7 @@ class CampaignResult:
         campaign.html into `directory`, each atomically."""
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
-        write_atomic(d / RESULTS, lambda p: pq.write_table(self.table, p))
+        write_file_atomic(d / RESULTS, lambda f: pq.write_table(self.table, f))
         write_text_atomic(d / SUMMARY, json.dumps(_clean(self.summary()), indent=2,
                                                   allow_nan=False, ensure_ascii=False))
         if figures and self.completed:

@@ -36,6 +36,7 @@ from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.stats import wilson
 from microdex.campaign.worker import Payload
 from microdex.errors import InputError, MicrodexError
+from microdex.io.text_input import path_text
 from microdex.model import Scene
 
 __all__ = ["DEFAULT_RUNGS", "DEFAULT_SPEC", "GRASP_SIGMAS", "KEEP", "RobustResult",
@@ -185,7 +186,7 @@ def _spec(spec: CampaignSpec | str | Path | None) -> tuple[CampaignSpec, dict[st
     path = Path(spec)
     src = load_campaign(path)
     digest = hashlib.sha256(path.read_bytes()).hexdigest()
-    return src.spec, {"path": str(path), "sha256": digest}
+    return src.spec, {"path": path_text(path), "sha256": digest}
 
 
 def _rungs(rungs: Sequence[int]) -> tuple[int, ...]:

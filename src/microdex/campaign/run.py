@@ -18,6 +18,7 @@ from microdex.campaign.source import load_campaign
 from microdex.campaign.spec import CampaignSpec, spec_from_table
 from microdex.campaign.worker import WALL, Payload, nominal_outcome
 from microdex.errors import InputError
+from microdex.io.text_input import path_text
 from microdex.model import Scene
 
 __all__ = ["run_campaign"]
@@ -53,7 +54,7 @@ def run_campaign(
     name = ""
     if isinstance(scene, str | Path):
         src = load_campaign(scene)
-        name = str(src.scene_path)
+        name = path_text(src.scene_path)
         sc, file_spec = src.scene, src.spec
     else:
         sc, file_spec = scene, CampaignSpec()

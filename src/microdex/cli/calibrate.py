@@ -60,6 +60,7 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
     from microdex.io import parse_quantity
     from microdex.io.calib_file import load_calibration, save_calibration
     from microdex.io.calib_replay import calibrate_from_folder
+    from microdex.io.text_input import path_text
     from microdex.model import FINGER_COUNT
 
     if check is not None:
@@ -114,7 +115,7 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
     if not np.all(np.isfinite([f.rms_px for f in cal.fingers])):
         raise InputError("calibration", "rms_px", "is not finite")
     save_calibration(cal, output)
-    typer.echo(f"wrote {output}")
+    typer.echo(f"wrote {path_text(output)}")
 
 
 def _camera_model(magnification: float | None) -> CameraModel:

@@ -51,6 +51,7 @@ def campaign(
     from microdex.campaign.spec import parse_options
     from microdex.cli.errors import one_line_errors
     from microdex.errors import InputError
+    from microdex.io.text_input import path_text
 
     stop = StopSignals()  # SIGTERM and SIGHUP stop the campaign as Ctrl-C does
     with one_line_errors(), stop:
@@ -63,8 +64,8 @@ def campaign(
             v, s = parse_options(vary, sweep)
             spec = src.spec.with_overrides(trials=trials, seed=seed, vary=v, sweep=s)
             out = Path(output or f"campaign-{src.path.stem}")
-            typer.echo(f"campaign: {spec.total_trials} trials of {src.scene_path} "
-                       f"(seed {spec.seed}), output {out}", err=True)
+            typer.echo(f"campaign: {spec.total_trials} trials of {path_text(src.scene_path)} "
+                       f"(seed {spec.seed}), output {path_text(out)}", err=True)
             with CampaignFolder.open(out, spec, resume=resume, scene=str(src.scene_path),
                                      nominal=src.scene) as folder:
                 for cut in folder.cut_short:
@@ -74,7 +75,7 @@ def campaign(
                 result = run_campaign(src.scene, spec, workers=workers or None,
                                       scheduler=scheduler or None, progress=True,
                                       resume=folder.previous, on_rows=preload.append)
-                result = replace(result, scene_name=str(src.scene_path))
+                result = replace(result, scene_name=path_text(src.scene_path))
                 with held() as late:  # the final files are written whatever signal comes now
                     preload.join()
                     folder.finish(result)
@@ -85,7 +86,8 @@ def campaign(
                        "are kept for --resume)", err=True)
             raise typer.Exit(stop.exit_code) from None
         typer.echo(result.describe())
-        typer.echo(f"written to {out}/ (results.parquet, summary.json, campaign.html)")
+        typer.echo(f"written to {path_text(out)}/ (results.parquet, summary.json, "
+                   "campaign.html)")
     if result.interrupted or stop.signum is not None:
         raise typer.Exit(stop.exit_code)
 

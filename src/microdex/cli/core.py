@@ -83,7 +83,9 @@ def plan_command(
     for table in plan_tables(p):
         table.print()
     if output:
-        typer.echo(f"plan written to {p.save(output)}")
+        from microdex.io.text_input import path_text
+
+        typer.echo(f"plan written to {path_text(p.save(output))}")
 
 
 def task_with_overrides(task: Any, rotate: str, translate: str) -> Any:
@@ -118,7 +120,9 @@ def simulate_command(
     trace = simulate(load_plan_or_scene(source))
     typer.echo(trace.describe())
     if output:
-        typer.echo(f"trace written to {trace.save(output)}")
+        from microdex.io.text_input import path_text
+
+        typer.echo(f"trace written to {path_text(trace.save(output))}")
     if not trace.outcome.success:
         raise typer.Exit(1)
 
@@ -176,6 +180,7 @@ def examples_command(
 ) -> None:
     """Copy the shipped example scenes and campaigns into DIR (never overwrites a file)."""
     from microdex.examples_data import copy_examples
+    from microdex.io.text_input import path_text
 
     for path in copy_examples(directory):
-        typer.echo(str(path))
+        typer.echo(path_text(path))

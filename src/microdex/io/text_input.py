@@ -61,6 +61,13 @@ def read_text(path: str | Path) -> str:
     return text.removeprefix("\ufeff")
 
 
+def path_text(path: str | Path) -> str:
+    """A file name as UTF-8 text, for the files that record it: a byte of the name that is
+    not UTF-8 (Python's surrogate escape) is written `\\xNN` (b"sc\\xffene.toml" could not
+    be encoded: the campaign stopped with a traceback)."""
+    return os.fsencode(path).decode("utf-8", "backslashreplace")
+
+
 def read_json(path: str | Path) -> Any:
     """A JSON file read as every input file is (`read_text`), nested within the `depth`
     budget, no integer beyond MAX_DIGITS digits; malformed JSON raises

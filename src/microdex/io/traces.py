@@ -18,7 +18,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
-from microdex.atomic import write_atomic, write_text_atomic
+from microdex.atomic import write_file_atomic, write_text_atomic
 from microdex.errors import InputError
 from microdex.model import FINGER_COUNT
 from microdex.sim.trace import Event, Outcome, Trace
@@ -52,7 +52,7 @@ def save_trace(trace: Trace, directory: str | Path) -> Path:
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     table = pa.table({k: pa.array(v) for k, v in trace.columns().items()})
-    write_atomic(d / SAMPLES, lambda p: pq.write_table(table, p))
+    write_file_atomic(d / SAMPLES, lambda f: pq.write_table(table, f))
     text = json.dumps(trace_summary(trace), indent=2, allow_nan=False)
     write_text_atomic(d / SUMMARY, text)
     return d
