@@ -219,10 +219,11 @@ def _previous(d: Path, spec: CampaignSpec, identity: dict[str, str],
         if t is None:
             cut.append(f)
             continue
-        for k, row in checked_rows(t, spec, f"--resume {f}").items():
+        for k, row in checked_rows(t, spec, f"--resume {path_text(f)}").items():
             if k in rows and not rows_agree(rows[k], row):
-                raise InputError(f"--resume {f}: trial", k,
-                                 f"differs from its row in {origin[k]}: rows of two runs")
+                raise InputError(f"--resume {path_text(f)}: trial", k,
+                                 f"differs from its row in {path_text(origin[k])}: rows of "
+                                 "two runs")
             rows[k], origin[k] = row, f
     return rows_to_table(list(rows.values()), spec), cut
 

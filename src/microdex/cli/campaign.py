@@ -69,7 +69,7 @@ def campaign(
             with CampaignFolder.open(out, spec, resume=resume, scene=str(src.scene_path),
                                      nominal=src.scene) as folder:
                 for cut in folder.cut_short:
-                    typer.echo(f"resume: {cut} is cut short (a crash while it was "
+                    typer.echo(f"resume: {path_text(cut)} is cut short (a crash while it was "
                                "written): its trials run again", err=True)
                 preload = _ReportPreload(folder)
                 result = run_campaign(src.scene, spec, workers=workers or None,
