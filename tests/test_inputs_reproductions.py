@@ -144,6 +144,27 @@ def test_budget_option_parsing() -> None:
             parse_budgets([bad])
 
 
+def test_a_scene_file_given_for_a_plan_says_so(tmp_path: Path) -> None:
+    """`microdex run --dry-run scene.toml` said "is not JSON (Expecting value, line 1)"."""
+    res, s = invoke("run", "--dry-run", str(EXAMPLE))
+    assert_bad_input(res, s, str(EXAMPLE), "is a scene file (TOML), not a plan",
+                     "microdex plan SCENE -o plan.json")
+    other = tmp_path / "p.json"
+    other.write_text("{not json", encoding="utf-8")
+    res, s = invoke("run", "--dry-run", str(other))
+    assert_bad_input(res, s, "is not JSON")
+
+
+def test_outputs_named_with_bytes_that_are_not_utf8_are_written(tmp_path: Path) -> None:
+    """`simulate -o DIR` and `demo` into a folder named b"t\xff" stopped with a traceback:
+    Parquet's writer could not encode the file's name."""
+    out = tmp_path / os.fsdecode(b"t\xff")
+    res, _ = invoke("simulate", str(EXAMPLE), "-o", str(out))
+    assert res.exit_code == 0, res.stderr
+    assert (out / "samples.parquet").stat().st_size > 0 and (out / "summary.json").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["samples.parquet", "summary.json"]
+
+
 def test_nesting_depth(tmp_path: Path) -> None:
     deep_toml = tmp_path / "deep.toml"
     deep_toml.write_text("a = " + "[" * 600 + "]" * 600 + "\n")
@@ -156,7 +177,31 @@ def test_nesting_depth(tmp_path: Path) -> None:
         assert_bad_input(res, s, "budget depth", "1000 deep")
 
 
-@pytest.mark.parametrize(("case", "word"), [("dotted", "fingers.a"), ("newline", "'a\\nb'"),
+@pytest.mark.parametrize("text", [
+    "a" + ".a" * 20_000 + " = 1\n",  # a dotted key: 16 s of parsing (60,000: 208 s)
+    "[fingers" + ".a" * 20_000 + "]\nx = 1\n",  # a table header
+    "x = {" + "a." * 20_000 + "a = 1}\n",  # in an inline table
+    '"a"' + '."a"' * 20_000 + " = 1\n",  # of quoted parts
+])
+def test_a_key_dotted_deeper_than_the_budget_is_refused_before_parsing(
+        tmp_path: Path, text: str) -> None:
+    """tomllib takes time quadratic in a key's parts: a 40 KB scene file took 16 s CPU
+    before its one-line error; the bracket count did not see dotted keys."""
+    path = tmp_path / "s.toml"
+    path.write_text(EXAMPLE.read_text() + text, encoding="utf-8")
+    res, s = invoke("plan", str(path))
+    assert_bad_input(res, s, "budget depth", "20001 deep")
+
+
+def test_dotted_keys_and_floats_within_the_budget_are_read(tmp_path: Path) -> None:
+    from microdex.io.text_input import nesting_depth
+
+    assert nesting_depth("a.b.c = 1.5\nx = [1.25, 2.5]\n", "toml") == 3
+    assert nesting_depth('"a.b.c.d.e" = "1.2.3.4.5" # x.y.z.w\n', "toml") == 1
+    assert nesting_depth("[a.b]\nc = {d.e = [[1]]}\n", "toml") == 3  # the deeper of both
+
+
+@pytest.mark.parametrize(("case", "word"), [("dotted", "budget depth"), ("newline", "'a\\nb'"),
                                             ("long value", "object.shape"),
                                             ("long section", "is not a known section")])
 def test_errors_stay_one_short_line(tmp_path: Path, case: str, word: str) -> None:
@@ -299,7 +344,7 @@ def test_unwritable_outputs(tmp_path: Path) -> None:
 
 
 def test_plan_output_into_a_folder_is_one_line(tmp_path: Path) -> None:
-    """The target is a folder: the write itself fails (after the plan); nothing is left."""
+    """The target is a folder: refused (before the plan: it failed after it); nothing is left."""
     (tmp_path / "out.json").mkdir()
     res, _ = invoke("plan", str(EXAMPLE), "-o", str(tmp_path / "out.json"))
     assert res.exit_code == 2 and res.stderr.count("\n") == 1, res.stderr

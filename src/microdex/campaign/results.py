@@ -12,14 +12,14 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from microdex.atomic import write_atomic, write_text_atomic
+from microdex.atomic import write_file_atomic, write_text_atomic
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.stats import ranked_causes, wilson
 from microdex.model import FINGER_COUNT
 from microdex.reprs import html_block, html_table
 
 __all__ = ["FORMAT", "RESULTS", "SUMMARY", "VERSION", "CampaignResult", "rows_to_table",
-           "tables_equal"]
+           "tables_equal", "values_equal"]
 
 FORMAT = "microdex.campaign"
 VERSION = 1
@@ -69,13 +69,15 @@ def tables_equal(a: pa.Table, b: pa.Table) -> bool:
     if not a.schema.equals(b.schema, check_metadata=True) or a.num_rows != b.num_rows:
         return False
 
-    def same(x: Any, y: Any) -> bool:
-        return x == y or (isinstance(x, float) and isinstance(y, float)
-                          and math.isnan(x) and math.isnan(y))
-
-    return all(same(x, y) for name in a.column_names
+    return all(values_equal(x, y) for name in a.column_names
                for x, y in zip(a.column(name).to_pylist(), b.column(name).to_pylist(),
                                strict=True))
+
+
+def values_equal(x: Any, y: Any) -> bool:
+    """x == y, NaN equal to NaN."""
+    return bool(x == y) or (isinstance(x, float) and isinstance(y, float)
+                            and math.isnan(x) and math.isnan(y))
 
 
 @dataclass(frozen=True)
@@ -224,7 +226,7 @@ class CampaignResult:
         campaign.html into `directory`, each atomically."""
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
-        write_atomic(d / RESULTS, lambda p: pq.write_table(self.table, p))
+        write_file_atomic(d / RESULTS, lambda f: pq.write_table(self.table, f))
         write_text_atomic(d / SUMMARY, json.dumps(_clean(self.summary()), indent=2,
                                                   allow_nan=False, ensure_ascii=False))
         if figures and self.completed:
