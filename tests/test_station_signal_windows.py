@@ -331,3 +331,33 @@ def test_a_signal_after_the_handshake_as_the_station_is_assembled_closes_the_lin
         assert emu.ended.wait(10.0), "the link was left open"
     check_one_line(r)
     check_unstarted(log, "connect")
+
+
+@pytest.mark.parametrize("window", ["deferred", "shielded"])
+def test_a_signal_as_an_own_window_ends_still_gives_the_handlers_back(
+        window: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without a guard in force the window installs its own and ends it at the release; a
+    signal arriving as it ends (here: as its handlers are being restored) is delivered to
+    the previous handlers after them. It used to be raised by the window's own handler
+    before the restore, which then never ran: the process kept a dead guard that ignored
+    every later signal."""
+    from microdex.station import signals as sig
+
+    exit_guard = sig.StopSignals.__exit__
+
+    def signalled_exit(self: sig.StopSignals, *args: Any) -> None:
+        if not self.received:
+            signal.raise_signal(signal.SIGINT)
+        exit_guard(self, *args)
+
+    monkeypatch.setattr(sig.StopSignals, "__exit__", signalled_exit)
+    with pytest.raises(KeyboardInterrupt) as info:
+        if window == "deferred":
+            with sig.deferred() as release:
+                release()
+        else:
+            with sig.shielded():
+                pass
+    assert type(info.value) is KeyboardInterrupt  # the previous handler's, not the guard's
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert sig.active() is None

@@ -240,6 +240,17 @@ def active() -> StopSignals | None:
     return _active
 
 
+def _end_own(guard: StopSignals) -> None:
+    """End the guard a window (`shielded`, `deferred`) installed for itself: its handlers
+    are restored while it still holds signals (raised by its own handler before the
+    restore, a signal would leave it installed, ignoring every later one), then a signal
+    it held goes to the restored handlers."""
+    guard.__exit__(None, None, None)
+    guard._shield_depth -= 1
+    if guard.first is not None:
+        signal.raise_signal(guard.first)
+
+
 @contextmanager
 def shielded() -> Iterator[StopSignals | None]:
     """Run the block to its end whatever stop signals arrive (see the module docstring).
@@ -263,10 +274,7 @@ def shielded() -> Iterator[StopSignals | None]:
         if not own:
             guard._leave_shield(propagating)
         else:
-            guard._shield_depth -= 1
-            guard.__exit__(None, None, None)
-            if guard.first is not None:
-                signal.raise_signal(guard.first)
+            _end_own(guard)
 
 
 Release = Callable[[], None]
@@ -281,7 +289,8 @@ def deferred() -> Iterator[Release]:
     releases too: a signal held is then raised at its end, unless an exception (the
     opening failed) is on its way. Without a `StopSignals` in force it installs one until
     the release, as `shielded` does, and then delivers a signal held to the previous
-    handlers. In another thread (which signals never interrupt) it holds nothing."""
+    handlers, over a failed opening too (no guard would record it). In another thread
+    (which signals never interrupt) it holds nothing."""
     main = threading.current_thread() is threading.main_thread()
     guard = _active if main else None
     own = guard is None and main
@@ -301,10 +310,7 @@ def deferred() -> Iterator[Release]:
         if not own:
             held._leave_shield(propagating)
             return
-        held._shield_depth -= 1
-        held.__exit__(None, None, None)
-        if held.first is not None:
-            signal.raise_signal(held.first)
+        _end_own(held)
 
     try:
         yield release
