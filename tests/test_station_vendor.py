@@ -112,3 +112,24 @@ def test_a_signal_right_after_open_closes_the_device(ctl: types.ModuleType) -> N
     with StopSignals(), pytest.raises(StopSignal, match="SIGTERM"):
         station_from_url("smaract-ctl://network:sn:MCS2-0001", clock=ManualClock())
     assert ("Close", (7,)) in ctl.state["calls"]
+
+
+def test_a_signal_as_the_station_is_assembled_closes_the_device(
+        ctl: types.ModuleType, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the device open and set up, then a signal before the station is returned: no one
+    # else holds the handle to close it (the mcs:// links were closed there, not this one)
+    import os
+    import signal
+
+    from microdex.station import station as station_module
+    from microdex.station.signals import StopSignal, StopSignals
+
+    class SignalledStation(station_module.Station):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(station_module, "Station", SignalledStation)
+    with StopSignals(), pytest.raises(StopSignal, match="SIGTERM"):
+        station_from_url("smaract-ctl://network:sn:MCS2-0001", clock=ManualClock())
+    assert ("Close", (7,)) in ctl.state["calls"]

@@ -215,8 +215,15 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
     elif scheme == "smaract-ctl":
         from microdex.station.vendor import SmarActCtlStage
 
-        stage = SmarActCtlStage(url.split("://", 1)[1], channels=sorted(set(chans)),
-                                clock=clock, limits=limits)
+        with deferred() as release:  # a signal once open waits for the try that closes
+            stage = SmarActCtlStage(url.split("://", 1)[1], channels=sorted(set(chans)),
+                                    clock=clock, limits=limits)  # closed if not set up
+            try:
+                release()
+                return assembled(stage)
+            except BaseException:  # a signal before it is returned: no one else closes it
+                stage.close()
+                raise
     else:
         raise RequestRefused(f"station URL {url!r}: use sim, mcs://HOST:PORT, "
                            f"mcs+serial://DEVICE, mcs2://HOST:PORT or smaract-ctl://LOCATOR")
