@@ -153,3 +153,31 @@ def test_an_unknown_stream_state_is_refused_at_the_first_poll(state: int, rigged
     assert fault.result.ticks == 1
     assert any("aborted" in why for _, why in rig.emu.stream.events)
     assert all(not rig.ctrl.state(c).moving for c in range(6))
+
+
+@pytest.mark.parametrize("where", ["before the query", "after the reply"])
+def test_a_host_late_by_100_ms_is_never_refused_by_the_bound(
+        where: str, rigged: Rigged, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A stalled host (or a slow link) only adds to the time the host counts: at every
+    third poll 100 ms pass before the query reaches the controller (it has played 50
+    frames more) or after its reply, and an honest controller plays to the end. A bound
+    timed before the exchange would refuse the first of them (50 frames over it)."""
+    rig = rigged(lambda free: free)
+    status = rig.stage.stream_status
+    polls: list[int] = []
+
+    def late(chans: list[int]) -> tuple[int, int, dict[int, object]]:
+        polls.append(1)
+        stall = len(polls) % 3 == 0
+        if stall and where == "before the query":
+            rig.clock.sleep(0.1)
+        reply = status(chans)
+        if stall and where == "after the reply":
+            rig.clock.sleep(0.1)
+        return reply
+
+    monkeypatch.setattr(rig.stage, "stream_status", late)
+    ex = Executor(rig.station, mode="stream", stream_rate=RATE, log_path=tmp_path / "r.jsonl")
+    result = ex.run(ex.prepare(*smooth_plan(3.0, 301, amplitude=150e-6)))
+    assert result.status == "completed" and result.extras["frames_sent"] == 1501
+    assert len(polls) >= 9 and not overflowed(rig)
