@@ -167,13 +167,8 @@ class Listener:
         return self.received
 
 
-@pytest.mark.parametrize("kind", ["mcs", "mcs2"])
-def test_a_signal_between_connect_and_handshake_closes_the_socket(
-        kind: str, trajectory_file: Path, tmp_path: Path,
-        monkeypatch: pytest.MonkeyPatch) -> None:
-    """Nothing has moved; the command still ends in one line, the socket closed at once
-    (it used to stay open with the interruption's traceback) and a log that says the run
-    never started."""
+def signal_after_connecting(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A SIGTERM as soon as a controller's link is connected, before its handshake."""
     from microdex.station import station as station_module
 
     link = station_module._link
@@ -184,6 +179,16 @@ def test_a_signal_between_connect_and_handshake_closes_the_socket(
         return transport
 
     monkeypatch.setattr(station_module, "_link", signalled_link)
+
+
+@pytest.mark.parametrize("kind", ["mcs", "mcs2"])
+def test_a_signal_between_connect_and_handshake_closes_the_socket(
+        kind: str, trajectory_file: Path, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Nothing has moved; the command still ends in one line, the socket closed at once
+    (it used to stay open with the interruption's traceback) and a log that says the run
+    never started."""
+    signal_after_connecting(monkeypatch)
     listener = Listener()
     log = tmp_path / "run.jsonl"
     r = invoke(["run", str(trajectory_file), "--station", f"{kind}://127.0.0.1:{listener.port}",
@@ -224,16 +229,7 @@ def test_a_signal_after_the_dry_checks_before_the_run_log_writes_an_unstarted_lo
 
 def test_a_signal_while_connecting_a_closed_loop_writes_an_unstarted_log(
         full_plan_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from microdex.station import station as station_module
-
-    link = station_module._link
-
-    def signalled_link(*args: Any, **kwargs: Any) -> Any:
-        transport = link(*args, **kwargs)
-        os.kill(os.getpid(), signal.SIGTERM)
-        return transport
-
-    monkeypatch.setattr(station_module, "_link", signalled_link)
+    signal_after_connecting(monkeypatch)
     listener = Listener()
     log = tmp_path / "run.jsonl"
     r = invoke(["run", str(full_plan_file), "--closed-loop", "--station",
