@@ -7,6 +7,7 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 from typer.testing import CliRunner
@@ -98,20 +99,21 @@ def test_demo_from_an_empty_folder_of_a_built_package(tmp_path: Path) -> None:
 def test_a_file_made_after_the_check_is_not_overwritten(tmp_path: Path,
                                                         monkeypatch: pytest.MonkeyPatch) -> None:
     """Another program writes one of the names between the check and the copy."""
+    import microdex.atomic as atomic
     import microdex.examples_data as ed
 
-    real = ed._writer
+    real = atomic.write_atomic
     last = sorted(shipped())[-1]
 
-    def racing(data: bytes) -> Callable[[Path], object]:
-        def write(tmp: Path) -> object:
+    def racing(path: Path, write: Callable[[Path], object], **kw: Any) -> Path:
+        def theirs_first(tmp: Path) -> object:  # as the temporary file is written
             theirs = tmp.parent / last
             if not theirs.exists():
                 theirs.write_text("# theirs\n")
-            return real(data)(tmp)
-        return write
+            return write(tmp)
+        return real(path, theirs_first, **kw)
 
-    monkeypatch.setattr(ed, "_writer", racing)
+    monkeypatch.setattr(atomic, "write_atomic", racing)
     with pytest.raises(InputError, match=f"already holds {last}: not overwritten"):
         ed.copy_examples(tmp_path / "mine")
     assert (tmp_path / "mine" / last).read_text() == "# theirs\n"

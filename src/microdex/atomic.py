@@ -14,7 +14,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, BinaryIO
 
-__all__ = ["write_atomic", "write_file_atomic", "write_json_atomic", "write_text_atomic"]
+__all__ = ["write_atomic", "write_bytes_atomic", "write_file_atomic", "write_json_atomic",
+           "write_text_atomic"]
 
 
 def write_atomic(path: str | Path, write: Callable[[Path], object], *,
@@ -84,6 +85,11 @@ def write_file_atomic(path: str | Path, write: Callable[[BinaryIO], object]) -> 
             write(f)
 
     return write_atomic(path, to_file)
+
+
+def write_bytes_atomic(path: str | Path, data: bytes, *, overwrite: bool = True) -> Path:
+    """Write bytes atomically (`overwrite` as in `write_atomic`)."""
+    return write_atomic(path, lambda p: p.write_bytes(data), overwrite=overwrite)
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:

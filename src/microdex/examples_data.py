@@ -6,12 +6,11 @@ that there is one copy of each file; in a wheel the files are copied into the pa
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from importlib.resources import as_file, files
 from importlib.resources.abc import Traversable
 from pathlib import Path
 
-from microdex.atomic import write_atomic
+from microdex.atomic import write_bytes_atomic
 from microdex.errors import InputError
 
 DEMO_SCENE = "paper_220um.toml"
@@ -52,12 +51,8 @@ def copy_examples(directory: str | Path) -> list[Path]:
     out = []
     for name, src in examples.items():
         try:
-            out.append(write_atomic(d / name, _writer(src.read_bytes()), overwrite=False))
+            out.append(write_bytes_atomic(d / name, src.read_bytes(), overwrite=False))
         except FileExistsError:
             raise InputError("DIR", str(d), f"already holds {name}: not overwritten "
                              "(choose an empty folder)") from None
     return out
-
-
-def _writer(data: bytes) -> Callable[[Path], object]:
-    return lambda path: path.write_bytes(data)

@@ -6,11 +6,10 @@ from __future__ import annotations
 import base64
 import html
 import io
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from microdex.atomic import write_atomic, write_text_atomic
+from microdex.atomic import write_bytes_atomic, write_text_atomic
 from microdex.campaign.dists import Fixed
 from microdex.campaign.figures import Margins, close, margins_of, rate_figure, success_map
 from microdex.campaign.params import PARAMETERS
@@ -80,16 +79,12 @@ def html_fragment(result: CampaignResult, images: dict[str, bytes]) -> str:
         f"<h3>Figures</h3>{imgs}</section>")
 
 
-def _bytes_writer(data: bytes) -> Callable[[Path], object]:
-    return lambda p: p.write_bytes(data)
-
-
 def write_report(result: CampaignResult, directory: Path) -> Path:
     """Write the PNG figures and `campaign.html` into `directory` (atomically); remove the
     campaign figures there that this result does not have (an earlier campaign's)."""
     images = figures(result)
     for name, data in images.items():
-        write_atomic(directory / name, _bytes_writer(data))
+        write_bytes_atomic(directory / name, data)
     for pattern in ("success_vs_*.png", "success_map.png"):
         for stale in directory.glob(pattern):
             if stale.name not in images:

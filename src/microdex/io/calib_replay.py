@@ -14,7 +14,7 @@ Folder layout:
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
-from microdex.atomic import write_atomic, write_json_atomic
+from microdex.atomic import write_bytes_atomic, write_json_atomic
 from microdex.calibration.frames import Calibration
 from microdex.calibration.homography import Method
 from microdex.calibration.procedure import (
@@ -123,10 +123,6 @@ def calibrate_from_folder(
     return Calibration(camera, tuple(fingers), now_iso())
 
 
-def _bytes_writer(data: bytes) -> Callable[[Path], int]:
-    return lambda path: path.write_bytes(data)
-
-
 def record_folder(
     folder: Path | str,
     stage: FingerStage,
@@ -150,7 +146,7 @@ def record_folder(
             if not ok:
                 raise InputError("replay folder", str(root), "cannot be written (an image "
                                                              "OpenCV cannot encode as PNG)")
-            write_atomic(root / image_name(i, k), _bytes_writer(png.tobytes()))
+            write_bytes_atomic(root / image_name(i, k), png.tobytes())
         listed.append(pts.tolist())
     if camera_model is not None:
         write_json_atomic(root / "camera.json", camera_model.to_dict())
