@@ -72,7 +72,6 @@ def parse_plan_text(text: str, where: str = "plan") -> Any:
         raise InputError(where, None, "is nested too deeply to be a plan file") from None
 
 
-
 def read_plan_document(path: str | Path) -> dict[str, Any]:
     """Read a plan file into its JSON mapping, checking its format (not yet its content)."""
     doc = parse_plan_text(read_text(path), str(path))

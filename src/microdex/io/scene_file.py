@@ -226,14 +226,19 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file; a missing, undecodable, too deeply nested or malformed file is an
     InputError naming the file."""
     p = Path(path)
-    text = read_text(p)
-    check_nesting(text, str(p), "toml")
+    return parse_toml(read_text(p), str(p), "is nested too deeply to be a scene file")
+
+
+def parse_toml(text: str, where: str, too_deep: str = "is nested too deeply") -> dict[str, Any]:
+    """Parse TOML text, its nesting checked first (tomllib recurses, and its time is quadratic
+    in a dotted key's parts); malformed text is an InputError naming `where`."""
+    check_nesting(text, where, "toml")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise InputError(str(p), None, f"is not valid TOML ({e})") from None
-    except RecursionError:  # nesting the bracket count missed (e.g. dotted keys)
-        raise InputError(str(p), None, "is nested too deeply to be a scene file") from None
+        raise InputError(where, None, f"is not valid TOML ({e})") from None
+    except RecursionError:  # nesting the bracket count missed
+        raise InputError(where, None, too_deep) from None
 
 
 def load_scene(path: str | Path) -> Scene:

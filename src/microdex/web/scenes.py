@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -12,7 +11,7 @@ from starlette.concurrency import run_in_threadpool
 
 from microdex.errors import InputError
 from microdex.io import read_toml, scene_from_dict, scene_to_dict
-from microdex.io.text_input import check_nesting
+from microdex.io.scene_file import parse_toml
 from microdex.mechanics import stiffness
 from microdex.model import Scene
 from microdex.web.models import ExampleInfo, SceneDict, SceneIn, SceneOut
@@ -177,11 +176,7 @@ def parse_upload(raw: bytes, name: str) -> dict[str, Any]:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise InputError(f"scene file {name}", None, "is not UTF-8 text") from None
-    check_nesting(text, f"scene file {name}", "toml")  # before tomllib's quadratic time
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"scene file {name}", None, f"is not valid TOML ({e})") from None
+    return parse_toml(text, f"scene file {name}")
 
 
 @router.post("/scenes/upload", response_model=SceneOut)

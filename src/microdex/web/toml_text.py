@@ -5,11 +5,10 @@ from __future__ import annotations
 import json
 import math
 import re
-import tomllib
 from typing import Any
 
 from microdex.errors import InputError
-from microdex.io.text_input import check_nesting
+from microdex.io.scene_file import parse_toml
 
 BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
@@ -50,13 +49,7 @@ def table_toml(name: str, table: dict[str, Any]) -> str:
 def campaign_from_toml(text: str) -> dict[str, Any]:
     """The `[campaign]` table of a TOML text: a campaign file (its `scene` left out), a
     `[campaign]` table, or its keys without the header; InputError naming the field."""
-    check_nesting(text, "campaign", "toml")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise InputError("campaign", None, f"is not valid TOML ({e})") from None
-    except RecursionError:
-        raise InputError("campaign", None, "is nested too deeply") from None
+    data = parse_toml(text, "campaign")
     table = data.pop("campaign", {})
     if not isinstance(table, dict):
         raise InputError("campaign", type(table).__name__, "must be a table")
