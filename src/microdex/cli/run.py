@@ -14,7 +14,13 @@ import typer
 from microdex.cli.errors import fail
 from microdex.errors import InputError, MicrodexError
 from microdex.station.errors import StationError
-from microdex.station.signals import StopSignals, describe_interrupt, exit_code, shielded
+from microdex.station.signals import (
+    StopSignals,
+    describe_interrupt,
+    exit_code,
+    shielded,
+    stop_all_shielded,
+)
 
 if TYPE_CHECKING:
     import numpy as np
@@ -221,11 +227,7 @@ def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> 
 def stop_all(st: Any) -> str:
     """Stop every axis of station `st` (if connected), shielded from signals: "; stop
     failed: ..." or ""."""
-    if st is None:
-        return ""
-    with shielded():
-        failures = st.stop_all()
-    return f"; stop failed: {', '.join(failures)}" if failures else ""
+    return "" if st is None else stop_all_shielded(st)
 
 
 def close_station(st: Any) -> None:

@@ -26,7 +26,7 @@ from microdex.errors import InputError
 from microdex.io.runlog import FORMAT, VERSION, RunLog, versions
 from microdex.planning import Plan
 from microdex.sim import Perturbation, Trace
-from microdex.station.signals import Release, deferred, shielded
+from microdex.station.signals import Release, deferred, stop_all_shielded
 from microdex.station.station import Station
 from microdex.station.station_plant import StationPlant
 
@@ -125,14 +125,10 @@ class ClosedLoopRun:
         self.plant.request_stop(reason)
 
     def _stop_stages(self) -> str:
-        """Stop every axis of the station (shielded from signals) after an exception or a
-        signal: its plant stops them on a failure of its own moves and frames, not on one
-        while the supervisor looks or plans between them. "; stop failed: ..." or ""."""
-        if not isinstance(self.plant, StationPlant):
-            return ""
-        with shielded():
-            failures = self.plant.stop_all()
-        return f"; stop failed: {', '.join(failures)}" if failures else ""
+        """Stop every axis of the station after an exception or a signal: its plant stops
+        them on a failure of its own moves and frames, not on one while the supervisor
+        looks or plans between them. "; stop failed: ..." or ""."""
+        return stop_all_shielded(self.plant) if isinstance(self.plant, StationPlant) else ""
 
     def run(self) -> ClosedLoopOutcome:
         """Supervise the run; the log ends with its `final` record whatever happens (an

@@ -277,6 +277,14 @@ def shielded() -> Iterator[StopSignals | None]:
             _end_own(guard)
 
 
+def stop_all_shielded(stages: Any) -> str:
+    """Stop every axis of `stages` (a station, or a plant on one: anything with `stop_all`)
+    shielded from signals, after an exception or a signal: "; stop failed: ..." or ""."""
+    with shielded():
+        failures = stages.stop_all()
+    return f"; stop failed: {', '.join(failures)}" if failures else ""
+
+
 Release = Callable[[], None]
 """Ends a `deferred` window, raising a stop signal held over it."""
 
