@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 from urllib.parse import SplitResult, parse_qs, urlsplit
@@ -197,37 +197,40 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
         stage = SimStage(channels=list(range(max(chans) + 1)), clock=clock, limits=limits,
                          seed=seed, referenced=True)
     elif scheme in ("mcs", "mcs2", "mcs+serial"):
-        with deferred() as release:  # a signal once connected waits for the try that closes
-            transport = _link(url, parts, options, timeout)
-            try:
-                release()
-                if scheme != "mcs2":
-                    stage = McsStage(transport, channels=sorted(set(chans)), clock=clock,
-                                     limits=limits,
-                                     keepalive_command=options.get("keepalive") in ("1", "true"))
-                else:
-                    stage = Mcs2Stage(transport, channels=sorted(set(chans)), clock=clock,
-                                      limits=limits)
-                return assembled(stage)
-            except BaseException:  # a failed handshake, or a signal before it is returned
-                transport.close()
-                raise
+        keepalive = options.get("keepalive") in ("1", "true")
+
+        def on(transport: Transport) -> Station:  # the handshake, then the station
+            if scheme != "mcs2":
+                return assembled(McsStage(transport, channels=sorted(set(chans)), clock=clock,
+                                          limits=limits, keepalive_command=keepalive))
+            return assembled(Mcs2Stage(transport, channels=sorted(set(chans)), clock=clock,
+                                       limits=limits))
+
+        return _closed_unless_built(lambda: _link(url, parts, options, timeout), on)
     elif scheme == "smaract-ctl":
         from microdex.station.vendor import SmarActCtlStage
 
-        with deferred() as release:  # a signal once open waits for the try that closes
-            stage = SmarActCtlStage(url.split("://", 1)[1], channels=sorted(set(chans)),
-                                    clock=clock, limits=limits)  # closed if not set up
-            try:
-                release()
-                return assembled(stage)
-            except BaseException:  # a signal before it is returned: no one else closes it
-                stage.close()
-                raise
+        return _closed_unless_built(  # the device is closed by its stage if not set up
+            lambda: SmarActCtlStage(url.split("://", 1)[1], channels=sorted(set(chans)),
+                                    clock=clock, limits=limits), assembled)
     else:
         raise RequestRefused(f"station URL {url!r}: use sim, mcs://HOST:PORT, "
                            f"mcs+serial://DEVICE, mcs2://HOST:PORT or smaract-ctl://LOCATOR")
     return assembled(stage)
+
+
+def _closed_unless_built(open_: Callable[[], Any], build: Callable[[Any], Station]) -> Station:
+    """`build(open_())`, what `open_` opened (a controller's link, a device) closed if the
+    build fails or a signal comes before the station is returned: a signal once it is open
+    is held (`deferred`) until the `try` that closes it."""
+    with deferred() as release:
+        opened = open_()
+        try:
+            release()
+            return build(opened)
+        except BaseException:
+            opened.close()
+            raise
 
 
 def _split(url: str) -> SplitResult:
