@@ -245,7 +245,7 @@ def test_the_nominal_outcome_is_that_of_the_plan_simulated_here(paper_220, nomin
     """Made here (workers forked from a process without threads) or by a spawned worker
     (another thread alive), the nominal outcome is the one of simulating the plan without
     perturbation in this process."""
-    from microdex.campaign.execute import can_fork
+    from microdex.campaign.signals import can_fork
     from microdex.sim import simulate
 
     with another_thread() if threaded else nullcontext():

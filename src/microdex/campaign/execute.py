@@ -18,7 +18,6 @@ import math
 import multiprocessing as mp
 import os
 import pickle
-import sys
 import tempfile
 import threading
 import time
@@ -30,7 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from microdex.campaign.progress import ProgressCallback, Reporter
-from microdex.campaign.signals import held, spawning
+from microdex.campaign.signals import can_fork, held, spawning
 from microdex.campaign.worker import (
     Payload,
     Row,
@@ -42,8 +41,7 @@ from microdex.campaign.worker import (
 )
 from microdex.errors import InputError, MicrodexError
 
-__all__ = ["GRACE_S", "Execution", "LocalPool", "RowSink", "WorkerDied", "can_fork",
-           "chunk_ranges",
+__all__ = ["GRACE_S", "Execution", "LocalPool", "RowSink", "WorkerDied", "chunk_ranges",
            "default_chunk_size", "execute", "local_pool"]
 
 RowSink = Callable[[list[Row]], None]  # receives the rows of finished trials as they arrive
@@ -245,14 +243,6 @@ def _run_inline(payload: Payload, todo: list[int], out: _Collector) -> tuple[lis
     except KeyboardInterrupt:
         return out.rows, True
     return out.rows, False
-
-
-def can_fork() -> bool:
-    """Do new workers fork this process? Only on Linux while it runs no other thread (a
-    progress bar, Dask, a web server: fork does not survive threads well); they then start
-    at once, with its modules and compiled kernels loaded. Otherwise they are spawned: a
-    fresh interpreter, which loads them again (2-4 CPU-s each)."""
-    return sys.platform.startswith("linux") and threading.active_count() == 1
 
 
 def _new_pool(payload: Payload, n: int, folder: str) -> ProcessPoolExecutor:

@@ -18,7 +18,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
 
-__all__ = ["STOP_SIGNALS", "StopSignals", "become_worker", "held", "spawning"]
+__all__ = ["STOP_SIGNALS", "StopSignals", "become_worker", "can_fork", "held", "spawning"]
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
@@ -26,6 +26,14 @@ _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 def _main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
+
+
+def can_fork() -> bool:
+    """Do new processes fork this one? Only on Linux while it runs no other thread (a
+    progress bar, Dask, a web server: fork does not survive threads well); they then start
+    at once, with its modules (and compiled kernels) loaded. Otherwise they are spawned: a
+    fresh interpreter, which loads them again (2-4 CPU-s for a campaign's worker)."""
+    return sys.platform.startswith("linux") and threading.active_count() == 1
 
 
 @contextmanager

@@ -1,0 +1,125 @@
+"""The campaign report drawn by its own process (campaign/report_process.py): the same files
+as `write_report` here; written here instead when that process died or failed; the stop
+signals are not its to act on; it ends with its campaign, and closes without a report."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from microdex.campaign import CampaignResult, run_campaign
+from microdex.campaign.report import write_report
+from microdex.campaign.report_process import NAME, ReportProcess
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+
+SPEC = {"trials": 6, "seed": 3, "vary": {
+    "friction": {"dist": "uniform", "low": 0.25, "high": 0.4},
+    "young_modulus": {"dist": "uniform", "low": "200 GPa", "high": "600 GPa"}}}
+
+
+@pytest.fixture(scope="module")
+def result(paper_220, paper_220_plan) -> CampaignResult:
+    return run_campaign(paper_220, SPEC, workers=1, plan=paper_220_plan, progress=False)
+
+
+def _files(d: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(d.iterdir())}
+
+
+def _name(pid: int) -> str:
+    return Path(f"/proc/{pid}/comm").read_text().strip()
+
+
+def _await_name(report: ReportProcess) -> int:
+    """The process's pid, once it has named itself (it is then ignoring the stop signals)."""
+    pid = report._process.pid
+    assert pid is not None
+    deadline = time.monotonic() + 120.0
+    while _name(pid) != NAME.decode():
+        assert time.monotonic() < deadline, "the report process did not start"
+        time.sleep(0.01)
+    return pid
+
+
+def _not_here(*args: object) -> None:
+    raise AssertionError("the report was written here, not by its process")
+
+
+def test_it_writes_the_files_write_report_writes(result: CampaignResult, tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    write_report(result, here)
+    with ReportProcess() as report:
+        pid = _await_name(report)
+        assert _name(os.getpid()) != NAME.decode()
+        monkeypatch.setattr("microdex.campaign.report.write_report", _not_here)  # here only
+        report.send(result, there)
+        report.wait()
+    assert _files(there) == _files(here)
+    assert sorted(_files(here)) == ["campaign.html", "success_vs_friction.png",
+                                    "success_vs_young_modulus.png"]
+    assert not Path(f"/proc/{pid}").exists() or _name(pid) != NAME.decode()
+
+
+def test_a_dead_process_leaves_the_report_to_this_one(result: CampaignResult,
+                                                      tmp_path: Path) -> None:
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    write_report(result, here)
+    with ReportProcess() as report:
+        os.kill(_await_name(report), signal.SIGKILL)
+        report._process.join(60)
+        report.send(result, there)
+        report.wait()
+    assert _files(there) == _files(here)
+
+
+def test_a_failure_there_is_raised_here_as_write_report_raises_it(
+        result: CampaignResult, tmp_path: Path) -> None:
+    not_a_folder = tmp_path / "a file"
+    not_a_folder.write_text("")
+    with pytest.raises(OSError) as direct:
+        write_report(result, not_a_folder)
+    with ReportProcess() as report:
+        report.send(result, not_a_folder)
+        with pytest.raises(OSError) as relayed:
+            report.wait()
+    assert type(relayed.value) is type(direct.value)
+    assert str(relayed.value) == str(direct.value)
+
+
+def test_stop_signals_do_not_stop_it(result: CampaignResult, tmp_path: Path,
+                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C of the terminal reaches the whole process group: the campaign decides, and a
+    stopped campaign still has its report drawn there."""
+    with ReportProcess() as report:
+        pid = _await_name(report)
+        monkeypatch.setattr("microdex.campaign.report.write_report", _not_here)
+        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            os.kill(pid, s)
+        report.send(result, tmp_path)
+        report.wait()
+    assert report._process.exitcode == 0
+    assert (tmp_path / "campaign.html").is_file()
+
+
+def test_closed_without_a_report_it_ends_at_once() -> None:
+    report = ReportProcess()
+    pid = _await_name(report)
+    report.close()
+    assert not report._process.is_alive() and report._process.exitcode == 0
+    assert not Path(f"/proc/{pid}").exists() or _name(pid) != NAME.decode()
+
+
+def test_wait_without_send_is_a_programming_error() -> None:
+    with ReportProcess() as report, pytest.raises(RuntimeError, match="no report was sent"):
+        report.wait()
