@@ -135,3 +135,19 @@ def test_design_loads_only_what_it_uses() -> None:
     assert {"microdex.campaign.run", "microdex.station.executor", "microdex.web.app"} \
         & mods == set()
     assert tops(mods) & {"pyarrow", "matplotlib", "fastapi", "uvicorn", "cv2"} == set()
+
+
+@pytest.mark.parametrize(("args", "code"), [(["version"], 0), (["plan", "no-such.toml"], 2)])
+def test_the_script_freezes_what_is_alive_before_the_teardown(args: list[str],
+                                                               code: int) -> None:
+    """`microdex` (cli.main) exits with its command's code, its exit handlers run, and the
+    objects alive by then are frozen, so that the interpreter's teardown does not collect
+    them (0.4 s after a campaign)."""
+    probe = ("import atexit, gc, sys\nfrom microdex.cli import main\n"
+             "atexit.register(lambda: print('frozen', gc.get_freeze_count() > 1000))\n"
+             f"sys.argv = ['microdex', *{args!r}]\nmain()")
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    got = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         cwd=ROOT, env=env, timeout=120)
+    assert got.returncode == code, got.stderr
+    assert got.stdout.splitlines()[-1] == "frozen True"

@@ -1,5 +1,5 @@
 """`python -m microdex`: the command line, as the `microdex` script."""
 
-from microdex.cli import app
+from microdex.cli import main
 
-app(prog_name="microdex")
+main()
