@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -123,3 +124,55 @@ def test_closed_without_a_report_it_ends_at_once() -> None:
 def test_wait_without_send_is_a_programming_error() -> None:
     with ReportProcess() as report, pytest.raises(RuntimeError, match="no report was sent"):
         report.wait()
+
+
+# The campaign command with SIGTERM sent to itself as the report process starts (held by
+# `signals.spawning` until the start is over): it stops at once, and kills that process.
+SIGNAL_AT_START = """
+import os, signal, sys
+from multiprocessing.context import ForkProcess
+start = ForkProcess.start
+def start_then_sigterm(self):
+    start(self)
+    print("report process", self.pid, flush=True)
+    os.kill(os.getpid(), signal.SIGTERM)
+ForkProcess.start = start_then_sigterm
+from microdex.cli import main
+sys.argv = ["microdex", "campaign", sys.argv[1], "--trials", "2", "-o", sys.argv[2]]
+main()
+"""
+
+
+def test_a_stop_signal_as_it_starts_stops_the_campaign_and_kills_it(
+        tmp_path: Path, examples_dir: Path) -> None:
+    got = subprocess.run([sys.executable, "-c", SIGNAL_AT_START,
+                          str(examples_dir / "paper_220um.toml"), str(tmp_path / "c")],
+                         capture_output=True, text=True, timeout=120)
+    assert got.returncode == 143, got.stderr
+    assert got.stderr.strip().splitlines() == [
+        "interrupted: nothing more written (the finished trials, if any, are kept for "
+        "--resume)"]
+    pid = int(got.stdout.split()[-1])
+    assert not Path(f"/proc/{pid}").exists()
+    assert not (tmp_path / "c").exists()  # nothing began
+
+
+def test_an_interrupted_start_leaves_no_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A stop signal held over the start acts as it ends (KeyboardInterrupt here): the
+    process just started is ended, not left waiting in a caller that goes on."""
+    from multiprocessing import active_children
+    from multiprocessing.context import ForkProcess
+
+    started: list[ForkProcess] = []
+    start = ForkProcess.start
+
+    def start_then_interrupt(self: ForkProcess) -> None:
+        start(self)
+        started.append(self)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ForkProcess, "start", start_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        ReportProcess()
+    assert len(started) == 1 and started[0].exitcode is not None
+    assert started[0] not in active_children()

@@ -47,10 +47,15 @@ class ReportProcess:
         self._conn, theirs = ctx.Pipe()
         self._process = ctx.Process(target=_serve, args=(theirs, os.getpid()),
                                     name="microdex-report", daemon=True)
-        with spawning():  # a stop signal waits until it is up (it then ignores them)
-            self._process.start()
-        theirs.close()
         self._sent: tuple[CampaignResult, Path] | None = None
+        try:
+            with spawning():  # a stop signal waits until it is up (it then ignores them),
+                self._process.start()
+        except BaseException:  # then acts here: the process is not left behind
+            self._end(0.0)
+            raise
+        finally:
+            theirs.close()
 
     def send(self, result: CampaignResult, directory: Path) -> None:
         """Ask for the report of `result` in `directory`, drawn while the caller goes on."""
@@ -83,6 +88,8 @@ class ReportProcess:
     def _end(self, wait_s: float) -> None:
         """Close the pipe; kill the process if it has not ended within `wait_s`."""
         self._conn.close()
+        if self._process.pid is None:  # never started
+            return
         self._process.join(wait_s)
         if self._process.is_alive():
             self._process.kill()

@@ -4,8 +4,14 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
+
+if TYPE_CHECKING:
+    from microdex.campaign.report_process import ReportProcess
+    from microdex.campaign.results import CampaignResult
+    from microdex.campaign.signals import StopSignals
 
 __all__ = ["campaign"]
 
@@ -36,55 +42,66 @@ def campaign(
 ) -> None:
     """Robustness campaign: simulate the nominal plan under perturbed physics, many times."""
     from microdex.campaign.report_process import ReportProcess
-    from microdex.campaign.signals import StopSignals, held
+    from microdex.campaign.signals import StopSignals
     from microdex.cli.errors import one_line_errors
     from microdex.errors import InputError
+    from microdex.io.text_input import path_text
 
     stop = StopSignals()  # SIGTERM and SIGHUP stop the campaign as Ctrl-C does
     with one_line_errors(), stop:
         if workers < 0:
             raise InputError("--workers", workers, "must be >= 0")
-        with ReportProcess() as report:  # it loads the report's libraries from now on
-            from microdex.campaign.execute import check_local_workers
-            from microdex.campaign.folder import CampaignFolder
-            from microdex.campaign.run import run_campaign
-            from microdex.campaign.source import load_campaign
-            from microdex.campaign.spec import parse_options
-            from microdex.io.text_input import path_text
-
-            if not scheduler:
-                check_local_workers(workers or None)
-            try:
-                src = load_campaign(scene)
-                v, s = parse_options(vary, sweep)
-                spec = src.spec.with_overrides(trials=trials, seed=seed, vary=v, sweep=s)
-                out = Path(output or f"campaign-{src.path.stem}")
-                typer.echo(f"campaign: {spec.total_trials} trials of "
-                           f"{path_text(src.scene_path)} (seed {spec.seed}), output "
-                           f"{path_text(out)}", err=True)
-                with CampaignFolder.open(out, spec, resume=resume, scene=str(src.scene_path),
-                                         nominal=src.scene) as folder:
-                    for cut in folder.cut_short:
-                        typer.echo(f"resume: {path_text(cut)} is cut short (a crash while it "
-                                   "was written): its trials run again", err=True)
-                    result = run_campaign(src.scene, spec, workers=workers or None,
-                                          scheduler=scheduler or None, progress=True,
-                                          resume=folder.previous, on_rows=folder.append)
-                    result = replace(result, scene_name=path_text(src.scene_path))
-                    with held() as late:  # the final files are written whatever signal comes
-                        if result.completed:  # drawn there while the tables are written here
-                            report.send(result, folder.path)
-                        folder.finish(result, figures=False)
-                        if result.completed:
-                            report.wait()
-                    if late and stop.signum is None:  # the files are complete; the signal counts
-                        stop.signum = late[0]
-            except KeyboardInterrupt:  # before the trials ran (or after: their parts are kept)
-                typer.echo("interrupted: nothing more written (the finished trials, if any, "
-                           "are kept for --resume)", err=True)
-                raise typer.Exit(stop.exit_code) from None
+        try:
+            with ReportProcess() as report:  # it loads the report's libraries from now on
+                out, result = _run(report, stop, scene, trials, seed, vary, sweep, scheduler,
+                                   workers, output, resume)
+        except KeyboardInterrupt:  # before the trials ran (or after: their parts are kept)
+            typer.echo("interrupted: nothing more written (the finished trials, if any, "
+                       "are kept for --resume)", err=True)
+            raise typer.Exit(stop.exit_code) from None
         typer.echo(result.describe())
         typer.echo(f"written to {path_text(out)}/ (results.parquet, summary.json, "
                    "campaign.html)")
     if result.interrupted or stop.signum is not None:
         raise typer.Exit(stop.exit_code)
+
+
+def _run(report: ReportProcess, stop: StopSignals, scene: str, trials: int | None,
+         seed: int | None, vary: list[str], sweep: list[str], scheduler: str, workers: int,
+         output: str, resume: bool) -> tuple[Path, CampaignResult]:
+    """The campaign into its folder, the report drawn by `report`: the folder and the
+    result."""
+    from microdex.campaign.execute import check_local_workers
+    from microdex.campaign.folder import CampaignFolder
+    from microdex.campaign.run import run_campaign
+    from microdex.campaign.signals import held
+    from microdex.campaign.source import load_campaign
+    from microdex.campaign.spec import parse_options
+    from microdex.io.text_input import path_text
+
+    if not scheduler:
+        check_local_workers(workers or None)
+    src = load_campaign(scene)
+    v, s = parse_options(vary, sweep)
+    spec = src.spec.with_overrides(trials=trials, seed=seed, vary=v, sweep=s)
+    out = Path(output or f"campaign-{src.path.stem}")
+    typer.echo(f"campaign: {spec.total_trials} trials of {path_text(src.scene_path)} "
+               f"(seed {spec.seed}), output {path_text(out)}", err=True)
+    with CampaignFolder.open(out, spec, resume=resume, scene=str(src.scene_path),
+                             nominal=src.scene) as folder:
+        for cut in folder.cut_short:
+            typer.echo(f"resume: {path_text(cut)} is cut short (a crash while it was "
+                       "written): its trials run again", err=True)
+        result = run_campaign(src.scene, spec, workers=workers or None,
+                              scheduler=scheduler or None, progress=True,
+                              resume=folder.previous, on_rows=folder.append)
+        result = replace(result, scene_name=path_text(src.scene_path))
+        with held() as late:  # the final files are written whatever signal comes now
+            if result.completed:  # drawn there while the tables are written here
+                report.send(result, folder.path)
+            folder.finish(result, figures=False)
+            if result.completed:
+                report.wait()
+        if late and stop.signum is None:  # the files are complete; the signal still counts
+            stop.signum = late[0]
+    return out, result
