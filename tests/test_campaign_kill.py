@@ -190,6 +190,7 @@ def test_a_stop_signal_keeps_the_finished_trials(to_group: bool, sig: int, code:
     assert s["interrupted"] is True and s["completed"] == table.num_rows
     assert 0 < table.num_rows < KILLED_TRIALS
     assert table.column("trial").to_pylist() == sorted(table.column("trial").to_pylist())
+    assert "success_vs_friction.png" in (out / "campaign.html").read_text(encoding="utf-8")
     assert _none_left(lambda: _group(proc.pid)) == []
 
 
