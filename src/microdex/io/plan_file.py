@@ -72,20 +72,36 @@ def parse_plan_text(text: str, where: str = "plan") -> Any:
         raise InputError(where, None, "is nested too deeply to be a plan file") from None
 
 
+FULL_PLAN_KEYS = ("scene", "task", "phases", "checks", "gait", "robust", "execution_time_s",
+                  "execution_time_lower_bound_s", "manipulation_range", "manipulation_time_s")
+"""The keys only a full plan holds: a document with any of them is checked as one."""
+
+
 def read_plan_document(path: str | Path) -> dict[str, Any]:
-    """Read a plan file into its JSON mapping, checking its format (not yet its content)."""
+    """Read a plan file into its JSON mapping, checking its format and, when it has one,
+    its version (not yet its content)."""
     doc = parse_plan_text(read_text(path), str(path))
     if not isinstance(doc, dict):
         raise InputError("plan", type(doc).__name__, "must be a JSON object")
     if doc.get("format") != PLAN_FORMAT:
         raise InputError("plan.format", _short(doc.get("format")),
                          f"must be '{PLAN_FORMAT}'")
+    if "version" in doc:
+        _check_version(doc)
     return doc
 
 
+def _check_version(doc: dict[str, Any]) -> None:
+    if doc.get("version") != PLAN_VERSION:
+        raise InputError("plan.version", _short(doc.get("version")),
+                         f"must be {PLAN_VERSION}")
+
+
 def is_full_plan(doc: dict[str, Any]) -> bool:
-    """A full plan (with its scene) can be simulated; a bare one has only times and bases."""
-    return "scene" in doc and "version" in doc
+    """A full plan (with its scene) can be simulated; a bare one holds only `format`,
+    `samples` and perhaps `version`. A document with any key of a full plan is one: with
+    its scene deleted or its version missing it is refused, never run as a bare one."""
+    return any(k in doc for k in FULL_PLAN_KEYS)
 
 
 def _short(value: Any) -> Any:
@@ -242,14 +258,19 @@ def _gait(raw: Any) -> dict[str, Any]:
     gait = _table("gait", raw)
     pickup = gait.get("pickup", [])
     if not (isinstance(pickup, list) and len(pickup) in (0, 2)
-            and all(not isinstance(f, bool) and f in range(1, FINGER_COUNT + 1) for f in pickup)):
-        raise InputError("gait.pickup", _short(pickup), "must be two fingers of 1, 2, 3")
+            and all(not isinstance(f, bool) and f in range(1, FINGER_COUNT + 1) for f in pickup)
+            and len(set(pickup)) == len(pickup)):
+        raise InputError("gait.pickup", _short(pickup), "must be two different fingers of "
+                                                        "1, 2, 3")
     for i, r in enumerate(_list("gait.regrasps", gait.get("regrasps", []))):
         r = _table(f"gait.regrasps[{i}]", r)
         for key in ("new", "replaces"):
             if isinstance(r.get(key), bool) or r.get(key) not in range(1, FINGER_COUNT + 1):
                 raise InputError(f"gait.regrasps[{i}].{key}", _short(r.get(key)),
                                  "must be finger 1, 2 or 3")
+        if r["new"] == r["replaces"]:
+            raise InputError(f"gait.regrasps[{i}].new", r["new"],
+                             "must be a different finger from the one it replaces")
         if "edge" in r and not isinstance(r["edge"], str):
             raise InputError(f"gait.regrasps[{i}].edge", _short(r["edge"]), "must be text")
         if "theta_deg" in r:
@@ -278,9 +299,11 @@ def _grip_pair(raw: Any) -> None:
 def check_plan_document(doc: dict[str, Any]) -> PlanFile:
     """Check every field of a full plan document: types, shapes, finite values, times and
     the stage limits of its own scene."""
-    if doc.get("version") != PLAN_VERSION:
-        raise InputError("plan.version", _short(doc.get("version")),
-                         f"must be {PLAN_VERSION}")
+    _check_version(doc)
+    if "scene" not in doc:
+        held = next(k for k in FULL_PLAN_KEYS if k in doc)
+        raise InputError("scene", None, f"is required: a plan with '{held}' is a full plan "
+                                        "(a bare plan holds only format, version and samples)")
     scene = scene_from_dict({**_table("scene", doc.get("scene")),
                              "task": _table("task", doc.get("task"))})
     t, base = trajectory(doc)
@@ -339,5 +362,5 @@ def load_plan_file(path: str | Path) -> PlanFile:
     doc = read_plan_document(path)
     if not is_full_plan(doc):
         raise InputError(str(path), None, "is a bare plan (times and bases only): it has no "
-                                          "scene and version to simulate")
+                                          "scene to simulate")
     return check_plan_document(doc)
