@@ -11,6 +11,10 @@ from pathlib import Path
 import pytest
 from hostile_inputs import assert_bad_input, invoke, plan_doc
 
+from microdex.calibration.synthetic_rig import SyntheticRig
+from microdex.errors import InputError
+from microdex.io import calibration_to_dict, load_calibration, save_calibration
+
 # -- plan files: a full plan is never run as a bare trajectory -----------------------------
 
 
@@ -73,3 +77,27 @@ def test_a_gait_naming_one_finger_twice_is_refused(tmp_path: Path, edit: object,
     edit(doc["gait"])  # type: ignore[operator]
     res, s = invoke("simulate", str(_plan(tmp_path, doc)))
     assert_bad_input(res, s, field, "different")
+
+
+# -- calibration files of another finger count ---------------------------------------------
+
+
+@pytest.mark.parametrize("count", [1, 2, 4])
+def test_a_calibration_of_another_finger_count_is_refused_on_load(
+        tmp_path: Path, count: int) -> None:
+    """`calibrate --check` called a 2-finger file "valid calibration of 2 fingers"; only
+    `run` refused it, after the check had passed it."""
+    doc = calibration_to_dict(SyntheticRig().true_calibration())
+    doc["fingers"] = [dict(doc["fingers"][k % 3], finger=k + 1) for k in range(count)]
+    path = tmp_path / "cal.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(InputError) as err:
+        load_calibration(path)
+    assert err.value.field == "fingers" and f"{count} fingers" in str(err.value)
+    res, s = invoke("calibrate", "--check", str(path))
+    assert_bad_input(res, s, "fingers", "must calibrate the station's 3 fingers")
+
+
+def test_a_calibration_of_three_fingers_still_loads(tmp_path: Path) -> None:
+    cal = SyntheticRig().true_calibration()
+    assert len(load_calibration(save_calibration(cal, tmp_path / "c.json")).fingers) == 3

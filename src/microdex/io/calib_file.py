@@ -28,6 +28,7 @@ from microdex.calibration.frames import Calibration, FingerCalibration
 from microdex.calibration.homography import is_singular
 from microdex.errors import InputError
 from microdex.io.text_input import read_json
+from microdex.model import FINGER_COUNT
 from microdex.vision.camera_model import CameraModel
 
 FORMAT = "microdex.calibration"
@@ -178,4 +179,8 @@ def calibration_from_dict(data: Any) -> Calibration:
     fingers = _get(data, "fingers", "")
     if not isinstance(fingers, list) or not fingers:
         raise InputError("fingers", _short(fingers), "must be a non-empty list")
-    return Calibration(camera, tuple(_finger(f, k) for k, f in enumerate(fingers)), date)
+    checked = tuple(_finger(f, k) for k, f in enumerate(fingers))
+    if len(checked) != FINGER_COUNT:
+        raise InputError("fingers", f"{len(checked)} fingers",
+                         f"must calibrate the station's {FINGER_COUNT} fingers")
+    return Calibration(camera, checked, date)
