@@ -14,6 +14,7 @@ from hostile_inputs import assert_bad_input, invoke, plan_doc
 from microdex.calibration.synthetic_rig import SyntheticRig
 from microdex.errors import InputError
 from microdex.io import calibration_to_dict, load_calibration, save_calibration
+from microdex.io.calib_replay import calibrate_from_folder, record_folder
 
 # -- plan files: a full plan is never run as a bare trajectory -----------------------------
 
@@ -101,3 +102,58 @@ def test_a_calibration_of_another_finger_count_is_refused_on_load(
 def test_a_calibration_of_three_fingers_still_loads(tmp_path: Path) -> None:
     cal = SyntheticRig().true_calibration()
     assert len(load_calibration(save_calibration(cal, tmp_path / "c.json")).fingers) == 3
+
+
+# -- replay folders whose positions.json lies ----------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    rig = SyntheticRig(seed=0)
+    root = tmp_path_factory.mktemp("replay") / "rep"
+    return record_folder(root, rig, rig.camera, rig.grids((3, 3)), rig.camera_model)
+
+
+def _copy(folder: Path, to: Path) -> Path:
+    to.mkdir()
+    for p in folder.iterdir():
+        (to / p.name).write_bytes(p.read_bytes())
+    return to
+
+
+def _edit_positions(root: Path, edit: object) -> None:
+    doc = json.loads((root / "positions.json").read_text())
+    edit(doc["fingers"])  # type: ignore[operator]
+    (root / "positions.json").write_text(json.dumps(doc))
+
+
+def test_images_positions_json_does_not_list_are_refused(folder: Path, tmp_path: Path) -> None:
+    """positions.json listing 8 of finger 1's 9 images calibrated on the 8, silently."""
+    rep = _copy(folder, tmp_path / "rep")
+    _edit_positions(rep, lambda f: f[0].pop())
+    with pytest.raises(InputError, match=r"finger1_008\.png") as err:
+        calibrate_from_folder(rep)
+    assert err.value.field == "positions.json fingers[0]" and "8 positions" in str(err.value)
+
+
+def test_positions_far_beyond_any_stage_travel_are_refused(folder: Path,
+                                                           tmp_path: Path) -> None:
+    """Positions written in µm instead of m (×1e6) calibrated, with axes 1e6 times the work
+    frame's speed ("plan with stages.velocity = 0 mm/s")."""
+    rep = _copy(folder, tmp_path / "rep")
+    _edit_positions(rep, lambda f: f.__setitem__(1, [[x * 1e6, y * 1e6] for x, y in f[1]]))
+    res, s = invoke("calibrate", "--camera", f"replay:{rep}", "-o", str(tmp_path / "c.json"))
+    assert_bad_input(res, s, "positions.json fingers[1]", "travel")
+    assert not (tmp_path / "c.json").exists()
+
+
+def test_a_smaller_recording_over_a_larger_one_calibrates(folder: Path,
+                                                          tmp_path: Path) -> None:
+    """Recording a 2×2 grid into a 3×3 folder left its images 4 to 8 behind."""
+    rep = _copy(folder, tmp_path / "rep")
+    rig = SyntheticRig(seed=1)
+    record_folder(rep, rig, rig.camera, rig.grids((2, 2)), rig.camera_model)
+    assert sorted(p.name for p in rep.glob("finger1_*.png")) == [
+        f"finger1_00{k}.png" for k in range(4)]
+    cal = calibrate_from_folder(rep)
+    assert all(len(f.inliers) == 4 for f in cal.fingers)

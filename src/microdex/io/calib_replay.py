@@ -6,7 +6,8 @@ Folder layout:
   "fingers": [[[X, Y], ...], [[X, Y], ...], [[X, Y], ...]]}`` — for each finger (finger 1
   first) the stage positions of its grid, actuator frame, metres;
 - ``finger{N}_{K:03d}.png``: the image taken with finger N (from 1) at its K-th position
-  (K from 0), e.g. ``finger2_013.png``, a regular file of the camera's size;
+  (K from 0), e.g. ``finger2_013.png``, a regular file of the camera's size; one per
+  position, no more (an image positions.json does not list is refused, not ignored);
 - ``camera.json`` (optional): the camera model, as the ``camera`` field of a calibration
   file; the default 1024×768, ×5, 4.65 µm model otherwise.
 """
@@ -14,6 +15,7 @@ Folder layout:
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -35,18 +37,47 @@ from microdex.calibration.procedure import (
 from microdex.errors import InputError
 from microdex.io.calib_file import camera_from_dict
 from microdex.io.text_input import read_json
-from microdex.model import FINGER_COUNT
+from microdex.model import FINGER_COUNT, StageLimits
 from microdex.vision.camera_model import CameraModel
 from microdex.vision.frame import Camera
 from microdex.vision.replay import read_image
 from microdex.vision.tips import detect_tips
 
 POSITIONS_FORMAT = "microdex.grid-positions"
+MAX_POSITION = StageLimits().travel
+"""Largest |X| or |Y| of a recorded position (m): a stage's whole travel, wherever its zero
+lies (positions written in µm instead of m are a million times beyond it)."""
+_IMAGE_NAME = re.compile(r"finger(\d+)_(\d{3,})\.png")
 
 
 def image_name(finger: int, index: int) -> str:
     """File name of the image of finger index `finger` (0-based) at grid point `index`."""
     return f"finger{finger + 1}_{index:03d}.png"
+
+
+def _recorded_images(root: Path) -> list[tuple[int, int, str]]:
+    """(finger index from 0, grid index, file name) of every image file named as the
+    recording names them in `root`."""
+    found = []
+    for p in root.iterdir():
+        m = _IMAGE_NAME.fullmatch(p.name)
+        if m and image_name(int(m[1]) - 1, int(m[2])) == p.name:
+            found.append((int(m[1]) - 1, int(m[2]), p.name))
+    return sorted(found)
+
+
+def check_images(root: Path, grids: Sequence[np.ndarray]) -> None:
+    """Every grid position's image present and no other image of a finger: a folder
+    whose positions.json lists fewer positions than it holds images is not the recording
+    it says it is (checked before any image is read)."""
+    for i, pts in enumerate(grids):
+        for k in range(len(pts)):
+            if not (root / image_name(i, k)).exists():
+                raise InputError("replay image", image_name(i, k), f"is missing from {root}")
+    for i, k, name in _recorded_images(root):
+        if i < len(grids) and k >= len(grids[i]):
+            raise InputError(f"positions.json fingers[{i}]", f"{len(grids[i])} positions",
+                             f"must list one per image of finger {i + 1}: {name} is there too")
 
 
 def _load_json(path: Path) -> Any:
@@ -82,6 +113,10 @@ def read_positions(folder: Path) -> list[np.ndarray]:
         if a.ndim != 2 or a.shape[1] != 2 or not np.all(np.isfinite(a)):
             raise InputError(f"positions.json fingers[{i}]", "points",
                              "must be a list of finite [X, Y] pairs (m)")
+        if np.abs(a).max() > MAX_POSITION:
+            raise InputError(f"positions.json fingers[{i}]", float(np.abs(a).max()),
+                             f"is beyond a stage's travel ({MAX_POSITION * 1e3:g} mm): "
+                             "positions are in metres")
         out.append(a)
     return out
 
@@ -102,6 +137,7 @@ def calibrate_from_folder(
     if not root.is_dir():
         raise InputError("camera", f"replay:{folder}", "is not a folder")
     grids = read_positions(root)
+    check_images(root, grids)
     cam_file = root / "camera.json"
     camera = camera_from_dict(_load_json(cam_file)) if cam_file.exists() else CameraModel()
     r_px = tip_radius / camera.metres_per_pixel
@@ -110,8 +146,6 @@ def calibrate_from_folder(
         candidates = []
         for k in range(len(pts)):
             path = root / image_name(i, k)
-            if not path.exists():
-                raise InputError("replay image", path.name, f"is missing from {root}")
             image = read_image(path).image
             if image.shape != (camera.height, camera.width):
                 raise InputError("replay image", path.name,
@@ -132,11 +166,13 @@ def record_folder(
 ) -> Path:
     """Run the grid moves and write a replay folder (images, camera.json, positions.json),
     every file atomically. positions.json comes last: a folder without it is incomplete
-    (the earlier recording's is removed first, and its camera.json)."""
+    (the earlier recording's is removed first, its camera.json and its images)."""
     root = Path(folder)
     root.mkdir(parents=True, exist_ok=True)
     for name in ("positions.json", "camera.json"):
         (root / name).unlink(missing_ok=True)
+    for _, _, name in _recorded_images(root):
+        (root / name).unlink()
     listed = []
     for i, grid in enumerate(grids):
         pts = np.asarray(grid, dtype=float).reshape(-1, 2)
