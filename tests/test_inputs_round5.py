@@ -157,3 +157,26 @@ def test_a_smaller_recording_over_a_larger_one_calibrates(folder: Path,
         f"finger1_00{k}.png" for k in range(4)]
     cal = calibrate_from_folder(rep)
     assert all(len(f.inliers) == 4 for f in cal.fingers)
+
+
+# -- huge plan files: the sample budget bounds the parse, not only what it returns ---------
+
+
+def test_a_plan_with_more_elements_than_the_budget_is_refused_before_parsing(
+        tmp_path: Path) -> None:
+    """A 180 MB file of 20 million times took 28 s and 3.2 GB to parse before the samples
+    budget refused it. The budget now bounds its list elements before any parsing: this
+    file is not even JSON at its end, and the budget, not the syntax, is what is named."""
+    path = tmp_path / "p.json"
+    path.write_text('{"format": "microdex.plan", "samples": {"t": [' + "0," * 300_000 + "oops")
+    res, s = invoke("--budget", "samples=1000", "run", str(path), "--dry-run")
+    assert_bad_input(res, s, "budget samples exceeded", "list elements")
+
+
+def test_a_plan_at_its_samples_budget_still_runs(tmp_path: Path) -> None:
+    """The bound is exact for the samples (22 elements each at most) and leaves room for the
+    rest of a full plan: a plan of N samples runs under a budget of N."""
+    doc = plan_doc()
+    n = len(doc["samples"]["t"])
+    res, _ = invoke("--budget", f"samples={n}", "run", str(_plan(tmp_path, doc)), "--dry-run")
+    assert res.exit_code == 0 and "plan valid" in res.stdout, res.stderr

@@ -30,6 +30,11 @@ VELOCITY_SLACK = 1e-6
 """Relative slack on the velocity between two samples."""
 ACCELERATION_SLACK = 0.10
 """Relative slack on finite-difference accelerations (as the station allows)."""
+ELEMENTS_PER_SAMPLE = 22
+"""Most list elements (commas) one sample adds to a plan file: its time, 3 bases, a pose,
+3 contact points and 3 forces."""
+OTHER_ELEMENTS = 100_000
+"""Room for the list elements of the rest of a full plan (scene, phases, checks, gait)."""
 
 
 @dataclass(frozen=True)
@@ -59,7 +64,14 @@ _SCENE_HEADER = re.compile(r"^[ \t]*\[object\][ \t]*(?:#.*)?$", re.MULTILINE)
 
 
 def parse_plan_text(text: str, where: str = "plan") -> Any:
-    """Parse JSON text of a plan: nesting within budget, no NaN/Infinity, no huge integers."""
+    """Parse JSON text of a plan: nesting and list elements within budget (counted before
+    parsing: 20 million times took 28 s and 3 GB to parse), no NaN/Infinity, no huge
+    integers."""
+    commas = text.count(",")
+    if commas > ELEMENTS_PER_SAMPLE * active().samples + OTHER_ELEMENTS:
+        raise active().refuse("samples", (commas - OTHER_ELEMENTS) / ELEMENTS_PER_SAMPLE,
+                              f"{where} ({commas} list elements, {ELEMENTS_PER_SAMPLE} a "
+                              "sample at most)")
     check_nesting(text, where, "json")
     try:
         return json.loads(text, parse_int=integer_parser(where), parse_constant=_constant)
