@@ -180,3 +180,71 @@ def test_a_plan_at_its_samples_budget_still_runs(tmp_path: Path) -> None:
     n = len(doc["samples"]["t"])
     res, _ = invoke("--budget", f"samples={n}", "run", str(_plan(tmp_path, doc)), "--dry-run")
     assert res.exit_code == 0 and "plan valid" in res.stdout, res.stderr
+
+
+# -- huge text files: bounded memory, and scene files of a scene's size ---------------------
+
+
+def _reference_depth(text: str, syntax: str) -> int:
+    """nesting_depth computed character by character (strings and comments removed by the
+    same rule): the deepest bracket, or in TOML the most parts of a dotted key."""
+    from microdex.io.text_input import _STRINGS
+
+    bare = _STRINGS[syntax].sub("", text)
+    depth = deepest = 0
+    dots = most_dots = 0
+    key = set("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_- \t.")
+    for ch in bare:
+        depth += (ch in "[{") - (ch in "]}")
+        deepest = max(deepest, depth)
+        dots = dots + (ch == ".") if ch in key else 0
+        most_dots = max(most_dots, dots)
+    return max(deepest, most_dots + 1) if syntax == "toml" else deepest
+
+
+@pytest.mark.parametrize("syntax", ["json", "toml"])
+def test_nesting_depth_read_in_chunks_is_the_characterwise_count(syntax: str) -> None:
+    """Chunks of 1 to 7 bytes split brackets and dotted keys everywhere: the depth is the
+    one counted character by character."""
+    import random
+
+    from microdex.io.text_input import nesting_depth
+
+    rng = random.Random(5)
+    for _ in range(300):
+        text = "".join(rng.choice('[]{}a.b. =#"\'\n1,') for _ in range(rng.randrange(40)))
+        want = _reference_depth(text, syntax)
+        for chunk in (1, 2, 3, 7, 1 << 20):
+            assert nesting_depth(text, syntax, chunk=chunk) == want, (text, chunk)
+
+
+def test_the_nesting_check_of_a_large_file_takes_memory_of_its_size() -> None:
+    """A plan file of 200 MB of spaces took 3.5 GB to check (int64 arrays of every byte)
+    and a scene file of 200 MB 5.3 GB; the check now holds a copy of the text and fixed
+    chunks."""
+    import tracemalloc
+
+    from microdex.io.text_input import nesting_depth
+
+    text = "[" + " " * (16 << 20) + "]"
+    for syntax in ("json", "toml"):
+        tracemalloc.start()
+        try:
+            assert nesting_depth(text, syntax) == 1
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        assert peak < 3 * len(text) + (64 << 20), (syntax, peak / 2**20)
+
+
+def test_a_scene_file_larger_than_any_scene_is_refused_before_parsing(tmp_path: Path) -> None:
+    """A 200 MB scene file (a scene and a sea of spaces) took 22 s and 5.3 GB, then
+    designed; a scene is kilobytes (20,000 vertices: 0.7 MB)."""
+    from hostile_inputs import EXAMPLE
+
+    from microdex.io.text_input import MAX_TOML_BYTES
+
+    path = tmp_path / "s.toml"
+    path.write_text(EXAMPLE.read_text() + "\n" + " " * MAX_TOML_BYTES + "\n")
+    res, s = invoke("design", str(path))
+    assert_bad_input(res, s, "s.toml", f"larger than {MAX_TOML_BYTES >> 20} MiB")

@@ -10,7 +10,7 @@ from typing import Any
 
 from microdex.budgets import active
 from microdex.errors import InputError, shown
-from microdex.io.text_input import check_nesting, read_text
+from microdex.io.text_input import MAX_TOML_BYTES, check_nesting, read_text
 from microdex.io.units import MAX_TEXT, format_si, parse_number, parse_quantity
 from microdex.model import (
     FINGER_COUNT,
@@ -226,7 +226,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file; a missing, undecodable, too deeply nested or malformed file is an
     InputError naming the file."""
     p = Path(path)
-    return parse_toml(read_text(p), str(p), "is nested too deeply to be a scene file")
+    return parse_toml(read_text(p, MAX_TOML_BYTES), str(p),
+                      "is nested too deeply to be a scene file")
 
 
 def parse_toml(text: str, where: str, too_deep: str = "is nested too deeply") -> dict[str, Any]:

@@ -24,13 +24,18 @@ _STRINGS = {
 
 
 MAX_INPUT_BYTES = 256 << 20  # a plan at the samples budget is ~100 MB of JSON
+MAX_TOML_BYTES = 16 << 20
+"""Largest scene or campaign file (TOML): a scene is kilobytes, one of 20,000 vertices
+0.7 MB (a 200 MB one took 22 s and 5.3 GB to read, then was used)."""
+CHUNK_BYTES = 1 << 20
+"""Bytes of text the nesting check counts at a time (its memory, a few times this)."""
 MAX_DIGITS = 30
 """Longest integer literal accepted in JSON (a float has 17 significant digits)."""
 
 
-def read_text(path: str | Path) -> str:
-    """The UTF-8 text of a file; unreadable, compressed, binary or other encodings are an
-    InputError naming the file."""
+def read_text(path: str | Path, max_bytes: int = MAX_INPUT_BYTES) -> str:
+    """The UTF-8 text of a file of at most `max_bytes`; unreadable, larger, compressed,
+    binary or other encodings are an InputError naming the file."""
     p = Path(path)
     try:
         # a named pipe opens at once (not blocking until a writer comes: none may), then
@@ -38,15 +43,15 @@ def read_text(path: str | Path) -> str:
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
         os.set_blocking(fd, True)
         with os.fdopen(fd, "rb") as f:  # bounded: /dev/zero must not fill the memory
-            data = f.read(MAX_INPUT_BYTES + 1)
+            data = f.read(max_bytes + 1)
     except OSError as e:
         raise InputError(str(p), None, f"cannot be read (cannot read the file: "
                                        f"{e.strerror or e})") from None
     except ValueError:  # open() refuses a NUL byte, which no file name holds
         raise InputError("file name", str(p), "holds a NUL byte: no file is named so") from None
-    if len(data) > MAX_INPUT_BYTES:
-        raise InputError(str(p), None, f"is larger than {MAX_INPUT_BYTES >> 20} MiB, the "
-                                       f"most an input file may hold")
+    if len(data) > max_bytes:
+        raise InputError(str(p), None, f"is larger than {max_bytes >> 20} MiB, the most "
+                                       "such an input file may hold")
     if data.startswith(b"\x1f\x8b"):
         raise InputError(str(p), None, "is gzip-compressed: decompress it first")
     if data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
@@ -88,30 +93,45 @@ def integer_parser(where: str) -> Callable[[str], int]:
     return parse
 
 
-def nesting_depth(text: str, syntax: str) -> int:
+def nesting_depth(text: str, syntax: str, *, chunk: int = CHUNK_BYTES) -> int:
     """The deepest nesting of [] and {} in JSON or TOML text, outside strings and comments;
     in TOML, or the most parts of a dotted key (`a.b.c`: 3), if more: tomllib's time is
-    quadratic in them (20,000 parts: 16 s)."""
+    quadratic in them (20,000 parts: 16 s). Counted `chunk` bytes at a time (an array of
+    int64 per byte took 3.5 GB for 200 MB of text)."""
     bare = _STRINGS[syntax].sub("", text).encode("utf-8", "replace")
-    b = np.frombuffer(bare, dtype=np.uint8)
-    step = (np.isin(b, (ord("["), ord("{"))).astype(np.int64)
-            - np.isin(b, (ord("]"), ord("}"))))
-    brackets = int(np.cumsum(step).max(initial=0))
-    return max(brackets, _dotted_parts(b)) if syntax == "toml" else brackets
+    depth = deepest = 0
+    dots = most_dots = 0  # the dots of the bare-key run open at the chunk's end, the most
+    for start in range(0, len(bare), chunk):
+        b = np.frombuffer(bare, dtype=np.uint8, count=min(chunk, len(bare) - start),
+                          offset=start)
+        marks = b[_BRACKETS[b]]  # the brackets only: their steps and running depth
+        levels = depth + np.cumsum(np.where(_OPENING[marks], 1, -1))
+        deepest = max(deepest, int(levels.max(initial=0)))
+        depth = int(levels[-1]) if levels.size else depth
+        if syntax == "toml":
+            dots, most = _dotted_dots(b, dots)
+            most_dots = max(most_dots, most)
+    return max(deepest, most_dots + 1) if syntax == "toml" else deepest
 
 
+_OPENING = np.zeros(256, dtype=bool)
+_OPENING[[ord("["), ord("{")]] = True
+_BRACKETS = _OPENING.copy()
+_BRACKETS[[ord("]"), ord("}")]] = True
 _KEY_BYTES = np.zeros(256, dtype=bool)
 _KEY_BYTES[np.frombuffer(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
                          b"0123456789_- \t.", dtype=np.uint8)] = True
 
 
-def _dotted_parts(bare: np.ndarray) -> int:
-    """The most dot-separated parts in a run of bare-key characters, spaces and dots of
-    TOML text without its strings (a quoted key part is gone, its dots remain); a float's
-    one dot counts 2, as `a.b` does."""
+def _dotted_dots(bare: np.ndarray, carried: int) -> tuple[int, int]:
+    """In a chunk of TOML text without its strings, the dots of each run of bare-key
+    characters, spaces and dots (a quoted key part is gone, its dots remain; a float's one
+    dot counts as `a.b`'s), the first run continuing one with `carried` dots: (the dots of
+    the run open at the chunk's end, the most of any run)."""
     run = np.cumsum(~_KEY_BYTES[bare])  # a new run at every other character
     dots = np.bincount(run, weights=bare == ord("."))
-    return int(dots.max(initial=0)) + 1
+    dots[0] += carried
+    return int(dots[-1]), int(dots.max(initial=0))
 
 
 def check_nesting(text: str, where: str, syntax: str) -> None:
