@@ -93,6 +93,8 @@ def test_jog_moves_one_channel_by_the_distance() -> None:
     (["2", "100", "--speed", "0.0004"], "--speed 0.0004 µm/s must be at least 0.1 µm/s"),
     (["2", "100", "--speed", "1e-300"], "--speed 1e-300 µm/s must be at least 0.1 µm/s"),
     (["7", "100"], "CHANNEL: 7 is not a channel of this station"),
+    # the target was printed in full: a line of 330 digits
+    (["2", "1e308"], "to 1e+305 mm, outside its travel"),
 ])
 def test_jog_beyond_travel_or_speed_is_refused_before_motion(args: list[str],
                                                              words: str) -> None:

@@ -188,7 +188,7 @@ def jog(st: Station, channel: int, distance: float, *, speed: float | None = Non
     if not lo <= target <= hi:
         raise InputError(f"distance {distance * 1e6:g} µm", None,
                          f"takes channel {channel} from {reading.position * 1e3:.6f} mm to "
-                         f"{target * 1e3:.6f} mm, outside its travel [{lo * 1e3:.6f}, "
+                         f"{target * 1e3:.6g} mm, outside its travel [{lo * 1e3:.6f}, "
                          f"{hi * 1e3:.6f}] mm")
     with stopping_all(st), _at_speed(a, speed):
         return a.stage.move_to(a.channel, target).wait(timeout)
