@@ -187,5 +187,5 @@ def test_a_calibration_of_another_finger_count_is_refused(tmp_path: Path, exampl
     cal.write_text(json.dumps(doc))
     _cli("plan", str(examples_dir / "paper_220um.toml"), "-o", str(plan))
     _, err = _cli("run", str(plan), "--dry-run", "--calibration", str(cal), code=2)
-    assert err.count("\n") == 1 and err.startswith("error: calibration: "), err
+    assert err.count("\n") == 1 and err.startswith("error: fingers: "), err  # on reading
     assert f"{fingers} fingers" in err and "3 fingers" in err, err
