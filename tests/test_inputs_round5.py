@@ -248,3 +248,12 @@ def test_a_scene_file_larger_than_any_scene_is_refused_before_parsing(tmp_path: 
     path.write_text(EXAMPLE.read_text() + "\n" + " " * MAX_TOML_BYTES + "\n")
     res, s = invoke("design", str(path))
     assert_bad_input(res, s, "s.toml", f"larger than {MAX_TOML_BYTES >> 20} MiB")
+
+
+def test_a_bare_plan_far_beyond_the_travel_is_one_short_line(tmp_path: Path) -> None:
+    """Bases at 1e300 m: the station's refusal printed the position in full, 305 digits."""
+    doc = {"format": "microdex.plan", "samples": {"t": [0.0, 1.0],
+                                                  "base": [[[1e300, 0.0]] * 3] * 2}}
+    res, s = invoke("run", str(_plan(tmp_path, doc)), "--dry-run")
+    line = assert_bad_input(res, s, "finger 1 x", "position 1e+303 mm beyond travel 9.000000")
+    assert len(line) < 200, line

@@ -106,8 +106,8 @@ def validate(station: Station, traj: ActuatorTrajectory, *,
                 bound = lo if q[k, j] < lo else hi
                 hint = _travel_hint(traj, j, k, bound) if calibrated else ""
                 raise TrajectoryError(f"{where} at t = {t[k]:.4f} s: position "
-                                      f"{q[k, j] * 1e3:.6f} mm beyond {rule} "
-                                      f"{bound * 1e3:.6f} mm{hint}")
+                                      f"{_mm(q[k, j])} mm beyond {rule} "
+                                      f"{_mm(bound)} mm{hint}")
         v = v_all[:, j]
         vmax = stage.velocity(ch)
         over = np.abs(v) > vmax * (1 + 1e-9)
@@ -132,9 +132,16 @@ def validate(station: Station, traj: ActuatorTrajectory, *,
                                       f"{amax * 1e3:.6g} mm/s²{hint}")
 
 
+def _mm(metres: float) -> str:
+    """A position in mm to the nanometre, or to 6 significant digits beyond a kilometre
+    (1e300 m printed 305 digits)."""
+    mm = metres * 1e3
+    return f"{mm:.6f}" if abs(mm) < 1e6 else f"{mm:.6g}"
+
+
 def _travel_hint(traj: ActuatorTrajectory, j: int, k: int, bound: float) -> str:
     """Where the calibration put an axis past its travel, and what to check."""
-    return (f" (by {abs(traj.q[k, j] - bound) * 1e3:.6f} mm; the calibration maps the plan "
+    return (f" (by {_mm(abs(traj.q[k, j] - bound))} mm; the calibration maps the plan "
             f"there: it must be of this station's actuator frame, positions from the "
             f"reference mark)")
 
