@@ -44,6 +44,8 @@ def _slow_scene(doc: dict) -> dict:
     ("another version, bare", {"format": "microdex.plan", "version": 2,
                                "samples": plan_doc()["samples"]},
      ("plan.version: 2", "must be 1")),
+    # JSON true equals 1 in Python
+    ("version true", {**plan_doc(), "version": True}, ("plan.version: True", "must be 1")),
     # a scene without its version: the scene (slow stages) was ignored, the plan ran bare
     ("a scene without version", _without(_slow_scene(plan_doc()), "version"),
      ("plan.version", "must be 1")),

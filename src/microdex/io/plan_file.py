@@ -104,7 +104,8 @@ def read_plan_document(path: str | Path) -> dict[str, Any]:
 
 
 def _check_version(doc: dict[str, Any]) -> None:
-    if doc.get("version") != PLAN_VERSION:
+    version = doc.get("version")
+    if isinstance(version, bool) or version != PLAN_VERSION:
         raise InputError("plan.version", _short(doc.get("version")),
                          f"must be {PLAN_VERSION}")
 
