@@ -259,3 +259,20 @@ def test_a_bare_plan_far_beyond_the_travel_is_one_short_line(tmp_path: Path) -> 
     res, s = invoke("run", str(_plan(tmp_path, doc)), "--dry-run")
     line = assert_bad_input(res, s, "finger 1 x", "position 1e+303 mm beyond travel 9.000000")
     assert len(line) < 200, line
+
+
+def test_a_calibration_or_positions_file_of_version_true_is_refused(folder: Path,
+                                                                   tmp_path: Path) -> None:
+    """JSON's true equals 1 in Python: both files of version true were read as version 1."""
+    doc = calibration_to_dict(SyntheticRig().true_calibration())
+    path = tmp_path / "cal.json"
+    path.write_text(json.dumps({**doc, "version": True}))
+    with pytest.raises(InputError) as err:
+        load_calibration(path)
+    assert err.value.field == "version"
+    rep = _copy(folder, tmp_path / "rep")
+    positions = json.loads((rep / "positions.json").read_text())
+    (rep / "positions.json").write_text(json.dumps({**positions, "version": True}))
+    with pytest.raises(InputError) as err:
+        calibrate_from_folder(rep)
+    assert err.value.field == "positions.json version"

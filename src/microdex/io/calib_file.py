@@ -168,7 +168,7 @@ def calibration_from_dict(data: Any) -> Calibration:
     if fmt != FORMAT:
         raise InputError("format", fmt, f"must be {FORMAT!r}")
     ver = _get(data, "version", "")
-    if ver != VERSION:
+    if isinstance(ver, bool) or ver != VERSION:
         raise InputError("version", ver, f"is not supported (this microdex reads {VERSION})")
     date = _get(data, "date", "")
     try:

@@ -96,7 +96,7 @@ def read_positions(folder: Path) -> list[np.ndarray]:
     if not isinstance(data, dict) or data.get("format") != POSITIONS_FORMAT:
         raise InputError("positions.json format", _get_or(data, "format"),
                          f"must be {POSITIONS_FORMAT!r}")
-    if data.get("version") != 1:
+    if isinstance(data.get("version"), bool) or data.get("version") != 1:
         raise InputError("positions.json version", _get_or(data, "version"), "must be 1")
     fingers = data.get("fingers")
     if not isinstance(fingers, list) or not fingers:
