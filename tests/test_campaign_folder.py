@@ -170,3 +170,19 @@ def test_a_scene_file_name_that_is_not_utf8_is_recorded_escaped(tmp_path: Path,
     code, lines = _cli([str(scene), "--trials", "1", "--workers", "1", "-o", str(out),
                         "--resume"])
     assert code == 0, lines
+
+
+@pytest.mark.parametrize("meta", [b"{not json", b"[1, 2]", b'"text"', b"1e999"])
+def test_a_finished_table_whose_identity_is_no_json_object_is_one_line_on_resume(
+        paper_220, paper_220_plan, spec, reference, tmp_path: Path, meta: bytes) -> None:
+    """A results table whose campaign metadata was not a JSON object raised a
+    JSONDecodeError or an AttributeError through --resume."""
+    d = tmp_path / "c"
+    with CampaignFolder.open(d, spec) as f:
+        f.finish(reference, figures=False)
+    table = pq.read_table(d / "results.parquet")
+    pq.write_table(table.replace_schema_metadata(
+        {**table.schema.metadata, b"microdex.campaign": meta}), d / "results.parquet")
+    with pytest.raises(InputError, match=r"results\.parquet.*another campaign") as e:
+        CampaignFolder.open(d, spec, resume=True)
+    assert "\n" not in str(e.value)

@@ -264,8 +264,8 @@ def _read_finished(f: Path, identity: dict[str, str], want: pa.Schema) -> pa.Tab
     except (OSError, ValueError) as e:
         raise InputError("--resume", str(f), f"cannot be read ({e})") from None
     meta = dict(t.schema.metadata or {})
-    theirs = json.loads(meta.pop(_PART_KEY, b"{}"))
-    if any(theirs.get(k, v) != v for k, v in identity.items()):
+    theirs = _stored_identity(meta.pop(_PART_KEY, b"{}"))
+    if theirs is None or any(theirs.get(k, v) != v for k, v in identity.items()):
         raise InputError("--resume", str(f), "holds trials of another campaign (another "
                          "scene, spec or seed)")
     t = t.replace_schema_metadata(meta)
@@ -274,6 +274,16 @@ def _read_finished(f: Path, identity: dict[str, str], want: pa.Schema) -> pa.Tab
     if not t.schema.equals(want, check_metadata=True):
         raise InputError("--resume", str(f), "is not a table of this campaign")
     return t
+
+
+def _stored_identity(raw: bytes) -> dict[str, Any] | None:
+    """The campaign identity a finished table records (JSON), None if it is no JSON object
+    (a table someone else wrote)."""
+    try:
+        theirs = json.loads(raw)
+    except (ValueError, RecursionError):  # not JSON, or not UTF-8
+        return None
+    return theirs if isinstance(theirs, dict) else None
 
 
 def _stored_manifest(d: Path) -> dict[str, Any] | None:
