@@ -276,3 +276,40 @@ def test_a_calibration_or_positions_file_of_version_true_is_refused(folder: Path
     with pytest.raises(InputError) as err:
         calibrate_from_folder(rep)
     assert err.value.field == "positions.json version"
+
+
+# -- an output that is the command's own input ----------------------------------------------
+
+
+def test_a_plan_written_over_its_own_scene_file_is_refused(tmp_path: Path) -> None:
+    """`plan s.toml -o s.toml` replaced the scene file with the plan."""
+    from hostile_inputs import EXAMPLE
+
+    scene = tmp_path / "s.toml"
+    scene.write_text(EXAMPLE.read_text())
+    (tmp_path / "link.toml").symlink_to(scene)
+    for out in (scene, tmp_path / "link.toml"):
+        res, s = invoke("plan", str(scene), "-o", str(out))
+        assert_bad_input(res, s, "--output", "is the scene file")
+        assert scene.read_text() == EXAMPLE.read_text()
+
+
+@pytest.mark.parametrize("extra", [[], ["--closed-loop"]])
+def test_a_run_log_written_over_the_plan_it_runs_is_refused(tmp_path: Path,
+                                                             extra: list[str]) -> None:
+    """`run p.json --log p.json` replaced the plan with the run log (the next run: "is not
+    JSON")."""
+    path = _plan(tmp_path, plan_doc())
+    before = path.read_text()
+    res, s = invoke("run", str(path), "--log", str(path), *extra)
+    assert_bad_input(res, s, "--log", "is the plan file")
+    assert path.read_text() == before
+
+
+def test_a_run_log_written_over_the_calibration_is_refused(tmp_path: Path) -> None:
+    cal = save_calibration(SyntheticRig().true_calibration(), tmp_path / "c.json")
+    before = cal.read_text()
+    res, s = invoke("run", str(_plan(tmp_path, plan_doc())), "--calibration", str(cal),
+                    "--log", str(cal))
+    assert_bad_input(res, s, "--log", "is the calibration file")
+    assert cal.read_text() == before

@@ -10,7 +10,7 @@ from typing import Any
 
 import typer
 
-from microdex.cli.errors import check_writable
+from microdex.cli.errors import check_not_an_input, check_writable
 from microdex.errors import InputError
 
 
@@ -61,6 +61,7 @@ def plan_command(
                                               "edge sets its own turn and is released)")
     if output:
         check_writable("--output", output)
+        check_not_an_input("--output", output, {"scene file": scene, "spec file": spec or None})
     if spec and not robust:
         raise InputError("SPEC.toml", spec, "is read only with --robust")
     s = load_scene(scene)

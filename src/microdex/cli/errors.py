@@ -93,6 +93,21 @@ def interruptible(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
+def check_not_an_input(option: str, path: str | Path,
+                       inputs: dict[str, str | Path | None]) -> None:
+    """Refuse, before any work, an output that is one of the command's input files (by any
+    name: a link, another path): `plan s.toml -o s.toml` replaced the scene with the plan.
+    `inputs` maps each input's role ("scene file") to its path, or None when not given."""
+    for role, given in inputs.items():
+        try:
+            same = given is not None and os.path.samefile(path, given)
+        except OSError:  # either not there (or unreadable): not the same file
+            same = False
+        if same:
+            raise InputError(option, str(path), f"is the {role} it reads ({given}): "
+                                                "writing it would destroy it")
+
+
 def check_writable(option: str, path: str) -> None:
     """Refuse, before any work, an output path whose folder cannot be made or written, or
     that is there and no regular file (a folder; a pipe, a device or a socket, which the

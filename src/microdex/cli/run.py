@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from microdex.cli.errors import fail
+from microdex.cli.errors import check_not_an_input, fail
 from microdex.errors import InputError, MicrodexError
 from microdex.station.errors import StationError
 from microdex.station.signals import (
@@ -94,6 +94,12 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
     """
     with StopSignals(until_exit=True) as signals:
         try:
+            if log is not None:
+                try:
+                    check_not_an_input("--log", log, {"plan file": plan_path,
+                                                      "calibration file": calibration})
+                except InputError as e:
+                    fail(e, signals=signals)
             if closed_loop:
                 _refuse_with_closed_loop(dry_run=dry_run, stream=stream,
                                          stream_rate=stream_rate is not None,
