@@ -313,3 +313,14 @@ def test_a_run_log_written_over_the_calibration_is_refused(tmp_path: Path) -> No
                     "--log", str(cal))
     assert_bad_input(res, s, "--log", "is the calibration file")
     assert cal.read_text() == before
+
+
+def test_a_calibration_written_over_its_replay_folders_positions_is_refused(
+        folder: Path, tmp_path: Path) -> None:
+    """`calibrate --camera replay:DIR -o DIR/positions.json` replaced the recording's
+    positions with the calibration: the folder calibrated no more."""
+    rep = _copy(folder, tmp_path / "rep")
+    before = (rep / "positions.json").read_text()
+    res, s = invoke("calibrate", "--camera", f"replay:{rep}", "-o", str(rep / "positions.json"))
+    assert_bad_input(res, s, "--output", "is the replay positions file")
+    assert (rep / "positions.json").read_text() == before

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from microdex.cli.errors import check_writable, one_line_errors
+from microdex.cli.errors import check_not_an_input, check_writable, one_line_errors
 from microdex.errors import InputError
 
 if TYPE_CHECKING:
@@ -72,6 +72,10 @@ def run_calibrate(camera: str, output: Path, grid: str, seed: int, check: Path |
         _summary(cal)
         return
     check_writable("--output", str(output))  # before the grid: -o PIPE ran it all first
+    if camera.startswith("replay:"):
+        replay = Path(camera[len("replay:"):])
+        check_not_an_input("--output", output, {"replay positions file": replay / "positions.json",
+                                                "replay camera file": replay / "camera.json"})
     shape = _grid_shape(grid)
     source = _opencv_source(camera)
     if station is not None and source is None:
