@@ -167,12 +167,12 @@ def test_a_smaller_recording_over_a_larger_one_calibrates(folder: Path,
 def test_a_plan_with_more_elements_than_the_budget_is_refused_before_parsing(
         tmp_path: Path) -> None:
     """A 180 MB file of 20 million times took 28 s and 3.2 GB to parse before the samples
-    budget refused it. The budget now bounds its list elements before any parsing: this
+    budget refused it. The budget now bounds its commas before any parsing: this
     file is not even JSON at its end, and the budget, not the syntax, is what is named."""
     path = tmp_path / "p.json"
     path.write_text('{"format": "microdex.plan", "samples": {"t": [' + "0," * 300_000 + "oops")
     res, s = invoke("--budget", "samples=1000", "run", str(path), "--dry-run")
-    assert_bad_input(res, s, "budget samples exceeded", "list elements")
+    assert_bad_input(res, s, "budget samples exceeded", "300001 commas")
 
 
 def test_a_plan_at_its_samples_budget_still_runs(tmp_path: Path) -> None:

@@ -66,7 +66,7 @@ def _recorded_images(root: Path) -> list[tuple[int, int, str]]:
     return sorted(found)
 
 
-def check_images(root: Path, grids: Sequence[np.ndarray]) -> None:
+def _check_images(root: Path, grids: Sequence[np.ndarray]) -> None:
     """Every grid position's image present and no other image of a finger: a folder
     whose positions.json lists fewer positions than it holds images is not the recording
     it says it is (checked before any image is read)."""
@@ -137,7 +137,7 @@ def calibrate_from_folder(
     if not root.is_dir():
         raise InputError("camera", f"replay:{folder}", "is not a folder")
     grids = read_positions(root)
-    check_images(root, grids)
+    _check_images(root, grids)
     cam_file = root / "camera.json"
     camera = camera_from_dict(_load_json(cam_file)) if cam_file.exists() else CameraModel()
     r_px = tip_radius / camera.metres_per_pixel

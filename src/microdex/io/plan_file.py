@@ -31,10 +31,13 @@ VELOCITY_SLACK = 1e-6
 ACCELERATION_SLACK = 0.10
 """Relative slack on finite-difference accelerations (as the station allows)."""
 ELEMENTS_PER_SAMPLE = 22
-"""Most list elements (commas) one sample adds to a plan file: its time, 3 bases, a pose,
+"""Most commas (list elements) one sample adds to a plan file: its time, 3 bases, a pose,
 3 contact points and 3 forces."""
 OTHER_ELEMENTS = 100_000
-"""Room for the list elements of the rest of a full plan (scene, phases, checks, gait)."""
+"""Room for the commas of the rest of a full plan (scene, phases, checks, gait)."""
+FULL_PLAN_KEYS = ("scene", "task", "phases", "checks", "gait", "robust", "execution_time_s",
+                  "execution_time_lower_bound_s", "manipulation_range", "manipulation_time_s")
+"""The keys only a full plan holds: a document with any of them is checked as one."""
 
 
 @dataclass(frozen=True)
@@ -70,8 +73,8 @@ def parse_plan_text(text: str, where: str = "plan") -> Any:
     commas = text.count(",")
     if commas > ELEMENTS_PER_SAMPLE * active().samples + OTHER_ELEMENTS:
         raise active().refuse("samples", (commas - OTHER_ELEMENTS) / ELEMENTS_PER_SAMPLE,
-                              f"{where} ({commas} list elements, {ELEMENTS_PER_SAMPLE} a "
-                              "sample at most)")
+                              f"{where} ({commas} commas: a sample adds "
+                              f"{ELEMENTS_PER_SAMPLE} at most)")
     check_nesting(text, where, "json")
     try:
         return json.loads(text, parse_int=integer_parser(where), parse_constant=_constant)
@@ -82,11 +85,6 @@ def parse_plan_text(text: str, where: str = "plan") -> Any:
         raise InputError(where, None, f"is not JSON ({e.msg}, line {e.lineno})") from None
     except RecursionError:
         raise InputError(where, None, "is nested too deeply to be a plan file") from None
-
-
-FULL_PLAN_KEYS = ("scene", "task", "phases", "checks", "gait", "robust", "execution_time_s",
-                  "execution_time_lower_bound_s", "manipulation_range", "manipulation_time_s")
-"""The keys only a full plan holds: a document with any of them is checked as one."""
 
 
 def read_plan_document(path: str | Path) -> dict[str, Any]:
@@ -106,8 +104,7 @@ def read_plan_document(path: str | Path) -> dict[str, Any]:
 def _check_version(doc: dict[str, Any]) -> None:
     version = doc.get("version")
     if isinstance(version, bool) or version != PLAN_VERSION:
-        raise InputError("plan.version", _short(doc.get("version")),
-                         f"must be {PLAN_VERSION}")
+        raise InputError("plan.version", _short(version), f"must be {PLAN_VERSION}")
 
 
 def is_full_plan(doc: dict[str, Any]) -> bool:
