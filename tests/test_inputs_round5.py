@@ -324,3 +324,20 @@ def test_a_calibration_written_over_its_replay_folders_positions_is_refused(
     res, s = invoke("calibrate", "--camera", f"replay:{rep}", "-o", str(rep / "positions.json"))
     assert_bad_input(res, s, "--output", "is the replay positions file")
     assert (rep / "positions.json").read_text() == before
+
+
+def test_a_calibration_or_positions_file_larger_than_any_is_refused_before_parsing(
+        folder: Path, tmp_path: Path) -> None:
+    """Both were read up to 256 MiB (a 200 MB calibration file: seconds and gigabytes to
+    parse); a calibration of 3 fingers x 10,000 points is 3 MB."""
+    from microdex.io.text_input import MAX_SMALL_JSON_BYTES
+
+    pad = " " * (MAX_SMALL_JSON_BYTES + 1)
+    path = tmp_path / "cal.json"
+    path.write_text(json.dumps(calibration_to_dict(SyntheticRig().true_calibration())) + pad)
+    with pytest.raises(InputError, match=f"larger than {MAX_SMALL_JSON_BYTES >> 20} MiB"):
+        load_calibration(path)
+    rep = _copy(folder, tmp_path / "rep")
+    (rep / "positions.json").write_text((rep / "positions.json").read_text() + pad)
+    with pytest.raises(InputError, match=r"positions\.json.*larger than"):
+        calibrate_from_folder(rep)

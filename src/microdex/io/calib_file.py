@@ -27,7 +27,7 @@ from microdex.atomic import write_text_atomic
 from microdex.calibration.frames import Calibration, FingerCalibration
 from microdex.calibration.homography import is_singular
 from microdex.errors import InputError
-from microdex.io.text_input import read_json
+from microdex.io.text_input import MAX_SMALL_JSON_BYTES, read_json
 from microdex.model import FINGER_COUNT
 from microdex.vision.camera_model import CameraModel
 
@@ -73,7 +73,7 @@ def load_calibration(path: Path | str) -> Calibration:
     """Read a calibration file; a malformed one raises InputError naming the field."""
     p = Path(path)
     try:
-        data = read_json(p)  # bounded; undecodable, binary or nested files named
+        data = read_json(p, MAX_SMALL_JSON_BYTES)  # undecodable, binary, nested ones named
     except json.JSONDecodeError as exc:
         raise InputError("calibration file", str(p),
                          f"is not valid JSON (line {exc.lineno}: {exc.msg})") from None

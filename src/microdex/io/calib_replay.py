@@ -36,7 +36,7 @@ from microdex.calibration.procedure import (
 )
 from microdex.errors import InputError
 from microdex.io.calib_file import camera_from_dict
-from microdex.io.text_input import read_json
+from microdex.io.text_input import MAX_SMALL_JSON_BYTES, read_json
 from microdex.model import FINGER_COUNT, StageLimits
 from microdex.vision.camera_model import CameraModel
 from microdex.vision.frame import Camera
@@ -84,7 +84,7 @@ def _load_json(path: Path) -> Any:
     if not path.is_file():
         raise InputError("replay folder", str(path.parent), f"has no readable {path.name}")
     try:
-        return read_json(path)  # binary, undecodable or nested files named
+        return read_json(path, MAX_SMALL_JSON_BYTES)  # binary, undecodable, nested: named
     except json.JSONDecodeError as exc:
         raise InputError(path.name, str(path), f"is not valid JSON (line {exc.lineno})"
                          ) from None

@@ -27,6 +27,8 @@ MAX_INPUT_BYTES = 256 << 20  # a plan at the samples budget is ~100 MB of JSON
 MAX_TOML_BYTES = 16 << 20
 """Largest scene or campaign file (TOML): a scene is kilobytes, one of 20,000 vertices
 0.7 MB (a 200 MB one took 22 s and 5.3 GB to read, then was used)."""
+MAX_SMALL_JSON_BYTES = 16 << 20
+"""Largest calibration or grid positions file (JSON): 3 fingers x 10,000 points is 3 MB."""
 CHUNK_BYTES = 1 << 20
 """Bytes of text the nesting check counts at a time (its memory, a few times this)."""
 MAX_DIGITS = 30
@@ -73,11 +75,11 @@ def path_text(path: str | Path) -> str:
     return os.fsencode(path).decode("utf-8", "backslashreplace")
 
 
-def read_json(path: str | Path) -> Any:
-    """A JSON file read as every input file is (`read_text`), nested within the `depth`
-    budget, no integer beyond MAX_DIGITS digits; malformed JSON raises
+def read_json(path: str | Path, max_bytes: int = MAX_INPUT_BYTES) -> Any:
+    """A JSON file read as every input file is (`read_text`, at most `max_bytes`), nested
+    within the `depth` budget, no integer beyond MAX_DIGITS digits; malformed JSON raises
     json.JSONDecodeError, for the caller to name the file's role."""
-    text = read_text(path)
+    text = read_text(path, max_bytes)
     check_nesting(text, str(path), "json")
     return json.loads(text, parse_int=integer_parser(str(path)))
 
