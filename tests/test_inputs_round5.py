@@ -1,7 +1,8 @@
 """The fifth inputs audit: plan files edited by hand or of another version, calibrations of
-another finger count, and replay folders whose positions.json lies. Each bad input ends
-with one line naming the field, the value and the rule (exit code 2), before anything
-moves or any file is written."""
+another finger count, replay folders whose positions.json lies, input files far larger
+than any (bounded time and memory), and outputs that are the command's own input. Each bad
+input ends with one line naming the field, the value and the rule (exit code 2), before
+anything moves or any file is written."""
 
 from __future__ import annotations
 
