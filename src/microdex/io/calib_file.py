@@ -27,7 +27,8 @@ from microdex.atomic import write_text_atomic
 from microdex.calibration.frames import Calibration, FingerCalibration
 from microdex.calibration.homography import is_singular
 from microdex.errors import InputError
-from microdex.io.text_input import read_json
+from microdex.io.text_input import MAX_SMALL_JSON_BYTES, read_json
+from microdex.model import FINGER_COUNT
 from microdex.vision.camera_model import CameraModel
 
 FORMAT = "microdex.calibration"
@@ -72,7 +73,7 @@ def load_calibration(path: Path | str) -> Calibration:
     """Read a calibration file; a malformed one raises InputError naming the field."""
     p = Path(path)
     try:
-        data = read_json(p)  # bounded; undecodable, binary or nested files named
+        data = read_json(p, MAX_SMALL_JSON_BYTES)  # undecodable, binary, nested ones named
     except json.JSONDecodeError as exc:
         raise InputError("calibration file", str(p),
                          f"is not valid JSON (line {exc.lineno}: {exc.msg})") from None
@@ -167,7 +168,7 @@ def calibration_from_dict(data: Any) -> Calibration:
     if fmt != FORMAT:
         raise InputError("format", fmt, f"must be {FORMAT!r}")
     ver = _get(data, "version", "")
-    if ver != VERSION:
+    if isinstance(ver, bool) or ver != VERSION:
         raise InputError("version", ver, f"is not supported (this microdex reads {VERSION})")
     date = _get(data, "date", "")
     try:
@@ -178,4 +179,8 @@ def calibration_from_dict(data: Any) -> Calibration:
     fingers = _get(data, "fingers", "")
     if not isinstance(fingers, list) or not fingers:
         raise InputError("fingers", _short(fingers), "must be a non-empty list")
-    return Calibration(camera, tuple(_finger(f, k) for k, f in enumerate(fingers)), date)
+    checked = tuple(_finger(f, k) for k, f in enumerate(fingers))
+    if len(checked) != FINGER_COUNT:
+        raise InputError("fingers", f"{len(checked)} fingers",
+                         f"must calibrate the station's {FINGER_COUNT} fingers")
+    return Calibration(camera, checked, date)
