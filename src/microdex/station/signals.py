@@ -124,6 +124,8 @@ class StopSignals:
         self._alarm_previous: Any = _FREE
         self._raised = False
         self._outer: StopSignals | None = None
+        self._closing = False  # in `__exit__`: the handlers are being restored
+        self._late: list[int] = []  # signals that came then (no signal mask)
 
     @property
     def first(self) -> int | None:
@@ -155,6 +157,9 @@ class StopSignals:
             self._release_alarm()
 
     def _on_signal(self, signum: int, frame: FrameType | None) -> None:
+        if self._closing:  # came as the guard ends: the restored handlers' to handle
+            self._late.append(signum)
+            return
         self.received.append((signum, time.perf_counter()))
         if self._raised or self._held is not None or self._link_held is not None:
             return  # a stop is under way: recorded, ignored
@@ -185,7 +190,7 @@ class StopSignals:
 
     def _on_alarm(self, signum: int, frame: FrameType | None) -> None:
         held = self._link_held
-        if held is None or self._raised:
+        if held is None or self._raised or self._closing:
             self._release_alarm()
             return
         if self._shield_depth:  # the shield will raise it
@@ -203,6 +208,7 @@ class StopSignals:
     def __enter__(self) -> StopSignals:
         global _active
         if threading.current_thread() is threading.main_thread():
+            self._closing = False
             for s in self.signums:
                 self._previous[s] = signal.signal(s, self._on_signal)
             self._outer, _active = _active, self
@@ -210,14 +216,25 @@ class StopSignals:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
+        """Give the previous handlers back, every one of them whatever signal comes
+        meanwhile: one that meets this guard's handler (not yet restored) is held and
+        delivered to the restored handlers after the last is back; one that meets a
+        restored handler that raises (Python's SIGINT handler) is raised after it too."""
         global _active
         if not self._previous:
             return
+        self._closing = True
         self._release_alarm()
-        for s, handler in self._previous.items():
-            signal.signal(s, signal.SIG_IGN if self.until_exit and self.received else handler)
+        restored = {s: signal.SIG_IGN if self.until_exit and self.received else handler
+                    for s, handler in self._previous.items()}
         self._previous.clear()
         _active = self._outer
+        raised = _set_handlers(restored)
+        late, self._late = self._late, []
+        for s in late:
+            signal.raise_signal(s)
+        if raised is not None:
+            raise raised
 
     # -- shield --------------------------------------------------------------------------
     def _enter_shield(self) -> None:
@@ -232,6 +249,25 @@ class StopSignals:
             raise StopSignal(self._held)
 
 
+def _set_handlers(handlers: dict[int, Any]) -> BaseException | None:
+    """Set every handler of `handlers` even if a signal's handler raises meanwhile (one
+    set already, run by Python at its next check): the first such exception, for the
+    caller to raise once all are set. A mask of the main thread would not hold the
+    signal back: the kernel gives it to another thread (numpy's BLAS workers), and Python
+    runs the handler in the main thread all the same."""
+    caught: BaseException | None = None
+    pending = list(handlers.items())
+    for _ in range(4 * len(pending) + 4):  # each pass sets one, or takes one signal's raise
+        if not pending:
+            break
+        try:
+            signal.signal(*pending[0])
+            pending.pop(0)
+        except BaseException as e:  # raised after the restore
+            caught = caught or e
+    return caught
+
+
 _active: StopSignals | None = None
 
 
@@ -242,8 +278,7 @@ def active() -> StopSignals | None:
 
 def _end_own(guard: StopSignals) -> None:
     """End the guard a window (`shielded`, `deferred`) installed for itself: its handlers
-    are restored while it still holds signals (raised by its own handler before the
-    restore, a signal would leave it installed, ignoring every later one), then a signal
+    are restored (never left installed: it would ignore every later signal), then a signal
     it held goes to the restored handlers."""
     guard.__exit__(None, None, None)
     guard._shield_depth -= 1
