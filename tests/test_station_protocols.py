@@ -217,6 +217,9 @@ class FlakyTransport:
             raise KeyboardInterrupt
         return self.queue.pop(0)
 
+    def unread(self) -> bytes:
+        return b"".join(line + b"\n" for line in self.queue)
+
     def close(self) -> None:
         pass
 

@@ -258,6 +258,9 @@ class SignalledMidReply:
             signal.raise_signal(TERM)
         return self.tcp.readline(deadline)
 
+    def unread(self) -> bytes:
+        return self.tcp.unread()
+
     def close(self) -> None:
         self.tcp.close()
 

@@ -15,7 +15,8 @@ class RequestRefused(StationError):
 
 
 class ConnectionLost(StationError):
-    """The link to a controller is gone (closed, reset or silent past its timeout)."""
+    """The link to a controller is gone (closed, reset or silent past its timeout) or no
+    longer to be trusted (its replies out of step)."""
 
 
 class LimitViolation(StationError):

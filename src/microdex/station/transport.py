@@ -2,7 +2,8 @@
 
 Every exchange has one deadline (`timeout` from its start, however many reply lines it
 reads and however the bytes trickle in) and every line a bounded length, so a silent,
-dripping or flooding peer ends in `ConnectionLost` within about `timeout`.
+dripping or flooding peer ends in `ConnectionLost` within about `timeout`; one that sends
+a line more than asked fails the link at once, before its replies are read one line late.
 `LineLink.urgent` sends stop commands even while another thread is stuck in an exchange:
 it writes them on the stuck link, aborts it, and confirms them on a second connection;
 after it the link refuses streamed setpoints until an explicit move.
@@ -11,6 +12,7 @@ after it the link refuses streamed setpoints until an explicit move.
 from __future__ import annotations
 
 import contextlib
+import select
 import socket
 import threading
 import time
@@ -49,6 +51,11 @@ class Transport(Protocol):
         ends."""
         ...
 
+    def unread(self) -> bytes:
+        """Bytes received and not yet read as a line, looking (without waiting) for more
+        that have arrived: b"" when there are none."""
+        ...
+
     def abort(self) -> None:
         """Make a `readline` blocked in another thread raise ConnectionLost now."""
         ...
@@ -74,6 +81,10 @@ class LineBuffer:
     def feed(self, data: bytes) -> None:
         """Append received bytes."""
         self._buf += data
+
+    def held(self) -> bytes:
+        """The bytes received and not yet popped."""
+        return bytes(self._buf)
 
     def pop(self) -> bytes | None:
         """The next complete line without CR/LF, or None; ConnectionLost when too long."""
@@ -152,6 +163,15 @@ class TcpTransport:
             self._lines.feed(chunk)
         raise ConnectionLost(f"{self.name}: no complete reply line within {self.timeout} s")
 
+    def unread(self) -> bytes:
+        """Bytes received and not yet read as a line, with those waiting in the socket."""
+        try:
+            if select.select([self._sock], [], [], 0)[0]:  # one look: a flood is no loop
+                self._lines.feed(self._sock.recv(65536))
+        except (OSError, ValueError):  # a closed or aborted socket: nothing to look at
+            pass
+        return self._lines.held()
+
     def abort(self) -> None:
         """Shut the socket down: a blocked receive returns at once."""
         self._aborted = True
@@ -218,6 +238,16 @@ class SerialTransport:
             self._lines.feed(chunk)
         raise ConnectionLost(f"{self.name}: no complete reply line within {self.timeout} s "
                              f"(lost connection, or another baud rate)")
+
+    def unread(self) -> bytes:
+        """Bytes received and not yet read as a line, with those waiting in the port."""
+        try:
+            waiting = self._port.in_waiting
+            if waiting:
+                self._lines.feed(self._port.read(waiting))
+        except Exception:  # a closed port: the next read says so
+            pass
+        return self._lines.held()
 
     def abort(self) -> None:
         """A blocked read returns within `SERIAL_POLL` and raises."""
@@ -294,12 +324,14 @@ class LineLink:
                 for _ in range(self.owed):
                     self.transport.readline(deadline)
                     self.owed -= 1
+                self._check_in_step("before the exchange", lines)
                 if lines:
                     self.transport.write(self._encode(lines))
                 expected = n_replies
                 for _ in range(n_replies):
                     replies.append(self.transport.readline(deadline).decode("ascii",
                                                                             "replace"))
+                self._check_in_step(f"after its {n_replies} replies", lines)
                 return replies
             except ConnectionLost as e:
                 self.fail(str(e))
@@ -307,6 +339,18 @@ class LineLink:
             except BaseException:
                 self.owed += expected - len(replies)
                 raise
+
+    def _check_in_step(self, when: str, lines: list[str]) -> None:
+        """ConnectionLost if a byte came that no command asked for (a line more than
+        asked, or a stale one from an earlier command): every later reply would be read
+        one line late."""
+        extra = self.transport.unread()
+        if extra:
+            line = extra.split(b"\n", 1)[0].rstrip(b"\r").decode("ascii", "replace")
+            asked = "; ".join(lines)[:60] or "nothing"
+            raise ConnectionLost(f"{self.transport.name}: a reply line more than asked "
+                                 f"({line[:40]!r}, {when}, asked {asked}): the replies are "
+                                 f"out of step")
 
     def _encode(self, lines: list[str]) -> bytes:
         return b"".join(s.encode("ascii") + self.eol for s in lines)
