@@ -10,6 +10,7 @@ to `:STR:FREE?`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -29,6 +30,7 @@ from microdex.station import (
 )
 from microdex.station.emulators import Mcs2Emulator
 from microdex.station.emulators import mcs2_stream as ms
+from microdex.station.stream import CLOCK_TOLERANCE
 
 RATE = 500
 BUFFER = ms.BUFFER_FRAMES
@@ -51,13 +53,57 @@ class MisreportingMcs2(Mcs2Emulator):
         return replies
 
 
+class EarlyFreeingPlayer(ms.StreamPlayer):
+    """A stream that frees a frame's place as soon as the axes start towards it (the
+    emulator's own frees it once reached): an MCS2 of the other reading of the guide,
+    whose free count runs one frame above the emulator's while it plays."""
+
+    def played(self, now: float) -> int:
+        reached = super().played(now)
+        return min(self.sent, reached + 1) if self.state == ms.RUNNING and self.started_at \
+            is not None else reached
+
+
+class EarlyFreeingMcs2(MisreportingMcs2):
+    """An honest MCS2 emulator (every report true) with `EarlyFreeingPlayer`."""
+
+    def __init__(self, controller: SimController, report: Callable[[int], int],
+                 query: str = "FREE?") -> None:
+        super().__init__(controller, report, query)
+        self.stream = EarlyFreeingPlayer(self.controller, self._error)
+
+
+class BoundLiarMcs2(MisreportingMcs2):
+    """An MCS2 emulator that reports the most free buffer the host accepts (`check_free`'s
+    bound, from the frames it got, the time since `:STR:OPEN` and the stream rate), plus
+    `over`: a liar as bold as the host allows, or one frame bolder."""
+
+    def __init__(self, controller: SimController, over: int) -> None:
+        super().__init__(controller, lambda free: free)
+        self.over = over
+        self.opened_at = 0.0
+
+    def _stream(self, prop: str, arg: str) -> list[str]:
+        now = self.controller.clock.now()
+        if prop == "OPEN":
+            self.opened_at = now
+        replies = super()._stream(prop, arg)
+        if prop != "FREE?" or self.stream.state == ms.IDLE:
+            return replies
+        sent, rate = self.stream.sent, self.stream.rate
+        playable = min(sent, math.floor((now - self.opened_at) * rate
+                                        * (1 + CLOCK_TOLERANCE)) + 1)
+        return [str(BUFFER - (sent - playable) + self.over)]
+
+
 class Rig:
     """A misreporting emulator on a manual clock (exact, repeatable) and a station on it."""
 
-    def __init__(self, report: Callable[[int], int], query: str = "FREE?") -> None:
+    def __init__(self, report: Callable[[int], int], query: str = "FREE?",
+                 emulator: type[MisreportingMcs2] = MisreportingMcs2) -> None:
         self.clock = ManualClock()
         self.ctrl = SimController(6, clock=self.clock, seed=4, referenced=True)
-        self.emu = MisreportingMcs2(self.ctrl, report, query).start()
+        self.emu = emulator(self.ctrl, report, query).start()
         self.stage = Mcs2Stage(TcpTransport(self.emu.host, self.emu.port, timeout=10.0),
                                clock=self.clock)
         self.station = Station([(self.stage, c) for c in range(6)], name="mcs2-emulator")
@@ -74,8 +120,9 @@ Rigged = Callable[..., Rig]
 def rigged() -> Iterator[Rigged]:
     made: list[Rig] = []
 
-    def make(report: Callable[[int], int], query: str = "FREE?") -> Rig:
-        made.append(Rig(report, query))
+    def make(report: Callable[[int], int], query: str = "FREE?",
+             emulator: type[MisreportingMcs2] = MisreportingMcs2) -> Rig:
+        made.append(Rig(report, query, emulator))
         return made[-1]
 
     yield make
@@ -89,7 +136,12 @@ def overflowed(rig: Rig) -> bool:
 
 def stream(rig: Rig, log: Path) -> ExecutionFault:
     """Stream a 3 s plan (1501 frames, more than the buffer); the fault it ends in."""
-    ex = Executor(rig.station, mode="stream", stream_rate=RATE, log_path=log)
+    return stream_on(rig.station, log)
+
+
+def stream_on(station: Station, log: Path) -> ExecutionFault:
+    """`stream` on any station."""
+    ex = Executor(station, mode="stream", stream_rate=RATE, log_path=log)
     traj = ex.prepare(*smooth_plan(3.0, 301, amplitude=150e-6))
     with pytest.raises(ExecutionFault) as info:
         ex.run(traj)
@@ -155,14 +207,19 @@ def test_an_unknown_stream_state_is_refused_at_the_first_poll(state: int, rigged
     assert all(not rig.ctrl.state(c).moving for c in range(6))
 
 
+@pytest.mark.parametrize("emulator", [MisreportingMcs2, EarlyFreeingMcs2])
+@pytest.mark.parametrize("stall_s", [0.1, 0.3])
 @pytest.mark.parametrize("where", ["before the query", "after the reply"])
-def test_a_host_late_by_100_ms_is_never_refused_by_the_bound(
-        where: str, rigged: Rigged, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_late_host_is_never_refused_by_the_bound(
+        where: str, stall_s: float, emulator: type[MisreportingMcs2], rigged: Rigged,
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A stalled host (or a slow link) only adds to the time the host counts: at every
-    third poll 100 ms pass before the query reaches the controller (it has played 50
-    frames more) or after its reply, and an honest controller plays to the end. A bound
-    timed before the exchange would refuse the first of them (50 frames over it)."""
-    rig = rigged(lambda free: free)
+    third poll 100 or 300 ms pass before the query reaches the controller (it has played
+    50 or 150 frames more) or after its reply, and an honest controller plays to the end.
+    A bound timed before the exchange would refuse the first of them; one without its
+    frame of slack would refuse, at the first poll, a controller that frees a frame's
+    place as the axes start towards it (`EarlyFreeingMcs2`)."""
+    rig = rigged(lambda free: free, "FREE?", emulator)
     status = rig.stage.stream_status
     polls: list[int] = []
 
@@ -170,10 +227,10 @@ def test_a_host_late_by_100_ms_is_never_refused_by_the_bound(
         polls.append(1)
         stall = len(polls) % 3 == 0
         if stall and where == "before the query":
-            rig.clock.sleep(0.1)
+            rig.clock.sleep(stall_s)
         reply = status(chans)
         if stall and where == "after the reply":
-            rig.clock.sleep(0.1)
+            rig.clock.sleep(stall_s)
         return reply
 
     monkeypatch.setattr(rig.stage, "stream_status", late)
@@ -181,3 +238,34 @@ def test_a_host_late_by_100_ms_is_never_refused_by_the_bound(
     result = ex.run(ex.prepare(*smooth_plan(3.0, 301, amplitude=150e-6)))
     assert result.status == "completed" and result.extras["frames_sent"] == 1501
     assert len(polls) >= 9 and not overflowed(rig)
+
+
+@pytest.mark.parametrize("over", [0, 1])
+def test_the_bound_is_the_most_the_host_trusts(over: int, tmp_path: Path) -> None:
+    """A liar at the bound (`over` 0) is trusted: the host fills what it claims, one frame
+    or more beyond what its buffer holds (its stream started after the open, and frees a
+    frame once reached), and the controller's own overflow stop ends the stream: a fault
+    in one line, every axis stopped. One frame bolder (`over` 1) is refused before a frame
+    too many is sent. Nothing beyond the bound is ever sent (docs/station.md)."""
+    clock = ManualClock()
+    ctrl = SimController(6, clock=clock, seed=4, referenced=True)
+    with BoundLiarMcs2(ctrl, over) as emu:
+        stage = Mcs2Stage(TcpTransport(emu.host, emu.port, timeout=10.0), clock=clock)
+        try:
+            station = Station([(stage, c) for c in range(6)], name="mcs2-emulator")
+            rig_fault = stream_on(station, tmp_path / "run.jsonl")
+        finally:
+            stage.close()
+    message = str(rig_fault)
+    assert "\n" not in message
+    if over:
+        assert "free stream buffer reported" in message, message
+        assert not any("overflow" in why for _, why in emu.stream.events)
+    else:
+        assert "Buffer overflow" in message, message
+        assert any("overflow" in why for _, why in emu.stream.events)
+    assert all(not ctrl.state(c).moving and ctrl.physical_velocity(c) == 0.0
+               for c in range(6))
+    records = read_log(tmp_path / "run.jsonl")
+    assert records[-1]["type"] == "final" and records[-1]["status"] == "fault"
+    assert any(r.get("kind") == "stop_all" for r in records)

@@ -219,7 +219,9 @@ class _Stream:
 
     def playable(self, now: float) -> int:
         """The most frames the controller can have played by clock time `now`: those sent,
-        or as many as the stream rate allows since the stream was opened."""
+        or as many as the stream rate allows since the stream was opened, and one more (a
+        controller may free a frame's place as the axes start towards it; the emulator
+        frees it once they reach it)."""
         elapsed = max(now - self.opened_at, 0.0) * self.rate * (1 + CLOCK_TOLERANCE)
         return min(self.sent, math.floor(elapsed) + 1)
 
@@ -227,7 +229,10 @@ class _Stream:
         """Refuse (StationError) a free buffer count that cannot be true at `now`: outside
         0 to BUFFER_FRAMES, or more than the buffer less the frames sent and not yet
         playable. The host thus never sends more than its own count says the buffer can
-        hold; an overstatement within it still ends in the controller's overflow stop."""
+        hold. An overstatement within it (as much as that frame, the frames of the time
+        from the open to the stream's start and the clock tolerance) still ends in the
+        controller's overflow stop, which the host reports in one line; the host cannot
+        tell it from the truth, as it cannot see when the stream started."""
         most = BUFFER_FRAMES - (self.sent - self.playable(now))
         if not 0 <= free <= most:
             raise StationError(
