@@ -1,0 +1,72 @@
+"""`microdex run` under a file-size limit (`ulimit -f`, a service's LimitFSIZE): the run log
+outgrows it mid-run. The kernel then sends SIGXFSZ, whose default action would kill the
+process, axes moving, the log cut short; CPython ignores it from start-up, so the write
+fails (EFBIG, as a full disk gives ENOSPC) and the run must stop every axis and end in one
+line naming the log. This holds that path: the limit is real, set in the child.
+
+`microdex run` runs in its own process with the limit set (RLIMIT_FSIZE); the MCS2
+emulator runs here, and its record of the commands it received tells whether the host
+stopped the axes (a killed host's axes are stopped by the emulator's own reaction to the
+dropped link, which records no :STOP command).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from station_contract import smooth_plan
+
+from microdex.station import SimController, read_log
+from microdex.station.emulators import Mcs2Emulator
+
+LIMIT = 16_000  # bytes: the header and the first ticks, not the whole run
+
+
+class RecordingMcs2(Mcs2Emulator):
+    """The MCS2 emulator keeping every command line it received."""
+
+    def __init__(self, controller: SimController) -> None:
+        super().__init__(controller)
+        self.lines: list[str] = []
+
+    def handle(self, line: str) -> list[str]:
+        self.lines.append(line)
+        return super().handle(line)
+
+
+def limited() -> None:
+    """In the child: files may not grow beyond LIMIT bytes."""
+    resource.setrlimit(resource.RLIMIT_FSIZE, (LIMIT, resource.getrlimit(
+        resource.RLIMIT_FSIZE)[1]))
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGXFSZ"), reason="no file-size limit signal")
+def test_a_run_log_outgrowing_the_file_size_limit_stops_every_axis(tmp_path: Path) -> None:
+    t, base = smooth_plan(3.0, 301, amplitude=100e-6)
+    plan = tmp_path / "plan.json"
+    plan.write_text(json.dumps({"format": "microdex.plan",
+                                "samples": {"t": t.tolist(), "base": base.tolist()}}))
+    log = tmp_path / "run.jsonl"
+    ctrl = SimController(6, referenced=True, seed=2)  # real clock, like the command
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}  # no cache file to outgrow it
+    with RecordingMcs2(ctrl) as emu:
+        proc = subprocess.run(
+            [sys.executable, "-c", "from microdex.cli import app; app()", "run", str(plan),
+             "--station", f"mcs2://127.0.0.1:{emu.port}", "--log", str(log),
+             "--period", "0.05"], capture_output=True, text=True, timeout=120,
+            preexec_fn=limited, env=env)
+        stops = {line for line in emu.lines if line.startswith(":STOP")}
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)
+    assert proc.stderr.count("\n") == 1 and "run.jsonl" in proc.stderr, proc.stderr
+    assert "File too large" in proc.stderr, proc.stderr
+    assert stops == {f":STOP{ch}" for ch in range(6)}, sorted(stops)
+    assert not any(ctrl.state(ch).moving for ch in range(6))
+    records = read_log(log)  # what was written stays readable
+    assert records[0]["type"] == "header" and log.stat().st_size <= LIMIT
