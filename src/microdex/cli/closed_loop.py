@@ -12,7 +12,7 @@ import typer
 
 from microdex.cli.errors import fail
 from microdex.errors import InputError, MicrodexError
-from microdex.station.signals import describe_interrupt, shielded
+from microdex.station.signals import describe_fault, describe_interrupt, shielded
 
 CAMERAS = ("twin",)
 """The cameras a closed loop on stages can take."""
@@ -68,6 +68,13 @@ def _on_stages(plan: Any, station: str, log: Path | None, seed: int, signals: An
             fail(e, signals=signals)
         signals.acknowledge()
         fail(f"closed loop stopped, all axes stopped: {e}", code=1)
+    except Exception as e:  # anything else (a camera's own error): one line, not a traceback
+        failed = stop_all(st)  # the run stopped them (and logged it) if it had begun
+        if loop is None or loop.runlog.path is None:
+            _log_unstarted(log, station, "connect" if st is None else "before the run",
+                           describe_fault(e) + failed)
+        signals.acknowledge()
+        fail(f"closed loop stopped, all axes stopped: {describe_fault(e)}{failed}", code=1)
     except KeyboardInterrupt as e:  # a signal before the run's own handling (and log)
         if loop is None or loop.runlog.path is None:
             failed = stop_all(st)

@@ -21,12 +21,17 @@ from microdex.closedloop.plant import OPERATOR_STOP, Commands, Stoppable, identi
 from microdex.closedloop.supervisor import GaveUp
 from microdex.model import Scene
 from microdex.sim import Trace, simulate_bases
+from microdex.station.errors import StationError
 from microdex.station.executor import ExecutionFault, Executor
 from microdex.station.station import Station
 from microdex.station.twin import DigitalTwin
 from microdex.vision.camera_clock import scene_camera
 
 Array = NDArray[np.float64]
+STALE_TOLERANCE = 0.5
+"""How far (frame periods) a frame may be exposed before the rest it should show: the
+camera's clock rounding; a frame older than that is one delivered before the move (the
+camera stopped delivering), never one of the stages at rest."""
 
 
 class StationPlant(Stoppable, Commands):
@@ -126,7 +131,8 @@ class StationPlant(Stoppable, Commands):
 
     def frame(self) -> tuple[NDArray[np.generic], Array, float]:
         """The first frame exposed after the stages came to rest: the image, the commanded
-        stage positions (W) and its exposure time (plan clock)."""
+        stage positions (W) and its exposure time (plan clock). StationError (every axis
+        stopped) if the camera's newest frame is older than the rest: no new frame came."""
         self._halt_if_stopped()
         try:
             image, exposure = self._snap()
@@ -146,7 +152,12 @@ class StationPlant(Stoppable, Commands):
             if self._last is not None:
                 self._record(delivery, self._last[1])
         got = self.camera.snap(delivery)
-        return got.image, float(got.timestamp)
+        exposed = float(got.timestamp)
+        if exposed < rest - STALE_TOLERANCE / self.clock.rate:
+            raise StationError(f"camera: the newest frame was exposed at {exposed:.3f} s, "
+                               f"before the stages came to rest at {rest:.3f} s: it stopped "
+                               f"delivering frames (none to measure the object by)")
+        return got.image, exposed
 
     def simulate(self, **options: Any) -> Trace:
         """The object's run under the measured bases (`simulate_bases` options): the
