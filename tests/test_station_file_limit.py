@@ -26,6 +26,7 @@ from station_contract import smooth_plan
 from microdex.station import SimController, read_log
 from microdex.station.emulators import Mcs2Emulator
 
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 LIMIT = 16_000  # bytes: the header and the first ticks, not the whole run
 
 
@@ -70,3 +71,30 @@ def test_a_run_log_outgrowing_the_file_size_limit_stops_every_axis(tmp_path: Pat
     assert not any(ctrl.state(ch).moving for ch in range(6))
     records = read_log(log)  # what was written stays readable
     assert records[0]["type"] == "header" and log.stat().st_size <= LIMIT
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGXFSZ"), reason="no file-size limit signal")
+def test_a_closed_loop_log_outgrowing_the_limit_is_a_run_fault_in_one_line(
+        tmp_path: Path) -> None:
+    """The closed loop's log write failed out of the supervisor as a bare OSError: the
+    stages were stopped, but the command reported bad input (exit 2), unlike `run`."""
+    plan = tmp_path / "plan.json"
+    made = subprocess.run([sys.executable, "-c", "from microdex.cli import app; app()",
+                           "plan", str(EXAMPLES / "paper_220um.toml"), "-o", str(plan)],
+                          capture_output=True, text=True, timeout=300)
+    assert made.returncode == 0, made.stderr
+    log = tmp_path / "run.jsonl"
+    ctrl = SimController(6, referenced=True, seed=3)
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+    with RecordingMcs2(ctrl) as emu:
+        proc = subprocess.run(
+            [sys.executable, "-c", "from microdex.cli import app; app()", "run", str(plan),
+             "--closed-loop", "--station", f"mcs2://127.0.0.1:{emu.port}", "--camera",
+             "twin", "--log", str(log)], capture_output=True, text=True, timeout=300,
+            preexec_fn=limited, env=env)
+        stops = {line for line in emu.lines if line.startswith(":STOP")}
+    assert proc.returncode == 1, (proc.returncode, proc.stderr)
+    assert proc.stderr.count("\n") == 1 and "run.jsonl" in proc.stderr, proc.stderr
+    assert "File too large" in proc.stderr and "all axes stopped" in proc.stderr, proc.stderr
+    assert stops == {f":STOP{ch}" for ch in range(6)}, sorted(stops)
+    assert not any(ctrl.state(ch).moving for ch in range(6))
