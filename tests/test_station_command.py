@@ -166,3 +166,34 @@ def test_paper_220_on_the_simulated_station(paper_220_plan: object, tmp_path: Pa
     assert "simulated object: success" in out
     error_um = float(out.split("pose error ")[1].split(" µm")[0])
     assert error_um < 5.0
+
+
+@pytest.mark.parametrize("given", ["plan", "calibration", "closed loop's plan", "hard link"])
+def test_a_run_log_on_an_input_file_is_refused_before_it_overwrites_it(
+        given: str, plan: Path, tmp_path: Path) -> None:
+    """`--log plan.json` (or the calibration file, or a link to either) used to run and
+    leave the run log where the plan or the calibration was."""
+    calibration = pytest.importorskip("microdex.calibration")
+    from microdex.io import save_calibration
+    from microdex.vision.camera_model import CameraModel
+
+    cam = CameraModel()
+    h = np.asarray(cam.work_to_image_matrix, dtype=float)
+    cal = save_calibration(calibration.Calibration(
+        cam, tuple(calibration.FingerCalibration(h) for _ in range(3)),
+        date="2026-01-01T00:00:00Z"), tmp_path / "cal.json")
+    args = [str(plan)]
+    target = plan
+    if given == "calibration":
+        args += ["--calibration", str(cal)]
+        target = cal
+    elif given == "closed loop's plan":
+        args += ["--closed-loop"]
+    elif given == "hard link":
+        target = tmp_path / "also-plan.json"
+        target.hardlink_to(plan)
+    kept = target.read_bytes()
+    code, out, err = invoke(*args, "--log", str(target))
+    assert code == 2, (out, err)
+    assert err.count("\n") == 1 and err.startswith("error: --log") and "overwrite" in err, err
+    assert target.read_bytes() == kept
