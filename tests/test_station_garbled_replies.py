@@ -16,9 +16,11 @@ import pytest
 from station_contract import smooth_plan
 
 from microdex.station import (
+    ConnectionLost,
     ExecutionFault,
     Executor,
     ManualClock,
+    Mcs2Stage,
     McsStage,
     SimController,
     Station,
@@ -27,7 +29,7 @@ from microdex.station import (
     read_log,
     station_from_url,
 )
-from microdex.station.emulators import McsEmulator
+from microdex.station.emulators import Mcs2Emulator, McsEmulator
 from microdex.station.executor import LINK_CHECK_BUDGET
 
 
@@ -96,3 +98,39 @@ def test_a_controller_answering_slowly_is_refused_within_the_link_checks_budget(
     assert found is not None, str(info.value)
     probes = int(found.group(1))
     assert 1 <= probes <= math.floor(LINK_CHECK_BUDGET / delay) + 1, str(info.value)
+
+
+class NegativeCountMcs2(Mcs2Emulator):
+    """The MCS2 emulator answering the next `:SYST:ERR:COUN?` after `lie()` with -1."""
+
+    def __init__(self, controller: SimController) -> None:
+        super().__init__(controller)
+        self.lying = False
+
+    def handle(self, line: str) -> list[str]:
+        replies = super().handle(line)
+        if self.lying and line.upper().strip() == ":SYST:ERR:COUN?":
+            self.lying = False
+            return ["-1"]
+        return replies
+
+
+def test_a_negative_mcs2_error_count_is_out_of_step() -> None:
+    """-1 errors was taken for "some": one error read, none there, and the read failed as
+    "controller error 0 'unknown error'", the link kept for every later reply."""
+    clock = ManualClock()
+    ctrl = SimController(6, clock=clock, seed=2, referenced=True)
+    with NegativeCountMcs2(ctrl) as emu:
+        stage = Mcs2Stage(TcpTransport(emu.host, emu.port, timeout=10.0), clock=clock)
+        try:
+            emu.lying = True
+            with pytest.raises(StationError, match=r"malformed reply '-1' for the error "
+                                                   r"count \(:SYST:ERR:COUN\?\), not an "
+                                                   r"integer from 0 up") as info:
+                stage.read([0])
+            assert "\n" not in str(info.value) and "unknown error" not in str(info.value)
+            with pytest.raises(ConnectionLost, match="malformed reply '-1'"):
+                stage.read([1])  # the link is failed
+            stage.stop_all()  # confirmed on a second connection
+        finally:
+            stage.close()

@@ -79,7 +79,7 @@ class Mcs2Stage(BaseStage):
 
     def _handshake(self) -> None:
         self._drain_errors()  # errors left from an earlier session are not ours
-        n = self._int(self._send([], [":DEV:NOCH?"])[0], "the channel count (:DEV:NOCH?)")
+        n = self._count(self._send([], [":DEV:NOCH?"])[0], "the channel count (:DEV:NOCH?)")
         if max(self._axes) >= n:
             raise StationError(f"{self.name}: controller has {n} channels, "
                                f"channel {max(self._axes)} requested")
@@ -105,6 +105,17 @@ class Mcs2Stage(BaseStage):
             self.link.fail(message)
             raise StationError(message)
         return int(text)
+
+    def _count(self, reply: str, what: str) -> int:
+        """An integer from 0 up (a count, a state word); anything else means the replies
+        are out of step, as for `_int`."""
+        n = self._int(reply, what)
+        if n < 0:
+            message = (f"{self.name}: malformed reply {reply[:80]!r} for {what}, not an "
+                       f"integer from 0 up")
+            self.link.fail(message)
+            raise StationError(message)
+        return n
 
     def _drain_errors(self, link: LineLink | None = None, count: int = 0
                       ) -> list[tuple[int, str]]:
@@ -138,7 +149,7 @@ class Mcs2Stage(BaseStage):
                       link: LineLink | None = None) -> list[str]:
         """Raise on the queued errors counted by the last reply (read on `link`, the one
         that counted them; by default the stage's); the other replies."""
-        count = self._int(replies[-1], "the error count (:SYST:ERR:COUN?)")
+        count = self._count(replies[-1], "the error count (:SYST:ERR:COUN?)")
         if count:
             errors = self._drain_errors(link, count)
             code, msg = errors[0] if errors else (0, "unknown error")
@@ -151,7 +162,7 @@ class Mcs2Stage(BaseStage):
         out = {}
         for i, ch in enumerate(axes):
             pos = self._int(replies[2 * i], f"the position of channel {ch}") * 1e-12
-            state = self._int(replies[2 * i + 1], f"the state of channel {ch}")
+            state = self._count(replies[2 * i + 1], f"the state of channel {ch}")
             out[ch] = Reading(pos, decode_state(state))
         return out
 
@@ -223,7 +234,7 @@ class Mcs2Stage(BaseStage):
         error it queues (no stream left to abort) is drained: the stop that follows must
         not report it."""
         def drain(link: LineLink, replies: list[str]) -> list[str]:
-            count = self._int(replies[0], "the error count (:SYST:ERR:COUN?)")
+            count = self._count(replies[0], "the error count (:SYST:ERR:COUN?)")
             if count:
                 self._drain_errors(link, count)
             return replies
