@@ -385,3 +385,20 @@ def test_a_safety_bound_that_cannot_hold_is_refused(option: str, value: float) -
                                              r"and finite$") as info:
         Executor(station, **{option: value})
     assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize(("url", "words"), [
+    ("mcs://127.0.0.1:1?keepalive=yes", r"keepalive='yes' must be 1, true, 0 or false"),
+    ("mcs://127.0.0.1:1?keepalive", r"keepalive='' must be 1, true, 0 or false"),
+    ("mcs://127.0.0.1:1?keepAlive=1", r"unknown option 'keepAlive': mcs:// takes keepalive"),
+    ("mcs2://127.0.0.1:1?keepalive=1", r"unknown option 'keepalive': mcs2:// takes none"),
+    ("mcs://127.0.0.1:1?baud=9600", r"unknown option 'baud': mcs:// takes keepalive"),
+])
+def test_a_url_option_it_would_ignore_is_refused_before_connecting(url: str,
+                                                                   words: str) -> None:
+    """A misspelt or inapplicable option was dropped without a word: `?keepalive=yes`, or
+    `?keepalive=1` on the MCS2 (which has none), ran with no keep-alive armed while the
+    operator counted on it to stop the axes of a host that dies."""
+    with pytest.raises(RequestRefused, match=words) as info:
+        station_from_url(url)  # nothing listens on port 1: the refusal comes first
+    assert "\n" not in str(info.value)

@@ -174,7 +174,8 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
 
     "sim" is a referenced simulated station. Query options: ``?keepalive=1`` enables the
     MCS ``:K`` keep-alive command; ``mcs+serial:///dev/ttyUSB0?baud=9600`` sets the serial
-    rate (default 115200). DEVICE is a path (``/dev/ttyUSB0``) or a port name (``COM3``).
+    rate (default 115200); any other option, or one on a scheme without it, is refused.
+    DEVICE is a path (``/dev/ttyUSB0``) or a port name (``COM3``).
     """
     from microdex.station.mcs import McsStage
     from microdex.station.mcs2 import Mcs2Stage
@@ -186,7 +187,7 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
         raise RequestRefused(f"channels must list 6 channel numbers, got {chans}")
     parts = _split(url)
     scheme = parts.scheme or url
-    options = {k: v[-1] for k, v in parse_qs(parts.query).items()}
+    options = _options(url, scheme, parts.query)
 
     def assembled(stage: Stage) -> Station:
         return Station([(stage, c) for c in chans], cameras=cameras, calibration=calibration,
@@ -197,7 +198,7 @@ def station_from_url(url: str = "sim", *, clock: Clock | None = None,
         stage = SimStage(channels=list(range(max(chans) + 1)), clock=clock, limits=limits,
                          seed=seed, referenced=True)
     elif scheme in ("mcs", "mcs2", "mcs+serial"):
-        keepalive = options.get("keepalive") in ("1", "true")
+        keepalive = options.get("keepalive", "0") in ("1", "true")
 
         def on(transport: Transport) -> Station:  # the handshake, then the station
             if scheme != "mcs2":
@@ -249,6 +250,31 @@ def _split(url: str) -> SplitResult:
         raise InputError("station URL", url, "has port 0: give the controller's port "
                                              "(1-65535)")
     return parts
+
+
+URL_OPTIONS = {"mcs": ("keepalive",), "mcs+serial": ("keepalive", "baud"), "mcs2": ()}
+"""The query options each controller URL takes; any other is refused, not dropped: a
+safety option misspelt (`?keepAlive=1`) or given where it does not apply (the MCS2 has no
+keep-alive) must not leave the operator counting on it."""
+
+
+def _options(url: str, scheme: str, query: str) -> dict[str, str]:
+    """The query options of a station URL (the last of a repeated one), each one its
+    scheme takes (`URL_OPTIONS`), keepalive one of 1, true, 0, false; RequestRefused
+    otherwise. The locators of other schemes are not looked into."""
+    options = {k: v[-1] for k, v in parse_qs(query, keep_blank_values=True).items()}
+    if scheme not in URL_OPTIONS:
+        return options
+    takes = URL_OPTIONS[scheme]
+    for name in options:
+        if name not in takes:
+            raise RequestRefused(f"station URL {url!r}: unknown option {name!r}: {scheme}:// "
+                                 f"takes {', '.join(takes) or 'none'}")
+    keepalive = options.get("keepalive", "0")
+    if keepalive not in ("1", "true", "0", "false"):
+        raise RequestRefused(f"station URL {url!r}: keepalive={keepalive!r} must be 1, true, "
+                             f"0 or false")
+    return options
 
 
 def _link(url: str, parts: SplitResult, options: dict[str, str], timeout: float) -> Transport:
