@@ -230,16 +230,20 @@ class Mcs2Stage(BaseStage):
         self._send([":STR:CLOS"], [])
 
     def stream_abort(self) -> None:
-        """Abort the stream (every channel stops at once); preempts a stuck exchange. An
-        error it queues (no stream left to abort) is drained: the stop that follows must
-        not report it."""
+        """Abort the stream (every channel stops at once) and stop every channel, in one
+        write; preempts a stuck exchange. The stops go with the abort: its spelling is
+        assumed (module docstring), and on a failed link this write may be the only one
+        to reach the controller (the link is shut after it; a controller that takes one
+        connection gives no second). An error it queues (no stream left to abort) is
+        drained: the stop that follows must not report it."""
         def drain(link: LineLink, replies: list[str]) -> list[str]:
             count = self._count(replies[0], "the error count (:SYST:ERR:COUN?)")
             if count:
                 self._drain_errors(link, count)
             return replies
 
-        self.link.urgent([":STR:ABOR", ":SYST:ERR:COUN?"], 1, after=drain)
+        self.link.urgent([":STR:ABOR", *(f":STOP{ch}" for ch in self._axes),
+                          ":SYST:ERR:COUN?"], 1, after=drain)
 
     def close(self) -> None:
         """Close the link."""

@@ -15,7 +15,6 @@ completes the run log and raises `ExecutionFault`.
 
 from __future__ import annotations
 
-import contextlib
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
@@ -254,9 +253,12 @@ class _Stream:
                 ex._record("event", t=clock.now(), kind="fault", message=fault)
                 earlier, aborted = ex._stop, not self.opened
                 if self.opened:
-                    with contextlib.suppress(StationError):
+                    try:
                         self.stage.stream_abort()
                         aborted = True
+                    except StationError as e:  # written, maybe, but not confirmed: say so
+                        ex._record("event", t=clock.now(), kind="stream_abort",
+                                   failure=str(e))
                 stop = ex._halt(fault)
                 if earlier is not None and not aborted:  # that stop may predate the stream
                     failures = ex.station.stop_all()
