@@ -152,3 +152,32 @@ def test_a_stale_line_waiting_before_an_exchange_is_seen_before_the_write() -> N
         th.join(timeout=5)
         srv.close()
     assert got in ([], [b""])  # nothing was written
+
+
+def test_a_stray_carriage_return_is_no_reply_line() -> None:
+    """A peer ending its lines LF CR leaves a CR behind each: no line, and the next reply
+    reads the same with it (it is stripped), so it does not fail the link."""
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+
+    def peer() -> None:
+        conn, _ = srv.accept()
+        with conn:
+            conn.settimeout(5.0)
+            for reply in (b"6\n\r", b"7\n\r"):
+                with contextlib.suppress(OSError):
+                    conn.recv(100)
+                    conn.sendall(reply)
+
+    th = threading.Thread(target=peer, daemon=True)
+    th.start()
+    link = LineLink(TcpTransport("127.0.0.1", srv.getsockname()[1], timeout=2.0))
+    try:
+        assert link.exchange(["Q"], 1) == ["6"]
+        assert link.exchange(["Q"], 1)[0].strip() == "7"
+        assert link.broken is None
+    finally:
+        link.close()
+        th.join(timeout=5)
+        srv.close()

@@ -343,9 +343,10 @@ class LineLink:
     def _check_in_step(self, when: str, lines: list[str]) -> None:
         """ConnectionLost if a byte came that no command asked for (a line more than
         asked, or a stale one from an earlier command): every later reply would be read
-        one line late."""
+        one line late. Blanks and CRs alone are no line (a peer ending its lines LF CR
+        leaves a CR before the next reply, which strips it)."""
         extra = self.transport.unread()
-        if extra:
+        if extra.strip(b" \t\r"):
             line = extra.split(b"\n", 1)[0].rstrip(b"\r").decode("ascii", "replace")
             asked = "; ".join(lines)[:60] or "nothing"
             raise ConnectionLost(f"{self.transport.name}: a reply line more than asked "
