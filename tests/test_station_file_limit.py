@@ -18,6 +18,7 @@ import resource
 import signal
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -27,7 +28,8 @@ from microdex.station import SimController, read_log
 from microdex.station.emulators import Mcs2Emulator
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-LIMIT = 16_000  # bytes: the header and the first ticks, not the whole run
+RUN_LIMIT = 6_000  # bytes: the run log's header and its first ticks, not the whole run
+LOOP_LIMIT = 600  # the closed loop's header, not its first frame's record (before a move)
 
 
 class RecordingMcs2(Mcs2Emulator):
@@ -42,10 +44,12 @@ class RecordingMcs2(Mcs2Emulator):
         return super().handle(line)
 
 
-def limited() -> None:
-    """In the child: files may not grow beyond LIMIT bytes."""
-    resource.setrlimit(resource.RLIMIT_FSIZE, (LIMIT, resource.getrlimit(
-        resource.RLIMIT_FSIZE)[1]))
+def limited(size: int) -> Callable[[], None]:
+    """What the child runs first: files may not grow beyond `size` bytes."""
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (size, resource.getrlimit(
+            resource.RLIMIT_FSIZE)[1]))
+    return limit
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGXFSZ"), reason="no file-size limit signal")
@@ -61,8 +65,8 @@ def test_a_run_log_outgrowing_the_file_size_limit_stops_every_axis(tmp_path: Pat
         proc = subprocess.run(
             [sys.executable, "-c", "from microdex.cli import app; app()", "run", str(plan),
              "--station", f"mcs2://127.0.0.1:{emu.port}", "--log", str(log),
-             "--period", "0.05"], capture_output=True, text=True, timeout=120,
-            preexec_fn=limited, env=env)
+             "--period", "0.2"], capture_output=True, text=True, timeout=120,
+            preexec_fn=limited(RUN_LIMIT), env=env)
         stops = {line for line in emu.lines if line.startswith(":STOP")}
     assert proc.returncode == 1, (proc.returncode, proc.stderr)
     assert proc.stderr.count("\n") == 1 and "run.jsonl" in proc.stderr, proc.stderr
@@ -70,14 +74,16 @@ def test_a_run_log_outgrowing_the_file_size_limit_stops_every_axis(tmp_path: Pat
     assert stops == {f":STOP{ch}" for ch in range(6)}, sorted(stops)
     assert not any(ctrl.state(ch).moving for ch in range(6))
     records = read_log(log)  # what was written stays readable
-    assert records[0]["type"] == "header" and log.stat().st_size <= LIMIT
+    assert records[0]["type"] == "header" and log.stat().st_size <= RUN_LIMIT
+    assert any(r["type"] == "command" for r in records)  # it failed mid-run
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGXFSZ"), reason="no file-size limit signal")
 def test_a_closed_loop_log_outgrowing_the_limit_is_a_run_fault_in_one_line(
         tmp_path: Path) -> None:
-    """The closed loop's log write failed out of the supervisor as a bare OSError: the
-    stages were stopped, but the command reported bad input (exit 2), unlike `run`."""
+    """The closed loop's log write failed out of the supervisor as a bare OSError (here at
+    its first frame's record, before any move: no link check to pass on a loaded host):
+    the stages were stopped, but the command reported bad input (exit 2), unlike `run`."""
     plan = tmp_path / "plan.json"
     made = subprocess.run([sys.executable, "-c", "from microdex.cli import app; app()",
                            "plan", str(EXAMPLES / "paper_220um.toml"), "-o", str(plan)],
@@ -91,7 +97,7 @@ def test_a_closed_loop_log_outgrowing_the_limit_is_a_run_fault_in_one_line(
             [sys.executable, "-c", "from microdex.cli import app; app()", "run", str(plan),
              "--closed-loop", "--station", f"mcs2://127.0.0.1:{emu.port}", "--camera",
              "twin", "--log", str(log)], capture_output=True, text=True, timeout=300,
-            preexec_fn=limited, env=env)
+            preexec_fn=limited(LOOP_LIMIT), env=env)
         stops = {line for line in emu.lines if line.startswith(":STOP")}
     assert proc.returncode == 1, (proc.returncode, proc.stderr)
     assert proc.stderr.count("\n") == 1 and "run.jsonl" in proc.stderr, proc.stderr
