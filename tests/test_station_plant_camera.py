@@ -114,7 +114,9 @@ def test_a_camera_that_times_out_ends_the_command_in_one_line(
 
     def dead_camera(twin: DigitalTwin, model: Any = None, optics: Any = None,
                     seed: int | None = 0) -> TwinCamera:
-        return DeadTwinCamera(twin.scene, twin.state_at, twin.now, model, optics, seed)
+        camera = DeadTwinCamera(twin.scene, twin.state_at, twin.now, model, optics, seed)
+        camera.delivered = 0  # dead at the tare, before a move: no link check on the way
+        return camera
 
     monkeypatch.setattr(DigitalTwin, "camera", dead_camera)
     ctrl = SimController(6, referenced=True, seed=SEED)  # real clock, like the command
