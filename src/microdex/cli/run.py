@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import signal
 import sys
@@ -111,6 +112,11 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
             raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
         except typer.Exit as e:  # a signal sets the status, whatever else went wrong
             raise typer.Exit(signals.exit_code or e.exit_code) from None
+        except OSError as e:  # no terminal to report to (a hang-up closed it)
+            if e.errno not in GONE or e.filename is not None or signals.exit_code is None:
+                raise
+            _without_terminal()
+            raise typer.Exit(signals.exit_code) from None
 
 
 def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, period: float,
@@ -194,6 +200,18 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
     finally:
         with shielded():
             close_station(st)
+
+
+GONE = (errno.EIO, errno.EPIPE)
+"""A write's errors once the terminal or the pipe read from is gone."""
+
+
+def _without_terminal() -> None:
+    """Send what is still to be printed to the null device: the terminal is gone (the
+    axes are stopped and the log complete), and the text that could not be written must
+    not fail the exit again, turning the signal's status into another."""
+    null = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115 - open until the exit
+    sys.stdout = sys.stderr = null
 
 
 def _refuse_with_closed_loop(**given: bool) -> None:
