@@ -4,6 +4,8 @@
 from __future__ import annotations
 
 import contextlib
+import errno
+import os
 import signal
 import sys
 from pathlib import Path
@@ -116,6 +118,11 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
             raise typer.Exit(signals.exit_code or exit_code(signal.SIGINT)) from None
         except typer.Exit as e:  # a signal sets the status, whatever else went wrong
             raise typer.Exit(signals.exit_code or e.exit_code) from None
+        except OSError as e:  # no terminal to report to (a hang-up closed it)
+            if e.errno not in GONE or e.filename is not None or signals.exit_code is None:
+                raise
+            _without_terminal()
+            raise typer.Exit(signals.exit_code) from None
 
 
 def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, period: float,
@@ -132,6 +139,7 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
 
     st = ex = None
     try:
+        refuse_log_over(log, plan=plan_path, calibration=calibration)
         if stream_rate is not None and not stream:
             raise InputError("--stream-rate", stream_rate, "needs --stream")
         if stream_rate is not None and not 1 <= stream_rate <= MAX_RATE:
@@ -200,6 +208,18 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
             close_station(st)
 
 
+GONE = (errno.EIO, errno.EPIPE)
+"""A write's errors once the terminal or the pipe read from is gone."""
+
+
+def _without_terminal() -> None:
+    """Send what is still to be printed to the null device: the terminal is gone (the
+    axes are stopped and the log complete), and the text that could not be written must
+    not fail the exit again, turning the signal's status into another."""
+    null = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115 - open until the exit
+    sys.stdout = sys.stderr = null
+
+
 def _refuse_with_closed_loop(**given: bool) -> None:
     """The options `run --closed-loop` has no use for: one line naming the first given."""
     from microdex.station.closed_loop import not_with
@@ -215,10 +235,22 @@ def _closed_loop(plan_path: Path, station: str, log: Path | None, seed: int,
     from microdex.cli.closed_loop import run_closed_loop
 
     try:
+        refuse_log_over(log, plan=plan_path)
         _, plan, _, _ = _read_plan(plan_path)
     except (MicrodexError, OSError) as e:
         fail(e, signals=signals)
     run_closed_loop(plan, station, log, seed, signals, camera)
+
+
+def refuse_log_over(log: Path | None, **inputs: Path | None) -> None:
+    """InputError if the run log `log` is one of the command's input files (`inputs`,
+    named by option; a link to one too): opening it would overwrite that file."""
+    if log is None or not log.exists():
+        return
+    for option, path in inputs.items():
+        if path is not None and path.exists() and os.path.samefile(log, path):
+            raise InputError("--log", str(log), f"is the {option} file: the run log would "
+                                                f"overwrite it")
 
 
 def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> None:

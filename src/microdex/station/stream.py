@@ -15,7 +15,6 @@ completes the run log and raises `ExecutionFault`.
 
 from __future__ import annotations
 
-import contextlib
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
@@ -219,7 +218,9 @@ class _Stream:
 
     def playable(self, now: float) -> int:
         """The most frames the controller can have played by clock time `now`: those sent,
-        or as many as the stream rate allows since the stream was opened."""
+        or as many as the stream rate allows since the stream was opened, and one more (a
+        controller may free a frame's place as the axes start towards it; the emulator
+        frees it once they reach it)."""
         elapsed = max(now - self.opened_at, 0.0) * self.rate * (1 + CLOCK_TOLERANCE)
         return min(self.sent, math.floor(elapsed) + 1)
 
@@ -227,7 +228,10 @@ class _Stream:
         """Refuse (StationError) a free buffer count that cannot be true at `now`: outside
         0 to BUFFER_FRAMES, or more than the buffer less the frames sent and not yet
         playable. The host thus never sends more than its own count says the buffer can
-        hold; an overstatement within it still ends in the controller's overflow stop."""
+        hold. An overstatement within it (as much as that frame, the frames of the time
+        from the open to the stream's start and the clock tolerance) still ends in the
+        controller's overflow stop, which the host reports in one line; the host cannot
+        tell it from the truth, as it cannot see when the stream started."""
         most = BUFFER_FRAMES - (self.sent - self.playable(now))
         if not 0 <= free <= most:
             raise StationError(
@@ -249,9 +253,12 @@ class _Stream:
                 ex._record("event", t=clock.now(), kind="fault", message=fault)
                 earlier, aborted = ex._stop, not self.opened
                 if self.opened:
-                    with contextlib.suppress(StationError):
+                    try:
                         self.stage.stream_abort()
                         aborted = True
+                    except StationError as e:  # written, maybe, but not confirmed: say so
+                        ex._record("event", t=clock.now(), kind="stream_abort",
+                                   failure=str(e))
                 stop = ex._halt(fault)
                 if earlier is not None and not aborted:  # that stop may predate the stream
                     failures = ex.station.stop_all()
