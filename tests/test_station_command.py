@@ -195,5 +195,5 @@ def test_a_run_log_on_an_input_file_is_refused_before_it_overwrites_it(
     kept = target.read_bytes()
     code, out, err = invoke(*args, "--log", str(target))
     assert code == 2, (out, err)
-    assert err.count("\n") == 1 and err.startswith("error: --log") and "overwrite" in err, err
+    assert err.count("\n") == 1 and err.startswith("error: --log") and "destroy" in err, err
     assert target.read_bytes() == kept

@@ -139,7 +139,6 @@ def _execute(plan_path: Path, station: str, dry_run: bool, log: Path | None, per
 
     st = ex = None
     try:
-        refuse_log_over(log, plan=plan_path, calibration=calibration)
         if stream_rate is not None and not stream:
             raise InputError("--stream-rate", stream_rate, "needs --stream")
         if stream_rate is not None and not 1 <= stream_rate <= MAX_RATE:
@@ -235,22 +234,10 @@ def _closed_loop(plan_path: Path, station: str, log: Path | None, seed: int,
     from microdex.cli.closed_loop import run_closed_loop
 
     try:
-        refuse_log_over(log, plan=plan_path)
         _, plan, _, _ = _read_plan(plan_path)
     except (MicrodexError, OSError) as e:
         fail(e, signals=signals)
     run_closed_loop(plan, station, log, seed, signals, camera)
-
-
-def refuse_log_over(log: Path | None, **inputs: Path | None) -> None:
-    """InputError if the run log `log` is one of the command's input files (`inputs`,
-    named by option; a link to one too): opening it would overwrite that file."""
-    if log is None or not log.exists():
-        return
-    for option, path in inputs.items():
-        if path is not None and path.exists() and os.path.samefile(log, path):
-            raise InputError("--log", str(log), f"is the {option} file: the run log would "
-                                                f"overwrite it")
 
 
 def _log_unstarted(log: Path | None, station: str, phase: str, message: str) -> None:
