@@ -152,6 +152,18 @@ def stop_time_after(ctrl: SimController, ch: int, t_fault: float) -> float:
     return min([*halts, max(end, t_fault)])
 
 
+class RecordingMcs2(Mcs2Emulator):
+    """The MCS2 emulator keeping every command line it received."""
+
+    def __init__(self, controller: SimController) -> None:
+        super().__init__(controller)
+        self.lines: list[str] = []
+
+    def handle(self, line: str) -> list[str]:
+        self.lines.append(line)
+        return super().handle(line)
+
+
 class StallingClock:
     """Simulated time whose every `every`-th wait overruns by `stall` s: a host loop that
     stalls now and then, in a repeatable way."""

@@ -22,26 +22,13 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from station_contract import smooth_plan
+from station_contract import RecordingMcs2, smooth_plan
 
 from microdex.station import SimController, read_log
-from microdex.station.emulators import Mcs2Emulator
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 RUN_LIMIT = 6_000  # bytes: the run log's header and its first ticks, not the whole run
 LOOP_LIMIT = 600  # the closed loop's header, not its first frame's record (before a move)
-
-
-class RecordingMcs2(Mcs2Emulator):
-    """The MCS2 emulator keeping every command line it received."""
-
-    def __init__(self, controller: SimController) -> None:
-        super().__init__(controller)
-        self.lines: list[str] = []
-
-    def handle(self, line: str) -> list[str]:
-        self.lines.append(line)
-        return super().handle(line)
 
 
 def limited(size: int) -> Callable[[], None]:

@@ -19,22 +19,9 @@ import time
 from pathlib import Path
 
 import pytest
-from station_contract import smooth_plan
+from station_contract import RecordingMcs2, smooth_plan
 
 from microdex.station import SimController, read_log
-from microdex.station.emulators import Mcs2Emulator
-
-
-class RecordingMcs2(Mcs2Emulator):
-    """The MCS2 emulator keeping every command line it received."""
-
-    def __init__(self, controller: SimController) -> None:
-        super().__init__(controller)
-        self.lines: list[str] = []
-
-    def handle(self, line: str) -> list[str]:
-        self.lines.append(line)
-        return super().handle(line)
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="no hang-up signal")
