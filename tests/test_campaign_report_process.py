@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -176,3 +177,62 @@ def test_an_interrupted_start_leaves_no_process(monkeypatch: pytest.MonkeyPatch)
         ReportProcess()
     assert len(started) == 1 and started[0].exitcode is not None
     assert started[0] not in active_children()
+
+
+def test_a_stopped_process_cannot_hold_a_large_report_back(result: CampaignResult,
+                                                           tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """A result larger than the pipe holds, sent to a process that never reads it (stopped,
+    SIGSTOP): `wait` still gives up after `ANSWER_S` and writes the report here (`send` does
+    not block). A guard kills the stopped process after 60 s, should `send` block."""
+    import threading
+
+    import pyarrow as pa
+
+    from microdex.campaign import report_process
+
+    big = replace(result, table=pa.concat_tables([result.table] * 1000))  # about 3 MB
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    write_report(big, here)
+    monkeypatch.setattr(report_process, "ANSWER_S", 0.5)
+    with ReportProcess() as report:
+        pid = _await_name(report)
+        os.kill(pid, signal.SIGSTOP)
+        released = threading.Event()
+        guard = threading.Timer(60.0, lambda: (released.set(), os.kill(pid, signal.SIGKILL)))
+        guard.start()
+        try:
+            report.send(big, there)
+            report.wait()
+        finally:
+            guard.cancel()
+    assert not released.is_set(), "send blocked on the stopped process"
+    assert _files(there) == _files(here)
+
+
+# A library user's process that leaves its ReportProcess open (alive, or dropped) still exits:
+# multiprocessing's exit handler would end a daemon process with SIGTERM (ignored there),
+# then wait for it.
+LEFT_OPEN = """
+import sys, time
+from pathlib import Path
+from microdex.campaign.report_process import NAME, ReportProcess
+report = ReportProcess()
+pid = report._process.pid
+while Path(f"/proc/{pid}/comm").read_text().strip() != NAME.decode():
+    time.sleep(0.01)
+print(pid, flush=True)
+if sys.argv[1] == "dropped":
+    del report
+"""
+
+
+@pytest.mark.parametrize("how", ["alive", "dropped"])
+def test_a_process_that_leaves_it_open_still_exits(how: str) -> None:
+    got = subprocess.run([sys.executable, "-c", LEFT_OPEN, how], capture_output=True,
+                         text=True, timeout=60)  # killed then: its report process dies too
+    assert got.returncode == 0, got.stderr
+    pid = int(got.stdout.split()[0])
+    assert not Path(f"/proc/{pid}").exists() or _name(pid) != NAME.decode()

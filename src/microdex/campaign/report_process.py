@@ -3,8 +3,9 @@
 The report's libraries (matplotlib: about 0.5 s to import, 1 CPU-s beside busy workers) load
 in that process at once, on the core the campaign leaves idle while it plans and loads the
 simulator's kernels, instead of in the campaign's process while its workers need both
-cores. At the end, `send` hands it the result and the folder; it draws the figures and
-`campaign.html` while the campaign writes its tables; `wait` returns once they are written.
+cores. At the end, `send` hands it the result and the folder (from a thread: a process that
+does not read, stopped, cannot block the campaign); it draws the figures and `campaign.html`
+while the campaign writes its tables; `wait` returns once they are written.
 Whatever goes wrong in that process (it died, it failed), `wait` writes the report in the
 calling process instead, which raises the error as `write_report` always did.
 The process ignores the stop signals (the campaign decides: a stopped campaign still writes
@@ -17,8 +18,12 @@ import ctypes
 import multiprocessing as mp
 import os
 import sys
+import threading
 from contextlib import suppress
 from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
+from multiprocessing.reduction import ForkingPickler
+from multiprocessing.util import Finalize
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING
@@ -38,30 +43,38 @@ _PR_SET_NAME = 15  # <linux/prctl.h>
 
 class ReportProcess:
     """A process that loads the report's libraries now and writes one report later (a
-    context manager: `close` ends it)."""
+    context manager: `close` ends it; so does this process's exit, or dropping it)."""
 
     def __init__(self) -> None:
         """Start it: forked from this process when no other thread runs here, else
         spawned."""
         ctx = mp.get_context("fork") if can_fork() else mp.get_context("spawn")
         self._conn, theirs = ctx.Pipe()
-        self._process = ctx.Process(target=_serve, args=(theirs, os.getpid()),
+        self._process = ctx.Process(target=_serve, args=(theirs, self._conn, os.getpid()),
                                     name="microdex-report", daemon=True)
         self._sent: tuple[CampaignResult, Path] | None = None
+        self._senders: list[threading.Thread] = []
+        # before multiprocessing's exit handler, which would SIGTERM it (ignored) and wait
+        self._close = Finalize(self, _end, args=(self._conn, self._process, self._senders),
+                               exitpriority=0)
         try:
             with spawning():  # a stop signal waits until it is up (it then ignores them),
                 self._process.start()
         except BaseException:  # then acts here: the process is not left behind
-            self._end(0.0)
+            self._kill()
             raise
         finally:
             theirs.close()
 
     def send(self, result: CampaignResult, directory: Path) -> None:
-        """Ask for the report of `result` in `directory`, drawn while the caller goes on."""
+        """Ask for the report of `result` in `directory`, drawn while the caller goes on
+        (sent by a thread: a process that does not read cannot block the caller)."""
         self._sent = (result, directory)
-        with suppress(OSError):  # it died: `wait` writes the report here
-            self._conn.send(self._sent)
+        data = ForkingPickler.dumps(self._sent)
+        sender = threading.Thread(target=_send, args=(self._conn, data), daemon=True,
+                                  name="microdex-report-send")
+        self._senders.append(sender)
+        sender.start()
 
     def wait(self) -> None:
         """Return once the report asked for is written: by the process, else (it died, failed
@@ -75,25 +88,18 @@ class ReportProcess:
         if not done:
             from microdex.campaign.report import write_report
 
-            self._end(0.0)
+            self._kill()
             write_report(*self._sent)
 
     def close(self) -> None:
         """End the process: told to when it has no report to write, else once written."""
-        if self._sent is None:
-            with suppress(OSError):
-                self._conn.send(None)
-        self._end(JOIN_S)
+        self._close()
 
-    def _end(self, wait_s: float) -> None:
-        """Close the pipe; kill the process if it has not ended within `wait_s`."""
-        self._conn.close()
-        if self._process.pid is None:  # never started
-            return
-        self._process.join(wait_s)
-        if self._process.is_alive():
+    def _kill(self) -> None:
+        """Kill the process (if it started), then close."""
+        if self._process.pid is not None:
             self._process.kill()
-            self._process.join()
+        self._close()
 
     def __enter__(self) -> ReportProcess:
         return self
@@ -103,9 +109,33 @@ class ReportProcess:
         self.close()
 
 
-def _serve(conn: Connection, parent: int) -> None:
+def _send(conn: Connection, data: memoryview) -> None:
+    with suppress(OSError):  # it died: `wait` writes the report here
+        conn.send_bytes(data)
+
+
+def _end(conn: Connection, process: BaseProcess, senders: list[threading.Thread]) -> None:
+    """Tell the process to end unless it has a report to write; kill it if it has not ended
+    within `JOIN_S`; then close the pipe (the sender, if any, has ended: nothing reads)."""
+    if not senders:
+        with suppress(OSError):
+            conn.send(None)
+    if process.pid is not None:  # started
+        process.join(JOIN_S)
+        if process.is_alive():
+            process.kill()
+            process.join()
+    for sender in senders:
+        sender.join()
+    conn.close()
+
+
+def _serve(conn: Connection, ours: Connection, parent: int) -> None:
     """The process: load the report's libraries, then write the one report asked for and
-    answer True, or the error's text when it fails (the campaign then writes it)."""
+    answer True, or the error's text when it fails (the campaign then writes it). `ours`,
+    the campaign's end of the pipe (inherited by a fork), is closed: the campaign closing
+    it ends this process's wait (EOFError)."""
+    ours.close()
     become_worker(parent)
     if sys.platform.startswith("linux"):
         ctypes.CDLL(None).prctl(_PR_SET_NAME, NAME, 0, 0, 0)
