@@ -236,3 +236,29 @@ def test_a_process_that_leaves_it_open_still_exits(how: str) -> None:
     assert got.returncode == 0, got.stderr
     pid = int(got.stdout.split()[0])
     assert not Path(f"/proc/{pid}").exists() or _name(pid) != NAME.decode()
+
+
+# The campaign command with a full disk as its table is written: the report (which tells of
+# a finished campaign) is not written beside the missing tables; the parts are kept.
+FULL_DISK = """
+import errno, os, sys
+import microdex.campaign.results as results
+def full(path, write):
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+results.write_file_atomic = full
+from microdex.cli import main
+sys.argv = ["microdex", "campaign", sys.argv[1], "--trials", "4", "--vary",
+            "friction=uniform:0.25:0.4", "--workers", "1", "-o", sys.argv[2]]
+main()
+"""
+
+
+def test_no_report_without_its_tables(tmp_path: Path, examples_dir: Path) -> None:
+    got = subprocess.run([sys.executable, "-c", FULL_DISK,
+                          str(examples_dir / "paper_220um.toml"), str(tmp_path / "c")],
+                         capture_output=True, text=True, timeout=300)
+    assert got.stderr.strip().splitlines()[-1] == (
+        f"error: {tmp_path / 'c' / 'results.parquet'} cannot be written or read "
+        "(No space left on device)"), got.stderr
+    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == [
+        ".campaign.lock", "campaign.json", "parts"]

@@ -5,7 +5,8 @@ in that process at once, on the core the campaign leaves idle while it plans and
 simulator's kernels, instead of in the campaign's process while its workers need both
 cores. At the end, `send` hands it the result and the folder (from a thread: a process that
 does not read, stopped, cannot block the campaign); it draws the figures and `campaign.html`
-while the campaign writes its tables; `wait` returns once they are written.
+(the campaign command sends once its tables are written: no report without them); `wait`
+returns once they are written.
 Whatever goes wrong in that process (it died, it failed), `wait` writes the report in the
 calling process instead, which raises the error as `write_report` always did.
 The process ignores the stop signals (the campaign decides: a stopped campaign still writes

@@ -97,10 +97,9 @@ def _run(report: ReportProcess, stop: StopSignals, scene: str, trials: int | Non
                               resume=folder.previous, on_rows=folder.append)
         result = replace(result, scene_name=path_text(src.scene_path))
         with held() as late:  # the final files are written whatever signal comes now
-            if result.completed:  # drawn there while the tables are written here
-                report.send(result, folder.path)
-            folder.finish(result, figures=False)
+            folder.finish(result, figures=False)  # the tables first: no report without them
             if result.completed:
+                report.send(result, folder.path)
                 report.wait()
         if late and stop.signum is None:  # the files are complete; the signal still counts
             stop.signum = late[0]
