@@ -1,6 +1,8 @@
 """The campaign report drawn by its own process (campaign/report_process.py): the same files
-as `write_report` here; written here instead when that process died or failed; the stop
-signals are not its to act on; it ends with its campaign, and closes without a report."""
+as `write_report` here; written here instead when that process died, failed or is stopped
+(it cannot block the campaign); the stop signals are not its to act on; it ends with its
+campaign, closes without a report, and ends when its owner exits without closing it; the
+campaign command writes no report beside tables it could not write."""
 
 from __future__ import annotations
 
