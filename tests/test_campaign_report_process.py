@@ -1,6 +1,8 @@
 """The campaign report drawn by its own process (campaign/report_process.py): the same files
-as `write_report` here; written here instead when that process died or failed; the stop
-signals are not its to act on; it ends with its campaign, and closes without a report."""
+as `write_report` here; written here instead when that process died, failed or is stopped
+(it cannot block the campaign); the stop signals are not its to act on; it ends with its
+campaign, closes without a report, and ends when its owner exits without closing it; the
+campaign command writes no report beside tables it could not write."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -176,3 +179,88 @@ def test_an_interrupted_start_leaves_no_process(monkeypatch: pytest.MonkeyPatch)
         ReportProcess()
     assert len(started) == 1 and started[0].exitcode is not None
     assert started[0] not in active_children()
+
+
+def test_a_stopped_process_cannot_hold_a_large_report_back(result: CampaignResult,
+                                                           tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """A result larger than the pipe holds, sent to a process that never reads it (stopped,
+    SIGSTOP): `wait` still gives up after `ANSWER_S` and writes the report here (`send` does
+    not block). A guard kills the stopped process after 60 s, should `send` block."""
+    import threading
+
+    import pyarrow as pa
+
+    from microdex.campaign import report_process
+
+    big = replace(result, table=pa.concat_tables([result.table] * 1000))  # about 3 MB
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    write_report(big, here)
+    monkeypatch.setattr(report_process, "ANSWER_S", 0.5)
+    with ReportProcess() as report:
+        pid = _await_name(report)
+        os.kill(pid, signal.SIGSTOP)
+        released = threading.Event()
+        guard = threading.Timer(60.0, lambda: (released.set(), os.kill(pid, signal.SIGKILL)))
+        guard.start()
+        try:
+            report.send(big, there)
+            report.wait()
+        finally:
+            guard.cancel()
+    assert not released.is_set(), "send blocked on the stopped process"
+    assert _files(there) == _files(here)
+
+
+# A library user's process that leaves its ReportProcess open (alive, or dropped) still exits:
+# multiprocessing's exit handler would end a daemon process with SIGTERM (ignored there),
+# then wait for it.
+LEFT_OPEN = """
+import sys, time
+from pathlib import Path
+from microdex.campaign.report_process import NAME, ReportProcess
+report = ReportProcess()
+pid = report._process.pid
+while Path(f"/proc/{pid}/comm").read_text().strip() != NAME.decode():
+    time.sleep(0.01)
+print(pid, flush=True)
+if sys.argv[1] == "dropped":
+    del report
+"""
+
+
+@pytest.mark.parametrize("how", ["alive", "dropped"])
+def test_a_process_that_leaves_it_open_still_exits(how: str) -> None:
+    got = subprocess.run([sys.executable, "-c", LEFT_OPEN, how], capture_output=True,
+                         text=True, timeout=60)  # killed then: its report process dies too
+    assert got.returncode == 0, got.stderr
+    pid = int(got.stdout.split()[0])
+    assert not Path(f"/proc/{pid}").exists() or _name(pid) != NAME.decode()
+
+
+# The campaign command with a full disk as its table is written: the report (which tells of
+# a finished campaign) is not written beside the missing tables; the parts are kept.
+FULL_DISK = """
+import errno, os, sys
+import microdex.campaign.results as results
+def full(path, write):
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+results.write_file_atomic = full
+from microdex.cli import main
+sys.argv = ["microdex", "campaign", sys.argv[1], "--trials", "4", "--vary",
+            "friction=uniform:0.25:0.4", "--workers", "1", "-o", sys.argv[2]]
+main()
+"""
+
+
+def test_no_report_without_its_tables(tmp_path: Path, examples_dir: Path) -> None:
+    got = subprocess.run([sys.executable, "-c", FULL_DISK,
+                          str(examples_dir / "paper_220um.toml"), str(tmp_path / "c")],
+                         capture_output=True, text=True, timeout=300)
+    assert got.stderr.strip().splitlines()[-1] == (
+        f"error: {tmp_path / 'c' / 'results.parquet'} cannot be written or read "
+        "(No space left on device)"), got.stderr
+    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == [
+        ".campaign.lock", "campaign.json", "parts"]
