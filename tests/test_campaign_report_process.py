@@ -152,9 +152,10 @@ def test_a_stop_signal_as_it_starts_stops_the_campaign_and_kills_it(
                           str(examples_dir / "paper_220um.toml"), str(tmp_path / "c")],
                          capture_output=True, text=True, timeout=120)
     assert got.returncode == 143, got.stderr
-    assert got.stderr.strip().splitlines() == [
-        "interrupted: nothing more written (the finished trials, if any, are kept for "
-        "--resume)"]
+    lines = got.stderr.strip().splitlines()
+    assert len(lines) == 2 and lines[0].startswith("campaign: 2 trials of "), lines
+    assert lines[1] == ("interrupted: nothing more written (the finished trials, if any, "
+                        "are kept for --resume)")
     pid = int(got.stdout.split()[-1])
     assert not Path(f"/proc/{pid}").exists()
     assert not (tmp_path / "c").exists()  # nothing began

@@ -9,7 +9,6 @@ from typing import TYPE_CHECKING
 import typer
 
 if TYPE_CHECKING:
-    from microdex.campaign.report_process import ReportProcess
     from microdex.campaign.results import CampaignResult
     from microdex.campaign.signals import StopSignals
 
@@ -41,7 +40,6 @@ def campaign(
                                 "and run only the missing ones."),
 ) -> None:
     """Robustness campaign: simulate the nominal plan under perturbed physics, many times."""
-    from microdex.campaign.report_process import ReportProcess
     from microdex.campaign.signals import StopSignals
     from microdex.cli.errors import one_line_errors
     from microdex.errors import InputError
@@ -52,9 +50,8 @@ def campaign(
         if workers < 0:
             raise InputError("--workers", workers, "must be >= 0")
         try:
-            with ReportProcess() as report:  # it loads the report's libraries from now on
-                out, result = _run(report, stop, scene, trials, seed, vary, sweep, scheduler,
-                                   workers, output, resume)
+            out, result = _run(stop, scene, trials, seed, vary, sweep, scheduler, workers,
+                               output, resume)
         except KeyboardInterrupt:  # before the trials ran (or after: their parts are kept)
             typer.echo("interrupted: nothing more written (the finished trials, if any, "
                        "are kept for --resume)", err=True)
@@ -66,13 +63,15 @@ def campaign(
         raise typer.Exit(stop.exit_code)
 
 
-def _run(report: ReportProcess, stop: StopSignals, scene: str, trials: int | None,
-         seed: int | None, vary: list[str], sweep: list[str], scheduler: str, workers: int,
-         output: str, resume: bool) -> tuple[Path, CampaignResult]:
-    """The campaign into its folder, the report drawn by `report`: the folder and the
+def _run(stop: StopSignals, scene: str, trials: int | None, seed: int | None,
+         vary: list[str], sweep: list[str], scheduler: str, workers: int, output: str,
+         resume: bool) -> tuple[Path, CampaignResult]:
+    """The campaign into its folder, its report drawn by a `ReportProcess` started once the
+    inputs are read (a bad one is refused without waiting for it): the folder and the
     result."""
     from microdex.campaign.execute import check_local_workers
     from microdex.campaign.folder import CampaignFolder
+    from microdex.campaign.report_process import ReportProcess
     from microdex.campaign.run import run_campaign
     from microdex.campaign.signals import held
     from microdex.campaign.source import load_campaign
@@ -87,8 +86,8 @@ def _run(report: ReportProcess, stop: StopSignals, scene: str, trials: int | Non
     out = Path(output or f"campaign-{src.path.stem}")
     typer.echo(f"campaign: {spec.total_trials} trials of {path_text(src.scene_path)} "
                f"(seed {spec.seed}), output {path_text(out)}", err=True)
-    with CampaignFolder.open(out, spec, resume=resume, scene=str(src.scene_path),
-                             nominal=src.scene) as folder:
+    with ReportProcess() as report, CampaignFolder.open(  # the report's libraries load now
+            out, spec, resume=resume, scene=str(src.scene_path), nominal=src.scene) as folder:
         for cut in folder.cut_short:
             typer.echo(f"resume: {path_text(cut)} is cut short (a crash while it was "
                        "written): its trials run again", err=True)
