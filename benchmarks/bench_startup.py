@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-CLI = "import sys\nfrom microdex.cli import app\nsys.argv[0] = 'microdex'\nsys.exit(app())"
+CLI = "import sys\nfrom microdex.cli import main\nsys.argv[0] = 'microdex'\nmain()"
 CASES = {
     "import microdex": ["-c", "import microdex"],
     "microdex --help": ["-c", CLI, "--help"],
