@@ -277,3 +277,23 @@ def test_workers_are_forked_only_from_a_process_without_threads(nominal_plan,
         assert start_method() == "spawn"
     if threading.active_count() == 1:
         assert start_method() == "fork"
+
+
+def test_the_spawn_race_of_a_dying_pool_is_a_worker_death(paper_220, nominal_plan,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """A worker spawned while the pool's manager thread closes the queues (another worker
+    died) fails the spawn's own check of the descriptors it passes on: ValueError "bad
+    value(s) in fds_to_keep" (seen once on a loaded machine, a traceback then). It ends the
+    campaign as any worker death does: WorkerDied, in one line."""
+    import multiprocessing.popen_spawn_posix as spawn
+
+    from microdex.campaign.execute import WorkerDied
+
+    def closed_under_it(self: object, process_obj: object) -> None:
+        raise ValueError("bad value(s) in fds_to_keep")
+
+    monkeypatch.setattr(spawn.Popen, "_launch", closed_under_it)
+    with another_thread(), pytest.raises(WorkerDied) as info:  # a thread: the workers spawn
+        run_campaign(paper_220, {**FAST, "trials": 2}, workers=2, plan=nominal_plan,
+                     progress=False)
+    assert "\n" not in str(info.value) and "fds_to_keep" in str(info.value)

@@ -245,6 +245,12 @@ def _run_inline(payload: Payload, todo: list[int], out: _Collector) -> tuple[lis
     return out.rows, False
 
 
+SPAWN_RACE = (OSError, ValueError)
+"""What `submit` raises when a worker it spawns meets the pool's queues closed by the pool's
+manager thread, which saw another worker die: an OSError, or, from the spawn's own check of
+the descriptors it passes on, ValueError "bad value(s) in fds_to_keep" (CPython 3.11)."""
+
+
 def _new_pool(payload: Payload, n: int, folder: str) -> ProcessPoolExecutor:
     """`n` worker processes that read `payload` once, as they start, from a file written in
     `folder` (which must outlive the pool). Not through the spawn pipe: the parent keeps the
@@ -269,7 +275,7 @@ def _started(payload: Payload, n: int, folder: str) -> ProcessPoolExecutor:
     with spawning():  # a Ctrl-C waits until they are up
         try:
             pool.submit(_ready)
-        except OSError as e:  # a worker died as it started (see `_run_pool`)
+        except SPAWN_RACE as e:  # a worker died as it started (see `_run_pool`)
             with held():
                 _shut_down(pool, True)
             raise WorkerDied(f"campaign: a worker process ended abruptly ({e})") from None
@@ -289,7 +295,7 @@ def _run_pool(ranges: list[list[int]], out: _Collector, pool: ProcessPoolExecuto
             try:
                 nom = pool.submit(run_pool_nominal) if nominal else None
                 pending = {pool.submit(run_pool_chunk, ks) for ks in ranges}
-            except OSError as e:  # a worker died as the next started: the pool's queues
+            except SPAWN_RACE as e:  # a worker died as the next started: the pool's queues
                 raise BrokenProcessPool(str(e)) from None  # were closed under submit
         if nom is not None:
             pending.add(nom)
