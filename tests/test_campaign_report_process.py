@@ -163,19 +163,20 @@ def test_a_stop_signal_as_it_starts_stops_the_campaign_and_kills_it(
 
 def test_an_interrupted_start_leaves_no_process(monkeypatch: pytest.MonkeyPatch) -> None:
     """A stop signal held over the start acts as it ends (KeyboardInterrupt here): the
-    process just started is ended, not left waiting in a caller that goes on."""
+    process just started is ended, not left waiting in a caller that goes on. (Forked, or
+    spawned when another test left a thread running here.)"""
     from multiprocessing import active_children
-    from multiprocessing.context import ForkProcess
+    from multiprocessing.process import BaseProcess
 
-    started: list[ForkProcess] = []
-    start = ForkProcess.start
+    started: list[BaseProcess] = []
+    start = BaseProcess.start
 
-    def start_then_interrupt(self: ForkProcess) -> None:
+    def start_then_interrupt(self: BaseProcess) -> None:
         start(self)
         started.append(self)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(ForkProcess, "start", start_then_interrupt)
+    monkeypatch.setattr(BaseProcess, "start", start_then_interrupt)
     with pytest.raises(KeyboardInterrupt):
         ReportProcess()
     assert len(started) == 1 and started[0].exitcode is not None
