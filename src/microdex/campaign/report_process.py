@@ -52,7 +52,7 @@ class ReportProcess:
         ctx = mp.get_context("fork") if can_fork() else mp.get_context("spawn")
         self._conn, theirs = ctx.Pipe()
         self._process = ctx.Process(target=_serve, args=(theirs, self._conn, os.getpid()),
-                                    name="microdex-report", daemon=True)
+                                    name=NAME.decode(), daemon=True)
         self._sent: tuple[CampaignResult, Path] | None = None
         self._senders: list[threading.Thread] = []
         # before multiprocessing's exit handler, which would SIGTERM it (ignored) and wait
