@@ -46,7 +46,7 @@ TIMED_STROKES = 12
 the planning time stays a few times the default's)."""
 
 HANDLES = (1.0, 2.0, 3.0, 4.0)
-"""Handle lengths of a folded route's curve (overlap._folded_routes), in exit distances."""
+"""Handle lengths of a folded route's curve (overlap.folded_routes), in exit distances."""
 
 FOLDED_TIMED = 4
 """Most clear folded routes timed for one candidate (the least bound first)."""
@@ -140,7 +140,7 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
     landing = segs[last - 1].base[-1, f] if after else None
     outs += [(FOLDED, 0.0)] if before else []
     ins += [(FOLDED, 0.0)] if after else []
-    bare = _duration(space, [turn])
+    bare = duration(space, [turn])
     resample = _kept(resample)
     best, best_time = None, outs[0][1] + bare + ins[0][1]
     tried = []
@@ -169,14 +169,14 @@ def _merge(space: Clearance, segs: list[Segment], k: int, f: int, resample: Resa
         out_folded, in_folded = leg_out is FOLDED, leg_in is FOLDED
         strokes: Iterable[Segment]
         if out_folded or in_folded:
-            routes = _folded_routes(space, turn, a, b, out_folded, in_folded)
-            strokes = islice(_folded_strokes(space, turn, f, routes, bare, idle,
+            routes = folded_routes(space, turn, a, b, out_folded, in_folded)
+            strokes = islice(folded_strokes(space, turn, f, routes, bare, idle,
                                              best_time - t_out - t_in, resample), FOLDED_TIMED)
         else:
             strokes = _clear_strokes(space, turn, f, a, b, resample)
         for stroke in strokes:
             timed += 1
-            took = t_out + _duration(space, [stroke]) + t_in
+            took = t_out + duration(space, [stroke]) + t_in
             if took < best_time:
                 best_time = took
                 best = [*_kept_run(before, leg_out), stroke, *_kept_run(after, leg_in)]
@@ -225,12 +225,12 @@ def _timed_legs(space: Clearance, run: list[Segment], legs: Iterable[Segment]
     at TRACKING_SHARE (timing.stretch_times)."""
     limits = space.scene.stages
     tracking = replace(limits, acceleration=limits.acceleration * TRACKING_SHARE)
-    return [(None, _duration(space, run) if run else 0.0),
+    return [(None, duration(space, run) if run else 0.0),
             *((leg, float(rest_to_rest_time(np.abs(leg.base[-1] - leg.base[0]),
                                             tracking).max())) for leg in legs)]
 
 
-def _duration(space: Clearance, pieces: list[Segment]) -> float:
+def duration(space: Clearance, pieces: list[Segment]) -> float:
     """How long the time law takes over the pieces (from rest to rest); infinite where it
     cannot time them (a step of no time: the path turns too sharply for its samples)."""
     t = plan_times(pieces, space.scene.stages)[0]
@@ -372,7 +372,7 @@ def _with_tip(stroke: Segment, f: int, tip: Array) -> Segment:
                    stroke.fingers, stroke.detaching)
 
 
-def _folded_strokes(space: Clearance, turn: Segment, f: int, ctrl: Array, bare: float,
+def folded_strokes(space: Clearance, turn: Segment, f: int, ctrl: Array, bare: float,
                     idle: StageLimits, within: float, resample: Resample
                     ) -> Iterator[Segment]:
     """The stroke with finger f along each clear folded route (Bézier control points ctrl,
@@ -444,7 +444,7 @@ def _sampled_curves(turn: Segment, ctrl: Array, resample: Resample
     return None, np.empty((0, 2))
 
 
-def _folded_routes(space: Clearance, turn: Segment, a: Array, b: Array, leaving: bool,
+def folded_routes(space: Clearance, turn: Segment, a: Array, b: Array, leaving: bool,
                    landing: bool) -> Array:
     """Control points (m, 4, 2) of cubic Bézier curves from a to b that leave the edge
     beside a (`leaving`) and come in to the edge beside b (`landing`) along a direction of

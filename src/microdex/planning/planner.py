@@ -19,6 +19,7 @@ from microdex.planning.checks import Check
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import landing_contact
 from microdex.planning.hand_over import simultaneous_bases
+from microdex.planning.homeward import homeward
 from microdex.planning.margins import demanded_grasp_force
 from microdex.planning.moves import (
     Grip,
@@ -294,11 +295,14 @@ def build_sequence(scene: Scene, task: Task) -> GaitPlan:
 
 def _shortened(p: _Planner, segs: list[Segment]) -> list[Segment]:
     """The found gait's segments with `[task] overlap_free_moves` (overlap.py), then
-    `blend_lift_and_place` (blend.py, on the strokes as overlapped) applied."""
+    `blend_lift_and_place` (blend.py, on the strokes as overlapped) applied, and last the
+    last stroke's idle finger stopped short of its park (homeward.py, with the overlap)."""
     if p.task.overlap_free_moves:
         segs = overlapped(p.space, segs, p.resampled)
     if p.task.blend_lift_and_place:
         segs = blended_strokes(p, segs)
+    if p.task.overlap_free_moves:
+        segs = homeward(p.space, segs)
     return segs
 
 

@@ -1,0 +1,117 @@
+"""The last stroke's idle finger stops short of its park (`[task] overlap_free_moves`,
+docs/planner.md, "The way home after the last stroke").
+
+After the last stroke no finger lands again, so the finger the last regrasp replaced has
+only to stay clear of the object and of the other fibres while the object turns; it need
+not be at its park. Its folded route (overlap.py) may end at a waiting point short of the
+park: it waits there through the place and the release, and its way on to the park runs
+during a retract move of the other fingers (the object released and still), a straight leg
+at that move's path parameter. Every piece is checked as overlap.py checks its folded runs
+(turning_gap.py: the object at its pose at each instant, between the samples too; the other
+fibres; the planner's clearance) and kept only if the stroke is faster and the retract no
+slower by the time law.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from itertools import islice
+
+import numpy as np
+from numpy.typing import NDArray
+
+from microdex.model import FINGER_COUNT
+from microdex.planning.clearance import Clearance
+from microdex.planning.overlap import duration, folded_routes, folded_strokes
+from microdex.planning.segments import Segment
+from microdex.planning.timing import TRACKING_SHARE
+from microdex.planning.turning_gap import apart_from_fibres, clear_of_object
+
+Array = NDArray[np.float64]
+
+SHORT_OF_PARK = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+"""Waiting points tried: these shares of the way from the leaving point to the park ..."""
+
+ASIDE = (0.0, -0.1, 0.1, -0.2, 0.2, -0.3, 0.3)
+"""... and these shares of that distance to either side of it (1.0 and 0.0: the park)."""
+
+TIMED = 24
+"""Most clear routes timed, the least bound first (overlap.py's `_route_bounds`): on paper_220
+at 180° and 720° and su8_400 at 180° the fastest is among the first 24."""
+
+
+def homeward(space: Clearance, segments: list[Segment]) -> list[Segment]:
+    """The segments with the last stroke's idle finger on the fastest clear folded route
+    from its leaving point to a waiting point (`SHORT_OF_PARK`, `ASIDE`), waiting there
+    until a retract move carries it on to its park; as they were if none is faster."""
+    k = max((i for i, sg in enumerate(segments) if sg.phase == "rotate"), default=None)
+    if k is None or len(segments[k].fingers) != 2:
+        return segments
+    stroke = segments[k]
+    f = next(i for i in range(FINGER_COUNT) if i + 1 not in stroke.fingers)
+    leaving, park = stroke.base[0, f], stroke.base[-1, f]
+    tail = segments[k + 1:]
+    if (leaving == park).all() or any(f + 1 in sg.fingers or (sg.base[:, f] != park).any()
+                                      for sg in tail):
+        return segments
+    limits = space.scene.stages
+    idle = replace(limits, acceleration=limits.acceleration * TRACKING_SHARE)
+    j = next((i for i, sg in enumerate(tail) if sg.phase == "retract"), None)
+    if j is None:
+        return segments
+    points = _waiting_points(leaving, park)
+    points = points[_clear_waits(space, tail[:j + 1], f, points, park)]
+    best, best_time = None, duration(space, [stroke])
+    tail_time = duration(space, tail)
+    routes = np.concatenate([folded_routes(space, stroke, leaving, b, True, False)
+                             for b in points]) if len(points) else np.empty((0, 4, 2))
+    for new in islice(folded_strokes(space, stroke, f, routes, 0.0, idle, best_time,
+                                     lambda s, n: None), TIMED):
+        took = duration(space, [new])
+        waited = None if took >= best_time else _carried(space, tail, j, f, new.base[-1, f],
+                                                          park)
+        if waited is not None and duration(space, waited) <= tail_time:
+            best, best_time = [*segments[:k], new, *waited], took
+    return segments if best is None else best
+
+
+def _waiting_points(leaving: Array, park: Array) -> Array:
+    """The candidate waiting points (m, 2): `SHORT_OF_PARK` of the way from `leaving` to
+    `park`, `ASIDE` of its length to either side."""
+    way = park - leaving
+    side = np.array([-way[1], way[0]])
+    return np.array([leaving + lam * way + kappa * side for lam in SHORT_OF_PARK
+                     for kappa in ASIDE if lam < 1.0 or kappa == 0.0])
+
+
+def _clear_waits(space: Clearance, tail: list[Segment], f: int, points: Array, park: Array
+                 ) -> Array:
+    """Whether finger f's tip, waiting at each of `points` through the segments `tail`
+    but the last and going on to `park` in the last one (straight, at its path parameter),
+    stays clear of the object and of the other fibres at every instant (turning_gap.py)."""
+    ok = np.ones(len(points), dtype=bool)
+    for i, sg in enumerate(tail):
+        tips = np.repeat(points[:, None], len(sg.s), axis=1)
+        if i == len(tail) - 1:
+            tips = tips + sg.s[None, :, None] * (park - points)[:, None]
+        ok &= np.asarray(clear_of_object(space, sg, tips), dtype=bool)
+        ok &= np.asarray(apart_from_fibres(space, sg, f, tips), dtype=bool)
+    return ok
+
+
+def _carried(space: Clearance, tail: list[Segment], j: int, f: int, b: Array, park: Array
+             ) -> list[Segment] | None:
+    """The segments after the last stroke with finger f waiting at b and carried on to its
+    park in the retract move tail[j] (straight, at its path parameter); None where they do
+    not keep the planner's clearance (supports, substrate)."""
+    new = [_with_finger(sg, f, np.repeat(b[None], len(sg.s), axis=0)) for sg in tail[:j]]
+    new.append(_with_finger(tail[j], f, b + tail[j].s[:, None] * (park - b)))
+    return [*new, *tail[j + 1:]] if space.clear(new) else None
+
+
+def _with_finger(seg: Segment, f: int, tip: Array) -> Segment:
+    """`seg` with finger f's base at the points `tip` (one a sample)."""
+    base = seg.base.copy()
+    base[:, f] = tip
+    return Segment(seg.phase, seg.s, seg.pose, base, seg.contact, seg.force, seg.fingers,
+                   seg.detaching)
