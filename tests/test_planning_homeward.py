@@ -22,6 +22,7 @@ from microdex.model import Scene, Task
 from microdex.planning import homeward, plan
 from microdex.planning import planner as planner_module
 from microdex.planning.plan import Plan
+from microdex.planning.timing import durations, plan_times
 from microdex.sim import simulate_plan
 
 CASES = [("paper_220um", 180), ("paper_220um", 720), ("su8_400um", 180)]
@@ -160,3 +161,15 @@ def test_the_simulator_agrees(name: str, degrees: int) -> None:
     ok, got = events(planned(name, degrees))
     assert ok
     assert got == events(parked(name, degrees))[1]
+
+
+def test_durations_times_each_segment_as_alone() -> None:
+    """`timing.durations` (the candidates timed at once) gives each segment's time from rest
+    to rest as `plan_times` gives it for the segment alone: curved strokes, straight moves
+    and a stroke touching other fingers, side by side."""
+    scene, task = _task("paper_220um", 180)
+    segs = planner_module.build_sequence(scene, task).segments
+    some = [sg for sg in segs if len(sg.s) > 2][:8]
+    alone = [float(plan_times([sg], scene.stages)[0][-1]) for sg in some]
+    assert durations(some, scene.stages) == pytest.approx(alone, rel=1e-9, abs=1e-12)
+    assert len({sg.phase for sg in some}) >= 3

@@ -24,7 +24,7 @@ from microdex.model import FINGER_COUNT
 from microdex.planning.clearance import Clearance
 from microdex.planning.overlap import duration, folded_routes, folded_strokes
 from microdex.planning.segments import Segment
-from microdex.planning.timing import TRACKING_SHARE
+from microdex.planning.timing import TRACKING_SHARE, durations
 from microdex.planning.turning_gap import apart_from_fibres, clear_of_object
 
 Array = NDArray[np.float64]
@@ -36,8 +36,9 @@ ASIDE = (0.0, -0.1, 0.1, -0.2, 0.2, -0.3, 0.3)
 """... and these shares of that distance to either side of it (1.0 and 0.0: the park)."""
 
 TIMED = 24
-"""Most clear routes timed, the least bound first (overlap.py's `_route_bounds`): on paper_220
-at 180° and 720° and su8_400 at 180° the fastest is among the first 24."""
+"""Most clear routes timed (all at once, `timing.durations`), the least bound first
+(overlap.py's `_route_bounds`): on paper_220 at 180° and 720° and su8_400 at 180° the
+fastest is among the first 24."""
 
 
 def homeward(space: Clearance, segments: list[Segment]) -> list[Segment]:
@@ -61,18 +62,22 @@ def homeward(space: Clearance, segments: list[Segment]) -> list[Segment]:
         return segments
     points = _waiting_points(leaving, park)
     points = points[_clear_waits(space, tail[:j + 1], f, points, park)]
-    best, best_time = None, duration(space, [stroke])
-    tail_time = duration(space, tail)
     routes = np.concatenate([folded_routes(space, stroke, leaving, b, True, False)
                              for b in points]) if len(points) else np.empty((0, 4, 2))
-    for new in islice(folded_strokes(space, stroke, f, routes, 0.0, idle, best_time,
-                                     lambda s, n: None), TIMED):
-        took = duration(space, [new])
-        waited = None if took >= best_time else _carried(space, tail, j, f, new.base[-1, f],
-                                                          park)
+    within = duration(space, [stroke])
+    found = list(islice(folded_strokes(space, stroke, f, routes, 0.0, idle, within,
+                                       lambda s, n: None), TIMED))
+    if not found:
+        return segments
+    took = durations([stroke, *found], limits)
+    tail_time = duration(space, tail)
+    for i in np.argsort(took[1:], kind="stable"):
+        if took[1 + i] >= took[0]:
+            break
+        waited = _carried(space, tail, j, f, found[i].base[-1, f], park)
         if waited is not None and duration(space, waited) <= tail_time:
-            best, best_time = [*segments[:k], new, *waited], took
-    return segments if best is None else best
+            return [*segments[:k], found[i], *waited]
+    return segments
 
 
 def _waiting_points(leaving: Array, park: Array) -> Array:

@@ -74,6 +74,28 @@ def plan_times(segments: Sequence[Segment], limits: StageLimits) -> tuple[Array,
     return stretch_times(q, bounds, timed, turning), stretch_bound(q, bounds, limits)
 
 
+def durations(segments: Sequence[Segment], limits: StageLimits) -> Array:
+    """Each segment's duration timed alone, from rest to rest as one stretch (as
+    `plan_times` times a segment with no rest point inside it), all of them at once: the
+    step from one segment's last sample to the next one's first is a stretch of its own,
+    not counted. Infinite where a step takes no time. Each segment has two samples or more."""
+    n = np.array([len(seg.s) for seg in segments])
+    ends = np.cumsum(n) - 1
+    bounds = np.sort(np.concatenate([ends - n + 1, ends]))
+    q = np.concatenate([seg.base.reshape(len(seg.s), -1) for seg in segments])
+    touching = np.array([[f + 1 in seg.fingers for f in range(FINGER_COUNT)]
+                         for seg in segments])
+    share = np.where(touching, TURNING_SHARE, TRACKING_SHARE).repeat(2, axis=1)
+    turning = np.ones((len(bounds) - 1, q.shape[1]))
+    turning[::2] = share / TRACKING_SHARE
+    timed = replace(limits, acceleration=limits.acceleration * TRACKING_SHARE)
+    t = stretch_times(q, bounds, timed, turning)
+    starts = ends - n + 1
+    moving = np.diff(t) > 0
+    ok = np.array([bool(moving[a:b].all()) for a, b in zip(starts, ends, strict=True)])
+    return np.where(ok, t[ends] - t[starts], np.inf)
+
+
 def rest_points(segments: Sequence[Segment]) -> NDArray[np.bool_]:
     """Whether the plan is at rest at the end of each segment (always at the last): at
     every contact event (`contact_events`) and at every corner, where the directions of
