@@ -97,7 +97,8 @@ class Task:
     vertex i to i+1) the released object is to rest on (planning/polygon.py).
     `overlap_free_moves` runs the idle finger's moves during the strokes where they stay
     clear of the turning object, outside the disc it sweeps or off its polygon at each
-    instant (planning/overlap.py); `relax_while_rising`
+    instant (planning/overlap.py), and after the last stroke lets the replaced finger wait
+    short of its park and go on during the retract (planning/homeward.py); `relax_while_rising`
     relaxes the grip from the grasp force to F_r while the lift raises the object, in one
     move, instead of after it; `simultaneous_hand_over` lands the free finger and unloads
     the replaced one in one move of a regrasp, instead of one after the other;
