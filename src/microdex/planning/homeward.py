@@ -65,8 +65,9 @@ def homeward(space: Clearance, segments: list[Segment]) -> list[Segment]:
     routes = np.concatenate([folded_routes(space, stroke, leaving, b, True, False)
                              for b in points]) if len(points) else np.empty((0, 4, 2))
     within = duration(space, [stroke])
-    found = list(islice(folded_strokes(space, stroke, f, routes, 0.0, idle, within,
-                                       lambda s, n: None), TIMED))
+    floor = space.g.level + space.g.radius + space.layout.clearance / 3
+    clear = folded_strokes(space, stroke, f, routes, 0.0, idle, within, lambda s, n: None)
+    found = list(islice((sg for sg in clear if sg.base[:, f, 1].min() >= floor), TIMED))
     if not found:
         return segments
     took = durations([stroke, *found], limits)
