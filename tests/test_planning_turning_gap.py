@@ -13,7 +13,7 @@ from test_sim_sequences import EXAMPLES
 
 from microdex.io import load_scene
 from microdex.planning.clearance import Clearance
-from microdex.planning.overlap import _bezier, _route_bounds
+from microdex.planning.overlap import _route_bounds, bezier
 from microdex.planning.segments import Segment
 from microdex.planning.timing import rest_to_rest_time
 from microdex.planning.turning_gap import apart_from_fibres, clear_of_object
@@ -140,7 +140,7 @@ def test_route_bounds_are_the_monotone_pieces_of_the_curves() -> None:
     ctrl[5:10, 2] = ctrl[5:10, 1]
     limits = SCENE.stages
     bounds = _route_bounds(ctrl, limits)
-    x = _bezier(ctrl, np.linspace(0.0, 1.0, 20001))
+    x = bezier(ctrl, np.linspace(0.0, 1.0, 20001))
     for i in range(len(ctrl)):
         times = []
         for axis in range(2):

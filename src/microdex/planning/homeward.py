@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from microdex.model import FINGER_COUNT
 from microdex.planning.clearance import Clearance
-from microdex.planning.overlap import duration, folded_routes, folded_strokes
+from microdex.planning.overlap import bezier, duration, folded_routes, folded_strokes
 from microdex.planning.segments import Segment
 from microdex.planning.timing import TRACKING_SHARE, durations
 from microdex.planning.turning_gap import apart_from_fibres, clear_of_object
@@ -64,10 +64,10 @@ def homeward(space: Clearance, segments: list[Segment]) -> list[Segment]:
     points = points[_clear_waits(space, tail[:j + 1], f, points, park)]
     routes = np.concatenate([folded_routes(space, stroke, leaving, b, True, False)
                              for b in points]) if len(points) else np.empty((0, 4, 2))
-    within = duration(space, [stroke])
     floor = space.g.level + space.g.radius + space.layout.clearance / 3
-    clear = folded_strokes(space, stroke, f, routes, 0.0, idle, within, lambda s, n: None)
-    found = list(islice((sg for sg in clear if sg.base[:, f, 1].min() >= floor), TIMED))
+    routes = routes[bezier(routes, stroke.s)[..., 1].min(axis=1) >= floor]
+    found = list(islice(folded_strokes(space, stroke, f, routes, 0.0, idle,
+                                       duration(space, [stroke]), lambda s, n: None), TIMED))
     if not found:
         return segments
     took = durations([stroke, *found], limits)

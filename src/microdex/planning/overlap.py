@@ -436,7 +436,7 @@ def _sampled_curves(turn: Segment, ctrl: Array, resample: Resample
     between two samples, and the tips at its samples (m, n, 2)."""
     stroke: Segment | None = turn
     while stroke is not None:
-        tips = _bezier(ctrl, stroke.s)
+        tips = bezier(ctrl, stroke.s)
         most = float(np.hypot(*np.moveaxis(np.diff(tips, axis=1), -1, 0)).max())
         if most <= STEP:
             return stroke, tips
@@ -474,7 +474,7 @@ def folded_routes(space: Clearance, turn: Segment, a: Array, b: Array, leaving: 
                      for q in (b, h)])
 
 
-def _bezier(ctrl: Array, s: Array) -> Array:
+def bezier(ctrl: Array, s: Array) -> Array:
     """Cubic Bézier curves of the control points ctrl (m, 4, 2) at the parameters s:
     (m, len(s), 2), their ends exact."""
     out = np.matmul(_bernstein(s, 1)[None], ctrl)
