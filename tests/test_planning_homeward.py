@@ -72,8 +72,8 @@ def idle_finger(p: Plan) -> int:
 
 
 def test_paper_220_grasp_to_place_at_180_degrees() -> None:
-    """Grasp to place of the fast plan: 1.052 s (1.078 s with the finger taken to its park
-    during the last stroke), the stroke alone 0.354 -> 0.328 s; the execution no longer."""
+    """Grasp to place of the fast plan: 1.054 s (1.078 s with the finger taken to its park
+    during the last stroke), the stroke alone 0.354 -> 0.330 s; the execution no longer."""
     p, q = planned("paper_220um", 180), parked("paper_220um", 180)
     assert span(p) < 1.06 < span(q) - 0.01
     assert p.execution_time_s <= q.execution_time_s + 1e-9
@@ -106,7 +106,8 @@ def test_the_waiting_finger_keeps_the_planners_gaps_between_the_samples(
     """From the start of the last rotation to the end of the plan the idle finger's tip,
     measured at 65 instants of every step (the bases and the pose linear in between, no
     bound assumed), stays R_d + clearance/3 from the object's polygon and 3 R_d +
-    clearance/3 from each other fibre, base to contact."""
+    clearance/3 from each other fibre, base to contact, and R_d + clearance/3 above the
+    substrate."""
     p = planned(name, degrees)
     f = idle_finger(p)
     start, _ = last_rotation(p)
@@ -116,6 +117,7 @@ def test_the_waiting_finger_keeps_the_planners_gaps_between_the_samples(
     pose = between(s.object_pose, i).reshape(-1, 3)
     d = polygon_gaps(tip, pose, np.asarray(p.scene.body.points))
     assert d.min() >= (radius + gap) * (1 - 1e-9), d.min()
+    assert tip[:, 1].min() - p.scene.substrate.level >= (radius + gap) * (1 - 1e-9)
     for j in set(range(3)) - {f}:
         a = between(s.base[:, j], i).reshape(-1, 2)
         b = between(np.where(np.isfinite(s.contact_point[:, j]), s.contact_point[:, j],
