@@ -8,8 +8,8 @@ park: it waits there through the place and the release, and its way on to the pa
 during a retract move of the other fingers (the object released and still), a straight leg
 at that move's path parameter. Every piece is checked as overlap.py checks its folded runs
 (turning_gap.py: the object at its pose at each instant, between the samples too; the other
-fibres; the planner's clearance) and kept only if the stroke is faster and the retract no
-slower by the time law.
+fibres; the planner's clearance), the tip kept a third of the clearance above the substrate
+as well, and kept only if the stroke is faster and the retract no slower by the time law.
 """
 
 from __future__ import annotations
