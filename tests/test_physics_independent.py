@@ -1,0 +1,292 @@
+"""The simulator's physics recomputed independently of its code: statics of every recorded
+state (all contact modes, all substrate modes), potential energy, the elastica by shooting,
+the pick-up threshold of eq. (2) in closed form, and the symmetries of the plane (a
+translation along the substrate, the mirror x -> -x).
+
+Everything expected here is written from the paper's equations and DESIGN.md section 1 with
+this file's own arithmetic: the trace's recorded contacts, tips, bases and forces are the
+only inputs taken from the simulator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from test_sim_elastica import shooting
+from test_sim_sequences import paper220, paper_sequence
+
+from microdex.sim import Perturbation, Trace, simulate_bases
+
+SCENE = paper220()
+L = 220e-6
+RD = 3.5e-6
+H = 250e-6
+EI = 400e9 * math.pi * RD**4 / 4  # E I of the paper's fibre, I = pi R^4 / 4
+K = 3 * EI / H**3  # cantilever tip stiffness, eq. (1)
+A_SO = 10e3 * L * 100e-6  # substrate pull-off f_ad * edge * h, eq. (14): 220 uN
+F_TOL = 5e-12  # N: a few times the simulator's mode tolerance (1e-9 k r_circ = 1.4e-12 N)
+SUM_TOL = 2e-9  # N: a resultant of forces of ~500 uN, known to ~1e-6 of them (sum_tol)
+
+
+def _frames(tr: Trace, j: int, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """Unit normal (contact to tip centre, out of the object) and tangent (normal turned by
+    +90 deg) of finger i's contact at sample j, from the recorded tip and contact."""
+    n = (tr.tip[j, i] - tr.contact[j, i]) / RD
+    return n, np.array([-n[1], n[0]])
+
+
+def _object_frame(tr: Trace, j: int, p: np.ndarray) -> np.ndarray:
+    x, y, th = tr.obj_pose[j]
+    c, s = math.cos(th), math.sin(th)
+    d = p - (x, y)
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+
+def _check_rolling(tr: Trace, j: int, i: int, counts: dict[str, int]) -> None:
+    """Finger i sticks at samples j - 1 and j: on one edge (the same object-frame normal,
+    not on a vertex) its contact moved along the edge by -R_d (theta_j - theta_j-1)."""
+    q0 = _object_frame(tr, j - 1, tr.contact[j - 1, i])
+    q1 = _object_frame(tr, j, tr.contact[j, i])
+    n0 = _object_frame(tr, j - 1, tr.tip[j - 1, i]) - q0
+    n1 = _object_frame(tr, j, tr.tip[j, i]) - q1
+    a = int(np.argmax(np.abs(q1)))  # the square's edge |q_a| = L/2, inside its ends
+    on_edge = abs(abs(q1[a]) - L / 2) < 1e-12 and abs(q1[1 - a]) < L / 2 - 1e-9
+    if not (on_edge and np.allclose(n0, n1, rtol=0, atol=1e-9 * RD)):
+        return  # onto or round a vertex: no rolling on an edge to check
+    tangent = np.array([-n1[1], n1[0]]) / RD
+    dth = tr.obj_pose[j, 2] - tr.obj_pose[j - 1, 2]
+    assert (q1 - q0) @ tangent == pytest.approx(-RD * dth, rel=1e-6, abs=1e-13)
+    assert abs((q1 - q0) @ n1) < 1e-13  # and stays on the edge
+    counts["rolled"] += abs(dth) > 1e-6
+
+
+def check_statics(tr: Trace, mu: float, pull_off: float, mu_s: float) -> dict[str, int]:
+    """Assert the statics of every recorded sample; return how many samples of each kind
+    were checked (so that a caller can insist the interesting states occurred).
+
+    - each contact's tip circle touches the polygon at the contact point (|tip - c| = R_d),
+      the force is k (B - tip) (eq. (1)), and N >= -A_fo;
+    - a sticking contact lies in the cone |T| <= mu (N + A_fo), a slipping one on it;
+    - lifted (any modes): sum f = 0 and sum (c - O) x f = 0, eq. (4) generalised;
+    - stuck on a face: the reaction -sum f within the substrate's pull-off and cone;
+      sliding: on the cone, and the object moves the way the fingers push it;
+    - on a corner: no torque about the corner, whose reaction is -sum f;
+    - from one sample to the next a contact that sticks on an edge rolls without sliding:
+      in the object frame it moves along the edge by -R_d dtheta (DESIGN.md 1, eq. (6)).
+    """
+    counts = {"rolled": 0, "slip": 0, "lifted": 0, "lifted_slip": 0, "stuck": 0, "sliding": 0,
+              "corner": 0}
+    touching = tr.mode != "free"
+    assert np.allclose(tr.force[touching], K * (tr.base - tr.tip)[touching], rtol=0,
+                       atol=1e-12)
+    assert np.all(tr.force[~touching] == 0.0)
+    gap = np.linalg.norm(tr.tip - tr.contact, axis=2)[touching]
+    assert np.allclose(gap, RD, rtol=1e-9, atol=0)
+    for j in range(len(tr.t)):
+        x, y, th = tr.obj_pose[j]
+        for i in np.flatnonzero(touching[j]):
+            n, t = _frames(tr, j, i)
+            if j and tr.mode[j, i] == "stick" and tr.mode[j - 1, i] == "stick":
+                _check_rolling(tr, j, i, counts)
+            f = tr.force[j, i]
+            normal, tang = -f @ n, f @ t
+            assert normal >= -pull_off - F_TOL
+            limit = mu * (normal + pull_off)
+            if tr.mode[j, i] == "stick":
+                assert abs(tang) <= limit + F_TOL
+            else:
+                counts["slip"] += 1
+                assert abs(tang) == pytest.approx(limit, rel=1e-9, abs=F_TOL)
+        f = tr.force[j][touching[j]]
+        r = tr.contact[j][touching[j]] - (x, y)
+        fx, fy = f.sum(axis=0) if len(f) else (0.0, 0.0)
+        torque = float((r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]).sum())
+        sub = tr.substrate[j]
+        if sub == "lifted":
+            counts["lifted"] += 1
+            counts["lifted_slip"] += bool(np.any(tr.mode[j] == "slip"))
+            assert abs(fx) < SUM_TOL and abs(fy) < SUM_TOL
+            assert abs(torque) < SUM_TOL * L
+        elif sub == "stuck":
+            counts["stuck"] += 1
+            assert fy <= A_SO + SUM_TOL  # the face holds: pulled less than its pull-off
+            assert abs(fx) <= mu_s * (A_SO - fy) + SUM_TOL  # and sticks in its cone
+        elif sub == "sliding":
+            counts["sliding"] += 1
+            assert abs(fx) == pytest.approx(mu_s * (A_SO - fy), abs=SUM_TOL)
+            if j > 0 and tr.substrate[j - 1] == "sliding":
+                assert np.sign(x - tr.obj_pose[j - 1, 0]) * np.sign(fx) >= 0
+        elif sub == "corner":
+            counts["corner"] += 1
+            c, s = math.cos(th), math.sin(th)
+            verts = SCENE.body.points @ np.array([[c, s], [-s, c]]) + (x, y)
+            low = verts[np.argmin(verts[:, 1])]
+            rc = tr.contact[j][touching[j]] - low
+            assert abs(float((rc[:, 0] * f[:, 1] - rc[:, 1] * f[:, 0]).sum())) < SUM_TOL * L
+    return counts
+
+
+@pytest.mark.parametrize("mu", [0.25, 0.3])
+def test_statics_of_every_state_of_the_paper_sequence(mu: float) -> None:
+    """The hand-written Fig. 11 sequence: lifted with sticking and slipping contacts, stuck
+    on the substrate before the pick-up and after the release."""
+    run = paper_sequence(SCENE)
+    tr = simulate_bases(run.t, run.base, SCENE, perturb=Perturbation(friction=mu))
+    counts = check_statics(tr, mu, 20e-6, 0.25)
+    assert counts["lifted"] > 1000 and counts["stuck"] > 100
+    assert counts["lifted_slip"] >= 1 and counts["slip"] > 50 and counts["rolled"] > 1000
+
+
+def test_statics_of_a_grip_that_slides_the_object_along_the_substrate() -> None:
+    """At mu = 0.2 the squeeze cannot lift (eq. (2) needs 0.234): the fingers slip on the
+    object and drag it along the substrate, which must then sit on its friction limit."""
+    run = paper_sequence(SCENE)
+    pert = Perturbation(friction=0.2, finger_pull_off=0.0)
+    tr = simulate_bases(run.t, run.base, SCENE, perturb=pert)
+    counts = check_statics(tr, 0.2, 0.0, 0.25)
+    assert counts["sliding"] > 10 and counts["slip"] > 1000 and counts["lifted"] == 0
+
+
+def _tip_of_pose(tr: Trace, j: int, i: int, pose: np.ndarray) -> np.ndarray:
+    """Where finger i's tip centre goes when the object moves from its pose at sample j to
+    `pose`, the contact sticking: the tip rolls without sliding on the edge (the fibre does
+    not spin), so the contact moves along the edge by -R_d dtheta (the drift of eq. (6)),
+    and the tip centre sits R_d out along the turned normal."""
+    x0, y0, th0 = tr.obj_pose[j]
+    x, y, th = pose
+    n0, t0 = _frames(tr, j, i)
+    dth = th - th0
+    rot = np.array([[math.cos(dth), -math.sin(dth)], [math.sin(dth), math.cos(dth)]])
+    c = tr.contact[j, i] - (x0, y0) - RD * dth * t0  # object frame of sample j, rolled
+    return np.array([x, y]) + rot @ c + RD * (rot @ n0)
+
+
+def test_held_pose_minimises_the_spring_energy() -> None:
+    """A lifted grasp whose contacts stick sits at a strict minimum of the springs' energy
+    V = sum k |B_i - tip_i(pose)|^2 / 2 (virtual work with rolling contacts): by central
+    differences here, its gradient in (x, y, theta) vanishes and its Hessian is positive
+    definite at the simulated pose."""
+    run = paper_sequence(SCENE)
+    tr = simulate_bases(run.t, run.base, SCENE)
+    rotate = next(p for p in run.phases if p["name"] == "rotate")
+    picks = np.flatnonzero((tr.substrate == "lifted") & (tr.t > rotate["t_start"])
+                           & (tr.t < rotate["t_end"]))[::150]
+    assert len(picks) >= 3
+    h = 1e-3  # steps of 1 nm and 1 urad: z is in um, um, mrad
+    unit = np.eye(3) * h
+    for j in picks:
+        held = np.flatnonzero(tr.mode[j] == "stick")
+        assert len(held) == 2 and np.all(tr.mode[j][tr.mode[j] != "free"] == "stick")
+        ref = tr.obj_pose[j]
+
+        def energy(z: np.ndarray, j: int = j, held: np.ndarray = held,
+                   ref: np.ndarray = ref) -> float:
+            pose = ref + np.array([z[0] * 1e-6, z[1] * 1e-6, z[2] * 1e-3])
+            return sum(0.5 * K * float(np.sum((tr.base[j, i] - _tip_of_pose(tr, j, i, pose))
+                                              ** 2)) for i in held) * 1e12  # pJ
+
+        def grad(z: np.ndarray) -> np.ndarray:
+            return np.array([(energy(z + u) - energy(z - u)) / (2 * h) for u in unit])
+
+        hess = np.array([(grad(u) - grad(-u)) / (2 * h) for u in unit])
+        # k = 9 pJ/um^2: 0.1 nm from the minimum the gradient is ~1e-3 pJ/um; the
+        # rounding of V (~6000 pJ) over 2 h leaves ~1e-9
+        assert np.abs(grad(np.zeros(3))).max() < 1e-5
+        assert np.all(np.linalg.eigvalsh(0.5 * (hess + hess.T)) > 0.01)
+        assert hess[0, 0] == pytest.approx(2 * K * 1e-12 * 1e12, rel=1e-4)  # two springs
+
+
+def test_elastica_forces_follow_an_independent_shooting_solution() -> None:
+    """Simulated with the elastica (`[model] fibre`), every fibre in contact pushes along its
+    bending d = B - tip with the force that the shooting elastica (test_sim_elastica) needs
+    for the deflection |d|: solved here for alpha = F H^2 / EI by bisection on it."""
+    from microdex.model import ModelOptions
+
+    scene = dataclasses.replace(SCENE, model=ModelOptions("elastica"))
+    run = paper_sequence(SCENE)
+    tr = simulate_bases(run.t, run.base, scene)
+    assert tr.outcome.success
+    rows = [(j, i) for j, i in zip(*np.nonzero(tr.mode != "free"), strict=True)]
+    for j, i in rows[:: max(1, len(rows) // 12)]:
+        d = tr.base[j, i] - tr.tip[j, i]
+        f = tr.force[j, i]
+        bend = float(np.hypot(*d))
+        assert abs(f[0] * d[1] - f[1] * d[0]) <= 1e-9 * np.hypot(*f) * bend  # along d
+        lo, hi = 0.0, 3.0
+        for _ in range(40):  # deflection / H grows with alpha
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if shooting(mid)[0] * H < bend else (lo, mid)
+        assert float(np.hypot(*f)) == pytest.approx(0.5 * (lo + hi) * EI / H**2, rel=1e-3)
+
+
+def test_symmetric_pick_up_detaches_when_each_finger_carries_half_the_pull_off() -> None:
+    """Eq. (2): two facing fingers at the same height lift each with A_so / 2. While the
+    face is stuck a sticking finger's y-force is k times its base's rise since the squeeze
+    (the object does not move), so the face lets go when 2 k dy(t) = A_so: located in the
+    commanded trajectory here, against the simulator's detach event."""
+    run = paper_sequence(SCENE)
+    tr = simulate_bases(run.t, run.base, SCENE)
+    lift = next(p for p in run.phases if p["name"] == "lift")
+    m = (run.t >= lift["t_start"]) & (run.t <= lift["t_end"])
+    rise = run.base[m, 1:, 1] - run.base[m][0, 1:, 1]  # (samples, fingers 2 and 3)
+    assert np.allclose(rise[:, 0], rise[:, 1], rtol=0, atol=1e-15)
+    need = A_SO / (2 * K)
+    k = int(np.argmax(rise[:, 0] >= need))
+    ts = run.t[m]
+    t_detach = ts[k - 1] + (need - rise[k - 1, 0]) / (rise[k, 0] - rise[k - 1, 0]) * (
+        ts[k] - ts[k - 1])  # linear between samples: the bases move linearly between them
+    ev = tr.events_of("substrate_detach")
+    assert len(ev) == 1
+    assert ev[0].t == pytest.approx(t_detach, abs=2e-6)  # the bisection's time tolerance
+    # the event is the first state past the threshold: within the time tolerance, 2 k v dt
+    # (bases rising at most 105 um/s: 3.8e-9 N)
+    assert ev[0]["pull"] == pytest.approx(A_SO, abs=4e-9)
+    j = int(np.argmax(tr.t >= ev[0].t))
+    assert tr.force[j - 1, 1:, 1] == pytest.approx([A_SO / 2, A_SO / 2], rel=1e-3)
+
+
+@pytest.fixture(scope="module")
+def reference() -> tuple[np.ndarray, np.ndarray, Trace]:
+    run = paper_sequence(SCENE)
+    return run.t, run.base, simulate_bases(run.t, run.base, SCENE)
+
+
+def _same_events(a: Trace, b: Trace) -> None:
+    assert [(e.kind, e.finger) for e in a.events] == [(e.kind, e.finger) for e in b.events]
+    assert np.allclose([e.t for e in a.events], [e.t for e in b.events], rtol=0, atol=4e-6)
+
+
+def test_translation_along_the_substrate_changes_nothing(
+        reference: tuple[np.ndarray, np.ndarray, Trace]) -> None:
+    """The whole scene (object and bases) moved by 137 um along the substrate: the same
+    forces and events, every position moved by the same 137 um."""
+    t, base, tr = reference
+    dx = 137e-6
+    moved = dataclasses.replace(SCENE, object_x=SCENE.object_x + dx)
+    tm = simulate_bases(t, base + [dx, 0.0], moved)
+    _same_events(tr, tm)
+    assert np.allclose(tm.obj_pose - tr.obj_pose, [dx, 0.0, 0.0], rtol=0, atol=1e-11)
+    assert np.allclose(tm.force, tr.force, rtol=0, atol=1e-10)
+    assert np.array_equal(tm.mode, tr.mode)
+
+
+def test_mirror_image_of_the_sequence(reference: tuple[np.ndarray, np.ndarray, Trace]) -> None:
+    """The mirror x -> 2 x0 - x about the square's centre (a square is its own mirror image)
+    of the bases is a physical run too: the object turns by -theta, the forces' x components
+    flip, the same events occur at the same times (rolling, friction and adhesion have no
+    handedness; the finger numbering does not matter without supports)."""
+    t, base, tr = reference
+    x0 = SCENE.object_x
+    mirrored = base.copy()
+    mirrored[..., 0] = 2 * x0 - base[..., 0]
+    tm = simulate_bases(t, mirrored, SCENE)
+    _same_events(tr, tm)
+    flip = np.array([-1.0, 1.0])
+    assert np.allclose(tm.obj_pose[:, 0], 2 * x0 - tr.obj_pose[:, 0], rtol=0, atol=1e-11)
+    assert np.allclose(tm.obj_pose[:, 1], tr.obj_pose[:, 1], rtol=0, atol=1e-11)
+    assert np.allclose(tm.obj_pose[:, 2], -tr.obj_pose[:, 2], rtol=0, atol=1e-9)
+    assert np.allclose(tm.force, tr.force * flip, rtol=0, atol=1e-10)
+    assert np.array_equal(tm.mode, tr.mode)
