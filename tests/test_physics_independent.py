@@ -18,9 +18,11 @@ import pytest
 from test_sim_elastica import shooting
 from test_sim_sequences import paper220, paper_sequence
 
+from microdex.model import ModelOptions
 from microdex.sim import Perturbation, Trace, simulate_bases
 
 SCENE = paper220()
+PEEL = dataclasses.replace(SCENE, model=ModelOptions(face="peel"))  # a face that can peel
 L = 220e-6
 RD = 3.5e-6
 H = 250e-6
@@ -63,7 +65,21 @@ def _check_rolling(tr: Trace, j: int, i: int, counts: dict[str, int]) -> None:
     counts["rolled"] += abs(dth) > 1e-6
 
 
-def check_statics(tr: Trace, mu: float, pull_off: float, mu_s: float) -> dict[str, int]:
+def face_moment(tr: Trace, j: int) -> float:
+    """Moment of the finger forces about the midpoint of the face on the substrate (the
+    square's lowest edge) at sample j."""
+    x, y, th = tr.obj_pose[j]
+    c, s = math.cos(th), math.sin(th)
+    verts = SCENE.body.points @ np.array([[c, s], [-s, c]]) + (x, y)
+    low = np.argsort(verts[:, 1])[:2]
+    mid = verts[low].mean(axis=0)
+    on = tr.mode[j] != "free"
+    r, f = tr.contact[j][on] - mid, tr.force[j][on]
+    return float((r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]).sum())
+
+
+def check_statics(tr: Trace, mu: float, pull_off: float, mu_s: float,
+                  peel: bool = False) -> dict[str, int]:
     """Assert the statics of every recorded sample; return how many samples of each kind
     were checked (so that a caller can insist the interesting states occurred).
 
@@ -71,14 +87,20 @@ def check_statics(tr: Trace, mu: float, pull_off: float, mu_s: float) -> dict[st
       the force is k (B - tip) (eq. (1)), and N >= -A_fo;
     - a sticking contact lies in the cone |T| <= mu (N + A_fo), a slipping one on it;
     - lifted (any modes): sum f = 0 and sum (c - O) x f = 0, eq. (4) generalised;
-    - stuck on a face: the reaction -sum f within the substrate's pull-off and cone;
+    - stuck on a face: the reaction -sum f within the substrate's pull-off and cone, and
+      its moment about the face's middle within what the face can take: with a tensile
+      stress of at most f_ad (pull-off f_ad S, eq. (14)) and any compression, a face of
+      length L resists |M| <= (A_so - sum f_y) L / 2 (the whole face pulling at f_ad, all
+      the compression at one end); past it the face peels from the other end (checked when
+      `peel`: the scene's `[model] face = "peel"`);
       sliding: on the cone, and the object moves the way the fingers push it;
-    - on a corner: no torque about the corner, whose reaction is -sum f;
+    - on a corner: no torque about the corner, whose reaction -sum f holds (pull-off A_c)
+      and sticks in its cone, or, sliding, sits on the cone;
     - from one sample to the next a contact that sticks on an edge rolls without sliding:
       in the object frame it moves along the edge by -R_d dtheta (DESIGN.md 1, eq. (6)).
     """
     counts = {"rolled": 0, "slip": 0, "lifted": 0, "lifted_slip": 0, "stuck": 0, "sliding": 0,
-              "corner": 0}
+              "corner": 0, "corner_sliding": 0}
     touching = tr.mode != "free"
     assert np.allclose(tr.force[touching], K * (tr.base - tr.tip)[touching], rtol=0,
                        atol=1e-12)
@@ -114,18 +136,26 @@ def check_statics(tr: Trace, mu: float, pull_off: float, mu_s: float) -> dict[st
             counts["stuck"] += 1
             assert fy <= A_SO + SUM_TOL  # the face holds: pulled less than its pull-off
             assert abs(fx) <= mu_s * (A_SO - fy) + SUM_TOL  # and sticks in its cone
+            if peel:  # the face takes the moment: it has not peeled
+                assert abs(face_moment(tr, j)) <= (A_SO - fy) * L / 2 + SUM_TOL * L
         elif sub == "sliding":
             counts["sliding"] += 1
             assert abs(fx) == pytest.approx(mu_s * (A_SO - fy), abs=SUM_TOL)
             if j > 0 and tr.substrate[j - 1] == "sliding":
                 assert np.sign(x - tr.obj_pose[j - 1, 0]) * np.sign(fx) >= 0
-        elif sub == "corner":
-            counts["corner"] += 1
+        elif sub in ("corner", "corner_sliding"):
+            counts[str(sub)] += 1
             c, s = math.cos(th), math.sin(th)
             verts = SCENE.body.points @ np.array([[c, s], [-s, c]]) + (x, y)
             low = verts[np.argmin(verts[:, 1])]
             rc = tr.contact[j][touching[j]] - low
             assert abs(float((rc[:, 0] * f[:, 1] - rc[:, 1] * f[:, 0]).sum())) < SUM_TOL * L
+            a_c = 10e3 * 100e-6 * 1e-6  # a corner's pull-off: f_ad h x 1 um (DESIGN.md 5)
+            assert -fy >= -a_c - SUM_TOL  # the corner holds
+            if sub == "corner":
+                assert abs(fx) <= mu_s * (a_c - fy) + SUM_TOL
+            else:
+                assert abs(fx) == pytest.approx(mu_s * (a_c - fy), abs=SUM_TOL)
     return counts
 
 
@@ -140,14 +170,42 @@ def test_statics_of_every_state_of_the_paper_sequence(mu: float) -> None:
     assert counts["lifted_slip"] >= 1 and counts["slip"] > 50 and counts["rolled"] > 1000
 
 
-def test_statics_of_a_grip_that_slides_the_object_along_the_substrate() -> None:
-    """At mu = 0.2 the squeeze cannot lift (eq. (2) needs 0.234): the fingers slip on the
-    object and drag it along the substrate, which must then sit on its friction limit."""
+def test_statics_of_a_grip_too_weak_to_lift() -> None:
+    """At mu = 0.2 the squeeze cannot lift (eq. (2) needs 0.234): the fingers slip up the
+    faces and drag the object along the substrate, which then sits on its friction limit.
+    With a face that can peel, the rotation's couple peels it off instead: the square turns
+    on its corner and drags that along the substrate."""
     run = paper_sequence(SCENE)
     pert = Perturbation(friction=0.2, finger_pull_off=0.0)
     tr = simulate_bases(run.t, run.base, SCENE, perturb=pert)
     counts = check_statics(tr, 0.2, 0.0, 0.25)
     assert counts["sliding"] > 10 and counts["slip"] > 1000 and counts["lifted"] == 0
+    tp = simulate_bases(run.t, run.base, PEEL, perturb=pert)
+    counts = check_statics(tp, 0.2, 0.0, 0.25, peel=True)
+    assert counts["corner"] > 100 and counts["corner_sliding"] > 100 and counts["slip"] > 1000
+
+
+def test_a_low_push_slides_the_square_at_the_substrate_friction_limit() -> None:
+    """One finger pushes the square's left face 50 um above the substrate: the face slides
+    when the push reaches mu_s A_so = 55 uN, and keeps that force while it slides. Its
+    moment, 55 uN x 50 um, is far below the face's A_so L / 2 = 24 nN m: no peel."""
+    p0 = SCENE.initial_pose
+    x_touch = p0.x - L / 2 - RD
+    y = p0.y - L / 2 + 50e-6
+    t = np.linspace(0.0, 2.0, 801)
+    base = np.repeat(np.array([[p0.x, p0.y + 400e-6], [x_touch - 5e-6, y],
+                               [p0.x + 400e-6, p0.y]])[None], len(t), axis=0)
+    base[:, 1, 0] = x_touch - 5e-6 + 30e-6 * t  # 30 um/s to the right
+    tr = simulate_bases(t, base, SCENE)
+    counts = check_statics(tr, 0.25, 20e-6, 0.25)
+    assert counts["sliding"] > 100
+    start = tr.events_of("slip_start")
+    assert start and start[0]["contact"] == "substrate"
+    t_slide = (5e-6 + 0.25 * A_SO / K) / 30e-6  # touch after 5 um, then k dx = mu_s A_so
+    assert start[0].t == pytest.approx(t_slide, abs=4e-6)
+    slid = tr.substrate == "sliding"
+    assert tr.force[slid, 1, 0] == pytest.approx(0.25 * A_SO, rel=1e-6)
+    assert np.all(np.diff(tr.obj_pose[slid, 0]) > 0)
 
 
 def _tip_of_pose(tr: Trace, j: int, i: int, pose: np.ndarray) -> np.ndarray:
@@ -203,8 +261,6 @@ def test_elastica_forces_follow_an_independent_shooting_solution() -> None:
     """Simulated with the elastica (`[model] fibre`), every fibre in contact pushes along its
     bending d = B - tip with the force that the shooting elastica (test_sim_elastica) needs
     for the deflection |d|: solved here for alpha = F H^2 / EI by bisection on it."""
-    from microdex.model import ModelOptions
-
     scene = dataclasses.replace(SCENE, model=ModelOptions("elastica"))
     run = paper_sequence(SCENE)
     tr = simulate_bases(run.t, run.base, scene)
@@ -290,3 +346,58 @@ def test_mirror_image_of_the_sequence(reference: tuple[np.ndarray, np.ndarray, T
     assert np.allclose(tm.obj_pose[:, 2], -tr.obj_pose[:, 2], rtol=0, atol=1e-9)
     assert np.allclose(tm.force, tr.force * flip, rtol=0, atol=1e-10)
     assert np.array_equal(tm.mode, tr.mode)
+
+
+def test_a_one_sided_pull_peels_the_face_off_the_substrate() -> None:
+    """With `[model] face = "peel"`: fingers 2 and 3 squeeze the square's side faces at
+    mid-height with 500 uN, then finger 3's base alone rises. The pull-off is a tensile
+    stress of at most f_ad over the face (eq. (14)), so the face resists a moment of
+    (A_so - sum f_y) L / 2 about its middle; finger 3's lift f_y3 puts f_y3 L / 2 on it
+    (the squeeze's moments cancel), so the face peels off about its left end when
+    f_y3 = A_so / 2 = 110 uN (k dy = 12.2 um), before finger 3 slips
+    (mu (N + A_fo) = 130 uN) or the whole pull reaches A_so."""
+    p0 = SCENE.initial_pose
+    half = L / 2 + RD
+    grip = 500e-6 / K
+    start = np.array([[p0.x, p0.y + 400e-6], [p0.x - half - 5e-6, p0.y],
+                      [p0.x + half + 5e-6, p0.y]])
+    n = 401
+    t = np.linspace(0.0, 2.0, 2 * n - 1)
+    base = np.repeat(start[None], len(t), axis=0)
+    squeeze = np.linspace(0.0, 1.0, n)
+    base[:n, 1, 0] = start[1, 0] + (5e-6 + grip) * squeeze
+    base[:n, 2, 0] = start[2, 0] - (5e-6 + grip) * squeeze
+    base[n:, 1, 0], base[n:, 2, 0] = base[n - 1, 1, 0], base[n - 1, 2, 0]
+    rise = 30e-6 * np.linspace(0.0, 1.0, n)[1:]
+    base[n:, 2, 1] = start[2, 1] + rise
+    tr = simulate_bases(t, base, PEEL)
+    check_statics(tr, 0.25, 20e-6, 0.25, peel=True)  # in particular: no stuck face past it
+    off = [e for e in tr.events if e.kind in ("substrate_detach", "slip_start")]
+    assert off and off[0].kind == "substrate_detach" and off[0]["reason"] == "peel"
+    t_peel = 1.0 + (A_SO / 2 / K) / 30e-6  # the base rises 30 um/s from t = 1 s
+    # the bisection's 2 us, and the mode test's tolerance of 1e-6 of the forces summed
+    # (1.1 nN of moment arm L / 2 against a moment rising at k 30 um/s L: 2 us more)
+    assert off[0].t == pytest.approx(t_peel, abs=4e-6)
+    assert off[0]["vertex"] == 0  # the lower left corner: the face's far end stays down
+    # the rigid face (the default) holds flat until finger 3 slips at mu (N + A_fo)
+    rigid = simulate_bases(t, base, SCENE)
+    first = next(e for e in rigid.events if e.kind in ("substrate_detach", "slip_start"))
+    assert first.kind == "slip_start" and first.finger == 3
+    # (the event's state is the first past the cone: k 30 um/s over the 2 us tolerance)
+    assert first["tangential"] == pytest.approx(0.25 * (500e-6 + 20e-6), abs=6e-10)
+
+
+def test_face_model_in_scene_files() -> None:
+    """`[model] face`: "rigid" by default (left out of written scenes), "peel" round-trips,
+    anything else is refused naming the key, the value and the choices."""
+    from microdex.errors import InputError
+    from microdex.io import scene_from_dict, scene_to_dict
+
+    d = scene_to_dict(SCENE)
+    assert SCENE.model.face == "rigid" and "face" not in d["model"]
+    d["model"] = {"fibre": "linear", "face": "peel"}
+    assert scene_from_dict(d).model.face == "peel"
+    assert scene_to_dict(scene_from_dict(d))["model"] == {"fibre": "linear", "face": "peel"}
+    d["model"] = {"face": "soft"}
+    with pytest.raises(InputError, match=r"model\.face.*soft.*rigid, peel"):
+        scene_from_dict(d)

@@ -89,7 +89,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "park_distance": Key("length"),
         "clearance": Key("length"),
     },
-    "model": {"fibre": Key("text")},
+    "model": {"fibre": Key("text"), "face": Key("text")},
     "camera": {
         "rate": Key("number"),
         "latency": Key("time"),
@@ -309,6 +309,8 @@ def scene_to_dict(scene: Scene) -> dict[str, Any]:
         },
     }
     out["model"] = {"fibre": scene.model.fibre}
+    if scene.model.face != "rigid":  # (the default is left out: files written before it)
+        out["model"]["face"] = scene.model.face
     cam = scene.camera
     out["camera"] = {"rate": cam.rate, "latency": format_si(cam.latency, "time"),
                      "noise": cam.noise, "blur": cam.blur, "magnification": cam.magnification}

@@ -3,6 +3,7 @@
 from microdex.model.body import Body
 from microdex.model.camera import CameraSettings
 from microdex.model.parts import (
+    FACE_MODELS,
     FIBRE_LAWS,
     FINGER_COUNT,
     RELEASE_STRATEGIES,
@@ -19,6 +20,7 @@ from microdex.model.pose import Pose
 from microdex.model.scene import Scene
 
 __all__ = [
+    "FACE_MODELS",
     "FIBRE_LAWS",
     "FINGER_COUNT",
     "RELEASE_STRATEGIES",

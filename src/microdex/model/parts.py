@@ -146,18 +146,24 @@ class Task:
 
 
 FIBRE_LAWS = ("linear", "elastica")
+FACE_MODELS = ("rigid", "peel")
 
 
 @dataclass(frozen=True)
 class ModelOptions:
     """Choices of the physical model: the fibre's force law, "linear" (Euler-Bernoulli,
-    eq. (1)) or "elastica" (large deflection, `microdex.mechanics.elastica`)."""
+    eq. (1)) or "elastica" (large deflection, `microdex.mechanics.elastica`); the face on
+    the substrate, "rigid" (it takes any moment) or "peel" (it peels off about one end past
+    the moment its pull-off can take, `sim.modes.face_moment_limit`)."""
 
     fibre: str = "linear"
+    face: str = "rigid"
 
     def __post_init__(self) -> None:
         if self.fibre not in FIBRE_LAWS:
             raise InputError("model.fibre", self.fibre, f"must be one of {', '.join(FIBRE_LAWS)}")
+        if self.face not in FACE_MODELS:
+            raise InputError("model.face", self.face, f"must be one of {', '.join(FACE_MODELS)}")
 
 
 REPEATABILITY_SIGMAS = 4.0

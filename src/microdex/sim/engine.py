@@ -22,6 +22,7 @@ from microdex.sim import corner
 from microdex.sim.geometry import SimGeometry
 from microdex.sim.modes import (
     EventDict,
+    face_ends,
     friction_lift,
     settled,
     touch_mode,
@@ -153,7 +154,8 @@ def _probe(
         subs = corner.probe_options(g, modes, cur)
     elif modes.sub in (STUCK, SLIDING):
         subs = [held._replace(sub=STUCK), held._replace(sub=SLIDING, sigma_s=1.0),
-                held._replace(sub=SLIDING, sigma_s=-1.0), held._replace(sub=LIFTED)]
+                held._replace(sub=SLIDING, sigma_s=-1.0), held._replace(sub=LIFTED),
+                *(face_ends(g, held, cur) if g.peel else [])]  # peeled onto a face's end
     else:
         subs = [modes]
 

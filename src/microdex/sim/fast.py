@@ -8,10 +8,10 @@ object whose contacts all stick; else `fast_solve.newton`: the same operations i
 order, so the same bits: the springs of eq. (1), the rolling of eq. (6), the equilibrium of
 eq. (4)) warm-started from the previous sample, then the tests of `modes.violations`
 (contact lost, off the edge, Coulomb cone with adhesion, slip reversal, the substrate's
-pull-off of eq. (14) and friction limit, sliding stopped, landing). It stops at the first
-sample that is not plainly consistent, or where a free tip comes within R_d of an edge line
-(the exact distance test is Python's), and leaves that sample to the general path. Linear
-springs only.
+pull-off of eq. (14), friction limit and moment (a face that may peel), sliding stopped,
+landing). It stops at the first sample that is not plainly consistent, or where a free tip
+comes within R_d of an edge line (the exact distance test is Python's), and leaves that
+sample to the general path. Linear springs only.
 
 Numba is imported by this module and `fast_solve` only, which `engine.run` imports when a run
 starts: `import microdex` does not load it.
@@ -111,7 +111,8 @@ def run_block(bg: BlockGeometry, modes: Modes, j0: int, warm: Sol) -> tuple[Arr,
     (`record.sol_row`) and the last as a `Sol` (None when j0 is not consistent)."""
     out = bg.rows(len(bg.bases) - j0)
     held = np.array([modes.ax, modes.ay, modes.ath, modes.sigma_s,
-                     bg.g.sub_pull_off(modes.sub_edge), bg.g.mu_s])
+                     bg.g.sub_pull_off(modes.sub_edge), bg.g.mu_s,
+                     float(modes.sub_edge if bg.g.peel else -1)])
     n = block(bg.poly, bg.pull_off, bg.consts, finger_rows(modes), modes.sub, held, bg.bases,
               j0, np.array(sol_row(warm)), out)
     bg.written(n + 1)  # the rows kept and the one that was not consistent
@@ -126,7 +127,8 @@ def run_bisect(bg: BlockGeometry, modes: Modes, b0: list[float], b1: list[float]
     is the solution at lam, `hi_sol` the one at the end of the step."""
     nf = len(modes.fingers)
     held = np.array([modes.ax, modes.ay, modes.ath, modes.sigma_s,
-                     bg.g.sub_pull_off(modes.sub_edge), bg.g.mu_s])
+                     bg.g.sub_pull_off(modes.sub_edge), bg.g.mu_s,
+                     float(modes.sub_edge if bg.g.peel else -1)])
     span = np.array([lam, 1.0, dt, time_tol])
     start = np.array(sol_row(cur))
     lo_row, hi_row = start.copy(), np.empty(3 + N_QUANTITIES * nf)
@@ -321,6 +323,18 @@ def _consistent(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, h
     a_so, mu_s = held[4], held[5]
     if fy > a_so + stol:
         return 0
+    e = int(held[6])  # the face's edge when it can peel (`modes.face_moment` against
+    if e >= 0:  # `modes.face_moment_limit`), else -1
+        f = (e + 1) % len(vx)
+        ux, uy = 0.5 * (vx[e] + vx[f]), 0.5 * (vy[e] + vy[f])
+        mx, my = x + c * ux - s * uy, y + s * ux + c * uy
+        moment = 0.0
+        for i in range(nf):
+            fxi, fyi = row[3 + nf + i], row[3 + 2 * nf + i]
+            if fxi != 0.0 or fyi != 0.0:
+                moment += (row[3 + 3 * nf + i] - mx) * fyi - (row[3 + 4 * nf + i] - my) * fxi
+        if abs(moment) > (a_so - fy + stol) * 0.5 * length[e]:
+            return 0
     if sub == STUCK and abs(fx) > mu_s * (a_so - fy) + stol:
         return 0
     if sub == SLIDING and held[3] * (x - prev[0]) < -rtol:

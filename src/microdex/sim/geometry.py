@@ -36,6 +36,7 @@ class SimGeometry:
     edge_min: float  # shortest edge, the L of eq. (13b)
     law: FibreLaw  # the fibre's force law (linear eq. (1) or the elastica)
     worst_case: bool = False  # the paper's worst-case pull-off: no friction from adhesion
+    peel: bool = False  # `[model] face = "peel"`: the face on the substrate can peel off
 
     def friction_limit(self, finger: int, normal: float) -> float:
         """Largest |T| of a sticking contact: mu (N + A_fo), or in the paper's worst case
@@ -95,6 +96,7 @@ def geometry_of(scene: Scene, pull_off: tuple[float, ...] | None = None,
         edge_min=min(ln),
         law=scene_fibre_law(scene),
         worst_case=worst_case,
+        peel=scene.model.face == "peel",
     )
 
 

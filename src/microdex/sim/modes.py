@@ -5,8 +5,10 @@ friction cone with adhesion, |T| <= mu (N + A_fo) (mu max(N, 0) in the paper's w
 `SimGeometry.friction_limit`), every contact holds, N >= -A_fo, every
 sliding contact keeps sliding forward, no free tip overlaps the object, the substrate holds
 the object while the pull away is below the pull-off A_so (eq. (14)) and the friction limit,
-and a lifted object stays above the substrate. `violations` lists what breaks; `transition`
-applies the mode changes and names the events.
+with `[model] face = "peel"` the face on the substrate takes the fingers' moment
+(`face_moment_limit`: past it the face peels off about one end), and a lifted object stays
+above the substrate. `violations` lists what breaks; `transition` applies the mode changes
+and names the events.
 """
 
 from __future__ import annotations
@@ -64,6 +66,30 @@ def friction_lift(g: SimGeometry, sol: Sol, i: int) -> float:
     ny = (sol.tipy[i] - sol.cy[i]) / g.radius
     lift = sol.fy[i] + sol.N[i] * ny
     return 0.0 if abs(lift) <= force_tol(g) else lift
+
+
+def face_moment(g: SimGeometry, modes: Modes, sol: Sol) -> float:
+    """Moment of the finger forces about the middle of the face on the substrate (N m, CCW
+    positive): sum (c_i - m) x f_i, m the face's midpoint at the solved pose."""
+    e = modes.sub_edge
+    f = (e + 1) % g.n_edges
+    c, s = math.cos(sol.th), math.sin(sol.th)
+    ux, uy = 0.5 * (g.vx[e] + g.vx[f]), 0.5 * (g.vy[e] + g.vy[f])
+    mx, my = sol.x + c * ux - s * uy, sol.y + s * ux + c * uy
+    out = 0.0
+    for cx, cy, fx, fy in zip(sol.cx, sol.cy, sol.fx, sol.fy, strict=True):
+        if fx or fy:  # (a free finger's contact is NaN and its force zero)
+            out += (cx - mx) * fy - (cy - my) * fx
+    return out
+
+
+def face_moment_limit(g: SimGeometry, modes: Modes, pull: float) -> float:
+    """Largest moment the face on the substrate resists under the fingers' net pull `pull`
+    (sum f_y): its adhesion is a tensile stress of at most f_ad (pull-off f_ad S, eq. (14))
+    and its compression is unbounded, so the best it does is pull at f_ad all along its
+    length L and push with the rest at one end: (A_so - pull) L / 2. Past it the face peels
+    off, turning about that end."""
+    return (g.sub_pull_off(modes.sub_edge) - pull) * 0.5 * g.length[modes.sub_edge]
 
 
 def world_vertices_y(g: SimGeometry, x: float, y: float, th: float) -> list[float]:
@@ -165,6 +191,9 @@ def violations(
         stol = sum_tol(g, sol)
         if fy > a_so + stol:
             out.append((SUB, "detach"))
+        elif g.peel and abs(face_moment(g, modes, sol)) > face_moment_limit(g, modes,
+                                                                           fy - stol):
+            out.append((SUB, "peel"))
         elif modes.sub == STUCK and abs(fx) > g.mu_s * (a_so - fy) + stol:
             out.append((SUB, "slide"))
         elif modes.sub == SLIDING and modes.sigma_s * (sol.x - prev.x) < -rtol:
@@ -204,6 +233,33 @@ def _seat(g: SimGeometry, sol: Sol) -> tuple[float, int, float, float, float]:
     return tilt, edge, x2, y2, th2
 
 
+def on_face_end(g: SimGeometry, modes: Modes, at: Sol, v: int) -> Modes:
+    """The object resting stuck on vertex v (an end of the face on the substrate) at `at`."""
+    c, s = math.cos(at.th), math.sin(at.th)
+    px = at.x + c * g.vx[v] - s * g.vy[v]
+    return modes._replace(sub=PIVOT, ax=px, ay=g.level, ath=at.th, pivot=v, corner=False)
+
+
+def face_ends(g: SimGeometry, modes: Modes, at: Sol) -> list[Modes]:
+    """The object peeled onto either end of its face (the mode search's options)."""
+    e = modes.sub_edge
+    return [on_face_end(g, modes, at, v) for v in (e, (e + 1) % g.n_edges)]
+
+
+def _peel(g: SimGeometry, modes: Modes, at: Sol, t: float) -> tuple[Modes, EventDict]:
+    """The face on the substrate peels off under the fingers' moment: the object rests on
+    the face's end it turns about (the start vertex of the edge for a CCW moment, whose far
+    end rises; the end vertex for a CW one), stuck there (corner.py judges it next)."""
+    moment = face_moment(g, modes, at)
+    e = modes.sub_edge
+    v = e if moment > 0 else (e + 1) % g.n_edges
+    fy = at.force_sum()[1]
+    new = on_face_end(g, modes, at, v)
+    return new, _event(t, "substrate_detach", None, reason="peel", pull=fy,
+                       pull_off=g.sub_pull_off(e), moment=moment,
+                       moment_limit=face_moment_limit(g, modes, fy), vertex=v)
+
+
 def transition(
     g: SimGeometry, modes: Modes, viol: list[Violation], sol: Sol | None, ref: Sol,
     base: list[float], t: float, seat_tol: float,
@@ -218,8 +274,8 @@ def transition(
     # the fingers' own changes are made (a fibre let go at the same instant pulls no more)
     fingers_change = any(who != SUB for who, _ in viol)
     for who, kind in viol:
-        if who == SUB and fingers_change and kind in ("detach", "slide", "corner_lift",
-                                                      "corner_slide"):
+        if who == SUB and fingers_change and kind in ("detach", "peel", "slide",
+                                                      "corner_lift", "corner_slide"):
             continue
         if who == SUB and kind.startswith("corner_"):
             snapped = None
@@ -308,6 +364,9 @@ def transition(
             sub = sub._replace(sub=LIFTED)
             events.append(_event(t, "substrate_detach", None, pull=fy,
                                  pull_off=g.sub_pull_off(modes.sub_edge)))
+        elif kind == "peel":
+            sub, ev = _peel(g, sub, at, t)
+            events.append(ev)
         elif kind == "slide":
             sub = sub._replace(sub=SLIDING, sigma_s=1.0 if fx > 0 else -1.0)
             events.append(_event(t, "slip_start", None, contact="substrate", tangential=fx,
