@@ -401,3 +401,46 @@ def test_face_model_in_scene_files() -> None:
     d["model"] = {"face": "soft"}
     with pytest.raises(InputError, match=r"model\.face.*soft.*rigid, peel"):
         scene_from_dict(d)
+
+
+@pytest.mark.parametrize("alpha", [0.3, 0.6, 1.2])
+def test_elastica_root_stress_from_the_root_curvature(alpha: float) -> None:
+    """The root moment of the elastica is EI theta'(0), and the ODE's first integral
+    theta'(0)^2 = 2 alpha sin(theta_tip) (in units of 1/H) gives it from the shooting
+    solution's tip slope alone: sigma = E R_d theta'(0) / H, against the law's
+    F (H - rise) R_d / I (which uses the tabulated tip rise instead)."""
+    from microdex.mechanics.fibre import fibre_law
+    from microdex.model import Finger
+
+    _, _, slope = shooting(alpha)
+    sigma = 400e9 * RD * math.sqrt(2 * alpha * math.sin(slope)) / H
+    law = fibre_law(Finger(), "elastica")
+    force = alpha * EI / H**2
+    assert float(law.root_stress(law.bending(force))) == pytest.approx(sigma, rel=5e-4)
+
+
+def test_design_lengths_against_the_cantilever_in_diameters() -> None:
+    """The length rules with the cantilever written in the diameter d = 2 R_d:
+    delta = 64 F H^3 / (3 pi E d^4), sigma = 32 F H / (pi d^3). (13b) bends by L/2 and
+    (13a) reaches R_e exactly at their lengths; (16a) as printed bends by L and (16b) as
+    printed stresses 2 R_e (the docstrings' claims); Table II's numbers: F_grasping from
+    (15) 1.031 mN, (17) R_d <= 7.96 um, (16b) as printed 294 um."""
+    from microdex.design import rules
+
+    e, r_e, d, side = 400e9, 4.5e9, 7e-6, 500e-6
+    force = 0.5 * math.sqrt(1 + 1 / 0.25**2) * 10e3 * 5e4 * 1e-12  # eq. (15)
+    assert rules.grasp_force_min(10e3 * 5e4 * 1e-12, 0.25) == pytest.approx(force)
+    assert force == pytest.approx(1.0308e-3, rel=1e-4)
+
+    def bend(h: float) -> float:
+        return 64 * force * h**3 / (3 * math.pi * e * d**4)
+
+    def stress(h: float) -> float:
+        return 32 * force * h / (math.pi * d**3)
+
+    assert bend(rules.bending_limit_length(e, d / 2, side, force)) == pytest.approx(side / 2)
+    assert stress(rules.yield_limit_length(r_e, d / 2, force)) == pytest.approx(r_e)
+    assert bend(rules.finger_length_max_deflection(e, d / 2, side, force)) == pytest.approx(side)
+    assert stress(rules.finger_length_max_yield(r_e, d / 2, force)) == pytest.approx(2 * r_e)
+    assert rules.finger_length_max_yield(r_e, d / 2, force) == pytest.approx(294e-6, rel=2e-3)
+    assert rules.finger_radius_max(0.25, 100e-6) == pytest.approx(7.96e-6, rel=1e-3)
