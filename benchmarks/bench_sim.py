@@ -4,7 +4,7 @@ The sequence is the hand-written one of tests/test_sim_sequences.py (approach, p
 90 deg rotation, regrasp, 90 deg rotation, lowering, release, retract; 5 ms samples),
 so the benchmark does not depend on the planner. Target: under 100 ms per sequence.
 The planner's plan is also simulated with each fibre law ([model] fibre): the elastica's
-target is within 1.5x of the linear law's time.
+target is within 1.5x of the linear law's time; and with each face model ([model] face).
 
     .venv/bin/python benchmarks/bench_sim.py [--repeat 15]
 """
@@ -64,6 +64,18 @@ def main() -> None:
             times[name].append(time.perf_counter() - t0)
     ratio = statistics.median(times["elastica"]) / statistics.median(times["linear"])
     print(f"  elastica / linear time (alternated runs, medians): {ratio:.2f} (target <= 1.5)")
+    # a face that can peel ([model] face) tests its moment at every sample on the substrate
+    peel = dataclasses.replace(scene, model=ModelOptions(face="peel"))
+    noise = Perturbation(stage_noise=0.2e-6)
+    faces: dict[str, list[float]] = {"rigid": [], "peel": []}
+    for k in range(args.repeat):
+        for name, sc in (("rigid", scene), ("peel", peel)):
+            t0 = time.perf_counter()
+            simulate_plan(p, sc, perturb=noise, seed=k)
+            faces[name].append(time.perf_counter() - t0)
+    ratio = statistics.median(faces["peel"]) / statistics.median(faces["rigid"])
+    print(f"  peel / rigid face time, planned, stage noise 0.2 um (alternated runs, medians): "
+          f"{ratio:.2f}")
 
 
 def report(name: str, repeat: int, sim: Callable[[int], Trace]) -> float:
