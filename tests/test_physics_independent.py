@@ -444,3 +444,25 @@ def test_design_lengths_against_the_cantilever_in_diameters() -> None:
     assert stress(rules.finger_length_max_yield(r_e, d / 2, force)) == pytest.approx(2 * r_e)
     assert rules.finger_length_max_yield(r_e, d / 2, force) == pytest.approx(294e-6, rel=2e-3)
     assert rules.finger_radius_max(0.25, 100e-6) == pytest.approx(7.96e-6, rel=1e-3)
+
+
+def test_first_rotation_follows_eq_10(reference: tuple[np.ndarray, np.ndarray, Trace]) -> None:
+    """The hand-written rotation moves the bases by eq. (10) (corrected y-terms, DESIGN.md
+    section 2) about a fixed centre, with the rolled contacts of eq. (6). If the simulator
+    rolls and balances as the paper does, the object turns exactly as commanded about its
+    fixed centre and both fingers push with F_r = 225 uN, opposite each other (along
+    C1C2): a contact rolled the wrong way would be off by 2 R_d dtheta, k 2 R_d dtheta = 100
+    uN at 90 deg."""
+    from test_sim_sequences import smooth
+
+    _, _, tr = reference
+    ph = next(p for p in paper_sequence(SCENE).phases if p["name"] == "rotate")
+    m = (tr.t >= ph["t_start"]) & (tr.t <= ph["t_end"])
+    u = (tr.t[m] - ph["t_start"]) / (ph["t_end"] - ph["t_start"])
+    commanded = np.array([math.pi / 2 * smooth(float(x)) for x in u])
+    assert np.abs(tr.obj_pose[m, 2] - commanded).max() < 1e-9
+    assert np.abs(tr.obj_pose[m, :2] - tr.obj_pose[m][0, :2]).max() < 1e-12
+    f = tr.force[m][:, 1:]  # fingers 2 and 3
+    assert np.all(tr.mode[m][:, 1:] == "stick")
+    assert np.linalg.norm(f, axis=2) == pytest.approx(np.full((m.sum(), 2), 225e-6), rel=1e-9)
+    assert np.abs(f[:, 0] + f[:, 1]).max() < 1e-15
