@@ -295,6 +295,7 @@ class LineLink:
         self.lock = threading.RLock()
         self.broken: str | None = None
         self.owed = 0  # replies of an interrupted exchange still to be read
+        self.writes = 0  # exchanges whose lines were written (`urgent` says which went out)
         self.stopped = False
         """set by `urgent` (under the lock): streamed setpoints are refused until a new
         explicit move, so none racing a stop goes out after it"""
@@ -327,6 +328,7 @@ class LineLink:
                 self._check_in_step("before the exchange", lines)
                 if lines:
                     self.transport.write(self._encode(lines))
+                    self.writes += 1
                 expected = n_replies
                 for _ in range(n_replies):
                     replies.append(self.transport.readline(deadline).decode("ascii",
@@ -371,8 +373,9 @@ class LineLink:
         again on a second connection (line deadline `CONFIRM_TIMEOUT`), whose replies are
         returned. `after(link, replies)`, if given, runs on the link that returned them (the
         second connection is still open then: an MCS2 error count is read where it was
-        counted) and its result is returned instead. ConnectionLost says
-        whether the stop was at least written when no connection could confirm it.
+        counted) and its result is returned instead. When no connection confirms the stop,
+        ConnectionLost says whether it was written on the failed link, whether a second
+        connection opened, and whether the stop was written on it.
         """
         if self.lock.acquire(timeout=grace):
             try:
@@ -386,22 +389,23 @@ class LineLink:
         else:
             self.stopped = True  # the link is failed too: nothing more goes out on it
             self.fail(f"{self.transport.name}: link stuck, preempted by an emergency stop")
-        written = "not sent"
+        first = "not written on the failed link"
         with contextlib.suppress(ConnectionLost):
             self.transport.write(self.eol + self._encode(lines))
-            written = "written on the failed link"
+            first = "written on the failed link"
         self.transport.abort()
         try:
             confirm = min(self.transport.timeout, CONFIRM_TIMEOUT)
             second = LineLink(self.transport.reopen(confirm), eol=self.eol)
         except ConnectionLost as e:
-            raise ConnectionLost(f"stop {written}; no second connection: {e}") from None
+            raise ConnectionLost(f"stop {first}; no second connection: {e}") from None
         try:
             replies = second.exchange(lines, n_replies)
         except ConnectionLost as e:
             second.close()
-            raise ConnectionLost(f"stop {written}; not confirmed on a second connection: "
-                                 f"{e}") from None
+            how = ("written on a second connection, not confirmed" if second.writes
+                   else "not written on a second connection")
+            raise ConnectionLost(f"stop {first}; {how}: {e}") from None
         try:
             return replies if after is None else after(second, replies)
         finally:
