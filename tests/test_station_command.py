@@ -197,3 +197,41 @@ def test_a_run_log_on_an_input_file_is_refused_before_it_overwrites_it(
     assert code == 2, (out, err)
     assert err.count("\n") == 1 and err.startswith("error: --log") and "destroy" in err, err
     assert target.read_bytes() == kept
+
+
+def _unwritable_log(kind: str, tmp_path: Path) -> str:
+    import os
+
+    if kind == "folder":
+        (tmp_path / "logs").mkdir()
+        return str(tmp_path / "logs")
+    if kind == "pipe":
+        os.mkfifo(tmp_path / "pipe")
+        return str(tmp_path / "pipe")
+    if kind == "link to a kernel file":
+        (tmp_path / "mem.jsonl").symlink_to("/proc/self/mem")
+        return str(tmp_path / "mem.jsonl")
+    return kind
+
+
+@pytest.mark.parametrize("kind", ["/proc/self/mem", "/proc/version", "/proc/new-run.jsonl",
+                                  "/sys/kernel/new-run.jsonl", "/dev/full", "folder", "pipe",
+                                  "link to a kernel file"])
+def test_a_run_log_that_cannot_be_a_file_is_refused_before_the_station_is_reached(
+        kind: str, plan: Path, tmp_path: Path) -> None:
+    """A kernel file (/proc/self/mem: a regular file to stat, whose first write fails with
+    EIO) ran up to the log's first record and exited 1, a run fault; a folder, a device or
+    a pipe was refused only once the station was connected. All are bad input: exit 2 in
+    one line naming --log and the path, and the controller never reached."""
+    if kind.startswith(("/proc", "/sys")) and not Path(kind).parent.is_dir():
+        pytest.skip(f"no {Path(kind).parent} here")
+    log = _unwritable_log(kind, tmp_path)
+    ctrl = SimController(6, referenced=True, seed=4)
+    with McsEmulator(ctrl) as emu:
+        code, out, err = invoke(str(plan), "--station", f"mcs://127.0.0.1:{emu.port}",
+                                "--log", log)
+        served = emu.commands_served
+    assert code == 2, (out, err)
+    assert err.startswith("error: --log: ") and log in err, err
+    assert err.count("\n") == 1 and "cannot be written" in err, err
+    assert served == 0

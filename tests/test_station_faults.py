@@ -245,7 +245,8 @@ def test_a_run_log_that_is_a_pipe_is_refused_before_the_run(tmp_path: Path) -> N
     proc = subprocess.run([str(exe), "run", str(plan), "--log", str(fifo)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
-    assert "run.jsonl cannot be written or read (not a regular file" in proc.stderr
+    assert proc.stderr.startswith("error: --log: ") and "run.jsonl' cannot be written: it is " \
+        "not a regular file" in proc.stderr, proc.stderr
     assert stat.S_ISFIFO(fifo.lstat().st_mode)
 
 

@@ -108,10 +108,47 @@ def check_not_an_input(option: str, path: str | Path,
                                                 "writing it would destroy it")
 
 
+KERNEL_FILESYSTEMS = frozenset({
+    "proc", "sysfs", "debugfs", "tracefs", "securityfs", "cgroup", "cgroup2", "configfs",
+    "bpf", "pstore", "efivarfs", "fusectl", "binfmt_misc", "selinuxfs", "mqueue"})
+"""Filesystems whose files are the kernel's interfaces, not storage (Linux)."""
+
+
+def kernel_filesystem(path: str | Path) -> str | None:
+    """The kernel filesystem ("proc", "sysfs"...) holding `path` (through links), or its
+    nearest folder that is there; None on any other, or where /proc/self/mountinfo is
+    not (no Linux)."""
+    for there in (Path(path), *Path(path).absolute().parents):
+        try:
+            device = there.stat().st_dev
+            break
+        except OSError:
+            continue
+    else:
+        return None
+    try:
+        mounts = Path("/proc/self/mountinfo").read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return None
+    wanted = f"{os.major(device)}:{os.minor(device)}"
+    for line in mounts.splitlines():  # ID PARENT MAJOR:MINOR ROOT POINT ... - TYPE ...
+        fields, _, rest = line.partition(" - ")
+        if fields.split()[2:3] == [wanted] and rest.split()[:1]:
+            kind = rest.split()[0]
+            if kind in KERNEL_FILESYSTEMS:
+                return kind
+    return None
+
+
 def check_writable(option: str, path: str) -> None:
     """Refuse, before any work, an output path whose folder cannot be made or written, or
     that is there and no regular file (a folder; a pipe, a device or a socket, which the
-    atomic write never replaces: `-o PIPE` ran the whole work first)."""
+    atomic write never replaces: `-o PIPE` ran the whole work first), or that is on a
+    kernel filesystem (/proc/self/mem is a regular file to stat; its first write fails)."""
+    kind = kernel_filesystem(path)
+    if kind is not None:
+        raise InputError(option, path, f"cannot be written: it is on the kernel's {kind} "
+                                       "filesystem, no file")
     try:
         mode = Path(path).stat().st_mode  # through a link: the file it names is replaced
     except OSError:

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from microdex.cli.errors import check_not_an_input, fail
+from microdex.cli.errors import check_not_an_input, check_writable, fail
 from microdex.errors import InputError, MicrodexError
 from microdex.station.errors import StationError
 from microdex.station.signals import (
@@ -97,7 +97,8 @@ def run(plan_path: PlanArg, station: StationOpt = "sim", dry_run: DryRunOpt = Fa
     with StopSignals(until_exit=True) as signals:
         try:
             if log is not None:
-                try:
+                try:  # before the station is reached: the log cannot be a file
+                    check_writable("--log", str(log))
                     check_not_an_input("--log", log, {"plan file": plan_path,
                                                       "calibration file": calibration})
                 except InputError as e:
