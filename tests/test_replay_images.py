@@ -234,3 +234,41 @@ def test_a_recording_cut_short_leaves_no_folder_that_calibrates(
     with pytest.raises(InputError, match=r"has no readable positions\.json"):
         calibrate_from_folder(root)
     assert not [p for p in root.iterdir() if p.name.startswith(".")]  # no temporary file
+
+
+@pytest.mark.parametrize("name", ["finger2_004.png", "positions.json", "camera.json"])
+def test_a_link_out_of_the_replay_folder_is_refused(folder: Path, tmp_path: Path,
+                                                    name: str) -> None:
+    """A file of the folder that is a link to a file outside it was followed: the folder
+    calibrated from an image (or positions) it does not hold. The linked-to file is the
+    recording's own, so only the link's leaving the folder can refuse it."""
+    rep = copy_of(folder, tmp_path / "rep")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (rep / name).rename(elsewhere / name)
+    (rep / name).symlink_to(Path("..") / "elsewhere" / name)  # relative: resolved, compared
+    with pytest.raises(InputError, match=rf"^replay file: '{name}' is a link to "
+                                         rf".*elsewhere/{name}, outside the replay folder"):
+        calibrate_from_folder(rep)
+
+
+def test_a_link_inside_the_replay_folder_is_read(folder: Path, tmp_path: Path) -> None:
+    rep = copy_of(folder, tmp_path / "rep")
+    (rep / "originals").mkdir()
+    (rep / "finger2_004.png").rename(rep / "originals" / "finger2_004.png")
+    (rep / "finger2_004.png").symlink_to(rep / "originals" / "finger2_004.png")
+    cal = calibrate_from_folder(rep)
+    assert all(int(f.inliers.sum()) == 9 for f in cal.fingers)
+
+
+def test_a_replay_camera_refuses_a_frame_linked_out_of_its_folder(folder: Path,
+                                                                  tmp_path: Path) -> None:
+    from microdex.vision import ReplayCamera
+
+    rep = copy_of(folder, tmp_path / "rep")
+    (rep / "finger1_000.png").unlink()
+    (rep / "finger1_000.png").symlink_to(folder / "finger1_001.png")
+    with pytest.raises(InputError, match=r"^replay file: 'finger1_000.png' is a link to .*"
+                                         r"finger1_001.png, outside the replay folder"):
+        ReplayCamera(rep)
+    assert len(ReplayCamera(folder)) == 9 * 3

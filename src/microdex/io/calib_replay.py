@@ -10,6 +10,8 @@ Folder layout:
   position, no more (an image positions.json does not list is refused, not ignored);
 - ``camera.json`` (optional): the camera model, as the ``camera`` field of a calibration
   file; the default 1024×768, ×5, 4.65 µm model otherwise.
+
+Each of these files may be a link, to a file in the folder: one that leaves it is refused.
 """
 
 from __future__ import annotations
@@ -40,7 +42,7 @@ from microdex.io.text_input import MAX_SMALL_JSON_BYTES, read_json
 from microdex.model import FINGER_COUNT, StageLimits
 from microdex.vision.camera_model import CameraModel
 from microdex.vision.frame import Camera
-from microdex.vision.replay import read_image
+from microdex.vision.replay import inside_folder, read_image
 from microdex.vision.tips import detect_tips
 
 POSITIONS_FORMAT = "microdex.grid-positions"
@@ -72,7 +74,7 @@ def _check_images(root: Path, grids: Sequence[np.ndarray]) -> None:
     it says it is (checked before any image is read)."""
     for i, pts in enumerate(grids):
         for k in range(len(pts)):
-            if not (root / image_name(i, k)).exists():
+            if not inside_folder(root, root / image_name(i, k)).exists():
                 raise InputError("replay image", image_name(i, k), f"is missing from {root}")
     for i, k, name in _recorded_images(root):
         if i < len(grids) and k >= len(grids[i]):
@@ -81,6 +83,7 @@ def _check_images(root: Path, grids: Sequence[np.ndarray]) -> None:
 
 
 def _load_json(path: Path) -> Any:
+    inside_folder(path.parent, path)
     if not path.is_file():
         raise InputError("replay folder", str(path.parent), f"has no readable {path.name}")
     try:
@@ -139,7 +142,8 @@ def calibrate_from_folder(
     grids = read_positions(root)
     _check_images(root, grids)
     cam_file = root / "camera.json"
-    camera = camera_from_dict(_load_json(cam_file)) if cam_file.exists() else CameraModel()
+    there = cam_file.exists() or cam_file.is_symlink()  # a dangling link: named, not skipped
+    camera = camera_from_dict(_load_json(cam_file)) if there else CameraModel()
     r_px = tip_radius / camera.metres_per_pixel
     fingers = []
     for i, pts in enumerate(grids):

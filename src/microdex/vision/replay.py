@@ -1,5 +1,6 @@
 """Replay a folder of images as a camera (PNG files by default, in name order); a frame is
-read when its header names a format of `FORMATS` and a size within any frame's."""
+read when its header names a format of `FORMATS` and a size within any frame's, and when
+it is in the folder (a link that leaves it is refused)."""
 
 from __future__ import annotations
 
@@ -71,6 +72,17 @@ def _check_header(path: Path, data: bytes) -> None:
                                              f"{MAX_SIDE_PX} px a side")
 
 
+def inside_folder(folder: Path, path: Path) -> Path:
+    """`path`, a file of `folder`, when the file it names (through any links, resolved) is
+    in the folder; an InputError naming it when it is a link that leaves the folder."""
+    root, target = folder.resolve(), path.resolve()
+    if not target.is_relative_to(root):
+        raise InputError("replay file", path.name, f"is a link to {target}, outside the "
+                                                   f"replay folder {root}: a replay's files "
+                                                   "must be in its folder")
+    return path
+
+
 def read_image(path: Path) -> Frame:
     """Read one image file as a grey frame stamped with the file's modification time."""
     data, mtime = _image_bytes(Path(path))
@@ -89,7 +101,7 @@ class ReplayCamera:
         self.folder = Path(folder)
         if not self.folder.is_dir():
             raise InputError("camera", f"replay:{folder}", "is not a folder")
-        self.files = sorted(self.folder.glob(pattern))
+        self.files = [inside_folder(self.folder, p) for p in sorted(self.folder.glob(pattern))]
         if not self.files:
             raise InputError("camera", f"replay:{folder}", f"holds no {pattern} images")
         self._next = 0
