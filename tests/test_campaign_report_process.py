@@ -216,6 +216,63 @@ def test_a_stopped_process_cannot_hold_a_large_report_back(result: CampaignResul
     assert _files(there) == _files(here)
 
 
+def _wait_within(report: ReportProcess, pid: int, seconds: float) -> bool:
+    """Run `report.wait()` in a thread; True if it returned within `seconds` (else the
+    process is killed, which ends the wait, and False)."""
+    import threading
+
+    waiter = threading.Thread(target=report.wait, daemon=True)
+    waiter.start()
+    waiter.join(seconds)
+    if not waiter.is_alive():
+        return True
+    os.kill(pid, signal.SIGKILL)
+    waiter.join(60)
+    return False
+
+
+def test_a_stopped_process_leaves_the_report_to_this_one_without_waiting_it_out(
+        result: CampaignResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A process stopped (SIGSTOP) before it answers: `wait` waited its whole `ANSWER_S`
+    (120 s) before drawing the report here. It sees the process stopped (state T) for
+    `STOPPED_S` and draws it here then. With `ANSWER_S` an hour, only that can end the wait
+    within a minute."""
+    from microdex.campaign import report_process
+
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    write_report(result, here)
+    monkeypatch.setattr(report_process, "ANSWER_S", 3600.0)
+    with ReportProcess() as report:
+        pid = _await_name(report)
+        os.kill(pid, signal.SIGSTOP)  # before `send`: it cannot have answered
+        report.send(result, there)
+        assert _wait_within(report, pid, 60.0), "wait waited for the stopped process"
+    assert not report._process.is_alive()
+    assert _files(there) == _files(here)
+
+
+def test_a_process_stopped_for_a_moment_still_writes_the_report(
+        result: CampaignResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-Z and `fg` stop and continue the whole process group: the report process, seen
+    stopped for less than `STOPPED_S` (an hour here), is still the one that draws it."""
+    import threading
+
+    from microdex.campaign import report_process
+
+    monkeypatch.setattr(report_process, "STOPPED_S", 3600.0)
+    with ReportProcess() as report:
+        pid = _await_name(report)
+        monkeypatch.setattr("microdex.campaign.report.write_report", _not_here)
+        os.kill(pid, signal.SIGSTOP)
+        report.send(result, tmp_path)
+        threading.Timer(0.5, os.kill, (pid, signal.SIGCONT)).start()  # `wait` sees it stopped
+        assert _wait_within(report, pid, 300.0)
+    assert report._process.exitcode == 0
+    assert (tmp_path / "campaign.html").is_file()
+
+
 # A library user's process that leaves its ReportProcess open (alive, or dropped) still exits:
 # multiprocessing's exit handler would end a daemon process with SIGTERM (ignored there),
 # then wait for it.

@@ -7,8 +7,9 @@ cores. At the end, `send` hands it the result and the folder (from a thread: a p
 does not read, stopped, cannot block the campaign); it draws the figures and `campaign.html`
 (the campaign command sends once its tables are written: no report without them); `wait`
 returns once they are written.
-Whatever goes wrong in that process (it died, it failed), `wait` writes the report in the
-calling process instead, which raises the error as `write_report` always did.
+Whatever goes wrong in that process (it died, it failed, it is stopped: SIGSTOP, seen in
+/proc/PID/stat on Linux), `wait` writes the report in the calling process instead, which
+raises the error as `write_report` always did.
 The process ignores the stop signals (the campaign decides: a stopped campaign still writes
 its report) and dies with the campaign (`signals.become_worker`).
 """
@@ -20,6 +21,7 @@ import multiprocessing as mp
 import os
 import sys
 import threading
+import time
 from contextlib import suppress
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
@@ -39,6 +41,10 @@ __all__ = ["NAME", "ReportProcess"]
 NAME = b"microdex-report"  # the process's name in ps and top (Linux)
 JOIN_S = 5.0  # s: how long `close` waits for the process to end before it kills it
 ANSWER_S = 120.0  # s: how long `wait` waits for the report (it takes about a second)
+STOPPED_S = 2.0
+"""s: how long `wait` sees the process stopped (SIGSTOP, SIGTSTP) before it draws the report
+itself: a Ctrl-Z and `fg` of the process group stop and continue it with the campaign"""
+POLL_S = 0.1  # s: how often `wait` looks whether the process is stopped
 _PR_SET_NAME = 15  # <linux/prctl.h>
 
 
@@ -78,12 +84,13 @@ class ReportProcess:
         sender.start()
 
     def wait(self) -> None:
-        """Return once the report asked for is written: by the process, else (it died, failed
-        or took more than `ANSWER_S`: it is killed first) here."""
+        """Return once the report asked for is written: by the process, else (it died,
+        failed, was seen stopped for `STOPPED_S` or took more than `ANSWER_S`: it is killed
+        first) here."""
         if self._sent is None:
             raise RuntimeError("ReportProcess.wait: no report was sent")
         try:
-            done = self._conn.poll(ANSWER_S) and self._conn.recv() is True
+            done = self._answered() and self._conn.recv() is True
         except (EOFError, OSError):  # it died
             done = False
         if not done:
@@ -91,6 +98,22 @@ class ReportProcess:
 
             self._kill()
             write_report(*self._sent)
+
+    def _answered(self) -> bool:
+        """Whether the process answers within `ANSWER_S`, and is not seen stopped for
+        `STOPPED_S` meanwhile (it then never answers)."""
+        end = time.monotonic() + ANSWER_S
+        stopped_at: float | None = None
+        while (left := end - time.monotonic()) > 0:
+            if self._conn.poll(min(POLL_S, left)):
+                return True
+            if not _stopped(self._process.pid):
+                stopped_at = None
+            elif stopped_at is None:
+                stopped_at = time.monotonic()
+            elif time.monotonic() - stopped_at >= STOPPED_S:
+                return False
+        return False
 
     def close(self) -> None:
         """End the process: told to when it has no report to write, else once written."""
@@ -108,6 +131,18 @@ class ReportProcess:
     def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+def _stopped(pid: int | None) -> bool:
+    """Whether process `pid` is stopped by a signal (state T in /proc/PID/stat, Linux);
+    False where that cannot be read. Our unreaped child: its pid is not reused."""
+    if pid is None:
+        return False
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text(encoding="ascii", errors="replace")
+    except OSError:
+        return False
+    return stat.rpartition(")")[2].split()[:1] == ["T"]
 
 
 def _send(conn: Connection, data: memoryview) -> None:
