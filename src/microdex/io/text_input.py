@@ -54,17 +54,23 @@ def read_text(path: str | Path, max_bytes: int = MAX_INPUT_BYTES) -> str:
     if len(data) > max_bytes:
         raise InputError(str(p), None, f"is larger than {max_bytes >> 20} MiB, the most "
                                        "such an input file may hold")
+    return decode_text(data, str(p))
+
+
+def decode_text(data: bytes, where: str) -> str:
+    """`data` as UTF-8 text (a leading BOM dropped); compressed, binary or other encodings
+    are an InputError naming `where`."""
     if data.startswith(b"\x1f\x8b"):
-        raise InputError(str(p), None, "is gzip-compressed: decompress it first")
+        raise InputError(where, None, "is gzip-compressed: decompress it first")
     if data.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)):
-        raise InputError(str(p), None, "is UTF-16 text: save it as UTF-8")
+        raise InputError(where, None, "is UTF-16 text: save it as UTF-8")
     if b"\x00" in data:
-        raise InputError(str(p), None, "is binary, not UTF-8 text")
+        raise InputError(where, None, "is binary, not UTF-8 text")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise InputError(str(p), None, f"is not UTF-8 text (byte 0x{data[e.start]:02x} at "
-                                       f"offset {e.start})") from None
+        raise InputError(where, None, f"is not UTF-8 text (byte 0x{data[e.start]:02x} at "
+                                      f"offset {e.start})") from None
     return text.removeprefix("\ufeff")
 
 

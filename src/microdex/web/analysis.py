@@ -15,6 +15,7 @@ from microdex.mechanics.supports import support_templates
 from microdex.planning import Plan, plan
 from microdex.reprs import FINGER_COLOURS
 from microdex.sim import Trace, simulate
+from microdex.web.json_body import JsonBodyRoute
 from microdex.web.models import (
     CheckOut,
     DesignOut,
@@ -32,7 +33,7 @@ from microdex.web.models import (
 from microdex.web.scenes import parse_scene, scene_with_task
 from microdex.web.state import StateDep
 
-router = APIRouter(prefix="/api", tags=["design, plan, simulate"])
+router = APIRouter(prefix="/api", tags=["design, plan, simulate"], route_class=JsonBodyRoute)
 VIEW_SAMPLES = 600
 FORCE_SAMPLES = 1200
 UM = 1e6

@@ -27,6 +27,7 @@ from pydantic import Field
 
 from microdex.errors import InputError, MicrodexError
 from microdex.web.analysis import jsonable
+from microdex.web.json_body import JsonBodyRoute
 from microdex.web.models import JobOut, SceneDict
 from microdex.web.models import Request as Body
 from microdex.web.scenes import parse_scene
@@ -34,7 +35,7 @@ from microdex.web.state import RUNNING_CAMPAIGNS, StateDep, WebState
 from microdex.web.toml_text import campaign_from_toml
 from microdex.web.workers import answer, context, lower_priority, outcome
 
-router = APIRouter(prefix="/api/campaigns", tags=["campaign"])
+router = APIRouter(prefix="/api/campaigns", tags=["campaign"], route_class=JsonBodyRoute)
 MAX_TRIALS = 5000
 MAX_GRID = 50
 STREAM_PERIOD = 0.2

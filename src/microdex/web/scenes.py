@@ -14,11 +14,12 @@ from microdex.io import read_toml, scene_from_dict, scene_to_dict
 from microdex.io.scene_file import parse_toml
 from microdex.mechanics import stiffness
 from microdex.model import Scene
+from microdex.web.json_body import JsonBodyRoute
 from microdex.web.models import ExampleInfo, SceneDict, SceneIn, SceneOut
 from microdex.web.state import StateDep
 from microdex.web.toml_text import table_toml
 
-router = APIRouter(prefix="/api", tags=["scene"])
+router = APIRouter(prefix="/api", tags=["scene"], route_class=JsonBodyRoute)
 MAX_UPLOAD = 64 * 1024
 EXTRA_SECTIONS = ("campaign",)
 

@@ -20,6 +20,7 @@ from microdex.station.closed_loop import not_with, sim_only
 from microdex.web.analysis import jsonable
 from microdex.web.closed_loop_job import ClosedLoopJob
 from microdex.web.estop import StopThread
+from microdex.web.json_body import JsonBodyRoute
 from microdex.web.models import Request as Body
 from microdex.web.state import StateDep, WebState, new_id, state_of
 from microdex.web.station_session import (
@@ -34,7 +35,7 @@ from microdex.web.station_session import (
 
 __all__ = ["default_factory", "router"]
 
-router = APIRouter(prefix="/api/station", tags=["station"])
+router = APIRouter(prefix="/api/station", tags=["station"], route_class=JsonBodyRoute)
 STREAM_PERIOD = 0.1
 
 STOPPER = StopThread()
