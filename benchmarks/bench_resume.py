@@ -4,8 +4,11 @@ Writes a campaign folder whose parts hold `--trials` rows (the spec's own draws 
 trial, the metrics of a success: rows a campaign could have written; simulating them would
 take hours), then times, alternating `--repeat` times, reading the parts back as the resume
 did before its checks (read each part, merge the rows) and `CampaignFolder.open(resume=True)`,
-which also checks every row (resumed.py: the spec's draws recomputed per trial). Prints the
-medians, their ratio and the check's cost per trial.
+which also checks every row (resumed.py: the spec's draws recomputed per trial), followed by
+what `run_campaign` keeps of it: the folder's table checked once more (what `campaign
+--resume` did before, passing `folder.previous`) or its checked rows as they are (passing
+`folder.resumed`, as it does now). Prints the medians, their ratios and the checks' cost
+per trial.
 
     .venv/bin/python benchmarks/bench_resume.py [--trials 20000] [--parts 100] [--repeat 3]
 """
@@ -24,6 +27,7 @@ from microdex.campaign import CampaignFolder, spec_from_table
 from microdex.campaign.design import trial
 from microdex.campaign.folder import PARTS
 from microdex.campaign.results import rows_to_table
+from microdex.campaign.resumed import kept_rows
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.worker import Row
 from microdex.io import load_scene
@@ -66,22 +70,26 @@ def main() -> None:
             per = -(-a.trials // a.parts)
             for start in range(0, a.trials, per):
                 f.append([_row(spec, k) for k in range(start, min(start + per, a.trials))])
-        old: list[float] = []
-        new: list[float] = []
+        unchecked: list[float] = []
+        twice: list[float] = []
+        once: list[float] = []
         for _ in range(a.repeat):
             t = time.perf_counter()
             assert _read_only(d, spec) == a.trials
-            old.append(time.perf_counter() - t)
-            t = time.perf_counter()
-            with CampaignFolder.open(d, spec, resume=True, nominal=scene) as f:
-                assert f.previous is not None and f.previous.num_rows == a.trials
-            new.append(time.perf_counter() - t)
-    mo, mn = statistics.median(old), statistics.median(new)
+            unchecked.append(time.perf_counter() - t)
+            for given, times in (("previous", twice), ("resumed", once)):
+                t = time.perf_counter()
+                with CampaignFolder.open(d, spec, resume=True, nominal=scene) as f:
+                    assert len(kept_rows(getattr(f, given), spec)) == a.trials
+                times.append(time.perf_counter() - t)
+    mu, m2, m1 = (statistics.median(v) for v in (unchecked, twice, once))
     print(f"{a.trials} trials in {a.parts} parts, {a.repeat} runs each (medians):")
-    print(f"  read back, unchecked (before): {mo:.3f} s")
-    print(f"  read back and checked (after): {mn:.3f} s  ({mn / mo:.2f} x, "
-          f"{(mn - mo) / a.trials * 1e6:.0f} µs a trial)")
-
+    print(f"  read back, unchecked:                  {mu:.3f} s")
+    print(f"  read back, checked twice (before):     {m2:.3f} s  ({m2 / mu:.2f} x, "
+          f"{(m2 - mu) / a.trials * 1e6:.0f} µs a trial)")
+    print(f"  read back, checked once (after):       {m1:.3f} s  ({m1 / mu:.2f} x, "
+          f"{(m1 - mu) / a.trials * 1e6:.0f} µs a trial)")
+    print(f"  after / before: {m1 / m2:.2f}")
 
 if __name__ == "__main__":
     main()

@@ -233,3 +233,39 @@ def test_run_campaign_refuses_a_resume_table_of_other_draws(
     with pytest.raises(InputError, match=r"friction.*is not the value this campaign draws"):
         run_campaign(paper_220, spec, workers=1, plan=paper_220_plan, progress=False,
                      resume=other.table)
+
+
+def test_the_cli_checks_each_resumed_row_once(examples_dir, tmp_path: Path,
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """`campaign --resume` checked every row twice: when the folder was opened, and again
+    in run_campaign (0.08 s per 1000 rows). Each is checked once, and still checked."""
+    from microdex.campaign import resumed
+
+    app = typer.Typer()
+    app.command()(campaign)
+    args = [str(examples_dir / "paper_220um.toml"), "--trials", "3", "--workers", "1",
+            "-o", str(tmp_path / "c")]
+    first = CliRunner().invoke(app, args)
+    assert first.exit_code == 0, first.output
+    checked: list[int] = []
+    check_row = resumed.check_row
+
+    def counted(row: dict[str, Any], spec: Any, where: str) -> int:
+        checked.append(row["trial"])
+        return check_row(row, spec, where)
+
+    monkeypatch.setattr(resumed, "check_row", counted)
+    again = CliRunner().invoke(app, [*args, "--resume"])
+    assert again.exit_code == 0, again.output
+    assert sorted(checked) == [0, 1, 2], checked
+
+
+def test_rows_checked_for_another_spec_are_refused(spec) -> None:
+    from microdex.campaign.resumed import ResumedRows, kept_rows
+
+    other = spec_from_table({**SPEC, "seed": 4})
+    row = {"trial": 0}
+    assert kept_rows(ResumedRows(spec, {0: row}), spec) == [row]
+    with pytest.raises(InputError, match=r"^resume holds rows checked for another campaign "
+                                         r"spec$"):
+        kept_rows(ResumedRows(spec, {0: row}), other)

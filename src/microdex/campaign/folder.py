@@ -36,7 +36,7 @@ from microdex.campaign.results import (
     rows_to_table,
     schema,
 )
-from microdex.campaign.resumed import checked_rows, rows_agree
+from microdex.campaign.resumed import ResumedRows, checked_rows, rows_agree
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.worker import WALL, Row
 from microdex.errors import InputError, shown
@@ -56,9 +56,12 @@ class CampaignFolder:
     """The output folder of one running campaign (a context manager: `close` unlocks it)."""
 
     def __init__(self, path: Path, spec: CampaignSpec, lock_fd: int,
-                 previous: pa.Table | None, next_part: int, identity: dict[str, str],
+                 previous: ResumedRows | None, next_part: int, identity: dict[str, str],
                  cut_short: list[Path]) -> None:
-        self.path, self.spec, self.previous = path, spec, previous
+        self.path, self.spec = path, spec
+        self.resumed = previous  # the finished rows, checked: run_campaign's `resume`
+        self.previous = None if previous is None else rows_to_table(
+            list(previous.rows.values()), spec)
         self.cut_short = cut_short  # finished files found cut short: their trials run again
         self._fd, self._next, self._identity = lock_fd, next_part, identity
 
@@ -67,8 +70,9 @@ class CampaignFolder:
              scene: str = "", nominal: Scene | None = None) -> CampaignFolder:
         """Create and lock `path` for a campaign of `spec` on the `nominal` scene (its file
         name `scene`). Without `resume` it must not hold finished trials already; with it,
-        they are read (`previous`) and must be this campaign's: the spec, the scene (when
-        both runs name it) and every row are checked (resumed.py). A finished file that is
+        they are read (`resumed`, for run_campaign; `previous`, their table) and must be
+        this campaign's: the spec, the scene (when both runs name it) and every row are
+        checked, once (resumed.py). A finished file that is
         no Parquet file (cut short by a crash of the machine) is set aside (`cut_short`):
         its trials run again. Refused (InputError): an unwritable folder, one in use by
         another campaign, another campaign's trials."""
@@ -199,7 +203,7 @@ def _part_metadata(identity: dict[str, str]) -> dict[bytes, bytes]:
 
 
 def _previous(d: Path, spec: CampaignSpec, identity: dict[str, str],
-              scene: str) -> tuple[pa.Table, list[Path]]:
+              scene: str) -> tuple[ResumedRows, list[Path]]:
     """The finished trials in `d` (final table and parts), checked to be this campaign's
     (`identity`), and the finished files set aside as cut short."""
     stored = _stored_manifest(d)
@@ -225,7 +229,7 @@ def _previous(d: Path, spec: CampaignSpec, identity: dict[str, str],
                                  f"differs from its row in {path_text(origin[k])}: rows of "
                                  "two runs")
             rows[k], origin[k] = row, f
-    return rows_to_table(list(rows.values()), spec), cut
+    return ResumedRows(spec, rows), cut
 
 
 def _difference(theirs: Any, ours: dict[str, Any]) -> str:

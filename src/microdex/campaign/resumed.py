@@ -10,17 +10,18 @@ can be). A broken rule is one line naming where the row comes from, the column a
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import pyarrow as pa
 
 from microdex.campaign.design import drawn_values
-from microdex.campaign.results import values_equal
+from microdex.campaign.results import schema, values_equal
 from microdex.campaign.spec import CampaignSpec
 from microdex.errors import InputError, MicrodexError
 from microdex.model import FINGER_COUNT
 
-__all__ = ["checked_rows", "rows_agree"]
+__all__ = ["ResumedRows", "checked_rows", "kept_rows", "rows_agree"]
 
 Row = dict[str, Any]
 
@@ -41,6 +42,28 @@ def checked_rows(table: pa.Table, spec: CampaignSpec, where: str) -> dict[int, R
             raise InputError(f"{where}: trial", k, "is given twice")
         rows[k] = row
     return rows
+
+
+@dataclass(frozen=True)
+class ResumedRows:
+    """A resumed campaign's finished rows by trial index, each checked (`checked_rows`)
+    to be a row `spec` can produce: `CampaignFolder.resumed`, which `run_campaign` takes as
+    they are (it checked them again: 0.08 s per 1000 rows)."""
+
+    spec: CampaignSpec
+    rows: dict[int, Row]
+
+
+def kept_rows(resume: pa.Table | ResumedRows, spec: CampaignSpec) -> list[Row]:
+    """The rows a resume of `spec` keeps: those of ResumedRows checked for `spec` as they
+    are; a table's checked now, its schema first."""
+    if isinstance(resume, ResumedRows):
+        if resume.spec != spec:
+            raise InputError("resume", None, "holds rows checked for another campaign spec")
+        return list(resume.rows.values())
+    if not resume.schema.equals(schema(spec), check_metadata=True):
+        raise InputError("resume", resume.schema.names, "is not a table of this campaign")
+    return list(checked_rows(resume, spec, "resume").values())
 
 
 def rows_agree(a: Row, b: Row) -> bool:

@@ -12,12 +12,11 @@ import pyarrow as pa
 
 from microdex.campaign.execute import RowSink, execute
 from microdex.campaign.progress import ProgressCallback
-from microdex.campaign.results import CampaignResult, rows_to_table, schema
-from microdex.campaign.resumed import checked_rows
+from microdex.campaign.results import CampaignResult, rows_to_table
+from microdex.campaign.resumed import ResumedRows, kept_rows
 from microdex.campaign.source import load_campaign
 from microdex.campaign.spec import CampaignSpec, spec_from_table
 from microdex.campaign.worker import WALL, Payload, nominal_outcome
-from microdex.errors import InputError
 from microdex.io.text_input import path_text
 from microdex.model import Scene
 
@@ -34,7 +33,7 @@ def run_campaign(
     plan: Any = None,
     chunk_size: int | None = None,
     on_progress: ProgressCallback | None = None,
-    resume: pa.Table | None = None,
+    resume: pa.Table | ResumedRows | None = None,
     on_rows: RowSink | None = None,
 ) -> CampaignResult:
     """Run a robustness campaign (Monte Carlo over `spec.vary`, grid over `spec.sweep`).
@@ -47,7 +46,8 @@ def run_campaign(
     finish; KeyboardInterrupt (Ctrl-C, or raised by it) stops the campaign and keeps the
     finished trials (`interrupted=True`). `resume`, the table of an earlier run of the same
     spec, keeps its rows and runs only the missing trials (trials are deterministic); a row
-    that is not this spec's (its trial, cell or drawn values) is refused (resumed.py).
+    that is not this spec's (its trial, cell or drawn values) is refused (resumed.py). The
+    rows of `CampaignFolder.resumed` were checked when the folder was read: not again.
     `on_rows(rows)` receives the rows of finished trials as they arrive (with their wall
     time under `WALL`), e.g. `CampaignFolder.append`, which writes them to disk.
     """
@@ -66,11 +66,7 @@ def run_campaign(
         from microdex.planning import plan as make_plan
 
         plan = make_plan(sc)
-    kept: list[dict[str, Any]] = []
-    if resume is not None:
-        if not resume.schema.equals(schema(spec), check_metadata=True):
-            raise InputError("resume", resume.schema.names, "is not a table of this campaign")
-        kept = list(checked_rows(resume, spec, "resume").values())
+    kept = [] if resume is None else kept_rows(resume, spec)
     done = {int(r["trial"]) for r in kept}
     todo = [k for k in range(spec.total_trials) if k not in done]
     payload = Payload(plan, spec)

@@ -93,7 +93,7 @@ def _run(stop: StopSignals, scene: str, trials: int | None, seed: int | None,
                        "written): its trials run again", err=True)
         result = run_campaign(src.scene, spec, workers=workers or None,
                               scheduler=scheduler or None, progress=True,
-                              resume=folder.previous, on_rows=folder.append)
+                              resume=folder.resumed, on_rows=folder.append)
         result = replace(result, scene_name=path_text(src.scene_path))
         with held() as late:  # the final files are written whatever signal comes now
             folder.finish(result, figures=False)  # the tables first: no report without them
