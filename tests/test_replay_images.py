@@ -252,6 +252,16 @@ def test_a_link_out_of_the_replay_folder_is_refused(folder: Path, tmp_path: Path
         calibrate_from_folder(rep)
 
 
+def test_a_loop_of_links_in_the_replay_folder_is_named(folder: Path, tmp_path: Path) -> None:
+    rep = copy_of(folder, tmp_path / "rep")
+    (rep / "finger3_002.png").unlink()
+    (rep / "finger3_002.png").symlink_to(rep / "loop.png")
+    (rep / "loop.png").symlink_to(rep / "finger3_002.png")
+    with pytest.raises(InputError, match=r"^replay file: 'finger3_002.png' is a link that "
+                                         r"leads nowhere \(a loop of links\)$"):
+        calibrate_from_folder(rep)
+
+
 def test_a_link_inside_the_replay_folder_is_read(folder: Path, tmp_path: Path) -> None:
     rep = copy_of(folder, tmp_path / "rep")
     (rep / "originals").mkdir()

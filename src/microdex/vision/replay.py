@@ -75,7 +75,11 @@ def _check_header(path: Path, data: bytes) -> None:
 def inside_folder(folder: Path, path: Path) -> Path:
     """`path`, a file of `folder`, when the file it names (through any links, resolved) is
     in the folder; an InputError naming it when it is a link that leaves the folder."""
-    root, target = folder.resolve(), path.resolve()
+    try:
+        root, target = folder.resolve(), path.resolve()
+    except (OSError, RuntimeError):  # RuntimeError: a loop of links (Python 3.11, 3.12)
+        raise InputError("replay file", path.name, "is a link that leads nowhere (a loop "
+                                                   "of links)") from None
     if not target.is_relative_to(root):
         raise InputError("replay file", path.name, f"is a link to {target}, outside the "
                                                    f"replay folder {root}: a replay's files "
