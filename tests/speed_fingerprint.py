@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -17,8 +18,10 @@ from microdex.sim import Perturbation, Trace, simulate_bases, simulate_plan
 ROOT = Path(__file__).resolve().parents[1]
 PLANNED = ("paper_220um", "su8_400um", "rect_300x150um", "hexagon_120um")
 NOISY = Perturbation(stage_noise=0.3e-6, friction=0.3)
+ELASTICA = ("paper_220um_elastica", "paper_220um_elastica_noise")
+"""The planner's paper_220 plan with the elastica ([model] fibre), simulated with it."""
 CASES = ("sequence", "sequence_noise", "sequence_mu022",
-         *PLANNED, *(f"{n}_noise" for n in PLANNED))
+         *PLANNED, *(f"{n}_noise" for n in PLANNED), *ELASTICA)
 CAMPAIGN = {"seed": 7, "trials": 16, "vary": {
     "young_modulus": {"dist": "uniform", "low": "200 GPa", "high": "600 GPa"},
     "friction": {"dist": "uniform", "low": 0.2, "high": 0.4},
@@ -39,8 +42,11 @@ def trace_of(name: str) -> tuple[Trace, str]:
         return tr, _digest(run.base)
     from microdex.planning import plan
 
-    scene = name.removesuffix("_noise")
-    p = plan(load_scene(ROOT / "examples" / f"{scene}.toml"))
+    scene = name.removesuffix("_noise").removesuffix("_elastica")
+    sc = load_scene(ROOT / "examples" / f"{scene}.toml")
+    if "_elastica" in name:
+        sc = replace(sc, model=replace(sc.model, fibre="elastica"))
+    p = plan(sc)
     if name.endswith("_noise"):
         return simulate_plan(p, seed=5, perturb=NOISY), _digest(p.samples.base)
     return simulate_plan(p, seed=3), _digest(p.samples.base)
