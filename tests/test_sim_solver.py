@@ -4,7 +4,6 @@ both fibre laws (the elastica's tangent stiffness included)."""
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -13,8 +12,11 @@ from hypothesis import strategies as st
 from test_sim_sequences import paper220
 
 from microdex.model import ModelOptions
+from microdex.sim.fast import _residual
+from microdex.sim.fast_solve import _evaluate, arrays, finger_rows
 from microdex.sim.geometry import SimGeometry, geometry_of
-from microdex.sim.solver import _eval_stick3, evaluate
+from microdex.sim.record import N_QUANTITIES
+from microdex.sim.solver import evaluate
 from microdex.sim.state import LIFTED, SLIDING, SLIP, STICK, STUCK, FingerMode, Modes
 
 G = geometry_of(paper220())
@@ -80,13 +82,40 @@ def test_jacobian_matches_finite_differences(sub: int, kinds: tuple[int, int, in
 @settings(max_examples=20, deadline=None)
 @given(th=st.floats(-1.0, 1.0), x=st.floats(-10e-6, 10e-6), y=st.floats(100e-6, 140e-6),
        g=st.sampled_from([G, G_ELASTICA]))
-def test_fast_path_equals_general_path(th: float, x: float, y: float, g: SimGeometry) -> None:
+def test_compiled_stick_evaluation_equals_evaluate(th: float, x: float, y: float,
+                                                   g: SimGeometry) -> None:
+    """The compiled residual of a sticking grasp (`fast._residual`, both fibre laws, its sums
+    in another order) is `evaluate`'s to rounding."""
     modes = modes_for(LIFTED, (STICK, STICK, STICK))
     base = [0.0, 250e-6, -120e-6, 120e-6, 120e-6, 110e-6]
     s1, r1, j1 = evaluate(g, modes, base, x, y, th, [], True)
-    s2, r2, j2 = _eval_stick3(g, modes, base, x, y, th, True)
-    assert r2 == pytest.approx(r1, rel=1e-12, abs=1e-20)
-    assert np.asarray(j2) == pytest.approx(np.asarray(j1), rel=1e-12, abs=1e-12)
-    assert s2.fx == pytest.approx(s1.fx)
-    assert list(s2.N) == pytest.approx(list(s1.N))
-    assert math.isfinite(s2.T[0])
+    poly, _, consts = arrays(g)
+    out = np.empty(3 + N_QUANTITIES * 3)
+    r0, r1_, r2, a, b, c, e, f, i = _residual(poly, consts, finger_rows(modes), np.array(base),
+                                              x, y, th, out, True)
+    assert [r0, r1_, r2] == pytest.approx(r1, rel=1e-12, abs=1e-20)
+    assert np.array([[a, b, c], [b, e, f], [c, f, i]]) == pytest.approx(np.array(j1), rel=1e-12,
+                                                                        abs=1e-12)
+    assert list(out[6:9]) == list(s1.fx) and list(out[24:27]) == list(s1.N)
+
+
+@settings(max_examples=30, deadline=None)
+@given(sub=st.sampled_from([LIFTED, SLIDING, STUCK]),
+       kinds=st.tuples(*[st.sampled_from([STICK, SLIP])] * 3),
+       th=st.floats(-0.5, 0.5), g=st.sampled_from([G, G_ELASTICA]))
+def test_compiled_general_evaluation_equals_evaluate(sub: int, kinds: tuple[int, int, int],
+                                                     th: float, g: SimGeometry) -> None:
+    """The compiled general evaluation (`fast_solve._evaluate`, both fibre laws, every kind of
+    unknown) gives `evaluate`'s residuals and Jacobian bit for bit."""
+    modes = modes_for(sub, kinds)
+    base = [0.0, 250e-6, -120e-6, 120e-6, 120e-6, 110e-6]
+    s_slip = [100e-6 + 3e-6 * i for i, k in enumerate(kinds) if k == SLIP]
+    _, res, jm = evaluate(g, modes, base, 1e-6, 120e-6, th, s_slip, True)
+    poly, pull_off, consts = arrays(g)
+    out, r, j = np.empty(3 + N_QUANTITIES * 3), np.empty(6), np.zeros((6, 6))
+    n = _evaluate(poly, pull_off, consts, finger_rows(modes), sub, modes.sigma_s, g.mu_s,
+                  g.sub_pull_off(modes.sub_edge) if sub == SLIDING else 0.0, np.array(base),
+                  1e-6, 120e-6, th, np.array(s_slip), True, out, r, j)
+    assert n == len(res)
+    assert list(r[:n]) == res
+    assert j[:n, :n].tolist() == jm

@@ -328,7 +328,7 @@ class Run:
         free = FreeSteps(g, barr)
         from microdex.sim import fast  # here, not at import: it loads numba
 
-        block = fast.BlockGeometry(g, barr) if g.linear else None
+        block = fast.BlockGeometry(g, barr)
         while j + 1 < len(t):
             j += 1
             n = free.clear(modes, j)
@@ -340,7 +340,7 @@ class Run:
                     break
                 j += n - 1
                 continue
-            if block is not None and fast.blockable(modes):  # a held grasp: compiled steps
+            if fast.blockable(modes):  # a held grasp: compiled steps
                 rows, last = fast.run_block(block, modes, j, sol)
                 if last is not None:
                     modes, sol, n = settled(modes), last, len(rows)
@@ -385,7 +385,7 @@ class Run:
                 lo, hi = lam, 1.0
                 sol_lo, sol_hi, v_hi = cur, new_sol, viol
                 halved = 0
-                if block is not None and fast.blockable(modes):  # the same halvings, compiled
+                if fast.blockable(modes):  # the same halvings, compiled
                     lo, hi, sol_lo, sol_hi, halved, moved = fast.run_bisect(
                         block, modes, b0, b1, lam, dt, time_tol, cur, new_sol)
                     if moved:

@@ -3,15 +3,16 @@ stuck, sliding or lifted; every contact on an edge, sticking or slipping) solved
 without returning to Python for each; and the stage noise's recursion (`recursion`).
 
 `block` repeats, sample after sample, what `engine.run` does with such modes: the solve of
-`solver.solve` (`_solve`, the closed-form Newton of `solver._solve_stick3` for a lifted
-object whose contacts all stick; else `fast_solve.newton`: the same operations in the same
-order, so the same bits: the springs of eq. (1), the rolling of eq. (6), the equilibrium of
-eq. (4)) warm-started from the previous sample, then the tests of `modes.violations`
+`solver.solve` (`_solve`, Newton on the pose with the closed-form 3x3 step for a lifted
+object whose contacts all stick; else `fast_solve.newton`: the springs of eq. (1) or the
+elastica, the rolling of eq. (6), the equilibrium of eq. (4), with the operations of
+`solver.evaluate` in the same order, so the same bits) warm-started from the previous
+sample, then the tests of `modes.violations`
 (contact lost, off the edge, Coulomb cone with adhesion, slip reversal, the substrate's
 pull-off of eq. (14), friction limit and moment (a face that may peel), sliding stopped,
 landing). It stops at the first sample that is not plainly consistent, or where a free tip
 comes within R_d of an edge line (the exact distance test is Python's), and leaves that
-sample to the general path. Linear springs only.
+sample to the general path. Either fibre law (`fast_solve.spring`).
 
 Numba is imported by this module and `fast_solve` only, which `engine.run` imports when a run
 starts: `import microdex` does not load it.
@@ -35,6 +36,7 @@ from microdex.sim.fast_solve import (
     arrays,
     finger_rows,
     newton,
+    spring,
     stable,
     to_sol,
 )
@@ -96,8 +98,8 @@ def blockable(modes: Modes) -> bool:
 
 def solve_stick(g: SimGeometry, modes: Modes, base: list[float], x: float, y: float,
                 th: float) -> Sol | None:
-    """`solver._solve_stick3` compiled: one solve from (x, y, th) (a lifted object whose
-    contacts, two or more, all stick on edges)."""
+    """One solve (`_solve`) from (x, y, th) of a lifted object whose contacts, two or
+    more, all stick on edges."""
     poly, _, consts = arrays(g)
     out = np.empty(3 + N_QUANTITIES * len(modes.fingers))
     if not _solve(poly, consts, finger_rows(modes), np.array(base), x, y, th, out):
@@ -145,10 +147,11 @@ def run_bisect(bg: BlockGeometry, modes: Modes, b0: list[float], b1: list[float]
 @njit(cache=True)
 def _residual(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: float, th: float,
               out: Arr, jac: bool) -> tuple[float, ...]:
-    """`solver._eval_stick3` (linear springs): the residual and the Jacobian's six entries;
-    the pose and the per-finger values into `out`."""
+    """`solver.evaluate` for a lifted object whose contacts all stick on edges, written out:
+    the residual and the Jacobian's six entries; the pose and the per-finger values into
+    `out`."""
     vx, vy, tx, ty = poly[0], poly[1], poly[2], poly[3]
-    k, rd, lref = consts[0], consts[1], consts[2]
+    rd, lref = consts[1], consts[2]
     nf = len(fingers)
     c, s_ = math.cos(th), math.sin(th)
     sfx = sfy = stau = 0.0
@@ -165,7 +168,7 @@ def _residual(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: floa
         rx, ry = c * ux - s_ * uy, s_ * ux + c * uy
         tipx, tipy = x + rx + rd * twy, y + ry - rd * twx
         bx, by = base[2 * i] - tipx, base[2 * i + 1] - tipy  # the bending
-        fx, fy, ka, kc = k * bx, k * by, k, 0.0  # eq. (1)
+        fx, fy, ka, kc = spring(consts, bx, by)
         out[3 + i] = si
         out[3 + nf + i], out[3 + 2 * nf + i] = fx, fy
         out[3 + 3 * nf + i], out[3 + 4 * nf + i] = x + rx, y + ry
@@ -175,7 +178,7 @@ def _residual(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: floa
         sfx += fx
         sfy += fy
         stau += rx * fy - ry * fx
-        if jac:  # as in `solver._eval_stick3`, term for term (the same bits)
+        if jac:  # df = -K dtip; a sticking tip moves as the material point: dtip/dth = (-ry, rx)
             kxx, kxy, kyy = ka + kc * bx * bx, kc * bx * by, ka + kc * by * by
             ktx, kty = kxy * rx - kxx * ry, kyy * rx - kxy * ry
             j00 -= kxx
@@ -202,14 +205,17 @@ def _largest3(r0: float, r1: float, r2: float) -> float:
 @njit(cache=True)
 def _solve(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: float, th: float,
            out: Arr) -> bool:
-    """`solver._solve_stick3`: True with the stable equilibrium in `out`, else False."""
+    """Newton on the pose of a lifted object whose contacts all stick on edges (the common
+    grasp), with the closed-form 3x3 step: True with the stable equilibrium in `out`,
+    else False. After a step the residual is usually converged: it is tested without the
+    Jacobian, stability judged on the Jacobian of the step."""
     scale, lref, tol, singular = consts[0], consts[2], consts[6], consts[7]
     for it in range(MAX_ITER):
         r0, r1, r2, a, b, c, e, f, i = _residual(poly, consts, fingers, base, x, y, th, out,
                                                  True)
         if _largest3(r0, r1, r2) < tol:
             return stable(a, b, c, b, e, f, c, f, i, scale)
-        # `solver._solve3` on [[a, b, c], [d, e, f], [gg, h, i]] (symmetric)
+        # Cramer's rule for the step -J^-1 r, J = [[a, b, c], [d, e, f], [gg, h, i]] (symmetric)
         d, gg, h = b, c, f
         c1, c2, c3 = e * i - f * h, f * gg - d * i, d * h - e * gg
         det = a * c1 + b * c2 + c * c3
@@ -219,7 +225,7 @@ def _solve(poly: Arr, consts: Arr, fingers: Arr, base: Arr, x: float, y: float, 
         dz0 = (q0 * c1 + b * (f * q2 - q1 * i) + c * (q1 * h - e * q2)) / det
         dz1 = (a * (q1 * i - f * q2) + q0 * (f * gg - d * i) + c * (d * q2 - q1 * gg)) / det
         dz2 = (a * (e * q2 - q1 * h) + b * (q1 * gg - d * q2) + q0 * (d * h - e * gg)) / det
-        dth = dz2 / lref  # `solver._damped`
+        dth = dz2 / lref  # a large rotation damped to MAX_DTH, the direction kept
         if abs(dth) > MAX_DTH:
             fac = MAX_DTH / abs(dth)
             dz0, dz1, dz2 = dz0 * fac, dz1 * fac, dz2 * fac

@@ -1,11 +1,13 @@
 """The equilibrium solve of `solver.solve` in compiled code, for the substrate's stuck,
-sliding and lifted modes with sticking or slipping contacts on edges or vertices (linear
-springs; the corner's modes stay with `corner.solve_pivot`).
+sliding and lifted modes with sticking or slipping contacts on edges or vertices (either
+fibre law; the corner's modes stay with `corner.solve_pivot`).
 
-`newton` is `solver.evaluate` (the residuals and Jacobian of eq. (4) generalised: the
-springs of eq. (1), the rolling of eq. (6), the friction limit T = sigma mu (N + A_fo) of a
+`newton` is Newton's method on `solver.evaluate` (the residuals and Jacobian of eq. (4)
+generalised: the springs of eq. (1) or the elastica (`spring`, `FibreLaw.spring`), the
+rolling of eq. (6), the friction limit T = sigma mu (N + A_fo) of a
 sliding contact, the substrate's limit when sliding) with `solver._lin_solve` and the
-Newton loop of `solver.solve`, operation for operation, so that it gives the same bits.
+damping of large rotations, `evaluate` operation for operation, so that it gives the
+same bits.
 Numba is imported here (and by `fast`) only, when a run starts.
 """
 
@@ -17,6 +19,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from microdex.mechanics.fibre import FibreLaw
 from microdex.sim.geometry import SimGeometry
 from microdex.sim.modes import dist_tol, force_tol
 from microdex.sim.record import N_QUANTITIES
@@ -26,6 +29,9 @@ from microdex.sim.state import FREE, LIFTED, SLIDING, SLIP, STICK, FingerMode, M
 Arr = NDArray[np.float64]
 # columns of a finger's row in `fingers`
 MODE, EDGE, VERTEX, S0, TH0, SIGMA = range(6)
+# the fibre law's entries of `consts` (after the solver's): the number of cubic pieces (0:
+# linear), the law's k, 1 / H^2, the table's step, its last q and dq, then the pieces
+LAW_PIECES, LAW_K, LAW_INV_H2, LAW_STEP, LAW_Q_LAST, LAW_DQ_LAST, LAW_CUBICS = range(11, 18)
 _ARRAYS: dict[int, tuple[SimGeometry, Arr, Arr, Arr]] = {}
 _ROWS: dict[int, tuple[tuple[FingerMode, ...], Arr]] = {}  # `finger_rows`, by the tuple's id
 
@@ -40,13 +46,47 @@ def arrays(g: SimGeometry) -> tuple[Arr, Arr, Arr]:
         consts = np.array([
             g.k, g.radius, g.lref, g.mu, 1.0 if g.worst_case else 0.0, g.level,
             RES_TOL * g.k * g.lref,  # the residual tolerance of `solver.solve`
-            1e-10 * g.k**3,  # a singular step in `solver._solve3`
+            1e-10 * g.k**3,  # a singular 3x3 step in `fast._solve`
             force_tol(g), dist_tol(g),
             1e-10 * g.k,  # a singular pivot in `solver._lin_solve`
+            *_law_entries(g.law),
         ])
         got = _ARRAYS[id(g)] = (g, np.array([g.vx, g.vy, g.tx, g.ty, g.length]),
                                 np.array(g.pull_off), consts)
     return got[1], got[2], got[3]
+
+
+def _law_entries(law: FibreLaw) -> list[float]:
+    """The `LAW_*` entries of `consts`: the elastica's cubic pieces of q(z), or none."""
+    t = law.table
+    if t is None:
+        return [0.0, law.k, 0.0, 0.0, 0.0, 0.0]
+    return [float(len(law.pieces)), law.k, 1.0 / (law.length * law.length), t.step, t.q[-1],
+            t.dq[-1], *(c for piece in law.pieces for c in piece)]
+
+
+@njit(cache=True)
+def spring(consts: Arr, dx: float, dy: float) -> tuple[float, float, float, float]:
+    """`FibreLaw.spring`, operation for operation: the force (fx, fy) of the bending
+    d = (dx, dy) and its tangent stiffness df/dd = a I + c d d^T as (fx, fy, a, c); eq. (1)
+    for the linear law."""
+    k, n = consts[LAW_K], int(consts[LAW_PIECES])
+    if n == 0:
+        return k * dx, k * dy, k, 0.0
+    inv_h2, step = consts[LAW_INV_H2], consts[LAW_STEP]
+    x = (dx * dx + dy * dy) * inv_h2 / step
+    j = int(x)
+    if j < n:
+        p = LAW_CUBICS + 4 * j
+        c0, c1, c2, c3 = consts[p], consts[p + 1], consts[p + 2], consts[p + 3]
+        u = x - j
+        q = c0 + u * (c1 + u * (c2 + u * c3))
+        dq = (c1 + u * (2 * c2 + 3 * u * c3)) / step
+    else:  # beyond the table: its last tangent
+        dq = consts[LAW_DQ_LAST]
+        q = consts[LAW_Q_LAST] + dq * (x - n) * step
+    a = k * q
+    return a * dx, a * dy, a, 2 * k * dq * inv_h2
 
 
 def finger_rows(modes: Modes) -> Arr:
@@ -77,8 +117,9 @@ def to_sol(row: list[float], modes: Modes) -> Sol:
 
 def solve_general(g: SimGeometry, modes: Modes, base: list[float], x: float, y: float,
                   th: float, s_slip: list[float]) -> Sol | None:
-    """`solver.solve`'s general Newton loop (and its evaluation without unknowns) from the
-    pose (x, y, th) and the slip abscissae `s_slip`; None when it finds no (stable) one."""
+    """The general Newton loop (`newton`; held on the substrate without unknowns, the
+    evaluation) from the pose (x, y, th) and the slip abscissae `s_slip`; None when it finds
+    no (stable) one."""
     poly, pull_off, consts = arrays(g)
     nf = len(modes.fingers)
     out = np.empty(3 + N_QUANTITIES * nf)
@@ -102,7 +143,8 @@ def largest(r: Arr, n: int) -> float:
 @njit(cache=True)
 def stable(a: float, b: float, c: float, d: float, e: float, f: float, gg: float, h: float,
            i: float, scale: float) -> bool:
-    """`solver._stable` of the Jacobian [[a, b, c], [d, e, f], [gg, h, i]]."""
+    """Is -J (symmetric for sticking contacts) positive definite, J = [[a, b, c], [d, e, f],
+    [gg, h, i]]? Its leading minors (Sylvester)."""
     a00, a11, a22 = -a, -e, -i
     a01, a02, a12 = -0.5 * (b + d), -0.5 * (c + gg), -0.5 * (f + h)
     tol = 1e-9 * scale
@@ -127,7 +169,7 @@ def _evaluate(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, sig
     """`solver.evaluate`: the residuals into `res`, the Jacobian into `jm` (with `jac`),
     the pose and per-finger values into `out`; returns the number of rows."""
     vx, vy, tx, ty = poly[0], poly[1], poly[2], poly[3]
-    k, rd, lref, mu, worst = consts[0], consts[1], consts[2], consts[3], consts[4] != 0.0
+    rd, lref, mu, worst = consts[1], consts[2], consts[3], consts[4] != 0.0
     nf = len(fingers)
     c, s_ = math.cos(th), math.sin(th)
     lifted = sub == LIFTED
@@ -170,7 +212,7 @@ def _evaluate(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, sig
         rx, ry = c * ux - s_ * uy, s_ * ux + c * uy
         tipx, tipy = x + rx + rd * nwx, y + ry + rd * nwy
         bx, by = base[2 * i] - tipx, base[2 * i + 1] - tipy
-        fx, fy, ka, kc = k * bx, k * by, k, 0.0  # eq. (1)
+        fx, fy, ka, kc = spring(consts, bx, by)
         n_i = -(fx * nwx + fy * nwy)
         t_i = fx * twx + fy * twy
         out[3 + i] = si
@@ -294,7 +336,8 @@ def _lin_solve(a: Arr, b: Arr, n: int, singular: float, x: Arr) -> bool:
 def newton(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, sigma_s: float,
            mu_s: float, sub_pull: float, base: Arr, x: float, y: float, th: float,
            s_slip: Arr, out: Arr) -> bool:
-    """`solver.solve`'s general loop: True with the equilibrium in `out`, else False."""
+    """Newton on the pose and slip unknowns of `_evaluate`'s residuals (a sticking grasp
+    must be stable): True with the equilibrium in `out`, else False."""
     scale, lref, tol, singular = consts[0], consts[2], consts[6], consts[10]
     nf = len(fingers)
     npose = 3 if sub == LIFTED else (1 if sub == SLIDING else 0)
@@ -320,7 +363,7 @@ def newton(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, sigma_
             rhs[j] = -res[j]
         if not _lin_solve(jm, rhs, n, singular, dz):
             return False
-        if npose == 3:  # `solver._damped`
+        if npose == 3:  # a large rotation damped to MAX_DTH, the direction kept
             dth = dz[2] / lref
             if abs(dth) > MAX_DTH:
                 f = MAX_DTH / abs(dth)

@@ -10,7 +10,8 @@ tangent stiffness of the tabulated law in the Jacobian; the linear law keeps f =
 
 Unknowns (at most 3 + 3): the pose (x, y, theta) when lifted, x alone when sliding on the
 substrate, nothing when stuck to it, plus s_i per sliding finger. The Jacobian is analytic.
-Pure-Python floats: at this size NumPy's call overhead costs more than the arithmetic.
+`evaluate` is the residual and Jacobian in pure-Python floats (the corner's modes build on
+it); `solve`'s Newton loops run compiled with its operations (`fast`, `fast_solve`).
 Angles and torques are scaled by the object's circumradius so every Jacobian entry is ~k.
 """
 
@@ -182,130 +183,6 @@ def evaluate(
     return sol, res, jm
 
 
-def _eval_stick3(
-    g: SimGeometry, modes: Modes, base: list[float], x: float, y: float, th: float, jac: bool,
-) -> tuple[Sol, list[float], list[list[float]]]:
-    """`evaluate` specialised to a lifted object whose contacts all stick (the common case).
-
-    Same equations and Jacobian as the general path, written out for speed.
-    """
-    k, rd, lref = g.k, g.radius, g.lref
-    linear, spring = g.linear, g.law.spring
-    nf = len(modes.fingers)
-    sol = Sol(x, y, th, nf)
-    c, s_ = math.cos(th), math.sin(th)
-    sfx = sfy = stau = 0.0
-    j00 = j01 = j11 = j02 = j12 = j22 = 0.0
-    for i, fm in enumerate(modes.fingers):
-        if fm.mode != STICK:
-            continue
-        e = fm.edge
-        ox, oy = g.tx[e], g.ty[e]
-        twx, twy = c * ox - s_ * oy, s_ * ox + c * oy
-        si = fm.s0 - rd * (th - fm.th0)  # rolling without sliding, eq. (6)
-        ux, uy = g.vx[e] + si * ox, g.vy[e] + si * oy
-        rx, ry = c * ux - s_ * uy, s_ * ux + c * uy
-        tipx, tipy = x + rx + rd * twy, y + ry - rd * twx
-        bx, by = base[2 * i] - tipx, base[2 * i + 1] - tipy  # the bending
-        if linear:
-            fx, fy, ka, kc = k * bx, k * by, k, 0.0  # eq. (1)
-        else:
-            fx, fy, ka, kc = spring(bx, by)  # tangent stiffness ka I + kc b b^T
-        sol.s[i] = si
-        sol.fx[i], sol.fy[i] = fx, fy
-        sol.cx[i], sol.cy[i] = x + rx, y + ry
-        sol.tipx[i], sol.tipy[i] = tipx, tipy
-        sol.N[i] = -(fx * twy - fy * twx)
-        sol.T[i] = fx * twx + fy * twy
-        sfx += fx
-        sfy += fy
-        stau += rx * fy - ry * fx
-        if jac:
-            # df = -K dtip; a sticking tip moves as the material point: dtip/dth = (-ry, rx)
-            kxx, kxy, kyy = ka + kc * bx * bx, kc * bx * by, ka + kc * by * by
-            ktx, kty = kxy * rx - kxx * ry, kyy * rx - kxy * ry
-            j00 -= kxx
-            j01 -= kxy
-            j11 -= kyy
-            j02 -= ktx
-            j12 -= kty
-            drx, dry = -ry - rd * twx, rx - rd * twy
-            j22 += drx * fy - dry * fx - rx * kty + ry * ktx
-    res = [sfx, sfy, stau / lref]
-    if not jac:
-        return sol, res, []
-    a, b = j02 / lref, j12 / lref
-    return sol, res, [[j00, j01, a], [j01, j11, b], [a, b, j22 / (lref * lref)]]
-
-
-def _solve3(m: list[list[float]], r: list[float], scale: float) -> list[float] | None:
-    """Cramer's rule for the 3x3 Newton step -m^-1 r; None when nearly singular."""
-    (a, b, c), (d, e, f), (gg, h, i) = m
-    c1, c2, c3 = e * i - f * h, f * gg - d * i, d * h - e * gg
-    det = a * c1 + b * c2 + c * c3
-    if abs(det) < 1e-10 * scale**3:
-        return None
-    r0, r1, r2 = -r[0], -r[1], -r[2]
-    x0 = (r0 * c1 + b * (f * r2 - r1 * i) + c * (r1 * h - e * r2)) / det
-    x1 = (a * (r1 * i - f * r2) + r0 * (f * gg - d * i) + c * (d * r2 - r1 * gg)) / det
-    x2 = (a * (e * r2 - r1 * h) + b * (r1 * gg - d * r2) + r0 * (d * h - e * gg)) / det
-    return [x0, x1, x2]
-
-
-def _stable(jm: list[list[float]], scale: float) -> bool:
-    """Is -J (symmetric for sticking contacts) positive definite? Leading minors (Sylvester)."""
-    (a, b, c), (d, e, f), (gg, h, i) = jm
-    a00, a11, a22 = -a, -e, -i
-    a01, a02, a12 = -0.5 * (b + d), -0.5 * (c + gg), -0.5 * (f + h)
-    tol = 1e-9 * scale
-    m2 = a00 * a11 - a01 * a01
-    m3 = a00 * (a11 * a22 - a12 * a12) - a01 * (a01 * a22 - a12 * a02) \
-        + a02 * (a01 * a12 - a11 * a02)
-    return a00 > tol and m2 > tol * scale and m3 > tol * scale * scale
-
-
-def _damped(dz: list[float], lref: float) -> tuple[list[float], float]:
-    """A Newton step (dx, dy, lref·dθ, ...) and its dθ, scaled down so that |dθ| ≤ MAX_DTH
-    (large rotations damped, the direction kept)."""
-    dth = dz[2] / lref
-    if abs(dth) > MAX_DTH:
-        f = MAX_DTH / abs(dth)
-        dz = [d * f for d in dz]
-        dth = dz[2] / lref
-    return dz, dth
-
-
-def _solve_stick3(
-    g: SimGeometry, modes: Modes, base: list[float], x: float, y: float, th: float,
-) -> Sol | None:
-    """`solve` for a lifted object whose contacts all stick on edges: Newton on the pose
-    with the closed-form 3x3 step; the equilibrium must be stable (the same steps as the
-    general loop, without its bookkeeping)."""
-    scale = g.k
-    tol = RES_TOL * g.k * g.lref
-    lref = g.lref
-    for it in range(MAX_ITER):
-        sol, res, jm = _eval_stick3(g, modes, base, x, y, th, True)
-        if max(abs(res[0]), abs(res[1]), abs(res[2])) < tol:
-            return sol if _stable(jm, scale) else None
-        dz = _solve3(jm, res, scale)
-        if dz is None:
-            return None
-        dz, dth = _damped(dz, lref)
-        x += dz[0]
-        y += dz[1]
-        th += dth
-        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(th)):
-            return None
-        if it < MAX_ITER - 1:
-            # after a step the residual is usually converged: test it without the Jacobian,
-            # judging stability on the Jacobian of the step (one sample away at most)
-            sol, res, _ = _eval_stick3(g, modes, base, x, y, th, False)
-            if max(abs(res[0]), abs(res[1]), abs(res[2])) < tol:
-                return sol if _stable(jm, scale) else None
-    return None
-
-
 def solve(g: SimGeometry, modes: Modes, base: list[float], warm: Sol | None) -> Sol | None:
     """Equilibrium for the given modes, by Newton from `warm`; None if none is found or stable.
 
@@ -328,11 +205,9 @@ def solve(g: SimGeometry, modes: Modes, base: list[float], warm: Sol | None) -> 
         if edges_stick:
             if held < 2:
                 return None  # one spring cannot hold a free object: no stable grasp
-            if g.linear:  # the same steps, compiled
-                from microdex.sim.fast import solve_stick
+            from microdex.sim.fast import solve_stick  # closed-form 3x3 steps, compiled
 
-                return solve_stick(g, modes, base, x, y, th)
-            return _solve_stick3(g, modes, base, x, y, th)
+            return solve_stick(g, modes, base, x, y, th)
     elif modes.sub == SLIDING:
         x = modes.ax if warm is None else warm.x
         y, th = modes.ay, modes.ath
@@ -344,39 +219,8 @@ def solve(g: SimGeometry, modes: Modes, base: list[float], warm: Sol | None) -> 
         fm = modes.fingers[i]
         sw = warm.s[i] if warm is not None and not fm.fresh else math.nan
         s_slip.append(sw if sw == sw else fm.s0)  # a fresh slip starts where it was
-    if g.linear:  # the same steps, compiled (`fast_solve.newton`)
-        from microdex.sim.fast_solve import solve_general
+    from microdex.sim.fast_solve import solve_general  # the Newton loop, compiled
 
-        if modes.sub == LIFTED and sum(1 for fm in modes.fingers if fm.mode != FREE) < 2:
-            return None  # one spring cannot hold a free object: no stable grasp
-        return solve_general(g, modes, base, x, y, th, s_slip)
-    npose = 3 if modes.sub == LIFTED else (1 if modes.sub == SLIDING else 0)
-    if npose == 0 and not slip:  # held on the substrate (or dropped): nothing to solve
-        sol, _, _ = evaluate(g, modes, base, x, y, th, s_slip, False)
-        return sol
-    if modes.sub == LIFTED and sum(1 for fm in modes.fingers if fm.mode in (STICK, SLIP)) < 2:
+    if modes.sub == LIFTED and sum(1 for fm in modes.fingers if fm.mode != FREE) < 2:
         return None  # one spring cannot hold a free object: no stable grasp
-    scale = g.k
-    tol = RES_TOL * g.k * g.lref
-    lref = g.lref
-    check = modes.sub == LIFTED and not slip  # a sticking grasp must be stable
-    jm: list[list[float]] = []
-    for _ in range(MAX_ITER):
-        sol, res, jm = evaluate(g, modes, base, x, y, th, s_slip, True)
-        if max(abs(r) for r in res) < tol:
-            return sol if not check or _stable(jm, scale) else None
-        dz = _lin_solve(jm, [-r for r in res], scale)
-        if dz is None:
-            return None
-        if npose == 3:
-            dz, dth = _damped(dz, lref)
-            x += dz[0]
-            y += dz[1]
-            th += dth
-        elif npose == 1:
-            x += dz[0]
-        for j in range(len(slip)):
-            s_slip[j] += dz[npose + j]
-        if not all(math.isfinite(v) for v in (x, y, th)):
-            return None
-    return None
+    return solve_general(g, modes, base, x, y, th, s_slip)
