@@ -4,15 +4,25 @@ a grip at fixed contacts, (10a)/(10b) via (11); a hand-over's lead fibre and equ
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
+import pytest
 from test_sim_sequences import paper220
 
 from microdex.model import FINGER_COUNT
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import grasp_direction, landing_contact, two_finger_bases
-from microdex.planning.moves import Geometry, Grip, State, compliant, grasp_samples, linear_bases
+from microdex.planning.moves import (
+    Geometry,
+    Grip,
+    State,
+    compliant,
+    free_path,
+    grasp_samples,
+    linear_bases,
+)
 from microdex.planning.segments import Segment
 
 SCENE = paper220()
@@ -76,6 +86,31 @@ def _hand_over() -> tuple[State, dict[int, tuple[int, float]], tuple[np.ndarray,
                       c.edge_base(pose, True, -4e-5, 1e-5, -1e-6)])
     state = State(pose, start, None)
     return state, refs, linear_bases(state, {2: c.edge_base(pose, True, -4e-5, 1e-5, 3e-6)})
+
+
+@pytest.mark.parametrize("law", ["linear", "elastica"])
+@pytest.mark.parametrize("bending", [3.5e-6, -1e-6])
+def test_a_grip_held_at_rest_through_a_free_move_is_its_grasp_to_the_bit(
+        law: str, bending: float) -> None:
+    """A free move from a state whose grip is not yet at rest (no `hold`) writes the grip at
+    the state's pose into every sample: bit for bit what `grasp_samples` of that one pose
+    gives (the vector path, itself the closed form above); short of the edges, no contact."""
+    scene = dataclasses.replace(SCENE, model=dataclasses.replace(SCENE.model, fibre=law))
+    g = Geometry.of(scene)
+    pose = np.array([3.1e-5, 1.7e-4, 0.83])
+    grip = Grip(1, 2, 2.25e-5, -1.25e-5, bending)
+    start = np.array([[4e-4, 3e-4], [-1e-4, 1e-4], [1e-4, 1e-4]])
+    seg, _ = free_path(g, "regrasp", State(pose, start, grip), 0, np.array([[5e-4, 2e-4]]))
+    base, contact, force = (start[None].copy(), np.full((1, FINGER_COUNT, 2), np.nan),
+                            np.zeros((1, FINGER_COUNT, 2)))
+    grasp_samples(g, pose[None], grip, grip.y_left, grip.y_right, np.array([bending]), base,
+                  contact, force)
+    for i in (1, 2):
+        for got, want in ((seg.base, base), (seg.contact, contact), (seg.force, force)):
+            np.testing.assert_array_equal(got[:, i], np.broadcast_to(want[0, i], (len(seg.s), 2)))
+    assert np.isnan(seg.contact[:, 1:]).all() == (bending < 0)
+    assert seg.fingers == (() if bending < 0 else (2, 3))
+    assert (seg.force[:, 1] != 0).all() == (bending > 0)
 
 
 def test_the_lead_fibre_touches_once_its_base_is_past_its_tip() -> None:

@@ -50,12 +50,11 @@ def support_triangles(layout: StationLayout, bases: ArrayLike) -> tuple[Array, .
 
 
 @lru_cache(maxsize=16)
-def _projections(polygons: Polygons) -> tuple[Array, Array, Array]:
-    """Separating axes of every pair (both polygons' edge normals, then the same reversed,
-    for pairs 12, 13, 23) as their x and y components, and the offsets on them, each (axes,
-    3, 1): on an axis n, the min of j's polygon - the max of i's; on -n, the min of i's - the
-    max of j's (so that the gap on -n, (min_i - max_j) - d, is -d + that, the same number).
-    Pairs with fewer axes repeat their last one. Contiguous, so that the broadcasts over the
+def _projections(polygons: Polygons) -> tuple[Array, Array, Array, Array]:
+    """Separating axes of every pair (both polygons' edge normals n, for pairs 12, 13, 23)
+    as their x and y components, and the offsets on n and on -n, each (axes, 3, 1): on n,
+    the min of j's polygon - the max of i's; on -n, the min of i's - the max of j's. Pairs
+    with fewer axes repeat their last one. Contiguous, so that the broadcasts over the
     samples run on whole rows."""
     shapes = [np.array(p, dtype=float) for p in polygons]
     count = max(len(shapes[i]) + len(shapes[j]) for i, j in PAIRS)
@@ -69,10 +68,9 @@ def _projections(polygons: Polygons) -> tuple[Array, Array, Array]:
         ji.append(pi.min(axis=0) - pj.max(axis=0))
     # the axes of a pair lead, so that the maximum over them runs on whole slabs
     both = np.array(axes).transpose(2, 0, 1)  # (axes, 3, 2)
-    both = np.concatenate([both, -both])
-    offsets = np.concatenate([np.array(ij).T, np.array(ji).T])
     return (np.ascontiguousarray(both[..., 0, None]), np.ascontiguousarray(both[..., 1, None]),
-            np.ascontiguousarray(offsets[..., None]))
+            np.ascontiguousarray(np.array(ij).T[..., None]),
+            np.ascontiguousarray(np.array(ji).T[..., None]))
 
 
 def pair_gaps(polygons: Sequence[ArrayLike], base: Array) -> Array:
@@ -90,7 +88,7 @@ def pair_gaps(polygons: Sequence[ArrayLike], base: Array) -> Array:
 def support_gaps(layout: StationLayout, base: Array) -> Array:
     """Separation of every pair of the station's supports at every sample, (N, 3) for
     pairs 12, 13, 23 (`pair_gaps` of the support triangles; zero or less: they touch)."""
-    return _gaps(_station_polygons(layout), base)
+    return _gaps(_polygons_of(layout), base)
 
 
 @lru_cache(maxsize=16)
@@ -98,10 +96,21 @@ def _station_polygons(layout: StationLayout) -> Polygons:
     return tuple(layout.support_triangle(i) for i in range(FINGER_COUNT))
 
 
+_last_station: list[tuple[StationLayout, Polygons]] = []  # `_polygons_of`'s last layout
+
+
+def _polygons_of(layout: StationLayout) -> Polygons:
+    """`_station_polygons` of the layout last asked for without hashing it again (a plan
+    asks for its station's supports a hundred times; layouts are immutable)."""
+    if not (_last_station and _last_station[0][0] is layout):
+        _last_station[:] = [(layout, _station_polygons(layout))]
+    return _last_station[0][1]
+
+
 def least_support_gap(layout: StationLayout, base: Array) -> float:
     """The least separation of any two of the station's supports over the samples of
     `base` (N, 3, 2): the minimum of `support_gaps`, without its transpose."""
-    return float(_axis_gaps(_station_polygons(layout), base).min())
+    return float(_axis_gaps(_polygons_of(layout), base).min())
 
 
 def _gaps(polygons: Polygons, base: Array) -> Array:
@@ -109,9 +118,14 @@ def _gaps(polygons: Polygons, base: Array) -> Array:
 
 
 def _axis_gaps(polygons: Polygons, base: Array) -> Array:
-    """`pair_gaps` as (3, N): pairs by sample."""
-    ax_x, ax_y, offset = _projections(polygons)
+    """`pair_gaps` as (3, N): pairs by sample. The projection d = n . rel of j's offset on
+    each axis n is made once: the gap on n is d + the offset on n; on -n it is the offset
+    on -n - d, the very number (-n) . rel + that offset rounds to (negation is exact)."""
+    ax_x, ax_y, on_n, on_minus_n = _projections(polygons)
     rel = _RELATIVE @ base.reshape(len(base), -1).T  # polygon j's offset from i's, (6, N)
-    gap = rel[:3] * ax_x + rel[3:] * ax_y  # (axes, 3, N): the broadcasts run along whole rows
-    gap += offset
-    return np.asarray(gap.max(axis=0))
+    d = rel[:3] * ax_x  # (axes, 3, N): the broadcasts run along whole rows
+    d += rel[3:] * ax_y
+    minus = on_minus_n - d
+    d += on_n
+    np.maximum(d, minus, out=d)
+    return np.asarray(d.max(axis=0))

@@ -241,14 +241,35 @@ def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Ar
     if gr is None:
         return
     hold = state.hold
-    if hold is None:
-        b1 = state.base[None].copy()
-        c1, f1 = _free(1)
-        grasp_samples(g, state.pose[None], gr, gr.y_left, gr.y_right, np.array([gr.bending]),
-                      b1, c1, f1)
-        hold = (b1[0], c1[0], f1[0])
-    for i in (gr.left, gr.right):
-        base[:, i], contact[:, i], force[:, i] = hold[0][i], hold[1][i], hold[2][i]
+    rows = _rest_rows(g, state.pose, gr) if hold is None else \
+        {i: (hold[0][i], hold[1][i], hold[2][i]) for i in (gr.left, gr.right)}
+    for i, (b, c, f) in rows.items():
+        base[:, i], contact[:, i], force[:, i] = b, c, f
+
+
+Row = tuple[float, float]
+
+
+def _rest_rows(g: Geometry, pose: Array, grip: Grip) -> dict[int, tuple[Row, Row, Row]]:
+    """The base, contact and force of each gripping finger with the grip at rest at `pose`:
+    `grasp_samples` of one sample in floats, the same operations in the same order (so the
+    same bits), the angle's cosine and sine and the fibre law evaluated by numpy as there."""
+    one = pose[None]
+    c, s = float(np.cos(one[:, 2])[0]), float(np.sin(one[:, 2])[0])
+    x0, y0 = float(pose[0]), float(pose[1])
+    ux, uy = grasp_direction(g.width, grip.y_left, grip.y_right).tolist()
+    b = grip.bending
+    ex, ey = b * ux, b * uy  # the bending along C1C2, (10a)/(10b)
+    local = ((-g.width / 2 - g.radius + ex, grip.y_left + ey),
+             (g.width / 2 + g.radius - ex, grip.y_right - ey),
+             (-g.width / 2, grip.y_left), (g.width / 2, grip.y_right))
+    (bl, br, cl, cr) = [(c * x - s * y + x0, s * x + c * y + y0) for x, y in local]  # (11)
+    if b < 0:  # short of its edge: no contact
+        cl = cr = (math.nan, math.nan)
+    f = float(g.law.force(np.maximum(np.array([b]), 0.0))[0])
+    fx, fy = f * ux, f * uy
+    fl = (c * fx - s * fy + 0.0, s * fx + c * fy + 0.0)
+    return {grip.left: (bl, cl, fl), grip.right: (br, cr, (-fl[0], -fl[1]))}
 
 
 def _held(g: Geometry, state: State, n: int) -> tuple[Array, Array, Array]:
@@ -529,5 +550,8 @@ def _in_object_frame(pose: Array, point: Array) -> tuple[Array, Array]:
 
 def touching_fingers(contact: Array) -> tuple[int, ...]:
     """The fingers (1-3) in contact at some sample."""
+    if len(contact) == 1:  # one sample (a free move's contacts): in floats
+        x = contact[0, :, 0].tolist()
+        return tuple(i + 1 for i in range(FINGER_COUNT) if math.isfinite(x[i]))
     on = np.logical_or.reduce(np.isfinite(contact[:, :, 0]), axis=0).tolist()
     return tuple(i + 1 for i in range(FINGER_COUNT) if on[i])
