@@ -235,25 +235,28 @@ def turn(g: Geometry, state: State, dtheta: float, samples: int = 0) -> tuple[Se
     return seg, ending_state(pose[-1].copy(), base, contact, force, new_grip)
 
 
-def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Array) -> None:
-    """Write a constant grip (computed once, the object at rest) into every sample."""
+_GRIPPED = {(a, b): np.array([[i in (a, b)] for i in range(FINGER_COUNT)])
+            for a in range(FINGER_COUNT) for b in range(FINGER_COUNT) if a != b}
+"""Whether each finger (rows, (3, 1)) is one of a grip's (left, right) pair."""
+
+
+def _held_row(g: Geometry, state: State, base: Array) -> tuple[Array, Array, Array]:
+    """The bases `base` (3, 2), contacts and forces (3, 2 each) with the state's grip held at
+    rest (computed once, the object at rest): its fingers' rows from `state.hold` or, when
+    not known, `_rest_hold`; the other fingers free."""
     gr = state.grip
     if gr is None:
-        return
-    hold = state.hold
-    rows = _rest_rows(g, state.pose, gr) if hold is None else \
-        {i: (hold[0][i], hold[1][i], hold[2][i]) for i in (gr.left, gr.right)}
-    for i, (b, c, f) in rows.items():
-        base[:, i], contact[:, i], force[:, i] = b, c, f
+        return base, _NO_CONTACT[0], np.zeros((FINGER_COUNT, 2))
+    hold = _rest_hold(g, state.pose, gr) if state.hold is None else state.hold
+    on = _GRIPPED[gr.left, gr.right]
+    return np.where(on, hold[0], base), np.where(on, hold[1], np.nan), np.where(on, hold[2], 0.0)
 
 
-Row = tuple[float, float]
-
-
-def _rest_rows(g: Geometry, pose: Array, grip: Grip) -> dict[int, tuple[Row, Row, Row]]:
-    """The base, contact and force of each gripping finger with the grip at rest at `pose`:
-    `grasp_samples` of one sample in floats, the same operations in the same order (so the
-    same bits), the angle's cosine and sine and the fibre law evaluated by numpy as there."""
+def _rest_hold(g: Geometry, pose: Array, grip: Grip) -> tuple[Array, Array, Array]:
+    """The bases, contacts and forces (3, 2 each; the gripping fingers' rows count) of a grip
+    at rest at `pose`: `grasp_samples` of one sample in floats, the same operations in the
+    same order (so the same bits), the angle's cosine and sine and the fibre law evaluated by
+    numpy as there."""
     one = pose[None]
     c, s = float(np.cos(one[:, 2])[0]), float(np.sin(one[:, 2])[0])
     x0, y0 = float(pose[0]), float(pose[1])
@@ -263,32 +266,35 @@ def _rest_rows(g: Geometry, pose: Array, grip: Grip) -> dict[int, tuple[Row, Row
     local = ((-g.width / 2 - g.radius + ex, grip.y_left + ey),
              (g.width / 2 + g.radius - ex, grip.y_right - ey),
              (-g.width / 2, grip.y_left), (g.width / 2, grip.y_right))
-    (bl, br, cl, cr) = [(c * x - s * y + x0, s * x + c * y + y0) for x, y in local]  # (11)
+    bl, br, cl, cr = [(c * x - s * y + x0, s * x + c * y + y0) for x, y in local]  # (11)
     if b < 0:  # short of its edge: no contact
         cl = cr = (math.nan, math.nan)
     f = float(g.law.force(np.maximum(np.array([b]), 0.0))[0])
     fx, fy = f * ux, f * uy
     fl = (c * fx - s * fy + 0.0, s * fx + c * fy + 0.0)
-    return {grip.left: (bl, cl, fl), grip.right: (br, cr, (-fl[0], -fl[1]))}
+    rows = {grip.left: (bl, cl, fl), grip.right: (br, cr, (-fl[0], -fl[1]))}
+    idle = (math.nan, math.nan), (math.nan, math.nan), (0.0, 0.0)
+    per = [rows.get(i, idle) for i in range(FINGER_COUNT)]
+    return (np.array([r[0] for r in per]), np.array([r[1] for r in per]),
+            np.array([r[2] for r in per]))
 
 
 def _held(g: Geometry, state: State, n: int) -> tuple[Array, Array, Array]:
     """n samples of the state's bases, contacts and forces with its grip held at rest as
-    `_hold_grip` holds it."""
-    base, contact, force = state_arrays(n, state)
-    _hold_grip(g, state, base, contact, force)
-    return base, contact, force
+    `_held_row` holds it."""
+    base, contact, force = _held_row(g, state, state.base)
+    return base[None].repeat(n, axis=0), contact[None].repeat(n, axis=0), \
+        force[None].repeat(n, axis=0)
 
 
 def arrival(g: Geometry, state: State, targets: dict[int, Array]) -> State:
     """The state in which free moves of idle fingers (index -> base target) end: every route
     (routing.route) ends with a straight leg to its goal, whose last sample is the goal
-    exactly (`free_path`), the gripping fingers held as `_hold_grip` holds them."""
-    base = state.base[None].copy()
+    exactly (`free_path`), the gripping fingers held as `_held_row` holds them."""
+    base = state.base.copy()
     for i, t in targets.items():
-        base[0, i] = t
-    _hold_grip(g, state, base, *_free(1))
-    return State(state.pose, base[0], state.grip)
+        base[i] = t
+    return State(state.pose, _held_row(g, state, base)[0], state.grip)
 
 
 def free_move(g: Geometry, phase: str, state: State, targets: dict[int, Array]
