@@ -73,7 +73,7 @@ def assembled(scene: Scene, task: Task, seq: GaitPlan) -> Plan:
 
 def _moves(base: Array) -> bool:
     """Whether any base moves (the ends differ, or a sample differs from the first)."""
-    return bool((base[0] != base[-1]).any() or (base != base[0]).any())
+    return base[0].tolist() != base[-1].tolist() or bool((base != base[0]).any())
 
 
 def refuse_impossible(scene: Scene, task: Task, n_grasp: float) -> None:

@@ -93,12 +93,18 @@ class Clearance:
         During a free move the object is held still (its polygon is that of the first pose)
         and the contacts do not change: the free fibres are those free at the first sample.
         """
+        row = seg.contact[0, :, 0].tolist()
+        free = [i for i in range(FINGER_COUNT) if not math.isfinite(row[i])]
+        if not free:
+            return True
         nx, ny, offset = self._edges(seg.pose[0])
-        free = np.flatnonzero(~np.isfinite(seg.contact[0, :, 0]))
-        base = seg.base if len(free) == FINGER_COUNT else seg.base[:, free]
-        x, y = base.reshape(-1, 2).T  # the free fibres' bases, one per column
-        dist = nx * x + ny * y - offset  # edge by base
-        return bool((dist >= self.g.radius * 0.999).any(axis=0).all())  # out of some edge
+        # the free fibres' bases, one per row (one fibre: a view)
+        base = seg.base[:, free[0]] if len(free) == 1 else seg.base[:, free].reshape(-1, 2)
+        dist = nx * base[:, 0]  # edge by base
+        dist += ny * base[:, 1]
+        dist -= offset
+        # out of some edge: the farthest out of each base (a NaN base: out of none)
+        return float(dist.max(axis=0).min()) >= self.g.radius * 0.999
 
     def _edges(self, pose: Array) -> tuple[Array, Array, Array]:
         """The object's edge normals (x and y, each (k, 1)) and offsets (k, 1) in the work
@@ -129,7 +135,7 @@ class Clearance:
         # bases that `bases_clear` passed are above the substrate: not tested again
         ok = self._checked_gap(seg.base) is not None or self._above(seg.base)
         if ok and seg.phase in ("rotate", "regrasp", "translate"):
-            if (seg.pose == seg.pose[0]).all():  # the object held still (a free move)
+            if _still(seg.pose):  # the object held still (a free move)
                 ok = self._lifted_clear(float(seg.pose[0, 1]), float(seg.pose[0, 2]))
             else:
                 ok = bool(self._corners(seg.pose).min() >= self.g.level)
@@ -180,3 +186,8 @@ class Clearance:
                 gap = least_support_gap(self.layout, seg.base)
             self._gaps[seg] = gap
         return gap
+
+
+def _still(pose: Array) -> bool:
+    """Whether the poses (n, 3) are all the first one (the ends compared first, in floats)."""
+    return pose[0].tolist() == pose[-1].tolist() and bool((pose == pose[0]).all())
