@@ -9,7 +9,12 @@ import numpy as np
 from test_sim_sequences import paper220
 
 from microdex.mechanics.geometry import outward_normals
-from microdex.mechanics.supports import PAIRS, least_support_gap, support_gaps
+from microdex.mechanics.supports import (
+    PAIRS,
+    least_support_gap,
+    least_support_gaps,
+    support_gaps,
+)
 from microdex.model import FINGER_COUNT
 
 SCENE = paper220()
@@ -49,3 +54,14 @@ def test_support_gaps_are_the_per_sample_numbers_to_the_bit() -> None:
         assert got.tobytes() == want.tobytes()
         assert least_support_gap(SCENE.station, base) == want.min()  # the planner's number
         assert (got < 0).any() or n < 21  # some overlap: both branches are exercised
+
+
+def test_the_least_gaps_of_several_sets_at_once_are_each_sets_own() -> None:
+    """One pass over several segments' samples (the planner's clearance of a list of
+    segments) gives each set's least gap of the per-sample numbers, to the bit."""
+    rng = np.random.default_rng(16)
+    centre = np.array([SCENE.initial_pose.x, SCENE.initial_pose.y])
+    sets = [centre + rng.normal(0.0, 400e-6, (n, FINGER_COUNT, 2)) for n in (1, 164, 2, 21)]
+    got = least_support_gaps(SCENE.station, sets)
+    assert got == [float(_reference(b).min()) for b in sets]
+    assert len(set(got)) == len(sets)  # each its own

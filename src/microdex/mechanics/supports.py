@@ -113,6 +113,14 @@ def least_support_gap(layout: StationLayout, base: Array) -> float:
     return float(_axis_gaps(_polygons_of(layout), base).min())
 
 
+def least_support_gaps(layout: StationLayout, bases: Sequence[Array]) -> list[float]:
+    """`least_support_gap` of each of several sets of samples (each (N_k, 3, 2), N_k > 0),
+    in one pass over them all: the least gap of each sample, then the least of each set."""
+    gap = _axis_gaps(_polygons_of(layout), np.concatenate(bases)).min(axis=0)
+    starts = np.cumsum([0, *(len(b) for b in bases[:-1])])
+    return [float(g) for g in np.minimum.reduceat(gap, starts)]
+
+
 def _gaps(polygons: Polygons, base: Array) -> Array:
     return np.asarray(_axis_gaps(polygons, base).T)
 

@@ -9,7 +9,7 @@ from weakref import WeakKeyDictionary
 import numpy as np
 from numpy.typing import NDArray
 
-from microdex.mechanics.supports import least_support_gap
+from microdex.mechanics.supports import least_support_gap, least_support_gaps
 from microdex.model import FINGER_COUNT, Scene
 from microdex.planning.moves import Geometry
 from microdex.planning.segments import Segment
@@ -124,7 +124,24 @@ class Clearance:
 
     def clear(self, segs: list[Segment]) -> bool:
         """Supports never overlap and nothing lifted touches the substrate."""
+        self._gap_all(segs)
         return all(self._clear(seg) for seg in segs)
+
+    def least_gap(self, segs: list[Segment]) -> float:
+        """Least separation of any two supports over the segments (`support_gap`; inf for
+        none), the unknown ones in one pass."""
+        self._gap_all(segs)
+        return min((self.support_gap(seg) for seg in segs), default=math.inf)
+
+    def _gap_all(self, segs: list[Segment]) -> None:
+        """The support gaps of the segments not yet known, in one pass (the same numbers as
+        one by one: each is the least over its own samples)."""
+        todo = [seg for seg in segs if seg not in self._gaps and seg not in self._cleared
+                and self._checked_gap(seg.base) is None]
+        if len(todo) > 1:
+            for seg, gap in zip(todo, least_support_gaps(self.layout, [sg.base for sg in todo]),
+                                strict=True):
+                self._gaps[seg] = gap
 
     def _clear(self, seg: Segment) -> bool:
         """One segment's clearance (cached): supports apart, fibres above the substrate and,

@@ -91,7 +91,7 @@ def plan_from_held(scene: Scene, task: Task | None, held: HeldState) -> Plan:
         more[0] = _from(more[0], held.bases)
     segs += more
     seq = GaitPlan(segs, (held.left, held.right), regrasps, p.steps, p.grasp_force, firsts,
-                   min(p.space.support_gap(sg) for sg in segs), tuple(p.release_checks))
+                   p.space.least_gap(segs), tuple(p.release_checks))
     return assembled(scene, task, seq)
 
 

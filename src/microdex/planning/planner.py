@@ -287,7 +287,7 @@ def build_sequence(scene: Scene, task: Task) -> GaitPlan:
         pair, segs, regrasps, firsts = found
         segs = _shortened(p, segs)
         return GaitPlan(segs, pair, regrasps, p.steps, p.grasp_force, firsts,
-                        min(p.space.support_gap(sg) for sg in segs), tuple(p.release_checks))
+                        p.space.least_gap(segs), tuple(p.release_checks))
     raise PlanningError("support clearance", "", "no finger gait keeps the three supports "
                         "apart and the object off the substrate for this task")
 
@@ -363,7 +363,7 @@ def _tumbled(p: _Planner) -> GaitPlan:
         if p.task.overlap_free_moves:
             segs = overlapped(p.space, segs, p.resampled)
         return GaitPlan(segs, pair, regrasps, [*p.steps, sign * tumble.TILT], p.grasp_force,
-                        [*firsts, *tilt_first], min(p.space.support_gap(sg) for sg in segs),
+                        [*firsts, *tilt_first], p.space.least_gap(segs),
                         tuple(checks))
     if half_turns and p.scene.body.shape in ("square", "rectangle"):
         two = _placed_then_tumbled(p.scene, p.task, held_turn, sign)
@@ -397,6 +397,6 @@ def _placed_then_tumbled(scene: Scene, task: Task, held_turn: float, sign: int
         more = tumble.unframed(picked[0] + built[0], round(held_turn / math.pi))
         return GaitPlan(a.segments + more, a.pickup, a.regrasps, [*a.steps, sign * tumble.TILT],
                         a.grasp_force, [*a.first_contacts, (y, y)],
-                        min(a.support_gap, *(q.space.support_gap(sg) for sg in more)),
+                        min(a.support_gap, q.space.least_gap(more)),
                         tuple(built[1]))
     return None
