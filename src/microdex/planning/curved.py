@@ -70,9 +70,13 @@ def curved_steps(q: Array, starts: Index, ends: Index, v: float, a: Array) -> Ar
     h = np.concatenate([2 * dsig, (2 * dsig)[::-1, ::-1]])
     cap = np.concatenate([x_max, x_max[::-1, ::-1]])
     x = np.zeros(cap.shape)  # the profile, and mirrored
+    bound = np.empty(alpha.shape)  # each round's alpha + beta x, and `_pass`'s sums:
+    rise = np.zeros(cap.shape)  # written in place (its first column stays zero)
     for _ in range(ROUNDS):
-        rate = (alpha + beta * x).min(axis=0)
-        both = _pass(h * rate[:, :-1], cap)  # fastest speeding up ahead, braking behind
+        np.multiply(beta, x, out=bound)
+        bound += alpha
+        rate = bound.min(axis=0)
+        both = _pass(h * rate[:, :-1], cap, rise)  # fastest speeding up ahead, braking behind
         new = np.maximum(np.minimum(both, both[::-1, ::-1]), 0.0)
         done = np.abs(new - x).max() <= SETTLED * v * v
         x = new
@@ -84,10 +88,10 @@ def curved_steps(q: Array, starts: Index, ends: Index, v: float, a: Array) -> Ar
     return np.where(dsig > 0, 2 * dsig / np.where(total > 0, total, np.inf), 0.0)
 
 
-def _pass(gain: Array, x_max: Array) -> Array:
+def _pass(gain: Array, x_max: Array, rise: Array) -> Array:
     """x_k+1 = min(x_max_k+1, x_k + gain_k) from x_0 = x_max_0 along each row, in closed form:
-    x_k = rise_k + min over j <= k of (x_max_j - rise_j), rise the sum of the gains."""
-    rise = np.zeros(x_max.shape)
+    x_k = rise_k + min over j <= k of (x_max_j - rise_j), rise the sum of the gains (written
+    into `rise`, of x_max's shape, whose first column is zero)."""
     np.cumsum(gain, axis=1, out=rise[:, 1:])
     return rise + np.minimum.accumulate(x_max - rise, axis=1)
 
