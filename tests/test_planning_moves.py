@@ -19,6 +19,7 @@ from microdex.planning.moves import (
     Grip,
     State,
     compliant,
+    compliant_moves,
     free_path,
     grasp_samples,
     linear_bases,
@@ -140,6 +141,34 @@ def test_a_hand_over_keeps_the_object_in_equilibrium() -> None:
     torque = (arm[..., 0] * seg.force[..., 1] - arm[..., 1] * seg.force[..., 0]).sum(axis=1)
     assert np.abs(torque).max() < 1e-3 * scale * G.width
     assert np.abs(seg.pose[:, :2] - state.pose[:2]).max() > 0  # the object did move
+
+
+def test_a_hand_over_s_moves_at_once_are_each_move_alone_to_the_bit() -> None:
+    """The equilibria of several moves on the same contacts in one pass (the planner's
+    landing then unloading) are those of each move alone: poses, contacts, forces, the
+    fibres in contact, the one pulled off; with the lead fibre off at some samples of the
+    landing and of the unloading, and on at every sample of a further push."""
+    state, refs, land = _hand_over()
+    c = Clearance(SCENE)
+    pose = state.pose
+    # the later moves from where the landing left the object: rest values of their own
+    landed = compliant(G, "regrasp", state, refs, land, lead=2, detaching=False).pose[-1]
+    mid = State(landed.copy(), land[1][-1].copy(), None)
+    assert (landed != pose).all()
+    push = linear_bases(mid, {2: c.edge_base(pose, True, -4e-5, 1e-5, 5e-6)})
+    off = linear_bases(mid, {0: c.edge_base(pose, True, 2e-5, 1e-5, -1e-6)})
+    moves = [(state, land, 2, False), (mid, push, 2, False), (mid, off, 0, True)]
+    together = compliant_moves(G, "regrasp", refs, moves)
+    alone = [compliant(G, "regrasp", st, refs, b, lead=lead, detaching=d)
+             for st, b, lead, d in moves]
+    for got, want in zip(together, alone, strict=True):
+        for key in ("s", "pose", "base", "contact", "force"):
+            assert getattr(got, key).tobytes() == getattr(want, key).tobytes(), key
+        assert (got.fingers, got.detaching) == (want.fingers, want.detaching)
+    on = [np.isfinite(seg.contact[:, lead, 0]) for seg, (_, _, lead, _) in zip(
+        together, moves, strict=True)]
+    assert not on[0].all() and on[0].any() and on[1].all() and not on[2].all()
+    assert together[2].detaching == (1,)
 
 
 def _free_move(c: Clearance, free_x: float, grip_on: bool = True) -> Segment:

@@ -427,42 +427,104 @@ def _compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tu
                detaching: tuple[int, ...]) -> Segment:
     """`compliant` with the fingers in contact at each sample given (`on_modes`, (n, k) in
     the fingers' order) or, when None, the lead judged by its base against its tip at rest."""
+    springs, marks = _springs(g, state, ref_contacts, bases, lead, on_modes)
+    return _settled(g, phase, ref_contacts, [springs], marks, [detaching])[0]
+
+
+def compliant_moves(g: Geometry, phase: str, ref_contacts: dict[int, tuple[int, float]],
+                    moves: list[tuple[State, tuple[Array, Array], int, bool]]) -> list[Segment]:
+    """`compliant` of several moves (state, bases, lead, detaching) of the same fibres on the
+    same contacts (a hand-over's landing and unloading): the equilibria (20), contacts and
+    forces of all their samples in one pass, the same numbers as one move at a time."""
+    parts = [_springs(g, state, ref_contacts, bases, lead, None)
+             for state, bases, lead, _ in moves]
+    return _settled(g, phase, ref_contacts, [sp for sp, _ in parts], parts[0][1],
+                    [(lead + 1,) if detaching else () for _, _, lead, detaching in moves])
+
+
+@dataclass(frozen=True)
+class _Springs:
+    """One compliant move before its equilibrium: its path parameters and bases, the
+    sticking fibres' bases (n, k, 2), their tips and contacts at rest (1, k, 2), the fibres
+    in contact at each sample (n, k; None: all) and the state it starts from."""
+
+    s: Array
+    base: Array
+    held: Array
+    tips: Array
+    contacts: Array
+    on: NDArray[np.bool_] | None
+    state: State
+
+
+def _springs(g: Geometry, state: State, ref_contacts: dict[int, tuple[int, float]],
+             bases: tuple[Array, Array], lead: int, on_modes: NDArray[np.bool_] | None
+             ) -> tuple[_Springs, Array]:
+    """A move's springs (`_Springs`) and the fibres' marks (`_rest_marks`); without
+    `on_modes`, the lead fibre touches once its base is pushed past its tip's contact
+    position, in along its edge's outward normal (side cos, side sin)."""
     s, base = bases
-    n = len(s)
     fingers = sorted(ref_contacts)
     k = len(fingers)
-    every = k == FINGER_COUNT  # all three stick: the segment's arrays are theirs alone
     sides, marks, tips0, c0, (c, sn) = _rest_marks(g, state, ref_contacts)
     on = on_modes
     if on is None:
-        # the lead fibre touches once its base is pushed past its tip's contact position, in
-        # along its edge's outward normal (side cos, side sin)
         li = fingers.index(lead)
         ahead = base[:, lead] - tips0[:, li]
         lead_on = ahead[:, 0] * (sides[li] * c) + ahead[:, 1] * (sides[li] * sn) < 0
         if not lead_on.all():
-            on = np.ones((n, k), dtype=bool)
+            on = np.ones((len(s), k), dtype=bool)
             on[:, li] = lead_on
-    held = base if every else base[:, fingers]
-    pose = state.pose[None].repeat(n, axis=0)
-    centre = state.pose[None, :2]
-    if on is None:  # every sample: the same springs (one equilibrium for all)
-        pose += spring_equilibrium(held, tips0, c0, centre, g.k)
-    else:  # the lead's spring where it touches
-        pose += spring_equilibrium(held, tips0, c0, centre, g.k, on)
+    held = base if k == FINGER_COUNT else base[:, fingers]
+    return _Springs(s, base, held, tips0, c0, on, state), marks
+
+
+def _settled(g: Geometry, phase: str, ref_contacts: dict[int, tuple[int, float]],
+             moves: list[_Springs], marks: Array, detaching: list[tuple[int, ...]]
+             ) -> list[Segment]:
+    """The segments of moves' springs at their equilibria (20), all samples at once: each
+    sample's equilibrium, contacts and forces depend on that sample alone."""
+    fingers = sorted(ref_contacts)
+    k = len(fingers)
+    every = k == FINGER_COUNT  # all three stick: the segment's arrays are theirs alone
+    if len(moves) == 1:
+        (m,) = moves
+        held, tips, contacts, centre, on = m.held, m.tips, m.contacts, m.state.pose[None, :2], m.on
+        rest = m.state.pose[None].repeat(len(m.s), axis=0)
+    else:  # each move's rest values at each of its samples
+        sizes = [len(m.s) for m in moves]
+        held = np.concatenate([m.held for m in moves])
+        tips, contacts, centre = (np.concatenate([a.repeat(n, axis=0) for a, n in zip(
+            arrays, sizes, strict=True)]) for arrays in (
+            [m.tips for m in moves], [m.contacts for m in moves],
+            [m.state.pose[None, :2] for m in moves]))
+        on = None if all(m.on is None for m in moves) else np.concatenate(
+            [np.ones((len(m.s), k), dtype=bool) if m.on is None else m.on for m in moves])
+        rest = np.concatenate([m.state.pose[None].repeat(len(m.s), axis=0) for m in moves])
+    # every sample with all its springs: no `on` (one equilibrium for all); else the lead's
+    # spring where it touches
+    pose = rest + (spring_equilibrium(held, tips, contacts, centre, g.k) if on is None
+                   else spring_equilibrium(held, tips, contacts, centre, g.k, on))
     moved = to_world(pose, marks)
     pushed = g.spring_force(held - moved[:, :k])
-    if on is None:
-        touch, load = moved[:, k:], pushed
-    else:
-        touch = np.where(on[..., None], moved[:, k:], np.nan)
-        load = np.where(on[..., None], pushed, 0.0)
-    if every:
-        contact, force = touch, load
-    else:
-        contact, force = _free(n)
-        contact[:, fingers], force[:, fingers] = touch, load
-    return Segment(phase, s, pose, base, contact, force, touching_fingers(contact), detaching)
+    out, start = [], 0
+    for m, gone in zip(moves, detaching, strict=True):
+        n = len(m.s)
+        part = slice(start, start + n)
+        start += n
+        if m.on is None:
+            touch, load = moved[part, k:], pushed[part]
+        else:
+            touch = np.where(m.on[..., None], moved[part, k:], np.nan)
+            load = np.where(m.on[..., None], pushed[part], 0.0)
+        if every:
+            contact, force = touch, load
+        else:
+            contact, force = _free(n)
+            contact[:, fingers], force[:, fingers] = touch, load
+        out.append(Segment(phase, m.s, pose[part], m.base, contact, force,
+                           touching_fingers(contact), gone))
+    return out
 
 
 def _rest_marks(g: Geometry, state: State, ref_contacts: dict[int, tuple[int, float]]

@@ -25,6 +25,7 @@ from microdex.planning.moves import (
     State,
     arrival,
     compliant,
+    compliant_moves,
     detached,
     held,
     lift,
@@ -199,9 +200,8 @@ class _Planner:
             handover = [compliant(self.g, "regrasp", st, refs, both, lead=free, detaching=True,
                                   leaving=replaced)]
         else:
-            handover = [
-                compliant(self.g, "regrasp", st, refs, land, lead=free, detaching=False),
-                compliant(self.g, "regrasp", mid, refs, off, lead=replaced, detaching=True)]
+            handover = compliant_moves(self.g, "regrasp", refs, [(st, land, free, False),
+                                                                  (mid, off, replaced, True)])
         if not sp.clear(handover):
             return None
         r = approach(sp, "regrasp", state, {free: (goal, sp.outward(pose, on_left))})
