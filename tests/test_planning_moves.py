@@ -4,15 +4,26 @@ a grip at fixed contacts, (10a)/(10b) via (11); a hand-over's lead fibre and equ
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
+import pytest
 from test_sim_sequences import paper220
 
 from microdex.model import FINGER_COUNT
 from microdex.planning.clearance import Clearance
 from microdex.planning.grasp import grasp_direction, landing_contact, two_finger_bases
-from microdex.planning.moves import Geometry, Grip, State, compliant, grasp_samples, linear_bases
+from microdex.planning.moves import (
+    Geometry,
+    Grip,
+    State,
+    compliant,
+    compliant_moves,
+    free_path,
+    grasp_samples,
+    linear_bases,
+)
 from microdex.planning.segments import Segment
 
 SCENE = paper220()
@@ -78,6 +89,31 @@ def _hand_over() -> tuple[State, dict[int, tuple[int, float]], tuple[np.ndarray,
     return state, refs, linear_bases(state, {2: c.edge_base(pose, True, -4e-5, 1e-5, 3e-6)})
 
 
+@pytest.mark.parametrize("law", ["linear", "elastica"])
+@pytest.mark.parametrize("bending", [3.5e-6, -1e-6])
+def test_a_grip_held_at_rest_through_a_free_move_is_its_grasp_to_the_bit(
+        law: str, bending: float) -> None:
+    """A free move from a state whose grip is not yet at rest (no `hold`) writes the grip at
+    the state's pose into every sample: bit for bit what `grasp_samples` of that one pose
+    gives (the vector path, itself the closed form above); short of the edges, no contact."""
+    scene = dataclasses.replace(SCENE, model=dataclasses.replace(SCENE.model, fibre=law))
+    g = Geometry.of(scene)
+    pose = np.array([3.1e-5, 1.7e-4, 0.83])
+    grip = Grip(1, 2, 2.25e-5, -1.25e-5, bending)
+    start = np.array([[4e-4, 3e-4], [-1e-4, 1e-4], [1e-4, 1e-4]])
+    seg, _ = free_path(g, "regrasp", State(pose, start, grip), 0, np.array([[5e-4, 2e-4]]))
+    base, contact, force = (start[None].copy(), np.full((1, FINGER_COUNT, 2), np.nan),
+                            np.zeros((1, FINGER_COUNT, 2)))
+    grasp_samples(g, pose[None], grip, grip.y_left, grip.y_right, np.array([bending]), base,
+                  contact, force)
+    for i in (1, 2):
+        for got, want in ((seg.base, base), (seg.contact, contact), (seg.force, force)):
+            np.testing.assert_array_equal(got[:, i], np.broadcast_to(want[0, i], (len(seg.s), 2)))
+    assert np.isnan(seg.contact[:, 1:]).all() == (bending < 0)
+    assert seg.fingers == (() if bending < 0 else (2, 3))
+    assert (seg.force[:, 1] != 0).all() == (bending > 0)
+
+
 def test_the_lead_fibre_touches_once_its_base_is_past_its_tip() -> None:
     """The lead fibre is in contact exactly at the samples where its base has passed its
     tip's position at rest on the edge (along the edge's inward normal), computed here from
@@ -105,6 +141,34 @@ def test_a_hand_over_keeps_the_object_in_equilibrium() -> None:
     torque = (arm[..., 0] * seg.force[..., 1] - arm[..., 1] * seg.force[..., 0]).sum(axis=1)
     assert np.abs(torque).max() < 1e-3 * scale * G.width
     assert np.abs(seg.pose[:, :2] - state.pose[:2]).max() > 0  # the object did move
+
+
+def test_a_hand_over_s_moves_at_once_are_each_move_alone_to_the_bit() -> None:
+    """The equilibria of several moves on the same contacts in one pass (the planner's
+    landing then unloading) are those of each move alone: poses, contacts, forces, the
+    fibres in contact, the one pulled off; with the lead fibre off at some samples of the
+    landing and of the unloading, and on at every sample of a further push."""
+    state, refs, land = _hand_over()
+    c = Clearance(SCENE)
+    pose = state.pose
+    # the later moves from where the landing left the object: rest values of their own
+    landed = compliant(G, "regrasp", state, refs, land, lead=2, detaching=False).pose[-1]
+    mid = State(landed.copy(), land[1][-1].copy(), None)
+    assert (landed != pose).all()
+    push = linear_bases(mid, {2: c.edge_base(pose, True, -4e-5, 1e-5, 5e-6)})
+    off = linear_bases(mid, {0: c.edge_base(pose, True, 2e-5, 1e-5, -1e-6)})
+    moves = [(state, land, 2, False), (mid, push, 2, False), (mid, off, 0, True)]
+    together = compliant_moves(G, "regrasp", refs, moves)
+    alone = [compliant(G, "regrasp", st, refs, b, lead=lead, detaching=d)
+             for st, b, lead, d in moves]
+    for got, want in zip(together, alone, strict=True):
+        for key in ("s", "pose", "base", "contact", "force"):
+            assert getattr(got, key).tobytes() == getattr(want, key).tobytes(), key
+        assert (got.fingers, got.detaching) == (want.fingers, want.detaching)
+    on = [np.isfinite(seg.contact[:, lead, 0]) for seg, (_, _, lead, _) in zip(
+        together, moves, strict=True)]
+    assert not on[0].all() and on[0].any() and on[1].all() and not on[2].all()
+    assert together[2].detaching == (1,)
 
 
 def _free_move(c: Clearance, free_x: float, grip_on: bool = True) -> Segment:

@@ -235,39 +235,66 @@ def turn(g: Geometry, state: State, dtheta: float, samples: int = 0) -> tuple[Se
     return seg, ending_state(pose[-1].copy(), base, contact, force, new_grip)
 
 
-def _hold_grip(g: Geometry, state: State, base: Array, contact: Array, force: Array) -> None:
-    """Write a constant grip (computed once, the object at rest) into every sample."""
+_GRIPPED = {(a, b): np.array([[i in (a, b)] for i in range(FINGER_COUNT)])
+            for a in range(FINGER_COUNT) for b in range(FINGER_COUNT) if a != b}
+"""Whether each finger (rows, (3, 1)) is one of a grip's (left, right) pair."""
+
+
+def _held_row(g: Geometry, state: State, base: Array) -> tuple[Array, Array, Array]:
+    """The bases `base` (3, 2), contacts and forces (3, 2 each) with the state's grip held at
+    rest (computed once, the object at rest): its fingers' rows from `state.hold` or, when
+    not known, `_rest_hold`; the other fingers free."""
     gr = state.grip
     if gr is None:
-        return
-    hold = state.hold
-    if hold is None:
-        b1 = state.base[None].copy()
-        c1, f1 = _free(1)
-        grasp_samples(g, state.pose[None], gr, gr.y_left, gr.y_right, np.array([gr.bending]),
-                      b1, c1, f1)
-        hold = (b1[0], c1[0], f1[0])
-    for i in (gr.left, gr.right):
-        base[:, i], contact[:, i], force[:, i] = hold[0][i], hold[1][i], hold[2][i]
+        return base, _NO_CONTACT[0], np.zeros((FINGER_COUNT, 2))
+    hold = _rest_hold(g, state.pose, gr) if state.hold is None else state.hold
+    on = _GRIPPED[gr.left, gr.right]
+    return np.where(on, hold[0], base), np.where(on, hold[1], np.nan), np.where(on, hold[2], 0.0)
+
+
+def _rest_hold(g: Geometry, pose: Array, grip: Grip) -> tuple[Array, Array, Array]:
+    """The bases, contacts and forces (3, 2 each; the gripping fingers' rows count) of a grip
+    at rest at `pose`: `grasp_samples` of one sample in floats, the same operations in the
+    same order (so the same bits), the angle's cosine and sine and the fibre law evaluated by
+    numpy as there."""
+    one = pose[None]
+    c, s = float(np.cos(one[:, 2])[0]), float(np.sin(one[:, 2])[0])
+    x0, y0 = float(pose[0]), float(pose[1])
+    ux, uy = grasp_direction(g.width, grip.y_left, grip.y_right).tolist()
+    b = grip.bending
+    ex, ey = b * ux, b * uy  # the bending along C1C2, (10a)/(10b)
+    local = ((-g.width / 2 - g.radius + ex, grip.y_left + ey),
+             (g.width / 2 + g.radius - ex, grip.y_right - ey),
+             (-g.width / 2, grip.y_left), (g.width / 2, grip.y_right))
+    bl, br, cl, cr = [(c * x - s * y + x0, s * x + c * y + y0) for x, y in local]  # (11)
+    if b < 0:  # short of its edge: no contact
+        cl = cr = (math.nan, math.nan)
+    f = float(g.law.force(np.maximum(np.array([b]), 0.0))[0])
+    fx, fy = f * ux, f * uy
+    fl = (c * fx - s * fy + 0.0, s * fx + c * fy + 0.0)
+    rows = {grip.left: (bl, cl, fl), grip.right: (br, cr, (-fl[0], -fl[1]))}
+    idle = (math.nan, math.nan), (math.nan, math.nan), (0.0, 0.0)
+    per = [rows.get(i, idle) for i in range(FINGER_COUNT)]
+    return (np.array([r[0] for r in per]), np.array([r[1] for r in per]),
+            np.array([r[2] for r in per]))
 
 
 def _held(g: Geometry, state: State, n: int) -> tuple[Array, Array, Array]:
     """n samples of the state's bases, contacts and forces with its grip held at rest as
-    `_hold_grip` holds it."""
-    base, contact, force = state_arrays(n, state)
-    _hold_grip(g, state, base, contact, force)
-    return base, contact, force
+    `_held_row` holds it."""
+    base, contact, force = _held_row(g, state, state.base)
+    return base[None].repeat(n, axis=0), contact[None].repeat(n, axis=0), \
+        force[None].repeat(n, axis=0)
 
 
 def arrival(g: Geometry, state: State, targets: dict[int, Array]) -> State:
     """The state in which free moves of idle fingers (index -> base target) end: every route
     (routing.route) ends with a straight leg to its goal, whose last sample is the goal
-    exactly (`free_path`), the gripping fingers held as `_hold_grip` holds them."""
-    base = state.base[None].copy()
+    exactly (`free_path`), the gripping fingers held as `_held_row` holds them."""
+    base = state.base.copy()
     for i, t in targets.items():
-        base[0, i] = t
-    _hold_grip(g, state, base, *_free(1))
-    return State(state.pose, base[0], state.grip)
+        base[i] = t
+    return State(state.pose, _held_row(g, state, base)[0], state.grip)
 
 
 def free_move(g: Geometry, phase: str, state: State, targets: dict[int, Array]
@@ -400,42 +427,104 @@ def _compliant(g: Geometry, phase: str, state: State, ref_contacts: dict[int, tu
                detaching: tuple[int, ...]) -> Segment:
     """`compliant` with the fingers in contact at each sample given (`on_modes`, (n, k) in
     the fingers' order) or, when None, the lead judged by its base against its tip at rest."""
+    springs, marks = _springs(g, state, ref_contacts, bases, lead, on_modes)
+    return _settled(g, phase, ref_contacts, [springs], marks, [detaching])[0]
+
+
+def compliant_moves(g: Geometry, phase: str, ref_contacts: dict[int, tuple[int, float]],
+                    moves: list[tuple[State, tuple[Array, Array], int, bool]]) -> list[Segment]:
+    """`compliant` of several moves (state, bases, lead, detaching) of the same fibres on the
+    same contacts (a hand-over's landing and unloading): the equilibria (20), contacts and
+    forces of all their samples in one pass, the same numbers as one move at a time."""
+    parts = [_springs(g, state, ref_contacts, bases, lead, None)
+             for state, bases, lead, _ in moves]
+    return _settled(g, phase, ref_contacts, [sp for sp, _ in parts], parts[0][1],
+                    [(lead + 1,) if detaching else () for _, _, lead, detaching in moves])
+
+
+@dataclass(frozen=True)
+class _Springs:
+    """One compliant move before its equilibrium: its path parameters and bases, the
+    sticking fibres' bases (n, k, 2), their tips and contacts at rest (1, k, 2), the fibres
+    in contact at each sample (n, k; None: all) and the state it starts from."""
+
+    s: Array
+    base: Array
+    held: Array
+    tips: Array
+    contacts: Array
+    on: NDArray[np.bool_] | None
+    state: State
+
+
+def _springs(g: Geometry, state: State, ref_contacts: dict[int, tuple[int, float]],
+             bases: tuple[Array, Array], lead: int, on_modes: NDArray[np.bool_] | None
+             ) -> tuple[_Springs, Array]:
+    """A move's springs (`_Springs`) and the fibres' marks (`_rest_marks`); without
+    `on_modes`, the lead fibre touches once its base is pushed past its tip's contact
+    position, in along its edge's outward normal (side cos, side sin)."""
     s, base = bases
-    n = len(s)
     fingers = sorted(ref_contacts)
     k = len(fingers)
-    every = k == FINGER_COUNT  # all three stick: the segment's arrays are theirs alone
     sides, marks, tips0, c0, (c, sn) = _rest_marks(g, state, ref_contacts)
     on = on_modes
     if on is None:
-        # the lead fibre touches once its base is pushed past its tip's contact position, in
-        # along its edge's outward normal (side cos, side sin)
         li = fingers.index(lead)
         ahead = base[:, lead] - tips0[:, li]
         lead_on = ahead[:, 0] * (sides[li] * c) + ahead[:, 1] * (sides[li] * sn) < 0
         if not lead_on.all():
-            on = np.ones((n, k), dtype=bool)
+            on = np.ones((len(s), k), dtype=bool)
             on[:, li] = lead_on
-    held = base if every else base[:, fingers]
-    pose = state.pose[None].repeat(n, axis=0)
-    centre = state.pose[None, :2]
-    if on is None:  # every sample: the same springs (one equilibrium for all)
-        pose += spring_equilibrium(held, tips0, c0, centre, g.k)
-    else:  # the lead's spring where it touches
-        pose += spring_equilibrium(held, tips0, c0, centre, g.k, on)
+    held = base if k == FINGER_COUNT else base[:, fingers]
+    return _Springs(s, base, held, tips0, c0, on, state), marks
+
+
+def _settled(g: Geometry, phase: str, ref_contacts: dict[int, tuple[int, float]],
+             moves: list[_Springs], marks: Array, detaching: list[tuple[int, ...]]
+             ) -> list[Segment]:
+    """The segments of moves' springs at their equilibria (20), all samples at once: each
+    sample's equilibrium, contacts and forces depend on that sample alone."""
+    fingers = sorted(ref_contacts)
+    k = len(fingers)
+    every = k == FINGER_COUNT  # all three stick: the segment's arrays are theirs alone
+    if len(moves) == 1:
+        (m,) = moves
+        held, tips, contacts, centre, on = m.held, m.tips, m.contacts, m.state.pose[None, :2], m.on
+        rest = m.state.pose[None].repeat(len(m.s), axis=0)
+    else:  # each move's rest values at each of its samples
+        sizes = [len(m.s) for m in moves]
+        held = np.concatenate([m.held for m in moves])
+        tips, contacts, centre = (np.concatenate([a.repeat(n, axis=0) for a, n in zip(
+            arrays, sizes, strict=True)]) for arrays in (
+            [m.tips for m in moves], [m.contacts for m in moves],
+            [m.state.pose[None, :2] for m in moves]))
+        on = None if all(m.on is None for m in moves) else np.concatenate(
+            [np.ones((len(m.s), k), dtype=bool) if m.on is None else m.on for m in moves])
+        rest = np.concatenate([m.state.pose[None].repeat(len(m.s), axis=0) for m in moves])
+    # every sample with all its springs: no `on` (one equilibrium for all); else the lead's
+    # spring where it touches
+    pose = rest + (spring_equilibrium(held, tips, contacts, centre, g.k) if on is None
+                   else spring_equilibrium(held, tips, contacts, centre, g.k, on))
     moved = to_world(pose, marks)
     pushed = g.spring_force(held - moved[:, :k])
-    if on is None:
-        touch, load = moved[:, k:], pushed
-    else:
-        touch = np.where(on[..., None], moved[:, k:], np.nan)
-        load = np.where(on[..., None], pushed, 0.0)
-    if every:
-        contact, force = touch, load
-    else:
-        contact, force = _free(n)
-        contact[:, fingers], force[:, fingers] = touch, load
-    return Segment(phase, s, pose, base, contact, force, touching_fingers(contact), detaching)
+    out, start = [], 0
+    for m, gone in zip(moves, detaching, strict=True):
+        n = len(m.s)
+        part = slice(start, start + n)
+        start += n
+        if m.on is None:
+            touch, load = moved[part, k:], pushed[part]
+        else:
+            touch = np.where(m.on[..., None], moved[part, k:], np.nan)
+            load = np.where(m.on[..., None], pushed[part], 0.0)
+        if every:
+            contact, force = touch, load
+        else:
+            contact, force = _free(n)
+            contact[:, fingers], force[:, fingers] = touch, load
+        out.append(Segment(phase, m.s, pose[part], m.base, contact, force,
+                           touching_fingers(contact), gone))
+    return out
 
 
 def _rest_marks(g: Geometry, state: State, ref_contacts: dict[int, tuple[int, float]]
@@ -529,5 +618,8 @@ def _in_object_frame(pose: Array, point: Array) -> tuple[Array, Array]:
 
 def touching_fingers(contact: Array) -> tuple[int, ...]:
     """The fingers (1-3) in contact at some sample."""
+    if len(contact) == 1:  # one sample (a free move's contacts): in floats
+        x = contact[0, :, 0].tolist()
+        return tuple(i + 1 for i in range(FINGER_COUNT) if math.isfinite(x[i]))
     on = np.logical_or.reduce(np.isfinite(contact[:, :, 0]), axis=0).tolist()
     return tuple(i + 1 for i in range(FINGER_COUNT) if on[i])

@@ -26,6 +26,7 @@ from microdex.planning.moves import (
     State,
     arrival,
     compliant,
+    compliant_moves,
     detached,
     held,
     lift,
@@ -200,9 +201,8 @@ class _Planner:
             handover = [compliant(self.g, "regrasp", st, refs, both, lead=free, detaching=True,
                                   leaving=replaced)]
         else:
-            handover = [
-                compliant(self.g, "regrasp", st, refs, land, lead=free, detaching=False),
-                compliant(self.g, "regrasp", mid, refs, off, lead=replaced, detaching=True)]
+            handover = compliant_moves(self.g, "regrasp", refs, [(st, land, free, False),
+                                                                  (mid, off, replaced, True)])
         if not sp.clear(handover):
             return None
         r = approach(sp, "regrasp", state, {free: (goal, sp.outward(pose, on_left))})
@@ -288,7 +288,7 @@ def build_sequence(scene: Scene, task: Task) -> GaitPlan:
         pair, segs, regrasps, firsts = found
         segs = _shortened(p, segs)
         return GaitPlan(segs, pair, regrasps, p.steps, p.grasp_force, firsts,
-                        min(p.space.support_gap(sg) for sg in segs), tuple(p.release_checks))
+                        p.space.least_gap(segs), tuple(p.release_checks))
     raise PlanningError("support clearance", "", "no finger gait keeps the three supports "
                         "apart and the object off the substrate for this task")
 
@@ -367,7 +367,7 @@ def _tumbled(p: _Planner) -> GaitPlan:
         if p.task.overlap_free_moves:
             segs = overlapped(p.space, segs, p.resampled)
         return GaitPlan(segs, pair, regrasps, [*p.steps, sign * tumble.TILT], p.grasp_force,
-                        [*firsts, *tilt_first], min(p.space.support_gap(sg) for sg in segs),
+                        [*firsts, *tilt_first], p.space.least_gap(segs),
                         tuple(checks))
     if half_turns and p.scene.body.shape in ("square", "rectangle"):
         two = _placed_then_tumbled(p.scene, p.task, held_turn, sign)
@@ -401,6 +401,6 @@ def _placed_then_tumbled(scene: Scene, task: Task, held_turn: float, sign: int
         more = tumble.unframed(picked[0] + built[0], round(held_turn / math.pi))
         return GaitPlan(a.segments + more, a.pickup, a.regrasps, [*a.steps, sign * tumble.TILT],
                         a.grasp_force, [*a.first_contacts, (y, y)],
-                        min(a.support_gap, *(q.space.support_gap(sg) for sg in more)),
+                        min(a.support_gap, q.space.least_gap(more)),
                         tuple(built[1]))
     return None
