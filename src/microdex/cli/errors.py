@@ -115,10 +115,11 @@ KERNEL_FILESYSTEMS = frozenset({
 
 
 def kernel_filesystem(path: str | Path) -> str | None:
-    """The kernel filesystem ("proc", "sysfs"...) holding `path` (through links), or its
-    nearest folder that is there; None on any other, or where /proc/self/mountinfo is
-    not (no Linux)."""
-    for there in (Path(path), *Path(path).absolute().parents):
+    """The kernel filesystem ("proc", "sysfs"...) holding `path` (through links, a dangling
+    one too: the file would be made where it leads), or its nearest folder that is there;
+    None on any other, or where /proc/self/mountinfo is not (no Linux)."""
+    real = Path(os.path.realpath(path))
+    for there in (real, *real.parents):
         try:
             device = there.stat().st_dev
             break
