@@ -109,3 +109,26 @@ def test_the_emergency_stop_takes_any_body(client: TestClient) -> None:
                        headers={"X-Microdex": "1"}).status_code == 200
     r = client.post("/api/station/estop", content=b"\x00\xff" + b"[" * 5000, headers=JSON)
     assert r.status_code == 200, r.text
+
+
+def test_a_validators_own_words_are_kept_as_the_rule() -> None:
+    """A validator's ValueError ("Value error, is not ...") is its rule as it is: only
+    pydantic's "Input should ..." becomes "must ..." (it read "must is not ...")."""
+    from pydantic import BaseModel, ValidationError, field_validator
+
+    from microdex.web.handlers import validation_message
+
+    class Finger(BaseModel):
+        finger: int
+
+        @field_validator("finger")
+        @classmethod
+        def _known(cls, value: int) -> int:
+            if value not in (1, 2, 3):
+                raise ValueError("is not a finger of the hand (1, 2 or 3)")
+            return value
+
+    with pytest.raises(ValidationError) as got:
+        Finger(finger=4)
+    assert validation_message(got.value.errors()) == (
+        "finger: 4 is not a finger of the hand (1, 2 or 3)")

@@ -44,7 +44,7 @@ def validation_message(errors: list[Any]) -> str:
     e = errors[0]
     loc = ".".join(str(p) for p in e.get("loc", ()))
     kind = e.get("type")
-    msg = re.sub(r"^(Value error, |\w+ should )", "", e.get("msg", "invalid"))
+    msg = re.sub(r"^\w+ should ", "must ", e.get("msg", "invalid").removeprefix("Value error, "))
     if kind == "extra_forbidden":
         line = f"{loc}: is not a known field"
     elif kind == "lone_surrogate":
@@ -54,7 +54,7 @@ def validation_message(errors: list[Any]) -> str:
     elif kind == "missing" or (loc == "body" and e.get("input") is None):
         line = f"{loc} is required"
     else:
-        rule = RULES.get(kind or "") or ("must " + msg if e.get("msg", "") != msg else msg)
+        rule = RULES.get(kind or "", msg)
         line = f"{loc}: {shown(e.get('input'))} {rule}"
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
     return one_line(f"{line}{more}")
