@@ -13,7 +13,7 @@ from test_sim_sequences import paper220
 
 from microdex.model import ModelOptions
 from microdex.sim.fast import _residual
-from microdex.sim.fast_solve import _evaluate, arrays, finger_rows
+from microdex.sim.fast_solve import _evaluate, arrays, finger_rows, spring
 from microdex.sim.geometry import SimGeometry, geometry_of
 from microdex.sim.record import N_QUANTITIES
 from microdex.sim.solver import evaluate
@@ -119,3 +119,16 @@ def test_compiled_general_evaluation_equals_evaluate(sub: int, kinds: tuple[int,
     assert n == len(res)
     assert list(r[:n]) == res
     assert j[:n, :n].tolist() == jm
+
+
+@pytest.mark.parametrize("g", [G, G_ELASTICA], ids=["linear", "elastica"])
+def test_compiled_spring_is_the_laws_spring_beyond_its_table_too(g: SimGeometry) -> None:
+    """`fast_solve.spring` gives `FibreLaw.spring`'s force and tangent stiffness bit for bit
+    from no bending to 1.2 H, past the elastica table's last piece (|d| = 0.81 H), where
+    both go on along its last tangent; the grasps of the tests above bend 20 um at most."""
+    _, _, consts = arrays(g)
+    h = g.law.length
+    for size in np.linspace(0.0, 1.2 * h, 241):
+        for angle in (0.3, 2.0, -1.1):
+            d = (size * np.cos(angle), size * np.sin(angle))
+            assert spring(consts, *d) == g.law.spring(*d), (size / h, angle)
