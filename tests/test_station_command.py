@@ -214,12 +214,17 @@ def _unwritable_log(kind: str, tmp_path: Path) -> str:
     if kind == "link to a new kernel file":  # dangling: the log would be made there
         (tmp_path / "new.jsonl").symlink_to("/proc/new-run.jsonl")
         return str(tmp_path / "new.jsonl")
+    if kind == "link into a file":  # dangling: its folder would be a file
+        (tmp_path / "plain.txt").write_text("a file")
+        (tmp_path / "run.jsonl").symlink_to(tmp_path / "plain.txt" / "run.jsonl")
+        return str(tmp_path / "run.jsonl")
     return kind
 
 
 @pytest.mark.parametrize("kind", ["/proc/self/mem", "/proc/version", "/proc/new-run.jsonl",
                                   "/sys/kernel/new-run.jsonl", "/dev/full", "folder", "pipe",
-                                  "link to a kernel file", "link to a new kernel file"])
+                                  "link to a kernel file", "link to a new kernel file",
+                                  "link into a file"])
 def test_a_run_log_that_cannot_be_a_file_is_refused_before_the_station_is_reached(
         kind: str, plan: Path, tmp_path: Path) -> None:
     """A kernel file (/proc/self/mem: a regular file to stat, whose first write fails with

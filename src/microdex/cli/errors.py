@@ -145,7 +145,8 @@ def check_writable(option: str, path: str) -> None:
     """Refuse, before any work, an output path whose folder cannot be made or written, or
     that is there and no regular file (a folder; a pipe, a device or a socket, which the
     atomic write never replaces: `-o PIPE` ran the whole work first), or that is on a
-    kernel filesystem (/proc/self/mem is a regular file to stat; its first write fails)."""
+    kernel filesystem (/proc/self/mem is a regular file to stat; its first write fails).
+    Through links, a dangling one too: the file is made where it leads."""
     kind = kernel_filesystem(path)
     if kind is not None:
         raise InputError(option, path, f"cannot be written: it is on the kernel's {kind} "
@@ -159,7 +160,7 @@ def check_writable(option: str, path: str) -> None:
     if mode is not None and not stat.S_ISREG(mode):
         raise InputError(option, path, "cannot be written: it is not a regular file (a "
                                        "pipe, a device or a socket is never replaced)")
-    for parent in Path(path).absolute().parents:
+    for parent in Path(os.path.realpath(path)).parents:  # of the file a link leads to
         if parent.exists():
             if not parent.is_dir():
                 raise InputError(option, path, f"cannot be written: {parent} is not a folder")
