@@ -385,7 +385,8 @@ def block(poly: Arr, pull_off: Arr, consts: Arr, fingers: Arr, sub: int, held: A
           bases: Arr, j0: int, warm: Arr, out: Arr) -> int:
     """Solve samples j0, j0 + 1, ... into the rows of `out` while each is consistent, each
     from the one before (`warm`, a row, first); return how many were. `held`: the held pose
-    (x, y, theta), sigma_s, the substrate's pull-off and friction."""
+    (x, y, theta), sigma_s, the substrate's pull-off and friction, and the face's edge when
+    it can peel (else -1)."""
     nf = len(fingers)
     prev = warm.copy()
     s_slip = np.empty(_n_slip(fingers))
