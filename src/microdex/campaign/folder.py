@@ -19,6 +19,7 @@ import hashlib
 import json
 import math
 import os
+from functools import cached_property
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -60,10 +61,16 @@ class CampaignFolder:
                  cut_short: list[Path]) -> None:
         self.path, self.spec = path, spec
         self.resumed = previous  # the finished rows, checked: run_campaign's `resume`
-        self.previous = None if previous is None else rows_to_table(
-            list(previous.rows.values()), spec)
         self.cut_short = cut_short  # finished files found cut short: their trials run again
         self._fd, self._next, self._identity = lock_fd, next_part, identity
+
+    @cached_property
+    def previous(self) -> pa.Table | None:
+        """The finished rows (`resumed`) as a table, made when first asked for (`campaign
+        --resume` passes `resumed` and never needs it)."""
+        if self.resumed is None:
+            return None
+        return rows_to_table(list(self.resumed.rows.values()), self.spec)
 
     @classmethod
     def open(cls, path: str | Path, spec: CampaignSpec, *, resume: bool = False,
