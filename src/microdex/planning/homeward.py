@@ -22,7 +22,13 @@ from numpy.typing import NDArray
 
 from microdex.model import FINGER_COUNT
 from microdex.planning.clearance import Clearance
-from microdex.planning.overlap import bezier, duration, folded_routes, folded_strokes
+from microdex.planning.overlap import (
+    bezier,
+    duration,
+    folded_routes,
+    folded_strokes,
+    with_tip,
+)
 from microdex.planning.segments import Segment
 from microdex.planning.timing import TRACKING_SHARE, durations
 from microdex.planning.turning_gap import apart_from_fibres, clear_of_object
@@ -110,14 +116,6 @@ def _carried(space: Clearance, tail: list[Segment], j: int, f: int, b: Array, pa
     """The segments after the last stroke with finger f waiting at b and carried on to its
     park in the retract move tail[j] (straight, at its path parameter); None where they do
     not keep the planner's clearance (supports, substrate)."""
-    new = [_with_finger(sg, f, np.repeat(b[None], len(sg.s), axis=0)) for sg in tail[:j]]
-    new.append(_with_finger(tail[j], f, b + tail[j].s[:, None] * (park - b)))
+    new = [with_tip(sg, f, np.repeat(b[None], len(sg.s), axis=0)) for sg in tail[:j]]
+    new.append(with_tip(tail[j], f, b + tail[j].s[:, None] * (park - b)))
     return [*new, *tail[j + 1:]] if space.clear(new) else None
-
-
-def _with_finger(seg: Segment, f: int, tip: Array) -> Segment:
-    """`seg` with finger f's base at the points `tip` (one a sample)."""
-    base = seg.base.copy()
-    base[:, f] = tip
-    return Segment(seg.phase, seg.s, seg.pose, base, seg.contact, seg.force, seg.fingers,
-                   seg.detaching)

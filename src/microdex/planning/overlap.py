@@ -350,7 +350,7 @@ def _clear_strokes(space: Clearance, turn: Segment, f: int, a: Array, b: Array,
         if stroke is None:
             continue
         tip = _along(poly, stroke.s)
-        seg = _with_tip(stroke, f, tip)
+        seg = with_tip(stroke, f, tip)
         if apart_from_fibres(space, stroke, f, tip) and space.clear([seg]):
             yield seg
             if r == 0:
@@ -364,8 +364,8 @@ def _sampled(turn: Segment, length: float, resample: Resample) -> Segment | None
     return turn if n <= len(turn.s) else resample(turn, n)
 
 
-def _with_tip(stroke: Segment, f: int, tip: Array) -> Segment:
-    """The stroke with finger f's base at the points `tip` (one a sample)."""
+def with_tip(stroke: Segment, f: int, tip: Array) -> Segment:
+    """The stroke (any segment) with finger f's base at the points `tip` (one a sample)."""
     base = stroke.base.copy()
     base[:, f] = tip
     return Segment(stroke.phase, stroke.s, stroke.pose, base, stroke.contact, stroke.force,
@@ -391,7 +391,7 @@ def folded_strokes(space: Clearance, turn: Segment, f: int, ctrl: Array, bare: f
             if not len(some):
                 continue
             for tip in some[apart_from_fibres(space, stroke, f, some)]:
-                seg = _with_tip(stroke, f, tip)
+                seg = with_tip(stroke, f, tip)
                 if space.clear([seg]):
                     yield seg
 
