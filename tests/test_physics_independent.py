@@ -348,14 +348,16 @@ def test_mirror_image_of_the_sequence(reference: tuple[np.ndarray, np.ndarray, T
     assert np.array_equal(tm.mode, tr.mode)
 
 
-def test_a_one_sided_pull_peels_the_face_off_the_substrate() -> None:
+@pytest.mark.parametrize(("finger", "corner"), [(3, 0), (2, 1)])
+def test_a_one_sided_pull_peels_the_face_off_the_substrate(finger: int, corner: int) -> None:
     """With `[model] face = "peel"`: fingers 2 and 3 squeeze the square's side faces at
-    mid-height with 500 uN, then finger 3's base alone rises. The pull-off is a tensile
+    mid-height with 500 uN, then one finger's base alone rises. The pull-off is a tensile
     stress of at most f_ad over the face (eq. (14)), so the face resists a moment of
-    (A_so - sum f_y) L / 2 about its middle; finger 3's lift f_y3 puts f_y3 L / 2 on it
-    (the squeeze's moments cancel), so the face peels off about its left end when
-    f_y3 = A_so / 2 = 110 uN (k dy = 12.2 um), before finger 3 slips
-    (mu (N + A_fo) = 130 uN) or the whole pull reaches A_so."""
+    (A_so - sum f_y) L / 2 about its middle; the lift f_y puts f_y L / 2 on it (the
+    squeeze's moments cancel), so the face peels off about the end away from the lifting
+    finger (finger 3 on the right: the lower left corner, vertex 0; finger 2: the lower
+    right, vertex 1) when f_y = A_so / 2 = 110 uN (k dy = 12.2 um), before that finger
+    slips (mu (N + A_fo) = 130 uN) or the whole pull reaches A_so."""
     p0 = SCENE.initial_pose
     half = L / 2 + RD
     grip = 500e-6 / K
@@ -369,7 +371,7 @@ def test_a_one_sided_pull_peels_the_face_off_the_substrate() -> None:
     base[:n, 2, 0] = start[2, 0] - (5e-6 + grip) * squeeze
     base[n:, 1, 0], base[n:, 2, 0] = base[n - 1, 1, 0], base[n - 1, 2, 0]
     rise = 30e-6 * np.linspace(0.0, 1.0, n)[1:]
-    base[n:, 2, 1] = start[2, 1] + rise
+    base[n:, finger - 1, 1] = start[finger - 1, 1] + rise
     tr = simulate_bases(t, base, PEEL)
     check_statics(tr, 0.25, 20e-6, 0.25, peel=True)  # in particular: no stuck face past it
     off = [e for e in tr.events if e.kind in ("substrate_detach", "slip_start")]
@@ -378,13 +380,13 @@ def test_a_one_sided_pull_peels_the_face_off_the_substrate() -> None:
     # the bisection's 2 us, and the mode test's tolerance of 1e-6 of the forces summed
     # (1.1 nN of moment arm L / 2 against a moment rising at k 30 um/s L: 2 us more)
     assert off[0].t == pytest.approx(t_peel, abs=4e-6)
-    assert off[0]["vertex"] == 0  # the lower left corner: the face's far end stays down
-    # the rigid face (the default) holds flat until finger 3 slips at mu (N + A_fo)
+    assert off[0]["vertex"] == corner  # the face's far end stays down
+    # the rigid face (the default) holds flat until the lifting finger slips at mu (N + A_fo)
     rigid = simulate_bases(t, base, SCENE)
     first = next(e for e in rigid.events if e.kind in ("substrate_detach", "slip_start"))
-    assert first.kind == "slip_start" and first.finger == 3
+    assert first.kind == "slip_start" and first.finger == finger
     # (the event's state is the first past the cone: k 30 um/s over the 2 us tolerance)
-    assert first["tangential"] == pytest.approx(0.25 * (500e-6 + 20e-6), abs=6e-10)
+    assert abs(first["tangential"]) == pytest.approx(0.25 * (500e-6 + 20e-6), abs=6e-10)
 
 
 def test_face_model_in_scene_files() -> None:
