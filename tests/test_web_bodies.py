@@ -71,6 +71,11 @@ def test_a_body_that_is_not_json_is_named(client: TestClient, path: str, body: b
     (b'{"scene": {}, "workers": 1.5}', "body.workers: 1.5 must be an integer"),
     (b'{"scene": {}, "workers": 0}', "body.workers: 0 must be greater than or equal to 1"),
     (b'{"scene": {}, "plan_id": 7}', "body.plan_id: 7 must be a string"),
+    # one of two types: named as the field, not as pydantic's "body.campaign.dict[str,any]"
+    (b'{"scene": {}, "campaign": 5}',
+     "body.campaign: 5 must be a [campaign] table (a JSON object) or its TOML text (a string)"),
+    (b'{"scene": {}, "campaign": [1]}', "body.campaign: [1] must be a [campaign] table (a "
+                                        "JSON object) or its TOML text (a string)"),
 ])
 def test_a_value_of_the_wrong_type_is_named_with_its_rule(client: TestClient, body: bytes,
                                                           line: str) -> None:

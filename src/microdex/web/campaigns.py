@@ -23,7 +23,8 @@ from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import StreamingResponse
-from pydantic import Field
+from pydantic import Field, field_validator
+from pydantic_core import PydanticCustomError
 
 from microdex.errors import InputError, MicrodexError
 from microdex.web.analysis import jsonable
@@ -60,6 +61,15 @@ class CampaignIn(Body):
     plan_id: str | None = Field(None, max_length=64,
                                 description="a plan made by this server (default: plan the scene)")
     workers: int = Field(1, ge=1, le=64, description="local processes (1 runs in a thread)")
+
+    @field_validator("campaign", mode="before")
+    @classmethod
+    def _table_or_text(cls, value: Any) -> Any:
+        """One rule for the two types (pydantic named each: body.campaign.dict[str,any])."""
+        if not isinstance(value, dict | str):
+            raise PydanticCustomError("campaign_type", "must be a [campaign] table (a JSON "
+                                      "object) or its TOML text (a string)")
+        return value
 
 
 @dataclass
