@@ -71,6 +71,11 @@ def test_a_body_that_is_not_json_is_named(client: TestClient, path: str, body: b
     (b'{"scene": {}, "workers": 1.5}', "body.workers: 1.5 must be an integer"),
     (b'{"scene": {}, "workers": 0}', "body.workers: 0 must be greater than or equal to 1"),
     (b'{"scene": {}, "plan_id": 7}', "body.plan_id: 7 must be a string"),
+    # one of two types: named as the field, not as pydantic's "body.campaign.dict[str,any]"
+    (b'{"scene": {}, "campaign": 5}',
+     "body.campaign: 5 must be a [campaign] table (a JSON object) or its TOML text (a string)"),
+    (b'{"scene": {}, "campaign": [1]}', "body.campaign: [1] must be a [campaign] table (a "
+                                        "JSON object) or its TOML text (a string)"),
 ])
 def test_a_value_of_the_wrong_type_is_named_with_its_rule(client: TestClient, body: bytes,
                                                           line: str) -> None:
@@ -109,3 +114,26 @@ def test_the_emergency_stop_takes_any_body(client: TestClient) -> None:
                        headers={"X-Microdex": "1"}).status_code == 200
     r = client.post("/api/station/estop", content=b"\x00\xff" + b"[" * 5000, headers=JSON)
     assert r.status_code == 200, r.text
+
+
+def test_a_validators_own_words_are_kept_as_the_rule() -> None:
+    """A validator's ValueError ("Value error, is not ...") is its rule as it is: only
+    pydantic's "Input should ..." becomes "must ..." (it read "must is not ...")."""
+    from pydantic import BaseModel, ValidationError, field_validator
+
+    from microdex.web.handlers import validation_message
+
+    class Finger(BaseModel):
+        finger: int
+
+        @field_validator("finger")
+        @classmethod
+        def _known(cls, value: int) -> int:
+            if value not in (1, 2, 3):
+                raise ValueError("is not a finger of the hand (1, 2 or 3)")
+            return value
+
+    with pytest.raises(ValidationError) as got:
+        Finger(finger=4)
+    assert validation_message(got.value.errors()) == (
+        "finger: 4 is not a finger of the hand (1, 2 or 3)")
