@@ -254,29 +254,12 @@ def _held_row(g: Geometry, state: State, base: Array) -> tuple[Array, Array, Arr
 
 def _rest_hold(g: Geometry, pose: Array, grip: Grip) -> tuple[Array, Array, Array]:
     """The bases, contacts and forces (3, 2 each; the gripping fingers' rows count) of a grip
-    at rest at `pose`: `grasp_samples` of one sample in floats, the same operations in the
-    same order (so the same bits), the angle's cosine and sine and the fibre law evaluated by
-    numpy as there."""
-    one = pose[None]
-    c, s = float(np.cos(one[:, 2])[0]), float(np.sin(one[:, 2])[0])
-    x0, y0 = float(pose[0]), float(pose[1])
-    ux, uy = grasp_direction(g.width, grip.y_left, grip.y_right).tolist()
-    b = grip.bending
-    ex, ey = b * ux, b * uy  # the bending along C1C2, (10a)/(10b)
-    local = ((-g.width / 2 - g.radius + ex, grip.y_left + ey),
-             (g.width / 2 + g.radius - ex, grip.y_right - ey),
-             (-g.width / 2, grip.y_left), (g.width / 2, grip.y_right))
-    bl, br, cl, cr = [(c * x - s * y + x0, s * x + c * y + y0) for x, y in local]  # (11)
-    if b < 0:  # short of its edge: no contact
-        cl = cr = (math.nan, math.nan)
-    f = float(g.law.force(np.maximum(np.array([b]), 0.0))[0])
-    fx, fy = f * ux, f * uy
-    fl = (c * fx - s * fy + 0.0, s * fx + c * fy + 0.0)
-    rows = {grip.left: (bl, cl, fl), grip.right: (br, cr, (-fl[0], -fl[1]))}
-    idle = (math.nan, math.nan), (math.nan, math.nan), (0.0, 0.0)
-    per = [rows.get(i, idle) for i in range(FINGER_COUNT)]
-    return (np.array([r[0] for r in per]), np.array([r[1] for r in per]),
-            np.array([r[2] for r in per]))
+    at rest at `pose`: `grasp_samples` of that one sample."""
+    base = np.zeros((1, FINGER_COUNT, 2))
+    contact, force = _free(1)
+    grasp_samples(g, pose[None], grip, grip.y_left, grip.y_right, np.array([grip.bending]),
+                  base, contact, force)
+    return base[0], contact[0], force[0]
 
 
 def _held(g: Geometry, state: State, n: int) -> tuple[Array, Array, Array]:
