@@ -262,6 +262,18 @@ def test_a_loop_of_links_in_the_replay_folder_is_named(folder: Path, tmp_path: P
         calibrate_from_folder(rep)
 
 
+def test_a_dangling_link_out_of_the_replay_folder_is_refused(folder: Path,
+                                                             tmp_path: Path) -> None:
+    """A link to nothing is judged by where it leads (the strict resolve that names a loop
+    on every Python version fails on it first)."""
+    rep = copy_of(folder, tmp_path / "rep")
+    (rep / "finger3_002.png").unlink()
+    (rep / "finger3_002.png").symlink_to(tmp_path / "gone" / "finger3_002.png")
+    with pytest.raises(InputError, match=r"^replay file: 'finger3_002.png' is a link to "
+                                         r".*gone/finger3_002.png, outside the replay folder"):
+        calibrate_from_folder(rep)
+
+
 def test_a_link_inside_the_replay_folder_is_read(folder: Path, tmp_path: Path) -> None:
     rep = copy_of(folder, tmp_path / "rep")
     (rep / "originals").mkdir()

@@ -76,8 +76,10 @@ def inside_folder(folder: Path, path: Path) -> Path:
     """`path`, a file of `folder`, when the file it names (through any links, resolved) is
     in the folder; an InputError naming it when it is a link that leaves the folder."""
     try:
+        root, target = folder.resolve(strict=True), path.resolve(strict=True)
+    except FileNotFoundError:  # a dangling link: judged by where it leads
         root, target = folder.resolve(), path.resolve()
-    except (OSError, RuntimeError):  # RuntimeError: a loop of links (Python 3.11, 3.12)
+    except (OSError, RuntimeError):  # a loop of links: RuntimeError to 3.12, ELOOP from 3.13
         raise InputError("replay file", path.name, "is a link that leads nowhere (a loop "
                                                    "of links)") from None
     if not target.is_relative_to(root):
