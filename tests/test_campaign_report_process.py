@@ -253,6 +253,27 @@ def test_a_stopped_process_leaves_the_report_to_this_one_without_waiting_it_out(
     assert _files(there) == _files(here)
 
 
+def test_a_process_killed_while_writing_leaves_no_unfinished_file(
+        result: CampaignResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A process stopped while it wrote the report leaves atomic.py's temporary files; once
+    `wait` has killed it, no other writer can finish them, so it removes them."""
+    from microdex.campaign import report_process
+
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    write_report(result, here)
+    for unfinished in (".campaign.k3x9q1.html", ".success_vs_mu_fo.p0w2e7.png"):
+        (there / unfinished).write_bytes(b"cut short")  # as a killed write leaves them
+    monkeypatch.setattr(report_process, "ANSWER_S", 3600.0)
+    with ReportProcess() as report:
+        pid = _await_name(report)
+        os.kill(pid, signal.SIGSTOP)
+        report.send(result, there)
+        assert _wait_within(report, pid, 60.0), "wait waited for the stopped process"
+    assert _files(there) == _files(here)
+
+
 def test_a_process_stopped_for_a_moment_still_writes_the_report(
         result: CampaignResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """Ctrl-Z and `fg` stop and continue the whole process group: the report process, seen

@@ -28,6 +28,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from microdex.atomic import write_file_atomic, write_json_atomic
+from microdex.campaign import report_process
 from microdex.campaign.results import (
     FORMAT,
     RESULTS,
@@ -50,7 +51,7 @@ LOCK = ".campaign.lock"
 MANIFEST = "campaign.json"
 PARTS = "parts"
 _TEMPORARIES = (".results.*.parquet", ".summary.*.json", ".campaign.*.json",
-                ".campaign.*.html", ".success_*.png", f"{PARTS}/.part-*.parquet")
+                *report_process.TEMPORARIES, f"{PARTS}/.part-*.parquet")
 
 
 class CampaignFolder:

@@ -36,7 +36,7 @@ from microdex.campaign.signals import become_worker, can_fork, spawning
 if TYPE_CHECKING:
     from microdex.campaign.results import CampaignResult
 
-__all__ = ["NAME", "ReportProcess"]
+__all__ = ["NAME", "TEMPORARIES", "ReportProcess"]
 
 NAME = b"microdex-report"  # the process's name in ps and top (Linux)
 JOIN_S = 5.0  # s: how long `close` waits for the process to end before it kills it
@@ -45,6 +45,9 @@ STOPPED_S = 2.0
 """s: how long `wait` sees the process stopped (SIGSTOP, SIGTSTP) before it draws the report
 itself: a Ctrl-Z and `fg` of the process group stop and continue it with the campaign"""
 POLL_S = 0.1  # s: how often `wait` looks whether the process is stopped
+TEMPORARIES = (".campaign.*.html", ".success_*.png")
+"""The report's unfinished files (atomic.py's `.STEM.*SUFFIX` beside `campaign.html` and the
+figures): a process killed while it wrote them leaves them"""
 _PR_SET_NAME = 15  # <linux/prctl.h>
 
 
@@ -97,6 +100,10 @@ class ReportProcess:
             from microdex.campaign.report import write_report
 
             self._kill()
+            directory = self._sent[1]
+            for pattern in TEMPORARIES:
+                for unfinished in directory.glob(pattern):
+                    unfinished.unlink(missing_ok=True)
             write_report(*self._sent)
 
     def _answered(self) -> bool:
