@@ -261,11 +261,20 @@ def test_the_cli_checks_each_resumed_row_once(examples_dir, tmp_path: Path,
 
 
 def test_rows_checked_for_another_spec_are_refused(spec) -> None:
-    from microdex.campaign.resumed import ResumedRows, kept_rows
+    from microdex.campaign.resumed import gathered_rows, kept_rows
 
     other = spec_from_table({**SPEC, "seed": 4})
-    row = {"trial": 0}
-    assert kept_rows(ResumedRows(spec, {0: row}), spec) == [row]
+    none_yet = gathered_rows(spec, [])
+    assert kept_rows(none_yet, spec) == []
     with pytest.raises(InputError, match=r"^resume holds rows checked for another campaign "
                                          r"spec$"):
-        kept_rows(ResumedRows(spec, {0: row}), other)
+        kept_rows(none_yet, other)
+
+
+def test_unchecked_rows_cannot_pass_as_checked(spec) -> None:
+    """run_campaign takes a ResumedRows' rows as they are: a library caller cannot make one
+    around rows no check has seen."""
+    from microdex.campaign.resumed import ResumedRows
+
+    with pytest.raises(TypeError, match=r"made by microdex\.campaign\.resumed\.gathered_rows"):
+        ResumedRows(spec, {0: {"trial": 0}})

@@ -38,7 +38,7 @@ from microdex.campaign.results import (
     rows_to_table,
     schema,
 )
-from microdex.campaign.resumed import ResumedRows, checked_rows, rows_agree
+from microdex.campaign.resumed import ResumedRows, gathered_rows
 from microdex.campaign.spec import CampaignSpec
 from microdex.campaign.worker import WALL, Row
 from microdex.errors import InputError, shown
@@ -223,21 +223,15 @@ def _previous(d: Path, spec: CampaignSpec, identity: dict[str, str],
                          f"{_difference(stored.get('spec'), ours)} (resume with the same spec)")
     _check_scene(d, stored, identity, scene)
     want = schema(spec)
-    rows: dict[int, Row] = {}
-    origin: dict[int, Path] = {}
+    tables: list[tuple[str, pa.Table]] = []
     cut: list[Path] = []
     for f in _finished_files(d):
         t = _read_finished(f, identity, want)
         if t is None:
             cut.append(f)
-            continue
-        for k, row in checked_rows(t, spec, f"--resume {path_text(f)}").items():
-            if k in rows and not rows_agree(rows[k], row):
-                raise InputError(f"--resume {path_text(f)}: trial", k,
-                                 f"differs from its row in {path_text(origin[k])}: rows of "
-                                 "two runs")
-            rows[k], origin[k] = row, f
-    return ResumedRows(spec, rows), cut
+        else:
+            tables.append((path_text(f), t))
+    return gathered_rows(spec, tables), cut
 
 
 def _difference(theirs: Any, ours: dict[str, Any]) -> str:

@@ -10,7 +10,8 @@ can be). A broken rule is one line naming where the row comes from, the column a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, field
 from typing import Any
 
 import pyarrow as pa
@@ -21,7 +22,7 @@ from microdex.campaign.spec import CampaignSpec
 from microdex.errors import InputError, MicrodexError
 from microdex.model import FINGER_COUNT
 
-__all__ = ["ResumedRows", "checked_rows", "kept_rows", "rows_agree"]
+__all__ = ["ResumedRows", "checked_rows", "gathered_rows", "kept_rows", "rows_agree"]
 
 Row = dict[str, Any]
 
@@ -44,14 +45,38 @@ def checked_rows(table: pa.Table, spec: CampaignSpec, where: str) -> dict[int, R
     return rows
 
 
+_CHECKED = object()  # proof that `gathered_rows` made a ResumedRows
+
+
 @dataclass(frozen=True)
 class ResumedRows:
     """A resumed campaign's finished rows by trial index, each checked (`checked_rows`)
-    to be a row `spec` can produce: `CampaignFolder.resumed`, which `run_campaign` takes as
-    they are (it checked them again: 0.08 s per 1000 rows)."""
+    to be a row `spec` can produce. Only `gathered_rows` makes one (`CampaignFolder.resumed`
+    calls it), so `run_campaign` can take its rows as they are (checking them again cost
+    0.08 s per 1000 rows)."""
 
     spec: CampaignSpec
     rows: dict[int, Row]
+    made_by: object = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.made_by is not _CHECKED:
+            raise TypeError("ResumedRows are made by microdex.campaign.resumed.gathered_rows, "
+                            "which checks each row")
+
+
+def gathered_rows(spec: CampaignSpec, tables: Iterable[tuple[str, pa.Table]]) -> ResumedRows:
+    """The rows of the named finished tables of a resume (`--resume NAME` in errors), each
+    checked; a trial in two tables must have the same row in both (two runs agree)."""
+    rows: dict[int, Row] = {}
+    origin: dict[int, str] = {}
+    for name, table in tables:
+        for k, row in checked_rows(table, spec, f"--resume {name}").items():
+            if k in rows and not rows_agree(rows[k], row):
+                raise InputError(f"--resume {name}: trial", k,
+                                 f"differs from its row in {origin[k]}: rows of two runs")
+            rows[k], origin[k] = row, name
+    return ResumedRows(spec, rows, _CHECKED)
 
 
 def kept_rows(resume: pa.Table | ResumedRows, spec: CampaignSpec) -> list[Row]:
