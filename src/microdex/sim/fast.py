@@ -40,7 +40,9 @@ from microdex.sim.fast_solve import (
     stable,
     to_sol,
 )
+from microdex.sim.fast_solve import IMPORTED as SOLVE_IMPORTED
 from microdex.sim.geometry import SimGeometry
+from microdex.sim.kernel_cache import forget_if_callees_changed
 from microdex.sim.record import N_QUANTITIES, sol_row
 from microdex.sim.solver import MAX_DTH, MAX_ITER
 from microdex.sim.state import (
@@ -55,6 +57,11 @@ from microdex.sim.state import (
     Modes,
     Sol,
 )
+
+IMPORTED = (*SOLVE_IMPORTED, "microdex.sim.engine", "microdex.sim.fast_solve")
+"""The modules this one imports from, and those fast_solve's kernels (compiled into these,
+with their constants) import from"""
+forget_if_callees_changed(__file__, IMPORTED)
 
 
 class BlockGeometry:

@@ -21,10 +21,17 @@ from numpy.typing import NDArray
 
 from microdex.mechanics.fibre import FibreLaw
 from microdex.sim.geometry import SimGeometry
+from microdex.sim.kernel_cache import forget_if_callees_changed
 from microdex.sim.modes import dist_tol, force_tol
 from microdex.sim.record import N_QUANTITIES
 from microdex.sim.solver import MAX_DTH, MAX_ITER, RES_TOL
 from microdex.sim.state import FREE, LIFTED, SLIDING, SLIP, STICK, FingerMode, Modes, Sol
+
+IMPORTED = ("microdex.mechanics.fibre", "microdex.sim.geometry", "microdex.sim.kernel_cache",
+            "microdex.sim.modes", "microdex.sim.record", "microdex.sim.solver",
+            "microdex.sim.state")
+"""The modules this one imports from: numba compiles their constants into the kernels"""
+forget_if_callees_changed(__file__, IMPORTED)
 
 Arr = NDArray[np.float64]
 # columns of a finger's row in `fingers`

@@ -1,0 +1,104 @@
+"""numba's cache of the simulator's kernels follows the modules they import from
+(sim/kernel_cache.py): numba itself judges a kernel by its own file only."""
+
+from __future__ import annotations
+
+import ast
+import os
+import subprocess
+import sys
+import textwrap
+import types
+from pathlib import Path
+
+import pytest
+
+import microdex
+from microdex.sim.kernel_cache import forget_if_callees_changed
+
+SRC = Path(microdex.__file__).parent.parent
+
+
+@pytest.mark.parametrize("name", ["microdex.sim.fast", "microdex.sim.fast_solve"])
+def test_a_kernel_module_names_every_module_it_imports_from(name: str) -> None:
+    """A module left out of IMPORTED could change its constants under a cached kernel."""
+    module = __import__(name, fromlist=["IMPORTED"])
+    tree = ast.parse(Path(module.__file__).read_text())
+    imported = {node.module for node in ast.walk(tree)
+                if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("microdex")}
+    assert imported <= set(module.IMPORTED), imported - set(module.IMPORTED)
+
+
+def _files(cache: Path) -> list[str]:
+    return sorted(p.name for p in cache.iterdir())
+
+
+def test_kernels_are_forgotten_when_and_only_when_a_callee_changes(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    module, callee = tmp_path / "kernels.py", tmp_path / "consts.py"
+    module.write_text("")
+    callee.write_text("LIMIT = 1\n")
+    monkeypatch.setitem(sys.modules, "consts", types.SimpleNamespace(__file__=str(callee)))
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    cached = ["kernels.step-12.py311.nbi", "kernels.step-12.py311.1.nbc"]
+    others = ["kernels_more.step-3.py311.nbi", "kernels.cpython-311.pyc"]
+
+    def cache_them() -> None:
+        for name in cached + others:
+            (cache / name).write_bytes(b"x")
+
+    cache_them()
+    assert forget_if_callees_changed(str(module), ["consts"])  # no record: unknown callees
+    assert _files(cache) == sorted([*others, "kernels.callees.sha256"])
+    cache_them()
+    assert not forget_if_callees_changed(str(module), ["consts"])
+    assert _files(cache) == sorted([*cached, *others, "kernels.callees.sha256"])
+    callee.write_text("LIMIT = 2\n")  # same size: only the bytes tell
+    assert forget_if_callees_changed(str(module), ["consts"])
+    assert _files(cache) == sorted([*others, "kernels.callees.sha256"])
+
+
+def test_a_folder_that_cannot_be_written_is_left_alone(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    module, callee = tmp_path / "kernels.py", tmp_path / "consts.py"
+    module.write_text("")
+    callee.write_text("LIMIT = 1\n")
+    (tmp_path / "__pycache__").write_text("a file where the folder would be")
+    monkeypatch.setitem(sys.modules, "consts", types.SimpleNamespace(__file__=str(callee)))
+    assert not forget_if_callees_changed(str(module), ["consts"])
+
+
+def test_a_kernel_runs_its_callees_new_code_after_an_edit_of_theirs_alone(
+        tmp_path: Path) -> None:
+    """What numba alone gets wrong (its issue 1833): `outer` calls `inner` of another file,
+    and after an edit of that file alone it still returned the old value."""
+    (tmp_path / "inner_mod.py").write_text(textwrap.dedent("""
+        from numba import njit
+        @njit(cache=True)
+        def inner():
+            return 1
+        """))
+    (tmp_path / "outer_mod.py").write_text(textwrap.dedent("""
+        from numba import njit
+        from microdex.sim.kernel_cache import forget_if_callees_changed
+        from inner_mod import inner
+        forget_if_callees_changed(__file__, ["inner_mod"])
+        @njit(cache=True)
+        def outer():
+            return inner() + 10
+        """))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(SRC)])}
+
+    def outer() -> str:
+        run = subprocess.run([sys.executable, "-c", "import outer_mod; print(outer_mod.outer())"],
+                             cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+        assert run.returncode == 0, run.stderr
+        return run.stdout.strip()
+
+    assert outer() == "11"
+    assert outer() == "11"  # from the cache
+    assert list((tmp_path / "__pycache__").glob("outer_mod.*.nbi"))
+    source = (tmp_path / "inner_mod.py").read_text()
+    (tmp_path / "inner_mod.py").write_text(source.replace("return 1", "return 7"))
+    assert outer() == "17"
