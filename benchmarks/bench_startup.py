@@ -1,6 +1,7 @@
 """Start-up of whole processes (issue 15): median wall time of N runs of `import microdex`,
-`microdex --help` and `microdex design examples/paper_design.toml`, then the top import-time
-offenders of each (`python -X importtime`).
+`microdex --help`, `microdex design examples/paper_design.toml` and `microdex plan
+examples/paper_220um.toml`, then the top import-time offenders of each (`python -X
+importtime`).
 
     python benchmarks/bench_startup.py [--runs N] [--baseline SRC]
 
@@ -17,6 +18,7 @@ import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -27,6 +29,8 @@ CASES = {
     "microdex --help": ["-c", CLI, "--help"],
     "microdex design examples/paper_design.toml": ["-c", CLI, "design",
                                                    "examples/paper_design.toml"],
+    "microdex plan examples/paper_220um.toml": ["-c", CLI, "plan", "examples/paper_220um.toml",
+                                                "-o", str(Path(tempfile.mkdtemp()) / "p.json")],
 }
 TARGETS = {"import microdex": 0.15, "microdex --help": 0.3}
 

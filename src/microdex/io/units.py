@@ -5,6 +5,12 @@ The string is parsed by our own grammar (a number, an optional exponent, then un
 joined by `*`, `/` or spaces, each with an optional small integer power `**2` or `^2`);
 pint is only asked to look up single unit names and to multiply them, so no input can make
 it evaluate an expression such as `9**9**9`.
+
+Importing pint takes about 0.35 s (it imports SciPy, Babel and Dask when they are installed),
+most of a `microdex plan` process. The units scene files use (a prefixed metre, newton,
+pascal or second, a degree or radian, a length per second or per second squared) are
+therefore converted by a table (`_TABLE`) that gives pint's floats to the bit
+(tests/test_units_table.py compares every entry); any other unit is pint's.
 """
 
 from __future__ import annotations
@@ -43,6 +49,29 @@ _NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d{1,4})?"
 _QUANTITY = re.compile(rf"\s*(?P<number>{_NUMBER})\s*(?P<unit>.*?)\s*")
 _FACTOR = re.compile(r"(?P<op>\s*[*/]\s*|\s+|)(?P<name>[A-Za-z_]+)"
                      r"(?:\s*(?:\*\*|\^)\s*(?P<power>[+-]?\d))?")
+
+
+_PREFIXES = {"p": 1e-12, "n": 1e-9, "u": 1e-6, "m": 1e-3, "c": 1e-2, "": 1.0, "k": 1e3,
+             "M": 1e6, "G": 1e9}
+_SYMBOLS = {"m": "length", "N": "force", "Pa": "pressure", "s": "time"}
+_TABLE: dict[str, tuple[str, float]] = {
+    **{p + name: (dim, f) for p, f in _PREFIXES.items() for name, dim in _SYMBOLS.items()},
+    **{p + "m/s": ("velocity", f) for p, f in _PREFIXES.items()},
+    **{p + "m/s^2": ("acceleration", f) for p, f in _PREFIXES.items()},
+    "rad": ("angle", 1.0),
+    "deg": ("angle", math.pi / 180),
+}
+"""unit text (no spaces around `/`, `*`, `^`; `**` written `^`) -> (dimension, SI factor):
+the SI value is number × factor, which is what pint computes for these"""
+_OPERATOR = re.compile(r"\s*([/*^])\s*")
+
+
+def _by_table(number: str, unit: str, dimension: str) -> float | None:
+    """The SI value of a quantity of a `_TABLE` unit of `dimension`, else None."""
+    entry = _TABLE.get(_OPERATOR.sub(r"\1", unit).replace("**", "^"))
+    if entry is None or entry[0] != dimension:
+        return None
+    return float(number) * entry[1]
 
 
 @lru_cache(maxsize=1)
@@ -89,29 +118,16 @@ def parse_quantity(field: str, value: object, dimension: str) -> float:
 
     Every value must carry its unit; the error names the field, the value and the rule.
     """
-    dim, example = DIMENSIONS[dimension]
+    example = DIMENSIONS[dimension][1]
     if isinstance(value, bool) or not isinstance(value, str):
         raise InputError(field, value, f"must be a {dimension} with its unit, e.g. '{example}'")
     if len(value) > MAX_TEXT:
         raise InputError(field, value[:20] + "...",
                          f"is longer than {MAX_TEXT} characters: not a {dimension}")
     m = _QUANTITY.fullmatch(value.replace("µ", "u").replace("μ", "u"))
-    unit = _unit(m["unit"]) if m else None
-    if m is None or unit is None:
-        raise InputError(field, value, f"is not {_a(dimension)}: write a number and a "
-                                       f"unit, e.g. '{example}'")
-    magnitude = float(m["number"])
-    q = registry().Quantity(magnitude, unit)
-    if dimension == "angle":
-        # radian is pint's only angle base unit: "90 percent", "5 ppm" or "1 sr" root to
-        # another (dimensionless ones too) and are no angle
-        if registry().get_root_units(unit)[1] != registry().radian:
-            raise InputError(field, value, f"is not an angle, e.g. '{example}'")
-        si = float(q.to("radian").magnitude)
-    else:
-        if not q.check(dim):
-            raise InputError(field, value, f"is not a {dimension}, e.g. '{example}'")
-        si = float(q.to_base_units().magnitude)
+    si = _by_table(m["number"], m["unit"], dimension) if m else None
+    if si is None:
+        si = _by_pint(field, value, m, dimension)
     if not math.isfinite(si):
         raise InputError(field, value, "must be finite")
     lo, hi = PLAUSIBLE[dimension]
@@ -120,6 +136,26 @@ def parse_quantity(field: str, value: object, dimension: str) -> float:
         raise InputError(field, value, f"must be 0 or of magnitude between {lo:g} {unit_si} "
                                        f"and {hi:g} {unit_si}")
     return si
+
+
+def _by_pint(field: str, value: str, m: re.Match[str] | None, dimension: str) -> float:
+    """The SI value of the quantity `m` matched in `value`, its unit looked up by pint; an
+    InputError if it is none or not of `dimension`."""
+    dim, example = DIMENSIONS[dimension]
+    unit = _unit(m["unit"]) if m else None
+    if m is None or unit is None:
+        raise InputError(field, value, f"is not {_a(dimension)}: write a number and a "
+                                       f"unit, e.g. '{example}'")
+    q = registry().Quantity(float(m["number"]), unit)
+    if dimension == "angle":
+        # radian is pint's only angle base unit: "90 percent", "5 ppm" or "1 sr" root to
+        # another (dimensionless ones too) and are no angle
+        if registry().get_root_units(unit)[1] != registry().radian:
+            raise InputError(field, value, f"is not an angle, e.g. '{example}'")
+        return float(q.to("radian").magnitude)
+    if not q.check(dim):
+        raise InputError(field, value, f"is not a {dimension}, e.g. '{example}'")
+    return float(q.to_base_units().magnitude)
 
 
 def _a(dimension: str) -> str:
