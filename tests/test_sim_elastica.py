@@ -205,3 +205,21 @@ def test_auto_grasp_force_uses_the_secant_stiffness_of_the_law(fibre: str) -> No
     assert n == pytest.approx(base + k_s * e * (1 / (2 * mu) + 0.5), rel=2e-6)
     if fibre == "elastica":  # stiffer than k at ~500 uN: a larger term than the linear law's
         assert k_s > 1.03 * 3 * EI / H**3
+
+
+@pytest.mark.parametrize("step", [0.002, 0.01, 0.0007])
+def test_the_tables_newton_iterates_are_read_off_their_cycle_exactly(step: float) -> None:
+    """`_newton_iterate` stops once the state repeats: its n-th iterate must be the plain
+    loop's n-th to the bit (the table, and the simulations recorded with it, unchanged)."""
+    from microdex.mechanics.elastica import P_MAX, _integrals, _newton_iterate
+
+    i0m, i1m, _, _ = _integrals(np.array([P_MAX]))
+    rho = np.sqrt(np.arange(0.0, float(i1m[0] / i0m[0]) ** 2, step))
+    start = np.clip(1.5 * rho, 0.0, P_MAX)
+    plain = [start]
+    for _ in range(57):
+        i0, i1, di0, di1 = _integrals(plain[-1])
+        dr = (di1 * i0 - i1 * di0) / (i0 * i0)
+        plain.append(np.clip(plain[-1] - (i1 / i0 - rho) / dr, 0.0, P_MAX))
+    for n in (0, 1, 5, 13, 14, 15, 16, 17, 20, 31, 50, 57):
+        assert np.array_equal(_newton_iterate(rho, start, n), plain[n]), n

@@ -92,6 +92,32 @@ def elastica(alpha: float) -> ElasticaState:
     return elastica_at_slope(p)
 
 
+_NEWTON_STEPS = 50  # the table's nodes are the 50th Newton iterates
+
+
+def _newton_iterate(rho: Array, p: Array, steps: int) -> Array:
+    """The `steps`-th iterate of Newton on rho(p) = I1 / I0 at every node at once, from `p`.
+
+    Converged nodes go on alternating in their last bits (cycles of 2 and 3 iterates at
+    step 0.002): once the whole state repeats an earlier one, the iterates cycle, and the
+    `steps`-th is read off the cycle instead of computed (15 iterates instead of 50)."""
+    seen: dict[bytes, int] = {}
+    states: list[Array] = []
+    for k in range(steps + 1):
+        key = p.tobytes()
+        if key in seen:
+            start = seen[key]
+            return states[start + (steps - start) % (k - start)]
+        seen[key] = k
+        states.append(p)
+        if k == steps:
+            break
+        i0, i1, di0, di1 = _integrals(p)
+        dr = (di1 * i0 - i1 * di0) / (i0 * i0)
+        p = np.clip(p - (i1 / i0 - rho) / dr, 0.0, P_MAX)
+    return p
+
+
 @dataclass(frozen=True)
 class ElasticaTable:
     """The elastica on a uniform grid of z = rho^2, rho = deflection / H (q and the rise are
@@ -119,11 +145,7 @@ def elastica_table(step: float = 0.002) -> ElasticaTable:
     i0m, i1m, _, _ = _integrals(np.array([P_MAX]))
     z = np.arange(0.0, float(i1m[0] / i0m[0]) ** 2, step)
     rho = np.sqrt(z)
-    p = np.clip(1.5 * rho, 0.0, P_MAX)
-    for _ in range(50):  # Newton on rho(p) = I1 / I0 at every node at once
-        i0, i1, di0, di1 = _integrals(p)
-        dr = (di1 * i0 - i1 * di0) / (i0 * i0)
-        p = np.clip(p - (i1 / i0 - rho) / dr, 0.0, P_MAX)
+    p = _newton_iterate(rho, np.clip(1.5 * rho, 0.0, P_MAX), _NEWTON_STEPS)
     i0, i1, di0, di1 = _integrals(p)
     dz = 2 * rho * (di1 * i0 - i1 * di0) / (i0 * i0)  # d z / d p
     # q = 2 p I0^3 / (3 I1); at rest q = 1 + 36/35 z + ... and the rise 3/5 z + ...
