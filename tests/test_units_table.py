@@ -10,6 +10,7 @@ import sys
 import pytest
 
 from microdex.errors import InputError
+from microdex.io import units
 from microdex.io.units import _QUANTITY, _TABLE, _by_pint, _by_table, parse_quantity
 
 random.seed(15)
@@ -61,3 +62,25 @@ def test_reading_and_planning_a_scene_does_not_import_pint(examples_dir) -> None
                          timeout=300)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "False"
+
+
+def _outcome(text: str, dimension: str) -> str:
+    try:
+        return repr(parse_quantity("f", text, dimension))
+    except InputError as e:
+        return f"InputError: {e}"
+
+
+@pytest.mark.parametrize("text, dimension", [
+    ("10 mm/s* *2", "acceleration"), ("10 mm / s *\t* 2", "acceleration"),
+    ("10 mm/s ** 2", "acceleration"), ("10 mm/s^ 2", "acceleration"),
+    ("3 um\t/\u00a0s", "velocity"), ("10 mm/s***2", "acceleration"), ("10 mm//s", "velocity"),
+    ("2 m  s", "time"),
+    ("2 µ m", "length"), ("2 μm/s", "velocity"), ("2 MPa", "pressure"), ("2 mpa", "pressure")])
+def test_a_table_unit_is_read_as_pint_reads_it_or_refused_as_pint_refuses_it(
+        text: str, dimension: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """However it is spaced: "s* *2" is no power in our grammar (pint is never asked), so
+    the table must not read it as `s^2`."""
+    with_table = _outcome(text, dimension)
+    monkeypatch.setattr(units, "_by_table", lambda number, unit, dimension: None)
+    assert with_table == _outcome(text, dimension)

@@ -61,9 +61,11 @@ _TABLE: dict[str, tuple[str, float]] = {
     "rad": ("angle", 1.0),
     "deg": ("angle", math.pi / 180),
 }
-"""unit text (no spaces around `/`, `*`, `^`; `**` written `^`) -> (dimension, SI factor):
+"""unit text (no spaces around `/`, `^`; `**` written `^`) -> (dimension, SI factor):
 the SI value is number × factor, which is what pint computes for these"""
-_OPERATOR = re.compile(r"\s*([/*^])\s*")
+_OPERATOR = re.compile(r"\s*(/|\*\*|\^)\s*")
+"""the operators a table unit is written with, and the spaces our grammar allows around them
+(not around a lone `*`: "s* *2" is no power, and pint's grammar refuses it)"""
 
 
 def _by_table(number: str, unit: str, dimension: str) -> float | None:
