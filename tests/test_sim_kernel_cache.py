@@ -69,10 +69,13 @@ def test_a_folder_that_cannot_be_written_is_left_alone(tmp_path: Path,
     assert not forget_if_callees_changed(str(module), ["consts"])
 
 
+@pytest.mark.parametrize("where", ["__pycache__", "NUMBA_CACHE_DIR", "user-wide"])
 def test_a_kernel_runs_its_callees_new_code_after_an_edit_of_theirs_alone(
-        tmp_path: Path) -> None:
+        tmp_path: Path, where: str) -> None:
     """What numba alone gets wrong (its issue 1833): `outer` calls `inner` of another file,
-    and after an edit of that file alone it still returned the old value."""
+    and after an edit of that file alone it still returned the old value; also where numba
+    keeps the kernels elsewhere than `__pycache__`: the user's NUMBA_CACHE_DIR, or its
+    user-wide folder when `__pycache__` cannot be made."""
     (tmp_path / "inner_mod.py").write_text(textwrap.dedent("""
         from numba import njit
         @njit(cache=True)
@@ -89,6 +92,14 @@ def test_a_kernel_runs_its_callees_new_code_after_an_edit_of_theirs_alone(
             return inner() + 10
         """))
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(SRC)])}
+    env.pop("NUMBA_CACHE_DIR", None)
+    env["XDG_CACHE_HOME"] = str(tmp_path / "user-cache")
+    kernels = {"__pycache__": tmp_path / "__pycache__", "NUMBA_CACHE_DIR": tmp_path / "nc",
+               "user-wide": tmp_path / "user-cache" / "numba"}[where]
+    if where == "NUMBA_CACHE_DIR":
+        env["NUMBA_CACHE_DIR"] = str(kernels)
+    elif where == "user-wide":
+        (tmp_path / "__pycache__").write_text("a file where the folder would be")
 
     def outer() -> str:
         run = subprocess.run([sys.executable, "-c", "import outer_mod; print(outer_mod.outer())"],
@@ -98,7 +109,34 @@ def test_a_kernel_runs_its_callees_new_code_after_an_edit_of_theirs_alone(
 
     assert outer() == "11"
     assert outer() == "11"  # from the cache
-    assert list((tmp_path / "__pycache__").glob("outer_mod.*.nbi"))
+    assert list(kernels.rglob("outer_mod.*.nbi"))
     source = (tmp_path / "inner_mod.py").read_text()
     (tmp_path / "inner_mod.py").write_text(source.replace("return 1", "return 7"))
     assert outer() == "17"
+
+
+def test_the_folders_are_named_as_numba_names_them(tmp_path: Path) -> None:
+    from numba.core.caching import _CacheLocator
+
+    from microdex.sim.kernel_cache import cache_subpath
+
+    for source in (tmp_path / "kernels.py", Path(__file__), SRC / "microdex/sim/fast.py"):
+        assert cache_subpath(str(source)) == _CacheLocator.get_suitable_cache_subpath(
+            str(source))
+
+
+def test_a_callee_that_cannot_be_read_forgets_the_kernels_once(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A callee file gone (a sourceless install, a file removed under a running checkout)
+    must not make the import of the kernels' module fail, nor recompile them every time."""
+    module = tmp_path / "kernels.py"
+    module.write_text("")
+    monkeypatch.setitem(sys.modules, "consts",
+                        types.SimpleNamespace(__file__=str(tmp_path / "gone.py")))
+    cache = tmp_path / "__pycache__"
+    cache.mkdir()
+    (cache / "kernels.step-12.py311.nbi").write_bytes(b"x")
+    assert forget_if_callees_changed(str(module), ["consts"])
+    (cache / "kernels.step-12.py311.nbi").write_bytes(b"x")
+    assert not forget_if_callees_changed(str(module), ["consts"])
+    assert (cache / "kernels.step-12.py311.nbi").exists()
