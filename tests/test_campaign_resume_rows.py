@@ -278,3 +278,23 @@ def test_unchecked_rows_cannot_pass_as_checked(spec) -> None:
 
     with pytest.raises(TypeError, match=r"made by microdex\.campaign\.resumed\.gathered_rows"):
         ResumedRows(spec, {0: {"trial": 0}})
+
+
+def test_a_replace_cannot_pass_other_rows_or_another_spec_as_checked(spec) -> None:
+    """dataclasses.replace copies every field, the proof of the check too: rows or a spec
+    put in by it were never checked together."""
+    import copy
+    import dataclasses
+    import pickle
+
+    from microdex.campaign.resumed import gathered_rows, kept_rows
+
+    checked = gathered_rows(spec, [])
+    other = spec_from_table({**SPEC, "seed": 4})
+    with pytest.raises(TypeError, match=r"made by microdex\.campaign\.resumed\.gathered_rows"):
+        dataclasses.replace(checked, spec=other)
+    with pytest.raises(TypeError, match=r"made by microdex\.campaign\.resumed\.gathered_rows"):
+        dataclasses.replace(checked, rows={0: {"trial": 0}})
+    for same in (dataclasses.replace(checked), copy.deepcopy(checked),
+                 pickle.loads(pickle.dumps(checked))):  # as a worker would receive it
+        assert kept_rows(dataclasses.replace(same), spec) == []

@@ -45,7 +45,13 @@ def checked_rows(table: pa.Table, spec: CampaignSpec, where: str) -> dict[int, R
     return rows
 
 
-_CHECKED = object()  # proof that `gathered_rows` made a ResumedRows
+@dataclass(frozen=True)
+class _Checked:
+    """`gathered_rows`'s proof of the spec and the rows (these very objects) it checked: a
+    `dataclasses.replace` of a ResumedRows copies it, so it must name what it proves."""
+
+    spec: CampaignSpec
+    rows: dict[int, Row]
 
 
 @dataclass(frozen=True)
@@ -60,7 +66,9 @@ class ResumedRows:
     made_by: object = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        if self.made_by is not _CHECKED:
+        proof = self.made_by
+        if not (isinstance(proof, _Checked) and proof.spec is self.spec
+                and proof.rows is self.rows):
             raise TypeError("ResumedRows are made by microdex.campaign.resumed.gathered_rows, "
                             "which checks each row")
 
@@ -76,7 +84,7 @@ def gathered_rows(spec: CampaignSpec, tables: Iterable[tuple[str, pa.Table]]) ->
                 raise InputError(f"--resume {name}: trial", k,
                                  f"differs from its row in {origin[k]}: rows of two runs")
             rows[k], origin[k] = row, name
-    return ResumedRows(spec, rows, _CHECKED)
+    return ResumedRows(spec, rows, _Checked(spec, rows))
 
 
 def kept_rows(resume: pa.Table | ResumedRows, spec: CampaignSpec) -> list[Row]:
