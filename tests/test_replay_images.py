@@ -274,6 +274,22 @@ def test_a_dangling_link_out_of_the_replay_folder_is_refused(folder: Path,
         calibrate_from_folder(rep)
 
 
+@pytest.mark.parametrize("through, rule", [
+    ("a-file/finger3_002.png", r"to .*a-file/finger3_002.png, outside the replay folder"),
+    ("gone/../loop/x.png", r"that leads nowhere \(a loop of links\)$")])
+def test_a_link_through_a_file_or_to_nothing_is_judged_by_where_it_leads(
+        folder: Path, tmp_path: Path, through: str, rule: str) -> None:
+    """Not named a loop of links (a strict resolve fails on both), nor a traceback when
+    only the lenient resolve meets the loop."""
+    rep = copy_of(folder, tmp_path / "rep")
+    (tmp_path / "a-file").write_text("a file, no folder")
+    (tmp_path / "loop").symlink_to(tmp_path / "loop")
+    (rep / "finger3_002.png").unlink()
+    (rep / "finger3_002.png").symlink_to(tmp_path / through)
+    with pytest.raises(InputError, match=rf"^replay file: 'finger3_002.png' is a link {rule}"):
+        calibrate_from_folder(rep)
+
+
 def test_a_link_inside_the_replay_folder_is_read(folder: Path, tmp_path: Path) -> None:
     rep = copy_of(folder, tmp_path / "rep")
     (rep / "originals").mkdir()

@@ -76,9 +76,7 @@ def inside_folder(folder: Path, path: Path) -> Path:
     """`path`, a file of `folder`, when the file it names (through any links, resolved) is
     in the folder; an InputError naming it when it is a link that leaves the folder."""
     try:
-        root, target = folder.resolve(strict=True), path.resolve(strict=True)
-    except FileNotFoundError:  # a dangling link: judged by where it leads
-        root, target = folder.resolve(), path.resolve()
+        root, target = _resolved(folder), _resolved(path)
     except (OSError, RuntimeError):  # a loop of links: RuntimeError to 3.12, ELOOP from 3.13
         raise InputError("replay file", path.name, "is a link that leads nowhere (a loop "
                                                    "of links)") from None
@@ -87,6 +85,15 @@ def inside_folder(folder: Path, path: Path) -> Path:
                                                    f"replay folder {root}: a replay's files "
                                                    "must be in its folder")
     return path
+
+
+def _resolved(path: Path) -> Path:
+    """`path` through all its links (strictly: a loop raises on every Python); a link to
+    nothing, or through a file, resolved as far as it goes (judged by where it leads)."""
+    try:
+        return path.resolve(strict=True)
+    except (FileNotFoundError, NotADirectoryError):
+        return path.resolve()
 
 
 def read_image(path: Path) -> Frame:
