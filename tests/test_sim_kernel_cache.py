@@ -29,6 +29,16 @@ def test_a_kernel_module_names_every_module_it_imports_from(name: str) -> None:
     assert imported <= set(module.IMPORTED), imported - set(module.IMPORTED)
 
 
+@pytest.fixture(autouse=True)
+def _no_user_cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The tests in this process look for kernels in tmp_path only, not in the user's
+    NUMBA_CACHE_DIR or ~/.cache/numba (subprocesses are given their own environment)."""
+    from numba.core import config
+
+    monkeypatch.setattr(config, "CACHE_DIR", "", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "user-cache"))
+
+
 def _files(cache: Path) -> list[str]:
     return sorted(p.name for p in cache.iterdir())
 
