@@ -4,6 +4,7 @@ floats as pint's to the bit, and no pint in a process that reads only those."""
 from __future__ import annotations
 
 import random
+import struct
 import subprocess
 import sys
 
@@ -14,7 +15,8 @@ from microdex.io import units
 from microdex.io.units import _QUANTITY, _TABLE, _by_pint, _by_table, parse_quantity
 
 random.seed(15)
-NUMBERS = ["220", "3.5", "0.1", "1", "450", "1e-3", "12.34", "+7.", "-.25", "1E3", "0",
+NUMBERS = ["220", "3.5", "0.1", "1", "450", "1e-3", "12.34", "+7.", "-.25", "1E3", "0", "-0",
+           "-0.0e-5", "1e-320", "-4.9e-324", "1e308", "1e9999",
            *(repr(random.uniform(0, 1000)) for _ in range(120)),
            *(f"{random.randint(1, 10**6)}e{random.randint(-6, 6)}" for _ in range(60))]
 
@@ -25,7 +27,8 @@ def test_a_table_unit_gives_pints_float_to_the_bit(unit: str) -> None:
     for number in NUMBERS:
         m = _QUANTITY.fullmatch(f"{number} {unit}")
         assert m is not None
-        assert _by_table(number, unit, dimension) == _by_pint("f", "v", m, dimension), number
+        table, pint = _by_table(number, unit, dimension), _by_pint("f", "v", m, dimension)
+        assert struct.pack("<d", table) == struct.pack("<d", pint), number  # -0.0 too
 
 
 @pytest.mark.parametrize("text, dimension", [("10 mm / s ** 2", "acceleration"),
