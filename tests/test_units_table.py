@@ -4,16 +4,19 @@ floats as pint's to the bit, and no pint in a process that reads only those."""
 from __future__ import annotations
 
 import random
+import struct
 import subprocess
 import sys
 
 import pytest
 
 from microdex.errors import InputError
+from microdex.io import units
 from microdex.io.units import _QUANTITY, _TABLE, _by_pint, _by_table, parse_quantity
 
 random.seed(15)
-NUMBERS = ["220", "3.5", "0.1", "1", "450", "1e-3", "12.34", "+7.", "-.25", "1E3", "0",
+NUMBERS = ["220", "3.5", "0.1", "1", "450", "1e-3", "12.34", "+7.", "-.25", "1E3", "0", "-0",
+           "-0.0e-5", "1e-320", "-4.9e-324", "1e308", "1e9999",
            *(repr(random.uniform(0, 1000)) for _ in range(120)),
            *(f"{random.randint(1, 10**6)}e{random.randint(-6, 6)}" for _ in range(60))]
 
@@ -24,7 +27,8 @@ def test_a_table_unit_gives_pints_float_to_the_bit(unit: str) -> None:
     for number in NUMBERS:
         m = _QUANTITY.fullmatch(f"{number} {unit}")
         assert m is not None
-        assert _by_table(number, unit, dimension) == _by_pint("f", "v", m, dimension), number
+        table, pint = _by_table(number, unit, dimension), _by_pint("f", "v", m, dimension)
+        assert struct.pack("<d", table) == struct.pack("<d", pint), number  # -0.0 too
 
 
 @pytest.mark.parametrize("text, dimension", [("10 mm / s ** 2", "acceleration"),
@@ -61,3 +65,25 @@ def test_reading_and_planning_a_scene_does_not_import_pint(examples_dir) -> None
                          timeout=300)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "False"
+
+
+def _outcome(text: str, dimension: str) -> str:
+    try:
+        return repr(parse_quantity("f", text, dimension))
+    except InputError as e:
+        return f"InputError: {e}"
+
+
+@pytest.mark.parametrize("text, dimension", [
+    ("10 mm/s* *2", "acceleration"), ("10 mm / s *\t* 2", "acceleration"),
+    ("10 mm/s ** 2", "acceleration"), ("10 mm/s^ 2", "acceleration"),
+    ("3 um\t/\u00a0s", "velocity"), ("10 mm/s***2", "acceleration"), ("10 mm//s", "velocity"),
+    ("2 m  s", "time"),
+    ("2 µ m", "length"), ("2 μm/s", "velocity"), ("2 MPa", "pressure"), ("2 mpa", "pressure")])
+def test_a_table_unit_is_read_as_pint_reads_it_or_refused_as_pint_refuses_it(
+        text: str, dimension: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """However it is spaced: "s* *2" is no power in our grammar (pint is never asked), so
+    the table must not read it as `s^2`."""
+    with_table = _outcome(text, dimension)
+    monkeypatch.setattr(units, "_by_table", lambda number, unit, dimension: None)
+    assert with_table == _outcome(text, dimension)
