@@ -64,9 +64,10 @@ def forget_if_callees_changed(module: str, callees: Sequence[str]) -> bool:
     path = Path(module)
     now = _digest(callees)
     folders = cache_folders(path)
-    if _numba_cache_dir():  # numba makes its folder as it decorates the first kernel (after
-        with suppress(OSError):  # this call): the kernels it saves there need a record
-            folders[0].mkdir(parents=True, exist_ok=True)
+    # numba makes its folder as it saves the first kernel (after this call), Python makes
+    # __pycache__ only when it writes bytecode: the kernels saved there need a record
+    with suppress(OSError):
+        folders[0].mkdir(parents=True, exist_ok=True)
     removed = False
     for cache in folders:
         removed |= _forget_in(cache, path.stem, now)
