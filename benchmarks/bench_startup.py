@@ -30,7 +30,7 @@ CASES = {
     "microdex design examples/paper_design.toml": ["-c", CLI, "design",
                                                    "examples/paper_design.toml"],
     "microdex plan examples/paper_220um.toml": ["-c", CLI, "plan", "examples/paper_220um.toml",
-                                                "-o", str(Path(tempfile.mkdtemp()) / "p.json")],
+                                                "-o", "{tmp}/p.json"],
 }
 TARGETS = {"import microdex": 0.15, "microdex --help": 0.3}
 
@@ -70,6 +70,28 @@ def offenders(src: Path, args: list[str], top: int) -> list[tuple[float, str]]:
     return sorted(rows, reverse=True)[:top]
 
 
+def measure(case: str, args: list[str], srcs: dict[str, Path], runs: int, top: int) -> None:
+    """Print the median wall (and CPU) time of `runs` processes of `args` on each source
+    tree, alternating, then the top import-time offenders."""
+    for src in srcs.values():
+        once(src, args)  # writes and warms the bytecode caches
+    times: dict[str, list[tuple[float, float]]] = {k: [] for k in srcs}
+    for _ in range(runs):
+        for k, src in srcs.items():
+            times[k].append(once(src, args))
+    med = {k: statistics.median(w for w, _ in v) for k, v in times.items()}
+    line = (f"{case:44s} {med['this'] * 1e3:7.0f} ms "
+            f"(CPU {statistics.median(c for _, c in times['this']) * 1e3:.0f} ms)")
+    if case in TARGETS:
+        line += f" (target {TARGETS[case] * 1e3:.0f} ms)"
+    if "baseline" in med:
+        line += (f"; baseline {med['baseline'] * 1e3:.0f} ms, "
+                 f"{med['baseline'] / med['this']:.1f}x faster")
+    print(line)
+    for sec, name in offenders(srcs["this"], args, top):
+        print(f"    {sec * 1e3:7.1f} ms  {name}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=11)
@@ -80,24 +102,9 @@ def main() -> None:
     if a.baseline is not None:
         srcs["baseline"] = a.baseline.resolve()
     print(f"load average {os.getloadavg()[0]:.2f}; {a.runs} runs each, medians")
-    for case, args in CASES.items():
-        for src in srcs.values():
-            once(src, args)  # writes and warms the bytecode caches
-        times: dict[str, list[tuple[float, float]]] = {k: [] for k in srcs}
-        for _ in range(a.runs):
-            for k, src in srcs.items():
-                times[k].append(once(src, args))
-        med = {k: statistics.median(w for w, _ in v) for k, v in times.items()}
-        line = (f"{case:44s} {med['this'] * 1e3:7.0f} ms "
-                f"(CPU {statistics.median(c for _, c in times['this']) * 1e3:.0f} ms)")
-        if case in TARGETS:
-            line += f" (target {TARGETS[case] * 1e3:.0f} ms)"
-        if "baseline" in med:
-            line += (f"; baseline {med['baseline'] * 1e3:.0f} ms, "
-                     f"{med['baseline'] / med['this']:.1f}x faster")
-        print(line)
-        for sec, name in offenders(srcs["this"], args, a.top):
-            print(f"    {sec * 1e3:7.1f} ms  {name}")
+    with tempfile.TemporaryDirectory() as tmp:  # the plan's output
+        for case, args in CASES.items():
+            measure(case, [arg.format(tmp=tmp) for arg in args], srcs, a.runs, a.top)
 
 
 if __name__ == "__main__":
