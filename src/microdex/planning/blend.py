@@ -43,7 +43,8 @@ def squeeze_and_pull_off(g: Geometry, state: State, grip: Grip, gap: float, bend
     before the contact nor its slope at it, and at the end the bases go up alone, as the
     pull-off does at the full squeeze. Each fibre's tangential over normal force is then
     t/e = (t_d/e_g) v/(2 - v): at most the pull-off's ratio (F_ad/2)/N ≤ μ (2), (5),
-    reached at the end, where the two fibres carry the pull-off F_ad (14). Returns the
+    reached at the end, where the two fibres carry the pull-off F_ad (14). The move may
+    be entered moving (`lands_moving`: the fibres touch at speed, run_in.py). Returns the
     segment (phase "grasp"), the state at rest on the substrate at its end (to be
     `moves.detached`) and t_d."""
     detach = detach_bending(g, bending, pull_off, height)
@@ -63,7 +64,8 @@ def squeeze_and_pull_off(g: Geometry, state: State, grip: Grip, gap: float, bend
         bend = pressed[:, None] * unit[None]
         bend[:, 1] += lift
         force[:, i] = g.spring_force(bend)
-    seg = Segment("grasp", s, pose, base, contact, force, touching_fingers(contact))
+    seg = Segment("grasp", s, pose, base, contact, force, touching_fingers(contact),
+                  lands_moving=True)
     end = ending_state(state.pose.copy(), base, contact, force, grip.bent(bending))
     return seg, end, detach
 

@@ -36,6 +36,7 @@ from microdex.planning.moves import (
 )
 from microdex.planning.overlap import overlapped
 from microdex.planning.routing import approach, retreat
+from microdex.planning.run_in import run_in_approach
 from microdex.planning.segments import Segment
 
 Array = NDArray[np.float64]
@@ -107,7 +108,8 @@ class _Planner:
         """Approach (from the parks, or from the bases `start`), grasp at height y on both
         side edges, lift and relax the grip to F_r (while rising with
         `[task] relax_while_rising`, else after); with `[task] blend_lift_and_place` the
-        squeeze and the pull-off are one diagonal move (blend.py)."""
+        squeeze and the pull-off are one diagonal move (blend.py), which the pair enters
+        moving, run in together along the grasp line (run_in.py)."""
         sp = self.space
         pose0 = self.scene.initial_pose.as_array()
         base = (np.array([sp.park(i, pose0) for i in range(FINGER_COUNT)]) if start is None
@@ -117,7 +119,8 @@ class _Planner:
         grip = Grip(left, right, y, y, -gap)
         pre = {left: (sp.edge_base(pose0, True, y, y, -gap), sp.outward(pose0, True)),
                right: (sp.edge_base(pose0, False, y, y, -gap), sp.outward(pose0, False))}
-        r = approach(sp, "approach", state, pre)
+        r = run_in_approach(sp, state, pre) if self.task.blend_lift_and_place else None
+        r = r or approach(sp, "approach", state, pre)
         if r is None:
             return None
         segs, state = r

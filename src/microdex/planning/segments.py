@@ -32,6 +32,7 @@ class Segment:
     force: Array  # (n, 3, 2) intended force of each finger on the object
     fingers: tuple[int, ...]  # fingers (1-3) in contact at some sample of the segment
     detaching: tuple[int, ...] = ()  # fingers (1-3) being pulled off: their pull-off counts
+    lands_moving: bool = False  # its fibres may touch at speed: the join before it may run
 
 
 def minimum_jerk(tau: Array) -> Array:

@@ -117,7 +117,10 @@ def contact_events(segments: Sequence[Segment]) -> NDArray[np.bool_]:
     """Whether something about the contacts changes at the end of each segment (always at
     the last): a finger touches or leaves within either segment of the join, either pulls
     a finger off, or the intended force jumps across the join (the pull-off before the
-    lift). Such a join stays a rest point, as in the rest-to-rest plan."""
+    lift). Such a join stays a rest point, as in the rest-to-rest plan, but for the join
+    into a segment that `lands_moving` (the squeeze that begins moving, run_in.py): its
+    fibres touch within it, at speed, and the join itself runs through if nothing about the
+    contacts differs across it."""
     n = np.array([len(seg.s) for seg in segments])
     first = np.concatenate([[0], np.cumsum(n)[:-1]])
     last = first + n - 1
@@ -126,7 +129,8 @@ def contact_events(segments: Sequence[Segment]) -> NDArray[np.bool_]:
     changes = np.logical_or.reduceat(flips, first, axis=1).any(axis=0)  # finger by sample
     steady = ~changes & np.array([not seg.detaching for seg in segments])
     force = np.concatenate([seg.force for seg in segments]).reshape(len(touching), -1)
-    calm = (steady[:-1] & steady[1:]
+    landing = np.array([seg.lands_moving for seg in segments])
+    calm = (steady[:-1] & (steady[1:] | landing[1:])
             & np.all(touching[last[:-1]] == touching[first[1:]], axis=1)
             & np.all(np.abs(force[last[:-1]] - force[first[1:]]) <= 1e-12, axis=1))
     return np.concatenate([~calm, [True]])
