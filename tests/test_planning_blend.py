@@ -72,8 +72,9 @@ def test_the_diagonal_squeeze_stays_in_the_cone_and_ends_at_the_pull_off(name: s
     """At every sample of the grasp each touching fibre's tangential force (y, the edges
     vertical) is at most its normal force (x) times (F_ad/2)/F_g ≤ μ, eq. (2), (5); at the
     last one the two carry F_ad up (14) and squeeze with F_g; the contacts are the plain
-    plan's, and the grasp takes at least the plain squeeze's rest-to-rest time over
-    gap + F_g/k, eq. (1), and less than it and the plain pull-off's over F_ad/(2k)."""
+    plan's. The plain grasp takes the plain squeeze's rest-to-rest time over gap + F_g/k,
+    eq. (1); the blended one is entered moving (run_in.py), so it takes less, but at least
+    the least time to cover gap + F_g/k ending at rest from any speed within the limits."""
     on, off = planned(name, degrees, True), planned(name, degrees, False)
     mu = on.scene.contact.friction
     f_g, f_ad = on.gait.grasp_force, pull_off(on)  # the force it says it grasps with
@@ -92,10 +93,13 @@ def test_the_diagonal_squeeze_stays_in_the_cone_and_ends_at_the_pull_off(name: s
                                   off.samples.contact_point[ref[-1]])
     k, a = stiffness(on), on.scene.stages.acceleration
     squeeze = 2 * math.sqrt((on.scene.station.clearance + f_g / k) / (TRACKING_SHARE * a))
-    pull = 2 * math.sqrt(f_ad / (2 * k) / (TRACKING_SHARE * a))  # the plain pull-off
     took = [ph.t_end - ph.t_start for ph in (phase(on, "grasp"), phase(off, "grasp"))]
     assert took[1] == pytest.approx(squeeze, rel=1e-6)
-    assert squeeze <= took[0] < squeeze + pull
+    v, a_law, d = on.scene.stages.velocity, TRACKING_SHARE * a, on.scene.station.clearance \
+        + f_g / k
+    braking = math.sqrt(2 * d / a_law) if d <= v * v / (2 * a_law) else \
+        (d - v * v / (2 * a_law)) / v + v / a_law
+    assert braking <= took[0] < squeeze
 
 
 @pytest.mark.parametrize("name,degrees", CASES)
@@ -307,7 +311,7 @@ def test_the_simulator_agrees(name: str, degrees: int) -> None:
     assert detach == pytest.approx(phase(on, "grasp").t_end, abs=2e-3)
 
 
-NOISY_MISSES = {("paper_220um", 720, 2, True, False), ("paper_220um", 720, 5, True, False)}
+NOISY_MISSES = {("paper_220um", 720, 5, True, True)}
 """The cases of `test_with_stage_noise_the_simulator_ends_at_the_target` that end off the
 target."""
 

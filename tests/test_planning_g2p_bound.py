@@ -116,6 +116,12 @@ def pieces(scene: Scene, rotation: float, f_grasp: float, f_rot: float) -> dict[
     return out
 
 
+def to_rest(d: float, v: float, a: float) -> float:
+    """Least time to move one axis by d ending at rest, starting at any speed within v: all
+    braking from sqrt(2 a d) for d <= v²/(2a), else cruising at v first."""
+    return math.sqrt(2 * d / a) if d <= v * v / (2 * a) else (d - v * v / (2 * a)) / v + v / a
+
+
 def sequential_bound(scene: Scene, rotation: float, f_grasp: float | None = None,
                      f_rot: float | None = None) -> float:
     """Least grasp-to-place time of the planner's family (each piece rest to rest, in
@@ -138,16 +144,18 @@ def sequential_bound(scene: Scene, rotation: float, f_grasp: float | None = None
 
 def contact_bound(scene: Scene, rotation: float) -> float:
     """Least grasp-to-place time of any plan at rest only where a contact changes: the squeeze
-    before the object leaves the substrate (each pick-up fibre bent by >= F_ad / (2 mu k), (2))
-    and each stroke between two contact changes, its pair's relative vector >= L + 2 R_d - 2
-    e_max long (13a/b) and turning by >= the stroke less twice the cone's angle atan(mu) (5).
+    before the object leaves the substrate (each pick-up fibre bent by >= F_ad / (2 mu k), (2)),
+    entered at any speed (the grasp's start is no contact change: the bases may arrive
+    moving, run_in.py) and ending at rest there, and each stroke between two contact
+    changes, its pair's relative vector >= L + 2 R_d - 2 e_max long (13a/b) and turning by
+    >= the stroke less twice the cone's angle atan(mu) (5).
     The rise, the place, the hand-over and the free fingers' moves are taken as free."""
     v, a = scene.stages.velocity, scene.stages.acceleration
     k, big_l, mu = stiffness(scene), side(scene), scene.contact.friction
     pull = scene.substrate.adhesion * big_l * scene.body.thickness
     n, stroke = strokes(rotation)
     m = big_l + 2 * scene.finger.radius - 2 * largest_force(scene) / k
-    return rest_to_rest(pull / (2 * mu * k), v, a) + n * rest_to_rest(
+    return to_rest(pull / (2 * mu * k), v, a) + n * rest_to_rest(
         chord_travel(m, stroke - 2 * math.atan(mu)), v, a)
 
 
@@ -186,7 +194,7 @@ def test_paper_220_bounds() -> None:
     assert sequential_bound(scene, math.pi) == pytest.approx(1.17, abs=0.005)
     assert sequential_bound(scene, math.pi, task.grasp_force, task.rotation_force) == \
         pytest.approx(1.21, abs=0.005)
-    assert contact_bound(scene, math.pi) == pytest.approx(0.37, abs=0.005)
+    assert contact_bound(scene, math.pi) == pytest.approx(0.33, abs=0.005)
 
 
 def test_chord_travel_closed_forms() -> None:

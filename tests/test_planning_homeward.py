@@ -72,10 +72,10 @@ def idle_finger(p: Plan) -> int:
 
 
 def test_paper_220_grasp_to_place_at_180_degrees() -> None:
-    """Grasp to place of the fast plan: 1.054 s (1.078 s with the finger taken to its park
-    during the last stroke), the stroke alone 0.354 -> 0.330 s; the execution no longer."""
+    """Grasp to place of the fast plan: 0.956 s (0.976 s with the finger taken to its park
+    during the last stroke); the execution no longer."""
     p, q = planned("paper_220um", 180), parked("paper_220um", 180)
-    assert span(p) < 1.06 < span(q) - 0.01
+    assert span(p) < 0.96 < span(q) - 0.01
     assert p.execution_time_s <= q.execution_time_s + 1e-9
     assert all(c.ok or c.warning for c in p.checks)
 

@@ -88,6 +88,23 @@ def ramp(v: Array) -> Array:
     return np.asarray(1.0 - (1.0 - w) ** 2)
 
 
+SETTLES = (0.0, 0.1, 0.2, 0.3, 0.5)
+"""Shares of the last blended stroke over which its turn eases to a stop (`settled`), 0 the
+steady turn to the end, tried in turn until one is clear and no faster than the last kept
+(on paper_220 and su8_400 at 180° the time has one minimum over them, at 0.1 and 0.2)."""
+
+
+def settled(u: Array, share: float) -> Array:
+    """The turn's share done at path parameter u when it eases to a stop over the last
+    `share` of the path: steady (c u) before 1 - share, then 1 - k (1 - u)², C1 at the join
+    (c = 2 k share, k = 1 / (share (2 - share))), its slope 0 at u = 1, so the path's
+    last direction is the descent's alone; u itself for share 0."""
+    if share <= 0.0:
+        return u
+    k = 1.0 / (share * (2.0 - share))
+    return np.asarray(np.where(u <= 1.0 - share, 2.0 * k * share * u, 1.0 - k * (1.0 - u) ** 2))
+
+
 def lowest_corner(g: Geometry, height: Array, theta: Array) -> Array:
     """The height of the object's lowest corner with its centre at `height` and its angle
     `theta`, (11)."""
@@ -97,8 +114,8 @@ def lowest_corner(g: Geometry, height: Array, theta: Array) -> Array:
 
 
 def rising_stroke(g: Geometry, stroke: State, dtheta: float, low: float, bending_from: float,
-                  clearance: float, rising: bool, idle: Route | None = None
-                  ) -> list[Segment] | None:
+                  clearance: float, rising: bool, idle: Route | None = None,
+                  settle: float = 0.0) -> list[Segment] | None:
     """The stroke from `stroke` by `dtheta` with the centre rising from `low` to the
     stroke's height and the grip's bending from `bending_from` to the stroke's (`rising`),
     or, the other way, lowering to `low` at its end, the bending kept: one curved path, the
@@ -108,7 +125,10 @@ def rising_stroke(g: Geometry, stroke: State, dtheta: float, low: float, bending
     height there), both fibres rolling, (6), (10), (11). The stroke's own end (start) is
     bit for bit the plain stroke's (`moves.turn`). None if no ramp keeps the corners clear.
     `idle`, when given, is an idle finger's route during the stroke (overlap.py), kept at
-    the same path parameter, i.e. at the same angle of the object.
+    the same path parameter, i.e. at the same angle of the object. Lowering, the turn may
+    ease to a stop over the last `settle` of the path (`settled`): the path then ends going
+    straight down, the idle finger still, in the direction of the vertical place after it,
+    so the stroke runs into the place without a stop (timing.py: no corner).
 
     Rising, the path's first step is a piece of its own, phase "lift" (the object leaving
     the substrate; the rest is "rotate"), run through without a stop: the pieces join on
@@ -118,19 +138,20 @@ def rising_stroke(g: Geometry, stroke: State, dtheta: float, low: float, bending
     top, theta0 = float(stroke.pose[1]), float(stroke.pose[2])
     drop = top - low
     u = np.linspace(0.0, 1.0, CHECKED)
-    below = lowest_corner(g, np.zeros(CHECKED), theta0 + u * dtheta)  # under the centre
+    turned = u if rising else settled(u, settle)
+    below = lowest_corner(g, np.zeros(CHECKED), theta0 + turned * dtheta)  # under the centre
     for r in RAMPS:
         height = top - drop * (1.0 - ramp((u if rising else 1.0 - u) / r))
         if (height + below - g.level >= clearance - 1e-15).all():
             break
     else:
         return None
-    arc = (g.width / 2 + g.radius) * abs(dtheta)
+    arc = (g.width / 2 + g.radius) * abs(dtheta) * (1.0 if rising else 2 / (2 - settle))
     move = arc + (drop + abs(bending_from - grip.bending)) * 2 / r  # its fastest, per unit
     s = path_samples(max(sample_count(move, dtheta, STEP, ANGLE_STEP),
                          0 if idle is None else len(idle[1])))
     if not rising:
-        return [_stroke_piece(g, "rotate", stroke, dtheta, drop, r, None, s, idle)]
+        return [_stroke_piece(g, "rotate", stroke, dtheta, drop, r, None, s, idle, settle)]
     first = min(STEP / move, 0.5)  # one base step
     ends = (path_samples(3) * first, first + (1.0 - first) * s)
     return [_stroke_piece(g, phase, stroke, dtheta, drop, r, bending_from, at, idle)
@@ -138,27 +159,28 @@ def rising_stroke(g: Geometry, stroke: State, dtheta: float, low: float, bending
 
 
 def _stroke_piece(g: Geometry, phase: str, stroke: State, dtheta: float, drop: float,
-                  r: float, bending_from: float | None, u: Array, idle: Route | None
-                  ) -> Segment:
+                  r: float, bending_from: float | None, u: Array, idle: Route | None,
+                  settle: float = 0.0) -> Segment:
     """The samples at path parameters u of `rising_stroke`'s path (rising when
-    `bending_from` is given, else lowering), the idle finger on its route, stored with the
-    piece's own path parameter."""
+    `bending_from` is given, else lowering, the turn eased over `settle`), the idle finger
+    on its route at the object's angle, stored with the piece's own path parameter."""
     grip = stroke.grip
     assert grip is not None
     rising = bending_from is not None
     left = 1.0 - ramp((u if rising else 1.0 - u) / r)  # the share of the rise still to come
     pose = stroke.pose[None].repeat(len(u), axis=0)
-    pose[:, 2] += u * dtheta
+    turned = settled(u, settle)
+    pose[:, 2] += turned * dtheta
     pose[:, 1] -= drop * left
     bending = np.full_like(u, grip.bending) if bending_from is None else \
         grip.bending + (bending_from - grip.bending) * left
-    yl, yr = rolled_contacts(grip.y_left, grip.y_right, g.radius, u * dtheta)
+    yl, yr = rolled_contacts(grip.y_left, grip.y_right, g.radius, turned * dtheta)
     base, contact, force = state_arrays(len(u), stroke)
     grasp_samples(g, pose, grip, yl, yr, bending, base, contact, force)
     if idle is not None:  # along the route's samples, linearly between them
         f, at, route = idle
-        base[:, f, 0] = np.interp(u, at, route[:, 0])
-        base[:, f, 1] = np.interp(u, at, route[:, 1])
+        base[:, f, 0] = np.interp(turned, at, route[:, 0])
+        base[:, f, 1] = np.interp(turned, at, route[:, 1])
     s = (u - u[0]) / (u[-1] - u[0])
     return Segment(phase, s, pose, base, contact, force, touching_fingers(contact))
 
@@ -192,19 +214,23 @@ def blended_strokes(p: _Planner, segments: list[Segment]) -> list[Segment]:
     if known is None or last + 1 >= len(out) or out[last + 1].phase != "place":
         return out
     rest = out[last + 1].pose[-1]
-    made = rising_stroke(p.g, known[0], known[1], float(rest[1]) + gap, 0.0, gap, False,
-                         known[2])
-    if made is None or not p.space.clear(made) or not _clear_of_idle(p, made, known[2]):
-        return out
-    lowered = made[0]
     grip = known[0].grip
     assert grip is not None
     yl, yr = rolled_contacts(grip.y_left, grip.y_right, p.g.radius, 1.0 * known[1])
-    end = State(lowered.pose[-1].copy(), lowered.base[-1].copy(),
-                Grip(grip.left, grip.right, float(yl), float(yr), grip.bending))
-    place, _ = held(p.g, "place", end, rest.copy(), grip.bending)
-    if _faster(p, [lowered, place], out[last:last + 2]):
-        out[last:last + 2] = [lowered, place]
+    best = out[last:last + 2]
+    for share in SETTLES:  # the fastest clear lowering, its turn eased over `share`
+        made = rising_stroke(p.g, known[0], known[1], float(rest[1]) + gap, 0.0, gap, False,
+                             known[2], share)
+        if made is None or not p.space.clear(made) or not _clear_of_idle(p, made, known[2]):
+            continue
+        lowered = made[0]
+        end = State(lowered.pose[-1].copy(), lowered.base[-1].copy(),
+                    Grip(grip.left, grip.right, float(yl), float(yr), grip.bending))
+        place, _ = held(p.g, "place", end, rest.copy(), grip.bending)
+        if not _faster(p, [lowered, place], best):
+            break
+        best = [lowered, place]
+    out[last:last + 2] = best
     return out
 
 

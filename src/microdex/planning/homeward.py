@@ -30,7 +30,7 @@ from microdex.planning.overlap import (
     with_tip,
 )
 from microdex.planning.segments import Segment
-from microdex.planning.timing import TRACKING_SHARE, durations
+from microdex.planning.timing import TRACKING_SHARE, durations, rest_points
 from microdex.planning.turning_gap import apart_from_fibres, clear_of_object
 
 Array = NDArray[np.float64]
@@ -72,11 +72,14 @@ def homeward(space: Clearance, segments: list[Segment]) -> list[Segment]:
                              for b in points]) if len(points) else np.empty((0, 4, 2))
     floor = space.g.level + space.g.radius + space.layout.clearance / 3
     routes = routes[bezier(routes, stroke.s)[..., 1].min(axis=1) >= floor]
-    found = list(islice(folded_strokes(space, stroke, f, routes, 0.0, idle,
+    found = list(islice(folded_strokes(space, _at_angle(stroke), f, routes, 0.0, idle,
                                        duration(space, [stroke]), lambda s, n: None), TIMED))
     if not found:
         return segments
-    took = durations([stroke, *found], limits)
+    if j == 0 or rest_points([stroke, tail[0]])[0]:
+        took = durations([stroke, *found], limits)
+    else:  # the stroke runs into the place (blend.py): each timed with it, the finger waiting
+        took = durations([_run_into(sg, tail[0], f) for sg in (stroke, *found)], limits)
     tail_time = duration(space, tail)
     for i in np.argsort(took[1:], kind="stable"):
         if took[1 + i] >= took[0]:
@@ -85,6 +88,30 @@ def homeward(space: Clearance, segments: list[Segment]) -> list[Segment]:
         if waited is not None and duration(space, waited) <= tail_time:
             return [*segments[:k], found[i], *waited]
     return segments
+
+
+def _at_angle(stroke: Segment) -> Segment:
+    """The stroke with its path parameter the share of its turn done at each sample, so
+    that an idle route along it keeps its tip at the same angle of the object: the stroke's
+    own path parameter on a steady turn (to rounding), and on a turn that eases to a stop
+    (blend.py's last stroke run into the place) a tip that stops with the turn."""
+    theta = stroke.pose[:, 2]
+    return replace(stroke, s=(theta - theta[0]) / (theta[-1] - theta[0]))
+
+
+def _run_into(stroke: Segment, after: Segment, f: int) -> Segment:
+    """The stroke and the piece after it as one segment, finger f waiting through `after`
+    where the stroke leaves it: timed alone (`timing.durations`), the stretch the plan runs
+    through from the stroke's start to the piece's end."""
+    wait = with_tip(after, f, np.repeat(stroke.base[-1:, f], len(after.s), axis=0))
+
+    def joined(a: Array, b: Array) -> Array:
+        return np.concatenate([a, b[1:]])
+
+    return Segment(stroke.phase, joined(stroke.s, 1.0 + wait.s), joined(stroke.pose, wait.pose),
+                   joined(stroke.base, wait.base), joined(stroke.contact, wait.contact),
+                   joined(stroke.force, wait.force),
+                   tuple(sorted({*stroke.fingers, *wait.fingers})))
 
 
 def _waiting_points(leaving: Array, park: Array) -> Array:
