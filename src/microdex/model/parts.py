@@ -103,8 +103,9 @@ class Task:
     move, instead of after it; `simultaneous_hand_over` lands the free finger and unloads
     the replaced one in one move of a regrasp, instead of one after the other;
     `blend_lift_and_place` squeezes and pulls the object off the substrate in one
-    diagonal move, runs the rise into the first stroke and the last stroke into the
-    place (planning/blend.py).
+    diagonal move, entered moving by the grasping pair run in together (planning/run_in.py),
+    runs the rise into the first stroke and the last stroke into the place
+    (planning/blend.py).
     """
 
     rotation: float = 0.0

@@ -36,7 +36,7 @@ from microdex.planning.moves import (
 )
 from microdex.planning.overlap import overlapped
 from microdex.planning.routing import approach, retreat
-from microdex.planning.run_in import run_in_approach
+from microdex.planning.run_in import RUN_SHARES, run_in_approach, soonest
 from microdex.planning.segments import Segment
 
 Array = NDArray[np.float64]
@@ -108,8 +108,9 @@ class _Planner:
         """Approach (from the parks, or from the bases `start`), grasp at height y on both
         side edges, lift and relax the grip to F_r (while rising with
         `[task] relax_while_rising`, else after); with `[task] blend_lift_and_place` the
-        squeeze and the pull-off are one diagonal move (blend.py), which the pair enters
-        moving, run in together along the grasp line (run_in.py)."""
+        squeeze and the pull-off are one diagonal move (blend.py), which the pair may enter
+        moving, run in together along the grasp line (run_in.py), where that reaches the
+        detachment sooner."""
         sp = self.space
         pose0 = self.scene.initial_pose.as_array()
         base = (np.array([sp.park(i, pose0) for i in range(FINGER_COUNT)]) if start is None
@@ -119,19 +120,24 @@ class _Planner:
         grip = Grip(left, right, y, y, -gap)
         pre = {left: (sp.edge_base(pose0, True, y, y, -gap), sp.outward(pose0, True)),
                right: (sp.edge_base(pose0, False, y, y, -gap), sp.outward(pose0, False))}
-        r = run_in_approach(sp, state, pre) if self.task.blend_lift_and_place else None
-        r = r or approach(sp, "approach", state, pre)
-        if r is None:
-            return None
-        segs, state = r
+        r = approach(sp, "approach", state, pre)
         relax = self.task.relax_while_rising  # one diagonal move: rise and relax to F_r
-        if self.task.blend_lift_and_place:
-            s, state, detach = squeeze_and_pull_off(self.g, state, grip, gap, self.eps_grasp,
-                                                    self.pull_off, self.lift_height)
+        if self.task.blend_lift_and_place:  # the plain approach or a run-in, the soonest
+            entries = [e for e in (r, *(run_in_approach(sp, state, pre, share)
+                                        for share in RUN_SHARES)) if e is not None]
+            if not entries:
+                return None
+            s, state, detach = squeeze_and_pull_off(self.g, entries[0][1], grip, gap,
+                                                    self.eps_grasp, self.pull_off,
+                                                    self.lift_height)
+            segs = soonest(entries, [s], self.scene.stages)[0]
             follow, state = detached(self.g, state, s.base[-1], detach, self.lift_height,
                                      self.eps_rot if relax else self.eps_grasp)
-            segs += [s, follow]
+            segs = [*segs, s, follow]
+        elif r is None:
+            return None
         else:
+            segs, state = r
             s, state = squeeze(self.g, "grasp", state, grip, -gap, self.eps_grasp)
             pulled, state = lift(self.g, state, self.lift_height, self.pull_off,
                                  self.eps_rot if relax else None)

@@ -8,28 +8,36 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from microdex.model import StageLimits
 from microdex.planning.clearance import Clearance
 from microdex.planning.moves import State, free_move
 from microdex.planning.routing import approach
 from microdex.planning.segments import Segment
+from microdex.planning.timing import plan_times
 
 Array = NDArray[np.float64]
 
 LEAST_RUN = 1e-6
 """Shortest run-in (m) worth staging: below it the pair approaches as without it."""
 
+RUN_SHARES = (1.0, 0.5, 0.25, 0.1)
+"""Run-ins tried, as shares of the shorter straight-out distance (`run_in_approach`)."""
 
-def run_in_approach(c: Clearance, state: State, pre: dict[int, tuple[Array, Array]]
-                    ) -> tuple[list[Segment], State] | None:
+Entry = tuple[list[Segment], State]
+"""The approach's pieces and the state at their end."""
+
+
+def run_in_approach(c: Clearance, state: State, pre: dict[int, tuple[Array, Array]],
+                    share: float = 1.0) -> Entry | None:
     """Bring the grasping pair to its pre-grasp bases `pre` (finger -> (base, outward
     normal)) arriving together and moving: each finger routed alone (routing.approach) to
     a staging point `run` out along its normal, then both in by `run` in one straight leg,
     the same distance each, so that its direction in the six base axes is the squeeze's
     (both bases along the grasp line at one rate) and its end no corner (timing.py). `run`
-    is the shorter of the two straight-out distances (`Clearance.straight_out`, the
-    arriving route's own out leg). None if the run-in is shorter than `LEAST_RUN` or a leg
-    is not clear (the object, the supports, the substrate)."""
-    run = min(float(np.hypot(*(c.straight_out(b, n) - b))) for b, n in pre.values())
+    is `share` of the shorter of the two straight-out distances (`Clearance.straight_out`,
+    the arriving route's own out leg). None if the run-in is shorter than `LEAST_RUN` or a
+    leg is not clear (the object, the supports, the substrate)."""
+    run = share * min(float(np.hypot(*(c.straight_out(b, n) - b))) for b, n in pre.values())
     if run < LEAST_RUN:
         return None
     staged = approach(c, "approach", state, {i: (b + run * n, n) for i, (b, n) in pre.items()})
@@ -40,3 +48,11 @@ def run_in_approach(c: Clearance, state: State, pre: dict[int, tuple[Array, Arra
     if not (c.misses_object(leg) and c.clear([leg])):
         return None
     return [*segs, leg], end
+
+
+def soonest(entries: list[Entry], grasp: list[Segment], limits: StageLimits) -> Entry:
+    """Of the approaches `entries` (each ending at the pre-grasp bases, from where the
+    pieces `grasp` go on), the one after which `grasp` ends soonest by the time law
+    (timing.py; the first of equal ones): what follows is the same after each."""
+    took = [plan_times([*segs, *grasp], limits)[0][-1] for segs, _ in entries]
+    return entries[int(np.argmin(took))]
