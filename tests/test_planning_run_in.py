@@ -182,3 +182,24 @@ def test_a_landing_piece_is_entered_without_a_stop_only_where_nothing_jumps() ->
     assert rest_points([leg, piece(back, True, lands_moving=True)])[0]
     jump = piece(on, True, lands_moving=True, force=1e-4)  # a force at its first sample
     assert rest_points([leg, jump])[0]
+
+
+@pytest.mark.parametrize("name,degrees", [*CASES, ("rect_300x150um", 90), ("hexagon_120um", 0)])
+def test_the_run_in_is_kept_only_where_it_reaches_the_detachment_sooner(
+        name: str, degrees: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Against the same plan with no run-in tried (the plain approach): the grasp ends (the
+    object leaves the substrate) no later, and everything after it takes the same time, so
+    the execution grows by nothing; on paper_220 at 180° it ends 0.28 s sooner."""
+    import microdex.planning.planner as planner_module
+
+    p = planned(name, degrees)
+    monkeypatch.setattr(planner_module, "RUN_SHARES", ())
+    planned.cache_clear()
+    q = planned(name, degrees)
+    planned.cache_clear()
+    ends = [next(ph for ph in x.phases if ph.name == "grasp").t_end for x in (p, q)]
+    assert ends[0] <= ends[1] + 1e-12
+    tails = [x.execution_time_s - end for x, end in zip((p, q), ends, strict=True)]
+    assert tails[0] == pytest.approx(tails[1], abs=1e-9)
+    if (name, degrees) == ("paper_220um", 180):
+        assert ends[1] - ends[0] > 0.25
