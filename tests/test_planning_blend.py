@@ -326,10 +326,11 @@ def test_with_stage_noise_the_simulator_ends_at_the_target(name: str, degrees: i
     """With the stages' noise the plan (alone, with overlap_free_moves and
     relax_while_rising, and with simultaneous_hand_over too) ends at the target with the
     contact events of the default plan (made, lost, the substrate left and touched again).
-    At 720° with the two options and the blend, seeds 2 and 5 end off the target (the
-    tolerance 1 µm): of seeds 0-39, 32 end at the target (26 before the rise and the place
-    were run into the strokes that carry the idle finger's runs), and 28 of 40 with all four
-    (26 before); paper_220 at 180° 39 of 40 with either (35 and 38 before)."""
+    At 720° with all four options seed 5 ends 1.04 µm off the target (the tolerance 1 µm):
+    of seeds 0-39, 28 end at the target with all four, as before the pair's run-in and the
+    last stroke eased into the place (2026-12-18), 29 with the two options and the blend
+    (32 before; 54 and 58 of seeds 0-79), and paper_220 at 180° 38 of 40 with all four
+    (39 before)."""
     if (name, degrees, seed, others, hand_over) in NOISY_MISSES:
         request.applymarker(pytest.mark.xfail(strict=True, reason="off the target"))
     ok, got = events(planned(name, degrees, True, others, hand_over), perturb=NOISE, seed=seed)

@@ -36,7 +36,7 @@ from microdex.planning.moves import (
 )
 from microdex.planning.overlap import overlapped
 from microdex.planning.routing import approach, retreat
-from microdex.planning.run_in import RUN_SHARES, run_in_approach, soonest
+from microdex.planning.run_in import RUN_SHARES, kept_entry, run_in_approach
 from microdex.planning.segments import Segment
 
 Array = NDArray[np.float64]
@@ -110,7 +110,7 @@ class _Planner:
         `[task] relax_while_rising`, else after); with `[task] blend_lift_and_place` the
         squeeze and the pull-off are one diagonal move (blend.py), which the pair may enter
         moving, run in together along the grasp line (run_in.py), where that reaches the
-        detachment sooner."""
+        detachment no later."""
         sp = self.space
         pose0 = self.scene.initial_pose.as_array()
         base = (np.array([sp.park(i, pose0) for i in range(FINGER_COUNT)]) if start is None
@@ -122,15 +122,18 @@ class _Planner:
                right: (sp.edge_base(pose0, False, y, y, -gap), sp.outward(pose0, False))}
         r = approach(sp, "approach", state, pre)
         relax = self.task.relax_while_rising  # one diagonal move: rise and relax to F_r
-        if self.task.blend_lift_and_place:  # the plain approach or a run-in, the soonest
-            entries = [e for e in (r, *(run_in_approach(sp, state, pre, share)
-                                        for share in RUN_SHARES)) if e is not None]
-            if not entries:
+        if self.task.blend_lift_and_place:  # the plain approach or a run-in (run_in.py)
+            run_ins = [e for e in (run_in_approach(sp, state, pre, share)
+                                   for share in RUN_SHARES) if e is not None]
+            entry = r or (run_ins[0] if run_ins else None)
+            if entry is None:
                 return None
-            s, state, detach = squeeze_and_pull_off(self.g, entries[0][1], grip, gap,
+            s, state, detach = squeeze_and_pull_off(self.g, entry[1], grip, gap,
                                                     self.eps_grasp, self.pull_off,
                                                     self.lift_height)
-            segs = soonest(entries, [s], self.scene.stages)[0]
+            kept = kept_entry(r, run_ins, [s], self.scene.stages)
+            assert kept is not None
+            segs = kept[0]
             follow, state = detached(self.g, state, s.base[-1], detach, self.lift_height,
                                      self.eps_rot if relax else self.eps_grasp)
             segs = [*segs, s, follow]

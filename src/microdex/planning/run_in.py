@@ -50,9 +50,18 @@ def run_in_approach(c: Clearance, state: State, pre: dict[int, tuple[Array, Arra
     return [*segs, leg], end
 
 
-def soonest(entries: list[Entry], grasp: list[Segment], limits: StageLimits) -> Entry:
-    """Of the approaches `entries` (each ending at the pre-grasp bases, from where the
-    pieces `grasp` go on), the one after which `grasp` ends soonest by the time law
-    (timing.py; the first of equal ones): what follows is the same after each."""
-    took = [plan_times([*segs, *grasp], limits)[0][-1] for segs, _ in entries]
-    return entries[int(np.argmin(took))]
+def kept_entry(plain: Entry | None, run_ins: list[Entry], grasp: list[Segment],
+               limits: StageLimits) -> Entry | None:
+    """Of the approaches ending at the pre-grasp bases, from where the pieces `grasp` go on
+    (the same after each), the longest of the run-ins `run_ins` (longest first) after which
+    `grasp` ends no later than after the plain approach `plain` by the time law
+    (timing.py), else `plain`; without a plain approach the soonest run-in. The longest,
+    not the soonest: on the digital twin of paper_220 the longest run-in ended 599 of 600
+    stations at the target, the soonest (half as long, the execution 0.21 s shorter) 594."""
+    def took(entry: Entry) -> float:
+        return float(plan_times([*entry[0], *grasp], limits)[0][-1])
+
+    if plain is None:
+        return min(run_ins, key=took, default=None)
+    limit = took(plain)
+    return next((e for e in run_ins if took(e) <= limit), plain)
