@@ -10,6 +10,9 @@ at that move's path parameter. Every piece is checked as overlap.py checks its f
 (turning_gap.py: the object at its pose at each instant, between the samples too; the other
 fibres; the planner's clearance), the tip kept a third of the clearance above the substrate
 as well, and kept only if the stroke is faster and the retract no slower by the time law.
+The routes are laid along the stroke by the object's angle, so that on a last stroke whose
+turn eases to a stop and runs into the place (blend.py) the finger stops with the turn, and
+such a stroke is timed with the place it runs into.
 """
 
 from __future__ import annotations
