@@ -16,10 +16,14 @@ callgrind (collection switched on around the timed calls only, by a two-line C l
 built with gcc for the run): a count the machine's load does not change, for a change too
 small to show in times on a loaded machine (one process per side, both at once; minutes).
 `--options` plans with the four `[task]` options of the fast plans on both sides.
+`--numba` imports numba first in every measuring process, on both sides: a process that has
+loaded it (a simulation, a campaign's worker, the web server) times its plans in compiled
+code (planning/fast_timing.py), one that has not (`microdex plan`) in numpy.
 
     .venv/bin/python benchmarks/bench_plan.py [--rounds 3] [--repeat 20] [--cpu] [--range]
     .venv/bin/python benchmarks/bench_plan.py --instructions [--repeat 5]
     .venv/bin/python benchmarks/bench_plan.py --options --before 576aac1 [--instructions]
+    .venv/bin/python benchmarks/bench_plan.py --numba [--cpu | --instructions]
 """
 
 from __future__ import annotations
@@ -53,6 +57,8 @@ OPTIONS = ("overlap_free_moves", "relax_while_rising", "simultaneous_hand_over",
 
 MEASURE = """
 import dataclasses, json, math, sys, time
+if sys.argv[6] == "numba":
+    import numba
 from microdex.io import load_scene
 from microdex.planning import plan
 scene = load_scene(sys.argv[1])
@@ -77,6 +83,8 @@ print(json.dumps(out))
 
 COUNTED = """
 import ctypes, dataclasses, json, math, sys
+if sys.argv[6] == "numba":
+    import numba
 from microdex.io import load_scene
 from microdex.planning import plan
 collect = ctypes.CDLL(sys.argv[4])
@@ -116,11 +124,14 @@ def main() -> None:
     ap.add_argument("--options", action="store_true",
                     help="plan with the four [task] options of the fast plans (OPTIONS) on "
                          "both sides (--before must know them)")
+    ap.add_argument("--numba", action="store_true",
+                    help="import numba first in the measuring processes (both sides)")
     args = ap.parse_args()
+    numba = "numba" if args.numba else "numpy"
     options = list(OPTIONS) if args.options else []
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start")
     if args.instructions:
-        instructions(args.before, min(args.repeat, 5), options)
+        instructions(args.before, min(args.repeat, 5), options, numba)
         return
     with tree_at(ROOT, args.before) as old:
         sides = {"before": old, "after": ROOT}
@@ -128,7 +139,7 @@ def main() -> None:
         info: dict[str, dict[str, float]] = {}
         for k in range(args.rounds):  # the sides in turn, each first every other round
             for side, tree in sorted(sides.items(), reverse=k % 2 == 1):
-                for name, res in _measure(tree, args.repeat, args.cpu, options).items():
+                for name, res in _measure(tree, args.repeat, args.cpu, options, numba).items():
                     got[side].setdefault(name, []).extend(res.pop("times"))
                     info[name] = res
     for name, *_ in CASES:
@@ -145,19 +156,19 @@ def main() -> None:
             angle_range(example)
 
 
-def _measure(tree: Path, repeat: int, cpu: bool, options: list[str]
+def _measure(tree: Path, repeat: int, cpu: bool, options: list[str], numba: str
              ) -> dict[str, dict[str, list[float]]]:
     """One round on the sources of `tree`, in a fresh process (CPU time when `cpu`)."""
     env = {**os.environ, "PYTHONPATH": str(tree / "src")}
     out = subprocess.run([sys.executable, "-c", MEASURE, str(EXAMPLES / "paper_220um.toml"),
                           str(repeat), json.dumps(CASES), "cpu" if cpu else "wall",
-                          json.dumps(options)], env=env,
+                          json.dumps(options), numba], env=env,
                          check=True, capture_output=True, text=True).stdout
     res: dict[str, dict[str, list[float]]] = json.loads(out.strip().splitlines()[-1])
     return res
 
 
-def instructions(before: str, repeat: int, options: list[str]) -> None:
+def instructions(before: str, repeat: int, options: list[str], numba: str) -> None:
     """Instructions per plan of each case, before and after, from callgrind's counts."""
     missing = [tool for tool in ("valgrind", "gcc") if shutil.which(tool) is None]
     if missing or not Path("/usr/include/valgrind/callgrind.h").exists():
@@ -175,7 +186,7 @@ def instructions(before: str, repeat: int, options: list[str]) -> None:
                 ["valgrind", "--tool=callgrind", "--cache-sim=no", "--branch-sim=no",
                  "--collect-atstart=no", f"--callgrind-out-file={tmp}/{side}.%p",
                  sys.executable, "-c", COUNTED, str(EXAMPLES / "paper_220um.toml"),
-                 str(repeat), json.dumps(CASES), str(lib), json.dumps(options)],
+                 str(repeat), json.dumps(CASES), str(lib), json.dumps(options), numba],
                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         counts = {}
         for side, run in runs.items():

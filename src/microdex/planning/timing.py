@@ -8,6 +8,7 @@ docs/planner.md (Timing) for the rest points, the bound and why closed forms.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -15,7 +16,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from microdex.model import FINGER_COUNT, StageLimits
-from microdex.planning.curved import curved_steps
 from microdex.planning.segments import Segment
 
 Array = NDArray[np.float64]
@@ -151,44 +151,23 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits,
     and to rest at its ends) within the limits; finite differences of a motion within the
     limits are weighted means of its speed and acceleration, so a straight stretch needs
     none (a curved one about 2 %: the law holds along the path, the check at the samples).
+    Compiled (fast_timing.py) in a process that has loaded numba already (a simulation, a
+    campaign's worker, the web server), else in numpy (timing_numpy.py): the same bits.
     """
-    v, a = limits.velocity, limits.acceleration
-    n = len(q)
-    qt = np.ascontiguousarray(q.T)  # axis by sample: the maxima over the axes run along rows
-    step = qt[:, 1:] - qt[:, :-1]
-    dsig = np.abs(step).max(axis=0) if n > 1 else np.zeros(0)
-    big = np.concatenate([[0.0], np.cumsum(dsig)])
-    # the samples of each stretch: from its first rest point to before the next (the last
-    # stretch to the end); `which` is the stretch of each sample
-    count = np.diff(bounds)
-    count[-1] += 1
-    which = np.repeat(np.arange(len(count)), count)
-    sigma = big - np.repeat(big[bounds[:-1]], count)
-    lengths = big[bounds[1:]] - big[bounds[:-1]]  # of each stretch
-    # straight: every sample on the chord at its sigma (to rounding)
-    chord = (qt[:, bounds[1:]] - qt[:, bounds[:-1]]) / np.where(lengths > 0, lengths, 1.0)
-    off = np.abs(qt - np.repeat(qt[:, bounds[:-1]], count, axis=1)
-                 - np.repeat(chord, count, axis=1) * sigma).max(axis=0)
-    off[bounds] = 0.0
-    curved = np.maximum.reduceat(off, bounds[:-1]) > STRAIGHT * lengths
-    # the time of each sample from its stretch's start, and each stretch's duration: a step
-    # ending on a rest point ends its stretch there
-    law = _law(lengths, v, a)
-    at = _covered(sigma, tuple(np.repeat(x, count) for x in law), a)
-    arrive = at[1:].copy()
-    arrive[bounds[1:] - 1] = law[3]  # each stretch's duration: its whole length covered
-    dt = arrive - at[:-1]
-    starts, ends = bounds[:-1][curved], bounds[1:][curved]
-    if len(starts):
-        share = np.asarray(turning, dtype=float)
-        share = np.broadcast_to(share.T if share.ndim == 2 else share,
-                                (q.shape[1], len(lengths)))[:, curved]
-        steps = curved_steps(q, starts, ends, v, a * share)
-        k = np.arange(steps.shape[1])
-        inside = k[None, :] < (ends - starts)[:, None]
-        dt[(starts[:, None] + k[None, :])[inside]] = steps[inside]
-    dt *= _slowdown(dt, step, bounds, limits)[which[:-1]]
-    return np.concatenate([[0.0], np.cumsum(dt)])
+    if "numba" not in sys.modules:  # its load would cost a one-plan process ~100 plans
+        from microdex.planning import timing_numpy
+
+        return timing_numpy.stretch_times(q, bounds, limits, turning)
+    from microdex.planning import fast_timing
+
+    share = np.asarray(turning, dtype=float)
+    share = np.broadcast_to(share.T if share.ndim == 2 else share, (q.shape[1], len(bounds) - 1))
+    if len(q) < 2:
+        return np.zeros(len(q))
+    return fast_timing.stretch_times(np.ascontiguousarray(q, dtype=float),
+                                     np.ascontiguousarray(bounds, dtype=np.intp),
+                                     float(limits.velocity), float(limits.acceleration),
+                                     np.ascontiguousarray(share))
 
 
 def bang_coast_bang(d: Array, length: Array, v: float, a: float) -> Array:
@@ -216,28 +195,6 @@ def _covered(d: Array, law: tuple[Array, ...], a: float) -> Array:
     cruise = rise + (d - ramp) / speed
     return np.where(d <= ramp, np.sqrt(2 * d / a),
                     np.where(d >= brake, total - np.sqrt(2 * (length - d) / a), cruise))
-
-
-def _slowdown(dt: Array, step: Array, bounds: Index, limits: StageLimits) -> Array:
-    """Factor (>= 1) for each stretch that brings the finite-difference speeds and
-    accelerations of its steps (`step`, axis by step, taking `dt`) within the limits, from
-    and to rest at its ends (the first and last steps count as a change of speed from or
-    to zero over half the step, the other half being the neighbour's, so that stretches
-    join within the acceleration)."""
-    moving = dt > 0
-    vel = step / np.where(moving, dt, np.inf)
-    fastest = np.abs(vel).max(axis=0)  # of each step, over the axes
-    speed = fastest / limits.velocity
-    acc = np.zeros(len(dt))  # acceleration at the start of each step, over a
-    mean = 0.5 * (dt[1:] + dt[:-1])
-    acc[1:] = np.abs(vel[:, 1:] - vel[:, :-1]).max(axis=0) / np.where(mean > 0, mean, np.inf)
-    starts, ends = bounds[:-1], bounds[1:] - 1
-    acc[starts] = 2 * fastest[starts] / np.where(moving[starts], dt[starts], np.inf)
-    last = 2 * fastest[ends] / np.where(moving[ends], dt[ends], np.inf)
-    acc /= limits.acceleration
-    worst_acc = np.maximum(np.maximum.reduceat(acc, starts), last / limits.acceleration)
-    return np.maximum.reduce([np.ones(len(starts)), np.maximum.reduceat(speed, starts),
-                              np.sqrt(worst_acc)])
 
 
 def stretch_bound(q: Array, bounds: Index, limits: StageLimits) -> float:
