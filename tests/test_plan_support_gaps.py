@@ -1,13 +1,18 @@
 """The supports' separating-axis gaps (mechanics/supports.py), which decide the planner's
 gait search and give the plan's "support clearance" check, are the same numbers as a
 straightforward per-sample, per-pair, per-axis evaluation kept here: the vectorised form
-may change how it is computed (issue 15), never a bit of what it gives."""
+may change how it is computed (issue 15), never a bit of what it gives: in numpy, and
+compiled (mechanics/fast_supports.py) as a process that has loaded numba computes them."""
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
+import pytest
 from test_sim_sequences import paper220
 
+from microdex.mechanics import fast_supports  # imports numba
 from microdex.mechanics.geometry import outward_normals
 from microdex.mechanics.supports import (
     PAIRS,
@@ -18,6 +23,14 @@ from microdex.mechanics.supports import (
 from microdex.model import FINGER_COUNT
 
 SCENE = paper220()
+
+
+@pytest.fixture(params=["numpy", "compiled"])
+def gaps_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """The least gaps computed in numpy (numba not loaded) or compiled (loaded)."""
+    if request.param == "numpy":
+        monkeypatch.delitem(sys.modules, "numba", raising=False)
+    return str(request.param)
 
 
 def _reference(base: np.ndarray) -> np.ndarray:
@@ -41,7 +54,7 @@ def _reference(base: np.ndarray) -> np.ndarray:
     return out
 
 
-def test_support_gaps_are_the_per_sample_numbers_to_the_bit() -> None:
+def test_support_gaps_are_the_per_sample_numbers_to_the_bit(gaps_path: str) -> None:
     rng = np.random.default_rng(15)
     centre = np.array([SCENE.initial_pose.x, SCENE.initial_pose.y])
     for n in (1, 2, 21, 164):
@@ -56,7 +69,7 @@ def test_support_gaps_are_the_per_sample_numbers_to_the_bit() -> None:
         assert (got < 0).any() or n < 21  # some overlap: both branches are exercised
 
 
-def test_the_least_gaps_of_several_sets_at_once_are_each_sets_own() -> None:
+def test_the_least_gaps_of_several_sets_at_once_are_each_sets_own(gaps_path: str) -> None:
     """One pass over several segments' samples (the planner's clearance of a list of
     segments) gives each set's least gap of the per-sample numbers, to the bit."""
     rng = np.random.default_rng(16)
@@ -65,3 +78,14 @@ def test_the_least_gaps_of_several_sets_at_once_are_each_sets_own() -> None:
     got = least_support_gaps(SCENE.station, sets)
     assert got == [float(_reference(b).min()) for b in sets]
     assert len(set(got)) == len(sets)  # each its own
+
+
+def test_the_compiled_gaps_are_taken_once_numba_is_loaded(
+        gaps_path: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[int] = []
+    compiled = fast_supports.least_gaps
+    monkeypatch.setattr(fast_supports, "least_gaps",
+                        lambda base, *rest: calls.append(len(base)) or compiled(base, *rest))
+    base = np.zeros((5, FINGER_COUNT, 2))
+    least_support_gap(SCENE.station, base)
+    assert calls == ([5] if gaps_path == "compiled" else [])

@@ -20,6 +20,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from microdex.compiled import nan_max, nan_min
+
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]
 
@@ -27,18 +29,6 @@ STRAIGHT = 1e-9  # timing.STRAIGHT
 ROUNDS = 8  # curved.ROUNDS
 TINY = 1e-12  # curved.TINY
 SETTLED = 1e-9  # curved.SETTLED
-
-
-@njit(cache=True)
-def _max(a: float, b: float) -> float:
-    """np.maximum of two floats: NaN if either is."""
-    return a if (a > b or a != a) else b
-
-
-@njit(cache=True)
-def _min(a: float, b: float) -> float:
-    """np.minimum of two floats: NaN if either is."""
-    return a if (a < b or a != a) else b
 
 
 @njit(cache=True)
@@ -54,7 +44,7 @@ def stretch_times(q: Array, bounds: Index, v: float, a: float, share: Array) -> 
         for j in range(m):
             d = q[k + 1, j] - q[k, j]
             step[j, k] = d
-            top = _max(top, abs(d)) if j else abs(d)
+            top = nan_max(top, abs(d)) if j else abs(d)
         dsig[k] = top
     big = np.empty(n)
     big[0] = 0.0
@@ -108,8 +98,8 @@ def _off_chord(q: Array, big: Array, b0: int, b1: int, end: int, length: float) 
             sigma = big[k] - big[b0]
             for j in range(m):
                 x = abs(q[k, j] - q[b0, j] - chord[j] * sigma)
-                off = _max(off, x) if j else x
-        worst = _max(worst, off)
+                off = nan_max(off, x) if j else x
+        worst = nan_max(worst, off)
     return worst
 
 
@@ -117,7 +107,7 @@ def _off_chord(q: Array, big: Array, b0: int, b1: int, end: int, length: float) 
 def _law(length: float, v: float, a: float) -> tuple[float, float, float, float, float]:
     """timing._law of one stretch's length: the distance to the peak speed, the peak speed
     (inf where 0), the total time, the time to the peak, and where the braking starts."""
-    peak = _min(v, math.sqrt(a * length))
+    peak = nan_min(v, math.sqrt(a * length))
     ramp = peak * peak / (2 * a)
     speed = peak if peak > 0 else math.inf
     total = 2 * peak / a + (length - 2 * ramp) / speed
@@ -136,7 +126,7 @@ def _straight_steps(big: Array, b0: int, b1: int, length: float, v: float, a: fl
         if k == b1 - 1:
             after = total
         else:
-            d = _min(_max(big[k + 1] - big[b0], 0.0), length)
+            d = nan_min(nan_max(big[k + 1] - big[b0], 0.0), length)
             if d <= ramp:
                 after = math.sqrt(2 * d / a)
             elif d >= brake:
@@ -161,7 +151,7 @@ def _slowdown(dt: Array, step: Array, bounds: Index, v: float, a: float) -> Arra
         top = 0.0
         for j in range(m):
             vel[j, k] = step[j, k] / scale
-            top = _max(top, abs(vel[j, k])) if j else abs(vel[j, k])
+            top = nan_max(top, abs(vel[j, k])) if j else abs(vel[j, k])
         fastest[k] = top
     acc = np.zeros(steps)  # at the start of each step, over a
     for k in range(1, steps):
@@ -169,7 +159,7 @@ def _slowdown(dt: Array, step: Array, bounds: Index, v: float, a: float) -> Arra
         change = 0.0
         for j in range(m):
             x = abs(vel[j, k] - vel[j, k - 1])
-            change = _max(change, x) if j else x
+            change = nan_max(change, x) if j else x
         acc[k] = change / (mean if mean > 0 else math.inf)
     factor = np.empty(ns)
     for i in range(ns):
@@ -180,11 +170,11 @@ def _slowdown(dt: Array, step: Array, bounds: Index, v: float, a: float) -> Arra
         worst_acc = acc[b0] / a
         worst_speed = fastest[b0] / v
         for k in range(b0 + 1, end):
-            worst_acc = _max(worst_acc, acc[k] / a)
-            worst_speed = _max(worst_speed, fastest[k] / v)
+            worst_acc = nan_max(worst_acc, acc[k] / a)
+            worst_speed = nan_max(worst_speed, fastest[k] / v)
         stop = 2 * fastest[last] / (dt[last] if dt[last] > 0 else math.inf)
-        worst_acc = _max(worst_acc, stop / a)
-        factor[i] = _max(_max(1.0, worst_speed), math.sqrt(worst_acc))
+        worst_acc = nan_max(worst_acc, stop / a)
+        factor[i] = nan_max(nan_max(1.0, worst_speed), math.sqrt(worst_acc))
     return factor
 
 
@@ -211,7 +201,7 @@ def curved_steps(q: Array, starts: Index, ends: Index, v: float, a: Array) -> Ar
     for c in range(len(axes)):
         for i in range(s):
             for k in range(n):
-                size = max(abs(first[c, i, k]), TINY)
+                size = nan_max(abs(first[c, i, k]), TINY)
                 alpha[c, i, k] = a[axes[c], i] / size
                 beta[c, i, k] = (-second[c, i, k] if first[c, i, k] < 0
                                  else second[c, i, k]) / size
@@ -239,8 +229,8 @@ def _moving_axes(q: Array, starts: Index, ends: Index) -> Index:
         hi = lo = q[starts[0], j]
         for i in range(len(starts)):
             for k in range(starts[i], ends[i] + 1):
-                hi = _max(hi, q[k, j])
-                lo = _min(lo, q[k, j])
+                hi = nan_max(hi, q[k, j])
+                lo = nan_min(lo, q[k, j])
         keep[j] = hi - lo > 0
     return np.flatnonzero(keep)
 
@@ -258,7 +248,7 @@ def _unit_steps(path: Array) -> tuple[Array, Array]:
             for c in range(m):
                 d = path[c, i, k + 1] - path[c, i, k]
                 r[c, i, k] = d
-                top = _max(top, abs(d)) if c else abs(d)
+                top = nan_max(top, abs(d)) if c else abs(d)
             dsig[i, k] = top
             scale = top if top > 0 else 1.0
             for c in range(m):
@@ -310,12 +300,12 @@ def _max_velocity_curve(alpha: Array, beta: Array, first: Array, v: float) -> Ar
                 for c in range(j + 1, m):
                     gap = abs(beta[c, i, k] - beta[j, i, k])
                     bound = (alpha[j, i, k] + alpha[c, i, k]) / gap if gap > 0 else math.inf
-                    overlap = _min(overlap, bound)
+                    overlap = nan_min(overlap, bound)
             top = abs(first[0, i, k])
             for c in range(1, m):
-                top = _max(top, abs(first[c, i, k]))
+                top = nan_max(top, abs(first[c, i, k]))
             cap = v / (top if top > 0 else 1.0)
-            x_max[i, k] = _min(overlap, cap * cap)
+            x_max[i, k] = nan_min(overlap, cap * cap)
     return x_max
 
 
@@ -335,9 +325,9 @@ def _profile(alpha: Array, beta: Array, h: Array, x_max: Array, v: float) -> Arr
             _pass(alpha, beta, h, x_max, x, i, False, ahead)
             _pass(alpha, beta, h, x_max, x, i, True, behind)
             for k in range(n):
-                new[i, k] = _max(_min(ahead[k], behind[n - 1 - k]), 0.0)
+                new[i, k] = nan_max(nan_min(ahead[k], behind[n - 1 - k]), 0.0)
                 d = abs(new[i, k] - x[i, k])
-                change = _max(change, d) if (i or k) else d
+                change = nan_max(change, d) if (i or k) else d
         x[:] = new
         if change <= SETTLED * v * v:
             break
@@ -362,6 +352,6 @@ def _pass(alpha: Array, beta: Array, h: Array, x_max: Array, x: Array, i: int,
         for c in range(m):
             b = beta[c, i, at] if backward else -beta[c, i, at]
             bound = b * x[i, at] + alpha[c, i, at]
-            rate = _min(rate, bound) if c else bound
-        low = _min(low, x_max[i, at] - rise) if k else x_max[i, at] - rise
+            rate = nan_min(rate, bound) if c else bound
+        low = nan_min(low, x_max[i, at] - rise) if k else x_max[i, at] - rise
         out[k] = rise + low
