@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from test_sim_sequences import paper220
 
-from microdex.mechanics import fast_supports  # imports numba
+from microdex.mechanics import fast_supports, supports  # fast_supports imports numba
 from microdex.mechanics.geometry import outward_normals
 from microdex.mechanics.supports import (
     PAIRS,
@@ -84,8 +84,8 @@ def test_the_compiled_gaps_are_taken_once_numba_is_loaded(
         gaps_path: str, monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[int] = []
     compiled = fast_supports.least_gaps
-    monkeypatch.setattr(fast_supports, "least_gaps",
-                        lambda base, *rest: calls.append(len(base)) or compiled(base, *rest))
+    monkeypatch.setattr(supports, "_compiled", {"least_gaps": lambda base, projections: (
+        calls.append(len(base)) or compiled(base, projections))})
     base = np.zeros((5, FINGER_COUNT, 2))
     least_support_gap(SCENE.station, base)
     assert calls == ([5] if gaps_path == "compiled" else [])

@@ -22,12 +22,12 @@ PAIRS = ((0, 1), (0, 2), (1, 2))  # supports.PAIRS
 
 
 @njit(cache=True)
-def least_gaps(base: Array, ax_x: Array, ax_y: Array, on_n: Array, on_minus_n: Array
-               ) -> Array:
+def least_gaps(base: Array, projections: Array) -> Array:
     """The least gap over the three pairs of supports at each sample of `base` (N, 3, 2),
-    from `supports._projections` (each (axes, 3, 1))."""
+    from `supports._packed` (axes, 3, 4): each pair's axes' x and y and its offsets on them
+    and on their opposites."""
     n = base.shape[0]
-    axes = ax_x.shape[0]
+    axes = projections.shape[0]
     out = np.empty(n)
     for k in range(n):
         least = 0.0
@@ -37,8 +37,9 @@ def least_gaps(base: Array, ax_x: Array, ax_y: Array, on_n: Array, on_minus_n: A
             ry = base[k, j, 1] - base[k, i, 1]
             gap = 0.0
             for a in range(axes):
-                d = rx * ax_x[a, p, 0] + ry * ax_y[a, p, 0]
-                here = nan_max(d + on_n[a, p, 0], on_minus_n[a, p, 0] - d)
+                x, y, on_n, on_minus_n = projections[a, p]
+                d = rx * x + ry * y
+                here = nan_max(d + on_n, on_minus_n - d)
                 gap = nan_max(gap, here) if a else here
             least = nan_min(least, gap) if p else gap
         out[k] = least

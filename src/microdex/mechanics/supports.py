@@ -8,7 +8,7 @@ twin take it from here as arrays, and test clearance with the same separating-ax
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from functools import lru_cache
 
 import numpy as np
@@ -128,9 +128,23 @@ def _sample_gaps(polygons: Polygons, base: Array) -> Array:
     simulation, a campaign's worker, the web server), else from `_axis_gaps`."""
     if "numba" not in sys.modules:  # its load would cost a one-plan process ~100 plans
         return np.asarray(_axis_gaps(polygons, base).min(axis=0))
-    from microdex.mechanics.fast_supports import least_gaps
+    kernel = _compiled.get("least_gaps")
+    if kernel is None:
+        from microdex.mechanics import fast_supports
 
-    return np.asarray(least_gaps(np.ascontiguousarray(base, dtype=float), *_projections(polygons)))
+        kernel = _compiled["least_gaps"] = fast_supports.least_gaps
+    return np.asarray(kernel(np.ascontiguousarray(base, dtype=float), _packed(polygons)))
+
+
+_compiled: dict[str, Callable[[Array, Array], Array]] = {}
+"""`fast_supports.least_gaps`, once loaded (an import per call would cost as much as it)."""
+
+
+@lru_cache(maxsize=16)
+def _packed(polygons: Polygons) -> Array:
+    """`_projections` as one array (axes, 3, 4): the axes' x and y, the offsets on n and on
+    -n (one argument for the compiled kernel: each costs its dispatch)."""
+    return np.ascontiguousarray(np.concatenate(_projections(polygons), axis=2))
 
 
 def _gaps(polygons: Polygons, base: Array) -> Array:
