@@ -1,6 +1,8 @@
 """Shared fixtures (the shipped example scenes) and the session's Ctrl-C disposition."""
 
+import importlib
 import signal
+import sys
 from pathlib import Path
 
 import pytest
@@ -52,3 +54,14 @@ def paper_220_plan(paper_220: Scene) -> Plan:
 def paper_220_trace(paper_220_plan: Plan) -> Trace:
     """The simulated run of that plan."""
     return simulate(paper_220_plan)
+
+
+@pytest.fixture(params=["numpy", "compiled"])
+def kernels_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """The planner's numpy code ("numpy": numba hidden from sys.modules) or its compiled
+    kernels ("compiled": numba imported), as microdex.kernels.numba_loaded decides."""
+    if request.param == "numpy":
+        monkeypatch.delitem(sys.modules, "numba", raising=False)
+    else:
+        importlib.import_module("numba")
+    return str(request.param)

@@ -6,13 +6,12 @@ compiled (mechanics/fast_supports.py) as a process that has loaded numba compute
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 import pytest
 from test_sim_sequences import paper220
 
-from microdex.mechanics import fast_supports, supports  # fast_supports imports numba
+from microdex import kernels
+from microdex.mechanics import fast_supports  # imports numba
 from microdex.mechanics.geometry import outward_normals
 from microdex.mechanics.supports import (
     PAIRS,
@@ -23,14 +22,6 @@ from microdex.mechanics.supports import (
 from microdex.model import FINGER_COUNT
 
 SCENE = paper220()
-
-
-@pytest.fixture(params=["numpy", "compiled"])
-def gaps_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
-    """The least gaps computed in numpy (numba not loaded) or compiled (loaded)."""
-    if request.param == "numpy":
-        monkeypatch.delitem(sys.modules, "numba", raising=False)
-    return str(request.param)
 
 
 def _reference(base: np.ndarray) -> np.ndarray:
@@ -54,7 +45,7 @@ def _reference(base: np.ndarray) -> np.ndarray:
     return out
 
 
-def test_support_gaps_are_the_per_sample_numbers_to_the_bit(gaps_path: str) -> None:
+def test_support_gaps_are_the_per_sample_numbers_to_the_bit(kernels_path: str) -> None:
     rng = np.random.default_rng(15)
     centre = np.array([SCENE.initial_pose.x, SCENE.initial_pose.y])
     for n in (1, 2, 21, 164):
@@ -69,7 +60,7 @@ def test_support_gaps_are_the_per_sample_numbers_to_the_bit(gaps_path: str) -> N
         assert (got < 0).any() or n < 21  # some overlap: both branches are exercised
 
 
-def test_the_least_gaps_of_several_sets_at_once_are_each_sets_own(gaps_path: str) -> None:
+def test_the_least_gaps_of_several_sets_at_once_are_each_sets_own(kernels_path: str) -> None:
     """One pass over several segments' samples (the planner's clearance of a list of
     segments) gives each set's least gap of the per-sample numbers, to the bit."""
     rng = np.random.default_rng(16)
@@ -81,11 +72,12 @@ def test_the_least_gaps_of_several_sets_at_once_are_each_sets_own(gaps_path: str
 
 
 def test_the_compiled_gaps_are_taken_once_numba_is_loaded(
-        gaps_path: str, monkeypatch: pytest.MonkeyPatch) -> None:
+        kernels_path: str, monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[int] = []
     compiled = fast_supports.least_gaps
-    monkeypatch.setattr(supports, "_compiled", {"least_gaps": lambda base, projections: (
-        calls.append(len(base)) or compiled(base, projections))})
+    monkeypatch.setattr(kernels, "_loaded", {})
+    monkeypatch.setattr(fast_supports, "least_gaps", lambda base, projections: (
+        calls.append(len(base)) or compiled(base, projections)))
     base = np.zeros((5, FINGER_COUNT, 2))
     least_support_gap(SCENE.station, base)
-    assert calls == ([5] if gaps_path == "compiled" else [])
+    assert calls == ([5] if kernels_path == "compiled" else [])

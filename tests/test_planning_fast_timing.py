@@ -18,6 +18,7 @@ import pytest
 from test_sim_sequences import paper220
 
 import microdex.planning.timing as timing
+from microdex import kernels
 from microdex.model import StageLimits
 from microdex.planning import fast_timing, plan, timing_numpy
 
@@ -35,6 +36,7 @@ def test_the_compiled_law_is_taken_once_numba_is_loaded(
     assert "numba" in sys.modules
     calls: list[int] = []
     compiled = fast_timing.stretch_times
+    monkeypatch.setattr(kernels, "_loaded", {})
     monkeypatch.setattr(fast_timing, "stretch_times",
                         lambda q, *rest: calls.append(len(q)) or compiled(q, *rest))
     q, bounds = _random_path(np.random.default_rng(0), 3)

@@ -188,12 +188,31 @@ def _free_move(c: Clearance, free_x: float, grip_on: bool = True) -> Segment:
                    contact, np.zeros((n, FINGER_COUNT, 2)), (1, 2) if grip_on else ())
 
 
-def test_only_the_free_fibres_of_a_free_move_must_miss_the_object() -> None:
+def test_only_the_free_fibres_of_a_free_move_must_miss_the_object(kernels_path: str) -> None:
     c = Clearance(SCENE)
     away = G.width / 2 + 5 * G.radius
     assert c.misses_object(_free_move(c, -away))  # the gripping fibres, at the edges, pass
     assert not c.misses_object(_free_move(c, 0.0))  # a free fibre through the object
     assert not c.misses_object(_free_move(c, -away, grip_on=False))  # then at the edges
+
+
+def test_the_compiled_clearance_of_free_fibres_is_numpys_number() -> None:
+    """fast_clearance.least_clearance (misses_object where numba is loaded): for each base
+    the distance out of the edge it is farthest out of, the least over the bases, as numpy
+    computes it from the edges' normals and offsets; NaN for a NaN base."""
+    from microdex.planning.fast_clearance import least_clearance
+
+    c = Clearance(SCENE)
+    rng = np.random.default_rng(7)
+    pose = np.array([SCENE.initial_pose.x, SCENE.initial_pose.y, 0.4])
+    nx, ny, offset, edges = c._edges(pose)
+    for free in ([2], [0, 2], [0, 1, 2]):
+        base = pose[:2] + rng.normal(0.0, 150e-6, (40, FINGER_COUNT, 2))
+        rows = base[:, free].reshape(-1, 2)
+        want = float((nx * rows[:, 0] + ny * rows[:, 1] - offset).max(axis=0).min())
+        assert least_clearance(base, np.array(free), edges) == want
+        base[3, free[-1], 0] = np.nan
+        assert math.isnan(least_clearance(base, np.array(free), edges))
 
 
 def test_bases_refused_at_the_substrate_are_refused_in_their_segment() -> None:

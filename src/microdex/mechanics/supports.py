@@ -7,13 +7,13 @@ twin take it from here as arrays, and test clearance with the same separating-ax
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from microdex.kernels import kernel, numba_loaded
 from microdex.mechanics.geometry import outward_normals
 from microdex.model import FINGER_COUNT, StationLayout
 
@@ -126,18 +126,10 @@ def _sample_gaps(polygons: Polygons, base: Array) -> Array:
     """The least gap of the three pairs at each sample, (N,): compiled
     (fast_supports.least_gaps, the same bits) in a process that has loaded numba already (a
     simulation, a campaign's worker, the web server), else from `_axis_gaps`."""
-    if "numba" not in sys.modules:  # its load would cost a one-plan process ~100 plans
+    if not numba_loaded():
         return np.asarray(_axis_gaps(polygons, base).min(axis=0))
-    kernel = _compiled.get("least_gaps")
-    if kernel is None:
-        from microdex.mechanics import fast_supports
-
-        kernel = _compiled["least_gaps"] = fast_supports.least_gaps
-    return np.asarray(kernel(np.ascontiguousarray(base, dtype=float), _packed(polygons)))
-
-
-_compiled: dict[str, Callable[[Array, Array], Array]] = {}
-"""`fast_supports.least_gaps`, once loaded (an import per call would cost as much as it)."""
+    least_gaps = kernel("microdex.mechanics.fast_supports", "least_gaps")
+    return np.asarray(least_gaps(np.ascontiguousarray(base, dtype=float), _packed(polygons)))
 
 
 @lru_cache(maxsize=16)

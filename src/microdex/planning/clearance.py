@@ -9,6 +9,7 @@ from weakref import WeakKeyDictionary
 import numpy as np
 from numpy.typing import NDArray
 
+from microdex.kernels import kernel, numba_loaded
 from microdex.mechanics.supports import least_support_gap, least_support_gaps
 from microdex.model import FINGER_COUNT, Scene
 from microdex.planning.moves import Geometry
@@ -33,7 +34,7 @@ class Clearance:
         self._cleared: WeakKeyDictionary[Segment, bool] = WeakKeyDictionary()
         self._gaps: WeakKeyDictionary[Segment, float] = WeakKeyDictionary()
         self._pending: list[tuple[Array, float]] = []  # `bases_clear`'s last bases and gaps
-        self._edge_cache: dict[tuple[float, float, float], tuple[Array, Array, Array]] = {}
+        self._edge_cache: dict[tuple[float, float, float], tuple[Array, Array, Array, Array]] = {}
         self._still: dict[tuple[float, float], bool] = {}  # `_lifted_clear`'s poses
 
     def park(self, finger: int, centre: Array) -> Array:
@@ -97,7 +98,11 @@ class Clearance:
         free = [i for i in range(FINGER_COUNT) if not math.isfinite(row[i])]
         if not free:
             return True
-        nx, ny, offset = self._edges(seg.pose[0])
+        nx, ny, offset, edges = self._edges(seg.pose[0])
+        if numba_loaded():  # compiled (fast_clearance.py), the same numbers
+            least = kernel("microdex.planning.fast_clearance", "least_clearance")(
+                np.ascontiguousarray(seg.base), np.array(free), edges)
+            return bool(least >= self.g.radius * 0.999)
         # the free fibres' bases, one per row (one fibre: a view)
         base = seg.base[:, free[0]] if len(free) == 1 else seg.base[:, free].reshape(-1, 2)
         dist = nx * base[:, 0]  # edge by base
@@ -106,9 +111,10 @@ class Clearance:
         # out of some edge: the farthest out of each base (a NaN base: out of none)
         return float(dist.max(axis=0).min()) >= self.g.radius * 0.999
 
-    def _edges(self, pose: Array) -> tuple[Array, Array, Array]:
+    def _edges(self, pose: Array) -> tuple[Array, Array, Array, Array]:
         """The object's edge normals (x and y, each (k, 1)) and offsets (k, 1) in the work
-        frame at `pose` (kept for the last poses: a regrasp's free moves share one)."""
+        frame at `pose`, and the three as the columns of one array (k, 3) (kept for the last
+        poses: a regrasp's free moves share one)."""
         key = (float(pose[0]), float(pose[1]), float(pose[2]))
         known = self._edge_cache.get(key)
         if known is None:
@@ -116,7 +122,8 @@ class Clearance:
             c, s = math.cos(theta), math.sin(theta)
             normal = self.g.normals @ np.array([[c, s], [-s, c]])  # edge normals, work frame
             offset = self.g.offsets + normal @ np.array([x, y])
-            known = (normal[:, :1].copy(), normal[:, 1:].copy(), offset[:, None])  # contiguous
+            known = (normal[:, :1].copy(), normal[:, 1:].copy(), offset[:, None],  # contiguous
+                     np.column_stack([normal, offset]))
             if len(self._edge_cache) >= 64:
                 self._edge_cache.clear()
             self._edge_cache[key] = known

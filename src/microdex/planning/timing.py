@@ -8,13 +8,13 @@ docs/planner.md (Timing) for the rest points, the bound and why closed forms.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
+from microdex.kernels import kernel, numba_loaded
 from microdex.model import FINGER_COUNT, StageLimits
 from microdex.planning.segments import Segment
 
@@ -154,20 +154,19 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits,
     Compiled (fast_timing.py) in a process that has loaded numba already (a simulation, a
     campaign's worker, the web server), else in numpy (timing_numpy.py): the same bits.
     """
-    if "numba" not in sys.modules:  # its load would cost a one-plan process ~100 plans
+    if not numba_loaded():
         from microdex.planning import timing_numpy
 
         return timing_numpy.stretch_times(q, bounds, limits, turning)
-    from microdex.planning import fast_timing
-
+    compiled = kernel("microdex.planning.fast_timing", "stretch_times")
     share = np.asarray(turning, dtype=float)
     share = np.broadcast_to(share.T if share.ndim == 2 else share, (q.shape[1], len(bounds) - 1))
     if len(q) < 2:
         return np.zeros(len(q))
-    return fast_timing.stretch_times(np.ascontiguousarray(q, dtype=float),
-                                     np.ascontiguousarray(bounds, dtype=np.intp),
-                                     float(limits.velocity), float(limits.acceleration),
-                                     np.ascontiguousarray(share))
+    return compiled(np.ascontiguousarray(q, dtype=float),
+                    np.ascontiguousarray(bounds, dtype=np.intp),
+                    float(limits.velocity), float(limits.acceleration),
+                    np.ascontiguousarray(share))
 
 
 def bang_coast_bang(d: Array, length: Array, v: float, a: float) -> Array:
