@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 
 from microdex.design import rules
 from microdex.errors import PlanningError
+from microdex.kernels import kernel, numba_loaded
 from microdex.mechanics.fibre import scene_fibre_law
 from microdex.model import FINGER_COUNT, Scene, Task
 from microdex.planning import polygon
@@ -166,20 +167,12 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
     mu, f = scene.contact.friction, scene.finger
     width = Geometry.of(scene).width
     pull_off = scene.substrate_pull_off()
-    # x and y, finger by sample (contiguous rows: the long loops run along them)
-    contact_rows, force_rows = (np.ascontiguousarray(a.transpose(2, 1, 0))
-                                for a in (s.contact_point, s.force))
-    fmag = np.hypot(*force_rows).T
+    turn = np.cos(s.object_pose[:, 2]), np.sin(s.object_pose[:, 2])
+    fmag, normal, tangential, touching, cone = contact_loads(
+        s, turn, detaching, scene.contact.finger_pull_off)
     peak = float(fmag.max())
     law = scene_fibre_law(scene)
     held_mask = _in(phases, s.t, ("rotate", "regrasp", "translate"))
-    turn = np.cos(s.object_pose[:, 2]), np.sin(s.object_pose[:, 2])
-    normal, tangential = _split(s.object_pose, contact_rows, force_rows, *turn)
-    touching = np.isfinite(s.contact_point[..., 0])
-    # |T| / (N + A): the pull-off A counts only for a finger being detached (paper II.C)
-    credit = np.where(detaching, scene.contact.finger_pull_off, 0.0)
-    load = normal + credit
-    cone = np.where(touching & (load > 0), np.abs(tangential) / np.maximum(load, 1e-30), 0)
     rot = _in(phases, s.t, ("rotate",))
     reg = _in(phases, s.t, ("regrasp",))
     drift = [rules.rolling_offset_ratio(yl, yr, f.radius, step, width)
@@ -224,6 +217,27 @@ def _checks(scene: Scene, task: Task, seq: GaitPlan, s: Samples, phases: list[Ph
         checks.append(Check("regrasp pull-off disturbance", "(5)", scene.contact.finger_pull_off,
                             grip * (1 - r_worst / mu), "N"))
     return checks
+
+
+def contact_loads(s: Samples, turn: tuple[Array, Array], detaching: Array, pull_off: float
+                  ) -> tuple[Array, Array, Array, Array, Array]:
+    """Each finger's force magnitude |F|, its normal and tangential parts N and T on its
+    edge (`_split`), whether it touches, and its friction-cone ratio |T| / (N + A), the
+    pull-off A counting only for a finger being detached (paper II.C), 0 where it does not
+    touch or is not pressed: each (n, 3). `turn`: cos and sin of the object's angle at each
+    sample. Compiled (fast_loads.py, the same numbers) where numba is loaded."""
+    if numba_loaded():
+        return tuple(kernel("microdex.planning.fast_loads", "contact_loads")(
+            s.contact_point, s.force, s.object_pose, *turn, detaching, pull_off))
+    # x and y, finger by sample (contiguous rows: the long loops run along them)
+    contact_rows, force_rows = (np.ascontiguousarray(a.transpose(2, 1, 0))
+                                for a in (s.contact_point, s.force))
+    fmag = np.hypot(*force_rows).T
+    normal, tangential = _split(s.object_pose, contact_rows, force_rows, *turn)
+    touching = np.isfinite(s.contact_point[..., 0])
+    load = normal + np.where(detaching, pull_off, 0.0)
+    cone = np.where(touching & (load > 0), np.abs(tangential) / np.maximum(load, 1e-30), 0)
+    return fmag, normal, tangential, touching, cone
 
 
 def _least_regrasp_grip(fmag: Array, touching: Array, reg: Array) -> float:
