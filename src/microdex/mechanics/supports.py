@@ -111,23 +111,25 @@ def _polygons_of(layout: StationLayout) -> Polygons:
 def least_support_gap(layout: StationLayout, base: Array) -> float:
     """The least separation of any two of the station's supports over the samples of
     `base` (N, 3, 2): the minimum of `support_gaps`, without its transpose."""
-    return float(_sample_gaps(_polygons_of(layout), base).min())
+    if numba_loaded():
+        return float(_compiled_gaps(_polygons_of(layout), base).min())
+    return float(_axis_gaps(_polygons_of(layout), base).min())
 
 
 def least_support_gaps(layout: StationLayout, bases: Sequence[Array]) -> list[float]:
     """`least_support_gap` of each of several sets of samples (each (N_k, 3, 2), N_k > 0),
     in one pass over them all: the least gap of each sample, then the least of each set."""
-    gap = _sample_gaps(_polygons_of(layout), np.concatenate(bases))
+    base = np.concatenate(bases)
+    gap = (_compiled_gaps(_polygons_of(layout), base) if numba_loaded()
+           else _axis_gaps(_polygons_of(layout), base).min(axis=0))
     starts = np.cumsum([0, *(len(b) for b in bases[:-1])])
     return [float(g) for g in np.minimum.reduceat(gap, starts)]
 
 
-def _sample_gaps(polygons: Polygons, base: Array) -> Array:
-    """The least gap of the three pairs at each sample, (N,): compiled
-    (fast_supports.least_gaps, the same bits) in a process that has loaded numba already (a
-    simulation, a campaign's worker, the web server), else from `_axis_gaps`."""
-    if not numba_loaded():
-        return np.asarray(_axis_gaps(polygons, base).min(axis=0))
+def _compiled_gaps(polygons: Polygons, base: Array) -> Array:
+    """The least gap of the three pairs at each sample, (N,), in compiled code
+    (fast_supports.least_gaps, `_axis_gaps`'s bits), for a process that has loaded numba
+    already (a simulation, a campaign's worker, the web server)."""
     least_gaps = kernel("microdex.mechanics.fast_supports", "least_gaps")
     return np.asarray(least_gaps(np.ascontiguousarray(base, dtype=float), _packed(polygons)))
 
