@@ -55,7 +55,7 @@ def finely(angles: np.ndarray, tips: np.ndarray, k: int = 400) -> tuple[np.ndarr
     return a, t
 
 
-def test_clear_of_object_agrees_with_the_motion_cut_finer() -> None:
+def test_clear_of_object_agrees_with_the_motion_cut_finer(kernels_path: str) -> None:
     """Over random tip paths around a turning square: whatever the check passes stays at
     least R_d + clearance/3 from the square at every one of 400 instants between each two
     samples; and some paths that are clear at every sample but not between are refused."""
@@ -79,7 +79,7 @@ def test_clear_of_object_agrees_with_the_motion_cut_finer() -> None:
     assert passed > 20 and refused_between > 5, (passed, refused_between)
 
 
-def test_a_corner_sweeping_through_a_still_tip_is_refused() -> None:
+def test_a_corner_sweeping_through_a_still_tip_is_refused(kernels_path: str) -> None:
     tip = np.array([HALF + 10e-6, 0.0])  # 10 µm off the right edge's middle
     angles = np.array([0.0, math.pi / 2])
     assert min(square_distance(tip, th) for th in angles) > NEED  # clear at both samples
@@ -97,7 +97,7 @@ def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.hypot(*(a + t * d - p)))
 
 
-def test_apart_from_fibres_agrees_with_the_motion_cut_finer() -> None:
+def test_apart_from_fibres_agrees_with_the_motion_cut_finer(kernels_path: str) -> None:
     """Finger 1's tip moving past finger 2's fibre (base to contact, both moving): passed
     only where it stays 3 R_d + clearance/3 from that segment at every instant, finger 3's
     far away; a tip that jumps across the fibre between two samples is refused."""
@@ -159,7 +159,7 @@ def moving(pose: np.ndarray) -> Segment:
                    np.full((n, 3, 2), np.nan), np.zeros((n, 3, 2)), ())
 
 
-def test_clear_of_object_bounds_the_centres_move_too() -> None:
+def test_clear_of_object_bounds_the_centres_move_too(kernels_path: str) -> None:
     """Over random tip paths about a square that turns and whose centre moves (by up to
     40 µm a step): whatever the check passes stays at least R_d + clearance/3 from the
     square at every one of 400 instants between each two samples (the pose and the tip

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from microdex.kernels import kernel, numba_loaded
 from microdex.model import FINGER_COUNT
 from microdex.planning.clearance import Clearance
 from microdex.planning.segments import Segment
@@ -30,8 +31,14 @@ object do so at one of them, and only the others are tested at every sample."""
 def clear_of_object(space: Clearance, stroke: Segment, tips: Array) -> Array:
     """Whether the routes of tip centres `tips` (m, n, 2), one point at each sample of the
     stroke, stay at least R_d + clearance/3 (the planner's gap between fibres, less R_d)
-    from the object's polygon at its pose at each instant, between the samples too."""
+    from the object's polygon at its pose at each instant, between the samples too.
+    Compiled (fast_turning_gap.py, the same answers) where numba is loaded."""
     pose, g = stroke.pose, space.g
+    if numba_loaded():
+        return np.asarray(kernel("microdex.planning.fast_turning_gap", "clear_of_object")(
+            pose, np.cos(pose[:, 2]), np.sin(pose[:, 2]), np.ascontiguousarray(tips),
+            np.ascontiguousarray(g.normals), g.offsets, g.vertices,
+            float(np.hypot(*g.vertices.T).max()), g.radius + space.layout.clearance / 3))
     out = np.zeros(len(tips), dtype=bool)
     rows = np.flatnonzero(_outside(space, pose[::COARSE], tips[:, ::COARSE]))
     if not len(rows):
@@ -81,8 +88,14 @@ def apart_from_fibres(space: Clearance, stroke: Segment, f: int, tips: Array) ->
     """Whether the tip centres `tips` (..., n, 2) of finger f stay at least 3 R_d +
     clearance/3 from each other fibre's projection, base to contact (its tip lies within R_d
     of it), at each instant of the stroke: the planner's fibre gap 2 R_d + clearance/3
-    (overlap._apart). One answer per route."""
+    (overlap._apart). One answer per route. Compiled (fast_turning_gap.py, the same
+    answers) where numba is loaded."""
     need = 3 * space.g.radius + space.layout.clearance / 3
+    if numba_loaded():
+        n = tips.shape[-2]
+        return np.asarray(kernel("microdex.planning.fast_turning_gap", "apart_from_fibres")(
+            stroke.base, stroke.contact, f, np.ascontiguousarray(tips).reshape(-1, n, 2), need)
+        ).reshape(tips.shape[:-2])
     step = _steps(tips)
     ok = np.ones(tips.shape[:-2], dtype=bool)
     for j in range(FINGER_COUNT):
