@@ -25,6 +25,8 @@ from microdex.compiled import nan_max, nan_min
 Array = NDArray[np.float64]
 Index = NDArray[np.intp]
 
+# copies of the numpy code's constants: numba freezes a global when it compiles, and its
+# cache does not see an edit of another module (tests/test_planning_fast_timing.py would)
 STRAIGHT = 1e-9  # timing.STRAIGHT
 ROUNDS = 8  # curved.ROUNDS
 TINY = 1e-12  # curved.TINY

@@ -158,11 +158,11 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits,
         from microdex.planning import timing_numpy
 
         return timing_numpy.stretch_times(q, bounds, limits, turning)
-    compiled = kernel("microdex.planning.fast_timing", "stretch_times")
-    share = np.asarray(turning, dtype=float)
-    share = np.broadcast_to(share.T if share.ndim == 2 else share, (q.shape[1], len(bounds) - 1))
     if len(q) < 2:
         return np.zeros(len(q))
+    share = np.asarray(turning, dtype=float)
+    share = np.broadcast_to(share.T if share.ndim == 2 else share, (q.shape[1], len(bounds) - 1))
+    compiled = kernel("microdex.planning.fast_timing", "stretch_times")
     return compiled(np.ascontiguousarray(q, dtype=float),
                     np.ascontiguousarray(bounds, dtype=np.intp),
                     float(limits.velocity), float(limits.acceleration),
