@@ -1,13 +1,17 @@
 """The supports' separating-axis gaps (mechanics/supports.py), which decide the planner's
 gait search and give the plan's "support clearance" check, are the same numbers as a
 straightforward per-sample, per-pair, per-axis evaluation kept here: the vectorised form
-may change how it is computed (issue 15), never a bit of what it gives."""
+may change how it is computed (issue 15), never a bit of what it gives: in numpy, and
+compiled (mechanics/fast_supports.py) as a process that has loaded numba computes them."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from test_sim_sequences import paper220
 
+from microdex import kernels
+from microdex.mechanics import fast_supports  # imports numba
 from microdex.mechanics.geometry import outward_normals
 from microdex.mechanics.supports import (
     PAIRS,
@@ -41,7 +45,7 @@ def _reference(base: np.ndarray) -> np.ndarray:
     return out
 
 
-def test_support_gaps_are_the_per_sample_numbers_to_the_bit() -> None:
+def test_support_gaps_are_the_per_sample_numbers_to_the_bit(kernels_path: str) -> None:
     rng = np.random.default_rng(15)
     centre = np.array([SCENE.initial_pose.x, SCENE.initial_pose.y])
     for n in (1, 2, 21, 164):
@@ -56,7 +60,7 @@ def test_support_gaps_are_the_per_sample_numbers_to_the_bit() -> None:
         assert (got < 0).any() or n < 21  # some overlap: both branches are exercised
 
 
-def test_the_least_gaps_of_several_sets_at_once_are_each_sets_own() -> None:
+def test_the_least_gaps_of_several_sets_at_once_are_each_sets_own(kernels_path: str) -> None:
     """One pass over several segments' samples (the planner's clearance of a list of
     segments) gives each set's least gap of the per-sample numbers, to the bit."""
     rng = np.random.default_rng(16)
@@ -65,3 +69,15 @@ def test_the_least_gaps_of_several_sets_at_once_are_each_sets_own() -> None:
     got = least_support_gaps(SCENE.station, sets)
     assert got == [float(_reference(b).min()) for b in sets]
     assert len(set(got)) == len(sets)  # each its own
+
+
+def test_the_compiled_gaps_are_taken_once_numba_is_loaded(
+        kernels_path: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[int] = []
+    compiled = fast_supports.least_gaps
+    monkeypatch.setattr(kernels, "_loaded", {})
+    monkeypatch.setattr(fast_supports, "least_gaps", lambda base, projections: (
+        calls.append(len(base)) or compiled(base, projections)))
+    base = np.zeros((5, FINGER_COUNT, 2))
+    least_support_gap(SCENE.station, base)
+    assert calls == ([5] if kernels_path == "compiled" else [])
