@@ -15,6 +15,11 @@ from numba import njit
 from numpy.typing import NDArray
 
 from microdex.compiled import nan_max
+from microdex.kernel_cache import forget_if_callees_changed
+
+IMPORTED = ("microdex.compiled", "microdex.kernel_cache")
+"""The modules this one imports from: numba compiles their kernels into these"""
+forget_if_callees_changed(__file__, IMPORTED)
 
 Array = NDArray[np.float64]
 Mask = NDArray[np.bool_]

@@ -25,6 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
+from microdex.kernel_cache import forget_if_callees_changed
 from microdex.sim.engine import MAX_BISECT
 from microdex.sim.fast_solve import (
     EDGE,
@@ -42,7 +43,6 @@ from microdex.sim.fast_solve import (
 )
 from microdex.sim.fast_solve import IMPORTED as SOLVE_IMPORTED
 from microdex.sim.geometry import SimGeometry
-from microdex.sim.kernel_cache import forget_if_callees_changed
 from microdex.sim.record import N_QUANTITIES, sol_row
 from microdex.sim.solver import MAX_DTH, MAX_ITER
 from microdex.sim.state import (

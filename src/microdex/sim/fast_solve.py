@@ -19,15 +19,15 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from microdex.kernel_cache import forget_if_callees_changed
 from microdex.mechanics.fibre import FibreLaw
 from microdex.sim.geometry import SimGeometry
-from microdex.sim.kernel_cache import forget_if_callees_changed
 from microdex.sim.modes import dist_tol, force_tol
 from microdex.sim.record import N_QUANTITIES
 from microdex.sim.solver import MAX_DTH, MAX_ITER, RES_TOL
 from microdex.sim.state import FREE, LIFTED, SLIDING, SLIP, STICK, FingerMode, Modes, Sol
 
-IMPORTED = ("microdex.mechanics.fibre", "microdex.sim.geometry", "microdex.sim.kernel_cache",
+IMPORTED = ("microdex.mechanics.fibre", "microdex.sim.geometry", "microdex.kernel_cache",
             "microdex.sim.modes", "microdex.sim.record", "microdex.sim.solver",
             "microdex.sim.state")
 """The modules this one imports from: numba compiles their constants into the kernels"""

@@ -1,5 +1,5 @@
 """numba's cache of the simulator's kernels follows the modules they import from
-(sim/kernel_cache.py): numba itself judges a kernel by its own file only."""
+(kernel_cache.py): numba itself judges a kernel by its own file only."""
 
 from __future__ import annotations
 
@@ -14,19 +14,39 @@ from pathlib import Path
 import pytest
 
 import microdex
-from microdex.sim.kernel_cache import forget_if_callees_changed
+from microdex.kernel_cache import forget_if_callees_changed
 
 SRC = Path(microdex.__file__).parent.parent
 
 
-@pytest.mark.parametrize("name", ["microdex.sim.fast", "microdex.sim.fast_solve"])
+def _kernel_modules() -> list[str]:
+    """The modules of microdex that compile kernels (an `@njit` in their source)."""
+    package = SRC / "microdex"
+    return sorted(".".join(p.relative_to(SRC).with_suffix("").parts)
+                  for p in package.rglob("*.py") if "@njit" in p.read_text())
+
+
+def test_the_kernel_modules_are_found() -> None:
+    assert {"microdex.sim.fast", "microdex.sim.fast_solve", "microdex.planning.fast_timing",
+            "microdex.mechanics.fast_supports"} <= set(_kernel_modules())
+
+
+@pytest.mark.parametrize("name", _kernel_modules())
 def test_a_kernel_module_names_every_module_it_imports_from(name: str) -> None:
-    """A module left out of IMPORTED could change its constants under a cached kernel."""
-    module = __import__(name, fromlist=["IMPORTED"])
+    """A module left out of IMPORTED could change its kernels or constants under a cached
+    kernel; a kernel module that imports from microdex must check its record at import."""
+    import importlib
+
+    module = importlib.import_module(name)
     tree = ast.parse(Path(module.__file__).read_text())
     imported = {node.module for node in ast.walk(tree)
                 if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("microdex")}
+    if not imported:
+        return  # its kernels call none of another module
     assert imported <= set(module.IMPORTED), imported - set(module.IMPORTED)
+    calls = {node.func.id for node in ast.walk(tree)
+             if isinstance(node, ast.Call) and isinstance(node.func, ast.Name)}
+    assert "forget_if_callees_changed" in calls
 
 
 @pytest.fixture(autouse=True)
@@ -94,7 +114,7 @@ def test_a_kernel_runs_its_callees_new_code_after_an_edit_of_theirs_alone(
         """))
     (tmp_path / "outer_mod.py").write_text(textwrap.dedent("""
         from numba import njit
-        from microdex.sim.kernel_cache import forget_if_callees_changed
+        from microdex.kernel_cache import forget_if_callees_changed
         from inner_mod import inner
         forget_if_callees_changed(__file__, ["inner_mod"])
         @njit(cache=True)
@@ -128,7 +148,7 @@ def test_a_kernel_runs_its_callees_new_code_after_an_edit_of_theirs_alone(
 def test_the_folders_are_named_as_numba_names_them(tmp_path: Path) -> None:
     from numba.core.caching import _CacheLocator
 
-    from microdex.sim.kernel_cache import cache_subpath
+    from microdex.kernel_cache import cache_subpath
 
     for source in (tmp_path / "kernels.py", Path(__file__), SRC / "microdex/sim/fast.py"):
         assert cache_subpath(str(source)) == _CacheLocator.get_suitable_cache_subpath(
