@@ -141,7 +141,8 @@ def main() -> None:
             for side, tree in sorted(sides.items(), reverse=k % 2 == 1):
                 for name, res in _measure(tree, args.repeat, args.cpu, options, numba).items():
                     got[side].setdefault(name, []).extend(res.pop("times"))
-                    info[name] = res
+                    if side == "after":  # the plan of this checkout is described
+                        info[name] = res
     for name, *_ in CASES:
         b, a = (statistics.median(got[s][name]) * 1e3 for s in ("before", "after"))
         i = info[name]
