@@ -157,13 +157,17 @@ def stretch_times(q: Array, bounds: Index, limits: StageLimits,
     none (a curved one about 2 %: the law holds along the path, the check at the samples).
     Compiled (fast_timing.py) in a process that has loaded numba already (a simulation, a
     campaign's worker, the web server), else in numpy (timing_numpy.py): the same bits.
+    Fewer than two samples take no time (zeros) on both paths; ValueError on both if the
+    rest points do not increase (a stretch of no step: numpy's reduceat would misread it).
     """
+    if len(q) < 2:  # no step to time, on either path
+        return np.zeros(len(q))
+    if not (bounds[1:] > bounds[:-1]).all():
+        raise ValueError(f"rest points not increasing: {bounds}")  # a stretch of no step
     if not numba_loaded():
         from microdex.planning import timing_numpy
 
         return timing_numpy.stretch_times(q, bounds, limits, turning)
-    if len(q) < 2:
-        return np.zeros(len(q))
     share = np.asarray(turning, dtype=float)
     share = np.broadcast_to(share.T if share.ndim == 2 else share, (q.shape[1], len(bounds) - 1))
     compiled = kernel("microdex.planning.fast_timing", "stretch_times")
