@@ -31,7 +31,7 @@ Array = NDArray[np.float64]
 Index = NDArray[np.intp]
 
 # copies of the numpy code's constants: numba freezes a global when it compiles, and its
-# cache does not see an edit of another module (tests/test_planning_fast_timing.py would)
+# cache does not see an edit of another module (tests/test_kernel_copies.py compares them)
 STRAIGHT = 1e-9  # timing.STRAIGHT
 ROUNDS = 8  # curved.ROUNDS
 TINY = 1e-12  # curved.TINY
