@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from test_sim_sequences import EXAMPLES
 
 from microdex.io import load_scene
@@ -195,3 +196,14 @@ def test_clear_of_object_bounds_the_centres_move_too(kernels_path: str) -> None:
     slide[1, :2] = [0.0, -2 * HALF - 2 * NEED - 2e-6]  # to just clear above it: through it
     assert min(square_distance(tip - q[:2], 0.0) for q in slide) > NEED
     assert not clear_of_object(SPACE, moving(slide), np.array([[tip, tip]]))[0]
+
+
+def test_a_stroke_of_one_sample_is_refused_on_both_paths(kernels_path: str) -> None:
+    """No step to bound between samples: both checks refuse it alike (the compiled ones
+    answered where numpy raised, or, with every route inside at the sample, returned)."""
+    one = stroke(np.array([0.0]), np.zeros((1, 3, 2)), np.full((1, 3, 2), np.nan))
+    tips = np.full((2, 1, 2), 3 * HALF)
+    with pytest.raises(ValueError, match="1 sample"):
+        clear_of_object(SPACE, one, tips)
+    with pytest.raises(ValueError, match="1 sample"):
+        apart_from_fibres(SPACE, one, 0, tips)

@@ -28,12 +28,20 @@ COARSE = 8
 object do so at one of them, and only the others are tested at every sample."""
 
 
+def _moving(stroke: Segment) -> None:
+    """ValueError for a stroke of fewer than two samples (no motion to judge between them),
+    on both paths alike: the numpy code has no step to bound, the compiled one would answer."""
+    if len(stroke.s) < 2:
+        raise ValueError(f"a stroke of {len(stroke.s)} sample(s): nothing moves to be checked")
+
+
 def clear_of_object(space: Clearance, stroke: Segment, tips: Array) -> Array:
     """Whether the routes of tip centres `tips` (m, n, 2), one point at each sample of the
     stroke, stay at least R_d + clearance/3 (the planner's gap between fibres, less R_d)
     from the object's polygon at its pose at each instant, between the samples too.
     Compiled (fast_turning_gap.py, the same answers) where numba is loaded."""
     pose, g = stroke.pose, space.g
+    _moving(stroke)
     if numba_loaded():
         return np.asarray(kernel("microdex.planning.fast_turning_gap", "clear_of_object")(
             pose, np.cos(pose[:, 2]), np.sin(pose[:, 2]), np.ascontiguousarray(tips),
@@ -91,6 +99,7 @@ def apart_from_fibres(space: Clearance, stroke: Segment, f: int, tips: Array) ->
     (overlap._apart). One answer per route. Compiled (fast_turning_gap.py, the same
     answers) where numba is loaded."""
     need = 3 * space.g.radius + space.layout.clearance / 3
+    _moving(stroke)
     if numba_loaded():
         n = tips.shape[-2]
         return np.asarray(kernel("microdex.planning.fast_turning_gap", "apart_from_fibres")(
